@@ -1,0 +1,30 @@
+//! texshade-vm: what a texture shader *means*, and the engines that run it.
+//!
+//! This crate is the semantic core of texshade, an implementation of the texture shaders
+//! of McCool and Heidrich (1999). It depends on nothing else of ours, so an embedder who
+//! only runs shaders needs only this crate.
+//!
+//! * [`value`]: stack values, the clamp (NaN -> 0), x86-style min/max and the shift state.
+//! * [`ops`]: the semantics of every computing op, once, at vector and scalar level.
+//!   Every engine and every constant folder calls these functions and nothing else.
+//! * [`program`]: the typed stack program: stages, `texgen` links, interned names.
+//! * [`check`]: static checks (stack discipline, depth values, `texgen` order), collected.
+//! * [`interp`]: the naive stack interpreter, the oracle and the baseline.
+//!
+//! # Invariants
+//!
+//! * Every value on the stack except a depth has components in [-1, 1] and none is NaN.
+//! * A program that passed [`check::check`] runs on every engine without error, and the
+//!   highp engines agree with [`interp::run`] bit for bit.
+
+pub mod check;
+pub mod interp;
+pub mod ops;
+pub mod program;
+pub mod value;
+
+pub use check::{check, CheckError, CheckErrorKind, Input, Limits, ProgramInfo};
+pub use interp::{run, ConstantInputs, FragmentInputs, RunError};
+pub use ops::{Cmp, Op, ScalarOp};
+pub use program::{Instr, Item, ParamId, Program, Span, Stage, StageId, TexGen, TexId, TextureKind};
+pub use value::{clamp, Entry, Shift, Value};
