@@ -4,5 +4,20 @@
 //!
 //! * [`front`]: the front ends (concise text, the paper's listing, infix `expr`, the Rust
 //!   builder) producing a checked [`texshade_vm::Program`].
+//! * [`dag`]: symbolic execution of the stack program into a hash-consed petgraph DAG.
+//! * [`opt`]: exact optimisation passes run to a fixed point.
+//! * [`scalarise`]: the DAG split into per-component scalar ops, the [`scalar`] IR.
+//! * [`machine`]: the VLIW machine description (SPEC section 3), embedded default + TOML.
+//! * [`sched`]: lower bounds, list scheduling and modulo scheduling onto the machine.
+//! * [`regalloc`]: registers in banks, respecting the banks' ports.
+//! * [`verify`]: an independent checker of every rule of SPEC section 3.
 
+pub mod dag;
 pub mod front;
+pub mod machine;
+pub mod opt;
+pub mod regalloc;
+pub mod scalar;
+pub mod scalarise;
+pub mod sched;
+pub mod verify;

@@ -1,0 +1,1 @@
+//! dag: to be written.

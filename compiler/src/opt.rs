@@ -1,0 +1,1 @@
+//! opt: to be written.

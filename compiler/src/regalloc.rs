@@ -1,0 +1,1 @@
+//! regalloc: to be written.

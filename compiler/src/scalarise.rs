@@ -1,0 +1,1 @@
+//! scalarise: to be written.
