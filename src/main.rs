@@ -1,1 +1,95 @@
-fn main(){}
+//! The `texshade` command. Exit status: 0 on success, 2 on a usage error, 1 otherwise.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use texshade::cli::{self, args, eval::Engine};
+use texshade_vm::Limits;
+
+#[derive(Parser)]
+#[command(
+    name = "texshade",
+    version,
+    about = "Texture shaders (McCool & Heidrich 1999): stack programs compiled to an 8-bank VLIW machine"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a shader and print its stage, input and instruction counts.
+    Check {
+        /// Shader file (concise form or the paper's listing); `-` for standard input.
+        file: String,
+    },
+    /// Run a shader on one fragment and print the fragment colour.
+    Eval {
+        /// Shader file (concise form or the paper's listing); `-` for standard input.
+        file: String,
+        /// Which engine runs the fragment.
+        #[arg(long, value_enum, default_value = "naive")]
+        engine: Engine,
+        /// The sample texture NAME returns (a bare NAME samples as 0,0,0,0).
+        #[arg(long = "texture", value_name = "NAME=r,g,b,a", value_parser = args::texture)]
+        textures: Vec<(String, [f32; 4])>,
+        /// The primary colour (irradiance) of light L.
+        #[arg(long = "light", value_name = "L=r,g,b,a", value_parser = args::indexed)]
+        lights: Vec<(u32, [f32; 4])>,
+        /// Coordinate set K.
+        #[arg(long = "texcoord", value_name = "K=s,t,r,q", value_parser = args::indexed)]
+        texcoords: Vec<(u32, [f32; 4])>,
+        /// A host-set param.
+        #[arg(long = "param", value_name = "NAME=r,g,b,a", value_parser = args::param)]
+        params: Vec<(String, [f32; 4])>,
+        /// The interpolated vertex colour.
+        #[arg(long, value_name = "r,g,b,a", value_parser = args::parse_rgba)]
+        color: Option<[f32; 4]>,
+        /// Print `{"rgba":[r,g,b,a]}` instead of four numbers.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help and version to stdout with status 0, usage errors with 2.
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let limits = Limits::default();
+    let result = match cli.command {
+        Command::Check { file } => cli::check::run(&file, &limits),
+        Command::Eval {
+            file,
+            engine,
+            textures,
+            lights,
+            texcoords,
+            params,
+            color,
+            json,
+        } => {
+            let bindings = cli::eval::Bindings {
+                textures,
+                lights,
+                texcoords,
+                params,
+                color,
+            };
+            cli::eval::run(&file, engine, &bindings, json, &limits)
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("{failure}");
+            ExitCode::from(failure.exit_code() as u8)
+        }
+    }
+}
+

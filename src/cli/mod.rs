@@ -1,0 +1,37 @@
+//! The command line: one module per subcommand, each thin over the libraries.
+
+pub mod args;
+pub mod check;
+pub mod eval;
+pub mod source;
+
+use std::fmt;
+
+/// Why a command failed, and so which exit status it ends with (SPEC section 4).
+#[derive(Debug)]
+pub enum Failure {
+    /// A usage error: exit status 2.
+    Usage(String),
+    /// Anything else (bad input file, shader errors, I/O): exit status 1. The message is
+    /// printed as it stands (diagnostics come pre-rendered).
+    Error(String),
+}
+
+impl Failure {
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Failure::Usage(_) => 2,
+            Failure::Error(_) => 1,
+        }
+    }
+}
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Failure::Usage(m) | Failure::Error(m) => f.write_str(m),
+        }
+    }
+}
+
+pub type CmdResult = Result<(), Failure>;

@@ -1,0 +1,53 @@
+//! Reading a shader file and turning its errors into rendered diagnostics.
+
+use std::io::Read;
+
+use texshade_compiler::front;
+use texshade_vm::{Limits, Program, ProgramInfo};
+
+use super::Failure;
+
+/// A shader source read from a file (or standard input for `-`).
+pub struct Source {
+    pub name: String,
+    pub text: String,
+}
+
+impl Source {
+    pub fn read(path: &str) -> Result<Source, Failure> {
+        let text = if path == "-" {
+            let mut s = String::new();
+            std::io::stdin()
+                .read_to_string(&mut s)
+                .map_err(|e| Failure::Error(format!("error: cannot read standard input: {e}")))?;
+            s
+        } else {
+            let bytes = std::fs::read(path)
+                .map_err(|e| Failure::Error(format!("error: cannot read `{path}`: {e}")))?;
+            String::from_utf8(bytes).map_err(|e| {
+                let at = e.utf8_error().valid_up_to();
+                let valid = std::str::from_utf8(&e.as_bytes()[..at]).unwrap_or("");
+                let (line, col) = front::line_col(valid, at);
+                Failure::Error(format!(
+                    "error: {path}:{line}:{col}: not UTF-8 text (invalid byte at offset {at})"
+                ))
+            })?
+        };
+        let name = if path == "-" { "<stdin>".to_string() } else { path.to_string() };
+        Ok(Source { name, text })
+    }
+
+    /// Parse and check; on failure the diagnostics rendered against the source.
+    pub fn program(&self, limits: &Limits) -> Result<(Program, ProgramInfo), Failure> {
+        front::parse(&self.text, limits).map_err(|diags| {
+            let mut out = front::render(&diags, &self.name, &self.text);
+            let n = diags.len();
+            out.push_str(&format!(
+                "error: `{}` has {n} error{}",
+                self.name,
+                if n == 1 { "" } else { "s" }
+            ));
+            Failure::Error(out)
+        })
+    }
+}
