@@ -50,6 +50,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Render a scene to PNG (with no SCENE, the embedded default scene).
+    Render(cli::render::RenderArgs),
 }
 
 fn main() -> ExitCode {
@@ -83,6 +85,7 @@ fn main() -> ExitCode {
             };
             cli::eval::run(&file, engine, &bindings, json, &limits)
         }
+        Command::Render(args) => cli::render::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

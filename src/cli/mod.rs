@@ -3,6 +3,7 @@
 pub mod args;
 pub mod check;
 pub mod eval;
+pub mod render;
 pub mod source;
 
 use std::fmt;
