@@ -1,1 +1,0 @@
-//! dag: to be written.
