@@ -1,1 +1,174 @@
-//! regalloc: to be written.
+//! Register allocation: each scalar value gets one register in the bank the scheduler
+//! chose for it ([`crate::sched::modulo`] picks banks while placing, because the banks'
+//! ports are scheduling resources).
+//!
+//! A value occupies its register from the cycle it lands through its last read
+//! (inclusive); a new value may land in the cycle after. Under a modulo schedule with
+//! initiation interval II, fragment `f`'s copy of a value occupies the same cycles shifted
+//! by `f * II`, so a register is a circle of II cycles and a value an arc on it; arcs in
+//! one register must not overlap. There is no modulo variable expansion: an arc longer
+//! than II cannot be allocated, and the driver raises II instead. Constants and params
+//! (preloads) own a register for ever. Within a bank, values are taken by landing cycle
+//! and given the first register whose arc is free (first fit; optimal when nothing
+//! wraps, i.e. when II >= length).
+//!
+//! MaxLive is the largest number of values live in one cycle of the steady state (all
+//! overlapping fragments counted), preloads included.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use crate::machine::Machine;
+use crate::scalar::{Operand, ScalarStage};
+use crate::sched::modulo::Timing;
+use crate::sched::{is_preload, Reg};
+
+/// The register of every value, and the register pressure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Allocation {
+    pub reg: BTreeMap<Operand, Reg>,
+    /// Peak live scalars in the steady state, preloads included.
+    pub max_live: u32,
+    /// Distinct registers used.
+    pub used: u32,
+}
+
+/// Why a timing could not be allocated.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum AllocError {
+    /// A value lives longer than II (needs modulo variable expansion).
+    Lifetime { value: String, cycles: u32, ii: u32 },
+    /// A bank has no free register for a value.
+    BankFull {
+        bank: u8,
+        cycle: u32,
+        live_in_bank: u32,
+        max_live: u32,
+        registers: u32,
+        per_bank: u32,
+    },
+}
+
+impl fmt::Display for AllocError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AllocError::Lifetime { value, cycles, ii } => {
+                write!(f, "{value} lives {cycles} cycles, longer than II = {ii}")
+            }
+            AllocError::BankFull {
+                bank,
+                cycle,
+                live_in_bank,
+                max_live,
+                registers,
+                per_bank,
+            } => write!(
+                f,
+                "too many live values: {live_in_bank} values want bank {bank} at cycle {cycle}, \
+                 which has {per_bank} registers ({max_live} scalars live at the peak, the \
+                 machine has {registers} registers)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for AllocError {}
+
+/// The cycles `land..=last` of a value, as rows of a circle of `ii`.
+fn arc(land: u32, last: u32, ii: u32) -> impl Iterator<Item = usize> {
+    (land..=last).map(move |c| (c % ii) as usize)
+}
+
+/// Allocate registers for a timing at initiation interval `ii` (>= 1).
+pub fn allocate(
+    stage: &ScalarStage,
+    machine: &Machine,
+    timing: &Timing,
+    ii: u32,
+) -> Result<Allocation, AllocError> {
+    let ii = ii.max(1);
+    let per_bank = machine.registers_per_bank as usize;
+    let banks = machine.register_banks as usize;
+    // occupied[bank][reg][row]
+    let mut occupied = vec![vec![vec![false; ii as usize]; per_bank]; banks];
+    let mut next_free = vec![0usize; banks];
+    let mut reg = BTreeMap::new();
+    let preloads = crate::sched::modulo::preload_values(stage);
+
+    let mut live = vec![0u32; ii as usize];
+    let mut values: Vec<(u32, u32, Operand)> = Vec::new();
+    for (&v, &land) in &timing.land {
+        let last = timing.last_read.get(&v).copied().unwrap_or(land).max(land);
+        if last - land + 1 > ii {
+            return Err(AllocError::Lifetime {
+                value: format!("{v:?}"),
+                cycles: last - land + 1,
+                ii,
+            });
+        }
+        arc(land, last, ii).for_each(|r| live[r] += 1);
+        values.push((land, last, v));
+    }
+    let max_live = live.iter().copied().max().unwrap_or(0) + preloads.len() as u32;
+    let full = |bank: u8, cycle: u32, live_in_bank: u32| AllocError::BankFull {
+        bank,
+        cycle,
+        live_in_bank,
+        max_live,
+        registers: machine.registers(),
+        per_bank: machine.registers_per_bank,
+    };
+
+    for &v in &preloads {
+        let b = timing.bank.get(&v).copied().unwrap_or(0);
+        let bi = b as usize;
+        if next_free[bi] >= per_bank {
+            return Err(full(b, 0, per_bank as u32 + 1));
+        }
+        occupied[bi][next_free[bi]]
+            .iter_mut()
+            .for_each(|x| *x = true);
+        reg.insert(
+            v,
+            Reg {
+                bank: b,
+                index: next_free[bi] as u8,
+            },
+        );
+        next_free[bi] += 1;
+    }
+
+    values.sort();
+    for &(land, last, v) in &values {
+        let b = timing.bank.get(&v).copied().unwrap_or(0);
+        let bi = b as usize;
+        let free = (0..per_bank).find(|&r| arc(land, last, ii).all(|row| !occupied[bi][r][row]));
+        let Some(r) = free else {
+            let row = (land % ii) as usize;
+            let in_bank = (0..per_bank).filter(|&r| occupied[bi][r][row]).count() as u32 + 1;
+            return Err(full(b, land, in_bank));
+        };
+        arc(land, last, ii).for_each(|row| occupied[bi][r][row] = true);
+        reg.insert(
+            v,
+            Reg {
+                bank: b,
+                index: r as u8,
+            },
+        );
+    }
+    let used = {
+        let mut regs: Vec<Reg> = reg.values().copied().collect();
+        regs.sort();
+        regs.dedup();
+        regs.len() as u32
+    };
+    debug_assert!(reg
+        .keys()
+        .all(|&o| is_preload(o) || timing.land.contains_key(&o)));
+    Ok(Allocation {
+        reg,
+        max_live,
+        used,
+    })
+}

@@ -1,1 +1,0 @@
-//! sched: to be written.

@@ -1,0 +1,168 @@
+//! Lower bounds on II and on the length of one fragment, and the critical-path heights
+//! the list and modulo schedulers order by.
+//!
+//! II bounds (cycles per fragment per PE), each a resource's demand per fragment over its
+//! capacity per cycle:
+//!
+//! * slots: `ceil(ops / issue_slots)`;
+//! * read ports, before allocation (any bank): `ceil(reads / (banks x read_ports))`, where
+//!   an op reads each distinct operand once and an output transfer each distinct
+//!   component once;
+//! * write ports: `ceil((ops + landed input components) / (banks x write_ports))`;
+//! * input bus: `ceil(inputs / input_bus) x PEs` (each PE owns every PEs-th bus cycle);
+//! * output bus: `ceil(results / output_bus) x PEs`.
+//!
+//! The bound is the largest, rounded up to the II step (a multiple of the PEs when a bus
+//! is used). The length bound is the critical path from the bus: inputs arriving in the
+//! best possible order (the input with the longest path below it first), the latencies
+//! along the longest chain, and the output transfer on an owned cycle.
+
+use super::{distinct, ii_step, BoundPart, Resource};
+use crate::machine::Machine;
+use crate::scalar::{Operand, ScalarStage};
+
+/// The lower bounds of a stage on a machine, and the heights used as priorities.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bounds {
+    pub ii: u32,
+    pub binding: Resource,
+    pub parts: Vec<BoundPart>,
+    pub length: u32,
+    /// Cycles from issuing node i to the end of the fragment, at best.
+    pub node_height: Vec<u32>,
+    /// Cycles from starting the transfer of input i to the end of the fragment, at best.
+    pub input_height: Vec<u32>,
+}
+
+/// Bit i set: component i of the input is read by some node or result.
+pub(crate) fn input_reads(stage: &ScalarStage) -> Vec<u8> {
+    let mut mask = vec![0u8; stage.inputs.len()];
+    let mut note = |o: Operand| {
+        if let Operand::Input { input, comp } = o {
+            if let Some(m) = mask.get_mut(input as usize) {
+                *m |= 1 << (comp & 3);
+            }
+        }
+    };
+    for n in &stage.nodes {
+        n.args[..n.op.arity()].iter().for_each(|&a| note(a));
+    }
+    stage
+        .results
+        .iter()
+        .flatten()
+        .flatten()
+        .for_each(|&o| note(o));
+    mask
+}
+
+/// Critical-path heights: an output transfer takes 1 cycle; a node adds its latency; an
+/// input transfer adds 1 (it lands the cycle after).
+fn heights(stage: &ScalarStage, machine: &Machine) -> (Vec<u32>, Vec<u32>) {
+    let lat: Vec<u32> = stage.nodes.iter().map(|n| machine.latency(n.op)).collect();
+    let mut node = lat.clone();
+    let mut input = vec![1u32; stage.inputs.len()];
+    let raise = |node: &mut Vec<u32>, input: &mut Vec<u32>, o: Operand, below: u32| match o {
+        Operand::Node(j) => {
+            let j = j as usize;
+            node[j] = node[j].max(lat[j] + below);
+        }
+        Operand::Input { input: i, .. } => {
+            let i = i as usize;
+            input[i] = input[i].max(1 + below);
+        }
+        _ => {}
+    };
+    for res in &stage.results {
+        for &o in res.iter().flatten() {
+            raise(&mut node, &mut input, o, 1);
+        }
+    }
+    for i in (0..stage.nodes.len()).rev() {
+        let below = node[i];
+        let n = &stage.nodes[i];
+        for &a in &n.args[..n.op.arity()] {
+            raise(&mut node, &mut input, a, below);
+        }
+    }
+    (node, input)
+}
+
+/// Compute the bounds. The stage must have passed [`super::validate`].
+pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
+    let pes = machine.processing_elements;
+    let ops = stage.nodes.len() as u32;
+    let reads: u32 = stage
+        .nodes
+        .iter()
+        .map(|n| distinct(n.args[..n.op.arity()].iter().copied()).len() as u32)
+        .sum::<u32>()
+        + stage
+            .results
+            .iter()
+            .map(|r| distinct(r.iter().flatten().copied()).len() as u32)
+            .sum::<u32>();
+    let landed: u32 = input_reads(stage).iter().map(|m| m.count_ones()).sum();
+    let inputs = stage.inputs.len() as u32;
+    let results = stage.results.len() as u32;
+    // Ties go to the first listed: the buses are the paper's point.
+    let parts = vec![
+        BoundPart {
+            resource: Resource::InputBus,
+            cycles: inputs.div_ceil(machine.input_bus) * pes,
+        },
+        BoundPart {
+            resource: Resource::OutputBus,
+            cycles: results.div_ceil(machine.output_bus) * pes,
+        },
+        BoundPart {
+            resource: Resource::Slots,
+            cycles: ops.div_ceil(machine.issue_slots),
+        },
+        BoundPart {
+            resource: Resource::ReadPorts,
+            cycles: reads.div_ceil(machine.register_banks * machine.read_ports),
+        },
+        BoundPart {
+            resource: Resource::WritePorts,
+            cycles: (ops + landed).div_ceil(machine.register_banks * machine.write_ports),
+        },
+    ];
+    let mut top = parts[0];
+    for p in &parts[1..] {
+        if p.cycles > top.cycles {
+            top = *p;
+        }
+    }
+    let step = ii_step(stage, machine);
+    let ii = top.cycles.max(1).div_ceil(step) * step;
+
+    let (node_height, input_height) = heights(stage, machine);
+    let mut order = input_height.clone();
+    order.sort_unstable_by(|a, b| b.cmp(a));
+    let mut length = 0u32;
+    for (k, h) in order.iter().enumerate() {
+        length = length.max(pes * (k as u32 / machine.input_bus) + h);
+    }
+    for (i, n) in stage.nodes.iter().enumerate() {
+        let from_preloads = n.args[..n.op.arity()]
+            .iter()
+            .all(|a| matches!(a, Operand::Const(_) | Operand::Param { .. }));
+        if from_preloads {
+            length = length.max(node_height[i]);
+        }
+    }
+    if results > 0 {
+        let last_owned = (length.max(1) - 1).div_ceil(pes) * pes;
+        let by_bus = pes * (results.div_ceil(machine.output_bus) - 1);
+        length = last_owned.max(by_bus) + 1;
+    }
+    Bounds {
+        ii,
+        binding: top.resource,
+        parts,
+        length,
+        node_height,
+        input_height,
+    }
+}

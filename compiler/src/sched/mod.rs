@@ -1,0 +1,433 @@
+//! Scheduling one [`ScalarStage`] onto a [`Machine`]: lower bounds, list scheduling of one
+//! fragment, and modulo scheduling of successive fragments ("shader execution cycles can
+//! be unrolled and overlapped", section 6.5 of the paper).
+//!
+//! # The timing model
+//!
+//! Everything is described on the timeline of **one processing element** (PE), with cycle
+//! 0 the first cycle of a fragment. The PE starts a new fragment every II cycles, so
+//! fragment `f` issues the bundle of cycle `t` at `f * II + t`. The PEs run the same
+//! instruction stream out of step: PE `p` runs one cycle behind PE `p - 1`, i.e. its local
+//! cycle `t` is global cycle `t + p`. Slots, register banks and ports are per PE; the
+//! input and output buses are shared.
+//!
+//! * **Ops.** An op issued at cycle `t` reads its operands in cycle `t` (bank read ports
+//!   of cycle `t`) and its result *lands* at cycle `t + latency`, using a write port of its
+//!   bank in that cycle. A value that lands at cycle `c` can be read in cycle `c` (the
+//!   write happens before the reads of a cycle).
+//! * **Read-port broadcast.** A bank read port delivers one register per cycle to every
+//!   consumer that wants it in that cycle: the port cost of a bank in a cycle is the number
+//!   of *distinct registers* read from it, not the number of operand uses. So `mul x, x`
+//!   costs one read, and two ops reading the same constant in one cycle cost one read.
+//! * **Input bus.** Each distinct input is one bus transfer per fragment. The bus is
+//!   shared round-robin: PE `p` owns the global cycles `g` with `g mod PEs == p`, which in
+//!   its own timeline are the cycles `t` with `t mod PEs == 0`, whatever `p` is. In each
+//!   owned cycle a PE may start up to `input_bus` transfers. A transfer in cycle `t` lands
+//!   its components (those the stage reads) in registers at cycle `t + 1`, each using a
+//!   write port of its bank in that cycle. Because fragment `f`'s transfers must also fall
+//!   on owned cycles, **II is a multiple of the number of PEs** whenever the stage has an
+//!   input or a result: a stage with `k` inputs needs `ceil(k / input_bus)` owned cycles,
+//!   so II >= `ceil(k / input_bus) * PEs` (SPEC: five inputs on the default machine give
+//!   II >= 5 x 4 / 1 = 20).
+//! * **Output bus.** Each result (a 4-vector) is one transfer, started on an owned cycle
+//!   (same rule, capacity `output_bus`), reading its components through the bank read
+//!   ports of that cycle. The fragment's **length** is one more than its last cycle in use
+//!   (normally the last output transfer).
+//! * **Constants and params** are loaded into registers when the shader is bound
+//!   ([`Preload`]); they live forever and are never written by the schedule.
+//! * **Lifetimes.** A value occupies its register from the cycle it lands through the
+//!   cycle of its last read. Under the modulo schedule the next fragment's copy lands II
+//!   cycles later in the same register, so every lifetime must be at most II cycles: there
+//!   is no modulo variable expansion; a schedule whose lifetimes do not fit is retried at a
+//!   higher II (at II >= length nothing overlaps).
+//!
+//! # The algorithm
+//!
+//! [`bounds`] computes the II lower bound (slots, aggregate read and write ports, the
+//! input and output buses) and the length lower bound (critical path with the best
+//! possible order of bus arrivals). [`modulo`] places inputs, ops and outputs one at a
+//! time by critical-path height into a modulo reservation table (slots, each bank's read
+//! and write ports, both buses), choosing each value's bank when it is placed (spreading
+//! the operands of one op over banks, balancing live values). [`crate::regalloc`] then
+//! gives each value a register in its bank. The driver tries II = bound, bound + PEs, ...
+//! and falls back to the plain list schedule (II = its length) when no overlapped schedule
+//! fits; if even that does not allocate, the stage does not fit ([`SchedError::DoesNotFit`]).
+
+pub mod bounds;
+pub mod modulo;
+pub mod text;
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::machine::Machine;
+use crate::regalloc;
+use crate::scalar::{Operand, ScalarStage};
+
+pub use bounds::Bounds;
+
+/// A physical register: bank and index within the bank.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub struct Reg {
+    pub bank: u8,
+    pub index: u8,
+}
+
+impl fmt::Display for Reg {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "b{}r{}", self.bank, self.index)
+    }
+}
+
+/// A machine resource, as named in bounds and pressure tables.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Resource {
+    Slots,
+    ReadPorts,
+    WritePorts,
+    InputBus,
+    OutputBus,
+    /// Register lifetimes (no modulo variable expansion) or bank ports after allocation.
+    Registers,
+}
+
+impl fmt::Display for Resource {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Resource::Slots => "issue slots",
+            Resource::ReadPorts => "bank read ports",
+            Resource::WritePorts => "bank write ports",
+            Resource::InputBus => "input bus",
+            Resource::OutputBus => "output bus",
+            Resource::Registers => "registers",
+        })
+    }
+}
+
+/// One scheduled scalar op.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ScheduledOp {
+    pub slot: u32,
+    /// Index into the stage's `nodes`.
+    pub node: u32,
+    /// The op's name (`ScalarOp::name`).
+    pub op: &'static str,
+    /// The result rule's shift, `None` for a raw intermediate.
+    pub shift: Option<i8>,
+    pub dst: Reg,
+    /// One register per operand, `arity` of them, in operand order.
+    pub srcs: Vec<Reg>,
+}
+
+/// The ops issued in one cycle of a fragment.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Bundle {
+    pub cycle: u32,
+    pub ops: Vec<ScheduledOp>,
+}
+
+/// One input bus transfer: in `cycle`, landing in the registers at `cycle + 1`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Arrival {
+    pub cycle: u32,
+    /// Index into the stage's `inputs`.
+    pub input: u16,
+    /// (component, register) for each component the stage reads.
+    pub components: Vec<(u8, Reg)>,
+}
+
+/// One output bus transfer of a result, reading its components in `cycle`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OutputTransfer {
+    pub cycle: u32,
+    /// Index into the stage's `results`.
+    pub result: u32,
+    /// The register of each component; `None` for an unread component (sent as 0).
+    pub components: [Option<Reg>; 4],
+}
+
+/// What a preloaded register holds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreloadValue {
+    Const { index: u16, value: f32 },
+    Param { param: u16, comp: u8 },
+}
+
+/// A register loaded when the shader is bound.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Preload {
+    pub reg: Reg,
+    pub value: PreloadValue,
+}
+
+/// One part of the II lower bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct BoundPart {
+    pub resource: Resource,
+    pub cycles: u32,
+}
+
+/// A stage scheduled on a machine. See the module doc for the timing model.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Schedule {
+    pub stage: String,
+    pub machine: Machine,
+    /// Cycles per fragment per processing element.
+    pub ii: u32,
+    pub ii_lower_bound: u32,
+    /// The resource whose bound is `ii_lower_bound`.
+    pub ii_binding: Resource,
+    /// What raised II above the bound (`None` when II = bound).
+    pub ii_raised_by: Option<Resource>,
+    pub ii_bounds: Vec<BoundPart>,
+    /// Cycles of one fragment.
+    pub length: u32,
+    pub length_lower_bound: u32,
+    /// Peak live scalars in the steady state (MaxLive), preloads included.
+    pub registers: u32,
+    /// Distinct physical registers the schedule names.
+    pub registers_used: u32,
+    pub passes: u32,
+    /// Issued ops / (II x issue slots).
+    pub slot_utilisation: f64,
+    /// Fragments per cycle of the whole machine: PEs / II.
+    pub fragments_per_cycle: f64,
+    /// Non-empty bundles in cycle order.
+    pub bundles: Vec<Bundle>,
+    pub arrivals: Vec<Arrival>,
+    pub outputs: Vec<OutputTransfer>,
+    pub preloads: Vec<Preload>,
+}
+
+/// Why a stage could not be scheduled.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SchedError {
+    /// The stage breaks an invariant of the scalar IR.
+    InvalidStage(String),
+    /// No valid single-pass schedule exists on this machine (as far as the scheduler can
+    /// tell); the reason says what does not fit.
+    DoesNotFit { reason: String },
+}
+
+impl fmt::Display for SchedError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SchedError::InvalidStage(r) => write!(f, "invalid scalar stage: {r}"),
+            SchedError::DoesNotFit { reason } => {
+                write!(f, "stage does not fit in one pass: {reason}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for SchedError {}
+
+/// Check the operand indices of a stage (the scalar IR's invariants the scheduler relies
+/// on), so that later code may index without checks.
+pub fn validate(stage: &ScalarStage) -> Result<(), SchedError> {
+    let check = |o: Operand, before: usize, what: &str| -> Result<(), SchedError> {
+        let ok = match o {
+            Operand::Node(i) => (i as usize) < before,
+            Operand::Input { input, comp } => (input as usize) < stage.inputs.len() && comp < 4,
+            Operand::Const(i) => (i as usize) < stage.consts.len(),
+            Operand::Param { comp, .. } => comp < 4,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(SchedError::InvalidStage(format!(
+                "{what} reads {o:?}, which does not exist"
+            )))
+        }
+    };
+    if stage.inputs.len() > usize::from(u16::MAX) || stage.nodes.len() > u32::MAX as usize / 2 {
+        return Err(SchedError::InvalidStage("stage too large".into()));
+    }
+    for (i, n) in stage.nodes.iter().enumerate() {
+        for &a in &n.args[..n.op.arity()] {
+            check(a, i, &format!("node {i}"))?;
+        }
+    }
+    for (r, res) in stage.results.iter().enumerate() {
+        for o in res.iter().flatten() {
+            check(*o, stage.nodes.len(), &format!("result {r}"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The distinct operands of a list, in first-use order.
+pub(crate) fn distinct(ops: impl IntoIterator<Item = Operand>) -> Vec<Operand> {
+    let mut v: Vec<Operand> = Vec::new();
+    for o in ops {
+        if !v.contains(&o) {
+            v.push(o);
+        }
+    }
+    v
+}
+
+/// True for values loaded when the shader is bound.
+pub(crate) fn is_preload(o: Operand) -> bool {
+    matches!(o, Operand::Const(_) | Operand::Param { .. })
+}
+
+/// The II step: a multiple of the PEs when a bus is used (see the module doc).
+pub(crate) fn ii_step(stage: &ScalarStage, machine: &Machine) -> u32 {
+    if stage.inputs.is_empty() && stage.results.is_empty() {
+        1
+    } else {
+        machine.processing_elements
+    }
+}
+
+/// Schedule a stage: the best overlapped schedule the heuristics find, allocated and
+/// ready for the verifier.
+pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, SchedError> {
+    validate(stage)?;
+    let bounds = bounds::compute(stage, machine);
+    let preloads = modulo::preload_values(stage);
+    if preloads.len() as u64 > u64::from(machine.registers()) {
+        return Err(SchedError::DoesNotFit {
+            reason: format!(
+                "{} constants and params need a register each, the machine has {} registers",
+                preloads.len(),
+                machine.registers()
+            ),
+        });
+    }
+    let step = ii_step(stage, machine);
+    let list = modulo::place(stage, machine, None, &bounds)
+        .map_err(|reason| SchedError::DoesNotFit { reason })?;
+    let cap = list.length.div_ceil(step).max(1) * step;
+    let cap = cap.max(bounds.ii);
+    let mut raised_by = None;
+    let mut ii = bounds.ii;
+    while ii < cap {
+        match modulo::place(stage, machine, Some(ii), &bounds) {
+            Ok(timing) => match regalloc::allocate(stage, machine, &timing, ii) {
+                Ok(regs) => {
+                    return Ok(build(
+                        stage, machine, &bounds, &timing, &regs, ii, raised_by,
+                    ))
+                }
+                Err(_) => raised_by = Some(Resource::Registers),
+            },
+            Err(_) => raised_by = raised_by.or(Some(Resource::Slots)),
+        }
+        ii += step;
+    }
+    if cap > bounds.ii && raised_by.is_none() {
+        raised_by = Some(Resource::Slots);
+    }
+    match regalloc::allocate(stage, machine, &list, cap) {
+        Ok(regs) => Ok(build(stage, machine, &bounds, &list, &regs, cap, raised_by)),
+        Err(e) => Err(SchedError::DoesNotFit {
+            reason: e.to_string(),
+        }),
+    }
+}
+
+fn build(
+    stage: &ScalarStage,
+    machine: &Machine,
+    bounds: &Bounds,
+    timing: &modulo::Timing,
+    regs: &regalloc::Allocation,
+    ii: u32,
+    ii_raised_by: Option<Resource>,
+) -> Schedule {
+    let reg = |o: Operand| regs.reg[&o];
+    let mut by_cycle: BTreeMap<u32, Vec<ScheduledOp>> = BTreeMap::new();
+    for (i, n) in stage.nodes.iter().enumerate() {
+        let cycle = timing.issue[i];
+        let ops = by_cycle.entry(cycle).or_default();
+        ops.push(ScheduledOp {
+            slot: 0,
+            node: i as u32,
+            op: n.op.name(),
+            shift: n.shift.map(|s| s.get()),
+            dst: reg(Operand::Node(i as u32)),
+            srcs: n.args[..n.op.arity()].iter().map(|&a| reg(a)).collect(),
+        });
+    }
+    let bundles: Vec<Bundle> = by_cycle
+        .into_iter()
+        .map(|(cycle, mut ops)| {
+            for (s, op) in ops.iter_mut().enumerate() {
+                op.slot = s as u32;
+            }
+            Bundle { cycle, ops }
+        })
+        .collect();
+    let arrivals = timing
+        .arrival
+        .iter()
+        .enumerate()
+        .map(|(i, &cycle)| Arrival {
+            cycle,
+            input: i as u16,
+            components: (0..4u8)
+                .filter_map(|comp| {
+                    let o = Operand::Input {
+                        input: i as u16,
+                        comp,
+                    };
+                    regs.reg.get(&o).map(|&r| (comp, r))
+                })
+                .collect(),
+        })
+        .collect();
+    let outputs = stage
+        .results
+        .iter()
+        .enumerate()
+        .map(|(r, res)| OutputTransfer {
+            cycle: timing.output[r],
+            result: r as u32,
+            components: res.map(|c| c.map(reg)),
+        })
+        .collect();
+    let preloads = modulo::preload_values(stage)
+        .into_iter()
+        .map(|o| Preload {
+            reg: reg(o),
+            value: match o {
+                Operand::Const(index) => PreloadValue::Const {
+                    index,
+                    value: stage.consts[index as usize],
+                },
+                Operand::Param { param, comp } => PreloadValue::Param {
+                    param: param.0,
+                    comp,
+                },
+                _ => unreachable!("preload_values yields only consts and params"),
+            },
+        })
+        .collect();
+    let slots = f64::from(ii) * f64::from(machine.issue_slots);
+    Schedule {
+        stage: stage.name.clone(),
+        machine: machine.clone(),
+        ii,
+        ii_lower_bound: bounds.ii,
+        ii_binding: bounds.binding,
+        ii_raised_by: if ii > bounds.ii { ii_raised_by } else { None },
+        ii_bounds: bounds.parts.clone(),
+        length: timing.length,
+        length_lower_bound: bounds.length,
+        registers: regs.max_live,
+        registers_used: regs.used,
+        passes: 1,
+        slot_utilisation: stage.nodes.len() as f64 / slots,
+        fragments_per_cycle: f64::from(machine.processing_elements) / f64::from(ii),
+        bundles,
+        arrivals,
+        outputs,
+        preloads,
+    }
+}

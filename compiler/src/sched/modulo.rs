@@ -1,0 +1,463 @@
+//! Placing one fragment's inputs, ops and outputs in time and in banks.
+//!
+//! One routine serves both schedulers: with `ii = None` it is a list scheduler for one
+//! fragment (an unbounded reservation table), with `ii = Some(n)` a modulo scheduler
+//! whose reservation table has `n` rows, so that the fragments started every `n` cycles
+//! never compete for a resource. Items (input transfers, ops, output transfers) are taken
+//! in order of critical-path height among those whose producers are placed, each at the
+//! earliest cycle where its issue slot, the read ports of its operands' banks, the write
+//! port of its result's bank and its bus are free. A value's bank is chosen when it is
+//! placed: never a bank where a consumer's other operands already use up the read ports,
+//! then the bank with the fewest live values.
+//!
+//! This is iterative modulo scheduling without the eviction step: when an item finds no
+//! cycle in a full turn of the table, or an operand would have to live longer than II,
+//! the attempt fails and the driver raises II.
+
+use std::collections::BTreeMap;
+
+use super::bounds::{input_reads, Bounds};
+use super::{distinct, is_preload};
+use crate::machine::Machine;
+use crate::scalar::{Operand, ScalarStage};
+
+/// When and where every value of one fragment is, before register assignment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Timing {
+    /// Issue cycle of each node.
+    pub issue: Vec<u32>,
+    /// Bus cycle of each input transfer (its components land one cycle later).
+    pub arrival: Vec<u32>,
+    /// Bus cycle of each result's output transfer.
+    pub output: Vec<u32>,
+    /// The bank of every value: nodes, landed input components, preloads.
+    pub bank: BTreeMap<Operand, u8>,
+    /// Cycle each non-preload value lands in its register.
+    pub land: BTreeMap<Operand, u32>,
+    /// Cycle of each non-preload value's last read.
+    pub last_read: BTreeMap<Operand, u32>,
+    pub length: u32,
+}
+
+/// The distinct constants and params a stage reads, in first-use order.
+pub fn preload_values(stage: &ScalarStage) -> Vec<Operand> {
+    let reads = stage
+        .nodes
+        .iter()
+        .flat_map(|n| n.args[..n.op.arity()].iter().copied())
+        .chain(stage.results.iter().flatten().flatten().copied());
+    distinct(reads.filter(|&o| is_preload(o)))
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Item {
+    Input(u16),
+    Node(u32),
+    Output(u32),
+}
+
+/// The reservation table: one row per cycle (list) or per cycle mod II (modulo).
+struct Table {
+    ii: Option<u32>,
+    banks: usize,
+    slots: Vec<u32>,
+    /// Distinct values read from each bank in the row.
+    reads: Vec<Vec<Vec<Operand>>>,
+    writes: Vec<Vec<u32>>,
+    in_bus: Vec<u32>,
+    out_bus: Vec<u32>,
+}
+
+impl Table {
+    fn new(ii: Option<u32>, banks: usize) -> Table {
+        let mut t = Table {
+            ii,
+            banks,
+            slots: Vec::new(),
+            reads: Vec::new(),
+            writes: Vec::new(),
+            in_bus: Vec::new(),
+            out_bus: Vec::new(),
+        };
+        if let Some(ii) = ii {
+            t.grow(ii as usize);
+        }
+        t
+    }
+
+    fn grow(&mut self, rows: usize) {
+        while self.slots.len() < rows {
+            self.slots.push(0);
+            self.reads.push(vec![Vec::new(); self.banks]);
+            self.writes.push(vec![0; self.banks]);
+            self.in_bus.push(0);
+            self.out_bus.push(0);
+        }
+    }
+
+    fn row(&mut self, cycle: u32) -> usize {
+        let r = match self.ii {
+            Some(ii) => (cycle % ii) as usize,
+            None => cycle as usize,
+        };
+        self.grow(r + 1);
+        r
+    }
+
+    /// Rows in use (list mode): beyond them the table is empty.
+    fn used_rows(&self) -> u32 {
+        self.slots.len() as u32
+    }
+}
+
+struct Placer<'a> {
+    stage: &'a ScalarStage,
+    machine: &'a Machine,
+    ii: Option<u32>,
+    table: Table,
+    /// The distinct operand lists of each value's readers.
+    readers: BTreeMap<Operand, Vec<Vec<Operand>>>,
+    pending: BTreeMap<Operand, u32>,
+    load: Vec<u32>,
+    timing: Timing,
+}
+
+type Attempt<T> = Result<T, String>;
+
+impl<'a> Placer<'a> {
+    fn new(stage: &'a ScalarStage, machine: &'a Machine, ii: Option<u32>) -> Placer<'a> {
+        let banks = machine.register_banks as usize;
+        let mut readers: BTreeMap<Operand, Vec<Vec<Operand>>> = BTreeMap::new();
+        let lists = stage
+            .nodes
+            .iter()
+            .map(|n| distinct(n.args[..n.op.arity()].iter().copied()))
+            .chain(
+                stage
+                    .results
+                    .iter()
+                    .map(|r| distinct(r.iter().flatten().copied())),
+            );
+        for list in lists {
+            for &o in &list {
+                readers.entry(o).or_default().push(list.clone());
+            }
+        }
+        let pending = readers.iter().map(|(&o, r)| (o, r.len() as u32)).collect();
+        Placer {
+            stage,
+            machine,
+            ii,
+            table: Table::new(ii, banks),
+            readers,
+            pending,
+            load: vec![0; banks],
+            timing: Timing {
+                issue: vec![0; stage.nodes.len()],
+                arrival: vec![0; stage.inputs.len()],
+                output: vec![0; stage.results.len()],
+                bank: BTreeMap::new(),
+                land: BTreeMap::new(),
+                last_read: BTreeMap::new(),
+                length: 0,
+            },
+        }
+    }
+
+    /// True when bank `b` would make some reader of `v` read more distinct values from
+    /// `b` than it has ports.
+    fn excluded(&self, v: Operand, b: u8) -> bool {
+        self.readers.get(&v).is_some_and(|lists| {
+            lists.iter().any(|list| {
+                let others = list
+                    .iter()
+                    .filter(|&&o| o != v && self.timing.bank.get(&o) == Some(&b))
+                    .count();
+                others as u32 >= self.machine.read_ports
+            })
+        })
+    }
+
+    /// A bank for `v` landing in table row `wrow`, next to `extra` writes landing with it.
+    /// `Ok(None)`: no write port free in that row; `Err`: no bank can ever work.
+    fn pick_bank(&self, v: Operand, wrow: Option<usize>, extra: &[u8]) -> Attempt<Option<u8>> {
+        let mut best: Option<(bool, u32, u8)> = None;
+        let mut any_allowed = false;
+        for b in 0..self.machine.register_banks as u8 {
+            if self.excluded(v, b) {
+                continue;
+            }
+            any_allowed = true;
+            if let Some(r) = wrow {
+                let w = self.table.writes[r][b as usize]
+                    + extra.iter().filter(|&&e| e == b).count() as u32;
+                if w >= self.machine.write_ports {
+                    continue;
+                }
+            }
+            let key = (
+                self.load[b as usize] >= self.machine.registers_per_bank,
+                self.load[b as usize],
+                b,
+            );
+            if best.is_none_or(|k| key < k) {
+                best = Some(key);
+            }
+        }
+        if !any_allowed {
+            return Err(format!(
+                "the operands read together with {v:?} cannot be spread over {} banks",
+                self.machine.register_banks
+            ));
+        }
+        Ok(best.map(|k| k.2))
+    }
+
+    fn land_of(&self, o: Operand) -> u32 {
+        self.timing.land.get(&o).copied().unwrap_or(0)
+    }
+
+    /// Can the distinct values `vals` be read in `row`? Checks read ports and, under a
+    /// modulo schedule, that no value would live longer than II (then `Err`).
+    fn reads_fit(&self, row: usize, cycle: u32, vals: &[Operand]) -> Attempt<bool> {
+        if let Some(ii) = self.ii {
+            for &v in vals.iter().filter(|&&v| !is_preload(v)) {
+                if cycle - self.land_of(v) + 1 > ii {
+                    return Err(format!("{v:?} would live longer than II = {ii}"));
+                }
+            }
+        }
+        let mut extra = vec![0u32; self.table.banks];
+        for v in vals {
+            let b = self.timing.bank[v] as usize;
+            if !self.table.reads[row][b].contains(v) {
+                extra[b] += 1;
+            }
+        }
+        Ok((0..self.table.banks)
+            .all(|b| self.table.reads[row][b].len() as u32 + extra[b] <= self.machine.read_ports))
+    }
+
+    fn commit_reads(&mut self, row: usize, vals: &[Operand]) {
+        for &v in vals {
+            let b = self.timing.bank[&v] as usize;
+            if !self.table.reads[row][b].contains(&v) {
+                self.table.reads[row][b].push(v);
+            }
+            if let Some(p) = self.pending.get_mut(&v) {
+                *p -= 1;
+                if *p == 0 && !is_preload(v) {
+                    self.load[b] -= 1;
+                }
+            }
+        }
+    }
+
+    fn assign(&mut self, v: Operand, b: u8, land: Option<u32>) {
+        self.timing.bank.insert(v, b);
+        self.load[b as usize] += 1;
+        if let Some(l) = land {
+            self.timing.land.insert(v, l);
+        }
+    }
+
+    /// Cycles to try from `earliest` with the given step: one turn of a modulo table,
+    /// or (list) until past every reservation.
+    fn window(&self, earliest: u32, step: u32) -> impl Iterator<Item = u32> {
+        let span = match self.ii {
+            Some(ii) => ii,
+            None => self.table.used_rows().saturating_sub(earliest) + 8 * step + 8,
+        };
+        (0..span.div_ceil(step)).map(move |k| earliest + k * step)
+    }
+
+    fn place_preloads(&mut self) -> Attempt<()> {
+        for v in preload_values(self.stage) {
+            let b = self.pick_bank(v, None, &[])?.unwrap_or(0);
+            self.assign(v, b, None);
+        }
+        Ok(())
+    }
+
+    fn place_input(&mut self, i: u16, mask: u8) -> Attempt<()> {
+        let pes = self.machine.processing_elements;
+        let comps: Vec<Operand> = (0..4u8)
+            .filter(|c| mask & (1 << c) != 0)
+            .map(|comp| Operand::Input { input: i, comp })
+            .collect();
+        let cycles: Vec<u32> = self.window(0, pes).collect();
+        'cycle: for t in cycles {
+            let row = self.table.row(t);
+            if self.table.in_bus[row] >= self.machine.input_bus {
+                continue;
+            }
+            let wrow = self.table.row(t + 1);
+            let mut chosen: Vec<u8> = Vec::new();
+            for &c in &comps {
+                match self.pick_bank(c, Some(wrow), &chosen) {
+                    Ok(Some(b)) => {
+                        chosen.push(b);
+                        // Tentatively, so that the next component avoids it if co-read.
+                        self.timing.bank.insert(c, b);
+                    }
+                    other => {
+                        for c in &comps {
+                            self.timing.bank.remove(c);
+                        }
+                        other?;
+                        continue 'cycle;
+                    }
+                }
+            }
+            self.table.in_bus[row] += 1;
+            for (&c, &b) in comps.iter().zip(&chosen) {
+                self.table.writes[wrow][b as usize] += 1;
+                self.assign(c, b, Some(t + 1));
+            }
+            self.timing.arrival[i as usize] = t;
+            return Ok(());
+        }
+        Err(format!("no bus cycle for input {i}"))
+    }
+
+    fn place_node(&mut self, i: u32) -> Attempt<()> {
+        let n = self.stage.nodes[i as usize];
+        let vals = distinct(n.args[..n.op.arity()].iter().copied());
+        let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
+        let lat = self.machine.latency(n.op);
+        let cycles: Vec<u32> = self.window(earliest, 1).collect();
+        for t in cycles {
+            let row = self.table.row(t);
+            if self.table.slots[row] >= self.machine.issue_slots
+                || !self.reads_fit(row, t, &vals)?
+            {
+                continue;
+            }
+            let wrow = self.table.row(t + lat);
+            if let Some(b) = self.pick_bank(Operand::Node(i), Some(wrow), &[])? {
+                self.table.slots[row] += 1;
+                self.table.writes[wrow][b as usize] += 1;
+                self.commit_reads(row, &vals);
+                self.assign(Operand::Node(i), b, Some(t + lat));
+                self.timing.issue[i as usize] = t;
+                return Ok(());
+            }
+        }
+        Err(format!("no cycle for node {i}"))
+    }
+
+    fn place_output(&mut self, r: u32) -> Attempt<()> {
+        let pes = self.machine.processing_elements;
+        let vals = distinct(self.stage.results[r as usize].iter().flatten().copied());
+        let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
+        let cycles: Vec<u32> = self.window(earliest.div_ceil(pes) * pes, pes).collect();
+        for t in cycles {
+            let row = self.table.row(t);
+            if self.table.out_bus[row] >= self.machine.output_bus
+                || !self.reads_fit(row, t, &vals)?
+            {
+                continue;
+            }
+            self.table.out_bus[row] += 1;
+            self.commit_reads(row, &vals);
+            self.timing.output[r as usize] = t;
+            return Ok(());
+        }
+        Err(format!("no bus cycle for result {r}"))
+    }
+
+    fn producers(&self, item: Item) -> Vec<Item> {
+        let of = |o: &Operand| match *o {
+            Operand::Node(j) => Some(Item::Node(j)),
+            Operand::Input { input, .. } => Some(Item::Input(input)),
+            _ => None,
+        };
+        match item {
+            Item::Input(_) => Vec::new(),
+            Item::Node(i) => {
+                let n = &self.stage.nodes[i as usize];
+                n.args[..n.op.arity()].iter().filter_map(of).collect()
+            }
+            Item::Output(r) => self.stage.results[r as usize]
+                .iter()
+                .flatten()
+                .filter_map(of)
+                .collect(),
+        }
+    }
+
+    fn run(mut self, bounds: &Bounds) -> Attempt<Timing> {
+        self.place_preloads()?;
+        let masks = input_reads(self.stage);
+        let mut items: Vec<(Item, u32)> = Vec::new();
+        items.extend(
+            (0..self.stage.inputs.len()).map(|i| (Item::Input(i as u16), bounds.input_height[i])),
+        );
+        items.extend(
+            (0..self.stage.nodes.len()).map(|i| (Item::Node(i as u32), bounds.node_height[i])),
+        );
+        items.extend((0..self.stage.results.len()).map(|r| (Item::Output(r as u32), 1)));
+        let preds: Vec<Vec<Item>> = items.iter().map(|&(it, _)| self.producers(it)).collect();
+        let mut done = vec![false; items.len()];
+        let index_of = |it: Item, stage: &ScalarStage| match it {
+            Item::Input(i) => i as usize,
+            Item::Node(i) => stage.inputs.len() + i as usize,
+            Item::Output(r) => stage.inputs.len() + stage.nodes.len() + r as usize,
+        };
+        for _ in 0..items.len() {
+            let mut best: Option<usize> = None;
+            for k in 0..items.len() {
+                let ready = !done[k] && preds[k].iter().all(|&p| done[index_of(p, self.stage)]);
+                if ready && best.is_none_or(|b| items[k].1 > items[b].1) {
+                    best = Some(k);
+                }
+            }
+            let Some(k) = best else {
+                return Err("the stage has a dependency cycle".into());
+            };
+            match items[k].0 {
+                Item::Input(i) => self.place_input(i, masks[i as usize])?,
+                Item::Node(i) => self.place_node(i)?,
+                Item::Output(r) => self.place_output(r)?,
+            }
+            done[k] = true;
+        }
+        self.finish();
+        Ok(self.timing)
+    }
+
+    fn finish(&mut self) {
+        let t = &mut self.timing;
+        let mut note = |o: Operand, c: u32| {
+            if !is_preload(o) {
+                let e = t.last_read.entry(o).or_insert(c);
+                *e = (*e).max(c);
+            }
+        };
+        for (i, n) in self.stage.nodes.iter().enumerate() {
+            for &a in &n.args[..n.op.arity()] {
+                note(a, t.issue[i]);
+            }
+        }
+        for (r, res) in self.stage.results.iter().enumerate() {
+            for &o in res.iter().flatten() {
+                note(o, t.output[r]);
+            }
+        }
+        let lands = t.land.values().copied().max().unwrap_or(0);
+        let outs = t.output.iter().map(|c| c + 1).max().unwrap_or(0);
+        let ins = t.arrival.iter().map(|c| c + 1).max().unwrap_or(0);
+        t.length = lands.max(outs).max(ins).max(1);
+    }
+}
+
+/// Place a fragment: a list schedule (`ii = None`) or a modulo schedule at `ii`.
+/// `Err` says why this attempt failed.
+pub fn place(
+    stage: &ScalarStage,
+    machine: &Machine,
+    ii: Option<u32>,
+    bounds: &Bounds,
+) -> Result<Timing, String> {
+    Placer::new(stage, machine, ii).run(bounds)
+}

@@ -1,0 +1,1 @@
+//! The schedule text form: to be written.
