@@ -1,1 +1,0 @@
-//! opt: to be written.
