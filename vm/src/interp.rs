@@ -12,7 +12,7 @@ use std::fmt;
 
 use crate::ops::{self, compare_depth, Op};
 use crate::program::{Instr, Item, ParamId, Program, StageId, TexId, TextureKind};
-use crate::value::{clamp, Entry, Shift, Value};
+use crate::value::{fragment_component, Entry, Shift, Value};
 
 /// Everything a fragment reads from outside the shader. The pipeline implements this
 /// for real fragments; tests implement it with constants and procedural textures.
@@ -74,7 +74,7 @@ pub fn run(program: &Program, inputs: &dyn FragmentInputs) -> Result<Value, RunE
     let finals = run_stages(program, inputs)?;
     let out = program.output_stage().ok_or(RunError::NoStages)?;
     match finals[out.0 as usize].as_ref().and_then(|s| s.last()) {
-        Some(Entry::Color(v)) => Ok(v.map(|x| clamp(x).max(0.0))),
+        Some(Entry::Color(v)) => Ok(v.map(fragment_component)),
         Some(Entry::Depth(_)) => Err(RunError::DepthMisuse {
             stage: program.stage(out).name.clone(),
             instr: program.stage(out).instrs.len(),

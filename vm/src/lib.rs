@@ -17,7 +17,9 @@
 //! * A program that passed [`check::check`] runs on every engine without error, and the
 //!   highp engines agree with [`interp::run`] bit for bit.
 
+pub mod bytecode;
 pub mod check;
+pub mod exec;
 pub mod interp;
 pub mod ops;
 pub mod program;

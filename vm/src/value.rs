@@ -130,6 +130,13 @@ pub fn max(a: f32, b: f32) -> f32 {
     }
 }
 
+/// A component of the fragment colour: the final result clamped to [0, 1] (NaN -> 0,
+/// -0 -> +0), the same bits in every engine.
+#[inline]
+pub fn fragment_component(x: f32) -> f32 {
+    max(clamp(x), 0.0)
+}
+
 /// The shift state: an integer in -8..=8 that scales every arithmetic result by 2^shift.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
 pub struct Shift(i8);

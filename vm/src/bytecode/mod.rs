@@ -1,0 +1,179 @@
+//! The bytecode: a compiled shader as VLIW bundles of scalar operations on a banked
+//! register file, with its input schedule, constant pool and `texgen` links.
+//!
+//! The compiler emits it ([`encode`]); the vm owns the format and its loader
+//! ([`decode`]), which validates everything (magic, version, counts, every register,
+//! stage, texture and param index) so that no byte string can make a reader go out of
+//! bounds. [`text`] is the disassembler and its inverse, the assembler: the text form
+//! round-trips.
+//!
+//! # Timing semantics (what the verifier checks and every executor obeys)
+//!
+//! * An op in the bundle of cycle `c` reads its source registers at cycle `c`, and its
+//!   result lands in its destination register at cycle `c + latency(op)`: an op issued at
+//!   `c' >= c + latency` sees it, one issued earlier sees the register's previous value.
+//! * An input arriving at cycle `c` lands in its registers at cycle `c + input_latency`.
+//! * Constants and params are in their registers before cycle 0.
+//! * A result leaving at cycle `c` reads its registers at cycle `c`.
+//!
+//! # Layout (little-endian)
+//!
+//! ```text
+//! "TSBC" version:u16
+//! banks:u8 regs_per_bank:u8 lat_simple:u8 lat_mul:u8 lat_mad:u8 input_latency:u8
+//! textures: count:u16 { name:str depth:u8 }   params: count:u16 { name:str }
+//! stages: count:u16 { stage }   output:u16
+//! stage := name:str ii:u16 length:u16
+//!          inputs: count:u16 { kind:u8 fields.. arrival:u16 used:u8 reg:u8 per used comp }
+//!          consts: count:u16 { reg:u8 bits:u32 }   params: count:u16 { reg:u8 param:u16 comp:u8 }
+//!          bundles: count:u16 { cycle:u16 ops:u8 { opcode:u8 shift:u8 dst:u8 src:u8 x arity } }
+//!          results: count:u8 { cycle:u16 present:u8 reg:u8 per present comp }
+//! str := len:u16 utf8
+//! ```
+//!
+//! Empty slots take no bytes (as in VLIW packet encodings); a shift byte of 0xFF marks a
+//! raw (unclamped) intermediate, otherwise it is `shift + 8`.
+
+pub mod decode;
+pub mod encode;
+pub mod opcode;
+pub mod text;
+
+pub use decode::{decode, DecodeError};
+pub use encode::encode;
+pub use opcode::{LatencyClass, Opcode};
+
+use crate::value::Shift;
+
+pub const MAGIC: &[u8; 4] = b"TSBC";
+pub const VERSION: u16 = 1;
+
+/// A register: `bank * regs_per_bank + index`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Reg(pub u8);
+
+/// Where an input's coordinates come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Coords {
+    /// An interpolated coordinate set (absolute index).
+    Set(u32),
+    /// Result `index` of an earlier stage (bound by `texgen`).
+    Stage { stage: u16, index: u32 },
+}
+
+/// What an input delivers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum InputSource {
+    /// A texture sample (a depth for a depth texture, in component 0).
+    Texture { tex: u16, coords: Coords },
+    /// The coordinates themselves.
+    TexCoord(Coords),
+    /// z/w of the coordinates, raw, in component 0.
+    Depth(Coords),
+    /// The primary colour of a light (absolute index).
+    Lighting(u32),
+    /// The interpolated vertex colour.
+    Color,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Input {
+    pub source: InputSource,
+    pub arrival: u16,
+    /// Destination register of each component; `None` for a component nobody reads.
+    pub regs: [Option<Reg>; 4],
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SlotOp {
+    pub opcode: Opcode,
+    /// `Some(s)`: the result rule `clamp(x * 2^s)` applies; `None`: raw intermediate.
+    pub shift: Option<Shift>,
+    pub dst: Reg,
+    /// The first `opcode.arity()` are meaningful.
+    pub src: [Reg; 3],
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct Bundle {
+    pub cycle: u16,
+    pub ops: Vec<SlotOp>,
+}
+
+/// A value leaving over the output bus: the fragment colour, or a result a later stage
+/// reads through `texgen`. A component with no register is 0.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Output {
+    pub cycle: u16,
+    pub regs: [Option<Reg>; 4],
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stage {
+    pub name: String,
+    pub ii: u16,
+    pub length: u16,
+    pub inputs: Vec<Input>,
+    pub consts: Vec<(Reg, f32)>,
+    /// (register, param index, component): loaded, clamped, when the shader is bound.
+    pub params: Vec<(Reg, u16, u8)>,
+    pub bundles: Vec<Bundle>,
+    pub results: Vec<Output>,
+}
+
+/// Latencies the bundles were scheduled with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Latencies {
+    pub simple: u8,
+    pub multiply: u8,
+    pub multiply_add: u8,
+    pub input: u8,
+}
+
+impl Latencies {
+    pub fn of(&self, class: LatencyClass) -> u8 {
+        match class {
+            LatencyClass::Simple => self.simple,
+            LatencyClass::Multiply => self.multiply,
+            LatencyClass::MultiplyAdd => self.multiply_add,
+        }
+    }
+}
+
+impl Default for Latencies {
+    fn default() -> Latencies {
+        Latencies {
+            simple: 1,
+            multiply: 2,
+            multiply_add: 3,
+            input: 1,
+        }
+    }
+}
+
+/// A whole compiled program.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bytecode {
+    pub banks: u8,
+    pub regs_per_bank: u8,
+    pub latencies: Latencies,
+    /// Texture names and whether each is a depth texture.
+    pub textures: Vec<(String, bool)>,
+    pub params: Vec<String>,
+    /// In execution order: a stage only reads results of stages before it.
+    pub stages: Vec<Stage>,
+    /// The stage whose first result is the fragment colour.
+    pub output: u16,
+}
+
+impl Bytecode {
+    pub fn register_count(&self) -> usize {
+        self.banks as usize * self.regs_per_bank as usize
+    }
+
+    /// `(bank, index)` of a register.
+    pub fn bank_of(&self, r: Reg) -> (u8, u8) {
+        let per = self.regs_per_bank.max(1);
+        (r.0 / per, r.0 % per)
+    }
+}

@@ -1,0 +1,230 @@
+//! Loading: bytecode -> a straight-line list of lane operations.
+//!
+//! Everything that can be decided before the batch loop is decided here, once. The VLIW
+//! timing rules of [`crate::bytecode`] are resolved by simulating the register file over
+//! the cycles: each source register of each op is mapped to the write that the hardware
+//! would have delivered to it at the op's issue cycle (or the register's preloaded
+//! constant, or zero). The result is a single-assignment program over *slots* (one lane
+//! array each), numbered in execution order, so that every op's sources precede its
+//! destination. Executing that program gives exactly the bundle semantics, whatever the
+//! schedule, valid or not.
+
+use crate::bytecode::{Bytecode, Coords, InputSource, Reg};
+use crate::ops::ScalarOp;
+use crate::value::Shift;
+
+/// A slot index: a lane array in the scratch space.
+pub type Slot = u32;
+
+/// Slot 0 always holds zeros (an unwritten register, an absent component).
+pub const ZERO: Slot = 0;
+
+/// How an op's raw result becomes its stored value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Finish {
+    Raw,
+    /// `clamp(x)`: shift 0, where the multiply by 1 is exact and skipped.
+    Clamp,
+    /// `clamp(x * factor)`.
+    Scale(f32),
+}
+
+impl Finish {
+    fn of(shift: Option<Shift>) -> Finish {
+        match shift {
+            None => Finish::Raw,
+            Some(s) if s.get() == 0 => Finish::Clamp,
+            Some(s) => Finish::Scale(s.factor()),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LaneOp {
+    pub op: ScalarOp,
+    pub finish: Finish,
+    pub dst: Slot,
+    pub src: [Slot; 3],
+}
+
+/// Where an input's coordinates come from, resolved to slots.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CoordSlots {
+    Set(u32),
+    /// Four slots of an earlier stage's result.
+    Slots([Slot; 4]),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Fetch {
+    Texture { tex: u16, depth: bool, coords: CoordSlots },
+    TexCoord(CoordSlots),
+    Depth(CoordSlots),
+    Lighting(u32),
+    Color,
+}
+
+/// One input: what to fetch and the slot of each component that is read.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoadedInput {
+    pub fetch: Fetch,
+    pub slots: [Option<Slot>; 4],
+}
+
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct LoadedStage {
+    pub name: String,
+    pub inputs: Vec<LoadedInput>,
+    pub ops: Vec<LaneOp>,
+    /// Each result as four slots (ZERO for an absent component).
+    pub results: Vec<[Slot; 4]>,
+}
+
+/// A program ready to run: slots, preloads, stages in order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Loaded {
+    pub slot_count: usize,
+    /// Constant slots and their values (set once per run).
+    pub consts: Vec<(Slot, f32)>,
+    /// Param slots: (slot, param index, component), clamped when bound.
+    pub params: Vec<(Slot, u16, u8)>,
+    pub stages: Vec<LoadedStage>,
+    pub output: usize,
+    pub textures: Vec<(String, bool)>,
+    pub param_names: Vec<String>,
+}
+
+/// The writes landing in one register, in landing order: (cycle it lands, slot).
+#[derive(Clone, Default)]
+struct History(Vec<(i64, Slot)>);
+
+impl History {
+    /// The slot the register holds when read at `cycle`: the last write landed by then.
+    fn at(&self, cycle: i64) -> Option<Slot> {
+        self.0
+            .iter()
+            .rev()
+            .find(|(landed, _)| *landed <= cycle)
+            .map(|&(_, s)| s)
+    }
+    fn push(&mut self, landed: i64, slot: Slot) {
+        // Keep landing order; equal landing cycles keep issue order (the later wins).
+        let at = self.0.partition_point(|&(c, _)| c <= landed);
+        self.0.insert(at, (landed, slot));
+    }
+}
+
+/// Resolve `bc` (already validated by [`crate::bytecode::decode`]) into lane ops.
+pub fn load(bc: &Bytecode) -> Loaded {
+    let regs = bc.register_count();
+    let mut next: Slot = 1;
+    let mut alloc = || {
+        let s = next;
+        next += 1;
+        s
+    };
+    let mut consts = Vec::new();
+    let mut params = Vec::new();
+    let mut stages: Vec<LoadedStage> = Vec::with_capacity(bc.stages.len());
+
+    for stage in &bc.stages {
+        // Each stage runs from an empty register file but for its own preloads.
+        let mut file: Vec<History> = vec![History::default(); regs];
+        let reg = |r: Reg| r.0 as usize;
+        for &(r, v) in &stage.consts {
+            let s = alloc();
+            consts.push((s, v));
+            file[reg(r)].push(i64::MIN, s);
+        }
+        for &(r, p, c) in &stage.params {
+            let s = alloc();
+            params.push((s, p, c));
+            file[reg(r)].push(i64::MIN, s);
+        }
+        let coord_slots = |c: Coords, stages: &[LoadedStage]| match c {
+            Coords::Set(k) => CoordSlots::Set(k),
+            Coords::Stage { stage, index } => CoordSlots::Slots(
+                stages
+                    .get(stage as usize)
+                    .and_then(|s| s.results.get(index as usize))
+                    .copied()
+                    .unwrap_or([ZERO; 4]),
+            ),
+        };
+        let mut inputs = Vec::with_capacity(stage.inputs.len());
+        for inp in &stage.inputs {
+            let fetch = match inp.source {
+                InputSource::Texture { tex, coords } => Fetch::Texture {
+                    tex,
+                    depth: bc.textures.get(tex as usize).is_some_and(|t| t.1),
+                    coords: coord_slots(coords, &stages),
+                },
+                InputSource::TexCoord(c) => Fetch::TexCoord(coord_slots(c, &stages)),
+                InputSource::Depth(c) => Fetch::Depth(coord_slots(c, &stages)),
+                InputSource::Lighting(l) => Fetch::Lighting(l),
+                InputSource::Color => Fetch::Color,
+            };
+            let landed = inp.arrival as i64 + bc.latencies.input as i64;
+            let mut slots = [None; 4];
+            for (c, r) in inp.regs.iter().enumerate() {
+                if let Some(r) = r {
+                    let s = alloc();
+                    slots[c] = Some(s);
+                    file[reg(*r)].push(landed, s);
+                }
+            }
+            inputs.push(LoadedInput { fetch, slots });
+        }
+        // Ops in issue order; within a bundle all reads see the state before the
+        // bundle's writes land (every latency is at least 1).
+        let mut ops = Vec::new();
+        for bundle in &stage.bundles {
+            let cycle = bundle.cycle as i64;
+            let mut pending = Vec::with_capacity(bundle.ops.len());
+            for op in &bundle.ops {
+                let mut src = [ZERO; 3];
+                for (i, r) in op.src.iter().enumerate() {
+                    src[i] = file[reg(*r)].at(cycle).unwrap_or(ZERO);
+                }
+                let dst = alloc();
+                // The loader rejects latency 0; max(1) keeps a hand-built program sane.
+                let lat = bc.latencies.of(op.opcode.latency_class()).max(1) as i64;
+                ops.push(LaneOp {
+                    op: op.opcode.scalar_op(),
+                    finish: Finish::of(op.shift),
+                    dst,
+                    src,
+                });
+                pending.push((reg(op.dst), cycle + lat, dst));
+            }
+            for (r, landed, s) in pending {
+                file[r].push(landed, s);
+            }
+        }
+        let results = stage
+            .results
+            .iter()
+            .map(|out| {
+                out.regs.map(|r| {
+                    r.and_then(|r| file[reg(r)].at(out.cycle as i64))
+                        .unwrap_or(ZERO)
+                })
+            })
+            .collect();
+        stages.push(LoadedStage {
+            name: stage.name.clone(),
+            inputs,
+            ops,
+            results,
+        });
+    }
+    Loaded {
+        slot_count: next as usize,
+        consts,
+        params,
+        stages,
+        output: bc.output as usize,
+        textures: bc.textures.clone(),
+        param_names: bc.params.clone(),
+    }
+}
