@@ -1,1 +1,30 @@
+//! texshade-pipeline: a software OpenGL, as far as texture shaders need one.
+//!
+//! The data flows through the modules in this order:
+//!
+//! * [`scene`]: the TOML scene format, checked and resolved into a [`scene::Scene`].
+//! * [`mesh`]: procedural meshes with normals and tangents (section 4.1 of the paper).
+//! * [`needs`]: what the bound shader reads, derived from the static checks.
+//! * [`vertex`]: transforms, per-light primary colours and texture coordinate generation
+//!   (sections 4.2 and 4.3), only for what the shader reads.
+//! * [`raster`]: clipping, watertight fixed-point rasterisation with OpenGL's conventions,
+//!   perspective-correct interpolation, depth test, tiles in parallel.
+//! * [`batch`]: the structure-of-arrays fragment batch handed to an engine.
+//! * [`engine`]: the [`engine::ShadeEngine`] trait and the naive engine over the vm.
+//! * [`texture`]: formats, filtering, wrapping, mipmaps, PNG loading, procedurals.
+//! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
+//!
+//! # Invariants
+//!
+//! * No NaN reaches a pixel: degenerate triangles are dropped at setup, vertex vectors that
+//!   cannot be normalised fall back to defined ones, samplers never index out of range.
+//! * The output does not depend on the number of threads: tiles are independent and each
+//!   shades its fragments in triangle submission order.
 
+pub mod batch;
+pub mod engine;
+pub mod framebuffer;
+pub mod mesh;
+pub mod needs;
+pub mod texture;
+pub mod vertex;

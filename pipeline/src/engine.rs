@@ -1,0 +1,101 @@
+//! Shading engines: whatever turns a [`FragmentBatch`] into fragment colours.
+//!
+//! The pipeline binds a shader once per material ([`Binding`]: the checked program, its
+//! textures by [`TexId`], its params by [`ParamId`]) and then calls
+//! [`ShadeEngine::shade`] with batches of up to one tile's fragments. The naive engine
+//! runs [`texshade_vm::run`] per row; a batched engine implements the same trait over the
+//! columns.
+
+use std::fmt;
+use std::sync::Arc;
+
+use texshade_vm::{FragmentInputs, ParamId, Program, TexId};
+
+use crate::batch::FragmentBatch;
+use crate::texture::Texture;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShadeError(pub String);
+
+impl fmt::Display for ShadeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ShadeError {}
+
+/// Shades batches. `out` has `batch.len` entries; entry `i` receives the fragment colour
+/// of row `i`, each component in [0, 1].
+pub trait ShadeEngine: Sync + Send {
+    fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError>;
+}
+
+/// A shader bound to its resources.
+#[derive(Clone, Debug)]
+pub struct Binding {
+    pub program: Program,
+    /// Indexed by [`TexId`]: every texture the program names.
+    pub textures: Vec<Arc<Texture>>,
+    /// Indexed by [`ParamId`].
+    pub params: Vec<[f32; 4]>,
+}
+
+/// The oracle: one [`texshade_vm::run`] per fragment.
+#[derive(Clone, Debug)]
+pub struct NaiveEngine {
+    pub binding: Binding,
+}
+
+struct Row<'a> {
+    batch: &'a FragmentBatch,
+    binding: &'a Binding,
+    i: usize,
+}
+
+impl FragmentInputs for Row<'_> {
+    fn sample(&self, tex: TexId, coord: [f32; 4]) -> [f32; 4] {
+        match self.binding.textures.get(tex.0 as usize) {
+            Some(t) => t.sample(coord, self.batch.texture_lod(tex.0 as usize, self.i)),
+            None => [0.0; 4],
+        }
+    }
+    fn sample_depth(&self, tex: TexId, coord: [f32; 4]) -> f32 {
+        match self.binding.textures.get(tex.0 as usize) {
+            Some(t) => t.sample_depth(coord),
+            None => 0.0,
+        }
+    }
+    fn coord_set(&self, set: u32) -> [f32; 4] {
+        self.batch.coord(set, self.i)
+    }
+    fn light(&self, light: u32) -> [f32; 4] {
+        self.batch.light(light, self.i)
+    }
+    fn color(&self) -> [f32; 4] {
+        self.batch.vertex_color(self.i)
+    }
+    fn param(&self, param: ParamId) -> [f32; 4] {
+        self.binding
+            .params
+            .get(param.0 as usize)
+            .copied()
+            .unwrap_or([0.0; 4])
+    }
+}
+
+impl ShadeEngine for NaiveEngine {
+    fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+        for (i, o) in out.iter_mut().enumerate().take(batch.len) {
+            let row = Row {
+                batch,
+                binding: &self.binding,
+                i,
+            };
+            let v = texshade_vm::run(&self.binding.program, &row)
+                .map_err(|e| ShadeError(e.to_string()))?;
+            *o = v.0;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,155 @@
+//! Framebuffers: RGBA8 (what PNG files hold) and an optional f32 copy for accuracy work.
+//!
+//! Rows are stored in OpenGL window order: row 0 is the bottom of the picture (y = 0).
+//! [`Framebuffer::write_png`] flips them so that the file's first row is the top.
+//! Colours are quantised as OpenGL does for a UNORM8 target: `round(c * 255)` of the
+//! fragment colour, which the shader has already clamped to [0, 1].
+
+use std::fmt;
+use std::io::Write;
+use std::path::Path;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Framebuffer {
+    pub width: u32,
+    pub height: u32,
+    /// RGBA8, row 0 = bottom.
+    pub rgba8: Vec<[u8; 4]>,
+    /// The unquantised fragment colours, when asked for.
+    pub rgba32f: Option<Vec<[f32; 4]>>,
+}
+
+#[derive(Debug)]
+pub struct WriteError(pub String);
+
+impl fmt::Display for WriteError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for WriteError {}
+
+/// `round(c * 255)` with NaN as 0, as a UNORM8 store.
+pub fn quantise(c: f32) -> u8 {
+    if c.is_nan() {
+        0
+    } else {
+        (c.clamp(0.0, 1.0) * 255.0).round() as u8
+    }
+}
+
+impl Framebuffer {
+    pub fn new(width: u32, height: u32, clear: [f32; 4], keep_f32: bool) -> Framebuffer {
+        let n = width as usize * height as usize;
+        Framebuffer {
+            width,
+            height,
+            rgba8: vec![clear.map(quantise); n],
+            rgba32f: keep_f32.then(|| vec![clear; n]),
+        }
+    }
+
+    /// Pixel (x, y), y up from the bottom row.
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
+        self.rgba8[(y * self.width + x) as usize]
+    }
+
+    /// The RGBA8 bytes with the top row first, as image files hold them.
+    pub fn top_down_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.rgba8.len() * 4);
+        for row in self.rgba8.chunks(self.width.max(1) as usize).rev() {
+            for p in row {
+                out.extend_from_slice(p);
+            }
+        }
+        out
+    }
+
+    /// Encode as PNG bytes.
+    pub fn encode_png(&self) -> Result<Vec<u8>, WriteError> {
+        let mut buf = Vec::new();
+        let encoder = image::codecs::png::PngEncoder::new(&mut buf);
+        image::ImageEncoder::write_image(
+            encoder,
+            &self.top_down_bytes(),
+            self.width,
+            self.height,
+            image::ExtendedColorType::Rgba8,
+        )
+        .map_err(|e| WriteError(format!("cannot encode PNG: {e}")))?;
+        Ok(buf)
+    }
+
+    /// Write a PNG through a temporary file in the same directory and a rename, so that
+    /// on any error nothing half-written is left at `path`.
+    pub fn write_png(&self, path: &Path) -> Result<(), WriteError> {
+        let bytes = self.encode_png()?;
+        write_atomically(path, &bytes)
+    }
+}
+
+/// Write `bytes` to `path` via `path`'s directory: a temporary sibling, fsync, rename.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let shown = path.display();
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| WriteError(format!("`{shown}` names no file")))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        WriteError(format!("cannot write `{shown}`: {e}"))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantise_rounds_and_maps_nan() {
+        assert_eq!(quantise(0.0), 0);
+        assert_eq!(quantise(1.0), 255);
+        assert_eq!(quantise(0.5), 128);
+        assert_eq!(quantise(f32::NAN), 0);
+        assert_eq!(quantise(2.0), 255);
+    }
+
+    #[test]
+    fn png_rows_are_flipped_to_top_first() {
+        let mut fb = Framebuffer::new(1, 2, [0.0; 4], false);
+        fb.rgba8[0] = [255, 0, 0, 255]; // bottom
+        assert_eq!(fb.top_down_bytes(), vec![0, 0, 0, 0, 255, 0, 0, 255]);
+    }
+
+    #[test]
+    fn failed_write_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("texshade-fb-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fb = Framebuffer::new(2, 2, [1.0; 4], false);
+        // A directory in the way of the rename: the write fails, no temp file remains.
+        let target = dir.join("blocked.png");
+        std::fs::create_dir_all(target.join("x")).unwrap();
+        assert!(fb.write_png(&target).is_err());
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(left.len(), 1);
+        let ok = dir.join("ok.png");
+        fb.write_png(&ok).unwrap();
+        assert!(ok.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

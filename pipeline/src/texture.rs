@@ -1,0 +1,494 @@
+//! Textures: storage, formats, mipmaps, filtering and wrapping, PNG loading, procedurals.
+//!
+//! Every texel is stored decoded as `[f32; 4]`, whatever the format, so that sampling is
+//! one code path and bilinear weights apply to the values the shader sees:
+//!
+//! | format | stored texel from an RGBA8 byte `c` |
+//! | --- | --- |
+//! | `unsigned` | `c / 255`, in [0, 1] |
+//! | `signed` | `c / 127.5 - 1`, in [-1, 1] (0 -> -1, 255 -> 1; 127 and 128 straddle 0) |
+//! | `float` | as given (procedural textures only) |
+//! | `depth` | `c / 255` in the red channel (or a float); compared, never filtered |
+//! | `stencil` | `(1, 1, 1, c / 255)` from the red byte: SPEC's stencil form (1, 1, 1, s) |
+//!
+//! Conventions are OpenGL's: texel `(i, j)` has its centre at `((i + 0.5) / W, (j + 0.5) / H)`,
+//! so bilinear filtering reads around `u * W - 0.5`; row 0 is `v = 0`, the bottom row of the
+//! picture, which is the first row of a PNG file (as OpenGL's `glTexImage2D` reads it and as
+//! the llvmpipe peer script loads it). Coordinates are `(s / q, t / q)` of the coordinate
+//! set when `q` is finite and non-zero, `(s, t)` otherwise.
+//!
+//! Trilinear filtering takes its level of detail from the rasteriser: the analytic
+//! screen-space derivatives of the interpolated coordinate set at the fragment (see
+//! [`crate::raster`]), `lod = log2(max(|d(sW, tH)/dx|, |d(sW, tH)/dy|))`. A lookup whose
+//! coordinates come from a `texgen` of an earlier stage has no derivatives and uses level 0.
+
+use std::fmt;
+use std::io::Cursor;
+use std::path::Path;
+
+/// Largest width or height a texture may have, and the largest texel count (both enforced
+/// before any allocation, for loaded and procedural textures alike).
+pub const MAX_TEXTURE_SIDE: u32 = 16384;
+pub const MAX_TEXTURE_TEXELS: u64 = 64 * 1024 * 1024;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Format {
+    #[default]
+    Unsigned,
+    Signed,
+    Float,
+    Depth,
+    Stencil,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Filter {
+    Nearest,
+    #[default]
+    Bilinear,
+    /// Bilinear within the two nearest mipmap levels, blended by the fractional LOD.
+    Trilinear,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Wrap {
+    #[default]
+    Repeat,
+    Clamp,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum TextureError {
+    TooLarge { width: u32, height: u32 },
+    Empty,
+    Io(String),
+    Decode(String),
+}
+
+impl fmt::Display for TextureError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TextureError::TooLarge { width, height } => write!(
+                f,
+                "texture of {width}x{height} texels is too large (at most {MAX_TEXTURE_SIDE} per side and {MAX_TEXTURE_TEXELS} texels)"
+            ),
+            TextureError::Empty => write!(f, "texture has no texels"),
+            TextureError::Io(e) => write!(f, "{e}"),
+            TextureError::Decode(e) => write!(f, "cannot decode the image: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for TextureError {}
+
+fn check_size(width: u32, height: u32) -> Result<(), TextureError> {
+    if width == 0 || height == 0 {
+        return Err(TextureError::Empty);
+    }
+    if width > MAX_TEXTURE_SIDE
+        || height > MAX_TEXTURE_SIDE
+        || width as u64 * height as u64 > MAX_TEXTURE_TEXELS
+    {
+        return Err(TextureError::TooLarge { width, height });
+    }
+    Ok(())
+}
+
+/// One mipmap level: `width * height` texels, row 0 first (v = 0).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Level {
+    pub width: u32,
+    pub height: u32,
+    pub texels: Vec<[f32; 4]>,
+}
+
+impl Level {
+    fn texel(&self, i: i64, j: i64, wrap: Wrap) -> [f32; 4] {
+        let i = wrap_index(i, self.width, wrap);
+        let j = wrap_index(j, self.height, wrap);
+        self.texels[j * self.width as usize + i]
+    }
+
+    fn nearest(&self, u: f32, v: f32, wrap: Wrap) -> [f32; 4] {
+        let i = to_index(u * self.width as f32);
+        let j = to_index(v * self.height as f32);
+        self.texel(i, j, wrap)
+    }
+
+    fn bilinear(&self, u: f32, v: f32, wrap: Wrap) -> [f32; 4] {
+        let x = u * self.width as f32 - 0.5;
+        let y = v * self.height as f32 - 0.5;
+        let (fx, fy) = (x.floor(), y.floor());
+        let (ax, ay) = (x - fx, y - fy);
+        let (i, j) = (to_index(fx), to_index(fy));
+        let t00 = self.texel(i, j, wrap);
+        let t10 = self.texel(i + 1, j, wrap);
+        let t01 = self.texel(i, j + 1, wrap);
+        let t11 = self.texel(i + 1, j + 1, wrap);
+        let mut out = [0.0; 4];
+        for c in 0..4 {
+            let bottom = t00[c] * (1.0 - ax) + t10[c] * ax;
+            let top = t01[c] * (1.0 - ax) + t11[c] * ax;
+            out[c] = bottom * (1.0 - ay) + top * ay;
+        }
+        out
+    }
+
+    /// Half the size (at least 1), each texel the mean of the 2x2 (or fewer) it covers.
+    fn downsample(&self) -> Level {
+        let w = (self.width / 2).max(1);
+        let h = (self.height / 2).max(1);
+        let mut texels = Vec::with_capacity(w as usize * h as usize);
+        for j in 0..h {
+            for i in 0..w {
+                let mut sum = [0.0f32; 4];
+                let mut n = 0.0;
+                for dj in 0..2 {
+                    for di in 0..2 {
+                        let (si, sj) = (2 * i + di, 2 * j + dj);
+                        if si < self.width && sj < self.height {
+                            let t = self.texels[(sj * self.width + si) as usize];
+                            for c in 0..4 {
+                                sum[c] += t[c];
+                            }
+                            n += 1.0;
+                        }
+                    }
+                }
+                texels.push(sum.map(|s| s / n));
+            }
+        }
+        Level {
+            width: w,
+            height: h,
+            texels,
+        }
+    }
+}
+
+/// A float index from a texel coordinate; NaN and huge values land somewhere harmless
+/// (wrapping makes any index valid).
+fn to_index(x: f32) -> i64 {
+    if x.is_nan() {
+        0
+    } else {
+        // `as` saturates; the clamp keeps `i + 1` from overflowing.
+        (x.floor() as i64).clamp(-(1 << 40), 1 << 40)
+    }
+}
+
+fn wrap_index(i: i64, n: u32, wrap: Wrap) -> usize {
+    let n = n as i64;
+    match wrap {
+        Wrap::Repeat => i.rem_euclid(n) as usize,
+        Wrap::Clamp => i.clamp(0, n - 1) as usize,
+    }
+}
+
+/// A texture object: its levels (level 0 only unless trilinear), format and sampler state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Texture {
+    pub format: Format,
+    pub filter: Filter,
+    pub wrap: Wrap,
+    pub levels: Vec<Level>,
+}
+
+impl Texture {
+    /// A texture from decoded texels (row 0 = v = 0). Builds mipmaps for trilinear.
+    pub fn new(
+        width: u32,
+        height: u32,
+        texels: Vec<[f32; 4]>,
+        format: Format,
+        filter: Filter,
+        wrap: Wrap,
+    ) -> Result<Texture, TextureError> {
+        check_size(width, height)?;
+        if texels.len() != width as usize * height as usize {
+            return Err(TextureError::Decode(format!(
+                "{} texels given for {width}x{height}",
+                texels.len()
+            )));
+        }
+        let mut levels = vec![Level {
+            width,
+            height,
+            texels,
+        }];
+        if filter == Filter::Trilinear && !matches!(format, Format::Depth | Format::Stencil) {
+            while let Some(last) = levels.last() {
+                if last.width == 1 && last.height == 1 {
+                    break;
+                }
+                let next = last.downsample();
+                levels.push(next);
+            }
+        }
+        Ok(Texture {
+            format,
+            filter,
+            wrap,
+            levels,
+        })
+    }
+
+    /// A texture from RGBA8 bytes (row 0 = v = 0), decoded per [`Format`].
+    pub fn from_rgba8(
+        width: u32,
+        height: u32,
+        bytes: &[u8],
+        format: Format,
+        filter: Filter,
+        wrap: Wrap,
+    ) -> Result<Texture, TextureError> {
+        check_size(width, height)?;
+        let texels = bytes.chunks_exact(4).map(|p| decode_rgba8(p, format)).collect();
+        Texture::new(width, height, texels, format, filter, wrap)
+    }
+
+    /// Load a PNG file, with decode limits so that a huge image is an error, not an OOM.
+    pub fn load_png(
+        path: &Path,
+        format: Format,
+        filter: Filter,
+        wrap: Wrap,
+    ) -> Result<Texture, TextureError> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| TextureError::Io(format!("cannot read `{}`: {e}", path.display())))?;
+        Texture::decode_png(&bytes, format, filter, wrap)
+    }
+
+    pub fn decode_png(
+        bytes: &[u8],
+        format: Format,
+        filter: Filter,
+        wrap: Wrap,
+    ) -> Result<Texture, TextureError> {
+        let mut reader = image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Png);
+        let mut limits = image::Limits::default();
+        limits.max_image_width = Some(MAX_TEXTURE_SIDE);
+        limits.max_image_height = Some(MAX_TEXTURE_SIDE);
+        limits.max_alloc = Some(MAX_TEXTURE_TEXELS * 8);
+        reader.limits(limits.clone());
+        let (w, h) = reader
+            .into_dimensions()
+            .map_err(|e| TextureError::Decode(e.to_string()))?;
+        check_size(w, h)?;
+        let mut reader = image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Png);
+        reader.limits(limits);
+        let img = reader
+            .decode()
+            .map_err(|e| TextureError::Decode(e.to_string()))?
+            .into_rgba8();
+        let (w, h) = img.dimensions();
+        Texture::from_rgba8(w, h, img.as_raw(), format, filter, wrap)
+    }
+
+    pub fn width(&self) -> u32 {
+        self.levels[0].width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.levels[0].height
+    }
+
+    /// Filtered sample at `coord` (see the module docs for the coordinate rule), at level
+    /// of detail `lod` (only trilinear textures use it).
+    pub fn sample(&self, coord: [f32; 4], lod: f32) -> [f32; 4] {
+        let (u, v) = project(coord);
+        let base = &self.levels[0];
+        match self.filter {
+            _ if matches!(self.format, Format::Depth) => base.nearest(u, v, self.wrap),
+            Filter::Nearest => base.nearest(u, v, self.wrap),
+            Filter::Bilinear => base.bilinear(u, v, self.wrap),
+            Filter::Trilinear => {
+                let top = (self.levels.len() - 1) as f32;
+                let lod = if lod.is_nan() { 0.0 } else { lod.clamp(0.0, top) };
+                let l0 = lod.floor();
+                let t = lod - l0;
+                let a = self.levels[l0 as usize].bilinear(u, v, self.wrap);
+                if t == 0.0 {
+                    return a;
+                }
+                let b = self.levels[(l0 as usize + 1).min(self.levels.len() - 1)]
+                    .bilinear(u, v, self.wrap);
+                std::array::from_fn(|c| a[c] * (1.0 - t) + b[c] * t)
+            }
+        }
+    }
+
+    /// The stored depth at the nearest texel of level 0: compared, never filtered.
+    pub fn sample_depth(&self, coord: [f32; 4]) -> f32 {
+        let (u, v) = project(coord);
+        self.levels[0].nearest(u, v, self.wrap)[0]
+    }
+}
+
+/// `(s/q, t/q)` (or `(s, t)`), with non-finite results read as 0 so no NaN can reach
+/// the filter weights.
+fn project(c: [f32; 4]) -> (f32, f32) {
+    let q = c[3];
+    let (u, v) = if q.is_finite() && q != 0.0 && q != 1.0 {
+        (c[0] / q, c[1] / q)
+    } else {
+        (c[0], c[1])
+    };
+    let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
+    (fin(u), fin(v))
+}
+
+fn decode_rgba8(p: &[u8], format: Format) -> [f32; 4] {
+    let unorm = |c: u8| c as f32 / 255.0;
+    match format {
+        Format::Unsigned | Format::Float => [unorm(p[0]), unorm(p[1]), unorm(p[2]), unorm(p[3])],
+        Format::Signed => std::array::from_fn(|i| p[i] as f32 / 127.5 - 1.0),
+        Format::Depth => [unorm(p[0]), 0.0, 0.0, 1.0],
+        Format::Stencil => [1.0, 1.0, 1.0, unorm(p[0])],
+    }
+}
+
+/// Procedural textures, for tests and scenes that need no files.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Procedural {
+    /// `cells` x `cells` squares alternating between two colours, (0, 0) taking `colors[0]`.
+    Checker { cells: u32, colors: [[f32; 4]; 2] },
+    /// From `colors[0]` at u = 0 to `colors[1]` at u = 1 (texel centres), constant in v.
+    Gradient { colors: [[f32; 4]; 2] },
+    /// The same texel everywhere.
+    Solid { color: [f32; 4] },
+}
+
+impl Procedural {
+    /// Texels of a `width` x `height` image, stored as given (no byte quantisation); a
+    /// `stencil` format keeps (1, 1, 1, red).
+    pub fn texels(&self, width: u32, height: u32, format: Format) -> Result<Vec<[f32; 4]>, TextureError> {
+        check_size(width, height)?;
+        let mut out = Vec::with_capacity(width as usize * height as usize);
+        for j in 0..height {
+            for i in 0..width {
+                let c = match self {
+                    Procedural::Checker { cells, colors } => {
+                        let cells = (*cells).max(1) as u64;
+                        let ci = i as u64 * cells / width as u64;
+                        let cj = j as u64 * cells / height as u64;
+                        colors[((ci + cj) % 2) as usize]
+                    }
+                    Procedural::Gradient { colors } => {
+                        let t = if width > 1 { i as f32 / (width - 1) as f32 } else { 0.0 };
+                        std::array::from_fn(|c| colors[0][c] * (1.0 - t) + colors[1][c] * t)
+                    }
+                    Procedural::Solid { color } => *color,
+                };
+                out.push(match format {
+                    Format::Stencil => [1.0, 1.0, 1.0, c[0]],
+                    _ => c,
+                });
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tex2x2(filter: Filter, wrap: Wrap) -> Texture {
+        // Row 0 (v = 0): 0.0, 0.2 ; row 1: 0.4, 0.6 (red channel).
+        let t = |r: f32| [r, 0.0, 0.0, 1.0];
+        Texture::new(2, 2, vec![t(0.0), t(0.2), t(0.4), t(0.6)], Format::Float, filter, wrap)
+            .unwrap()
+    }
+
+    #[test]
+    fn nearest_picks_the_texel_containing_the_point() {
+        let tx = tex2x2(Filter::Nearest, Wrap::Repeat);
+        assert_eq!(tx.sample([0.25, 0.25, 0.0, 1.0], 0.0)[0], 0.0);
+        assert_eq!(tx.sample([0.75, 0.25, 0.0, 1.0], 0.0)[0], 0.2);
+        assert_eq!(tx.sample([0.25, 0.75, 0.0, 1.0], 0.0)[0], 0.4);
+        // Repeat: u = 1.25 is u = 0.25.
+        assert_eq!(tx.sample([1.25, -0.25, 0.0, 1.0], 0.0)[0], 0.4);
+    }
+
+    #[test]
+    fn bilinear_uses_texel_centres() {
+        let tx = tex2x2(Filter::Bilinear, Wrap::Clamp);
+        // At a texel centre: that texel exactly.
+        assert_eq!(tx.sample([0.25, 0.25, 0.0, 1.0], 0.0)[0], 0.0);
+        // Centre of the texture: mean of four.
+        let m = tx.sample([0.5, 0.5, 0.0, 1.0], 0.0)[0];
+        assert!((m - 0.3).abs() < 1e-6, "{m}");
+        // Clamp: past the edge the edge texels.
+        assert_eq!(tx.sample([0.0, 0.0, 0.0, 1.0], 0.0)[0], 0.0);
+        // u = 0.5, v = 0.25: halfway between 0.0 and 0.2.
+        let h = tx.sample([0.5, 0.25, 0.0, 1.0], 0.0)[0];
+        assert!((h - 0.1).abs() < 1e-6, "{h}");
+    }
+
+    #[test]
+    fn bilinear_repeat_wraps_across_the_edge() {
+        let tx = tex2x2(Filter::Bilinear, Wrap::Repeat);
+        // u = 0, v = 0.25: halfway between texel 1 (wrapped, 0.2) and texel 0 (0.0).
+        let h = tx.sample([0.0, 0.25, 0.0, 1.0], 0.0)[0];
+        assert!((h - 0.1).abs() < 1e-6, "{h}");
+    }
+
+    #[test]
+    fn trilinear_blends_levels() {
+        let tx = tex2x2(Filter::Trilinear, Wrap::Clamp);
+        assert_eq!(tx.levels.len(), 2);
+        assert!((tx.levels[1].texels[0][0] - 0.3).abs() < 1e-6);
+        let a = tx.sample([0.25, 0.25, 0.0, 1.0], 0.0)[0];
+        let b = tx.sample([0.25, 0.25, 0.0, 1.0], 1.0)[0];
+        let c = tx.sample([0.25, 0.25, 0.0, 1.0], 0.5)[0];
+        assert_eq!(a, 0.0);
+        assert!((b - 0.3).abs() < 1e-6);
+        assert!((c - 0.15).abs() < 1e-6);
+        // NaN and out-of-range LOD are clamped, never NaN.
+        assert!(!tx.sample([0.25, 0.25, 0.0, 1.0], f32::NAN)[0].is_nan());
+        assert!(!tx.sample([f32::NAN, 0.25, 0.0, 1.0], 9.0)[0].is_nan());
+    }
+
+    #[test]
+    fn formats_decode_bytes() {
+        assert_eq!(decode_rgba8(&[0, 255, 51, 255], Format::Unsigned), [0.0, 1.0, 0.2, 1.0]);
+        assert_eq!(decode_rgba8(&[0, 255, 0, 255], Format::Signed)[..2], [-1.0, 1.0]);
+        assert_eq!(decode_rgba8(&[51, 0, 0, 0], Format::Stencil), [1.0, 1.0, 1.0, 0.2]);
+    }
+
+    #[test]
+    fn depth_is_never_filtered() {
+        let d = |z: f32| [z, 0.0, 0.0, 1.0];
+        let tx = Texture::new(2, 1, vec![d(0.1), d(0.9)], Format::Depth, Filter::Bilinear, Wrap::Clamp)
+            .unwrap();
+        assert_eq!(tx.sample_depth([0.49, 0.5, 0.0, 1.0]), 0.1);
+        assert_eq!(tx.sample_depth([0.51, 0.5, 0.0, 1.0]), 0.9);
+    }
+
+    #[test]
+    fn sizes_are_limited() {
+        assert!(matches!(
+            Procedural::Solid { color: [0.0; 4] }.texels(100_000, 100_000, Format::Unsigned),
+            Err(TextureError::TooLarge { .. })
+        ));
+        assert_eq!(
+            Procedural::Solid { color: [0.0; 4] }.texels(0, 4, Format::Unsigned),
+            Err(TextureError::Empty)
+        );
+    }
+
+    #[test]
+    fn checker_alternates() {
+        let c = Procedural::Checker {
+            cells: 2,
+            colors: [[0.0; 4], [1.0; 4]],
+        }
+        .texels(4, 4, Format::Unsigned)
+        .unwrap();
+        assert_eq!(c[0], [0.0; 4]);
+        assert_eq!(c[2], [1.0; 4]);
+        assert_eq!(c[2 * 4], [1.0; 4]);
+        assert_eq!(c[2 * 4 + 2], [0.0; 4]);
+    }
+}
