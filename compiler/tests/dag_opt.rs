@@ -60,7 +60,9 @@ impl FragmentInputs for TestInputs {
 /// delivered as the interpreter's access op sees it (colours clamped, depths raw), and
 /// `texgen` coordinates taken from the earlier stage's results.
 fn eval_scalar(sp: &ScalarProgram, inputs: &TestInputs) -> [f32; 4] {
-    Value(eval_scalar_raw(sp, inputs)).map(|x| clamp(x).max(0.0)).0
+    Value(eval_scalar_raw(sp, inputs))
+        .map(|x| clamp(x).max(0.0))
+        .0
 }
 
 /// The output stage's result before the output bus's [0, 1] clamp.
@@ -126,7 +128,9 @@ fn check_equal(program: &Program, inputs: &TestInputs) -> Result<(), TestCaseErr
         got,
         want,
         program,
-        dag::build(program).map(|d| opt::optimise(&d).0.to_text()).unwrap_or_default()
+        dag::build(program)
+            .map(|d| opt::optimise(&d).0.to_text())
+            .unwrap_or_default()
     );
     Ok(())
 }
@@ -390,13 +394,25 @@ const RULES: &[Rule] = &[
         s.texture("a", 0).dup().shift(2).sub();
     }),
     ("mad(1,y,x)", |s| {
-        s.constant1(1.0).texture("b", 0).texture("a", 0).shift(1).mad();
+        s.constant1(1.0)
+            .texture("b", 0)
+            .texture("a", 0)
+            .shift(1)
+            .mad();
     }),
     ("mad(x,1,y)", |s| {
-        s.texture("a", 0).constant1(1.0).texture("b", 0).shift(-1).mad();
+        s.texture("a", 0)
+            .constant1(1.0)
+            .texture("b", 0)
+            .shift(-1)
+            .mad();
     }),
     ("mad(x,y,-0)", |s| {
-        s.texture("a", 0).texture("b", 0).constant1(-0.0).shift(3).mad();
+        s.texture("a", 0)
+            .texture("b", 0)
+            .constant1(-0.0)
+            .shift(3)
+            .mad();
     }),
     ("min(x,x)", |s| {
         s.texture("a", 0).dup().min();
@@ -482,7 +498,10 @@ fn simplified(p: &Program) -> usize {
 #[test]
 fn every_rule_fires() {
     for (name, f) in RULES {
-        assert!(simplified(&rule_program(*f)) > 0, "rule {name} did not fire");
+        assert!(
+            simplified(&rule_program(*f)) > 0,
+            "rule {name} did not fire"
+        );
     }
 }
 
@@ -536,5 +555,173 @@ proptest! {
         for (_, f) in RULES {
             check_equal(&rule_program(*f), &inputs)?;
         }
+    }
+}
+
+// ---------------------------------------------------------------- golden DAG text
+
+fn golden(name: &str, text: &str) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden/dag")
+        .join(format!("{name}.txt"));
+    if std::env::var_os("BLESS").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, text).unwrap();
+        return;
+    }
+    let want = std::fs::read_to_string(&path)
+        .unwrap_or_else(|_| panic!("missing {}; run with BLESS=1", path.display()));
+    assert_eq!(
+        text, want,
+        "golden {name} differs; re-bless with BLESS=1 if intended"
+    );
+}
+
+/// The built DAG, the optimised DAG and the pass statistics, as one golden text.
+fn golden_text(p: &Program) -> String {
+    let dag = dag::build(p).unwrap();
+    let (opt, stats) = opt::optimise(&dag);
+    let sp = scalarise(&opt);
+    let mut out = format!(
+        "# built\n{}\n# optimised\n{}\n# stats\n",
+        dag.to_text(),
+        opt.to_text()
+    );
+    for s in &stats {
+        out += &format!("{} removed {} lanes {}\n", s.pass, s.removed, s.lanes);
+    }
+    for st in &sp.stages {
+        out += &format!("scalar ops {}: {}\n", st.name, st.op_count());
+    }
+    out
+}
+
+fn signed(s: &mut ShaderBuilder<'_>) {
+    s.constant1(-0.5).shift(1).add().shift(0);
+}
+
+fn fig2() -> Program {
+    let mut b = ProgramBuilder::new();
+    {
+        let mut s = b.shader("fig2");
+        s.texture("a", 0).texture("b", 1).modulate();
+        s.texture("c", 0);
+        signed(&mut s);
+        s.texture("d", 1);
+        signed(&mut s);
+        s.modulate().add();
+        s.lighting(0).shift(3).modulate();
+    }
+    b.finish().unwrap()
+}
+
+/// Stage A computes coordinates; `texgen A 0 2`; stage B samples at set 0 (rebound), at
+/// set 2 (not rebound), reads set 1's depth and compares it with a shadow map; stage C
+/// is never read and disappears.
+fn texgen_program() -> Program {
+    let mut b = ProgramBuilder::new();
+    b.depth_texture("shadow");
+    {
+        let mut s = b.shader("A");
+        s.texcoord(0).texture("n", 0).add();
+        s.texcoord(1).swizzle("yxwz");
+    }
+    b.texgen("A", 0, 2);
+    {
+        let mut s = b.shader("C");
+        s.texture("n", 0);
+    }
+    {
+        let mut s = b.shader("B");
+        s.texture("env", 0).texture("env", 2).modulate();
+        s.depth(1).texture("shadow", 2).le();
+        s.modulate();
+        s.texcoord(1).mask("a");
+    }
+    b.finish().unwrap()
+}
+
+fn rgb_only() -> Program {
+    let mut b = ProgramBuilder::new();
+    {
+        let mut s = b.shader("rgb");
+        s.texture("a", 0).texture("b", 0).modulate();
+        s.constant1(1.0).mask("a");
+    }
+    b.finish().unwrap()
+}
+
+fn bump() -> Program {
+    let mut b = ProgramBuilder::new();
+    {
+        let mut s = b.shader("bump");
+        s.texture("normal", 0);
+        signed(&mut s);
+        s.lighting(0).dot3();
+        s.texture("albedo", 1).modulate();
+        s.dup().pop();
+    }
+    b.finish().unwrap()
+}
+
+#[test]
+fn golden_dags() {
+    golden("fig2", &golden_text(&fig2()));
+    golden("texgen", &golden_text(&texgen_program()));
+    golden("rgb_only", &golden_text(&rgb_only()));
+    golden("bump", &golden_text(&bump()));
+}
+
+#[test]
+fn fig2_is_few_scalar_ops() {
+    let (sp, _) = lower(&fig2()).unwrap();
+    let n = sp.stages[0].op_count();
+    // 4 lanes x (a*b, C', D', C'*D', sum, *E0) = 24.
+    assert_eq!(n, 24, "fig2 scalar ops");
+    assert_eq!(sp.stages[0].inputs.len(), 5);
+}
+
+#[test]
+fn an_rgb_only_result_costs_three_lanes() {
+    let (sp, stats) = lower(&rgb_only()).unwrap();
+    assert_eq!(sp.stages[0].op_count(), 3);
+    let lanes = stats
+        .iter()
+        .find(|s| s.pass == "dead-components")
+        .unwrap()
+        .lanes;
+    assert_eq!(lanes, 1);
+}
+
+#[test]
+fn a_texgen_program_keeps_its_stages_and_edges() {
+    let (sp, _) = lower(&texgen_program()).unwrap();
+    let names: Vec<_> = sp.stages.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["A", "B"]);
+    let b = &sp.stages[1];
+    let a_id = sp.stages[0].id.unwrap();
+    let coords: Vec<_> = b.inputs.iter().map(|i| i.coords).collect();
+    assert!(coords.contains(&Some(CoordSource::Stage {
+        stage: a_id,
+        index: 0
+    })));
+    assert!(coords.contains(&Some(CoordSource::Stage {
+        stage: a_id,
+        index: 1
+    })));
+    assert!(coords.contains(&Some(CoordSource::Interpolated(2))));
+    let dot = dag::build(&texgen_program()).unwrap().to_dot();
+    assert!(dot.contains("texgen 0") && dot.contains("texgen 1"));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn the_texgen_program_matches_the_interpreter(inputs in inputs()) {
+        check_equal(&texgen_program(), &inputs)?;
+        check_equal(&fig2(), &inputs)?;
+        check_equal(&bump(), &inputs)?;
+        check_equal(&rgb_only(), &inputs)?;
     }
 }
