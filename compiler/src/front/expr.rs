@@ -859,3 +859,114 @@ fn emit(
         spans.push(whole);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tokens(src: &str) -> Vec<(Tok, &str)> {
+        let mut sink = Sink {
+            offset: 0,
+            errors: Vec::new(),
+        };
+        let toks = lex(src, &mut sink);
+        assert!(sink.errors.is_empty(), "{:?}", sink.errors);
+        toks.iter().map(|t| (t.tok, &src[t.start..t.end])).collect()
+    }
+
+    fn parse(src: &str) -> Vec<Node<'_>> {
+        let mut sink = Sink {
+            offset: 0,
+            errors: Vec::new(),
+        };
+        let tokens = lex(src, &mut sink);
+        let mut p = Parser {
+            src,
+            tokens,
+            pos: 0,
+            depth: 0,
+            nodes: Vec::new(),
+            sink,
+        };
+        assert!(p.parse_all().is_ok() && p.sink.errors.is_empty());
+        p.nodes
+    }
+
+    const INT: Tok = Tok::Number { integer: true };
+    const REAL: Tok = Tok::Number { integer: false };
+
+    #[test]
+    fn number_forms() {
+        assert_eq!(tokens("12"), vec![(INT, "12")]);
+        assert_eq!(tokens("0.5 .25 2e-1 3E+2"), {
+            vec![(REAL, "0.5"), (REAL, ".25"), (REAL, "2e-1"), (REAL, "3E+2")]
+        });
+        // A dot not followed by a digit is a swizzle, not a fraction.
+        assert_eq!(
+            tokens("1.a"),
+            vec![(INT, "1"), (Tok::Dot, "."), (Tok::Name, "a")]
+        );
+        assert_eq!(
+            tokens("0.5.rgba"),
+            vec![(REAL, "0.5"), (Tok::Dot, "."), (Tok::Name, "rgba")]
+        );
+    }
+
+    #[test]
+    fn operators_and_names() {
+        assert_eq!(
+            tokens("E0<<1>>2,t_1(x)-*+"),
+            vec![
+                (Tok::Name, "E0"),
+                (Tok::Shl, "<<"),
+                (INT, "1"),
+                (Tok::Shr, ">>"),
+                (INT, "2"),
+                (Tok::Comma, ","),
+                (Tok::Name, "t_1"),
+                (Tok::LParen, "("),
+                (Tok::Name, "x"),
+                (Tok::RParen, ")"),
+                (Tok::Minus, "-"),
+                (Tok::Star, "*"),
+                (Tok::Plus, "+"),
+            ]
+        );
+    }
+
+    #[test]
+    fn non_ascii_is_one_error_per_character() {
+        let mut sink = Sink {
+            offset: 5,
+            errors: Vec::new(),
+        };
+        lex("t0 é t1 ∑", &mut sink);
+        let spans: Vec<Span> = sink.errors.iter().map(|e| e.span).collect();
+        assert_eq!(spans, vec![Span::new(8, 10), Span::new(14, 17)]);
+    }
+
+    #[test]
+    fn the_arena_is_in_stack_order() {
+        let kinds: Vec<NodeKind<'_>> = parse("a(0) * (t1 - E2)").iter().map(|n| n.kind).collect();
+        assert_eq!(
+            kinds,
+            vec![
+                NodeKind::Texture { name: "a", set: 0 },
+                NodeKind::TexCoord(1),
+                NodeKind::Lighting(2),
+                NodeKind::Op(Op::Sub),
+                NodeKind::Op(Op::Modulate),
+            ]
+        );
+    }
+
+    #[test]
+    fn a_shift_through_a_swizzle_lands_on_the_operation() {
+        let nodes = parse("((t0 + t1).a << 2) >> 1");
+        assert_eq!(nodes[2].kind, NodeKind::Op(Op::Add));
+        assert_eq!(nodes[2].shift, 1);
+        assert_eq!(nodes[3].shift, 0);
+        // The swizzle now spans the whole shifted expression.
+        assert_eq!((nodes[3].start, nodes[3].end), (0, 23));
+    }
+}
