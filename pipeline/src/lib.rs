@@ -26,5 +26,6 @@ pub mod engine;
 pub mod framebuffer;
 pub mod mesh;
 pub mod needs;
+pub mod raster;
 pub mod texture;
 pub mod vertex;

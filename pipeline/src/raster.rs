@@ -1,0 +1,634 @@
+//! Clipping, triangle setup, rasterisation, depth test and shading by tiles.
+//!
+//! # Conventions (OpenGL's)
+//!
+//! * Window coordinates have y up; pixel (x, y) has its centre at (x + 0.5, y + 0.5).
+//! * Vertices are snapped to fixed point with [`SUBPIXEL_BITS`] fractional bits and edge
+//!   functions are evaluated exactly in i64, so the coverage test is exact.
+//! * Fill rule: a pixel centre exactly on an edge belongs to the triangle when the edge is
+//!   a top or left edge (of the triangle wound counter-clockwise in y-up window space:
+//!   an edge going down, or a horizontal edge going left). Two triangles sharing an edge
+//!   therefore cover each pixel along it exactly once, whatever their winding.
+//! * Attributes are interpolated perspective-correctly: `a = sum(l_i a_i / w_i) /
+//!   sum(l_i / w_i)` with screen-space barycentrics `l_i`; window depth linearly in screen
+//!   space. The depth test is `less` against a buffer cleared to 1.
+//! * Triangles are clipped against the near and far planes and a guard band of
+//!   [`GUARD_BAND`] times the view volume in x and y (so fixed point never overflows).
+//!   Degenerate triangles (zero area after snapping, or non-finite vertices) are dropped.
+//!
+//! # Tiles
+//!
+//! The screen is cut into [`TILE`] x [`TILE`] tiles, each shaded independently (rayon) in
+//! two passes: visibility (depth test in submission order, keeping the winning triangle
+//! per pixel), then one [`FragmentBatch`] per material of the visible fragments, handed
+//! to that material's engine. Every pixel is shaded at most once, and the result does not
+//! depend on the thread count.
+//!
+//! Levels of detail for mipmapped textures come from the analytic screen-space
+//! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
+//! triangle's plane, no 2x2 quads or helper fragments needed).
+
+use glam::Vec4;
+use rayon::prelude::*;
+
+use crate::batch::FragmentBatch;
+use crate::engine::{ShadeEngine, ShadeError};
+use crate::framebuffer::{quantise, Framebuffer};
+use crate::needs::{Layout, Needs};
+use crate::vertex::ClipMesh;
+
+pub const SUBPIXEL_BITS: u32 = 8;
+const ONE: i64 = 1 << SUBPIXEL_BITS;
+const HALF: i64 = ONE / 2;
+pub const TILE: u32 = 32;
+pub const GUARD_BAND: f32 = 64.0;
+
+/// A material as the rasteriser sees it: its engine and what its shader reads.
+pub struct RasterMaterial<'a> {
+    pub engine: &'a dyn ShadeEngine,
+    pub needs: &'a Needs,
+    pub layout: &'a Layout,
+    /// Number of texture ids of the program (size of the batch's `lod` table).
+    pub textures: usize,
+    /// For each mipmapped texture: (tex id, coordinate set, width, height).
+    pub lod_textures: Vec<(usize, u32, u32, u32)>,
+}
+
+/// One object to draw: its vertex stage output and the index of its material.
+pub struct Draw<'a> {
+    pub mesh: &'a ClipMesh,
+    pub material: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Stats {
+    pub triangles: usize,
+    pub fragments: u64,
+}
+
+/// A triangle after clipping and setup, counter-clockwise in window space.
+struct Tri {
+    v: [[i64; 2]; 3],
+    z: [f32; 3],
+    inv_w: [f32; 3],
+    /// 3 x stride varyings, each multiplied by its vertex's 1/w.
+    vary: Vec<f32>,
+    area: i64,
+    /// Added to edge i before the `> 0` test: 1 for top-left edges (ties are inside).
+    bias: [i64; 3],
+    /// Pixel bounds, inclusive.
+    bbox: [u32; 4],
+    material: usize,
+}
+
+impl Tri {
+    /// Edge i (opposite vertex i) at pixel centre (px, py).
+    fn edges(&self, px: u32, py: u32) -> [i64; 3] {
+        let p = [px as i64 * ONE + HALF, py as i64 * ONE + HALF];
+        let e = |a: [i64; 2], b: [i64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+        [e(self.v[1], self.v[2]), e(self.v[2], self.v[0]), e(self.v[0], self.v[1])]
+    }
+
+    fn covers(&self, e: &[i64; 3]) -> bool {
+        (0..3).all(|i| e[i] + self.bias[i] > 0)
+    }
+
+    fn barycentrics(&self, e: &[i64; 3]) -> [f32; 3] {
+        let a = self.area as f64;
+        e.map(|x| (x as f64 / a) as f32)
+    }
+
+    fn depth(&self, l: &[f32; 3]) -> f32 {
+        l[0] * self.z[0] + l[1] * self.z[1] + l[2] * self.z[2]
+    }
+
+    /// d(l_i)/dx and d(l_i)/dy, per pixel.
+    fn barycentric_gradients(&self) -> ([f32; 3], [f32; 3]) {
+        let a = self.area as f64;
+        let edge = |i: usize, j: usize| (self.v[j][0] - self.v[i][0], self.v[j][1] - self.v[i][1]);
+        let pairs = [(1, 2), (2, 0), (0, 1)];
+        let mut dx = [0.0; 3];
+        let mut dy = [0.0; 3];
+        for (k, &(i, j)) in pairs.iter().enumerate() {
+            let (ex, ey) = edge(i, j);
+            dx[k] = (-(ey as f64) * ONE as f64 / a) as f32;
+            dy[k] = (ex as f64 * ONE as f64 / a) as f32;
+        }
+        (dx, dy)
+    }
+}
+
+/// A vertex being clipped: clip position and its varyings.
+#[derive(Clone)]
+struct ClipVertex {
+    pos: Vec4,
+    vary: Vec<f32>,
+}
+
+const PLANES: [Vec4; 7] = [
+    Vec4::new(0.0, 0.0, 1.0, 1.0),  // near: z + w >= 0
+    Vec4::new(0.0, 0.0, -1.0, 1.0), // far: w - z >= 0
+    Vec4::new(-1.0, 0.0, 0.0, GUARD_BAND),
+    Vec4::new(1.0, 0.0, 0.0, GUARD_BAND),
+    Vec4::new(0.0, -1.0, 0.0, GUARD_BAND),
+    Vec4::new(0.0, 1.0, 0.0, GUARD_BAND),
+    Vec4::new(0.0, 0.0, 0.0, 1.0), // w > 0 (checked against a small epsilon)
+];
+const W_EPSILON: f32 = 1e-6;
+
+fn distance(plane: usize, p: Vec4) -> f32 {
+    let d = PLANES[plane].dot(p);
+    if plane == 6 {
+        d - W_EPSILON
+    } else {
+        d
+    }
+}
+
+/// Sutherland-Hodgman against every plane; the polygon is returned as a fan.
+fn clip_polygon(mut poly: Vec<ClipVertex>) -> Vec<ClipVertex> {
+    for plane in 0..PLANES.len() {
+        if poly.iter().all(|v| distance(plane, v.pos) >= 0.0) {
+            continue;
+        }
+        let mut out = Vec::with_capacity(poly.len() + 2);
+        for i in 0..poly.len() {
+            let a = &poly[i];
+            let b = &poly[(i + 1) % poly.len()];
+            let (da, db) = (distance(plane, a.pos), distance(plane, b.pos));
+            if da >= 0.0 {
+                out.push(a.clone());
+            }
+            if (da >= 0.0) != (db >= 0.0) {
+                let t = da / (da - db);
+                out.push(ClipVertex {
+                    pos: a.pos + (b.pos - a.pos) * t,
+                    vary: a.vary.iter().zip(&b.vary).map(|(x, y)| x + (y - x) * t).collect(),
+                });
+            }
+        }
+        poly = out;
+        if poly.len() < 3 {
+            return Vec::new();
+        }
+    }
+    poly
+}
+
+/// Snap, orient and bound one triangle; `None` when it covers no area or is not finite.
+fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Option<Tri> {
+    let mut v = [[0i64; 2]; 3];
+    let mut z = [0.0; 3];
+    let mut inv_w = [0.0; 3];
+    for (i, cv) in vs.iter().enumerate() {
+        let p = cv.pos;
+        if !p.is_finite() || p.w <= 0.0 {
+            return None;
+        }
+        let iw = 1.0 / p.w;
+        let x = (p.x * iw + 1.0) * 0.5 * width as f32;
+        let y = (p.y * iw + 1.0) * 0.5 * height as f32;
+        v[i] = [(x * ONE as f32).round() as i64, (y * ONE as f32).round() as i64];
+        z[i] = ((p.z * iw + 1.0) * 0.5).clamp(0.0, 1.0);
+        inv_w[i] = iw;
+    }
+    let mut order = [0usize, 1, 2];
+    let area = (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
+    if area == 0 {
+        return None;
+    }
+    if area < 0 {
+        order = [0, 2, 1];
+    }
+    let v = order.map(|i| v[i]);
+    let mut vary = Vec::new();
+    for &i in &order {
+        vary.extend(vs[i].vary.iter().map(|a| a * inv_w[i]));
+    }
+    let z = order.map(|i| z[i]);
+    let inv_w = order.map(|i| inv_w[i]);
+    let top_left = |a: [i64; 2], b: [i64; 2]| {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        dy < 0 || (dy == 0 && dx < 0)
+    };
+    let bias = [
+        top_left(v[1], v[2]) as i64,
+        top_left(v[2], v[0]) as i64,
+        top_left(v[0], v[1]) as i64,
+    ];
+    let min = |k: usize| v.iter().map(|p| p[k]).min().unwrap_or(0);
+    let max = |k: usize| v.iter().map(|p| p[k]).max().unwrap_or(0);
+    // Pixel centres c*ONE + HALF within [min, max].
+    let lo = |m: i64| (m - HALF).div_euclid(ONE) + i64::from((m - HALF).rem_euclid(ONE) != 0);
+    let hi = |m: i64| (m - HALF).div_euclid(ONE);
+    let (x0, y0) = (lo(min(0)).max(0), lo(min(1)).max(0));
+    let (x1, y1) = (hi(max(0)).min(width as i64 - 1), hi(max(1)).min(height as i64 - 1));
+    if x0 > x1 || y0 > y1 {
+        return None;
+    }
+    Some(Tri {
+        v,
+        z,
+        inv_w,
+        vary,
+        area: area.abs(),
+        bias,
+        bbox: [x0 as u32, y0 as u32, x1 as u32, y1 as u32],
+        material,
+    })
+}
+
+fn setup_all(draws: &[Draw], materials: &[RasterMaterial], width: u32, height: u32) -> Vec<Tri> {
+    let mut tris = Vec::new();
+    for d in draws {
+        let stride = materials.get(d.material).map_or(0, |m| m.layout.stride);
+        let m = d.mesh;
+        if m.varyings.len() != m.clip.len() * stride {
+            continue;
+        }
+        let vertex = |i: u32| ClipVertex {
+            pos: m.clip[i as usize],
+            vary: m.varyings[i as usize * stride..(i as usize + 1) * stride].to_vec(),
+        };
+        for t in &m.triangles {
+            if t.iter().any(|&i| i as usize >= m.clip.len()) {
+                continue;
+            }
+            let poly = clip_polygon(t.map(vertex).to_vec());
+            for k in 1..poly.len().saturating_sub(1) {
+                if let Some(tri) = setup([&poly[0], &poly[k], &poly[k + 1]], width, height, d.material) {
+                    tris.push(tri);
+                }
+            }
+        }
+    }
+    tris
+}
+
+/// The rendered tile: colour per pixel (`None` = not covered) and the fragment count.
+struct TileOut {
+    colors: Vec<Option<[f32; 4]>>,
+    fragments: u64,
+}
+
+struct TileRect {
+    x0: u32,
+    y0: u32,
+    w: u32,
+    h: u32,
+}
+
+/// Rasterise and shade `draws` into a `width` x `height` framebuffer cleared to `clear`.
+pub fn draw(
+    width: u32,
+    height: u32,
+    clear: [f32; 4],
+    keep_f32: bool,
+    draws: &[Draw],
+    materials: &[RasterMaterial],
+) -> Result<(Framebuffer, Stats), ShadeError> {
+    let tris = setup_all(draws, materials, width, height);
+    let tiles_x = width.div_ceil(TILE);
+    let tiles_y = height.div_ceil(TILE);
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
+    for (i, t) in tris.iter().enumerate() {
+        for ty in t.bbox[1] / TILE..=t.bbox[3] / TILE {
+            for tx in t.bbox[0] / TILE..=t.bbox[2] / TILE {
+                bins[(ty * tiles_x + tx) as usize].push(i as u32);
+            }
+        }
+    }
+    let outs: Vec<Result<TileOut, ShadeError>> = bins
+        .par_iter()
+        .enumerate()
+        .map(|(i, bin)| {
+            let (tx, ty) = (i as u32 % tiles_x, i as u32 / tiles_x);
+            let rect = TileRect {
+                x0: tx * TILE,
+                y0: ty * TILE,
+                w: TILE.min(width - tx * TILE),
+                h: TILE.min(height - ty * TILE),
+            };
+            shade_tile(&rect, bin, &tris, materials)
+        })
+        .collect();
+    let mut fb = Framebuffer::new(width, height, clear, keep_f32);
+    let mut stats = Stats {
+        triangles: tris.len(),
+        fragments: 0,
+    };
+    for (i, out) in outs.into_iter().enumerate() {
+        let out = out?;
+        stats.fragments += out.fragments;
+        let (tx, ty) = (i as u32 % tiles_x, i as u32 / tiles_x);
+        let tw = TILE.min(width - tx * TILE);
+        for (k, c) in out.colors.iter().enumerate() {
+            let Some(c) = c else { continue };
+            let (x, y) = (tx * TILE + k as u32 % tw, ty * TILE + k as u32 / tw);
+            let at = (y * width + x) as usize;
+            fb.rgba8[at] = c.map(quantise);
+            if let Some(f) = fb.rgba32f.as_mut() {
+                f[at] = *c;
+            }
+        }
+    }
+    Ok((fb, stats))
+}
+
+fn shade_tile(
+    rect: &TileRect,
+    bin: &[u32],
+    tris: &[Tri],
+    materials: &[RasterMaterial],
+) -> Result<TileOut, ShadeError> {
+    let n = (rect.w * rect.h) as usize;
+    let mut depth = vec![1.0f32; n];
+    let mut owner = vec![u32::MAX; n];
+    for &ti in bin {
+        let t = &tris[ti as usize];
+        let xs = t.bbox[0].max(rect.x0)..=t.bbox[2].min(rect.x0 + rect.w - 1);
+        for y in t.bbox[1].max(rect.y0)..=t.bbox[3].min(rect.y0 + rect.h - 1) {
+            for x in xs.clone() {
+                let e = t.edges(x, y);
+                if !t.covers(&e) {
+                    continue;
+                }
+                let z = t.depth(&t.barycentrics(&e));
+                let k = ((y - rect.y0) * rect.w + (x - rect.x0)) as usize;
+                if z < depth[k] {
+                    depth[k] = z;
+                    owner[k] = ti;
+                }
+            }
+        }
+    }
+    let mut colors = vec![None; n];
+    let mut fragments = 0u64;
+    let mut out = Vec::new();
+    for (mi, mat) in materials.iter().enumerate() {
+        let mut batch = FragmentBatch::with_needs(mat.needs, mat.textures, n);
+        let mut where_: Vec<usize> = Vec::new();
+        for (k, &o) in owner.iter().enumerate() {
+            if o == u32::MAX || tris[o as usize].material != mi {
+                continue;
+            }
+            let (x, y) = (rect.x0 + k as u32 % rect.w, rect.y0 + k as u32 / rect.w);
+            push_fragment(&mut batch, &tris[o as usize], mat, x, y);
+            where_.push(k);
+        }
+        if batch.len == 0 {
+            continue;
+        }
+        out.clear();
+        out.resize(batch.len, [0.0f32; 4]);
+        mat.engine.shade(&batch, &mut out)?;
+        fragments += batch.len as u64;
+        for (&k, c) in where_.iter().zip(&out) {
+            colors[k] = Some(*c);
+        }
+    }
+    Ok(TileOut { colors, fragments })
+}
+
+/// Interpolate what `mat` needs at pixel (x, y) of `t` and append it as a batch row.
+fn push_fragment(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, x: u32, y: u32) {
+    let e = t.edges(x, y);
+    let l = t.barycentrics(&e);
+    let stride = mat.layout.stride;
+    let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
+    let inv_d = if d.is_finite() && d != 0.0 { 1.0 / d } else { 0.0 };
+    let at = |off: usize| {
+        let n = l[0] * t.vary[off] + l[1] * t.vary[stride + off] + l[2] * t.vary[2 * stride + off];
+        n * inv_d
+    };
+    batch.x.push(x);
+    batch.y.push(y);
+    batch.depth.push(t.depth(&l));
+    let put = |cols: &mut Option<[Vec<f32>; 4]>, off: usize| {
+        if let Some(c) = cols.as_mut() {
+            for (k, col) in c.iter_mut().enumerate() {
+                col.push(at(off + k));
+            }
+        }
+    };
+    for &(set, off) in &mat.layout.coords {
+        if let Some(cols) = batch.coords.get_mut(set as usize) {
+            put(cols, off);
+        }
+    }
+    for &(light, off) in &mat.layout.lights {
+        if let Some(cols) = batch.lights.get_mut(light as usize) {
+            put(cols, off);
+        }
+    }
+    if let Some(off) = mat.layout.color {
+        put(&mut batch.color, off);
+    }
+    if !mat.lod_textures.is_empty() {
+        let (dlx, dly) = t.barycentric_gradients();
+        let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
+        let (ddx, ddy) = (dd(&dlx), dd(&dly));
+        for &(tex, set, w, h) in &mat.lod_textures {
+            let Some(off) = mat.layout.coord_offset(set) else { continue };
+            // da/dx = (dN/dx - a dD/dx) / D for the perspective-correct a = N / D.
+            let grad = |c: usize, g: &[f32; 3], dg: f32| {
+                let o = off + c;
+                let dn = g[0] * t.vary[o] + g[1] * t.vary[stride + o] + g[2] * t.vary[2 * stride + o];
+                (dn - at(o) * dg) * inv_d
+            };
+            let rho_x = (grad(0, &dlx, ddx) * w as f32).hypot(grad(1, &dlx, ddx) * h as f32);
+            let rho_y = (grad(0, &dly, ddy) * w as f32).hypot(grad(1, &dly, ddy) * h as f32);
+            let lod = rho_x.max(rho_y).log2();
+            if let Some(Some(col)) = batch.lod.get_mut(tex) {
+                col.push(if lod.is_nan() { 0.0 } else { lod });
+            }
+        }
+    }
+    batch.len += 1;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Ones;
+    impl ShadeEngine for Ones {
+        fn shade(&self, b: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = b.coord(0, i);
+            }
+            Ok(())
+        }
+    }
+
+    fn material<'a>(engine: &'a dyn ShadeEngine, needs: &'a Needs, layout: &'a Layout) -> RasterMaterial<'a> {
+        RasterMaterial {
+            engine,
+            needs,
+            layout,
+            textures: 0,
+            lod_textures: vec![],
+        }
+    }
+
+    /// Screen-space triangles given in pixels (w = 1), varyings (1, 0, 0, 1).
+    fn mesh_px(width: u32, height: u32, pts: &[[f32; 2]], tris: Vec<[u32; 3]>) -> ClipMesh {
+        ClipMesh {
+            clip: pts
+                .iter()
+                .map(|p| Vec4::new(p[0] / width as f32 * 2.0 - 1.0, p[1] / height as f32 * 2.0 - 1.0, 0.0, 1.0))
+                .collect(),
+            varyings: pts.iter().flat_map(|_| [1.0, 0.0, 0.0, 1.0]).collect(),
+            triangles: tris,
+        }
+    }
+
+    fn needs0() -> (Needs, Layout) {
+        let needs = Needs {
+            coord_sets: vec![0],
+            ..Needs::default()
+        };
+        let layout = needs.layout();
+        (needs, layout)
+    }
+
+    /// Count how many of the given meshes cover each pixel (one draw each, no depth win:
+    /// each mesh drawn alone into its own framebuffer).
+    fn coverage(width: u32, height: u32, meshes: &[ClipMesh]) -> Vec<u32> {
+        let (needs, layout) = needs0();
+        let mut count = vec![0u32; (width * height) as usize];
+        for m in meshes {
+            let draws = [Draw { mesh: m, material: 0 }];
+            let (fb, _) = draw(width, height, [0.0; 4], false, &draws, &[material(&Ones, &needs, &layout)]).unwrap();
+            for (c, p) in count.iter_mut().zip(&fb.rgba8) {
+                *c += (p[0] == 255) as u32;
+            }
+        }
+        count
+    }
+
+    #[test]
+    fn shared_edges_are_watertight() {
+        // A fan of triangles around a centre placed exactly on pixel centres and edges.
+        let (w, h) = (16, 16);
+        let centre = [8.5, 8.0];
+        let ring: Vec<[f32; 2]> = (0..12)
+            .map(|k| {
+                let a = k as f32 / 12.0 * std::f32::consts::TAU;
+                [8.0 + 9.0 * a.cos(), 8.0 + 9.0 * a.sin()]
+            })
+            .collect();
+        let mut meshes = Vec::new();
+        for k in 0..12 {
+            let tri = [centre, ring[k], ring[(k + 1) % 12]];
+            // Alternate the winding: the fill rule must not depend on it.
+            let t = if k % 2 == 0 { [0, 1, 2] } else { [0, 2, 1] };
+            meshes.push(mesh_px(w, h, &tri, vec![t]));
+        }
+        let count = coverage(w, h, &meshes);
+        assert!(count.iter().all(|&c| c <= 1), "{count:?}");
+        // Every pixel inside the inscribed circle of the 12-gon (radius 8.69) exactly once.
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f32 + 0.5 - 8.0, y as f32 + 0.5 - 8.0);
+                if dx.hypot(dy) < 8.6 {
+                    assert_eq!(count[(y * w + x) as usize], 1, "pixel ({x}, {y})");
+                }
+            }
+        }
+        // Two triangles splitting a square along its diagonal through pixel centres.
+        let sq = [[2.5, 2.5], [10.5, 2.5], [10.5, 10.5], [2.5, 10.5]];
+        let a = mesh_px(w, h, &sq, vec![[0, 1, 2]]);
+        let b = mesh_px(w, h, &sq, vec![[0, 2, 3]]);
+        let count = coverage(w, h, &[a, b]);
+        assert!(count.iter().all(|&c| c <= 1));
+        // Top-left rule on the square's boundary through pixel centres: the left edge
+        // (x = 2.5) and the top edge (y = 10.5) are in, the right and bottom are out.
+        let covered: u32 = count.iter().sum();
+        assert_eq!(covered, 8 * 8);
+        assert_eq!(count[(10 * w + 2) as usize], 1);
+        assert_eq!(count[(2 * w + 2) as usize], 0);
+        assert_eq!(count[(10 * w + 10) as usize], 0);
+    }
+
+    #[test]
+    fn perspective_correct_interpolation_matches_hand_computation() {
+        // Vertices with w = 1, 2, 4 and attribute 0, 1, 2 at pixel centres of a 4x4 target.
+        // Pixel (1, 1): screen barycentrics l = (0.5, 0.25, 0.25) by construction below.
+        let (width, height) = (4u32, 4u32);
+        let screen = [[0.5f32, 0.5], [4.5, 0.5], [0.5, 4.5]];
+        let ws = [1.0f32, 2.0, 4.0];
+        let clip: Vec<Vec4> = screen
+            .iter()
+            .zip(ws)
+            .map(|(p, w)| {
+                Vec4::new((p[0] / width as f32 * 2.0 - 1.0) * w, (p[1] / height as f32 * 2.0 - 1.0) * w, 0.0, w)
+            })
+            .collect();
+        let mesh = ClipMesh {
+            clip,
+            varyings: vec![0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0],
+            triangles: vec![[0, 1, 2]],
+        };
+        let (needs, layout) = needs0();
+        struct Capture;
+        impl ShadeEngine for Capture {
+            fn shade(&self, b: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = [b.coord(0, i)[0] / 2.0, 0.0, 0.0, 1.0];
+                }
+                Ok(())
+            }
+        }
+        let (fb, _) = draw(
+            width,
+            height,
+            [0.0; 4],
+            true,
+            &[Draw { mesh: &mesh, material: 0 }],
+            &[material(&Capture, &needs, &layout)],
+        )
+        .unwrap();
+        // Pixel (1, 1), centre (1.5, 1.5): l = (1/2, 1/4, 1/4), so
+        // a = (1/4 * 1/2 + 1/4 * 2/4) / (1/2 + 1/4 / 2 + 1/4 / 4) = 0.25 / 0.6875 = 4/11.
+        let f = fb.rgba32f.as_ref().unwrap();
+        let got = f[4 + 1][0] * 2.0;
+        assert!((got - 4.0 / 11.0).abs() < 1e-6, "{got}");
+        // Pixel (0, 1), centre (0.5, 1.5) on the (left, so included) edge: l = (3/4, 0, 1/4),
+        // a = (1/4 * 2/4) / (3/4 + 1/4 / 4) = 2/13. Screen-linear would give 1/2.
+        let got = f[4][0] * 2.0;
+        assert!((got - 2.0 / 13.0).abs() < 1e-6, "{got}");
+    }
+
+    #[test]
+    fn degenerate_and_non_finite_triangles_draw_nothing() {
+        let (w, h) = (8, 8);
+        let line = mesh_px(w, h, &[[1.0, 1.0], [5.0, 5.0], [3.0, 3.0]], vec![[0, 1, 2]]);
+        let mut nan = mesh_px(w, h, &[[1.0, 1.0], [5.0, 1.0], [3.0, 6.0]], vec![[0, 1, 2]]);
+        nan.clip[1].x = f32::NAN;
+        let mut behind = mesh_px(w, h, &[[1.0, 1.0], [5.0, 1.0], [3.0, 6.0]], vec![[0, 1, 2]]);
+        for c in &mut behind.clip {
+            *c = -*c; // w < 0: entirely behind the eye
+        }
+        let count = coverage(w, h, &[line, nan, behind]);
+        assert!(count.iter().all(|&c| c == 0));
+    }
+
+    #[test]
+    fn depth_test_keeps_the_nearest() {
+        let (w, h) = (4, 4);
+        let full = [[-1.0f32, -1.0], [3.0, -1.0], [-1.0, 3.0]];
+        let mk = |z: f32, v: f32| ClipMesh {
+            clip: full.iter().map(|p| Vec4::new(p[0], p[1], z, 1.0)).collect(),
+            varyings: vec![v, 0.0, 0.0, 1.0, v, 0.0, 0.0, 1.0, v, 0.0, 0.0, 1.0],
+            triangles: vec![[0, 1, 2]],
+        };
+        let near = mk(-0.5, 0.25);
+        let far = mk(0.5, 1.0);
+        let (needs, layout) = needs0();
+        let draws = [Draw { mesh: &near, material: 0 }, Draw { mesh: &far, material: 0 }];
+        let (fb, stats) = draw(w, h, [0.0; 4], false, &draws, &[material(&Ones, &needs, &layout)]).unwrap();
+        assert!(fb.rgba8.iter().all(|p| p[0] == 64), "{:?}", fb.rgba8);
+        assert_eq!(stats.fragments, 16);
+    }
+}
