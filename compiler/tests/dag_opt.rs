@@ -60,9 +60,8 @@ impl FragmentInputs for TestInputs {
 /// delivered as the interpreter's access op sees it (colours clamped, depths raw), and
 /// `texgen` coordinates taken from the earlier stage's results.
 fn eval_scalar(sp: &ScalarProgram, inputs: &TestInputs) -> [f32; 4] {
-    Value(eval_scalar_raw(sp, inputs))
-        .map(|x| clamp(x).max(0.0))
-        .0
+    // The output bus's rule, the one the interpreter applies.
+    eval_scalar_raw(sp, inputs).map(texshade_vm::value::fragment_component)
 }
 
 /// The output stage's result before the output bus's [0, 1] clamp.
