@@ -1,1 +1,630 @@
-//! verify: to be written.
+//! An independent checker of every rule of SPEC section 3, and a cycle-by-cycle
+//! simulator of a schedule on real numbers.
+//!
+//! Nothing here uses the scheduler's reservation tables or bookkeeping: the checker
+//! rebuilds, from the [`ScalarStage`], the [`Machine`] and the [`Schedule`] alone, which
+//! register holds which value, and replays several fragments on one processing element
+//! (and, for the buses, on all of them) cycle by cycle. The timing model it checks is the
+//! one documented in [`crate::sched`]:
+//!
+//! * an op issued in cycle `t` reads in `t`; its result lands in `t + latency` (write
+//!   port of that cycle) and is readable from then on;
+//! * an input transfer in cycle `t` lands its components at `t + 1`;
+//! * read-port cost per bank per cycle = distinct registers read (the port broadcasts);
+//! * PE `p` runs its local cycle `t` of fragment `f` at global cycle `p + f * II + t`,
+//!   and the buses carry at most `input_bus` / `output_bus` transfers per global cycle,
+//!   over all PEs together.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+
+use texshade_vm::{ParamId, Shift};
+
+use crate::machine::Machine;
+use crate::scalar::{Operand, ScalarStage};
+use crate::sched::{PreloadValue, Reg, Schedule};
+
+/// Which rule a schedule breaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rule {
+    /// II, lengths, slot or register numbers out of range.
+    Shape,
+    /// An op missing, duplicated, or not the stage's op; an input or result not moved
+    /// exactly once; a preload missing or wrong.
+    Coverage,
+    /// An operand read from a register that is not where its value was put.
+    Operands,
+    /// An operand read before its producer's latency allows (or an input before it
+    /// arrives, a result sent before it is computed).
+    Latency,
+    /// A register overwritten while a reader (of this or an overlapping fragment) still
+    /// needs it, or a preloaded register written.
+    Overwrite,
+    Slots,
+    ReadPorts,
+    WritePorts,
+    InputBus,
+    OutputBus,
+}
+
+/// One broken rule.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Violation {
+    pub rule: Rule,
+    pub message: String,
+}
+
+impl fmt::Display for Violation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "invalid schedule ({:?}): {}", self.rule, self.message)
+    }
+}
+
+impl std::error::Error for Violation {}
+
+fn fail<T>(rule: Rule, message: String) -> Result<T, Violation> {
+    Err(Violation { rule, message })
+}
+
+/// Where each value of the stage is, and when it can first be read, per the schedule.
+struct Places {
+    reg: BTreeMap<Operand, Reg>,
+    ready: BTreeMap<Operand, u32>,
+}
+
+/// The op issues of one fragment: (cycle, node, dst, srcs).
+type Issue<'a> = (u32, u32, Reg, &'a [Reg]);
+
+fn issues(s: &Schedule) -> Vec<Issue<'_>> {
+    s.bundles
+        .iter()
+        .flat_map(|b| {
+            b.ops
+                .iter()
+                .map(move |o| (b.cycle, o.node, o.dst, &o.srcs[..]))
+        })
+        .collect()
+}
+
+fn check_shape(m: &Machine, s: &Schedule) -> Result<(), Violation> {
+    if s.ii == 0 {
+        return fail(Rule::Shape, "II is 0".into());
+    }
+    let reg_ok =
+        |r: &Reg| u32::from(r.bank) < m.register_banks && u32::from(r.index) < m.registers_per_bank;
+    let mut cycles = BTreeSet::new();
+    for b in &s.bundles {
+        if !cycles.insert(b.cycle) {
+            return fail(Rule::Shape, format!("two bundles for cycle {}", b.cycle));
+        }
+        let mut slots = BTreeSet::new();
+        for o in &b.ops {
+            if o.slot >= m.issue_slots || !slots.insert(o.slot) {
+                return fail(
+                    Rule::Slots,
+                    format!("cycle {}: slot {} used twice or missing", b.cycle, o.slot),
+                );
+            }
+            if !reg_ok(&o.dst) || !o.srcs.iter().all(reg_ok) {
+                return fail(
+                    Rule::Shape,
+                    format!(
+                        "cycle {}: node {} names a missing register",
+                        b.cycle, o.node
+                    ),
+                );
+            }
+        }
+    }
+    let all_regs = s
+        .arrivals
+        .iter()
+        .flat_map(|a| a.components.iter().map(|c| c.1))
+        .chain(
+            s.outputs
+                .iter()
+                .flat_map(|o| o.components.iter().flatten().copied()),
+        )
+        .chain(s.preloads.iter().map(|p| p.reg));
+    for r in all_regs {
+        if !reg_ok(&r) {
+            return fail(Rule::Shape, format!("register {r} does not exist"));
+        }
+    }
+    Ok(())
+}
+
+/// Every op once with the stage's op; every input and result once; the preloads; and
+/// from them, where each value lives.
+fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Violation> {
+    let mut reg = BTreeMap::new();
+    let mut ready = BTreeMap::new();
+    let mut seen = vec![false; stage.nodes.len()];
+    for b in &s.bundles {
+        for o in &b.ops {
+            let Some(n) = stage.nodes.get(o.node as usize) else {
+                return fail(
+                    Rule::Coverage,
+                    format!("node {} is not in the stage", o.node),
+                );
+            };
+            if std::mem::replace(&mut seen[o.node as usize], true) {
+                return fail(Rule::Coverage, format!("node {} issued twice", o.node));
+            }
+            if o.op != n.op.name()
+                || o.shift != n.shift.map(|x| x.get())
+                || o.srcs.len() != n.op.arity()
+            {
+                return fail(
+                    Rule::Coverage,
+                    format!("node {} is not the stage's op", o.node),
+                );
+            }
+            reg.insert(Operand::Node(o.node), o.dst);
+            ready.insert(Operand::Node(o.node), b.cycle + m.latency(n.op));
+        }
+    }
+    if let Some(i) = seen.iter().position(|x| !x) {
+        return fail(Rule::Coverage, format!("node {i} is never issued"));
+    }
+    let mut needed: BTreeMap<u16, BTreeSet<u8>> = BTreeMap::new();
+    let mut preloads_needed = BTreeSet::new();
+    let reads = stage
+        .nodes
+        .iter()
+        .flat_map(|n| n.args[..n.op.arity()].iter().copied())
+        .chain(stage.results.iter().flatten().flatten().copied());
+    for o in reads {
+        match o {
+            Operand::Input { input, comp } => {
+                needed.entry(input).or_default().insert(comp);
+            }
+            Operand::Const(_) | Operand::Param { .. } => {
+                preloads_needed.insert(o);
+            }
+            Operand::Node(_) => {}
+        }
+    }
+    let mut arrived = vec![false; stage.inputs.len()];
+    for a in &s.arrivals {
+        let Some(flag) = arrived.get_mut(a.input as usize) else {
+            return fail(
+                Rule::Coverage,
+                format!("input {} is not in the stage", a.input),
+            );
+        };
+        if std::mem::replace(flag, true) {
+            return fail(Rule::Coverage, format!("input {} arrives twice", a.input));
+        }
+        let got: BTreeSet<u8> = a.components.iter().map(|c| c.0).collect();
+        if got.len() != a.components.len()
+            || got != needed.get(&a.input).cloned().unwrap_or_default()
+        {
+            return fail(
+                Rule::Coverage,
+                format!("input {} lands the wrong components", a.input),
+            );
+        }
+        for &(comp, r) in &a.components {
+            let v = Operand::Input {
+                input: a.input,
+                comp,
+            };
+            reg.insert(v, r);
+            ready.insert(v, a.cycle + 1);
+        }
+    }
+    if let Some(i) = arrived.iter().position(|x| !x) {
+        return fail(Rule::Coverage, format!("input {i} never arrives"));
+    }
+    for p in &s.preloads {
+        let v = match p.value {
+            PreloadValue::Const { index, value } => {
+                if stage.consts.get(index as usize).map(|c| c.to_bits()) != Some(value.to_bits()) {
+                    return fail(
+                        Rule::Coverage,
+                        format!("preload of const {index} has the wrong value"),
+                    );
+                }
+                Operand::Const(index)
+            }
+            PreloadValue::Param { param, comp } => Operand::Param {
+                param: ParamId(param),
+                comp,
+            },
+        };
+        if reg.insert(v, p.reg).is_some() {
+            return fail(Rule::Coverage, format!("{v:?} preloaded twice"));
+        }
+        ready.insert(v, 0);
+    }
+    if let Some(v) = preloads_needed.iter().find(|v| !reg.contains_key(v)) {
+        return fail(Rule::Coverage, format!("{v:?} is read but never preloaded"));
+    }
+    let mut sent = vec![false; stage.results.len()];
+    for o in &s.outputs {
+        let Some(flag) = sent.get_mut(o.result as usize) else {
+            return fail(
+                Rule::Coverage,
+                format!("result {} is not in the stage", o.result),
+            );
+        };
+        if std::mem::replace(flag, true) {
+            return fail(Rule::Coverage, format!("result {} sent twice", o.result));
+        }
+    }
+    if let Some(r) = sent.iter().position(|x| !x) {
+        return fail(Rule::Coverage, format!("result {r} is never sent"));
+    }
+    Ok(Places { reg, ready })
+}
+
+fn check_operands(stage: &ScalarStage, s: &Schedule, p: &Places) -> Result<(), Violation> {
+    for (cycle, node, _, srcs) in issues(s) {
+        let n = &stage.nodes[node as usize];
+        for (k, (&arg, src)) in n.args[..n.op.arity()].iter().zip(srcs).enumerate() {
+            if p.reg.get(&arg) != Some(src) {
+                return fail(
+                    Rule::Operands,
+                    format!("node {node} operand {k} ({arg:?}) read from {src}"),
+                );
+            }
+            if cycle < p.ready[&arg] {
+                return fail(
+                    Rule::Latency,
+                    format!(
+                        "node {node} reads {arg:?} in cycle {cycle}, ready in {}",
+                        p.ready[&arg]
+                    ),
+                );
+            }
+        }
+    }
+    for o in &s.outputs {
+        let res = &stage.results[o.result as usize];
+        for (c, (want, got)) in res.iter().zip(&o.components).enumerate() {
+            match (want, got) {
+                (None, None) => {}
+                (Some(v), Some(r)) if p.reg.get(v) == Some(r) => {
+                    if o.cycle < p.ready[v] {
+                        return fail(
+                            Rule::Latency,
+                            format!(
+                                "result {} component {c} sent in cycle {} before it is computed",
+                                o.result, o.cycle
+                            ),
+                        );
+                    }
+                }
+                _ => {
+                    return fail(
+                        Rule::Operands,
+                        format!("result {} component {c} is not its value", o.result),
+                    )
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What a PE does in one absolute cycle when `fragments` fragments run II apart.
+#[derive(Default)]
+struct CycleUse {
+    issued: u32,
+    writes: Vec<(Reg, u32, Operand)>,
+    reads: Vec<(Reg, u32, Operand)>,
+}
+
+fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<(), Violation> {
+    let fragments = (s.length.max(1).div_ceil(s.ii) + 2) as usize;
+    let mut timeline: BTreeMap<u64, CycleUse> = BTreeMap::new();
+    let at = |f: usize, c: u32| f as u64 * u64::from(s.ii) + u64::from(c);
+    for f in 0..fragments {
+        for (cycle, node, dst, srcs) in issues(s) {
+            let n = &stage.nodes[node as usize];
+            timeline.entry(at(f, cycle)).or_default().issued += 1;
+            let land = cycle + m.latency(n.op);
+            timeline.entry(at(f, land)).or_default().writes.push((
+                dst,
+                f as u32,
+                Operand::Node(node),
+            ));
+            for (&a, &r) in n.args[..n.op.arity()].iter().zip(srcs) {
+                timeline
+                    .entry(at(f, cycle))
+                    .or_default()
+                    .reads
+                    .push((r, f as u32, a));
+            }
+        }
+        for a in &s.arrivals {
+            for &(comp, r) in &a.components {
+                let v = Operand::Input {
+                    input: a.input,
+                    comp,
+                };
+                timeline
+                    .entry(at(f, a.cycle + 1))
+                    .or_default()
+                    .writes
+                    .push((r, f as u32, v));
+            }
+        }
+        for o in &s.outputs {
+            let res = &stage.results[o.result as usize];
+            for (v, r) in res.iter().zip(&o.components) {
+                if let (Some(v), Some(r)) = (v, r) {
+                    timeline
+                        .entry(at(f, o.cycle))
+                        .or_default()
+                        .reads
+                        .push((*r, f as u32, *v));
+                }
+            }
+        }
+    }
+    let preloaded: BTreeSet<Reg> = s.preloads.iter().map(|p| p.reg).collect();
+    let mut file: BTreeMap<Reg, (u32, Operand)> = BTreeMap::new();
+    // Register contents first (the most telling error), then the per-cycle counts.
+    for (&cycle, u) in &timeline {
+        for &(r, f, v) in &u.writes {
+            if preloaded.contains(&r) {
+                return fail(
+                    Rule::Overwrite,
+                    format!("cycle {cycle}: {v:?} overwrites the preloaded {r}"),
+                );
+            }
+            if u.writes.iter().filter(|w| w.0 == r).count() > 1 {
+                return fail(
+                    Rule::Overwrite,
+                    format!("cycle {cycle}: two writes land in {r}"),
+                );
+            }
+            file.insert(r, (f, v));
+        }
+        for &(r, f, v) in &u.reads {
+            if preloaded.contains(&r) {
+                continue;
+            }
+            if p.ready[&v] > s.length {
+                return fail(
+                    Rule::Shape,
+                    format!("{v:?} is ready after the fragment's length"),
+                );
+            }
+            if file.get(&r) != Some(&(f, v)) {
+                return fail(
+                    Rule::Overwrite,
+                    format!(
+                        "cycle {cycle}: fragment {f} reads {v:?} from {r}, which holds {:?}",
+                        file.get(&r)
+                    ),
+                );
+            }
+        }
+    }
+    for (&cycle, u) in &timeline {
+        if u.issued > m.issue_slots {
+            return fail(
+                Rule::Slots,
+                format!(
+                    "{} ops issue in cycle {cycle} (mod II {})",
+                    u.issued,
+                    cycle % u64::from(s.ii)
+                ),
+            );
+        }
+        for bank in 0..m.register_banks as u8 {
+            let writes = u.writes.iter().filter(|w| w.0.bank == bank).count() as u32;
+            if writes > m.write_ports {
+                return fail(
+                    Rule::WritePorts,
+                    format!("{writes} writes to bank {bank} land in cycle {cycle}"),
+                );
+            }
+            let regs: BTreeSet<Reg> = u
+                .reads
+                .iter()
+                .filter(|r| r.0.bank == bank)
+                .map(|r| r.0)
+                .collect();
+            if regs.len() as u32 > m.read_ports {
+                return fail(
+                    Rule::ReadPorts,
+                    format!(
+                        "{} registers of bank {bank} read in cycle {cycle}",
+                        regs.len()
+                    ),
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_buses(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Violation> {
+    let pes = u64::from(m.processing_elements);
+    let fragments = u64::from((s.length.max(1) + m.processing_elements).div_ceil(s.ii) + 2);
+    let count = |cycles: Vec<u32>, cap: u32, rule: Rule, what: &str| -> Result<(), Violation> {
+        let mut per: BTreeMap<u64, u32> = BTreeMap::new();
+        for pe in 0..pes {
+            for f in 0..fragments {
+                for &c in &cycles {
+                    *per.entry(pe + f * u64::from(s.ii) + u64::from(c))
+                        .or_default() += 1;
+                }
+            }
+        }
+        match per.iter().find(|(_, &n)| n > cap) {
+            Some((g, n)) => fail(
+                rule,
+                format!("{n} {what} transfers in global cycle {g}, the bus takes {cap}"),
+            ),
+            None => Ok(()),
+        }
+    };
+    count(
+        s.arrivals.iter().map(|a| a.cycle).collect(),
+        m.input_bus,
+        Rule::InputBus,
+        "input",
+    )?;
+    count(
+        s.outputs.iter().map(|o| o.cycle).collect(),
+        m.output_bus,
+        Rule::OutputBus,
+        "output",
+    )?;
+    let last = s
+        .outputs
+        .iter()
+        .map(|o| o.cycle + 1)
+        .chain(s.arrivals.iter().map(|a| a.cycle + 2))
+        .chain(s.bundles.iter().flat_map(|b| {
+            b.ops.iter().map(move |o| {
+                let lat = stage
+                    .nodes
+                    .get(o.node as usize)
+                    .map_or(0, |n| m.latency(n.op));
+                b.cycle + lat + 1
+            })
+        }))
+        .max()
+        .unwrap_or(0);
+    if last > s.length {
+        return fail(
+            Rule::Shape,
+            format!(
+                "the schedule uses cycle {} but its length is {}",
+                last - 1,
+                s.length
+            ),
+        );
+    }
+    Ok(())
+}
+
+/// Check a schedule of `stage` on machine `m` against every rule of SPEC section 3.
+pub fn verify(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Violation> {
+    check_shape(m, s)?;
+    let p = places(stage, m, s)?;
+    check_operands(stage, s, &p)?;
+    check_buses(stage, m, s)?;
+    replay(stage, m, s, &p)
+}
+
+/// Run `inputs.len()` fragments through a (verified) schedule on one processing element,
+/// cycle by cycle on a real register file, starting a fragment every II cycles. Returns
+/// each fragment's results, unread components 0: equal, bit for bit, to
+/// [`ScalarStage::eval`] when the schedule is valid.
+pub fn simulate(
+    stage: &ScalarStage,
+    s: &Schedule,
+    inputs: &[Vec<[f32; 4]>],
+    params: &dyn Fn(ParamId) -> [f32; 4],
+) -> Vec<Vec<[f32; 4]>> {
+    let m = &s.machine;
+    let mut file = vec![vec![0f32; m.registers_per_bank as usize]; m.register_banks as usize];
+    let get = |file: &Vec<Vec<f32>>, r: Reg| {
+        file.get(r.bank as usize)
+            .and_then(|b| b.get(r.index as usize))
+            .copied()
+            .unwrap_or(0.0)
+    };
+    for p in &s.preloads {
+        let v = match p.value {
+            PreloadValue::Const { value, .. } => value,
+            PreloadValue::Param { param, comp } => {
+                texshade_vm::clamp(params(ParamId(param))[comp as usize & 3])
+            }
+        };
+        if let Some(x) = file
+            .get_mut(p.reg.bank as usize)
+            .and_then(|b| b.get_mut(p.reg.index as usize))
+        {
+            *x = v;
+        }
+    }
+    enum Event<'a> {
+        Land(Reg, f32),
+        Arrive(usize, &'a crate::sched::Arrival),
+        Issue(&'a crate::sched::ScheduledOp),
+        Send(usize, &'a crate::sched::OutputTransfer),
+    }
+    let mut out = vec![vec![[0f32; 4]; stage.results.len()]; inputs.len()];
+    let mut events: BTreeMap<u64, Vec<Event>> = BTreeMap::new();
+    for f in 0..inputs.len() {
+        let base = f as u64 * u64::from(s.ii);
+        for a in &s.arrivals {
+            events
+                .entry(base + u64::from(a.cycle) + 1)
+                .or_default()
+                .push(Event::Arrive(f, a));
+        }
+        for b in &s.bundles {
+            for o in &b.ops {
+                events
+                    .entry(base + u64::from(b.cycle))
+                    .or_default()
+                    .push(Event::Issue(o));
+            }
+        }
+        for o in &s.outputs {
+            events
+                .entry(base + u64::from(o.cycle))
+                .or_default()
+                .push(Event::Send(f, o));
+        }
+    }
+    while let Some((cycle, list)) = events.pop_first() {
+        // Writes landing this cycle happen before the reads of this cycle.
+        let (lands, rest): (Vec<Event>, Vec<Event>) = list
+            .into_iter()
+            .partition(|e| matches!(e, Event::Land(..) | Event::Arrive(..)));
+        let mut put = |r: Reg, v: f32| {
+            if let Some(x) = file
+                .get_mut(r.bank as usize)
+                .and_then(|b| b.get_mut(r.index as usize))
+            {
+                *x = v;
+            }
+        };
+        for e in lands {
+            match e {
+                Event::Land(r, v) => put(r, v),
+                Event::Arrive(f, a) => {
+                    for &(comp, r) in &a.components {
+                        let v = inputs[f]
+                            .get(a.input as usize)
+                            .map_or(0.0, |x| x[comp as usize & 3]);
+                        put(r, v);
+                    }
+                }
+                _ => {}
+            }
+        }
+        for e in rest {
+            match e {
+                Event::Issue(o) => {
+                    let Some(n) = stage.nodes.get(o.node as usize) else {
+                        continue;
+                    };
+                    let a: Vec<f32> = o.srcs.iter().map(|&r| get(&file, r)).collect();
+                    let arg = |k: usize| a.get(k).or(a.first()).copied().unwrap_or(0.0);
+                    let shift = o.shift.and_then(|x| Shift::new(i32::from(x)));
+                    let v = n.op.eval_finished(arg(0), arg(1), arg(2), shift);
+                    let land = cycle + u64::from(m.latency(n.op));
+                    events.entry(land).or_default().push(Event::Land(o.dst, v));
+                }
+                Event::Send(f, o) => {
+                    if let Some(slot) = out[f].get_mut(o.result as usize) {
+                        *slot = o.components.map(|r| r.map_or(0.0, |r| get(&file, r)));
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}

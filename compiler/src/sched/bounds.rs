@@ -152,7 +152,23 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
             length = length.max(node_height[i]);
         }
     }
-    if results > 0 {
+    // The last cycle is an output transfer only when everything reaches an output (the
+    // scalar IR's invariant); dead code or an unread input may end the fragment instead.
+    let mut read = vec![false; stage.nodes.len()];
+    for n in &stage.nodes {
+        for a in &n.args[..n.op.arity()] {
+            if let Operand::Node(j) = a {
+                read[*j as usize] = true;
+            }
+        }
+    }
+    for o in stage.results.iter().flatten().flatten() {
+        if let Operand::Node(j) = o {
+            read[*j as usize] = true;
+        }
+    }
+    let all_live = read.iter().all(|&r| r) && input_reads(stage).iter().all(|&m| m != 0);
+    if results > 0 && all_live {
         let last_owned = (length.max(1) - 1).div_ceil(pes) * pes;
         let by_bus = pes * (results.div_ceil(machine.output_bus) - 1);
         length = last_owned.max(by_bus) + 1;

@@ -317,7 +317,13 @@ impl<'a> Placer<'a> {
             self.timing.arrival[i as usize] = t;
             return Ok(());
         }
-        Err(format!("no bus cycle for input {i}"))
+        Err(format!(
+            "input {i}: no bus cycle where its {} components can land (the operands read with \
+             them must sit in other banks; {} banks take {} writes per cycle)",
+            comps.len(),
+            self.machine.register_banks,
+            self.machine.register_banks * self.machine.write_ports
+        ))
     }
 
     fn place_node(&mut self, i: u32) -> Attempt<()> {
@@ -444,9 +450,11 @@ impl<'a> Placer<'a> {
                 note(o, t.output[r]);
             }
         }
-        let lands = t.land.values().copied().max().unwrap_or(0);
+        // One more than the last cycle in use: output transfers, landings (which use a
+        // write port), and input transfers that land nothing.
+        let lands = t.land.values().map(|c| c + 1).max().unwrap_or(0);
         let outs = t.output.iter().map(|c| c + 1).max().unwrap_or(0);
-        let ins = t.arrival.iter().map(|c| c + 1).max().unwrap_or(0);
+        let ins = t.arrival.iter().map(|c| c + 2).max().unwrap_or(0);
         t.length = lands.max(outs).max(ins).max(1);
     }
 }
