@@ -11,8 +11,12 @@
 //! * [`sched`]: lower bounds, list scheduling and modulo scheduling onto the machine.
 //! * [`regalloc`]: registers in banks, respecting the banks' ports.
 //! * [`verify`]: an independent checker of every rule of SPEC section 3.
+//! * [`emit`]: the schedules as bytecode ([`texshade_vm::bytecode`]).
+//! * [`compile()`]: the whole way, program to bytecode.
 
+pub mod compile;
 pub mod dag;
+pub mod emit;
 pub mod front;
 pub mod machine;
 pub mod opt;
@@ -21,3 +25,5 @@ pub mod scalar;
 pub mod scalarise;
 pub mod sched;
 pub mod verify;
+
+pub use compile::{compile, CompileError, Compiled};

@@ -271,3 +271,36 @@ fn exec(op: &LaneOp, slots: &mut [Lane]) {
         ScalarOp::Select => finish_lanes(dst, fin, |i| scalar::select(a[i], b[i], c[i])),
     }
 }
+
+/// The same constant inputs for every fragment (what `texshade eval --engine vm` feeds a
+/// batch of one): textures sample their one value wherever they are sampled.
+impl BatchInputs for crate::interp::ConstantInputs {
+    fn coord_set(&self, set: u32, _frags: Range<usize>, out: &mut Lanes4) {
+        let v = crate::interp::FragmentInputs::coord_set(self, set);
+        broadcast(v, out);
+    }
+    fn sample(&self, tex: u16, _coords: &Lanes4, _frags: Range<usize>, out: &mut Lanes4) {
+        let v = self.textures.get(tex as usize).copied().unwrap_or([0.0; 4]);
+        broadcast(v, out);
+    }
+    fn sample_depth(&self, tex: u16, _coords: &Lanes4, _frags: Range<usize>, out: &mut Lane) {
+        let v = self.textures.get(tex as usize).copied().unwrap_or([0.0; 4]);
+        *out = [v[0]; BATCH];
+    }
+    fn light(&self, light: u32, _frags: Range<usize>, out: &mut Lanes4) {
+        broadcast(crate::interp::FragmentInputs::light(self, light), out);
+    }
+    fn color(&self, _frags: Range<usize>, out: &mut Lanes4) {
+        broadcast(self.color, out);
+    }
+    fn param(&self, param: u16) -> [f32; 4] {
+        self.params.get(param as usize).copied().unwrap_or([0.0; 4])
+    }
+}
+
+/// Every lane of `out` set to `v`.
+pub fn broadcast(v: [f32; 4], out: &mut Lanes4) {
+    for (lane, x) in out.iter_mut().zip(v) {
+        *lane = [x; BATCH];
+    }
+}
