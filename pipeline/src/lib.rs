@@ -27,5 +27,10 @@ pub mod framebuffer;
 pub mod mesh;
 pub mod needs;
 pub mod raster;
+pub mod render;
+pub mod scene;
 pub mod texture;
 pub mod vertex;
+
+pub use render::{render, EngineKind, RenderError, RenderOptions, Rendered};
+pub use scene::{Scene, SceneError};

@@ -1,0 +1,665 @@
+//! The TOML scene format, and its resolution into a [`Scene`] ready to render.
+//!
+//! ```toml
+//! size = [512, 512]                  # default 512 x 512 (the command line may override)
+//! background = [0.0, 0.0, 0.0, 1.0]  # clear colour, default opaque black
+//!
+//! [camera]
+//! kind = "perspective"               # or "orthographic"
+//! eye = [0.0, 2.0, 6.0]
+//! target = [0.0, 0.0, 0.0]
+//! up = [0.0, 1.0, 0.0]               # default +y
+//! fov_y = 45.0                       # perspective: vertical field of view, degrees (default 45)
+//! height = 2.0                       # orthographic: height of the view volume (default 2)
+//! near = 0.1                         # defaults 0.1 and 100
+//! far = 100.0
+//!
+//! [[lights]]                         # light l is `lighting l` in the shaders
+//! kind = "point"                     # "point" (default), "directional" or "constant"
+//! position = [2.0, 3.0, 2.0]         # point: world position
+//! direction = [0.0, 1.0, 0.0]        # directional: towards the light
+//! color = [1.0, 0.8, 0.6, 1.0]       # I_l; constant lights deliver exactly this
+//! attenuation = [1.0, 0.0, 0.05]     # k0, k1, k2 of a(r) = k0 + k1 r + k2 r^2 (default 1, 0, 0)
+//!
+//! [textures.checker]
+//! procedural = "checker"             # "checker", "gradient" or "solid"; or `file = "x.png"`
+//! size = [256, 256]                  # procedural size (default 256 x 256)
+//! cells = 8                          # checker cells per side (default 8)
+//! colors = [[0.1, 0.1, 0.1, 1.0], [0.9, 0.9, 0.9, 1.0]]  # two colours (solid: one)
+//! format = "unsigned"                # "unsigned", "signed", "float", "depth", "stencil"
+//! filter = "trilinear"               # "nearest", "bilinear" (default), "trilinear"
+//! wrap = "repeat"                    # "repeat" (default) or "clamp"
+//!
+//! [materials.floor]
+//! shader = "floor.tsh"               # relative to the scene file; or `source = "..."` inline
+//! textures = { albedo = "checker" }  # shader texture name -> scene texture
+//! params = { tint = [1.0, 1.0, 1.0, 1.0] }
+//! [[materials.floor.coords]]         # coordinate set 0, 1, ... in order
+//! uv = true                          # the mesh's (u, v, 0, 1) ...
+//! matrix = [[8.0, 0.0, 0.0, 0.0], [0.0, 8.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+//! [[materials.floor.coords]]
+//! texgen = ["n.h0", "n.wi0", "0", "1"]  # ... or per component a number or `A.B`, a dot
+//!                                       # product of two of xv yv zv xo yo zo wo wiL t n r b hL
+//!
+//! [[objects]]                        # drawn in order; each picks its material (Shader(i))
+//! mesh = "plane"                     # "quad", "plane", "cube", "sphere", "torus", "triangles"
+//! material = "floor"
+//! translate = [0.0, -1.0, 0.0]
+//! rotate = [0.0, 0.0, 0.0]           # degrees about x, then y, then z
+//! scale = [4.0, 1.0, 4.0]
+//! segments = 16                      # plane cells, sphere/torus segments
+//! radii = [1.0, 0.35]                # torus major, minor
+//! color = [1.0, 1.0, 1.0, 1.0]       # the vertex colour (`color`)
+//! # mesh = "triangles": positions = [[x, y, z], ...], triangles = [[0, 1, 2], ...],
+//! # and optional uvs, normals, tangents, colors of the same length as positions.
+//! ```
+//!
+//! Unknown fields are errors. Every error names the field (`materials.floor.coords[1]`)
+//! and says what is wrong; TOML syntax and type errors come with the line and column.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use glam::{EulerRot, Mat4, Vec2, Vec3, Vec4};
+use serde::Deserialize;
+use texshade_vm::{Limits, ProgramInfo, TextureKind};
+
+use crate::engine::Binding;
+use crate::mesh::Mesh;
+use crate::needs::{Layout, Needs};
+use crate::texture::{Filter, Format, Procedural, Texture, Wrap};
+use crate::vertex::{Camera, Component, CoordSet, CoordSource, Light, LightKind, Vector};
+
+/// Largest framebuffer side.
+pub const MAX_SIZE: u32 = 16384;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneError(pub String);
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+fn err<T>(at: impl fmt::Display, what: impl fmt::Display) -> Result<T, SceneError> {
+    Err(SceneError(format!("{at}: {what}")))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    size: Option<[u32; 2]>,
+    background: Option<[f32; 4]>,
+    camera: CameraDef,
+    #[serde(default)]
+    lights: Vec<LightDef>,
+    #[serde(default)]
+    textures: BTreeMap<String, TextureDef>,
+    #[serde(default)]
+    materials: BTreeMap<String, MaterialDef>,
+    #[serde(default)]
+    objects: Vec<ObjectDef>,
+}
+
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+struct CameraDef {
+    kind: Option<String>,
+    eye: [f32; 3],
+    target: [f32; 3],
+    up: Option<[f32; 3]>,
+    fov_y: Option<f32>,
+    height: Option<f32>,
+    near: Option<f32>,
+    far: Option<f32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LightDef {
+    kind: Option<String>,
+    position: Option<[f32; 3]>,
+    direction: Option<[f32; 3]>,
+    color: [f32; 4],
+    attenuation: Option<[f32; 3]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TextureDef {
+    file: Option<String>,
+    procedural: Option<String>,
+    size: Option<[u32; 2]>,
+    cells: Option<u32>,
+    colors: Option<Vec<[f32; 4]>>,
+    format: Option<String>,
+    filter: Option<String>,
+    wrap: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialDef {
+    shader: Option<String>,
+    source: Option<String>,
+    #[serde(default)]
+    textures: BTreeMap<String, String>,
+    #[serde(default)]
+    params: BTreeMap<String, [f32; 4]>,
+    #[serde(default)]
+    coords: Vec<CoordDef>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CoordDef {
+    uv: Option<bool>,
+    texgen: Option<Vec<String>>,
+    matrix: Option<[[f32; 4]; 4]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObjectDef {
+    mesh: String,
+    material: String,
+    translate: Option<[f32; 3]>,
+    rotate: Option<[f32; 3]>,
+    scale: Option<[f32; 3]>,
+    segments: Option<u32>,
+    radii: Option<[f32; 2]>,
+    color: Option<[f32; 4]>,
+    positions: Option<Vec<[f32; 3]>>,
+    uvs: Option<Vec<[f32; 2]>>,
+    normals: Option<Vec<[f32; 3]>>,
+    tangents: Option<Vec<[f32; 3]>>,
+    colors: Option<Vec<[f32; 4]>>,
+    triangles: Option<Vec<[u32; 3]>>,
+}
+
+/// The camera as written; the aspect ratio comes from the framebuffer at render time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraSpec {
+    pub orthographic: bool,
+    pub eye: Vec3,
+    pub target: Vec3,
+    pub up: Vec3,
+    pub fov_y: f32,
+    pub height: f32,
+    pub near: f32,
+    pub far: f32,
+}
+
+impl CameraSpec {
+    pub fn camera(&self, aspect: f32) -> Camera {
+        if self.orthographic {
+            Camera::orthographic(self.eye, self.target, self.up, self.height, aspect, self.near, self.far)
+        } else {
+            Camera::perspective(self.eye, self.target, self.up, self.fov_y, aspect, self.near, self.far)
+        }
+    }
+}
+
+/// A material: a checked shader bound to textures and params, and its coordinate sets.
+#[derive(Clone, Debug)]
+pub struct Material {
+    pub name: String,
+    pub binding: Binding,
+    pub info: ProgramInfo,
+    pub needs: Needs,
+    pub layout: Layout,
+    pub coords: Vec<CoordSet>,
+    /// (tex id, coordinate set, width, height) of the mipmapped textures.
+    pub lod_textures: Vec<(usize, u32, u32, u32)>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Object {
+    pub mesh: Mesh,
+    pub model: Mat4,
+    pub material: usize,
+    pub color: Vec4,
+}
+
+/// A resolved scene: everything loaded and checked.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub width: u32,
+    pub height: u32,
+    pub background: [f32; 4],
+    pub camera: CameraSpec,
+    pub lights: Vec<Light>,
+    pub materials: Vec<Material>,
+    pub objects: Vec<Object>,
+}
+
+/// The embedded default scene: a torus and a sphere over a checkered floor, two lights.
+pub const DEFAULT_SCENE: &str = include_str!("default_scene.toml");
+
+impl Scene {
+    /// Read a scene file; shader and texture paths are relative to its directory.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SceneError(format!("cannot read `{}`: {e}", path.display())))?;
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Scene::parse(&text, &dir, &path.display().to_string())
+    }
+
+    /// The embedded default scene.
+    pub fn default_scene() -> Result<Scene, SceneError> {
+        Scene::parse(DEFAULT_SCENE, Path::new("."), "<default scene>")
+    }
+
+    /// Parse scene text; `dir` resolves relative paths, `name` is used in messages.
+    pub fn parse(text: &str, dir: &Path, name: &str) -> Result<Scene, SceneError> {
+        let file: SceneFile =
+            toml::from_str(text).map_err(|e| SceneError(format!("{name}: {e}")))?;
+        resolve(file, dir).map_err(|SceneError(m)| SceneError(format!("{name}: {m}")))
+    }
+}
+
+fn finite<const N: usize>(at: &str, v: [f32; N]) -> Result<[f32; N], SceneError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(v)
+    } else {
+        err(at, format!("every number must be finite, got {v:?}"))
+    }
+}
+
+fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
+    let [width, height] = f.size.unwrap_or([512, 512]);
+    check_size("size", width, height)?;
+    let background = finite("background", f.background.unwrap_or([0.0, 0.0, 0.0, 1.0]))?;
+    let camera = resolve_camera(&f.camera)?;
+    let lights = f
+        .lights
+        .iter()
+        .enumerate()
+        .map(|(i, l)| resolve_light(&format!("lights[{i}]"), l))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut textures = BTreeMap::new();
+    for (name, t) in &f.textures {
+        textures.insert(name.clone(), Arc::new(resolve_texture(&format!("textures.{name}"), t, dir)?));
+    }
+    let mut materials = Vec::new();
+    let mut material_index = BTreeMap::new();
+    for (name, m) in &f.materials {
+        let at = format!("materials.{name}");
+        material_index.insert(name.clone(), materials.len());
+        materials.push(resolve_material(&at, name, m, dir, &textures, lights.len())?);
+    }
+    let mut objects = Vec::new();
+    for (i, o) in f.objects.iter().enumerate() {
+        let at = format!("objects[{i}]");
+        let Some(&material) = material_index.get(&o.material) else {
+            return err(format!("{at}.material"), format!("no material named `{}`", o.material));
+        };
+        objects.push(resolve_object(&at, o, material)?);
+    }
+    Ok(Scene {
+        width,
+        height,
+        background,
+        camera,
+        lights,
+        materials,
+        objects,
+    })
+}
+
+pub fn check_size(at: &str, width: u32, height: u32) -> Result<(), SceneError> {
+    if width == 0 || height == 0 || width > MAX_SIZE || height > MAX_SIZE {
+        return err(at, format!("{width}x{height} is not a valid size (each side 1 to {MAX_SIZE})"));
+    }
+    Ok(())
+}
+
+fn resolve_camera(c: &CameraDef) -> Result<CameraSpec, SceneError> {
+    let orthographic = match c.kind.as_deref().unwrap_or("perspective") {
+        "perspective" => false,
+        "orthographic" => true,
+        k => return err("camera.kind", format!("`{k}` is not a camera kind (perspective, orthographic)")),
+    };
+    let eye = Vec3::from(finite("camera.eye", c.eye)?);
+    let target = Vec3::from(finite("camera.target", c.target)?);
+    let up = Vec3::from(finite("camera.up", c.up.unwrap_or([0.0, 1.0, 0.0]))?);
+    let forward = target - eye;
+    if forward.length_squared() == 0.0 {
+        return err("camera.target", "must differ from camera.eye");
+    }
+    if forward.cross(up).length_squared() < 1e-12 {
+        return err("camera.up", "must not be parallel to the view direction");
+    }
+    let fov_y = c.fov_y.unwrap_or(45.0);
+    if !(fov_y > 0.0 && fov_y < 180.0) {
+        return err("camera.fov_y", format!("{fov_y} is not in (0, 180) degrees"));
+    }
+    let height = c.height.unwrap_or(2.0);
+    if !(height > 0.0 && height.is_finite()) {
+        return err("camera.height", format!("{height} must be positive"));
+    }
+    let (near, far) = (c.near.unwrap_or(0.1), c.far.unwrap_or(100.0));
+    let near_ok = if orthographic { near.is_finite() } else { near > 0.0 };
+    if !near_ok || !far.is_finite() || far <= near {
+        return err("camera.near", format!("near {near} and far {far} need 0 < near < far (orthographic: near < far)"));
+    }
+    Ok(CameraSpec {
+        orthographic,
+        eye,
+        target,
+        up,
+        fov_y,
+        height,
+        near,
+        far,
+    })
+}
+
+fn resolve_light(at: &str, l: &LightDef) -> Result<Light, SceneError> {
+    let kind = match l.kind.as_deref().unwrap_or("point") {
+        "point" => match l.position {
+            Some(p) => LightKind::Point(Vec3::from(finite(&format!("{at}.position"), p)?)),
+            None => return err(at, "a point light needs `position`"),
+        },
+        "directional" => match l.direction {
+            Some(d) => LightKind::Directional(Vec3::from(finite(&format!("{at}.direction"), d)?)),
+            None => return err(at, "a directional light needs `direction`"),
+        },
+        "constant" => LightKind::Constant,
+        k => return err(format!("{at}.kind"), format!("`{k}` is not a light kind (point, directional, constant)")),
+    };
+    let attenuation = finite(&format!("{at}.attenuation"), l.attenuation.unwrap_or([1.0, 0.0, 0.0]))?;
+    if attenuation.iter().any(|&k| k < 0.0) || attenuation.iter().all(|&k| k == 0.0) {
+        return err(format!("{at}.attenuation"), "k0, k1, k2 must be >= 0 and not all 0");
+    }
+    Ok(Light {
+        kind,
+        intensity: Vec4::from(finite(&format!("{at}.color"), l.color)?),
+        attenuation,
+    })
+}
+
+fn choice<T: Copy>(at: &str, value: Option<&str>, default: T, options: &[(&str, T)]) -> Result<T, SceneError> {
+    let Some(v) = value else { return Ok(default) };
+    match options.iter().find(|(n, _)| *n == v) {
+        Some(&(_, t)) => Ok(t),
+        None => {
+            let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+            err(at, format!("`{v}` is not one of {}", names.join(", ")))
+        }
+    }
+}
+
+fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, SceneError> {
+    let format = choice(
+        &format!("{at}.format"),
+        t.format.as_deref(),
+        Format::Unsigned,
+        &[
+            ("unsigned", Format::Unsigned),
+            ("signed", Format::Signed),
+            ("float", Format::Float),
+            ("depth", Format::Depth),
+            ("stencil", Format::Stencil),
+        ],
+    )?;
+    let filter = choice(
+        &format!("{at}.filter"),
+        t.filter.as_deref(),
+        Filter::Bilinear,
+        &[("nearest", Filter::Nearest), ("bilinear", Filter::Bilinear), ("trilinear", Filter::Trilinear)],
+    )?;
+    let wrap = choice(&format!("{at}.wrap"), t.wrap.as_deref(), Wrap::Repeat, &[("repeat", Wrap::Repeat), ("clamp", Wrap::Clamp)])?;
+    match (&t.file, &t.procedural) {
+        (Some(file), None) => {
+            for (field, set) in [("size", t.size.is_some()), ("cells", t.cells.is_some()), ("colors", t.colors.is_some())] {
+                if set {
+                    return err(format!("{at}.{field}"), "only procedural textures take this field");
+                }
+            }
+            let path: PathBuf = dir.join(file);
+            Texture::load_png(&path, format, filter, wrap).map_err(|e| SceneError(format!("{at}.file: {e}")))
+        }
+        (None, Some(kind)) => {
+            let [w, h] = t.size.unwrap_or([256, 256]);
+            let colors = t.colors.clone().unwrap_or_else(|| vec![[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]]);
+            for (i, c) in colors.iter().enumerate() {
+                finite(&format!("{at}.colors[{i}]"), *c)?;
+            }
+            let two = |colors: &[[f32; 4]]| -> Result<[[f32; 4]; 2], SceneError> {
+                match colors {
+                    [a, b] => Ok([*a, *b]),
+                    _ => err(format!("{at}.colors"), format!("needs two colours, got {}", colors.len())),
+                }
+            };
+            let p = match kind.as_str() {
+                "checker" => Procedural::Checker {
+                    cells: t.cells.unwrap_or(8),
+                    colors: two(&colors)?,
+                },
+                "gradient" => Procedural::Gradient { colors: two(&colors)? },
+                "solid" => Procedural::Solid {
+                    color: *colors.first().unwrap_or(&[1.0; 4]),
+                },
+                k => return err(format!("{at}.procedural"), format!("`{k}` is not one of checker, gradient, solid")),
+            };
+            let texels = p.texels(w, h, format).map_err(|e| SceneError(format!("{at}.size: {e}")))?;
+            Texture::new(w, h, texels, format, filter, wrap).map_err(|e| SceneError(format!("{at}: {e}")))
+        }
+        _ => err(at, "give exactly one of `file` and `procedural`"),
+    }
+}
+
+fn parse_component(at: &str, s: &str) -> Result<Component, SceneError> {
+    if let Ok(k) = s.trim().parse::<f32>() {
+        if k.is_finite() {
+            return Ok(Component::Constant(k));
+        }
+    }
+    let parsed = s.split_once('.').and_then(|(a, b)| Some(Component::Dot(Vector::parse(a.trim())?, Vector::parse(b.trim())?)));
+    parsed.map_or_else(
+        || err(at, format!("`{s}` is neither a number nor a dot product `A.B` of xv yv zv xo yo zo wo wiL t n r b hL")),
+        Ok,
+    )
+}
+
+fn resolve_coords(at: &str, c: &CoordDef, lights: usize) -> Result<CoordSet, SceneError> {
+    let source = match (c.uv, &c.texgen) {
+        (Some(true), None) => CoordSource::Uv,
+        (None, Some(tg)) => {
+            if tg.is_empty() || tg.len() > 4 {
+                return err(format!("{at}.texgen"), format!("needs 1 to 4 components, got {}", tg.len()));
+            }
+            let mut comps = [Component::Constant(0.0), Component::Constant(0.0), Component::Constant(0.0), Component::Constant(1.0)];
+            for (i, s) in tg.iter().enumerate() {
+                let comp = parse_component(&format!("{at}.texgen[{i}]"), s)?;
+                if let Component::Dot(a, b) = comp {
+                    for l in [a.light(), b.light()].into_iter().flatten() {
+                        if l as usize >= lights {
+                            return err(format!("{at}.texgen[{i}]"), format!("light {l} does not exist (the scene has {lights})"));
+                        }
+                    }
+                }
+                comps[i] = comp;
+            }
+            CoordSource::TexGen(comps)
+        }
+        _ => return err(at, "give exactly one of `uv = true` and `texgen`"),
+    };
+    let matrix = match c.matrix {
+        Some(rows) => {
+            for (i, r) in rows.iter().enumerate() {
+                finite(&format!("{at}.matrix[{i}]"), *r)?;
+            }
+            Mat4::from_cols_array_2d(&rows).transpose()
+        }
+        None => Mat4::IDENTITY,
+    };
+    Ok(CoordSet { source, matrix })
+}
+
+fn resolve_material(
+    at: &str,
+    name: &str,
+    m: &MaterialDef,
+    dir: &Path,
+    textures: &BTreeMap<String, Arc<Texture>>,
+    lights: usize,
+) -> Result<Material, SceneError> {
+    let (text, shown) = match (&m.shader, &m.source) {
+        (Some(file), None) => {
+            let path = dir.join(file);
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| SceneError(format!("{at}.shader: cannot read `{}`: {e}", path.display())))?;
+            (text, path.display().to_string())
+        }
+        (None, Some(src)) => (src.clone(), format!("{at}.source")),
+        _ => return err(at, "give exactly one of `shader` (a file) and `source` (inline text)"),
+    };
+    let (program, info) = texshade_compiler::front::parse(&text, &Limits::default()).map_err(|diags| {
+        let rendered = texshade_compiler::front::render(&diags, &shown, &text);
+        SceneError(format!("{at}: the shader has errors:\n{rendered}"))
+    })?;
+    let mut bound = Vec::with_capacity(program.textures.len());
+    for (i, tname) in program.textures.iter().enumerate() {
+        let Some(scene_name) = m.textures.get(tname) else {
+            return err(format!("{at}.textures"), format!("the shader samples `{tname}` but no texture is bound to it"));
+        };
+        let Some(tex) = textures.get(scene_name) else {
+            return err(format!("{at}.textures.{tname}"), format!("no texture named `{scene_name}`"));
+        };
+        let depth = program.texture_kinds.get(i) == Some(&TextureKind::Depth);
+        if depth != (tex.format == Format::Depth) {
+            return err(
+                format!("{at}.textures.{tname}"),
+                if depth { "the shader declares a depth texture: bind a texture of format depth" } else { "a depth texture can only be bound to a `depth_texture` of the shader" },
+            );
+        }
+        bound.push(Arc::clone(tex));
+    }
+    if let Some(extra) = m.textures.keys().find(|k| program.find_texture(k).is_none()) {
+        return err(format!("{at}.textures.{extra}"), "the shader samples no texture of that name");
+    }
+    let mut params = vec![[0.0; 4]; program.params.len()];
+    for (pname, v) in &m.params {
+        let Some(id) = program.find_param(pname) else {
+            return err(format!("{at}.params.{pname}"), "the shader reads no param of that name");
+        };
+        params[id.0 as usize] = finite(&format!("{at}.params.{pname}"), *v)?;
+    }
+    if let Some(missing) = program.params.iter().find(|p| !m.params.contains_key(*p)) {
+        return err(format!("{at}.params"), format!("the shader reads `param {missing}` but no value is given"));
+    }
+    let coords = m
+        .coords
+        .iter()
+        .enumerate()
+        .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, lights))
+        .collect::<Result<Vec<_>, _>>()?;
+    let needs = Needs::of(&program, &info, |t| bound.get(t.0 as usize).is_some_and(|x| x.filter == Filter::Trilinear));
+    if let Some(&set) = needs.coord_sets.iter().find(|&&s| s as usize >= coords.len()) {
+        return err(format!("{at}.coords"), format!("the shader reads coordinate set {set} but only {} are defined", coords.len()));
+    }
+    if let Some(&l) = needs.lights.iter().find(|&&l| l as usize >= lights) {
+        return err(at, format!("the shader reads `lighting {l}` but the scene has {lights} light(s)"));
+    }
+    let lod_textures = needs
+        .lod
+        .iter()
+        .map(|&(t, set)| {
+            let tex = &bound[t.0 as usize];
+            (t.0 as usize, set, tex.width(), tex.height())
+        })
+        .collect();
+    let layout = needs.layout();
+    Ok(Material {
+        name: name.to_string(),
+        binding: Binding {
+            program,
+            textures: bound,
+            params,
+        },
+        info,
+        needs,
+        layout,
+        coords,
+        lod_textures,
+    })
+}
+
+fn resolve_object(at: &str, o: &ObjectDef, material: usize) -> Result<Object, SceneError> {
+    let explicit = [
+        ("positions", o.positions.is_some()),
+        ("uvs", o.uvs.is_some()),
+        ("normals", o.normals.is_some()),
+        ("tangents", o.tangents.is_some()),
+        ("colors", o.colors.is_some()),
+        ("triangles", o.triangles.is_some()),
+    ];
+    if o.mesh != "triangles" {
+        if let Some((field, _)) = explicit.iter().find(|(_, set)| *set) {
+            return err(format!("{at}.{field}"), "only `mesh = \"triangles\"` takes vertex data");
+        }
+    }
+    let segments = o.segments.unwrap_or(32);
+    let mesh = match o.mesh.as_str() {
+        "quad" => Mesh::quad(),
+        "plane" => Mesh::plane(o.segments.unwrap_or(8)),
+        "cube" => Mesh::cube(),
+        "sphere" => Mesh::sphere(segments),
+        "torus" => {
+            let [major, minor] = finite(&format!("{at}.radii"), o.radii.unwrap_or([1.0, 0.35]))?;
+            Mesh::torus(major, minor, segments)
+        }
+        "triangles" => explicit_mesh(at, o)?,
+        m => return err(format!("{at}.mesh"), format!("`{m}` is not one of quad, plane, cube, sphere, torus, triangles")),
+    };
+    mesh.validate().map_err(|e| SceneError(format!("{at}: {e}")))?;
+    let t = Vec3::from(finite(&format!("{at}.translate"), o.translate.unwrap_or([0.0; 3]))?);
+    let r = finite(&format!("{at}.rotate"), o.rotate.unwrap_or([0.0; 3]))?.map(f32::to_radians);
+    let s = Vec3::from(finite(&format!("{at}.scale"), o.scale.unwrap_or([1.0; 3]))?);
+    let model = Mat4::from_translation(t) * Mat4::from_euler(EulerRot::ZYX, r[2], r[1], r[0]) * Mat4::from_scale(s);
+    Ok(Object {
+        mesh,
+        model,
+        material,
+        color: Vec4::from(finite(&format!("{at}.color"), o.color.unwrap_or([1.0; 4]))?),
+    })
+}
+
+fn explicit_mesh(at: &str, o: &ObjectDef) -> Result<Mesh, SceneError> {
+    let Some(positions) = &o.positions else {
+        return err(at, "`mesh = \"triangles\"` needs `positions`");
+    };
+    let Some(triangles) = &o.triangles else {
+        return err(at, "`mesh = \"triangles\"` needs `triangles`");
+    };
+    let n = positions.len();
+    let positions: Vec<Vec3> = positions.iter().map(|&p| Vec3::from(p)).collect();
+    // Default normals: the first triangle's geometric normal using the vertex, else +z.
+    let mut normals = vec![Vec3::Z; n];
+    if o.normals.is_none() {
+        for t in triangles.iter().rev() {
+            if t.iter().all(|&i| (i as usize) < n) {
+                let [a, b, c] = t.map(|i| positions[i as usize]);
+                let g = (b - a).cross(c - a).normalize_or(Vec3::Z);
+                for &i in t {
+                    normals[i as usize] = g;
+                }
+            }
+        }
+    }
+    Ok(Mesh {
+        normals: o.normals.as_ref().map_or(normals, |v| v.iter().map(|&x| Vec3::from(x)).collect()),
+        tangents: o.tangents.as_ref().map_or(vec![Vec3::X; n], |v| v.iter().map(|&x| Vec3::from(x)).collect()),
+        uvs: o.uvs.as_ref().map_or(vec![Vec2::ZERO; n], |v| v.iter().map(|&x| Vec2::from(x)).collect()),
+        colors: o.colors.as_ref().map(|v| v.iter().map(|&x| Vec4::from(x)).collect()),
+        triangles: triangles.clone(),
+        positions,
+    })
+}
