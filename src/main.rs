@@ -4,7 +4,6 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use texshade::cli::{self, args, eval::Engine};
-use texshade_vm::Limits;
 
 #[derive(Parser)]
 #[command(
@@ -23,6 +22,9 @@ enum Command {
     Check {
         /// Shader file (concise form or the paper's listing); `-` for standard input.
         file: String,
+        /// Machine description (TOML) whose stack depth limits the program.
+        #[arg(long)]
+        machine: Option<String>,
     },
     /// Run a shader on one fragment and print the fragment colour.
     Eval {
@@ -49,7 +51,12 @@ enum Command {
         /// Print `{"rgba":[r,g,b,a]}` instead of four numbers.
         #[arg(long)]
         json: bool,
+        /// Machine description (TOML) for the vm engine and the stack depth limit.
+        #[arg(long)]
+        machine: Option<String>,
     },
+    /// Compile a shader for the VLIW machine and show its schedule (or JSON, dot, bytecode).
+    Compile(cli::compile::CompileArgs),
     /// Render a scene to PNG (with no SCENE, the embedded default scene).
     Render(cli::render::RenderArgs),
 }
@@ -63,9 +70,9 @@ fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
-    let limits = Limits::default();
     let result = match cli.command {
-        Command::Check { file } => cli::check::run(&file, &limits),
+        Command::Check { file, machine } => cli::compile::machine(machine.as_deref())
+            .and_then(|m| cli::check::run(&file, &m.limits())),
         Command::Eval {
             file,
             engine,
@@ -75,6 +82,7 @@ fn main() -> ExitCode {
             params,
             color,
             json,
+            machine,
         } => {
             let bindings = cli::eval::Bindings {
                 textures,
@@ -83,8 +91,10 @@ fn main() -> ExitCode {
                 params,
                 color,
             };
-            cli::eval::run(&file, engine, &bindings, json, &limits)
+            cli::compile::machine(machine.as_deref())
+                .and_then(|m| cli::eval::run(&file, engine, &bindings, json, &m))
         }
+        Command::Compile(args) => cli::compile::run(&args),
         Command::Render(args) => cli::render::run(&args),
     };
     match result {

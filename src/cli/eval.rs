@@ -1,6 +1,8 @@
 //! `texshade eval FILE`: run a shader on one fragment with inputs from the command line.
 
-use texshade_vm::{ConstantInputs, Limits, Program, Value};
+use texshade_compiler::machine::Machine;
+use texshade_vm::exec::Vm;
+use texshade_vm::{ConstantInputs, Program, Value};
 
 use super::source::Source;
 use super::{CmdResult, Failure};
@@ -24,18 +26,26 @@ pub struct Bindings {
     pub color: Option<[f32; 4]>,
 }
 
-pub fn run(file: &str, engine: Engine, bindings: &Bindings, json: bool, limits: &Limits) -> CmdResult {
+pub fn run(
+    file: &str,
+    engine: Engine,
+    bindings: &Bindings,
+    json: bool,
+    machine: &Machine,
+) -> CmdResult {
     let source = Source::read(file)?;
-    let (program, _info) = source.program(limits)?;
+    let (program, _info) = source.program(&machine.limits())?;
     let inputs = constant_inputs(&program, bindings);
     let rgba = match engine {
         Engine::Naive => texshade_vm::run(&program, &inputs)
             .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?,
         Engine::Vm => {
-            return Err(Failure::Error(
-                "error: the vm engine is not available in this build yet; use --engine naive"
-                    .into(),
-            ))
+            let compiled = texshade_compiler::compile(&program, machine)
+                .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
+            let vm = Vm::new(&compiled.bytecode);
+            let mut out = [[0.0f32; 4]; 1];
+            vm.run(&inputs, 0..1, &mut out);
+            Value(out[0])
         }
     };
     println!("{}", format_rgba(rgba, json));

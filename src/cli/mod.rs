@@ -2,7 +2,9 @@
 
 pub mod args;
 pub mod check;
+pub mod compile;
 pub mod eval;
+pub mod output;
 pub mod render;
 pub mod source;
 

@@ -1,0 +1,178 @@
+//! `texshade compile FILE [--machine FILE] [--emit schedule|json|dot|bytecode|asm] [-o FILE]`.
+
+use std::fmt::Write;
+
+use texshade_compiler::machine::Machine;
+use texshade_compiler::{compile, dag, opt, Compiled};
+use texshade_vm::bytecode;
+
+use super::output;
+use super::source::Source;
+use super::{CmdResult, Failure};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Emit {
+    /// The human-readable schedule: summary, cycle x slot timeline, resource pressure.
+    Schedule,
+    /// The schedule as JSON.
+    Json,
+    /// The optimised DAG in Graphviz dot.
+    Dot,
+    /// Binary bytecode (to -o FILE; without -o its disassembly is printed).
+    Bytecode,
+    /// The bytecode's text form (disassembly).
+    Asm,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct CompileArgs {
+    /// Shader file (concise form or the paper's listing); `-` for standard input.
+    pub file: String,
+    /// Machine description (TOML); default: the paper's 8-bank machine of section 6.5.
+    #[arg(long)]
+    pub machine: Option<String>,
+    /// What to write.
+    #[arg(long, value_enum, default_value = "schedule")]
+    pub emit: Emit,
+    /// Output file (default: standard output).
+    #[arg(short = 'o', long = "output")]
+    pub output: Option<String>,
+    /// Print what each optimisation pass removed, to standard error.
+    #[arg(long)]
+    pub stats: bool,
+    /// Print the time of each compiler phase, to standard error.
+    #[arg(long)]
+    pub timing: bool,
+}
+
+/// Load `--machine FILE` or the embedded default.
+pub fn machine(path: Option<&str>) -> Result<Machine, Failure> {
+    match path {
+        None => Ok(Machine::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| Failure::Error(format!("error: cannot read `{p}`: {e}")))?;
+            Machine::from_toml(&text).map_err(|e| Failure::Error(format!("error: {p}: {e}")))
+        }
+    }
+}
+
+/// Parse, check and compile `file` for `machine`.
+pub fn compile_file(file: &str, machine: &Machine) -> Result<(Source, Compiled, texshade_vm::Program), Failure> {
+    let source = Source::read(file)?;
+    let (program, _info) = source.program(&machine.limits())?;
+    let compiled = compile(&program, machine)
+        .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
+    Ok((source, compiled, program))
+}
+
+pub fn run(args: &CompileArgs) -> CmdResult {
+    let machine = machine(args.machine.as_deref())?;
+    let (source, compiled, program) = compile_file(&args.file, &machine)?;
+    if args.stats {
+        eprint!("{}", stats_text(&compiled));
+    }
+    if args.timing {
+        let t = compiled.timing;
+        eprintln!(
+            "timing: lower {:?}, schedule {:?}, verify {:?}, emit {:?}",
+            t.lower, t.schedule, t.verify, t.emit
+        );
+    }
+    let bytes: Vec<u8> = match args.emit {
+        Emit::Schedule => schedule_text(&compiled).into_bytes(),
+        Emit::Json => {
+            let mut s = json(&compiled).to_string();
+            s.push('\n');
+            s.into_bytes()
+        }
+        Emit::Dot => {
+            let dag = dag::build(&program)
+                .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
+            let (dag, _) = opt::optimise(&dag);
+            dag.to_dot().into_bytes()
+        }
+        Emit::Bytecode if args.output.is_some() => bytecode::encode(&compiled.bytecode),
+        Emit::Bytecode | Emit::Asm => bytecode::text::disassemble(&compiled.bytecode).into_bytes(),
+    };
+    output::emit(args.output.as_deref(), &bytes)
+}
+
+/// Every stage's schedule, the output stage marked when there are several.
+pub fn schedule_text(c: &Compiled) -> String {
+    let mut out = String::new();
+    let several = c.schedules.len() > 1;
+    for (i, s) in c.schedules.iter().enumerate() {
+        if several {
+            let role = if i == c.scalar.output { "output stage" } else { "feeds texgen" };
+            let _ = writeln!(out, "== stage {} of {}: `{}` ({role})", i + 1, c.schedules.len(), s.stage);
+        }
+        out.push_str(&s.text());
+        if several && i + 1 < c.schedules.len() {
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// The SPEC fields for the whole program (sums over stages, which run one after the
+/// other on a processing element; registers is the peak of any stage), every bundle
+/// tagged with its stage, and each stage's full schedule.
+pub fn json(c: &Compiled) -> serde_json::Value {
+    let sum = |f: &dyn Fn(&texshade_compiler::sched::Schedule) -> u32| -> u32 {
+        c.schedules.iter().map(f).sum()
+    };
+    let mut bundles = Vec::new();
+    let mut stages = Vec::new();
+    for (i, s) in c.schedules.iter().enumerate() {
+        let v: serde_json::Value = serde_json::to_value(s).unwrap_or(serde_json::Value::Null);
+        if let Some(bs) = v.get("bundles").and_then(|b| b.as_array()) {
+            for b in bs {
+                let mut b = b.clone();
+                if let Some(o) = b.as_object_mut() {
+                    o.insert("stage".into(), serde_json::json!(i));
+                }
+                bundles.push(b);
+            }
+        }
+        stages.push(v);
+    }
+    serde_json::json!({
+        "ii": sum(&|s| s.ii),
+        "ii_lower_bound": sum(&|s| s.ii_lower_bound),
+        "length": sum(&|s| s.length),
+        "length_lower_bound": sum(&|s| s.length_lower_bound),
+        "registers": c.schedules.iter().map(|s| s.registers).max().unwrap_or(0),
+        "registers_used": c.schedules.iter().map(|s| s.registers_used).max().unwrap_or(0),
+        "passes": sum(&|s| s.passes),
+        "ops": c.scalar.stages.iter().map(|s| s.op_count()).sum::<usize>(),
+        "bundles": bundles,
+        "stages": stages,
+    })
+}
+
+fn stats_text(c: &Compiled) -> String {
+    let mut out = String::from("optimisation passes:\n");
+    for p in &c.stats {
+        let _ = writeln!(
+            out,
+            "  {:<16} removed {:>4} in {} run{}{}",
+            p.pass,
+            p.removed,
+            p.runs,
+            if p.runs == 1 { "" } else { "s" },
+            if p.lanes > 0 { format!(", {} dead lanes", p.lanes) } else { String::new() }
+        );
+    }
+    for s in &c.scalar.stages {
+        let _ = writeln!(
+            out,
+            "  stage {}: {} scalar ops, {} inputs, {} constants",
+            s.name,
+            s.op_count(),
+            s.inputs.len(),
+            s.consts.len()
+        );
+    }
+    out
+}

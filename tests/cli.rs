@@ -1,0 +1,229 @@
+//! The command line from outside: the shapes SPEC section 4 fixes, exit statuses, errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn texshade(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_texshade"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+const FIG2_INPUTS: &[&str] = &[
+    "--texture",
+    "a=0.5,0.5,0.5,1",
+    "--texture",
+    "b=0.5,0.5,0.5,1",
+    "--texture",
+    "c=0.75,0.75,0.75,1",
+    "--texture",
+    "d=0.875,0.875,0.875,1",
+    "--light",
+    "0=0.125,0.125,0.125,1",
+];
+
+fn eval(file: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["eval", file];
+    args.extend_from_slice(FIG2_INPUTS);
+    args.extend_from_slice(extra);
+    texshade(&args)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("texshade-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn eval_prints_four_numbers_with_six_decimals() {
+    let o = eval("tests/shaders/fig2.tsh", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Alpha: a*b = 0.5, C = 0.5, D = 0.75: 0.5 + 0.375 -> 0.875 * 1 * 8 -> 1.
+    assert_eq!(stdout(&o).trim(), "0.625000 0.625000 0.625000 1.000000");
+}
+
+#[test]
+fn all_three_forms_and_both_engines_agree() {
+    let mut seen = Vec::new();
+    for file in [
+        "tests/shaders/fig2.tsh",
+        "tests/shaders/fig2.paper",
+        "tests/shaders/fig2-expr.tsh",
+    ] {
+        for engine in ["naive", "vm"] {
+            let o = eval(file, &["--engine", engine, "--json"]);
+            assert!(o.status.success(), "{file} {engine}: {}", stderr(&o));
+            seen.push(stdout(&o));
+        }
+    }
+    assert!(seen.windows(2).all(|w| w[0] == w[1]), "{seen:?}");
+    assert_eq!(seen[0].trim(), r#"{"rgba":[0.625,0.625,0.625,1.0]}"#);
+}
+
+#[test]
+fn a_texture_named_without_a_value_samples_as_zero() {
+    let o = texshade(&["eval", "tests/shaders/fig2.tsh", "--texture", "a", "--light", "0=1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // a = b = 0; c = d = 0 -> C = D = -1: C*D = 1; E0 = 1; << 3 -> 1.
+    assert_eq!(stdout(&o).trim(), "1.000000 1.000000 1.000000 1.000000");
+}
+
+#[test]
+fn malformed_option_values_are_usage_errors() {
+    for bad in [
+        &["--texture", "a=1,2"][..],
+        &["--texture", "a=x,0,0,0"],
+        &["--texture", "=1"],
+        &["--light", "one=1,1,1,1"],
+        &["--texcoord", "0=1,1"],
+        &["--param", "p"],
+        &["--color", "1,1,1"],
+        &["--engine", "gpu"],
+    ] {
+        let mut args = vec!["eval", "tests/shaders/fig2.tsh"];
+        args.extend_from_slice(bad);
+        let o = texshade(&args);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("error"), "{bad:?}: {}", stderr(&o));
+    }
+    let o = texshade(&["frobnicate"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = texshade(&[]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn a_shader_with_errors_exits_1_with_diagnostics() {
+    let path = scratch("bad.tsh");
+    std::fs::write(&path, "shader s\n  texture a 0\n  modulat\n  add\nend\n").unwrap();
+    let o = texshade(&["eval", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(err.contains("unknown instruction"), "{err}");
+    assert!(err.contains("bad.tsh:3:3"), "{err}");
+    assert!(err.contains("^^^^^^^"), "{err}");
+    assert!(stdout(&o).is_empty());
+}
+
+#[test]
+fn missing_and_non_utf8_files_are_errors_not_panics() {
+    let o = texshade(&["check", "tests/shaders/no-such-file.tsh"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("cannot read"));
+    let path = scratch("binary.tsh");
+    std::fs::write(&path, b"shader s\n\xff\xfe\nend\n").unwrap();
+    let o = texshade(&["check", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("not UTF-8"), "{}", stderr(&o));
+}
+
+#[test]
+fn check_summarises_the_program() {
+    let o = texshade(&["check", "tests/shaders/bump-env.tsh"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("ok: 2 stages, 5 inputs, 9 instructions"), "{out}");
+    assert!(out.contains("stage env (output)"), "{out}");
+}
+
+#[test]
+fn compile_json_has_the_spec_fields() {
+    let o = texshade(&["compile", "tests/shaders/fig2.tsh", "--emit", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    for key in [
+        "ii",
+        "ii_lower_bound",
+        "length",
+        "length_lower_bound",
+        "registers",
+        "passes",
+        "bundles",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    // Five distinct inputs on the default machine: II >= 5 x 4 / 1.
+    assert_eq!(v["ii_lower_bound"], 20);
+    assert!(v["ii"].as_u64().unwrap() >= 20);
+    assert!(v["bundles"].as_array().unwrap().len() > 0);
+}
+
+#[test]
+fn compile_schedule_shows_summary_timeline_and_pressure() {
+    let o = texshade(&["compile", "tests/shaders/fig2.tsh"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for needle in ["II", "length", "registers", "timeline", "resource pressure", "---10--"] {
+        assert!(out.contains(needle), "missing {needle}:\n{out}");
+    }
+}
+
+#[test]
+fn compile_bytecode_round_trips_through_the_loader() {
+    let path = scratch("fig2.tsbc");
+    let o = texshade(&[
+        "compile",
+        "tests/shaders/fig2.tsh",
+        "--emit",
+        "bytecode",
+        "-o",
+        path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&path).unwrap();
+    let bc = texshade::vm::bytecode::decode(&bytes).expect("valid bytecode");
+    assert_eq!(texshade::vm::bytecode::encode(&bc), bytes);
+    // No temporary file is left beside the output.
+    let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap())
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn a_malformed_machine_file_is_a_clear_error() {
+    let path = scratch("bad-machine.toml");
+    for (text, needle) in [
+        ("issue_slots = 0\n", "issue_slots"),
+        ("register_banks = 0\n", "register_banks"),
+        ("bogus = 3\n", "bogus"),
+        ("issue_slots = \"four\"\n", "issue_slots"),
+    ] {
+        std::fs::write(&path, text).unwrap();
+        let o = texshade(&[
+            "compile",
+            "tests/shaders/fig2.tsh",
+            "--machine",
+            path.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{text}");
+        assert!(stderr(&o).contains(needle), "{text}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn compile_dot_is_graphviz() {
+    let o = texshade(&["compile", "tests/shaders/bump-env.tsh", "--emit", "dot"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).starts_with("digraph"));
+}
+
+#[test]
+fn corpus_files_exist() {
+    assert!(Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/shaders/fig2.paper")
+        .exists());
+}
