@@ -12,6 +12,7 @@
 //! order as the naive interpreter, so results agree bit for bit.
 
 pub mod load;
+pub mod lowp;
 
 use std::ops::Range;
 

@@ -1,0 +1,561 @@
+//! lowp: the batched executor in 16-bit fixed point.
+//!
+//! It runs the same [`Loaded`] program as the highp [`super::Vm`], with every slot a lane
+//! array of `i16` in **Q2.13** (value = integer / 2^13, range [-4, 4), one ulp
+//! `u = 2^-13`). Finished values live in [-1, 1] (integers -8192..=8192); the two extra
+//! integer bits are headroom for the raw intermediates of scalarised `dot3`/`dot4`/`lerp`
+//! (partial sums up to 3 in magnitude, `1 - t` up to 2). Inside an op everything is
+//! computed in `i32` at Q.26 (the exact product of two Q.13 values), so the shift state
+//! never needs storage headroom: `x * 2^s` followed by the clamp is one rounding right
+//! shift by `13 - s` (5..=21 bits) and a clamp to [-8192, 8192]. No i16 operands can
+//! overflow the i32: |a*b + (c << 13)| <= 2^30 + 2^28, |(a + b) << 13| <= 2^29.
+//!
+//! Inputs are converted at fetch: clamped exactly as highp clamps them, then rounded to
+//! the nearest multiple of `u` (ties to even). The fragment colour is converted back
+//! exactly (`x / 2^13`) and goes through the same [0, 1] output rule as highp.
+//!
+//! # Error bound (against the highp result), per op
+//!
+//! Write `e_x` for a bound on |lowp(x) - highp(x)| and `M_x` for a bound on |highp(x)|.
+//!
+//! * An input or param: `e = u/2` (clamp, then round to nearest). A constant `c`: the
+//!   exact |round(c) - c| (0 for 1, 0.5, -0.5, ...).
+//! * The exact real result of the op on the lowp operands (lowp computes it exactly in
+//!   Q.26) differs from the same op on the highp operands by at most `P`:
+//!   add/sub `e_a + e_b`; mul `M_a e_b + M_b e_a + e_a e_b`; mad that plus `e_c`;
+//!   neg/abs/mov `e_a`; min/max `max(e_a, e_b)` (both are 1-Lipschitz).
+//! * highp rounds its f32 result: at most `rho = 2^-24 R` per rounding for a raw result
+//!   of magnitude at most `R` (one rounding, two for mad; neg/abs/min/max/mov are exact),
+//!   plus `2^-140` for subnormal underflow.
+//! * The shift by `s` multiplies the accumulated error by `2^s` (the f32 multiply by
+//!   `2^s` is exact); lowp then rounds once to the Q.13 grid, adding at most `u/2`
+//!   (none when the op's result is already on the grid: add/sub/neg/abs/min/max/mov with
+//!   `s >= 0`). The clamp is 1-Lipschitz, so it does not increase the error, and two
+//!   clamped values differ by at most 2.
+//!
+//! So a finishing op gives `e = min(2, 2^s (P + rho) + round)`, a raw one
+//! `e = P + rho + round` (with no shift; its stored magnitude must stay below 4, which
+//! [`Tracked::fits_raw`] checks). The output rule `max(clamp(x), 0)` is 1-Lipschitz.
+//! Comparisons and `select` are discontinuous: a rounding error can flip them, so
+//! [`Tracked::of_op`] gives them only the trivial bound (a flipped result), and the
+//! compiler's eligibility check refuses them. Dependent texture lookups are refused for
+//! the same reason (a texture is not Lipschitz), and depths (unbounded) have no Q2.13 form.
+//!
+//! # Performance
+//!
+//! Every op is one branch-free loop over [`BATCH`] lanes of `i16`, widened to `i32`
+//! inside; the finish (rounding shift, clamp) is the same code for every op, with the
+//! shift amount and the clamp bounds decided once at construction.
+
+use std::ops::Range;
+
+use super::load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, ZERO};
+use super::{load, BatchInputs, Lanes4, BATCH};
+use crate::bytecode::Bytecode;
+use crate::ops::{Cmp, ScalarOp};
+use crate::value::{clamp, fragment_component, Shift};
+
+/// Fractional bits of the storage format.
+pub const FRAC_BITS: u32 = 13;
+
+/// 1.0 in Q2.13.
+pub const ONE: i16 = 1 << FRAC_BITS;
+
+/// One ulp of the format: 2^-13.
+pub const ULP: f64 = 1.0 / ONE as f64;
+
+/// One value per fragment of a batch, in Q2.13.
+pub type QLane = [i16; BATCH];
+
+/// The largest magnitude a raw (unclamped) intermediate may have: i16::MAX in Q2.13.
+pub const RAW_LIMIT: f64 = i16::MAX as f64 / ONE as f64;
+
+/// Nearest Q2.13 value of a colour component, after the highp clamp (ties to even).
+#[inline(always)]
+pub fn quantize(x: f32) -> i16 {
+    // Adding 1.5 * 2^23 leaves the rounded integer in the low mantissa bits: exact
+    // round-to-nearest-even for |y| <= 2^22, and only integer work after it.
+    const MAGIC: f32 = 12_582_912.0;
+    let y = clamp(x) * ONE as f32 + MAGIC;
+    (y.to_bits() as i32 - MAGIC.to_bits() as i32) as i16
+}
+
+/// Nearest Q2.13 value of any f32 (a constant), saturating at the ends of the format;
+/// NaN gives 0.
+pub fn quantize_wide(x: f32) -> i16 {
+    if x.is_nan() {
+        return 0;
+    }
+    let y = (x as f64 * ONE as f64).round_ties_even();
+    y.clamp(i16::MIN as f64, i16::MAX as f64) as i16
+}
+
+/// The value of a Q2.13 integer, exactly.
+#[inline(always)]
+pub fn dequantize(q: i16) -> f32 {
+    q as f32 * (1.0 / ONE as f32)
+}
+
+// ---------------------------------------------------------------- the error bound
+
+/// What the bound analysis knows about one value: `|highp| <= mag` and
+/// `|lowp - highp| <= err`. Computed in f64; every step rounds the other way only in
+/// the last bits, far below the terms it adds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tracked {
+    pub mag: f64,
+    pub err: f64,
+}
+
+const F32_ROUND: f64 = 1.0 / (1u64 << 24) as f64;
+const UNDERFLOW: f64 = 7.174648137343064e-43; // 2^-140
+
+impl Tracked {
+    /// The zero of an absent component: exact.
+    pub const ZERO: Tracked = Tracked { mag: 0.0, err: 0.0 };
+
+    /// A colour input or a param: clamped to [-1, 1], rounded to nearest.
+    pub const INPUT: Tracked = Tracked {
+        mag: 1.0,
+        err: ULP / 2.0,
+    };
+
+    /// A constant preloaded as [`quantize_wide`] does it.
+    pub fn constant(c: f32) -> Tracked {
+        if !c.is_finite() {
+            return Tracked {
+                mag: f64::INFINITY,
+                err: f64::INFINITY,
+            };
+        }
+        let q = quantize_wide(c) as f64 * ULP;
+        Tracked {
+            mag: (c as f64).abs(),
+            err: (q - c as f64).abs(),
+        }
+    }
+
+    /// Whether a raw intermediate with this bound is stored without saturating.
+    pub fn fits_raw(self) -> bool {
+        self.mag + self.err < RAW_LIMIT
+    }
+
+    /// The bound of `op` on operands bounded by `args` (the first `op.arity()` are read),
+    /// finished under `shift` (`None`: a raw intermediate). See the module doc.
+    pub fn of_op(op: ScalarOp, shift: Option<Shift>, args: [Tracked; 3]) -> Tracked {
+        let [a, b, c] = args;
+        // (P, R, highp roundings, lowp result on the Q.13 grid before the shift)
+        let (p, r, roundings, on_grid) = match op {
+            ScalarOp::Add | ScalarOp::Sub => (a.err + b.err, a.mag + b.mag, 1.0, true),
+            ScalarOp::Mul => (
+                a.mag * b.err + b.mag * a.err + a.err * b.err,
+                a.mag * b.mag,
+                1.0,
+                false,
+            ),
+            ScalarOp::Mad => (
+                a.mag * b.err + b.mag * a.err + a.err * b.err + c.err,
+                a.mag * b.mag + c.mag,
+                2.0,
+                false,
+            ),
+            ScalarOp::Neg | ScalarOp::Abs | ScalarOp::Mov => (a.err, a.mag, 0.0, true),
+            ScalarOp::Min | ScalarOp::Max => (a.err.max(b.err), a.mag.max(b.mag), 0.0, true),
+            // Discontinuous: any error may flip the result (0 <-> 1, or a <-> b).
+            ScalarOp::Cmp(_) => (
+                if a.err > 0.0 || b.err > 0.0 { 1.0 } else { 0.0 },
+                1.0,
+                0.0,
+                true,
+            ),
+            ScalarOp::Select => {
+                let flip = if c.err > 0.0 { a.mag + b.mag } else { 0.0 };
+                (a.err.max(b.err) + flip, a.mag.max(b.mag), 0.0, true)
+            }
+        };
+        let rho = roundings * (r * F32_ROUND + UNDERFLOW);
+        match shift {
+            None => {
+                let round = if on_grid { 0.0 } else { ULP / 2.0 };
+                Tracked {
+                    mag: r,
+                    err: p + rho + round,
+                }
+            }
+            Some(s) => {
+                let f = s.factor() as f64;
+                let round = if on_grid && s.get() >= 0 {
+                    0.0
+                } else {
+                    ULP / 2.0
+                };
+                Tracked {
+                    mag: (r * f).min(1.0),
+                    err: (f * (p + rho) + round).min(2.0),
+                }
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------- the engine
+
+/// One lane op with its finish decided: the Q.26 result is shifted right by `k` with
+/// rounding and clamped to `lo..=hi`.
+#[derive(Clone, Copy, Debug)]
+struct QOp {
+    op: ScalarOp,
+    dst: u32,
+    src: [u32; 3],
+    k: u32,
+    lo: i32,
+    hi: i32,
+}
+
+impl QOp {
+    fn new(op: &LaneOp) -> QOp {
+        let (k, lo, hi) = match op.finish {
+            Finish::Raw => (FRAC_BITS, i16::MIN as i32, i16::MAX as i32),
+            Finish::Clamp => (FRAC_BITS, -(ONE as i32), ONE as i32),
+            Finish::Scale(f) => {
+                // The factor is 2^s; read s from the exponent (defensively clamped).
+                let s = ((f.to_bits() >> 23) & 0xff) as i32 - 127;
+                let s = s.clamp(Shift::MIN as i32, Shift::MAX as i32);
+                ((FRAC_BITS as i32 - s) as u32, -(ONE as i32), ONE as i32)
+            }
+        };
+        QOp {
+            op: op.op,
+            dst: op.dst,
+            src: op.src,
+            k,
+            lo,
+            hi,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct QStage {
+    ops: Vec<QOp>,
+}
+
+/// A loaded program in lowp, ready to run on any number of fragments.
+#[derive(Clone, Debug)]
+pub struct LowpVm {
+    loaded: Loaded,
+    stages: Vec<QStage>,
+}
+
+/// Per-thread working memory: one Q2.13 lane array per slot.
+pub struct LowpScratch {
+    slots: Vec<QLane>,
+}
+
+impl LowpVm {
+    pub fn new(bc: &Bytecode) -> LowpVm {
+        LowpVm::from_loaded(load(bc))
+    }
+
+    pub fn from_loaded(loaded: Loaded) -> LowpVm {
+        let n = loaded.slot_count;
+        let stages = loaded
+            .stages
+            .iter()
+            .map(|s| QStage {
+                ops: s
+                    .ops
+                    .iter()
+                    // Ops writing nowhere have no effect; sources are below the
+                    // destination (load's invariant), anything else reads zero.
+                    .filter(|op| op.dst != ZERO && (op.dst as usize) < n)
+                    .map(|op| {
+                        let mut q = QOp::new(op);
+                        for s in &mut q.src {
+                            if *s >= q.dst {
+                                *s = ZERO;
+                            }
+                        }
+                        q
+                    })
+                    .collect(),
+            })
+            .collect();
+        LowpVm { loaded, stages }
+    }
+
+    pub fn loaded(&self) -> &Loaded {
+        &self.loaded
+    }
+
+    /// Working memory for one thread, with constants and params in place.
+    pub fn scratch(&self, inputs: &dyn BatchInputs) -> LowpScratch {
+        let mut slots = vec![[0; BATCH]; self.loaded.slot_count.max(1)];
+        for &(s, v) in &self.loaded.consts {
+            if let Some(slot) = slots.get_mut(s as usize) {
+                *slot = [quantize_wide(v); BATCH];
+            }
+        }
+        for &(s, p, c) in &self.loaded.params {
+            if let Some(slot) = slots.get_mut(s as usize) {
+                *slot = [quantize(inputs.param(p)[c as usize & 3]); BATCH];
+            }
+        }
+        slots[ZERO as usize] = [0; BATCH];
+        LowpScratch { slots }
+    }
+
+    /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]).
+    pub fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+        let mut scratch = self.scratch(inputs);
+        self.run_with(&mut scratch, inputs, frags, out);
+    }
+
+    /// As [`LowpVm::run`], reusing `scratch` (made by [`LowpVm::scratch`]).
+    pub fn run_with(
+        &self,
+        scratch: &mut LowpScratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        let n = frags.len().min(out.len());
+        let mut done = 0;
+        let mut tmp: Box<Lanes4> = Box::new([[0.0; BATCH]; 4]);
+        let mut coords: Box<Lanes4> = Box::new([[0.0; BATCH]; 4]);
+        while done < n {
+            let m = (n - done).min(BATCH);
+            let start = frags.start + done;
+            self.batch(
+                scratch,
+                inputs,
+                start..start + m,
+                &mut out[done..done + m],
+                &mut coords,
+                &mut tmp,
+            );
+            done += m;
+        }
+    }
+
+    /// Shade `out.len()` fragments starting at fragment 0 over the rayon pool.
+    pub fn run_parallel(&self, inputs: &dyn BatchInputs, out: &mut [[f32; 4]]) {
+        use rayon::prelude::*;
+        const CHUNK: usize = BATCH * 16;
+        out.par_chunks_mut(CHUNK).enumerate().for_each_init(
+            || self.scratch(inputs),
+            |scratch, (i, chunk)| {
+                let start = i * CHUNK;
+                self.run_with(scratch, inputs, start..start + chunk.len(), chunk);
+            },
+        );
+    }
+
+    fn batch(
+        &self,
+        scratch: &mut LowpScratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+        coords: &mut Lanes4,
+        tmp: &mut Lanes4,
+    ) {
+        let slots = &mut scratch.slots;
+        for (stage, qstage) in self.loaded.stages.iter().zip(&self.stages) {
+            for inp in &stage.inputs {
+                fetch(inp.fetch, slots, inputs, frags.clone(), coords, tmp);
+                for (c, s) in inp.slots.iter().enumerate() {
+                    if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
+                        quantize_lane(&tmp[c], dst);
+                    }
+                }
+            }
+            for op in &qstage.ops {
+                exec(op, slots);
+            }
+        }
+        let Some(result) = self
+            .loaded
+            .stages
+            .get(self.loaded.output)
+            .and_then(|s| s.results.first())
+        else {
+            return;
+        };
+        let lanes = result.map(|s| slots.get(s as usize).unwrap_or(&slots[0]));
+        for (i, px) in out.iter_mut().enumerate() {
+            for c in 0..4 {
+                px[c] = fragment_component(dequantize(lanes[c][i]));
+            }
+        }
+    }
+}
+
+fn quantize_lane(src: &[f32; BATCH], dst: &mut QLane) {
+    for (d, &x) in dst.iter_mut().zip(src) {
+        *d = quantize(x);
+    }
+}
+
+fn dequantize_lane(src: &QLane, dst: &mut [f32; BATCH]) {
+    for (d, &q) in dst.iter_mut().zip(src) {
+        *d = dequantize(q);
+    }
+}
+
+fn gather(
+    slots: &[QLane],
+    c: CoordSlots,
+    inputs: &dyn BatchInputs,
+    frags: Range<usize>,
+    out: &mut Lanes4,
+) {
+    match c {
+        CoordSlots::Set(k) => inputs.coord_set(k, frags, out),
+        CoordSlots::Slots(s) => {
+            for i in 0..4 {
+                dequantize_lane(slots.get(s[i] as usize).unwrap_or(&slots[0]), &mut out[i]);
+            }
+        }
+    }
+}
+
+/// Fetch one input into `tmp` as f32 (quantized by the caller). Depths, which have no
+/// Q2.13 form, come through clamped like colours: such programs are not lowp-eligible.
+fn fetch(
+    f: Fetch,
+    slots: &[QLane],
+    inputs: &dyn BatchInputs,
+    frags: Range<usize>,
+    coords: &mut Lanes4,
+    tmp: &mut Lanes4,
+) {
+    match f {
+        Fetch::Texture {
+            tex,
+            depth,
+            coords: c,
+        } => {
+            gather(slots, c, inputs, frags.clone(), coords);
+            if depth {
+                inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
+            } else {
+                inputs.sample(tex, coords, frags, tmp);
+            }
+        }
+        Fetch::TexCoord(c) => gather(slots, c, inputs, frags, tmp),
+        Fetch::Depth(c) => {
+            gather(slots, c, inputs, frags, coords);
+            for i in 0..BATCH {
+                tmp[0][i] = coords[2][i] / coords[3][i];
+            }
+        }
+        Fetch::Lighting(l) => inputs.light(l, frags, tmp),
+        Fetch::Color => inputs.color(frags, tmp),
+    }
+}
+
+/// The finish of every op: `f(i)` is lane i's exact result in Q.26.
+#[inline(always)]
+fn finish_lanes(dst: &mut QLane, op: &QOp, f: impl Fn(usize) -> i32) {
+    let (k, lo, hi) = (op.k, op.lo, op.hi);
+    let half = 1i32 << (k - 1);
+    for (i, d) in dst.iter_mut().enumerate() {
+        *d = ((f(i) + half) >> k).clamp(lo, hi) as i16;
+    }
+}
+
+#[inline(always)]
+fn wide(x: i16) -> i32 {
+    (x as i32) << FRAC_BITS
+}
+
+#[inline(always)]
+fn truth(c: bool) -> i32 {
+    wide(ONE) * c as i32
+}
+
+/// Run one op over all lanes; sources are below the destination (see [`LowpVm::from_loaded`]).
+#[inline]
+fn exec(op: &QOp, slots: &mut [QLane]) {
+    let d = op.dst as usize;
+    let (lo, hi) = slots.split_at_mut(d);
+    let dst = &mut hi[0];
+    let src = |i: usize| -> &QLane { &lo[op.src[i] as usize] };
+    let (a, b, c) = (src(0), src(1), src(2));
+    match op.op {
+        ScalarOp::Mov => finish_lanes(dst, op, |i| wide(a[i])),
+        ScalarOp::Add => finish_lanes(dst, op, |i| (a[i] as i32 + b[i] as i32) << FRAC_BITS),
+        ScalarOp::Sub => finish_lanes(dst, op, |i| (a[i] as i32 - b[i] as i32) << FRAC_BITS),
+        ScalarOp::Mul => finish_lanes(dst, op, |i| a[i] as i32 * b[i] as i32),
+        ScalarOp::Mad => finish_lanes(dst, op, |i| a[i] as i32 * b[i] as i32 + wide(c[i])),
+        ScalarOp::Neg => finish_lanes(dst, op, |i| -wide(a[i])),
+        ScalarOp::Min => finish_lanes(dst, op, |i| wide(a[i].min(b[i]))),
+        ScalarOp::Max => finish_lanes(dst, op, |i| wide(a[i].max(b[i]))),
+        ScalarOp::Abs => finish_lanes(dst, op, |i| wide(a[i]).abs()),
+        ScalarOp::Cmp(cmp) => match cmp {
+            Cmp::Lt => finish_lanes(dst, op, |i| truth(a[i] < b[i])),
+            Cmp::Le => finish_lanes(dst, op, |i| truth(a[i] <= b[i])),
+            Cmp::Gt => finish_lanes(dst, op, |i| truth(a[i] > b[i])),
+            Cmp::Ge => finish_lanes(dst, op, |i| truth(a[i] >= b[i])),
+            Cmp::Eq => finish_lanes(dst, op, |i| truth(a[i] == b[i])),
+            Cmp::Ne => finish_lanes(dst, op, |i| truth(a[i] != b[i])),
+        },
+        ScalarOp::Select => finish_lanes(dst, op, |i| wide(if c[i] > 0 { a[i] } else { b[i] })),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantize_rounds_to_nearest_after_the_clamp() {
+        assert_eq!(quantize(1.0), ONE);
+        assert_eq!(quantize(-1.0), -ONE);
+        assert_eq!(quantize(7.0), ONE);
+        assert_eq!(quantize(f32::NEG_INFINITY), -ONE);
+        assert_eq!(quantize(f32::NAN), 0);
+        assert_eq!(quantize(0.5), ONE / 2);
+        assert_eq!(quantize(1.5 / ONE as f32), 2); // tie to even
+        assert_eq!(quantize(2.5 / ONE as f32), 2);
+        assert_eq!(quantize(-0.3), -2458);
+        for i in -8192..=8192 {
+            let x = i as f32 / ONE as f32;
+            assert_eq!(quantize(x), i as i16);
+            assert!((dequantize(quantize(x + 0.4 * ULP as f32)) - x).abs() <= ULP as f32 / 2.0);
+        }
+        assert_eq!(quantize_wide(3.0), 3 * ONE);
+        assert_eq!(quantize_wide(100.0), i16::MAX);
+        assert_eq!(quantize_wide(f32::NAN), 0);
+    }
+
+    #[test]
+    fn finish_decodes_the_shift_from_the_factor() {
+        let op = |finish| LaneOp {
+            op: ScalarOp::Add,
+            finish,
+            dst: 1,
+            src: [0; 3],
+        };
+        for s in -8..=8 {
+            let sh = Shift::new(s).unwrap();
+            let q = QOp::new(&op(Finish::Scale(sh.factor())));
+            assert_eq!(q.k as i32, 13 - s);
+        }
+        assert_eq!(QOp::new(&op(Finish::Raw)).hi, i16::MAX as i32);
+        assert_eq!(QOp::new(&op(Finish::Clamp)).k, 13);
+    }
+
+    #[test]
+    fn one_op_bounds() {
+        let i = Tracked::INPUT;
+        let s0 = Some(Shift::ZERO);
+        let add = Tracked::of_op(ScalarOp::Add, s0, [i, i, i]);
+        assert!(add.err >= ULP && add.err < ULP * 1.001);
+        let mul = Tracked::of_op(ScalarOp::Mul, Shift::new(3), [i, i, i]);
+        assert!(mul.err > 8.0 * ULP && mul.err < 8.6 * ULP);
+        assert_eq!(Tracked::constant(-0.5).err, 0.0);
+        assert!(Tracked::constant(0.3).err <= ULP / 2.0);
+    }
+}
