@@ -46,7 +46,11 @@ fn slot(v: &mut Vec<Option<Columns4>>, i: usize, capacity: usize) {
 
 impl FragmentBatch {
     /// An empty batch with the columns `needs` asks for (and `textures` texture slots).
-    pub fn with_needs(needs: &crate::needs::Needs, textures: usize, capacity: usize) -> FragmentBatch {
+    pub fn with_needs(
+        needs: &crate::needs::Needs,
+        textures: usize,
+        capacity: usize,
+    ) -> FragmentBatch {
         let mut b = FragmentBatch {
             x: Vec::with_capacity(capacity),
             y: Vec::with_capacity(capacity),

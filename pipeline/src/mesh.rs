@@ -35,11 +35,17 @@ impl Mesh {
             }
         }
         if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
-            return Err(format!("positions[{i}] is not finite: {:?}", self.positions[i].to_array()));
+            return Err(format!(
+                "positions[{i}] is not finite: {:?}",
+                self.positions[i].to_array()
+            ));
         }
         for (what, bad) in [
             ("normals", self.normals.iter().position(|v| !v.is_finite())),
-            ("tangents", self.tangents.iter().position(|v| !v.is_finite())),
+            (
+                "tangents",
+                self.tangents.iter().position(|v| !v.is_finite()),
+            ),
             ("uvs", self.uvs.iter().position(|v| !v.is_finite())),
         ] {
             if let Some(i) = bad {
@@ -80,7 +86,8 @@ impl Mesh {
         for j in 0..=n {
             for i in 0..=n {
                 let (u, v) = (i as f32 / n as f32, j as f32 / n as f32);
-                m.positions.push(Vec3::new(u * 2.0 - 1.0, 0.0, 1.0 - v * 2.0));
+                m.positions
+                    .push(Vec3::new(u * 2.0 - 1.0, 0.0, 1.0 - v * 2.0));
                 m.normals.push(Vec3::Y);
                 m.tangents.push(Vec3::X);
                 m.uvs.push(Vec2::new(u, v));
@@ -146,7 +153,11 @@ impl Mesh {
                 let u = i as f32 / cols as f32;
                 let phi = u * std::f32::consts::TAU;
                 // u increases towards -z at phi = 90 degrees: east seen from above +y.
-                let p = Vec3::new(theta.cos() * phi.cos(), theta.sin(), -theta.cos() * phi.sin());
+                let p = Vec3::new(
+                    theta.cos() * phi.cos(),
+                    theta.sin(),
+                    -theta.cos() * phi.sin(),
+                );
                 m.positions.push(p);
                 m.normals.push(p.normalize_or(Vec3::Y));
                 m.tangents.push(Vec3::new(-phi.sin(), 0.0, -phi.cos()));

@@ -103,7 +103,10 @@ pub struct Layout {
 
 impl Layout {
     pub fn coord_offset(&self, set: u32) -> Option<usize> {
-        self.coords.iter().find(|&&(s, _)| s == set).map(|&(_, o)| o)
+        self.coords
+            .iter()
+            .find(|&&(s, _)| s == set)
+            .map(|&(_, o)| o)
     }
 }
 

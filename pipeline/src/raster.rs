@@ -85,8 +85,14 @@ impl Tri {
     /// Edge i (opposite vertex i) at pixel centre (px, py).
     fn edges(&self, px: u32, py: u32) -> [i64; 3] {
         let p = [px as i64 * ONE + HALF, py as i64 * ONE + HALF];
-        let e = |a: [i64; 2], b: [i64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
-        [e(self.v[1], self.v[2]), e(self.v[2], self.v[0]), e(self.v[0], self.v[1])]
+        let e = |a: [i64; 2], b: [i64; 2]| {
+            (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+        };
+        [
+            e(self.v[1], self.v[2]),
+            e(self.v[2], self.v[0]),
+            e(self.v[0], self.v[1]),
+        ]
     }
 
     fn covers(&self, e: &[i64; 3]) -> bool {
@@ -163,7 +169,12 @@ fn clip_polygon(mut poly: Vec<ClipVertex>) -> Vec<ClipVertex> {
                 let t = da / (da - db);
                 out.push(ClipVertex {
                     pos: a.pos + (b.pos - a.pos) * t,
-                    vary: a.vary.iter().zip(&b.vary).map(|(x, y)| x + (y - x) * t).collect(),
+                    vary: a
+                        .vary
+                        .iter()
+                        .zip(&b.vary)
+                        .map(|(x, y)| x + (y - x) * t)
+                        .collect(),
                 });
             }
         }
@@ -188,12 +199,16 @@ fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Opti
         let iw = 1.0 / p.w;
         let x = (p.x * iw + 1.0) * 0.5 * width as f32;
         let y = (p.y * iw + 1.0) * 0.5 * height as f32;
-        v[i] = [(x * ONE as f32).round() as i64, (y * ONE as f32).round() as i64];
+        v[i] = [
+            (x * ONE as f32).round() as i64,
+            (y * ONE as f32).round() as i64,
+        ];
         z[i] = ((p.z * iw + 1.0) * 0.5).clamp(0.0, 1.0);
         inv_w[i] = iw;
     }
     let mut order = [0usize, 1, 2];
-    let area = (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
+    let area =
+        (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
     if area == 0 {
         return None;
     }
@@ -222,7 +237,10 @@ fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Opti
     let lo = |m: i64| (m - HALF).div_euclid(ONE) + i64::from((m - HALF).rem_euclid(ONE) != 0);
     let hi = |m: i64| (m - HALF).div_euclid(ONE);
     let (x0, y0) = (lo(min(0)).max(0), lo(min(1)).max(0));
-    let (x1, y1) = (hi(max(0)).min(width as i64 - 1), hi(max(1)).min(height as i64 - 1));
+    let (x1, y1) = (
+        hi(max(0)).min(width as i64 - 1),
+        hi(max(1)).min(height as i64 - 1),
+    );
     if x0 > x1 || y0 > y1 {
         return None;
     }
@@ -256,7 +274,12 @@ fn setup_all(draws: &[Draw], materials: &[RasterMaterial], width: u32, height: u
             }
             let poly = clip_polygon(t.map(vertex).to_vec());
             for k in 1..poly.len().saturating_sub(1) {
-                if let Some(tri) = setup([&poly[0], &poly[k], &poly[k + 1]], width, height, d.material) {
+                if let Some(tri) = setup(
+                    [&poly[0], &poly[k], &poly[k + 1]],
+                    width,
+                    height,
+                    d.material,
+                ) {
                     tris.push(tri);
                 }
             }
@@ -396,7 +419,11 @@ fn push_fragment(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, x: u3
     let l = t.barycentrics(&e);
     let stride = mat.layout.stride;
     let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
-    let inv_d = if d.is_finite() && d != 0.0 { 1.0 / d } else { 0.0 };
+    let inv_d = if d.is_finite() && d != 0.0 {
+        1.0 / d
+    } else {
+        0.0
+    };
     let at = |off: usize| {
         let n = l[0] * t.vary[off] + l[1] * t.vary[stride + off] + l[2] * t.vary[2 * stride + off];
         n * inv_d
@@ -429,11 +456,14 @@ fn push_fragment(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, x: u3
         let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
         let (ddx, ddy) = (dd(&dlx), dd(&dly));
         for &(tex, set, w, h) in &mat.lod_textures {
-            let Some(off) = mat.layout.coord_offset(set) else { continue };
+            let Some(off) = mat.layout.coord_offset(set) else {
+                continue;
+            };
             // da/dx = (dN/dx - a dD/dx) / D for the perspective-correct a = N / D.
             let grad = |c: usize, g: &[f32; 3], dg: f32| {
                 let o = off + c;
-                let dn = g[0] * t.vary[o] + g[1] * t.vary[stride + o] + g[2] * t.vary[2 * stride + o];
+                let dn =
+                    g[0] * t.vary[o] + g[1] * t.vary[stride + o] + g[2] * t.vary[2 * stride + o];
                 (dn - at(o) * dg) * inv_d
             };
             let rho_x = (grad(0, &dlx, ddx) * w as f32).hypot(grad(1, &dlx, ddx) * h as f32);
@@ -461,7 +491,11 @@ mod tests {
         }
     }
 
-    fn material<'a>(engine: &'a dyn ShadeEngine, needs: &'a Needs, layout: &'a Layout) -> RasterMaterial<'a> {
+    fn material<'a>(
+        engine: &'a dyn ShadeEngine,
+        needs: &'a Needs,
+        layout: &'a Layout,
+    ) -> RasterMaterial<'a> {
         RasterMaterial {
             engine,
             needs,
@@ -476,7 +510,14 @@ mod tests {
         ClipMesh {
             clip: pts
                 .iter()
-                .map(|p| Vec4::new(p[0] / width as f32 * 2.0 - 1.0, p[1] / height as f32 * 2.0 - 1.0, 0.0, 1.0))
+                .map(|p| {
+                    Vec4::new(
+                        p[0] / width as f32 * 2.0 - 1.0,
+                        p[1] / height as f32 * 2.0 - 1.0,
+                        0.0,
+                        1.0,
+                    )
+                })
                 .collect(),
             varyings: pts.iter().flat_map(|_| [1.0, 0.0, 0.0, 1.0]).collect(),
             triangles: tris,
@@ -498,8 +539,19 @@ mod tests {
         let (needs, layout) = needs0();
         let mut count = vec![0u32; (width * height) as usize];
         for m in meshes {
-            let draws = [Draw { mesh: m, material: 0 }];
-            let (fb, _) = draw(width, height, [0.0; 4], false, &draws, &[material(&Ones, &needs, &layout)]).unwrap();
+            let draws = [Draw {
+                mesh: m,
+                material: 0,
+            }];
+            let (fb, _) = draw(
+                width,
+                height,
+                [0.0; 4],
+                false,
+                &draws,
+                &[material(&Ones, &needs, &layout)],
+            )
+            .unwrap();
             for (c, p) in count.iter_mut().zip(&fb.rgba8) {
                 *c += (p[0] == 255) as u32;
             }
@@ -562,7 +614,12 @@ mod tests {
             .iter()
             .zip(ws)
             .map(|(p, w)| {
-                Vec4::new((p[0] / width as f32 * 2.0 - 1.0) * w, (p[1] / height as f32 * 2.0 - 1.0) * w, 0.0, w)
+                Vec4::new(
+                    (p[0] / width as f32 * 2.0 - 1.0) * w,
+                    (p[1] / height as f32 * 2.0 - 1.0) * w,
+                    0.0,
+                    w,
+                )
             })
             .collect();
         let mesh = ClipMesh {
@@ -585,7 +642,10 @@ mod tests {
             height,
             [0.0; 4],
             true,
-            &[Draw { mesh: &mesh, material: 0 }],
+            &[Draw {
+                mesh: &mesh,
+                material: 0,
+            }],
             &[material(&Capture, &needs, &layout)],
         )
         .unwrap();
@@ -626,8 +686,25 @@ mod tests {
         let near = mk(-0.5, 0.25);
         let far = mk(0.5, 1.0);
         let (needs, layout) = needs0();
-        let draws = [Draw { mesh: &near, material: 0 }, Draw { mesh: &far, material: 0 }];
-        let (fb, stats) = draw(w, h, [0.0; 4], false, &draws, &[material(&Ones, &needs, &layout)]).unwrap();
+        let draws = [
+            Draw {
+                mesh: &near,
+                material: 0,
+            },
+            Draw {
+                mesh: &far,
+                material: 0,
+            },
+        ];
+        let (fb, stats) = draw(
+            w,
+            h,
+            [0.0; 4],
+            false,
+            &draws,
+            &[material(&Ones, &needs, &layout)],
+        )
+        .unwrap();
         assert!(fb.rgba8.iter().all(|p| p[0] == 64), "{:?}", fb.rgba8);
         assert_eq!(stats.fragments, 16);
     }

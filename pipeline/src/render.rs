@@ -103,9 +103,15 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Rendered, RenderErr
             material: o.material,
         })
         .collect();
-    let (framebuffer, stats) =
-        raster::draw(width, height, scene.background, opts.keep_f32, &draws, &materials)
-            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+    let (framebuffer, stats) = raster::draw(
+        width,
+        height,
+        scene.background,
+        opts.keep_f32,
+        &draws,
+        &materials,
+    )
+    .map_err(|e| RenderError(format!("shading failed: {e}")))?;
     Ok(Rendered {
         framebuffer,
         stats,

@@ -198,9 +198,25 @@ pub struct CameraSpec {
 impl CameraSpec {
     pub fn camera(&self, aspect: f32) -> Camera {
         if self.orthographic {
-            Camera::orthographic(self.eye, self.target, self.up, self.height, aspect, self.near, self.far)
+            Camera::orthographic(
+                self.eye,
+                self.target,
+                self.up,
+                self.height,
+                aspect,
+                self.near,
+                self.far,
+            )
         } else {
-            Camera::perspective(self.eye, self.target, self.up, self.fov_y, aspect, self.near, self.far)
+            Camera::perspective(
+                self.eye,
+                self.target,
+                self.up,
+                self.fov_y,
+                aspect,
+                self.near,
+                self.far,
+            )
         }
     }
 }
@@ -284,20 +300,33 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         .collect::<Result<Vec<_>, _>>()?;
     let mut textures = BTreeMap::new();
     for (name, t) in &f.textures {
-        textures.insert(name.clone(), Arc::new(resolve_texture(&format!("textures.{name}"), t, dir)?));
+        textures.insert(
+            name.clone(),
+            Arc::new(resolve_texture(&format!("textures.{name}"), t, dir)?),
+        );
     }
     let mut materials = Vec::new();
     let mut material_index = BTreeMap::new();
     for (name, m) in &f.materials {
         let at = format!("materials.{name}");
         material_index.insert(name.clone(), materials.len());
-        materials.push(resolve_material(&at, name, m, dir, &textures, lights.len())?);
+        materials.push(resolve_material(
+            &at,
+            name,
+            m,
+            dir,
+            &textures,
+            lights.len(),
+        )?);
     }
     let mut objects = Vec::new();
     for (i, o) in f.objects.iter().enumerate() {
         let at = format!("objects[{i}]");
         let Some(&material) = material_index.get(&o.material) else {
-            return err(format!("{at}.material"), format!("no material named `{}`", o.material));
+            return err(
+                format!("{at}.material"),
+                format!("no material named `{}`", o.material),
+            );
         };
         objects.push(resolve_object(&at, o, material)?);
     }
@@ -314,7 +343,10 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
 
 pub fn check_size(at: &str, width: u32, height: u32) -> Result<(), SceneError> {
     if width == 0 || height == 0 || width > MAX_SIZE || height > MAX_SIZE {
-        return err(at, format!("{width}x{height} is not a valid size (each side 1 to {MAX_SIZE})"));
+        return err(
+            at,
+            format!("{width}x{height} is not a valid size (each side 1 to {MAX_SIZE})"),
+        );
     }
     Ok(())
 }
@@ -323,7 +355,12 @@ fn resolve_camera(c: &CameraDef) -> Result<CameraSpec, SceneError> {
     let orthographic = match c.kind.as_deref().unwrap_or("perspective") {
         "perspective" => false,
         "orthographic" => true,
-        k => return err("camera.kind", format!("`{k}` is not a camera kind (perspective, orthographic)")),
+        k => {
+            return err(
+                "camera.kind",
+                format!("`{k}` is not a camera kind (perspective, orthographic)"),
+            )
+        }
     };
     let eye = Vec3::from(finite("camera.eye", c.eye)?);
     let target = Vec3::from(finite("camera.target", c.target)?);
@@ -337,16 +374,26 @@ fn resolve_camera(c: &CameraDef) -> Result<CameraSpec, SceneError> {
     }
     let fov_y = c.fov_y.unwrap_or(45.0);
     if !(fov_y > 0.0 && fov_y < 180.0) {
-        return err("camera.fov_y", format!("{fov_y} is not in (0, 180) degrees"));
+        return err(
+            "camera.fov_y",
+            format!("{fov_y} is not in (0, 180) degrees"),
+        );
     }
     let height = c.height.unwrap_or(2.0);
     if !(height > 0.0 && height.is_finite()) {
         return err("camera.height", format!("{height} must be positive"));
     }
     let (near, far) = (c.near.unwrap_or(0.1), c.far.unwrap_or(100.0));
-    let near_ok = if orthographic { near.is_finite() } else { near > 0.0 };
+    let near_ok = if orthographic {
+        near.is_finite()
+    } else {
+        near > 0.0
+    };
     if !near_ok || !far.is_finite() || far <= near {
-        return err("camera.near", format!("near {near} and far {far} need 0 < near < far (orthographic: near < far)"));
+        return err(
+            "camera.near",
+            format!("near {near} and far {far} need 0 < near < far (orthographic: near < far)"),
+        );
     }
     Ok(CameraSpec {
         orthographic,
@@ -371,11 +418,22 @@ fn resolve_light(at: &str, l: &LightDef) -> Result<Light, SceneError> {
             None => return err(at, "a directional light needs `direction`"),
         },
         "constant" => LightKind::Constant,
-        k => return err(format!("{at}.kind"), format!("`{k}` is not a light kind (point, directional, constant)")),
+        k => {
+            return err(
+                format!("{at}.kind"),
+                format!("`{k}` is not a light kind (point, directional, constant)"),
+            )
+        }
     };
-    let attenuation = finite(&format!("{at}.attenuation"), l.attenuation.unwrap_or([1.0, 0.0, 0.0]))?;
+    let attenuation = finite(
+        &format!("{at}.attenuation"),
+        l.attenuation.unwrap_or([1.0, 0.0, 0.0]),
+    )?;
     if attenuation.iter().any(|&k| k < 0.0) || attenuation.iter().all(|&k| k == 0.0) {
-        return err(format!("{at}.attenuation"), "k0, k1, k2 must be >= 0 and not all 0");
+        return err(
+            format!("{at}.attenuation"),
+            "k0, k1, k2 must be >= 0 and not all 0",
+        );
     }
     Ok(Light {
         kind,
@@ -384,7 +442,12 @@ fn resolve_light(at: &str, l: &LightDef) -> Result<Light, SceneError> {
     })
 }
 
-fn choice<T: Copy>(at: &str, value: Option<&str>, default: T, options: &[(&str, T)]) -> Result<T, SceneError> {
+fn choice<T: Copy>(
+    at: &str,
+    value: Option<&str>,
+    default: T,
+    options: &[(&str, T)],
+) -> Result<T, SceneError> {
     let Some(v) = value else { return Ok(default) };
     match options.iter().find(|(n, _)| *n == v) {
         Some(&(_, t)) => Ok(t),
@@ -412,29 +475,52 @@ fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, Scen
         &format!("{at}.filter"),
         t.filter.as_deref(),
         Filter::Bilinear,
-        &[("nearest", Filter::Nearest), ("bilinear", Filter::Bilinear), ("trilinear", Filter::Trilinear)],
+        &[
+            ("nearest", Filter::Nearest),
+            ("bilinear", Filter::Bilinear),
+            ("trilinear", Filter::Trilinear),
+        ],
     )?;
-    let wrap = choice(&format!("{at}.wrap"), t.wrap.as_deref(), Wrap::Repeat, &[("repeat", Wrap::Repeat), ("clamp", Wrap::Clamp)])?;
+    let wrap = choice(
+        &format!("{at}.wrap"),
+        t.wrap.as_deref(),
+        Wrap::Repeat,
+        &[("repeat", Wrap::Repeat), ("clamp", Wrap::Clamp)],
+    )?;
     match (&t.file, &t.procedural) {
         (Some(file), None) => {
-            for (field, set) in [("size", t.size.is_some()), ("cells", t.cells.is_some()), ("colors", t.colors.is_some())] {
+            for (field, set) in [
+                ("size", t.size.is_some()),
+                ("cells", t.cells.is_some()),
+                ("colors", t.colors.is_some()),
+            ] {
                 if set {
-                    return err(format!("{at}.{field}"), "only procedural textures take this field");
+                    return err(
+                        format!("{at}.{field}"),
+                        "only procedural textures take this field",
+                    );
                 }
             }
             let path: PathBuf = dir.join(file);
-            Texture::load_png(&path, format, filter, wrap).map_err(|e| SceneError(format!("{at}.file: {e}")))
+            Texture::load_png(&path, format, filter, wrap)
+                .map_err(|e| SceneError(format!("{at}.file: {e}")))
         }
         (None, Some(kind)) => {
             let [w, h] = t.size.unwrap_or([256, 256]);
-            let colors = t.colors.clone().unwrap_or_else(|| vec![[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]]);
+            let colors = t
+                .colors
+                .clone()
+                .unwrap_or_else(|| vec![[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]]);
             for (i, c) in colors.iter().enumerate() {
                 finite(&format!("{at}.colors[{i}]"), *c)?;
             }
             let two = |colors: &[[f32; 4]]| -> Result<[[f32; 4]; 2], SceneError> {
                 match colors {
                     [a, b] => Ok([*a, *b]),
-                    _ => err(format!("{at}.colors"), format!("needs two colours, got {}", colors.len())),
+                    _ => err(
+                        format!("{at}.colors"),
+                        format!("needs two colours, got {}", colors.len()),
+                    ),
                 }
             };
             let p = match kind.as_str() {
@@ -442,14 +528,24 @@ fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, Scen
                     cells: t.cells.unwrap_or(8),
                     colors: two(&colors)?,
                 },
-                "gradient" => Procedural::Gradient { colors: two(&colors)? },
+                "gradient" => Procedural::Gradient {
+                    colors: two(&colors)?,
+                },
                 "solid" => Procedural::Solid {
                     color: *colors.first().unwrap_or(&[1.0; 4]),
                 },
-                k => return err(format!("{at}.procedural"), format!("`{k}` is not one of checker, gradient, solid")),
+                k => {
+                    return err(
+                        format!("{at}.procedural"),
+                        format!("`{k}` is not one of checker, gradient, solid"),
+                    )
+                }
             };
-            let texels = p.texels(w, h, format).map_err(|e| SceneError(format!("{at}.size: {e}")))?;
-            Texture::new(w, h, texels, format, filter, wrap).map_err(|e| SceneError(format!("{at}: {e}")))
+            let texels = p
+                .texels(w, h, format)
+                .map_err(|e| SceneError(format!("{at}.size: {e}")))?;
+            Texture::new(w, h, texels, format, filter, wrap)
+                .map_err(|e| SceneError(format!("{at}: {e}")))
         }
         _ => err(at, "give exactly one of `file` and `procedural`"),
     }
@@ -461,7 +557,12 @@ fn parse_component(at: &str, s: &str) -> Result<Component, SceneError> {
             return Ok(Component::Constant(k));
         }
     }
-    let parsed = s.split_once('.').and_then(|(a, b)| Some(Component::Dot(Vector::parse(a.trim())?, Vector::parse(b.trim())?)));
+    let parsed = s.split_once('.').and_then(|(a, b)| {
+        Some(Component::Dot(
+            Vector::parse(a.trim())?,
+            Vector::parse(b.trim())?,
+        ))
+    });
     parsed.map_or_else(
         || err(at, format!("`{s}` is neither a number nor a dot product `A.B` of xv yv zv xo yo zo wo wiL t n r b hL")),
         Ok,
@@ -473,15 +574,26 @@ fn resolve_coords(at: &str, c: &CoordDef, lights: usize) -> Result<CoordSet, Sce
         (Some(true), None) => CoordSource::Uv,
         (None, Some(tg)) => {
             if tg.is_empty() || tg.len() > 4 {
-                return err(format!("{at}.texgen"), format!("needs 1 to 4 components, got {}", tg.len()));
+                return err(
+                    format!("{at}.texgen"),
+                    format!("needs 1 to 4 components, got {}", tg.len()),
+                );
             }
-            let mut comps = [Component::Constant(0.0), Component::Constant(0.0), Component::Constant(0.0), Component::Constant(1.0)];
+            let mut comps = [
+                Component::Constant(0.0),
+                Component::Constant(0.0),
+                Component::Constant(0.0),
+                Component::Constant(1.0),
+            ];
             for (i, s) in tg.iter().enumerate() {
                 let comp = parse_component(&format!("{at}.texgen[{i}]"), s)?;
                 if let Component::Dot(a, b) = comp {
                     for l in [a.light(), b.light()].into_iter().flatten() {
                         if l as usize >= lights {
-                            return err(format!("{at}.texgen[{i}]"), format!("light {l} does not exist (the scene has {lights})"));
+                            return err(
+                                format!("{at}.texgen[{i}]"),
+                                format!("light {l} does not exist (the scene has {lights})"),
+                            );
                         }
                     }
                 }
@@ -514,46 +626,79 @@ fn resolve_material(
     let (text, shown) = match (&m.shader, &m.source) {
         (Some(file), None) => {
             let path = dir.join(file);
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| SceneError(format!("{at}.shader: cannot read `{}`: {e}", path.display())))?;
+            let text = std::fs::read_to_string(&path).map_err(|e| {
+                SceneError(format!(
+                    "{at}.shader: cannot read `{}`: {e}",
+                    path.display()
+                ))
+            })?;
             (text, path.display().to_string())
         }
         (None, Some(src)) => (src.clone(), format!("{at}.source")),
-        _ => return err(at, "give exactly one of `shader` (a file) and `source` (inline text)"),
+        _ => {
+            return err(
+                at,
+                "give exactly one of `shader` (a file) and `source` (inline text)",
+            )
+        }
     };
-    let (program, info) = texshade_compiler::front::parse(&text, &Limits::default()).map_err(|diags| {
-        let rendered = texshade_compiler::front::render(&diags, &shown, &text);
-        SceneError(format!("{at}: the shader has errors:\n{rendered}"))
-    })?;
+    let (program, info) =
+        texshade_compiler::front::parse(&text, &Limits::default()).map_err(|diags| {
+            let rendered = texshade_compiler::front::render(&diags, &shown, &text);
+            SceneError(format!("{at}: the shader has errors:\n{rendered}"))
+        })?;
     let mut bound = Vec::with_capacity(program.textures.len());
     for (i, tname) in program.textures.iter().enumerate() {
         let Some(scene_name) = m.textures.get(tname) else {
-            return err(format!("{at}.textures"), format!("the shader samples `{tname}` but no texture is bound to it"));
+            return err(
+                format!("{at}.textures"),
+                format!("the shader samples `{tname}` but no texture is bound to it"),
+            );
         };
         let Some(tex) = textures.get(scene_name) else {
-            return err(format!("{at}.textures.{tname}"), format!("no texture named `{scene_name}`"));
+            return err(
+                format!("{at}.textures.{tname}"),
+                format!("no texture named `{scene_name}`"),
+            );
         };
         let depth = program.texture_kinds.get(i) == Some(&TextureKind::Depth);
         if depth != (tex.format == Format::Depth) {
             return err(
                 format!("{at}.textures.{tname}"),
-                if depth { "the shader declares a depth texture: bind a texture of format depth" } else { "a depth texture can only be bound to a `depth_texture` of the shader" },
+                if depth {
+                    "the shader declares a depth texture: bind a texture of format depth"
+                } else {
+                    "a depth texture can only be bound to a `depth_texture` of the shader"
+                },
             );
         }
         bound.push(Arc::clone(tex));
     }
-    if let Some(extra) = m.textures.keys().find(|k| program.find_texture(k).is_none()) {
-        return err(format!("{at}.textures.{extra}"), "the shader samples no texture of that name");
+    if let Some(extra) = m
+        .textures
+        .keys()
+        .find(|k| program.find_texture(k).is_none())
+    {
+        return err(
+            format!("{at}.textures.{extra}"),
+            "the shader samples no texture of that name",
+        );
     }
     let mut params = vec![[0.0; 4]; program.params.len()];
     for (pname, v) in &m.params {
         let Some(id) = program.find_param(pname) else {
-            return err(format!("{at}.params.{pname}"), "the shader reads no param of that name");
+            return err(
+                format!("{at}.params.{pname}"),
+                "the shader reads no param of that name",
+            );
         };
         params[id.0 as usize] = finite(&format!("{at}.params.{pname}"), *v)?;
     }
     if let Some(missing) = program.params.iter().find(|p| !m.params.contains_key(*p)) {
-        return err(format!("{at}.params"), format!("the shader reads `param {missing}` but no value is given"));
+        return err(
+            format!("{at}.params"),
+            format!("the shader reads `param {missing}` but no value is given"),
+        );
     }
     let coords = m
         .coords
@@ -561,12 +706,29 @@ fn resolve_material(
         .enumerate()
         .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, lights))
         .collect::<Result<Vec<_>, _>>()?;
-    let needs = Needs::of(&program, &info, |t| bound.get(t.0 as usize).is_some_and(|x| x.filter == Filter::Trilinear));
-    if let Some(&set) = needs.coord_sets.iter().find(|&&s| s as usize >= coords.len()) {
-        return err(format!("{at}.coords"), format!("the shader reads coordinate set {set} but only {} are defined", coords.len()));
+    let needs = Needs::of(&program, &info, |t| {
+        bound
+            .get(t.0 as usize)
+            .is_some_and(|x| x.filter == Filter::Trilinear)
+    });
+    if let Some(&set) = needs
+        .coord_sets
+        .iter()
+        .find(|&&s| s as usize >= coords.len())
+    {
+        return err(
+            format!("{at}.coords"),
+            format!(
+                "the shader reads coordinate set {set} but only {} are defined",
+                coords.len()
+            ),
+        );
     }
     if let Some(&l) = needs.lights.iter().find(|&&l| l as usize >= lights) {
-        return err(at, format!("the shader reads `lighting {l}` but the scene has {lights} light(s)"));
+        return err(
+            at,
+            format!("the shader reads `lighting {l}` but the scene has {lights} light(s)"),
+        );
     }
     let lod_textures = needs
         .lod
@@ -603,7 +765,10 @@ fn resolve_object(at: &str, o: &ObjectDef, material: usize) -> Result<Object, Sc
     ];
     if o.mesh != "triangles" {
         if let Some((field, _)) = explicit.iter().find(|(_, set)| *set) {
-            return err(format!("{at}.{field}"), "only `mesh = \"triangles\"` takes vertex data");
+            return err(
+                format!("{at}.{field}"),
+                "only `mesh = \"triangles\"` takes vertex data",
+            );
         }
     }
     let segments = o.segments.unwrap_or(32);
@@ -617,13 +782,24 @@ fn resolve_object(at: &str, o: &ObjectDef, material: usize) -> Result<Object, Sc
             Mesh::torus(major, minor, segments)
         }
         "triangles" => explicit_mesh(at, o)?,
-        m => return err(format!("{at}.mesh"), format!("`{m}` is not one of quad, plane, cube, sphere, torus, triangles")),
+        m => {
+            return err(
+                format!("{at}.mesh"),
+                format!("`{m}` is not one of quad, plane, cube, sphere, torus, triangles"),
+            )
+        }
     };
-    mesh.validate().map_err(|e| SceneError(format!("{at}: {e}")))?;
-    let t = Vec3::from(finite(&format!("{at}.translate"), o.translate.unwrap_or([0.0; 3]))?);
+    mesh.validate()
+        .map_err(|e| SceneError(format!("{at}: {e}")))?;
+    let t = Vec3::from(finite(
+        &format!("{at}.translate"),
+        o.translate.unwrap_or([0.0; 3]),
+    )?);
     let r = finite(&format!("{at}.rotate"), o.rotate.unwrap_or([0.0; 3]))?.map(f32::to_radians);
     let s = Vec3::from(finite(&format!("{at}.scale"), o.scale.unwrap_or([1.0; 3]))?);
-    let model = Mat4::from_translation(t) * Mat4::from_euler(EulerRot::ZYX, r[2], r[1], r[0]) * Mat4::from_scale(s);
+    let model = Mat4::from_translation(t)
+        * Mat4::from_euler(EulerRot::ZYX, r[2], r[1], r[0])
+        * Mat4::from_scale(s);
     Ok(Object {
         mesh,
         model,
@@ -655,10 +831,20 @@ fn explicit_mesh(at: &str, o: &ObjectDef) -> Result<Mesh, SceneError> {
         }
     }
     Ok(Mesh {
-        normals: o.normals.as_ref().map_or(normals, |v| v.iter().map(|&x| Vec3::from(x)).collect()),
-        tangents: o.tangents.as_ref().map_or(vec![Vec3::X; n], |v| v.iter().map(|&x| Vec3::from(x)).collect()),
-        uvs: o.uvs.as_ref().map_or(vec![Vec2::ZERO; n], |v| v.iter().map(|&x| Vec2::from(x)).collect()),
-        colors: o.colors.as_ref().map(|v| v.iter().map(|&x| Vec4::from(x)).collect()),
+        normals: o
+            .normals
+            .as_ref()
+            .map_or(normals, |v| v.iter().map(|&x| Vec3::from(x)).collect()),
+        tangents: o.tangents.as_ref().map_or(vec![Vec3::X; n], |v| {
+            v.iter().map(|&x| Vec3::from(x)).collect()
+        }),
+        uvs: o.uvs.as_ref().map_or(vec![Vec2::ZERO; n], |v| {
+            v.iter().map(|&x| Vec2::from(x)).collect()
+        }),
+        colors: o
+            .colors
+            .as_ref()
+            .map(|v| v.iter().map(|&x| Vec4::from(x)).collect()),
         triangles: triangles.clone(),
         positions,
     })

@@ -243,7 +243,10 @@ impl Texture {
         wrap: Wrap,
     ) -> Result<Texture, TextureError> {
         check_size(width, height)?;
-        let texels = bytes.chunks_exact(4).map(|p| decode_rgba8(p, format)).collect();
+        let texels = bytes
+            .chunks_exact(4)
+            .map(|p| decode_rgba8(p, format))
+            .collect();
         Texture::new(width, height, texels, format, filter, wrap)
     }
 
@@ -265,7 +268,8 @@ impl Texture {
         filter: Filter,
         wrap: Wrap,
     ) -> Result<Texture, TextureError> {
-        let mut reader = image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Png);
+        let mut reader =
+            image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Png);
         let mut limits = image::Limits::default();
         limits.max_image_width = Some(MAX_TEXTURE_SIDE);
         limits.max_image_height = Some(MAX_TEXTURE_SIDE);
@@ -275,7 +279,8 @@ impl Texture {
             .into_dimensions()
             .map_err(|e| TextureError::Decode(e.to_string()))?;
         check_size(w, h)?;
-        let mut reader = image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Png);
+        let mut reader =
+            image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Png);
         reader.limits(limits);
         let img = reader
             .decode()
@@ -304,7 +309,11 @@ impl Texture {
             Filter::Bilinear => base.bilinear(u, v, self.wrap),
             Filter::Trilinear => {
                 let top = (self.levels.len() - 1) as f32;
-                let lod = if lod.is_nan() { 0.0 } else { lod.clamp(0.0, top) };
+                let lod = if lod.is_nan() {
+                    0.0
+                } else {
+                    lod.clamp(0.0, top)
+                };
                 let l0 = lod.floor();
                 let t = lod - l0;
                 let a = self.levels[l0 as usize].bilinear(u, v, self.wrap);
@@ -362,7 +371,12 @@ pub enum Procedural {
 impl Procedural {
     /// Texels of a `width` x `height` image, stored as given (no byte quantisation); a
     /// `stencil` format keeps (1, 1, 1, red).
-    pub fn texels(&self, width: u32, height: u32, format: Format) -> Result<Vec<[f32; 4]>, TextureError> {
+    pub fn texels(
+        &self,
+        width: u32,
+        height: u32,
+        format: Format,
+    ) -> Result<Vec<[f32; 4]>, TextureError> {
         check_size(width, height)?;
         let mut out = Vec::with_capacity(width as usize * height as usize);
         for j in 0..height {
@@ -375,7 +389,11 @@ impl Procedural {
                         colors[((ci + cj) % 2) as usize]
                     }
                     Procedural::Gradient { colors } => {
-                        let t = if width > 1 { i as f32 / (width - 1) as f32 } else { 0.0 };
+                        let t = if width > 1 {
+                            i as f32 / (width - 1) as f32
+                        } else {
+                            0.0
+                        };
                         std::array::from_fn(|c| colors[0][c] * (1.0 - t) + colors[1][c] * t)
                     }
                     Procedural::Solid { color } => *color,
@@ -397,8 +415,15 @@ mod tests {
     fn tex2x2(filter: Filter, wrap: Wrap) -> Texture {
         // Row 0 (v = 0): 0.0, 0.2 ; row 1: 0.4, 0.6 (red channel).
         let t = |r: f32| [r, 0.0, 0.0, 1.0];
-        Texture::new(2, 2, vec![t(0.0), t(0.2), t(0.4), t(0.6)], Format::Float, filter, wrap)
-            .unwrap()
+        Texture::new(
+            2,
+            2,
+            vec![t(0.0), t(0.2), t(0.4), t(0.6)],
+            Format::Float,
+            filter,
+            wrap,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -452,16 +477,32 @@ mod tests {
 
     #[test]
     fn formats_decode_bytes() {
-        assert_eq!(decode_rgba8(&[0, 255, 51, 255], Format::Unsigned), [0.0, 1.0, 0.2, 1.0]);
-        assert_eq!(decode_rgba8(&[0, 255, 0, 255], Format::Signed)[..2], [-1.0, 1.0]);
-        assert_eq!(decode_rgba8(&[51, 0, 0, 0], Format::Stencil), [1.0, 1.0, 1.0, 0.2]);
+        assert_eq!(
+            decode_rgba8(&[0, 255, 51, 255], Format::Unsigned),
+            [0.0, 1.0, 0.2, 1.0]
+        );
+        assert_eq!(
+            decode_rgba8(&[0, 255, 0, 255], Format::Signed)[..2],
+            [-1.0, 1.0]
+        );
+        assert_eq!(
+            decode_rgba8(&[51, 0, 0, 0], Format::Stencil),
+            [1.0, 1.0, 1.0, 0.2]
+        );
     }
 
     #[test]
     fn depth_is_never_filtered() {
         let d = |z: f32| [z, 0.0, 0.0, 1.0];
-        let tx = Texture::new(2, 1, vec![d(0.1), d(0.9)], Format::Depth, Filter::Bilinear, Wrap::Clamp)
-            .unwrap();
+        let tx = Texture::new(
+            2,
+            1,
+            vec![d(0.1), d(0.9)],
+            Format::Depth,
+            Filter::Bilinear,
+            Wrap::Clamp,
+        )
+        .unwrap();
         assert_eq!(tx.sample_depth([0.49, 0.5, 0.0, 1.0]), 0.1);
         assert_eq!(tx.sample_depth([0.51, 0.5, 0.0, 1.0]), 0.9);
     }

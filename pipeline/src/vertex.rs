@@ -129,7 +129,15 @@ pub struct Camera {
 
 impl Camera {
     /// `fov_y` in degrees; OpenGL clip conventions (z in [-w, w]).
-    pub fn perspective(eye: Vec3, target: Vec3, up: Vec3, fov_y: f32, aspect: f32, near: f32, far: f32) -> Camera {
+    pub fn perspective(
+        eye: Vec3,
+        target: Vec3,
+        up: Vec3,
+        fov_y: f32,
+        aspect: f32,
+        near: f32,
+        far: f32,
+    ) -> Camera {
         Camera {
             view: Mat4::look_at_rh(eye, target, up),
             projection: Mat4::perspective_rh_gl(fov_y.to_radians(), aspect, near, far),
@@ -137,7 +145,15 @@ impl Camera {
     }
 
     /// A view volume `height` tall and `height * aspect` wide around the view axis.
-    pub fn orthographic(eye: Vec3, target: Vec3, up: Vec3, height: f32, aspect: f32, near: f32, far: f32) -> Camera {
+    pub fn orthographic(
+        eye: Vec3,
+        target: Vec3,
+        up: Vec3,
+        height: f32,
+        aspect: f32,
+        near: f32,
+        far: f32,
+    ) -> Camera {
         let (h, w) = (height * 0.5, height * 0.5 * aspect);
         Camera {
             view: Mat4::look_at_rh(eye, target, up),
@@ -180,11 +196,19 @@ impl Frame<'_> {
     fn wi(&self, l: u32) -> Vec3 {
         match self.lights.get(l as usize) {
             Some(EyeLight {
-                light: Light { kind: LightKind::Point(_), .. },
+                light:
+                    Light {
+                        kind: LightKind::Point(_),
+                        ..
+                    },
                 at,
             }) => (*at - self.p).normalize_or(self.n),
             Some(EyeLight {
-                light: Light { kind: LightKind::Directional(_), .. },
+                light:
+                    Light {
+                        kind: LightKind::Directional(_),
+                        ..
+                    },
                 at,
             }) => at.normalize_or(self.n),
             _ => self.n,
@@ -192,7 +216,8 @@ impl Frame<'_> {
     }
 
     fn vector(&self, v: Vector) -> Vec3 {
-        let axis = |a: Vec3, fallback: Vec3| self.model_view.transform_vector3(a).normalize_or(fallback);
+        let axis =
+            |a: Vec3, fallback: Vec3| self.model_view.transform_vector3(a).normalize_or(fallback);
         match v {
             Vector::XV => Vec3::X,
             Vector::YV => Vec3::Y,
@@ -335,7 +360,15 @@ mod tests {
             colors: None,
             triangles: vec![],
         };
-        let cam = Camera::perspective(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y, 60.0, 1.0, 0.1, 100.0);
+        let cam = Camera::perspective(
+            Vec3::new(0.0, 0.0, 5.0),
+            Vec3::ZERO,
+            Vec3::Y,
+            60.0,
+            1.0,
+            0.1,
+            100.0,
+        );
         let lights = vec![Light {
             kind: LightKind::Point(Vec3::new(1.0, 3.0, 4.0)),
             intensity: Vec4::new(1.0, 0.5, 0.25, 1.0),
@@ -434,7 +467,13 @@ mod tests {
         mesh.normals[0] = Vec3::ZERO;
         mesh.tangents[0] = Vec3::ZERO;
         let all = [
-            Vector::N, Vector::T, Vector::B, Vector::R, Vector::H(0), Vector::WI(0), Vector::WO,
+            Vector::N,
+            Vector::T,
+            Vector::B,
+            Vector::R,
+            Vector::H(0),
+            Vector::WI(0),
+            Vector::WO,
         ];
         let sets: Vec<CoordSet> = all
             .iter()
@@ -465,7 +504,11 @@ mod tests {
             },
             &layout,
         );
-        assert!(out.varyings.iter().all(|v| v.is_finite()), "{:?}", out.varyings);
+        assert!(
+            out.varyings.iter().all(|v| v.is_finite()),
+            "{:?}",
+            out.varyings
+        );
         // n fell back to z_V, t to a unit vector perpendicular to it.
         assert_eq!(&out.varyings[0..3], &[0.0, 0.0, 1.0]);
         let t = Vec3::from_slice(&out.varyings[4..7]);

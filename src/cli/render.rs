@@ -77,7 +77,11 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
     let ms = out.elapsed.as_secs_f64() * 1e3;
     let frags = out.stats.fragments;
-    let rate = if ms > 0.0 { frags as f64 / (ms * 1e3) } else { 0.0 };
+    let rate = if ms > 0.0 {
+        frags as f64 / (ms * 1e3)
+    } else {
+        0.0
+    };
     eprintln!(
         "{}: {}x{}, {} fragments, {:.1} ms, {:.2} Mfragments/s",
         args.output, out.framebuffer.width, out.framebuffer.height, frags, ms, rate

@@ -1,0 +1,218 @@
+//! End-to-end tests of the rendering pipeline and `texshade render`.
+//!
+//! Golden images live in tests/golden/ and are compared exactly; re-bless them with
+//! `BLESS=1 cargo test --test render`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use texshade_pipeline::{render, RenderOptions, Scene};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn render_png(scene: &Scene, size: (u32, u32)) -> Vec<u8> {
+    let opts = RenderOptions {
+        size: Some(size),
+        ..RenderOptions::default()
+    };
+    let out = render(scene, &opts).expect("renders");
+    assert!(out.stats.fragments > 0);
+    out.framebuffer.encode_png().expect("encodes")
+}
+
+/// Compare the decoded pixels with the golden PNG (or write it under BLESS=1).
+fn golden(name: &str, png: &[u8]) {
+    let path = root().join("tests/golden").join(name);
+    if std::env::var_os("BLESS").is_some() {
+        std::fs::write(&path, png).unwrap();
+        return;
+    }
+    let want = image::load_from_memory(
+        &std::fs::read(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (run with BLESS=1 to create it)", path.display())),
+    )
+    .unwrap()
+    .into_rgba8();
+    let got = image::load_from_memory(png).unwrap().into_rgba8();
+    assert_eq!(got.dimensions(), want.dimensions());
+    let diff = got
+        .pixels()
+        .zip(want.pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(
+        diff, 0,
+        "{name}: {diff} pixels differ from the golden image"
+    );
+}
+
+#[test]
+fn default_scene_matches_golden() {
+    let scene = Scene::default_scene().unwrap();
+    golden("default-64.png", &render_png(&scene, (64, 64)));
+}
+
+#[test]
+fn peer_scene_matches_golden() {
+    let scene = Scene::load(&root().join("examples/scenes/peer-fig2.toml")).unwrap();
+    golden("peer-fig2-64.png", &render_png(&scene, (64, 64)));
+}
+
+#[test]
+fn output_does_not_depend_on_the_thread_count() {
+    let scene = Scene::default_scene().unwrap();
+    let with = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| render_png(&scene, (64, 48)))
+    };
+    assert_eq!(with(1), with(2));
+}
+
+fn bad_scene(text: &str) -> String {
+    let dir = root().join("examples/scenes");
+    match Scene::parse(text, &dir, "bad.toml") {
+        Ok(_) => panic!("accepted a bad scene"),
+        Err(e) => e.0,
+    }
+}
+
+const CAMERA: &str = "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n";
+const MATERIAL: &str = "[materials.m]\nsource = \"shader s\\n  color\\nend\\n\"\n";
+
+#[test]
+fn bad_scenes_give_clear_errors() {
+    let e = bad_scene(&format!("{CAMERA}[textures.t]\nfile = \"no-such.png\"\n"));
+    assert!(
+        e.contains("textures.t.file") && e.contains("no-such.png"),
+        "{e}"
+    );
+
+    let e = bad_scene(&format!("{CAMERA}colour = 3\n"));
+    assert!(e.contains("unknown field") && e.contains("colour"), "{e}");
+
+    let e = bad_scene(&format!(
+        "{CAMERA}{MATERIAL}[[objects]]\nmesh = \"triangles\"\nmaterial = \"m\"\n\
+         positions = [[0.0, 0.0, 0.0], [nan, 0.0, 0.0], [0.0, 1.0, 0.0]]\ntriangles = [[0, 1, 2]]\n"
+    ));
+    assert!(
+        e.contains("objects[0]") && e.contains("positions[1]"),
+        "{e}"
+    );
+
+    let e = bad_scene(&format!(
+        "{CAMERA}[textures.t]\nprocedural = \"checker\"\nsize = [100000, 100000]\n"
+    ));
+    assert!(e.contains("textures.t") && e.contains("too large"), "{e}");
+
+    let e = bad_scene(&format!(
+        "{CAMERA}[materials.m]\nsource = \"shader s\\n  texture a 0\\nend\\n\"\n"
+    ));
+    assert!(
+        e.contains("materials.m.textures") && e.contains("`a`"),
+        "{e}"
+    );
+
+    let e = bad_scene(&format!(
+        "{CAMERA}[materials.m]\nsource = \"shader s\\n  lighting 0\\nend\\n\"\n"
+    ));
+    assert!(e.contains("lighting 0"), "{e}");
+
+    let e = bad_scene(&format!(
+        "{CAMERA}[materials.m]\nsource = \"shader s\\n  bogus\\nend\\n\"\n"
+    ));
+    assert!(e.contains("materials.m"), "{e}");
+}
+
+/// A PNG whose header claims 100000 x 100000 pixels (and holds no data).
+fn huge_png() -> Vec<u8> {
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = 0xffff_ffffu32;
+        for &b in bytes {
+            c ^= b as u32;
+            for _ in 0..8 {
+                c = if c & 1 != 0 {
+                    0xedb8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
+    }
+    let chunk = |kind: &[u8], data: &[u8]| {
+        let mut out = (data.len() as u32).to_be_bytes().to_vec();
+        let mut body = kind.to_vec();
+        body.extend_from_slice(data);
+        out.extend_from_slice(&body);
+        out.extend_from_slice(&crc32(&body).to_be_bytes());
+        out
+    };
+    let mut ihdr = Vec::new();
+    ihdr.extend_from_slice(&100_000u32.to_be_bytes());
+    ihdr.extend_from_slice(&100_000u32.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 6, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(chunk(b"IHDR", &ihdr));
+    png.extend(chunk(b"IEND", &[]));
+    png
+}
+
+fn cli(args: &[&str], dir: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_texshade"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn cli_failures_leave_no_output_file() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("huge.png"), huge_png()).unwrap();
+    let scene = format!(
+        "{CAMERA}[textures.t]\nfile = \"huge.png\"\n{MATERIAL}[[objects]]\nmesh = \"quad\"\nmaterial = \"m\"\n"
+    );
+    std::fs::write(dir.path().join("huge.toml"), scene).unwrap();
+    let out = cli(
+        &["render", "huge.toml", "-o", "out.png", "--size", "16x16"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("textures.t.file"), "{err}");
+    assert!(!dir.path().join("out.png").exists());
+
+    let out = cli(&["render", "-o", "out.png", "--size", "16by16"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!dir.path().join("out.png").exists());
+
+    let out = cli(&["render", "missing.toml", "-o", "out.png"], dir.path());
+    assert_eq!(out.status.code(), Some(1));
+    assert!(!dir.path().join("out.png").exists());
+    // Nothing else was left behind either (no temporary files).
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 2);
+}
+
+#[test]
+fn cli_renders_the_default_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = cli(&["render", "-o", "d.png", "--size", "32x24"], dir.path());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("32x24") && err.contains("fragments") && err.contains("Mfragments/s"),
+        "{err}"
+    );
+    let img = image::open(dir.path().join("d.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (32, 24));
+}
