@@ -18,6 +18,7 @@ pub mod compile;
 pub mod dag;
 pub mod emit;
 pub mod front;
+pub mod lowp;
 pub mod machine;
 pub mod opt;
 pub mod regalloc;
