@@ -105,4 +105,3 @@ fn main() -> ExitCode {
         }
     }
 }
-

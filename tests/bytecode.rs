@@ -4,9 +4,9 @@
 use std::path::Path;
 
 use proptest::prelude::*;
+use texshade::compiler::compile;
 use texshade::compiler::front;
 use texshade::compiler::machine::Machine;
-use texshade::compiler::compile;
 use texshade::vm::bytecode::{decode, encode, text};
 use texshade::vm::exec::Vm;
 use texshade::vm::{ConstantInputs, Limits};
@@ -20,7 +20,11 @@ fn corpus_bytecode() -> Vec<(String, Vec<u8>)> {
 fn compile_corpus() -> Vec<(String, Vec<u8>)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/shaders");
     let mut out = Vec::new();
-    let mut paths: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path()).collect();
+    let mut paths: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
     paths.sort();
     for path in paths {
         let src = std::fs::read_to_string(&path).unwrap();
@@ -67,7 +71,9 @@ fn truncations_and_bad_headers_are_errors() {
 fn assembler_errors_name_the_line() {
     let (_, bytes) = corpus_bytecode().remove(0);
     let asm = text::disassemble(&decode(&bytes).unwrap());
-    let broken = asm.replacen("mul.s0", "mul.s9", 1).replacen("add.s0", "frob.s0", 1);
+    let broken = asm
+        .replacen("mul.s0", "mul.s9", 1)
+        .replacen("add.s0", "frob.s0", 1);
     let err = text::assemble(&broken).unwrap_err();
     assert!(err.line > 0, "{err}");
 }

@@ -73,7 +73,14 @@ fn all_three_forms_and_both_engines_agree() {
 
 #[test]
 fn a_texture_named_without_a_value_samples_as_zero() {
-    let o = texshade(&["eval", "tests/shaders/fig2.tsh", "--texture", "a", "--light", "0=1"]);
+    let o = texshade(&[
+        "eval",
+        "tests/shaders/fig2.tsh",
+        "--texture",
+        "a",
+        "--light",
+        "0=1",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // a = b = 0; c = d = 0 -> C = D = -1: C*D = 1; E0 = 1; << 3 -> 1.
     assert_eq!(stdout(&o).trim(), "1.000000 1.000000 1.000000 1.000000");
@@ -133,7 +140,10 @@ fn check_summarises_the_program() {
     let o = texshade(&["check", "tests/shaders/bump-env.tsh"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = stdout(&o);
-    assert!(out.contains("ok: 2 stages, 5 inputs, 9 instructions"), "{out}");
+    assert!(
+        out.contains("ok: 2 stages, 5 inputs, 9 instructions"),
+        "{out}"
+    );
     assert!(out.contains("stage env (output)"), "{out}");
 }
 
@@ -164,7 +174,14 @@ fn compile_schedule_shows_summary_timeline_and_pressure() {
     let o = texshade(&["compile", "tests/shaders/fig2.tsh"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = stdout(&o);
-    for needle in ["II", "length", "registers", "timeline", "resource pressure", "---10--"] {
+    for needle in [
+        "II",
+        "length",
+        "registers",
+        "timeline",
+        "resource pressure",
+        "---10--",
+    ] {
         assert!(out.contains(needle), "missing {needle}:\n{out}");
     }
 }

@@ -67,54 +67,132 @@ fn texture_samples_are_clamped() {
 
 #[test]
 fn texcoord_is_relative_to_base_param_and_clamped() {
-    assert_eq!(top(|s| { s.texcoord(1); }), v(0.5, 0.6, 0.7, 0.8));
-    assert_eq!(top(|s| { s.base_param(2).texcoord(1); }), v(1.0, -1.0, 0.5, 1.0));
+    assert_eq!(
+        top(|s| {
+            s.texcoord(1);
+        }),
+        v(0.5, 0.6, 0.7, 0.8)
+    );
+    assert_eq!(
+        top(|s| {
+            s.base_param(2).texcoord(1);
+        }),
+        v(1.0, -1.0, 0.5, 1.0)
+    );
 }
 
 #[test]
 fn lighting_is_relative_to_base_light() {
-    assert_eq!(top(|s| { s.lighting(0); }), Value::splat(0.25));
-    assert_eq!(top(|s| { s.base_light(1).lighting(0); }), v(0.75, 0.5, 0.25, 1.0));
+    assert_eq!(
+        top(|s| {
+            s.lighting(0);
+        }),
+        Value::splat(0.25)
+    );
+    assert_eq!(
+        top(|s| {
+            s.base_light(1).lighting(0);
+        }),
+        v(0.75, 0.5, 0.25, 1.0)
+    );
 }
 
 #[test]
 fn color_and_params_are_clamped() {
-    assert_eq!(top(|s| { s.color(); }), v(0.2, 0.4, 0.6, 0.8));
-    assert_eq!(top(|s| { s.param("p"); }), v(0.3, -0.3, 1.0, 0.0));
+    assert_eq!(
+        top(|s| {
+            s.color();
+        }),
+        v(0.2, 0.4, 0.6, 0.8)
+    );
+    assert_eq!(
+        top(|s| {
+            s.param("p");
+        }),
+        v(0.3, -0.3, 1.0, 0.0)
+    );
 }
 
 #[test]
 fn constants() {
-    assert_eq!(top(|s| { s.constant1(-0.5); }), Value::splat(-0.5));
-    assert_eq!(top(|s| { s.constant3(0.1, 0.2, 0.3); }), v(0.1, 0.2, 0.3, 1.0));
-    assert_eq!(top(|s| { s.constant4(0.1, 0.2, 0.3, 0.4); }), v(0.1, 0.2, 0.3, 0.4));
-    assert_eq!(top(|s| { s.constant1(3.0); }), Value::ONE);
-    assert_eq!(top(|s| { s.constant4(-3.0, 0.0, 0.0, 0.0); }), v(-1.0, 0.0, 0.0, 0.0));
+    assert_eq!(
+        top(|s| {
+            s.constant1(-0.5);
+        }),
+        Value::splat(-0.5)
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant3(0.1, 0.2, 0.3);
+        }),
+        v(0.1, 0.2, 0.3, 1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant4(0.1, 0.2, 0.3, 0.4);
+        }),
+        v(0.1, 0.2, 0.3, 0.4)
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant1(3.0);
+        }),
+        Value::ONE
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant4(-3.0, 0.0, 0.0, 0.0);
+        }),
+        v(-1.0, 0.0, 0.0, 0.0)
+    );
 }
 
 #[test]
 fn stack_ops() {
     // dup: two copies; adding them doubles.
-    assert_eq!(top(|s| { s.constant1(0.25).dup().add(); }), Value::splat(0.5));
+    assert_eq!(
+        top(|s| {
+            s.constant1(0.25).dup().add();
+        }),
+        Value::splat(0.5)
+    );
     // pop drops the top.
-    assert_eq!(top(|s| { s.constant1(0.1).constant1(0.2).pop(); }), Value::splat(0.1));
+    assert_eq!(
+        top(|s| {
+            s.constant1(0.1).constant1(0.2).pop();
+        }),
+        Value::splat(0.1)
+    );
     // swap: 0.1 0.2 swap sub = 0.2 - 0.1.
     assert_eq!(
-        top(|s| { s.constant1(0.1).constant1(0.5).swap().sub(); }),
+        top(|s| {
+            s.constant1(0.1).constant1(0.5).swap().sub();
+        }),
         Value::splat(0.5 - 0.1)
     );
     // pick 0 is dup; pick 2 copies the third entry.
     assert_eq!(
-        top(|s| { s.constant1(0.1).constant1(0.2).constant1(0.3).pick(2); }),
+        top(|s| {
+            s.constant1(0.1).constant1(0.2).constant1(0.3).pick(2);
+        }),
         Value::splat(0.1)
     );
     // roll 2 moves the third entry to the top: 0.2 0.3 0.1, then sub: 0.3 - 0.1.
     assert_eq!(
-        top(|s| { s.constant1(0.1).constant1(0.2).constant1(0.3).roll(2).sub(); }),
+        top(|s| {
+            s.constant1(0.1).constant1(0.2).constant1(0.3).roll(2).sub();
+        }),
         Value::splat(0.3 - 0.1)
     );
     assert_eq!(
-        top(|s| { s.constant1(0.1).constant1(0.2).constant1(0.3).roll(2).pop().sub(); }),
+        top(|s| {
+            s.constant1(0.1)
+                .constant1(0.2)
+                .constant1(0.3)
+                .roll(2)
+                .pop()
+                .sub();
+        }),
         Value::splat(0.2 - 0.3)
     );
 }
@@ -125,44 +203,142 @@ fn arithmetic() {
         s.texture("a", 0);
     };
     // a = (0.5, 0.25, -0.5, 1), b = 0.5
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).add(); }), v(1.0, 0.75, 0.0, 1.0));
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).sub(); }), v(0.0, -0.25, -1.0, 0.5));
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).modulate(); }), v(0.25, 0.125, -0.25, 0.5));
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).add();
+        }),
+        v(1.0, 0.75, 0.0, 1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).sub();
+        }),
+        v(0.0, -0.25, -1.0, 0.5)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).modulate();
+        }),
+        v(0.25, 0.125, -0.25, 0.5)
+    );
     // mad a b c = a*b + c with c = 0.25
     assert_eq!(
-        top(|s| { a(s); s.texture("b", 0).constant1(0.25).mad(); }),
+        top(|s| {
+            a(s);
+            s.texture("b", 0).constant1(0.25).mad();
+        }),
         v(0.5, 0.375, 0.0, 0.75)
     );
     // lerp a b t = a*(1-t) + b*t with t = 0.25
     assert_eq!(
-        top(|s| { a(s); s.texture("b", 0).constant1(0.25).lerp(); }),
+        top(|s| {
+            a(s);
+            s.texture("b", 0).constant1(0.25).lerp();
+        }),
         v(0.5, 0.3125, -0.25, 0.875)
     );
-    assert_eq!(top(|s| { a(s); s.negate(); }), v(-0.5, -0.25, 0.5, -1.0));
-    assert_eq!(top(|s| { a(s); s.complement(); }), v(0.5, 0.75, 1.0, 0.0));
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).min(); }), v(0.5, 0.25, -0.5, 0.5));
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).max(); }), v(0.5, 0.5, 0.5, 1.0));
-    assert_eq!(top(|s| { a(s); s.abs(); }), v(0.5, 0.25, 0.5, 1.0));
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.negate();
+        }),
+        v(-0.5, -0.25, 0.5, -1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.complement();
+        }),
+        v(0.5, 0.75, 1.0, 0.0)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).min();
+        }),
+        v(0.5, 0.25, -0.5, 0.5)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).max();
+        }),
+        v(0.5, 0.5, 0.5, 1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.abs();
+        }),
+        v(0.5, 0.25, 0.5, 1.0)
+    );
     // dot3 = 0.25 + 0.125 - 0.25 = 0.125; dot4 adds 0.5.
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).dot3(); }), Value::splat(0.125));
-    assert_eq!(top(|s| { a(s); s.texture("b", 0).dot4(); }), Value::splat(0.625));
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).dot3();
+        }),
+        Value::splat(0.125)
+    );
+    assert_eq!(
+        top(|s| {
+            a(s);
+            s.texture("b", 0).dot4();
+        }),
+        Value::splat(0.625)
+    );
 }
 
 #[test]
 fn sums_saturate_at_one() {
     // 0.75 + 0.75 = 1.5 clamps to 1; -0.75 - 0.75 clamps to -1.
-    assert_eq!(top(|s| { s.constant1(0.75).constant1(0.75).add(); }), Value::ONE);
-    assert_eq!(top(|s| { s.constant1(-0.75).constant1(0.75).sub(); }), Value::splat(-1.0));
+    assert_eq!(
+        top(|s| {
+            s.constant1(0.75).constant1(0.75).add();
+        }),
+        Value::ONE
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant1(-0.75).constant1(0.75).sub();
+        }),
+        Value::splat(-1.0)
+    );
 }
 
 #[test]
 fn shift_scales_then_clamps() {
-    assert_eq!(top(|s| { s.constant1(0.1).constant1(0.2).shift(1).add(); }), Value::splat((0.1f32 + 0.2) * 2.0));
-    assert_eq!(top(|s| { s.constant1(0.5).constant1(0.5).shift(-1).modulate(); }), Value::splat(0.125));
-    assert_eq!(top(|s| { s.constant1(0.5).constant1(0.5).shift(3).modulate(); }), Value::ONE);
+    assert_eq!(
+        top(|s| {
+            s.constant1(0.1).constant1(0.2).shift(1).add();
+        }),
+        Value::splat((0.1f32 + 0.2) * 2.0)
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant1(0.5).constant1(0.5).shift(-1).modulate();
+        }),
+        Value::splat(0.125)
+    );
+    assert_eq!(
+        top(|s| {
+            s.constant1(0.5).constant1(0.5).shift(3).modulate();
+        }),
+        Value::ONE
+    );
     // The shift state persists until changed, and does not touch access ops.
     assert_eq!(
-        top(|s| { s.shift(2).constant1(0.1).constant1(0.1).add().constant1(0.25).modulate(); }),
+        top(|s| {
+            s.shift(2)
+                .constant1(0.1)
+                .constant1(0.1)
+                .add()
+                .constant1(0.25)
+                .modulate();
+        }),
         Value::splat(((0.1f32 + 0.1) * 4.0 * 0.25) * 4.0)
     );
 }
@@ -172,13 +348,23 @@ fn an_internal_clamp_changes_the_answer() {
     // (0.75 + 0.75) clamps to 1 before `shift 3 modulate` by 0.1: 1 * 0.1 * 8 = 0.8,
     // where unclamped arithmetic would give 1.5 * 0.1 * 8 = 1.2 -> 1.
     let got = top(|s| {
-        s.constant1(0.75).constant1(0.75).add().constant1(0.1).shift(3).modulate();
+        s.constant1(0.75)
+            .constant1(0.75)
+            .add()
+            .constant1(0.1)
+            .shift(3)
+            .modulate();
     });
     assert_eq!(got, Value::splat(0.1f32 * 8.0));
     // And the other way: a product below the 1/8 step vanishes nowhere, but a sum that
     // exceeds 1 caps the result: 0.5 + 0.75 -> 1, times 0.25 << 1 = 0.5 (not 0.625).
     let got = top(|s| {
-        s.constant1(0.5).constant1(0.75).add().constant1(0.25).shift(1).modulate();
+        s.constant1(0.5)
+            .constant1(0.75)
+            .add()
+            .constant1(0.25)
+            .shift(1)
+            .modulate();
     });
     assert_eq!(got, Value::splat(0.5));
 }
@@ -189,14 +375,56 @@ fn comparisons_are_black_or_white() {
         s.texture("a", 0).texture("b", 0);
     };
     // a = (0.5, 0.25, -0.5, 1) against 0.5
-    assert_eq!(top(|s| { ab(s); s.lt(); }), v(0.0, 1.0, 1.0, 0.0));
-    assert_eq!(top(|s| { ab(s); s.le(); }), v(1.0, 1.0, 1.0, 0.0));
-    assert_eq!(top(|s| { ab(s); s.gt(); }), v(0.0, 0.0, 0.0, 1.0));
-    assert_eq!(top(|s| { ab(s); s.ge(); }), v(1.0, 0.0, 0.0, 1.0));
-    assert_eq!(top(|s| { ab(s); s.eq(); }), v(1.0, 0.0, 0.0, 0.0));
-    assert_eq!(top(|s| { ab(s); s.ne(); }), v(0.0, 1.0, 1.0, 1.0));
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.lt();
+        }),
+        v(0.0, 1.0, 1.0, 0.0)
+    );
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.le();
+        }),
+        v(1.0, 1.0, 1.0, 0.0)
+    );
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.gt();
+        }),
+        v(0.0, 0.0, 0.0, 1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.ge();
+        }),
+        v(1.0, 0.0, 0.0, 1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.eq();
+        }),
+        v(1.0, 0.0, 0.0, 0.0)
+    );
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.ne();
+        }),
+        v(0.0, 1.0, 1.0, 1.0)
+    );
     // The shift applies to comparisons too.
-    assert_eq!(top(|s| { ab(s); s.shift(-1).ne(); }), v(0.0, 0.5, 0.5, 0.5));
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.shift(-1).ne();
+        }),
+        v(0.0, 0.5, 0.5, 0.5)
+    );
 }
 
 #[test]
@@ -204,27 +432,64 @@ fn logic_and_select() {
     let ab = |s: &mut ShaderBuilder<'_>| {
         s.texture("a", 0).texture("b", 0);
     };
-    assert_eq!(top(|s| { ab(s); s.and(); }), v(0.5, 0.25, -0.5, 0.5));
-    assert_eq!(top(|s| { ab(s); s.or(); }), v(0.5, 0.5, 0.5, 1.0));
-    assert_eq!(top(|s| { s.texture("a", 0).not(); }), v(0.5, 0.75, 1.0, 0.0));
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.and();
+        }),
+        v(0.5, 0.25, -0.5, 0.5)
+    );
+    assert_eq!(
+        top(|s| {
+            ab(s);
+            s.or();
+        }),
+        v(0.5, 0.5, 0.5, 1.0)
+    );
+    assert_eq!(
+        top(|s| {
+            s.texture("a", 0).not();
+        }),
+        v(0.5, 0.75, 1.0, 0.0)
+    );
     // select a b m: a where m > 0, else b; m = (0.5, 0, -0.5, 1) from constant4.
     assert_eq!(
-        top(|s| { ab(s); s.constant4(0.5, 0.0, -0.5, 1.0).select(); }),
+        top(|s| {
+            ab(s);
+            s.constant4(0.5, 0.0, -0.5, 1.0).select();
+        }),
         v(0.5, 0.5, 0.5, 1.0)
     );
 }
 
 #[test]
 fn shuffling_moves_values_unchanged() {
-    assert_eq!(top(|s| { s.texture("a", 0).swizzle("abgr"); }), v(1.0, -0.5, 0.25, 0.5));
-    assert_eq!(top(|s| { s.texture("a", 0).swizzle("xxxw"); }), v(0.5, 0.5, 0.5, 1.0));
+    assert_eq!(
+        top(|s| {
+            s.texture("a", 0).swizzle("abgr");
+        }),
+        v(1.0, -0.5, 0.25, 0.5)
+    );
+    assert_eq!(
+        top(|s| {
+            s.texture("a", 0).swizzle("xxxw");
+        }),
+        v(0.5, 0.5, 0.5, 1.0)
+    );
     // mask rb a b: r and b from b (the top), the rest from a.
     assert_eq!(
-        top(|s| { s.texture("a", 0).texture("b", 0).mask("rb"); }),
+        top(|s| {
+            s.texture("a", 0).texture("b", 0).mask("rb");
+        }),
         v(0.5, 0.25, 0.5, 1.0)
     );
     // Shuffling ignores the shift state.
-    assert_eq!(top(|s| { s.shift(3).texture("a", 0).swizzle("rrrr"); }), Value::splat(0.5));
+    assert_eq!(
+        top(|s| {
+            s.shift(3).texture("a", 0).swizzle("rrrr");
+        }),
+        Value::splat(0.5)
+    );
 }
 
 /// A procedural world for the depth and `texgen` tests: texture 0 returns its

@@ -19,7 +19,10 @@ fn corpus() -> Vec<(String, Program)> {
         let src = std::fs::read_to_string(&path).unwrap();
         let (program, _) = front::parse(&src, &Limits::default())
             .unwrap_or_else(|d| panic!("{}: {}", path.display(), d[0].message));
-        out.push((path.file_name().unwrap().to_string_lossy().into_owned(), program));
+        out.push((
+            path.file_name().unwrap().to_string_lossy().into_owned(),
+            program,
+        ));
     }
     out
 }
@@ -87,7 +90,12 @@ fn every_corpus_shader_compiles_on_the_default_machine_or_says_why() {
                 let s = &c.schedules[c.scalar.output];
                 eprintln!(
                     "{name}: ii {} (bound {}) length {} (bound {}) registers {} used {}",
-                    s.ii, s.ii_lower_bound, s.length, s.length_lower_bound, s.registers, s.registers_used
+                    s.ii,
+                    s.ii_lower_bound,
+                    s.length,
+                    s.length_lower_bound,
+                    s.registers,
+                    s.registers_used
                 );
             }
             Err(e) => {

@@ -38,9 +38,15 @@ pub struct Timing {
 #[derive(Clone, Debug)]
 pub enum CompileError {
     Lower(LowerError),
-    Schedule { stage: String, error: SchedError },
+    Schedule {
+        stage: String,
+        error: SchedError,
+    },
     /// The verifier rejected a schedule: a compiler bug, reported rather than emitted.
-    Invalid { stage: String, violation: Violation },
+    Invalid {
+        stage: String,
+        violation: Violation,
+    },
     Emit(EmitError),
 }
 

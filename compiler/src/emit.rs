@@ -50,7 +50,9 @@ pub fn emit(
     let banks: u8 = small(machine.register_banks, "bank count")?;
     let per: u8 = small(machine.registers_per_bank, "registers per bank")?;
     if banks as usize * per as usize > 256 {
-        return Err(EmitError("more than 256 registers per processing element".into()));
+        return Err(EmitError(
+            "more than 256 registers per processing element".into(),
+        ));
     }
     let reg = |r: sched::Reg| Reg(r.bank * per + r.index);
     let latencies = Latencies {
@@ -72,8 +74,8 @@ pub fn emit(
             .iter()
             .enumerate()
             .map(|(i, name)| {
-                let depth =
-                    program.texture_kind(texshade_vm::TexId(i as u16)) == texshade_vm::TextureKind::Depth;
+                let depth = program.texture_kind(texshade_vm::TexId(i as u16))
+                    == texshade_vm::TextureKind::Depth;
                 (name.clone(), depth)
             })
             .collect(),
@@ -188,7 +190,8 @@ fn emit_stage(
         ));
     }
     outs.sort_by_key(|(r, _)| *r);
-    if outs.iter().enumerate().any(|(i, (r, _))| *r as usize != i) || outs.len() != stage.results.len()
+    if outs.iter().enumerate().any(|(i, (r, _))| *r as usize != i)
+        || outs.len() != stage.results.len()
     {
         return Err(EmitError(format!(
             "stage `{}`: {} output transfers for {} results",

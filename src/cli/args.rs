@@ -81,7 +81,10 @@ mod tests {
 
     #[test]
     fn bindings() {
-        assert_eq!(texture("a=1,0,0.5,1").unwrap(), ("a".into(), [1.0, 0.0, 0.5, 1.0]));
+        assert_eq!(
+            texture("a=1,0,0.5,1").unwrap(),
+            ("a".into(), [1.0, 0.0, 0.5, 1.0])
+        );
         assert_eq!(texture("a").unwrap(), ("a".into(), [0.0; 4]));
         assert_eq!(indexed("2=0.5").unwrap(), (2, [0.5; 4]));
         assert!(texture("a=1,2").is_err());

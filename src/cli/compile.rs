@@ -58,7 +58,10 @@ pub fn machine(path: Option<&str>) -> Result<Machine, Failure> {
 }
 
 /// Parse, check and compile `file` for `machine`.
-pub fn compile_file(file: &str, machine: &Machine) -> Result<(Source, Compiled, texshade_vm::Program), Failure> {
+pub fn compile_file(
+    file: &str,
+    machine: &Machine,
+) -> Result<(Source, Compiled, texshade_vm::Program), Failure> {
     let source = Source::read(file)?;
     let (program, _info) = source.program(&machine.limits())?;
     let compiled = compile(&program, machine)
@@ -104,8 +107,18 @@ pub fn schedule_text(c: &Compiled) -> String {
     let several = c.schedules.len() > 1;
     for (i, s) in c.schedules.iter().enumerate() {
         if several {
-            let role = if i == c.scalar.output { "output stage" } else { "feeds texgen" };
-            let _ = writeln!(out, "== stage {} of {}: `{}` ({role})", i + 1, c.schedules.len(), s.stage);
+            let role = if i == c.scalar.output {
+                "output stage"
+            } else {
+                "feeds texgen"
+            };
+            let _ = writeln!(
+                out,
+                "== stage {} of {}: `{}` ({role})",
+                i + 1,
+                c.schedules.len(),
+                s.stage
+            );
         }
         out.push_str(&s.text());
         if several && i + 1 < c.schedules.len() {
@@ -161,7 +174,11 @@ fn stats_text(c: &Compiled) -> String {
             p.removed,
             p.runs,
             if p.runs == 1 { "" } else { "s" },
-            if p.lanes > 0 { format!(", {} dead lanes", p.lanes) } else { String::new() }
+            if p.lanes > 0 {
+                format!(", {} dead lanes", p.lanes)
+            } else {
+                String::new()
+            }
         );
     }
     for s in &c.scalar.stages {

@@ -33,7 +33,11 @@ impl Source {
                 ))
             })?
         };
-        let name = if path == "-" { "<stdin>".to_string() } else { path.to_string() };
+        let name = if path == "-" {
+            "<stdin>".to_string()
+        } else {
+            path.to_string()
+        };
         Ok(Source { name, text })
     }
 

@@ -21,7 +21,11 @@ pub struct DecodeError {
 
 impl fmt::Display for DecodeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "corrupt bytecode at byte {}: {}", self.offset, self.reason)
+        write!(
+            f,
+            "corrupt bytecode at byte {}: {}",
+            self.offset, self.reason
+        )
     }
 }
 

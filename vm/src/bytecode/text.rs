@@ -198,7 +198,10 @@ impl Asm {
         Ok(regs)
     }
     fn cycle(&self, s: Option<&str>) -> A<u16> {
-        match s.and_then(|s| s.strip_prefix('@')).and_then(|s| s.parse().ok()) {
+        match s
+            .and_then(|s| s.strip_prefix('@'))
+            .and_then(|s| s.parse().ok())
+        {
             Some(c) => Ok(c),
             None => self.err(format!("expected @cycle, found `{}`", s.unwrap_or(""))),
         }
