@@ -1,0 +1,19 @@
+//! The paper-listing parser on arbitrary text: a program or diagnostics, never a panic.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use texshade_compiler::front::{concise, paper, render};
+
+fuzz_target!(|data: &[u8]| {
+    let src = String::from_utf8_lossy(data);
+    match paper::parse(&src) {
+        Ok(program) => {
+            let text = program.to_string();
+            let again = concise::parse(&text).expect("the Display form of a parsed program parses");
+            assert_eq!(again.to_string(), text, "Display round trip");
+        }
+        Err(diags) => {
+            let _ = render(&diags, "fuzz.paper", &src);
+        }
+    }
+});
