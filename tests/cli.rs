@@ -166,7 +166,7 @@ fn compile_json_has_the_spec_fields() {
     // Five distinct inputs on the default machine: II >= 5 x 4 / 1.
     assert_eq!(v["ii_lower_bound"], 20);
     assert!(v["ii"].as_u64().unwrap() >= 20);
-    assert!(v["bundles"].as_array().unwrap().len() > 0);
+    assert!(!v["bundles"].as_array().unwrap().is_empty());
 }
 
 #[test]
