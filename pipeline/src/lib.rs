@@ -22,6 +22,7 @@
 //!   shades its fragments in triangle submission order.
 
 pub mod batch;
+pub mod brdf;
 pub mod engine;
 pub mod framebuffer;
 pub mod mesh;

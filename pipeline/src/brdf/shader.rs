@@ -1,0 +1,234 @@
+//! Shaders that reconstruct a factored BRDF (equations 6, 7 and 8), built with the
+//! compiler's [`ProgramBuilder`].
+//!
+//! Coordinate sets: `(s, t)` is set [`G_SET`], `(u, v)` is set [`H_SET`], and the surface's
+//! own texture coordinates (diffuse texture, board) are set [`SURFACE_SET`]. Term `i` of a
+//! BRDF with texture prefix `p` samples `p_g{i}` at set 0 and `p_h{i}` at set 1.
+//!
+//! With `s_i = e_i - K` (see [`super::encode`] for `e_i` and `K`), equation 6 is
+//!
+//! ```text
+//! texture p_g0 0   texture p_h0 1   shift s_0   modulate
+//! texture p_g1 0   texture p_h1 1   shift s_1   modulate   shift 0   add
+//! ...
+//! lighting 0   shift K   modulate
+//! ```
+//!
+//! A term whose `s_i < -8` (negligible, below `2^-8` of the bound) is multiplied at shift
+//! -8 and then by the exact power of two `constant1 2^(s_i + 8)`. Equation 7 adds
+//! `texture diffuse 2` times `constant1 2^(D - K)`, where the diffuse texture stores
+//! `d(x) / 2^D`. Equation 8 forms both sums with a common `K` and blends them with
+//! `texture board 2; swizzle aaaa; lerp` (`(1 - alpha) A + alpha B`; an unsigned board
+//! keeps the lerp a convex combination, so it cannot saturate either).
+
+use texshade_compiler::front::builder::{ProgramBuilder, ShaderBuilder};
+use texshade_vm::Program;
+
+use super::encode::Encoded;
+
+pub const G_SET: u32 = 0;
+pub const H_SET: u32 = 1;
+pub const SURFACE_SET: u32 = 2;
+
+/// The factor textures of one BRDF, as the shader names them.
+#[derive(Clone, Copy, Debug)]
+pub struct Factored<'a> {
+    /// Texture name prefix (an identifier).
+    pub prefix: &'a str,
+    pub encoded: &'a Encoded,
+    /// How many terms to use (at most `encoded.terms.len()`).
+    pub terms: usize,
+}
+
+/// Which reconstruction to build.
+#[derive(Clone, Copy, Debug)]
+pub enum Form<'a> {
+    /// Equation 6: `E_0 sum_i g_i h_i`.
+    Separable(Factored<'a>),
+    /// Equation 7: `E_0 (d(x) + sum_i g_i h_i)`; texture `texture` holds `d / 2^exponent`.
+    Diffuse {
+        brdf: Factored<'a>,
+        texture: &'a str,
+        exponent: i32,
+    },
+    /// Equation 8: `E_0 ((1 - alpha) A + alpha B)`, alpha from `board`'s alpha channel.
+    Blend {
+        a: Factored<'a>,
+        b: Factored<'a>,
+        board: &'a str,
+    },
+}
+
+/// A generated shader: the program, its concise text and the final shift `K`.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    pub program: Program,
+    pub text: String,
+    pub scale_exponent: i32,
+}
+
+/// The name of term `i`'s texture on the `(s, t)` (`'g'`) or `(u, v)` (`'h'`) side.
+pub fn texture_name(prefix: &str, side: char, i: usize) -> String {
+    format!("{prefix}_{side}{i}")
+}
+
+fn ident_ok(name: &str) -> bool {
+    let mut chars = name.chars();
+    chars
+        .next()
+        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+fn check(f: &Factored<'_>) -> Result<(), String> {
+    if !ident_ok(f.prefix) {
+        return Err(format!("`{}` is not an identifier", f.prefix));
+    }
+    if f.terms == 0 || f.terms > f.encoded.terms.len() {
+        return Err(format!(
+            "{} terms asked of a factorisation with {}",
+            f.terms,
+            f.encoded.terms.len()
+        ));
+    }
+    Ok(())
+}
+
+fn bound(f: &Factored<'_>) -> f64 {
+    f.encoded
+        .terms
+        .iter()
+        .take(f.terms)
+        .map(|t| 2f64.powi(t.exponent))
+        .sum()
+}
+
+/// The smallest `K` in `-8..=8` with `2^K >= bound`.
+fn scale_exponent(bound: f64) -> Result<i32, String> {
+    let k = if bound > 0.0 {
+        bound.log2().ceil() as i32
+    } else {
+        -8
+    };
+    if k > 8 {
+        return Err(format!(
+            "the reconstruction reaches {bound}, beyond the shift state's 2^8: lower the cap"
+        ));
+    }
+    Ok(k.max(-8))
+}
+
+/// Emits `shift n` unless the state already is `n`.
+struct Shifter {
+    state: i32,
+}
+
+impl Shifter {
+    fn set(&mut self, s: &mut ShaderBuilder<'_>, n: i32) {
+        if self.state != n {
+            s.shift(n);
+            self.state = n;
+        }
+    }
+}
+
+fn emit_sum(s: &mut ShaderBuilder<'_>, sh: &mut Shifter, f: &Factored<'_>, k: i32) {
+    for (i, term) in f.encoded.terms.iter().take(f.terms).enumerate() {
+        s.texture(&texture_name(f.prefix, 'g', i), G_SET);
+        s.texture(&texture_name(f.prefix, 'h', i), H_SET);
+        let shift = term.exponent - k;
+        if shift >= -8 {
+            sh.set(s, shift);
+            s.modulate();
+        } else {
+            sh.set(s, -8);
+            s.modulate();
+            sh.set(s, 0);
+            s.constant1(2f32.powi(shift + 8)).modulate();
+        }
+        if i > 0 {
+            sh.set(s, 0);
+            s.add();
+        }
+    }
+}
+
+/// Build the shader `name` for `form`.
+pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, String> {
+    if !ident_ok(name) {
+        return Err(format!("`{name}` is not an identifier"));
+    }
+    let total = match form {
+        Form::Separable(f) => {
+            check(f)?;
+            bound(f)
+        }
+        Form::Diffuse {
+            brdf,
+            texture,
+            exponent,
+        } => {
+            check(brdf)?;
+            if !ident_ok(texture) {
+                return Err(format!("`{texture}` is not an identifier"));
+            }
+            if !(-16..=8).contains(exponent) {
+                return Err(format!("diffuse exponent {exponent} is outside -16..=8"));
+            }
+            bound(brdf) + 2f64.powi(*exponent)
+        }
+        Form::Blend { a, b, board } => {
+            check(a)?;
+            check(b)?;
+            if !ident_ok(board) || a.prefix == b.prefix {
+                return Err(format!(
+                    "blend needs an identifier board and two prefixes (`{board}`, `{}`, `{}`)",
+                    a.prefix, b.prefix
+                ));
+            }
+            bound(a).max(bound(b))
+        }
+    };
+    let k = scale_exponent(total)?;
+    let mut builder = ProgramBuilder::new();
+    {
+        let mut s = builder.shader(name);
+        let mut sh = Shifter { state: 0 };
+        match form {
+            Form::Separable(f) => emit_sum(&mut s, &mut sh, f, k),
+            Form::Diffuse {
+                brdf,
+                texture,
+                exponent,
+            } => {
+                emit_sum(&mut s, &mut sh, brdf, k);
+                s.texture(texture, SURFACE_SET);
+                sh.set(&mut s, 0);
+                s.constant1(2f32.powi(exponent - k)).modulate().add();
+            }
+            Form::Blend { a, b, board } => {
+                emit_sum(&mut s, &mut sh, a, k);
+                emit_sum(&mut s, &mut sh, b, k);
+                s.texture(board, SURFACE_SET).swizzle("aaaa");
+                sh.set(&mut s, 0);
+                s.lerp();
+            }
+        }
+        s.lighting(0);
+        sh.set(&mut s, k);
+        s.modulate();
+    }
+    let program = builder.finish().map_err(|diags| {
+        diags
+            .iter()
+            .map(|d| d.message.clone())
+            .collect::<Vec<_>>()
+            .join("; ")
+    })?;
+    let text = program.to_string();
+    Ok(Generated {
+        program,
+        text,
+        scale_exponent: k,
+    })
+}
