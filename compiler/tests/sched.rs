@@ -389,10 +389,11 @@ fn verifier_rejects_overwrites() {
     let (a, b) = span
         .iter()
         .flat_map(|a| span.iter().map(move |b| (a, b)))
-        // Same bank, so that every port count stays as it was.
-        .find(|(a, b)| b.1 > a.1 && b.1 < a.2 && a.3.bank == b.3.bank)
+        // The verifier checks register contents before port counts, so the bank may
+        // differ.
+        .find(|(a, b)| b.1 > a.1 && b.1 < a.2)
         .map(|(a, b)| (*a, *b))
-        .expect("two overlapping lifetimes in one bank");
+        .expect("two overlapping lifetimes");
     for bb in &mut s.bundles {
         for o in &mut bb.ops {
             if o.node == b.0 {

@@ -187,10 +187,14 @@ pub struct Schedule {
     /// Cycles of one fragment.
     pub length: u32,
     pub length_lower_bound: u32,
+    /// What delayed the critical path beyond the bound (`None` when length = bound).
+    pub length_held_by: Option<Resource>,
     /// Peak live scalars in the steady state (MaxLive), preloads included.
     pub registers: u32,
     /// Distinct physical registers the schedule names.
     pub registers_used: u32,
+    /// Why more registers are named than MaxLive + 1 (`None` when within it).
+    pub registers_held_by: Option<Resource>,
     pub passes: u32,
     /// Issued ops / (II x issue slots).
     pub slot_utilisation: f64,
@@ -302,7 +306,7 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
     }
     let step = ii_step(stage, machine);
     let list = modulo::place(stage, machine, None, &bounds)
-        .map_err(|reason| SchedError::DoesNotFit { reason })?;
+        .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
     let cap = list.length.div_ceil(step).max(1) * step;
     let cap = cap.max(bounds.ii);
     let mut raised_by = None;
@@ -315,9 +319,9 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
                         stage, machine, &bounds, &timing, &regs, ii, raised_by,
                     ))
                 }
-                Err(_) => raised_by = Some(Resource::Registers),
+                Err(_) => raised_by = raised_by.or(Some(Resource::Registers)),
             },
-            Err(_) => raised_by = raised_by.or(Some(Resource::Slots)),
+            Err(f) => raised_by = raised_by.or(Some(f.resource)),
         }
         ii += step;
     }
@@ -420,8 +424,10 @@ fn build(
         ii_bounds: bounds.parts.clone(),
         length: timing.length,
         length_lower_bound: bounds.length,
+        length_held_by: timing.length_held_by,
         registers: regs.max_live,
         registers_used: regs.used,
+        registers_held_by: None,
         passes: 1,
         slot_utilisation: stage.nodes.len() as f64 / slots,
         fragments_per_cycle: f64::from(machine.processing_elements) / f64::from(ii),

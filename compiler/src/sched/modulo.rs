@@ -17,7 +17,7 @@
 use std::collections::BTreeMap;
 
 use super::bounds::{input_reads, Bounds};
-use super::{distinct, is_preload};
+use super::{distinct, is_preload, Resource};
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
 
@@ -37,6 +37,8 @@ pub struct Timing {
     /// Cycle of each non-preload value's last read.
     pub last_read: BTreeMap<Operand, u32>,
     pub length: u32,
+    /// What delayed the items on the critical path (`None`: nothing was delayed).
+    pub length_held_by: Option<Resource>,
 }
 
 /// The distinct constants and params a stage reads, in first-use order.
@@ -119,6 +121,12 @@ struct Placer<'a> {
     readers: BTreeMap<Operand, Vec<Vec<Operand>>>,
     pending: BTreeMap<Operand, u32>,
     load: Vec<u32>,
+    /// Rows of the table in which each value is read (committed reads).
+    read_rows: BTreeMap<Operand, Vec<usize>>,
+    /// The row in which each value lands (uses a write port).
+    write_row: BTreeMap<Operand, usize>,
+    /// Why the item being placed could not go at its earliest cycle.
+    delayed_by: Option<Resource>,
     timing: Timing,
 }
 
@@ -152,6 +160,9 @@ impl<'a> Placer<'a> {
             readers,
             pending,
             load: vec![0; banks],
+            read_rows: BTreeMap::new(),
+            write_row: BTreeMap::new(),
+            delayed_by: None,
             timing: Timing {
                 issue: vec![0; stage.nodes.len()],
                 arrival: vec![0; stage.inputs.len()],
@@ -160,6 +171,7 @@ impl<'a> Placer<'a> {
                 land: BTreeMap::new(),
                 last_read: BTreeMap::new(),
                 length: 0,
+                length_held_by: None,
             },
         }
     }
@@ -217,9 +229,77 @@ impl<'a> Placer<'a> {
         self.timing.land.get(&o).copied().unwrap_or(0)
     }
 
-    /// Can the distinct values `vals` be read in `row`? Checks read ports and, under a
-    /// modulo schedule, that no value would live longer than II (then `Err`).
-    fn reads_fit(&self, row: usize, cycle: u32, vals: &[Operand]) -> Attempt<bool> {
+    /// True while `v` still occupies a register in the placement (not yet fully read).
+    fn is_live(&self, v: Operand) -> bool {
+        is_preload(v) || self.pending.get(&v).is_some_and(|&p| p > 0)
+    }
+
+    /// Can `v` move to bank `to` without breaking a committed read, its landing write or
+    /// the co-read rule?
+    fn can_move(&self, v: Operand, to: u8) -> bool {
+        let ti = to as usize;
+        if self.timing.bank.get(&v) == Some(&to)
+            || self.excluded(v, to)
+            || self.load[ti] >= self.machine.registers_per_bank
+        {
+            return false;
+        }
+        if let Some(&r) = self.write_row.get(&v) {
+            if self.table.writes[r][ti] >= self.machine.write_ports {
+                return false;
+            }
+        }
+        self.read_rows.get(&v).is_none_or(|rows| {
+            rows.iter()
+                .all(|&r| (self.table.reads[r][ti].len() as u32) < self.machine.read_ports)
+        })
+    }
+
+    fn move_value(&mut self, v: Operand, to: u8) {
+        let Some(&from) = self.timing.bank.get(&v) else {
+            return;
+        };
+        let (fi, ti) = (from as usize, to as usize);
+        if let Some(&r) = self.write_row.get(&v) {
+            self.table.writes[r][fi] -= 1;
+            self.table.writes[r][ti] += 1;
+        }
+        for &r in self.read_rows.get(&v).map_or(&[][..], |x| &x[..]) {
+            self.table.reads[r][fi].retain(|&o| o != v);
+            self.table.reads[r][ti].push(v);
+        }
+        if self.is_live(v) {
+            self.load[fi] -= 1;
+            self.load[ti] += 1;
+        }
+        self.timing.bank.insert(v, to);
+    }
+
+    /// New reads per bank if the distinct values `vals` (those with a bank) are read in
+    /// `row`.
+    fn extra_reads(&self, row: usize, vals: &[Operand]) -> Vec<u32> {
+        let mut extra = vec![0u32; self.table.banks];
+        for v in vals {
+            if let Some(&b) = self.timing.bank.get(v) {
+                if !self.table.reads[row][b as usize].contains(v) {
+                    extra[b as usize] += 1;
+                }
+            }
+        }
+        extra
+    }
+
+    /// Can the distinct values `vals` be read in `row`? Checks read ports, moving an
+    /// operand to another bank when that resolves a conflict, and picks banks for
+    /// constants and params read here for the first time (returned, to be assigned when
+    /// the read is committed). Under a modulo schedule no value may live longer than II
+    /// (then `Err`).
+    fn reads_fit(
+        &mut self,
+        row: usize,
+        cycle: u32,
+        vals: &[Operand],
+    ) -> Attempt<Option<Vec<(Operand, u8)>>> {
         if let Some(ii) = self.ii {
             for &v in vals.iter().filter(|&&v| !is_preload(v)) {
                 if cycle - self.land_of(v) + 1 > ii {
@@ -227,22 +307,75 @@ impl<'a> Placer<'a> {
                 }
             }
         }
-        let mut extra = vec![0u32; self.table.banks];
-        for v in vals {
-            let b = self.timing.bank[v] as usize;
-            if !self.table.reads[row][b].contains(v) {
-                extra[b] += 1;
+        let ports = self.machine.read_ports;
+        let over = |p: &Placer, extra: &[u32]| {
+            (0..p.table.banks).find(|&b| p.table.reads[row][b].len() as u32 + extra[b] > ports)
+        };
+        let mut extra = self.extra_reads(row, vals);
+        let mut moves = 0;
+        while let Some(b) = over(self, &extra) {
+            // Move one of our operands out of the crowded bank, to the least loaded bank
+            // that still has a port free in this row.
+            let mut best: Option<(u32, Operand, u8)> = None;
+            for &v in vals {
+                if self.timing.bank.get(&v) != Some(&(b as u8))
+                    || self.table.reads[row][b].contains(&v)
+                {
+                    continue;
+                }
+                for to in 0..self.machine.register_banks as u8 {
+                    let t = to as usize;
+                    let room = self.table.reads[row][t].len() as u32 + extra[t] < ports;
+                    if room && self.can_move(v, to) {
+                        let key = (self.load[t], v, to);
+                        if best.is_none_or(|k| key.0 < k.0) {
+                            best = Some(key);
+                        }
+                    }
+                }
+            }
+            match best {
+                Some((_, v, to)) if moves < 2 * vals.len() => {
+                    self.move_value(v, to);
+                    moves += 1;
+                    extra = self.extra_reads(row, vals);
+                }
+                _ => return Ok(None),
             }
         }
-        Ok((0..self.table.banks)
-            .all(|b| self.table.reads[row][b].len() as u32 + extra[b] <= self.machine.read_ports))
+        let mut fresh = Vec::new();
+        for &v in vals.iter().filter(|v| !self.timing.bank.contains_key(v)) {
+            let mut best: Option<(u32, u8)> = None;
+            for b in 0..self.machine.register_banks as u8 {
+                let bi = b as usize;
+                let taken = fresh.iter().filter(|&&(_, fb)| fb == b).count() as u32;
+                if self.table.reads[row][bi].len() as u32 + extra[bi] + taken >= ports
+                    || self.load[bi] >= self.machine.registers_per_bank
+                    || self.excluded(v, b)
+                {
+                    continue;
+                }
+                if best.is_none_or(|k| self.load[bi] < k.0) {
+                    best = Some((self.load[bi], b));
+                }
+            }
+            match best {
+                Some((_, b)) => fresh.push((v, b)),
+                None => return Ok(None),
+            }
+        }
+        Ok(Some(fresh))
     }
 
-    fn commit_reads(&mut self, row: usize, vals: &[Operand]) {
+    fn commit_reads(&mut self, row: usize, vals: &[Operand], fresh: &[(Operand, u8)]) {
+        for &(v, b) in fresh {
+            self.assign(v, b, None);
+        }
         for &v in vals {
             let b = self.timing.bank[&v] as usize;
             if !self.table.reads[row][b].contains(&v) {
                 self.table.reads[row][b].push(v);
+                self.read_rows.entry(v).or_default().push(row);
             }
             if let Some(p) = self.pending.get_mut(&v) {
                 *p -= 1;
@@ -271,12 +404,78 @@ impl<'a> Placer<'a> {
         (0..span.div_ceil(step)).map(move |k| earliest + k * step)
     }
 
-    fn place_preloads(&mut self) -> Attempt<()> {
-        for v in preload_values(self.stage) {
-            let b = self.pick_bank(v, None, &[])?.unwrap_or(0);
-            self.assign(v, b, None);
+    /// Note why a candidate cycle was refused (the first reason counts).
+    fn refuse(&mut self, why: Resource) {
+        self.delayed_by.get_or_insert(why);
+    }
+
+    /// Banks for the constants and params, chosen before anything is placed: a greedy
+    /// colouring of the values read together (the constants, params and input
+    /// components), busiest first, so that a value read with many others (a constant
+    /// shared by every component, an input read by a whole chain) gets a bank first and
+    /// the rest avoid it. Input components only guide the choice here; they take their
+    /// banks when they land.
+    fn place_preloads(&mut self, masks: &[u8]) {
+        let mut vals: Vec<Operand> = preload_values(self.stage);
+        for (i, &m) in masks.iter().enumerate() {
+            vals.extend(
+                (0..4u8)
+                    .filter(|c| m & (1 << c) != 0)
+                    .map(|comp| Operand::Input {
+                        input: i as u16,
+                        comp,
+                    }),
+            );
         }
-        Ok(())
+        let degree = |v: &Operand| -> usize {
+            self.readers
+                .get(v)
+                .map_or(0, |l| l.iter().map(|x| x.len()).sum())
+        };
+        vals.sort_by_key(|v| std::cmp::Reverse(degree(v)));
+        let mut count = vec![0u32; self.table.banks];
+        for &v in &vals {
+            let same_input = |o: &Operand, b: u8, bank: &BTreeMap<Operand, u8>| match (o, v) {
+                (Operand::Input { input, .. }, Operand::Input { input: vi, .. }) => {
+                    *input == vi && bank.get(o) == Some(&b)
+                }
+                _ => false,
+            };
+            let mut best: Option<(u32, u8)> = None;
+            for b in 0..self.machine.register_banks as u8 {
+                let landing = vals
+                    .iter()
+                    .filter(|o| same_input(o, b, &self.timing.bank))
+                    .count() as u32;
+                if self.excluded(v, b)
+                    || landing >= self.machine.write_ports
+                    || count[b as usize] >= self.machine.registers_per_bank
+                {
+                    continue;
+                }
+                if best.is_none_or(|k| count[b as usize] < k.0) {
+                    best = Some((count[b as usize], b));
+                }
+            }
+            let b = best.map_or_else(
+                || {
+                    (0..self.machine.register_banks as u8)
+                        .min_by_key(|&b| count[b as usize])
+                        .unwrap_or(0)
+                },
+                |k| k.1,
+            );
+            count[b as usize] += 1;
+            self.timing.bank.insert(v, b);
+        }
+        for v in vals {
+            let b = self.timing.bank[&v];
+            if is_preload(v) {
+                self.load[b as usize] += 1;
+            } else {
+                self.timing.bank.remove(&v);
+            }
+        }
     }
 
     fn place_input(&mut self, i: u16, mask: u8) -> Attempt<()> {
@@ -289,6 +488,7 @@ impl<'a> Placer<'a> {
         'cycle: for t in cycles {
             let row = self.table.row(t);
             if self.table.in_bus[row] >= self.machine.input_bus {
+                self.refuse(Resource::InputBus);
                 continue;
             }
             let wrow = self.table.row(t + 1);
@@ -305,6 +505,7 @@ impl<'a> Placer<'a> {
                             self.timing.bank.remove(c);
                         }
                         other?;
+                        self.refuse(Resource::WritePorts);
                         continue 'cycle;
                     }
                 }
@@ -312,6 +513,7 @@ impl<'a> Placer<'a> {
             self.table.in_bus[row] += 1;
             for (&c, &b) in comps.iter().zip(&chosen) {
                 self.table.writes[wrow][b as usize] += 1;
+                self.write_row.insert(c, wrow);
                 self.assign(c, b, Some(t + 1));
             }
             self.timing.arrival[i as usize] = t;
@@ -334,20 +536,34 @@ impl<'a> Placer<'a> {
         let cycles: Vec<u32> = self.window(earliest, 1).collect();
         for t in cycles {
             let row = self.table.row(t);
-            if self.table.slots[row] >= self.machine.issue_slots
-                || !self.reads_fit(row, t, &vals)?
-            {
+            if self.table.slots[row] >= self.machine.issue_slots {
+                self.refuse(Resource::Slots);
                 continue;
             }
+            let Some(fresh) = self.reads_fit(row, t, &vals)? else {
+                self.refuse(Resource::ReadPorts);
+                continue;
+            };
             let wrow = self.table.row(t + lat);
-            if let Some(b) = self.pick_bank(Operand::Node(i), Some(wrow), &[])? {
+            let v = Operand::Node(i);
+            // The result's bank must also avoid the constants picked for this op.
+            for &(p, b) in &fresh {
+                self.timing.bank.insert(p, b);
+            }
+            let bank = self.pick_bank(v, Some(wrow), &[]);
+            for &(p, _) in &fresh {
+                self.timing.bank.remove(&p);
+            }
+            if let Some(b) = bank? {
                 self.table.slots[row] += 1;
                 self.table.writes[wrow][b as usize] += 1;
-                self.commit_reads(row, &vals);
-                self.assign(Operand::Node(i), b, Some(t + lat));
+                self.write_row.insert(v, wrow);
+                self.commit_reads(row, &vals, &fresh);
+                self.assign(v, b, Some(t + lat));
                 self.timing.issue[i as usize] = t;
                 return Ok(());
             }
+            self.refuse(Resource::WritePorts);
         }
         Err(format!("no cycle for node {i}"))
     }
@@ -359,13 +575,16 @@ impl<'a> Placer<'a> {
         let cycles: Vec<u32> = self.window(earliest.div_ceil(pes) * pes, pes).collect();
         for t in cycles {
             let row = self.table.row(t);
-            if self.table.out_bus[row] >= self.machine.output_bus
-                || !self.reads_fit(row, t, &vals)?
-            {
+            if self.table.out_bus[row] >= self.machine.output_bus {
+                self.refuse(Resource::OutputBus);
                 continue;
             }
+            let Some(fresh) = self.reads_fit(row, t, &vals)? else {
+                self.refuse(Resource::ReadPorts);
+                continue;
+            };
             self.table.out_bus[row] += 1;
-            self.commit_reads(row, &vals);
+            self.commit_reads(row, &vals, &fresh);
             self.timing.output[r as usize] = t;
             return Ok(());
         }
@@ -392,9 +611,9 @@ impl<'a> Placer<'a> {
         }
     }
 
-    fn run(mut self, bounds: &Bounds) -> Attempt<Timing> {
-        self.place_preloads()?;
+    fn run(&mut self, bounds: &Bounds) -> Attempt<()> {
         let masks = input_reads(self.stage);
+        self.place_preloads(&masks);
         let mut items: Vec<(Item, u32)> = Vec::new();
         items.extend(
             (0..self.stage.inputs.len()).map(|i| (Item::Input(i as u16), bounds.input_height[i])),
@@ -405,6 +624,7 @@ impl<'a> Placer<'a> {
         items.extend((0..self.stage.results.len()).map(|r| (Item::Output(r as u32), 1)));
         let preds: Vec<Vec<Item>> = items.iter().map(|&(it, _)| self.producers(it)).collect();
         let mut done = vec![false; items.len()];
+        let mut delays: Vec<Option<Resource>> = vec![None; items.len()];
         let index_of = |it: Item, stage: &ScalarStage| match it {
             Item::Input(i) => i as usize,
             Item::Node(i) => stage.inputs.len() + i as usize,
@@ -421,15 +641,73 @@ impl<'a> Placer<'a> {
             let Some(k) = best else {
                 return Err("the stage has a dependency cycle".into());
             };
+            self.delayed_by = None;
             match items[k].0 {
                 Item::Input(i) => self.place_input(i, masks[i as usize])?,
                 Item::Node(i) => self.place_node(i)?,
                 Item::Output(r) => self.place_output(r)?,
             }
+            delays[k] = self.delayed_by.take();
             done[k] = true;
         }
         self.finish();
-        Ok(self.timing)
+        if self.timing.length > bounds.length {
+            let blame = self.blame(&preds, &delays, &index_of);
+            self.timing.length_held_by = Some(blame);
+        }
+        Ok(())
+    }
+
+    /// The resource that delayed the critical path most: walk back from the last output
+    /// through the operand that arrived last, adding up the cycles each item waited
+    /// beyond its operands. With no such wait the bus order is to blame (the bound
+    /// assumes the best order of arrivals).
+    fn blame(
+        &self,
+        preds: &[Vec<Item>],
+        delays: &[Option<Resource>],
+        index_of: &dyn Fn(Item, &ScalarStage) -> usize,
+    ) -> Resource {
+        let t = &self.timing;
+        let start = |it: Item| match it {
+            Item::Input(i) => t.arrival[i as usize],
+            Item::Node(i) => t.issue[i as usize],
+            Item::Output(r) => t.output[r as usize],
+        };
+        let ready = |it: Item| match it {
+            Item::Input(i) => t.arrival[i as usize] + 1,
+            Item::Node(i) => {
+                t.issue[i as usize] + self.machine.latency(self.stage.nodes[i as usize].op)
+            }
+            Item::Output(r) => t.output[r as usize] + 1,
+        };
+        let mut tally: Vec<(Resource, u32)> = Vec::new();
+        let mut cur = (0..self.stage.results.len())
+            .map(|r| Item::Output(r as u32))
+            .max_by_key(|&it| start(it));
+        while let Some(it) = cur {
+            let k = index_of(it, self.stage);
+            let earliest = preds[k].iter().map(|&p| ready(p)).max().unwrap_or(0);
+            let earliest = match it {
+                Item::Output(_) => {
+                    earliest.div_ceil(self.machine.processing_elements)
+                        * self.machine.processing_elements
+                }
+                _ => earliest,
+            };
+            if let Some(r) = delays[k] {
+                let waited = start(it).saturating_sub(earliest).max(1);
+                match tally.iter_mut().find(|e| e.0 == r) {
+                    Some(e) => e.1 += waited,
+                    None => tally.push((r, waited)),
+                }
+            }
+            cur = preds[k].iter().copied().max_by_key(|&p| ready(p));
+        }
+        tally
+            .iter()
+            .max_by_key(|e| e.1)
+            .map_or(Resource::InputBus, |e| e.0)
     }
 
     fn finish(&mut self) {
@@ -459,13 +737,31 @@ impl<'a> Placer<'a> {
     }
 }
 
+/// Why one placement attempt failed: the resource that refused the item that could not
+/// be placed, and a sentence.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Failure {
+    pub resource: Resource,
+    pub reason: String,
+}
+
 /// Place a fragment: a list schedule (`ii = None`) or a modulo schedule at `ii`.
-/// `Err` says why this attempt failed.
 pub fn place(
     stage: &ScalarStage,
     machine: &Machine,
     ii: Option<u32>,
     bounds: &Bounds,
-) -> Result<Timing, String> {
-    Placer::new(stage, machine, ii).run(bounds)
+) -> Result<Timing, Failure> {
+    let mut p = Placer::new(stage, machine, ii);
+    match p.run(bounds) {
+        Ok(()) => Ok(p.timing),
+        Err(reason) => {
+            let resource = if reason.contains("longer than II") {
+                Resource::Registers
+            } else {
+                p.delayed_by.unwrap_or(Resource::ReadPorts)
+            };
+            Err(Failure { resource, reason })
+        }
+    }
 }
