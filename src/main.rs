@@ -59,6 +59,8 @@ enum Command {
     Compile(cli::compile::CompileArgs),
     /// Render a scene to PNG (with no SCENE, the embedded default scene).
     Render(cli::render::RenderArgs),
+    /// Factor an analytic BRDF into separable texture terms and write them with their shaders.
+    Factor(cli::factor::FactorArgs),
 }
 
 fn main() -> ExitCode {
@@ -96,6 +98,7 @@ fn main() -> ExitCode {
         }
         Command::Compile(args) => cli::compile::run(&args),
         Command::Render(args) => cli::render::run(&args),
+        Command::Factor(args) => cli::factor::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,6 +4,7 @@ pub mod args;
 pub mod check;
 pub mod compile;
 pub mod eval;
+pub mod factor;
 pub mod output;
 pub mod render;
 pub mod source;

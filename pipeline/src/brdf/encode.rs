@@ -34,7 +34,7 @@
 //! `|G|, |H| <= 1` the term is off by at most `2^{e_i} (δ_G + δ_H + δ_G δ_H)`, and
 //! [`Encoded::quantisation_bound`] sums that over the terms.
 
-use super::factor::Factors;
+use super::factor::{Factors, Table};
 
 /// One term's two textures.
 #[derive(Clone, Debug)]
@@ -132,6 +132,30 @@ impl Encoded {
                 2f64.powi(t.exponent) * g * h
             })
             .sum()
+    }
+}
+
+impl Encoded {
+    /// The relative Frobenius error over valid samples of the decoded 8-bit reconstruction
+    /// with the first `terms` terms (compare [`crate::brdf::FitReport::relative`]).
+    pub fn quantised_relative(&self, table: &Table, terms: usize) -> f64 {
+        let n = table.side();
+        let (mut e2, mut f2) = (0.0, 0.0);
+        for row in 0..n {
+            for col in 0..n {
+                if table.valid[row * n + col] {
+                    let f = table.get(row, col);
+                    let e = f - self.reconstruct(terms, row, col);
+                    e2 += e * e;
+                    f2 += f * f;
+                }
+            }
+        }
+        if f2 > 0.0 {
+            (e2 / f2).sqrt()
+        } else {
+            0.0
+        }
     }
 }
 
