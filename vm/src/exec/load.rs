@@ -57,7 +57,11 @@ pub enum CoordSlots {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fetch {
-    Texture { tex: u16, depth: bool, coords: CoordSlots },
+    Texture {
+        tex: u16,
+        depth: bool,
+        coords: CoordSlots,
+    },
     TexCoord(CoordSlots),
     Depth(CoordSlots),
     Lighting(u32),
@@ -226,5 +230,239 @@ pub fn load(bc: &Bytecode) -> Loaded {
         output: bc.output as usize,
         textures: bc.textures.clone(),
         param_names: bc.params.clone(),
+    }
+}
+
+/// The same program over as few slots as its live values need, for the highp executor.
+///
+/// [`load`] gives every value its own slot, numbered in execution order; that is simple
+/// to reason about but spreads a batch over `slot_count` lane arrays, most of them dead
+/// most of the time. `compact` keeps the meaning and shrinks the working set:
+///
+/// * raw `mov`s are dropped and their readers read the moved slot (a raw copy is exact);
+/// * ops, inputs and input components whose value no later reader of the output needs
+///   are dropped (every op is pure);
+/// * slots are reassigned so that a slot is reused once its last reader has run
+///   (most recently freed first, so the hottest lane arrays stay in L1).
+///
+/// Invariants of the result: slot 0 is [`ZERO`] and never written; constant and param
+/// slots are never written by ops or inputs; an op's destination is never one of its
+/// own sources (its sources may now lie above it); every slot is below `slot_count`.
+/// Only the first result of the output stage is meaningful after the last op; other
+/// stages' results name the slots that held them when their stage ended.
+pub fn compact(l: &Loaded) -> Loaded {
+    let n = l.slot_count.max(1);
+    // Copy propagation through raw moves (sources precede destinations in `l`, so one
+    // forward walk resolves chains).
+    let mut alias: Vec<Slot> = (0..n as Slot).collect();
+    let resolve = |alias: &[Slot], s: Slot| alias.get(s as usize).copied().unwrap_or(ZERO);
+    let mut stages: Vec<LoadedStage> = l.stages.clone();
+    for st in &mut stages {
+        for inp in &mut st.inputs {
+            if let Fetch::Texture {
+                coords: CoordSlots::Slots(s),
+                ..
+            }
+            | Fetch::TexCoord(CoordSlots::Slots(s))
+            | Fetch::Depth(CoordSlots::Slots(s)) = &mut inp.fetch
+            {
+                *s = s.map(|x| resolve(&alias, x));
+            }
+        }
+        st.ops.retain_mut(|op| {
+            op.src = op.src.map(|x| resolve(&alias, x));
+            if op.op == ScalarOp::Mov && op.finish == Finish::Raw {
+                if let Some(a) = alias.get_mut(op.dst as usize) {
+                    *a = op.src[0];
+                }
+                return false;
+            }
+            true
+        });
+        for r in &mut st.results {
+            *r = r.map(|x| resolve(&alias, x));
+        }
+    }
+
+    // Liveness, backwards: the output's first result is what a batch writes out.
+    let mut live = vec![false; n];
+    let mark = |live: &mut Vec<bool>, s: Slot| {
+        if let Some(x) = live.get_mut(s as usize) {
+            *x = true;
+        }
+    };
+    let output_result = stages
+        .get(l.output)
+        .and_then(|s| s.results.first())
+        .copied();
+    if let Some(r) = output_result {
+        r.iter().for_each(|&s| mark(&mut live, s));
+    }
+    let is_live = |live: &[bool], s: Slot| live.get(s as usize).copied().unwrap_or(false);
+    for st in stages.iter_mut().rev() {
+        let mut kept = Vec::with_capacity(st.ops.len());
+        for op in st.ops.iter().rev() {
+            if is_live(&live, op.dst) {
+                for k in 0..op.op.arity() {
+                    mark(&mut live, op.src[k]);
+                }
+                kept.push(*op);
+            }
+        }
+        kept.reverse();
+        st.ops = kept;
+        st.inputs.retain_mut(|inp| {
+            for c in inp.slots.iter_mut() {
+                if c.is_some_and(|s| !is_live(&live, s)) {
+                    *c = None;
+                }
+            }
+            if inp.slots.iter().all(Option::is_none) {
+                return false;
+            }
+            if let Some(s) = coord_slots(&inp.fetch) {
+                s.iter().for_each(|&x| mark(&mut live, x));
+            }
+            true
+        });
+    }
+
+    // Last reader of each slot, in execution order (usize::MAX: read at the very end).
+    let mut last = vec![0usize; n];
+    let mut event = 0usize;
+    let read = |last: &mut Vec<usize>, s: Slot, at: usize| {
+        if let Some(x) = last.get_mut(s as usize) {
+            *x = (*x).max(at);
+        }
+    };
+    for st in &stages {
+        for inp in &st.inputs {
+            event += 1;
+            if let Some(s) = coord_slots(&inp.fetch) {
+                s.iter().for_each(|&x| read(&mut last, x, event));
+            }
+        }
+        for op in &st.ops {
+            event += 1;
+            for k in 0..op.op.arity() {
+                read(&mut last, op.src[k], event);
+            }
+        }
+    }
+    if let Some(r) = output_result {
+        r.iter().for_each(|&s| read(&mut last, s, usize::MAX));
+    }
+
+    // Assignment: ZERO, then the preloaded slots, pinned; then reuse.
+    const NONE: Slot = Slot::MAX;
+    let mut phys = vec![NONE; n];
+    phys[ZERO as usize] = ZERO;
+    let mut next: Slot = 1;
+    let mut consts = Vec::with_capacity(l.consts.len());
+    for &(s, v) in &l.consts {
+        if let Some(p) = phys.get_mut(s as usize) {
+            *p = next;
+            consts.push((next, v));
+            next += 1;
+        }
+    }
+    let mut params = Vec::with_capacity(l.params.len());
+    for &(s, p, c) in &l.params {
+        if let Some(x) = phys.get_mut(s as usize) {
+            *x = next;
+            params.push((next, p, c));
+            next += 1;
+        }
+    }
+    let pinned = next;
+    let mut free: Vec<Slot> = Vec::new();
+    let mut define = |phys: &mut Vec<Slot>, free: &mut Vec<Slot>, s: Slot| -> Slot {
+        let p = free.pop().unwrap_or_else(|| {
+            next += 1;
+            next - 1
+        });
+        if let Some(x) = phys.get_mut(s as usize) {
+            *x = p;
+        }
+        p
+    };
+    let get = |phys: &[Slot], s: Slot| match phys.get(s as usize) {
+        Some(&p) if p != NONE => p,
+        _ => ZERO,
+    };
+    // Free every slot in `reads` whose last reader is `at` (once, and never a pinned one).
+    let release = |phys: &[Slot], free: &mut Vec<Slot>, reads: &[Slot], at: usize| {
+        for (i, &s) in reads.iter().enumerate() {
+            let p = get(phys, s);
+            if p >= pinned && last.get(s as usize) == Some(&at) && !reads[..i].contains(&s) {
+                free.push(p);
+            }
+        }
+    };
+    let mut event = 0usize;
+    for st in &mut stages {
+        for inp in &mut st.inputs {
+            event += 1;
+            let coords = coord_slots(&inp.fetch);
+            if let Some(s) = coords {
+                let p = s.map(|x| get(&phys, x));
+                set_coord_slots(&mut inp.fetch, p);
+            }
+            for c in inp.slots.iter_mut() {
+                if let Some(s) = *c {
+                    *c = Some(define(&mut phys, &mut free, s));
+                }
+            }
+            if let Some(s) = coords {
+                release(&phys, &mut free, &s, event);
+            }
+        }
+        for op in &mut st.ops {
+            event += 1;
+            let arity = op.op.arity();
+            let src = op.src;
+            op.src = [ZERO; 3];
+            for k in 0..arity {
+                op.src[k] = get(&phys, src[k]);
+            }
+            op.dst = define(&mut phys, &mut free, op.dst);
+            release(&phys, &mut free, &src[..arity], event);
+        }
+        for r in &mut st.results {
+            *r = r.map(|x| get(&phys, x));
+        }
+    }
+    Loaded {
+        slot_count: next as usize,
+        consts,
+        params,
+        stages,
+        output: l.output,
+        textures: l.textures.clone(),
+        param_names: l.param_names.clone(),
+    }
+}
+
+fn coord_slots(f: &Fetch) -> Option<[Slot; 4]> {
+    match f {
+        Fetch::Texture {
+            coords: CoordSlots::Slots(s),
+            ..
+        }
+        | Fetch::TexCoord(CoordSlots::Slots(s))
+        | Fetch::Depth(CoordSlots::Slots(s)) => Some(*s),
+        _ => None,
+    }
+}
+
+fn set_coord_slots(f: &mut Fetch, to: [Slot; 4]) {
+    if let Fetch::Texture {
+        coords: CoordSlots::Slots(s),
+        ..
+    }
+    | Fetch::TexCoord(CoordSlots::Slots(s))
+    | Fetch::Depth(CoordSlots::Slots(s)) = f
+    {
+        *s = to;
     }
 }

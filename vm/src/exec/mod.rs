@@ -17,9 +17,9 @@ pub mod lowp;
 use std::ops::Range;
 
 use crate::bytecode::{decode, Bytecode, DecodeError};
-use crate::ops::{scalar, ScalarOp};
+use crate::ops::{scalar, Cmp, ScalarOp};
 use crate::value::{clamp, fragment_component};
-use load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, ZERO};
+use load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, LoadedInput, ZERO};
 
 pub use load::load;
 
@@ -46,20 +46,70 @@ pub trait BatchInputs: Sync {
     fn param(&self, param: u16) -> [f32; 4];
 }
 
+/// Which compiled copy of the batch loop runs: chosen once, when the [`Vm`] is built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// Whatever the build target allows (SSE2 on x86_64).
+    Portable,
+    /// x86_64 with AVX2 (8 lanes of f32 per instruction; never FMA).
+    Avx2,
+}
+
+impl Isa {
+    /// The best copy this CPU runs.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+}
+
 /// A loaded program, ready to run on any number of fragments.
 #[derive(Clone, Debug)]
 pub struct Vm {
+    /// As [`load`] resolved it (single assignment, one slot per value).
     loaded: Loaded,
+    /// What runs: [`load::compact`] of `loaded`.
+    program: Loaded,
+    isa: Isa,
 }
 
-/// Per-thread working memory: one lane array per slot.
+/// Per-thread working memory: one lane array per slot, and the fetch buffers.
 pub struct Scratch {
     slots: Vec<Lane>,
+    coords: Box<Lanes4>,
+    tmp: Box<Lanes4>,
 }
 
 impl Vm {
     pub fn new(bc: &Bytecode) -> Vm {
-        Vm { loaded: load(bc) }
+        Vm::from_loaded(load(bc))
+    }
+
+    /// Run a loaded program (compacted here) on the best copy of the loop for this CPU.
+    pub fn from_loaded(loaded: Loaded) -> Vm {
+        Vm::with_isa(loaded, Isa::detect())
+    }
+
+    /// As [`Vm::from_loaded`] with a given copy of the batch loop; one the CPU lacks
+    /// falls back to [`Isa::detect`].
+    pub fn with_isa(loaded: Loaded, isa: Isa) -> Vm {
+        let best = Isa::detect();
+        let isa = if isa == Isa::Avx2 && best != Isa::Avx2 {
+            best
+        } else {
+            isa
+        };
+        let program = load::compact(&loaded);
+        Vm {
+            loaded,
+            program,
+            isa,
+        }
     }
 
     /// Decode, validate and load bytecode.
@@ -67,20 +117,38 @@ impl Vm {
         Ok(Vm::new(&decode(bytes)?))
     }
 
+    /// The program as [`load`] resolved it.
     pub fn loaded(&self) -> &Loaded {
         &self.loaded
     }
 
+    /// The program the batch loop runs (slots reused by liveness).
+    pub fn compacted(&self) -> &Loaded {
+        &self.program
+    }
+
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
     /// Working memory for one thread, with constants and params in place.
     pub fn scratch(&self, inputs: &dyn BatchInputs) -> Scratch {
-        let mut slots = vec![[0.0; BATCH]; self.loaded.slot_count.max(1)];
-        for &(s, v) in &self.loaded.consts {
-            slots[s as usize] = [v; BATCH];
+        let mut slots = vec![[0.0; BATCH]; self.program.slot_count.max(1)];
+        for &(s, v) in &self.program.consts {
+            if let Some(l) = slots.get_mut(s as usize) {
+                *l = [v; BATCH];
+            }
         }
-        for &(s, p, c) in &self.loaded.params {
-            slots[s as usize] = [clamp(inputs.param(p)[c as usize & 3]); BATCH];
+        for &(s, p, c) in &self.program.params {
+            if let Some(l) = slots.get_mut(s as usize) {
+                *l = [clamp(inputs.param(p)[c as usize & 3]); BATCH];
+            }
         }
-        Scratch { slots }
+        Scratch {
+            slots,
+            coords: Box::new([[0.0; BATCH]; 4]),
+            tmp: Box::new([[0.0; BATCH]; 4]),
+        }
     }
 
     /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]),
@@ -90,8 +158,53 @@ impl Vm {
         self.run_with(&mut scratch, inputs, frags, out);
     }
 
-    /// As [`Vm::run`], reusing `scratch` (made by [`Vm::scratch`] for the same inputs).
+    /// As [`Vm::run`], reusing `scratch` (made by [`Vm::scratch`] for the same inputs;
+    /// one made for another program is replaced).
     pub fn run_with(
+        &self,
+        scratch: &mut Scratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        if scratch.slots.len() < self.program.slot_count {
+            *scratch = self.scratch(inputs);
+        }
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `isa` is Avx2 only when `Isa::detect` found AVX2 on this CPU.
+            Isa::Avx2 => unsafe { self.run_avx2(scratch, inputs, frags, out) },
+            _ => self.run_portable(scratch, inputs, frags, out),
+        }
+    }
+
+    fn run_portable(
+        &self,
+        scratch: &mut Scratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        self.run_batches(scratch, inputs, frags, out)
+    }
+
+    /// The same loop compiled for AVX2: every lane loop below is inlined into it and
+    /// vectorised 8 wide. The "fma" feature stays off, and Rust never contracts
+    /// `a * b + c` anyway, so the arithmetic is the same IEEE operations in the same order.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(
+        &self,
+        scratch: &mut Scratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        self.run_batches(scratch, inputs, frags, out)
+    }
+
+    #[inline(always)]
+    fn run_batches(
         &self,
         scratch: &mut Scratch,
         inputs: &dyn BatchInputs,
@@ -113,17 +226,16 @@ impl Vm {
     pub fn run_parallel(&self, inputs: &dyn BatchInputs, out: &mut [[f32; 4]]) {
         use rayon::prelude::*;
         const CHUNK: usize = BATCH * 16;
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each_init(
-                || self.scratch(inputs),
-                |scratch, (i, chunk)| {
-                    let start = i * CHUNK;
-                    self.run_with(scratch, inputs, start..start + chunk.len(), chunk);
-                },
-            );
+        out.par_chunks_mut(CHUNK).enumerate().for_each_init(
+            || self.scratch(inputs),
+            |scratch, (i, chunk)| {
+                let start = i * CHUNK;
+                self.run_with(scratch, inputs, start..start + chunk.len(), chunk);
+            },
+        );
     }
 
+    #[inline(always)]
     fn batch(
         &self,
         scratch: &mut Scratch,
@@ -131,15 +243,13 @@ impl Vm {
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
-        let slots = &mut scratch.slots;
-        let mut tmp: Box<Lanes4> = Box::new([[0.0; BATCH]; 4]);
-        let mut coords: Box<Lanes4> = Box::new([[0.0; BATCH]; 4]);
-        for stage in &self.loaded.stages {
+        let Scratch { slots, coords, tmp } = scratch;
+        for stage in &self.program.stages {
             for inp in &stage.inputs {
-                fetch(inp.fetch, slots, inputs, frags.clone(), &mut coords, &mut tmp);
+                fetch(inp, slots, inputs, frags.clone(), coords, tmp);
                 for (c, s) in inp.slots.iter().enumerate() {
-                    if let Some(s) = *s {
-                        slots[s as usize] = tmp[c];
+                    if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
+                        *dst = tmp[c];
                     }
                 }
             }
@@ -148,78 +258,105 @@ impl Vm {
             }
         }
         let Some(result) = self
-            .loaded
+            .program
             .stages
-            .get(self.loaded.output)
+            .get(self.program.output)
             .and_then(|s| s.results.first())
         else {
             return;
         };
-        for (i, px) in out.iter_mut().enumerate() {
+        let zero = &slots[0];
+        let lanes = result.map(|s| slots.get(s as usize).unwrap_or(zero));
+        for (px, i) in out.iter_mut().zip(0..BATCH) {
             for c in 0..4 {
-                px[c] = fragment_component(slots[result[c] as usize][i]);
+                px[c] = fragment_component(lanes[c][i]);
             }
         }
     }
 }
 
-fn gather(slots: &[Lane], c: CoordSlots, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut Lanes4) {
+#[inline(always)]
+fn gather(
+    slots: &[Lane],
+    c: CoordSlots,
+    inputs: &dyn BatchInputs,
+    frags: Range<usize>,
+    out: &mut Lanes4,
+) {
     match c {
         CoordSlots::Set(k) => inputs.coord_set(k, frags, out),
         CoordSlots::Slots(s) => {
             for i in 0..4 {
-                out[i] = slots[s[i] as usize];
+                out[i] = slots.get(s[i] as usize).copied().unwrap_or([0.0; BATCH]);
             }
         }
     }
 }
 
+#[inline(always)]
 fn clamp_lane(l: &mut Lane) {
     for x in l.iter_mut() {
         *x = clamp(*x);
     }
 }
 
+/// Clamp the components of `tmp` that the input delivers to a slot.
+#[inline(always)]
+fn clamp_used(inp: &LoadedInput, tmp: &mut Lanes4) {
+    for (l, s) in tmp.iter_mut().zip(inp.slots) {
+        if s.is_some() {
+            clamp_lane(l);
+        }
+    }
+}
+
 /// Fetch one input into `tmp`: colour inputs clamped, depths raw in component 0.
+#[inline(always)]
 fn fetch(
-    f: Fetch,
+    inp: &LoadedInput,
     slots: &[Lane],
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
     coords: &mut Lanes4,
     tmp: &mut Lanes4,
 ) {
-    match f {
-        Fetch::Texture { tex, depth, coords: c } => {
+    match inp.fetch {
+        Fetch::Texture {
+            tex,
+            depth,
+            coords: c,
+        } => {
             gather(slots, c, inputs, frags.clone(), coords);
             if depth {
                 inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
             } else {
                 inputs.sample(tex, coords, frags, tmp);
-                tmp.iter_mut().for_each(clamp_lane);
+                clamp_used(inp, tmp);
             }
         }
         Fetch::TexCoord(c) => {
             gather(slots, c, inputs, frags, tmp);
-            tmp.iter_mut().for_each(clamp_lane);
+            clamp_used(inp, tmp);
         }
         Fetch::Depth(c) => {
             gather(slots, c, inputs, frags, coords);
-            for i in 0..BATCH {
-                tmp[0][i] = coords[2][i] / coords[3][i];
+            let (z, w) = (&coords[2], &coords[3]);
+            for (i, d) in tmp[0].iter_mut().enumerate() {
+                *d = z[i] / w[i];
             }
         }
         Fetch::Lighting(l) => {
             inputs.light(l, frags, tmp);
-            tmp.iter_mut().for_each(clamp_lane);
+            clamp_used(inp, tmp);
         }
         Fetch::Color => {
             inputs.color(frags, tmp);
-            tmp.iter_mut().for_each(clamp_lane);
+            clamp_used(inp, tmp);
         }
     }
 }
 
+/// `dst[i] = finish(f(i))` for every lane; the `match` on the finish is outside the loop.
 #[inline(always)]
 fn finish_lanes(dst: &mut Lane, fin: Finish, f: impl Fn(usize) -> f32) {
     match fin {
@@ -241,20 +378,28 @@ fn finish_lanes(dst: &mut Lane, fin: Finish, f: impl Fn(usize) -> f32) {
     }
 }
 
-/// Run one op over all lanes. Slots are single-assignment and numbered in execution
-/// order, so every source is below the destination: split the scratch there.
-#[inline]
+/// Run one op over all lanes. The destination is never one of the op's sources
+/// ([`load::compact`]), so the scratch splits around it into the destination and the
+/// rest, and the lane loops see disjoint arrays (no alias checks, no bounds checks).
+#[inline(always)]
 fn exec(op: &LaneOp, slots: &mut [Lane]) {
     let d = op.dst as usize;
     if d == ZERO as usize || d >= slots.len() {
         return;
     }
     let (lo, hi) = slots.split_at_mut(d);
-    let dst = &mut hi[0];
+    let Some((dst, above)) = hi.split_first_mut() else {
+        return;
+    };
+    let zero = &lo[0];
     let src = |i: usize| -> &Lane {
         let s = op.src[i] as usize;
-        // load() guarantees s < d; ZERO otherwise.
-        lo.get(s).unwrap_or(&lo[0])
+        if s < d {
+            &lo[s]
+        } else {
+            // s == d cannot come out of `compact`; it would read zeros.
+            above.get(s.wrapping_sub(d + 1)).unwrap_or(zero)
+        }
     };
     let (a, b, c) = (src(0), src(1), src(2));
     let fin = op.finish;
@@ -268,7 +413,13 @@ fn exec(op: &LaneOp, slots: &mut [Lane]) {
         ScalarOp::Min => finish_lanes(dst, fin, |i| scalar::min(a[i], b[i])),
         ScalarOp::Max => finish_lanes(dst, fin, |i| scalar::max(a[i], b[i])),
         ScalarOp::Abs => finish_lanes(dst, fin, |i| scalar::abs(a[i])),
-        ScalarOp::Cmp(cmp) => finish_lanes(dst, fin, |i| cmp.eval(a[i], b[i])),
+        // One loop per comparison: the kind is decided here, not per lane.
+        ScalarOp::Cmp(Cmp::Lt) => finish_lanes(dst, fin, |i| scalar::lt(a[i], b[i])),
+        ScalarOp::Cmp(Cmp::Le) => finish_lanes(dst, fin, |i| scalar::le(a[i], b[i])),
+        ScalarOp::Cmp(Cmp::Gt) => finish_lanes(dst, fin, |i| scalar::gt(a[i], b[i])),
+        ScalarOp::Cmp(Cmp::Ge) => finish_lanes(dst, fin, |i| scalar::ge(a[i], b[i])),
+        ScalarOp::Cmp(Cmp::Eq) => finish_lanes(dst, fin, |i| scalar::eq(a[i], b[i])),
+        ScalarOp::Cmp(Cmp::Ne) => finish_lanes(dst, fin, |i| scalar::ne(a[i], b[i])),
         ScalarOp::Select => finish_lanes(dst, fin, |i| scalar::select(a[i], b[i], c[i])),
     }
 }
