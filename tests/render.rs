@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use texshade_pipeline::{render, RenderOptions, Scene};
+use texshade_pipeline::{render, EngineKind, RenderOptions, Scene};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -215,4 +215,87 @@ fn cli_renders_the_default_scene() {
     );
     let img = image::open(dir.path().join("d.png")).unwrap();
     assert_eq!((img.width(), img.height()), (32, 24));
+}
+
+/// Render `scene` at `size` with `engine`, keeping the f32 colours.
+fn render_engine(
+    scene: &Scene,
+    size: (u32, u32),
+    engine: EngineKind,
+) -> texshade_pipeline::framebuffer::Framebuffer {
+    let opts = RenderOptions {
+        size: Some(size),
+        keep_f32: true,
+        engine,
+    };
+    render(scene, &opts).expect("renders").framebuffer
+}
+
+/// The scenes every engine must agree on: the default scene (vertex texgen, trilinear),
+/// the peer workload (four bilinear lookups), and a dependent lookup (`texgen`).
+fn engine_scenes() -> Vec<(&'static str, Scene)> {
+    let ex = |f: &str| Scene::load(&root().join("examples/scenes").join(f)).unwrap();
+    vec![
+        ("default", Scene::default_scene().unwrap()),
+        ("peer-fig2", ex("peer-fig2.toml")),
+        ("bump-env", ex("bump-env.toml")),
+    ]
+}
+
+#[test]
+fn vm_engine_is_bit_exact_with_the_naive_engine() {
+    for (name, scene) in engine_scenes() {
+        let naive = render_engine(&scene, (64, 64), EngineKind::Naive);
+        let vm = render_engine(&scene, (64, 64), EngineKind::Vm);
+        assert_eq!(naive.rgba8, vm.rgba8, "{name}: RGBA8 differs");
+        let (a, b) = (naive.rgba32f.unwrap(), vm.rgba32f.unwrap());
+        let bits =
+            |v: &[[f32; 4]]| -> Vec<[u32; 4]> { v.iter().map(|p| p.map(f32::to_bits)).collect() };
+        assert_eq!(bits(&a), bits(&b), "{name}: f32 framebuffer differs");
+        // Not a trivially blank picture.
+        let lit = vm.rgba8.iter().filter(|p| p[..3] != [0, 0, 0]).count();
+        assert!(lit > 64 * 64 / 8, "{name}: only {lit} lit pixels");
+    }
+}
+
+#[test]
+fn lowp_engine_stays_within_its_bound() {
+    use texshade_pipeline::batched::LowpEngine;
+    for (name, scene) in engine_scenes() {
+        // The bound of every material (the dependent lookup is refused: no bound).
+        let bounds: Result<Vec<f32>, _> = scene
+            .materials
+            .iter()
+            .map(|m| LowpEngine::new(m.binding.clone()).map(|e| e.bound().max_abs_error))
+            .collect();
+        let bounds = match bounds {
+            Ok(b) => b,
+            Err(e) => {
+                assert_eq!(name, "bump-env", "{name}: {e}");
+                assert!(e.0.contains("computed coordinates"), "{e}");
+                let opts = RenderOptions {
+                    size: Some((8, 8)),
+                    keep_f32: false,
+                    engine: EngineKind::Lowp,
+                };
+                assert!(render(&scene, &opts).is_err());
+                continue;
+            }
+        };
+        let bound = bounds.iter().copied().fold(0.0f32, f32::max);
+        assert!(bound < 0.02, "{name}: bound {bound}");
+        let hi = render_engine(&scene, (64, 64), EngineKind::Vm);
+        let lo = render_engine(&scene, (64, 64), EngineKind::Lowp);
+        let worst = hi
+            .rgba32f
+            .unwrap()
+            .iter()
+            .zip(lo.rgba32f.unwrap().iter())
+            .flat_map(|(a, b)| (0..4).map(move |k| (a[k] - b[k]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst <= bound,
+            "{name}: lowp differs by {worst} > bound {bound}"
+        );
+    }
 }

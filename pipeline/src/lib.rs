@@ -22,6 +22,7 @@
 //!   shades its fragments in triangle submission order.
 
 pub mod batch;
+pub mod batched;
 pub mod brdf;
 pub mod engine;
 pub mod framebuffer;
@@ -33,5 +34,5 @@ pub mod scene;
 pub mod texture;
 pub mod vertex;
 
-pub use render::{render, EngineKind, RenderError, RenderOptions, Rendered};
+pub use render::{engines, render, render_with, EngineKind, RenderError, RenderOptions, Rendered};
 pub use scene::{Scene, SceneError};

@@ -3,6 +3,7 @@
 use std::fmt;
 use std::time::{Duration, Instant};
 
+use crate::batched::{LowpEngine, VmEngine};
 use crate::engine::{NaiveEngine, ShadeEngine};
 use crate::framebuffer::Framebuffer;
 use crate::raster::{self, Draw, RasterMaterial, Stats};
@@ -15,6 +16,10 @@ pub enum EngineKind {
     /// One [`texshade_vm::run`] per fragment: the oracle.
     #[default]
     Naive,
+    /// The compiled program on the batched highp VM: bit-exact with `Naive`.
+    Vm,
+    /// The compiled program on the Q2.13 fixed-point VM, within the compiler's bound.
+    Lowp,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -51,24 +56,61 @@ pub struct Rendered {
     pub elapsed: Duration,
 }
 
+/// One engine per material of `scene`, as `kind` asks (the VM engines compile here).
+pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Vec<Box<dyn ShadeEngine>>, RenderError> {
+    scene
+        .materials
+        .iter()
+        .map(|m| {
+            let b = m.binding.clone();
+            let e: Box<dyn ShadeEngine> = match kind {
+                EngineKind::Naive => Box::new(NaiveEngine { binding: b }),
+                EngineKind::Vm => Box::new(
+                    VmEngine::new(b)
+                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
+                ),
+                EngineKind::Lowp => Box::new(
+                    LowpEngine::new(b)
+                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
+                ),
+            };
+            Ok(e)
+        })
+        .collect()
+}
+
+/// Render `scene` with the engine `opts.engine` (compiled on the way).
 pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Rendered, RenderError> {
+    let start = Instant::now();
+    let engines = engines(scene, opts.engine)?;
+    let mut out = render_with(scene, &engines, opts)?;
+    out.elapsed = start.elapsed();
+    Ok(out)
+}
+
+/// Render `scene` with ready engines (one per material, as [`engines`] makes them;
+/// `opts.engine` is ignored). `elapsed` covers the vertex stage, rasterisation and
+/// shading only.
+pub fn render_with(
+    scene: &Scene,
+    engines: &[Box<dyn ShadeEngine>],
+    opts: &RenderOptions,
+) -> Result<Rendered, RenderError> {
     let start = Instant::now();
     let (width, height) = opts.size.unwrap_or((scene.width, scene.height));
     check_size("size", width, height)?;
+    if engines.len() != scene.materials.len() {
+        return Err(RenderError(format!(
+            "{} engines for {} materials",
+            engines.len(),
+            scene.materials.len()
+        )));
+    }
     let camera = scene.camera.camera(width as f32 / height as f32);
-    let engines: Vec<Box<dyn ShadeEngine>> = scene
-        .materials
-        .iter()
-        .map(|m| match opts.engine {
-            EngineKind::Naive => Box::new(NaiveEngine {
-                binding: m.binding.clone(),
-            }) as Box<dyn ShadeEngine>,
-        })
-        .collect();
     let materials: Vec<RasterMaterial> = scene
         .materials
         .iter()
-        .zip(&engines)
+        .zip(engines)
         .map(|(m, e)| RasterMaterial {
             engine: e.as_ref(),
             needs: &m.needs,

@@ -116,22 +116,7 @@ impl Level {
     }
 
     fn bilinear(&self, u: f32, v: f32, wrap: Wrap) -> [f32; 4] {
-        let x = u * self.width as f32 - 0.5;
-        let y = v * self.height as f32 - 0.5;
-        let (fx, fy) = (x.floor(), y.floor());
-        let (ax, ay) = (x - fx, y - fy);
-        let (i, j) = (to_index(fx), to_index(fy));
-        let t00 = self.texel(i, j, wrap);
-        let t10 = self.texel(i + 1, j, wrap);
-        let t01 = self.texel(i, j + 1, wrap);
-        let t11 = self.texel(i + 1, j + 1, wrap);
-        let mut out = [0.0; 4];
-        for c in 0..4 {
-            let bottom = t00[c] * (1.0 - ax) + t10[c] * ax;
-            let top = t01[c] * (1.0 - ax) + t11[c] * ax;
-            out[c] = bottom * (1.0 - ay) + top * ay;
-        }
-        out
+        Grid::new(self, wrap).bilinear(&self.texels, u, v)
     }
 
     /// Half the size (at least 1), each texel the mean of the 2x2 (or fewer) it covers.
@@ -182,6 +167,91 @@ fn wrap_index(i: i64, n: u32, wrap: Wrap) -> usize {
     match wrap {
         Wrap::Repeat => i.rem_euclid(n) as usize,
         Wrap::Clamp => i.clamp(0, n - 1) as usize,
+    }
+}
+
+/// A level's sampling constants, computed once per batch of lookups: the bilinear filter
+/// with a floor that needs no libm call and wrapping without a division for power-of-two
+/// repeat. Every result is bit for bit what the plain formulas give (`floor`, `rem_euclid`).
+#[derive(Clone, Copy, Debug)]
+struct Grid {
+    wf: f32,
+    hf: f32,
+    w: i64,
+    h: i64,
+    /// `w - 1` and `h - 1` when both sides are powers of two and the wrap is repeat.
+    mask: Option<(i64, i64)>,
+    wrap: Wrap,
+}
+
+/// Below this magnitude an f32 may have a fraction and truncation fits an i32 exactly.
+const FRACTIONAL: f32 = 8_388_608.0;
+
+impl Grid {
+    fn new(level: &Level, wrap: Wrap) -> Grid {
+        let (w, h) = (level.width, level.height);
+        let mask = (wrap == Wrap::Repeat && w.is_power_of_two() && h.is_power_of_two())
+            .then(|| (w as i64 - 1, h as i64 - 1));
+        Grid {
+            wf: w as f32,
+            hf: h as f32,
+            w: w as i64,
+            h: h as i64,
+            mask,
+            wrap,
+        }
+    }
+
+    /// `(floor(x), to_index(floor(x)))`.
+    #[inline(always)]
+    fn floor(x: f32) -> (f32, i64) {
+        if x.abs() < FRACTIONAL {
+            let t = x as i32;
+            let t = t - ((t as f32) > x) as i32;
+            (t as f32, t as i64)
+        } else {
+            let f = x.floor();
+            (f, to_index(f))
+        }
+    }
+
+    /// Texel indices `i` and `i + 1` along a side of `n` texels.
+    #[inline(always)]
+    fn pair(&self, i: i64, n: i64, mask: Option<i64>) -> (usize, usize) {
+        match (mask, self.wrap) {
+            (Some(m), _) => ((i & m) as usize, ((i + 1) & m) as usize),
+            (None, Wrap::Repeat) => {
+                let a = i.rem_euclid(n);
+                let b = if a + 1 == n { 0 } else { a + 1 };
+                (a as usize, b as usize)
+            }
+            (None, Wrap::Clamp) => (i.clamp(0, n - 1) as usize, (i + 1).clamp(0, n - 1) as usize),
+        }
+    }
+
+    #[inline(always)]
+    fn bilinear(&self, texels: &[[f32; 4]], u: f32, v: f32) -> [f32; 4] {
+        let x = u * self.wf - 0.5;
+        let y = v * self.hf - 0.5;
+        let (fx, i) = Grid::floor(x);
+        let (fy, j) = Grid::floor(y);
+        let (ax, ay) = (x - fx, y - fy);
+        let (i0, i1) = self.pair(i, self.w, self.mask.map(|m| m.0));
+        let (j0, j1) = self.pair(j, self.h, self.mask.map(|m| m.1));
+        let w = self.w as usize;
+        let fetch = |k: usize| texels.get(k).copied().unwrap_or([0.0; 4]);
+        let t00 = fetch(j0 * w + i0);
+        let t10 = fetch(j0 * w + i1);
+        let t01 = fetch(j1 * w + i0);
+        let t11 = fetch(j1 * w + i1);
+        let (bx, by) = (1.0 - ax, 1.0 - ay);
+        let mut out = [0.0; 4];
+        for c in 0..4 {
+            let bottom = t00[c] * bx + t10[c] * ax;
+            let top = t01[c] * bx + t11[c] * ax;
+            out[c] = bottom * by + top * ay;
+        }
+        out
     }
 }
 
@@ -324,6 +394,55 @@ impl Texture {
                     .bilinear(u, v, self.wrap);
                 std::array::from_fn(|c| a[c] * (1.0 - t) + b[c] * t)
             }
+        }
+    }
+
+    /// [`Texture::sample`] for lanes `0..n` of a structure-of-arrays batch: lane `i` reads
+    /// `coords[k][i]` and writes `out[k][i]`, at level of detail `lod[i]` (0 where `lod` is
+    /// absent or short). The same values as one [`Texture::sample`] per lane, bit for bit;
+    /// the filter and the level's constants are decided once for all lanes.
+    pub fn sample_lanes<const N: usize>(
+        &self,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        lod: Option<&[f32]>,
+        out: &mut [[f32; N]; 4],
+    ) {
+        let n = n.min(N);
+        let base = &self.levels[0];
+        let bilinear = self.filter == Filter::Bilinear
+            || (self.filter == Filter::Trilinear && self.levels.len() == 1);
+        if bilinear && !matches!(self.format, Format::Depth) {
+            let g = Grid::new(base, self.wrap);
+            let [s, t, _, q] = coords;
+            for i in 0..n {
+                let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+                let x = g.bilinear(&base.texels, u, v);
+                for c in 0..4 {
+                    out[c][i] = x[c];
+                }
+            }
+        } else {
+            for i in 0..n {
+                let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+                let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
+                let x = self.sample(c, l);
+                for k in 0..4 {
+                    out[k][i] = x[k];
+                }
+            }
+        }
+    }
+
+    /// [`Texture::sample_depth`] for lanes `0..n`.
+    pub fn sample_depth_lanes<const N: usize>(
+        &self,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        out: &mut [f32; N],
+    ) {
+        for (i, o) in out.iter_mut().enumerate().take(n.min(N)) {
+            *o = self.sample_depth([coords[0][i], coords[1][i], coords[2][i], coords[3][i]]);
         }
     }
 

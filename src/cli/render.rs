@@ -1,4 +1,4 @@
-//! `texshade render [SCENE] [-o FILE.png] [--size WxH] [--engine naive]`.
+//! `texshade render [SCENE] [-o FILE.png] [--size WxH] [--engine naive|vm|lowp]`.
 //!
 //! Renders the scene (the embedded default scene when none is given), writes the PNG
 //! atomically (nothing is left at the output path on failure) and prints a one-line
@@ -14,8 +14,23 @@ use super::{CmdResult, Failure};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum RenderEngine {
     /// The naive stack interpreter, one fragment at a time.
-    #[default]
     Naive,
+    /// The compiled program on the batched VM (the same image as `naive`, bit for bit).
+    #[default]
+    Vm,
+    /// The compiled program in 16-bit fixed point (within the compiler's error bound;
+    /// refused for programs with no bound).
+    Lowp,
+}
+
+impl From<RenderEngine> for EngineKind {
+    fn from(e: RenderEngine) -> EngineKind {
+        match e {
+            RenderEngine::Naive => EngineKind::Naive,
+            RenderEngine::Vm => EngineKind::Vm,
+            RenderEngine::Lowp => EngineKind::Lowp,
+        }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -29,7 +44,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub size: Option<String>,
     /// Which engine shades the fragments.
-    #[arg(long, value_enum, default_value = "naive")]
+    #[arg(long, value_enum, default_value = "vm")]
     pub engine: RenderEngine,
 }
 
@@ -67,9 +82,7 @@ pub fn run(args: &RenderArgs) -> CmdResult {
     let opts = RenderOptions {
         size,
         keep_f32: false,
-        engine: match args.engine {
-            RenderEngine::Naive => EngineKind::Naive,
-        },
+        engine: args.engine.into(),
     };
     let out = render(&scene, &opts).map_err(|e| Failure::Error(format!("error: {e}")))?;
     out.framebuffer

@@ -1,0 +1,187 @@
+//! The fast engines: the compiled program on the batched bytecode VM
+//! ([`texshade_vm::exec::Vm`], highp, bit-exact with the naive engine) or on the Q2.13
+//! fixed-point VM ([`texshade_vm::exec::lowp::LowpVm`], within the compiler's bound).
+//!
+//! Both read a [`FragmentBatch`] through [`BatchInputs`]: coordinate sets, lights and the
+//! vertex colour are copied column by column straight from the batch's arrays, and
+//! textures are sampled lane by lane at whatever coordinates the VM hands over (the
+//! interpolated set, or the output of an earlier stage after a `texgen`), with the
+//! texture's filter and constants decided once per call ([`Texture::sample_lanes`]).
+
+use std::ops::Range;
+
+use texshade_compiler::lowp::{eligible, LowpBound};
+use texshade_compiler::machine::Machine;
+use texshade_compiler::{compile, Compiled};
+use texshade_vm::exec::lowp::LowpVm;
+use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Vm, BATCH};
+
+use crate::batch::{Columns4, FragmentBatch};
+use crate::engine::{Binding, ShadeEngine, ShadeError};
+use crate::texture::Texture;
+
+/// A batch and the resources of its shader, as the VM reads them.
+struct Inputs<'a> {
+    batch: &'a FragmentBatch,
+    binding: &'a Binding,
+}
+
+/// Rows `frags` of `cols` into the first lanes of `out`; zeros when `cols` is absent
+/// or shorter (as the naive engine reads a missing column).
+#[inline]
+fn copy_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut Lanes4) {
+    let n = frags.len().min(BATCH);
+    for (k, lane) in out.iter_mut().enumerate() {
+        let dst = &mut lane[..n];
+        match cols.and_then(|c| c[k].get(frags.start..frags.start + n)) {
+            Some(src) => dst.copy_from_slice(src),
+            None => dst.fill(0.0),
+        }
+    }
+}
+
+impl Inputs<'_> {
+    fn texture(&self, tex: u16) -> Option<&Texture> {
+        self.binding.textures.get(tex as usize).map(|t| t.as_ref())
+    }
+}
+
+impl BatchInputs for Inputs<'_> {
+    fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
+        let cols = self.batch.coords.get(set as usize).and_then(Option::as_ref);
+        copy_rows(cols, frags, out);
+    }
+
+    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+        let n = frags.len().min(BATCH);
+        match self.texture(tex) {
+            Some(t) => {
+                let lod = self
+                    .batch
+                    .lod
+                    .get(tex as usize)
+                    .and_then(Option::as_ref)
+                    .and_then(|c| c.get(frags.start..));
+                t.sample_lanes(coords, n, lod, out);
+            }
+            None => out.iter_mut().for_each(|l| l[..n].fill(0.0)),
+        }
+    }
+
+    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+        let n = frags.len().min(BATCH);
+        match self.texture(tex) {
+            Some(t) => t.sample_depth_lanes(coords, n, out),
+            None => out[..n].fill(0.0),
+        }
+    }
+
+    fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {
+        let cols = self
+            .batch
+            .lights
+            .get(light as usize)
+            .and_then(Option::as_ref);
+        copy_rows(cols, frags, out);
+    }
+
+    fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
+        copy_rows(self.batch.color.as_ref(), frags, out);
+    }
+
+    fn param(&self, param: u16) -> [f32; 4] {
+        self.binding
+            .params
+            .get(param as usize)
+            .copied()
+            .unwrap_or([0.0; 4])
+    }
+}
+
+fn compiled(binding: &Binding) -> Result<Compiled, ShadeError> {
+    compile(&binding.program, &Machine::default())
+        .map_err(|e| ShadeError(format!("cannot compile the shader: {e}")))
+}
+
+/// The compiled program on the highp batched VM: the same colours as
+/// [`crate::engine::NaiveEngine`], bit for bit.
+#[derive(Clone, Debug)]
+pub struct VmEngine {
+    pub binding: Binding,
+    vm: Vm,
+}
+
+impl VmEngine {
+    /// Compile the bound program for the default machine.
+    pub fn new(binding: Binding) -> Result<VmEngine, ShadeError> {
+        let c = compiled(&binding)?;
+        Ok(VmEngine {
+            vm: Vm::new(&c.bytecode),
+            binding,
+        })
+    }
+}
+
+fn check_len(batch: &FragmentBatch, out: &[[f32; 4]]) -> Result<usize, ShadeError> {
+    let n = batch.len;
+    if out.len() < n {
+        return Err(ShadeError(format!(
+            "output has {} entries for {n} fragments",
+            out.len()
+        )));
+    }
+    Ok(n)
+}
+
+impl ShadeEngine for VmEngine {
+    fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+        let n = check_len(batch, out)?;
+        let inputs = Inputs {
+            batch,
+            binding: &self.binding,
+        };
+        self.vm.run(&inputs, 0..n, &mut out[..n]);
+        Ok(())
+    }
+}
+
+/// The compiled program on the Q2.13 fixed-point VM. Only programs the compiler finds
+/// eligible run on it; every colour component is then within [`LowpEngine::bound`] of
+/// the highp (and so the naive) result.
+#[derive(Clone, Debug)]
+pub struct LowpEngine {
+    pub binding: Binding,
+    vm: LowpVm,
+    bound: LowpBound,
+}
+
+impl LowpEngine {
+    /// Compile the bound program and check that it may run in lowp.
+    pub fn new(binding: Binding) -> Result<LowpEngine, ShadeError> {
+        let c = compiled(&binding)?;
+        let bound = eligible(&c.scalar)
+            .map_err(|e| ShadeError(format!("the shader cannot run in lowp: {e}")))?;
+        Ok(LowpEngine {
+            vm: LowpVm::new(&c.bytecode),
+            bound,
+            binding,
+        })
+    }
+
+    /// The guaranteed largest |lowp - highp| of a colour component, in [0, 1] units.
+    pub fn bound(&self) -> LowpBound {
+        self.bound
+    }
+}
+
+impl ShadeEngine for LowpEngine {
+    fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+        let n = check_len(batch, out)?;
+        let inputs = Inputs {
+            batch,
+            binding: &self.binding,
+        };
+        self.vm.run(&inputs, 0..n, &mut out[..n]);
+        Ok(())
+    }
+}
