@@ -31,6 +31,8 @@ pub struct Allocation {
     pub max_live: u32,
     /// Distinct registers used.
     pub used: u32,
+    /// The sum over banks of each bank's peak of live values (a floor for `used`).
+    pub bank_peaks: u32,
 }
 
 /// Why a timing could not be allocated.
@@ -139,23 +141,60 @@ pub fn allocate(
     }
 
     values.sort();
-    for &(land, last, v) in &values {
-        let b = timing.bank.get(&v).copied().unwrap_or(0);
-        let bi = b as usize;
-        let free = (0..per_bank).find(|&r| arc(land, last, ii).all(|row| !occupied[bi][r][row]));
-        let Some(r) = free else {
-            let row = (land % ii) as usize;
-            let in_bank = (0..per_bank).filter(|&r| occupied[bi][r][row]).count() as u32 + 1;
-            return Err(full(b, land, in_bank));
+    let mut bank_peaks = 0;
+    for b in 0..banks {
+        let mine: Vec<(u32, u32, Operand)> = values
+            .iter()
+            .copied()
+            .filter(|&(_, _, v)| timing.bank.get(&v).copied().unwrap_or(0) as usize == b)
+            .collect();
+        let mut rows = vec![next_free[b] as u32; ii as usize];
+        for &(land, last, _) in &mine {
+            arc(land, last, ii).for_each(|r| rows[r] += 1);
+        }
+        let peak = rows.iter().copied().max().unwrap_or(0);
+        bank_peaks += peak;
+        // First fit by landing cycle is optimal when nothing wraps around the II circle;
+        // when arcs wrap, try each row as the starting point and keep the best.
+        let mut best: Option<(usize, Vec<usize>)> = None;
+        for start in 0..ii {
+            let mut order: Vec<usize> = (0..mine.len()).collect();
+            order.sort_by_key(|&k| ((mine[k].0 % ii + ii - start) % ii, mine[k].0));
+            let mut occ = occupied[b].clone();
+            let mut got = vec![usize::MAX; mine.len()];
+            let mut top = next_free[b];
+            for &k in &order {
+                let (land, last, _) = mine[k];
+                let free = (0..per_bank).find(|&r| arc(land, last, ii).all(|row| !occ[r][row]));
+                let Some(r) = free else {
+                    top = usize::MAX;
+                    break;
+                };
+                arc(land, last, ii).for_each(|row| occ[r][row] = true);
+                got[k] = r;
+                top = top.max(r + 1);
+            }
+            if top != usize::MAX && best.as_ref().is_none_or(|(t, _)| top < *t) {
+                best = Some((top, got));
+            }
+            if best.as_ref().is_some_and(|(t, _)| *t as u32 <= peak) || mine.is_empty() {
+                break;
+            }
+        }
+        let Some((_, got)) = best else {
+            let (land, _, _) = mine[0];
+            let live_in_bank = rows.iter().copied().max().unwrap_or(0);
+            return Err(full(b as u8, land, live_in_bank));
         };
-        arc(land, last, ii).for_each(|row| occupied[bi][r][row] = true);
-        reg.insert(
-            v,
-            Reg {
-                bank: b,
-                index: r as u8,
-            },
-        );
+        for (k, &(_, _, v)) in mine.iter().enumerate() {
+            reg.insert(
+                v,
+                Reg {
+                    bank: b as u8,
+                    index: got[k] as u8,
+                },
+            );
+        }
     }
     let used = {
         let mut regs: Vec<Reg> = reg.values().copied().collect();
@@ -170,5 +209,210 @@ pub fn allocate(
         reg,
         max_live,
         used,
+        bank_peaks,
     })
+}
+
+/// Per row of the II circle, per bank: values live, distinct values read, writes.
+struct Pressure {
+    live: Vec<Vec<u32>>,
+    reads: Vec<Vec<u32>>,
+    writes: Vec<Vec<u32>>,
+}
+
+/// What one value uses: its land row, its read rows (distinct), its live rows.
+struct Footprint {
+    v: Operand,
+    write: Option<usize>,
+    reads: Vec<usize>,
+    live: Vec<usize>,
+}
+
+fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> Vec<Footprint> {
+    let mut reads: BTreeMap<Operand, Vec<usize>> = BTreeMap::new();
+    let mut note = |o: Operand, c: u32| {
+        let r = reads.entry(o).or_default();
+        let row = (c % ii) as usize;
+        if !r.contains(&row) {
+            r.push(row);
+        }
+    };
+    for (i, n) in stage.nodes.iter().enumerate() {
+        let mut seen = Vec::new();
+        for &a in &n.args[..n.op.arity()] {
+            if !seen.contains(&a) {
+                seen.push(a);
+                note(a, timing.issue[i]);
+            }
+        }
+    }
+    for (r, res) in stage.results.iter().enumerate() {
+        for &o in res.iter().flatten() {
+            note(o, timing.output[r]);
+        }
+    }
+    timing
+        .bank
+        .keys()
+        .map(|&v| {
+            let land = timing.land.get(&v).copied();
+            let live = match land {
+                Some(l) => {
+                    let last = timing.last_read.get(&v).copied().unwrap_or(l).max(l);
+                    arc(l, last, ii).collect()
+                }
+                None => (0..ii as usize).collect(),
+            };
+            Footprint {
+                v,
+                write: land.map(|l| (l % ii) as usize),
+                reads: reads.remove(&v).unwrap_or_default(),
+                live,
+            }
+        })
+        .collect()
+}
+
+impl Pressure {
+    fn peak(&self, b: usize) -> u32 {
+        self.live.iter().map(|r| r[b]).max().unwrap_or(0)
+    }
+
+    fn at_peak(&self, b: usize) -> usize {
+        let p = self.peak(b);
+        self.live.iter().filter(|r| r[b] == p).count()
+    }
+
+    fn apply(&mut self, f: &Footprint, b: usize, add: bool) {
+        let d = |x: &mut u32| {
+            if add {
+                *x += 1
+            } else {
+                *x -= 1
+            }
+        };
+        f.live.iter().for_each(|&r| d(&mut self.live[r][b]));
+        f.reads.iter().for_each(|&r| d(&mut self.reads[r][b]));
+        if let Some(r) = f.write {
+            d(&mut self.writes[r][b]);
+        }
+    }
+}
+
+/// Move values between banks, keeping every port count within the machine, so that the
+/// banks' peaks add up to as little as possible: registers are named per bank, so the
+/// number used is at least the sum of the per-bank peaks, while MaxLive is the peak of
+/// the sum. Returns the resource that blocked the last improving move (`None`: none was
+/// blocked).
+pub fn rebalance(
+    stage: &ScalarStage,
+    machine: &Machine,
+    timing: &mut Timing,
+    ii: u32,
+) -> Option<crate::sched::Resource> {
+    use crate::sched::Resource;
+    let ii = ii.max(1);
+    let banks = machine.register_banks as usize;
+    let prints = footprints(stage, timing, ii);
+    let mut p = Pressure {
+        live: vec![vec![0; banks]; ii as usize],
+        reads: vec![vec![0; banks]; ii as usize],
+        writes: vec![vec![0; banks]; ii as usize],
+    };
+    let mut bank: Vec<usize> = prints.iter().map(|f| timing.bank[&f.v] as usize).collect();
+    for (f, &b) in prints.iter().zip(&bank) {
+        p.apply(f, b, true);
+    }
+    let score = |p: &Pressure, b: usize| (p.peak(b), p.at_peak(b));
+    let mut blocked = None;
+    for _round in 0..64 {
+        let mut improved = false;
+        for (k, f) in prints.iter().enumerate() {
+            let from = bank[k];
+            for to in 0..banks {
+                if to == from {
+                    continue;
+                }
+                let before = (score(&p, from), score(&p, to));
+                p.apply(f, from, false);
+                p.apply(f, to, true);
+                let after = (score(&p, from), score(&p, to));
+                let gain = (before.0 .0 + before.1 .0, before.0 .1 + before.1 .1)
+                    > (after.0 .0 + after.1 .0, after.0 .1 + after.1 .1);
+                let reads_ok = f
+                    .reads
+                    .iter()
+                    .all(|&r| p.reads[r][to] <= machine.read_ports);
+                let write_ok = f
+                    .write
+                    .is_none_or(|r| p.writes[r][to] <= machine.write_ports);
+                let room = p.peak(to) <= machine.registers_per_bank;
+                if gain && reads_ok && write_ok && room {
+                    bank[k] = to;
+                    improved = true;
+                    break;
+                }
+                if gain && !reads_ok {
+                    blocked = Some(Resource::ReadPorts);
+                } else if gain && !write_ok {
+                    blocked = Some(Resource::WritePorts);
+                }
+                p.apply(f, to, false);
+                p.apply(f, from, true);
+            }
+        }
+        if !improved {
+            improved = swap_once(machine, &prints, &mut bank, &mut p);
+        }
+        if !improved {
+            break;
+        }
+    }
+    for (f, &b) in prints.iter().zip(&bank) {
+        timing.bank.insert(f.v, b as u8);
+    }
+    blocked
+}
+
+/// Exchange the banks of two values when that lowers the banks' peaks and every port
+/// count stays within the machine. True when a swap was made.
+fn swap_once(
+    machine: &Machine,
+    prints: &[Footprint],
+    bank: &mut [usize],
+    p: &mut Pressure,
+) -> bool {
+    let score = |p: &Pressure, b: usize| (p.peak(b), p.at_peak(b));
+    let fits = |p: &Pressure, f: &Footprint, b: usize| {
+        f.reads.iter().all(|&r| p.reads[r][b] <= machine.read_ports)
+            && f.write
+                .is_none_or(|r| p.writes[r][b] <= machine.write_ports)
+            && p.peak(b) <= machine.registers_per_bank
+    };
+    for i in 0..prints.len() {
+        for j in i + 1..prints.len() {
+            let (a, b) = (bank[i], bank[j]);
+            if a == b {
+                continue;
+            }
+            let before = (score(p, a), score(p, b));
+            p.apply(&prints[i], a, false);
+            p.apply(&prints[j], b, false);
+            p.apply(&prints[i], b, true);
+            p.apply(&prints[j], a, true);
+            let after = (score(p, a), score(p, b));
+            let gain = (before.0 .0 + before.1 .0, before.0 .1 + before.1 .1)
+                > (after.0 .0 + after.1 .0, after.0 .1 + after.1 .1);
+            if gain && fits(p, &prints[i], b) && fits(p, &prints[j], a) {
+                bank[i] = b;
+                bank[j] = a;
+                return true;
+            }
+            p.apply(&prints[i], b, false);
+            p.apply(&prints[j], a, false);
+            p.apply(&prints[i], a, true);
+            p.apply(&prints[j], b, true);
+        }
+    }
+    false
 }

@@ -238,7 +238,7 @@ fn one_and_two_ports_and_buses() {
 
 #[test]
 fn too_many_live_values_does_not_fit() {
-    let m = Machine::from_toml("register_banks = 4\nregisters_per_bank = 2").unwrap();
+    let m = Machine::from_toml("register_banks = 4\nregisters_per_bank = 1").unwrap();
     match sched::schedule(&wide(6), &m) {
         Err(SchedError::DoesNotFit { reason }) => assert!(reason.contains("live"), "{reason}"),
         other => panic!("expected DoesNotFit, got {other:?}"),

@@ -313,7 +313,7 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
     let mut ii = bounds.ii;
     while ii < cap {
         match modulo::place(stage, machine, Some(ii), &bounds) {
-            Ok(timing) => match regalloc::allocate(stage, machine, &timing, ii) {
+            Ok(mut timing) => match allocate(stage, machine, &mut timing, ii) {
                 Ok(regs) => {
                     return Ok(build(
                         stage, machine, &bounds, &timing, &regs, ii, raised_by,
@@ -328,7 +328,8 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
     if cap > bounds.ii && raised_by.is_none() {
         raised_by = Some(Resource::Slots);
     }
-    match regalloc::allocate(stage, machine, &list, cap) {
+    let mut list = list;
+    match allocate(stage, machine, &mut list, cap) {
         Ok(regs) => Ok(build(stage, machine, &bounds, &list, &regs, cap, raised_by)),
         Err(e) => Err(SchedError::DoesNotFit {
             reason: e.to_string(),
@@ -336,12 +337,34 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
     }
 }
 
+/// Rebalance the banks for registers, then allocate; the allocation knows what kept it
+/// above MaxLive + 1.
+fn allocate(
+    stage: &ScalarStage,
+    machine: &Machine,
+    timing: &mut modulo::Timing,
+    ii: u32,
+) -> Result<(regalloc::Allocation, Option<Resource>), regalloc::AllocError> {
+    let blocked = regalloc::rebalance(stage, machine, timing, ii);
+    let regs = regalloc::allocate(stage, machine, timing, ii)?;
+    let held = if regs.used <= regs.max_live + 1 {
+        None
+    } else if regs.bank_peaks > regs.max_live + 1 {
+        // The banks' peaks do not line up: the ports kept values where they are.
+        Some(blocked.unwrap_or(Resource::ReadPorts))
+    } else {
+        // Lifetimes wrap around the II circle and do not pack into that many registers.
+        Some(Resource::Registers)
+    };
+    Ok((regs, held))
+}
+
 fn build(
     stage: &ScalarStage,
     machine: &Machine,
     bounds: &Bounds,
     timing: &modulo::Timing,
-    regs: &regalloc::Allocation,
+    (regs, registers_held_by): &(regalloc::Allocation, Option<Resource>),
     ii: u32,
     ii_raised_by: Option<Resource>,
 ) -> Schedule {
@@ -427,7 +450,7 @@ fn build(
         length_held_by: timing.length_held_by,
         registers: regs.max_live,
         registers_used: regs.used,
-        registers_held_by: None,
+        registers_held_by: *registers_held_by,
         passes: 1,
         slot_utilisation: stage.nodes.len() as f64 / slots,
         fragments_per_cycle: f64::from(machine.processing_elements) / f64::from(ii),
