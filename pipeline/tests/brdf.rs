@@ -1,6 +1,8 @@
 //! Separable BRDF approximations end to end: models, fit errors, encoding, shaders run
 //! by the vm against the reconstruction, and the error at grazing angles.
 
+use std::sync::OnceLock;
+
 use glam::DVec3;
 use texshade_compiler::front::parse;
 use texshade_pipeline::brdf::encode::{decode_byte, Encoded};
@@ -23,11 +25,20 @@ fn small(terms: usize) -> FitOptions {
         resolution: 12,
         terms,
         cap: 4.0,
+        // Fewer imputation rounds than the default keeps the debug-build SVDs quick.
+        impute: 4,
+        ..FitOptions::default()
     }
 }
 
 fn fit_small(brdf: &Brdf, terms: usize) -> Fit {
     fit(brdf, &small(terms)).expect("the small fit runs")
+}
+
+/// The three models at R = 12, N = 5, fitted once for all the tests of this binary.
+fn fitted() -> &'static [Fit] {
+    static FITS: OnceLock<Vec<Fit>> = OnceLock::new();
+    FITS.get_or_init(|| models().iter().map(|b| fit_small(b, 5)).collect())
 }
 
 fn dir(theta: f64, phi: f64) -> DVec3 {
@@ -40,8 +51,7 @@ fn dir(theta: f64, phi: f64) -> DVec3 {
 
 #[test]
 fn report_fit_errors() {
-    for brdf in models() {
-        let f = fit_small(&brdf, 5);
+    for (brdf, f) in models().iter().zip(fitted()) {
         for r in &f.reports {
             eprintln!(
                 "{} N={} relative={:.4} rmse={:.4} relative_all={:.4}",
@@ -99,7 +109,7 @@ fn never_nan_and_zero_outside_the_domain() {
             // w_I = -w_O has no half vector: one of the two is below the horizon.
             assert_eq!(brdf.eval(wo, -wo), 0.0);
             // Grazing but above: large, yet finite.
-            let g = brdf.eval(dir(1.5707963, next() * 6.3), wi);
+            let g = brdf.eval(dir(std::f64::consts::FRAC_PI_2 - 1e-7, next() * 6.3), wi);
             assert!(g.is_finite() && g >= 0.0);
         }
     }
@@ -107,8 +117,7 @@ fn never_nan_and_zero_outside_the_domain() {
 
 #[test]
 fn fit_error_falls_as_terms_are_added() {
-    for brdf in models() {
-        let f = fit_small(&brdf, 5);
+    for (brdf, f) in models().iter().zip(fitted()) {
         assert_eq!(f.reports.len(), 5);
         for w in f.reports.windows(2) {
             assert!(
@@ -195,8 +204,7 @@ fn check_colour(rgba: [f32; 4], value: f64, exact: f64, bound: f64) {
 
 #[test]
 fn separable_and_diffuse_shaders_reproduce_the_reconstruction() {
-    for brdf in models() {
-        let f = fit_small(&brdf, 5);
+    for f in fitted() {
         let side = f.table.side();
         for terms in 1..=5 {
             let brdf_tex = Factored {
@@ -253,8 +261,7 @@ fn separable_and_diffuse_shaders_reproduce_the_reconstruction() {
 
 #[test]
 fn blend_of_two_brdfs_reproduces_the_lerp() {
-    let a = fit_small(&Brdf::default_ward(), 3);
-    let b = fit_small(&Brdf::default_brushed(), 2);
+    let (a, b) = (&fitted()[0], &fitted()[2]);
     let form = Form::Blend {
         a: Factored {
             prefix: "ivory",
@@ -302,7 +309,7 @@ fn blend_of_two_brdfs_reproduces_the_lerp() {
 
 #[test]
 fn factor_pngs_load_as_the_pipeline_samples_them() {
-    let f = fit_small(&Brdf::default_cook_torrance(), 2);
+    let f = &fitted()[1];
     let r = f.encoded.resolution;
     for term in &f.encoded.terms {
         let format = if term.signed {
@@ -327,8 +334,7 @@ fn factor_pngs_load_as_the_pipeline_samples_them() {
 
 #[test]
 fn the_fit_breaks_down_at_grazing_light() {
-    for brdf in models() {
-        let f = fit_small(&brdf, 5);
+    for (brdf, f) in models().iter().zip(fitted()) {
         for terms in [1, 5] {
             let bins = error_by_theta(&f.table, &f.factors, terms, 6);
             let last = bins[bins.len() - 1];
@@ -364,16 +370,16 @@ fn bad_options_are_errors() {
         FitOptions {
             resolution: 2,
             terms: 5,
-            cap: 4.0,
+            ..FitOptions::default()
         },
     ] {
         assert!(fit(&brdf, &opts).is_err(), "{opts:?}");
     }
-    let f = fit_small(&brdf, 2);
+    let f = &fitted()[0];
     let too_many = Factored {
         prefix: "m",
         encoded: &f.encoded,
-        terms: 3,
+        terms: 6,
     };
     assert!(generate("s", &Form::Separable(too_many)).is_err());
     let bad_prefix = Factored {

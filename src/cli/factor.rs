@@ -18,10 +18,11 @@
 
 use std::path::Path;
 
+use texshade_pipeline::brdf::factor::{Fill, FitError};
 use texshade_pipeline::brdf::shader::{generate, texture_name, Factored, Form};
-use texshade_pipeline::brdf::{encode, factor::FitError, fit, Brdf, FitOptions};
+use texshade_pipeline::brdf::{encode, fit, Brdf, FitOptions};
 
-use super::output::write_atomic;
+use super::output::{emit, write_atomic};
 use super::{CmdResult, Failure};
 
 /// The analytic model to factor.
@@ -52,6 +53,12 @@ pub struct FactorArgs {
     /// Largest tabulated f_R (1/sr); grazing values above it are saturated.
     #[arg(long, default_value_t = 4.0)]
     pub cap: f64,
+    /// Start the table's below-horizon (h, d) entries from the mirror extension, not 0.
+    #[arg(long)]
+    pub mirror_fill: bool,
+    /// Rounds of missing-data imputation of those entries (0: the plain SVD).
+    #[arg(long, default_value_t = 10)]
+    pub impute: usize,
     /// The diffuse texture of equation 7 stores d(x) / 2^D.
     #[arg(long, default_value_t = -1, allow_hyphen_values = true)]
     pub diffuse_exponent: i32,
@@ -80,6 +87,12 @@ pub fn run(args: &FactorArgs) -> CmdResult {
         resolution: args.resolution,
         terms: args.terms,
         cap: args.cap,
+        fill: if args.mirror_fill {
+            Fill::Mirror
+        } else {
+            Fill::Zero
+        },
+        impute: args.impute,
     };
     opts.validate().map_err(usage)?;
     let fitted = fit(&brdf, &opts).map_err(|e| match e {
@@ -164,19 +177,18 @@ pub fn run(args: &FactorArgs) -> CmdResult {
         write_atomic(&dir.join(file).to_string_lossy(), bytes)?;
     }
 
-    if args.json {
-        println!("{json}");
+    let report = if args.json {
+        format!("{json}\n")
     } else {
-        println!(
-            "{name} ({}): R={r}, cap={}, K={}",
+        let mut t = format!(
+            "{name} ({}): R={r}, cap={}, K={}\nterms  relative  rmse      relative_all  relative_8bit\n",
             brdf.describe(),
             args.cap,
             plain.scale_exponent
         );
-        println!("terms  relative  rmse      relative_all  relative_8bit");
         for rep in &fitted.reports {
-            println!(
-                "{:<6} {:<9.5} {:<9.5} {:<13.5} {:.5}",
+            t += &format!(
+                "{:<6} {:<9.5} {:<9.5} {:<13.5} {:.5}\n",
                 rep.terms,
                 rep.relative,
                 rep.rmse,
@@ -184,8 +196,10 @@ pub fn run(args: &FactorArgs) -> CmdResult {
                 fitted.encoded.quantised_relative(&fitted.table, rep.terms)
             );
         }
-        println!("wrote {} files to {}", files.len(), args.out_dir);
-    }
+        t + &format!("wrote {} files to {}\n", files.len(), args.out_dir)
+    };
+    // Through `emit`, so a closed standard output is an error, not a panic.
+    emit(None, report.as_bytes())?;
     Ok(())
 }
 
@@ -200,6 +214,8 @@ mod tests {
             resolution: 8,
             terms: 3,
             cap: 4.0,
+            mirror_fill: false,
+            impute: 2,
             diffuse_exponent: -1,
             out_dir: dir.to_string_lossy().into_owned(),
             json: true,

@@ -20,7 +20,9 @@
 //! # Byte mapping (as [`crate::texture`] decodes RGBA8)
 //!
 //! * Term 0 is **unsigned**: byte `c = round(255 G)`, read back as `c / 255`. Rounding-level
-//!   negatives of the SVD are clamped to 0 first.
+//!   negatives of the SVD (below `1e-6` of the peak) are clamped to 0 first; a term 0 with
+//!   real negatives (possible after imputation) is stored signed instead, and
+//!   [`TermTextures::signed`] says so.
 //! * Terms 1.. are **signed**: `c = round(127.5 (G + 1))`, read back as `c / 127.5 - 1`
 //!   (load them with format `signed`). Zero is not representable: 127 and 128 read as
 //!   `∓1/255`.
@@ -97,7 +99,7 @@ impl Encoded {
             .iter()
             .zip(&factors.h)
             .enumerate()
-            .map(|(i, (g, h))| encode_term(g, h, i > 0))
+            .map(|(i, (g, h))| encode_term(g, h, i > 0 || has_negatives(g, h)))
             .collect();
         Encoded {
             resolution: factors.resolution,
@@ -157,6 +159,13 @@ impl Encoded {
             0.0
         }
     }
+}
+
+/// Term 0 is stored unsigned unless it has negatives beyond rounding (the plain SVD of a
+/// nonnegative table never has; an imputed fit may).
+fn has_negatives(g: &[f64], h: &[f64]) -> bool {
+    let tiny = |v: &[f64]| 1e-6 * max_abs(v);
+    g.iter().any(|&x| x < -tiny(g)) || h.iter().any(|&x| x < -tiny(h))
 }
 
 fn encode_term(g: &[f64], h: &[f64], signed: bool) -> TermTextures {

@@ -13,9 +13,12 @@
 //! saturated anyway once multiplied by `E_L <= 1` and clamped to the fragment's `[0, 1]`.
 //!
 //! A sample is **valid** when both `(s, t)` and `(u, v)` fall inside their parabolic disks
-//! and both recovered directions are above the horizon. Every other entry is 0 (the domain
-//! rule) and is part of the matrix the SVD fits; fit errors are reported over valid
-//! samples only.
+//! and both recovered directions are above the horizon. Every other entry starts as 0 (the
+//! domain rule; see [`Fill`]). No fragment ever reads an invalid entry, so
+//! [`Factors::imputed`] treats them as missing data: it refills them with the current
+//! rank-`N` reconstruction and refactors, a few rounds ([`FitOptions::impute`]). Fit errors
+//! are reported over valid samples only; the report for `n < N` terms uses the first `n`
+//! terms of the rank-`N` fit (what a shader with fewer terms would sample).
 //!
 //! [`Factors::new`] takes the SVD `M = U S V^T` (nalgebra), keeps `N` terms and splits each
 //! singular value symmetrically: `g_i = sqrt(s_i) U_i`, `h_i = sqrt(s_i) V_i`. Term 0 of a
@@ -38,6 +41,9 @@ pub struct FitOptions {
     pub terms: usize,
     /// Largest tabulated `f_R` (1/sr).
     pub cap: f64,
+    pub fill: Fill,
+    /// Rounds of missing-data imputation ([`Factors::imputed`]); 0 is the plain SVD.
+    pub impute: usize,
 }
 
 impl Default for FitOptions {
@@ -46,14 +52,36 @@ impl Default for FitOptions {
             resolution: 16,
             terms: 4,
             cap: 4.0,
+            fill: Fill::Zero,
+            impute: 10,
         }
     }
+}
+
+/// What the table's entries of `(h, d)` pairs with a direction below the horizon hold
+/// before imputation. No fragment reads them (the surface is not seen, or `E_L = 0`), so
+/// they are free. Zero makes a sharp, non-separable edge at the horizon, which
+/// [`Factors::imputed`] then smooths away. The mirror extension (`z -> |z|` for both
+/// directions) is continuous across the horizon, but measured worse (R = 12, N = 5,
+/// plain SVD: relative error 0.23 / 0.32 / 0.53 for Ward / Cook-Torrance / brushed
+/// against 0.06 / 0.07 / 0.12 with zeros): it is large where the models reach the cap, and
+/// the fit spends itself there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Fill {
+    #[default]
+    Zero,
+    Mirror,
+}
+
+fn mirror(w: DVec3) -> DVec3 {
+    DVec3::new(w.x, w.y, w.z.abs())
 }
 
 /// Limits on the options: the SVD is `O(R^6)`, so `R` stays modest.
 pub const MAX_RESOLUTION: usize = 48;
 pub const MIN_RESOLUTION: usize = 2;
 pub const MAX_TERMS: usize = 16;
+pub const MAX_IMPUTE: usize = 100;
 
 /// Options out of range, or an SVD that did not converge.
 #[derive(Clone, Debug, PartialEq)]
@@ -94,6 +122,12 @@ impl FitOptions {
                 self.resolution * self.resolution
             )));
         }
+        if self.impute > MAX_IMPUTE {
+            return Err(FitError::BadOptions(format!(
+                "impute {} is above {MAX_IMPUTE} rounds",
+                self.impute
+            )));
+        }
         if !(self.cap > 0.0 && self.cap <= 256.0) {
             return Err(FitError::BadOptions(format!(
                 "cap {} is outside (0, 256] (the shift state reaches 2^8)",
@@ -127,10 +161,17 @@ impl Table {
         let mut valid = vec![false; n * n];
         for row in 0..n {
             for col in 0..n {
-                if let Some((wo, wi)) = Table::directions_at(r, row, col) {
-                    values[row * n + col] = brdf.eval(wo, wi).min(opts.cap);
-                    valid[row * n + col] = true;
-                }
+                let Some((wo, wi)) = Table::in_disks(r, row, col) else {
+                    continue;
+                };
+                let above = wo.z > 0.0 && wi.z > 0.0;
+                let f = match (above, opts.fill) {
+                    (true, _) => brdf.eval(wo, wi),
+                    (false, Fill::Zero) => 0.0,
+                    (false, Fill::Mirror) => brdf.eval(mirror(wo), mirror(wi)),
+                };
+                values[row * n + col] = f.min(opts.cap);
+                valid[row * n + col] = above;
             }
         }
         Ok(Table {
@@ -141,14 +182,18 @@ impl Table {
     }
 
     fn directions_at(r: usize, row: usize, col: usize) -> Option<(DVec3, DVec3)> {
+        let (wo, wi) = Table::in_disks(r, row, col)?;
+        (wo.z > 0.0 && wi.z > 0.0).then_some((wo, wi))
+    }
+
+    fn in_disks(r: usize, row: usize, col: usize) -> Option<(DVec3, DVec3)> {
         let c = [
             centre(row % r, r),
             centre(row / r, r),
             centre(col % r, r),
             centre(col / r, r),
         ];
-        let (wo, wi) = param::unproject(c)?;
-        (wo.z > 0.0 && wi.z > 0.0).then_some((wo, wi))
+        param::unproject(c)
     }
 
     /// `(w_O, w_I)` of a valid sample.
@@ -181,19 +226,45 @@ pub struct FitReport {
     /// `||M - M_N|| / ||M||` (Frobenius) over valid samples.
     pub relative: f64,
     pub rmse: f64,
-    /// The same over the whole matrix: `sqrt(sum_{i >= N} s_i²) / ||M||` (Eckart-Young).
+    /// The same over the whole factored matrix (valid and imputed entries):
+    /// `sqrt(sum_{i >= N} s_i²) / ||M||` (Eckart-Young).
     pub relative_all: f64,
 }
 
 impl Factors {
     pub fn new(table: &Table, terms: usize) -> Result<Factors, FitError> {
+        Factors::of_matrix(table, &table.values, terms)
+    }
+
+    /// The SVD fit with the invalid entries treated as missing: `iterations` rounds of
+    /// filling them with the current rank-`terms` reconstruction and refactoring
+    /// (expectation-maximisation for a low-rank fit with missing data). Each round can only
+    /// lower the error over the valid samples at `terms` terms.
+    pub fn imputed(table: &Table, terms: usize, iterations: usize) -> Result<Factors, FitError> {
+        let mut factors = Factors::new(table, terms)?;
+        let n = table.side();
+        let mut values = table.values.clone();
+        for _ in 0..iterations {
+            for row in 0..n {
+                for col in 0..n {
+                    if !table.valid[row * n + col] {
+                        values[row * n + col] = factors.reconstruct(terms, row, col);
+                    }
+                }
+            }
+            factors = Factors::of_matrix(table, &values, terms)?;
+        }
+        Ok(factors)
+    }
+
+    fn of_matrix(table: &Table, values: &[f64], terms: usize) -> Result<Factors, FitError> {
         let n = table.side();
         if terms == 0 || terms > n {
             return Err(FitError::BadOptions(format!(
                 "terms {terms} is outside 1..={n}"
             )));
         }
-        let m = DMatrix::from_row_slice(n, n, &table.values);
+        let m = DMatrix::from_row_slice(n, n, values);
         let svd = m
             .try_svd(true, true, f64::EPSILON, 10_000)
             .ok_or(FitError::NoConvergence)?;

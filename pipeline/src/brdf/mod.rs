@@ -14,14 +14,30 @@
 //! * [`shader`]: stack programs reconstructing equations 6, 7 (plus a diffuse texture)
 //!   and 8 (a blend of two BRDFs by a board's alpha) for any number of terms.
 //!
-//! # Where the separable fit breaks down
+//! # Fit errors and where the separable fit breaks down
 //!
-//! Measured by `tests/brdf.rs` (`R = 12`): the error of every model concentrates at
-//! grazing light. The last `theta_I` bins (beyond about 70 degrees) hold the largest
-//! absolute errors: there the cap on `f_R`, the `1/cos` growth of the models and the
-//! horizon cut (the zero-filled region of the `(h, d)` grid with `w_O` or `w_I` below the
-//! horizon) make the table a sharp-edged function that few separable terms follow. For
-//! rendering, `E_L` carries `cos theta_I`, which hides much of that error.
+//! Relative Frobenius error over valid samples, `R = 12`, defaults of [`model`], cap 4,
+//! 4 imputation rounds (`tests/brdf.rs`, `report_fit_errors`):
+//!
+//! | N | Ward | Cook-Torrance | brushed |
+//! | --- | --- | --- | --- |
+//! | 1 | 0.466 | 0.344 | 0.549 |
+//! | 2 | 0.165 | 0.243 | 0.387 |
+//! | 3 | 0.103 | 0.147 | 0.253 |
+//! | 4 | 0.056 | 0.091 | 0.154 |
+//! | 5 | 0.029 | 0.036 | 0.071 |
+//!
+//! 8-bit quantisation adds little (the `relative_8bit` column of `texshade factor`
+//! differs from the float fit in the third decimal).
+//!
+//! The error concentrates at grazing light, in every model and for every `N`: the bin
+//! `theta_I` in [75, 90) degrees has the largest RMS error (tested). For Cook-Torrance with
+//! one term it is 48% of the RMS value there against under 10% below 60 degrees; with five
+//! terms 4.7% against 1 to 3%. There the `1/cos` growth of the models, the cap on `f_R`
+//! and the horizon edge of the valid region make the table a sharp-edged function of
+//! `(h, d)` that few separable terms follow, and half of the valid samples sit there (the
+//! parabolic map of `d` is densest near its rim). For rendering, `E_L` carries
+//! `cos theta_I`, which hides much of that error.
 
 pub mod encode;
 pub mod factor;
@@ -45,7 +61,7 @@ pub struct Fit {
 /// Tabulate, factor, report and encode `brdf` under `opts`.
 pub fn fit(brdf: &Brdf, opts: &FitOptions) -> Result<Fit, factor::FitError> {
     let table = Table::tabulate(brdf, opts)?;
-    let factors = Factors::new(&table, opts.terms)?;
+    let factors = Factors::imputed(&table, opts.terms, opts.impute)?;
     let reports = factors.reports(&table);
     let encoded = Encoded::new(&factors);
     Ok(Fit {

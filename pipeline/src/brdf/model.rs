@@ -105,7 +105,7 @@ fn upper(w: DVec3) -> Option<DVec3> {
         return None;
     }
     let len = w.length();
-    if !(len >= 1e-12) {
+    if len.is_nan() || len < 1e-12 {
         return None;
     }
     let w = w / len;

@@ -31,7 +31,7 @@ pub fn parabolic(w: DVec3) -> [f64; 2] {
 pub fn unparabolic(p: [f64; 2]) -> Option<DVec3> {
     let (x, y) = (2.0 * p[0] - 1.0, 2.0 * p[1] - 1.0);
     let r2 = x * x + y * y;
-    if !(r2 < 1.0) {
+    if r2.is_nan() || r2 >= 1.0 {
         return None;
     }
     let k = 1.0 / (1.0 + r2);
