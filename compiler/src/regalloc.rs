@@ -278,9 +278,10 @@ impl Pressure {
         self.live.iter().map(|r| r[b]).max().unwrap_or(0)
     }
 
-    fn at_peak(&self, b: usize) -> usize {
-        let p = self.peak(b);
-        self.live.iter().filter(|r| r[b] == p).count()
+    /// True when value `f`, held in bank `b`, is live in one of `b`'s peak rows.
+    fn touches_peak(&self, f: &Footprint, b: usize) -> bool {
+        let pk = self.peak(b);
+        f.live.iter().any(|&r| self.live[r][b] == pk)
     }
 
     fn apply(&mut self, f: &Footprint, b: usize, add: bool) {
@@ -299,11 +300,36 @@ impl Pressure {
     }
 }
 
+/// Bank `b`'s (peak, rows at the peak) if the values marked in `minus` left it and those
+/// in `plus` joined it (membership per row of the II circle).
+fn score_with(p: &Pressure, b: usize, minus: &[bool], plus: &[bool]) -> (u32, usize) {
+    let mut best = (0u32, 0usize);
+    for (r, row) in p.live.iter().enumerate() {
+        let x = row[b] + u32::from(plus[r]) - u32::from(minus[r]);
+        if x > best.0 {
+            best = (x, 1);
+        } else if x == best.0 {
+            best.1 += 1;
+        }
+    }
+    best
+}
+
+/// Lexicographic sum of two banks' scores (lower is better).
+fn total(a: (u32, usize), b: (u32, usize)) -> (u32, usize) {
+    (a.0 + b.0, a.1 + b.1)
+}
+
 /// Move values between banks, keeping every port count within the machine, so that the
 /// banks' peaks add up to as little as possible: registers are named per bank, so the
 /// number used is at least the sum of the per-bank peaks, while MaxLive is the peak of
 /// the sum. Returns the resource that blocked the last improving move (`None`: none was
 /// blocked).
+///
+/// Speed (debug builds run the quality corpus in CI): a candidate is scored without
+/// touching the pressure tables (one pass over the II rows per bank involved), only
+/// values live at their bank's peak are considered for leaving it, and one pass makes
+/// every improving swap it finds.
 pub fn rebalance(
     stage: &ScalarStage,
     machine: &Machine,
@@ -312,57 +338,69 @@ pub fn rebalance(
 ) -> Option<crate::sched::Resource> {
     use crate::sched::Resource;
     let ii = ii.max(1);
+    let rows = ii as usize;
     let banks = machine.register_banks as usize;
     let prints = footprints(stage, timing, ii);
     let mut p = Pressure {
-        live: vec![vec![0; banks]; ii as usize],
-        reads: vec![vec![0; banks]; ii as usize],
-        writes: vec![vec![0; banks]; ii as usize],
+        live: vec![vec![0; banks]; rows],
+        reads: vec![vec![0; banks]; rows],
+        writes: vec![vec![0; banks]; rows],
     };
+    let member: Vec<Vec<bool>> = prints
+        .iter()
+        .map(|f| {
+            let mut m = vec![false; rows];
+            f.live.iter().for_each(|&r| m[r] = true);
+            m
+        })
+        .collect();
+    let none = vec![false; rows];
     let mut bank: Vec<usize> = prints.iter().map(|f| timing.bank[&f.v] as usize).collect();
     for (f, &b) in prints.iter().zip(&bank) {
         p.apply(f, b, true);
     }
-    let score = |p: &Pressure, b: usize| (p.peak(b), p.at_peak(b));
     let mut blocked = None;
     for _round in 0..64 {
         let mut improved = false;
         for (k, f) in prints.iter().enumerate() {
             let from = bank[k];
+            // Only a value live at its bank's peak can lower that bank's score by
+            // leaving; adding a value never lowers the other bank's.
+            if !p.touches_peak(f, from) {
+                continue;
+            }
+            let before_from = score_with(&p, from, &none, &none);
+            let after_from = score_with(&p, from, &member[k], &none);
             for to in 0..banks {
                 if to == from {
                     continue;
                 }
-                let before = (score(&p, from), score(&p, to));
-                p.apply(f, from, false);
-                p.apply(f, to, true);
-                let after = (score(&p, from), score(&p, to));
-                let gain = (before.0 .0 + before.1 .0, before.0 .1 + before.1 .1)
-                    > (after.0 .0 + after.1 .0, after.0 .1 + after.1 .1);
-                let reads_ok = f
-                    .reads
-                    .iter()
-                    .all(|&r| p.reads[r][to] <= machine.read_ports);
+                let after_to = score_with(&p, to, &none, &member[k]);
+                let gain = total(before_from, score_with(&p, to, &none, &none))
+                    > total(after_from, after_to);
+                if !gain {
+                    continue;
+                }
+                let reads_ok = f.reads.iter().all(|&r| p.reads[r][to] < machine.read_ports);
                 let write_ok = f
                     .write
-                    .is_none_or(|r| p.writes[r][to] <= machine.write_ports);
-                let room = p.peak(to) <= machine.registers_per_bank;
-                if gain && reads_ok && write_ok && room {
+                    .is_none_or(|r| p.writes[r][to] < machine.write_ports);
+                if reads_ok && write_ok && after_to.0 <= machine.registers_per_bank {
+                    p.apply(f, from, false);
+                    p.apply(f, to, true);
                     bank[k] = to;
                     improved = true;
                     break;
                 }
-                if gain && !reads_ok {
+                if !reads_ok {
                     blocked = Some(Resource::ReadPorts);
-                } else if gain && !write_ok {
+                } else if !write_ok {
                     blocked = Some(Resource::WritePorts);
                 }
-                p.apply(f, to, false);
-                p.apply(f, from, true);
             }
         }
         if !improved {
-            improved = swap_once(machine, &prints, &mut bank, &mut p);
+            improved = swap_pass(machine, &prints, &member, &mut bank, &mut p);
         }
         if !improved {
             break;
@@ -374,45 +412,62 @@ pub fn rebalance(
     blocked
 }
 
-/// Exchange the banks of two values when that lowers the banks' peaks and every port
-/// count stays within the machine. True when a swap was made.
-fn swap_once(
+/// Exchange the banks of pairs of values when that lowers the banks' peaks and every
+/// port count stays within the machine. True when a swap was made.
+fn swap_pass(
     machine: &Machine,
     prints: &[Footprint],
+    member: &[Vec<bool>],
     bank: &mut [usize],
     p: &mut Pressure,
 ) -> bool {
-    let score = |p: &Pressure, b: usize| (p.peak(b), p.at_peak(b));
-    let fits = |p: &Pressure, f: &Footprint, b: usize| {
-        f.reads.iter().all(|&r| p.reads[r][b] <= machine.read_ports)
-            && f.write
-                .is_none_or(|r| p.writes[r][b] <= machine.write_ports)
-            && p.peak(b) <= machine.registers_per_bank
+    // Port counts in bank `to` if `f` joined it and `g` left it.
+    let fits = |p: &Pressure, f: &Footprint, g: &Footprint, to: usize| {
+        f.reads
+            .iter()
+            .all(|&r| p.reads[r][to] + 1 - u32::from(g.reads.contains(&r)) <= machine.read_ports)
+            && f.write.is_none_or(|r| {
+                p.writes[r][to] + 1 - u32::from(g.write == Some(r)) <= machine.write_ports
+            })
     };
+    let none = vec![false; member.first().map_or(0, |m| m.len())];
+    let mut swapped = false;
     for i in 0..prints.len() {
-        for j in i + 1..prints.len() {
+        // A swap lowers the scores only if one of the two values is live at its bank's
+        // peak; take that one as `i` and any value of another bank as `j`.
+        if !p.touches_peak(&prints[i], bank[i]) {
+            continue;
+        }
+        for j in 0..prints.len() {
             let (a, b) = (bank[i], bank[j]);
             if a == b {
                 continue;
             }
-            let before = (score(p, a), score(p, b));
+            let before = total(
+                score_with(p, a, &none, &none),
+                score_with(p, b, &none, &none),
+            );
+            let sa = score_with(p, a, &member[i], &member[j]);
+            let sb = score_with(p, b, &member[j], &member[i]);
+            if total(sa, sb) >= before
+                || sa.0 > machine.registers_per_bank
+                || sb.0 > machine.registers_per_bank
+                || !fits(p, &prints[i], &prints[j], b)
+                || !fits(p, &prints[j], &prints[i], a)
+            {
+                continue;
+            }
             p.apply(&prints[i], a, false);
             p.apply(&prints[j], b, false);
             p.apply(&prints[i], b, true);
             p.apply(&prints[j], a, true);
-            let after = (score(p, a), score(p, b));
-            let gain = (before.0 .0 + before.1 .0, before.0 .1 + before.1 .1)
-                > (after.0 .0 + after.1 .0, after.0 .1 + after.1 .1);
-            if gain && fits(p, &prints[i], b) && fits(p, &prints[j], a) {
-                bank[i] = b;
-                bank[j] = a;
-                return true;
+            bank[i] = b;
+            bank[j] = a;
+            swapped = true;
+            if !p.touches_peak(&prints[i], bank[i]) {
+                break;
             }
-            p.apply(&prints[i], b, false);
-            p.apply(&prints[j], a, false);
-            p.apply(&prints[i], a, true);
-            p.apply(&prints[j], b, true);
         }
     }
-    false
+    swapped
 }

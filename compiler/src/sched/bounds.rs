@@ -15,7 +15,9 @@
 //! The bound is the largest, rounded up to the II step (a multiple of the PEs when a bus
 //! is used). The length bound is the critical path from the bus: inputs arriving in the
 //! best possible order (the input with the longest path below it first), the latencies
-//! along the longest chain, and the output transfer on an owned cycle.
+//! along the longest chain, and the output transfer on an owned cycle; and, because the
+//! issue slots are finite, the slot bound of [`slot_bound`] (ops that cannot start before a
+//! cycle need whole bundles after it).
 
 use super::{distinct, ii_step, BoundPart, Resource};
 use crate::machine::Machine;
@@ -144,6 +146,7 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
     for (k, h) in order.iter().enumerate() {
         length = length.max(pes * (k as u32 / machine.input_bus) + h);
     }
+    length = length.max(slot_bound(stage, machine, &node_height));
     for (i, n) in stage.nodes.iter().enumerate() {
         let from_preloads = n.args[..n.op.arity()]
             .iter()
@@ -181,4 +184,105 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
         node_height,
         input_height,
     }
+}
+
+/// Orders of the inputs tried exhaustively by [`slot_bound`] (5! = 120).
+const MAX_ORDERED_INPUTS: usize = 5;
+
+/// A length bound from the issue slots.
+///
+/// Fix an order in which the inputs cross the bus. The input in position `j` starts its
+/// transfer no earlier than owned cycle `PEs * floor(j / input_bus)` and lands one cycle
+/// later, so with `e_i` the earliest start of node `i` by dependences and latencies from
+/// those landings (0 for nodes of preloads only), node `i` issues at `e_i` or later.
+/// Let `q_i` be node `i`'s height (its latency chain to an output plus the output
+/// transfer): the fragment lasts at least `issue_i + q_i` cycles.
+///
+/// Claim: for every cycle `t` and height `q`, with `n` the number of nodes having
+/// `e_i >= t` and `q_i >= q`, the length is at least `t + ceil(n / slots) - 1 + q`.
+/// Proof: those `n` nodes all issue in cycles `>= t`, at most `slots` per cycle (a
+/// fragment's own ops alone; other fragments only take more slots), so the last of them
+/// issues at `t + ceil(n / slots) - 1` or later; it has height `>= q`, so the fragment
+/// lasts until at least that cycle plus `q`.
+///
+/// A real schedule moves its inputs in some order; the bound for that order holds for it,
+/// so the minimum over orders is a bound for every schedule. Beyond
+/// [`MAX_ORDERED_INPUTS`] inputs the orders are not enumerated and every input is taken
+/// to land at cycle 1, which weakens the bound but keeps it valid.
+pub(crate) fn slot_bound(stage: &ScalarStage, machine: &Machine, height: &[u32]) -> u32 {
+    let k = stage.inputs.len();
+    if stage.nodes.is_empty() {
+        return 0;
+    }
+    let bus = machine.input_bus as usize;
+    let pes = machine.processing_elements;
+    let mut order: Vec<usize> = (0..k).collect();
+    if k > MAX_ORDERED_INPUTS {
+        return bound_for(stage, machine, height, &vec![1; k]);
+    }
+    let mut best = u32::MAX;
+    loop {
+        let mut land = vec![0u32; k];
+        for (pos, &i) in order.iter().enumerate() {
+            land[i] = pes * (pos / bus) as u32 + 1;
+        }
+        best = best.min(bound_for(stage, machine, height, &land));
+        if !next_permutation(&mut order) {
+            break;
+        }
+    }
+    best
+}
+
+/// The slot bound for one set of input landing cycles (see [`slot_bound`]).
+fn bound_for(stage: &ScalarStage, machine: &Machine, height: &[u32], land: &[u32]) -> u32 {
+    let mut earliest: Vec<u32> = Vec::with_capacity(stage.nodes.len());
+    for n in &stage.nodes {
+        let e = n.args[..n.op.arity()]
+            .iter()
+            .map(|a| match *a {
+                Operand::Node(j) => {
+                    earliest[j as usize] + machine.latency(stage.nodes[j as usize].op)
+                }
+                Operand::Input { input, .. } => land[input as usize],
+                _ => 0,
+            })
+            .max()
+            .unwrap_or(0);
+        earliest.push(e);
+    }
+    let top_q = height.iter().copied().max().unwrap_or(0) as usize;
+    let mut by_start: Vec<usize> = (0..stage.nodes.len()).collect();
+    by_start.sort_unstable_by_key(|&i| std::cmp::Reverse(earliest[i]));
+    // count[q]: nodes so far (all with e >= t) of height exactly q.
+    let mut count = vec![0u32; top_q + 1];
+    let slots = machine.issue_slots;
+    let mut best = 0u32;
+    let mut k = 0;
+    while k < by_start.len() {
+        let t = earliest[by_start[k]];
+        while k < by_start.len() && earliest[by_start[k]] == t {
+            count[height[by_start[k]] as usize] += 1;
+            k += 1;
+        }
+        let mut n = 0u32;
+        for q in (1..=top_q).rev() {
+            n += count[q];
+            if n > 0 {
+                best = best.max(t + n.div_ceil(slots) - 1 + q as u32);
+            }
+        }
+    }
+    best
+}
+
+/// The next permutation in lexicographic order; false after the last.
+fn next_permutation(v: &mut [usize]) -> bool {
+    let Some(i) = (1..v.len()).rev().find(|&i| v[i - 1] < v[i]) else {
+        return false;
+    };
+    let j = (i..v.len()).rev().find(|&j| v[j] > v[i - 1]).unwrap_or(i);
+    v.swap(i - 1, j);
+    v[i..].reverse();
+    true
 }
