@@ -61,6 +61,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Factor an analytic BRDF into separable texture terms and write them with their shaders.
     Factor(cli::factor::FactorArgs),
+    /// Time the engines on one shader over procedural fragments, and check they agree.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -99,6 +101,7 @@ fn main() -> ExitCode {
         Command::Compile(args) => cli::compile::run(&args),
         Command::Render(args) => cli::render::run(&args),
         Command::Factor(args) => cli::factor::run(&args),
+        Command::Bench(args) => cli::bench::run(&args, &texshade_vm::Limits::default()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -242,6 +242,7 @@ pub fn load(bc: &Bytecode) -> Loaded {
 /// * raw `mov`s are dropped and their readers read the moved slot (a raw copy is exact);
 /// * ops, inputs and input components whose value no later reader of the output needs
 ///   are dropped (every op is pure);
+/// * inputs of a stage are ordered by their coordinates (same coordinates adjacent);
 /// * slots are reassigned so that a slot is reused once its last reader has run
 ///   (most recently freed first, so the hottest lane arrays stay in L1).
 ///
@@ -325,6 +326,13 @@ pub fn compact(l: &Loaded) -> Loaded {
             }
             true
         });
+    }
+
+    // Inputs at the same coordinates next to each other, so that the executor gathers
+    // each coordinate set once per stage (a stage fetches all its inputs before its
+    // first op, so their order is free).
+    for st in &mut stages {
+        st.inputs.sort_by_key(|inp| coord_key(&inp.fetch));
     }
 
     // Last reader of each slot, in execution order (usize::MAX: read at the very end).
@@ -440,6 +448,18 @@ pub fn compact(l: &Loaded) -> Loaded {
         output: l.output,
         textures: l.textures.clone(),
         param_names: l.param_names.clone(),
+    }
+}
+
+/// Inputs sort by where their coordinates come from; inputs without any last.
+fn coord_key(f: &Fetch) -> (u8, u32, [Slot; 4]) {
+    let c = match f {
+        Fetch::Texture { coords, .. } | Fetch::TexCoord(coords) | Fetch::Depth(coords) => coords,
+        Fetch::Lighting(_) | Fetch::Color => return (2, 0, [ZERO; 4]),
+    };
+    match c {
+        CoordSlots::Set(k) => (0, *k, [ZERO; 4]),
+        CoordSlots::Slots(s) => (1, 0, *s),
     }
 }
 

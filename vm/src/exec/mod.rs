@@ -245,11 +245,22 @@ impl Vm {
     ) {
         let Scratch { slots, coords, tmp } = scratch;
         for stage in &self.program.stages {
+            // The coordinates `coords` holds: inputs at the same coordinates are adjacent
+            // (`compact` orders them so), and each set is gathered once per stage.
+            let mut held: Option<CoordSlots> = None;
             for inp in &stage.inputs {
-                fetch(inp, slots, inputs, frags.clone(), coords, tmp);
+                fetch(inp, slots, inputs, frags.clone(), coords, &mut held, tmp);
+                let clamped = !matches!(
+                    inp.fetch,
+                    Fetch::Depth(_) | Fetch::Texture { depth: true, .. }
+                );
                 for (c, s) in inp.slots.iter().enumerate() {
                     if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
-                        *dst = tmp[c];
+                        if clamped {
+                            clamp_into(dst, &tmp[c]);
+                        } else {
+                            *dst = tmp[c];
+                        }
                     }
                 }
             }
@@ -293,24 +304,16 @@ fn gather(
     }
 }
 
+/// `dst = clamp(src)`, lane by lane: an input's stored value.
 #[inline(always)]
-fn clamp_lane(l: &mut Lane) {
-    for x in l.iter_mut() {
-        *x = clamp(*x);
+fn clamp_into(dst: &mut Lane, src: &Lane) {
+    for (d, x) in dst.iter_mut().zip(src) {
+        *d = clamp(*x);
     }
 }
 
-/// Clamp the components of `tmp` that the input delivers to a slot.
-#[inline(always)]
-fn clamp_used(inp: &LoadedInput, tmp: &mut Lanes4) {
-    for (l, s) in tmp.iter_mut().zip(inp.slots) {
-        if s.is_some() {
-            clamp_lane(l);
-        }
-    }
-}
-
-/// Fetch one input into `tmp`: colour inputs clamped, depths raw in component 0.
+/// Fetch one input into `tmp` (raw: colour inputs are clamped on the way into their
+/// slots), gathering its coordinates into `coords` unless `held` says they are there.
 #[inline(always)]
 fn fetch(
     inp: &LoadedInput,
@@ -318,41 +321,41 @@ fn fetch(
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
     coords: &mut Lanes4,
+    held: &mut Option<CoordSlots>,
     tmp: &mut Lanes4,
 ) {
+    let mut coords_for = |c: CoordSlots, coords: &mut Lanes4| {
+        if *held != Some(c) {
+            gather(slots, c, inputs, frags.clone(), coords);
+            *held = Some(c);
+        }
+    };
     match inp.fetch {
         Fetch::Texture {
             tex,
             depth,
             coords: c,
         } => {
-            gather(slots, c, inputs, frags.clone(), coords);
+            coords_for(c, coords);
             if depth {
                 inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
             } else {
                 inputs.sample(tex, coords, frags, tmp);
-                clamp_used(inp, tmp);
             }
         }
         Fetch::TexCoord(c) => {
-            gather(slots, c, inputs, frags, tmp);
-            clamp_used(inp, tmp);
+            coords_for(c, coords);
+            *tmp = *coords;
         }
         Fetch::Depth(c) => {
-            gather(slots, c, inputs, frags, coords);
+            coords_for(c, coords);
             let (z, w) = (&coords[2], &coords[3]);
             for (i, d) in tmp[0].iter_mut().enumerate() {
                 *d = z[i] / w[i];
             }
         }
-        Fetch::Lighting(l) => {
-            inputs.light(l, frags, tmp);
-            clamp_used(inp, tmp);
-        }
-        Fetch::Color => {
-            inputs.color(frags, tmp);
-            clamp_used(inp, tmp);
-        }
+        Fetch::Lighting(l) => inputs.light(l, frags, tmp),
+        Fetch::Color => inputs.color(frags, tmp),
     }
 }
 

@@ -1,0 +1,472 @@
+//! `texshade bench FILE`: the engines side by side on the same fragments.
+//!
+//! Every engine shades fragments `0..N` of [`Procedural`] inputs (textures are cheap
+//! functions of the coordinates, coordinates vary per fragment) in one process, timed
+//! with the wall clock after one warm-up pass. Before any number is printed the results
+//! are compared: the highp VM must equal the naive interpreter bit for bit, and lowp
+//! must stay within the error bound the compiler proved for the program.
+
+use std::ops::Range;
+use std::time::{Duration, Instant};
+
+use texshade_compiler::machine::Machine;
+use texshade_compiler::{compile, lowp};
+use texshade_vm::exec::lowp::LowpVm;
+use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Vm, BATCH};
+use texshade_vm::{FragmentInputs, Limits, ParamId, Program, TexId};
+
+use super::source::Source;
+use super::{CmdResult, Failure};
+
+/// Procedural inputs: fragment `i` sits at pixel `(i mod 1024, i / 1024 mod 1024)` of a
+/// 1024 x 1024 grid; every input is a few f32 operations on the pixel position or the
+/// sampled coordinates, written once per component so that the per-fragment view
+/// ([`Procedural::fragment`]) and the batched one give the same bits.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Procedural;
+
+#[inline(always)]
+fn pixel(i: usize) -> (f32, f32) {
+    // Through i32 so the batched form vectorises (no u64 -> f32 conversion in SSE/AVX2).
+    let i = i as u32;
+    let u = ((i & 1023) as i32 as f32 + 0.5) * (1.0 / 1024.0);
+    let v = (((i >> 10) & 1023) as i32 as f32 + 0.5) * (1.0 / 1024.0);
+    (u, v)
+}
+
+impl Procedural {
+    /// Coordinate set `set` of fragment `i`: signed positions, a product, and q > 0.
+    #[inline(always)]
+    pub fn coord(set: u32, i: usize) -> [f32; 4] {
+        let (u, v) = pixel(i);
+        let k = set as f32;
+        [
+            u * 2.0 - 1.0 + k * 0.125,
+            v * 2.0 - 1.0 - k * 0.0625,
+            u * v + k * 0.03125,
+            1.0 + u * 0.5,
+        ]
+    }
+
+    /// Colour texture `tex` at `c`: gradients and a product, some outside [-1, 1].
+    #[inline(always)]
+    pub fn texel(tex: u16, c: [f32; 4]) -> [f32; 4] {
+        let t = tex as f32 * 0.125;
+        [
+            c[0] * (0.9 - t) + c[1] * 0.375,
+            c[1] * 0.8 - c[0] * (0.25 + t),
+            c[0] * c[1] * 1.5 + t,
+            0.5 + c[0] * 0.5,
+        ]
+    }
+
+    /// Depth texture `tex` at `c`: a tilted plane, unclamped.
+    #[inline(always)]
+    pub fn depth(tex: u16, c: [f32; 4]) -> f32 {
+        c[2] * 0.75 + c[0] * 0.0625 + tex as f32 * 0.015625
+    }
+
+    #[inline(always)]
+    pub fn light(light: u32, i: usize) -> [f32; 4] {
+        let (u, v) = pixel(i);
+        [
+            0.5 + u * 0.375,
+            0.25 + light as f32 * 0.125,
+            0.75 - v * 0.5,
+            1.0,
+        ]
+    }
+
+    #[inline(always)]
+    pub fn color(i: usize) -> [f32; 4] {
+        let (u, v) = pixel(i);
+        [u, v, 1.0 - u, 1.0]
+    }
+
+    pub fn param(param: u16) -> [f32; 4] {
+        [0.25 + param as f32 * 0.125, 0.5, -0.25, 1.0]
+    }
+
+    /// The inputs of fragment `i`, for the naive interpreter.
+    pub fn fragment(i: usize) -> ProceduralFragment {
+        ProceduralFragment(i)
+    }
+}
+
+/// One fragment of [`Procedural`].
+#[derive(Clone, Copy, Debug)]
+pub struct ProceduralFragment(pub usize);
+
+impl FragmentInputs for ProceduralFragment {
+    fn sample(&self, tex: TexId, coord: [f32; 4]) -> [f32; 4] {
+        Procedural::texel(tex.0, coord)
+    }
+    fn sample_depth(&self, tex: TexId, coord: [f32; 4]) -> f32 {
+        Procedural::depth(tex.0, coord)
+    }
+    fn coord_set(&self, set: u32) -> [f32; 4] {
+        Procedural::coord(set, self.0)
+    }
+    fn light(&self, light: u32) -> [f32; 4] {
+        Procedural::light(light, self.0)
+    }
+    fn color(&self) -> [f32; 4] {
+        Procedural::color(self.0)
+    }
+    fn param(&self, param: ParamId) -> [f32; 4] {
+        Procedural::param(param.0)
+    }
+}
+
+/// Lane `i` of every component from `f(fragment)`; lanes past the batch get fragments
+/// past the range (harmless: they are never written out).
+#[inline(always)]
+fn per_lane(frags: &Range<usize>, out: &mut Lanes4, f: impl Fn(usize) -> [f32; 4]) {
+    for i in 0..BATCH {
+        let v = f(frags.start + i);
+        for c in 0..4 {
+            out[c][i] = v[c];
+        }
+    }
+}
+
+impl BatchInputs for Procedural {
+    fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
+        per_lane(&frags, out, |i| Procedural::coord(set, i));
+    }
+    fn sample(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut Lanes4) {
+        for i in 0..BATCH {
+            let v = Procedural::texel(
+                tex,
+                [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+            );
+            for c in 0..4 {
+                out[c][i] = v[c];
+            }
+        }
+    }
+    fn sample_depth(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut Lane) {
+        for (i, d) in out.iter_mut().enumerate() {
+            *d = Procedural::depth(
+                tex,
+                [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+            );
+        }
+    }
+    fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {
+        per_lane(&frags, out, |i| Procedural::light(light, i));
+    }
+    fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
+        per_lane(&frags, out, Procedural::color);
+    }
+    fn param(&self, param: u16) -> [f32; 4] {
+        Procedural::param(param)
+    }
+}
+
+/// An engine of the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchEngine {
+    Naive,
+    Vm,
+    Lowp,
+}
+
+impl BenchEngine {
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchEngine::Naive => "naive",
+            BenchEngine::Vm => "vm",
+            BenchEngine::Lowp => "lowp",
+        }
+    }
+}
+
+/// `--engines naive,vm,lowp`: a comma-separated list, each at most once.
+pub fn parse_engines(s: &str) -> Result<Vec<BenchEngine>, String> {
+    let mut out = Vec::new();
+    for name in s.split(',').map(str::trim) {
+        let e = match name {
+            "naive" => BenchEngine::Naive,
+            "vm" => BenchEngine::Vm,
+            "lowp" => BenchEngine::Lowp,
+            _ => {
+                return Err(format!(
+                    "unknown engine `{name}` (expected naive, vm or lowp)"
+                ))
+            }
+        };
+        if out.contains(&e) {
+            return Err(format!("engine `{name}` given twice"));
+        }
+        out.push(e);
+    }
+    Ok(out)
+}
+
+/// `--engines`: which engines run, in order.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EngineList(pub Vec<BenchEngine>);
+
+fn engine_list(s: &str) -> Result<EngineList, String> {
+    parse_engines(s).map(EngineList)
+}
+
+/// The options of `texshade bench`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Shader file (concise form or the paper's listing); `-` for standard input.
+    pub file: String,
+    /// Engines to run, comma-separated: naive, vm, lowp (lowp is skipped, with a note,
+    /// for a program it cannot run within a proven bound).
+    #[arg(long, value_name = "LIST", value_parser = engine_list, default_value = "naive,vm,lowp")]
+    pub engines: EngineList,
+    /// Fragments to shade per engine.
+    #[arg(long, value_name = "N", default_value_t = 1 << 20)]
+    pub fragments: usize,
+    /// Threads per engine (contiguous chunks of the fragments).
+    #[arg(long, value_name = "T", default_value_t = 1)]
+    pub threads: usize,
+    /// Print `{"fragments": N, "threads": T, "engines": {NAME: {"mfrag_per_s": X}}}`.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A compiled shader and the engines that can run it.
+struct Engines {
+    program: Program,
+    vm: Vm,
+    /// The lowp engine and its proven bound, or why the program has none.
+    lowp: Result<(LowpVm, f32), String>,
+}
+
+impl Engines {
+    /// Shade `frags` into `out` on the calling thread.
+    fn run(&self, e: BenchEngine, frags: Range<usize>, out: &mut [[f32; 4]]) -> Result<(), String> {
+        match e {
+            BenchEngine::Naive => {
+                for (px, i) in out.iter_mut().zip(frags) {
+                    let v = texshade_vm::run(&self.program, &Procedural::fragment(i))
+                        .map_err(|e| e.to_string())?;
+                    *px = v.0;
+                }
+            }
+            BenchEngine::Vm => self.vm.run(&Procedural, frags, out),
+            BenchEngine::Lowp => match &self.lowp {
+                Ok((vm, _)) => vm.run(&Procedural, frags, out),
+                Err(why) => return Err(why.clone()),
+            },
+        }
+        Ok(())
+    }
+
+    /// Shade fragments `0..out.len()` on `threads` threads (contiguous chunks), timed.
+    fn timed(
+        &self,
+        e: BenchEngine,
+        threads: usize,
+        out: &mut [[f32; 4]],
+    ) -> Result<Duration, String> {
+        let t0 = Instant::now();
+        if threads <= 1 {
+            self.run(e, 0..out.len(), out)?;
+        } else {
+            // Chunks a multiple of BATCH long, so every thread runs whole batches.
+            let per = out.len().div_ceil(threads).div_ceil(BATCH) * BATCH;
+            let results: Vec<Result<(), String>> = std::thread::scope(|s| {
+                let handles: Vec<_> = out
+                    .chunks_mut(per.max(1))
+                    .enumerate()
+                    .map(|(k, chunk)| {
+                        s.spawn(move || {
+                            let start = k * per;
+                            self.run(e, start..start + chunk.len(), chunk)
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join()
+                            .unwrap_or_else(|_| Err("a worker thread panicked".into()))
+                    })
+                    .collect()
+            });
+            results.into_iter().collect::<Result<(), String>>()?;
+        }
+        Ok(t0.elapsed())
+    }
+}
+
+/// One engine's measurement.
+struct Measured {
+    engine: BenchEngine,
+    mfrag_per_s: f64,
+}
+
+pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
+    if args.file.ends_with(".toml") {
+        return Err(Failure::Error(format!(
+            "error: `{}`: benchmarking a scene is not supported yet; give a shader file",
+            args.file
+        )));
+    }
+    if args.fragments == 0 {
+        return Err(Failure::Usage(
+            "error: --fragments must be at least 1".into(),
+        ));
+    }
+    if args.threads == 0 {
+        return Err(Failure::Usage("error: --threads must be at least 1".into()));
+    }
+    if args.engines.0.is_empty() {
+        return Err(Failure::Usage("error: --engines names no engine".into()));
+    }
+    let source = Source::read(&args.file)?;
+    let (program, _) = source.program(limits)?;
+    let compiled = compile(&program, &Machine::default())
+        .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
+    let lowp = lowp::eligible(&compiled.scalar)
+        .map(|b| (LowpVm::new(&compiled.bytecode), b.max_abs_error))
+        .map_err(|e| e.to_string());
+    let engines = Engines {
+        vm: Vm::new(&compiled.bytecode),
+        program,
+        lowp,
+    };
+
+    let n = args.fragments;
+    let mut measured = Vec::new();
+    let mut outputs: Vec<(BenchEngine, Vec<[f32; 4]>)> = Vec::new();
+    for &e in &args.engines.0 {
+        if let (BenchEngine::Lowp, Err(why)) = (e, &engines.lowp) {
+            eprintln!("note: lowp skipped: {why}");
+            continue;
+        }
+        let mut out = vec![[0.0f32; 4]; n];
+        // Warm-up on a slice (caches, page faults, thread start-up), then the real run.
+        let warm = n.min(1 << 14);
+        engines
+            .timed(e, args.threads, &mut out[..warm])
+            .map_err(|m| Failure::Error(format!("error: {}: {m}", e.name())))?;
+        let t = engines
+            .timed(e, args.threads, &mut out)
+            .map_err(|m| Failure::Error(format!("error: {}: {m}", e.name())))?;
+        measured.push(Measured {
+            engine: e,
+            mfrag_per_s: n as f64 / t.as_secs_f64().max(1e-9) / 1e6,
+        });
+        outputs.push((e, out));
+    }
+    check_agreement(&engines, &outputs)?;
+    print_report(args, &measured);
+    Ok(())
+}
+
+/// highp engines bit for bit; lowp within its bound of the highp result.
+fn check_agreement(engines: &Engines, outputs: &[(BenchEngine, Vec<[f32; 4]>)]) -> CmdResult {
+    let get = |e| outputs.iter().find(|(x, _)| *x == e).map(|(_, o)| o);
+    if let (Some(naive), Some(vm)) = (get(BenchEngine::Naive), get(BenchEngine::Vm)) {
+        if let Some(i) =
+            (0..naive.len()).find(|&i| naive[i].map(f32::to_bits) != vm[i].map(f32::to_bits))
+        {
+            return Err(Failure::Error(format!(
+                "error: the vm disagrees with the naive interpreter at fragment {i}: vm {:?}, naive {:?}",
+                vm[i], naive[i]
+            )));
+        }
+    }
+    let highp = get(BenchEngine::Vm).or(get(BenchEngine::Naive));
+    if let (Some(hi), Some(lo), Ok((_, bound))) = (highp, get(BenchEngine::Lowp), &engines.lowp) {
+        for (i, (h, l)) in hi.iter().zip(lo).enumerate() {
+            if (0..4).any(|c| (h[c] - l[c]).abs() > *bound) {
+                return Err(Failure::Error(format!(
+                    "error: lowp is further than its bound {bound} from highp at fragment {i}: lowp {l:?}, highp {h:?}"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn print_report(args: &BenchArgs, measured: &[Measured]) {
+    let rate = |e| {
+        measured
+            .iter()
+            .find(|m| m.engine == e)
+            .map(|m| m.mfrag_per_s)
+    };
+    if args.json {
+        let mut engines = serde_json::Map::new();
+        for m in measured {
+            engines.insert(
+                m.engine.name().to_string(),
+                serde_json::json!({ "mfrag_per_s": m.mfrag_per_s }),
+            );
+        }
+        let v = serde_json::json!({
+            "fragments": args.fragments,
+            "threads": args.threads,
+            "engines": engines,
+        });
+        println!("{v}");
+        return;
+    }
+    println!(
+        "{}: {} fragments, {} thread{}",
+        args.file,
+        args.fragments,
+        args.threads,
+        if args.threads == 1 { "" } else { "s" }
+    );
+    for m in measured {
+        println!(
+            "  {:<6} {:>10.2} Mfragments/s",
+            m.engine.name(),
+            m.mfrag_per_s
+        );
+    }
+    if let (Some(n), Some(v)) = (rate(BenchEngine::Naive), rate(BenchEngine::Vm)) {
+        println!("  vm/naive  {:.1}x", v / n);
+    }
+    if let (Some(v), Some(l)) = (rate(BenchEngine::Vm), rate(BenchEngine::Lowp)) {
+        println!("  lowp/vm   {:.2}x", l / v);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn engines_parse_and_refuse_unknown_or_repeated_names() {
+        assert_eq!(
+            parse_engines("naive,vm").unwrap(),
+            vec![BenchEngine::Naive, BenchEngine::Vm]
+        );
+        assert!(parse_engines("vm,gpu").is_err());
+        assert!(parse_engines("vm,vm").is_err());
+    }
+
+    #[test]
+    fn batched_and_per_fragment_inputs_agree_bit_for_bit() {
+        let frags = 100..100 + BATCH;
+        let mut lanes = [[0.0f32; BATCH]; 4];
+        Procedural.coord_set(3, frags.clone(), &mut lanes);
+        let mut tex = [[0.0f32; BATCH]; 4];
+        Procedural.sample(2, &lanes, frags.clone(), &mut tex);
+        for (i, f) in frags.enumerate() {
+            let one = Procedural::fragment(f);
+            let c = one.coord_set(3);
+            assert_eq!(
+                c.map(f32::to_bits),
+                [0, 1, 2, 3].map(|k| lanes[k][i].to_bits())
+            );
+            let t = one.sample(TexId(2), c);
+            assert_eq!(
+                t.map(f32::to_bits),
+                [0, 1, 2, 3].map(|k| tex[k][i].to_bits())
+            );
+        }
+    }
+}
