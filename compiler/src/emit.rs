@@ -148,11 +148,15 @@ fn emit_stage(
     for b in &sched.bundles {
         let mut ops = Vec::with_capacity(b.ops.len());
         for op in &b.ops {
-            let node = stage
-                .nodes
-                .get(op.node as usize)
-                .ok_or_else(|| EmitError(format!("scheduled op of unknown node {}", op.node)))?;
-            let opcode = Opcode::from_scalar_op(node.op);
+            // A copy is a raw mov (shift None: exact); every other op is its node's.
+            let (opcode, shift) = if op.node == sched::COPY {
+                (Opcode::from_scalar_op(texshade_vm::ScalarOp::Mov), None)
+            } else {
+                let node = stage.nodes.get(op.node as usize).ok_or_else(|| {
+                    EmitError(format!("scheduled op of unknown node {}", op.node))
+                })?;
+                (Opcode::from_scalar_op(node.op), node.shift)
+            };
             if op.srcs.len() != opcode.arity() {
                 return Err(EmitError(format!(
                     "op `{}` with {} sources",
@@ -169,7 +173,7 @@ fn emit_stage(
             }
             ops.push(SlotOp {
                 opcode,
-                shift: node.shift.map(|s: Shift| s),
+                shift: shift.map(|s: Shift| s),
                 dst: reg(op.dst),
                 src,
             });

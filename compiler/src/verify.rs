@@ -14,15 +14,21 @@
 //! * PE `p` runs its local cycle `t` of fragment `f` at global cycle `p + f * II + t`,
 //!   and the buses carry at most `input_bus` / `output_bus` transfers per global cycle,
 //!   over all PEs together.
+//!
+//! Copies ([`COPY`]: a raw `mov` the scheduler added) are not trusted for what they copy:
+//! the replay reads the copy's source register in its cycle, whatever (fragment, value)
+//! it holds then, and puts exactly that in the destination when the copy lands. A value
+//! may therefore sit in several registers (its home, copies, duplicated preloads); an
+//! operand passes when the register it names holds that fragment's value in that cycle.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 
-use texshade_vm::{ParamId, Shift};
+use texshade_vm::{ParamId, ScalarOp, Shift};
 
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
-use crate::sched::{PreloadValue, Reg, Schedule};
+use crate::sched::{PreloadValue, Reg, Schedule, COPY};
 
 /// Which rule a schedule breaks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,8 +74,21 @@ fn fail<T>(rule: Rule, message: String) -> Result<T, Violation> {
 
 /// Where each value of the stage is, and when it can first be read, per the schedule.
 struct Places {
+    /// The home of each value (for a preload duplicated in several registers, one of
+    /// them); where the static checks expect operands, copies aside.
     reg: BTreeMap<Operand, Reg>,
     ready: BTreeMap<Operand, u32>,
+    /// What each preloaded register holds.
+    preload: BTreeMap<Reg, Operand>,
+    /// Destinations of copies: an operand read from one is checked by the replay alone.
+    copies: BTreeSet<Reg>,
+}
+
+impl Places {
+    /// Can `r` hold `v` (statically)? Its home, a preload of the same value, or a copy.
+    fn may_hold(&self, v: Operand, r: Reg) -> bool {
+        self.reg.get(&v) == Some(&r) || self.preload.get(&r) == Some(&v) || self.copies.contains(&r)
+    }
 }
 
 /// The op issues of one fragment: (cycle, node, dst, srcs).
@@ -140,8 +159,19 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
     let mut reg = BTreeMap::new();
     let mut ready = BTreeMap::new();
     let mut seen = vec![false; stage.nodes.len()];
+    let mut copies = BTreeSet::new();
     for b in &s.bundles {
         for o in &b.ops {
+            if o.node == COPY {
+                if o.op != ScalarOp::Mov.name() || o.shift.is_some() || o.srcs.len() != 1 {
+                    return fail(
+                        Rule::Coverage,
+                        format!("cycle {}: a copy that is not a raw mov", b.cycle),
+                    );
+                }
+                copies.insert(o.dst);
+                continue;
+            }
             let Some(n) = stage.nodes.get(o.node as usize) else {
                 return fail(
                     Rule::Coverage,
@@ -185,6 +215,7 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
             Operand::Node(_) => {}
         }
     }
+    let mut preload = BTreeMap::new();
     let mut arrived = vec![false; stage.inputs.len()];
     for a in &s.arrivals {
         let Some(flag) = arrived.get_mut(a.input as usize) else {
@@ -233,9 +264,10 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
                 comp,
             },
         };
-        if reg.insert(v, p.reg).is_some() {
-            return fail(Rule::Coverage, format!("{v:?} preloaded twice"));
+        if preload.insert(p.reg, v).is_some() {
+            return fail(Rule::Coverage, format!("{} preloaded twice", p.reg));
         }
+        reg.entry(v).or_insert(p.reg);
         ready.insert(v, 0);
     }
     if let Some(v) = preloads_needed.iter().find(|v| !reg.contains_key(v)) {
@@ -256,20 +288,28 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
     if let Some(r) = sent.iter().position(|x| !x) {
         return fail(Rule::Coverage, format!("result {r} is never sent"));
     }
-    Ok(Places { reg, ready })
+    Ok(Places {
+        reg,
+        ready,
+        preload,
+        copies,
+    })
 }
 
 fn check_operands(stage: &ScalarStage, s: &Schedule, p: &Places) -> Result<(), Violation> {
     for (cycle, node, _, srcs) in issues(s) {
+        if node == COPY {
+            continue;
+        }
         let n = &stage.nodes[node as usize];
         for (k, (&arg, src)) in n.args[..n.op.arity()].iter().zip(srcs).enumerate() {
-            if p.reg.get(&arg) != Some(src) {
+            if !p.may_hold(arg, *src) {
                 return fail(
                     Rule::Operands,
                     format!("node {node} operand {k} ({arg:?}) read from {src}"),
                 );
             }
-            if cycle < p.ready[&arg] {
+            if p.reg.get(&arg) == Some(src) && cycle < p.ready[&arg] {
                 return fail(
                     Rule::Latency,
                     format!(
@@ -285,8 +325,8 @@ fn check_operands(stage: &ScalarStage, s: &Schedule, p: &Places) -> Result<(), V
         for (c, (want, got)) in res.iter().zip(&o.components).enumerate() {
             match (want, got) {
                 (None, None) => {}
-                (Some(v), Some(r)) if p.reg.get(v) == Some(r) => {
-                    if o.cycle < p.ready[v] {
+                (Some(v), Some(r)) if p.may_hold(*v, *r) => {
+                    if p.reg.get(v) == Some(r) && o.cycle < p.ready[v] {
                         return fail(
                             Rule::Latency,
                             format!(
@@ -312,8 +352,17 @@ fn check_operands(stage: &ScalarStage, s: &Schedule, p: &Places) -> Result<(), V
 #[derive(Default)]
 struct CycleUse {
     issued: u32,
-    writes: Vec<(Reg, u32, Operand)>,
-    reads: Vec<(Reg, u32, Operand)>,
+    writes: Vec<(Reg, u32, Held)>,
+    reads: Vec<(Reg, u32, Held)>,
+}
+
+/// What a write puts in a register, or what a read expects there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Held {
+    Value(Operand),
+    /// The copy with this key (fragment, position in the issue list): a read takes
+    /// whatever the register holds, the write puts exactly that.
+    Copy(u32, usize),
 }
 
 fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<(), Violation> {
@@ -321,21 +370,32 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
     let mut timeline: BTreeMap<u64, CycleUse> = BTreeMap::new();
     let at = |f: usize, c: u32| f as u64 * u64::from(s.ii) + u64::from(c);
     for f in 0..fragments {
-        for (cycle, node, dst, srcs) in issues(s) {
-            let n = &stage.nodes[node as usize];
+        for (k, (cycle, node, dst, srcs)) in issues(s).into_iter().enumerate() {
             timeline.entry(at(f, cycle)).or_default().issued += 1;
+            if node == COPY {
+                let key = Held::Copy(f as u32, k);
+                let land = cycle + m.latency(ScalarOp::Mov);
+                let w = (dst, f as u32, key);
+                timeline.entry(at(f, land)).or_default().writes.push(w);
+                for &r in srcs {
+                    let read = (r, f as u32, key);
+                    timeline.entry(at(f, cycle)).or_default().reads.push(read);
+                }
+                continue;
+            }
+            let n = &stage.nodes[node as usize];
             let land = cycle + m.latency(n.op);
             timeline.entry(at(f, land)).or_default().writes.push((
                 dst,
                 f as u32,
-                Operand::Node(node),
+                Held::Value(Operand::Node(node)),
             ));
             for (&a, &r) in n.args[..n.op.arity()].iter().zip(srcs) {
                 timeline
                     .entry(at(f, cycle))
                     .or_default()
                     .reads
-                    .push((r, f as u32, a));
+                    .push((r, f as u32, Held::Value(a)));
             }
         }
         for a in &s.arrivals {
@@ -348,31 +408,35 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
                     .entry(at(f, a.cycle + 1))
                     .or_default()
                     .writes
-                    .push((r, f as u32, v));
+                    .push((r, f as u32, Held::Value(v)));
             }
         }
         for o in &s.outputs {
             let res = &stage.results[o.result as usize];
             for (v, r) in res.iter().zip(&o.components) {
                 if let (Some(v), Some(r)) = (v, r) {
-                    timeline
-                        .entry(at(f, o.cycle))
-                        .or_default()
-                        .reads
-                        .push((*r, f as u32, *v));
+                    timeline.entry(at(f, o.cycle)).or_default().reads.push((
+                        *r,
+                        f as u32,
+                        Held::Value(*v),
+                    ));
                 }
             }
         }
     }
-    let preloaded: BTreeSet<Reg> = s.preloads.iter().map(|p| p.reg).collect();
     let mut file: BTreeMap<Reg, (u32, Operand)> = BTreeMap::new();
+    for (&r, &v) in &p.preload {
+        file.insert(r, (u32::MAX, v));
+    }
+    // What each copy read, keyed by `Held::Copy`.
+    let mut copied: BTreeMap<Held, Option<(u32, Operand)>> = BTreeMap::new();
     // Register contents first (the most telling error), then the per-cycle counts.
     for (&cycle, u) in &timeline {
-        for &(r, f, v) in &u.writes {
-            if preloaded.contains(&r) {
+        for &(r, f, h) in &u.writes {
+            if p.preload.contains_key(&r) {
                 return fail(
                     Rule::Overwrite,
-                    format!("cycle {cycle}: {v:?} overwrites the preloaded {r}"),
+                    format!("cycle {cycle}: {h:?} overwrites the preloaded {r}"),
                 );
             }
             if u.writes.iter().filter(|w| w.0 == r).count() > 1 {
@@ -381,10 +445,30 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
                     format!("cycle {cycle}: two writes land in {r}"),
                 );
             }
-            file.insert(r, (f, v));
+            let content = match h {
+                Held::Value(v) => Some((f, v)),
+                Held::Copy(..) => copied.get(&h).copied().flatten(),
+            };
+            match content {
+                Some(c) => file.insert(r, c),
+                None => file.remove(&r),
+            };
         }
-        for &(r, f, v) in &u.reads {
-            if preloaded.contains(&r) {
+        for &(r, f, h) in &u.reads {
+            let v = match h {
+                Held::Copy(..) => {
+                    copied.insert(h, file.get(&r).copied());
+                    continue;
+                }
+                Held::Value(v) => v,
+            };
+            if let Some(&pv) = p.preload.get(&r) {
+                if pv != v {
+                    return fail(
+                        Rule::Operands,
+                        format!("cycle {cycle}: {v:?} read from {r}, preloaded with {pv:?}"),
+                    );
+                }
                 continue;
             }
             if p.ready[&v] > s.length {
@@ -393,7 +477,9 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
                     format!("{v:?} is ready after the fragment's length"),
                 );
             }
-            if file.get(&r) != Some(&(f, v)) {
+            // A preload's value belongs to every fragment (u32::MAX), also through a copy.
+            let held = file.get(&r).copied();
+            if held != Some((f, v)) && held != Some((u32::MAX, v)) {
                 return fail(
                     Rule::Overwrite,
                     format!(
@@ -483,10 +569,14 @@ fn check_buses(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Vio
         .chain(s.arrivals.iter().map(|a| a.cycle + 2))
         .chain(s.bundles.iter().flat_map(|b| {
             b.ops.iter().map(move |o| {
-                let lat = stage
-                    .nodes
-                    .get(o.node as usize)
-                    .map_or(0, |n| m.latency(n.op));
+                let lat = if o.node == COPY {
+                    m.latency(ScalarOp::Mov)
+                } else {
+                    stage
+                        .nodes
+                        .get(o.node as usize)
+                        .map_or(0, |n| m.latency(n.op))
+                };
                 b.cycle + lat + 1
             })
         }))
@@ -607,14 +697,19 @@ pub fn simulate(
         for e in rest {
             match e {
                 Event::Issue(o) => {
-                    let Some(n) = stage.nodes.get(o.node as usize) else {
-                        continue;
+                    let op = if o.node == COPY {
+                        ScalarOp::Mov
+                    } else {
+                        match stage.nodes.get(o.node as usize) {
+                            Some(n) => n.op,
+                            None => continue,
+                        }
                     };
                     let a: Vec<f32> = o.srcs.iter().map(|&r| get(&file, r)).collect();
                     let arg = |k: usize| a.get(k).or(a.first()).copied().unwrap_or(0.0);
                     let shift = o.shift.and_then(|x| Shift::new(i32::from(x)));
-                    let v = n.op.eval_finished(arg(0), arg(1), arg(2), shift);
-                    let land = cycle + u64::from(m.latency(n.op));
+                    let v = op.eval_finished(arg(0), arg(1), arg(2), shift);
+                    let land = cycle + u64::from(m.latency(op));
                     events.entry(land).or_default().push(Event::Land(o.dst, v));
                 }
                 Event::Send(f, o) => {

@@ -199,11 +199,10 @@ fn default_machine_meets_the_quality_targets() {
         }
     }
     let [ii, len, regs] = percentages(&rows);
-    // The targets are 95% (II), 95% (length) and 90% (registers). With 19 shaders 95%
-    // means all of them; two misses remain (stress-chain's II, held by lifetimes longer
-    // than II without copies or modulo variable expansion; stress-wide's length, held by
-    // the issue slots, which the critical-path bound ignores), so II and length are held
-    // at 18 of 19 here until those land.
+    // The targets: 95% (II), 95% (length), 90% (registers). With 19 shaders 95% means
+    // all of them. stress-chain misses II and length (copies split its input's 120-cycle
+    // lifetime and bring II from 120 to 72 of 64, at the cost of a longer fragment), so
+    // II and length are held at 18 of 19 here.
     assert!(ii >= 94.7, "II at its bound on {ii:.1}% of shaders\n{text}");
     assert!(
         len >= 94.7,
@@ -224,7 +223,6 @@ fn other_machines_verify_and_report() {
 }
 
 #[test]
-#[ignore = "needs a second register for the shared constant (preload duplication), not done yet"]
 fn figure_2_fits_four_banks_with_one_read_port() {
     let m = machine("register_banks = 4\nregisters_per_bank = 16");
     let src = std::fs::read_to_string(corpus_dir().join("fig2.tsh")).expect("fig2");

@@ -60,7 +60,7 @@ pub(crate) fn input_reads(stage: &ScalarStage) -> Vec<u8> {
 
 /// Critical-path heights: an output transfer takes 1 cycle; a node adds its latency; an
 /// input transfer adds 1 (it lands the cycle after).
-fn heights(stage: &ScalarStage, machine: &Machine) -> (Vec<u32>, Vec<u32>) {
+pub(crate) fn heights(stage: &ScalarStage, machine: &Machine) -> (Vec<u32>, Vec<u32>) {
     let lat: Vec<u32> = stage.nodes.iter().map(|n| machine.latency(n.op)).collect();
     let mut node = lat.clone();
     let mut input = vec![1u32; stage.inputs.len()];

@@ -37,9 +37,12 @@
 //!   ([`Preload`]); they live forever and are never written by the schedule.
 //! * **Lifetimes.** A value occupies its register from the cycle it lands through the
 //!   cycle of its last read. Under the modulo schedule the next fragment's copy lands II
-//!   cycles later in the same register, so every lifetime must be at most II cycles: there
-//!   is no modulo variable expansion; a schedule whose lifetimes do not fit is retried at a
-//!   higher II (at II >= length nothing overlaps).
+//!   cycles later in the same register, so every lifetime must be at most II cycles; a
+//!   longer one is handed on through a chain of scheduled copies ([`copies`]), and when
+//!   that does not fit either the schedule is retried at a higher II (at II >= length
+//!   nothing overlaps).
+//! * **Copies** ([`COPY`]) are raw `mov`s the scheduler adds; constants and params may be
+//!   preloaded into more than one register.
 //!
 //! # The algorithm
 //!
@@ -54,6 +57,7 @@
 //! fits; if even that does not allocate, the stage does not fit ([`SchedError::DoesNotFit`]).
 
 pub mod bounds;
+mod copies;
 pub mod modulo;
 pub mod text;
 
@@ -62,9 +66,12 @@ use std::fmt;
 
 use serde::Serialize;
 
+use texshade_vm::ScalarOp;
+
 use crate::machine::Machine;
 use crate::regalloc;
 use crate::scalar::{Operand, ScalarStage};
+use copies::{Augmented, Plan};
 
 pub use bounds::Bounds;
 
@@ -107,11 +114,17 @@ impl fmt::Display for Resource {
     }
 }
 
+/// The `node` of a scheduled copy: a `mov` (raw, `shift: None`, one source) the
+/// scheduler added to give a value a second register, in another bank (so that the
+/// operands of one op can be read through different banks' ports) or later in time (so
+/// that no register holds one value for more than II cycles).
+pub const COPY: u32 = u32::MAX;
+
 /// One scheduled scalar op.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ScheduledOp {
     pub slot: u32,
-    /// Index into the stage's `nodes`.
+    /// Index into the stage's `nodes`, or [`COPY`].
     pub node: u32,
     /// The op's name (`ScalarOp::name`).
     pub op: &'static str,
@@ -305,18 +318,22 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
         });
     }
     let step = ii_step(stage, machine);
-    let list = modulo::place(stage, machine, None, &bounds)
+    // Clash fixes found for the list schedule hold at every II; lifetime splits are
+    // made per II.
+    let mut base = Plan::default();
+    let (list_aug, list) = attempt(stage, machine, None, &bounds, &mut base)
         .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
     let cap = list.length.div_ceil(step).max(1) * step;
     let cap = cap.max(bounds.ii);
     let mut raised_by = None;
     let mut ii = bounds.ii;
     while ii < cap {
-        match modulo::place(stage, machine, Some(ii), &bounds) {
-            Ok(mut timing) => match allocate(stage, machine, &mut timing, ii) {
+        let mut plan = base.clone();
+        match attempt(stage, machine, Some(ii), &bounds, &mut plan) {
+            Ok((aug, mut timing)) => match allocate(&aug.stage, machine, &mut timing, ii) {
                 Ok(regs) => {
                     return Ok(build(
-                        stage, machine, &bounds, &timing, &regs, ii, raised_by,
+                        stage, &aug, machine, &bounds, &timing, &regs, ii, raised_by,
                     ))
                 }
                 Err(_) => raised_by = raised_by.or(Some(Resource::Registers)),
@@ -329,11 +346,83 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
         raised_by = Some(Resource::Slots);
     }
     let mut list = list;
-    match allocate(stage, machine, &mut list, cap) {
-        Ok(regs) => Ok(build(stage, machine, &bounds, &list, &regs, cap, raised_by)),
+    match allocate(&list_aug.stage, machine, &mut list, cap) {
+        Ok(regs) => Ok(build(
+            stage, &list_aug, machine, &bounds, &list, &regs, cap, raised_by,
+        )),
         Err(e) => Err(SchedError::DoesNotFit {
             reason: e.to_string(),
         }),
+    }
+}
+
+/// Bank clashes fixed per placement attempt, at most.
+const MAX_CLASH_FIXES: u32 = 16;
+/// Rounds of lifetime splitting per II, at most.
+const MAX_SPLIT_ROUNDS: u32 = 8;
+
+/// Place the stage at `ii` (`None`: list schedule), adding copies and duplicated
+/// preloads to `plan` where a bank clash or a lifetime longer than II calls for them.
+fn attempt(
+    stage: &ScalarStage,
+    machine: &Machine,
+    ii: Option<u32>,
+    bounds: &Bounds,
+    plan: &mut Plan,
+) -> Result<(Augmented, modulo::Timing), modulo::Failure> {
+    let (mut clash_fixes, mut splits) = (0, 0);
+    loop {
+        let aug = plan.materialise(stage);
+        let b = if plan.is_empty() {
+            bounds.clone()
+        } else {
+            let (node_height, input_height) = bounds::heights(&aug.stage, machine);
+            Bounds {
+                node_height,
+                input_height,
+                ..bounds.clone()
+            }
+        };
+        let opts = modulo::Options {
+            not_before: &aug.not_before,
+            long_lifetimes: false,
+        };
+        let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
+            Ok(t) => return Ok((aug, t)),
+            Err(f) => f,
+        };
+        if let Some(v) = failure.clash {
+            if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
+                clash_fixes += 1;
+                continue;
+            }
+            return Err(failure);
+        }
+        if let (Some(ii), Resource::Registers) = (ii, failure.resource) {
+            if splits < MAX_SPLIT_ROUNDS {
+                let trial = modulo::Options {
+                    long_lifetimes: true,
+                    ..opts
+                };
+                match modulo::place(&aug.stage, machine, Some(ii), &b, trial) {
+                    Ok(t) => {
+                        let lat = machine.latency(ScalarOp::Mov);
+                        if plan.split_lifetimes(stage, &aug, &t, ii, lat) {
+                            splits += 1;
+                            continue;
+                        }
+                    }
+                    Err(modulo::Failure { clash: Some(v), .. })
+                        if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) =>
+                    {
+                        clash_fixes += 1;
+                        continue;
+                    }
+                    Err(_) => {}
+                }
+            }
+        }
+        return Err(failure);
     }
 }
 
@@ -359,8 +448,10 @@ fn allocate(
     Ok((regs, held))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn build(
     stage: &ScalarStage,
+    aug: &Augmented,
     machine: &Machine,
     bounds: &Bounds,
     timing: &modulo::Timing,
@@ -370,12 +461,12 @@ fn build(
 ) -> Schedule {
     let reg = |o: Operand| regs.reg[&o];
     let mut by_cycle: BTreeMap<u32, Vec<ScheduledOp>> = BTreeMap::new();
-    for (i, n) in stage.nodes.iter().enumerate() {
+    for (i, n) in aug.stage.nodes.iter().enumerate() {
         let cycle = timing.issue[i];
         let ops = by_cycle.entry(cycle).or_default();
         ops.push(ScheduledOp {
             slot: 0,
-            node: i as u32,
+            node: aug.origin[i].unwrap_or(COPY),
             op: n.op.name(),
             shift: n.shift.map(|s| s.get()),
             dst: reg(Operand::Node(i as u32)),
@@ -409,7 +500,8 @@ fn build(
                 .collect(),
         })
         .collect();
-    let outputs = stage
+    let outputs = aug
+        .stage
         .results
         .iter()
         .enumerate()
@@ -419,11 +511,11 @@ fn build(
             components: res.map(|c| c.map(reg)),
         })
         .collect();
-    let preloads = modulo::preload_values(stage)
+    let preloads = modulo::preload_values(&aug.stage)
         .into_iter()
         .map(|o| Preload {
             reg: reg(o),
-            value: match o {
+            value: match aug.original_preload(o) {
                 Operand::Const(index) => PreloadValue::Const {
                     index,
                     value: stage.consts[index as usize],
@@ -452,7 +544,7 @@ fn build(
         registers_used: regs.used,
         registers_held_by: *registers_held_by,
         passes: 1,
-        slot_utilisation: stage.nodes.len() as f64 / slots,
+        slot_utilisation: aug.stage.nodes.len() as f64 / slots,
         fragments_per_cycle: f64::from(machine.processing_elements) / f64::from(ii),
         bundles,
         arrivals,

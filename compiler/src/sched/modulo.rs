@@ -112,10 +112,22 @@ impl Table {
     }
 }
 
+/// How to place: earliest issue cycles per node (copies placed late on purpose), and
+/// whether lifetimes longer than II are allowed (a trial run that shows where copies
+/// are needed).
+#[derive(Clone, Copy, Debug)]
+pub struct Options<'a> {
+    pub not_before: &'a [u32],
+    pub long_lifetimes: bool,
+}
+
 struct Placer<'a> {
     stage: &'a ScalarStage,
     machine: &'a Machine,
     ii: Option<u32>,
+    opts: Options<'a>,
+    /// The value that found no bank (a clash copies or duplicates may resolve).
+    clash: Option<Operand>,
     table: Table,
     /// The distinct operand lists of each value's readers.
     readers: BTreeMap<Operand, Vec<Vec<Operand>>>,
@@ -133,7 +145,12 @@ struct Placer<'a> {
 type Attempt<T> = Result<T, String>;
 
 impl<'a> Placer<'a> {
-    fn new(stage: &'a ScalarStage, machine: &'a Machine, ii: Option<u32>) -> Placer<'a> {
+    fn new(
+        stage: &'a ScalarStage,
+        machine: &'a Machine,
+        ii: Option<u32>,
+        opts: Options<'a>,
+    ) -> Placer<'a> {
         let banks = machine.register_banks as usize;
         let mut readers: BTreeMap<Operand, Vec<Vec<Operand>>> = BTreeMap::new();
         let lists = stage
@@ -156,6 +173,8 @@ impl<'a> Placer<'a> {
             stage,
             machine,
             ii,
+            opts,
+            clash: None,
             table: Table::new(ii, banks),
             readers,
             pending,
@@ -300,7 +319,7 @@ impl<'a> Placer<'a> {
         cycle: u32,
         vals: &[Operand],
     ) -> Attempt<Option<Vec<(Operand, u8)>>> {
-        if let Some(ii) = self.ii {
+        if let Some(ii) = self.ii.filter(|_| !self.opts.long_lifetimes) {
             for &v in vals.iter().filter(|&&v| !is_preload(v)) {
                 if cycle - self.land_of(v) + 1 > ii {
                     return Err(format!("{v:?} would live longer than II = {ii}"));
@@ -504,6 +523,9 @@ impl<'a> Placer<'a> {
                         for c in &comps {
                             self.timing.bank.remove(c);
                         }
+                        if other.is_err() {
+                            self.clash = Some(c);
+                        }
                         other?;
                         self.refuse(Resource::WritePorts);
                         continue 'cycle;
@@ -519,6 +541,7 @@ impl<'a> Placer<'a> {
             self.timing.arrival[i as usize] = t;
             return Ok(());
         }
+        self.clash = comps.first().copied();
         Err(format!(
             "input {i}: no bus cycle where its {} components can land (the operands read with \
              them must sit in other banks; {} banks take {} writes per cycle)",
@@ -532,15 +555,25 @@ impl<'a> Placer<'a> {
         let n = self.stage.nodes[i as usize];
         let vals = distinct(n.args[..n.op.arity()].iter().copied());
         let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
+        let asked = self.opts.not_before.get(i as usize).copied().unwrap_or(0);
         let lat = self.machine.latency(n.op);
-        let cycles: Vec<u32> = self.window(earliest, 1).collect();
+        // A copy asked for late tries from there on, then earlier, back to its operand.
+        let late = asked > earliest;
+        let mut cycles: Vec<u32> = self.window(earliest.max(asked), 1).collect();
+        if late {
+            cycles.extend((earliest..asked).rev());
+        }
         for t in cycles {
             let row = self.table.row(t);
             if self.table.slots[row] >= self.machine.issue_slots {
                 self.refuse(Resource::Slots);
                 continue;
             }
-            let Some(fresh) = self.reads_fit(row, t, &vals)? else {
+            let fits = match self.reads_fit(row, t, &vals) {
+                Err(_) if late => continue,
+                other => other?,
+            };
+            let Some(fresh) = fits else {
                 self.refuse(Resource::ReadPorts);
                 continue;
             };
@@ -553,6 +586,9 @@ impl<'a> Placer<'a> {
             let bank = self.pick_bank(v, Some(wrow), &[]);
             for &(p, _) in &fresh {
                 self.timing.bank.remove(&p);
+            }
+            if bank.is_err() {
+                self.clash = Some(v);
             }
             if let Some(b) = bank? {
                 self.table.slots[row] += 1;
@@ -743,6 +779,8 @@ impl<'a> Placer<'a> {
 pub struct Failure {
     pub resource: Resource,
     pub reason: String,
+    /// A value that found no bank: copies or duplicated preloads may resolve it.
+    pub clash: Option<Operand>,
 }
 
 /// Place a fragment: a list schedule (`ii = None`) or a modulo schedule at `ii`.
@@ -751,8 +789,9 @@ pub fn place(
     machine: &Machine,
     ii: Option<u32>,
     bounds: &Bounds,
+    opts: Options,
 ) -> Result<Timing, Failure> {
-    let mut p = Placer::new(stage, machine, ii);
+    let mut p = Placer::new(stage, machine, ii, opts);
     match p.run(bounds) {
         Ok(()) => Ok(p.timing),
         Err(reason) => {
@@ -761,7 +800,11 @@ pub fn place(
             } else {
                 p.delayed_by.unwrap_or(Resource::ReadPorts)
             };
-            Err(Failure { resource, reason })
+            Err(Failure {
+                resource,
+                reason,
+                clash: p.clash,
+            })
         }
     }
 }
