@@ -10,8 +10,7 @@ use super::CmdResult;
 pub fn run(file: &str, limits: &Limits) -> CmdResult {
     let source = Source::read(file)?;
     let (program, info) = source.program(limits)?;
-    print!("{}", summary(&source.name, &program, &info));
-    Ok(())
+    super::output::emit(None, summary(&source.name, &program, &info).as_bytes())
 }
 
 /// `NAME: ok` followed by the program's stage, input and instruction counts.

@@ -48,8 +48,9 @@ pub fn run(
             Value(out[0])
         }
     };
-    println!("{}", format_rgba(rgba, json));
-    Ok(())
+    let mut line = format_rgba(rgba, json);
+    line.push('\n');
+    super::output::emit(None, line.as_bytes())
 }
 
 /// Four numbers with six decimals, or `{"rgba":[r,g,b,a]}` with every digit needed to
