@@ -162,15 +162,25 @@ fn a_comparison_flips_under_rounding_and_is_refused() {
     );
 }
 
-fn time_per_fragment(f: impl Fn(&mut [[f32; 4]])) -> f64 {
-    const FRAGS: usize = 1 << 20;
+/// Nanoseconds per fragment of `hi` and of `lo`, each the best of many interleaved
+/// runs over 2^16 fragments (2^20 in all per engine): the machine is shared, and the
+/// minimum is the least disturbed.
+fn time_both(hi: impl Fn(&mut [[f32; 4]]), lo: impl Fn(&mut [[f32; 4]])) -> (f64, f64) {
+    const FRAGS: usize = 1 << 16;
     let mut out = vec![[0.0f32; 4]; FRAGS];
-    f(&mut out[..4096]); // warm up
-    let t = Instant::now();
-    f(&mut out);
-    let ns = t.elapsed().as_secs_f64() * 1e9 / FRAGS as f64;
-    std::hint::black_box(&out);
-    ns
+    let mut best = [f64::INFINITY; 2];
+    for _ in 0..16 {
+        for (k, f) in [&hi as &dyn Fn(&mut [[f32; 4]]), &lo]
+            .into_iter()
+            .enumerate()
+        {
+            let t = Instant::now();
+            f(&mut out);
+            best[k] = best[k].min(t.elapsed().as_secs_f64() * 1e9 / FRAGS as f64);
+            std::hint::black_box(&out);
+        }
+    }
+    (best[0], best[1])
 }
 
 #[test]
@@ -191,9 +201,10 @@ fn lowp_speed_on_figure_2() {
     let cases: [(&str, &dyn BatchInputs); 2] =
         [("constant", &constant), ("procedural", &procedural)];
     for (what, inputs) in cases {
-        let n = 1 << 20;
-        let h = time_per_fragment(|out| hi.run(inputs, 0..n, out));
-        let l = time_per_fragment(|out| lo.run(inputs, 0..n, out));
+        let (h, l) = time_both(
+            |out| hi.run(inputs, 0..out.len(), out),
+            |out| lo.run(inputs, 0..out.len(), out),
+        );
         eprintln!(
             "fig2, {what} inputs, 1 thread: highp {h:.2} ns/fragment, lowp {l:.2} ns/fragment ({:.2}x)",
             h / l

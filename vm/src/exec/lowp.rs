@@ -49,7 +49,7 @@
 
 use std::ops::Range;
 
-use super::load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, ZERO};
+use super::load::{compact, CoordSlots, Fetch, Finish, LaneOp, Loaded, ZERO};
 use super::{load, BatchInputs, Lanes4, BATCH};
 use crate::bytecode::Bytecode;
 use crate::ops::{Cmp, ScalarOp};
@@ -210,6 +210,13 @@ struct QOp {
     k: u32,
     lo: i32,
     hi: i32,
+    /// The op's result is on the Q.13 grid and the shift is `>= 0`: it runs in i16
+    /// (saturating op, clamp to `lo >> s..=hi >> s`, shift left by `s`), 16 lanes per
+    /// AVX2 instruction instead of 8, with the same result as the i32 path.
+    narrow: bool,
+    /// A finishing `mul` with `k <= 15`: runs in i16 from the high and low halves of the
+    /// product ([`mul_narrow`]), the same result as the i32 path.
+    narrow_mul: bool,
 }
 
 impl QOp {
@@ -224,6 +231,7 @@ impl QOp {
                 ((FRAC_BITS as i32 - s) as u32, -(ONE as i32), ONE as i32)
             }
         };
+        let on_grid = !matches!(op.op, ScalarOp::Mul | ScalarOp::Mad);
         QOp {
             op: op.op,
             dst: op.dst,
@@ -231,6 +239,8 @@ impl QOp {
             k,
             lo,
             hi,
+            narrow: on_grid && k <= FRAC_BITS,
+            narrow_mul: op.op == ScalarOp::Mul && op.finish != Finish::Raw && k <= 15,
         }
     }
 }
@@ -245,6 +255,8 @@ struct QStage {
 pub struct LowpVm {
     loaded: Loaded,
     stages: Vec<QStage>,
+    /// Run the copy of the batch loop compiled for AVX2 (16 lanes of i16 per instruction).
+    avx2: bool,
 }
 
 /// Per-thread working memory: one Q2.13 lane array per slot.
@@ -257,7 +269,11 @@ impl LowpVm {
         LowpVm::from_loaded(load(bc))
     }
 
+    /// Run a loaded program: [`compact`]ed here (raw moves and dead ops dropped, slots
+    /// reused, inputs at equal coordinates adjacent), which changes no value in lowp either
+    /// (a raw move copies exactly).
     pub fn from_loaded(loaded: Loaded) -> LowpVm {
+        let loaded = compact(&loaded);
         let n = loaded.slot_count;
         let stages = loaded
             .stages
@@ -266,13 +282,13 @@ impl LowpVm {
                 ops: s
                     .ops
                     .iter()
-                    // Ops writing nowhere have no effect; sources are below the
-                    // destination (load's invariant), anything else reads zero.
+                    // Ops writing nowhere have no effect; a source out of range or equal
+                    // to the destination (neither comes out of `compact`) reads zero.
                     .filter(|op| op.dst != ZERO && (op.dst as usize) < n)
                     .map(|op| {
                         let mut q = QOp::new(op);
                         for s in &mut q.src {
-                            if *s >= q.dst {
+                            if *s == q.dst || *s as usize >= n {
                                 *s = ZERO;
                             }
                         }
@@ -281,7 +297,15 @@ impl LowpVm {
                     .collect(),
             })
             .collect();
-        LowpVm { loaded, stages }
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2 = false;
+        LowpVm {
+            loaded,
+            stages,
+            avx2,
+        }
     }
 
     pub fn loaded(&self) -> &Loaded {
@@ -313,6 +337,39 @@ impl LowpVm {
 
     /// As [`LowpVm::run`], reusing `scratch` (made by [`LowpVm::scratch`]).
     pub fn run_with(
+        &self,
+        scratch: &mut LowpScratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        if scratch.slots.len() < self.loaded.slot_count.max(1) {
+            *scratch = self.scratch(inputs);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only when the CPU reported AVX2.
+            unsafe { self.run_avx2(scratch, inputs, frags, out) };
+            return;
+        }
+        self.run_batches(scratch, inputs, frags, out);
+    }
+
+    /// The batch loop compiled for AVX2: every lane loop is inlined into it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(
+        &self,
+        scratch: &mut LowpScratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        self.run_batches(scratch, inputs, frags, out);
+    }
+
+    #[inline(always)]
+    fn run_batches(
         &self,
         scratch: &mut LowpScratch,
         inputs: &dyn BatchInputs,
@@ -351,6 +408,7 @@ impl LowpVm {
         );
     }
 
+    #[inline(always)]
     fn batch(
         &self,
         scratch: &mut LowpScratch,
@@ -362,11 +420,22 @@ impl LowpVm {
     ) {
         let slots = &mut scratch.slots;
         for (stage, qstage) in self.loaded.stages.iter().zip(&self.stages) {
+            // The coordinate set `coords` holds: inputs at equal coordinates are adjacent
+            // (`compact`), so each set is gathered once per stage.
+            let mut held = None;
             for inp in &stage.inputs {
-                fetch(inp.fetch, slots, inputs, frags.clone(), coords, tmp);
+                let got = fetch(
+                    inp.fetch,
+                    slots,
+                    inputs,
+                    frags.clone(),
+                    coords,
+                    &mut held,
+                    tmp,
+                );
                 for (c, s) in inp.slots.iter().enumerate() {
                     if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
-                        quantize_lane(&tmp[c], dst);
+                        quantize_lane(&got[c], dst);
                     }
                 }
             }
@@ -391,67 +460,96 @@ impl LowpVm {
     }
 }
 
+#[inline(always)]
 fn quantize_lane(src: &[f32; BATCH], dst: &mut QLane) {
     for (d, &x) in dst.iter_mut().zip(src) {
         *d = quantize(x);
     }
 }
 
+#[inline(always)]
 fn dequantize_lane(src: &QLane, dst: &mut [f32; BATCH]) {
     for (d, &q) in dst.iter_mut().zip(src) {
         *d = dequantize(q);
     }
 }
 
+/// Make `coords` hold coordinates `c`. An interpolated set already held is not fetched
+/// again; slots are always read (an input of this stage may have reused them).
+#[inline(always)]
 fn gather(
     slots: &[QLane],
     c: CoordSlots,
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
-    out: &mut Lanes4,
+    coords: &mut Lanes4,
+    held: &mut Option<u32>,
 ) {
     match c {
-        CoordSlots::Set(k) => inputs.coord_set(k, frags, out),
+        CoordSlots::Set(k) => {
+            if *held != Some(k) {
+                inputs.coord_set(k, frags, coords);
+                *held = Some(k);
+            }
+        }
         CoordSlots::Slots(s) => {
             for i in 0..4 {
-                dequantize_lane(slots.get(s[i] as usize).unwrap_or(&slots[0]), &mut out[i]);
+                dequantize_lane(
+                    slots.get(s[i] as usize).unwrap_or(&slots[0]),
+                    &mut coords[i],
+                );
             }
+            *held = None;
         }
     }
 }
 
-/// Fetch one input into `tmp` as f32 (quantized by the caller). Depths, which have no
-/// Q2.13 form, come through clamped like colours: such programs are not lowp-eligible.
-fn fetch(
+/// Fetch one input as f32 (quantized by the caller): the buffer holding it. Depths, which
+/// have no Q2.13 form, come through clamped like colours: such programs are not
+/// lowp-eligible.
+#[inline(always)]
+fn fetch<'a>(
     f: Fetch,
     slots: &[QLane],
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
-    coords: &mut Lanes4,
-    tmp: &mut Lanes4,
-) {
+    coords: &'a mut Lanes4,
+    held: &mut Option<u32>,
+    tmp: &'a mut Lanes4,
+) -> &'a Lanes4 {
     match f {
         Fetch::Texture {
             tex,
             depth,
             coords: c,
         } => {
-            gather(slots, c, inputs, frags.clone(), coords);
+            gather(slots, c, inputs, frags.clone(), coords, held);
             if depth {
                 inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
             } else {
                 inputs.sample(tex, coords, frags, tmp);
             }
+            tmp
         }
-        Fetch::TexCoord(c) => gather(slots, c, inputs, frags, tmp),
+        Fetch::TexCoord(c) => {
+            gather(slots, c, inputs, frags, coords, held);
+            coords
+        }
         Fetch::Depth(c) => {
-            gather(slots, c, inputs, frags, coords);
+            gather(slots, c, inputs, frags, coords, held);
             for i in 0..BATCH {
                 tmp[0][i] = coords[2][i] / coords[3][i];
             }
+            tmp
         }
-        Fetch::Lighting(l) => inputs.light(l, frags, tmp),
-        Fetch::Color => inputs.color(frags, tmp),
+        Fetch::Lighting(l) => {
+            inputs.light(l, frags, tmp);
+            tmp
+        }
+        Fetch::Color => {
+            inputs.color(frags, tmp);
+            tmp
+        }
     }
 }
 
@@ -475,14 +573,31 @@ fn truth(c: bool) -> i32 {
     wide(ONE) * c as i32
 }
 
-/// Run one op over all lanes; sources are below the destination (see [`LowpVm::from_loaded`]).
-#[inline]
+/// Run one op over all lanes. No source is the destination ([`LowpVm::from_loaded`]), so
+/// the scratch splits around it and the lane loops see disjoint arrays.
+#[inline(always)]
 fn exec(op: &QOp, slots: &mut [QLane]) {
     let d = op.dst as usize;
     let (lo, hi) = slots.split_at_mut(d);
-    let dst = &mut hi[0];
-    let src = |i: usize| -> &QLane { &lo[op.src[i] as usize] };
+    let Some((dst, above)) = hi.split_first_mut() else {
+        return;
+    };
+    let src = |i: usize| -> &QLane {
+        let s = op.src[i] as usize;
+        match s.checked_sub(d + 1) {
+            Some(j) => &above[j],
+            None => &lo[s.min(d.saturating_sub(1))],
+        }
+    };
     let (a, b, c) = (src(0), src(1), src(2));
+    if op.narrow {
+        exec_narrow(op, dst, a, b, c);
+        return;
+    }
+    if op.narrow_mul {
+        mul_narrow(op.k, dst, a, b);
+        return;
+    }
     match op.op {
         ScalarOp::Mov => finish_lanes(dst, op, |i| wide(a[i])),
         ScalarOp::Add => finish_lanes(dst, op, |i| (a[i] as i32 + b[i] as i32) << FRAC_BITS),
@@ -502,6 +617,72 @@ fn exec(op: &QOp, slots: &mut [QLane]) {
             Cmp::Ne => finish_lanes(dst, op, |i| truth(a[i] != b[i])),
         },
         ScalarOp::Select => finish_lanes(dst, op, |i| wide(if c[i] > 0 { a[i] } else { b[i] })),
+    }
+}
+
+/// The i16 finish of an op on the grid with shift `s = 13 - k >= 0`: `clamp(x << s)` is
+/// `clamp(x, lo >> s, hi >> s) << s` for an integer `x` (the bounds are multiples of
+/// `2^s`), and a saturated `x` is beyond either bound, so saturating ops lose nothing.
+#[inline(always)]
+fn finish_narrow(dst: &mut QLane, op: &QOp, f: impl Fn(usize) -> i16) {
+    let s = FRAC_BITS - op.k;
+    let (lo, hi) = ((op.lo >> s) as i16, (op.hi >> s) as i16);
+    for (i, d) in dst.iter_mut().enumerate() {
+        *d = f(i).clamp(lo, hi) << s;
+    }
+}
+
+/// `clamp(round(a*b / 2^k), -1, 1)` for `5 <= k <= 15` in i16 only: with `p = a*b =
+/// hi * 2^16 + lo` (`hi` signed, `lo` unsigned: `pmulhw`, `pmullw`), `floor(p / 2^k)` is
+/// `(hi << (16 - k)) | (lo >> k)` and rounding half up adds bit `k - 1` of `lo`. `hi` is
+/// first clamped to `-2^(k-3) - 1..=2^(k-3)`, which keeps the shift in range and, when it
+/// bites, leaves a result at or beyond -1 or 1, as the unclamped one was.
+#[inline(always)]
+fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
+    let lim = 1i16 << (k - 3);
+    for (i, d) in dst.iter_mut().enumerate() {
+        let p = a[i] as i32 * b[i] as i32;
+        let hi = ((p >> 16) as i16).clamp(-lim - 1, lim);
+        let lo = p as u16;
+        let q = (hi << (16 - k)) | (lo >> k) as i16;
+        let r = q + ((lo >> (k - 1)) & 1) as i16;
+        *d = r.clamp(-ONE, ONE);
+    }
+}
+
+#[inline(always)]
+fn truth16(c: bool) -> i16 {
+    ONE * c as i16
+}
+
+#[inline(always)]
+fn exec_narrow(op: &QOp, dst: &mut QLane, a: &QLane, b: &QLane, c: &QLane) {
+    // One monomorphic lane loop per op.
+    macro_rules! lanes {
+        (|$x:ident, $y:ident, $m:ident| $e:expr) => {
+            finish_narrow(dst, op, |i| {
+                let ($x, $y, $m) = (a[i], b[i], c[i]);
+                $e
+            })
+        };
+    }
+    match op.op {
+        ScalarOp::Mov => lanes!(|x, _y, _m| x),
+        ScalarOp::Add => lanes!(|x, y, _m| x.saturating_add(y)),
+        ScalarOp::Sub => lanes!(|x, y, _m| x.saturating_sub(y)),
+        ScalarOp::Neg => lanes!(|x, _y, _m| x.saturating_neg()),
+        ScalarOp::Min => lanes!(|x, y, _m| x.min(y)),
+        ScalarOp::Max => lanes!(|x, y, _m| x.max(y)),
+        ScalarOp::Abs => lanes!(|x, _y, _m| x.saturating_abs()),
+        ScalarOp::Cmp(Cmp::Lt) => lanes!(|x, y, _m| truth16(x < y)),
+        ScalarOp::Cmp(Cmp::Le) => lanes!(|x, y, _m| truth16(x <= y)),
+        ScalarOp::Cmp(Cmp::Gt) => lanes!(|x, y, _m| truth16(x > y)),
+        ScalarOp::Cmp(Cmp::Ge) => lanes!(|x, y, _m| truth16(x >= y)),
+        ScalarOp::Cmp(Cmp::Eq) => lanes!(|x, y, _m| truth16(x == y)),
+        ScalarOp::Cmp(Cmp::Ne) => lanes!(|x, y, _m| truth16(x != y)),
+        ScalarOp::Select => lanes!(|x, y, m| if m > 0 { x } else { y }),
+        // Not on the grid: never narrow (QOp::new).
+        ScalarOp::Mul | ScalarOp::Mad => {}
     }
 }
 
@@ -545,6 +726,65 @@ mod tests {
         }
         assert_eq!(QOp::new(&op(Finish::Raw)).hi, i16::MAX as i32);
         assert_eq!(QOp::new(&op(Finish::Clamp)).k, 13);
+    }
+
+    #[test]
+    fn the_i16_path_agrees_with_the_i32_path() {
+        let ops = [
+            ScalarOp::Mov,
+            ScalarOp::Add,
+            ScalarOp::Sub,
+            ScalarOp::Neg,
+            ScalarOp::Min,
+            ScalarOp::Max,
+            ScalarOp::Abs,
+            ScalarOp::Cmp(Cmp::Lt),
+            ScalarOp::Cmp(Cmp::Eq),
+            ScalarOp::Select,
+            ScalarOp::Mul,
+        ];
+        let mut x = 0x1234_5678u32;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            // Mostly finished values, sometimes anything (raw, extremes).
+            match x % 4 {
+                0 => x as i16,
+                _ => ((x >> 8) % 16385) as i16 - 8192,
+            }
+        };
+        let finishes = [Some(Finish::Raw), Some(Finish::Clamp)]
+            .into_iter()
+            .chain((-8..=8).map(|s| Some(Finish::Scale(Shift::new(s).unwrap().factor()))))
+            .flatten();
+        for fin in finishes {
+            for op in ops {
+                let q = QOp::new(&LaneOp {
+                    op,
+                    finish: fin,
+                    dst: 4,
+                    src: [1, 2, 3],
+                });
+                let wide_op = QOp {
+                    narrow: false,
+                    narrow_mul: false,
+                    ..q
+                };
+                for _ in 0..8 {
+                    let mut slots = vec![[0i16; BATCH]; 5];
+                    for s in 1..4 {
+                        slots[s] = std::array::from_fn(|_| next());
+                    }
+                    slots[1][0] = i16::MIN;
+                    slots[2][1] = i16::MIN;
+                    let mut other = slots.clone();
+                    exec(&q, &mut slots);
+                    exec(&wide_op, &mut other);
+                    assert_eq!(slots[4], other[4], "{op:?} {fin:?}");
+                }
+            }
+        }
     }
 
     #[test]
