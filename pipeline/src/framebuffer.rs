@@ -35,7 +35,11 @@ pub fn quantise(c: f32) -> u8 {
     if c.is_nan() {
         0
     } else {
-        (c.clamp(0.0, 1.0) * 255.0).round() as u8
+        // Round half away from zero, as `f32::round`, without a libm call: `x` is in
+        // [0, 255], so truncation and the fraction are exact.
+        let x = c.clamp(0.0, 1.0) * 255.0;
+        let t = x as u32;
+        (t + u32::from(x - t as f32 >= 0.5)) as u8
     }
 }
 

@@ -95,6 +95,16 @@ impl Tri {
         ]
     }
 
+    /// How each edge function changes from pixel (x, y) to (x + 1, y).
+    fn edge_steps(&self) -> [i64; 3] {
+        let step = |a: [i64; 2], b: [i64; 2]| -(b[1] - a[1]) * ONE;
+        [
+            step(self.v[1], self.v[2]),
+            step(self.v[2], self.v[0]),
+            step(self.v[0], self.v[1]),
+        ]
+    }
+
     fn covers(&self, e: &[i64; 3]) -> bool {
         (0..3).all(|i| e[i] + self.bias[i] > 0)
     }
@@ -367,20 +377,33 @@ fn shade_tile(
     let n = (rect.w * rect.h) as usize;
     let mut depth = vec![1.0f32; n];
     let mut owner = vec![u32::MAX; n];
+    // The winner's barycentrics per pixel, for the shading pass.
+    let mut bary = vec![[0.0f32; 3]; n];
     for &ti in bin {
         let t = &tris[ti as usize];
-        let xs = t.bbox[0].max(rect.x0)..=t.bbox[2].min(rect.x0 + rect.w - 1);
+        let (x0, x1) = (t.bbox[0].max(rect.x0), t.bbox[2].min(rect.x0 + rect.w - 1));
+        if x0 > x1 {
+            continue;
+        }
+        let step = t.edge_steps();
         for y in t.bbox[1].max(rect.y0)..=t.bbox[3].min(rect.y0 + rect.h - 1) {
-            for x in xs.clone() {
-                let e = t.edges(x, y);
-                if !t.covers(&e) {
-                    continue;
+            // Edge functions are exact integers, so stepping them along the row gives
+            // the same values as evaluating them at every pixel.
+            let mut e = t.edges(x0, y);
+            let row = ((y - rect.y0) * rect.w) as usize;
+            for x in x0..=x1 {
+                if t.covers(&e) {
+                    let l = t.barycentrics(&e);
+                    let z = t.depth(&l);
+                    let k = row + (x - rect.x0) as usize;
+                    if z < depth[k] {
+                        depth[k] = z;
+                        owner[k] = ti;
+                        bary[k] = l;
+                    }
                 }
-                let z = t.depth(&t.barycentrics(&e));
-                let k = ((y - rect.y0) * rect.w + (x - rect.x0)) as usize;
-                if z < depth[k] {
-                    depth[k] = z;
-                    owner[k] = ti;
+                for i in 0..3 {
+                    e[i] += step[i];
                 }
             }
         }
@@ -388,16 +411,29 @@ fn shade_tile(
     let mut colors = vec![None; n];
     let mut fragments = 0u64;
     let mut out = Vec::new();
+    let mut where_: Vec<usize> = Vec::with_capacity(n);
     for (mi, mat) in materials.iter().enumerate() {
         let mut batch = FragmentBatch::with_needs(mat.needs, mat.textures, n);
-        let mut where_: Vec<usize> = Vec::new();
-        for (k, &o) in owner.iter().enumerate() {
+        where_.clear();
+        let mut k = 0;
+        while k < n {
+            let o = owner[k];
             if o == u32::MAX || tris[o as usize].material != mi {
+                k += 1;
                 continue;
             }
-            let (x, y) = (rect.x0 + k as u32 % rect.w, rect.y0 + k as u32 / rect.w);
-            push_fragment(&mut batch, &tris[o as usize], mat, x, y);
-            where_.push(k);
+            // A span: consecutive pixels of one row with the same triangle.
+            let row_end = (k / rect.w as usize + 1) * rect.w as usize;
+            let start = k;
+            while k < row_end && owner[k] == o {
+                k += 1;
+            }
+            let (x, y) = (
+                rect.x0 + (start % rect.w as usize) as u32,
+                rect.y0 + (start / rect.w as usize) as u32,
+            );
+            push_span(&mut batch, &tris[o as usize], mat, x, y, &bary[start..k]);
+            where_.extend(start..k);
         }
         if batch.len == 0 {
             continue;
@@ -413,28 +449,43 @@ fn shade_tile(
     Ok(TileOut { colors, fragments })
 }
 
-/// Interpolate what `mat` needs at pixel (x, y) of `t` and append it as a batch row.
-fn push_fragment(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, x: u32, y: u32) {
-    let e = t.edges(x, y);
-    let l = t.barycentrics(&e);
+/// Append the pixels `(x + j, y)` of `t` (barycentrics `bary[j]`) as batch rows, one
+/// attribute column at a time.
+fn push_span(
+    batch: &mut FragmentBatch,
+    t: &Tri,
+    mat: &RasterMaterial,
+    x: u32,
+    y: u32,
+    bary: &[[f32; 3]],
+) {
+    let len = bary.len();
+    // 1 / (perspective denominator) per pixel.
+    let inv_d: Vec<f32> = bary
+        .iter()
+        .map(|l| {
+            let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
+            if d.is_finite() && d != 0.0 {
+                1.0 / d
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    batch.x.extend(x..x + len as u32);
+    batch.y.extend(std::iter::repeat_n(y, len));
+    batch.depth.extend(bary.iter().map(|l| t.depth(l)));
     let stride = mat.layout.stride;
-    let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
-    let inv_d = if d.is_finite() && d != 0.0 {
-        1.0 / d
-    } else {
-        0.0
-    };
-    let at = |off: usize| {
-        let n = l[0] * t.vary[off] + l[1] * t.vary[stride + off] + l[2] * t.vary[2 * stride + off];
-        n * inv_d
-    };
-    batch.x.push(x);
-    batch.y.push(y);
-    batch.depth.push(t.depth(&l));
     let put = |cols: &mut Option<[Vec<f32>; 4]>, off: usize| {
         if let Some(c) = cols.as_mut() {
             for (k, col) in c.iter_mut().enumerate() {
-                col.push(at(off + k));
+                let o = off + k;
+                let (v0, v1, v2) = (t.vary[o], t.vary[stride + o], t.vary[2 * stride + o]);
+                col.extend(
+                    bary.iter()
+                        .zip(&inv_d)
+                        .map(|(l, &id)| (l[0] * v0 + l[1] * v1 + l[2] * v2) * id),
+                );
             }
         }
     };
@@ -452,29 +503,40 @@ fn push_fragment(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, x: u3
         put(&mut batch.color, off);
     }
     if !mat.lod_textures.is_empty() {
-        let (dlx, dly) = t.barycentric_gradients();
-        let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
-        let (ddx, ddy) = (dd(&dlx), dd(&dly));
-        for &(tex, set, w, h) in &mat.lod_textures {
-            let Some(off) = mat.layout.coord_offset(set) else {
-                continue;
-            };
-            // da/dx = (dN/dx - a dD/dx) / D for the perspective-correct a = N / D.
-            let grad = |c: usize, g: &[f32; 3], dg: f32| {
-                let o = off + c;
-                let dn =
-                    g[0] * t.vary[o] + g[1] * t.vary[stride + o] + g[2] * t.vary[2 * stride + o];
-                (dn - at(o) * dg) * inv_d
-            };
-            let rho_x = (grad(0, &dlx, ddx) * w as f32).hypot(grad(1, &dlx, ddx) * h as f32);
-            let rho_y = (grad(0, &dly, ddy) * w as f32).hypot(grad(1, &dly, ddy) * h as f32);
-            let lod = rho_x.max(rho_y).log2();
-            if let Some(Some(col)) = batch.lod.get_mut(tex) {
-                col.push(if lod.is_nan() { 0.0 } else { lod });
-            }
+        for (l, &id) in bary.iter().zip(&inv_d) {
+            push_lods(batch, t, mat, l, id);
         }
     }
-    batch.len += 1;
+    batch.len += len;
+}
+
+/// The level of detail of every mipmapped texture at one pixel (barycentrics `l`).
+fn push_lods(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, l: &[f32; 3], inv_d: f32) {
+    let stride = mat.layout.stride;
+    let at = |off: usize| {
+        let n = l[0] * t.vary[off] + l[1] * t.vary[stride + off] + l[2] * t.vary[2 * stride + off];
+        n * inv_d
+    };
+    let (dlx, dly) = t.barycentric_gradients();
+    let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
+    let (ddx, ddy) = (dd(&dlx), dd(&dly));
+    for &(tex, set, w, h) in &mat.lod_textures {
+        let Some(off) = mat.layout.coord_offset(set) else {
+            continue;
+        };
+        // da/dx = (dN/dx - a dD/dx) / D for the perspective-correct a = N / D.
+        let grad = |c: usize, g: &[f32; 3], dg: f32| {
+            let o = off + c;
+            let dn = g[0] * t.vary[o] + g[1] * t.vary[stride + o] + g[2] * t.vary[2 * stride + o];
+            (dn - at(o) * dg) * inv_d
+        };
+        let rho_x = (grad(0, &dlx, ddx) * w as f32).hypot(grad(1, &dlx, ddx) * h as f32);
+        let rho_y = (grad(0, &dly, ddy) * w as f32).hypot(grad(1, &dly, ddy) * h as f32);
+        let lod = rho_x.max(rho_y).log2();
+        if let Some(Some(col)) = batch.lod.get_mut(tex) {
+            col.push(if lod.is_nan() { 0.0 } else { lod });
+        }
+    }
 }
 
 #[cfg(test)]

@@ -160,3 +160,8 @@ pub fn render_with(
         elapsed: start.elapsed(),
     })
 }
+
+/// The number of threads rendering uses (the rayon pool the caller runs in).
+pub fn threads() -> usize {
+    rayon::current_num_threads()
+}

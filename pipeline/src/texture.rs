@@ -26,6 +26,8 @@ use std::fmt;
 use std::io::Cursor;
 use std::path::Path;
 
+use glam::Vec4;
+
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
 pub const MAX_TEXTURE_SIDE: u32 = 16384;
@@ -235,23 +237,49 @@ impl Grid {
         let y = v * self.hf - 0.5;
         let (fx, i) = Grid::floor(x);
         let (fy, j) = Grid::floor(y);
-        let (ax, ay) = (x - fx, y - fy);
         let (i0, i1) = self.pair(i, self.w, self.mask.map(|m| m.0));
         let (j0, j1) = self.pair(j, self.h, self.mask.map(|m| m.1));
-        let w = self.w as usize;
-        let fetch = |k: usize| texels.get(k).copied().unwrap_or([0.0; 4]);
-        let t00 = fetch(j0 * w + i0);
-        let t10 = fetch(j0 * w + i1);
-        let t01 = fetch(j1 * w + i0);
-        let t11 = fetch(j1 * w + i1);
-        let (bx, by) = (1.0 - ax, 1.0 - ay);
-        let mut out = [0.0; 4];
-        for c in 0..4 {
-            let bottom = t00[c] * bx + t10[c] * ax;
-            let top = t01[c] * bx + t11[c] * ax;
-            out[c] = bottom * by + top * ay;
-        }
-        out
+        Grid::blend(texels, self.w as usize, [i0, i1, j0, j1], x - fx, y - fy)
+    }
+
+    /// [`Grid::bilinear`] for power-of-two repeat (`mask` is `self.mask`): the same
+    /// values, with the wrap decided by the caller once for many lookups.
+    #[inline(always)]
+    fn bilinear_masked(&self, texels: &[[f32; 4]], u: f32, v: f32, mask: (i64, i64)) -> [f32; 4] {
+        let x = u * self.wf - 0.5;
+        let y = v * self.hf - 0.5;
+        let (fx, i) = Grid::floor(x);
+        let (fy, j) = Grid::floor(y);
+        let (mx, my) = mask;
+        let idx = [
+            (i & mx) as usize,
+            ((i + 1) & mx) as usize,
+            (j & my) as usize,
+            ((j + 1) & my) as usize,
+        ];
+        Grid::blend(texels, self.w as usize, idx, x - fx, y - fy)
+    }
+
+    /// The weighted sum of the four texels `[i0, i1, j0, j1]` at fractions `(ax, ay)`,
+    /// per channel `(t00 (1 - ax) + t10 ax) (1 - ay) + (t01 (1 - ax) + t11 ax) ay`: four
+    /// channels at once (glam's SSE2 vectors: separate multiplies and adds, never fused,
+    /// so every channel is the same IEEE arithmetic as the scalar formula).
+    #[inline(always)]
+    fn blend(texels: &[[f32; 4]], w: usize, idx: [usize; 4], ax: f32, ay: f32) -> [f32; 4] {
+        let [i0, i1, j0, j1] = idx;
+        let fetch = |k: usize| Vec4::from_array(texels.get(k).copied().unwrap_or([0.0; 4]));
+        let (r0, r1) = (j0 * w, j1 * w);
+        let (t00, t10, t01, t11) = (
+            fetch(r0 + i0),
+            fetch(r0 + i1),
+            fetch(r1 + i0),
+            fetch(r1 + i1),
+        );
+        let (bx, by) = (Vec4::splat(1.0 - ax), Vec4::splat(1.0 - ay));
+        let (ax, ay) = (Vec4::splat(ax), Vec4::splat(ay));
+        let bottom = t00 * bx + t10 * ax;
+        let top = t01 * bx + t11 * ax;
+        (bottom * by + top * ay).to_array()
     }
 }
 
@@ -415,11 +443,59 @@ impl Texture {
         if bilinear && !matches!(self.format, Format::Depth) {
             let g = Grid::new(base, self.wrap);
             let [s, t, _, q] = coords;
-            for i in 0..n {
-                let (u, v) = project([s[i], t[i], 0.0, q[i]]);
-                let x = g.bilinear(&base.texels, u, v);
-                for c in 0..4 {
-                    out[c][i] = x[c];
+            let [o0, o1, o2, o3] = out;
+            let texels = &base.texels[..];
+            let mut put = |i: usize, x: [f32; 4]| {
+                o0[i] = x[0];
+                o1[i] = x[1];
+                o2[i] = x[2];
+                o3[i] = x[3];
+            };
+            match g.mask {
+                Some(mask) => {
+                    // Pass 1, branch-free over the lanes (so it vectorises): projection,
+                    // texel-space position, floor and fractions.
+                    let mut ij = [[0i32; N]; 2];
+                    let mut a = [[0.0f32; N]; 2];
+                    let mut fractional = true;
+                    for i in 0..n {
+                        let (u, v) = project_lane(s[i], t[i], q[i]);
+                        let x = u * g.wf - 0.5;
+                        let y = v * g.hf - 0.5;
+                        fractional &= (x.abs() < FRACTIONAL) & (y.abs() < FRACTIONAL);
+                        let (fx, xi) = floor_small(x);
+                        let (fy, yi) = floor_small(y);
+                        ij[0][i] = xi;
+                        ij[1][i] = yi;
+                        a[0][i] = x - fx;
+                        a[1][i] = y - fy;
+                    }
+                    if fractional {
+                        // Pass 2: wrap, fetch and blend one lane at a time.
+                        let (mx, my) = (mask.0 as i32, mask.1 as i32);
+                        let w = g.w as usize;
+                        for i in 0..n {
+                            let (xi, yi) = (ij[0][i], ij[1][i]);
+                            let idx = [
+                                (xi & mx) as usize,
+                                (xi.wrapping_add(1) & mx) as usize,
+                                (yi & my) as usize,
+                                (yi.wrapping_add(1) & my) as usize,
+                            ];
+                            put(i, Grid::blend(texels, w, idx, a[0][i], a[1][i]));
+                        }
+                    } else {
+                        for i in 0..n {
+                            let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+                            put(i, g.bilinear_masked(texels, u, v, mask));
+                        }
+                    }
+                }
+                None => {
+                    for i in 0..n {
+                        let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+                        put(i, g.bilinear(texels, u, v));
+                    }
                 }
             }
         } else {
@@ -464,6 +540,26 @@ fn project(c: [f32; 4]) -> (f32, f32) {
     };
     let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
     (fin(u), fin(v))
+}
+
+/// [`project`] of `(s, t, _, q)` written with selects instead of branches.
+#[inline(always)]
+fn project_lane(s: f32, t: f32, q: f32) -> (f32, f32) {
+    let divide = q.is_finite() & (q != 0.0) & (q != 1.0);
+    let (qs, qt) = (s / q, t / q);
+    let u = if divide { qs } else { s };
+    let v = if divide { qt } else { t };
+    let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
+    (fin(u), fin(v))
+}
+
+/// `(floor(x), floor(x) as i32)` for |x| < 2^23 (other values give garbage, which the
+/// caller discards): truncation, one down for negative fractions.
+#[inline(always)]
+fn floor_small(x: f32) -> (f32, i32) {
+    let t = x as i32;
+    let t = t - i32::from((t as f32) > x);
+    (t as f32, t)
 }
 
 fn decode_rgba8(p: &[u8], format: Format) -> [f32; 4] {
@@ -636,6 +732,67 @@ mod tests {
             Procedural::Solid { color: [0.0; 4] }.texels(0, 4, Format::Unsigned),
             Err(TextureError::Empty)
         );
+    }
+
+    #[test]
+    fn lane_sampling_is_bit_exact_with_single_samples() {
+        let texels = |w: u32, h: u32| -> Vec<[f32; 4]> {
+            (0..w * h)
+                .map(|k| {
+                    let x = (k.wrapping_mul(2654435761) >> 8) as f32 / 16_777_216.0;
+                    [x, 1.0 - x, x * x, 0.5]
+                })
+                .collect()
+        };
+        let specials = [
+            0.0,
+            0.5,
+            -0.25,
+            1.0,
+            7.3,
+            -1e6,
+            1e7,
+            3e38,
+            f32::NAN,
+            f32::INFINITY,
+            -0.0,
+        ];
+        for (w, h) in [(8, 4), (5, 3), (1, 1)] {
+            for wrap in [Wrap::Repeat, Wrap::Clamp] {
+                for filter in [Filter::Bilinear, Filter::Nearest, Filter::Trilinear] {
+                    let tx = Texture::new(w, h, texels(w, h), Format::Float, filter, wrap).unwrap();
+                    const N: usize = 64;
+                    let mut coords = [[0.0f32; N]; 4];
+                    let mut lod = [0.0f32; N];
+                    for i in 0..N {
+                        let f = i as f32;
+                        coords[0][i] = (f * 0.173).sin() * 2.0;
+                        coords[1][i] = (f * 0.311).cos() * 3.0;
+                        coords[3][i] = if i % 3 == 0 { 1.0 } else { 0.5 + f * 0.01 };
+                        lod[i] = f * 0.05 - 0.5;
+                    }
+                    for (k, &x) in specials.iter().enumerate() {
+                        coords[k % 2][k * 3] = x;
+                        coords[3][k * 3 + 1] = x;
+                    }
+                    let mut out = [[0.0f32; N]; 4];
+                    for n in [N, 37] {
+                        tx.sample_lanes(&coords, n, Some(&lod), &mut out);
+                        for i in 0..n {
+                            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+                            let want = tx.sample(c, lod[i]);
+                            for k in 0..4 {
+                                assert_eq!(
+                                    out[k][i].to_bits(),
+                                    want[k].to_bits(),
+                                    "{w}x{h} {wrap:?} {filter:?} lane {i} {c:?}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,182 @@
+//! `texshade bench SCENE.toml [--size WxH] [--frames K] [--engine E] [--json]`: the
+//! rendering throughput of a scene.
+//!
+//! The scene is loaded and its shaders compiled once, outside the timing; then two
+//! untimed warm-up frames and `K` timed ones, each a whole frame (vertex stage,
+//! rasterisation, shading, framebuffer) on all the threads of the rayon pool. The
+//! reported frame time is the median; the spread (fastest and slowest frame) is printed
+//! beside it, since a shared machine makes single frames noisy.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+use texshade_pipeline::{engines, render_with, EngineKind, RenderError, RenderOptions, Scene};
+
+use super::render::{parse_size, RenderEngine};
+use super::{CmdResult, Failure};
+
+/// Frames rendered before the timed ones (page faults, caches, thread pool start-up).
+const WARM_UP: usize = 2;
+
+/// The result of a scene benchmark, as `--json` prints it.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneBench {
+    pub scene: String,
+    pub engine: &'static str,
+    pub size: [u32; 2],
+    pub frames: usize,
+    pub threads: usize,
+    /// Shaded fragments per frame.
+    pub fragments: u64,
+    /// Median frame time.
+    pub ms_per_frame: f64,
+    pub ms_min: f64,
+    pub ms_max: f64,
+    /// Fragments per second at the median frame time, in millions.
+    pub mfrag_per_s: f64,
+}
+
+fn engine_name(e: EngineKind) -> &'static str {
+    match e {
+        EngineKind::Naive => "naive",
+        EngineKind::Vm => "vm",
+        EngineKind::Lowp => "lowp",
+    }
+}
+
+/// Time `frames` frames of `scene` at `size` (the scene's own when `None`).
+pub fn bench_scene(
+    scene: &Scene,
+    name: &str,
+    size: Option<(u32, u32)>,
+    frames: usize,
+    engine: EngineKind,
+) -> Result<SceneBench, RenderError> {
+    let frames = frames.max(1);
+    let engines = engines(scene, engine)?;
+    let opts = RenderOptions {
+        size,
+        keep_f32: false,
+        engine,
+    };
+    let mut fragments = 0;
+    let mut times = Vec::with_capacity(frames);
+    for i in 0..WARM_UP + frames {
+        let t0 = Instant::now();
+        let out = render_with(scene, &engines, &opts)?;
+        let dt = t0.elapsed().as_secs_f64() * 1e3;
+        fragments = out.stats.fragments;
+        if i >= WARM_UP {
+            times.push(dt);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    let (w, h) = size.unwrap_or((scene.width, scene.height));
+    Ok(SceneBench {
+        scene: name.to_string(),
+        engine: engine_name(engine),
+        size: [w, h],
+        frames,
+        threads: texshade_pipeline::render::threads(),
+        fragments,
+        ms_per_frame: median,
+        ms_min: times[0],
+        ms_max: times[times.len() - 1],
+        mfrag_per_s: if median > 0.0 {
+            fragments as f64 / (median * 1e3)
+        } else {
+            0.0
+        },
+    })
+}
+
+/// The options of `texshade bench` that only a scene file takes (flattened into the
+/// subcommand's arguments).
+#[derive(clap::Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// Scene files: image size as WIDTHxHEIGHT (overrides the scene's).
+    #[arg(long, value_name = "WxH")]
+    pub size: Option<String>,
+    /// Scene files: timed frames (the median is reported).
+    #[arg(long, value_name = "K", default_value_t = 20)]
+    pub frames: usize,
+    /// Scene files: which engine shades the fragments.
+    #[arg(long, value_enum, default_value = "vm")]
+    pub engine: RenderEngine,
+}
+
+/// `texshade bench SCENE.toml` with the scene options `args`.
+pub fn run(path: &str, args: &SceneArgs, json: bool) -> CmdResult {
+    run_scene(path, args.size.as_deref(), args.frames, args.engine, json)
+}
+
+/// The `bench` subcommand for a scene file.
+pub fn run_scene(
+    path: &str,
+    size: Option<&str>,
+    frames: usize,
+    engine: RenderEngine,
+    json: bool,
+) -> CmdResult {
+    let size = match size {
+        Some(s) => Some(parse_size(s).map_err(|e| Failure::Usage(format!("error: --size: {e}")))?),
+        None => None,
+    };
+    if frames == 0 {
+        return Err(Failure::Usage(
+            "error: --frames: at least one frame is needed".into(),
+        ));
+    }
+    let scene = Scene::load(Path::new(path)).map_err(|e| Failure::Error(format!("error: {e}")))?;
+    let b = bench_scene(&scene, path, size, frames, engine.into())
+        .map_err(|e| Failure::Error(format!("error: {e}")))?;
+    if json {
+        let text = serde_json::to_string(&b)
+            .map_err(|e| Failure::Error(format!("error: cannot encode the result: {e}")))?;
+        println!("{text}");
+    } else {
+        println!(
+            "{}: {}x{}, engine {}, {} threads: {:.2} ms/frame (median of {}, {:.2} to {:.2}), {:.1} Mfragments/s",
+            b.scene,
+            b.size[0],
+            b.size[1],
+            b.engine,
+            b.threads,
+            b.ms_per_frame,
+            b.frames,
+            b.ms_min,
+            b.ms_max,
+            b.mfrag_per_s
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn benches_the_default_scene() {
+        let scene = Scene::default_scene().unwrap();
+        let b = bench_scene(&scene, "default", Some((32, 32)), 3, EngineKind::Vm).unwrap();
+        assert_eq!(b.frames, 3);
+        assert!(b.fragments > 0 && b.fragments <= 32 * 32);
+        assert!(b.ms_min <= b.ms_per_frame && b.ms_per_frame <= b.ms_max);
+        assert!(b.mfrag_per_s > 0.0);
+        let j = serde_json::to_value(&b).unwrap();
+        assert!(j["mfrag_per_s"].is_f64() && j["ms_per_frame"].is_f64());
+    }
+
+    #[test]
+    fn bad_arguments_are_usage_errors() {
+        let e = run_scene("x.toml", Some("0x0"), 1, RenderEngine::Vm, true).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        let e = run_scene("x.toml", None, 0, RenderEngine::Vm, true).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        let e = run_scene("/nonexistent.toml", None, 1, RenderEngine::Vm, true).unwrap_err();
+        assert_eq!(e.exit_code(), 1);
+    }
+}
