@@ -43,9 +43,20 @@
 //!
 //! # Performance
 //!
-//! Every op is one branch-free loop over [`BATCH`] lanes of `i16`, widened to `i32`
-//! inside; the finish (rounding shift, clamp) is the same code for every op, with the
-//! shift amount and the clamp bounds decided once at construction.
+//! Every op is one branch-free loop over [`BATCH`] lanes; the finish (rounding shift,
+//! clamp) is decided once per op at construction. Ops whose result is on the grid with a
+//! shift `>= 0` (add, sub, neg, abs, min, max, mov, comparisons, select) and finishing
+//! muls with shift `>= -2` run entirely in i16 (saturating ops; `pmulhw`/`pmullw` for the
+//! product), 16 lanes per AVX2 instruction; the rest widen to i32. The batch loop has an
+//! AVX2 copy chosen at run time, as highp does. The program is [`compact`]ed first.
+//!
+//! Measured (release, one thread, AVX2, `tests/lowp.rs` `lowp_speed_on_figure_2`, best of
+//! 16 interleaved runs of 2^16 fragments): Figure 2 with constant inputs, highp 6.4
+//! ns/fragment, lowp 7.4 (0.87x); with procedural per-fragment inputs 44 vs 46. The lane
+//! arithmetic is not what costs: per batch the fixed work (input callbacks, the f32 -> Q2.13
+//! conversion of every input component, the conversion back and the AoS store of the
+//! colour) dominates a program of Figure 2's size, and lowp adds the two conversions. So
+//! lowp pays only where inputs arrive in fixed point or programs are long.
 
 use std::ops::Range;
 
