@@ -230,6 +230,9 @@ pub struct BenchArgs {
     /// Print `{"fragments": N, "threads": T, "engines": {NAME: {"mfrag_per_s": X}}}`.
     #[arg(long)]
     pub json: bool,
+    /// For a scene file (`.toml`): --size, --frames, --engine.
+    #[command(flatten)]
+    pub scene: super::bench_scene::SceneArgs,
 }
 
 /// A compiled shader and the engines that can run it.
@@ -306,10 +309,7 @@ struct Measured {
 
 pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
     if args.file.ends_with(".toml") {
-        return Err(Failure::Error(format!(
-            "error: `{}`: benchmarking a scene is not supported yet; give a shader file",
-            args.file
-        )));
+        return super::bench_scene::run(&args.file, &args.scene, args.json);
     }
     if args.fragments == 0 {
         return Err(Failure::Usage(
