@@ -298,12 +298,6 @@ fn setup_all(draws: &[Draw], materials: &[RasterMaterial], width: u32, height: u
     tris
 }
 
-/// The rendered tile: colour per pixel (`None` = not covered) and the fragment count.
-struct TileOut {
-    colors: Vec<Option<[f32; 4]>>,
-    fragments: u64,
-}
-
 struct TileRect {
     x0: u32,
     y0: u32,
@@ -331,54 +325,116 @@ pub fn draw(
             }
         }
     }
-    let outs: Vec<Result<TileOut, ShadeError>> = bins
-        .par_iter()
-        .enumerate()
-        .map(|(i, bin)| {
-            let (tx, ty) = (i as u32 % tiles_x, i as u32 / tiles_x);
+    let mut fb = Framebuffer::new(width, height, clear, keep_f32);
+    // Bands of one tile row each, in parallel: every band shades its tiles left to right
+    // and writes their pixels straight into its rows of the framebuffer.
+    let band_len = (TILE * width) as usize;
+    let band = |ty: usize, rgba8: &mut [[u8; 4]], mut rgba32f: Option<&mut [[f32; 4]]>| {
+        let mut scratch = TileScratch::new(materials);
+        let mut fragments = 0;
+        for tx in 0..tiles_x {
             let rect = TileRect {
                 x0: tx * TILE,
-                y0: ty * TILE,
+                y0: ty as u32 * TILE,
                 w: TILE.min(width - tx * TILE),
-                h: TILE.min(height - ty * TILE),
+                h: TILE.min(height - ty as u32 * TILE),
             };
-            shade_tile(&rect, bin, &tris, materials)
-        })
-        .collect();
-    let mut fb = Framebuffer::new(width, height, clear, keep_f32);
+            let bin = &bins[ty * tiles_x as usize + tx as usize];
+            if bin.is_empty() {
+                continue;
+            }
+            fragments += shade_tile(&rect, bin, &tris, materials, &mut scratch)?;
+            let tw = rect.w as usize;
+            for (k, c) in scratch.colors.iter().enumerate() {
+                let Some(c) = c else { continue };
+                let at = (k / tw) * width as usize + rect.x0 as usize + k % tw;
+                if let Some(p) = rgba8.get_mut(at) {
+                    *p = c.map(quantise);
+                }
+                if let Some(p) = rgba32f.as_mut().and_then(|f| f.get_mut(at)) {
+                    *p = *c;
+                }
+            }
+        }
+        Ok::<u64, ShadeError>(fragments)
+    };
+    let Framebuffer { rgba8, rgba32f, .. } = &mut fb;
+    let bands8 = rgba8.par_chunks_mut(band_len).enumerate();
+    let done: Vec<Result<u64, ShadeError>> = match rgba32f {
+        Some(f) => bands8
+            .zip(f.par_chunks_mut(band_len))
+            .map(|((ty, b8), b32)| band(ty, b8, Some(b32)))
+            .collect(),
+        None => bands8.map(|(ty, b8)| band(ty, b8, None)).collect(),
+    };
     let mut stats = Stats {
         triangles: tris.len(),
         fragments: 0,
     };
-    for (i, out) in outs.into_iter().enumerate() {
-        let out = out?;
-        stats.fragments += out.fragments;
-        let (tx, ty) = (i as u32 % tiles_x, i as u32 / tiles_x);
-        let tw = TILE.min(width - tx * TILE);
-        for (k, c) in out.colors.iter().enumerate() {
-            let Some(c) = c else { continue };
-            let (x, y) = (tx * TILE + k as u32 % tw, ty * TILE + k as u32 / tw);
-            let at = (y * width + x) as usize;
-            fb.rgba8[at] = c.map(quantise);
-            if let Some(f) = fb.rgba32f.as_mut() {
-                f[at] = *c;
-            }
-        }
+    for d in done {
+        stats.fragments += d?;
     }
     Ok((fb, stats))
 }
 
+/// A band's working memory, reused from tile to tile.
+struct TileScratch {
+    depth: Vec<f32>,
+    owner: Vec<u32>,
+    /// The winner's barycentrics per pixel, for the shading pass.
+    bary: Vec<[f32; 3]>,
+    /// The shaded colour per pixel of the last tile (`None` = not covered).
+    colors: Vec<Option<[f32; 4]>>,
+    /// One batch per material.
+    batches: Vec<FragmentBatch>,
+    out: Vec<[f32; 4]>,
+    where_: Vec<usize>,
+}
+
+impl TileScratch {
+    fn new(materials: &[RasterMaterial]) -> TileScratch {
+        let n = (TILE * TILE) as usize;
+        TileScratch {
+            depth: Vec::with_capacity(n),
+            owner: Vec::with_capacity(n),
+            bary: Vec::with_capacity(n),
+            colors: Vec::with_capacity(n),
+            batches: materials
+                .iter()
+                .map(|m| FragmentBatch::with_needs(m.needs, m.textures, n))
+                .collect(),
+            out: Vec::with_capacity(n),
+            where_: Vec::with_capacity(n),
+        }
+    }
+}
+
+/// Depth-test and shade one tile into `scratch.colors`; returns the fragments shaded.
 fn shade_tile(
     rect: &TileRect,
     bin: &[u32],
     tris: &[Tri],
     materials: &[RasterMaterial],
-) -> Result<TileOut, ShadeError> {
+    scratch: &mut TileScratch,
+) -> Result<u64, ShadeError> {
     let n = (rect.w * rect.h) as usize;
-    let mut depth = vec![1.0f32; n];
-    let mut owner = vec![u32::MAX; n];
-    // The winner's barycentrics per pixel, for the shading pass.
-    let mut bary = vec![[0.0f32; 3]; n];
+    let TileScratch {
+        depth,
+        owner,
+        bary,
+        colors,
+        batches,
+        out,
+        where_,
+    } = scratch;
+    depth.clear();
+    depth.resize(n, 1.0);
+    owner.clear();
+    owner.resize(n, u32::MAX);
+    bary.clear();
+    bary.resize(n, [0.0; 3]);
+    colors.clear();
+    colors.resize(n, None);
     for &ti in bin {
         let t = &tris[ti as usize];
         let (x0, x1) = (t.bbox[0].max(rect.x0), t.bbox[2].min(rect.x0 + rect.w - 1));
@@ -408,12 +464,9 @@ fn shade_tile(
             }
         }
     }
-    let mut colors = vec![None; n];
     let mut fragments = 0u64;
-    let mut out = Vec::new();
-    let mut where_: Vec<usize> = Vec::with_capacity(n);
-    for (mi, mat) in materials.iter().enumerate() {
-        let mut batch = FragmentBatch::with_needs(mat.needs, mat.textures, n);
+    for (mi, (mat, batch)) in materials.iter().zip(batches.iter_mut()).enumerate() {
+        batch.clear();
         where_.clear();
         let mut k = 0;
         while k < n {
@@ -432,7 +485,7 @@ fn shade_tile(
                 rect.x0 + (start % rect.w as usize) as u32,
                 rect.y0 + (start / rect.w as usize) as u32,
             );
-            push_span(&mut batch, &tris[o as usize], mat, x, y, &bary[start..k]);
+            push_span(batch, &tris[o as usize], mat, x, y, &bary[start..k]);
             where_.extend(start..k);
         }
         if batch.len == 0 {
@@ -440,13 +493,13 @@ fn shade_tile(
         }
         out.clear();
         out.resize(batch.len, [0.0f32; 4]);
-        mat.engine.shade(&batch, &mut out)?;
+        mat.engine.shade(batch, out)?;
         fragments += batch.len as u64;
-        for (&k, c) in where_.iter().zip(&out) {
+        for (&k, c) in where_.iter().zip(out.iter()) {
             colors[k] = Some(*c);
         }
     }
-    Ok(TileOut { colors, fragments })
+    Ok(fragments)
 }
 
 /// Append the pixels `(x + j, y)` of `t` (barycentrics `bary[j]`) as batch rows, one
