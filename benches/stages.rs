@@ -14,6 +14,9 @@
 //!
 //! `cargo bench --bench stages -- execute` for the engines only.
 
+// The native shaders index several lane arrays by lane, as a hand-written kernel would.
+#![allow(clippy::needless_range_loop)]
+
 use std::hint::black_box;
 use std::ops::Range;
 use std::path::Path;
@@ -60,12 +63,24 @@ fn parse(src: &str) -> Program {
 /// Which hand-written shader, with the program's texture indices.
 #[derive(Clone, Debug)]
 enum Native {
-    Fig2 { a: u16, b: u16, c: u16, d: u16 },
+    Fig2 {
+        a: u16,
+        b: u16,
+        c: u16,
+        d: u16,
+    },
     /// (g_i, h_i) per term.
     Brdf(Vec<(u16, u16)>),
     /// (g, h, shadow_l) per light.
-    Shadow { g: u16, h: u16, maps: Vec<u16> },
-    Glossy { mirror: u16, glossy: u16 },
+    Shadow {
+        g: u16,
+        h: u16,
+        maps: Vec<u16>,
+    },
+    Glossy {
+        mirror: u16,
+        glossy: u16,
+    },
 }
 
 type Lane = [f32; BATCH];
@@ -181,7 +196,11 @@ impl Native {
                         for i in 0..BATCH {
                             let fr = clamp(tg[k][i] * th[k][i]);
                             let term = clamp(clamp(fr * lit[i]) * e[k][i]);
-                            s.acc[k][i] = if l == 0 { term } else { clamp(s.acc[k][i] + term) };
+                            s.acc[k][i] = if l == 0 {
+                                term
+                            } else {
+                                clamp(s.acc[k][i] + term)
+                            };
                         }
                     }
                 }
@@ -211,9 +230,16 @@ impl Native {
     }
 }
 
-#[derive(Default)]
 struct Buffers {
     acc: Lanes4,
+}
+
+impl Default for Buffers {
+    fn default() -> Buffers {
+        Buffers {
+            acc: [[0.0; BATCH]; 4],
+        }
+    }
 }
 
 #[inline(always)]
@@ -346,8 +372,7 @@ fn compile_stages(c: &mut Criterion) {
                 scalar
                     .stages
                     .iter()
-                    .map(|s| schedule(black_box(s), &machine).is_ok())
-                    .count()
+                    .all(|s| schedule(black_box(s), &machine).is_ok())
             })
         });
     }
@@ -368,7 +393,9 @@ fn compile_stages(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("compile");
     for (name, p) in &programs {
-        g.bench_function(*name, |b| b.iter(|| compile(black_box(p), &machine).is_ok()));
+        g.bench_function(*name, |b| {
+            b.iter(|| compile(black_box(p), &machine).is_ok())
+        });
     }
     g.finish();
 }

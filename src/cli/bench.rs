@@ -120,6 +120,8 @@ impl FragmentInputs for ProceduralFragment {
 
 /// Lane `i` of every component from `f(fragment)`; lanes past the batch get fragments
 /// past the range (harmless: they are never written out).
+// Structure-of-arrays transposes index several arrays by lane.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn per_lane(frags: &Range<usize>, out: &mut Lanes4, f: impl Fn(usize) -> [f32; 4]) {
     for i in 0..BATCH {
@@ -130,6 +132,7 @@ fn per_lane(frags: &Range<usize>, out: &mut Lanes4, f: impl Fn(usize) -> [f32; 4
     }
 }
 
+#[allow(clippy::needless_range_loop)]
 impl BatchInputs for Procedural {
     fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
         per_lane(&frags, out, |i| Procedural::coord(set, i));

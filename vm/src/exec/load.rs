@@ -430,8 +430,8 @@ pub fn compact(l: &Loaded) -> Loaded {
             let arity = op.op.arity();
             let src = op.src;
             op.src = [ZERO; 3];
-            for k in 0..arity {
-                op.src[k] = get(&phys, src[k]);
+            for (to, &from) in op.src.iter_mut().zip(&src[..arity]) {
+                *to = get(&phys, from);
             }
             op.dst = define(&mut phys, &mut free, op.dst);
             release(&phys, &mut free, &src[..arity], event);

@@ -7,6 +7,35 @@
 //! never per lane). The tail of a partial batch runs the same loops on a full batch of
 //! lanes, of which only the live ones are fetched and written out.
 //!
+//! # Performance (what was measured, and what was chosen)
+//!
+//! * [`load::compact`] reuses a slot once its last reader has run, drops raw moves and
+//!   dead values, and orders inputs so each coordinate set is gathered once per stage:
+//!   Figure 2 runs on a few slots that stay in L1 whatever the batch width.
+//! * Scratch holds the fetch buffers: no allocation per batch. Comparisons are decided
+//!   per op (one loop per kind), the finish per op (one loop per finish kind).
+//! * Every lane loop is written over fixed-size arrays, the destination split off the
+//!   scratch (`split_at_mut`), so the loops vectorise without bounds or alias checks. The
+//!   whole batch loop is compiled twice, portable and with `#[target_feature(enable =
+//!   "avx2")]` (8 f32 lanes, never FMA), and [`Isa::detect`] picks one at load. AVX-512
+//!   (present on the test machine) needs Rust 1.89 for its target features; the
+//!   workspace's rust-version is 1.85, so it is not used.
+//! * Batch width, swept with `TEXSHADE_BATCH=N cargo build --release` and
+//!   `texshade bench FILE --engines vm`, counted with callgrind (instructions per fragment
+//!   including the procedural inputs; wall clock on the shared 2-core machine, load ~8,
+//!   was too noisy to rank):
+//!
+//!   | BATCH | fig2 | brdf5 | shadow4 | glossy |
+//!   | ---   | ---  | ---   | ---     | ---    |
+//!   | 32    | 178  | 311   | 549     | 131    |
+//!   | 64    | 147  | 254   | 444     | 88     |
+//!   | 128   | 125  | 217   | 385     | 74     |
+//!   | 256   | 128  | 221   | 386     | 73     |
+//!
+//!   (16 was not counted: the loop was inlined differently and the counter missed it;
+//!   its wall-clock rate was the lowest of all.) 128 is the knee: per-op dispatch is
+//!   amortised, and a slot is 512 bytes, so Figure 2's working set stays near 10 KB.
+//!
 //! highp: every lane computes with the vm's scalar semantic functions
 //! ([`crate::ops::scalar`], [`crate::value::clamp`]), the same f32 operations in the same
 //! order as the naive interpreter, so results agree bit for bit.
@@ -23,8 +52,29 @@ use load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, LoadedInput, ZERO};
 
 pub use load::load;
 
-/// Fragments per batch.
-pub const BATCH: usize = 64;
+/// Fragments per batch (see the module docs for how it was chosen). A build can override
+/// it with the environment variable `TEXSHADE_BATCH` (a power of two from 8 to 1024), which
+/// is how the batch width sweep was run.
+pub const BATCH: usize = batch_width(option_env!("TEXSHADE_BATCH"), 128);
+
+const fn batch_width(env: Option<&str>, default: usize) -> usize {
+    let Some(s) = env else { return default };
+    let b = s.as_bytes();
+    let mut i = 0;
+    let mut n = 0usize;
+    while i < b.len() {
+        if !b[i].is_ascii_digit() || n > 1024 {
+            return default;
+        }
+        n = n * 10 + (b[i] - b'0') as usize;
+        i += 1;
+    }
+    if n >= 8 && n <= 1024 && n.is_power_of_two() {
+        n
+    } else {
+        default
+    }
+}
 
 /// One value per fragment of a batch.
 pub type Lane = [f32; BATCH];
@@ -276,12 +326,15 @@ impl Vm {
         else {
             return;
         };
-        let zero = &slots[0];
-        let lanes = result.map(|s| slots.get(s as usize).unwrap_or(zero));
-        for (px, i) in out.iter_mut().zip(0..BATCH) {
-            for c in 0..4 {
-                px[c] = fragment_component(lanes[c][i]);
+        // The output rule vectorised per component into `tmp`, then interleaved.
+        for (c, &s) in result.iter().enumerate() {
+            let src = slots.get(s as usize).unwrap_or(&slots[0]);
+            for (d, x) in tmp[c].iter_mut().zip(src) {
+                *d = fragment_component(*x);
             }
+        }
+        for (px, i) in out.iter_mut().zip(0..BATCH) {
+            *px = [tmp[0][i], tmp[1][i], tmp[2][i], tmp[3][i]];
         }
     }
 }
@@ -457,5 +510,192 @@ impl BatchInputs for crate::interp::ConstantInputs {
 pub fn broadcast(v: [f32; 4], out: &mut Lanes4) {
     for (lane, x) in out.iter_mut().zip(v) {
         *lane = [x; BATCH];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bytecode::text::assemble;
+    use load::Slot;
+
+    /// Every op and finish, raw moves (copy-propagated), a dead op, a depth compare, a
+    /// param, a texgen-style second stage and an unwritten register (reads zero).
+    const PROGRAM: &str = "texshade bytecode 1
+machine banks 8 regs 8 latency 1 2 3 input 1
+texture a
+texture s depth
+param tint
+stage one ii 8 length 12
+  const b7r7 = 0.5
+  param b6r7 = tint.g
+  input @0 texture a set 0 -> b0r0 b1r0 b2r0 b3r0
+  input @1 color -> b4r0 b5r0 - -
+  input @2 depth set 3 -> b0r1 - - -
+  input @3 texture s set 3 -> b1r1 - - -
+  @5 mov.raw b0r2, b0r0 | mul.raw b1r2, b1r0, b7r7 | sub.s-1 b2r2, b2r0, b4r0 | le.s0 b3r2, b0r1, b1r1
+  @6 mad.s2 b4r2, b0r2, b1r2, b2r2 | neg.s0 b5r2, b5r0 | abs.raw b6r2, b3r0 | min.s0 b7r2, b0r0, b6r7
+  @9 max.s1 b0r3, b4r2, b5r2 | select.s0 b1r3, b6r2, b7r2, b3r2 | lt.s0 b2r3, b0r2, b5r0 | add.s8 b3r3, b5r3, b6r2
+  @10 gt.s0 b4r3, b0r3, b1r3 | ge.s0 b5r3, b2r3, b7r7 | eq.s0 b6r3, b0r0, b0r2 | ne.s-8 b7r3, b1r0, b1r0
+  result @11 -> b0r3 b1r3 b4r3 b3r3
+  result @11 -> b5r3 b6r3 b7r3 b2r3
+end
+stage two ii 4 length 6
+  input @0 texture a stage 0 result 1 -> b0r0 b1r0 - b3r0
+  input @1 texcoord stage 0 result 0 -> b2r0 - - b4r0
+  @2 add.s0 b5r0, b0r0, b2r0 | mov.s0 b6r0, b1r0 | mov.raw b7r0, b4r0
+  @3 mul.s1 b0r1, b5r0, b3r0 | sub.s0 b1r1, b7r0, b6r0 | mov.raw b2r1, b0r0
+  result @5 -> b0r1 b1r1 b2r1 b7r0
+end
+output 1
+";
+
+    /// Lanes of awkward values: NaN, infinities, signed zeros, subnormals, values just
+    /// outside [-1, 1], and a hash of the lane and call.
+    struct Awkward;
+
+    fn awkward(seed: u32, i: usize) -> f32 {
+        const SPECIAL: [f32; 10] = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1e-40,
+            -1e-40,
+            1.0000001,
+            -1.0000001,
+            0.5,
+        ];
+        let h = (i as u32 ^ seed.wrapping_mul(0x9E37_79B9)).wrapping_mul(0x85EB_CA6B);
+        let h = h ^ (h >> 13);
+        if h % 5 == 0 {
+            SPECIAL[(h / 5) as usize % SPECIAL.len()]
+        } else {
+            (h >> 8) as f32 / (1u32 << 23) as f32 - 1.0
+        }
+    }
+
+    fn fill(seed: u32, frags: &Range<usize>, out: &mut Lanes4) {
+        for (c, lane) in out.iter_mut().enumerate() {
+            for (i, x) in lane.iter_mut().enumerate() {
+                *x = awkward(seed * 4 + c as u32, frags.start + i);
+            }
+        }
+    }
+
+    impl BatchInputs for Awkward {
+        fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
+            fill(set + 1, &frags, out);
+        }
+        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+            fill(100 + tex as u32, &frags, out);
+            for c in 0..4 {
+                for i in 0..BATCH {
+                    out[c][i] += coords[c][i] * 0.25;
+                }
+            }
+        }
+        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+            let mut all = [[0.0; BATCH]; 4];
+            self.sample(tex, coords, frags, &mut all);
+            *out = all[0];
+        }
+        fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {
+            fill(200 + light, &frags, out);
+        }
+        fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
+            fill(300, &frags, out);
+        }
+        fn param(&self, _param: u16) -> [f32; 4] {
+            [0.25, f32::NAN, -3.0, 1.0]
+        }
+    }
+
+    fn loaded() -> Loaded {
+        load(&assemble(PROGRAM).expect("the test program assembles"))
+    }
+
+    #[test]
+    fn compaction_keeps_its_invariants_and_shrinks_the_slots() {
+        let l = loaded();
+        let c = load::compact(&l);
+        assert!(
+            c.slot_count < l.slot_count,
+            "{} >= {}",
+            c.slot_count,
+            l.slot_count
+        );
+        let pinned: Vec<Slot> = c
+            .consts
+            .iter()
+            .map(|x| x.0)
+            .chain(c.params.iter().map(|x| x.0))
+            .collect();
+        for st in &c.stages {
+            for op in &st.ops {
+                assert!(op.dst != ZERO && (op.dst as usize) < c.slot_count);
+                assert!(!pinned.contains(&op.dst));
+                assert!(!op.src.contains(&op.dst), "{op:?}");
+                assert!(!(op.op == ScalarOp::Mov && op.finish == Finish::Raw));
+            }
+            for inp in &st.inputs {
+                for s in inp.slots.iter().flatten() {
+                    assert!(*s != ZERO && !pinned.contains(s));
+                }
+            }
+        }
+    }
+
+    /// The compacted program on every copy of the loop gives the bits of the program as
+    /// loaded, on the portable loop, for full and partial batches.
+    #[test]
+    fn compacted_and_vectorised_runs_match_the_loaded_program() {
+        let l = loaded();
+        let reference = Vm {
+            program: l.clone(),
+            loaded: l.clone(),
+            isa: Isa::Portable,
+        };
+        let n = 3 * BATCH + 5;
+        let mut want = vec![[0.0f32; 4]; n];
+        reference.run(&Awkward, 7..7 + n, &mut want);
+        for isa in [Isa::Portable, Isa::Avx2] {
+            let vm = Vm::with_isa(l.clone(), isa);
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(&Awkward, 7..7 + n, &mut got);
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.map(f32::to_bits),
+                    w.map(f32::to_bits),
+                    "{isa:?} fragment {i}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_scratch_of_another_program_is_replaced_not_trusted() {
+        let vm = Vm::new(&assemble(PROGRAM).expect("assembles"));
+        let mut small = Scratch {
+            slots: vec![[0.0; BATCH]; 1],
+            coords: Box::new([[0.0; BATCH]; 4]),
+            tmp: Box::new([[0.0; BATCH]; 4]),
+        };
+        let mut a = [[0.0f32; 4]; 4];
+        let mut b = [[0.0f32; 4]; 4];
+        vm.run_with(&mut small, &Awkward, 0..4, &mut a);
+        vm.run(&Awkward, 0..4, &mut b);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn batch_width_parses_only_sane_powers_of_two() {
+        assert_eq!(batch_width(None, 64), 64);
+        assert_eq!(batch_width(Some("128"), 64), 128);
+        assert_eq!(batch_width(Some("100"), 64), 64);
+        assert_eq!(batch_width(Some("4"), 64), 64);
+        assert_eq!(batch_width(Some("99999999999999999999"), 64), 64);
+        assert_eq!(batch_width(Some("x"), 64), 64);
     }
 }
