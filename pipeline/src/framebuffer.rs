@@ -31,16 +31,25 @@ impl fmt::Display for WriteError {
 impl std::error::Error for WriteError {}
 
 /// `round(c * 255)` with NaN as 0, as a UNORM8 store.
+#[inline]
 pub fn quantise(c: f32) -> u8 {
-    if c.is_nan() {
-        0
-    } else {
-        // Round half away from zero, as `f32::round`, without a libm call: `x` is in
-        // [0, 255], so truncation and the fraction are exact.
-        let x = c.clamp(0.0, 1.0) * 255.0;
-        let t = x as u32;
-        (t + u32::from(x - t as f32 >= 0.5)) as u8
-    }
+    // Round half away from zero, as `f32::round`, without a libm call: `x` is in
+    // [0, 255], so truncation and the fraction are exact. NaN stays NaN through the
+    // clamp, truncates to 0 and fails the comparison: 0.
+    let x = c.clamp(0.0, 1.0) * 255.0;
+    let t = x as u32;
+    (t + u32::from(x - t as f32 >= 0.5)) as u8
+}
+
+/// [`quantise`] of each component.
+#[inline]
+pub fn quantise4(c: [f32; 4]) -> [u8; 4] {
+    [
+        quantise(c[0]),
+        quantise(c[1]),
+        quantise(c[2]),
+        quantise(c[3]),
+    ]
 }
 
 impl Framebuffer {
@@ -123,6 +132,30 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quantise_is_round_half_away() {
+        let mut c = -0.01f32;
+        while c < 1.01 {
+            for x in [
+                c,
+                f32::from_bits(c.to_bits() + 1),
+                f32::from_bits(c.to_bits() - 1),
+            ] {
+                let want = (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+                assert_eq!(quantise(x), want, "{x}");
+            }
+            c += 1.0 / 4096.0;
+        }
+        for k in 0..=255u32 {
+            let x = (k as f32 + 0.5) / 255.0;
+            assert_eq!(
+                quantise(x),
+                (x.clamp(0.0, 1.0) * 255.0).round() as u8,
+                "{x}"
+            );
+        }
+    }
 
     #[test]
     fn quantise_rounds_and_maps_nan() {

@@ -33,7 +33,7 @@ use rayon::prelude::*;
 
 use crate::batch::FragmentBatch;
 use crate::engine::{ShadeEngine, ShadeError};
-use crate::framebuffer::{quantise, Framebuffer};
+use crate::framebuffer::{quantise4, Framebuffer};
 use crate::needs::{Layout, Needs};
 use crate::vertex::ClipMesh;
 
@@ -349,7 +349,7 @@ pub fn draw(
                 let Some(c) = c else { continue };
                 let at = (k / tw) * width as usize + rect.x0 as usize + k % tw;
                 if let Some(p) = rgba8.get_mut(at) {
-                    *p = c.map(quantise);
+                    *p = quantise4(*c);
                 }
                 if let Some(p) = rgba32f.as_mut().and_then(|f| f.get_mut(at)) {
                     *p = *c;

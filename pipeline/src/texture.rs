@@ -462,7 +462,7 @@ impl Texture {
                         let (u, v) = project_lane(s[i], t[i], q[i]);
                         let x = u * g.wf - 0.5;
                         let y = v * g.hf - 0.5;
-                        fractional &= (x.abs() < FRACTIONAL) & (y.abs() < FRACTIONAL);
+                        fractional &= (x.abs() < SMALL) & (y.abs() < SMALL);
                         let (fx, xi) = floor_small(x);
                         let (fy, yi) = floor_small(y);
                         ij[0][i] = xi;
@@ -553,13 +553,21 @@ fn project_lane(s: f32, t: f32, q: f32) -> (f32, f32) {
     (fin(u), fin(v))
 }
 
-/// `(floor(x), floor(x) as i32)` for |x| < 2^23 (other values give garbage, which the
-/// caller discards): truncation, one down for negative fractions.
+/// 1.5 * 2^23: adding it to |x| < 2^22 rounds x to an integer held in the low mantissa bits.
+const MAGIC: f32 = 12_582_912.0;
+/// Below this magnitude [`floor_small`] is exact.
+const SMALL: f32 = 4_194_304.0;
+
+/// `(floor(x), floor(x) as i32)` for |x| < 2^22 (other values give garbage, which the
+/// caller discards), in float and integer operations only, so a loop of it vectorises:
+/// round to an integer by the magic-number addition, then one down where that rounded up.
 #[inline(always)]
 fn floor_small(x: f32) -> (f32, i32) {
-    let t = x as i32;
-    let t = t - i32::from((t as f32) > x);
-    (t as f32, t)
+    let m = x + MAGIC;
+    let r = m - MAGIC;
+    let i = (m.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    let down = r > x;
+    (if down { r - 1.0 } else { r }, i - i32::from(down))
 }
 
 fn decode_rgba8(p: &[u8], format: Format) -> [f32; 4] {
