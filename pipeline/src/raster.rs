@@ -74,6 +74,8 @@ struct Tri {
     /// 3 x stride varyings, each multiplied by its vertex's 1/w.
     vary: Vec<f32>,
     area: i64,
+    /// 1 / area.
+    inv_area: f64,
     /// Added to edge i before the `> 0` test: 1 for top-left edges (ties are inside).
     bias: [i64; 3],
     /// Pixel bounds, inclusive.
@@ -110,8 +112,14 @@ impl Tri {
     }
 
     fn barycentrics(&self, e: &[i64; 3]) -> [f32; 3] {
-        let a = self.area as f64;
-        e.map(|x| (x as f64 / a) as f32)
+        // One reciprocal per triangle: the f64 product differs from the quotient by at
+        // most an f64 ulp, far below the f32 rounding that follows.
+        let r = self.inv_area;
+        [
+            (e[0] as f64 * r) as f32,
+            (e[1] as f64 * r) as f32,
+            (e[2] as f64 * r) as f32,
+        ]
     }
 
     fn depth(&self, l: &[f32; 3]) -> f32 {
@@ -260,6 +268,7 @@ fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Opti
         inv_w,
         vary,
         area: area.abs(),
+        inv_area: 1.0 / area.abs() as f64,
         bias,
         bbox: [x0 as u32, y0 as u32, x1 as u32, y1 as u32],
         material,
