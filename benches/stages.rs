@@ -120,7 +120,25 @@ impl Native {
         }
     }
 
+    /// Compiled for AVX2 like the VM's loop, so that the ceiling is a fair one.
     fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 was just detected on this CPU.
+            unsafe { self.run_avx2(inputs, frags, out) };
+            return;
+        }
+        self.run_lanes(inputs, frags, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+        self.run_lanes(inputs, frags, out)
+    }
+
+    #[inline(always)]
+    fn run_lanes(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
         let mut done = 0;
         let n = frags.len().min(out.len());
         let mut s = Buffers::default();
@@ -137,6 +155,7 @@ impl Native {
         }
     }
 
+    #[inline(always)]
     fn batch(&self, inputs: &dyn BatchInputs, f: Range<usize>, s: &mut Buffers) -> Lanes4 {
         let mut r = [[0.0f32; BATCH]; 4];
         match self {
@@ -251,12 +270,14 @@ fn max(a: f32, b: f32) -> f32 {
     }
 }
 
+#[inline(always)]
 fn coords(inputs: &dyn BatchInputs, set: u32, f: &Range<usize>) -> Lanes4 {
     let mut c = [[0.0; BATCH]; 4];
     inputs.coord_set(set, f.clone(), &mut c);
     c
 }
 
+#[inline(always)]
 fn sample(inputs: &dyn BatchInputs, t: u16, c: &Lanes4, f: &Range<usize>) -> Lanes4 {
     let mut v = [[0.0; BATCH]; 4];
     inputs.sample(t, c, f.clone(), &mut v);
@@ -264,6 +285,7 @@ fn sample(inputs: &dyn BatchInputs, t: u16, c: &Lanes4, f: &Range<usize>) -> Lan
     v
 }
 
+#[inline(always)]
 fn light(inputs: &dyn BatchInputs, l: u32, f: &Range<usize>) -> Lanes4 {
     let mut v = [[0.0; BATCH]; 4];
     inputs.light(l, f.clone(), &mut v);
