@@ -346,7 +346,9 @@ pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
             eprintln!("note: lowp skipped: {why}");
             continue;
         }
+        // Written before timing so page faults of a fresh allocation are not counted.
         let mut out = vec![[0.0f32; 4]; n];
+        out.iter_mut().for_each(|px| *px = [f32::NAN; 4]);
         // Warm-up on a slice (caches, page faults, thread start-up), then the real run.
         let warm = n.min(1 << 14);
         engines
@@ -400,19 +402,23 @@ fn print_report(args: &BenchArgs, measured: &[Measured]) {
             .map(|m| m.mfrag_per_s)
     };
     if args.json {
-        let mut engines = serde_json::Map::new();
-        for m in measured {
-            engines.insert(
-                m.engine.name().to_string(),
-                serde_json::json!({ "mfrag_per_s": m.mfrag_per_s }),
-            );
-        }
-        let v = serde_json::json!({
-            "fragments": args.fragments,
-            "threads": args.threads,
-            "engines": engines,
-        });
-        println!("{v}");
+        // Keys in the documented order, engines in the order they ran.
+        let engines: Vec<String> = measured
+            .iter()
+            .map(|m| {
+                format!(
+                    "\"{}\": {{\"mfrag_per_s\": {}}}",
+                    m.engine.name(),
+                    m.mfrag_per_s
+                )
+            })
+            .collect();
+        println!(
+            "{{\"fragments\": {}, \"threads\": {}, \"engines\": {{{}}}}}",
+            args.fragments,
+            args.threads,
+            engines.join(", ")
+        );
         return;
     }
     println!(
