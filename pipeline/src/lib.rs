@@ -11,6 +11,8 @@
 //!   perspective-correct interpolation, depth test, tiles in parallel.
 //! * [`batch`]: the structure-of-arrays fragment batch handed to an engine.
 //! * [`engine`]: the [`engine::ShadeEngine`] trait and the naive engine over the vm.
+//! * [`batched`]: the compiled program on the batched VM (highp, bit-exact with the naive
+//!   engine) and on the lowp VM, reading the batch's columns directly.
 //! * [`texture`]: formats, filtering, wrapping, mipmaps, PNG loading, procedurals.
 //! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
 //!
