@@ -354,14 +354,22 @@ pub fn draw(
             }
             fragments += shade_tile(&rect, bin, &tris, materials, &mut scratch)?;
             let tw = rect.w as usize;
-            for (k, c) in scratch.colors.iter().enumerate() {
-                let Some(c) = c else { continue };
-                let at = (k / tw) * width as usize + rect.x0 as usize + k % tw;
-                if let Some(p) = rgba8.get_mut(at) {
-                    *p = quantise4(*c);
+            for (r, row) in scratch.colors.chunks_exact(tw).enumerate() {
+                let at = r * width as usize + rect.x0 as usize;
+                let Some(dst) = rgba8.get_mut(at..at + tw) else {
+                    continue;
+                };
+                for (p, c) in dst.iter_mut().zip(row) {
+                    if let Some(c) = c {
+                        *p = quantise4(*c);
+                    }
                 }
-                if let Some(p) = rgba32f.as_mut().and_then(|f| f.get_mut(at)) {
-                    *p = *c;
+                if let Some(dst) = rgba32f.as_mut().and_then(|f| f.get_mut(at..at + tw)) {
+                    for (p, c) in dst.iter_mut().zip(row) {
+                        if let Some(c) = c {
+                            *p = *c;
+                        }
+                    }
                 }
             }
         }
