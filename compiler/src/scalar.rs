@@ -110,7 +110,9 @@ impl ScalarStage {
                     .get(input as usize)
                     .map_or(0.0, |v| v[comp as usize & 3]),
                 Operand::Const(i) => self.consts.get(i as usize).copied().unwrap_or(0.0),
-                Operand::Param { param, comp } => texshade_vm::clamp(params(param)[comp as usize & 3]),
+                Operand::Param { param, comp } => {
+                    texshade_vm::clamp(params(param)[comp as usize & 3])
+                }
             }
         };
         for n in &self.nodes {

@@ -1,8 +1,8 @@
 //! The command line: one module per subcommand, each thin over the libraries.
 
 pub mod args;
-pub mod bench_scene;
 pub mod bench;
+pub mod bench_scene;
 pub mod check;
 pub mod compile;
 pub mod eval;

@@ -283,15 +283,12 @@ fn check_stage(
         let span = stage.spans.get(i).copied().unwrap_or(stage.span);
         let mut err = |kind| errors.push(CheckError { span, kind });
         let name = || {
-            crate::program::InstrDisplay {
-                program,
-                instr,
-            }
-            .to_string()
-            .split(' ')
-            .next()
-            .unwrap_or("")
-            .to_string()
+            crate::program::InstrDisplay { program, instr }
+                .to_string()
+                .split(' ')
+                .next()
+                .unwrap_or("")
+                .to_string()
         };
         let set_index = |k: u32, errs: &mut dyn FnMut(CheckErrorKind)| -> u32 {
             let abs = base_param + k as u64;
@@ -345,7 +342,11 @@ fn check_stage(
             }
             Instr::Param(_) | Instr::Constant { .. } => stack.push(false),
             Instr::Dup | Instr::Pick(_) => {
-                let n = if let Instr::Pick(n) = *instr { n as usize } else { 0 };
+                let n = if let Instr::Pick(n) = *instr {
+                    n as usize
+                } else {
+                    0
+                };
                 if stack.len() <= n {
                     err(underflow(name(), n + 1, stack.len()));
                     stack.push(false);

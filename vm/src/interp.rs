@@ -216,11 +216,17 @@ fn run_stage(program: &Program, id: StageId, coords: &Coords) -> Result<Vec<Entr
                 stack.swap(n - 1, n - 2);
             }
             Instr::Pick(n) => {
-                let j = stack.len().checked_sub(1 + n as usize).ok_or_else(underflow)?;
+                let j = stack
+                    .len()
+                    .checked_sub(1 + n as usize)
+                    .ok_or_else(underflow)?;
                 stack.push(stack[j]);
             }
             Instr::Roll(n) => {
-                let j = stack.len().checked_sub(1 + n as usize).ok_or_else(underflow)?;
+                let j = stack
+                    .len()
+                    .checked_sub(1 + n as usize)
+                    .ok_or_else(underflow)?;
                 let e = stack.remove(j);
                 stack.push(e);
             }

@@ -28,5 +28,7 @@ pub mod value;
 pub use check::{check, CheckError, CheckErrorKind, Input, Limits, ProgramInfo};
 pub use interp::{run, ConstantInputs, FragmentInputs, RunError};
 pub use ops::{Cmp, Op, ScalarOp};
-pub use program::{Instr, Item, ParamId, Program, Span, Stage, StageId, TexGen, TexId, TextureKind};
+pub use program::{
+    Instr, Item, ParamId, Program, Span, Stage, StageId, TexGen, TexId, TextureKind,
+};
 pub use value::{clamp, Entry, Shift, Value};

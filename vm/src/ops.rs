@@ -418,10 +418,7 @@ mod tests {
             scalar::lerp(a, b, t).to_bits(),
             (a * (1.0 - t) + b * t).to_bits()
         );
-        assert_eq!(
-            scalar::mad(a, b, t).to_bits(),
-            { a * b + t }.to_bits()
-        );
+        assert_eq!(scalar::mad(a, b, t).to_bits(), { a * b + t }.to_bits());
     }
 
     #[test]

@@ -223,12 +223,8 @@ impl Program {
 
     /// The stage whose result is the fragment colour.
     pub fn output_stage(&self) -> Option<StageId> {
-        self.output.or_else(|| {
-            self.stages
-                .len()
-                .checked_sub(1)
-                .map(|i| StageId(i as u16))
-        })
+        self.output
+            .or_else(|| self.stages.len().checked_sub(1).map(|i| StageId(i as u16)))
     }
 
     /// Total instruction count over all stages.

@@ -176,7 +176,8 @@ impl ShaderBuilder<'_> {
     }
 
     fn error(&mut self, message: String) -> &mut Self {
-        self.builder.error(format!("in stage `{}`: {message}", self.stage.name));
+        self.builder
+            .error(format!("in stage `{}`: {message}", self.stage.name));
         self
     }
 
@@ -267,7 +268,9 @@ impl ShaderBuilder<'_> {
         ) {
             Ok(()) => {
                 self.stage.instrs.extend(instrs);
-                self.stage.spans.extend(spans.iter().map(|_| Span::default()));
+                self.stage
+                    .spans
+                    .extend(spans.iter().map(|_| Span::default()));
                 self
             }
             Err(diags) => {
