@@ -200,9 +200,12 @@ fn default_machine_meets_the_quality_targets() {
     }
     let [ii, len, regs] = percentages(&rows);
     // The targets: 95% (II), 95% (length), 90% (registers). With 19 shaders 95% means
-    // all of them. stress-chain misses II and length (copies split its input's 120-cycle
-    // lifetime and bring II from 120 to 72 of 64, at the cost of a longer fragment), so
-    // II and length are held at 18 of 19 here.
+    // all of them. stress-chain misses II and length, so II and length are held at 18 of
+    // 19 here: copies split its input's ~120-cycle lifetime and bring II from 120 to 72,
+    // at the cost of a longer fragment (221 of 129). Its II bound is 48, not the 64 an
+    // op-by-op count of reads gives: the four component mads of one chain position may
+    // share their constant's read (port broadcast, `bounds::min_reads`), so 64 was never
+    // proved; nothing yet proves more than 48 either.
     assert!(ii >= 94.7, "II at its bound on {ii:.1}% of shaders\n{text}");
     assert!(
         len >= 94.7,

@@ -6,8 +6,8 @@
 //!
 //! * slots: `ceil(ops / issue_slots)`;
 //! * read ports, before allocation (any bank): `ceil(reads / (banks x read_ports))`, where
-//!   an op reads each distinct operand once and an output transfer each distinct
-//!   component once;
+//!   `reads` is the fewest read events per fragment that the port broadcast allows (see
+//!   [`min_reads`]);
 //! * write ports: `ceil((ops + landed input components) / (banks x write_ports))`;
 //! * input bus: `ceil(inputs / input_bus) x PEs` (each PE owns every PEs-th bus cycle);
 //! * output bus: `ceil(results / output_bus) x PEs`.
@@ -19,7 +19,9 @@
 //! issue slots are finite, the slot bound of [`slot_bound`] (ops that cannot start before a
 //! cycle need whole bundles after it).
 
-use super::{distinct, ii_step, BoundPart, Resource};
+use std::collections::BTreeMap;
+
+use super::{ii_step, is_preload, BoundPart, Resource};
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
 
@@ -94,16 +96,7 @@ pub(crate) fn heights(stage: &ScalarStage, machine: &Machine) -> (Vec<u32>, Vec<
 pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
     let pes = machine.processing_elements;
     let ops = stage.nodes.len() as u32;
-    let reads: u32 = stage
-        .nodes
-        .iter()
-        .map(|n| distinct(n.args[..n.op.arity()].iter().copied()).len() as u32)
-        .sum::<u32>()
-        + stage
-            .results
-            .iter()
-            .map(|r| distinct(r.iter().flatten().copied()).len() as u32)
-            .sum::<u32>();
+    let reads = min_reads(stage, machine);
     let landed: u32 = input_reads(stage).iter().map(|m| m.count_ones()).sum();
     let inputs = stage.inputs.len() as u32;
     let results = stage.results.len() as u32;
@@ -184,6 +177,74 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
         node_height,
         input_height,
     }
+}
+
+/// The fewest read events one fragment needs, summed over its values.
+///
+/// A read event is one register read through a bank port in one cycle; the port
+/// broadcasts it to every consumer of that register in that cycle (module doc of
+/// [`super`]). For each value read by `k` ops (and maybe output transfers):
+///
+/// * it needs at least 1 event;
+/// * at least `ceil(k / slots)`: one event serves consumers of one cycle of one PE, and
+///   at most `slots` ops issue per cycle (per fragment's worth of II cycles in the steady
+///   state, even when events of a preload serve ops of several fragments at once);
+/// * for a per-fragment value (not a preload), at least the longest chain of its readers
+///   in which each depends on the one before: those ops issue in distinct cycles, and an
+///   event serves only one fragment's value (a register holds one value in a cycle, and a
+///   per-fragment value is never shared by two fragments), whether the op reads the value
+///   itself or a scheduled copy of it.
+///
+/// Events of different values are distinct (two values read in one cycle are live at once,
+/// so they sit in different registers). Copies ([`super::COPY`]) add none: a copy may read
+/// its source in a cycle where a consumer already reads it. Each term is a lower bound on
+/// its own value's events, so the sum is a lower bound on a fragment's read events, and
+/// over many fragments `II x banks x read_ports` must cover them.
+pub(crate) fn min_reads(stage: &ScalarStage, machine: &Machine) -> u32 {
+    // readers[v]: ops reading v (each op once), outputs: values read by some transfer.
+    let mut readers: BTreeMap<Operand, Vec<usize>> = BTreeMap::new();
+    for (i, n) in stage.nodes.iter().enumerate() {
+        for &a in &n.args[..n.op.arity()] {
+            let list = readers.entry(a).or_default();
+            if list.last() != Some(&i) {
+                list.push(i);
+            }
+        }
+    }
+    for o in stage.results.iter().flatten().flatten() {
+        readers.entry(*o).or_default();
+    }
+    let slots = machine.issue_slots.max(1);
+    let mut total = 0u32;
+    let mut chain = vec![0u32; stage.nodes.len()];
+    for (&v, list) in &readers {
+        let mut need = (list.len() as u32).div_ceil(slots).max(1);
+        if !is_preload(v) && list.len() > 1 {
+            // chain[i]: most readers of v on one dependence path ending at node i.
+            let mut longest = 0;
+            let mut next = 0;
+            for i in 0..stage.nodes.len() {
+                let n = &stage.nodes[i];
+                let mut c = n.args[..n.op.arity()]
+                    .iter()
+                    .filter_map(|a| match a {
+                        Operand::Node(j) if (*j as usize) < i => Some(chain[*j as usize]),
+                        _ => None,
+                    })
+                    .max()
+                    .unwrap_or(0);
+                if list.get(next) == Some(&i) {
+                    c += 1;
+                    next += 1;
+                }
+                chain[i] = c;
+                longest = longest.max(c);
+            }
+            need = need.max(longest);
+        }
+        total += need;
+    }
+    total
 }
 
 /// Orders of the inputs tried exhaustively by [`slot_bound`] (5! = 120).
