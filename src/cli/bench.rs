@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, lowp};
-use texshade_vm::exec::lowp::LowpVm;
+use texshade_vm::exec::lowp::{quantize, LowpVm, QLanes4, ONE};
 use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Vm, BATCH};
 use texshade_vm::{FragmentInputs, Limits, ParamId, Program, TexId};
 
@@ -165,6 +165,78 @@ impl BatchInputs for Procedural {
     fn param(&self, param: u16) -> [f32; 4] {
         Procedural::param(param)
     }
+
+    // Fixed point for lowp: the same values as the f32 methods, quantized (the test
+    // below checks every fragment of the grid), computed without f32 where the value is
+    // exact in Q2.13, else converted in the loop that computes it.
+    fn coord_set_q(&self, set: u32, frags: Range<usize>, out: &mut QLanes4) {
+        let f = |i: usize| Procedural::coord(set, frags.start + i);
+        quantized(&mut out[0], |i| f(i)[0]);
+        quantized(&mut out[1], |i| f(i)[1]);
+        quantized(&mut out[2], |i| f(i)[2]);
+        quantized(&mut out[3], |i| f(i)[3]);
+    }
+    fn sample_q(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut QLanes4) {
+        let f = |i: usize| {
+            Procedural::texel(
+                tex,
+                [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+            )
+        };
+        quantized(&mut out[0], |i| f(i)[0]);
+        quantized(&mut out[1], |i| f(i)[1]);
+        quantized(&mut out[2], |i| f(i)[2]);
+        quantized(&mut out[3], |i| f(i)[3]);
+    }
+    fn light_q(&self, light: u32, frags: Range<usize>, out: &mut QLanes4) {
+        // 0.5 + 0.375 u is 4096 + 3 (2x + 1) / 2 in Q2.13, always a tie: to even.
+        // 0.75 - 0.5 v is 6144 - 2 (2y + 1), exactly.
+        let base = frags.start as u32;
+        for (i, d) in out[0].iter_mut().enumerate() {
+            let m = (3 * (2 * pixel_x(base, i) + 1)) >> 1;
+            *d = 4096 + m + (m & 1);
+        }
+        out[1] = [quantize(Procedural::light(light, 0)[1]); BATCH];
+        for (i, d) in out[2].iter_mut().enumerate() {
+            *d = 6144 - 2 * (2 * pixel_y(base, i) + 1);
+        }
+        out[3] = [ONE; BATCH];
+    }
+    fn color_q(&self, frags: Range<usize>, out: &mut QLanes4) {
+        // u = (2x + 1) / 2048 is 4 (2x + 1) in Q2.13.
+        let base = frags.start as u32;
+        for (i, d) in out[0].iter_mut().enumerate() {
+            *d = 4 * (2 * pixel_x(base, i) + 1);
+        }
+        for (i, d) in out[1].iter_mut().enumerate() {
+            *d = 4 * (2 * pixel_y(base, i) + 1);
+        }
+        for (i, d) in out[2].iter_mut().enumerate() {
+            *d = ONE - 4 * (2 * pixel_x(base, i) + 1);
+        }
+        out[3] = [ONE; BATCH];
+    }
+}
+
+/// `out[i] = quantize(f(i))`: one component per loop, so the loop vectorises.
+#[inline(always)]
+fn quantized(out: &mut [i16; BATCH], f: impl Fn(usize) -> f32) {
+    for (i, d) in out.iter_mut().enumerate() {
+        *d = quantize(f(i));
+    }
+}
+
+/// The pixel column of lane `i` of a batch starting at fragment `base` (as [`pixel`]
+/// computes it, in integers).
+#[inline(always)]
+fn pixel_x(base: u32, i: usize) -> i16 {
+    (base.wrapping_add(i as u32) & 1023) as i16
+}
+
+/// The pixel row, as [`pixel_x`].
+#[inline(always)]
+fn pixel_y(base: u32, i: usize) -> i16 {
+    ((base.wrapping_add(i as u32) >> 10) & 1023) as i16
 }
 
 /// An engine of the command line.
@@ -455,6 +527,39 @@ mod tests {
         );
         assert!(parse_engines("vm,gpu").is_err());
         assert!(parse_engines("vm,vm").is_err());
+    }
+
+    /// Every fragment of the grid (and past it): the fixed-point methods give the
+    /// quantized f32 values.
+    #[test]
+    fn fixed_point_inputs_are_the_quantized_f32_inputs() {
+        let mut f = [[0.0f32; BATCH]; 4];
+        let mut q = [[0i16; BATCH]; 4];
+        let mut want = [[0i16; BATCH]; 4];
+        let mut coords = [[0.0f32; BATCH]; 4];
+        let check = |q: &QLanes4, f: &Lanes4, want: &mut QLanes4, what: &str| {
+            texshade_vm::exec::lowp::quantize_lanes(f, want);
+            assert_eq!(q, want, "{what}");
+        };
+        for start in (0..(1usize << 20) + 2 * BATCH).step_by(BATCH) {
+            let frags = start..start + BATCH;
+            for l in [0, 3] {
+                Procedural.light(l, frags.clone(), &mut f);
+                Procedural.light_q(l, frags.clone(), &mut q);
+                check(&q, &f, &mut want, "light");
+            }
+            Procedural.color(frags.clone(), &mut f);
+            Procedural.color_q(frags.clone(), &mut q);
+            check(&q, &f, &mut want, "color");
+            if start % (BATCH * 61) == 0 {
+                Procedural.coord_set(2, frags.clone(), &mut coords);
+                Procedural.coord_set_q(2, frags.clone(), &mut q);
+                check(&q, &coords, &mut want, "coords");
+                Procedural.sample(1, &coords, frags.clone(), &mut f);
+                Procedural.sample_q(1, &coords, frags.clone(), &mut q);
+                check(&q, &f, &mut want, "texture");
+            }
+        }
     }
 
     #[test]

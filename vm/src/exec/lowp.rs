@@ -64,7 +64,7 @@ use super::load::{compact, CoordSlots, Fetch, Finish, LaneOp, Loaded, ZERO};
 use super::{load, BatchInputs, Lanes4, BATCH};
 use crate::bytecode::Bytecode;
 use crate::ops::{Cmp, ScalarOp};
-use crate::value::{clamp, fragment_component, Shift};
+use crate::value::Shift;
 
 /// Fractional bits of the storage format.
 pub const FRAC_BITS: u32 = 13;
@@ -78,17 +78,44 @@ pub const ULP: f64 = 1.0 / ONE as f64;
 /// One value per fragment of a batch, in Q2.13.
 pub type QLane = [i16; BATCH];
 
+/// A batch's worth of Q2.13 4-vectors, one lane per component.
+pub type QLanes4 = [QLane; 4];
+
 /// The largest magnitude a raw (unclamped) intermediate may have: i16::MAX in Q2.13.
 pub const RAW_LIMIT: f64 = i16::MAX as f64 / ONE as f64;
 
 /// Nearest Q2.13 value of a colour component, after the highp clamp (ties to even).
 #[inline(always)]
 pub fn quantize(x: f32) -> i16 {
+    // `clamp(x) * 2^13` is `x * 2^13` clamped to [-2^13, 2^13] (the scaling is exact,
+    // overflow goes to an infinity that clamps the same way), written as the two
+    // comparisons `minps`/`maxps` compute, and NaN (whatever they made of it) to 0:
+    // three vector instructions even without SSE4.1.
+    const LIM: f32 = ONE as f32;
+    let t = x * LIM;
+    let t = if t < LIM { t } else { LIM };
+    let t = if t > -LIM { t } else { -LIM };
+    let t = if x.is_nan() { 0.0 } else { t };
     // Adding 1.5 * 2^23 leaves the rounded integer in the low mantissa bits: exact
-    // round-to-nearest-even for |y| <= 2^22, and only integer work after it.
+    // round-to-nearest-even for |t| <= 2^22, and only integer work after it.
     const MAGIC: f32 = 12_582_912.0;
-    let y = clamp(x) * ONE as f32 + MAGIC;
+    let y = t + MAGIC;
     (y.to_bits() as i32 - MAGIC.to_bits() as i32) as i16
+}
+
+/// [`quantize`] lane by lane: the default of the fixed-point input methods.
+#[inline(always)]
+pub fn quantize_lanes(src: &super::Lanes4, dst: &mut QLanes4) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        quantize_lane(s, d);
+    }
+}
+
+/// Every lane of `out` set to the [`quantize`]d `v`.
+pub fn broadcast_q(v: [f32; 4], out: &mut QLanes4) {
+    for (lane, x) in out.iter_mut().zip(v) {
+        *lane = [quantize(x); BATCH];
+    }
 }
 
 /// Nearest Q2.13 value of any f32 (a constant), saturating at the ends of the format;
@@ -228,6 +255,9 @@ struct QOp {
     /// A finishing `mul` with `k <= 15`: runs in i16 from the high and low halves of the
     /// product ([`mul_narrow`]), the same result as the i32 path.
     narrow_mul: bool,
+    /// A `mul` finished at shift 0 whose operands are both finished values (in [-1, 1]:
+    /// [`LowpVm::from_loaded`] tracks it through the program): one `pmulhrsw` ([`mul_q13`]).
+    mul_q13: bool,
 }
 
 impl QOp {
@@ -252,6 +282,7 @@ impl QOp {
             hi,
             narrow: on_grid && k <= FRAC_BITS,
             narrow_mul: op.op == ScalarOp::Mul && op.finish != Finish::Raw && k <= 15,
+            mul_q13: false,
         }
     }
 }
@@ -270,6 +301,14 @@ pub struct LowpVm {
     avx2: bool,
 }
 
+/// The fetch buffers of one batch loop: coordinates (f32, as samplers take them), an f32
+/// input (a depth) and a fixed-point one.
+struct Bufs {
+    coords: Lanes4,
+    tmp: Lanes4,
+    qtmp: QLanes4,
+}
+
 /// Per-thread working memory: one Q2.13 lane array per slot.
 pub struct LowpScratch {
     slots: Vec<QLane>,
@@ -286,28 +325,55 @@ impl LowpVm {
     pub fn from_loaded(loaded: Loaded) -> LowpVm {
         let loaded = compact(&loaded);
         let n = loaded.slot_count;
-        let stages = loaded
-            .stages
-            .iter()
-            .map(|s| QStage {
-                ops: s
-                    .ops
-                    .iter()
-                    // Ops writing nowhere have no effect; a source out of range or equal
-                    // to the destination (neither comes out of `compact`) reads zero.
-                    .filter(|op| op.dst != ZERO && (op.dst as usize) < n)
-                    .map(|op| {
-                        let mut q = QOp::new(op);
-                        for s in &mut q.src {
-                            if *s == q.dst || *s as usize >= n {
-                                *s = ZERO;
-                            }
-                        }
-                        q
-                    })
-                    .collect(),
-            })
-            .collect();
+        // Which slots hold a finished value (in [-ONE, ONE]) at each point of the batch,
+        // walking it in the order it runs: the zero slot, constants in range and params
+        // (never written by the program), every input (quantized: clamped), and the
+        // result of every op with a clamp. A raw result, or a slot not yet written in the
+        // batch, is not known to be.
+        let mut finished = vec![false; n.max(1)];
+        finished[ZERO as usize] = true;
+        for &(s, v) in &loaded.consts {
+            if let Some(f) = finished.get_mut(s as usize) {
+                *f = (-(ONE as i32)..=ONE as i32).contains(&(quantize_wide(v) as i32));
+            }
+        }
+        for &(s, _, _) in &loaded.params {
+            if let Some(f) = finished.get_mut(s as usize) {
+                *f = true;
+            }
+        }
+        let mut stages = Vec::with_capacity(loaded.stages.len());
+        for st in &loaded.stages {
+            for s in st.inputs.iter().flat_map(|i| i.slots.iter().flatten()) {
+                if let Some(f) = finished.get_mut(*s as usize) {
+                    *f = true;
+                }
+            }
+            let mut ops = Vec::with_capacity(st.ops.len());
+            // Ops writing nowhere have no effect; a source out of range or equal to the
+            // destination (neither comes out of `compact`) reads zero.
+            for op in st
+                .ops
+                .iter()
+                .filter(|op| op.dst != ZERO && (op.dst as usize) < n)
+            {
+                let mut q = QOp::new(op);
+                for s in &mut q.src {
+                    if *s == q.dst || *s as usize >= n {
+                        *s = ZERO;
+                    }
+                }
+                let fin = |s: u32| finished.get(s as usize).copied().unwrap_or(false);
+                q.mul_q13 = q.op == ScalarOp::Mul
+                    && q.k == FRAC_BITS
+                    && q.lo == -(ONE as i32)
+                    && fin(q.src[0])
+                    && fin(q.src[1]);
+                finished[q.dst as usize] = op.finish != Finish::Raw;
+                ops.push(q);
+            }
+            stages.push(QStage { ops });
+        }
         #[cfg(target_arch = "x86_64")]
         let avx2 = std::arch::is_x86_feature_detected!("avx2");
         #[cfg(not(target_arch = "x86_64"))]
@@ -363,7 +429,7 @@ impl LowpVm {
             unsafe { self.run_avx2(scratch, inputs, frags, out) };
             return;
         }
-        self.run_batches(scratch, inputs, frags, out);
+        self.run_batches::<false>(scratch, inputs, frags, out);
     }
 
     /// The batch loop compiled for AVX2: every lane loop is inlined into it.
@@ -376,11 +442,12 @@ impl LowpVm {
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
-        self.run_batches(scratch, inputs, frags, out);
+        self.run_batches::<true>(scratch, inputs, frags, out);
     }
 
+    /// `AVX2`: the copy inside [`LowpVm::run_avx2`], which may call AVX2 kernels.
     #[inline(always)]
-    fn run_batches(
+    fn run_batches<const AVX2: bool>(
         &self,
         scratch: &mut LowpScratch,
         inputs: &dyn BatchInputs,
@@ -389,18 +456,20 @@ impl LowpVm {
     ) {
         let n = frags.len().min(out.len());
         let mut done = 0;
-        let mut tmp: Box<Lanes4> = Box::new([[0.0; BATCH]; 4]);
-        let mut coords: Box<Lanes4> = Box::new([[0.0; BATCH]; 4]);
+        let mut bufs = Box::new(Bufs {
+            coords: [[0.0; BATCH]; 4],
+            tmp: [[0.0; BATCH]; 4],
+            qtmp: [[0; BATCH]; 4],
+        });
         while done < n {
             let m = (n - done).min(BATCH);
             let start = frags.start + done;
-            self.batch(
+            self.batch::<AVX2>(
                 scratch,
                 inputs,
                 start..start + m,
                 &mut out[done..done + m],
-                &mut coords,
-                &mut tmp,
+                &mut bufs,
             );
             done += m;
         }
@@ -420,38 +489,38 @@ impl LowpVm {
     }
 
     #[inline(always)]
-    fn batch(
+    fn batch<const AVX2: bool>(
         &self,
         scratch: &mut LowpScratch,
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
-        coords: &mut Lanes4,
-        tmp: &mut Lanes4,
+        bufs: &mut Bufs,
     ) {
+        let Bufs { coords, tmp, qtmp } = bufs;
         let slots = &mut scratch.slots;
         for (stage, qstage) in self.loaded.stages.iter().zip(&self.stages) {
             // The coordinate set `coords` holds: inputs at equal coordinates are adjacent
             // (`compact`), so each set is gathered once per stage.
             let mut held = None;
             for inp in &stage.inputs {
-                let got = fetch(
+                fetch(
                     inp.fetch,
                     slots,
                     inputs,
                     frags.clone(),
-                    coords,
-                    &mut held,
+                    (coords, &mut held),
                     tmp,
+                    qtmp,
                 );
                 for (c, s) in inp.slots.iter().enumerate() {
                     if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
-                        quantize_lane(&got[c], dst);
+                        *dst = qtmp[c];
                     }
                 }
             }
             for op in &qstage.ops {
-                exec(op, slots);
+                exec::<AVX2>(op, slots);
             }
         }
         let Some(result) = self
@@ -462,11 +531,17 @@ impl LowpVm {
         else {
             return;
         };
-        let lanes = result.map(|s| slots.get(s as usize).unwrap_or(&slots[0]));
-        for (i, px) in out.iter_mut().enumerate() {
-            for c in 0..4 {
-                px[c] = fragment_component(dequantize(lanes[c][i]));
+        // The output rule in i16 (`fragment_component(dequantize(q))` is
+        // `dequantize(clamp(q, 0, ONE))`: the conversion is exact and monotone), one
+        // conversion per lane into `tmp`, then interleaved.
+        for (c, &s) in result.iter().enumerate() {
+            let src = slots.get(s as usize).unwrap_or(&slots[0]);
+            for (d, &q) in tmp[c].iter_mut().zip(src) {
+                *d = dequantize(q.clamp(0, ONE));
             }
+        }
+        for (px, i) in out.iter_mut().zip(0..BATCH) {
+            *px = [tmp[0][i], tmp[1][i], tmp[2][i], tmp[3][i]];
         }
     }
 }
@@ -515,19 +590,19 @@ fn gather(
     }
 }
 
-/// Fetch one input as f32 (quantized by the caller): the buffer holding it. Depths, which
-/// have no Q2.13 form, come through clamped like colours: such programs are not
+/// Fetch one input into `qtmp` in Q2.13, through the fixed-point input methods. Depths,
+/// which have no Q2.13 form, come through clamped like colours: such programs are not
 /// lowp-eligible.
 #[inline(always)]
-fn fetch<'a>(
+fn fetch(
     f: Fetch,
     slots: &[QLane],
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
-    coords: &'a mut Lanes4,
-    held: &mut Option<u32>,
-    tmp: &'a mut Lanes4,
-) -> &'a Lanes4 {
+    (coords, held): (&mut Lanes4, &mut Option<u32>),
+    tmp: &mut Lanes4,
+    qtmp: &mut QLanes4,
+) {
     match f {
         Fetch::Texture {
             tex,
@@ -537,30 +612,31 @@ fn fetch<'a>(
             gather(slots, c, inputs, frags.clone(), coords, held);
             if depth {
                 inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
+                quantize_lane(&tmp[0], &mut qtmp[0]);
             } else {
-                inputs.sample(tex, coords, frags, tmp);
+                inputs.sample_q(tex, coords, frags, qtmp);
             }
-            tmp
         }
-        Fetch::TexCoord(c) => {
-            gather(slots, c, inputs, frags, coords, held);
-            coords
+        // The f32 coordinates `held` are left as they are for the samples after this.
+        Fetch::TexCoord(CoordSlots::Set(k)) => inputs.coord_set_q(k, frags, qtmp),
+        // Already Q2.13: `quantize(dequantize(q))` is the clamp.
+        Fetch::TexCoord(CoordSlots::Slots(s)) => {
+            for (d, &s) in qtmp.iter_mut().zip(&s) {
+                let src = slots.get(s as usize).unwrap_or(&slots[0]);
+                for (d, &q) in d.iter_mut().zip(src) {
+                    *d = q.clamp(-ONE, ONE);
+                }
+            }
         }
         Fetch::Depth(c) => {
             gather(slots, c, inputs, frags, coords, held);
             for i in 0..BATCH {
                 tmp[0][i] = coords[2][i] / coords[3][i];
             }
-            tmp
+            quantize_lane(&tmp[0], &mut qtmp[0]);
         }
-        Fetch::Lighting(l) => {
-            inputs.light(l, frags, tmp);
-            tmp
-        }
-        Fetch::Color => {
-            inputs.color(frags, tmp);
-            tmp
-        }
+        Fetch::Lighting(l) => inputs.light_q(l, frags, qtmp),
+        Fetch::Color => inputs.color_q(frags, qtmp),
     }
 }
 
@@ -587,7 +663,7 @@ fn truth(c: bool) -> i32 {
 /// Run one op over all lanes. No source is the destination ([`LowpVm::from_loaded`]), so
 /// the scratch splits around it and the lane loops see disjoint arrays.
 #[inline(always)]
-fn exec(op: &QOp, slots: &mut [QLane]) {
+fn exec<const AVX2: bool>(op: &QOp, slots: &mut [QLane]) {
     let d = op.dst as usize;
     let (lo, hi) = slots.split_at_mut(d);
     let Some((dst, above)) = hi.split_first_mut() else {
@@ -605,7 +681,23 @@ fn exec(op: &QOp, slots: &mut [QLane]) {
         exec_narrow(op, dst, a, b, c);
         return;
     }
+    if op.mul_q13 {
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: AVX2 is true only inside `run_avx2`, run only when the CPU has AVX2.
+            unsafe { avx2::mul_q13(dst, a, b) };
+            return;
+        }
+        mul_q13(dst, a, b);
+        return;
+    }
     if op.narrow_mul {
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: as above.
+            unsafe { avx2::mul_narrow(op.k, dst, a, b) };
+            return;
+        }
         mul_narrow(op.k, dst, a, b);
         return;
     }
@@ -658,6 +750,83 @@ fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
         let q = (hi << (16 - k)) | (lo >> k) as i16;
         let r = q + ((lo >> (k - 1)) & 1) as i16;
         *d = r.clamp(-ONE, ONE);
+    }
+}
+
+/// `pmulhrsw`: `(x * y + 2^14) >> 15`, exact in i32 (it overflows i16 only for
+/// `x = y = -2^15`).
+#[inline(always)]
+fn mulhrs(x: i16, y: i16) -> i16 {
+    ((x as i32 * y as i32 + (1 << 14)) >> 15) as i16
+}
+
+/// `clamp(round(a*b / 2^13), -1, 1)` (rounding half up, as [`finish_lanes`]) for
+/// operands in [-ONE, ONE], as `mulhrs(sat(4a), b)`. Exact: when `4a` does not saturate
+/// (every `a` but `ONE`), `(4ab + 2^14) >> 15` is
+/// `(ab + 2^12) >> 13`; for `a = ONE` it is `floor(b - b/2^15 + 1/2)`, which is `b` (the
+/// exact result) because `|b / 2^15| <= 1/4`. `|ab / 2^13| <= ONE`, so the clamp has
+/// nothing to do, and `b > -2^15`, so `pmulhrsw` does not overflow.
+#[inline(always)]
+fn mul_q13(dst: &mut QLane, a: &QLane, b: &QLane) {
+    for (d, (&x, &y)) in dst.iter_mut().zip(a.iter().zip(b)) {
+        *d = mulhrs(x.saturating_mul(4), y);
+    }
+}
+
+/// Kernels the auto-vectoriser does not find (`pmulhrsw`, `pmulhw` + `pmullw`), for the
+/// AVX2 copy of the batch loop; the same results as the portable ones, lane by lane.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{QLane, ONE};
+    use std::arch::x86_64::*;
+
+    /// As [`super::mul_q13`].
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn mul_q13(dst: &mut QLane, a: &QLane, b: &QLane) {
+        let n = dst.len() / 16 * 16;
+        for j in (0..n).step_by(16) {
+            // SAFETY: j + 16 <= len of all three arrays; unaligned loads and stores.
+            let x = _mm256_loadu_si256(a.as_ptr().add(j).cast());
+            let y = _mm256_loadu_si256(b.as_ptr().add(j).cast());
+            let x2 = _mm256_adds_epi16(x, x);
+            let x4 = _mm256_adds_epi16(x2, x2);
+            _mm256_storeu_si256(dst.as_mut_ptr().add(j).cast(), _mm256_mulhrs_epi16(x4, y));
+        }
+        for j in n..dst.len() {
+            dst[j] = super::mulhrs(a[j].saturating_mul(4), b[j]);
+        }
+    }
+
+    /// As [`super::mul_narrow`], for `5 <= k <= 15`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
+        let lim = 1i16 << (k - 3);
+        let (lo_hi, hi_hi) = (_mm256_set1_epi16(-lim - 1), _mm256_set1_epi16(lim));
+        let (m1, p1) = (_mm256_set1_epi16(-ONE), _mm256_set1_epi16(ONE));
+        let one = _mm256_set1_epi16(1);
+        let up = _mm_cvtsi32_si128(16 - k as i32);
+        let down = _mm_cvtsi32_si128(k as i32);
+        let down1 = _mm_cvtsi32_si128(k as i32 - 1);
+        let n = dst.len() / 16 * 16;
+        for j in (0..n).step_by(16) {
+            // SAFETY: as in `mul_q13`.
+            let x = _mm256_loadu_si256(a.as_ptr().add(j).cast());
+            let y = _mm256_loadu_si256(b.as_ptr().add(j).cast());
+            let hi = _mm256_min_epi16(_mm256_max_epi16(_mm256_mulhi_epi16(x, y), lo_hi), hi_hi);
+            let lo = _mm256_mullo_epi16(x, y);
+            let q = _mm256_or_si256(_mm256_sll_epi16(hi, up), _mm256_srl_epi16(lo, down));
+            let r = _mm256_add_epi16(q, _mm256_and_si256(_mm256_srl_epi16(lo, down1), one));
+            let r = _mm256_min_epi16(_mm256_max_epi16(r, m1), p1);
+            _mm256_storeu_si256(dst.as_mut_ptr().add(j).cast(), r);
+        }
+        let rest = n..dst.len();
+        if !rest.is_empty() {
+            let mut tail = [0i16; super::BATCH];
+            super::mul_narrow(k, &mut tail, a, b);
+            dst[rest.clone()].copy_from_slice(&tail[rest]);
+        }
     }
 }
 
@@ -723,6 +892,33 @@ mod tests {
     }
 
     #[test]
+    fn the_output_rule_is_a_clamp_in_fixed_point() {
+        for q in i16::MIN..=i16::MAX {
+            let want = crate::value::fragment_component(dequantize(q));
+            assert_eq!(dequantize(q.clamp(0, ONE)).to_bits(), want.to_bits(), "{q}");
+            let x = dequantize(q);
+            assert_eq!(quantize(x), q.clamp(-ONE, ONE), "texcoord of a slot, {q}");
+        }
+    }
+
+    /// The clamp written for `minps`/`maxps` is `value::clamp`: every 331st f32 bit
+    /// pattern, and the neighbours of the grid's ends.
+    #[test]
+    fn quantize_is_the_clamp_then_the_rounding() {
+        let reference = |x: f32| {
+            let y = (crate::value::clamp(x) as f64 * ONE as f64).round_ties_even();
+            y as i16
+        };
+        let ends = [1.0f32, -1.0, 0.0, -0.0].into_iter().flat_map(|e| {
+            let b = e.to_bits();
+            [b.wrapping_sub(1), b, b + 1].map(f32::from_bits)
+        });
+        for x in (0..=u32::MAX).step_by(331).map(f32::from_bits).chain(ends) {
+            assert_eq!(quantize(x), reference(x), "{x:e}");
+        }
+    }
+
+    #[test]
     fn finish_decodes_the_shift_from_the_factor() {
         let op = |finish| LaneOp {
             op: ScalarOp::Add,
@@ -784,15 +980,81 @@ mod tests {
                 };
                 for _ in 0..8 {
                     let mut slots = vec![[0i16; BATCH]; 5];
-                    for s in 1..4 {
-                        slots[s] = std::array::from_fn(|_| next());
+                    for s in &mut slots[1..4] {
+                        *s = std::array::from_fn(|_| next());
                     }
                     slots[1][0] = i16::MIN;
                     slots[2][1] = i16::MIN;
                     let mut other = slots.clone();
-                    exec(&q, &mut slots);
-                    exec(&wide_op, &mut other);
+                    exec::<false>(&q, &mut slots);
+                    exec::<false>(&wide_op, &mut other);
                     assert_eq!(slots[4], other[4], "{op:?} {fin:?}");
+                }
+            }
+        }
+    }
+
+    /// `mul_q13` (portable and AVX2) against the i32 path: every `a` in [-ONE, ONE]
+    /// against a spread of `b` including the ends; `mul_narrow`'s AVX2 copy against the
+    /// portable one on any i16 operands, every k.
+    #[test]
+    fn the_mulhrs_kernels_equal_the_i32_path() {
+        let q = QOp::new(&LaneOp {
+            op: ScalarOp::Mul,
+            finish: Finish::Clamp,
+            dst: 2,
+            src: [0, 1, 0],
+        });
+        let bs: Vec<i16> = (-ONE..=ONE)
+            .step_by(7)
+            .chain([-ONE, -1, 0, 1, ONE])
+            .collect();
+        let avx2 = cfg!(target_arch = "x86_64") && {
+            #[cfg(target_arch = "x86_64")]
+            let has = std::arch::is_x86_feature_detected!("avx2");
+            #[cfg(not(target_arch = "x86_64"))]
+            let has = false;
+            has
+        };
+        let a_all: Vec<i16> = (-ONE..=ONE).collect();
+        for &b in &bs {
+            for chunk in a_all.chunks(BATCH) {
+                let mut a = [0i16; BATCH];
+                a[..chunk.len()].copy_from_slice(chunk);
+                let bl = [b; BATCH];
+                let mut want = [0i16; BATCH];
+                finish_lanes(&mut want, &q, |i| a[i] as i32 * bl[i] as i32);
+                let mut got = [0i16; BATCH];
+                mul_q13(&mut got, &a, &bl);
+                assert_eq!(got, want, "b = {b}");
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    let mut v = [0i16; BATCH];
+                    // SAFETY: AVX2 was detected.
+                    unsafe { avx2::mul_q13(&mut v, &a, &bl) };
+                    assert_eq!(v, want, "avx2, b = {b}");
+                }
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            let mut x = 0x9e37_79b9u32;
+            let mut next = || {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as i16
+            };
+            for k in 5..=15 {
+                for _ in 0..64 {
+                    let a: QLane = std::array::from_fn(|_| next());
+                    let mut b: QLane = std::array::from_fn(|_| next());
+                    b[0] = i16::MIN;
+                    let (mut p, mut v) = ([0; BATCH], [0; BATCH]);
+                    mul_narrow(k, &mut p, &a, &b);
+                    // SAFETY: AVX2 was detected.
+                    unsafe { avx2::mul_narrow(k, &mut v, &a, &b) };
+                    assert_eq!(p, v, "k = {k}");
                 }
             }
         }

@@ -94,6 +94,38 @@ pub trait BatchInputs: Sync {
     fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4);
     fn color(&self, frags: Range<usize>, out: &mut Lanes4);
     fn param(&self, param: u16) -> [f32; 4];
+
+    // The fixed-point family, read by the lowp engine ([`lowp::LowpVm`]). Each must give,
+    // lane by lane, a Q2.13 value within half an ulp (2^-14) of the clamped f32 result of
+    // the method it shadows, which is what lowp's error bound assumes of an input: the
+    // nearest value, as [`lowp::quantize`] rounds it, is always right. The defaults call
+    // the f32 method and convert; inputs that hold fixed-point data (an RGBA8 texture) or
+    // can compute it directly override them and skip the f32 values.
+
+    /// [`BatchInputs::coord_set`] as Q2.13 values (a texcoord input).
+    fn coord_set_q(&self, set: u32, frags: Range<usize>, out: &mut lowp::QLanes4) {
+        let mut tmp = [[0.0; BATCH]; 4];
+        self.coord_set(set, frags, &mut tmp);
+        lowp::quantize_lanes(&tmp, out);
+    }
+    /// [`BatchInputs::sample`] (a colour texture) as Q2.13 values.
+    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut lowp::QLanes4) {
+        let mut tmp = [[0.0; BATCH]; 4];
+        self.sample(tex, coords, frags, &mut tmp);
+        lowp::quantize_lanes(&tmp, out);
+    }
+    /// [`BatchInputs::light`] as Q2.13 values.
+    fn light_q(&self, light: u32, frags: Range<usize>, out: &mut lowp::QLanes4) {
+        let mut tmp = [[0.0; BATCH]; 4];
+        self.light(light, frags, &mut tmp);
+        lowp::quantize_lanes(&tmp, out);
+    }
+    /// [`BatchInputs::color`] as Q2.13 values.
+    fn color_q(&self, frags: Range<usize>, out: &mut lowp::QLanes4) {
+        let mut tmp = [[0.0; BATCH]; 4];
+        self.color(frags, &mut tmp);
+        lowp::quantize_lanes(&tmp, out);
+    }
 }
 
 /// Which compiled copy of the batch loop runs: chosen once, when the [`Vm`] is built.
@@ -503,6 +535,21 @@ impl BatchInputs for crate::interp::ConstantInputs {
     }
     fn param(&self, param: u16) -> [f32; 4] {
         self.params.get(param as usize).copied().unwrap_or([0.0; 4])
+    }
+    // Fixed point: one conversion per component, not per lane.
+    fn coord_set_q(&self, set: u32, _frags: Range<usize>, out: &mut lowp::QLanes4) {
+        let v = crate::interp::FragmentInputs::coord_set(self, set);
+        lowp::broadcast_q(v, out);
+    }
+    fn sample_q(&self, tex: u16, _c: &Lanes4, _frags: Range<usize>, out: &mut lowp::QLanes4) {
+        let v = self.textures.get(tex as usize).copied().unwrap_or([0.0; 4]);
+        lowp::broadcast_q(v, out);
+    }
+    fn light_q(&self, light: u32, _frags: Range<usize>, out: &mut lowp::QLanes4) {
+        lowp::broadcast_q(crate::interp::FragmentInputs::light(self, light), out);
+    }
+    fn color_q(&self, _frags: Range<usize>, out: &mut lowp::QLanes4) {
+        lowp::broadcast_q(self.color, out);
     }
 }
 
