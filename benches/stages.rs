@@ -21,7 +21,7 @@ use std::hint::black_box;
 use std::ops::Range;
 use std::path::Path;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
 use texshade::cli::bench::Procedural;
 use texshade::compiler::emit::emit;
 use texshade::compiler::front;
@@ -30,7 +30,7 @@ use texshade::compiler::scalarise::lower;
 use texshade::compiler::sched::schedule;
 use texshade::compiler::{compile, lowp};
 use texshade::vm::exec::lowp::LowpVm;
-use texshade::vm::exec::{BatchInputs, Lanes4, Vm, BATCH};
+use texshade::vm::exec::{BatchInputs, Isa, Lanes4, Vm, BATCH};
 use texshade::vm::value::{clamp, fragment_component};
 use texshade::vm::{Limits, Program};
 
@@ -58,7 +58,14 @@ fn parse(src: &str) -> Program {
 }
 
 // ---------------------------------------------------------------------------------
-// Native versions: what a programmer would write for each shader by hand.
+// Native versions: what a performance programmer would write for each shader by hand.
+//
+// Inputs come through the same [`BatchInputs`] calls as the VM's (a native shader must
+// sample its textures too), into buffers allocated once per run. Then each batch is
+// one fused pass per output component over those SoA buffers: every intermediate value
+// lives in a register, with the program's clamps in the program's order (the result is
+// checked bit-equal to the naive interpreter before timing), and the last step writes
+// the output rule straight into the component array that is interleaved into pixels.
 
 /// Which hand-written shader, with the program's texture indices.
 #[derive(Clone, Debug)]
@@ -89,6 +96,28 @@ fn tex(p: &Program, name: &str) -> u16 {
     p.find_texture(name)
         .unwrap_or_else(|| panic!("no texture {name}"))
         .0
+}
+
+/// The most input buffers a native shader fetches into at once.
+const BUFFERS: usize = 13;
+
+/// Working memory of a native run: input buffers, an accumulator, the result.
+struct Buffers {
+    inp: [Lanes4; BUFFERS],
+    depth: Lane,
+    acc: Lanes4,
+    res: Lanes4,
+}
+
+impl Buffers {
+    fn new() -> Box<Buffers> {
+        Box::new(Buffers {
+            inp: [[[0.0; BATCH]; 4]; BUFFERS],
+            depth: [0.0; BATCH],
+            acc: [[0.0; BATCH]; 4],
+            res: [[0.0; BATCH]; 4],
+        })
+    }
 }
 
 impl Native {
@@ -122,141 +151,189 @@ impl Native {
 
     /// Compiled for AVX2 like the VM's loop, so that the ceiling is a fair one.
     fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+        let mut s = Buffers::new();
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 was just detected on this CPU.
-            unsafe { self.run_avx2(inputs, frags, out) };
+            unsafe { self.run_avx2(inputs, frags, out, &mut s) };
             return;
         }
-        self.run_lanes(inputs, frags, out)
+        self.run_lanes(inputs, frags, out, &mut s)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
-        self.run_lanes(inputs, frags, out)
+    unsafe fn run_avx2(
+        &self,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+        s: &mut Buffers,
+    ) {
+        self.run_lanes(inputs, frags, out, s)
     }
 
     #[inline(always)]
-    fn run_lanes(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+    fn run_lanes(
+        &self,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+        s: &mut Buffers,
+    ) {
         let mut done = 0;
         let n = frags.len().min(out.len());
-        let mut s = Buffers::default();
         while done < n {
             let m = (n - done).min(BATCH);
             let start = frags.start + done;
-            let res = self.batch(inputs, start..start + m, &mut s);
-            for (i, px) in out[done..done + m].iter_mut().enumerate() {
-                for c in 0..4 {
-                    px[c] = fragment_component(res[c][i]);
-                }
+            self.batch(inputs, start..start + m, s);
+            let r = &s.res;
+            for (px, i) in out[done..done + m].iter_mut().zip(0..BATCH) {
+                *px = [r[0][i], r[1][i], r[2][i], r[3][i]];
             }
             done += m;
         }
     }
 
     #[inline(always)]
-    fn batch(&self, inputs: &dyn BatchInputs, f: Range<usize>, s: &mut Buffers) -> Lanes4 {
-        let mut r = [[0.0f32; BATCH]; 4];
+    fn batch(&self, inputs: &dyn BatchInputs, f: Range<usize>, s: &mut Buffers) {
         match self {
-            Native::Fig2 { a, b, c, d } => {
-                let set0 = coords(inputs, 0, &f);
-                let set1 = coords(inputs, 1, &f);
-                let ta = sample(inputs, *a, &set0, &f);
-                let tb = sample(inputs, *b, &set1, &f);
-                let tc = sample(inputs, *c, &set0, &f);
-                let td = sample(inputs, *d, &set1, &f);
-                let e = light(inputs, 0, &f);
-                for k in 0..4 {
-                    for i in 0..BATCH {
-                        let ab = clamp(ta[k][i] * tb[k][i]);
-                        let c2 = clamp((tc[k][i] + -0.5) * 2.0);
-                        let d2 = clamp((td[k][i] + -0.5) * 2.0);
-                        let sum = clamp(ab + clamp(c2 * d2));
-                        r[k][i] = clamp(sum * e[k][i] * 8.0);
-                    }
-                }
-            }
-            Native::Brdf(terms) => {
-                let set0 = coords(inputs, 0, &f);
-                let set1 = coords(inputs, 1, &f);
-                for (t, &(g, h)) in terms.iter().enumerate() {
-                    let tg = sample(inputs, g, &set0, &f);
-                    let th = sample(inputs, h, &set1, &f);
-                    for k in 0..4 {
-                        for i in 0..BATCH {
-                            let gh = clamp(tg[k][i] * th[k][i]);
-                            s.acc[k][i] = if t == 0 { gh } else { clamp(s.acc[k][i] + gh) };
-                        }
-                    }
-                }
-                let e = light(inputs, 0, &f);
-                for k in 0..4 {
-                    for i in 0..BATCH {
-                        r[k][i] = clamp(s.acc[k][i] * e[k][i] * 4.0);
-                    }
-                }
-            }
-            Native::Shadow { g, h, maps } => {
-                for (l, &map) in maps.iter().enumerate() {
-                    let l = l as u32;
-                    let tg = sample(inputs, *g, &coords(inputs, 2 * l, &f), &f);
-                    let th = sample(inputs, *h, &coords(inputs, 2 * l + 1, &f), &f);
-                    let sc = coords(inputs, 8 + l, &f);
-                    let mut stored: Lane = [0.0; BATCH];
-                    inputs.sample_depth(map, &sc, f.clone(), &mut stored);
-                    let e = light(inputs, l, &f);
-                    let mut lit: Lane = [0.0; BATCH];
-                    for i in 0..BATCH {
-                        let depth = sc[2][i] / sc[3][i];
-                        lit[i] = if depth <= stored[i] { 1.0 } else { 0.0 };
-                    }
-                    for k in 0..4 {
-                        for i in 0..BATCH {
-                            let fr = clamp(tg[k][i] * th[k][i]);
-                            let term = clamp(clamp(fr * lit[i]) * e[k][i]);
-                            s.acc[k][i] = if l == 0 {
-                                term
-                            } else {
-                                clamp(s.acc[k][i] + term)
-                            };
-                        }
-                    }
-                }
-                for k in 0..4 {
-                    for i in 0..BATCH {
-                        r[k][i] = clamp(s.acc[k][i] * 0.5 * 4.0);
-                    }
-                }
-            }
-            Native::Glossy { mirror, glossy } => {
-                let set0 = coords(inputs, 0, &f);
-                let tm = sample(inputs, *mirror, &set0, &f);
-                let tg = sample(inputs, *glossy, &set0, &f);
-                let mut t1 = coords(inputs, 1, &f);
-                t1.iter_mut().flatten().for_each(|x| *x = clamp(*x));
-                for k in 0..4 {
-                    for i in 0..BATCH {
-                        let wi = clamp(max(t1[0][i], 0.0));
-                        let wo = clamp(max(t1[1][i], 0.0));
-                        let t = clamp(wi + wo);
-                        r[k][i] = clamp(tm[k][i] * (1.0 - t) + tg[k][i] * t);
-                    }
-                }
-            }
+            Native::Fig2 { a, b, c, d } => fig2(inputs, [*a, *b, *c, *d], f, s),
+            Native::Brdf(terms) => match terms.len() {
+                1 => brdf::<1>(inputs, terms, f, s),
+                2 => brdf::<2>(inputs, terms, f, s),
+                3 => brdf::<3>(inputs, terms, f, s),
+                4 => brdf::<4>(inputs, terms, f, s),
+                _ => brdf::<5>(inputs, terms, f, s),
+            },
+            Native::Shadow { g, h, maps } => shadow(inputs, *g, *h, maps, f, s),
+            Native::Glossy { mirror, glossy } => glossy_blend(inputs, *mirror, *glossy, f, s),
         }
-        r
     }
 }
 
-struct Buffers {
-    acc: Lanes4,
+/// Figure 2: `clamp(8 (clamp(a b) + clamp((2a'-1)(2b'-1))) E0)` with the stack's clamps.
+#[inline(always)]
+fn fig2(inputs: &dyn BatchInputs, t: [u16; 4], f: Range<usize>, s: &mut Buffers) {
+    let [c0, c1, ta, tb, tc, td, e, ..] = &mut s.inp;
+    inputs.coord_set(0, f.clone(), c0);
+    inputs.coord_set(1, f.clone(), c1);
+    inputs.sample(t[0], c0, f.clone(), ta);
+    inputs.sample(t[1], c1, f.clone(), tb);
+    inputs.sample(t[2], c0, f.clone(), tc);
+    inputs.sample(t[3], c1, f.clone(), td);
+    inputs.light(0, f, e);
+    for k in 0..4 {
+        let (ta, tb, tc, td, e) = (&ta[k], &tb[k], &tc[k], &td[k], &e[k]);
+        let r = &mut s.res[k];
+        for i in 0..BATCH {
+            let ab = clamp(clamp(ta[i]) * clamp(tb[i]));
+            let c2 = clamp((clamp(tc[i]) + -0.5) * 2.0);
+            let d2 = clamp((clamp(td[i]) + -0.5) * 2.0);
+            let sum = clamp(ab + clamp(c2 * d2));
+            r[i] = fragment_component(clamp(sum * clamp(e[i]) * 8.0));
+        }
+    }
 }
 
-impl Default for Buffers {
-    fn default() -> Buffers {
-        Buffers {
-            acc: [[0.0; BATCH]; 4],
+/// Separable BRDF with `N` terms: `clamp(4 E0 sum_i clamp(g_i h_i))`, summed left to right.
+#[inline(always)]
+fn brdf<const N: usize>(
+    inputs: &dyn BatchInputs,
+    terms: &[(u16, u16)],
+    f: Range<usize>,
+    s: &mut Buffers,
+) {
+    let (c, rest) = s.inp.split_at_mut(2);
+    let (g, rest) = rest.split_at_mut(N);
+    let (h, rest) = rest.split_at_mut(N);
+    let e = &mut rest[0];
+    inputs.coord_set(0, f.clone(), &mut c[0]);
+    inputs.coord_set(1, f.clone(), &mut c[1]);
+    for (t, &(gt, ht)) in terms.iter().enumerate().take(N) {
+        inputs.sample(gt, &c[0], f.clone(), &mut g[t]);
+        inputs.sample(ht, &c[1], f.clone(), &mut h[t]);
+    }
+    inputs.light(0, f, e);
+    for k in 0..4 {
+        let r = &mut s.res[k];
+        for i in 0..BATCH {
+            let mut acc = clamp(clamp(g[0][k][i]) * clamp(h[0][k][i]));
+            for t in 1..N {
+                acc = clamp(acc + clamp(clamp(g[t][k][i]) * clamp(h[t][k][i])));
+            }
+            r[i] = fragment_component(clamp(acc * clamp(e[k][i]) * 4.0));
+        }
+    }
+}
+
+/// Eq. 9: `clamp(2 sum_l clamp(clamp(clamp(g h) lit_l) E_l) 0.5)`, one pass per light
+/// (the accumulator is the only value carried from one light's pass to the next).
+#[inline(always)]
+fn shadow(
+    inputs: &dyn BatchInputs,
+    g: u16,
+    h: u16,
+    maps: &[u16],
+    f: Range<usize>,
+    s: &mut Buffers,
+) {
+    let lights = maps.len();
+    for (l, &map) in maps.iter().enumerate() {
+        let [cg, ch, cs, tg, th, e, ..] = &mut s.inp;
+        let l32 = l as u32;
+        inputs.coord_set(2 * l32, f.clone(), cg);
+        inputs.coord_set(2 * l32 + 1, f.clone(), ch);
+        inputs.coord_set(8 + l32, f.clone(), cs);
+        inputs.sample(g, cg, f.clone(), tg);
+        inputs.sample(h, ch, f.clone(), th);
+        inputs.sample_depth(map, cs, f.clone(), &mut s.depth);
+        inputs.light(l32, f.clone(), e);
+        let (z, w, stored) = (&cs[2], &cs[3], &s.depth);
+        let (first, last) = (l == 0, l + 1 == lights);
+        for k in 0..4 {
+            let (tg, th, e) = (&tg[k], &th[k], &e[k]);
+            let term = |i: usize| {
+                let lit = if z[i] / w[i] <= stored[i] { 1.0 } else { 0.0 };
+                let fr = clamp(clamp(tg[i]) * clamp(th[i]));
+                clamp(clamp(fr * lit) * clamp(e[i]))
+            };
+            let (acc, r) = (&mut s.acc[k], &mut s.res[k]);
+            let out = |x: f32| fragment_component(clamp(x * 0.5 * 4.0));
+            // The first and last lights decided per pass, not per lane.
+            match (first, last) {
+                (true, true) => (0..BATCH).for_each(|i| r[i] = out(term(i))),
+                (true, false) => (0..BATCH).for_each(|i| acc[i] = term(i)),
+                (false, false) => (0..BATCH).for_each(|i| acc[i] = clamp(acc[i] + term(i))),
+                (false, true) => (0..BATCH).for_each(|i| r[i] = out(clamp(acc[i] + term(i)))),
+            }
+        }
+    }
+}
+
+/// Figure 7: `lerp(mirror, glossy, clamp([t1.x]+ + [t1.y]+))`.
+#[inline(always)]
+fn glossy_blend(
+    inputs: &dyn BatchInputs,
+    mirror: u16,
+    glossy: u16,
+    f: Range<usize>,
+    s: &mut Buffers,
+) {
+    let [c0, c1, tm, tg, ..] = &mut s.inp;
+    inputs.coord_set(0, f.clone(), c0);
+    inputs.sample(mirror, c0, f.clone(), tm);
+    inputs.sample(glossy, c0, f.clone(), tg);
+    inputs.coord_set(1, f, c1);
+    let (x, y) = (&c1[0], &c1[1]);
+    for k in 0..4 {
+        let (tm, tg) = (&tm[k], &tg[k]);
+        let r = &mut s.res[k];
+        for i in 0..BATCH {
+            let wi = clamp(max(clamp(x[i]), 0.0));
+            let wo = clamp(max(clamp(y[i]), 0.0));
+            let t = clamp(wi + wo);
+            r[i] = fragment_component(clamp(clamp(tm[i]) * (1.0 - t) + clamp(tg[i]) * t));
         }
     }
 }
@@ -268,29 +345,6 @@ fn max(a: f32, b: f32) -> f32 {
     } else {
         b
     }
-}
-
-#[inline(always)]
-fn coords(inputs: &dyn BatchInputs, set: u32, f: &Range<usize>) -> Lanes4 {
-    let mut c = [[0.0; BATCH]; 4];
-    inputs.coord_set(set, f.clone(), &mut c);
-    c
-}
-
-#[inline(always)]
-fn sample(inputs: &dyn BatchInputs, t: u16, c: &Lanes4, f: &Range<usize>) -> Lanes4 {
-    let mut v = [[0.0; BATCH]; 4];
-    inputs.sample(t, c, f.clone(), &mut v);
-    v.iter_mut().flatten().for_each(|x| *x = clamp(*x));
-    v
-}
-
-#[inline(always)]
-fn light(inputs: &dyn BatchInputs, l: u32, f: &Range<usize>) -> Lanes4 {
-    let mut v = [[0.0; BATCH]; 4];
-    inputs.light(l, f.clone(), &mut v);
-    v.iter_mut().flatten().for_each(|x| *x = clamp(*x));
-    v
 }
 
 // ---------------------------------------------------------------------------------
@@ -365,7 +419,10 @@ fn execute(c: &mut Criterion) {
 /// Compile time per stage of the compiler, on the paper's shaders (target: < 1 ms each).
 fn compile_stages(c: &mut Criterion) {
     let machine = Machine::default();
-    let names = ["fig2", "brdf3", "brdf5", "shadow4", "glossy"];
+    let names = [
+        "fig2", "brdf1", "brdf2", "brdf3", "brdf4", "brdf5", "eq7", "eq8", "shadow1", "shadow2",
+        "shadow3", "shadow4", "glossy", "bump-env",
+    ];
     let sources: Vec<(&str, String)> = names.iter().map(|&n| (n, source(n))).collect();
 
     let mut g = c.benchmark_group("parse");
@@ -422,5 +479,81 @@ fn compile_stages(c: &mut Criterion) {
     g.finish();
 }
 
+/// `STAGES_PROFILE=SHADER:ENGINE[:REPS]` (engine vm or native): run only that engine on
+/// `FRAGMENTS` fragments REPS times (default 10) inside [`profile_run`], for callgrind
+/// (`valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*profile_run*'`).
+fn profile(spec: &str) {
+    let mut it = spec.split(':');
+    let name = it.next().unwrap_or("fig2");
+    let engine = it.next().unwrap_or("vm");
+    let reps: usize = it.next().and_then(|r| r.parse().ok()).unwrap_or(10);
+    let program = parse(&source(name));
+    let compiled = compile(&program, &Machine::default()).unwrap_or_else(|e| panic!("{e}"));
+    let vm = Vm::new(&compiled.bytecode);
+    let native = Native::of(name, &program);
+    let mut out = vec![[0.0f32; 4]; FRAGMENTS];
+    let mut scratch = vm.scratch(&Procedural);
+    if engine == "isa" {
+        compare_isas(&vm, &native, reps);
+        return;
+    }
+    let mut run = || match engine {
+        "native" => native.run(&Procedural, 0..FRAGMENTS, &mut out),
+        _ => vm.run_with(&mut scratch, &Procedural, 0..FRAGMENTS, &mut out),
+    };
+    run();
+    profile_run(reps, &mut run);
+    black_box(&out);
+}
+
+/// `STAGES_PROFILE=SHADER:isa:REPS`: every copy of the VM's batch loop and the native
+/// shader, runs interleaved, best of REPS each (the machine is shared: the best run is
+/// the one least disturbed), in Mfragments/s.
+fn compare_isas(vm: &Vm, native: &Native, reps: usize) {
+    let isas = [Isa::Portable, Isa::Avx2, Isa::Avx512];
+    let vms: Vec<Vm> = isas
+        .iter()
+        .map(|&i| Vm::with_isa(vm.loaded().clone(), i))
+        .collect();
+    let mut best = [f64::INFINITY; 4];
+    let mut out = vec![[0.0f32; 4]; FRAGMENTS];
+    let mut scratch = vm.scratch(&Procedural);
+    for _ in 0..reps {
+        for (k, v) in vms.iter().enumerate() {
+            let t = std::time::Instant::now();
+            v.run_with(&mut scratch, &Procedural, 0..FRAGMENTS, &mut out);
+            best[k] = best[k].min(t.elapsed().as_secs_f64());
+        }
+        let t = std::time::Instant::now();
+        native.run(&Procedural, 0..FRAGMENTS, &mut out);
+        best[3] = best[3].min(t.elapsed().as_secs_f64());
+        black_box(&out);
+    }
+    let rate = |s: f64| FRAGMENTS as f64 / s / 1e6;
+    for (k, v) in vms.iter().enumerate() {
+        print!("vm-{:?} {:.1}  ", v.isa(), rate(best[k]));
+    }
+    println!(
+        "native {:.1}  vm(best isa)/native {:.2}x slower",
+        rate(best[3]),
+        best[..3].iter().cloned().fold(f64::INFINITY, f64::min) / best[3]
+    );
+}
+
+#[inline(never)]
+fn profile_run(reps: usize, run: &mut dyn FnMut()) {
+    for _ in 0..reps {
+        run();
+    }
+}
+
 criterion_group!(benches, compile_stages, execute);
-criterion_main!(benches);
+
+fn main() {
+    if let Ok(spec) = std::env::var("STAGES_PROFILE") {
+        profile(&spec);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

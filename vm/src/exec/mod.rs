@@ -17,9 +17,28 @@
 //! * Every lane loop is written over fixed-size arrays, the destination split off the
 //!   scratch (`split_at_mut`), so the loops vectorise without bounds or alias checks. The
 //!   whole batch loop is compiled twice, portable and with `#[target_feature(enable =
-//!   "avx2")]` (8 f32 lanes, never FMA), and [`Isa::detect`] picks one at load. AVX-512
-//!   (present on the test machine) needs Rust 1.89 for its target features; the
-//!   workspace's rust-version is 1.85, so it is not used.
+//!   "avx2")]` (8 f32 lanes, never FMA), and [`Isa::detect`] picks one at load.
+//! * AVX-512 (`avx512f`, 16 lanes; rust-version 1.89 for the target feature) is a third
+//!   copy, measured against AVX2 and **not chosen at load**: it does not help. Best of
+//!   40 interleaved runs of 65536 fragments over the bench's procedural inputs
+//!   (`STAGES_PROFILE=NAME:isa:40 target/release/deps/stages-*`), Mfragments/s:
+//!
+//!   | shader | portable | AVX2 | AVX-512 |
+//!   | ---    | ---      | ---  | ---     |
+//!   | fig2   | 85.7     | 179  | 189     |
+//!   | brdf1  | 149      | 248  | 244     |
+//!   | brdf2  | 104      | 184  | 175     |
+//!   | brdf3  | 76.0     | 145  | 134     |
+//!   | brdf4  | 60.3     | 111  | 107     |
+//!   | brdf5  | 49.2     | 108  | 112     |
+//!   | shadow4| 30.6     | 57.7 | 60.1    |
+//!   | glossy | 157      | 288  | 299     |
+//!
+//!   Within +-7 % either way: a batch is 128 lanes, so a 16-wide lane loop is 8
+//!   iterations and its fixed costs (loop setup, the slot split, dispatch) weigh as much
+//!   as the arithmetic saved; the time not in lane loops (the inputs, the output
+//!   interleave) does not change; and the wider units cost clock on this CPU. It is kept
+//!   selectable ([`Vm::with_isa`]) so it can be re-measured on other machines.
 //! * Batch width, swept with `TEXSHADE_BATCH=N cargo build --release` and
 //!   `texshade bench FILE --engines vm`, counted with callgrind (instructions per fragment
 //!   including the procedural inputs; wall clock on the shared 2-core machine, load ~8,
@@ -135,10 +154,13 @@ pub enum Isa {
     Portable,
     /// x86_64 with AVX2 (8 lanes of f32 per instruction; never FMA).
     Avx2,
+    /// x86_64 with AVX-512F (16 lanes of f32 per instruction; never FMA).
+    Avx512,
 }
 
 impl Isa {
-    /// The best copy this CPU runs.
+    /// The best copy this CPU runs: AVX2 when present. [`Isa::Avx512`] is never chosen
+    /// here (it measured no better, see the module docs); [`Vm::with_isa`] runs it.
     pub fn detect() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
@@ -147,6 +169,19 @@ impl Isa {
             }
         }
         Isa::Portable
+    }
+
+    /// Whether this CPU runs the copy `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
     }
 }
 
@@ -180,12 +215,7 @@ impl Vm {
     /// As [`Vm::from_loaded`] with a given copy of the batch loop; one the CPU lacks
     /// falls back to [`Isa::detect`].
     pub fn with_isa(loaded: Loaded, isa: Isa) -> Vm {
-        let best = Isa::detect();
-        let isa = if isa == Isa::Avx2 && best != Isa::Avx2 {
-            best
-        } else {
-            isa
-        };
+        let isa = if isa.available() { isa } else { Isa::detect() };
         let program = load::compact(&loaded);
         Vm {
             loaded,
@@ -256,6 +286,9 @@ impl Vm {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `isa` is Avx2 only when `Isa::detect` found AVX2 on this CPU.
             Isa::Avx2 => unsafe { self.run_avx2(scratch, inputs, frags, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `isa` is Avx512 only when this CPU has AVX-512F (`Isa::available`).
+            Isa::Avx512 => unsafe { self.run_avx512(scratch, inputs, frags, out) },
             _ => self.run_portable(scratch, inputs, frags, out),
         }
     }
@@ -276,6 +309,20 @@ impl Vm {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(
+        &self,
+        scratch: &mut Scratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        self.run_batches(scratch, inputs, frags, out)
+    }
+
+    /// The same loop compiled for AVX-512F (16 lanes). The target feature implies FMA
+    /// to LLVM, but Rust emits no contraction flags, so `a * b + c` stays two roundings.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn run_avx512(
         &self,
         scratch: &mut Scratch,
         inputs: &dyn BatchInputs,
@@ -616,7 +663,7 @@ output 1
         ];
         let h = (i as u32 ^ seed.wrapping_mul(0x9E37_79B9)).wrapping_mul(0x85EB_CA6B);
         let h = h ^ (h >> 13);
-        if h % 5 == 0 {
+        if h.is_multiple_of(5) {
             SPECIAL[(h / 5) as usize % SPECIAL.len()]
         } else {
             (h >> 8) as f32 / (1u32 << 23) as f32 - 1.0
@@ -707,7 +754,7 @@ output 1
         let n = 3 * BATCH + 5;
         let mut want = vec![[0.0f32; 4]; n];
         reference.run(&Awkward, 7..7 + n, &mut want);
-        for isa in [Isa::Portable, Isa::Avx2] {
+        for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
             let vm = Vm::with_isa(l.clone(), isa);
             let mut got = vec![[0.0f32; 4]; n];
             vm.run(&Awkward, 7..7 + n, &mut got);
