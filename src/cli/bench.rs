@@ -118,6 +118,25 @@ impl FragmentInputs for ProceduralFragment {
     }
 }
 
+/// Run `f` compiled for AVX2 when the CPU has it (as the VM's batch loops are): every
+/// input method goes through it, f32 and fixed point alike. No FMA, and Rust does not
+/// contract `a * b + c`, so the values are the bits of the portable code.
+#[inline(always)]
+fn wide<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { avx2(f) };
+        }
+    }
+    f()
+}
+
 /// Lane `i` of every component from `f(fragment)`; lanes past the batch get fragments
 /// past the range (harmless: they are never written out).
 // Structure-of-arrays transposes index several arrays by lane.
@@ -135,32 +154,42 @@ fn per_lane(frags: &Range<usize>, out: &mut Lanes4, f: impl Fn(usize) -> [f32; 4
 #[allow(clippy::needless_range_loop)]
 impl BatchInputs for Procedural {
     fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
-        per_lane(&frags, out, |i| Procedural::coord(set, i));
+        wide(|| {
+            per_lane(&frags, out, |i| Procedural::coord(set, i));
+        })
     }
     fn sample(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut Lanes4) {
-        for i in 0..BATCH {
-            let v = Procedural::texel(
-                tex,
-                [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
-            );
-            for c in 0..4 {
-                out[c][i] = v[c];
+        wide(|| {
+            for i in 0..BATCH {
+                let v = Procedural::texel(
+                    tex,
+                    [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+                );
+                for c in 0..4 {
+                    out[c][i] = v[c];
+                }
             }
-        }
+        })
     }
     fn sample_depth(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut Lane) {
-        for (i, d) in out.iter_mut().enumerate() {
-            *d = Procedural::depth(
-                tex,
-                [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
-            );
-        }
+        wide(|| {
+            for (i, d) in out.iter_mut().enumerate() {
+                *d = Procedural::depth(
+                    tex,
+                    [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+                );
+            }
+        })
     }
     fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {
-        per_lane(&frags, out, |i| Procedural::light(light, i));
+        wide(|| {
+            per_lane(&frags, out, |i| Procedural::light(light, i));
+        })
     }
     fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
-        per_lane(&frags, out, Procedural::color);
+        wide(|| {
+            per_lane(&frags, out, Procedural::color);
+        })
     }
     fn param(&self, param: u16) -> [f32; 4] {
         Procedural::param(param)
@@ -170,51 +199,85 @@ impl BatchInputs for Procedural {
     // below checks every fragment of the grid), computed without f32 where the value is
     // exact in Q2.13, else converted in the loop that computes it.
     fn coord_set_q(&self, set: u32, frags: Range<usize>, out: &mut QLanes4) {
-        let f = |i: usize| Procedural::coord(set, frags.start + i);
-        quantized(&mut out[0], |i| f(i)[0]);
-        quantized(&mut out[1], |i| f(i)[1]);
-        quantized(&mut out[2], |i| f(i)[2]);
-        quantized(&mut out[3], |i| f(i)[3]);
+        // A closure this long is not inlined into `wide`'s AVX2 copy: a function is.
+        #[inline(always)]
+        fn lanes(set: u32, start: usize, out: &mut QLanes4) {
+            let f = |i: usize| Procedural::coord(set, start + i);
+            quantized(&mut out[0], |i| f(i)[0]);
+            quantized(&mut out[1], |i| f(i)[1]);
+            quantized(&mut out[2], |i| f(i)[2]);
+            quantized(&mut out[3], |i| f(i)[3]);
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(set: u32, start: usize, out: &mut QLanes4) {
+            lanes(set, start, out)
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { avx2(set, frags.start, out) };
+        }
+        lanes(set, frags.start, out)
     }
     fn sample_q(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut QLanes4) {
-        let f = |i: usize| {
-            Procedural::texel(
-                tex,
-                [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
-            )
-        };
-        quantized(&mut out[0], |i| f(i)[0]);
-        quantized(&mut out[1], |i| f(i)[1]);
-        quantized(&mut out[2], |i| f(i)[2]);
-        quantized(&mut out[3], |i| f(i)[3]);
+        // As in `coord_set_q`.
+        #[inline(always)]
+        fn lanes(tex: u16, coords: &Lanes4, out: &mut QLanes4) {
+            let f = |i: usize| {
+                Procedural::texel(
+                    tex,
+                    [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+                )
+            };
+            quantized(&mut out[0], |i| f(i)[0]);
+            quantized(&mut out[1], |i| f(i)[1]);
+            quantized(&mut out[2], |i| f(i)[2]);
+            quantized(&mut out[3], |i| f(i)[3]);
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(tex: u16, coords: &Lanes4, out: &mut QLanes4) {
+            lanes(tex, coords, out)
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { avx2(tex, coords, out) };
+        }
+        lanes(tex, coords, out)
     }
     fn light_q(&self, light: u32, frags: Range<usize>, out: &mut QLanes4) {
-        // 0.5 + 0.375 u is 4096 + 3 (2x + 1) / 2 in Q2.13, always a tie: to even.
-        // 0.75 - 0.5 v is 6144 - 2 (2y + 1), exactly.
-        let base = frags.start as u32;
-        for (i, d) in out[0].iter_mut().enumerate() {
-            let m = (3 * (2 * pixel_x(base, i) + 1)) >> 1;
-            *d = 4096 + m + (m & 1);
-        }
-        out[1] = [quantize(Procedural::light(light, 0)[1]); BATCH];
-        for (i, d) in out[2].iter_mut().enumerate() {
-            *d = 6144 - 2 * (2 * pixel_y(base, i) + 1);
-        }
-        out[3] = [ONE; BATCH];
+        wide(|| {
+            // 0.5 + 0.375 u is 4096 + 3 (2x + 1) / 2 in Q2.13, always a tie: to even.
+            // 0.75 - 0.5 v is 6144 - 2 (2y + 1), exactly.
+            let base = frags.start as u32;
+            for (i, d) in out[0].iter_mut().enumerate() {
+                let m = (3 * (2 * pixel_x(base, i) + 1)) >> 1;
+                *d = 4096 + m + (m & 1);
+            }
+            out[1] = [quantize(Procedural::light(light, 0)[1]); BATCH];
+            for (i, d) in out[2].iter_mut().enumerate() {
+                *d = 6144 - 2 * (2 * pixel_y(base, i) + 1);
+            }
+            out[3] = [ONE; BATCH];
+        })
     }
     fn color_q(&self, frags: Range<usize>, out: &mut QLanes4) {
-        // u = (2x + 1) / 2048 is 4 (2x + 1) in Q2.13.
-        let base = frags.start as u32;
-        for (i, d) in out[0].iter_mut().enumerate() {
-            *d = 4 * (2 * pixel_x(base, i) + 1);
-        }
-        for (i, d) in out[1].iter_mut().enumerate() {
-            *d = 4 * (2 * pixel_y(base, i) + 1);
-        }
-        for (i, d) in out[2].iter_mut().enumerate() {
-            *d = ONE - 4 * (2 * pixel_x(base, i) + 1);
-        }
-        out[3] = [ONE; BATCH];
+        wide(|| {
+            // u = (2x + 1) / 2048 is 4 (2x + 1) in Q2.13.
+            let base = frags.start as u32;
+            for (i, d) in out[0].iter_mut().enumerate() {
+                *d = 4 * (2 * pixel_x(base, i) + 1);
+            }
+            for (i, d) in out[1].iter_mut().enumerate() {
+                *d = 4 * (2 * pixel_y(base, i) + 1);
+            }
+            for (i, d) in out[2].iter_mut().enumerate() {
+                *d = ONE - 4 * (2 * pixel_x(base, i) + 1);
+            }
+            out[3] = [ONE; BATCH];
+        })
     }
 }
 
