@@ -20,6 +20,7 @@ pub mod emit;
 pub mod front;
 pub mod lowp;
 pub mod machine;
+pub mod multipass;
 pub mod opt;
 pub mod regalloc;
 pub mod scalar;

@@ -1,0 +1,44 @@
+//! The multipass fallback (paper sections 6.4 and 2.2): a shader as a sequence of
+//! fixed-function multitexture passes composited through off-screen buffers.
+//!
+//! * [`target`]: the multitexture hardware, TOML with embedded defaults (1999 unsigned
+//!   8-bit, and a float variant with signed buffers).
+//! * [`lower`]: the optimised DAG partitioned into passes ([`plan()`]).
+//! * [`plan`]: the pass plan, its totals and its text form.
+//! * [`exec`]: a reference executor of the plan per fragment, for measuring error
+//!   against the naive interpreter.
+//!
+//! # Invariants
+//!
+//! * Every pass of a [`Plan`] fits its target: at most `texture_units` textures (buffers
+//!   read back included), `colour_inputs` colours, `constants` constants and
+//!   `combiner_stages` stages, each of an op the target has.
+//! * A buffer is written before any pass reads it; a blend only targets a buffer whose
+//!   value no other pass reads; on `unorm8`, blends only combine unsigned values.
+//! * On `float32` the plan's result equals the naive interpreter bit for bit (every stage
+//!   is one vm op, split shifts and split `mad` are exact; see [`lower`]).
+
+pub mod exec;
+pub mod lower;
+pub mod plan;
+pub mod target;
+mod text;
+
+pub use lower::{plan, Assumptions, Refusal};
+pub use plan::{Plan, PlanStats};
+pub use target::{Target, TargetError};
+
+use texshade_vm::Program;
+
+/// Build, optimise and plan a checked program.
+pub fn plan_program(
+    program: &Program,
+    target: &Target,
+    assume: &Assumptions,
+) -> Result<Plan, Refusal> {
+    let dag = crate::dag::build(program).map_err(|e| Refusal {
+        reason: e.to_string(),
+    })?;
+    let (dag, _) = crate::opt::optimise(&dag);
+    plan(&dag, target, assume)
+}
