@@ -111,9 +111,10 @@ fn table_of_passes_memory_and_error() {
     let t8 = Target::multitexture_1999();
     let tf = Target::multitexture_float();
     println!(
-        "{:<6} {:>6} {:>9} {:>8} {:>8} {:>10} {:>10}",
-        "shader", "passes", "geometry", "B/px 8b", "B/px f32", "err 8-bit", "err float"
+        "{:<6} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "shader", "passes", "geometry", "bytes/px", "err 8-bit", "err float"
     );
+    println!("{:<6} {:>10} {:>10} {:>10}", "", "8b / f32", "8b / f32", "8b / f32");
     for name in SHADERS {
         let (program, p8, signed) = plan_for(name, &t8);
         let (_, pf, _) = plan_for(name, &tf);
@@ -121,13 +122,10 @@ fn table_of_passes_memory_and_error() {
         let e8 = max_error(&program, &p8, &signed, 4000);
         let ef = max_error(&program, &pf, &signed, 4000);
         println!(
-            "{name:<6} {:>6} {:>9} {:>8} {:>8} {:>10.6} {:>10.6}",
-            s8.passes,
-            s8.geometry_passes,
-            s8.buffer_bytes_per_pixel,
-            sf.buffer_bytes_per_pixel,
-            e8,
-            ef
+            "{name:<6} {:>10} {:>10} {:>10} {e8:>10.6} {ef:>10.6}",
+            format!("{} / {}", s8.passes, sf.passes),
+            format!("{} / {}", s8.geometry_passes, sf.geometry_passes),
+            format!("{} / {}", s8.buffer_bytes_per_pixel, sf.buffer_bytes_per_pixel),
         );
         assert_eq!(ef, 0.0, "{name}: float multipass is exact");
         assert!(e8 <= 0.25, "{name}: 8-bit error {e8}");

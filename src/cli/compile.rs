@@ -43,6 +43,41 @@ pub struct CompileArgs {
     /// Print the time of each compiler phase, to standard error.
     #[arg(long)]
     pub timing: bool,
+    /// `vliw` (the single-pass machine) or `multipass[=FILE]`: the fixed-function
+    /// multitexture fallback (default target: 1999 hardware, 8-bit buffers; FILE a target
+    /// TOML), printing the pass plan.
+    #[arg(long, default_value = "vliw")]
+    pub target: String,
+    /// For `--target multipass`: a texture that samples signed values (stored biased on
+    /// 8-bit targets); repeatable. Other textures are taken as unsigned.
+    #[arg(long = "signed-texture")]
+    pub signed_textures: Vec<String>,
+}
+
+/// `--target multipass[=FILE]`: plan the shader as multitexture passes and print the plan.
+fn run_multipass(args: &CompileArgs, file: Option<&str>) -> CmdResult {
+    use texshade_compiler::multipass::{self, Assumptions, Target};
+    let target = match file {
+        None => Target::multitexture_1999(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| Failure::Error(format!("error: cannot read `{p}`: {e}")))?;
+            Target::from_toml(&text).map_err(|e| Failure::Error(format!("error: {p}: {e}")))?
+        }
+    };
+    let source = Source::read(&args.file)?;
+    let (program, _info) = source.program(&Machine::default().limits())?;
+    let assume = Assumptions {
+        signed_textures: args.signed_textures.clone(),
+    };
+    let plan = multipass::plan_program(&program, &target, &assume).map_err(|e| {
+        Failure::Error(format!(
+            "error: {}: no multipass implementation on `{}`: {e}",
+            source.name, target.name
+        ))
+    })?;
+    let text = plan.text(&program.textures, &program.params);
+    output::emit(args.output.as_deref(), text.as_bytes())
 }
 
 /// Load `--machine FILE` or the embedded default.
@@ -70,6 +105,17 @@ pub fn compile_file(
 }
 
 pub fn run(args: &CompileArgs) -> CmdResult {
+    match args.target.split_once('=') {
+        _ if args.target == "vliw" => {}
+        None if args.target == "multipass" => return run_multipass(args, None),
+        Some(("multipass", file)) if !file.is_empty() => return run_multipass(args, Some(file)),
+        _ => {
+            return Err(Failure::Usage(format!(
+                "error: --target `{}`: expected `vliw`, `multipass` or `multipass=FILE`",
+                args.target
+            )))
+        }
+    }
     let machine = machine(args.machine.as_deref())?;
     let (source, compiled, program) = compile_file(&args.file, &machine)?;
     if args.stats {

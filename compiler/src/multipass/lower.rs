@@ -17,6 +17,7 @@
 //! value are unsigned.
 
 use std::collections::HashMap;
+use std::cmp::Reverse;
 use std::fmt;
 
 use texshade_vm::{Input, Op, Shift};
@@ -272,6 +273,14 @@ impl Lower<'_> {
                 return refuse("`mask` is not a combiner operation of this target".into())
             }
             Node::Op { op, shift, args } => {
+                if let (Op::Cmp(_), true) = (op, self.stage.node(args[0]).is_depth()) {
+                    return refuse(format!(
+                        "depth comparison `{}` (a shadow-map test) is not a combiner \
+                         operation of target `{}`",
+                        op.name(),
+                        self.target.name
+                    ));
+                }
                 if !matches!(
                     op,
                     Op::Add
@@ -297,7 +306,7 @@ impl Lower<'_> {
                 }
                 let args = &args[..op.arity()];
                 let mut order: Vec<usize> = (0..args.len()).collect();
-                order.sort_by_key(|&i| std::cmp::Reverse(self.weight[args[i].index()]));
+                order.sort_by_key(|&i| Reverse(self.weight[args[i].index()]));
                 let mut locs: Vec<Option<Loc>> = vec![None; args.len()];
                 for i in order {
                     locs[i] = Some(self.lower(args[i])?);
@@ -367,19 +376,24 @@ impl Lower<'_> {
             if let Some(loc) = self.try_blend(op, shift, args, &locs)? {
                 return Ok(loc);
             }
-            // Move the biggest expression still inside this pass into a buffer.
+            // Move an expression still inside this pass into a buffer: first one that
+            // reads buffers (its pass frees them), then the biggest, then the operand
+            // lowered first (its inputs were placed earliest).
             let biggest = locs
                 .iter()
                 .enumerate()
                 .filter_map(|(i, l)| match l {
                     Loc::Frag(Expr::Stage { .. }) | Loc::Frag(Expr::Leaf(Leaf::Input(_))) => {
                         let u = exprs[i].usage();
-                        Some((u.textures * 4 + u.stages + u.colours, i))
+                        let frees = exprs[i].buffers().len();
+                        let size = u.textures * 4 + u.stages + u.colours;
+                        Some((frees, size, self.weight[args[i].index()], Reverse(i), i))
                     }
                     _ => None,
                 })
-                .max();
-            let Some((_, i)) = biggest else {
+                .max()
+                .map(|t| t.4);
+            let Some(i) = biggest else {
                 return refuse(format!(
                     "`{}` of {} pass results does not fit one pass of target `{}` \
                      ({} texture units, {} combiner stages)",
