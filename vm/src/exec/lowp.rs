@@ -533,9 +533,16 @@ impl LowpVm {
         };
         // The output rule in i16 (`fragment_component(dequantize(q))` is
         // `dequantize(clamp(q, 0, ONE))`: the conversion is exact and monotone), one
-        // conversion per lane into `tmp`, then interleaved.
-        for (c, &s) in result.iter().enumerate() {
-            let src = slots.get(s as usize).unwrap_or(&slots[0]);
+        // conversion per lane into `tmp`, then interleaved; the AVX2 copy interleaves the
+        // i16 lanes first and converts whole pixels.
+        let lanes = result.map(|s| slots.get(s as usize).unwrap_or(&slots[0]));
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: AVX2 is true only inside `run_avx2`, run only when the CPU has AVX2.
+            unsafe { avx2::store_rgba(lanes, out) };
+            return;
+        }
+        for (c, src) in lanes.into_iter().enumerate() {
             for (d, &q) in tmp[c].iter_mut().zip(src) {
                 *d = dequantize(q.clamp(0, ONE));
             }
@@ -798,6 +805,47 @@ mod avx2 {
         }
     }
 
+    /// The output rule and the store: pixel `i` of `out` is
+    /// `dequantize(clamp(lanes[c][i], 0, ONE))` for c = 0..4, as the portable loop
+    /// computes it. Eight pixels at a time: clamp in i16, interleave to RGBA, widen,
+    /// convert (exact) and scale by 2^-13 (exact).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn store_rgba(lanes: [&QLane; 4], out: &mut [[f32; 4]]) {
+        let n = out.len().min(super::BATCH) / 8 * 8;
+        let (zero, one) = (_mm_setzero_si128(), _mm_set1_epi16(ONE));
+        let scale = _mm256_set1_ps(1.0 / ONE as f32);
+        let load = |l: &QLane, j: usize| {
+            // SAFETY: j + 8 <= BATCH.
+            let v = _mm_loadu_si128(l.as_ptr().add(j).cast());
+            _mm_min_epi16(_mm_max_epi16(v, zero), one)
+        };
+        for j in (0..n).step_by(8) {
+            let (r, g, b, a) = (
+                load(lanes[0], j),
+                load(lanes[1], j),
+                load(lanes[2], j),
+                load(lanes[3], j),
+            );
+            let (rg0, rg1) = (_mm_unpacklo_epi16(r, g), _mm_unpackhi_epi16(r, g));
+            let (ba0, ba1) = (_mm_unpacklo_epi16(b, a), _mm_unpackhi_epi16(b, a));
+            let px = [
+                _mm_unpacklo_epi32(rg0, ba0),
+                _mm_unpackhi_epi32(rg0, ba0),
+                _mm_unpacklo_epi32(rg1, ba1),
+                _mm_unpackhi_epi32(rg1, ba1),
+            ];
+            for (k, p) in px.into_iter().enumerate() {
+                let f = _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(p)), scale);
+                // SAFETY: pixels j + 2k and j + 2k + 1 are in `out` (j + 8 <= n).
+                _mm256_storeu_ps(out.as_mut_ptr().add(j + 2 * k).cast(), f);
+            }
+        }
+        for (i, px) in out.iter_mut().enumerate().take(super::BATCH).skip(n) {
+            *px = lanes.map(|l| super::dequantize(l[i].clamp(0, ONE)));
+        }
+    }
+
     /// As [`super::mul_narrow`], for `5 <= k <= 15`.
     #[target_feature(enable = "avx2")]
     #[inline]
@@ -1057,6 +1105,93 @@ mod tests {
                     assert_eq!(p, v, "k = {k}");
                 }
             }
+        }
+    }
+
+    /// The AVX2 copy of the batch loop (mulhrs kernels, the interleaving store) gives the
+    /// bits of the portable one, on full and partial batches.
+    #[test]
+    fn the_avx2_loop_equals_the_portable_loop() {
+        const PROGRAM: &str = "texshade bytecode 1
+machine banks 8 regs 8 latency 1 2 3 input 1
+texture a
+texture b
+stage one ii 8 length 8
+  const b7r7 = -0.5
+  input @0 texture a set 0 -> b0r0 b1r0 b2r0 b3r0
+  input @1 texture b set 1 -> b4r0 b5r0 b6r0 b0r1
+  @2 mul.s0 b1r1, b0r0, b4r0 | mul.s3 b2r1, b1r0, b5r0 | add.s1 b3r1, b2r0, b7r7 | mul.raw b4r1, b3r0, b0r1
+  @3 mul.s0 b5r1, b3r1, b6r0 | mad.s-1 b6r1, b4r1, b2r0, b1r0
+  result @5 -> b1r1 b2r1 b5r1 b6r1
+end
+output 0
+";
+        let bc = crate::bytecode::text::assemble(PROGRAM).expect("assembles");
+        let fast = LowpVm::new(&bc);
+        let slow = LowpVm {
+            avx2: false,
+            ..fast.clone()
+        };
+        assert!(fast.stages[0].ops.iter().any(|q| q.mul_q13));
+        let inputs = Wavy;
+        let n = 2 * BATCH + 13;
+        let (mut a, mut b) = (vec![[0.0f32; 4]; n], vec![[0.0f32; 4]; n]);
+        fast.run(&inputs, 5..5 + n, &mut a);
+        slow.run(&inputs, 5..5 + n, &mut b);
+        for i in 0..n {
+            assert_eq!(
+                a[i].map(f32::to_bits),
+                b[i].map(f32::to_bits),
+                "fragment {i}"
+            );
+        }
+        assert!(a.iter().flatten().any(|&x| x > 0.0 && x < 1.0));
+    }
+
+    /// Inputs that vary per fragment and cover [-1.2, 1.2].
+    struct Wavy;
+
+    fn wavy(seed: u32, frags: &Range<usize>, out: &mut super::super::Lanes4) {
+        for (c, lane) in out.iter_mut().enumerate() {
+            for (i, x) in lane.iter_mut().enumerate() {
+                let h = ((frags.start + i) as u32
+                    ^ (seed * 4 + c as u32).wrapping_mul(0x9E37_79B9))
+                .wrapping_mul(0x85EB_CA6B);
+                *x = (h >> 8) as f32 / (1u32 << 24) as f32 * 2.4 - 1.2;
+            }
+        }
+    }
+
+    impl BatchInputs for Wavy {
+        fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut super::super::Lanes4) {
+            wavy(set, &frags, out);
+        }
+        fn sample(
+            &self,
+            tex: u16,
+            _c: &super::super::Lanes4,
+            frags: Range<usize>,
+            out: &mut super::super::Lanes4,
+        ) {
+            wavy(10 + tex as u32, &frags, out);
+        }
+        fn sample_depth(
+            &self,
+            _t: u16,
+            _c: &super::super::Lanes4,
+            _f: Range<usize>,
+            out: &mut super::super::Lane,
+        ) {
+            *out = [0.0; BATCH];
+        }
+        fn light(&self, light: u32, frags: Range<usize>, out: &mut super::super::Lanes4) {
+            wavy(20 + light, &frags, out);
+        }
+        fn color(&self, frags: Range<usize>, out: &mut super::super::Lanes4) {
+            wavy(30, &frags, out);
+        }
+        fn param(&self, _p: u16) -> [f32; 4] {
+            [0.5; 4]
         }
     }
 
