@@ -8,6 +8,7 @@
 //! costs), and later ops (the final x4 / x8 scales) amplify what was lost.
 
 use texshade_compiler::front;
+use texshade_compiler::multipass::plan::Expr;
 use texshade_compiler::multipass::{self, exec, Assumptions, Plan, Target};
 use texshade_vm::{ConstantInputs, Limits, Program};
 
@@ -114,7 +115,10 @@ fn table_of_passes_memory_and_error() {
         "{:<6} {:>10} {:>10} {:>10} {:>10} {:>10}",
         "shader", "passes", "geometry", "bytes/px", "err 8-bit", "err float"
     );
-    println!("{:<6} {:>10} {:>10} {:>10}", "", "8b / f32", "8b / f32", "8b / f32");
+    println!(
+        "{:<6} {:>10} {:>10} {:>10}",
+        "", "8b / f32", "8b / f32", "8b / f32"
+    );
     for name in SHADERS {
         let (program, p8, signed) = plan_for(name, &t8);
         let (_, pf, _) = plan_for(name, &tf);
@@ -125,11 +129,50 @@ fn table_of_passes_memory_and_error() {
             "{name:<6} {:>10} {:>10} {:>10} {e8:>10.6} {ef:>10.6}",
             format!("{} / {}", s8.passes, sf.passes),
             format!("{} / {}", s8.geometry_passes, sf.geometry_passes),
-            format!("{} / {}", s8.buffer_bytes_per_pixel, sf.buffer_bytes_per_pixel),
+            format!(
+                "{} / {}",
+                s8.buffer_bytes_per_pixel, sf.buffer_bytes_per_pixel
+            ),
         );
         assert_eq!(ef, 0.0, "{name}: float multipass is exact");
-        assert!(e8 <= 0.25, "{name}: 8-bit error {e8}");
+        let bound = error_bound(&p8);
+        println!("{:<6} 8-bit bound {bound:.6}", "");
+        assert!(
+            e8 <= bound,
+            "{name}: 8-bit error {e8} above the bound {bound}"
+        );
     }
+}
+
+fn positive_shift(e: &Expr) -> u32 {
+    match e {
+        Expr::Leaf(_) => 0,
+        Expr::Stage { shift, args, .. } => {
+            shift.get().max(0) as u32 + args.iter().map(|(_, a)| positive_shift(a)).sum::<u32>()
+        }
+    }
+}
+
+/// An upper bound on the 8-bit plan's error: the framebuffer's own rounding (1/510) plus,
+/// for every intermediate write, half its step (1/510 direct, 1/255 for a biased signed
+/// value, whose step is 2/255: the bit biasing costs), amplified by every positive scale of
+/// the passes after it (modulate by a value in [-1, 1] and lerp weights never amplify;
+/// clamping only shrinks an error).
+fn error_bound(plan: &Plan) -> f32 {
+    let n = plan.passes.len();
+    let mut bound = 1.0 / 510.0;
+    for (i, p) in plan.passes.iter().enumerate() {
+        if p.dest == plan.output {
+            continue;
+        }
+        let gain: u32 = plan.passes[i + 1..n]
+            .iter()
+            .map(|q| positive_shift(&q.expr))
+            .sum();
+        let step = if p.biased { 1.0 / 255.0 } else { 1.0 / 510.0 };
+        bound += step * (1u32 << gain.min(16)) as f32;
+    }
+    bound
 }
 
 #[test]
@@ -140,5 +183,146 @@ fn print_plans() {
             "== {name}\n{}",
             plan.text(&program.textures, &program.params)
         );
+    }
+}
+
+/// Paper section 2.2: `k` lights, each with an `n`-term separable BRDF (eq. 6) and a
+/// shadow term. Combiners cannot do the depth comparison, so the shadow term is a
+/// precomputed shadow-mask texture `s_l` (unsigned) on the multipass side; the product
+/// structure is the paper's: each light's n-term lighting is repeated per light.
+fn lights_times_brdf(n: usize, k: usize) -> String {
+    let mut s = String::from("shader combo\n");
+    for l in 0..k {
+        for i in 0..n {
+            s += &format!(
+                "  texture g{l}_{i} {}\n  texture h{l}_{i} {}\n  modulate\n",
+                2 * l,
+                2 * l + 1
+            );
+            if i > 0 {
+                s += "  add\n";
+            }
+        }
+        s += &format!(
+            "  texture s{l} {}\n  modulate\n  lighting {l}\n  modulate\n",
+            8 + l
+        );
+        if l > 0 {
+            s += "  add\n";
+        }
+    }
+    s += "  constant1 0.5\n  shift 2\n  modulate\nend\n";
+    s
+}
+
+#[test]
+fn passes_multiply_lighting_by_shadow_terms() {
+    let t8 = Target::multitexture_1999();
+    let tf = Target::multitexture_float();
+    let machine = texshade_compiler::machine::Machine::default();
+    println!("passes: 8-bit multipass / float multipass / single-pass VLIW (n-term BRDF x k lights with shadows)");
+    print!("{:<8}", "");
+    for k in 1..=4 {
+        print!("{:>16}", format!("k = {k}"));
+    }
+    println!();
+    for n in 1..=5 {
+        print!("{:<8}", format!("brdf{n}"));
+        for k in 1..=4 {
+            let src = lights_times_brdf(n, k);
+            let program = front::parse(&src, &Limits::default()).expect("parses").0;
+            let assume = Assumptions {
+                signed_textures: (0..k)
+                    .flat_map(|l| {
+                        (1..n).flat_map(move |i| [format!("g{l}_{i}"), format!("h{l}_{i}")])
+                    })
+                    .collect(),
+            };
+            let p8 = multipass::plan_program(&program, &t8, &assume).expect("8-bit plan");
+            let pf = multipass::plan_program(&program, &tf, &assume).expect("float plan");
+            let single: u32 = texshade_compiler::compile(&program, &machine)
+                .map(|c| c.schedules.iter().map(|s| s.passes).sum())
+                .unwrap_or(0);
+            let (a, b) = (p8.stats().passes, pf.stats().passes);
+            print!("{:>16}", format!("{a} / {b} / {single}"));
+            // Each light needs its n terms (n geometry passes at least) again: about n x k.
+            assert!(pf.stats().geometry_passes as usize >= n * k, "n={n} k={k}");
+            assert!(a >= b);
+            // The float plan must still be exact.
+            let err = max_error(&program, &pf, &assume.signed_textures, 200);
+            assert_eq!(err, 0.0, "n={n} k={k}");
+        }
+        println!();
+    }
+}
+
+fn plan_src(src: &str, target: &Target) -> Result<Plan, String> {
+    let program = front::parse(src, &Limits::default())
+        .map_err(|_| "parse".to_string())?
+        .0;
+    multipass::plan_program(&program, target, &Assumptions::default()).map_err(|e| e.reason)
+}
+
+#[test]
+fn ops_the_combiners_lack_are_refused_by_name() {
+    let t = Target::multitexture_1999();
+    for (op, body) in [
+        ("min", "texture a 0\n texture b 1\n min"),
+        ("max", "texture a 0\n texture b 1\n max"),
+        ("dot3", "texture a 0\n texture b 1\n dot3"),
+        ("lt", "texture a 0\n texture b 1\n lt"),
+        ("select", "texture a 0\n texture b 1\n texture c 2\n select"),
+        ("abs", "texture a 0\n abs"),
+        ("swizzle", "texture a 0\n swizzle aaaa"),
+    ] {
+        let err = plan_src(&format!("shader s\n {body}\nend\n"), &t).unwrap_err();
+        assert!(err.contains(&format!("`{op}`")), "{op}: {err}");
+    }
+    let shadow = std::fs::read_to_string(format!(
+        "{}/../tests/shaders/shadow1.tsh",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("shader file");
+    let err = plan_src(&shadow, &t).unwrap_err();
+    assert!(err.contains("depth comparison `le`"), "{err}");
+}
+
+#[test]
+fn every_pass_fits_and_reads_only_written_buffers() {
+    for target in [Target::multitexture_1999(), Target::multitexture_float()] {
+        for name in SHADERS {
+            let (_, plan, _) = plan_for(name, &target);
+            let mut written = vec![false; plan.buffers as usize];
+            for p in &plan.passes {
+                assert!(p.expr.fits(&target), "{name}: {p:?}");
+                for b in p.expr.buffers() {
+                    assert!(written[b as usize], "{name}: buf{b} read before written");
+                }
+                if p.blend.is_some() {
+                    assert!(
+                        written[p.dest as usize],
+                        "{name}: blend into an empty buffer"
+                    );
+                }
+                written[p.dest as usize] = true;
+            }
+            assert!(written[plan.output as usize]);
+        }
+    }
+}
+
+#[test]
+fn a_single_stage_chain_without_expand_takes_more_passes_or_refuses() {
+    let narrow = Target::from_toml("combiner_stages = 1\nexpand_mapping = false").unwrap();
+    for name in SHADERS {
+        let program = load(name);
+        let assume = Assumptions {
+            signed_textures: signed_for(name),
+        };
+        // Never a panic: a plan that fits, or a reason.
+        match multipass::plan_program(&program, &narrow, &assume) {
+            Ok(plan) => assert!(plan.passes.iter().all(|p| p.expr.fits(&narrow))),
+            Err(e) => assert!(!e.reason.is_empty()),
+        }
     }
 }

@@ -16,8 +16,8 @@
 //! value; add, modulate, mad, lerp of unsigned values and the complement of an unsigned
 //! value are unsigned.
 
-use std::collections::HashMap;
 use std::cmp::Reverse;
+use std::collections::HashMap;
 use std::fmt;
 
 use texshade_vm::{Input, Op, Shift};
