@@ -45,18 +45,33 @@
 //!
 //! Every op is one branch-free loop over [`BATCH`] lanes; the finish (rounding shift,
 //! clamp) is decided once per op at construction. Ops whose result is on the grid with a
-//! shift `>= 0` (add, sub, neg, abs, min, max, mov, comparisons, select) and finishing
-//! muls with shift `>= -2` run entirely in i16 (saturating ops; `pmulhw`/`pmullw` for the
-//! product), 16 lanes per AVX2 instruction; the rest widen to i32. The batch loop has an
-//! AVX2 copy chosen at run time, as highp does. The program is [`compact`]ed first.
+//! shift `>= 0` (add, sub, neg, abs, min, max, mov, comparisons, select) run entirely in
+//! i16 (saturating ops), 16 lanes per AVX2 instruction; the rest widen to i32. Muls have
+//! two i16 kernels with the i32 path's exact results: at shift 0 with both operands known
+//! finished (in [-1, 1], tracked through the program at load) one `pmulhrsw` of `4a` and
+//! `b` ([`mul_q13`], proof there), otherwise `pmulhw` + `pmullw` ([`mul_narrow`]). The
+//! batch loop has an AVX2 copy chosen at run time, as highp does, which calls those
+//! kernels and an interleaving store of the colour; the program is [`compact`]ed first.
 //!
-//! Measured (release, one thread, AVX2, `tests/lowp.rs` `lowp_speed_on_figure_2`, best of
-//! 16 interleaved runs of 2^16 fragments): Figure 2 with constant inputs, highp 6.4
-//! ns/fragment, lowp 7.4 (0.87x); with procedural per-fragment inputs 44 vs 46. The lane
-//! arithmetic is not what costs: per batch the fixed work (input callbacks, the f32 -> Q2.13
-//! conversion of every input component, the conversion back and the AoS store of the
-//! colour) dominates a program of Figure 2's size, and lowp adds the two conversions. So
-//! lowp pays only where inputs arrive in fixed point or programs are long.
+//! Inputs come through the fixed-point methods of [`BatchInputs`] (`sample_q`, `light_q`,
+//! ...): a source that holds or computes Q2.13 directly skips the f32 values and their
+//! conversion; the defaults convert. The output rule is a clamp in i16 and one exact
+//! conversion per component.
+//!
+//! Measured on Figure 2, one thread, `texshade bench` (procedural inputs, AVX2; the
+//! bench's inputs compiled for AVX2 like the VM loops), instructions per fragment counted
+//! with callgrind at 2^16 fragments, the whole run including the input callbacks:
+//!
+//! | run | inputs | engine | total |
+//! | --- | --- | --- | --- |
+//! | highp VM, inputs SSE2 (before) | 48 | 77 | 125 |
+//! | lowp, f32 inputs converted in the engine (before) | 48 | 84 | 132 |
+//! | highp VM, inputs AVX2 | 24 | 77 | 101 |
+//! | lowp, fixed-point inputs, i16 kernels | 36 | 38 | 74 |
+//!
+//! The engine part is half the VM's; what is left is dominated by the f32 procedural
+//! texture and its conversion (the bench's textures are f32 functions of f32
+//! coordinates): with inputs that arrive in fixed point lowp gains more.
 
 use std::ops::Range;
 
