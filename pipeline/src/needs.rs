@@ -19,6 +19,9 @@ pub struct Needs {
     /// Textures that need a level of detail (trilinear), with the interpolated set their
     /// first such lookup reads; its derivatives give the LOD.
     pub lod: Vec<(TexId, u32)>,
+    /// Sets of `coord_sets` that only texture lookups read: their `r` component is never
+    /// read (a 2D lookup reads s, t and q), so it is neither interpolated nor stored.
+    pub r_unread: Vec<u32>,
 }
 
 impl Needs {
@@ -26,6 +29,7 @@ impl Needs {
     pub fn of(program: &Program, info: &ProgramInfo, wants_lod: impl Fn(TexId) -> bool) -> Needs {
         let mut needs = Needs::default();
         let mut rebound: Vec<u32> = Vec::new();
+        let mut r_read: Vec<u32> = Vec::new();
         for item in &program.items {
             match item {
                 Item::TexGen(tg) => {
@@ -46,7 +50,12 @@ impl Needs {
                                 }
                                 Some(set)
                             }
-                            Input::TexCoord(set) | Input::Depth(set) => Some(set),
+                            Input::TexCoord(set) | Input::Depth(set) => {
+                                if !rebound.contains(&set) {
+                                    r_read.push(set);
+                                }
+                                Some(set)
+                            }
                             Input::Lighting(l) => {
                                 needs.lights.push(l);
                                 None
@@ -69,6 +78,12 @@ impl Needs {
             v.sort_unstable();
             v.dedup();
         }
+        needs.r_unread = needs
+            .coord_sets
+            .iter()
+            .copied()
+            .filter(|s| !r_read.contains(s))
+            .collect();
         needs
     }
 
@@ -134,6 +149,8 @@ mod tests {
         assert_eq!(needs.coord_sets, vec![0, 3]);
         assert_eq!(needs.lights, vec![1]);
         assert!(needs.color);
+        // Set 0 is only looked up (no r); set 3 is read whole by `texcoord`.
+        assert_eq!(needs.r_unread, vec![0]);
         // env reads only the rebound set 2: no LOD from interpolation.
         assert_eq!(needs.lod, vec![(bump, 0)]);
         let layout = needs.layout();

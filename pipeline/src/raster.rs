@@ -69,10 +69,21 @@ pub struct Stats {
 /// A triangle after clipping and setup, counter-clockwise in window space.
 struct Tri {
     v: [[i64; 2]; 3],
-    z: [f32; 3],
     inv_w: [f32; 3],
     /// 3 x stride varyings, each multiplied by its vertex's 1/w.
     vary: Vec<f32>,
+    /// Every vertex has the same 1/w (orthographic, or w = 1): attributes are affine in
+    /// screen space and `planes` interpolate them directly, with no division.
+    affine: bool,
+    /// Per varying component, its screen-space plane: of the attribute when `affine`,
+    /// of attribute / w otherwise.
+    planes: Vec<Plane>,
+    /// The plane of 1 / w (the perspective denominator).
+    denom: Plane,
+    /// The plane of window depth.
+    zplane: Plane,
+    /// Vertex 0 in pixels: the planes' origin.
+    origin: [f64; 2],
     area: i64,
     /// 1 / area.
     inv_area: f64,
@@ -122,10 +133,6 @@ impl Tri {
         ]
     }
 
-    fn depth(&self, l: &[f32; 3]) -> f32 {
-        l[0] * self.z[0] + l[1] * self.z[1] + l[2] * self.z[2]
-    }
-
     /// d(l_i)/dx and d(l_i)/dy, per pixel.
     fn barycentric_gradients(&self) -> ([f32; 3], [f32; 3]) {
         let a = self.area as f64;
@@ -139,6 +146,62 @@ impl Tri {
             dy[k] = (ex as f64 * ONE as f64 / a) as f32;
         }
         (dx, dy)
+    }
+}
+
+/// `a(x, y) = a0 + dx (x - x0) + dy (y - y0)` in pixels, through vertex 0 at `(x0, y0)`:
+/// equal values at the three vertices give exactly that value everywhere.
+#[derive(Clone, Copy, Debug, Default)]
+struct Plane {
+    a0: f64,
+    dx: f64,
+    dy: f64,
+}
+
+/// Screen-space gradients of the barycentrics of vertices 1 and 2 (pixel units).
+#[derive(Clone, Copy, Debug)]
+struct Gradients {
+    origin: [f64; 2],
+    l1: [f64; 2],
+    l2: [f64; 2],
+}
+
+impl Gradients {
+    fn new(v: &[[i64; 2]; 3], area: i64) -> Gradients {
+        let px = |p: [i64; 2]| [p[0] as f64 / ONE as f64, p[1] as f64 / ONE as f64];
+        let (p0, p1, p2) = (px(v[0]), px(v[1]), px(v[2]));
+        let a = area as f64 / (ONE as f64 * ONE as f64);
+        // l1 is the edge function of (v2, v0), l2 that of (v0, v1), over the area.
+        let grad = |a_: [f64; 2], b: [f64; 2]| [-(b[1] - a_[1]) / a, (b[0] - a_[0]) / a];
+        Gradients {
+            origin: p0,
+            l1: grad(p2, p0),
+            l2: grad(p0, p1),
+        }
+    }
+
+    fn plane(&self, a: [f32; 3]) -> Plane {
+        let (d1, d2) = ((a[1] - a[0]) as f64, (a[2] - a[0]) as f64);
+        Plane {
+            a0: a[0] as f64,
+            dx: d1 * self.l1[0] + d2 * self.l2[0],
+            dy: d1 * self.l1[1] + d2 * self.l2[1],
+        }
+    }
+}
+
+impl Plane {
+    /// The value at pixel centre `(x + 0.5, y + 0.5)` and the step to the next pixel.
+    #[inline]
+    fn at(&self, origin: [f64; 2], x: u32, y: u32) -> (f32, f32) {
+        let v = self.a0
+            + self.dx * (x as f64 + 0.5 - origin[0])
+            + self.dy * (y as f64 + 0.5 - origin[1]);
+        (v as f32, self.dx as f32)
+    }
+
+    fn is_constant(&self) -> bool {
+        self.dx == 0.0 && self.dy == 0.0
     }
 }
 
@@ -240,6 +303,21 @@ fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Opti
     }
     let z = order.map(|i| z[i]);
     let inv_w = order.map(|i| inv_w[i]);
+    let g = Gradients::new(&v, area.abs());
+    let affine = inv_w[0] == inv_w[1] && inv_w[1] == inv_w[2];
+    let stride = vs[0].vary.len();
+    let planes = (0..stride)
+        .map(|k| {
+            let a = if affine {
+                order.map(|i| vs[i].vary.get(k).copied().unwrap_or(0.0))
+            } else {
+                [0, 1, 2].map(|i| vary.get(i * stride + k).copied().unwrap_or(0.0))
+            };
+            g.plane(a)
+        })
+        .collect();
+    let denom = g.plane(inv_w);
+    let zplane = g.plane(z);
     let top_left = |a: [i64; 2], b: [i64; 2]| {
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         dy < 0 || (dy == 0 && dx < 0)
@@ -264,9 +342,13 @@ fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Opti
     }
     Some(Tri {
         v,
-        z,
         inv_w,
         vary,
+        affine,
+        planes,
+        denom,
+        zplane,
+        origin: g.origin,
         area: area.abs(),
         inv_area: 1.0 / area.abs() as f64,
         bias,
@@ -354,19 +436,28 @@ pub fn draw(
             }
             fragments += shade_tile(&rect, bin, &tris, materials, &mut scratch)?;
             let tw = rect.w as usize;
-            for (r, row) in scratch.colors.chunks_exact(tw).enumerate() {
+            let rows = scratch
+                .covered
+                .chunks_exact(tw)
+                .zip(scratch.colors8.chunks_exact(tw))
+                .zip(scratch.colors.chunks_exact(tw));
+            for (r, ((cov, row8), row)) in rows.enumerate() {
                 let at = r * width as usize + rect.x0 as usize;
                 let Some(dst) = rgba8.get_mut(at..at + tw) else {
                     continue;
                 };
-                for (p, c) in dst.iter_mut().zip(row) {
-                    if let Some(c) = c {
-                        *p = quantise4(*c);
+                if cov.iter().all(|&c| c) {
+                    dst.copy_from_slice(row8);
+                } else {
+                    for ((p, c), &on) in dst.iter_mut().zip(row8).zip(cov) {
+                        if on {
+                            *p = *c;
+                        }
                     }
                 }
                 if let Some(dst) = rgba32f.as_mut().and_then(|f| f.get_mut(at..at + tw)) {
-                    for (p, c) in dst.iter_mut().zip(row) {
-                        if let Some(c) = c {
+                    for ((p, c), &on) in dst.iter_mut().zip(row).zip(cov) {
+                        if on {
                             *p = *c;
                         }
                     }
@@ -398,14 +489,17 @@ pub fn draw(
 struct TileScratch {
     depth: Vec<f32>,
     owner: Vec<u32>,
-    /// The winner's barycentrics per pixel, for the shading pass.
-    bary: Vec<[f32; 3]>,
-    /// The shaded colour per pixel of the last tile (`None` = not covered).
-    colors: Vec<Option<[f32; 4]>>,
+    /// Whether each pixel of the last tile was shaded, its colour and its RGBA8 value.
+    covered: Vec<bool>,
+    colors: Vec<[f32; 4]>,
+    colors8: Vec<[u8; 4]>,
     /// One batch per material.
     batches: Vec<FragmentBatch>,
     out: Vec<[f32; 4]>,
+    out8: Vec<[u8; 4]>,
     where_: Vec<usize>,
+    /// Per-span scratch: 1 / (perspective denominator) per pixel.
+    inv_d: Vec<f32>,
 }
 
 impl TileScratch {
@@ -414,14 +508,17 @@ impl TileScratch {
         TileScratch {
             depth: Vec::with_capacity(n),
             owner: Vec::with_capacity(n),
-            bary: Vec::with_capacity(n),
+            covered: Vec::with_capacity(n),
             colors: Vec::with_capacity(n),
+            colors8: Vec::with_capacity(n),
             batches: materials
                 .iter()
                 .map(|m| FragmentBatch::with_needs(m.needs, m.textures, n))
                 .collect(),
             out: Vec::with_capacity(n),
+            out8: Vec::with_capacity(n),
             where_: Vec::with_capacity(n),
+            inv_d: Vec::with_capacity(TILE as usize),
         }
     }
 }
@@ -438,20 +535,25 @@ fn shade_tile(
     let TileScratch {
         depth,
         owner,
-        bary,
+        covered,
         colors,
+        colors8,
         batches,
         out,
+        out8,
         where_,
+        inv_d,
     } = scratch;
     depth.clear();
     depth.resize(n, 1.0);
     owner.clear();
     owner.resize(n, u32::MAX);
-    bary.clear();
-    bary.resize(n, [0.0; 3]);
+    covered.clear();
+    covered.resize(n, false);
     colors.clear();
-    colors.resize(n, None);
+    colors.resize(n, [0.0; 4]);
+    colors8.clear();
+    colors8.resize(n, [0; 4]);
     for &ti in bin {
         let t = &tris[ti as usize];
         let (x0, x1) = (t.bbox[0].max(rect.x0), t.bbox[2].min(rect.x0 + rect.w - 1));
@@ -463,16 +565,15 @@ fn shade_tile(
             // Edge functions are exact integers, so stepping them along the row gives
             // the same values as evaluating them at every pixel.
             let mut e = t.edges(x0, y);
+            let (z0, dz) = t.zplane.at(t.origin, x0, y);
             let row = ((y - rect.y0) * rect.w) as usize;
             for x in x0..=x1 {
                 if t.covers(&e) {
-                    let l = t.barycentrics(&e);
-                    let z = t.depth(&l);
+                    let z = (z0 + dz * (x - x0) as f32).clamp(0.0, 1.0);
                     let k = row + (x - rect.x0) as usize;
                     if z < depth[k] {
                         depth[k] = z;
                         owner[k] = ti;
-                        bary[k] = l;
                     }
                 }
                 for i in 0..3 {
@@ -502,7 +603,7 @@ fn shade_tile(
                 rect.x0 + (start % rect.w as usize) as u32,
                 rect.y0 + (start / rect.w as usize) as u32,
             );
-            push_span(batch, &tris[o as usize], mat, x, y, &bary[start..k]);
+            push_span(batch, &tris[o as usize], mat, x, y, k - start, inv_d);
             where_.extend(start..k);
         }
         if batch.len == 0 {
@@ -512,69 +613,108 @@ fn shade_tile(
         out.resize(batch.len, [0.0f32; 4]);
         mat.engine.shade(batch, out)?;
         fragments += batch.len as u64;
-        for (&k, c) in where_.iter().zip(out.iter()) {
-            colors[k] = Some(*c);
+        out8.clear();
+        out8.extend(out.iter().map(|&c| quantise4(c)));
+        for ((&k, c), c8) in where_.iter().zip(out.iter()).zip(out8.iter()) {
+            covered[k] = true;
+            colors[k] = *c;
+            colors8[k] = *c8;
         }
     }
     Ok(fragments)
 }
 
-/// Append the pixels `(x + j, y)` of `t` (barycentrics `bary[j]`) as batch rows, one
-/// attribute column at a time.
+/// `len` values `b + s * j` appended to `col`.
+#[inline]
+fn extend_linear(col: &mut Vec<f32>, (b, s): (f32, f32), len: usize) {
+    col.extend((0..len).map(|j| b + s * j as f32));
+}
+
+/// Append the pixels `(x + j, y)`, `j < len`, of `t` as batch rows, one attribute column
+/// at a time, each from its screen-space plane (affine triangles) or as the quotient of
+/// two planes (perspective-correct).
 fn push_span(
     batch: &mut FragmentBatch,
     t: &Tri,
     mat: &RasterMaterial,
     x: u32,
     y: u32,
-    bary: &[[f32; 3]],
+    len: usize,
+    inv_d: &mut Vec<f32>,
 ) {
-    let len = bary.len();
-    // 1 / (perspective denominator) per pixel.
-    let inv_d: Vec<f32> = bary
-        .iter()
-        .map(|l| {
-            let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
+    if !t.affine {
+        let (b, s) = t.denom.at(t.origin, x, y);
+        inv_d.clear();
+        inv_d.extend((0..len).map(|j| {
+            let d = b + s * j as f32;
             if d.is_finite() && d != 0.0 {
                 1.0 / d
             } else {
                 0.0
             }
-        })
-        .collect();
+        }));
+    }
     batch.x.extend(x..x + len as u32);
     batch.y.extend(std::iter::repeat_n(y, len));
-    batch.depth.extend(bary.iter().map(|l| t.depth(l)));
-    let stride = mat.layout.stride;
-    let put = |cols: &mut Option<[Vec<f32>; 4]>, off: usize| {
-        if let Some(c) = cols.as_mut() {
-            for (k, col) in c.iter_mut().enumerate() {
-                let o = off + k;
-                let (v0, v1, v2) = (t.vary[o], t.vary[stride + o], t.vary[2 * stride + o]);
+    extend_linear(&mut batch.depth, t.zplane.at(t.origin, x, y), len);
+    let put = |cols: &mut Option<[Vec<f32>; 4]>, off: usize, skip_r: bool| {
+        let Some(c) = cols.as_mut() else {
+            return;
+        };
+        for (k, col) in c.iter_mut().enumerate() {
+            if skip_r && k == 2 {
+                continue;
+            }
+            let Some(p) = t.planes.get(off + k) else {
+                col.extend(std::iter::repeat_n(0.0, len));
+                continue;
+            };
+            let (b, s) = p.at(t.origin, x, y);
+            if t.affine {
+                if p.is_constant() {
+                    col.extend(std::iter::repeat_n(b, len));
+                } else {
+                    extend_linear(col, (b, s), len);
+                }
+            } else {
                 col.extend(
-                    bary.iter()
-                        .zip(&inv_d)
-                        .map(|(l, &id)| (l[0] * v0 + l[1] * v1 + l[2] * v2) * id),
+                    inv_d
+                        .iter()
+                        .enumerate()
+                        .map(|(j, &id)| (b + s * j as f32) * id),
                 );
             }
         }
     };
     for &(set, off) in &mat.layout.coords {
+        let skip_r = mat.needs.r_unread.contains(&set);
         if let Some(cols) = batch.coords.get_mut(set as usize) {
-            put(cols, off);
+            put(cols, off, skip_r);
         }
     }
     for &(light, off) in &mat.layout.lights {
         if let Some(cols) = batch.lights.get_mut(light as usize) {
-            put(cols, off);
+            put(cols, off, false);
         }
     }
     if let Some(off) = mat.layout.color {
-        put(&mut batch.color, off);
+        put(&mut batch.color, off, false);
     }
     if !mat.lod_textures.is_empty() {
-        for (l, &id) in bary.iter().zip(&inv_d) {
-            push_lods(batch, t, mat, l, id);
+        let mut e = t.edges(x, y);
+        let step = t.edge_steps();
+        for _ in 0..len {
+            let l = t.barycentrics(&e);
+            let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
+            let id = if d.is_finite() && d != 0.0 {
+                1.0 / d
+            } else {
+                0.0
+            };
+            push_lods(batch, t, mat, &l, id);
+            for i in 0..3 {
+                e[i] += step[i];
+            }
         }
     }
     batch.len += len;
