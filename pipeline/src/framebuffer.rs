@@ -33,12 +33,17 @@ impl std::error::Error for WriteError {}
 /// `round(c * 255)` with NaN as 0, as a UNORM8 store.
 #[inline]
 pub fn quantise(c: f32) -> u8 {
-    // Round half away from zero, as `f32::round`, without a libm call: `x` is in
-    // [0, 255], so truncation and the fraction are exact. NaN stays NaN through the
-    // clamp, truncates to 0 and fails the comparison: 0.
-    let x = c.clamp(0.0, 1.0) * 255.0;
-    let t = x as u32;
-    (t + u32::from(x - t as f32 >= 0.5)) as u8
+    // Round half away from zero, as `f32::round`, in float and integer operations only
+    // (so loops of it vectorise): `max` maps NaN to 0, `x` is in [0, 255], the magic
+    // addition rounds it to the nearest integer (ties to even) held in the low mantissa
+    // bits, and the exact difference `x - r` moves a tie that went down up by one.
+    const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+    #[allow(clippy::manual_clamp)] // `clamp` keeps NaN; this maps it to 0
+    let x = c.max(0.0).min(1.0) * 255.0;
+    let m = x + MAGIC;
+    let r = m - MAGIC;
+    let i = (m.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    (i + i32::from(x - r >= 0.5)) as u8
 }
 
 /// [`quantise`] of each component.
