@@ -443,13 +443,11 @@ impl Texture {
         if bilinear && !matches!(self.format, Format::Depth) {
             let g = Grid::new(base, self.wrap);
             let [s, t, _, q] = coords;
-            let [o0, o1, o2, o3] = out;
             let texels = &base.texels[..];
-            let mut put = |i: usize, x: [f32; 4]| {
-                o0[i] = x[0];
-                o1[i] = x[1];
-                o2[i] = x[2];
-                o3[i] = x[3];
+            let put = |out: &mut [[f32; N]; 4], i: usize, x: [f32; 4]| {
+                for (o, v) in out.iter_mut().zip(x) {
+                    o[i] = v;
+                }
             };
             match g.mask {
                 Some(mask) => {
@@ -474,7 +472,8 @@ impl Texture {
                         // Pass 2: wrap, fetch and blend one lane at a time.
                         let (mx, my) = (mask.0 as i32, mask.1 as i32);
                         let w = g.w as usize;
-                        for i in 0..n {
+                        let done = blend_lanes_simd(texels, g, (mx, my), &ij, &a, n, out);
+                        for i in done..n {
                             let (xi, yi) = (ij[0][i], ij[1][i]);
                             let idx = [
                                 (xi & mx) as usize,
@@ -482,19 +481,19 @@ impl Texture {
                                 (yi & my) as usize,
                                 (yi.wrapping_add(1) & my) as usize,
                             ];
-                            put(i, Grid::blend(texels, w, idx, a[0][i], a[1][i]));
+                            put(out, i, Grid::blend(texels, w, idx, a[0][i], a[1][i]));
                         }
                     } else {
                         for i in 0..n {
                             let (u, v) = project([s[i], t[i], 0.0, q[i]]);
-                            put(i, g.bilinear_masked(texels, u, v, mask));
+                            put(out, i, g.bilinear_masked(texels, u, v, mask));
                         }
                     }
                 }
                 None => {
                     for i in 0..n {
                         let (u, v) = project([s[i], t[i], 0.0, q[i]]);
-                        put(i, g.bilinear(texels, u, v));
+                        put(out, i, g.bilinear(texels, u, v));
                     }
                 }
             }
@@ -551,6 +550,88 @@ fn project_lane(s: f32, t: f32, q: f32) -> (f32, f32) {
     let v = if divide { qt } else { t };
     let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
     (fin(u), fin(v))
+}
+
+/// Pass 2 of the power-of-two repeat bilinear lookup, eight lanes at a time with AVX2
+/// where the CPU has it: wrap by mask, gather the four texels channel by channel, and
+/// blend in exactly [`Grid::blend`]'s order (separate multiplies and adds, no FMA), so
+/// every value is bit for bit the scalar one. Returns how many lanes it did (a multiple
+/// of 8; 0 without AVX2); the caller does the rest.
+#[inline]
+fn blend_lanes_simd<const N: usize>(
+    texels: &[[f32; 4]],
+    g: Grid,
+    mask: (i32, i32),
+    ij: &[[i32; N]; 2],
+    a: &[[f32; N]; 2],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let (w, h) = (g.w as usize, g.h as usize);
+        // The masks keep every index below w * h; the gathers rely on it.
+        let sized = texels.len() >= w * h
+            && mask.0 as usize + 1 == w
+            && mask.1 as usize + 1 == h
+            && texels.len() < (i32::MAX as usize) / 4;
+        if sized && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present (checked above), and every gathered index is
+            // `(j & my) * w + (i & mx) < w * h <= texels.len()` texels (checked above).
+            return unsafe { blend_lanes_avx2(texels, w, mask, ij, a, n.min(N), out) };
+        }
+    }
+    let _ = (texels, g, mask, ij, a, n, out);
+    0
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn blend_lanes_avx2<const N: usize>(
+    texels: &[[f32; 4]],
+    w: usize,
+    mask: (i32, i32),
+    ij: &[[i32; N]; 2],
+    a: &[[f32; N]; 2],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) -> usize {
+    use std::arch::x86_64::*;
+    let base = texels.as_ptr() as *const f32;
+    let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
+    let one_i = _mm256_set1_epi32(1);
+    let one = _mm256_set1_ps(1.0);
+    let w4 = _mm256_set1_epi32(w as i32 * 4);
+    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    let mut i = 0;
+    while i + 8 <= n {
+        let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
+        let yi = _mm256_loadu_si256(ij[1].as_ptr().add(i) as *const __m256i);
+        let ax = _mm256_loadu_ps(a[0].as_ptr().add(i));
+        let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
+        let bx = _mm256_sub_ps(one, ax);
+        let by = _mm256_sub_ps(one, ay);
+        // Float offsets (4 per texel) of the columns and rows.
+        let c0 = _mm256_slli_epi32(_mm256_and_si256(xi, mx), 2);
+        let c1 = _mm256_slli_epi32(_mm256_and_si256(_mm256_add_epi32(xi, one_i), mx), 2);
+        let r0 = _mm256_mullo_epi32(_mm256_and_si256(yi, my), w4);
+        let r1 = _mm256_mullo_epi32(_mm256_and_si256(_mm256_add_epi32(yi, one_i), my), w4);
+        let (k00, k10) = (_mm256_add_epi32(r0, c0), _mm256_add_epi32(r0, c1));
+        let (k01, k11) = (_mm256_add_epi32(r1, c0), _mm256_add_epi32(r1, c1));
+        for (c, &dst) in outs.iter().enumerate() {
+            let p = base.add(c);
+            let t00 = _mm256_i32gather_ps::<4>(p, k00);
+            let t10 = _mm256_i32gather_ps::<4>(p, k10);
+            let t01 = _mm256_i32gather_ps::<4>(p, k01);
+            let t11 = _mm256_i32gather_ps::<4>(p, k11);
+            let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
+            let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
+            let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
+            _mm256_storeu_ps(dst.add(i), v);
+        }
+        i += 8;
+    }
+    i
 }
 
 /// 1.5 * 2^23: adding it to |x| < 2^22 rounds x to an integer held in the low mantissa bits.
