@@ -479,7 +479,8 @@ fn compile_stages(c: &mut Criterion) {
     g.finish();
 }
 
-/// `STAGES_PROFILE=SHADER:ENGINE[:REPS]` (engine vm or native): run only that engine on
+/// `STAGES_PROFILE=SHADER:ENGINE[:REPS]` (engine vm, native, or schedule: the compiler's
+/// scheduler on the shader's stages): run only that engine on
 /// `FRAGMENTS` fragments REPS times (default 10) inside [`profile_run`], for callgrind
 /// (`valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*profile_run*'`).
 fn profile(spec: &str) {
@@ -493,6 +494,16 @@ fn profile(spec: &str) {
     let native = Native::of(name, &program);
     let mut out = vec![[0.0f32; 4]; FRAGMENTS];
     let mut scratch = vm.scratch(&Procedural);
+    if engine == "schedule" {
+        let scalar = lower(&program).unwrap_or_else(|e| panic!("{e}")).0;
+        let machine = Machine::default();
+        profile_run(reps, &mut || {
+            for s in &scalar.stages {
+                black_box(schedule(s, &machine).is_ok());
+            }
+        });
+        return;
+    }
     if engine == "isa" {
         compare_isas(&vm, &native, reps);
         return;
