@@ -326,3 +326,76 @@ fn a_single_stage_chain_without_expand_takes_more_passes_or_refuses() {
         }
     }
 }
+
+/// A random stack program from a list of choices, always keeping the stack valid.
+fn random_program(choices: &[(u8, u8)]) -> String {
+    let mut s = String::from("shader r\n");
+    let mut depth = 0usize;
+    for &(c, arg) in choices {
+        let leaf = match arg % 6 {
+            0 => format!("texture t{} {}", arg % 4, arg % 3),
+            1 => format!("lighting {}", arg % 2),
+            2 => format!("constant1 {}", (arg as f32 / 255.0 * 2.0 - 1.0)),
+            3 => "color".to_string(),
+            4 => format!("texture t{} 0", arg % 5),
+            _ => format!("texture t{} 1", arg % 3),
+        };
+        let op = match c % 9 {
+            0 | 1 => None,
+            2 => Some(("add", 2)),
+            3 => Some(("sub", 2)),
+            4 => Some(("modulate", 2)),
+            5 => Some(("mad", 3)),
+            6 => Some(("lerp", 3)),
+            7 => Some(("negate", 1)),
+            _ => Some(("complement", 1)),
+        };
+        match op {
+            Some((name, n)) if depth >= n => {
+                s += &format!("  shift {}\n  {name}\n", (arg % 5) as i32 - 1);
+                depth -= n - 1;
+            }
+            _ if depth < 6 => {
+                s += &format!("  {leaf}\n");
+                depth += 1;
+            }
+            _ => {}
+        }
+    }
+    if depth == 0 {
+        s += "  color\n";
+        depth = 1;
+    }
+    for _ in 1..depth {
+        s += "  shift 0\n  add\n";
+    }
+    s + "end\n"
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+    /// Whatever random combiner-only program plans on the float target runs bit for bit
+    /// as the naive interpreter; the 8-bit plan never panics and stays in [0, 1].
+    #[test]
+    fn random_plans_match_highp(
+        choices in proptest::collection::vec((0u8..255, 0u8..255), 1..24),
+        seed in 1u64..u64::MAX,
+    ) {
+        let src = random_program(&choices);
+        let program = front::parse(&src, &Limits::default()).expect("generated program parses").0;
+        let assume = Assumptions { signed_textures: vec!["t1".into(), "t3".into()] };
+        let mut rng = Rng(seed);
+        if let Ok(plan) = multipass::plan_program(&program, &Target::multitexture_float(), &assume) {
+            for _ in 0..16 {
+                let inp = inputs(&program, &assume.signed_textures, &mut rng);
+                let want = texshade_vm::run(&program, &inp).expect("runs");
+                proptest::prop_assert_eq!(want.to_bits(), exec::run(&plan, &inp).to_bits(), "{}", src);
+            }
+        }
+        if let Ok(plan) = multipass::plan_program(&program, &Target::multitexture_1999(), &assume) {
+            let inp = inputs(&program, &assume.signed_textures, &mut rng);
+            let got = exec::run(&plan, &inp);
+            proptest::prop_assert!(got.0.iter().all(|c| (0.0..=1.0).contains(c)));
+        }
+    }
+}

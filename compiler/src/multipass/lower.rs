@@ -69,7 +69,7 @@ struct Lower<'a> {
 }
 
 /// DAGs beyond this many nodes are refused rather than risk deep recursion.
-const MAX_NODES: usize = 4096;
+const MAX_NODES: usize = 2048;
 
 /// Partition the optimised `dag` into passes of `target`.
 pub fn plan(dag: &Dag, target: &Target, assume: &Assumptions) -> Result<Plan, Refusal> {
@@ -394,6 +394,9 @@ impl Lower<'_> {
                 .max()
                 .map(|t| t.4);
             let Some(i) = biggest else {
+                if op == Op::Mad {
+                    return self.split_mad(shift, args, &exprs);
+                }
                 return refuse(format!(
                     "`{}` of {} pass results does not fit one pass of target `{}` \
                      ({} texture units, {} combiner stages)",
@@ -406,6 +409,45 @@ impl Lower<'_> {
             };
             locs[i] = self.materialise(exprs[i].clone(), args[i])?;
         }
+    }
+
+    /// `mad` of three buffers: the product in a pass of its own (exact: a*b is in
+    /// [-1, 1], so storing it unclamped-equal on float, and the add rounds as mad's does),
+    /// then the add.
+    fn split_mad(&mut self, shift: Shift, args: &[NodeId], e: &[Expr]) -> Result<Loc, Refusal> {
+        let m = self.stage(
+            CombinerOp::Modulate,
+            Shift::ZERO,
+            vec![(Map::Identity, e[0].clone()), (Map::Identity, e[1].clone())],
+        );
+        if !m.fits(self.target) {
+            return refuse(format!(
+                "`mad` of 3 pass results does not fit target `{}`",
+                self.target.name
+            ));
+        }
+        let biased =
+            self.unorm() && !(self.unsigned[args[0].index()] && self.unsigned[args[1].index()]);
+        let dest = self.new_buf();
+        self.passes.push(Pass {
+            expr: m,
+            blend: None,
+            dest,
+            biased,
+        });
+        let m = self.read(Loc::Buf { buf: dest, biased })?;
+        let sum = self.stage(
+            CombinerOp::Add,
+            shift,
+            vec![(Map::Identity, m), (Map::Identity, e[2].clone())],
+        );
+        if !sum.fits(self.target) {
+            return refuse(format!(
+                "`mad` of 3 pass results does not fit target `{}`",
+                self.target.name
+            ));
+        }
+        Ok(Loc::Frag(sum))
     }
 
     /// `add` / `modulate` at shift 0 as a blend of one operand's pass into the other's

@@ -208,11 +208,7 @@ impl Target {
     /// Read a description; left-out fields come from the embedded 1999 target.
     pub fn from_toml(text: &str) -> Result<Target, TargetError> {
         let raw = parse_raw(text)?;
-        let base = if std::ptr::eq(text, DEFAULT_TOML) {
-            RawTarget::default()
-        } else {
-            parse_raw(DEFAULT_TOML)?
-        };
+        let base = parse_raw(DEFAULT_TOML)?;
         let t = Target {
             name: raw.name.or(base.name).ok_or(TargetError::Missing("name"))?,
             texture_units: ranged(
