@@ -312,17 +312,38 @@ fn every_pass_fits_and_reads_only_written_buffers() {
 }
 
 #[test]
-fn a_single_stage_chain_without_expand_takes_more_passes_or_refuses() {
-    let narrow = Target::from_toml("combiner_stages = 1\nexpand_mapping = false").unwrap();
-    for name in SHADERS {
+fn targets_without_expand_plan_within_the_error_bound_or_refuse() {
+    for (narrow, name) in [
+        (
+            "combiner_stages = 1\nexpand_mapping = false",
+            "one stage, no expand",
+        ),
+        ("expand_mapping = false", "no expand"),
+    ]
+    .map(|(t, n)| (Target::from_toml(t).unwrap(), n))
+    .iter()
+    .flat_map(|(t, n)| SHADERS.map(|s| (t.clone(), (*n, s))))
+    {
+        let (label, name) = name;
         let program = load(name);
         let assume = Assumptions {
             signed_textures: signed_for(name),
         };
         // Never a panic: a plan that fits, or a reason.
         match multipass::plan_program(&program, &narrow, &assume) {
-            Ok(plan) => assert!(plan.passes.iter().all(|p| p.expr.fits(&narrow))),
-            Err(e) => assert!(!e.reason.is_empty()),
+            Ok(plan) => {
+                assert!(plan.passes.iter().all(|p| p.expr.fits(&narrow)));
+                let err = max_error(&program, &plan, &assume.signed_textures, 500);
+                println!(
+                    "{label}: {name}: {} passes, 8-bit error {err:.6}",
+                    plan.passes.len()
+                );
+                assert!(err <= error_bound(&plan), "{name}: {err}");
+            }
+            Err(e) => {
+                println!("{label}: {name}: refused: {}", e.reason);
+                assert!(!e.reason.is_empty())
+            }
         }
     }
 }

@@ -175,8 +175,11 @@ impl Lower<'_> {
     }
 
     /// A combiner stage under `shift`, split into a chain of stages when the shift is
-    /// beyond one stage's scale (exact: clamp(clamp(x * 2^a) * 2^b) = clamp(x * 2^(a+b))
-    /// for a, b of one sign, and scaling by a power of two is exact in f32).
+    /// beyond one stage's scale: clamp(clamp(x * 2^a) * 2^b) = clamp(x * 2^(a+b)) for a,
+    /// b of one sign. Scaling up by a power of two is exact in f32 (op results here are
+    /// far from overflow), so positive splits are bit-exact; a negative shift beyond
+    /// `min_shift` halves in steps, which can round a subnormal result twice (the only
+    /// place a float plan may differ from highp, by one subnormal ulp).
     fn stage(&self, op: CombinerOp, shift: Shift, args: Vec<(Map, Expr)>) -> Expr {
         let s = shift.get();
         let first = s.clamp(self.target.min_shift, self.target.max_shift);

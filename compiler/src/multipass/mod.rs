@@ -16,7 +16,9 @@
 //! * A buffer is written before any pass reads it; a blend only targets a buffer whose
 //!   value no other pass reads; on `unorm8`, blends only combine unsigned values.
 //! * On `float32` the plan's result equals the naive interpreter bit for bit (every stage
-//!   is one vm op, split shifts and split `mad` are exact; see [`lower`]).
+//!   is one vm op, f32 buffers store exactly, split `mad` and split positive shifts are
+//!   exact), except that a shift below the target's `min_shift` is applied in steps and
+//!   may round a subnormal result twice (see [`lower`]).
 
 pub mod exec;
 pub mod lower;
