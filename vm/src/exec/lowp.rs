@@ -72,7 +72,8 @@
 //! Wall clock, `texshade bench tests/shaders/fig2.tsh --engines vm,lowp --fragments
 //! 1048576 --threads 1`, 16 runs on the shared 2-core machine (load average 4.8): highp
 //! 83 Mfragments/s median (best 93), lowp 104 (best 115), lowp/vm 1.28x median per run
-//! (0.8x-2.1x: the machine is noisy). With constant inputs (`tests/lowp.rs`, best of 16
+//! (0.8x-2.1x: the machine is noisy); at `--fragments 8388608`, 8 runs (load 4.4), 1.35x
+//! median (highp 89, lowp 124 Mfragments/s median). With constant inputs (`tests/lowp.rs`, best of 16
 //! interleaved runs) highp 5.7 ns/fragment, lowp 3.4 (1.67x).
 //!
 //! The engine part is half the VM's; what is left is dominated by the f32 procedural
