@@ -420,3 +420,22 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn long_chains_plan_without_overflowing_a_test_thread() {
+    let mut src = String::from("shader s\n texture a 0\n");
+    for i in 0..1200 {
+        src += if i % 2 == 0 {
+            " texture b 1\n add\n"
+        } else {
+            " color\n modulate\n"
+        };
+    }
+    src += "end\n";
+    for target in [Target::multitexture_1999(), Target::multitexture_float()] {
+        match plan_src(&src, &target) {
+            Ok(plan) => assert!(plan.passes.len() >= 600),
+            Err(e) => assert!(e.contains("DAG nodes"), "{e}"),
+        }
+    }
+}

@@ -141,6 +141,15 @@ pub fn plan(dag: &Dag, target: &Target, assume: &Assumptions) -> Result<Plan, Re
         passes: Vec::new(),
         next_buf: 0,
     };
+    // Lower in post-order (operands heaviest first) so that `lower` finds its operands
+    // memoised and never recurses deeply, however long the chain.
+    let order = l.post_order(root);
+    for &id in &order {
+        l.check_op(id)?;
+    }
+    for id in order {
+        l.lower(id)?;
+    }
     let loc = l.lower(root)?;
     let output = match loc {
         Loc::Buf { buf, biased: false } => buf,
@@ -165,6 +174,28 @@ pub fn plan(dag: &Dag, target: &Target, assume: &Assumptions) -> Result<Plan, Re
 }
 
 impl Lower<'_> {
+    /// The nodes under `root` in the order `lower` would first reach them.
+    fn post_order(&self, root: NodeId) -> Vec<NodeId> {
+        let mut seen = vec![false; self.stage.len()];
+        let mut order = Vec::new();
+        let mut stack = vec![(root, false)];
+        while let Some((id, expanded)) = stack.pop() {
+            if expanded {
+                order.push(id);
+                continue;
+            }
+            if std::mem::replace(&mut seen[id.index()], true) {
+                continue;
+            }
+            stack.push((id, true));
+            let mut args: Vec<NodeId> = self.stage.node(id).operands().to_vec();
+            // Stable sort: ties keep operand order, as in `lower`.
+            args.sort_by_key(|a| Reverse(self.weight[a.index()]));
+            stack.extend(args.into_iter().rev().map(|a| (a, false)));
+        }
+        order
+    }
+
     fn new_buf(&mut self) -> BufId {
         self.next_buf += 1;
         self.next_buf - 1
@@ -252,30 +283,22 @@ impl Lower<'_> {
         Ok(Loc::Buf { buf: dest, biased })
     }
 
-    fn lower(&mut self, id: NodeId) -> Result<Loc, Refusal> {
-        if let Some(loc) = self.memo.get(&id) {
-            return Ok(loc.clone());
-        }
-        let loc = match *self.stage.node(id) {
-            Node::Input { depth: true, .. } => {
-                return refuse(
-                    "depth comparison (shadow-map test) is not a combiner operation".into(),
-                )
-            }
-            Node::Input {
-                coords: Some(CoordSource::Stage { .. }),
-                ..
-            } => return refuse("texgen (dependent texture lookup) needs pixel textures".into()),
-            Node::Input { input, .. } => Loc::Frag(Expr::Leaf(Leaf::Input(input))),
-            Node::Const(bits) => Loc::Frag(Expr::Leaf(Leaf::Const(bits))),
-            Node::Param(p) => Loc::Frag(Expr::Leaf(Leaf::Param(p))),
+    /// Refuse an op the combiners cannot do, naming it.
+    fn check_op(&self, id: NodeId) -> Result<(), Refusal> {
+        match *self.stage.node(id) {
             Node::Swizzle { .. } => {
-                return refuse("`swizzle` is not a combiner operation of this target".into())
+                return refuse(format!(
+                    "`swizzle` is not a combiner operation of target `{}`",
+                    self.target.name
+                ))
             }
             Node::Mask { .. } => {
-                return refuse("`mask` is not a combiner operation of this target".into())
+                return refuse(format!(
+                    "`mask` is not a combiner operation of target `{}`",
+                    self.target.name
+                ))
             }
-            Node::Op { op, shift, args } => {
+            Node::Op { op, args, .. } => {
                 if let (Op::Cmp(_), true) = (op, self.stage.node(args[0]).is_depth()) {
                     return refuse(format!(
                         "depth comparison `{}` (a shadow-map test) is not a combiner \
@@ -307,6 +330,35 @@ impl Lower<'_> {
                             .join(", ")
                     ));
                 }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn lower(&mut self, id: NodeId) -> Result<Loc, Refusal> {
+        if let Some(loc) = self.memo.get(&id) {
+            return Ok(loc.clone());
+        }
+        let loc = match *self.stage.node(id) {
+            Node::Input { depth: true, .. } => {
+                return refuse(
+                    "depth comparison (shadow-map test) is not a combiner operation".into(),
+                )
+            }
+            Node::Input {
+                coords: Some(CoordSource::Stage { .. }),
+                ..
+            } => return refuse("texgen (dependent texture lookup) needs pixel textures".into()),
+            Node::Input { input, .. } => Loc::Frag(Expr::Leaf(Leaf::Input(input))),
+            Node::Const(bits) => Loc::Frag(Expr::Leaf(Leaf::Const(bits))),
+            Node::Param(p) => Loc::Frag(Expr::Leaf(Leaf::Param(p))),
+            Node::Swizzle { .. } | Node::Mask { .. } => {
+                self.check_op(id)?;
+                return refuse("unreachable: check_op refuses swizzles and masks".into());
+            }
+            Node::Op { op, shift, args } => {
+                self.check_op(id)?;
                 let args = &args[..op.arity()];
                 let mut order: Vec<usize> = (0..args.len()).collect();
                 order.sort_by_key(|&i| Reverse(self.weight[args[i].index()]));
