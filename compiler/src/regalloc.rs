@@ -213,11 +213,17 @@ pub fn allocate(
     })
 }
 
-/// Per row of the II circle, per bank: values live, distinct values read, writes.
+/// Per row of the II circle, per bank: values live, distinct values read, writes; and per
+/// bank a histogram of the rows' live counts with its top level, so that a bank's score
+/// (peak, rows at the peak) is known without a pass over the rows.
 struct Pressure {
     live: Vec<Vec<u32>>,
     reads: Vec<Vec<u32>>,
     writes: Vec<Vec<u32>>,
+    /// hist[b][x]: rows of bank `b` with `x` values live.
+    hist: Vec<Vec<u32>>,
+    /// top[b]: bank `b`'s peak (the highest non-empty level of `hist[b]`).
+    top: Vec<u32>,
 }
 
 /// What one value uses: its land row, its read rows (distinct), its live rows.
@@ -274,8 +280,26 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> Vec<Footprint> {
 }
 
 impl Pressure {
+    fn new(rows: usize, banks: usize, levels: usize) -> Pressure {
+        let mut hist = vec![vec![0; levels + 2]; banks];
+        hist.iter_mut().for_each(|h| h[0] = rows as u32);
+        Pressure {
+            live: vec![vec![0; banks]; rows],
+            reads: vec![vec![0; banks]; rows],
+            writes: vec![vec![0; banks]; rows],
+            hist,
+            top: vec![0; banks],
+        }
+    }
+
     fn peak(&self, b: usize) -> u32 {
-        self.live.iter().map(|r| r[b]).max().unwrap_or(0)
+        self.top[b]
+    }
+
+    /// Bank `b`'s (peak, rows at the peak).
+    fn score(&self, b: usize) -> (u32, usize) {
+        let t = self.top[b];
+        (t, self.hist[b][t as usize] as usize)
     }
 
     /// True when value `f`, held in bank `b`, is live in one of `b`'s peak rows.
@@ -292,7 +316,23 @@ impl Pressure {
                 *x -= 1
             }
         };
-        f.live.iter().for_each(|&r| d(&mut self.live[r][b]));
+        for &r in &f.live {
+            let x = &mut self.live[r][b];
+            let h = &mut self.hist[b];
+            h[*x as usize] -= 1;
+            d(x);
+            let nx = *x as usize;
+            if nx >= h.len() {
+                h.resize(nx + 2, 0);
+            }
+            h[nx] += 1;
+            if *x > self.top[b] {
+                self.top[b] = *x;
+            }
+        }
+        while self.top[b] > 0 && self.hist[b][self.top[b] as usize] == 0 {
+            self.top[b] -= 1;
+        }
         f.reads.iter().for_each(|&r| d(&mut self.reads[r][b]));
         if let Some(r) = f.write {
             d(&mut self.writes[r][b]);
@@ -300,19 +340,57 @@ impl Pressure {
     }
 }
 
-/// Bank `b`'s (peak, rows at the peak) if the values marked in `minus` left it and those
-/// in `plus` joined it (membership per row of the II circle).
-fn score_with(p: &Pressure, b: usize, minus: &[bool], plus: &[bool]) -> (u32, usize) {
-    let mut best = (0u32, 0usize);
-    for (r, row) in p.live.iter().enumerate() {
-        let x = row[b] + u32::from(plus[r]) - u32::from(minus[r]);
-        if x > best.0 {
-            best = (x, 1);
-        } else if x == best.0 {
-            best.1 += 1;
+/// Bank `b`'s (peak, rows at the peak) if the value whose distinct live rows are `minus`
+/// (membership `in_minus`) left it and the one with rows `plus` (membership `in_plus`)
+/// joined it. Only the rows of the two values move, each by one level, so the new peak is
+/// within one of the old and only three levels need counting.
+fn score_with(
+    p: &Pressure,
+    b: usize,
+    minus: (&[usize], &[bool]),
+    plus: (&[usize], &[bool]),
+) -> (u32, usize) {
+    let top = p.top[b] as i64;
+    let h = &p.hist[b];
+    let level = |x: i64| -> i64 {
+        if x < 0 || x as usize >= h.len() {
+            0
+        } else {
+            i64::from(h[x as usize])
+        }
+    };
+    // Counts at top + 1, top, top - 1 after the move.
+    let mut c = [0i64, level(top), level(top - 1)];
+    let mut shift = |from: i64, to: i64| {
+        for (k, lv) in [(0usize, top + 1), (1, top), (2, top - 1)] {
+            if from == lv {
+                c[k] -= 1;
+            }
+            if to == lv {
+                c[k] += 1;
+            }
+        }
+    };
+    for &r in plus.0 {
+        if !minus.1[r] {
+            let x = i64::from(p.live[r][b]);
+            shift(x, x + 1);
         }
     }
-    best
+    for &r in minus.0 {
+        if !plus.1[r] {
+            let x = i64::from(p.live[r][b]);
+            shift(x, x - 1);
+        }
+    }
+    let got = if c[0] > 0 {
+        ((top + 1) as u32, c[0] as usize)
+    } else if c[1] > 0 || top == 0 {
+        (top as u32, c[1] as usize)
+    } else {
+        ((top - 1) as u32, c[2] as usize)
+    };
+    got
 }
 
 /// Lexicographic sum of two banks' scores (lower is better).
@@ -341,11 +419,7 @@ pub fn rebalance(
     let rows = ii as usize;
     let banks = machine.register_banks as usize;
     let prints = footprints(stage, timing, ii);
-    let mut p = Pressure {
-        live: vec![vec![0; banks]; rows],
-        reads: vec![vec![0; banks]; rows],
-        writes: vec![vec![0; banks]; rows],
-    };
+    let mut p = Pressure::new(rows, banks, prints.len());
     let member: Vec<Vec<bool>> = prints
         .iter()
         .map(|f| {
@@ -354,7 +428,13 @@ pub fn rebalance(
             m
         })
         .collect();
+    // Each value's distinct live rows.
+    let distinct: Vec<Vec<usize>> = member
+        .iter()
+        .map(|m| (0..rows).filter(|&r| m[r]).collect())
+        .collect();
     let none = vec![false; rows];
+    let nothing: (&[usize], &[bool]) = (&[], &none);
     let mut bank: Vec<usize> = prints.iter().map(|f| timing.bank[&f.v] as usize).collect();
     for (f, &b) in prints.iter().zip(&bank) {
         p.apply(f, b, true);
@@ -369,15 +449,15 @@ pub fn rebalance(
             if !p.touches_peak(f, from) {
                 continue;
             }
-            let before_from = score_with(&p, from, &none, &none);
-            let after_from = score_with(&p, from, &member[k], &none);
+            let mine = (&distinct[k][..], &member[k][..]);
+            let before_from = p.score(from);
+            let after_from = score_with(&p, from, mine, nothing);
             for to in 0..banks {
                 if to == from {
                     continue;
                 }
-                let after_to = score_with(&p, to, &none, &member[k]);
-                let gain = total(before_from, score_with(&p, to, &none, &none))
-                    > total(after_from, after_to);
+                let after_to = score_with(&p, to, nothing, mine);
+                let gain = total(before_from, p.score(to)) > total(after_from, after_to);
                 if !gain {
                     continue;
                 }
@@ -400,7 +480,7 @@ pub fn rebalance(
             }
         }
         if !improved {
-            improved = swap_pass(machine, &prints, &member, &mut bank, &mut p);
+            improved = swap_pass(machine, &prints, &member, &distinct, &mut bank, &mut p);
         }
         if !improved {
             break;
@@ -418,6 +498,7 @@ fn swap_pass(
     machine: &Machine,
     prints: &[Footprint],
     member: &[Vec<bool>],
+    distinct: &[Vec<usize>],
     bank: &mut [usize],
     p: &mut Pressure,
 ) -> bool {
@@ -430,7 +511,6 @@ fn swap_pass(
                 p.writes[r][to] + 1 - u32::from(g.write == Some(r)) <= machine.write_ports
             })
     };
-    let none = vec![false; member.first().map_or(0, |m| m.len())];
     let mut swapped = false;
     for i in 0..prints.len() {
         // A swap lowers the scores only if one of the two values is live at its bank's
@@ -443,12 +523,11 @@ fn swap_pass(
             if a == b {
                 continue;
             }
-            let before = total(
-                score_with(p, a, &none, &none),
-                score_with(p, b, &none, &none),
-            );
-            let sa = score_with(p, a, &member[i], &member[j]);
-            let sb = score_with(p, b, &member[j], &member[i]);
+            let before = total(p.score(a), p.score(b));
+            let vi = (&distinct[i][..], &member[i][..]);
+            let vj = (&distinct[j][..], &member[j][..]);
+            let sa = score_with(p, a, vi, vj);
+            let sb = score_with(p, b, vj, vi);
             if total(sa, sb) >= before
                 || sa.0 > machine.registers_per_bank
                 || sb.0 > machine.registers_per_bank
