@@ -284,7 +284,7 @@ impl Pressure {
         let mut hist = vec![vec![0; levels + 2]; banks];
         hist.iter_mut().for_each(|h| h[0] = rows as u32);
         Pressure {
-            live: vec![vec![0; banks]; rows],
+            live: vec![vec![0; rows]; banks],
             reads: vec![vec![0; banks]; rows],
             writes: vec![vec![0; banks]; rows],
             hist,
@@ -305,7 +305,7 @@ impl Pressure {
     /// True when value `f`, held in bank `b`, is live in one of `b`'s peak rows.
     fn touches_peak(&self, f: &Footprint, b: usize) -> bool {
         let pk = self.peak(b);
-        f.live.iter().any(|&r| self.live[r][b] == pk)
+        f.live.iter().any(|&r| self.live[b][r] == pk)
     }
 
     fn apply(&mut self, f: &Footprint, b: usize, add: bool) {
@@ -317,7 +317,7 @@ impl Pressure {
             }
         };
         for &r in &f.live {
-            let x = &mut self.live[r][b];
+            let x = &mut self.live[b][r];
             let h = &mut self.hist[b];
             h[*x as usize] -= 1;
             d(x);
@@ -350,47 +350,45 @@ fn score_with(
     minus: (&[usize], &[bool]),
     plus: (&[usize], &[bool]),
 ) -> (u32, usize) {
-    let top = p.top[b] as i64;
+    let top = p.top[b];
     let h = &p.hist[b];
-    let level = |x: i64| -> i64 {
-        if x < 0 || x as usize >= h.len() {
-            0
-        } else {
-            i64::from(h[x as usize])
-        }
-    };
-    // Counts at top + 1, top, top - 1 after the move.
-    let mut c = [0i64, level(top), level(top - 1)];
-    let mut shift = |from: i64, to: i64| {
-        for (k, lv) in [(0usize, top + 1), (1, top), (2, top - 1)] {
-            if from == lv {
-                c[k] -= 1;
-            }
-            if to == lv {
-                c[k] += 1;
-            }
-        }
-    };
+    let lv = &p.live[b];
+    let level = |x: u32| h.get(x as usize).map_or(0, |&n| i64::from(n));
+    // Counts at top + 1, top, top - 1 after the move (a row moves by one level).
+    let (mut c0, mut c1) = (0i64, level(top));
+    let mut c2 = if top > 0 { level(top - 1) } else { 0 };
     for &r in plus.0 {
         if !minus.1[r] {
-            let x = i64::from(p.live[r][b]);
-            shift(x, x + 1);
+            let x = lv[r];
+            if x == top {
+                c0 += 1;
+                c1 -= 1;
+            } else if x + 1 == top {
+                c1 += 1;
+                c2 -= 1;
+            } else if x + 2 == top {
+                c2 += 1;
+            }
         }
     }
     for &r in minus.0 {
         if !plus.1[r] {
-            let x = i64::from(p.live[r][b]);
-            shift(x, x - 1);
+            let x = lv[r];
+            if x == top {
+                c1 -= 1;
+                c2 += 1;
+            } else if x + 1 == top {
+                c2 -= 1;
+            }
         }
     }
-    let got = if c[0] > 0 {
-        ((top + 1) as u32, c[0] as usize)
-    } else if c[1] > 0 || top == 0 {
-        (top as u32, c[1] as usize)
+    if c0 > 0 {
+        (top + 1, c0 as usize)
+    } else if c1 > 0 || top == 0 {
+        (top, c1 as usize)
     } else {
-        ((top - 1) as u32, c[2] as usize)
-    };
-    got
+        (top - 1, c2 as usize)
+    }
 }
 
 /// Lexicographic sum of two banks' scores (lower is better).
