@@ -525,6 +525,20 @@ fn swap_pass(
             let vi = (&distinct[i][..], &member[i][..]);
             let vj = (&distinct[j][..], &member[j][..]);
             let sa = score_with(p, a, vi, vj);
+            if sa.0 > machine.registers_per_bank {
+                continue;
+            }
+            // A floor for bank b's score: its peak rows that `j` does not hold cannot go
+            // down, and some row is always at the peak. No swap is missed by skipping
+            // when even the floor gains nothing.
+            let floor_b = if p.touches_peak(&prints[j], b) {
+                (p.peak(b) - 1, 1)
+            } else {
+                p.score(b)
+            };
+            if total(sa, floor_b) >= before {
+                continue;
+            }
             let sb = score_with(p, b, vj, vi);
             if total(sa, sb) >= before
                 || sa.0 > machine.registers_per_bank
