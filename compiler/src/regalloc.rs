@@ -391,6 +391,21 @@ fn score_with(
     }
 }
 
+/// A lower bound on bank `b`'s score when the value with distinct live rows `rows` leaves
+/// it and any other joins: the peak rows it does not hold cannot go down, and some row is
+/// always at the peak.
+fn floor(p: &Pressure, b: usize, rows: &[usize]) -> (u32, usize) {
+    let (pk, at) = p.score(b);
+    let held = rows.iter().filter(|&&r| p.live[b][r] == pk).count();
+    if held == 0 {
+        (pk, at)
+    } else if held >= at {
+        (pk.saturating_sub(1), 1)
+    } else {
+        (pk, at - held)
+    }
+}
+
 /// Lexicographic sum of two banks' scores (lower is better).
 fn total(a: (u32, usize), b: (u32, usize)) -> (u32, usize) {
     (a.0 + b.0, a.1 + b.1)
@@ -516,27 +531,24 @@ fn swap_pass(
         if !p.touches_peak(&prints[i], bank[i]) {
             continue;
         }
+        let mut floor_a = None;
         for j in 0..prints.len() {
             let (a, b) = (bank[i], bank[j]);
             if a == b {
                 continue;
             }
             let before = total(p.score(a), p.score(b));
+            // Floors for the two banks' scores (see `floor`): no swap is missed by
+            // skipping when even the floors gain nothing.
+            let fa = *floor_a.get_or_insert_with(|| floor(p, a, &distinct[i]));
+            let floor_b = floor(p, b, &distinct[j]);
+            if total(fa, floor_b) >= before {
+                continue;
+            }
             let vi = (&distinct[i][..], &member[i][..]);
             let vj = (&distinct[j][..], &member[j][..]);
             let sa = score_with(p, a, vi, vj);
-            if sa.0 > machine.registers_per_bank {
-                continue;
-            }
-            // A floor for bank b's score: its peak rows that `j` does not hold cannot go
-            // down, and some row is always at the peak. No swap is missed by skipping
-            // when even the floor gains nothing.
-            let floor_b = if p.touches_peak(&prints[j], b) {
-                (p.peak(b) - 1, 1)
-            } else {
-                p.score(b)
-            };
-            if total(sa, floor_b) >= before {
+            if sa.0 > machine.registers_per_bank || total(sa, floor_b) >= before {
                 continue;
             }
             let sb = score_with(p, b, vj, vi);
@@ -554,6 +566,7 @@ fn swap_pass(
             p.apply(&prints[j], a, true);
             bank[i] = b;
             bank[j] = a;
+            floor_a = None;
             swapped = true;
             if !p.touches_peak(&prints[i], bank[i]) {
                 break;
