@@ -465,6 +465,11 @@ pub fn rebalance(
             let mine = (&distinct[k][..], &member[k][..]);
             let before_from = p.score(from);
             let after_from = score_with(&p, from, mine, nothing);
+            // Joining a bank never lowers its score, so a move gains only if leaving
+            // lowers this one's.
+            if after_from >= before_from {
+                continue;
+            }
             for to in 0..banks {
                 if to == from {
                     continue;
