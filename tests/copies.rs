@@ -2,54 +2,14 @@
 //! like the naive interpreter: the corpus on machines where bank clashes and long
 //! lifetimes make the scheduler add them.
 
-use std::path::Path;
+mod support;
 
-use texshade::compiler::front;
+use support::{constant_inputs, corpus, Rng};
 use texshade::compiler::machine::Machine;
 use texshade::compiler::sched::COPY;
 use texshade::compiler::{compile, CompileError};
 use texshade::vm::exec::Vm;
-use texshade::vm::{run, ConstantInputs, Limits, Program};
-
-fn corpus() -> Vec<(String, Program)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/shaders");
-    let mut entries: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().collect();
-    entries.sort_by_key(|e| e.path());
-    entries
-        .into_iter()
-        .filter(|e| e.path().extension().is_some_and(|x| x == "tsh"))
-        .map(|e| {
-            let src = std::fs::read_to_string(e.path()).unwrap();
-            let (program, _) = front::parse(&src, &Limits::default()).unwrap();
-            (e.file_name().to_string_lossy().into_owned(), program)
-        })
-        .collect()
-}
-
-/// xorshift, values in [-1.5, 1.5).
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) * 3.0 - 1.5
-    }
-    fn vec4(&mut self) -> [f32; 4] {
-        [self.next(), self.next(), self.next(), self.next()]
-    }
-}
-
-fn inputs(program: &Program, rng: &mut Rng) -> ConstantInputs {
-    ConstantInputs {
-        textures: (0..program.textures.len()).map(|_| rng.vec4()).collect(),
-        coord_sets: (0..16).map(|_| rng.vec4()).collect(),
-        lights: (0..8).map(|_| rng.vec4()).collect(),
-        color: rng.vec4(),
-        params: (0..program.params.len()).map(|_| rng.vec4()).collect(),
-    }
-}
+use texshade::vm::run;
 
 /// Compile the corpus on `machine`, run every compiled shader on the VM against the
 /// interpreter; returns how many schedules contain copies.
@@ -79,7 +39,7 @@ fn check(machine: &Machine) -> usize {
         }
         let vm = Vm::new(&compiled.bytecode);
         for _ in 0..16 {
-            let inp = inputs(&program, &mut rng);
+            let inp = constant_inputs(&program, &mut rng);
             let want = run(&program, &inp).unwrap();
             let mut out = [[0.0f32; 4]; 3];
             vm.run(&inp, 0..3, &mut out);

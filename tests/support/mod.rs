@@ -380,3 +380,34 @@ pub fn corpus() -> Vec<(String, Program)> {
         })
         .collect()
 }
+
+// ---------------------------------------------------------------- constant inputs
+
+/// A small deterministic generator (xorshift) for tests that want reproducible values
+/// without proptest's machinery: values in [-1.5, 1.5), some outside the clamp range.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) * 3.0 - 1.5
+    }
+
+    pub fn vec4(&mut self) -> [f32; 4] {
+        [self.next(), self.next(), self.next(), self.next()]
+    }
+}
+
+/// Inputs that are the same for every fragment, drawn from `rng`: one value per texture,
+/// coordinate set (16), light (8), param and the vertex colour.
+pub fn constant_inputs(program: &Program, rng: &mut Rng) -> texshade::vm::ConstantInputs {
+    texshade::vm::ConstantInputs {
+        textures: (0..program.textures.len()).map(|_| rng.vec4()).collect(),
+        coord_sets: (0..16).map(|_| rng.vec4()).collect(),
+        lights: (0..8).map(|_| rng.vec4()).collect(),
+        color: rng.vec4(),
+        params: (0..program.params.len()).map(|_| rng.vec4()).collect(),
+    }
+}
