@@ -499,14 +499,10 @@ impl LowpVm {
 
     /// Shade `out.len()` fragments starting at fragment 0 over the rayon pool.
     pub fn run_parallel(&self, inputs: &dyn BatchInputs, out: &mut [[f32; 4]]) {
-        use rayon::prelude::*;
-        const CHUNK: usize = BATCH * 16;
-        out.par_chunks_mut(CHUNK).enumerate().for_each_init(
+        super::par_chunks(
+            out,
             || self.scratch(inputs),
-            |scratch, (i, chunk)| {
-                let start = i * CHUNK;
-                self.run_with(scratch, inputs, start..start + chunk.len(), chunk);
-            },
+            |scratch, frags, chunk| self.run_with(scratch, inputs, frags, chunk),
         );
     }
 

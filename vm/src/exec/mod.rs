@@ -353,14 +353,10 @@ impl Vm {
     /// Shade `out.len()` fragments starting at fragment 0, batches spread over the rayon
     /// pool. Results do not depend on the number of threads: each batch is independent.
     pub fn run_parallel(&self, inputs: &dyn BatchInputs, out: &mut [[f32; 4]]) {
-        use rayon::prelude::*;
-        const CHUNK: usize = BATCH * 16;
-        out.par_chunks_mut(CHUNK).enumerate().for_each_init(
+        par_chunks(
+            out,
             || self.scratch(inputs),
-            |scratch, (i, chunk)| {
-                let start = i * CHUNK;
-                self.run_with(scratch, inputs, start..start + chunk.len(), chunk);
-            },
+            |scratch, frags, chunk| self.run_with(scratch, inputs, frags, chunk),
         );
     }
 
@@ -598,6 +594,25 @@ impl BatchInputs for crate::interp::ConstantInputs {
     fn color_q(&self, _frags: Range<usize>, out: &mut lowp::QLanes4) {
         lowp::broadcast_q(self.color, out);
     }
+}
+
+/// The threading policy both engines share: `out` split into chunks of 16 batches over
+/// the rayon pool, each thread with its own scratch. A chunk's fragments are
+/// `start..start + len` whatever thread runs it, so results do not depend on the thread
+/// count.
+pub(crate) fn par_chunks<S>(
+    out: &mut [[f32; 4]],
+    scratch: impl Fn() -> S + Sync + Send,
+    run: impl Fn(&mut S, Range<usize>, &mut [[f32; 4]]) + Sync + Send,
+) {
+    use rayon::prelude::*;
+    const CHUNK: usize = BATCH * 16;
+    out.par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each_init(scratch, |scratch, (i, chunk)| {
+            let start = i * CHUNK;
+            run(scratch, start..start + chunk.len(), chunk);
+        });
 }
 
 /// Every lane of `out` set to `v`.
