@@ -105,6 +105,26 @@ pub enum MachineError {
     },
 }
 
+/// One line naming the machine and its shape, as schedules and reports print it:
+/// `default (4 PEs, 4 slots, 8 banks x 8 registers, 1r/1w ports, bus in 1 out 1)`.
+impl fmt::Display for Machine {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} ({} PEs, {} slots, {} banks x {} registers, {}r/{}w ports, bus in {} out {})",
+            self.name,
+            self.processing_elements,
+            self.issue_slots,
+            self.register_banks,
+            self.registers_per_bank,
+            self.read_ports,
+            self.write_ports,
+            self.input_bus,
+            self.output_bus
+        )
+    }
+}
+
 impl fmt::Display for MachineError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

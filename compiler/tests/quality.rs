@@ -123,18 +123,7 @@ fn held(s: &Schedule) -> String {
 }
 
 fn table(m: &Machine, rows: &[Row]) -> String {
-    let mut out = format!(
-        "machine {} ({} PEs, {} slots, {} banks x {}, {}r/{}w ports, bus {}/{})\n",
-        m.name,
-        m.processing_elements,
-        m.issue_slots,
-        m.register_banks,
-        m.registers_per_bank,
-        m.read_ports,
-        m.write_ports,
-        m.input_bus,
-        m.output_bus
-    );
+    let mut out = format!("machine {m}\n");
     out.push_str(&format!(
         "{:<24} {:>9} {:>9} {:>9}  held by\n",
         "shader", "ii/bound", "len/bound", "live/used"

@@ -77,20 +77,7 @@ impl Schedule {
     fn summary(&self, out: &mut String) {
         let m = &self.machine;
         let ops: usize = self.bundles.iter().map(|b| b.ops.len()).sum();
-        let _ = writeln!(
-            out,
-            "schedule {} on machine {} ({} PEs, {} slots, {} banks x {} registers, {}r/{}w ports, bus in {} out {})",
-            self.stage,
-            m.name,
-            m.processing_elements,
-            m.issue_slots,
-            m.register_banks,
-            m.registers_per_bank,
-            m.read_ports,
-            m.write_ports,
-            m.input_bus,
-            m.output_bus
-        );
+        let _ = writeln!(out, "schedule {} on machine {m}", self.stage);
         let raised = self
             .ii_raised_by
             .map_or(String::new(), |r| format!(", raised by {r}"));
