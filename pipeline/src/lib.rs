@@ -15,6 +15,8 @@
 //!   engine) and on the lowp VM, reading the batch's columns directly.
 //! * [`texture`]: formats, filtering, wrapping, mipmaps, PNG loading, procedurals.
 //! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
+//! * [`reference`]: the exact f64 reference renderer (ray cast, analytic models per
+//!   material) and the error metrics against it.
 //!
 //! # Invariants
 //!
@@ -31,6 +33,7 @@ pub mod framebuffer;
 pub mod mesh;
 pub mod needs;
 pub mod raster;
+pub mod reference;
 pub mod render;
 pub mod scene;
 pub mod texture;

@@ -69,6 +69,7 @@ use texshade_vm::{Limits, ProgramInfo, TextureKind};
 use crate::engine::Binding;
 use crate::mesh::Mesh;
 use crate::needs::{Layout, Needs};
+use crate::reference::MaterialReference;
 use crate::texture::{Filter, Format, Procedural, Texture, Wrap};
 use crate::vertex::{Camera, Component, CoordSet, CoordSource, Light, LightKind, Vector};
 
@@ -232,6 +233,8 @@ pub struct Material {
     pub coords: Vec<CoordSet>,
     /// (tex id, coordinate set, width, height) of the mipmapped textures.
     pub lod_textures: Vec<(usize, u32, u32, u32)>,
+    /// The exact model [`crate::reference`] evaluates for this material.
+    pub reference: MaterialReference,
 }
 
 #[derive(Clone, Debug)]
@@ -751,6 +754,7 @@ fn resolve_material(
         layout,
         coords,
         lod_textures,
+        reference: MaterialReference::default(),
     })
 }
 
