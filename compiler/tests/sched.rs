@@ -208,6 +208,47 @@ fn bounds_follow_the_machine() {
     assert_eq!((b.ii, b.binding), (24, Resource::Slots));
 }
 
+/// Four component chains of `len` mads, `acc_c = acc_c * k + b_c`, all reading one
+/// constant `k` and one component of input 1 (stress-chain's shape).
+fn four_chains(len: u32) -> ScalarStage {
+    let mut s = ScalarStage {
+        name: "four-chains".into(),
+        inputs: vec![tex(0, 0), tex(1, 0)],
+        consts: vec![0.5],
+        ..ScalarStage::default()
+    };
+    let mut acc: Vec<Operand> = (0..4).map(|c| inp(0, c)).collect();
+    for _ in 0..len {
+        for (c, a) in acc.iter_mut().enumerate() {
+            s.nodes.push(node(
+                ScalarOp::Mad,
+                &[*a, Operand::Const(0), inp(1, c as u8)],
+                Some(0),
+            ));
+            *a = Operand::Node(s.nodes.len() as u32 - 1);
+        }
+    }
+    s.results = vec![[Some(acc[0]), Some(acc[1]), Some(acc[2]), Some(acc[3])]];
+    s
+}
+
+#[test]
+fn one_cycle_carries_at_most_three_mads_with_private_operands() {
+    // Each mad reads a private accumulator and a private input component (its readers
+    // form one chain) plus the shared constant: 3 x 2 + 1 reads fit 8 ports, 4 x 2 + 1
+    // do not, so 40 mads need 14 rows (the aggregate count alone gives 12).
+    let b = sched::bounds::compute(&four_chains(10), &Machine::default());
+    let rows = b.parts.iter().find(|p| p.resource == Resource::ReadPorts);
+    assert_eq!(rows.map(|p| p.cycles), Some(14));
+    assert_eq!(b.ii, 16);
+    // Two ports per bank: 7 such mads per cycle, 4 slots bind first.
+    let m = Machine::from_toml("read_ports = 2").unwrap();
+    let b = sched::bounds::compute(&four_chains(10), &m);
+    let rows = b.parts.iter().find(|p| p.resource == Resource::ReadPorts);
+    assert_eq!(rows.map(|p| p.cycles), Some(10));
+    check_stage(&four_chains(10), &Machine::default());
+}
+
 #[test]
 fn synthetic_stages_verify_on_every_machine() {
     let stages = [fig2(), chain(1), chain(12), wide(1), wide(3), wide(6)];

@@ -7,7 +7,8 @@
 //! * slots: `ceil(ops / issue_slots)`;
 //! * read ports, before allocation (any bank): `ceil(reads / (banks x read_ports))`, where
 //!   `reads` is the fewest read events per fragment that the port broadcast allows (see
-//!   [`min_reads`]);
+//!   [`read_facts`]), and at least the rows that the ops reading a preload need when one
+//!   cycle's ports must carry each one's private operands ([`row_bound`]);
 //! * write ports: `ceil((ops + landed input components) / (banks x write_ports))`;
 //! * input bus: `ceil(inputs / input_bus) x PEs` (each PE owns every PEs-th bus cycle);
 //! * output bus: `ceil(results / output_bus) x PEs`.
@@ -21,7 +22,7 @@
 
 use std::collections::BTreeMap;
 
-use super::{ii_step, is_preload, BoundPart, Resource};
+use super::{distinct, ii_step, is_preload, BoundPart, Resource};
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
 
@@ -96,7 +97,8 @@ pub(crate) fn heights(stage: &ScalarStage, machine: &Machine) -> (Vec<u32>, Vec<
 pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
     let pes = machine.processing_elements;
     let ops = stage.nodes.len() as u32;
-    let reads = min_reads(stage, machine);
+    let facts = read_facts(stage, machine);
+    let reads = facts.reads;
     let landed: u32 = input_reads(stage).iter().map(|m| m.count_ones()).sum();
     let inputs = stage.inputs.len() as u32;
     let results = stage.results.len() as u32;
@@ -116,7 +118,9 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
         },
         BoundPart {
             resource: Resource::ReadPorts,
-            cycles: reads.div_ceil(machine.register_banks * machine.read_ports),
+            cycles: reads
+                .div_ceil(machine.register_banks * machine.read_ports)
+                .max(row_bound(stage, machine, &facts.private)),
         },
         BoundPart {
             resource: Resource::WritePorts,
@@ -179,6 +183,16 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
     }
 }
 
+/// What the read-port bounds know about a fragment's reads.
+pub(crate) struct ReadFacts {
+    /// The fewest read events per fragment ([`read_facts`]).
+    pub reads: u32,
+    /// Per-fragment values whose readers all depend on one another (one dependence path
+    /// through every reader), so that no two of its readers ever issue in one cycle and
+    /// each reader pays its own read event for it.
+    pub private: Vec<Operand>,
+}
+
 /// The fewest read events one fragment needs, summed over its values.
 ///
 /// A read event is one register read through a bank port in one cycle; the port
@@ -200,7 +214,10 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
 /// its source in a cycle where a consumer already reads it. Each term is a lower bound on
 /// its own value's events, so the sum is a lower bound on a fragment's read events, and
 /// over many fragments `II x banks x read_ports` must cover them.
-pub(crate) fn min_reads(stage: &ScalarStage, machine: &Machine) -> u32 {
+///
+/// A value whose longest reader chain is all of its readers is *private* to each reader
+/// (listed in [`ReadFacts::private`], used by [`row_bound`]).
+pub(crate) fn read_facts(stage: &ScalarStage, machine: &Machine) -> ReadFacts {
     // readers[v]: ops reading v (each op once), outputs: values read by some transfer.
     let mut readers: BTreeMap<Operand, Vec<usize>> = BTreeMap::new();
     for (i, n) in stage.nodes.iter().enumerate() {
@@ -216,19 +233,26 @@ pub(crate) fn min_reads(stage: &ScalarStage, machine: &Machine) -> u32 {
     }
     let slots = machine.issue_slots.max(1);
     let mut total = 0u32;
+    let mut private = Vec::new();
     let mut chain = vec![0u32; stage.nodes.len()];
     for (&v, list) in &readers {
         let mut need = (list.len() as u32).div_ceil(slots).max(1);
-        if !is_preload(v) && list.len() > 1 {
-            // chain[i]: most readers of v on one dependence path ending at node i.
+        if !is_preload(v) && list.len() == 1 {
+            private.push(v);
+        } else if !is_preload(v) && list.len() > 1 {
+            // chain[i]: most readers of v on one dependence path ending at node i. Nodes
+            // before the first reader have none.
+            let first = list[0];
             let mut longest = 0;
             let mut next = 0;
-            for i in 0..stage.nodes.len() {
+            for i in first..stage.nodes.len() {
                 let n = &stage.nodes[i];
                 let mut c = n.args[..n.op.arity()]
                     .iter()
                     .filter_map(|a| match a {
-                        Operand::Node(j) if (*j as usize) < i => Some(chain[*j as usize]),
+                        Operand::Node(j) if (*j as usize) >= first && (*j as usize) < i => {
+                            Some(chain[*j as usize])
+                        }
                         _ => None,
                     })
                     .max()
@@ -241,10 +265,63 @@ pub(crate) fn min_reads(stage: &ScalarStage, machine: &Machine) -> u32 {
                 longest = longest.max(c);
             }
             need = need.max(longest);
+            if longest as usize == list.len() {
+                private.push(v);
+            }
         }
         total += need;
     }
-    total
+    ReadFacts {
+        reads: total,
+        private,
+    }
+}
+
+/// A bound on II from the read ports of one cycle, for ops that read a preload.
+///
+/// Every op reading a constant or param needs, in its cycle, one read event for each of
+/// its private operands (values of [`ReadFacts::private`]: no other op of its cycle reads
+/// them; other fragments' copies are other values in other registers) and at least one
+/// event for a preload. So a cycle (a row of the modulo table, all fragments together)
+/// holding `k` such ops reads at least the sum of their private counts plus one, which
+/// must fit the `banks x read_ports` ports, and `k <= slots`. With `kmax` the largest `k`
+/// for which even the `k` ops with the fewest private operands fit, the `n` preload
+/// readers of a fragment need at least `ceil(n / kmax)` of the II rows. Copies only add
+/// ops and reads, so the bound holds for every schedule. (Stress-chain: 160 mads, each
+/// with a private accumulator and a private input component read by a chain, 2 x 3 + 1
+/// <= 8 < 2 x 4 + 1, so `kmax = 3` and II >= 54.)
+pub(crate) fn row_bound(stage: &ScalarStage, machine: &Machine, private: &[Operand]) -> u32 {
+    let ports = machine.register_banks * machine.read_ports;
+    let mut costs: Vec<u32> = Vec::new();
+    for n in &stage.nodes {
+        let args = &n.args[..n.op.arity()];
+        if !args.iter().any(|&a| is_preload(a)) {
+            continue;
+        }
+        let own = distinct(args.iter().copied())
+            .into_iter()
+            .filter(|a| private.binary_search(a).is_ok())
+            .count() as u32;
+        costs.push(own);
+    }
+    if costs.is_empty() {
+        return 0;
+    }
+    costs.sort_unstable();
+    let mut kmax = 0u32;
+    let mut used = 1u32;
+    for &c in &costs {
+        if kmax >= machine.issue_slots || used + c > ports {
+            break;
+        }
+        used += c;
+        kmax += 1;
+    }
+    if kmax == 0 {
+        // Not even one fits: placement will say why; no claim here.
+        return 0;
+    }
+    (costs.len() as u32).div_ceil(kmax)
 }
 
 /// Orders of the inputs tried exhaustively by [`slot_bound`] (5! = 120).
