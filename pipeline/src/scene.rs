@@ -154,6 +154,8 @@ struct MaterialDef {
     params: BTreeMap<String, [f32; 4]>,
     #[serde(default)]
     coords: Vec<CoordDef>,
+    /// A separable BRDF material ([`crate::brdf::material`]).
+    brdf: Option<crate::brdf::material::BrdfDef>,
 }
 
 #[derive(Deserialize)]
@@ -235,6 +237,8 @@ pub struct Material {
     pub lod_textures: Vec<(usize, u32, u32, u32)>,
     /// The exact model [`crate::reference`] evaluates for this material.
     pub reference: MaterialReference,
+    /// The fits of a `brdf` material (empty otherwise).
+    pub brdf_fits: Vec<crate::brdf::material::FitSummary>,
 }
 
 #[derive(Clone, Debug)]
@@ -626,6 +630,41 @@ fn resolve_material(
     textures: &BTreeMap<String, Arc<Texture>>,
     lights: usize,
 ) -> Result<Material, SceneError> {
+    if let Some(def) = &m.brdf {
+        if m.shader.is_some()
+            || m.source.is_some()
+            || !m.textures.is_empty()
+            || !m.params.is_empty()
+            || !m.coords.is_empty()
+        {
+            return err(
+                at,
+                "a `brdf` material generates its shader, textures and coords: give none of \
+                 `shader`, `source`, `textures`, `params`, `coords`",
+            );
+        }
+        let built = crate::brdf::material::build(at, def, textures, lights).map_err(SceneError)?;
+        let bindings: BTreeMap<String, String> = built
+            .textures
+            .keys()
+            .map(|k| (k.clone(), k.clone()))
+            .collect();
+        let mut material = bind_material(
+            at,
+            name,
+            &built.text,
+            &format!("{at} (generated)"),
+            &bindings,
+            &BTreeMap::new(),
+            &built.textures,
+            lights,
+        )?;
+        material.coords = built.coords;
+        check_coords(at, &material)?;
+        material.reference = built.reference;
+        material.brdf_fits = built.fits;
+        return Ok(material);
+    }
     let (text, shown) = match (&m.shader, &m.source) {
         (Some(file), None) => {
             let path = dir.join(file);
@@ -645,14 +684,66 @@ fn resolve_material(
             )
         }
     };
+    let mut material = bind_material(
+        at,
+        name,
+        &text,
+        &shown,
+        &m.textures,
+        &m.params,
+        textures,
+        lights,
+    )?;
+    material.coords = m
+        .coords
+        .iter()
+        .enumerate()
+        .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, lights))
+        .collect::<Result<Vec<_>, _>>()?;
+    check_coords(at, &material)?;
+    Ok(material)
+}
+
+/// The shader's coordinate sets all defined.
+fn check_coords(at: &str, m: &Material) -> Result<(), SceneError> {
+    if let Some(&set) = m
+        .needs
+        .coord_sets
+        .iter()
+        .find(|&&s| s as usize >= m.coords.len())
+    {
+        return err(
+            format!("{at}.coords"),
+            format!(
+                "the shader reads coordinate set {set} but only {} are defined",
+                m.coords.len()
+            ),
+        );
+    }
+    Ok(())
+}
+
+/// Parse and check shader `text` and bind its textures (`bindings`: shader name -> key of
+/// `textures`) and params; the coordinate sets are left empty for the caller.
+#[allow(clippy::too_many_arguments)]
+fn bind_material(
+    at: &str,
+    name: &str,
+    text: &str,
+    shown: &str,
+    bindings: &BTreeMap<String, String>,
+    param_values: &BTreeMap<String, [f32; 4]>,
+    textures: &BTreeMap<String, Arc<Texture>>,
+    lights: usize,
+) -> Result<Material, SceneError> {
     let (program, info) =
-        texshade_compiler::front::parse(&text, &Limits::default()).map_err(|diags| {
-            let rendered = texshade_compiler::front::render(&diags, &shown, &text);
+        texshade_compiler::front::parse(text, &Limits::default()).map_err(|diags| {
+            let rendered = texshade_compiler::front::render(&diags, shown, text);
             SceneError(format!("{at}: the shader has errors:\n{rendered}"))
         })?;
     let mut bound = Vec::with_capacity(program.textures.len());
     for (i, tname) in program.textures.iter().enumerate() {
-        let Some(scene_name) = m.textures.get(tname) else {
+        let Some(scene_name) = bindings.get(tname) else {
             return err(
                 format!("{at}.textures"),
                 format!("the shader samples `{tname}` but no texture is bound to it"),
@@ -677,18 +768,14 @@ fn resolve_material(
         }
         bound.push(Arc::clone(tex));
     }
-    if let Some(extra) = m
-        .textures
-        .keys()
-        .find(|k| program.find_texture(k).is_none())
-    {
+    if let Some(extra) = bindings.keys().find(|k| program.find_texture(k).is_none()) {
         return err(
             format!("{at}.textures.{extra}"),
             "the shader samples no texture of that name",
         );
     }
     let mut params = vec![[0.0; 4]; program.params.len()];
-    for (pname, v) in &m.params {
+    for (pname, v) in param_values {
         let Some(id) = program.find_param(pname) else {
             return err(
                 format!("{at}.params.{pname}"),
@@ -697,36 +784,21 @@ fn resolve_material(
         };
         params[id.0 as usize] = finite(&format!("{at}.params.{pname}"), *v)?;
     }
-    if let Some(missing) = program.params.iter().find(|p| !m.params.contains_key(*p)) {
+    if let Some(missing) = program
+        .params
+        .iter()
+        .find(|p| !param_values.contains_key(*p))
+    {
         return err(
             format!("{at}.params"),
             format!("the shader reads `param {missing}` but no value is given"),
         );
     }
-    let coords = m
-        .coords
-        .iter()
-        .enumerate()
-        .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, lights))
-        .collect::<Result<Vec<_>, _>>()?;
     let needs = Needs::of(&program, &info, |t| {
         bound
             .get(t.0 as usize)
             .is_some_and(|x| x.filter == Filter::Trilinear)
     });
-    if let Some(&set) = needs
-        .coord_sets
-        .iter()
-        .find(|&&s| s as usize >= coords.len())
-    {
-        return err(
-            format!("{at}.coords"),
-            format!(
-                "the shader reads coordinate set {set} but only {} are defined",
-                coords.len()
-            ),
-        );
-    }
     if let Some(&l) = needs.lights.iter().find(|&&l| l as usize >= lights) {
         return err(
             at,
@@ -752,9 +824,10 @@ fn resolve_material(
         info,
         needs,
         layout,
-        coords,
+        coords: Vec::new(),
         lod_textures,
         reference: MaterialReference::default(),
+        brdf_fits: Vec::new(),
     })
 }
 

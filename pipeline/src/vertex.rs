@@ -93,6 +93,23 @@ pub enum CoordSource {
     /// The mesh's texture coordinates as `(u, v, 0, 1)`.
     Uv,
     TexGen([Component; 4]),
+    /// The separable-BRDF coordinates of light `light` (section 3.1, [`crate::brdf::param`]):
+    /// the parabolic map of `h` (`Half`, the `(s, t)` set) or of `w_I` in the half-vector
+    /// frame (`Difference`, the `(u, v)` set), as homogeneous coordinates (see
+    /// [`half_angle`]).
+    HalfAngle {
+        light: u32,
+        side: HalfSide,
+    },
+}
+
+/// Which parabolic map a [`CoordSource::HalfAngle`] set holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HalfSide {
+    /// `(s, t)`: the half vector `h` in the tangent frame.
+    Half,
+    /// `(u, v)`: `d = w_I` in the half-vector frame `(t_h, b_h, h)`.
+    Difference,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -341,13 +358,86 @@ fn coordinate(frame: &Frame, set: Option<&CoordSet>, uv: Vec2) -> Vec4 {
             Component::Constant(k) => k,
             Component::Dot(a, b) => frame.vector(a).dot(frame.vector(b)),
         })),
+        CoordSource::HalfAngle { light, side } => {
+            half_angle(frame.t, frame.n, frame.wo(), frame.wi(light), side)
+        }
     };
     finite(set.matrix * raw)
+}
+
+/// The homogeneous parabolic coordinates of one side of `P(w_O, w_I)` (equation 5) at a
+/// vertex with unit normal `n` and unit tangent `t` orthogonal to it.
+///
+/// The frame is `(t, b, n)` with `b = n × t` (right-handed, as [`crate::reference`] uses;
+/// note that the texgen vector `b` is `t × n`). With `v` the unit vector of the side in
+/// that frame (`h = norm(w_I + w_O)`, or `d = w_I` in `(t_h, b_h, h)`, `t_h = norm(t_x -
+/// (t_x·h) h)` for the frame's x axis `t_x`, `b_h = h × t_h`, as [`crate::brdf::param`])
+/// and `z = max(v_z, 0)`, the set is
+///
+/// ```text
+/// (1 + z + v_x, 1 + z + v_y, 0, 2 (1 + z))
+/// ```
+///
+/// whose `(s/q, t/q)` is the parabolic map `1/2 + v_xy / (2 (1 + z))` exactly at the
+/// vertex. The rasteriser interpolates the four components perspective-correctly and the
+/// sampler divides by `q`, so a fragment reads the parabolic map of the *interpolated*
+/// (unnormalised) vector `v̄` with its length taken as 1: exact where the vertex vectors
+/// agree, and off by the shortening `1 - |v̄|` where they differ (the approximation the
+/// paper's per-vertex `texgen` makes too; measured against [`crate::reference`] in
+/// `tests/brdf_scene.rs`). `q >= 2`, so the divide is always defined.
+///
+/// Degenerate inputs are defined, never NaN: `w_I = -w_O` (no half vector) takes `h = n`;
+/// `h` along `t_x` (on the horizon) takes `t_h` any unit vector orthogonal to `h`.
+pub fn half_angle(t: Vec3, n: Vec3, wo: Vec3, wi: Vec3, side: HalfSide) -> Vec4 {
+    let b = n.cross(t);
+    let to = |w: Vec3| Vec3::new(w.dot(t), w.dot(b), w.dot(n));
+    let (wo, wi) = (to(wo), to(wi));
+    let h = (wo + wi).normalize_or(Vec3::Z);
+    let v = match side {
+        HalfSide::Half => h,
+        HalfSide::Difference => {
+            let th = (Vec3::X - h * h.x).normalize_or(h.any_orthonormal_vector());
+            let bh = h.cross(th);
+            Vec3::new(wi.dot(th), wi.dot(bh), wi.dot(h))
+        }
+    };
+    let z = v.z.max(0.0);
+    finite(Vec4::new(
+        1.0 + z + v.x,
+        1.0 + z + v.y,
+        0.0,
+        2.0 * (1.0 + z),
+    ))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn half_angle_sets_are_the_parabolic_maps_at_a_vertex() {
+        use glam::DVec3;
+        let t = Vec3::new(0.6, 0.0, -0.8);
+        let n = Vec3::new(0.8, 0.0, 0.6);
+        let b = n.cross(t);
+        let wo = Vec3::new(0.2, 0.5, 0.9).normalize();
+        let wi = Vec3::new(0.7, -0.3, 0.4).normalize();
+        let tangent = |w: Vec3| DVec3::new(w.dot(t) as f64, w.dot(b) as f64, w.dot(n) as f64);
+        let want = crate::brdf::param::project(tangent(wo), tangent(wi)).unwrap();
+        let st = half_angle(t, n, wo, wi, HalfSide::Half);
+        let uv = half_angle(t, n, wo, wi, HalfSide::Difference);
+        let got = [st.x / st.w, st.y / st.w, uv.x / uv.w, uv.y / uv.w];
+        for (g, w) in got.iter().zip(want) {
+            assert!((*g as f64 - w).abs() < 1e-6, "{got:?} vs {want:?}");
+        }
+        // Opposite light and view, and degenerate frames: defined, never NaN.
+        for (t, wi) in [(t, -wo), (Vec3::ZERO, wi), (n, wi), (Vec3::NAN, wi)] {
+            for side in [HalfSide::Half, HalfSide::Difference] {
+                let c = half_angle(t, n, wo, wi, side);
+                assert!(c.is_finite() && c.w >= 2.0, "{c:?}");
+            }
+        }
+    }
 
     /// One vertex at object (1, 0, 0) seen from eye (0, 0, 5) looking at the origin, a
     /// point light at (1, 3, 4) (world), normal +x rotated... the identity model.

@@ -168,10 +168,24 @@ fn has_negatives(g: &[f64], h: &[f64]) -> bool {
     g.iter().any(|&x| x < -tiny(g)) || h.iter().any(|&x| x < -tiny(h))
 }
 
-fn encode_term(g: &[f64], h: &[f64], signed: bool) -> TermTextures {
+/// `(e_i, a_i, b_i)` of one term (see the module docs): `g h = 2^e (g / a) (h / b)` with
+/// `|g / a|, |h / b| <= 1`; `None` for a zero (or non-finite) term.
+pub fn term_scale(g: &[f64], h: &[f64]) -> Option<(i32, f64, f64)> {
     let (mg, mh) = (max_abs(g), max_abs(h));
     let q = mg * mh;
     if !(q > 0.0 && q.is_finite()) {
+        return None;
+    }
+    let exponent = (q.log2().ceil() as i32).clamp(MIN_EXPONENT, MAX_EXPONENT);
+    let balance = (2f64.powi(exponent) / q).sqrt();
+    Some((exponent, mg * balance, mh * balance))
+}
+
+/// The exponent a zero term is given (its textures hold the format's nearest value to 0).
+pub const ZERO_TERM_EXPONENT: i32 = MIN_EXPONENT;
+
+fn encode_term(g: &[f64], h: &[f64], signed: bool) -> TermTextures {
+    let Some((exponent, a, b)) = term_scale(g, h) else {
         // A zero term: the textures hold the format's nearest value to 0.
         return TermTextures {
             signed,
@@ -179,10 +193,7 @@ fn encode_term(g: &[f64], h: &[f64], signed: bool) -> TermTextures {
             g: vec![encode_byte(0.0, signed); g.len()],
             h: vec![encode_byte(0.0, signed); h.len()],
         };
-    }
-    let exponent = (q.log2().ceil() as i32).clamp(MIN_EXPONENT, MAX_EXPONENT);
-    let balance = (2f64.powi(exponent) / q).sqrt();
-    let (a, b) = (mg * balance, mh * balance);
+    };
     TermTextures {
         signed,
         exponent,

@@ -12,7 +12,10 @@
 //! * [`encode`]: the factors scaled by powers of two into `[0, 1]` (term 0) and `[-1, 1]`
 //!   (the signed terms after it), quantised to 8 bits, written as PNG.
 //! * [`shader`]: stack programs reconstructing equations 6, 7 (plus a diffuse texture)
-//!   and 8 (a blend of two BRDFs by a board's alpha) for any number of terms.
+//!   and 8 (a blend of two BRDFs by a board's alpha) for any number of terms, summed over
+//!   one to four lights.
+//! * [`material`]: `brdf = { ... }` materials in scenes: fitted at load, with generated
+//!   textures, shader, half-angle coordinate sets and the exact reference model.
 //!
 //! # Fit errors and where the separable fit breaks down
 //!
@@ -41,6 +44,7 @@
 
 pub mod encode;
 pub mod factor;
+pub mod material;
 pub mod model;
 pub mod param;
 pub mod shader;

@@ -132,10 +132,16 @@ impl Shifter {
     }
 }
 
-fn emit_sum(s: &mut ShaderBuilder<'_>, sh: &mut Shifter, f: &Factored<'_>, k: i32) {
+fn emit_sum(
+    s: &mut ShaderBuilder<'_>,
+    sh: &mut Shifter,
+    f: &Factored<'_>,
+    k: i32,
+    sets: (u32, u32),
+) {
     for (i, term) in f.encoded.terms.iter().take(f.terms).enumerate() {
-        s.texture(&texture_name(f.prefix, 'g', i), G_SET);
-        s.texture(&texture_name(f.prefix, 'h', i), H_SET);
+        s.texture(&texture_name(f.prefix, 'g', i), sets.0);
+        s.texture(&texture_name(f.prefix, 'h', i), sets.1);
         let shift = term.exponent - k;
         if shift >= -8 {
             sh.set(s, shift);
@@ -153,8 +159,38 @@ fn emit_sum(s: &mut ShaderBuilder<'_>, sh: &mut Shifter, f: &Factored<'_>, k: i3
     }
 }
 
-/// Build the shader `name` for `form`.
+/// Largest number of lights [`generate_lit`] sums (two coordinate sets each, plus the
+/// surface set, within the VM's coordinate sets).
+pub const MAX_LIGHTS: usize = 4;
+
+/// The `(s, t)` and `(u, v)` coordinate sets of the `k`-th summed light, and the surface
+/// set, in a shader summing `lights` lights: `(2k, 2k + 1)` and `2 lights`.
+pub fn light_sets(k: usize) -> (u32, u32) {
+    (2 * k as u32, 2 * k as u32 + 1)
+}
+
+pub fn surface_set(lights: usize) -> u32 {
+    2 * lights as u32
+}
+
+/// Build the shader `name` for `form` under light 0 (sets [`G_SET`], [`H_SET`],
+/// [`SURFACE_SET`]).
 pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, String> {
+    generate_lit(name, form, &[0])
+}
+
+/// Build the shader `name` for `form` summed over `lights`: for the `k`-th light
+/// `l = lights[k]`, the form at sets [`light_sets`]`(k)` times `lighting l; shift K;
+/// modulate`, then `shift 0; add` to the lights before it. Each light's product is clamped
+/// to `[-1, 1]` before the sum (only saturated values, which the fragment clamp cuts
+/// anyway, change). The diffuse texture and the board are read at [`surface_set`].
+pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Generated, String> {
+    if lights.is_empty() || lights.len() > MAX_LIGHTS {
+        return Err(format!(
+            "a BRDF shader sums 1 to {MAX_LIGHTS} lights, not {}",
+            lights.len()
+        ));
+    }
     if !ident_ok(name) {
         return Err(format!("`{name}` is not an identifier"));
     }
@@ -190,33 +226,41 @@ pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, String> {
         }
     };
     let k = scale_exponent(total)?;
+    let surface = surface_set(lights.len());
     let mut builder = ProgramBuilder::new();
     {
         let mut s = builder.shader(name);
         let mut sh = Shifter { state: 0 };
-        match form {
-            Form::Separable(f) => emit_sum(&mut s, &mut sh, f, k),
-            Form::Diffuse {
-                brdf,
-                texture,
-                exponent,
-            } => {
-                emit_sum(&mut s, &mut sh, brdf, k);
-                s.texture(texture, SURFACE_SET);
-                sh.set(&mut s, 0);
-                s.constant1(2f32.powi(exponent - k)).modulate().add();
+        for (li, &light) in lights.iter().enumerate() {
+            let sets = light_sets(li);
+            match form {
+                Form::Separable(f) => emit_sum(&mut s, &mut sh, f, k, sets),
+                Form::Diffuse {
+                    brdf,
+                    texture,
+                    exponent,
+                } => {
+                    emit_sum(&mut s, &mut sh, brdf, k, sets);
+                    s.texture(texture, surface);
+                    sh.set(&mut s, 0);
+                    s.constant1(2f32.powi(exponent - k)).modulate().add();
+                }
+                Form::Blend { a, b, board } => {
+                    emit_sum(&mut s, &mut sh, a, k, sets);
+                    emit_sum(&mut s, &mut sh, b, k, sets);
+                    s.texture(board, surface).swizzle("aaaa");
+                    sh.set(&mut s, 0);
+                    s.lerp();
+                }
             }
-            Form::Blend { a, b, board } => {
-                emit_sum(&mut s, &mut sh, a, k);
-                emit_sum(&mut s, &mut sh, b, k);
-                s.texture(board, SURFACE_SET).swizzle("aaaa");
+            s.lighting(light);
+            sh.set(&mut s, k);
+            s.modulate();
+            if li > 0 {
                 sh.set(&mut s, 0);
-                s.lerp();
+                s.add();
             }
         }
-        s.lighting(0);
-        sh.set(&mut s, k);
-        s.modulate();
     }
     let program = builder.finish().map_err(|diags| {
         diags

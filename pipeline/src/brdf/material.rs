@@ -1,0 +1,473 @@
+//! Separable BRDF materials in scenes: fitted at scene load, shaded by a generated shader.
+//!
+//! ```toml
+//! [materials.metal]
+//! brdf = { model = "ward", params = "alpha_x=0.1,alpha_y=0.4", terms = 3, resolution = 16 }
+//!
+//! [materials.wood]                   # equation 7: a diffuse texture plus the BRDF
+//! brdf = { model = "cook-torrance", diffuse = "grain", diffuse_exponent = -1 }
+//!
+//! [materials.board]                  # equation 8: two BRDFs blended by a board's alpha
+//! brdf = { model = "ward", blend = { model = "brushed", board = "chess" }, lights = [0, 1] }
+//! ```
+//!
+//! Fields of `brdf` (all but `model` optional):
+//!
+//! | field | meaning | default |
+//! | --- | --- | --- |
+//! | `model` | `ward`, `cook-torrance` or `brushed` ([`super::model`]) | |
+//! | `params` | `KEY=VALUE,...` of the model (as `texshade factor --params`) | model defaults |
+//! | `cap` | largest tabulated `f_R` ([`super::FitOptions::cap`]) | 4 |
+//! | `terms` | `N` separable terms | 3 |
+//! | `resolution` | `R`: each factor texture is `R x R` | 16 |
+//! | `impute` | imputation rounds of the fit | 4 |
+//! | `texture_format` | `"8bit"` (the encoded bytes, as PNGs of `texshade factor` hold them) or `"float"` (the same scaled factors unquantised) | `"8bit"` |
+//! | `lights` | the lights summed, each with its own two coordinate sets | `[0]` |
+//! | `diffuse`, `diffuse_exponent` | equation 7: scene texture holding `d(x) / 2^D`, and `D` | none, 0 |
+//! | `blend = { model, params, cap, board }` | equation 8: the second BRDF (same `terms`, `resolution`, format) and the scene texture whose alpha blends them | none |
+//!
+//! A `brdf` material takes none of `shader`, `source`, `textures`, `params` and `coords`:
+//! it generates them. The fit runs at every load (nothing is cached on disk):
+//! with the defaults (`R = 16`, 4 imputation rounds) it takes about 0.1 s per BRDF in
+//! release; `R = 32` is an SVD of a 1024 x 1024 matrix per round, seconds.
+//!
+//! # Coordinates and textures
+//!
+//! For the `k`-th light `l` of `lights`, set `2k` is
+//! [`CoordSource::HalfAngle`]`{ light: l, side: Half }` (`(s, t)`) and set `2k + 1` the
+//! `Difference` side (`(u, v)`), homogeneous parabolic maps computed per vertex
+//! ([`crate::vertex::half_angle`] states the approximation); the diffuse texture and the
+//! board read the mesh uv at set `2 L`. Factor textures are named `a_g{i}`, `a_h{i}` (and
+//! `b_...` for the blend's second BRDF), bilinear, clamped at the edges (the parabolic
+//! disk never reaches them). Term 0 is unsigned, later terms signed (8-bit), or all
+//! `float`. The material's reference model is [`crate::reference::brdf::BrdfReference`].
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use serde::Deserialize;
+
+use super::encode::{decode_byte, term_scale};
+use super::factor::Fill;
+use super::shader::{self, Factored, Form, MAX_LIGHTS};
+use super::{fit, Brdf, Fit, FitOptions};
+use crate::reference::brdf::{BrdfReference, Form as RefForm};
+use crate::reference::MaterialReference;
+use crate::texture::{Filter, Format, Texture, Wrap};
+use crate::vertex::{CoordSet, CoordSource, HalfSide};
+
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BrdfDef {
+    pub model: String,
+    pub params: Option<String>,
+    pub cap: Option<f64>,
+    pub terms: Option<usize>,
+    pub resolution: Option<usize>,
+    pub impute: Option<usize>,
+    pub texture_format: Option<String>,
+    pub lights: Option<Vec<u32>>,
+    pub diffuse: Option<String>,
+    pub diffuse_exponent: Option<i32>,
+    pub blend: Option<BlendDef>,
+}
+
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BlendDef {
+    pub model: String,
+    pub params: Option<String>,
+    pub cap: Option<f64>,
+    pub board: String,
+}
+
+pub const DEFAULT_TERMS: usize = 3;
+pub const DEFAULT_RESOLUTION: usize = 16;
+pub const DEFAULT_IMPUTE: usize = 4;
+
+/// How a factor texture stores its values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TextureFormat {
+    EightBit,
+    Float,
+}
+
+impl TextureFormat {
+    pub fn parse(s: &str) -> Option<TextureFormat> {
+        match s {
+            "8bit" => Some(TextureFormat::EightBit),
+            "float" => Some(TextureFormat::Float),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            TextureFormat::EightBit => "8bit",
+            TextureFormat::Float => "float",
+        }
+    }
+}
+
+/// The fit of one BRDF of a material, for reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitSummary {
+    pub model: String,
+    pub terms: usize,
+    pub resolution: usize,
+    pub format: TextureFormat,
+    /// Relative error over valid samples with all `terms` terms (float fit).
+    pub relative: f64,
+    /// The same with the decoded 8-bit factors.
+    pub relative_8bit: f64,
+}
+
+/// What a `brdf` material generates.
+#[derive(Clone, Debug)]
+pub struct Built {
+    /// Concise shader text.
+    pub text: String,
+    /// Shader texture name -> texture.
+    pub textures: BTreeMap<String, Arc<Texture>>,
+    pub coords: Vec<CoordSet>,
+    pub reference: MaterialReference,
+    pub fits: Vec<FitSummary>,
+}
+
+fn model(at: &str, name: &str, params: Option<&str>) -> Result<Brdf, String> {
+    let mut b = Brdf::by_name(name).map_err(|e| format!("{at}.model: {e}"))?;
+    b.set_all(params.unwrap_or(""))
+        .map_err(|e| format!("{at}.params: {e}"))?;
+    Ok(b)
+}
+
+/// The textures of one fitted BRDF under `prefix`.
+fn factor_textures(
+    prefix: &str,
+    f: &Fit,
+    format: TextureFormat,
+    out: &mut BTreeMap<String, Arc<Texture>>,
+) -> Result<(), String> {
+    let r = f.encoded.resolution;
+    let side = r as u32;
+    for (i, term) in f.encoded.terms.iter().enumerate() {
+        let (g, h, fmt): (Vec<f32>, Vec<f32>, Format) = match format {
+            TextureFormat::EightBit => (
+                term.g
+                    .iter()
+                    .map(|&c| decode_byte(c, term.signed))
+                    .collect(),
+                term.h
+                    .iter()
+                    .map(|&c| decode_byte(c, term.signed))
+                    .collect(),
+                if term.signed {
+                    Format::Signed
+                } else {
+                    Format::Unsigned
+                },
+            ),
+            TextureFormat::Float => {
+                let (fg, fh) = (&f.factors.g[i], &f.factors.h[i]);
+                match term_scale(fg, fh) {
+                    Some((_, a, b)) => (
+                        fg.iter().map(|x| (x / a) as f32).collect(),
+                        fh.iter().map(|x| (x / b) as f32).collect(),
+                        Format::Float,
+                    ),
+                    None => (vec![0.0; r * r], vec![0.0; r * r], Format::Float),
+                }
+            }
+        };
+        for (sidec, values) in [('g', g), ('h', h)] {
+            let texels = values.iter().map(|&v| [v, v, v, 1.0]).collect();
+            let tex = Texture::new(side, side, texels, fmt, Filter::Bilinear, Wrap::Clamp)
+                .map_err(|e| format!("factor texture: {e}"))?;
+            out.insert(shader::texture_name(prefix, sidec, i), Arc::new(tex));
+        }
+    }
+    Ok(())
+}
+
+fn summary(name: &str, f: &Fit, terms: usize, format: TextureFormat) -> FitSummary {
+    FitSummary {
+        model: name.to_string(),
+        terms,
+        resolution: f.encoded.resolution,
+        format,
+        relative: f.reports.last().map_or(0.0, |r| r.relative),
+        relative_8bit: f.encoded.quantised_relative(&f.table, terms),
+    }
+}
+
+/// Fit, encode and generate the material `at` (for messages) from `def`;
+/// `scene_textures` resolves `diffuse` and `board`; the scene has `lights` lights.
+pub fn build(
+    at: &str,
+    def: &BrdfDef,
+    scene_textures: &BTreeMap<String, Arc<Texture>>,
+    lights: usize,
+) -> Result<Built, String> {
+    let at = format!("{at}.brdf");
+    let a = model(&at, &def.model, def.params.as_deref())?;
+    let opts = FitOptions {
+        resolution: def.resolution.unwrap_or(DEFAULT_RESOLUTION),
+        terms: def.terms.unwrap_or(DEFAULT_TERMS),
+        cap: def.cap.unwrap_or(FitOptions::default().cap),
+        fill: Fill::Zero,
+        impute: def.impute.unwrap_or(DEFAULT_IMPUTE),
+    };
+    opts.validate().map_err(|e| format!("{at}: {e}"))?;
+    let format = match def.texture_format.as_deref() {
+        None => TextureFormat::EightBit,
+        Some(s) => TextureFormat::parse(s)
+            .ok_or_else(|| format!("{at}.texture_format: `{s}` is not one of 8bit, float"))?,
+    };
+    let light_list = def.lights.clone().unwrap_or_else(|| vec![0]);
+    if light_list.is_empty() || light_list.len() > MAX_LIGHTS {
+        return Err(format!("{at}.lights: give 1 to {MAX_LIGHTS} lights"));
+    }
+    for (i, &l) in light_list.iter().enumerate() {
+        if l as usize >= lights {
+            return Err(format!(
+                "{at}.lights[{i}]: light {l} does not exist (the scene has {lights})"
+            ));
+        }
+        if light_list[..i].contains(&l) {
+            return Err(format!("{at}.lights[{i}]: light {l} is listed twice"));
+        }
+    }
+    let scene_tex = |field: &str, name: &str| {
+        scene_textures
+            .get(name)
+            .cloned()
+            .ok_or_else(|| format!("{at}.{field}: no texture named `{name}`"))
+    };
+    if def.diffuse.is_some() && def.blend.is_some() {
+        return Err(format!(
+            "{at}: give at most one of `diffuse` (equation 7) and `blend` (equation 8)"
+        ));
+    }
+    if def.diffuse.is_none() && def.diffuse_exponent.is_some() {
+        return Err(format!("{at}.diffuse_exponent: only with `diffuse`"));
+    }
+    let fit_a = fit(&a, &opts).map_err(|e| format!("{at}: {e}"))?;
+    let mut textures = BTreeMap::new();
+    factor_textures("a", &fit_a, format, &mut textures)?;
+    let mut fits = vec![summary(a.name(), &fit_a, opts.terms, format)];
+    let fa = Factored {
+        prefix: "a",
+        encoded: &fit_a.encoded,
+        terms: opts.terms,
+    };
+    let mut needs_surface = false;
+    let fit_b: Option<(Brdf, Fit, Arc<Texture>)> = match &def.blend {
+        None => None,
+        Some(bd) => {
+            let bat = format!("{at}.blend");
+            let b = model(&bat, &bd.model, bd.params.as_deref())?;
+            let bopts = FitOptions {
+                cap: bd.cap.unwrap_or(opts.cap),
+                ..opts
+            };
+            bopts.validate().map_err(|e| format!("{bat}: {e}"))?;
+            let fb = fit(&b, &bopts).map_err(|e| format!("{bat}: {e}"))?;
+            factor_textures("b", &fb, format, &mut textures)?;
+            fits.push(summary(b.name(), &fb, opts.terms, format));
+            let board = scene_tex("blend.board", &bd.board)?;
+            textures.insert("board".into(), Arc::clone(&board));
+            needs_surface = true;
+            Some((b, fb, board))
+        }
+    };
+    let diffuse = match &def.diffuse {
+        None => None,
+        Some(name) => {
+            let tex = scene_tex("diffuse", name)?;
+            textures.insert("diffuse".into(), Arc::clone(&tex));
+            needs_surface = true;
+            Some((tex, def.diffuse_exponent.unwrap_or(0)))
+        }
+    };
+    let (form, ref_form) = match (&fit_b, &diffuse) {
+        (Some((b, fb, board)), _) => (
+            Form::Blend {
+                a: fa,
+                b: Factored {
+                    prefix: "b",
+                    encoded: &fb.encoded,
+                    terms: opts.terms,
+                },
+                board: "board",
+            },
+            RefForm::Blend {
+                a,
+                b: *b,
+                board: Arc::clone(board),
+            },
+        ),
+        (None, Some((tex, exponent))) => (
+            Form::Diffuse {
+                brdf: fa,
+                texture: "diffuse",
+                exponent: *exponent,
+            },
+            RefForm::Diffuse {
+                brdf: a,
+                texture: Arc::clone(tex),
+                scale: 2f64.powi(*exponent),
+            },
+        ),
+        (None, None) => (Form::Separable(fa), RefForm::Separable(a)),
+    };
+    let generated =
+        shader::generate_lit("brdf", &form, &light_list).map_err(|e| format!("{at}: {e}"))?;
+    let mut coords = Vec::new();
+    for &l in &light_list {
+        for side in [HalfSide::Half, HalfSide::Difference] {
+            coords.push(CoordSet {
+                source: CoordSource::HalfAngle { light: l, side },
+                matrix: glam::Mat4::IDENTITY,
+            });
+        }
+    }
+    if needs_surface {
+        coords.push(CoordSet {
+            source: CoordSource::Uv,
+            matrix: glam::Mat4::IDENTITY,
+        });
+    }
+    Ok(Built {
+        text: generated.text,
+        textures,
+        coords,
+        reference: MaterialReference::Exact(Arc::new(BrdfReference {
+            form: ref_form,
+            lights: light_list,
+        })),
+        fits,
+    })
+}
+
+/// Settings a sweep forces on every `brdf` material of a scene text.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Override {
+    pub terms: Option<usize>,
+    pub resolution: Option<usize>,
+    pub format: Option<TextureFormat>,
+}
+
+/// `text` (a scene) with `o` written into every `materials.*.brdf` table; an error when
+/// the text is not TOML. Other materials are untouched.
+pub fn override_text(text: &str, o: &Override) -> Result<String, String> {
+    let mut doc: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    if let Some(toml::Value::Table(materials)) = doc.get_mut("materials") {
+        for (_, m) in materials.iter_mut() {
+            let Some(toml::Value::Table(b)) = m.as_table_mut().and_then(|m| m.get_mut("brdf"))
+            else {
+                continue;
+            };
+            if let Some(n) = o.terms {
+                b.insert("terms".into(), toml::Value::Integer(n as i64));
+            }
+            if let Some(r) = o.resolution {
+                b.insert("resolution".into(), toml::Value::Integer(r as i64));
+            }
+            if let Some(f) = o.format {
+                b.insert(
+                    "texture_format".into(),
+                    toml::Value::String(f.name().into()),
+                );
+            }
+        }
+    }
+    toml::to_string(&doc).map_err(|e| e.to_string())
+}
+
+/// Whether the scene text has any `brdf` material.
+pub fn has_brdf(text: &str) -> bool {
+    let Ok(doc) = toml::from_str::<toml::Table>(text) else {
+        return false;
+    };
+    doc.get("materials")
+        .and_then(toml::Value::as_table)
+        .is_some_and(|ms| {
+            ms.values()
+                .any(|m| m.as_table().is_some_and(|m| m.contains_key("brdf")))
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+    use texshade_vm::{FragmentInputs, TexId};
+
+    /// One fragment: the material's textures sampled at fixed coordinate sets.
+    struct Point<'a> {
+        program: &'a texshade_vm::Program,
+        textures: &'a BTreeMap<String, Arc<Texture>>,
+        coords: Vec<[f32; 4]>,
+        light: [f32; 4],
+    }
+
+    impl FragmentInputs for Point<'_> {
+        fn sample(&self, tex: TexId, coord: [f32; 4]) -> [f32; 4] {
+            let name = &self.program.textures[tex.0 as usize];
+            self.textures[name].sample(coord, 0.0)
+        }
+        fn sample_depth(&self, _: TexId, _: [f32; 4]) -> f32 {
+            0.0
+        }
+        fn coord_set(&self, k: u32) -> [f32; 4] {
+            self.coords[k as usize]
+        }
+        fn light(&self, _: u32) -> [f32; 4] {
+            self.light
+        }
+        fn color(&self) -> [f32; 4] {
+            [1.0; 4]
+        }
+        fn param(&self, _: texshade_vm::ParamId) -> [f32; 4] {
+            [0.0; 4]
+        }
+    }
+
+    #[test]
+    fn generated_shader_follows_the_brdf_at_a_point() {
+        let def: BrdfDef = toml::from_str(
+            "model = \"ward\"\nparams = \"alpha_x=0.35,alpha_y=0.6\"\nterms = 5\nresolution = 12\n\
+             texture_format = \"float\"\nimpute = 1",
+        )
+        .unwrap();
+        let built = build("m", &def, &BTreeMap::new(), 1).unwrap();
+        let (program, _) =
+            texshade_compiler::front::parse(&built.text, &texshade_vm::Limits::default()).unwrap();
+        let mut brdf = Brdf::by_name("ward").unwrap();
+        brdf.set_all("alpha_x=0.35,alpha_y=0.6").unwrap();
+        let (t, n) = (Vec3::X, Vec3::Z);
+        for (wo, wi) in [
+            (Vec3::new(0.3, 0.1, 0.9), Vec3::new(-0.3, -0.1, 0.9)),
+            (Vec3::new(0.0, 0.5, 0.8), Vec3::new(0.2, -0.3, 0.9)),
+            (Vec3::new(0.6, 0.0, 0.6), Vec3::new(0.0, 0.6, 0.6)),
+        ] {
+            let (wo, wi) = (wo.normalize(), wi.normalize());
+            let coords = [HalfSide::Half, HalfSide::Difference]
+                .map(|side| crate::vertex::half_angle(t, n, wo, wi, side).to_array())
+                .to_vec();
+            let e = 0.1f32;
+            let p = Point {
+                program: &program,
+                textures: &built.textures,
+                coords,
+                light: [e, e, e, 1.0],
+            };
+            let got = texshade_vm::run(&program, &p).unwrap().0[0] as f64;
+            let want = (brdf.eval(wo.as_dvec3(), wi.as_dvec3()) * e as f64).min(1.0);
+            assert!(
+                (got - want).abs() < 0.1 * want + 0.01,
+                "{got} vs {want} at {wo:?} {wi:?}"
+            );
+        }
+    }
+}
