@@ -29,6 +29,12 @@ impl std::error::Error for ShadeError {}
 /// of row `i`, each component in [0, 1].
 pub trait ShadeEngine: Sync + Send {
     fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError>;
+
+    /// The multipass plan behind this engine, if it is one: the renderer then runs the
+    /// plan pass by pass ([`crate::multipass::draw`]) instead of calling `shade`.
+    fn multipass(&self) -> Option<&crate::multipass::MultipassEngine> {
+        None
+    }
 }
 
 /// A shader bound to its resources.
@@ -47,10 +53,11 @@ pub struct NaiveEngine {
     pub binding: Binding,
 }
 
-struct Row<'a> {
-    batch: &'a FragmentBatch,
-    binding: &'a Binding,
-    i: usize,
+/// Row `i` of a batch as the vm's fragment inputs (textures through `binding`).
+pub(crate) struct Row<'a> {
+    pub(crate) batch: &'a FragmentBatch,
+    pub(crate) binding: &'a Binding,
+    pub(crate) i: usize,
 }
 
 impl FragmentInputs for Row<'_> {

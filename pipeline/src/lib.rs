@@ -13,6 +13,8 @@
 //! * [`engine`]: the [`engine::ShadeEngine`] trait and the naive engine over the vm.
 //! * [`batched`]: the compiled program on the batched VM (highp, bit-exact with the naive
 //!   engine) and on the lowp VM, reading the batch's columns directly.
+//! * [`multipass`]: a material shaded by a fixed-function multitexture pass plan, the
+//!   geometry rasterised once per pass and composited through off-screen buffers.
 //! * [`texture`]: formats, filtering, wrapping, mipmaps, PNG loading, procedurals.
 //! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
 //! * [`reference`]: the exact f64 reference renderer (ray cast, analytic models per
@@ -31,6 +33,7 @@ pub mod brdf;
 pub mod engine;
 pub mod framebuffer;
 pub mod mesh;
+pub mod multipass;
 pub mod needs;
 pub mod raster;
 pub mod reference;

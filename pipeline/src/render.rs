@@ -1,11 +1,15 @@
 //! Rendering a resolved [`Scene`]: the vertex stage per object, then the rasteriser.
 
 use std::fmt;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
+
+use texshade_compiler::multipass::Target;
 
 use crate::batched::{LowpEngine, VmEngine};
 use crate::engine::{NaiveEngine, ShadeEngine};
 use crate::framebuffer::Framebuffer;
+use crate::multipass::{self, MultipassEngine};
 use crate::raster::{self, Draw, RasterMaterial, Stats};
 use crate::scene::{check_size, Scene, SceneError};
 use crate::vertex::{self, VertexInputs};
@@ -20,6 +24,37 @@ pub enum EngineKind {
     Vm,
     /// The compiled program on the Q2.13 fixed-point VM, within the compiler's bound.
     Lowp,
+    /// The shader as fixed-function multitexture passes on this target (paper section
+    /// 6.4): the geometry rasterised once per geometry pass, results composited through
+    /// off-screen buffers in the target's format ([`crate::multipass`]). `float32`
+    /// targets give the naive image bit for bit; `unorm8` ones lose precision to 8-bit
+    /// buffers, biasing and clamping. Shaders with no plan (dependent lookups, depth
+    /// comparisons) are refused.
+    Multipass(&'static Target),
+}
+
+impl EngineKind {
+    /// Multipass on the embedded 1999 target (unsigned 8-bit buffers).
+    pub fn multipass_1999() -> EngineKind {
+        static T: OnceLock<Target> = OnceLock::new();
+        EngineKind::Multipass(T.get_or_init(Target::multitexture_1999))
+    }
+
+    /// Multipass on the embedded float target (signed f32 buffers).
+    pub fn multipass_float() -> EngineKind {
+        static T: OnceLock<Target> = OnceLock::new();
+        EngineKind::Multipass(T.get_or_init(Target::multitexture_float))
+    }
+
+    /// A short name: `naive`, `vm`, `lowp` or `multipass:TARGET`.
+    pub fn name(&self) -> String {
+        match self {
+            EngineKind::Naive => "naive".into(),
+            EngineKind::Vm => "vm".into(),
+            EngineKind::Lowp => "lowp".into(),
+            EngineKind::Multipass(t) => format!("multipass:{}", t.name),
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -54,6 +89,9 @@ pub struct Rendered {
     pub framebuffer: Framebuffer,
     pub stats: Stats,
     pub elapsed: Duration,
+    /// Rasterisations of the geometry: 1 single-pass, the plan's geometry passes with
+    /// the multipass engine (`stats.fragments` then counts every pass's fragments).
+    pub geometry_passes: u32,
 }
 
 /// One engine per material of `scene`, as `kind` asks (the VM engines compile here).
@@ -73,6 +111,10 @@ pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Vec<Box<dyn ShadeEngin
                     LowpEngine::new(b)
                         .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
                 ),
+                EngineKind::Multipass(t) => Box::new(
+                    MultipassEngine::new(b, t)
+                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
+                ),
             };
             Ok(e)
         })
@@ -89,8 +131,9 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Rendered, RenderErr
 }
 
 /// Render `scene` with ready engines (one per material, as [`engines`] makes them;
-/// `opts.engine` is ignored). `elapsed` covers the vertex stage, rasterisation and
-/// shading only.
+/// `opts.engine` is ignored: when every engine is a [`MultipassEngine`] the scene is drawn
+/// pass by pass with [`multipass::draw`]). `elapsed` covers the vertex stage,
+/// rasterisation and shading only.
 pub fn render_with(
     scene: &Scene,
     engines: &[Box<dyn ShadeEngine>],
@@ -145,19 +188,39 @@ pub fn render_with(
             material: o.material,
         })
         .collect();
-    let (framebuffer, stats) = raster::draw(
-        width,
-        height,
-        scene.background,
-        opts.keep_f32,
-        &draws,
-        &materials,
-    )
-    .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+    let plans: Option<Vec<&MultipassEngine>> = engines.iter().map(|e| e.multipass()).collect();
+    let (framebuffer, stats, geometry_passes) = match plans {
+        Some(plans) if !plans.is_empty() => {
+            let (fb, stats, counts) = multipass::draw(
+                width,
+                height,
+                scene.background,
+                opts.keep_f32,
+                &draws,
+                &materials,
+                &plans,
+            )
+            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+            (fb, stats, counts.geometry)
+        }
+        _ => {
+            let (fb, stats) = raster::draw(
+                width,
+                height,
+                scene.background,
+                opts.keep_f32,
+                &draws,
+                &materials,
+            )
+            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+            (fb, stats, 1)
+        }
+    };
     Ok(Rendered {
         framebuffer,
         stats,
         elapsed: start.elapsed(),
+        geometry_passes,
     })
 }
 

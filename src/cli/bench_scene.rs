@@ -23,7 +23,10 @@ const WARM_UP: usize = 2;
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneBench {
     pub scene: String,
-    pub engine: &'static str,
+    pub engine: String,
+    /// Rasterisations of the geometry per frame (1 single-pass; multipass: its geometry
+    /// passes, and `fragments` counts every pass's).
+    pub geometry_passes: u32,
     pub size: [u32; 2],
     pub frames: usize,
     pub threads: usize,
@@ -35,14 +38,6 @@ pub struct SceneBench {
     pub ms_max: f64,
     /// Fragments per second at the median frame time, in millions.
     pub mfrag_per_s: f64,
-}
-
-fn engine_name(e: EngineKind) -> &'static str {
-    match e {
-        EngineKind::Naive => "naive",
-        EngineKind::Vm => "vm",
-        EngineKind::Lowp => "lowp",
-    }
 }
 
 /// Time `frames` frames of `scene` at `size` (the scene's own when `None`).
@@ -61,12 +56,14 @@ pub fn bench_scene(
         engine,
     };
     let mut fragments = 0;
+    let mut geometry_passes = 1;
     let mut times = Vec::with_capacity(frames);
     for i in 0..WARM_UP + frames {
         let t0 = Instant::now();
         let out = render_with(scene, &engines, &opts)?;
         let dt = t0.elapsed().as_secs_f64() * 1e3;
         fragments = out.stats.fragments;
+        geometry_passes = out.geometry_passes;
         if i >= WARM_UP {
             times.push(dt);
         }
@@ -76,7 +73,8 @@ pub fn bench_scene(
     let (w, h) = size.unwrap_or((scene.width, scene.height));
     Ok(SceneBench {
         scene: name.to_string(),
-        engine: engine_name(engine),
+        engine: engine.name(),
+        geometry_passes,
         size: [w, h],
         frames,
         threads: texshade_pipeline::render::threads(),
@@ -102,14 +100,14 @@ pub struct SceneArgs {
     /// Scene files: timed frames (the median is reported).
     #[arg(long, value_name = "K", default_value_t = 20)]
     pub frames: usize,
-    /// Scene files: which engine shades the fragments.
-    #[arg(long, value_enum, default_value = "vm")]
+    /// Scene files: which engine shades the fragments (as `render --engine`).
+    #[arg(long, value_parser = super::render::parse_engine, default_value = "vm")]
     pub engine: RenderEngine,
 }
 
 /// `texshade bench SCENE.toml` with the scene options `args`.
 pub fn run(path: &str, args: &SceneArgs, json: bool) -> CmdResult {
-    run_scene(path, args.size.as_deref(), args.frames, args.engine, json)
+    run_scene(path, args.size.as_deref(), args.frames, &args.engine, json)
 }
 
 /// The `bench` subcommand for a scene file.
@@ -117,7 +115,7 @@ pub fn run_scene(
     path: &str,
     size: Option<&str>,
     frames: usize,
-    engine: RenderEngine,
+    engine: &RenderEngine,
     json: bool,
 ) -> CmdResult {
     let size = match size {
@@ -130,7 +128,7 @@ pub fn run_scene(
         ));
     }
     let scene = Scene::load(Path::new(path)).map_err(|e| Failure::Error(format!("error: {e}")))?;
-    let b = bench_scene(&scene, path, size, frames, engine.into())
+    let b = bench_scene(&scene, path, size, frames, engine.kind()?)
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
     if json {
         let text = serde_json::to_string(&b)
@@ -138,11 +136,12 @@ pub fn run_scene(
         println!("{text}");
     } else {
         println!(
-            "{}: {}x{}, engine {}, {} threads: {:.2} ms/frame (median of {}, {:.2} to {:.2}), {:.1} Mfragments/s",
+            "{}: {}x{}, engine {}, {} geometry pass(es), {} threads: {:.2} ms/frame (median of {}, {:.2} to {:.2}), {:.1} Mfragments/s",
             b.scene,
             b.size[0],
             b.size[1],
             b.engine,
+            b.geometry_passes,
             b.threads,
             b.ms_per_frame,
             b.frames,
@@ -172,11 +171,11 @@ mod tests {
 
     #[test]
     fn bad_arguments_are_usage_errors() {
-        let e = run_scene("x.toml", Some("0x0"), 1, RenderEngine::Vm, true).unwrap_err();
+        let e = run_scene("x.toml", Some("0x0"), 1, &RenderEngine::Vm, true).unwrap_err();
         assert_eq!(e.exit_code(), 2);
-        let e = run_scene("x.toml", None, 0, RenderEngine::Vm, true).unwrap_err();
+        let e = run_scene("x.toml", None, 0, &RenderEngine::Vm, true).unwrap_err();
         assert_eq!(e.exit_code(), 2);
-        let e = run_scene("/nonexistent.toml", None, 1, RenderEngine::Vm, true).unwrap_err();
+        let e = run_scene("/nonexistent.toml", None, 1, &RenderEngine::Vm, true).unwrap_err();
         assert_eq!(e.exit_code(), 1);
     }
 }

@@ -1,4 +1,5 @@
-//! `texshade render [SCENE] [-o FILE.png] [--size WxH] [--engine naive|vm|lowp]`.
+//! `texshade render [SCENE] [-o FILE.png] [--size WxH] [--engine E]`, E one of `naive`,
+//! `vm`, `lowp`, `multipass`, `multipass-float`, `multipass=FILE`.
 //!
 //! Renders the scene (the embedded default scene when none is given), writes the PNG
 //! atomically (nothing is left at the output path on failure) and prints a one-line
@@ -6,30 +7,72 @@
 
 use std::path::Path;
 
+use texshade_compiler::multipass::Target;
 use texshade_pipeline::{render, EngineKind, RenderOptions, Scene};
 
 use super::{CmdResult, Failure};
 
-/// The engine that shades the fragments.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+/// The engine that shades the fragments (`--engine`, parsed by [`parse_engine`]).
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
 pub enum RenderEngine {
-    /// The naive stack interpreter, one fragment at a time.
+    /// `naive`: the naive stack interpreter, one fragment at a time.
     Naive,
-    /// The compiled program on the batched VM (the same image as `naive`, bit for bit).
+    /// `vm`: the compiled program on the batched VM (the same image as `naive`, bit for
+    /// bit).
     #[default]
     Vm,
-    /// The compiled program in 16-bit fixed point (within the compiler's error bound;
-    /// refused for programs with no bound).
+    /// `lowp`: the compiled program in 16-bit fixed point (within the compiler's error
+    /// bound; refused for programs with no bound).
     Lowp,
+    /// `multipass`: fixed-function passes on the 1999 target, unsigned 8-bit buffers.
+    Multipass1999,
+    /// `multipass-float`: the same passes with signed float buffers (the naive image bit
+    /// for bit).
+    MultipassFloat,
+    /// `multipass=FILE`: passes on the multitexture target described by FILE.
+    MultipassFile(String),
 }
 
-impl From<RenderEngine> for EngineKind {
-    fn from(e: RenderEngine) -> EngineKind {
-        match e {
+/// `naive`, `vm`, `lowp`, `multipass`, `multipass-float` or `multipass=FILE`.
+pub fn parse_engine(s: &str) -> Result<RenderEngine, String> {
+    Ok(match s {
+        "naive" => RenderEngine::Naive,
+        "vm" => RenderEngine::Vm,
+        "lowp" => RenderEngine::Lowp,
+        "multipass" => RenderEngine::Multipass1999,
+        "multipass-float" => RenderEngine::MultipassFloat,
+        _ => match s.split_once('=') {
+            Some(("multipass", file)) if !file.is_empty() => {
+                RenderEngine::MultipassFile(file.to_string())
+            }
+            _ => {
+                return Err(format!(
+                    "unknown engine `{s}` (expected naive, vm, lowp, multipass, \
+                     multipass-float or multipass=FILE)"
+                ))
+            }
+        },
+    })
+}
+
+impl RenderEngine {
+    /// The pipeline's engine; a target file is read here (and kept for the life of the
+    /// process, as [`EngineKind::Multipass`] holds a `&'static` target).
+    pub fn kind(&self) -> Result<EngineKind, Failure> {
+        Ok(match self {
             RenderEngine::Naive => EngineKind::Naive,
             RenderEngine::Vm => EngineKind::Vm,
             RenderEngine::Lowp => EngineKind::Lowp,
-        }
+            RenderEngine::Multipass1999 => EngineKind::multipass_1999(),
+            RenderEngine::MultipassFloat => EngineKind::multipass_float(),
+            RenderEngine::MultipassFile(file) => {
+                let text = std::fs::read_to_string(file)
+                    .map_err(|e| Failure::Error(format!("error: {file}: {e}")))?;
+                let target = Target::from_toml(&text)
+                    .map_err(|e| Failure::Error(format!("error: {file}: {e}")))?;
+                EngineKind::Multipass(Box::leak(Box::new(target)))
+            }
+        })
     }
 }
 
@@ -43,8 +86,9 @@ pub struct RenderArgs {
     /// Image size as WIDTHxHEIGHT (overrides the scene's).
     #[arg(long)]
     pub size: Option<String>,
-    /// Which engine shades the fragments.
-    #[arg(long, value_enum, default_value = "vm")]
+    /// Which engine shades the fragments: naive, vm, lowp, multipass (1999 8-bit
+    /// passes), multipass-float or multipass=FILE (a multitexture target file).
+    #[arg(long, value_parser = parse_engine, default_value = "vm")]
     pub engine: RenderEngine,
 }
 
@@ -82,7 +126,7 @@ pub fn run(args: &RenderArgs) -> CmdResult {
     let opts = RenderOptions {
         size,
         keep_f32: false,
-        engine: args.engine.into(),
+        engine: args.engine.kind()?,
     };
     let out = render(&scene, &opts).map_err(|e| Failure::Error(format!("error: {e}")))?;
     out.framebuffer
@@ -95,8 +139,13 @@ pub fn run(args: &RenderArgs) -> CmdResult {
     } else {
         0.0
     };
+    let passes = if matches!(opts.engine, EngineKind::Multipass(_)) {
+        format!(", {} geometry passes", out.geometry_passes)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "{}: {}x{}, {} fragments, {:.1} ms, {:.2} Mfragments/s",
+        "{}: {}x{}, {} fragments{passes}, {:.1} ms, {:.2} Mfragments/s",
         args.output, out.framebuffer.width, out.framebuffer.height, frags, ms, rate
     );
     Ok(())
@@ -113,5 +162,19 @@ mod tests {
         assert!(parse_size("0x4").is_err());
         assert!(parse_size("100000x4").is_err());
         assert!(parse_size("ax4").is_err());
+    }
+
+    #[test]
+    fn engines() {
+        assert_eq!(parse_engine("vm"), Ok(RenderEngine::Vm));
+        assert_eq!(parse_engine("multipass"), Ok(RenderEngine::Multipass1999));
+        assert_eq!(
+            parse_engine("multipass=t.toml"),
+            Ok(RenderEngine::MultipassFile("t.toml".into()))
+        );
+        assert!(parse_engine("multipass=").is_err());
+        assert!(parse_engine("gpu").is_err());
+        let e = RenderEngine::MultipassFile("/nonexistent.toml".into()).kind();
+        assert_eq!(e.unwrap_err().exit_code(), 1);
     }
 }

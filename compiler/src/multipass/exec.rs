@@ -13,7 +13,7 @@
 use texshade_vm::{FragmentInputs, ScalarOp};
 use texshade_vm::{Input, Op, Shift, Value};
 
-use super::plan::{Expr, Leaf, Map, Plan};
+use super::plan::{Expr, Leaf, Map, Pass, Plan};
 use super::target::{BlendOp, BufferFormat, CombinerOp};
 
 fn quantise(x: f32) -> f32 {
@@ -53,7 +53,9 @@ fn leaf(l: &Leaf, buffers: &[Value], inputs: &dyn FragmentInputs) -> Value {
     }
 }
 
-fn eval(e: &Expr, buffers: &[Value], inputs: &dyn FragmentInputs) -> Value {
+/// The value a pass's combiner chain computes for one fragment, `buffers` holding the
+/// stored values of every buffer at the fragment's pixel (indexed by [`super::plan::BufId`]).
+pub fn eval(e: &Expr, buffers: &[Value], inputs: &dyn FragmentInputs) -> Value {
     match e {
         Expr::Leaf(l) => leaf(l, buffers, inputs),
         Expr::Stage { op, shift, args } => {
@@ -81,6 +83,22 @@ fn eval(e: &Expr, buffers: &[Value], inputs: &dyn FragmentInputs) -> Value {
     }
 }
 
+/// What `pass` leaves in its destination buffer: its source `src` replacing or blended
+/// into the stored `dst`, then stored in `format` (8-bit quantisation, biasing).
+pub fn composite(format: BufferFormat, pass: &Pass, dst: Value, src: Value) -> Value {
+    let value = match pass.blend {
+        None => src,
+        Some(BlendOp::Add) => Op::Add.apply([dst, src, src], Shift::ZERO),
+        Some(BlendOp::Multiply) => Op::Modulate.apply([dst, src, src], Shift::ZERO),
+    };
+    store(format, pass.biased, value)
+}
+
+/// The fragment colour read out of the output buffer's stored value.
+pub fn fragment_colour(stored: Value) -> Value {
+    stored.map(texshade_vm::value::fragment_component)
+}
+
 /// The fragment colour the plan computes (components in [0, 1]).
 pub fn run(plan: &Plan, inputs: &dyn FragmentInputs) -> Value {
     let format = plan.target.buffer_format;
@@ -90,16 +108,11 @@ pub fn run(plan: &Plan, inputs: &dyn FragmentInputs) -> Value {
         let Some(dst) = buffers.get_mut(pass.dest as usize) else {
             continue;
         };
-        let value = match pass.blend {
-            None => src,
-            Some(BlendOp::Add) => Op::Add.apply([*dst, src, src], Shift::ZERO),
-            Some(BlendOp::Multiply) => Op::Modulate.apply([*dst, src, src], Shift::ZERO),
-        };
-        *dst = store(format, pass.biased, value);
+        *dst = composite(format, pass, *dst, src);
     }
     let out = buffers
         .get(plan.output as usize)
         .copied()
         .unwrap_or(Value::ZERO);
-    out.map(texshade_vm::value::fragment_component)
+    fragment_colour(out)
 }
