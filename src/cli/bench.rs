@@ -2,7 +2,11 @@
 //!
 //! Every engine shades fragments `0..N` of [`Procedural`] inputs (textures are cheap
 //! functions of the coordinates, coordinates vary per fragment) in one process, timed
-//! with the wall clock after one warm-up pass. Before any number is printed the results
+//! after one warm-up pass (one thread: the thread's CPU time, so that other processes
+//! holding the core are not counted; more threads: the wall clock): [`ROUNDS`] rounds that take the engines in
+//! turn, each engine's fastest round reported (a shared machine only ever slows a round
+//! down; one round per engine, as before, gave lowp/vm anywhere from 1.3x to 2.2x on
+//! Figure 2 under a load of 10 on 2 cores). Before any number is printed the results
 //! are compared: the highp VM must equal the naive interpreter bit for bit, and lowp
 //! must stay within the error bound the compiler proved for the program.
 
@@ -15,6 +19,7 @@ use texshade_vm::exec::lowp::{quantize, LowpVm, QLanes4, ONE};
 use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Vm, BATCH};
 use texshade_vm::{FragmentInputs, Limits, ParamId, Program, TexId};
 
+use super::bench_tape::{FragmentTape, Recorder, Tape, WINDOW};
 use super::source::Source;
 use super::{CmdResult, Failure};
 
@@ -368,6 +373,10 @@ pub struct BenchArgs {
     /// Print `{"fragments": N, "threads": T, "engines": {NAME: {"mfrag_per_s": X}}}`.
     #[arg(long)]
     pub json: bool,
+    /// Inputs computed in the timed region (`live`), or recorded per engine beforehand
+    /// and replayed from memory (`precomputed`: the engines' own speed).
+    #[arg(long, value_enum, value_name = "MODE", default_value = "live")]
+    pub inputs: InputMode,
     /// For a scene file (`.toml`): --size, --frames, --engine.
     #[command(flatten)]
     pub scene: super::bench_scene::SceneArgs,
@@ -381,47 +390,140 @@ struct Engines {
     lowp: Result<(LowpVm, f32), String>,
 }
 
+/// CPU time of the calling thread: on one thread what the engine used, leaving out the
+/// time other processes of a shared machine held the core.
+fn thread_cpu_time() -> Option<Duration> {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    (rc == 0).then(|| Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32))
+}
+
+/// Where one engine's inputs come from in one call.
+#[derive(Clone, Copy)]
+enum Feed<'a> {
+    Live,
+    Record(&'a Recorder),
+    Replay(&'a Tape),
+}
+
+/// `--inputs`: computed while timed, or recorded first and replayed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum InputMode {
+    /// Procedural inputs computed inside the timed region (each engine in its format).
+    Live,
+    /// The inputs of the first 4096 fragments of each thread's chunk, recorded per
+    /// engine before timing and replayed from memory, over and over, in the timed rounds
+    /// ([`super::bench_tape`]).
+    Precomputed,
+}
+
+/// The fragments of each thread's chunk: a multiple of BATCH, so every thread runs
+/// whole batches.
+fn chunk_len(n: usize, threads: usize) -> usize {
+    n.div_ceil(threads.max(1)).div_ceil(BATCH).max(1) * BATCH
+}
+
 impl Engines {
     /// Shade `frags` into `out` on the calling thread.
-    fn run(&self, e: BenchEngine, frags: Range<usize>, out: &mut [[f32; 4]]) -> Result<(), String> {
+    fn run(
+        &self,
+        e: BenchEngine,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+        feed: Feed,
+    ) -> Result<(), String> {
+        let batched: &dyn BatchInputs = match feed {
+            Feed::Live => &Procedural,
+            Feed::Record(r) => r,
+            Feed::Replay(t) => t,
+        };
         match e {
             BenchEngine::Naive => {
                 for (px, i) in out.iter_mut().zip(frags) {
-                    let v = texshade_vm::run(&self.program, &Procedural::fragment(i))
-                        .map_err(|e| e.to_string())?;
+                    let f = Procedural::fragment(i);
+                    let v = match feed {
+                        Feed::Live => texshade_vm::run(&self.program, &f),
+                        Feed::Record(r) => {
+                            texshade_vm::run(&self.program, &FragmentTape::Record(f, r))
+                        }
+                        Feed::Replay(t) => {
+                            texshade_vm::run(&self.program, &FragmentTape::Replay(f, t))
+                        }
+                    }
+                    .map_err(|e| e.to_string())?;
                     *px = v.0;
                 }
             }
-            BenchEngine::Vm => self.vm.run(&Procedural, frags, out),
+            BenchEngine::Vm => self.vm.run(batched, frags, out),
             BenchEngine::Lowp => match &self.lowp {
-                Ok((vm, _)) => vm.run(&Procedural, frags, out),
+                Ok((vm, _)) => vm.run(batched, frags, out),
                 Err(why) => return Err(why.clone()),
             },
         }
         Ok(())
     }
 
-    /// Shade fragments `0..out.len()` on `threads` threads (contiguous chunks), timed.
+    /// Record the inputs engine `e` reads for the first [`WINDOW`] fragments of each
+    /// thread's chunk of `0..out.len()`, one tape per chunk (untimed).
+    fn record(
+        &self,
+        e: BenchEngine,
+        threads: usize,
+        out: &mut [[f32; 4]],
+    ) -> Result<Vec<Tape>, String> {
+        let per = chunk_len(out.len(), threads);
+        let mut tapes = Vec::new();
+        for (k, chunk) in out.chunks_mut(per).enumerate() {
+            let rec = Recorder::default();
+            let start = k * per;
+            let w = chunk.len().min(WINDOW);
+            self.run(e, start..start + w, &mut chunk[..w], Feed::Record(&rec))?;
+            tapes.push(rec.into_tape());
+        }
+        Ok(tapes)
+    }
+
+    /// Shade fragments `0..out.len()` on `threads` threads (contiguous chunks), timed;
+    /// from `tapes` (one per chunk, rewound here) when given.
     fn timed(
         &self,
         e: BenchEngine,
         threads: usize,
         out: &mut [[f32; 4]],
+        tapes: Option<&[Tape]>,
     ) -> Result<Duration, String> {
-        let t0 = Instant::now();
+        tapes.iter().flat_map(|t| t.iter()).for_each(Tape::rewind);
+        let feed = |k: usize| match tapes.and_then(|t| t.get(k)) {
+            Some(t) => Feed::Replay(t),
+            None => Feed::Live,
+        };
         if threads <= 1 {
-            self.run(e, 0..out.len(), out)?;
-        } else {
-            // Chunks a multiple of BATCH long, so every thread runs whole batches.
-            let per = out.len().div_ceil(threads).div_ceil(BATCH) * BATCH;
+            let t0 = thread_cpu_time();
+            self.run(e, 0..out.len(), out, feed(0))?;
+            if let (Some(t0), Some(t1)) = (t0, thread_cpu_time()) {
+                return Ok(t1.saturating_sub(t0));
+            }
+            // No thread clock: the wall clock of a second run.
+            let t0 = Instant::now();
+            self.run(e, 0..out.len(), out, feed(0))?;
+            return Ok(t0.elapsed());
+        }
+        let t0 = Instant::now();
+        {
+            let per = chunk_len(out.len(), threads);
             let results: Vec<Result<(), String>> = std::thread::scope(|s| {
                 let handles: Vec<_> = out
-                    .chunks_mut(per.max(1))
+                    .chunks_mut(per)
                     .enumerate()
                     .map(|(k, chunk)| {
+                        let f = feed(k);
                         s.spawn(move || {
                             let start = k * per;
-                            self.run(e, start..start + chunk.len(), chunk)
+                            self.run(e, start..start + chunk.len(), chunk, f)
                         })
                     })
                     .collect();
@@ -438,6 +540,11 @@ impl Engines {
         Ok(t0.elapsed())
     }
 }
+
+/// Timed rounds per engine (the best counts; see [`run`]).
+const ROUNDS: usize = 5;
+/// Time after which an engine runs no more rounds.
+const ROUND_BUDGET: Duration = Duration::from_secs(2);
 
 /// One engine's measurement.
 struct Measured {
@@ -474,30 +581,70 @@ pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
     };
 
     let n = args.fragments;
-    let mut measured = Vec::new();
+    let run_engines: Vec<BenchEngine> = args
+        .engines
+        .0
+        .iter()
+        .copied()
+        .filter(|&e| match (e, &engines.lowp) {
+            (BenchEngine::Lowp, Err(why)) => {
+                eprintln!("note: lowp skipped: {why}");
+                false
+            }
+            _ => true,
+        })
+        .collect();
     let mut outputs: Vec<(BenchEngine, Vec<[f32; 4]>)> = Vec::new();
-    for &e in &args.engines.0 {
-        if let (BenchEngine::Lowp, Err(why)) = (e, &engines.lowp) {
-            eprintln!("note: lowp skipped: {why}");
-            continue;
-        }
+    let mut tapes: Vec<Option<Vec<Tape>>> = Vec::new();
+    let fail =
+        |e: BenchEngine| move |m: String| Failure::Error(format!("error: {}: {m}", e.name()));
+    for &e in &run_engines {
         // Written before timing so page faults of a fresh allocation are not counted.
-        let mut out = vec![[0.0f32; 4]; n];
-        out.iter_mut().for_each(|px| *px = [f32::NAN; 4]);
-        // Warm-up on a slice (caches, page faults, thread start-up), then the real run.
-        let warm = n.min(1 << 14);
-        engines
-            .timed(e, args.threads, &mut out[..warm])
-            .map_err(|m| Failure::Error(format!("error: {}: {m}", e.name())))?;
-        let t = engines
-            .timed(e, args.threads, &mut out)
-            .map_err(|m| Failure::Error(format!("error: {}: {m}", e.name())))?;
-        measured.push(Measured {
-            engine: e,
-            mfrag_per_s: n as f64 / t.as_secs_f64().max(1e-9) / 1e6,
+        let mut out = vec![[f32::NAN; 4]; n];
+        // Warm-up on a slice (caches, page faults, thread start-up), or the recording
+        // run (the first WINDOW fragments of each chunk).
+        tapes.push(match args.inputs {
+            InputMode::Live => {
+                let warm = n.min(1 << 14);
+                engines
+                    .timed(e, args.threads, &mut out[..warm], None)
+                    .map_err(fail(e))?;
+                None
+            }
+            InputMode::Precomputed => {
+                Some(engines.record(e, args.threads, &mut out).map_err(fail(e))?)
+            }
         });
         outputs.push((e, out));
     }
+    // Rounds interleave the engines, and each engine's best round counts: on a shared
+    // machine a round is slowed by whatever else runs, never sped up, so the fastest
+    // round is the closest to the engine's own speed, and interleaving exposes every
+    // engine to the same background load.
+    // An engine that has already spent ROUND_BUDGET (the naive interpreter on a million
+    // fragments) runs no further rounds.
+    let mut best = vec![Duration::MAX; run_engines.len()];
+    let mut spent = vec![Duration::ZERO; run_engines.len()];
+    for _ in 0..ROUNDS {
+        for (k, (e, out)) in outputs.iter_mut().enumerate() {
+            if spent[k] >= ROUND_BUDGET {
+                continue;
+            }
+            let t = engines
+                .timed(*e, args.threads, out, tapes[k].as_deref())
+                .map_err(fail(*e))?;
+            best[k] = best[k].min(t);
+            spent[k] += t;
+        }
+    }
+    let measured: Vec<Measured> = run_engines
+        .iter()
+        .zip(&best)
+        .map(|(&engine, t)| Measured {
+            engine,
+            mfrag_per_s: n as f64 / t.as_secs_f64().max(1e-9) / 1e6,
+        })
+        .collect();
     check_agreement(&engines, &outputs)?;
     print_report(args, &measured);
     Ok(())
@@ -645,5 +792,50 @@ mod tests {
                 [0, 1, 2, 3].map(|k| tex[k][i].to_bits())
             );
         }
+    }
+
+    /// Replayed inputs give every engine fragment `i mod WINDOW`'s inputs (per chunk),
+    /// the same bits as the live run there, and the engines still agree.
+    #[test]
+    fn replayed_inputs_repeat_the_recorded_window_in_every_engine() {
+        let src = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/shaders/fig2.tsh"
+        ))
+        .unwrap();
+        let (program, _) = texshade_compiler::front::parse(&src, &Limits::default()).unwrap();
+        let compiled = compile(&program, &Machine::default()).unwrap();
+        let engines = Engines {
+            vm: Vm::new(&compiled.bytecode),
+            lowp: lowp::eligible(&compiled.scalar)
+                .map(|b| (LowpVm::new(&compiled.bytecode), b.max_abs_error))
+                .map_err(|e| e.to_string()),
+            program,
+        };
+        let n = 2 * WINDOW + 3 * BATCH + 5;
+        let mut outputs = Vec::new();
+        for e in [BenchEngine::Naive, BenchEngine::Vm, BenchEngine::Lowp] {
+            for threads in [1, 2] {
+                let mut live = vec![[0.0f32; 4]; n];
+                engines.timed(e, threads, &mut live, None).unwrap();
+                let mut out = vec![[f32::NAN; 4]; n];
+                let tapes = engines.record(e, threads, &mut out).unwrap();
+                engines.timed(e, threads, &mut out, Some(&tapes)).unwrap();
+                engines.timed(e, threads, &mut out, Some(&tapes)).unwrap();
+                let per = chunk_len(n, threads);
+                for (i, px) in out.iter().enumerate() {
+                    let same = (i / per) * per + (i % per) % WINDOW;
+                    assert_eq!(
+                        px.map(f32::to_bits),
+                        live[same].map(f32::to_bits),
+                        "{e:?} {threads} threads fragment {i}"
+                    );
+                }
+                outputs.push((e, out));
+            }
+        }
+        check_agreement(&engines, &outputs[..1]).unwrap();
+        let pick = |k: usize| outputs[k].clone();
+        check_agreement(&engines, &[pick(0), pick(2), pick(4)]).unwrap();
     }
 }

@@ -3,6 +3,7 @@
 pub mod args;
 pub mod bench;
 pub mod bench_scene;
+pub mod bench_tape;
 pub mod check;
 pub mod compile;
 pub mod eval;

@@ -79,6 +79,20 @@
 //! The engine part is half the VM's; what is left is dominated by the f32 procedural
 //! texture and its conversion (the bench's textures are f32 functions of f32
 //! coordinates): with inputs that arrive in fixed point lowp gains more.
+//!
+//! Since `texshade bench` times one thread by its CPU time, best of 5 interleaved rounds
+//! (load average ~10 on the 2 cores), 5 runs each of `texshade bench
+//! tests/shaders/fig2.tsh --engines vm,lowp --fragments 1048576 --json [--inputs
+//! precomputed]` (release):
+//!
+//! | inputs | highp VM | lowp | lowp/vm (median of the runs' ratios) |
+//! | --- | --- | --- | --- |
+//! | live (procedural, computed in the timed region) | 53-65 | 68-82 | 1.31x (1.26-1.39) |
+//! | precomputed (recorded, replayed from a 4096-fragment window) | 53-72 | 108-151 | 2.06x (2.00-2.10) |
+//!
+//! So the engine is twice as fast as highp; with live procedural inputs the inputs'
+//! own f32 arithmetic and its conversion to Q2.13 (36 instructions per fragment against
+//! highp's 24) hold the whole run at 1.3x.
 
 use std::ops::Range;
 
