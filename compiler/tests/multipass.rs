@@ -439,3 +439,24 @@ fn long_chains_plan_without_overflowing_a_test_thread() {
         }
     }
 }
+
+/// A term scaled by 2^-6 (as the generated BRDF shaders scale small terms): the op
+/// carries one step of the shift and screen-aligned passes of `replace` stages the rest,
+/// exact on float.
+#[test]
+fn shifts_longer_than_a_pass_split_into_screen_passes() {
+    let src = "shader s\n  texture g 0\n  texture h 1\n  shift -6\n  modulate\n  \
+               texture g2 0\n  texture h2 1\n  shift 3\n  modulate\n  shift 0\n  add\n  \
+               lighting 0\n  modulate\nend\n";
+    let program = front::parse(src, &Limits::default()).expect("parses").0;
+    for target in [Target::multitexture_float(), Target::multitexture_1999()] {
+        let plan =
+            multipass::plan_program(&program, &target, &Assumptions::default()).expect("plans");
+        let st = plan.stats();
+        // -6 = -1 (with the modulate) -1 (same pass) then -2 and -2 in two quads.
+        assert!(st.passes > st.geometry_passes, "{st:?}");
+        if target.buffer_format == texshade_compiler::multipass::target::BufferFormat::Float32 {
+            assert_eq!(max_error(&program, &plan, &[], 2000), 0.0);
+        }
+    }
+}

@@ -34,7 +34,7 @@
 //!   so that tiles shaded in parallel can share them safely.
 //! * On a `float32` target the image equals single-pass (naive or VM) rendering bit for
 //!   bit, as [`texshade_compiler::multipass`] proves for the plan; tested in
-//!   `tests/multipass_render.rs`.
+//!   `pipeline/tests/multipass.rs`.
 
 use std::sync::atomic::{AtomicU32, Ordering};
 

@@ -6,7 +6,9 @@
 //! expressions fit one pass together stays a `Frag`; otherwise an `add` or `modulate`
 //! (shift 0) becomes a framebuffer blend of one operand into the other's buffer, and any
 //! other op moves its biggest operand into a buffer (a pass of its own) and reads it back
-//! as a texture, until it fits. Operands are lowered biggest first (most texture inputs
+//! as a texture, until it fits; when only bare inputs are left to move and the op's
+//! shift is what does not fit (a chain of `replace` stages longer than a pass), the op
+//! takes one step of the shift and screen-aligned passes the rest. Operands are lowered biggest first (most texture inputs
 //! beneath them), the Sethi-Ullman order, so fewer buffers are live at once.
 //!
 //! Signed values on an unsigned 8-bit target are stored scaled and biased,
@@ -367,7 +369,7 @@ impl Lower<'_> {
                     locs[i] = Some(self.lower(args[i])?);
                 }
                 let locs: Vec<Loc> = locs.into_iter().flatten().collect();
-                self.combine(op, shift, args, locs)?
+                self.combine(id, op, shift, args, locs)?
             }
         };
         self.memo.insert(id, loc.clone());
@@ -414,6 +416,7 @@ impl Lower<'_> {
 
     fn combine(
         &mut self,
+        node: NodeId,
         op: Op,
         shift: Shift,
         args: &[NodeId],
@@ -448,6 +451,14 @@ impl Lower<'_> {
                 })
                 .max()
                 .map(|t| t.4);
+            // Moving a bare input into a buffer only spends a pass; when that is all
+            // that is left, a shift too long for the chain is split over passes instead.
+            let only_leaves = biggest.is_none_or(|i| matches!(locs[i], Loc::Frag(Expr::Leaf(_))));
+            if only_leaves {
+                if let Some(loc) = self.split_shift(node, op, shift, &exprs)? {
+                    return Ok(loc);
+                }
+            }
             let Some(i) = biggest else {
                 if op == Op::Mad {
                     return self.split_mad(shift, args, &exprs);
@@ -464,6 +475,66 @@ impl Lower<'_> {
             };
             locs[i] = self.materialise(exprs[i].clone(), args[i])?;
         }
+    }
+
+    /// `op` under a shift whose chain of `replace` stages does not fit one pass (the
+    /// generated BRDF shaders scale a term by up to 2^-8): the op with the first step of
+    /// the shift in one pass, then as much of the rest as each pass's stages carry, in
+    /// screen-aligned passes. The value keeps the op's sign, so each intermediate is
+    /// stored as the node is (biased when signed on `unorm8`). Exact on `float32` (the
+    /// steps are those [`Lower::stage`] would chain); on `unorm8` every intermediate
+    /// store rounds the scaled-down value, which is where small terms lose their bits.
+    fn split_shift(
+        &mut self,
+        node: NodeId,
+        op: Op,
+        shift: Shift,
+        exprs: &[Expr],
+    ) -> Result<Option<Loc>, Refusal> {
+        let total = shift.get();
+        let first = total.clamp(self.target.min_shift, self.target.max_shift);
+        if first == total {
+            return Ok(None);
+        }
+        let core = self.build(
+            op,
+            Shift::new(first.into()).unwrap_or(Shift::ZERO),
+            exprs.to_vec(),
+        );
+        if !core.fits(self.target) {
+            return Ok(None);
+        }
+        let mut loc = self.materialise(core, node)?;
+        let mut rest = total - first;
+        while rest != 0 {
+            // The largest part of the rest one pass carries.
+            let step = rest.signum();
+            let mut part = rest;
+            let expr = loop {
+                let read = self.read(loc.clone())?;
+                let e = self.stage(
+                    CombinerOp::Replace,
+                    Shift::new(part.into()).unwrap_or(Shift::ZERO),
+                    vec![(Map::Identity, read)],
+                );
+                if e.fits(self.target) {
+                    break e;
+                }
+                part -= step;
+                if part == 0 {
+                    return refuse(format!(
+                        "a scale by 2^{total} does not fit target `{}`",
+                        self.target.name
+                    ));
+                }
+            };
+            rest -= part;
+            if rest == 0 {
+                return Ok(Some(Loc::Frag(expr)));
+            }
+            loc = self.materialise(expr, node)?;
+        }
+        Ok(Some(loc))
     }
 
     /// `mad` of three buffers: the product in a pass of its own (exact: a*b is in

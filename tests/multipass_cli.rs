@@ -1,0 +1,128 @@
+//! `texshade compile --target multipass` and `texshade render --engine multipass` from
+//! outside: the plan text, the rendered image, and errors as exit statuses.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn texshade(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_texshade"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("texshade-mp-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn compile_prints_the_pass_plan() {
+    let o = texshade(&["compile", "tests/shaders/fig2.tsh", "--target", "multipass"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("pass 5 (geometry)"), "{text}");
+    assert!(text.contains("(screen quad)"), "{text}");
+    assert!(
+        text.contains("totals: 5 passes, 4 geometry passes"),
+        "{text}"
+    );
+    // A shader combiners cannot run: exit 1 with the reason.
+    let o = texshade(&[
+        "compile",
+        "tests/shaders/shadow4.tsh",
+        "--target",
+        "multipass",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("depth comparison"));
+}
+
+#[test]
+fn render_with_the_multipass_engines() {
+    let scene = "examples/scenes/peer-fig2.toml";
+    let mut pngs = Vec::new();
+    for engine in ["vm", "multipass-float", "multipass"] {
+        let out = scratch(&format!("{engine}.png"));
+        let o = texshade(&[
+            "render",
+            scene,
+            "--size",
+            "24x16",
+            "--engine",
+            engine,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{engine}: {err}");
+        if engine.starts_with("multipass") {
+            assert!(err.contains("4 geometry passes"), "{err}");
+        }
+        pngs.push(std::fs::read(&out).unwrap());
+    }
+    // Float buffers: the same file as single-pass; 8-bit ones differ somewhere.
+    assert_eq!(pngs[0], pngs[1]);
+    assert_ne!(pngs[0], pngs[2]);
+    // A target file, a missing one, and an unknown engine.
+    let target = scratch("t.toml");
+    std::fs::write(&target, "name = \"t\"\nbuffer_format = \"float32\"\n").unwrap();
+    let spec = format!("multipass={}", target.display());
+    let out = scratch("file.png");
+    let o = texshade(&[
+        "render",
+        scene,
+        "--size",
+        "8x8",
+        "--engine",
+        &spec,
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = texshade(&[
+        "render",
+        scene,
+        "--engine",
+        "multipass=/nonexistent.toml",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let o = texshade(&["render", scene, "--engine", "gpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    // A shader with no plan is refused with its reason.
+    let o = texshade(&[
+        "render",
+        "examples/scenes/bump-env.toml",
+        "--size",
+        "8x8",
+        "--engine",
+        "multipass",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no multipass implementation"));
+}
+
+#[test]
+fn bench_reports_geometry_passes() {
+    let o = texshade(&[
+        "bench",
+        "examples/scenes/peer-fig2.toml",
+        "--size",
+        "16x16",
+        "--frames",
+        "1",
+        "--engine",
+        "multipass",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["geometry_passes"], 4);
+    assert_eq!(j["engine"], "multipass:multitexture-1999");
+}
