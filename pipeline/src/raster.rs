@@ -24,6 +24,14 @@
 //! to that material's engine. Every pixel is shaded at most once, and the result does not
 //! depend on the thread count.
 //!
+//! The visibility pass finds, per row of a tile, the span of pixels a triangle covers by
+//! exact integer division of its edge functions ([`Tri::row_span`]) and depth-tests only
+//! those: no per-pixel coverage test, so fully covered and fully missed rows cost one
+//! division per edge. Measured on fig2 at 2048x2048 (`perf record -e cpu-clock` of
+//! `texshade bench`, share of the samples in the rasteriser's band closure): 31 % with the
+//! per-pixel test and edge stepping, 19 % with spans (together with skipping the f32
+//! colour copy when no f32 target is kept and i32 counters in the span interpolation).
+//!
 //! Levels of detail for mipmapped textures come from the analytic screen-space
 //! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
 //! triangle's plane, no 2x2 quads or helper fragments needed).
@@ -118,8 +126,26 @@ impl Tri {
         ]
     }
 
-    fn covers(&self, e: &[i64; 3]) -> bool {
-        (0..3).all(|i| e[i] + self.bias[i] > 0)
+    /// The pixels `x0 + j`, `a <= j <= b <= last`, of a row that the triangle covers,
+    /// given the edge functions `e` at `x0` and their steps per pixel: each edge passes
+    /// (`e_i + bias_i + step_i j > 0`, the fill rule) on a half-line of `j`, found by
+    /// exact integer division, so the span is exactly the pixels a per-pixel test would
+    /// accept (measured: the per-pixel test and edge stepping were ~20 % of fig2's frame).
+    #[inline]
+    fn row_span(&self, e: [i64; 3], step: [i64; 3], last: u32) -> Option<(u32, u32)> {
+        let (mut a, mut b) = (0i64, last as i64);
+        for i in 0..3 {
+            let (e, s) = (e[i] + self.bias[i], step[i]);
+            match s.signum() {
+                0 if e <= 0 => return None,
+                0 => {}
+                1 if e <= 0 => a = a.max(-e / s + 1),
+                1 => {}
+                _ if e <= 0 => return None,
+                _ => b = b.min((e - 1) / -s),
+            }
+        }
+        (a <= b).then_some((a as u32, b as u32))
     }
 
     fn barycentrics(&self, e: &[i64; 3]) -> [f32; 3] {
@@ -421,7 +447,7 @@ pub fn draw(
     // and writes their pixels straight into its rows of the framebuffer.
     let band_len = (TILE * width) as usize;
     let band = |ty: usize, rgba8: &mut [[u8; 4]], mut rgba32f: Option<&mut [[f32; 4]]>| {
-        let mut scratch = TileScratch::new(materials);
+        let mut scratch = TileScratch::new(materials, keep_f32);
         let mut fragments = 0;
         for tx in 0..tiles_x {
             let rect = TileRect {
@@ -439,9 +465,8 @@ pub fn draw(
             let rows = scratch
                 .covered
                 .chunks_exact(tw)
-                .zip(scratch.colors8.chunks_exact(tw))
-                .zip(scratch.colors.chunks_exact(tw));
-            for (r, ((cov, row8), row)) in rows.enumerate() {
+                .zip(scratch.colors8.chunks_exact(tw));
+            for (r, (cov, row8)) in rows.enumerate() {
                 let at = r * width as usize + rect.x0 as usize;
                 let Some(dst) = rgba8.get_mut(at..at + tw) else {
                     continue;
@@ -455,7 +480,9 @@ pub fn draw(
                         }
                     }
                 }
-                if let Some(dst) = rgba32f.as_mut().and_then(|f| f.get_mut(at..at + tw)) {
+                let row = scratch.colors.get(r * tw..(r + 1) * tw);
+                let dst = rgba32f.as_mut().and_then(|f| f.get_mut(at..at + tw));
+                if let (Some(dst), Some(row)) = (dst, row) {
                     for ((p, c), &on) in dst.iter_mut().zip(row).zip(cov) {
                         if on {
                             *p = *c;
@@ -500,10 +527,12 @@ struct TileScratch {
     where_: Vec<usize>,
     /// Per-span scratch: 1 / (perspective denominator) per pixel.
     inv_d: Vec<f32>,
+    /// Whether `colors` is kept (an f32 target): otherwise only `colors8` is written.
+    keep_f32: bool,
 }
 
 impl TileScratch {
-    fn new(materials: &[RasterMaterial]) -> TileScratch {
+    fn new(materials: &[RasterMaterial], keep_f32: bool) -> TileScratch {
         let n = (TILE * TILE) as usize;
         TileScratch {
             depth: Vec::with_capacity(n),
@@ -519,6 +548,7 @@ impl TileScratch {
             out8: Vec::with_capacity(n),
             where_: Vec::with_capacity(n),
             inv_d: Vec::with_capacity(TILE as usize),
+            keep_f32,
         }
     }
 }
@@ -543,6 +573,7 @@ fn shade_tile(
         out8,
         where_,
         inv_d,
+        keep_f32,
     } = scratch;
     depth.clear();
     depth.resize(n, 1.0);
@@ -550,8 +581,10 @@ fn shade_tile(
     owner.resize(n, u32::MAX);
     covered.clear();
     covered.resize(n, false);
-    colors.clear();
-    colors.resize(n, [0.0; 4]);
+    if *keep_f32 {
+        colors.clear();
+        colors.resize(n, [0.0; 4]);
+    }
     colors8.clear();
     colors8.resize(n, [0; 4]);
     for &ti in bin {
@@ -562,22 +595,18 @@ fn shade_tile(
         }
         let step = t.edge_steps();
         for y in t.bbox[1].max(rect.y0)..=t.bbox[3].min(rect.y0 + rect.h - 1) {
-            // Edge functions are exact integers, so stepping them along the row gives
-            // the same values as evaluating them at every pixel.
-            let mut e = t.edges(x0, y);
+            let Some((a, b)) = t.row_span(t.edges(x0, y), step, x1 - x0) else {
+                continue;
+            };
             let (z0, dz) = t.zplane.at(t.origin, x0, y);
-            let row = ((y - rect.y0) * rect.w) as usize;
-            for x in x0..=x1 {
-                if t.covers(&e) {
-                    let z = (z0 + dz * (x - x0) as f32).clamp(0.0, 1.0);
-                    let k = row + (x - rect.x0) as usize;
-                    if z < depth[k] {
-                        depth[k] = z;
-                        owner[k] = ti;
-                    }
-                }
-                for i in 0..3 {
-                    e[i] += step[i];
+            let row = ((y - rect.y0) * rect.w + (x0 - rect.x0)) as usize;
+            let (depth, owner) = (&mut depth[row..], &mut owner[row..]);
+            for j in a..=b {
+                let z = (z0 + dz * j as f32).clamp(0.0, 1.0);
+                let k = j as usize;
+                if z < depth[k] {
+                    depth[k] = z;
+                    owner[k] = ti;
                 }
             }
         }
@@ -615,10 +644,14 @@ fn shade_tile(
         fragments += batch.len as u64;
         out8.clear();
         out8.extend(out.iter().map(|&c| quantise4(c)));
-        for ((&k, c), c8) in where_.iter().zip(out.iter()).zip(out8.iter()) {
+        for (&k, c8) in where_.iter().zip(out8.iter()) {
             covered[k] = true;
-            colors[k] = *c;
             colors8[k] = *c8;
+        }
+        if *keep_f32 {
+            for (&k, c) in where_.iter().zip(out.iter()) {
+                colors[k] = *c;
+            }
         }
     }
     Ok(fragments)
@@ -627,7 +660,9 @@ fn shade_tile(
 /// `len` values `b + s * j` appended to `col`.
 #[inline]
 fn extend_linear(col: &mut Vec<f32>, (b, s): (f32, f32), len: usize) {
-    col.extend((0..len).map(|j| b + s * j as f32));
+    // An i32 counter: its conversion to f32 is one instruction (a usize's is not), and
+    // the values are the same (a span is at most a tile wide).
+    col.extend((0..len as i32).map(|j| b + s * j as f32));
 }
 
 /// Append the pixels `(x + j, y)`, `j < len`, of `t` as batch rows, one attribute column
@@ -930,6 +965,50 @@ mod tests {
         // a = (1/4 * 2/4) / (3/4 + 1/4 / 4) = 2/13. Screen-linear would give 1/2.
         let got = f[4][0] * 2.0;
         assert!((got - 2.0 / 13.0).abs() < 1e-6, "{got}");
+    }
+
+    #[test]
+    fn row_spans_are_the_pixels_the_edge_test_accepts() {
+        // Pseudo-random triangles (snapped coordinates, both windings, edges through
+        // pixel centres): the span of every row is exactly the per-pixel fill-rule test.
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |m: i64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 33) as i64).rem_euclid(m)
+        };
+        let mut tested = 0;
+        for _ in 0..400 {
+            let grid = if next(2) == 0 { HALF } else { 1 };
+            let p = |next: &mut dyn FnMut(i64) -> i64| ClipVertex {
+                pos: Vec4::new(
+                    (next(24 * ONE / grid) * grid) as f32 / (ONE as f32 * 8.0) - 1.5,
+                    (next(24 * ONE / grid) * grid) as f32 / (ONE as f32 * 8.0) - 1.5,
+                    0.0,
+                    1.0,
+                ),
+                vary: vec![],
+            };
+            let vs = [p(&mut next), p(&mut next), p(&mut next)];
+            let Some(t) = setup([&vs[0], &vs[1], &vs[2]], 16, 16, 0) else {
+                continue;
+            };
+            let step = t.edge_steps();
+            let (x0, x1) = (t.bbox[0], t.bbox[2]);
+            for y in t.bbox[1]..=t.bbox[3] {
+                let span = t.row_span(t.edges(x0, y), step, x1 - x0);
+                for x in x0..=x1 {
+                    let e = t.edges(x, y);
+                    let inside = (0..3).all(|i| e[i] + t.bias[i] > 0);
+                    let j = x - x0;
+                    let in_span = span.is_some_and(|(a, b)| a <= j && j <= b);
+                    assert_eq!(inside, in_span, "pixel ({x}, {y}) of {:?}", t.v);
+                    tested += 1;
+                }
+            }
+        }
+        assert!(tested > 1000);
     }
 
     #[test]

@@ -455,19 +455,7 @@ impl Texture {
                     // texel-space position, floor and fractions.
                     let mut ij = [[0i32; N]; 2];
                     let mut a = [[0.0f32; N]; 2];
-                    let mut fractional = true;
-                    for i in 0..n {
-                        let (u, v) = project_lane(s[i], t[i], q[i]);
-                        let x = u * g.wf - 0.5;
-                        let y = v * g.hf - 0.5;
-                        fractional &= (x.abs() < SMALL) & (y.abs() < SMALL);
-                        let (fx, xi) = floor_small(x);
-                        let (fy, yi) = floor_small(y);
-                        ij[0][i] = xi;
-                        ij[1][i] = yi;
-                        a[0][i] = x - fx;
-                        a[1][i] = y - fy;
-                    }
+                    let fractional = positions_simd(s, t, q, (g.wf, g.hf), n, &mut ij, &mut a);
                     if fractional {
                         // Pass 2: wrap, fetch and blend one lane at a time.
                         let (mx, my) = (mask.0 as i32, mask.1 as i32);
@@ -552,11 +540,121 @@ fn project_lane(s: f32, t: f32, q: f32) -> (f32, f32) {
     (fin(u), fin(v))
 }
 
+/// Pass 1 of the power-of-two repeat bilinear lookup for lanes `0..n`: texel-space
+/// position `(u W - 0.5, v H - 0.5)` of [`project_lane`]'s `(u, v)`, its floor (`ij`) and
+/// fractions (`a`). Returns whether every position was below [`SMALL`] (so the floors are
+/// exact). Compiled for AVX2 where the CPU has it (8 lanes instead of SSE2's 4), and
+/// without the two divisions when no lane's `q` asks for one (texture coordinates from
+/// `uv` have q = 1): the same values either way, since [`project_lane`] then selects
+/// `(s, t)` for every lane.
+#[inline]
+fn positions_simd<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    size: (f32, f32),
+    n: usize,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    let n = n.min(N);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present (checked just above).
+        return unsafe { positions_avx2(s, t, q, size, n, ij, a) };
+    }
+    positions(s, t, q, size, n, ij, a)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn positions_avx2<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    size: (f32, f32),
+    n: usize,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    positions(s, t, q, size, n, ij, a)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn positions<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    (wf, hf): (f32, f32),
+    n: usize,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    // A count rather than `any`, so the scan vectorises (no early exit).
+    let dividing = q[..n]
+        .iter()
+        .map(|&q| u32::from(q.is_finite() & (q != 0.0) & (q != 1.0)))
+        .sum::<u32>();
+    if dividing > 0 {
+        positions_in(s, t, q, (wf, hf), n, true, ij, a)
+    } else {
+        positions_in(s, t, q, (wf, hf), n, false, ij, a)
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn positions_in<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    (wf, hf): (f32, f32),
+    n: usize,
+    divide: bool,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    let mut fractional = true;
+    let [ix, iy] = ij;
+    let [ax, ay] = a;
+    let lanes = s[..n]
+        .iter()
+        .zip(&t[..n])
+        .zip(&q[..n])
+        .zip(ix[..n].iter_mut().zip(&mut iy[..n]))
+        .zip(ax[..n].iter_mut().zip(&mut ay[..n]));
+    for ((((&s, &t), &q), (xi, yi)), (fxo, fyo)) in lanes {
+        let (u, v) = if divide {
+            project_lane(s, t, q)
+        } else {
+            let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
+            (fin(s), fin(t))
+        };
+        let x = u * wf - 0.5;
+        let y = v * hf - 0.5;
+        fractional &= (x.abs() < SMALL) & (y.abs() < SMALL);
+        let (fx, i) = floor_small(x);
+        let (fy, j) = floor_small(y);
+        *xi = i;
+        *yi = j;
+        *fxo = x - fx;
+        *fyo = y - fy;
+    }
+    fractional
+}
+
 /// Pass 2 of the power-of-two repeat bilinear lookup, eight lanes at a time with AVX2
 /// where the CPU has it: wrap by mask, gather the four texels channel by channel, and
 /// blend in exactly [`Grid::blend`]'s order (separate multiplies and adds, no FMA), so
 /// every value is bit for bit the scalar one. Returns how many lanes it did (a multiple
 /// of 8; 0 without AVX2); the caller does the rest.
+///
+/// Tried and dropped: loading each lane's four texels whole (16-byte loads, blending
+/// `[t00 | t01]` and `[t10 | t11]` in one 8-wide multiply-add, then a 4x4 transpose): the
+/// per-lane index extraction costs more than the gathers save (fig2 at 2048x2048,
+/// `perf record -e cpu-clock` of `texshade bench`: 40 % of the samples against 32 %).
 #[inline]
 fn blend_lanes_simd<const N: usize>(
     texels: &[[f32; 4]],
