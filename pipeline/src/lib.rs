@@ -16,6 +16,8 @@
 //! * [`multipass`]: a material shaded by a fixed-function multitexture pass plan, the
 //!   geometry rasterised once per pass and composited through off-screen buffers.
 //! * [`texture`]: formats, filtering, wrapping, mipmaps, PNG loading, procedurals.
+//! * [`envmap`]: the analytic sky, environment maps (cube, dual paraboloid) prefiltered
+//!   with Phong lobes by the exact lobe integral, sampled by direction.
 //! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
 //! * [`reference`]: the exact f64 reference renderer (ray cast, analytic models per
 //!   material) and the error metrics against it.
@@ -31,6 +33,7 @@ pub mod batch;
 pub mod batched;
 pub mod brdf;
 pub mod engine;
+pub mod envmap;
 pub mod framebuffer;
 pub mod mesh;
 pub mod multipass;

@@ -22,13 +22,24 @@
 //! attenuation = [1.0, 0.0, 0.05]     # k0, k1, k2 of a(r) = k0 + k1 r + k2 r^2 (default 1, 0, 0)
 //!
 //! [textures.checker]
-//! procedural = "checker"             # "checker", "gradient" or "solid"; or `file = "x.png"`
+//! procedural = "checker"             # "checker", "gradient", "solid" or "bumps"; or `file = "x.png"`
 //! size = [256, 256]                  # procedural size (default 256 x 256)
 //! cells = 8                          # checker cells per side (default 8)
 //! colors = [[0.1, 0.1, 0.1, 1.0], [0.9, 0.9, 0.9, 1.0]]  # two colours (solid: one)
+//! # bumps: the slopes (dh/du, dh/dv) of sin(2 pi cells u) sin(2 pi cells v) bumps, each in
+//! # [-amplitude, amplitude] (`amplitude`, default 0.25; use format = "signed")
 //! format = "unsigned"                # "unsigned", "signed", "float", "depth", "stencil"
 //! filter = "trilinear"               # "nearest", "bilinear" (default), "trilinear"
 //! wrap = "repeat"                    # "repeat" (default) or "clamp"
+//!
+//! [textures.sky_glossy]              # an environment map of an analytic sky (crate::envmap)
+//! environment = { sky = "day", layout = "cube", size = 64, exponent = 100.0 }
+//! # layout: "cube" | "dual-paraboloid" (looked up by direction: `texture T K` reads
+//! # (s, t, r) of set K as a direction, e.g. texgen ["r.xw", "r.yw", "r.zw", "1"]), or
+//! # "paraboloid-front" | "paraboloid-back" (one flat face, for a projective matrix);
+//! # size: face side in texels (default 64, at most 512); exponent: Phong lobe the map is
+//! # prefiltered with (the exact lobe integral per texel), absent = the unfiltered sky;
+//! # sky: "day" (default). Only `filter` ("nearest" or "bilinear") may be given besides.
 //!
 //! [materials.floor]
 //! shader = "floor.tsh"               # relative to the scene file; or `source = "..."` inline
@@ -39,7 +50,7 @@
 //! matrix = [[8.0, 0.0, 0.0, 0.0], [0.0, 8.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
 //! [[materials.floor.coords]]
 //! texgen = ["n.h0", "n.wi0", "0", "1"]  # ... or per component a number or `A.B`, a dot
-//!                                       # product of two of xv yv zv xo yo zo wo wiL t n r b hL
+//!                                       # product of two of xv yv zv xo yo zo xw yw zw wo wiL t n r b hL
 //!
 //! [[objects]]                        # drawn in order; each picks its material (Shader(i))
 //! mesh = "plane"                     # "quad", "plane", "cube", "sphere", "torus", "triangles"
@@ -64,9 +75,11 @@ use std::sync::Arc;
 
 use glam::{EulerRot, Mat4, Vec2, Vec3, Vec4};
 use serde::Deserialize;
+use texshade_vm::check::Input;
 use texshade_vm::{Limits, ProgramInfo, TextureKind};
 
 use crate::engine::Binding;
+use crate::envmap::{EnvLayout, EnvSpec, Shape, Sky, MAX_ENV_SIZE, SKY_NAMES};
 use crate::mesh::Mesh;
 use crate::needs::{Layout, Needs};
 use crate::reference::MaterialReference;
@@ -141,6 +154,17 @@ struct TextureDef {
     format: Option<String>,
     filter: Option<String>,
     wrap: Option<String>,
+    amplitude: Option<f32>,
+    environment: Option<EnvironmentDef>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvironmentDef {
+    sky: Option<String>,
+    layout: String,
+    size: Option<u32>,
+    exponent: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -494,12 +518,16 @@ fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, Scen
         Wrap::Repeat,
         &[("repeat", Wrap::Repeat), ("clamp", Wrap::Clamp)],
     )?;
+    if let Some(env) = &t.environment {
+        return resolve_environment(at, t, env, filter);
+    }
     match (&t.file, &t.procedural) {
         (Some(file), None) => {
             for (field, set) in [
                 ("size", t.size.is_some()),
                 ("cells", t.cells.is_some()),
                 ("colors", t.colors.is_some()),
+                ("amplitude", t.amplitude.is_some()),
             ] {
                 if set {
                     return err(
@@ -541,21 +569,110 @@ fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, Scen
                 "solid" => Procedural::Solid {
                     color: *colors.first().unwrap_or(&[1.0; 4]),
                 },
+                "bumps" => {
+                    let amplitude = t.amplitude.unwrap_or(0.25);
+                    if !(amplitude.is_finite() && (0.0..=1.0).contains(&amplitude)) {
+                        return err(
+                            format!("{at}.amplitude"),
+                            format!("{amplitude} is not in [0, 1]"),
+                        );
+                    }
+                    Procedural::Bumps {
+                        cells: t.cells.unwrap_or(8),
+                        amplitude,
+                    }
+                }
                 k => {
                     return err(
                         format!("{at}.procedural"),
-                        format!("`{k}` is not one of checker, gradient, solid"),
+                        format!("`{k}` is not one of checker, gradient, solid, bumps"),
                     )
                 }
             };
+            if t.amplitude.is_some() && kind != "bumps" {
+                return err(
+                    format!("{at}.amplitude"),
+                    "only `procedural = \"bumps\"` takes an amplitude",
+                );
+            }
             let texels = p
                 .texels(w, h, format)
                 .map_err(|e| SceneError(format!("{at}.size: {e}")))?;
             Texture::new(w, h, texels, format, filter, wrap)
                 .map_err(|e| SceneError(format!("{at}: {e}")))
         }
-        _ => err(at, "give exactly one of `file` and `procedural`"),
+        _ => err(
+            at,
+            "give exactly one of `file`, `procedural` and `environment`",
+        ),
     }
+}
+
+fn resolve_environment(
+    at: &str,
+    t: &TextureDef,
+    env: &EnvironmentDef,
+    filter: Filter,
+) -> Result<Texture, SceneError> {
+    for (field, set) in [
+        ("file", t.file.is_some()),
+        ("procedural", t.procedural.is_some()),
+        ("size", t.size.is_some()),
+        ("cells", t.cells.is_some()),
+        ("colors", t.colors.is_some()),
+        ("format", t.format.is_some()),
+        ("wrap", t.wrap.is_some()),
+        ("amplitude", t.amplitude.is_some()),
+    ] {
+        if set {
+            return err(
+                format!("{at}.{field}"),
+                "an environment texture takes only `environment` and `filter`",
+            );
+        }
+    }
+    let sky_name = env.sky.as_deref().unwrap_or("day");
+    let Some(sky) = Sky::named(sky_name) else {
+        return err(
+            format!("{at}.environment.sky"),
+            format!("`{sky_name}` is not one of {}", SKY_NAMES.join(", ")),
+        );
+    };
+    let layout = choice(
+        &format!("{at}.environment.layout"),
+        Some(env.layout.as_str()),
+        EnvLayout::Cube,
+        &[
+            ("cube", EnvLayout::Cube),
+            ("dual-paraboloid", EnvLayout::DualParaboloid),
+            ("paraboloid-front", EnvLayout::ParaboloidFront),
+            ("paraboloid-back", EnvLayout::ParaboloidBack),
+        ],
+    )?;
+    let size = env.size.unwrap_or(64);
+    if size == 0 || size > MAX_ENV_SIZE {
+        return err(
+            format!("{at}.environment.size"),
+            format!("{size} is not a face side from 1 to {MAX_ENV_SIZE}"),
+        );
+    }
+    if let Some(e) = env.exponent {
+        if !(e.is_finite() && (0.0..=1e6).contains(&e)) {
+            return err(
+                format!("{at}.environment.exponent"),
+                format!("{e} is not a Phong exponent from 0 to 1e6"),
+            );
+        }
+    }
+    EnvSpec {
+        sky,
+        layout,
+        size,
+        exponent: env.exponent,
+        filter,
+    }
+    .build()
+    .map_err(|e| SceneError(format!("{at}.environment: {e}")))
 }
 
 fn parse_component(at: &str, s: &str) -> Result<Component, SceneError> {
@@ -571,7 +688,7 @@ fn parse_component(at: &str, s: &str) -> Result<Component, SceneError> {
         ))
     });
     parsed.map_or_else(
-        || err(at, format!("`{s}` is neither a number nor a dot product `A.B` of xv yv zv xo yo zo wo wiL t n r b hL")),
+        || err(at, format!("`{s}` is neither a number nor a dot product `A.B` of xv yv zv xo yo zo xw yw zw wo wiL t n r b hL")),
         Ok,
     )
 }
@@ -794,11 +911,22 @@ fn bind_material(
             format!("the shader reads `param {missing}` but no value is given"),
         );
     }
-    let needs = Needs::of(&program, &info, |t| {
+    let mut needs = Needs::of(&program, &info, |t| {
         bound
             .get(t.0 as usize)
             .is_some_and(|x| x.filter == Filter::Trilinear)
     });
+    // An environment map reads (s, t, r) as a direction: the sets it samples keep `r`.
+    for input in info.stages.iter().flat_map(|s| &s.inputs) {
+        if let Input::Texture { tex, set } = *input {
+            if bound
+                .get(tex.0 as usize)
+                .is_some_and(|x| x.shape != Shape::Flat)
+            {
+                needs.r_unread.retain(|&s| s != set);
+            }
+        }
+    }
     if let Some(&l) = needs.lights.iter().find(|&&l| l as usize >= lights) {
         return err(
             at,

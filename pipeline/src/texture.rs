@@ -28,6 +28,8 @@ use std::path::Path;
 
 use glam::Vec4;
 
+use crate::envmap::{self, Shape};
+
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
 pub const MAX_TEXTURE_SIDE: u32 = 16384;
@@ -290,6 +292,8 @@ pub struct Texture {
     pub filter: Filter,
     pub wrap: Wrap,
     pub levels: Vec<Level>,
+    /// Flat, or an environment map sampled by direction ([`crate::envmap`]).
+    pub shape: Shape,
 }
 
 impl Texture {
@@ -328,6 +332,7 @@ impl Texture {
             filter,
             wrap,
             levels,
+            shape: Shape::Flat,
         })
     }
 
@@ -399,6 +404,9 @@ impl Texture {
     /// Filtered sample at `coord` (see the module docs for the coordinate rule), at level
     /// of detail `lod` (only trilinear textures use it).
     pub fn sample(&self, coord: [f32; 4], lod: f32) -> [f32; 4] {
+        if self.shape != Shape::Flat {
+            return envmap::sample(self, coord);
+        }
         let (u, v) = project(coord);
         let base = &self.levels[0];
         match self.filter {
@@ -440,7 +448,7 @@ impl Texture {
         let base = &self.levels[0];
         let bilinear = self.filter == Filter::Bilinear
             || (self.filter == Filter::Trilinear && self.levels.len() == 1);
-        if bilinear && !matches!(self.format, Format::Depth) {
+        if bilinear && !matches!(self.format, Format::Depth) && self.shape == Shape::Flat {
             let g = Grid::new(base, self.wrap);
             let [s, t, _, q] = coords;
             let texels = &base.texels[..];
@@ -768,6 +776,10 @@ pub enum Procedural {
     Gradient { colors: [[f32; 4]; 2] },
     /// The same texel everywhere.
     Solid { color: [f32; 4] },
+    /// The slopes of the height field `h = a / (2 pi c) sin(2 pi c u) sin(2 pi c v)`
+    /// (`c = cells`, `a = amplitude`): `(dh/du, dh/dv, 0, 1)`, each in [-a, a], for a
+    /// signed texture that perturbs a normal along the tangent and bitangent.
+    Bumps { cells: u32, amplitude: f32 },
 }
 
 impl Procedural {
@@ -799,6 +811,14 @@ impl Procedural {
                         std::array::from_fn(|c| colors[0][c] * (1.0 - t) + colors[1][c] * t)
                     }
                     Procedural::Solid { color } => *color,
+                    Procedural::Bumps { cells, amplitude } => {
+                        let k = std::f32::consts::TAU * (*cells).max(1) as f32;
+                        let u = (i as f32 + 0.5) / width as f32;
+                        let v = (j as f32 + 0.5) / height as f32;
+                        let (su, cu) = (k * u).sin_cos();
+                        let (sv, cv) = (k * v).sin_cos();
+                        [amplitude * cu * sv, amplitude * su * cv, 0.0, 1.0]
+                    }
                 };
                 out.push(match format {
                     Format::Stencil => [1.0, 1.0, 1.0, c[0]],

@@ -11,7 +11,9 @@
 //!   attenuation.
 //! * Texgen vectors (equations 10-12): `r = 2n(n . w_O) - w_O`, `b = t x n`,
 //!   `h_l = norm(w_I,l + w_O)`; `x_V, y_V, z_V` are the eye axes, `x_O, y_O, z_O` the object
-//!   axes in eye space, `w_O` the direction to the eye, `w_I,l` the direction to light l.
+//!   axes in eye space, `x_W, y_W, z_W` the world axes in eye space (ours: `r . x_W` is the
+//!   world x component of `r`, what a world-fixed environment map is looked up with),
+//!   `w_O` the direction to the eye, `w_I,l` the direction to light l.
 //!
 //! # Fallbacks (no NaN ever leaves this stage)
 //!
@@ -34,6 +36,10 @@ pub enum Vector {
     XO,
     YO,
     ZO,
+    /// The world axes in eye space (not in the paper: for world-fixed environment maps).
+    XW,
+    YW,
+    ZW,
     /// `w_O`: towards the viewer.
     WO,
     /// `w_I,l`: towards light l.
@@ -46,7 +52,7 @@ pub enum Vector {
 }
 
 impl Vector {
-    /// `xv yv zv xo yo zo wo wi0 t n r b h0` (light index after `wi` and `h`).
+    /// `xv yv zv xo yo zo xw yw zw wo wi0 t n r b h0` (light index after `wi` and `h`).
     pub fn parse(s: &str) -> Option<Vector> {
         Some(match s {
             "xv" => Vector::XV,
@@ -55,6 +61,9 @@ impl Vector {
             "xo" => Vector::XO,
             "yo" => Vector::YO,
             "zo" => Vector::ZO,
+            "xw" => Vector::XW,
+            "yw" => Vector::YW,
+            "zw" => Vector::ZW,
             "wo" => Vector::WO,
             "t" => Vector::T,
             "n" => Vector::N,
@@ -202,6 +211,7 @@ struct Frame<'a> {
     n: Vec3,
     t: Vec3,
     model_view: &'a Mat4,
+    view: &'a Mat4,
     lights: &'a [EyeLight],
 }
 
@@ -235,6 +245,7 @@ impl Frame<'_> {
     fn vector(&self, v: Vector) -> Vec3 {
         let axis =
             |a: Vec3, fallback: Vec3| self.model_view.transform_vector3(a).normalize_or(fallback);
+        let world = |a: Vec3| self.view.transform_vector3(a).normalize_or(a);
         match v {
             Vector::XV => Vec3::X,
             Vector::YV => Vec3::Y,
@@ -242,6 +253,9 @@ impl Frame<'_> {
             Vector::XO => axis(Vec3::X, Vec3::X),
             Vector::YO => axis(Vec3::Y, Vec3::Y),
             Vector::ZO => axis(Vec3::Z, Vec3::Z),
+            Vector::XW => world(Vec3::X),
+            Vector::YW => world(Vec3::Y),
+            Vector::ZW => world(Vec3::Z),
             Vector::WO => self.wo(),
             Vector::WI(l) => self.wi(l),
             Vector::T => self.t,
@@ -328,6 +342,7 @@ pub fn run(inputs: &VertexInputs, layout: &Layout) -> ClipMesh {
             n: nrm,
             t,
             model_view: &model_view,
+            view: &inputs.camera.view,
             lights: &eye_lights,
         };
         let start = out.varyings.len();
@@ -521,6 +536,10 @@ mod tests {
         close(gen(Vector::XO, Vector::XV), 1.0);
         close(gen(Vector::ZO, Vector::ZV), 1.0);
         close(gen(Vector::YO, Vector::ZV), 0.0);
+        // The camera looks down world -z with +y up: world axes are the eye axes here.
+        close(gen(Vector::XW, Vector::XV), 1.0);
+        close(gen(Vector::ZW, Vector::ZV), 1.0);
+        close(gen(Vector::R, Vector::YW), r.y);
     }
 
     #[test]
