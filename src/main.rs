@@ -61,6 +61,10 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Factor an analytic BRDF into separable texture terms and write them with their shaders.
     Factor(cli::factor::FactorArgs),
+    /// Render a scene's exact f64 reference and measure an engine or image against it.
+    Reference(cli::reference::ReferenceArgs),
+    /// Sweep methods on a scene: time per frame against error vs the reference, with a chart.
+    Tradeoff(cli::tradeoff::TradeoffArgs),
     /// Time the engines on one shader over procedural fragments, and check they agree.
     Bench(cli::bench::BenchArgs),
 }
@@ -101,6 +105,8 @@ fn main() -> ExitCode {
         Command::Compile(args) => cli::compile::run(&args),
         Command::Render(args) => cli::render::run(&args),
         Command::Factor(args) => cli::factor::run(&args),
+        Command::Reference(args) => cli::reference::run(&args),
+        Command::Tradeoff(args) => cli::tradeoff::run(&args),
         Command::Bench(args) => cli::bench::run(&args, &texshade_vm::Limits::default()),
     };
     match result {

@@ -34,6 +34,7 @@ fn brdf_sphere(format: TextureFormat) -> Scene {
         terms: Some(3),
         resolution: Some(8),
         format: Some(format),
+        ..Override::default()
     };
     let text = override_text(BRDF_SPHERE, &o).unwrap();
     Scene::parse(&text, Path::new("."), "brdf").unwrap()

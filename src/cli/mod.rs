@@ -9,8 +9,11 @@ pub mod compile;
 pub mod eval;
 pub mod factor;
 pub mod output;
+pub mod reference;
 pub mod render;
 pub mod source;
+pub mod tradeoff;
+pub mod tradeoff_chart;
 
 use std::fmt;
 

@@ -18,7 +18,8 @@
 //! | `model` | `ward`, `cook-torrance` or `brushed` ([`super::model`]) | |
 //! | `params` | `KEY=VALUE,...` of the model (as `texshade factor --params`) | model defaults |
 //! | `cap` | largest tabulated `f_R` ([`super::FitOptions::cap`]) | 4 |
-//! | `terms` | `N` separable terms | 3 |
+//! | `terms` | `N` separable terms fitted | 3 |
+//! | `use_terms` | the shader samples only the first `n <= N` of them (truncating the rank-`N` fit, as a sweep over `n` does) | `N` |
 //! | `resolution` | `R`: each factor texture is `R x R` | 16 |
 //! | `impute` | imputation rounds of the fit | 4 |
 //! | `texture_format` | `"8bit"` (the encoded bytes, as PNGs of `texshade factor` hold them) or `"float"` (the same scaled factors unquantised) | `"8bit"` |
@@ -27,7 +28,9 @@
 //! | `blend = { model, params, cap, board }` | equation 8: the second BRDF (same `terms`, `resolution`, format) and the scene texture whose alpha blends them | none |
 //!
 //! A `brdf` material takes none of `shader`, `source`, `textures`, `params` and `coords`:
-//! it generates them. The fit runs at every load (nothing is cached on disk):
+//! it generates them. The fit runs at load (nothing is cached on disk; within one process
+//! the last [`FIT_CACHE_SIZE`] fits are kept in memory, keyed by the model and options, so
+//! a sweep reloading a scene refits nothing):
 //! with the defaults (`R = 16`, 4 imputation rounds) it takes about 0.1 s per BRDF in
 //! release; `R = 32` is an SVD of a 1024 x 1024 matrix per round, seconds.
 //!
@@ -43,7 +46,7 @@
 //! `float`. The material's reference model is [`crate::reference::brdf::BrdfReference`].
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use serde::Deserialize;
 
@@ -63,6 +66,7 @@ pub struct BrdfDef {
     pub params: Option<String>,
     pub cap: Option<f64>,
     pub terms: Option<usize>,
+    pub use_terms: Option<usize>,
     pub resolution: Option<usize>,
     pub impute: Option<usize>,
     pub texture_format: Option<String>,
@@ -145,12 +149,13 @@ fn model(at: &str, name: &str, params: Option<&str>) -> Result<Brdf, String> {
 fn factor_textures(
     prefix: &str,
     f: &Fit,
+    terms: usize,
     format: TextureFormat,
     out: &mut BTreeMap<String, Arc<Texture>>,
 ) -> Result<(), String> {
     let r = f.encoded.resolution;
     let side = r as u32;
-    for (i, term) in f.encoded.terms.iter().enumerate() {
+    for (i, term) in f.encoded.terms.iter().take(terms).enumerate() {
         let (g, h, fmt): (Vec<f32>, Vec<f32>, Format) = match format {
             TextureFormat::EightBit => (
                 term.g
@@ -189,13 +194,46 @@ fn factor_textures(
     Ok(())
 }
 
+/// Fits kept in memory per process.
+pub const FIT_CACHE_SIZE: usize = 16;
+
+type FitCache = Mutex<Vec<(String, Arc<Fit>)>>;
+
+/// [`fit`], remembered: the key is the model with its parameters and the options.
+fn cached_fit(brdf: &Brdf, opts: &FitOptions) -> Result<Arc<Fit>, super::factor::FitError> {
+    static CACHE: OnceLock<FitCache> = OnceLock::new();
+    let key = format!("{brdf:?} {opts:?}");
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    let lookup = |c: &FitCache| {
+        c.lock().ok().and_then(|v| {
+            v.iter()
+                .find(|(k, _)| *k == key)
+                .map(|(_, f)| Arc::clone(f))
+        })
+    };
+    if let Some(f) = lookup(cache) {
+        return Ok(f);
+    }
+    let f = Arc::new(fit(brdf, opts)?);
+    if let Ok(mut v) = cache.lock() {
+        if v.len() >= FIT_CACHE_SIZE {
+            v.remove(0);
+        }
+        v.push((key, Arc::clone(&f)));
+    }
+    Ok(f)
+}
+
 fn summary(name: &str, f: &Fit, terms: usize, format: TextureFormat) -> FitSummary {
     FitSummary {
         model: name.to_string(),
         terms,
         resolution: f.encoded.resolution,
         format,
-        relative: f.reports.last().map_or(0.0, |r| r.relative),
+        relative: f
+            .reports
+            .get(terms.saturating_sub(1))
+            .map_or(0.0, |r| r.relative),
         relative_8bit: f.encoded.quantised_relative(&f.table, terms),
     }
 }
@@ -251,17 +289,24 @@ pub fn build(
     if def.diffuse.is_none() && def.diffuse_exponent.is_some() {
         return Err(format!("{at}.diffuse_exponent: only with `diffuse`"));
     }
-    let fit_a = fit(&a, &opts).map_err(|e| format!("{at}: {e}"))?;
+    let use_terms = def.use_terms.unwrap_or(opts.terms);
+    if !(1..=opts.terms).contains(&use_terms) {
+        return Err(format!(
+            "{at}.use_terms: {use_terms} is outside 1..={} (the fitted terms)",
+            opts.terms
+        ));
+    }
+    let fit_a = cached_fit(&a, &opts).map_err(|e| format!("{at}: {e}"))?;
     let mut textures = BTreeMap::new();
-    factor_textures("a", &fit_a, format, &mut textures)?;
-    let mut fits = vec![summary(a.name(), &fit_a, opts.terms, format)];
+    factor_textures("a", &fit_a, use_terms, format, &mut textures)?;
+    let mut fits = vec![summary(a.name(), &fit_a, use_terms, format)];
     let fa = Factored {
         prefix: "a",
         encoded: &fit_a.encoded,
-        terms: opts.terms,
+        terms: use_terms,
     };
     let mut needs_surface = false;
-    let fit_b: Option<(Brdf, Fit, Arc<Texture>)> = match &def.blend {
+    let fit_b: Option<(Brdf, Arc<Fit>, Arc<Texture>)> = match &def.blend {
         None => None,
         Some(bd) => {
             let bat = format!("{at}.blend");
@@ -271,9 +316,9 @@ pub fn build(
                 ..opts
             };
             bopts.validate().map_err(|e| format!("{bat}: {e}"))?;
-            let fb = fit(&b, &bopts).map_err(|e| format!("{bat}: {e}"))?;
-            factor_textures("b", &fb, format, &mut textures)?;
-            fits.push(summary(b.name(), &fb, opts.terms, format));
+            let fb = cached_fit(&b, &bopts).map_err(|e| format!("{bat}: {e}"))?;
+            factor_textures("b", &fb, use_terms, format, &mut textures)?;
+            fits.push(summary(b.name(), &fb, use_terms, format));
             let board = scene_tex("blend.board", &bd.board)?;
             textures.insert("board".into(), Arc::clone(&board));
             needs_surface = true;
@@ -296,7 +341,7 @@ pub fn build(
                 b: Factored {
                     prefix: "b",
                     encoded: &fb.encoded,
-                    terms: opts.terms,
+                    terms: use_terms,
                 },
                 board: "board",
             },
@@ -353,6 +398,7 @@ pub fn build(
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Override {
     pub terms: Option<usize>,
+    pub use_terms: Option<usize>,
     pub resolution: Option<usize>,
     pub format: Option<TextureFormat>,
 }
@@ -369,6 +415,9 @@ pub fn override_text(text: &str, o: &Override) -> Result<String, String> {
             };
             if let Some(n) = o.terms {
                 b.insert("terms".into(), toml::Value::Integer(n as i64));
+            }
+            if let Some(n) = o.use_terms {
+                b.insert("use_terms".into(), toml::Value::Integer(n as i64));
             }
             if let Some(r) = o.resolution {
                 b.insert("resolution".into(), toml::Value::Integer(r as i64));

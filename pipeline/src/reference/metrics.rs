@@ -159,6 +159,7 @@ mod tests {
             height: 1,
             rgba: values,
             coverage,
+            points: vec![],
             unmeasured: vec![],
         }
     }

@@ -153,6 +153,8 @@ pub struct ReferenceImage {
     pub height: u32,
     pub rgba: Vec<[f64; 4]>,
     pub coverage: Vec<Coverage>,
+    /// The surface point of each covered pixel (for measurements by angle and the like).
+    pub points: Vec<Option<SurfacePoint>>,
     /// `(material, reason)` of each material drawn without an exact model.
     pub unmeasured: Vec<(String, String)>,
 }
@@ -291,12 +293,14 @@ pub fn render(scene: &Scene, opts: &ReferenceOptions) -> Result<ReferenceImage, 
         shadows: &opts.shadows,
     };
     let background = scene.background.map(f64::from);
-    let rows: Vec<(Vec<[f64; 4]>, Vec<Coverage>)> = (0..height)
+    type Row = (Vec<[f64; 4]>, Vec<Coverage>, Vec<Option<SurfacePoint>>);
+    let rows: Vec<Row> = (0..height)
         .into_par_iter()
         .map(|y| {
             let mut samples = Vec::with_capacity(scene.lights.len());
             let mut rgba = Vec::with_capacity(width as usize);
             let mut coverage = Vec::with_capacity(width as usize);
+            let mut points = Vec::with_capacity(width as usize);
             let ny = 2.0 * (y as f64 + 0.5) / height as f64 - 1.0;
             for x in 0..width {
                 let nx = 2.0 * (x as f64 + 0.5) / width as f64 - 1.0;
@@ -310,9 +314,11 @@ pub fn render(scene: &Scene, opts: &ReferenceOptions) -> Result<ReferenceImage, 
                 let Some(hit) = hit else {
                     rgba.push(background);
                     coverage.push(Coverage::Background);
+                    points.push(None);
                     continue;
                 };
                 let at = surface(&world, &hit, dir);
+                points.push(Some(at));
                 let material = &scene.materials[scene.objects[at.object].material];
                 match &material.reference {
                     MaterialReference::Exact(model) => {
@@ -326,7 +332,7 @@ pub fn render(scene: &Scene, opts: &ReferenceOptions) -> Result<ReferenceImage, 
                     }
                 }
             }
-            (rgba, coverage)
+            (rgba, coverage, points)
         })
         .collect();
     let mut out = ReferenceImage {
@@ -334,11 +340,13 @@ pub fn render(scene: &Scene, opts: &ReferenceOptions) -> Result<ReferenceImage, 
         height,
         rgba: Vec::with_capacity(width as usize * height as usize),
         coverage: Vec::with_capacity(width as usize * height as usize),
+        points: Vec::with_capacity(width as usize * height as usize),
         unmeasured: Vec::new(),
     };
-    for (r, c) in rows {
+    for (r, c, p) in rows {
         out.rgba.extend(r);
         out.coverage.extend(c);
+        out.points.extend(p);
     }
     let mut drawn = vec![false; scene.materials.len()];
     for o in &scene.objects {

@@ -1,0 +1,460 @@
+//! `texshade tradeoff SCENE [--quick] [--out-dir DIR] [--name NAME] [--size WxH]
+//! [--frames K]`: what every method costs against what it gets wrong.
+//!
+//! The exact reference ([`texshade_pipeline::reference`]) is rendered once; then for each
+//! point of the sweep the scene is reloaded with the point's settings forced on every
+//! `brdf` material ([`texshade_pipeline::brdf::material::Override`]), its engines built
+//! (compilation outside the timing), one frame rendered with unquantised colours for the
+//! error (RMSE, max, PSNR against the reference over the measured pixels) and then `K`
+//! timed frames (the median is reported, with the fastest and slowest), as
+//! `texshade bench SCENE` times them.
+//!
+//! The sweep (a scene without `brdf` materials has one point per engine):
+//!
+//! * full: engines `naive`, `vm`, `lowp` x `N` = 1..5 terms x `R` = 8, 16, 32 with 8-bit
+//!   factor textures, plus `float` textures at `R` = 16 for `vm` and `lowp`, and the
+//!   multipass engine on the 1999 target (8-bit buffers) and the float target at `R` = 16,
+//!   8-bit factors; `K` = 5;
+//! * `--quick`: `vm` at `N` = 1 and 3, `lowp` at `N` = 1, `R` = 8, 8-bit, 24 x 24, `K` = 1
+//!   (for the end-to-end test).
+//!
+//! `N` terms are the first `N` of one 5-term fit per `R` (`use_terms`), so a sweep fits
+//! each BRDF once per resolution. A `lowp` point whose program the compiler gives no error
+//! bound, or a multipass point the planner cannot split into passes, is listed as refused,
+//! with the reason, and left out of the chart.
+//!
+//! Writes `DIR/NAME.csv`, `NAME.json`, `NAME.png` and `NAME.svg` (default `tradeoff`), each
+//! whole (temporary file + rename). The chart ([`super::tradeoff_chart`]) has the time per
+//! frame on a log axis, the RMSE on a log axis, and the Pareto front (no other point both
+//! faster and more accurate) drawn and labelled.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+use texshade_pipeline::brdf::material::{has_brdf, override_text, Override, TextureFormat};
+use texshade_pipeline::reference::{self, ReferenceImage, ReferenceOptions};
+use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
+
+use super::output::write_atomic;
+use super::reference::MetricsJson;
+use super::render::parse_size;
+use super::{CmdResult, Failure};
+
+#[derive(clap::Args, Debug)]
+pub struct TradeoffArgs {
+    /// Scene file (TOML).
+    pub scene: String,
+    /// A small sweep (three points, 24x24, one frame each) for tests.
+    #[arg(long)]
+    pub quick: bool,
+    /// Directory for the CSV, JSON, PNG and SVG (created if missing).
+    #[arg(long, default_value = ".")]
+    pub out_dir: String,
+    /// File name stem of the outputs.
+    #[arg(long, default_value = "tradeoff")]
+    pub name: String,
+    /// Image size as WIDTHxHEIGHT (default: the scene's; --quick: 24x24).
+    #[arg(long)]
+    pub size: Option<String>,
+    /// Timed frames per point (default 5; --quick: 1).
+    #[arg(long)]
+    pub frames: Option<usize>,
+}
+
+/// One method of the sweep.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Method {
+    pub engine: EngineKind,
+    /// `None` for a scene without `brdf` materials.
+    pub terms: Option<usize>,
+    pub resolution: Option<usize>,
+    pub format: Option<TextureFormat>,
+}
+
+impl Method {
+    pub fn label(&self) -> String {
+        match (self.terms, self.resolution, self.format) {
+            (Some(n), Some(r), Some(f)) => {
+                format!("{} N{n} R{r} {}", self.engine.name(), f.name())
+            }
+            _ => self.engine.name(),
+        }
+    }
+}
+
+/// A measured point.
+#[derive(Clone, Debug, Serialize)]
+pub struct Point {
+    pub label: String,
+    pub engine: String,
+    pub terms: Option<usize>,
+    pub resolution: Option<usize>,
+    pub format: Option<&'static str>,
+    pub ms_per_frame: f64,
+    pub ms_min: f64,
+    pub ms_max: f64,
+    pub metrics: MetricsJson,
+    /// Mean relative fit error (float factors) over the scene's BRDFs.
+    pub fit_relative: Option<f64>,
+    /// The same with the 8-bit factors.
+    pub fit_relative_8bit: Option<f64>,
+    pub pareto: bool,
+}
+
+/// A method the engine refused.
+#[derive(Clone, Debug, Serialize)]
+pub struct Refused {
+    pub label: String,
+    pub reason: String,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Table {
+    pub scene: String,
+    pub size: [u32; 2],
+    pub frames: usize,
+    pub threads: usize,
+    pub reference_ms: f64,
+    pub unmeasured: Vec<[String; 2]>,
+    pub points: Vec<Point>,
+    pub refused: Vec<Refused>,
+}
+
+/// The methods of the sweep.
+pub fn methods(brdf: bool, quick: bool) -> Vec<Method> {
+    let plain = |engine| Method {
+        engine,
+        terms: None,
+        resolution: None,
+        format: None,
+    };
+    let point = |engine, n, r, f| Method {
+        engine,
+        terms: Some(n),
+        resolution: Some(r),
+        format: Some(f),
+    };
+    let eight = TextureFormat::EightBit;
+    match (brdf, quick) {
+        (false, true) => vec![plain(EngineKind::Vm), plain(EngineKind::Lowp)],
+        (false, false) => vec![
+            plain(EngineKind::Naive),
+            plain(EngineKind::Vm),
+            plain(EngineKind::Lowp),
+            plain(EngineKind::multipass_1999()),
+            plain(EngineKind::multipass_float()),
+        ],
+        (true, true) => vec![
+            point(EngineKind::Vm, 1, 8, eight),
+            point(EngineKind::Vm, 3, 8, eight),
+            point(EngineKind::Lowp, 1, 8, eight),
+        ],
+        (true, false) => {
+            let mut v = Vec::new();
+            for r in [8, 16, 32] {
+                for n in 1..=5 {
+                    for e in [EngineKind::Naive, EngineKind::Vm, EngineKind::Lowp] {
+                        v.push(point(e, n, r, eight));
+                    }
+                }
+            }
+            for n in 1..=5 {
+                for e in [EngineKind::Vm, EngineKind::Lowp] {
+                    v.push(point(e, n, 16, TextureFormat::Float));
+                }
+                for e in [EngineKind::multipass_1999(), EngineKind::multipass_float()] {
+                    v.push(point(e, n, 16, eight));
+                }
+            }
+            v
+        }
+    }
+}
+
+/// Marks the points no other point beats in both time and error.
+pub fn mark_pareto(points: &mut [Point]) {
+    let keys: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| (p.ms_per_frame, p.metrics.rmse))
+        .collect();
+    for (i, p) in points.iter_mut().enumerate() {
+        let (t, e) = keys[i];
+        p.pareto = !keys
+            .iter()
+            .enumerate()
+            .any(|(j, &(tj, ej))| j != i && tj <= t && ej <= e && (tj < t || ej < e));
+    }
+}
+
+fn error(e: impl std::fmt::Display) -> Failure {
+    Failure::Error(format!("error: {e}"))
+}
+
+/// Load, render and time one method. `Ok(Err(reason))` when the engine refuses it.
+fn measure(
+    text: &str,
+    dir: &Path,
+    name: &str,
+    m: &Method,
+    max_terms: usize,
+    reference: &ReferenceImage,
+    frames: usize,
+) -> Result<Result<Point, String>, Failure> {
+    let text = match m.terms {
+        Some(n) => override_text(
+            text,
+            &Override {
+                terms: Some(max_terms),
+                use_terms: Some(n),
+                resolution: m.resolution,
+                format: m.format,
+            },
+        )
+        .map_err(error)?,
+        None => text.to_string(),
+    };
+    let scene = Scene::parse(&text, dir, name).map_err(error)?;
+    let engines = match engines(&scene, m.engine) {
+        Ok(e) => e,
+        Err(e) if !matches!(m.engine, EngineKind::Naive | EngineKind::Vm) => return Ok(Err(e.0)),
+        Err(e) => return Err(error(e)),
+    };
+    let size = Some((reference.width, reference.height));
+    let mut opts = RenderOptions {
+        size,
+        keep_f32: true,
+        engine: m.engine,
+    };
+    let out = render_with(&scene, &engines, &opts).map_err(error)?;
+    let colours = out
+        .framebuffer
+        .rgba32f
+        .ok_or_else(|| error("the renderer kept no f32 colours"))?;
+    let metrics = reference::compare(reference, &colours).map_err(error)?;
+    opts.keep_f32 = false;
+    let mut times = Vec::with_capacity(frames);
+    for _ in 0..frames {
+        let t0 = Instant::now();
+        render_with(&scene, &engines, &opts).map_err(error)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    let fits: Vec<_> = scene
+        .materials
+        .iter()
+        .flat_map(|mat| mat.brdf_fits.iter())
+        .collect();
+    let mean = |f: &dyn Fn(&texshade_pipeline::brdf::material::FitSummary) -> f64| {
+        (!fits.is_empty()).then(|| fits.iter().map(|s| f(s)).sum::<f64>() / fits.len() as f64)
+    };
+    Ok(Ok(Point {
+        label: m.label(),
+        engine: m.engine.name(),
+        terms: m.terms,
+        resolution: m.resolution,
+        format: m.format.map(TextureFormat::name),
+        ms_per_frame: times[times.len() / 2],
+        ms_min: times[0],
+        ms_max: times[times.len() - 1],
+        metrics: MetricsJson::from(&metrics),
+        fit_relative: mean(&|s| s.relative),
+        fit_relative_8bit: mean(&|s| s.relative_8bit),
+        pareto: false,
+    }))
+}
+
+/// Run the sweep on the scene text `text` (paths relative to `dir`).
+pub fn sweep(
+    text: &str,
+    dir: &Path,
+    name: &str,
+    quick: bool,
+    size: Option<(u32, u32)>,
+    frames: usize,
+) -> Result<Table, Failure> {
+    let scene = Scene::parse(text, dir, name).map_err(error)?;
+    let size = size.or(quick.then_some((24, 24)));
+    let t0 = Instant::now();
+    let reference =
+        reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;
+    let reference_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let list = methods(has_brdf(text), quick);
+    let max_terms = list.iter().filter_map(|m| m.terms).max().unwrap_or(1);
+    let mut points = Vec::new();
+    let mut refused = Vec::new();
+    for m in &list {
+        match measure(text, dir, name, m, max_terms, &reference, frames)? {
+            Ok(p) => {
+                eprintln!(
+                    "{:<24} {:>9.2} ms  rmse {:.5}  max {:.4}",
+                    p.label, p.ms_per_frame, p.metrics.rmse, p.metrics.max
+                );
+                points.push(p);
+            }
+            Err(reason) => {
+                eprintln!("{:<24} refused: {reason}", m.label());
+                refused.push(Refused {
+                    label: m.label(),
+                    reason,
+                });
+            }
+        }
+    }
+    mark_pareto(&mut points);
+    Ok(Table {
+        scene: name.to_string(),
+        size: [reference.width, reference.height],
+        frames,
+        threads: texshade_pipeline::render::threads(),
+        reference_ms,
+        unmeasured: reference
+            .unmeasured
+            .iter()
+            .map(|(m, why)| [m.clone(), why.clone()])
+            .collect(),
+        points,
+        refused,
+    })
+}
+
+fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
+    v.map_or(String::new(), |x| x.to_string())
+}
+
+/// The table as CSV (one row per measured point; PSNR empty when infinite).
+pub fn csv(t: &Table) -> String {
+    let mut s = String::from(
+        "label,engine,terms,resolution,format,ms_per_frame,ms_min,ms_max,rmse,max,psnr,\
+         pixels,fit_relative,fit_relative_8bit,pareto\n",
+    );
+    for p in &t.points {
+        s.push_str(&format!(
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
+            p.label,
+            p.engine,
+            opt(p.terms),
+            opt(p.resolution),
+            opt(p.format),
+            p.ms_per_frame,
+            p.ms_min,
+            p.ms_max,
+            p.metrics.rmse,
+            p.metrics.max,
+            opt(p.metrics.psnr.map(|x| format!("{x:.3}"))),
+            p.metrics.pixels,
+            opt(p.fit_relative.map(|x| format!("{x:.5}"))),
+            opt(p.fit_relative_8bit.map(|x| format!("{x:.5}"))),
+            p.pareto
+        ));
+    }
+    s
+}
+
+pub fn run(args: &TradeoffArgs) -> CmdResult {
+    let size = match &args.size {
+        Some(s) => Some(parse_size(s).map_err(|e| Failure::Usage(format!("error: --size: {e}")))?),
+        None => None,
+    };
+    let frames = args.frames.unwrap_or(if args.quick { 1 } else { 5 });
+    if frames == 0 {
+        return Err(Failure::Usage(
+            "error: --frames: at least one frame is needed".into(),
+        ));
+    }
+    if args.name.is_empty() || args.name.contains(['/', '\\']) {
+        return Err(Failure::Usage(format!(
+            "error: --name `{}` must be a plain file name stem",
+            args.name
+        )));
+    }
+    let path = Path::new(&args.scene);
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| error(format!("cannot read `{}`: {e}", args.scene)))?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let table = sweep(&text, &dir, &args.scene, args.quick, size, frames)?;
+    if table.points.is_empty() {
+        return Err(error("no method could be measured"));
+    }
+    std::fs::create_dir_all(&args.out_dir)
+        .map_err(|e| error(format!("cannot create `{}`: {e}", args.out_dir)))?;
+    let out = |ext: &str| {
+        Path::new(&args.out_dir)
+            .join(format!("{}.{ext}", args.name))
+            .display()
+            .to_string()
+    };
+    let json = serde_json::to_string_pretty(&table).map_err(error)?;
+    let (png, svg, labelled) = super::tradeoff_chart::draw(&table).map_err(error)?;
+    write_atomic(&out("csv"), csv(&table).as_bytes())?;
+    write_atomic(&out("json"), json.as_bytes())?;
+    write_atomic(&out("png"), &png)?;
+    write_atomic(&out("svg"), svg.as_bytes())?;
+    println!(
+        "{}: {} points ({} refused), {} on the Pareto front; reference {:.0} ms; wrote {}.{{csv,json,png,svg}}{}",
+        args.scene,
+        table.points.len(),
+        table.refused.len(),
+        table.points.iter().filter(|p| p.pareto).count(),
+        table.reference_ms,
+        Path::new(&args.out_dir).join(&args.name).display(),
+        if labelled {
+            ""
+        } else {
+            " (no font found: chart without text; set TEXSHADE_FONT to a .ttf)"
+        }
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(ms: f64, rmse: f64) -> Point {
+        Point {
+            label: String::new(),
+            engine: "vm".into(),
+            terms: None,
+            resolution: None,
+            format: None,
+            ms_per_frame: ms,
+            ms_min: ms,
+            ms_max: ms,
+            metrics: MetricsJson {
+                pixels: 1,
+                unmeasured_pixels: 0,
+                rmse,
+                max: rmse,
+                psnr: None,
+                psnr_infinite: true,
+                rmse_rgb: [rmse; 3],
+                max_rgb: [rmse; 3],
+            },
+            fit_relative: None,
+            fit_relative_8bit: None,
+            pareto: false,
+        }
+    }
+
+    #[test]
+    fn pareto_front_keeps_the_undominated_points() {
+        let mut p = vec![
+            point(1.0, 0.5),
+            point(2.0, 0.1),
+            point(3.0, 0.2),
+            point(2.0, 0.1),
+            point(0.5, 0.9),
+        ];
+        mark_pareto(&mut p);
+        let front: Vec<bool> = p.iter().map(|p| p.pareto).collect();
+        assert_eq!(front, [true, true, false, true, true]);
+    }
+
+    #[test]
+    fn sweeps_have_the_documented_sizes() {
+        assert_eq!(methods(true, false).len(), 65);
+        assert_eq!(methods(true, true).len(), 3);
+        assert_eq!(methods(false, false).len(), 5);
+    }
+}

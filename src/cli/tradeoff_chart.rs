@@ -1,0 +1,231 @@
+//! The speed-against-accuracy chart of `texshade tradeoff` (plotters, PNG and SVG).
+//!
+//! Time per frame on the x axis, RMSE against the reference on the y axis, both
+//! logarithmic; one colour per engine, a filled circle for 8-bit factor textures and a
+//! triangle for float ones (a cross for scenes without BRDF materials); the Pareto front
+//! is a black line through its points, each ringed and labelled with its method.
+//!
+//! Text needs a font, and plotters' bitmap and SVG backends both measure text with the one
+//! registered through its `ab_glyph` feature (no system font lookup): the first readable
+//! of `$TEXSHADE_FONT` and a few usual paths of DejaVu Sans / Liberation Sans is
+//! registered. Without one, both images are drawn without any text (points, front and
+//! frame only) and the command says so; the CSV and JSON carry the labels either way.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::sync::OnceLock;
+use texshade_pipeline::framebuffer::Framebuffer;
+
+use super::tradeoff::{Point, Table};
+
+pub const WIDTH: u32 = 1000;
+pub const HEIGHT: u32 = 700;
+
+const FONT_PATHS: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+];
+
+/// Registers a font once; whether one is available.
+fn font() -> bool {
+    static FONT: OnceLock<bool> = OnceLock::new();
+    *FONT.get_or_init(|| {
+        let env = std::env::var("TEXSHADE_FONT").ok();
+        let paths = env.iter().map(String::as_str).chain(FONT_PATHS);
+        for p in paths {
+            if let Ok(bytes) = std::fs::read(p) {
+                // plotters keeps the font for the whole process: leaked once, by design.
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+fn engine_colour(engine: &str) -> RGBColor {
+    match engine {
+        "naive" => RGBColor(214, 39, 40),
+        "vm" => RGBColor(31, 119, 180),
+        "lowp" => RGBColor(44, 160, 44),
+        e if e.contains("float") => RGBColor(140, 86, 75),
+        _ => RGBColor(148, 103, 189),
+    }
+}
+
+fn xy(p: &Point) -> (f64, f64) {
+    (p.ms_per_frame.max(1e-3), p.metrics.rmse.max(1e-6))
+}
+
+fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = v.fold((f64::INFINITY, 0.0f64), |(lo, hi), x| {
+        (lo.min(x), hi.max(x))
+    });
+    if lo.is_finite() && hi > 0.0 {
+        (lo / 1.5, hi * 1.5)
+    } else {
+        (1e-3, 1.0)
+    }
+}
+
+fn draw_on<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    t: &Table,
+    text: bool,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (x0, x1) = range(t.points.iter().map(|p| xy(p).0));
+    let (y0, y1) = range(t.points.iter().map(|p| xy(p).1));
+    let mut builder = ChartBuilder::on(root);
+    builder.margin(20);
+    if text {
+        builder
+            .caption(
+                format!(
+                    "{}: time per frame against error ({}x{}, {} threads)",
+                    t.scene, t.size[0], t.size[1], t.threads
+                ),
+                ("sans-serif", 20),
+            )
+            .x_label_area_size(45)
+            .y_label_area_size(70);
+    }
+    let mut chart = builder
+        .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+        .map_err(e)?;
+    if text {
+        chart
+            .configure_mesh()
+            .x_desc("time per frame (ms, log scale)")
+            .y_desc("RMSE against the exact reference (log scale)")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(e)?;
+    } else {
+        let (w, h) = root.dim_in_pixel();
+        root.draw(&Rectangle::new(
+            [(20, 20), (w as i32 - 20, h as i32 - 20)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(e)?;
+    }
+    let mut groups: Vec<(&str, Option<&str>)> = Vec::new();
+    for p in &t.points {
+        if !groups.contains(&(p.engine.as_str(), p.format)) {
+            groups.push((p.engine.as_str(), p.format));
+        }
+    }
+    for (engine, format) in groups {
+        let colour = engine_colour(engine);
+        let pts: Vec<(f64, f64)> = t
+            .points
+            .iter()
+            .filter(|p| p.engine == engine && p.format == format)
+            .map(xy)
+            .collect();
+        let name = match format {
+            Some(f) => format!("{engine}, {f} factors"),
+            None => engine.to_string(),
+        };
+        let series = match format {
+            Some("float") => chart.draw_series(
+                pts.iter()
+                    .map(|&c| TriangleMarker::new(c, 7, colour.filled()).into_dyn()),
+            ),
+            Some(_) => chart.draw_series(
+                pts.iter()
+                    .map(|&c| Circle::new(c, 5, colour.filled()).into_dyn()),
+            ),
+            None => chart.draw_series(
+                pts.iter()
+                    .map(|&c| Cross::new(c, 6, colour.stroke_width(2)).into_dyn()),
+            ),
+        }
+        .map_err(e)?;
+        if text {
+            let legend = match format {
+                Some("float") => 1,
+                Some(_) => 0,
+                None => 2,
+            };
+            series.label(name).legend(move |(x, y)| match legend {
+                1 => TriangleMarker::new((x, y), 7, colour.filled()).into_dyn(),
+                0 => Circle::new((x, y), 5, colour.filled()).into_dyn(),
+                _ => Cross::new((x, y), 6, colour.stroke_width(2)).into_dyn(),
+            });
+        }
+    }
+    let mut front: Vec<&Point> = t.points.iter().filter(|p| p.pareto).collect();
+    front.sort_by(|a, b| a.ms_per_frame.total_cmp(&b.ms_per_frame));
+    chart
+        .draw_series(LineSeries::new(
+            front.iter().map(|p| xy(p)),
+            BLACK.stroke_width(2),
+        ))
+        .map_err(e)?
+        .label("Pareto front")
+        .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], BLACK.stroke_width(2)));
+    chart
+        .draw_series(
+            front
+                .iter()
+                .map(|p| Circle::new(xy(p), 9, BLACK.stroke_width(1))),
+        )
+        .map_err(e)?;
+    if text {
+        chart
+            .draw_series(front.iter().map(|p| {
+                Text::new(
+                    p.label.clone(),
+                    xy(p),
+                    ("sans-serif", 13).into_font().color(&BLACK),
+                )
+            }))
+            .map_err(e)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The chart as PNG bytes and SVG text, and whether it has text.
+pub fn draw(t: &Table) -> Result<(Vec<u8>, String, bool), String> {
+    let text = font();
+    let mut rgb = vec![0u8; WIDTH as usize * HEIGHT as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (WIDTH, HEIGHT)).into_drawing_area();
+        draw_on(&root, t, text)?;
+    }
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, HEIGHT)).into_drawing_area();
+        draw_on(&root, t, text)?;
+    }
+    // The framebuffer's row 0 is the bottom; the bitmap's the top.
+    let rgba8 = rgb
+        .chunks(WIDTH as usize * 3)
+        .rev()
+        .flat_map(|row| row.chunks(3).map(|c| [c[0], c[1], c[2], 255]))
+        .collect();
+    let png = Framebuffer {
+        width: WIDTH,
+        height: HEIGHT,
+        rgba8,
+        rgba32f: None,
+    }
+    .encode_png()
+    .map_err(|e| e.to_string())?;
+    Ok((png, svg, text))
+}
