@@ -168,3 +168,21 @@ fn bad_environment_fields_are_clear_errors() {
         assert!(e.0.contains(needle), "{to}: {e}");
     }
 }
+
+/// The reference plug-in: fig7's materials declare their exact glossy model, so every
+/// covered pixel is measured, and the rendered image is close to it (small maps here; the
+/// full-size numbers are in docs/glossy.md).
+#[test]
+fn fig7_reference_measures_every_sphere_pixel() {
+    use texshade_pipeline::reference::{self, compare, Coverage, ReferenceOptions};
+    let scene = small_maps("fig7.toml");
+    let exact =
+        reference::render(&scene, &ReferenceOptions::for_scene(&scene, Some((64, 64)))).unwrap();
+    assert!(exact.unmeasured.is_empty(), "{:?}", exact.unmeasured);
+    assert!(!exact.coverage.contains(&Coverage::Unmeasured));
+    let fb = frame(&scene, EngineKind::Vm);
+    let m = compare(&exact, &fb.rgba32f.unwrap()).unwrap();
+    assert!(m.pixels > 64 * 64 / 3, "{m:?}");
+    // 16-texel maps and a 48-segment tessellation: an RMSE of a few percent.
+    assert!(m.rmse_all < 0.06, "{m:?}");
+}

@@ -45,6 +45,11 @@
 //! shader = "floor.tsh"               # relative to the scene file; or `source = "..."` inline
 //! textures = { albedo = "checker" }  # shader texture name -> scene texture
 //! params = { tint = [1.0, 1.0, 1.0, 1.0] }
+//! # reference = { glossy = [1000.0, 10.0], weight = "sum", sky = "day", light = 0 }
+//! #   optional: the exact model a shader material approximates, for crate::reference:
+//! #   1 to 3 prefiltering exponents (sharpest first) blended as glossy.tsh ("sum") or
+//! #   glossy3.tsh ("half-sum") do, or "none" (one map); `light` gives w_I of the weight
+//! #   (crate::envmap::reference). Without it a shader material is unmeasured.
 //! [[materials.floor.coords]]         # coordinate set 0, 1, ... in order
 //! uv = true                          # the mesh's (u, v, 0, 1) ...
 //! matrix = [[8.0, 0.0, 0.0, 0.0], [0.0, 8.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
@@ -180,6 +185,18 @@ struct MaterialDef {
     coords: Vec<CoordDef>,
     /// A separable BRDF material ([`crate::brdf::material`]).
     brdf: Option<crate::brdf::material::BrdfDef>,
+    /// The exact model a shader material approximates (today: glossy reflection).
+    reference: Option<ReferenceDef>,
+}
+
+/// `reference = { glossy = [1000.0, 10.0], weight = "sum", sky = "day", light = 0 }`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReferenceDef {
+    glossy: Vec<f64>,
+    weight: Option<String>,
+    sky: Option<String>,
+    light: Option<u32>,
 }
 
 #[derive(Deserialize)]
@@ -750,6 +767,7 @@ fn resolve_material(
     if let Some(def) = &m.brdf {
         if m.shader.is_some()
             || m.source.is_some()
+            || m.reference.is_some()
             || !m.textures.is_empty()
             || !m.params.is_empty()
             || !m.coords.is_empty()
@@ -757,7 +775,7 @@ fn resolve_material(
             return err(
                 at,
                 "a `brdf` material generates its shader, textures and coords: give none of \
-                 `shader`, `source`, `textures`, `params`, `coords`",
+                 `shader`, `source`, `textures`, `params`, `coords`, `reference`",
             );
         }
         let built = crate::brdf::material::build(at, def, textures, lights).map_err(SceneError)?;
@@ -818,7 +836,67 @@ fn resolve_material(
         .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, lights))
         .collect::<Result<Vec<_>, _>>()?;
     check_coords(at, &material)?;
+    if let Some(r) = &m.reference {
+        material.reference = resolve_reference(&format!("{at}.reference"), r, lights)?;
+    }
     Ok(material)
+}
+
+/// A shader material's declared exact model ([`crate::envmap::reference`]).
+fn resolve_reference(
+    at: &str,
+    r: &ReferenceDef,
+    lights: usize,
+) -> Result<MaterialReference, SceneError> {
+    use crate::envmap::reference::{GlossyBlend, GlossyReference, Weight};
+    if r.glossy.is_empty()
+        || r.glossy.len() > 3
+        || r.glossy
+            .iter()
+            .any(|e| !(e.is_finite() && (0.0..=1e6).contains(e)))
+    {
+        return err(
+            format!("{at}.glossy"),
+            "needs 1 to 3 Phong exponents from 0 to 1e6, sharpest first",
+        );
+    }
+    let default = match r.glossy.len() {
+        1 => "none",
+        2 => "sum",
+        _ => "half-sum",
+    };
+    let weight = choice(
+        &format!("{at}.weight"),
+        Some(r.weight.as_deref().unwrap_or(default)),
+        Weight::None,
+        &[
+            ("none", Weight::None),
+            ("sum", Weight::Sum),
+            ("half-sum", Weight::HalfSum),
+        ],
+    )?;
+    let sky_name = r.sky.as_deref().unwrap_or("day");
+    let Some(sky) = Sky::named(sky_name) else {
+        return err(
+            format!("{at}.sky"),
+            format!("`{sky_name}` is not one of {}", SKY_NAMES.join(", ")),
+        );
+    };
+    let light = r.light.unwrap_or(0);
+    if weight != Weight::None && light as usize >= lights {
+        return err(
+            format!("{at}.light"),
+            format!("light {light} does not exist (the scene has {lights})"),
+        );
+    }
+    Ok(MaterialReference::Exact(Arc::new(GlossyReference {
+        blend: GlossyBlend {
+            exponents: r.glossy.clone(),
+            weight,
+        },
+        sky,
+        light,
+    })))
 }
 
 /// The shader's coordinate sets all defined.

@@ -542,6 +542,53 @@ mod tests {
         close(gen(Vector::R, Vector::YW), r.y);
     }
 
+    /// World axes under a camera on +x looking at the origin: world x is the eye's +z,
+    /// world z the eye's -x, world y stays y.
+    #[test]
+    fn world_axes_follow_the_view() {
+        let (mesh, _, lights) = frame_case();
+        let cam = Camera::perspective(
+            Vec3::new(5.0, 0.0, 0.0),
+            Vec3::ZERO,
+            Vec3::Y,
+            60.0,
+            1.0,
+            0.1,
+            100.0,
+        );
+        let comp = |a: Vector| Component::Dot(a, Vector::ZV);
+        let sets = [CoordSet {
+            source: CoordSource::TexGen([
+                comp(Vector::XW),
+                comp(Vector::YW),
+                Component::Dot(Vector::ZW, Vector::XV),
+                Component::Constant(1.0),
+            ]),
+            matrix: Mat4::IDENTITY,
+        }];
+        let layout = Layout {
+            coords: vec![(0, 0)],
+            stride: 4,
+            ..Layout::default()
+        };
+        let out = run(
+            &VertexInputs {
+                mesh: &mesh,
+                model: Mat4::IDENTITY,
+                camera: &cam,
+                lights: &lights,
+                coord_sets: &sets,
+                color: Vec4::ONE,
+            },
+            &layout,
+        );
+        let v = &out.varyings[0..3];
+        assert!(
+            (v[0] - 1.0).abs() < 1e-6 && v[1].abs() < 1e-6 && (v[2] + 1.0).abs() < 1e-6,
+            "{v:?}"
+        );
+    }
+
     #[test]
     fn primary_colour_follows_equation_3() {
         let (mesh, cam, lights) = frame_case();

@@ -16,9 +16,10 @@
 //! interpolation of the prefiltered map (measured in `docs/glossy.md`) plus per-vertex
 //! interpolation of `r` and of the weights across the tessellated surface.
 
-use glam::DVec3;
+use glam::{DVec3, DVec4};
 
 use super::sky::Sky;
+use crate::reference::{ExactShading, LightSample, SurfacePoint};
 
 /// How the blend weight comes from the geometry.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -94,6 +95,26 @@ impl GlossyBlend {
             ),
         };
         out.map(|v| v.clamp(0.0, 1.0))
+    }
+}
+
+/// The plug-in for [`crate::reference`]: a shader material declared with
+/// `reference = { glossy = [...], weight = "...", sky = "...", light = L }` in its scene
+/// (see `examples/scenes/README.md`) is shaded by its [`GlossyBlend`] with the exact
+/// surface normal, `w_O` and light `L`'s `w_I` of the reference ray's hit.
+#[derive(Clone, Debug)]
+pub struct GlossyReference {
+    pub blend: GlossyBlend,
+    pub sky: Sky,
+    /// The light whose `w_I` the weight reads.
+    pub light: u32,
+}
+
+impl ExactShading for GlossyReference {
+    fn shade(&self, at: &SurfacePoint, lights: &[LightSample]) -> DVec4 {
+        let w_i = lights.get(self.light as usize).map_or(at.normal, |l| l.wi);
+        let [r, g, b] = self.blend.shade(&self.sky, at.normal, w_i, at.wo);
+        DVec4::new(r, g, b, 1.0)
     }
 }
 
