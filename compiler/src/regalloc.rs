@@ -224,6 +224,29 @@ struct Pressure {
     hist: Vec<Vec<u32>>,
     /// top[b]: bank `b`'s peak (the highest non-empty level of `hist[b]`).
     top: Vec<u32>,
+    /// at[b][x]: the rows of bank `b` with `x` values live, as a bit set (so that a
+    /// candidate is scored a word of rows at a time).
+    at: Vec<Vec<Bits>>,
+}
+
+/// A set of rows of the II circle, 64 to a word.
+type Bits = Vec<u64>;
+
+fn bits_of(rows: &[usize], n: usize) -> Bits {
+    let mut b = vec![0u64; n.div_ceil(64)];
+    for &r in rows {
+        b[r / 64] |= 1 << (r % 64);
+    }
+    b
+}
+
+/// Rows in both sets.
+#[inline(always)]
+fn common(a: &[u64], b: &[u64]) -> usize {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x & y).count_ones() as usize)
+        .sum()
 }
 
 /// What one value uses: its land row, its read rows (distinct), its live rows.
@@ -283,17 +306,17 @@ impl Pressure {
     fn new(rows: usize, banks: usize, levels: usize) -> Pressure {
         let mut hist = vec![vec![0; levels + 2]; banks];
         hist.iter_mut().for_each(|h| h[0] = rows as u32);
+        let all: Vec<usize> = (0..rows).collect();
+        let mut at = vec![vec![vec![0u64; rows.div_ceil(64)]; levels + 2]; banks];
+        at.iter_mut().for_each(|a| a[0] = bits_of(&all, rows));
         Pressure {
             live: vec![vec![0; rows]; banks],
             reads: vec![vec![0; banks]; rows],
             writes: vec![vec![0; banks]; rows],
             hist,
             top: vec![0; banks],
+            at,
         }
-    }
-
-    fn peak(&self, b: usize) -> u32 {
-        self.top[b]
     }
 
     /// Bank `b`'s (peak, rows at the peak).
@@ -302,10 +325,11 @@ impl Pressure {
         (t, self.hist[b][t as usize] as usize)
     }
 
-    /// True when value `f`, held in bank `b`, is live in one of `b`'s peak rows.
-    fn touches_peak(&self, f: &Footprint, b: usize) -> bool {
-        let pk = self.peak(b);
-        f.live.iter().any(|&r| self.live[b][r] == pk)
+    /// True when the value with live rows `rows`, held in bank `b`, is live in one of
+    /// `b`'s peak rows.
+    fn touches_peak(&self, rows: &[u64], b: usize) -> bool {
+        let top = &self.at[b][self.top[b] as usize];
+        rows.iter().zip(top).any(|(x, y)| x & y != 0)
     }
 
     fn apply(&mut self, f: &Footprint, b: usize, add: bool) {
@@ -319,13 +343,20 @@ impl Pressure {
         for &r in &f.live {
             let x = &mut self.live[b][r];
             let h = &mut self.hist[b];
+            let at = &mut self.at[b];
             h[*x as usize] -= 1;
+            at[*x as usize][r / 64] &= !(1 << (r % 64));
             d(x);
             let nx = *x as usize;
             if nx >= h.len() {
                 h.resize(nx + 2, 0);
             }
+            if nx >= at.len() {
+                let words = at[0].len();
+                at.resize(nx + 2, vec![0; words]);
+            }
             h[nx] += 1;
+            at[nx][r / 64] |= 1 << (r % 64);
             if *x > self.top[b] {
                 self.top[b] = *x;
             }
@@ -340,47 +371,44 @@ impl Pressure {
     }
 }
 
-/// Bank `b`'s (peak, rows at the peak) if the value whose distinct live rows are `minus`
-/// (membership `in_minus`) left it and the one with rows `plus` (membership `in_plus`)
-/// joined it. Only the rows of the two values move, each by one level, so the new peak is
-/// within one of the old and only three levels need counting.
-fn score_with(
-    p: &Pressure,
-    b: usize,
-    minus: (&[usize], &[bool]),
-    plus: (&[usize], &[bool]),
-) -> (u32, usize) {
+/// Bank `b`'s (peak, rows at the peak) if the value with live rows `minus` left it and
+/// the one with live rows `plus` joined it (bit sets; empty for none). Only the rows of
+/// the two values move, each by one level, so the new peak is within one of the old and
+/// only three levels need counting: the rows at `top`, `top - 1` and `top - 2` that only
+/// one of the two values holds, a word at a time.
+#[inline(always)]
+fn score_with(p: &Pressure, b: usize, minus: &[u64], plus: &[u64]) -> (u32, usize) {
     let top = p.top[b];
     let h = &p.hist[b];
-    let lv = &p.live[b];
     let level = |x: u32| h.get(x as usize).map_or(0, |&n| i64::from(n));
+    let none = [0u64; 0];
+    let at = |x: Option<u32>| -> &[u64] {
+        x.and_then(|x| p.at[b].get(x as usize))
+            .map_or(&none[..], |v| &v[..])
+    };
+    let (t0, t1, t2) = (
+        at(Some(top)),
+        at(top.checked_sub(1)),
+        at(top.checked_sub(2)),
+    );
+    let word = |v: &[u64], w: usize| v.get(w).copied().unwrap_or(0);
     // Counts at top + 1, top, top - 1 after the move (a row moves by one level).
     let (mut c0, mut c1) = (0i64, level(top));
     let mut c2 = if top > 0 { level(top - 1) } else { 0 };
-    for &r in plus.0 {
-        if !minus.1[r] {
-            let x = lv[r];
-            if x == top {
-                c0 += 1;
-                c1 -= 1;
-            } else if x + 1 == top {
-                c1 += 1;
-                c2 -= 1;
-            } else if x + 2 == top {
-                c2 += 1;
-            }
+    for w in 0..minus.len().max(plus.len()) {
+        let (m, q) = (word(minus, w), word(plus, w));
+        let (joins, leaves) = (q & !m, m & !q);
+        if joins | leaves == 0 {
+            continue;
         }
-    }
-    for &r in minus.0 {
-        if !plus.1[r] {
-            let x = lv[r];
-            if x == top {
-                c1 -= 1;
-                c2 += 1;
-            } else if x + 1 == top {
-                c2 -= 1;
-            }
-        }
+        let (a0, a1, a2) = (word(t0, w), word(t1, w), word(t2, w));
+        let n = |x: u64| i64::from(x.count_ones());
+        let (j0, j1, l0) = (n(joins & a0), n(joins & a1), n(leaves & a0));
+        // Joining rows at top go to top + 1, at top - 1 to top, at top - 2 to top - 1;
+        // leaving rows at top go to top - 1, at top - 1 below it.
+        c0 += j0;
+        c1 += j1 - j0 - l0;
+        c2 += n(joins & a2) - j1 + l0 - n(leaves & a1);
     }
     if c0 > 0 {
         (top + 1, c0 as usize)
@@ -391,12 +419,13 @@ fn score_with(
     }
 }
 
-/// A lower bound on bank `b`'s score when the value with distinct live rows `rows` leaves
-/// it and any other joins: the peak rows it does not hold cannot go down, and some row is
+/// A lower bound on bank `b`'s score when the value with live rows `rows` leaves it and
+/// any other joins: the peak rows it does not hold cannot go down, and some row is
 /// always at the peak.
-fn floor(p: &Pressure, b: usize, rows: &[usize]) -> (u32, usize) {
+#[inline(always)]
+fn floor(p: &Pressure, b: usize, rows: &[u64]) -> (u32, usize) {
     let (pk, at) = p.score(b);
-    let held = rows.iter().filter(|&&r| p.live[b][r] == pk).count();
+    let held = common(rows, &p.at[b][pk as usize]);
     if held == 0 {
         (pk, at)
     } else if held >= at {
@@ -418,10 +447,40 @@ fn total(a: (u32, usize), b: (u32, usize)) -> (u32, usize) {
 /// blocked).
 ///
 /// Speed (debug builds run the quality corpus in CI): a candidate is scored without
-/// touching the pressure tables (one pass over the II rows per bank involved), only
+/// touching the pressure tables (a pass over the bit sets of three levels, a word of 64
+/// rows at a time, with `popcnt` where the CPU has it), the passes stop once the banks'
+/// peaks add up to the peak of the sum, only
 /// values live at their bank's peak are considered for leaving it, and one pass makes
 /// every improving swap it finds.
 pub fn rebalance(
+    stage: &ScalarStage,
+    machine: &Machine,
+    timing: &mut Timing,
+    ii: u32,
+) -> Option<crate::sched::Resource> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        /// The same code with the `popcnt` instruction (baseline x86-64 counts bits
+        /// with a dozen instructions; scoring is mostly bit counts).
+        #[target_feature(enable = "popcnt")]
+        unsafe fn with_popcnt(
+            stage: &ScalarStage,
+            machine: &Machine,
+            timing: &mut Timing,
+            ii: u32,
+        ) -> Option<crate::sched::Resource> {
+            rebalance_in(stage, machine, timing, ii)
+        }
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the CPU has just reported `popcnt`.
+            return unsafe { with_popcnt(stage, machine, timing, ii) };
+        }
+    }
+    rebalance_in(stage, machine, timing, ii)
+}
+
+#[inline(always)]
+fn rebalance_in(
     stage: &ScalarStage,
     machine: &Machine,
     timing: &mut Timing,
@@ -433,38 +492,38 @@ pub fn rebalance(
     let banks = machine.register_banks as usize;
     let prints = footprints(stage, timing, ii);
     let mut p = Pressure::new(rows, banks, prints.len());
-    let member: Vec<Vec<bool>> = prints
-        .iter()
-        .map(|f| {
-            let mut m = vec![false; rows];
-            f.live.iter().for_each(|&r| m[r] = true);
-            m
-        })
-        .collect();
-    // Each value's distinct live rows.
-    let distinct: Vec<Vec<usize>> = member
-        .iter()
-        .map(|m| (0..rows).filter(|&r| m[r]).collect())
-        .collect();
-    let none = vec![false; rows];
-    let nothing: (&[usize], &[bool]) = (&[], &none);
+    // Each value's live rows as a bit set.
+    let sets: Vec<Bits> = prints.iter().map(|f| bits_of(&f.live, rows)).collect();
+    let nothing: Bits = vec![0; rows.div_ceil(64)];
     let mut bank: Vec<usize> = prints.iter().map(|f| timing.bank[&f.v] as usize).collect();
     for (f, &b) in prints.iter().zip(&bank) {
         p.apply(f, b, true);
     }
+    // The sum of the banks' peaks is at least the peak of the sum, which no move
+    // changes (a move keeps every row's total): once there, only the rows-at-peak
+    // counts could still fall, and they do not change how many registers are named.
+    let rows_total = (0..rows).map(|r| (0..banks).map(|b| p.live[b][r]).sum::<u32>());
+    let least = rows_total.max().unwrap_or(0);
+    let at_least = |p: &Pressure| (0..banks).map(|b| p.top[b]).sum::<u32>() <= least;
     let mut blocked = None;
     for _round in 0..64 {
+        if at_least(&p) {
+            break;
+        }
         let mut improved = false;
         for (k, f) in prints.iter().enumerate() {
+            if improved && at_least(&p) {
+                break;
+            }
             let from = bank[k];
             // Only a value live at its bank's peak can lower that bank's score by
             // leaving; adding a value never lowers the other bank's.
-            if !p.touches_peak(f, from) {
+            if !p.touches_peak(&sets[k], from) {
                 continue;
             }
-            let mine = (&distinct[k][..], &member[k][..]);
+            let mine = &sets[k][..];
             let before_from = p.score(from);
-            let after_from = score_with(&p, from, mine, nothing);
+            let after_from = score_with(&p, from, mine, &nothing);
             // Joining a bank never lowers its score, so a move gains only if leaving
             // lowers this one's.
             if after_from >= before_from {
@@ -474,7 +533,7 @@ pub fn rebalance(
                 if to == from {
                     continue;
                 }
-                let after_to = score_with(&p, to, nothing, mine);
+                let after_to = score_with(&p, to, &nothing, mine);
                 let gain = total(before_from, p.score(to)) > total(after_from, after_to);
                 if !gain {
                     continue;
@@ -498,7 +557,7 @@ pub fn rebalance(
             }
         }
         if !improved {
-            improved = swap_pass(machine, &prints, &member, &distinct, &mut bank, &mut p);
+            improved = swap_pass(machine, &prints, &sets, &mut bank, &mut p);
         }
         if !improved {
             break;
@@ -512,11 +571,11 @@ pub fn rebalance(
 
 /// Exchange the banks of pairs of values when that lowers the banks' peaks and every
 /// port count stays within the machine. True when a swap was made.
+#[inline(always)]
 fn swap_pass(
     machine: &Machine,
     prints: &[Footprint],
-    member: &[Vec<bool>],
-    distinct: &[Vec<usize>],
+    sets: &[Bits],
     bank: &mut [usize],
     p: &mut Pressure,
 ) -> bool {
@@ -533,7 +592,7 @@ fn swap_pass(
     for i in 0..prints.len() {
         // A swap lowers the scores only if one of the two values is live at its bank's
         // peak; take that one as `i` and any value of another bank as `j`.
-        if !p.touches_peak(&prints[i], bank[i]) {
+        if !p.touches_peak(&sets[i], bank[i]) {
             continue;
         }
         let mut floor_a = None;
@@ -545,13 +604,12 @@ fn swap_pass(
             let before = total(p.score(a), p.score(b));
             // Floors for the two banks' scores (see `floor`): no swap is missed by
             // skipping when even the floors gain nothing.
-            let fa = *floor_a.get_or_insert_with(|| floor(p, a, &distinct[i]));
-            let floor_b = floor(p, b, &distinct[j]);
+            let fa = *floor_a.get_or_insert_with(|| floor(p, a, &sets[i]));
+            let floor_b = floor(p, b, &sets[j]);
             if total(fa, floor_b) >= before {
                 continue;
             }
-            let vi = (&distinct[i][..], &member[i][..]);
-            let vj = (&distinct[j][..], &member[j][..]);
+            let (vi, vj) = (&sets[i][..], &sets[j][..]);
             let sa = score_with(p, a, vi, vj);
             if sa.0 > machine.registers_per_bank || total(sa, floor_b) >= before {
                 continue;
@@ -573,10 +631,69 @@ fn swap_pass(
             bank[j] = a;
             floor_a = None;
             swapped = true;
-            if !p.touches_peak(&prints[i], bank[i]) {
+            if !p.touches_peak(&sets[i], bank[i]) {
                 break;
             }
         }
     }
     swapped
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `score_with` is the score the tables would have after the move, for moves of
+    /// arcs over several words of rows.
+    #[test]
+    fn a_candidate_scores_as_the_move_would() {
+        let rows = 150;
+        let arc_rows = |land: usize, len: usize| -> Vec<usize> {
+            (land..land + len).map(|c| c % rows).collect()
+        };
+        let print = |k: usize, live: Vec<usize>| Footprint {
+            v: Operand::Node(k as u32),
+            write: None,
+            reads: Vec::new(),
+            live,
+        };
+        let mut seed = 12345u32;
+        let mut next = |m: usize| {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as usize % m
+        };
+        let prints: Vec<Footprint> = (0..40)
+            .map(|k| print(k, arc_rows(next(rows), 1 + next(rows))))
+            .collect();
+        let mut p = Pressure::new(rows, 2, prints.len());
+        for (k, f) in prints.iter().enumerate() {
+            p.apply(f, k % 2, true);
+        }
+        let none: Bits = vec![0; rows.div_ceil(64)];
+        for _ in 0..200 {
+            let (i, j) = (next(prints.len()), next(prints.len()));
+            let b = i % 2;
+            let (si, sj) = (
+                bits_of(&prints[i].live, rows),
+                bits_of(&prints[j].live, rows),
+            );
+            // i leaves b and j (of the other bank, or none) joins it.
+            for (minus, plus, joiner) in [(&si, &sj, Some(j)), (&si, &none, None)] {
+                if joiner.is_some_and(|j| j % 2 == b) {
+                    continue;
+                }
+                let want = {
+                    let mut q = Pressure::new(rows, 2, prints.len());
+                    for (k, f) in prints.iter().enumerate() {
+                        let in_b = (k % 2 == b && k != i) || Some(k) == joiner;
+                        q.apply(f, if in_b { b } else { 1 - b }, true);
+                    }
+                    q.score(b)
+                };
+                assert_eq!(score_with(&p, b, minus, plus), want, "{i} {j}");
+                let f = floor(&p, b, minus);
+                assert!(f <= want, "floor {f:?} above {want:?}");
+            }
+        }
+    }
 }
