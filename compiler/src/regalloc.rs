@@ -227,6 +227,8 @@ struct Pressure {
     /// at[b][x]: the rows of bank `b` with `x` values live, as a bit set (so that a
     /// candidate is scored a word of rows at a time).
     at: Vec<Vec<Bits>>,
+    /// No rows (the length of every row set).
+    zeros: Bits,
 }
 
 /// A set of rows of the II circle, 64 to a word.
@@ -316,6 +318,7 @@ impl Pressure {
             hist,
             top: vec![0; banks],
             at,
+            zeros: vec![0; rows.div_ceil(64)],
         }
     }
 
@@ -381,27 +384,26 @@ fn score_with(p: &Pressure, b: usize, minus: &[u64], plus: &[u64]) -> (u32, usiz
     let top = p.top[b];
     let h = &p.hist[b];
     let level = |x: u32| h.get(x as usize).map_or(0, |&n| i64::from(n));
-    let none = [0u64; 0];
+    // The rows at a level, all of the same length as `minus` and `plus` (no rows for
+    // a level below 0).
     let at = |x: Option<u32>| -> &[u64] {
         x.and_then(|x| p.at[b].get(x as usize))
-            .map_or(&none[..], |v| &v[..])
+            .map_or(&p.zeros[..], |v| &v[..])
     };
     let (t0, t1, t2) = (
         at(Some(top)),
         at(top.checked_sub(1)),
         at(top.checked_sub(2)),
     );
-    let word = |v: &[u64], w: usize| v.get(w).copied().unwrap_or(0);
     // Counts at top + 1, top, top - 1 after the move (a row moves by one level).
     let (mut c0, mut c1) = (0i64, level(top));
     let mut c2 = if top > 0 { level(top - 1) } else { 0 };
-    for w in 0..minus.len().max(plus.len()) {
-        let (m, q) = (word(minus, w), word(plus, w));
+    let words = minus.iter().zip(plus).zip(t0.iter().zip(t1).zip(t2));
+    for ((&m, &q), ((&a0, &a1), &a2)) in words {
         let (joins, leaves) = (q & !m, m & !q);
         if joins | leaves == 0 {
             continue;
         }
-        let (a0, a1, a2) = (word(t0, w), word(t1, w), word(t2, w));
         let n = |x: u64| i64::from(x.count_ones());
         let (j0, j1, l0) = (n(joins & a0), n(joins & a1), n(leaves & a0));
         // Joining rows at top go to top + 1, at top - 1 to top, at top - 2 to top - 1;
@@ -595,16 +597,19 @@ fn swap_pass(
         if !p.touches_peak(&sets[i], bank[i]) {
             continue;
         }
-        let mut floor_a = None;
+        // The score of bank a once i has left it: a lower bound on its score after any
+        // swap of i (joining never lowers a score).
+        let mut leave_a = None;
         for j in 0..prints.len() {
             let (a, b) = (bank[i], bank[j]);
             if a == b {
                 continue;
             }
             let before = total(p.score(a), p.score(b));
-            // Floors for the two banks' scores (see `floor`): no swap is missed by
-            // skipping when even the floors gain nothing.
-            let fa = *floor_a.get_or_insert_with(|| floor(p, a, &sets[i]));
+            // Lower bounds on the two banks' scores after the swap (a's once i has
+            // left, b's floor, see `floor`): no swap is missed by skipping when even
+            // they gain nothing.
+            let fa = *leave_a.get_or_insert_with(|| score_with(p, a, &sets[i], &p.zeros));
             let floor_b = floor(p, b, &sets[j]);
             if total(fa, floor_b) >= before {
                 continue;
@@ -629,7 +634,7 @@ fn swap_pass(
             p.apply(&prints[j], a, true);
             bank[i] = b;
             bank[j] = a;
-            floor_a = None;
+            leave_a = None;
             swapped = true;
             if !p.touches_peak(&sets[i], bank[i]) {
                 break;
