@@ -188,16 +188,16 @@ fn default_machine_meets_the_quality_targets() {
         }
     }
     let [ii, len, regs] = percentages(&rows);
-    // The targets: 95% (II), 95% (length), 90% (registers). With 19 shaders 95% means
-    // all of them. stress-chain misses II and length, so II and length are held at 18 of
-    // 19 here: copies split its input's ~120-cycle lifetime and bring II from 120 to 72,
-    // at the cost of a longer fragment (221 of 129). Its II bound is 56: one cycle's 8
-    // read ports carry at most 3 of its mads (each has a private accumulator and a
-    // private input component, plus the shared constant), so its 160 mads need 54 rows
+    // The targets: 95% (II), 95% (length), 90% (registers), over whatever the corpus
+    // holds (21 shaders: 20 of 21 is 95.2%). stress-chain still misses II and length:
+    // copies split its input's ~120-cycle lifetime and bring II from 120 to 72, at the
+    // cost of a longer fragment (221 of 129). Its II bound is 56: one cycle's 8 read
+    // ports carry at most 3 of its mads (each has a private accumulator and a private
+    // input component, plus the shared constant), so its 160 mads need 54 rows
     // (`bounds::row_bound`), rounded up to the 4 PEs.
-    assert!(ii >= 94.7, "II at its bound on {ii:.1}% of shaders\n{text}");
+    assert!(ii >= 95.0, "II at its bound on {ii:.1}% of shaders\n{text}");
     assert!(
-        len >= 94.7,
+        len >= 95.0,
         "length within 1.1x on {len:.1}% of shaders\n{text}"
     );
     assert!(
