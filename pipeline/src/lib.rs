@@ -21,6 +21,7 @@
 //! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
 //! * [`reference`]: the exact f64 reference renderer (ray cast, analytic models per
 //!   material) and the error metrics against it.
+//! * [`shadow`]: shadow maps: light views fitted to the casters, the depth-only pass.
 //!
 //! # Invariants
 //!
@@ -42,6 +43,7 @@ pub mod raster;
 pub mod reference;
 pub mod render;
 pub mod scene;
+pub mod shadow;
 pub mod texture;
 pub mod vertex;
 

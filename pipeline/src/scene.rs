@@ -20,6 +20,9 @@
 //! direction = [0.0, 1.0, 0.0]        # directional: towards the light
 //! color = [1.0, 0.8, 0.6, 1.0]       # I_l; constant lights deliver exactly this
 //! attenuation = [1.0, 0.0, 0.05]     # k0, k1, k2 of a(r) = k0 + k1 r + k2 r^2 (default 1, 0, 0)
+//! shadow = { size = 1024, bias = 0.0005, slope_bias = 1.5 }  # a shadow map (point and
+//!                                    # directional lights; every field optional, these are
+//!                                    # the defaults): see crate::shadow
 //!
 //! [textures.checker]
 //! procedural = "checker"             # "checker", "gradient", "solid" or "bumps"; or `file = "x.png"`
@@ -43,7 +46,8 @@
 //!
 //! [materials.floor]
 //! shader = "floor.tsh"               # relative to the scene file; or `source = "..."` inline
-//! textures = { albedo = "checker" }  # shader texture name -> scene texture
+//! textures = { albedo = "checker" }  # shader texture name -> scene texture, or
+//!                                    # "light:L": light L's shadow map (a depth_texture)
 //! params = { tint = [1.0, 1.0, 1.0, 1.0] }
 //! # reference = { glossy = [1000.0, 10.0], weight = "sum", sky = "day", light = 0 }
 //! #   optional: the exact model a shader material approximates, for crate::reference:
@@ -56,6 +60,9 @@
 //! [[materials.floor.coords]]
 //! texgen = ["n.h0", "n.wi0", "0", "1"]  # ... or per component a number or `A.B`, a dot
 //!                                       # product of two of xv yv zv xo yo zo xw yw zw wo wiL t n r b hL
+//! [[materials.floor.coords]]
+//! shadow = 0                         # ... or light 0's shadow-map coordinates: `depth K` is
+//! offset = [0.5, -0.5]               # the light-space depth; optional shift in texels (PCF)
 //!
 //! [[objects]]                        # drawn in order; each picks its material (Shader(i))
 //! mesh = "plane"                     # "quad", "plane", "cube", "sphere", "torus", "triangles"
@@ -66,9 +73,14 @@
 //! segments = 16                      # plane cells, sphere/torus segments
 //! radii = [1.0, 0.35]                # torus major, minor
 //! color = [1.0, 1.0, 1.0, 1.0]       # the vertex colour (`color`)
+//! casts_shadow = true                # drawn into the shadow maps (default true)
 //! # mesh = "triangles": positions = [[x, y, z], ...], triangles = [[0, 1, 2], ...],
 //! # and optional uvs, normals, tangents, colors of the same length as positions.
 //! ```
+//!
+//! Shadow maps depend only on the lights and the casters, so their depth passes run here,
+//! when the scene is resolved, for the lights whose map a drawn material binds
+//! ([`Scene::shadow_pass`] is their time); a render then samples them like any texture.
 //!
 //! Unknown fields are errors. Every error names the field (`materials.floor.coords[1]`)
 //! and says what is wrong; TOML syntax and type errors come with the line and column.
@@ -77,6 +89,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 
 use glam::{EulerRot, Mat4, Vec2, Vec3, Vec4};
 use serde::Deserialize;
@@ -88,6 +101,7 @@ use crate::envmap::{EnvLayout, EnvSpec, Shape, Sky, MAX_ENV_SIZE, SKY_NAMES};
 use crate::mesh::Mesh;
 use crate::needs::{Layout, Needs};
 use crate::reference::MaterialReference;
+use crate::shadow::{ShadowSpec, ShadowView, MAX_MAP};
 use crate::texture::{Filter, Format, Procedural, Texture, Wrap};
 use crate::vertex::{Camera, Component, CoordSet, CoordSource, Light, LightKind, Vector};
 
@@ -146,6 +160,15 @@ struct LightDef {
     direction: Option<[f32; 3]>,
     color: [f32; 4],
     attenuation: Option<[f32; 3]>,
+    shadow: Option<ShadowDef>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShadowDef {
+    size: Option<u32>,
+    bias: Option<f32>,
+    slope_bias: Option<f32>,
 }
 
 #[derive(Deserialize)]
@@ -204,6 +227,8 @@ struct ReferenceDef {
 struct CoordDef {
     uv: Option<bool>,
     texgen: Option<Vec<String>>,
+    shadow: Option<u32>,
+    offset: Option<[f32; 2]>,
     matrix: Option<[[f32; 4]; 4]>,
 }
 
@@ -218,6 +243,7 @@ struct ObjectDef {
     segments: Option<u32>,
     radii: Option<[f32; 2]>,
     color: Option<[f32; 4]>,
+    casts_shadow: Option<bool>,
     positions: Option<Vec<[f32; 3]>>,
     uvs: Option<Vec<[f32; 2]>>,
     normals: Option<Vec<[f32; 3]>>,
@@ -280,6 +306,8 @@ pub struct Material {
     pub reference: MaterialReference,
     /// The fits of a `brdf` material (empty otherwise).
     pub brdf_fits: Vec<crate::brdf::material::FitSummary>,
+    /// (tex id, light) of the textures bound to a light's shadow map (`"light:L"`).
+    pub shadow_maps: Vec<(usize, u32)>,
 }
 
 #[derive(Clone, Debug)]
@@ -288,6 +316,8 @@ pub struct Object {
     pub model: Mat4,
     pub material: usize,
     pub color: Vec4,
+    /// Drawn into the shadow maps (`casts_shadow`, default true).
+    pub casts_shadow: bool,
 }
 
 /// A resolved scene: everything loaded and checked.
@@ -300,6 +330,11 @@ pub struct Scene {
     pub lights: Vec<Light>,
     pub materials: Vec<Material>,
     pub objects: Vec<Object>,
+    /// Per light: its fitted shadow view when it has `shadow = { .. }`.
+    pub shadows: Vec<Option<ShadowView>>,
+    /// Time the depth-only passes took when the scene was resolved (the maps depend on
+    /// lights and casters only, not on the camera or the framebuffer size).
+    pub shadow_pass: Duration,
 }
 
 /// The embedded default scene: a torus and a sphere over a checkered floor, two lights.
@@ -346,6 +381,13 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         .enumerate()
         .map(|(i, l)| resolve_light(&format!("lights[{i}]"), l))
         .collect::<Result<Vec<_>, _>>()?;
+    let shadow_specs = f
+        .lights
+        .iter()
+        .zip(&lights)
+        .enumerate()
+        .map(|(i, (def, light))| resolve_shadow(&format!("lights[{i}].shadow"), def, light))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut textures = BTreeMap::new();
     for (name, t) in &f.textures {
         textures.insert(
@@ -364,7 +406,7 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
             m,
             dir,
             &textures,
-            lights.len(),
+            &shadow_specs,
         )?);
     }
     let mut objects = Vec::new();
@@ -378,6 +420,8 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         };
         objects.push(resolve_object(&at, o, material)?);
     }
+    let (shadows, shadow_pass) =
+        crate::shadow::bake(&lights, &shadow_specs, &mut materials, &objects);
     Ok(Scene {
         width,
         height,
@@ -386,6 +430,8 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         lights,
         materials,
         objects,
+        shadows,
+        shadow_pass,
     })
 }
 
@@ -488,6 +534,46 @@ fn resolve_light(at: &str, l: &LightDef) -> Result<Light, SceneError> {
         intensity: Vec4::from(finite(&format!("{at}.color"), l.color)?),
         attenuation,
     })
+}
+
+fn resolve_shadow(
+    at: &str,
+    def: &LightDef,
+    light: &Light,
+) -> Result<Option<ShadowSpec>, SceneError> {
+    let Some(d) = &def.shadow else {
+        return Ok(None);
+    };
+    if light.kind == LightKind::Constant {
+        return err(
+            at,
+            "a constant light has no position or direction to cast from",
+        );
+    }
+    let dflt = ShadowSpec::default();
+    let size = d.size.unwrap_or(dflt.size);
+    if !(1..=MAX_MAP).contains(&size) {
+        return err(
+            format!("{at}.size"),
+            format!("{size} is not in 1..={MAX_MAP}"),
+        );
+    }
+    let mut spec = ShadowSpec { size, ..dflt };
+    for (field, v, slot) in [
+        ("bias", d.bias, &mut spec.bias),
+        ("slope_bias", d.slope_bias, &mut spec.slope_bias),
+    ] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v.abs() <= 1e3) {
+                return err(
+                    format!("{at}.{field}"),
+                    format!("{v} must be finite, |x| <= 1000"),
+                );
+            }
+            *slot = v;
+        }
+    }
+    Ok(Some(spec))
 }
 
 fn choice<T: Copy>(
@@ -710,10 +796,35 @@ fn parse_component(at: &str, s: &str) -> Result<Component, SceneError> {
     )
 }
 
-fn resolve_coords(at: &str, c: &CoordDef, lights: usize) -> Result<CoordSet, SceneError> {
-    let source = match (c.uv, &c.texgen) {
-        (Some(true), None) => CoordSource::Uv,
-        (None, Some(tg)) => {
+fn resolve_coords(
+    at: &str,
+    c: &CoordDef,
+    shadows: &[Option<ShadowSpec>],
+) -> Result<CoordSet, SceneError> {
+    let lights = shadows.len();
+    if c.offset.is_some() && c.shadow.is_none() {
+        return err(
+            format!("{at}.offset"),
+            "only `shadow = L` coordinates take an offset",
+        );
+    }
+    let source = match (c.uv, &c.texgen, c.shadow) {
+        (Some(true), None, None) => CoordSource::Uv,
+        (None, None, Some(l)) => {
+            if shadows.get(l as usize).is_none_or(Option::is_none) {
+                return err(
+                    format!("{at}.shadow"),
+                    format!("light {l} does not exist or has no `shadow = {{ .. }}`"),
+                );
+            }
+            let offset = finite(&format!("{at}.offset"), c.offset.unwrap_or([0.0; 2]))?;
+            CoordSource::Shadow {
+                light: l,
+                offset,
+                to_map: Mat4::IDENTITY,
+            }
+        }
+        (None, Some(tg), None) => {
             if tg.is_empty() || tg.len() > 4 {
                 return err(
                     format!("{at}.texgen"),
@@ -742,7 +853,12 @@ fn resolve_coords(at: &str, c: &CoordDef, lights: usize) -> Result<CoordSet, Sce
             }
             CoordSource::TexGen(comps)
         }
-        _ => return err(at, "give exactly one of `uv = true` and `texgen`"),
+        _ => {
+            return err(
+                at,
+                "give exactly one of `uv = true`, `texgen` and `shadow = L`",
+            )
+        }
     };
     let matrix = match c.matrix {
         Some(rows) => {
@@ -762,8 +878,9 @@ fn resolve_material(
     m: &MaterialDef,
     dir: &Path,
     textures: &BTreeMap<String, Arc<Texture>>,
-    lights: usize,
+    shadows: &[Option<ShadowSpec>],
 ) -> Result<Material, SceneError> {
+    let lights = shadows.len();
     if let Some(def) = &m.brdf {
         if m.shader.is_some()
             || m.source.is_some()
@@ -792,7 +909,7 @@ fn resolve_material(
             &bindings,
             &BTreeMap::new(),
             &built.textures,
-            lights,
+            shadows,
         )?;
         material.coords = built.coords;
         check_coords(at, &material)?;
@@ -827,13 +944,13 @@ fn resolve_material(
         &m.textures,
         &m.params,
         textures,
-        lights,
+        shadows,
     )?;
     material.coords = m
         .coords
         .iter()
         .enumerate()
-        .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, lights))
+        .map(|(i, c)| resolve_coords(&format!("{at}.coords[{i}]"), c, shadows))
         .collect::<Result<Vec<_>, _>>()?;
     check_coords(at, &material)?;
     if let Some(r) = &m.reference {
@@ -929,14 +1046,18 @@ fn bind_material(
     bindings: &BTreeMap<String, String>,
     param_values: &BTreeMap<String, [f32; 4]>,
     textures: &BTreeMap<String, Arc<Texture>>,
-    lights: usize,
+    shadows: &[Option<ShadowSpec>],
 ) -> Result<Material, SceneError> {
+    let lights = shadows.len();
     let (program, info) =
         texshade_compiler::front::parse(text, &Limits::default()).map_err(|diags| {
             let rendered = texshade_compiler::front::render(&diags, shown, text);
             SceneError(format!("{at}: the shader has errors:\n{rendered}"))
         })?;
     let mut bound = Vec::with_capacity(program.textures.len());
+    let mut shadow_maps = Vec::new();
+    // A light's shadow map until the depth pass has run: nothing casts.
+    let far = Arc::new(crate::shadow::far_texture());
     for (i, tname) in program.textures.iter().enumerate() {
         let Some(scene_name) = bindings.get(tname) else {
             return err(
@@ -944,7 +1065,23 @@ fn bind_material(
                 format!("the shader samples `{tname}` but no texture is bound to it"),
             );
         };
-        let Some(tex) = textures.get(scene_name) else {
+        let light_map = scene_name
+            .strip_prefix("light:")
+            .map(|l| l.trim().parse::<u32>());
+        let tex = match light_map {
+            Some(Ok(l)) if shadows.get(l as usize).is_some_and(Option::is_some) => {
+                shadow_maps.push((i, l));
+                Some(&far)
+            }
+            Some(_) => {
+                return err(
+                    format!("{at}.textures.{tname}"),
+                    format!("`{scene_name}`: no light of that number has `shadow = {{ .. }}`"),
+                )
+            }
+            None => textures.get(scene_name),
+        };
+        let Some(tex) = tex else {
             return err(
                 format!("{at}.textures.{tname}"),
                 format!("no texture named `{scene_name}`"),
@@ -1034,6 +1171,7 @@ fn bind_material(
         lod_textures,
         reference: MaterialReference::default(),
         brdf_fits: Vec::new(),
+        shadow_maps,
     })
 }
 
@@ -1088,6 +1226,7 @@ fn resolve_object(at: &str, o: &ObjectDef, material: usize) -> Result<Object, Sc
         model,
         material,
         color: Vec4::from(finite(&format!("{at}.color"), o.color.unwrap_or([1.0; 4]))?),
+        casts_shadow: o.casts_shadow.unwrap_or(true),
     })
 }
 

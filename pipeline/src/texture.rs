@@ -59,6 +59,11 @@ pub enum Wrap {
     #[default]
     Repeat,
     Clamp,
+    /// Depth textures only (the generated shadow maps, [`crate::shadow`]): a lookup
+    /// outside `[0, 1]^2`, or with `q <= 0` (behind the projector) or `q` not finite,
+    /// reads `+inf` (nothing there occludes, so the compare says lit). On a colour
+    /// texture it acts as `Clamp`; scenes cannot ask for it.
+    Border,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -170,7 +175,7 @@ fn wrap_index(i: i64, n: u32, wrap: Wrap) -> usize {
     let n = n as i64;
     match wrap {
         Wrap::Repeat => i.rem_euclid(n) as usize,
-        Wrap::Clamp => i.clamp(0, n - 1) as usize,
+        Wrap::Clamp | Wrap::Border => i.clamp(0, n - 1) as usize,
     }
 }
 
@@ -229,7 +234,9 @@ impl Grid {
                 let b = if a + 1 == n { 0 } else { a + 1 };
                 (a as usize, b as usize)
             }
-            (None, Wrap::Clamp) => (i.clamp(0, n - 1) as usize, (i + 1).clamp(0, n - 1) as usize),
+            (None, Wrap::Clamp | Wrap::Border) => {
+                (i.clamp(0, n - 1) as usize, (i + 1).clamp(0, n - 1) as usize)
+            }
         }
     }
 
@@ -518,7 +525,20 @@ impl Texture {
     }
 
     /// The stored depth at the nearest texel of level 0: compared, never filtered.
+    /// With [`Wrap::Border`], `+inf` outside the map (see there).
     pub fn sample_depth(&self, coord: [f32; 4]) -> f32 {
+        if self.wrap == Wrap::Border {
+            let q = coord[3];
+            // `!(q > 0)` also catches NaN; a finite q > 0 and finite s, t give finite u, v
+            // unless the quotient overflows, which the range test then rejects.
+            if !(q > 0.0 && q.is_finite()) {
+                return f32::INFINITY;
+            }
+            let (u, v) = (coord[0] / q, coord[1] / q);
+            if !((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&v)) {
+                return f32::INFINITY;
+            }
+        }
         let (u, v) = project(coord);
         self.levels[0].nearest(u, v, self.wrap)[0]
     }
@@ -927,6 +947,40 @@ mod tests {
         .unwrap();
         assert_eq!(tx.sample_depth([0.49, 0.5, 0.0, 1.0]), 0.1);
         assert_eq!(tx.sample_depth([0.51, 0.5, 0.0, 1.0]), 0.9);
+    }
+
+    #[test]
+    fn border_depth_reads_far_outside_the_map_and_behind_the_projector() {
+        let d = |z: f32| [z, 0.0, 0.0, 1.0];
+        let tx = Texture::new(
+            2,
+            1,
+            vec![d(0.1), d(0.9)],
+            Format::Depth,
+            Filter::Nearest,
+            Wrap::Border,
+        )
+        .unwrap();
+        // Inside: the nearest texel, also projectively (s/q, t/q).
+        assert_eq!(tx.sample_depth([0.25, 0.5, 0.0, 1.0]), 0.1);
+        assert_eq!(tx.sample_depth([1.5, 1.0, 0.0, 2.0]), 0.9);
+        for c in [
+            [-0.01, 0.5, 0.0, 1.0],
+            [0.5, 1.01, 0.0, 1.0],
+            [0.25, 0.5, 0.0, -1.0], // behind the projector: mirrored inside, still far
+            [-0.25, -0.5, 0.0, -1.0],
+            [0.25, 0.5, 0.0, 0.0],
+            [0.25, 0.5, 0.0, f32::NAN],
+            [f32::NAN, 0.5, 0.0, 1.0],
+            [f32::INFINITY, 0.5, 0.0, 1.0],
+            [1e30, 0.5, 0.0, 1e-30],
+        ] {
+            assert_eq!(tx.sample_depth(c), f32::INFINITY, "{c:?}");
+        }
+        // Colour lookups of a border texture clamp.
+        let mut c = tx.clone();
+        c.format = Format::Float;
+        assert_eq!(c.sample([-3.0, 0.5, 0.0, 1.0], 0.0)[0], 0.1);
     }
 
     #[test]

@@ -110,6 +110,14 @@ pub enum CoordSource {
         light: u32,
         side: HalfSide,
     },
+    /// Light `light`'s shadow-map coordinates of the world position, `to_map * (x, y,
+    /// z, 1)` (see [`crate::shadow`]); `offset` in texels is folded into `to_map`, which
+    /// the scene fills in once the light's view is fitted.
+    Shadow {
+        light: u32,
+        offset: [f32; 2],
+        to_map: Mat4,
+    },
 }
 
 /// Which parabolic map a [`CoordSource::HalfAngle`] set holds.
@@ -208,6 +216,8 @@ pub struct ClipMesh {
 /// The geometric frame at one vertex, in eye space; vectors computed on demand.
 struct Frame<'a> {
     p: Vec3,
+    /// World-space position (for shadow-map coordinates).
+    world: Vec3,
     n: Vec3,
     t: Vec3,
     model_view: &'a Mat4,
@@ -339,6 +349,7 @@ pub fn run(inputs: &VertexInputs, layout: &Layout) -> ClipMesh {
         let t = (t - nrm * nrm.dot(t)).normalize_or(nrm.any_orthonormal_vector());
         let frame = Frame {
             p,
+            world: inputs.model.transform_point3(p_obj),
             n: nrm,
             t,
             model_view: &model_view,
@@ -376,6 +387,7 @@ fn coordinate(frame: &Frame, set: Option<&CoordSet>, uv: Vec2) -> Vec4 {
         CoordSource::HalfAngle { light, side } => {
             half_angle(frame.t, frame.n, frame.wo(), frame.wi(light), side)
         }
+        CoordSource::Shadow { to_map, .. } => to_map * frame.world.extend(1.0),
     };
     finite(set.matrix * raw)
 }

@@ -144,8 +144,17 @@ pub fn run(args: &RenderArgs) -> CmdResult {
     } else {
         String::new()
     };
+    // The depth passes ran when the scene was resolved (they do not depend on the view).
+    let shadows = if scene.shadows.iter().flatten().count() > 0 {
+        format!(
+            " (+ {:.1} ms of shadow-map depth passes at load)",
+            scene.shadow_pass.as_secs_f64() * 1e3
+        )
+    } else {
+        String::new()
+    };
     eprintln!(
-        "{}: {}x{}, {} fragments{passes}, {:.1} ms, {:.2} Mfragments/s",
+        "{}: {}x{}, {} fragments{passes}, {:.1} ms, {:.2} Mfragments/s{shadows}",
         args.output, out.framebuffer.width, out.framebuffer.height, frags, ms, rate
     );
     Ok(())

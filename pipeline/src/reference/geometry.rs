@@ -79,6 +79,8 @@ struct Node {
 #[derive(Clone, Debug)]
 pub struct World {
     pub triangles: Vec<Triangle>,
+    /// Per object: whether it occludes shadow rays (`casts_shadow`, as in the shadow maps).
+    casters: Vec<bool>,
     order: Vec<usize>,
     nodes: Vec<Node>,
 }
@@ -117,6 +119,7 @@ impl World {
         let mut world = World {
             order: (0..triangles.len()).collect(),
             triangles,
+            casters: scene.objects.iter().map(|o| o.casts_shadow).collect(),
             nodes: Vec::new(),
         };
         world.build();
@@ -224,7 +227,8 @@ impl World {
         self.walk(origin, dir, min, far, false)
     }
 
-    /// Whether anything lies on the ray in `(min, far)`.
+    /// Whether a shadow caster lies on the ray in `(min, far)` (objects with
+    /// `casts_shadow = false` do not occlude, as they are not in the shadow maps).
     pub fn occluded(&self, origin: DVec3, dir: DVec3, min: f64, far: f64) -> bool {
         self.walk(origin, dir, min, far, true).is_some()
     }
@@ -244,6 +248,10 @@ impl World {
             }
             if node.count > 0 {
                 for &t in &self.order[node.first..node.first + node.count] {
+                    let object = self.triangles[t].object;
+                    if any && !self.casters.get(object).copied().unwrap_or(true) {
+                        continue;
+                    }
                     if let Some(h) = self.intersect(t, origin, dir, min, limit) {
                         if any {
                             return Some(h);

@@ -28,11 +28,11 @@
 //!
 //! A light's samples are multiplied by an exact visibility (a shadow ray from the hit to
 //! the light, any triangle of the scene in between) when [`ReferenceOptions::shadows`]
-//! is set for it; lights without the flag are unoccluded. The flags default to off, which
-//! is what the pipeline renders without shadow maps; when lights get a `shadow` field the
-//! caller sets the flag from it ([`ReferenceOptions::for_scene`] is the one place to do
-//! so). The shadow ray starts `1e-9 (1 + |p|)` along the ray (no self-hit of the shading
-//! triangle in f64); on tessellated curved surfaces, near the terminator, the smooth
+//! is set for it; lights without the flag are unoccluded. [`ReferenceOptions::for_scene`]
+//! sets the flag for exactly the lights with a `shadow` field (a shadow map, see
+//! [`crate::shadow`]); objects with `casts_shadow = false` occlude no shadow ray, as they
+//! are not drawn into the maps. The shadow ray starts `1e-9 (1 + |p|)` along the ray
+//! (no self-hit of the shading triangle in f64); on tessellated curved surfaces, near the terminator, the smooth
 //! shading normal can face a light that the facets themselves hide: the reference then
 //! says "occluded", as an exact shadow of the tessellated geometry would.
 //!
@@ -137,11 +137,12 @@ pub struct ReferenceOptions {
 }
 
 impl ReferenceOptions {
-    /// The options the scene asks for (today: no light has a shadow flag, so none).
-    pub fn for_scene(_scene: &Scene, size: Option<(u32, u32)>) -> ReferenceOptions {
+    /// The options the scene asks for: shadow rays for every light with a `shadow`
+    /// field (a shadow map), so the reference's visibility is what the maps approximate.
+    pub fn for_scene(scene: &Scene, size: Option<(u32, u32)>) -> ReferenceOptions {
         ReferenceOptions {
             size,
-            shadows: Vec::new(),
+            shadows: scene.shadows.iter().map(Option::is_some).collect(),
         }
     }
 }
