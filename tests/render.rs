@@ -271,8 +271,13 @@ fn lowp_engine_stays_within_its_bound() {
         let bounds = match bounds {
             Ok(b) => b,
             Err(e) => {
-                assert_eq!(name, "bump-env", "{name}: {e}");
-                assert!(e.0.contains("computed coordinates"), "{e}");
+                // bump-env's dependent lookup has no bound; the default scene's shadow
+                // tests compare depths, which the fixed-point VM does not hold.
+                match name {
+                    "bump-env" => assert!(e.0.contains("computed coordinates"), "{e}"),
+                    "default" => assert!(e.0.contains("depth value"), "{e}"),
+                    _ => panic!("{name}: {e}"),
+                }
                 let opts = RenderOptions {
                     size: Some((8, 8)),
                     keep_f32: false,

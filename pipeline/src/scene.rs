@@ -337,7 +337,8 @@ pub struct Scene {
     pub shadow_pass: Duration,
 }
 
-/// The embedded default scene: a torus and a sphere over a checkered floor, two lights.
+/// The embedded default scene: separable-BRDF torus, sphere and floor under two shadowed
+/// point lights.
 pub const DEFAULT_SCENE: &str = include_str!("default_scene.toml");
 
 impl Scene {
@@ -895,12 +896,17 @@ fn resolve_material(
                  `shader`, `source`, `textures`, `params`, `coords`, `reference`",
             );
         }
-        let built = crate::brdf::material::build(at, def, textures, lights).map_err(SceneError)?;
-        let bindings: BTreeMap<String, String> = built
+        let shadowed: Vec<bool> = shadows.iter().map(Option::is_some).collect();
+        let built = crate::brdf::material::build(at, def, textures, lights, &shadowed)
+            .map_err(SceneError)?;
+        let mut bindings: BTreeMap<String, String> = built
             .textures
             .keys()
             .map(|k| (k.clone(), k.clone()))
             .collect();
+        for l in &built.shadow_lights {
+            bindings.insert(format!("shadow{l}"), format!("light:{l}"));
+        }
         let mut material = bind_material(
             at,
             name,

@@ -27,6 +27,11 @@
 //! | `diffuse`, `diffuse_exponent` | equation 7: scene texture holding `d(x) / 2^D`, and `D` | none, 0 |
 //! | `blend = { model, params, cap, board }` | equation 8: the second BRDF (same `terms`, `resolution`, format) and the scene texture whose alpha blends them | none |
 //!
+//! Every light of `lights` with a shadow map (`shadow = { .. }` on the light) shadows the
+//! material (equation 9): its term is multiplied by the map's comparison, the map bound
+//! as `shadowL` and its coordinates (`shadow = L`) at set `2 L (+ 1 with a surface set) +
+//! k` for the `k`-th shadowed light.
+//!
 //! A `brdf` material takes none of `shader`, `source`, `textures`, `params` and `coords`:
 //! it generates them. The fit runs at load (nothing is cached on disk; within one process
 //! the last [`FIT_CACHE_SIZE`] fits are kept in memory, keyed by the model and options, so
@@ -133,6 +138,8 @@ pub struct Built {
     pub text: String,
     /// Shader texture name -> texture.
     pub textures: BTreeMap<String, Arc<Texture>>,
+    /// Lights whose shadow map the shader samples, as `shadowL` (bind to `"light:L"`).
+    pub shadow_lights: Vec<u32>,
     pub coords: Vec<CoordSet>,
     pub reference: MaterialReference,
     pub fits: Vec<FitSummary>,
@@ -239,12 +246,14 @@ fn summary(name: &str, f: &Fit, terms: usize, format: TextureFormat) -> FitSumma
 }
 
 /// Fit, encode and generate the material `at` (for messages) from `def`;
-/// `scene_textures` resolves `diffuse` and `board`; the scene has `lights` lights.
+/// `scene_textures` resolves `diffuse` and `board`; the scene has `lights` lights, of
+/// which `shadowed[l]` have a shadow map.
 pub fn build(
     at: &str,
     def: &BrdfDef,
     scene_textures: &BTreeMap<String, Arc<Texture>>,
     lights: usize,
+    shadowed: &[bool],
 ) -> Result<Built, String> {
     let at = format!("{at}.brdf");
     let a = model(&at, &def.model, def.params.as_deref())?;
@@ -365,8 +374,19 @@ pub fn build(
         ),
         (None, None) => (Form::Separable(fa), RefForm::Separable(a)),
     };
-    let generated =
-        shader::generate_lit("brdf", &form, &light_list).map_err(|e| format!("{at}: {e}"))?;
+    let first_shadow_set = 2 * light_list.len() as u32 + needs_surface as u32;
+    let mut shadow_sets = Vec::new();
+    let mut shadow_lights = Vec::new();
+    for &l in &light_list {
+        if shadowed.get(l as usize).copied().unwrap_or(false) {
+            shadow_sets.push(Some(first_shadow_set + shadow_lights.len() as u32));
+            shadow_lights.push(l);
+        } else {
+            shadow_sets.push(None);
+        }
+    }
+    let generated = shader::generate_shadowed("brdf", &form, &light_list, &shadow_sets)
+        .map_err(|e| format!("{at}: {e}"))?;
     let mut coords = Vec::new();
     for &l in &light_list {
         for side in [HalfSide::Half, HalfSide::Difference] {
@@ -382,9 +402,21 @@ pub fn build(
             matrix: glam::Mat4::IDENTITY,
         });
     }
+    for &l in &shadow_lights {
+        // The scene fills in the light's map matrix once its view is fitted.
+        coords.push(CoordSet {
+            source: CoordSource::Shadow {
+                light: l,
+                offset: [0.0; 2],
+                to_map: glam::Mat4::IDENTITY,
+            },
+            matrix: glam::Mat4::IDENTITY,
+        });
+    }
     Ok(Built {
         text: generated.text,
         textures,
+        shadow_lights,
         coords,
         reference: MaterialReference::Exact(Arc::new(BrdfReference {
             form: ref_form,
@@ -482,6 +514,74 @@ mod tests {
         }
     }
 
+    /// With a shadow map the light's term is multiplied by `depth <= stored`: the same
+    /// value where lit, 0 where shadowed.
+    #[test]
+    fn shadowed_lights_multiply_by_the_map_comparison() {
+        let def: BrdfDef =
+            toml::from_str("model = \"ward\"\nterms = 2\nresolution = 8\nimpute = 1").unwrap();
+        let plain = build("m", &def, &BTreeMap::new(), 1, &[]).unwrap();
+        let built = build("m", &def, &BTreeMap::new(), 1, &[true]).unwrap();
+        assert_eq!(built.shadow_lights, vec![0]);
+        assert!(
+            built.text.contains("depth 2") && built.text.contains("texture shadow0 2"),
+            "{}",
+            built.text
+        );
+        assert!(matches!(
+            built.coords[2].source,
+            CoordSource::Shadow { light: 0, .. }
+        ));
+        struct Stored<'a>(Point<'a>, f32);
+        impl FragmentInputs for Stored<'_> {
+            fn sample(&self, tex: TexId, coord: [f32; 4]) -> [f32; 4] {
+                self.0.sample(tex, coord)
+            }
+            fn sample_depth(&self, _: TexId, _: [f32; 4]) -> f32 {
+                self.1
+            }
+            fn coord_set(&self, k: u32) -> [f32; 4] {
+                self.0.coord_set(k)
+            }
+            fn light(&self, l: u32) -> [f32; 4] {
+                self.0.light(l)
+            }
+            fn color(&self) -> [f32; 4] {
+                [1.0; 4]
+            }
+            fn param(&self, _: texshade_vm::ParamId) -> [f32; 4] {
+                [0.0; 4]
+            }
+        }
+        let (t, n) = (Vec3::X, Vec3::Z);
+        let (wo, wi) = (
+            Vec3::new(0.3, 0.1, 0.9).normalize(),
+            Vec3::new(-0.3, -0.1, 0.9).normalize(),
+        );
+        let mut coords: Vec<[f32; 4]> = [HalfSide::Half, HalfSide::Difference]
+            .map(|side| crate::vertex::half_angle(t, n, wo, wi, side).to_array())
+            .to_vec();
+        // Fragment depth r / q = 0.5.
+        coords.push([0.5, 0.5, 0.5, 1.0]);
+        let run = |b: &Built, stored: f32| {
+            let (program, _) =
+                texshade_compiler::front::parse(&b.text, &texshade_vm::Limits::default()).unwrap();
+            let p = Point {
+                program: &program,
+                textures: &b.textures,
+                coords: coords.clone(),
+                light: [0.1, 0.1, 0.1, 1.0],
+            };
+            texshade_vm::run(&program, &Stored(p, stored)).unwrap().0
+        };
+        let mut want = run(&plain, 0.0);
+        assert!(want[0] > 0.0);
+        want[3] = 1.0;
+        assert_eq!(run(&built, 0.7), want, "lit");
+        assert_eq!(run(&built, f32::INFINITY), want, "outside the map: lit");
+        assert_eq!(run(&built, 0.3), [0.0, 0.0, 0.0, 1.0], "shadowed, opaque");
+    }
+
     #[test]
     fn generated_shader_follows_the_brdf_at_a_point() {
         let def: BrdfDef = toml::from_str(
@@ -489,7 +589,7 @@ mod tests {
              texture_format = \"float\"\nimpute = 1",
         )
         .unwrap();
-        let built = build("m", &def, &BTreeMap::new(), 1).unwrap();
+        let built = build("m", &def, &BTreeMap::new(), 1, &[]).unwrap();
         let (program, _) =
             texshade_compiler::front::parse(&built.text, &texshade_vm::Limits::default()).unwrap();
         let mut brdf = Brdf::by_name("ward").unwrap();

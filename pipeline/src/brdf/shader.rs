@@ -185,6 +185,22 @@ pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, String> {
 /// to `[-1, 1]` before the sum (only saturated values, which the fragment clamp cuts
 /// anyway, change). The diffuse texture and the board are read at [`surface_set`].
 pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Generated, String> {
+    generate_shadowed(name, form, lights, &[])
+}
+
+/// [`generate_lit`] with shadows (equation 9): where `shadow_sets[k]` is `Some(set)`, the
+/// `k`-th light's term is multiplied by the shadow test `depth set; texture shadowL set;
+/// le` (L the light's index; `shadowL` a depth texture: [`crate::shadow`]) before
+/// `lighting L`. The test is 0 or 1, so the product at shift 0 is exact and the bound `K`
+/// is unchanged. With any shadowed light the result's alpha is set to 1 at the end
+/// (`shift 0; constant1 1; mask a`): the colour's alpha is the lights' (0 where every
+/// light is shadowed or faces away), which would make such pixels transparent in a PNG.
+pub fn generate_shadowed(
+    name: &str,
+    form: &Form<'_>,
+    lights: &[u32],
+    shadow_sets: &[Option<u32>],
+) -> Result<Generated, String> {
     if lights.is_empty() || lights.len() > MAX_LIGHTS {
         return Err(format!(
             "a BRDF shader sums 1 to {MAX_LIGHTS} lights, not {}",
@@ -228,6 +244,11 @@ pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Gener
     let k = scale_exponent(total)?;
     let surface = surface_set(lights.len());
     let mut builder = ProgramBuilder::new();
+    for (li, &light) in lights.iter().enumerate() {
+        if let Some(Some(_)) = shadow_sets.get(li) {
+            builder.depth_texture(&format!("shadow{light}"));
+        }
+    }
     {
         let mut s = builder.shader(name);
         let mut sh = Shifter { state: 0 };
@@ -253,6 +274,13 @@ pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Gener
                     s.lerp();
                 }
             }
+            if let Some(&Some(set)) = shadow_sets.get(li) {
+                sh.set(&mut s, 0);
+                s.depth(set)
+                    .texture(&format!("shadow{light}"), set)
+                    .le()
+                    .modulate();
+            }
             s.lighting(light);
             sh.set(&mut s, k);
             s.modulate();
@@ -260,6 +288,10 @@ pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Gener
                 sh.set(&mut s, 0);
                 s.add();
             }
+        }
+        if shadow_sets.iter().any(Option::is_some) {
+            sh.set(&mut s, 0);
+            s.constant1(1.0).mask("a");
         }
     }
     let program = builder.finish().map_err(|diags| {
