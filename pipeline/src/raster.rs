@@ -836,21 +836,17 @@ pub fn depth_map(
                 let (x0, x1) = (t.bbox[0], t.bbox[2]);
                 let step = t.edge_steps();
                 for y in y0..=y1 {
-                    let mut e = t.edges(x0, y);
+                    let Some((a, b)) = t.row_span(t.edges(x0, y), step, x1 - x0) else {
+                        continue;
+                    };
                     let (z0, dz) = t.zplane.at(t.origin, x0, y);
-                    let row = ((y - y_lo) * width) as usize;
-                    for x in x0..=x1 {
-                        if t.covers(&e) {
-                            let z = (z0 + dz * (x - x0) as f32).clamp(0.0, 1.0) + o;
-                            let k = row + x as usize;
-                            if let Some(d) = rows.get_mut(k) {
-                                if z < *d {
-                                    *d = z;
-                                }
+                    let row = ((y - y_lo) * width + x0) as usize;
+                    for j in a..=b {
+                        let z = (z0 + dz * j as f32).clamp(0.0, 1.0) + o;
+                        if let Some(d) = rows.get_mut(row + j as usize) {
+                            if z < *d {
+                                *d = z;
                             }
-                        }
-                        for i in 0..3 {
-                            e[i] += step[i];
                         }
                     }
                 }

@@ -107,8 +107,17 @@ fn float_multipass_renders_figure_2_bit_for_bit() {
 fn float_multipass_renders_a_brdf_and_a_multi_material_scene_bit_for_bit() {
     // Signed 8-bit factor textures: the later terms are signed values.
     assert_bit_exact(&brdf_sphere(TextureFormat::EightBit), None);
-    // Three materials sharing the per-pixel buffers.
-    assert_bit_exact(&Scene::default_scene().unwrap(), Some((40, 30)));
+    // Three materials sharing the per-pixel buffers: the default scene without its shadow
+    // maps (a depth comparison is no combiner operation, so the shadowed shaders have no
+    // multipass plan).
+    let unshadowed: String = texshade_pipeline::scene::DEFAULT_SCENE
+        .lines()
+        .filter(|l| !l.starts_with("shadow = {"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let scene = Scene::parse(&unshadowed, Path::new("."), "default").unwrap();
+    assert!(scene.shadows.iter().all(Option::is_none));
+    assert_bit_exact(&scene, Some((40, 30)));
 }
 
 /// The 8-bit error of Figure 2, explained pass by pass (plan in `texshade compile
