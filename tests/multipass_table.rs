@@ -1,0 +1,222 @@
+//! The issue 7 comparison table: multipass (8-bit and float buffers) against single-pass
+//! shading, as markdown for `docs/multipass.md`. Ignored (it renders every scene at
+//! 256 x 256 several times); run in release:
+//!
+//! ```text
+//! cargo test --release --test multipass_table -- --ignored --nocapture
+//! ```
+//!
+//! Time is the median of `FRAMES` whole frames after one warm-up (engines built outside
+//! the timing, as `texshade bench SCENE.toml` does); it is printed, never asserted.
+
+use std::path::Path;
+use std::time::Instant;
+
+use texshade_compiler::machine::Machine;
+use texshade_compiler::multipass::{self, Assumptions, Target};
+use texshade_pipeline::brdf::material::{override_text, Override, TextureFormat};
+use texshade_pipeline::reference::{self, ReferenceOptions};
+use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Rendered, Scene};
+
+const SIZE: (u32, u32) = (256, 256);
+const FRAMES: usize = 5;
+
+const BRDF_SPHERE: &str = r#"
+size = [256, 256]
+[camera]
+eye = [0.0, 0.0, 4.0]
+target = [0.0, 0.0, 0.0]
+fov_y = 35.0
+[[lights]]
+position = [3.0, 3.0, 4.0]
+color = [1.0, 1.0, 1.0, 1.0]
+[materials.metal]
+brdf = { model = "ward", params = "alpha_x=0.35,alpha_y=0.6,rho_s=0.5,rho_d=0.2", terms = 3, resolution = 16 }
+[[objects]]
+mesh = "sphere"
+material = "metal"
+segments = 48
+"#;
+
+fn brdf(n: usize) -> Scene {
+    let o = Override {
+        terms: Some(n),
+        resolution: Some(16),
+        format: Some(TextureFormat::EightBit),
+    };
+    Scene::parse(
+        &override_text(BRDF_SPHERE, &o).unwrap(),
+        Path::new("."),
+        "brdf",
+    )
+    .unwrap()
+}
+
+struct Row {
+    passes: String,
+    geometry: String,
+    bytes: String,
+    ms: String,
+    err_naive: String,
+    err_ref: String,
+}
+
+fn render_timed(scene: &Scene, engine: EngineKind) -> Result<(Rendered, f64), String> {
+    let e = engines(scene, engine).map_err(|e| e.to_string())?;
+    let opts = RenderOptions {
+        size: Some(SIZE),
+        keep_f32: true,
+        engine,
+    };
+    let mut times = Vec::new();
+    let mut last = None;
+    for i in 0..=FRAMES {
+        let t0 = Instant::now();
+        let out = render_with(scene, &e, &opts).map_err(|e| e.to_string())?;
+        if i > 0 {
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        last = Some(out);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((last.ok_or("no frame")?, times[times.len() / 2]))
+}
+
+fn colours(r: &Rendered) -> &[[f32; 4]] {
+    r.framebuffer.rgba32f.as_deref().unwrap_or(&[])
+}
+
+/// Max and mean of |a - b| over the RGB of every pixel, in 1/255 steps.
+fn against(a: &Rendered, b: &Rendered) -> String {
+    let (mut max, mut sum, mut n) = (0f64, 0f64, 0usize);
+    for (x, y) in colours(a).iter().zip(colours(b)) {
+        for k in 0..3 {
+            let d = f64::from((x[k] - y[k]).abs());
+            max = max.max(d);
+            sum += d;
+            n += 1;
+        }
+    }
+    if max == 0.0 {
+        "0 (bit-exact)".into()
+    } else {
+        format!("{:.2} / {:.3}", max * 255.0, sum / n.max(1) as f64 * 255.0)
+    }
+}
+
+fn row(
+    scene: &Scene,
+    engine: EngineKind,
+    naive: &Rendered,
+    exact: Option<&reference::ReferenceImage>,
+) -> Row {
+    let (out, ms) = match render_timed(scene, engine) {
+        Ok(r) => r,
+        Err(e) => {
+            let why = e.split(": ").last().unwrap_or(&e).to_string();
+            return Row {
+                passes: format!("no plan ({why})"),
+                geometry: "-".into(),
+                bytes: "-".into(),
+                ms: "-".into(),
+                err_naive: "-".into(),
+                err_ref: "-".into(),
+            };
+        }
+    };
+    let (passes, bytes) = match engine {
+        EngineKind::Multipass(_) => {
+            let e = engines(scene, engine).unwrap();
+            let st = e[0].multipass().unwrap().plan.stats();
+            (st.passes.to_string(), st.buffer_bytes_per_pixel.to_string())
+        }
+        _ => {
+            let program = &scene.materials[0].binding.program;
+            let p = texshade_compiler::compile(program, &Machine::default())
+                .map(|c| c.schedules.iter().map(|s| s.passes).sum::<u32>())
+                .map_or("-".into(), |p| p.to_string());
+            (p, "0".into())
+        }
+    };
+    let err_ref = exact.map_or("-".into(), |r| {
+        reference::compare(r, colours(&out)).map_or("-".into(), |m| {
+            format!("{:.4} / {:.3}", m.rmse_all, m.max_all)
+        })
+    });
+    Row {
+        passes,
+        geometry: out.geometry_passes.to_string(),
+        bytes,
+        ms: format!("{ms:.1}"),
+        err_naive: against(naive, &out),
+        err_ref,
+    }
+}
+
+fn table_for(name: &str, scene: &Scene, exact: bool) {
+    let (naive, _) = render_timed(scene, EngineKind::Naive).unwrap();
+    let reference = exact.then(|| {
+        reference::render(scene, &ReferenceOptions::for_scene(scene, Some(SIZE))).unwrap()
+    });
+    for (label, engine) in [
+        ("multipass 8-bit", EngineKind::multipass_1999()),
+        ("multipass float", EngineKind::multipass_float()),
+        ("single-pass VM", EngineKind::Vm),
+    ] {
+        let r = row(scene, engine, &naive, reference.as_ref());
+        println!(
+            "| {name} | {label} | {} | {} | {} | {} | {} | {} |",
+            r.passes, r.geometry, r.bytes, r.ms, r.err_naive, r.err_ref
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn multipass_comparison_table() {
+    println!(
+        "| shader | engine | passes | geometry passes | buffer bytes/pixel | ms/frame | \
+         error vs naive (max / mean, 1/255) | error vs exact (RMSE / max) |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let fig2 = Scene::load(Path::new("examples/scenes/peer-fig2.toml")).unwrap();
+    table_for("Figure 2", &fig2, false);
+    for n in 1..=5 {
+        table_for(&format!("BRDF, {n} term(s)"), &brdf(n), true);
+    }
+    // Where the 8-bit BRDF error comes from: the 3-term plan.
+    let s3 = brdf(3);
+    let program = &s3.materials[0].binding.program;
+    let e = engines(&s3, EngineKind::multipass_1999()).unwrap();
+    let plan = &e[0].multipass().unwrap().plan;
+    println!(
+        "\n```text\n{}```\n",
+        plan.text(&program.textures, &program.params)
+    );
+    // The four-light shadowed shader has no scene yet: the plan and the VLIW schedule.
+    let src = std::fs::read_to_string("tests/shaders/shadow4.tsh").unwrap();
+    let machine = Machine::default();
+    let program = texshade_compiler::front::parse(&src, &machine.limits())
+        .unwrap()
+        .0;
+    for (label, target) in [
+        ("multipass 8-bit", Target::multitexture_1999()),
+        ("multipass float", Target::multitexture_float()),
+    ] {
+        let why = match multipass::plan_program(&program, &target, &Assumptions::default()) {
+            Ok(p) => format!("{} passes", p.stats().passes),
+            Err(e) => format!("no plan ({e})"),
+        };
+        println!("| shadow4 | {label} | {why} | - | - | - | - | - |");
+    }
+    let passes = texshade_compiler::compile(&program, &machine)
+        .map(|c| {
+            c.schedules
+                .iter()
+                .map(|s| s.passes)
+                .sum::<u32>()
+                .to_string()
+        })
+        .unwrap_or_else(|e| format!("refused ({e})"));
+    println!("| shadow4 | single-pass VM | {passes} | 1 | 0 | - | - | - |");
+}
