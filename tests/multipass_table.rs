@@ -13,7 +13,6 @@ use std::path::Path;
 use std::time::Instant;
 
 use texshade_compiler::machine::Machine;
-use texshade_compiler::multipass::{self, Assumptions, Target};
 use texshade_pipeline::brdf::material::{override_text, Override, TextureFormat};
 use texshade_pipeline::reference::{self, ReferenceOptions};
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Rendered, Scene};
@@ -43,6 +42,7 @@ fn brdf(n: usize) -> Scene {
         terms: Some(n),
         resolution: Some(16),
         format: Some(TextureFormat::EightBit),
+        ..Override::default()
     };
     Scene::parse(
         &override_text(BRDF_SPHERE, &o).unwrap(),
@@ -184,6 +184,9 @@ fn multipass_comparison_table() {
     for n in 1..=5 {
         table_for(&format!("BRDF, {n} term(s)"), &brdf(n), true);
     }
+    // The four-light shadowed shader (eq. 9) in its scene: four 1024^2 shadow maps.
+    let shadows = Scene::load(Path::new("examples/scenes/shadows.toml")).unwrap();
+    table_for("shadow4 (shadows.toml)", &shadows, false);
     // Where the 8-bit BRDF error comes from: the 3-term plan.
     let s3 = brdf(3);
     let program = &s3.materials[0].binding.program;
@@ -193,30 +196,4 @@ fn multipass_comparison_table() {
         "\n```text\n{}```\n",
         plan.text(&program.textures, &program.params)
     );
-    // The four-light shadowed shader has no scene yet: the plan and the VLIW schedule.
-    let src = std::fs::read_to_string("tests/shaders/shadow4.tsh").unwrap();
-    let machine = Machine::default();
-    let program = texshade_compiler::front::parse(&src, &machine.limits())
-        .unwrap()
-        .0;
-    for (label, target) in [
-        ("multipass 8-bit", Target::multitexture_1999()),
-        ("multipass float", Target::multitexture_float()),
-    ] {
-        let why = match multipass::plan_program(&program, &target, &Assumptions::default()) {
-            Ok(p) => format!("{} passes", p.stats().passes),
-            Err(e) => format!("no plan ({e})"),
-        };
-        println!("| shadow4 | {label} | {why} | - | - | - | - | - |");
-    }
-    let passes = texshade_compiler::compile(&program, &machine)
-        .map(|c| {
-            c.schedules
-                .iter()
-                .map(|s| s.passes)
-                .sum::<u32>()
-                .to_string()
-        })
-        .unwrap_or_else(|e| format!("refused ({e})"));
-    println!("| shadow4 | single-pass VM | {passes} | 1 | 0 | - | - | - |");
 }
