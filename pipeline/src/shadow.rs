@@ -429,6 +429,22 @@ mod tests {
     }
 
     #[test]
+    fn offsets_shift_the_projected_lookup_by_texels() {
+        let casters = vec![Vec3::ZERO, Vec3::X, Vec3::Z];
+        let spec = ShadowSpec {
+            size: 64,
+            ..ShadowSpec::default()
+        };
+        let sv = ShadowView::fit(&point(Vec3::new(0.3, 4.0, 0.2)), spec, &casters).unwrap();
+        let p = Vec4::new(0.4, 0.0, 0.3, 1.0);
+        let (a, b) = (sv.to_map * p, sv.to_map_offset([1.0, -2.0]) * p);
+        assert!((b.x / b.w - a.x / a.w - 1.0 / 64.0).abs() < 1e-6);
+        assert!((b.y / b.w - a.y / a.w + 2.0 / 64.0).abs() < 1e-6);
+        // Depth and q are unchanged: one `depth K` serves every offset lookup.
+        assert_eq!((a.z, a.w), (b.z, b.w));
+    }
+
+    #[test]
     fn point_light_frustum_encloses_the_casters() {
         let casters: Vec<Vec3> = (0..27)
             .map(|k| Vec3::new((k % 3) as f32, (k / 3 % 3) as f32, (k / 9) as f32) - 1.0)
