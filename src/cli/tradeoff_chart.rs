@@ -103,6 +103,9 @@ fn draw_on<DB: DrawingBackend>(
             .configure_mesh()
             .x_desc("time per frame (ms, log scale)")
             .y_desc("RMSE against the exact reference (log scale)")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.3}"))
+            .y_labels(12)
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(e)?;
@@ -178,13 +181,25 @@ fn draw_on<DB: DrawingBackend>(
         )
         .map_err(e)?;
     if text {
+        // Label front points that are not crowded by the previous label (in log units).
+        let mut last: Option<(f64, f64)> = None;
+        let mut labelled = Vec::new();
+        for p in &front {
+            let (x, y) = xy(p);
+            let (lx, ly) = (x.log10(), y.log10());
+            if last.is_none_or(|(a, b)| (lx - a).abs() > 0.06 || (ly - b).abs() > 0.04) {
+                labelled.push(*p);
+                last = Some((lx, ly));
+            }
+        }
         chart
-            .draw_series(front.iter().map(|p| {
-                Text::new(
-                    p.label.clone(),
-                    xy(p),
-                    ("sans-serif", 13).into_font().color(&BLACK),
-                )
+            .draw_series(labelled.iter().map(|p| {
+                EmptyElement::at(xy(p))
+                    + Text::new(
+                        p.label.clone(),
+                        (10, -16),
+                        ("sans-serif", 13).into_font().color(&BLACK),
+                    )
             }))
             .map_err(e)?;
         chart
