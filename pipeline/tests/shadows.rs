@@ -379,3 +379,71 @@ fn bad_shadow_fields_are_reported() {
     )
     .contains("constant light"));
 }
+
+/// Percentage-closer filtering in the shader (examples/scenes/shadows-pcf.toml's four
+/// lookups at +-0.5 texel, averaged) on the probe: every value is a multiple of 1/4, and
+/// the plate's shadow edge has the fractional ones.
+#[test]
+fn pcf_in_the_shader_gives_quarter_steps_at_the_edges() {
+    let probe = Probe {
+        light: "kind = \"directional\"\ndirection = [-1.0, 1.0, 0.3]".into(),
+        shadow: "size = 64".into(),
+        floor_casts: false,
+        wall: false,
+        plate: true,
+    };
+    let pcf = r#"
+depth_texture shadow0
+shader pcf4
+  depth 0
+  texture shadow0 0
+  le
+  depth 0
+  texture shadow0 1
+  le
+  shift -1
+  add
+  shift 0
+  depth 0
+  texture shadow0 2
+  le
+  depth 0
+  texture shadow0 3
+  le
+  shift -1
+  add
+  add
+end
+"#;
+    let mut text = probe.toml().replace(PROBE, pcf);
+    let one = "[[materials.probe.coords]]\nshadow = 0\n";
+    let four: String = [[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]]
+        .iter()
+        .map(|[x, y]| format!("[[materials.probe.coords]]\nshadow = 0\noffset = [{x}, {y}]\n"))
+        .collect();
+    assert!(text.contains(one));
+    text = text.replace(one, &four);
+    let scene = Scene::parse(&text, Path::new("."), "pcf.toml").unwrap();
+    let out = render(
+        &scene,
+        &RenderOptions {
+            keep_f32: true,
+            engine: EngineKind::Vm,
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap();
+    let f = out.framebuffer.rgba32f.unwrap();
+    let mut seen = [0u32; 5];
+    for c in &f {
+        let k = (c[0] * 4.0).round();
+        assert_eq!(c[0] * 4.0, k, "{c:?} is not a multiple of 1/4");
+        seen[k as usize] += 1;
+    }
+    eprintln!("pcf: pixels at 0, 1/4, 1/2, 3/4, 1 lit: {seen:?}");
+    assert!(seen[0] > 0 && seen[4] > 0);
+    assert!(
+        seen[1] + seen[2] + seen[3] > 0,
+        "no partial values: {seen:?}"
+    );
+}
