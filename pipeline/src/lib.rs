@@ -3,7 +3,8 @@
 //! The data flows through the modules in this order:
 //!
 //! * [`scene`]: the TOML scene format, checked and resolved into a [`scene::Scene`].
-//! * [`mesh`]: procedural meshes with normals and tangents (section 4.1 of the paper).
+//! * [`mesh`]: procedural meshes with normals and tangents (section 4.1 of the paper);
+//!   [`obj`] loads OBJ files, [`tangent_space`] generates the normals and tangents they lack.
 //! * [`needs`]: what the bound shader reads, derived from the static checks.
 //! * [`vertex`]: transforms, per-light primary colours and texture coordinate generation
 //!   (sections 4.2 and 4.3), only for what the shader reads.
@@ -39,11 +40,13 @@ pub mod framebuffer;
 pub mod mesh;
 pub mod multipass;
 pub mod needs;
+pub mod obj;
 pub mod raster;
 pub mod reference;
 pub mod render;
 pub mod scene;
 pub mod shadow;
+pub mod tangent_space;
 pub mod texture;
 pub mod vertex;
 

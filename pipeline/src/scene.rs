@@ -65,7 +65,7 @@
 //! offset = [0.5, -0.5]               # the light-space depth; optional shift in texels (PCF)
 //!
 //! [[objects]]                        # drawn in order; each picks its material (Shader(i))
-//! mesh = "plane"                     # "quad", "plane", "cube", "sphere", "torus", "triangles"
+//! mesh = "plane"                     # "quad", "plane", "cube", "sphere", "torus", "triangles", "obj"
 //! material = "floor"
 //! translate = [0.0, -1.0, 0.0]
 //! rotate = [0.0, 0.0, 0.0]           # degrees about x, then y, then z
@@ -76,6 +76,8 @@
 //! casts_shadow = true                # drawn into the shadow maps (default true)
 //! # mesh = "triangles": positions = [[x, y, z], ...], triangles = [[0, 1, 2], ...],
 //! # and optional uvs, normals, tangents, colors of the same length as positions.
+//! # mesh = "obj": file = "x.obj" (relative to the scene); normals generated if absent,
+//! # tangents always (see crate::obj).
 //! ```
 //!
 //! Shadow maps depend only on the lights and the casters, so their depth passes run here,
@@ -250,6 +252,8 @@ struct ObjectDef {
     tangents: Option<Vec<[f32; 3]>>,
     colors: Option<Vec<[f32; 4]>>,
     triangles: Option<Vec<[u32; 3]>>,
+    /// `mesh = "obj"`: the OBJ file, relative to the scene file.
+    file: Option<String>,
 }
 
 /// The camera as written; the aspect ratio comes from the framebuffer at render time.
@@ -419,7 +423,7 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
                 format!("no material named `{}`", o.material),
             );
         };
-        objects.push(resolve_object(&at, o, material)?);
+        objects.push(resolve_object(&at, o, material, dir)?);
     }
     let (shadows, shadow_pass) =
         crate::shadow::bake(&lights, &shadow_specs, &mut materials, &objects);
@@ -1181,7 +1185,12 @@ fn bind_material(
     })
 }
 
-fn resolve_object(at: &str, o: &ObjectDef, material: usize) -> Result<Object, SceneError> {
+fn resolve_object(
+    at: &str,
+    o: &ObjectDef,
+    material: usize,
+    dir: &Path,
+) -> Result<Object, SceneError> {
     let explicit = [
         ("positions", o.positions.is_some()),
         ("uvs", o.uvs.is_some()),
@@ -1209,13 +1218,22 @@ fn resolve_object(at: &str, o: &ObjectDef, material: usize) -> Result<Object, Sc
             Mesh::torus(major, minor, segments)
         }
         "triangles" => explicit_mesh(at, o)?,
+        "obj" => {
+            let Some(file) = &o.file else {
+                return err(at, "`mesh = \"obj\"` needs `file`");
+            };
+            crate::obj::load(&dir.join(file)).map_err(|e| SceneError(format!("{at}.file: {e}")))?
+        }
         m => {
             return err(
                 format!("{at}.mesh"),
-                format!("`{m}` is not one of quad, plane, cube, sphere, torus, triangles"),
+                format!("`{m}` is not one of quad, plane, cube, sphere, torus, triangles, obj"),
             )
         }
     };
+    if o.file.is_some() && o.mesh != "obj" {
+        return err(format!("{at}.file"), "only `mesh = \"obj\"` takes a file");
+    }
     mesh.validate()
         .map_err(|e| SceneError(format!("{at}: {e}")))?;
     let t = Vec3::from(finite(

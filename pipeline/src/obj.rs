@@ -1,0 +1,194 @@
+//! Wavefront OBJ meshes (`mesh = "obj"`, `file = "x.obj"` in a scene), through the tobj
+//! crate.
+//!
+//! Read: positions, normals and texture coordinates (`v`, `vn`, `vt`) of every object and
+//! group in the file, faces triangulated as fans, merged into one [`Mesh`] with one index
+//! per vertex (tobj's `single_index`). Ignored: materials (`mtllib`, `usemtl`: a scene
+//! binds its own), points and lines, vertex colours.
+//!
+//! Generated where the file has none ([`crate::tangent_space`]): normals, area-weighted,
+//! when any face lacks them; tangents always (OBJ has no tangents), from the uv mapping,
+//! orthonormalised against the normals, with a stable fallback where the uvs are missing
+//! or degenerate. Missing uvs read as (0, 0).
+//!
+//! Limits, checked before and after parsing so that a hostile file costs little: at most
+//! [`MAX_OBJ_BYTES`] of text, [`MAX_OBJ_VERTICES`] vertices and [`MAX_OBJ_TRIANGLES`]
+//! triangles. Every error names the file and the reason; the result passes
+//! [`Mesh::validate`] (finite numbers, indices in range).
+
+use std::io::BufReader;
+use std::path::Path;
+
+use glam::{Vec2, Vec3};
+
+use crate::mesh::Mesh;
+use crate::tangent_space;
+
+pub const MAX_OBJ_BYTES: u64 = 256 * 1024 * 1024;
+pub const MAX_OBJ_VERTICES: usize = 4 * 1024 * 1024;
+pub const MAX_OBJ_TRIANGLES: usize = 8 * 1024 * 1024;
+
+/// Load the OBJ file at `path`; errors read `FILE: reason`.
+pub fn load(path: &Path) -> Result<Mesh, String> {
+    let name = path.display();
+    let size = std::fs::metadata(path)
+        .map_err(|e| format!("{name}: cannot read the OBJ file: {e}"))?
+        .len();
+    if size > MAX_OBJ_BYTES {
+        return Err(format!(
+            "{name}: the OBJ file is {size} bytes, more than the limit of {MAX_OBJ_BYTES}"
+        ));
+    }
+    let text = std::fs::read(path).map_err(|e| format!("{name}: cannot read the OBJ file: {e}"))?;
+    parse(&text).map_err(|e| format!("{name}: {e}"))
+}
+
+/// Parse OBJ text (materials are not loaded).
+pub fn parse(text: &[u8]) -> Result<Mesh, String> {
+    if text.len() as u64 > MAX_OBJ_BYTES {
+        return Err(format!("more than {MAX_OBJ_BYTES} bytes of OBJ text"));
+    }
+    let options = tobj::LoadOptions {
+        single_index: true,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, _) = tobj::load_obj_buf(&mut BufReader::new(text), &options, |_| {
+        Ok((Vec::new(), Default::default()))
+    })
+    .map_err(|e| format!("not a valid OBJ file: {e}"))?;
+    let mut mesh = Mesh::default();
+    let mut all_normals = true;
+    let mut normals = Vec::new();
+    for model in &models {
+        let m = &model.mesh;
+        let base = mesh.positions.len();
+        let n = m.positions.len() / 3;
+        if base + n > MAX_OBJ_VERTICES {
+            return Err(format!(
+                "more than {MAX_OBJ_VERTICES} vertices (after splitting by attributes)"
+            ));
+        }
+        if mesh.triangles.len() + m.indices.len() / 3 > MAX_OBJ_TRIANGLES {
+            return Err(format!("more than {MAX_OBJ_TRIANGLES} triangles"));
+        }
+        let vec3 = |v: &[f32], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+        mesh.positions.extend((0..n).map(|i| vec3(&m.positions, i)));
+        if m.normals.len() == 3 * n {
+            normals.extend((0..n).map(|i| vec3(&m.normals, i)));
+        } else {
+            all_normals = false;
+            normals.extend(std::iter::repeat_n(Vec3::ZERO, n));
+        }
+        if m.texcoords.len() == 2 * n {
+            mesh.uvs
+                .extend((0..n).map(|i| Vec2::new(m.texcoords[2 * i], m.texcoords[2 * i + 1])));
+        } else {
+            mesh.uvs.extend(std::iter::repeat_n(Vec2::ZERO, n));
+        }
+        for (k, t) in m.indices.chunks_exact(3).enumerate() {
+            if let Some(&i) = t.iter().find(|&&i| i as usize >= n) {
+                return Err(format!(
+                    "triangle {k} of object `{}` uses vertex {i} of {n}",
+                    model.name
+                ));
+            }
+            let offset = |i: u32| (base + i as usize) as u32;
+            mesh.triangles
+                .push([offset(t[0]), offset(t[1]), offset(t[2])]);
+        }
+    }
+    if mesh.positions.is_empty() || mesh.triangles.is_empty() {
+        return Err("no triangles (an OBJ mesh needs `v` and `f` lines)".into());
+    }
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(format!("vertex {i} is not finite: {:?}", mesh.positions[i]));
+    }
+    if let Some(i) = mesh.uvs.iter().position(|p| !p.is_finite()) {
+        return Err(format!("texture coordinate of vertex {i} is not finite"));
+    }
+    if let Some(i) = normals.iter().position(|p| !p.is_finite()) {
+        return Err(format!("normal of vertex {i} is not finite"));
+    }
+    mesh.normals = if all_normals {
+        // Given normals need not be unit (or non-zero); the vertex stage normalises with
+        // a fallback, and tangents are orthonormalised against their direction.
+        normals
+    } else {
+        tangent_space::normals(&mesh.positions, &mesh.triangles)
+    };
+    mesh.tangents =
+        tangent_space::tangents(&mesh.positions, &mesh.normals, &mesh.uvs, &mesh.triangles);
+    mesh.validate()?;
+    Ok(mesh)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const QUAD: &str = "\
+# a unit quad in the xy plane, u along +x
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+vt 0 0
+vt 1 0
+vt 1 1
+vt 0 1
+f 1/1 2/2 3/3 4/4
+";
+
+    #[test]
+    fn loads_a_quad_and_generates_its_frame() {
+        let m = parse(QUAD.as_bytes()).unwrap();
+        assert_eq!(m.positions.len(), 4);
+        assert_eq!(m.triangles.len(), 2);
+        for ((n, t), uv) in m.normals.iter().zip(&m.tangents).zip(&m.uvs) {
+            assert!((*n - Vec3::Z).length() < 1e-6, "{n:?}");
+            assert!((*t - Vec3::X).length() < 1e-6, "{t:?}");
+            assert!(uv.x == 0.0 || uv.x == 1.0);
+        }
+    }
+
+    #[test]
+    fn given_normals_are_kept() {
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 -1\nf 1//1 2//1 3//1\n";
+        let m = parse(text.as_bytes()).unwrap();
+        assert!(m.normals.iter().all(|&n| n == -Vec3::Z));
+        // No uvs: the tangent is the fallback, still perpendicular and unit.
+        for t in &m.tangents {
+            assert!(t.dot(Vec3::Z).abs() < 1e-6 && (t.length() - 1.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn several_objects_merge() {
+        let text = format!("o a\n{QUAD}o b\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 5 6 7\n");
+        let m = parse(text.as_bytes()).unwrap();
+        assert_eq!(m.triangles.len(), 3);
+        assert!(m.validate().is_ok());
+    }
+
+    #[test]
+    fn malformed_files_are_errors() {
+        for (text, want) in [
+            ("", "no triangles"),
+            ("v 0 0 0\nv 1 0 0\n", "no triangles"),
+            ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "not a valid OBJ"),
+            ("v 0 0 x\nf 1 1 1\n", "not a valid OBJ"),
+            ("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", "not finite"),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/4 2/1 3/1\n",
+                "not a valid OBJ",
+            ),
+        ] {
+            let e = parse(text.as_bytes()).unwrap_err();
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
+        let e = load(Path::new("/nonexistent/x.obj")).unwrap_err();
+        assert!(e.starts_with("/nonexistent/x.obj: cannot read"), "{e}");
+    }
+}
