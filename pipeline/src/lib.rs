@@ -50,5 +50,7 @@ pub mod tangent_space;
 pub mod texture;
 pub mod vertex;
 
-pub use render::{engines, render, render_with, EngineKind, RenderError, RenderOptions, Rendered};
+pub use render::{
+    engines, render, render_observed, render_with, EngineKind, RenderError, RenderOptions, Rendered,
+};
 pub use scene::{Scene, SceneError};

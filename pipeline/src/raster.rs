@@ -431,6 +431,26 @@ pub fn draw(
     draws: &[Draw],
     materials: &[RasterMaterial],
 ) -> Result<(Framebuffer, Stats), ShadeError> {
+    draw_observed(width, height, clear, keep_f32, draws, materials, &|_| {})
+}
+
+/// The number of tiles of a `width` x `height` target (what [`draw_observed`] counts).
+pub fn tile_count(width: u32, height: u32) -> u64 {
+    width.div_ceil(TILE) as u64 * height.div_ceil(TILE) as u64
+}
+
+/// [`draw`], calling `tiles_done(k)` from the rendering threads as each band of `k`
+/// tiles is finished (a progress report; the calls add up to [`tile_count`]). It does not
+/// change what is drawn.
+pub fn draw_observed(
+    width: u32,
+    height: u32,
+    clear: [f32; 4],
+    keep_f32: bool,
+    draws: &[Draw],
+    materials: &[RasterMaterial],
+    tiles_done: &(dyn Fn(u64) + Sync),
+) -> Result<(Framebuffer, Stats), ShadeError> {
     let tris = setup_all(draws, materials, width, height);
     let tiles_x = width.div_ceil(TILE);
     let tiles_y = height.div_ceil(TILE);
@@ -491,6 +511,7 @@ pub fn draw(
                 }
             }
         }
+        tiles_done(tiles_x as u64);
         Ok::<u64, ShadeError>(fragments)
     };
     let Framebuffer { rgba8, rgba32f, .. } = &mut fb;
@@ -1094,6 +1115,33 @@ mod tests {
         }
         let count = coverage(w, h, &[line, nan, behind]);
         assert!(count.iter().all(|&c| c == 0));
+    }
+
+    #[test]
+    fn progress_reports_add_up_to_the_tiles() {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        let (w, h) = (100, 70);
+        let m = mesh_px(
+            w,
+            h,
+            &[[1.0, 1.0], [90.0, 5.0], [30.0, 60.0]],
+            vec![[0, 1, 2]],
+        );
+        let (needs, layout) = needs0();
+        let done = AtomicU64::new(0);
+        let draws = [Draw {
+            mesh: &m,
+            material: 0,
+        }];
+        let mats = [material(&Ones, &needs, &layout)];
+        let (fb, _) = draw_observed(w, h, [0.0; 4], false, &draws, &mats, &|k| {
+            done.fetch_add(k, Ordering::Relaxed);
+        })
+        .unwrap();
+        assert_eq!(done.into_inner(), tile_count(w, h));
+        assert_eq!(tile_count(w, h), 4 * 3);
+        let (plain, _) = draw(w, h, [0.0; 4], false, &draws, &mats).unwrap();
+        assert_eq!(fb.rgba8, plain.rgba8);
     }
 
     #[test]

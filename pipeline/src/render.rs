@@ -139,6 +139,18 @@ pub fn render_with(
     engines: &[Box<dyn ShadeEngine>],
     opts: &RenderOptions,
 ) -> Result<Rendered, RenderError> {
+    render_observed(scene, engines, opts, &|_| {})
+}
+
+/// [`render_with`], reporting progress: `tiles_done(k)` is called from the rendering
+/// threads as `k` more tiles are finished, adding up to
+/// [`crate::raster::tile_count`] of the size (the multipass executor reports nothing).
+pub fn render_observed(
+    scene: &Scene,
+    engines: &[Box<dyn ShadeEngine>],
+    opts: &RenderOptions,
+    tiles_done: &(dyn Fn(u64) + Sync),
+) -> Result<Rendered, RenderError> {
     let start = Instant::now();
     let (width, height) = opts.size.unwrap_or((scene.width, scene.height));
     check_size("size", width, height)?;
@@ -204,13 +216,14 @@ pub fn render_with(
             (fb, stats, counts.geometry)
         }
         _ => {
-            let (fb, stats) = raster::draw(
+            let (fb, stats) = raster::draw_observed(
                 width,
                 height,
                 scene.background,
                 opts.keep_f32,
                 &draws,
                 &materials,
+                tiles_done,
             )
             .map_err(|e| RenderError(format!("shading failed: {e}")))?;
             (fb, stats, 1)

@@ -9,6 +9,7 @@ pub mod compile;
 pub mod eval;
 pub mod factor;
 pub mod output;
+pub mod progress;
 pub mod reference;
 pub mod render;
 pub mod source;

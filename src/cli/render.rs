@@ -3,14 +3,17 @@
 //!
 //! Renders the scene (the embedded default scene when none is given), writes the PNG
 //! atomically (nothing is left at the output path on failure) and prints a one-line
-//! summary to standard error.
+//! summary to standard error. Long renders on a terminal show a bar of tiles done
+//! ([`super::progress`]); `--quiet` hides it.
 
 use std::path::Path;
+use std::time::Instant;
 
 use texshade_compiler::multipass::Target;
-use texshade_pipeline::{render, EngineKind, RenderOptions, Scene};
+use texshade_pipeline::raster::tile_count;
+use texshade_pipeline::{engines, render_observed, EngineKind, RenderOptions, Scene};
 
-use super::{CmdResult, Failure};
+use super::{progress, CmdResult, Failure};
 
 /// The engine that shades the fragments (`--engine`, parsed by [`parse_engine`]).
 #[derive(Clone, Debug, PartialEq, Eq, Default)]
@@ -90,6 +93,9 @@ pub struct RenderArgs {
     /// passes), multipass-float or multipass=FILE (a multitexture target file).
     #[arg(long, value_parser = parse_engine, default_value = "vm")]
     pub engine: RenderEngine,
+    /// No progress bar (it is shown only on a terminal, for renders of 2^20 pixels or more).
+    #[arg(short = 'q', long)]
+    pub quiet: bool,
 }
 
 /// `WxH` with both sides in 1..=16384.
@@ -128,7 +134,15 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         keep_f32: false,
         engine: args.engine.kind()?,
     };
-    let out = render(&scene, &opts).map_err(|e| Failure::Error(format!("error: {e}")))?;
+    let start = Instant::now();
+    let engines =
+        engines(&scene, opts.engine).map_err(|e| Failure::Error(format!("error: {e}")))?;
+    let (w, h) = size.unwrap_or((scene.width, scene.height));
+    let bar = progress::tile_bar(tile_count(w, h), w as u64 * h as u64, args.quiet);
+    let mut out = render_observed(&scene, &engines, &opts, &|k| bar.inc(k))
+        .map_err(|e| Failure::Error(format!("error: {e}")))?;
+    bar.finish_and_clear();
+    out.elapsed = start.elapsed();
     out.framebuffer
         .write_png(Path::new(&args.output))
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
