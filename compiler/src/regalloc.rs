@@ -14,6 +14,14 @@
 //!
 //! MaxLive is the largest number of values live in one cycle of the steady state (all
 //! overlapping fragments counted), preloads included.
+//!
+//! Measured (callgrind, instructions in `sched::schedule` of `texshade compile
+//! tests/shaders/shadow4.tsh --emit bytecode -o /dev/null`, release): 26.7 M before
+//! [`rebalance`] scored candidates on row bit sets, 16.8 M after (rebalance 19.7 M ->
+//! 9.8 M; placement is most of the rest, 6.0 M). shadow3 9.3 M, brdf5 7.3 M, shadow2
+//! 6.2 M, eq8 4.8 M, fig2 3.2 M. At the ~10 instructions per ns the criterion bench gave
+//! on a quiet machine (shadow4's 26.7 M took 2.52 ms), shadow4 is still ~1.6 ms: over the
+//! 1 ms target.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -597,19 +605,19 @@ fn swap_pass(
         if !p.touches_peak(&sets[i], bank[i]) {
             continue;
         }
-        // The score of bank a once i has left it: a lower bound on its score after any
-        // swap of i (joining never lowers a score).
-        let mut leave_a = None;
+        // A floor for bank a's score once i has left it (see `floor`): cheaper than the
+        // exact score after leaving, which pruned no more pairs and cost more (shadow4:
+        // 17.6 against 16.9 million instructions).
+        let mut floor_a = None;
         for j in 0..prints.len() {
             let (a, b) = (bank[i], bank[j]);
             if a == b {
                 continue;
             }
             let before = total(p.score(a), p.score(b));
-            // Lower bounds on the two banks' scores after the swap (a's once i has
-            // left, b's floor, see `floor`): no swap is missed by skipping when even
-            // they gain nothing.
-            let fa = *leave_a.get_or_insert_with(|| score_with(p, a, &sets[i], &p.zeros));
+            // Floors for the two banks' scores: no swap is missed by skipping when even
+            // the floors gain nothing.
+            let fa = *floor_a.get_or_insert_with(|| floor(p, a, &sets[i]));
             let floor_b = floor(p, b, &sets[j]);
             if total(fa, floor_b) >= before {
                 continue;
@@ -634,7 +642,7 @@ fn swap_pass(
             p.apply(&prints[j], a, true);
             bank[i] = b;
             bank[j] = a;
-            leave_a = None;
+            floor_a = None;
             swapped = true;
             if !p.touches_peak(&sets[i], bank[i]) {
                 break;
