@@ -192,9 +192,12 @@ pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Gener
 /// `k`-th light's term is multiplied by the shadow test `depth set; texture shadowL set;
 /// le` (L the light's index; `shadowL` a depth texture: [`crate::shadow`]) before
 /// `lighting L`. The test is 0 or 1, so the product at shift 0 is exact and the bound `K`
-/// is unchanged. With any shadowed light the result's alpha is set to 1 at the end
-/// (`shift 0; constant1 1; mask a`): the colour's alpha is the lights' (0 where every
-/// light is shadowed or faces away), which would make such pixels transparent in a PNG.
+/// is unchanged. The result's alpha is set to 1 at the end, shadowed or not (`shift 0;
+/// constant1 1; constant4 0 0 0 1; lerp`, exact: `a (1 - 0) + 1 x 0 = a` in colour and
+/// `a x 0 + 1 x 1 = 1` in alpha; a lerp rather than `mask a` because the multitexture
+/// combiners have an interpolate but no mask): the sum's alpha is the lights' (`E_l` carries
+/// `[n . w_I]+` in every channel, so it is 0 where every light is shadowed or faces
+/// away), which would make such pixels transparent in a PNG.
 pub fn generate_shadowed(
     name: &str,
     form: &Form<'_>,
@@ -289,10 +292,8 @@ pub fn generate_shadowed(
                 s.add();
             }
         }
-        if shadow_sets.iter().any(Option::is_some) {
-            sh.set(&mut s, 0);
-            s.constant1(1.0).mask("a");
-        }
+        sh.set(&mut s, 0);
+        s.constant1(1.0).constant4(0.0, 0.0, 0.0, 1.0).lerp();
     }
     let program = builder.finish().map_err(|diags| {
         diags
