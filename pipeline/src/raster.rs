@@ -32,6 +32,14 @@
 //! per-pixel test and edge stepping, 19 % with spans (together with skipping the f32
 //! colour copy when no f32 target is kept and i32 counters in the span interpolation).
 //!
+//! Whole frame, fig2 at 2048x2048, `texshade bench examples/scenes/peer-fig2.toml --size
+//! 2048x2048 --frames 10 --json` against `LP_NUM_THREADS=2 python3
+//! shared/peers/llvmpipe_fig2.py --json --frames 10`, interleaved, on the shared 2-core
+//! machine at load ~3 (so both got about one core): before these changes (3d52dee)
+//! 9.0-9.4 Mfragments/s, after 11.8-12.7, llvmpipe 30.6-34.5: 0.27x -> 0.37x (one thread
+//! each: 9.6 -> 12.9 against 35.9, 0.27x -> 0.36x). Where the frame goes now (cpu-clock
+//! samples): bilinear gathers 36 %, this closure 21 %, the VM 21 %, sampling pass 1 8 %.
+//!
 //! Levels of detail for mipmapped textures come from the analytic screen-space
 //! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
 //! triangle's plane, no 2x2 quads or helper fragments needed).
