@@ -173,6 +173,37 @@ f 1/1 2/2 3/3 4/4
     }
 
     #[test]
+    fn mutated_files_never_panic() {
+        // Seeded byte mutations of a valid file (a small stand-in for a fuzz target):
+        // every result is an error or a mesh that validates, with finite frames.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |m: usize| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % m as u64) as usize
+        };
+        let alphabet = b" \n/-.0123456789vtnfe#o";
+        for _ in 0..1500 {
+            let mut text = QUAD.as_bytes().to_vec();
+            for _ in 0..1 + next(6) {
+                let at = next(text.len());
+                match next(3) {
+                    0 => text[at] = alphabet[next(alphabet.len())],
+                    1 => text.insert(at, alphabet[next(alphabet.len())]),
+                    _ => {
+                        text.remove(at);
+                    }
+                }
+            }
+            if let Ok(m) = parse(&text) {
+                assert!(m.validate().is_ok());
+                assert!(m.tangents.iter().chain(&m.normals).all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    #[test]
     fn malformed_files_are_errors() {
         for (text, want) in [
             ("", "no triangles"),
