@@ -12,6 +12,7 @@
 //! * [`regalloc`]: registers in banks, respecting the banks' ports.
 //! * [`verify`]: an independent checker of every rule of SPEC section 3.
 //! * [`emit`]: the schedules as bytecode ([`texshade_vm::bytecode`]).
+//! * [`split`]: a stage that does not fit rewritten into passes joined by `texgen`.
 //! * [`compile()`]: the whole way, program to bytecode.
 
 pub mod compile;
@@ -26,6 +27,7 @@ pub mod regalloc;
 pub mod scalar;
 pub mod scalarise;
 pub mod sched;
+pub mod split;
 pub mod verify;
 
 pub use compile::{compile, CompileError, Compiled};

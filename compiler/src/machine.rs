@@ -71,6 +71,11 @@ pub struct Machine {
     pub input_bus: u32,
     pub output_bus: u32,
     pub latency: Latencies,
+    /// Distinct inputs one pass (stage) may read, as on a machine with few texture units;
+    /// `None` (the default) is unlimited. A stage over the limit is split into passes.
+    /// Left out of the JSON when unlimited, so schedules of other machines are unchanged.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_inputs_per_pass: Option<u32>,
 }
 
 /// Upper limits of each field (inclusive); all lower limits are 1.
@@ -87,6 +92,7 @@ pub const LIMITS: &[(&str, u32)] = &[
     ("latency.simple", 64),
     ("latency.multiply", 64),
     ("latency.multiply_add", 64),
+    ("max_inputs_per_pass", 4096),
 ];
 
 /// Why a machine description was refused.
@@ -121,7 +127,11 @@ impl fmt::Display for Machine {
             self.write_ports,
             self.input_bus,
             self.output_bus
-        )
+        )?;
+        match self.max_inputs_per_pass {
+            Some(n) => write!(f, ", at most {n} inputs per pass"),
+            None => Ok(()),
+        }
     }
 }
 
@@ -163,6 +173,7 @@ struct RawMachine {
     write_ports: Option<i64>,
     input_bus: Option<i64>,
     output_bus: Option<i64>,
+    max_inputs_per_pass: Option<i64>,
     latency: Option<RawLatencies>,
 }
 
@@ -243,6 +254,10 @@ impl Machine {
                     b(|m| m.latency.multiply_add),
                 )?,
             },
+            max_inputs_per_pass: match raw.max_inputs_per_pass {
+                Some(v) => Some(field("max_inputs_per_pass", Some(v), None)?),
+                None => base.and_then(|m| m.max_inputs_per_pass),
+            },
         })
     }
 
@@ -302,6 +317,14 @@ mod tests {
         assert_eq!(m.latency(ScalarOp::Mul), 2);
         assert_eq!(m.latency(ScalarOp::Mad), 3);
         assert_eq!(m.limits().stack_depth, 16);
+        assert_eq!(m.max_inputs_per_pass, None);
+    }
+
+    #[test]
+    fn input_limit_is_optional_and_checked() {
+        let m = Machine::from_toml("max_inputs_per_pass = 2").unwrap();
+        assert_eq!(m.max_inputs_per_pass, Some(2));
+        assert!(err("max_inputs_per_pass = 0").contains("max_inputs_per_pass"));
     }
 
     #[test]

@@ -10,6 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
+use texshade_compiler::compile;
 use texshade_compiler::front;
 use texshade_compiler::machine::Machine;
 use texshade_compiler::scalar::ScalarStage;
@@ -41,12 +42,25 @@ fn corpus() -> Vec<(String, String)> {
     out
 }
 
-/// Lower a shader for a machine: its scalar stages, in execution order.
+/// Lower a shader for a machine: its scalar stages, in execution order. A shader that
+/// does not fit in its own stages is split into passes the way `compile` splits it
+/// (compiler/src/split.rs), and its passes are the stages measured: each against its own
+/// bounds (the bounds of the unsplit shader are not achievable on this machine at all).
 fn stages(name: &str, src: &str, m: &Machine) -> Vec<ScalarStage> {
     let (program, _) =
         front::parse(src, &m.limits()).unwrap_or_else(|d| panic!("{name}: {}", d[0].message));
     let (scalar, _) = lower(&program).unwrap_or_else(|e| panic!("{name}: {e}"));
-    scalar.stages
+    if scalar
+        .stages
+        .iter()
+        .all(|st| sched::schedule(st, m).is_ok())
+    {
+        return scalar.stages;
+    }
+    match compile(&program, m) {
+        Ok(c) => c.scalar.stages,
+        Err(_) => scalar.stages,
+    }
 }
 
 /// One shader's outcome on one machine.
@@ -189,7 +203,8 @@ fn default_machine_meets_the_quality_targets() {
     }
     let [ii, len, regs] = percentages(&rows);
     // The targets: 95% (II), 95% (length), 90% (registers), over whatever the corpus
-    // holds (21 shaders: 20 of 21 is 95.2%). stress-chain still misses II and length:
+    // holds (22 shaders: 21 of 22 is 95.5%; stress-twice is measured as its two passes,
+    // each against its own bounds). stress-chain still misses II and length:
     // copies split its input's ~120-cycle lifetime and bring II from 120 to 72, at the
     // cost of a longer fragment (221 of 129). Its II bound is 56: one cycle's 8 read
     // ports carry at most 3 of its mads (each has a private accumulator and a private

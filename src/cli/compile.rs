@@ -150,6 +150,26 @@ pub fn run(args: &CompileArgs) -> CmdResult {
 /// Every stage's schedule, the output stage marked when there are several.
 pub fn schedule_text(c: &Compiled) -> String {
     let mut out = String::new();
+    if let Some(split) = &c.split {
+        let _ = writeln!(
+            out,
+            "split into {} passes: a stage did not fit the machine in one pass",
+            c.schedules.len()
+        );
+        for k in &split.carried {
+            let _ = writeln!(
+                out,
+                "  `{}` ({} instructions) carries {} value(s) to `{}` as coordinate sets {}..={} (texgen)",
+                k.from,
+                k.instructions,
+                k.count,
+                k.to,
+                k.set,
+                k.set + k.count - 1
+            );
+        }
+        out.push('\n');
+    }
     let several = c.schedules.len() > 1;
     for (i, s) in c.schedules.iter().enumerate() {
         if several {
@@ -204,6 +224,9 @@ pub fn json(c: &Compiled) -> serde_json::Value {
         "registers": c.schedules.iter().map(|s| s.registers).max().unwrap_or(0),
         "registers_used": c.schedules.iter().map(|s| s.registers_used).max().unwrap_or(0),
         "passes": sum(&|s| s.passes),
+        "carried": c.split.as_ref().map_or(serde_json::json!([]), |s| {
+            serde_json::to_value(&s.carried).unwrap_or(serde_json::Value::Null)
+        }),
         "ops": c.scalar.stages.iter().map(|s| s.op_count()).sum::<usize>(),
         "bundles": bundles,
         "stages": stages,

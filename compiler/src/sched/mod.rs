@@ -306,6 +306,16 @@ pub(crate) fn ii_step(stage: &ScalarStage, machine: &Machine) -> u32 {
 /// ready for the verifier.
 pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, SchedError> {
     validate(stage)?;
+    if let Some(max) = machine.max_inputs_per_pass {
+        if stage.inputs.len() as u64 > u64::from(max) {
+            return Err(SchedError::DoesNotFit {
+                reason: format!(
+                    "{} inputs, the machine reads at most {max} per pass",
+                    stage.inputs.len()
+                ),
+            });
+        }
+    }
     let bounds = bounds::compute(stage, machine);
     let preloads = modulo::preload_values(stage);
     if preloads.len() as u64 > u64::from(machine.registers()) {

@@ -1,0 +1,86 @@
+//! Automatic splitting into passes (compiler/src/split.rs): a program that does not fit is
+//! compiled as several stages joined by `texgen`, and computes bit for bit what the
+//! original computes: naive(original) == naive(split) == vm(split).
+
+mod support;
+
+use support::{constant_inputs, corpus, Rng};
+use texshade::compiler::compile;
+use texshade::compiler::machine::Machine;
+use texshade::vm::exec::Vm;
+use texshade::vm::{check, run, Program};
+
+fn shader(name: &str) -> Program {
+    corpus()
+        .into_iter()
+        .find(|(n, _)| n.starts_with(name))
+        .map(|(_, p)| p)
+        .unwrap_or_else(|| panic!("{name} in the corpus"))
+}
+
+/// Compile, expect a split into at least `min_passes` passes, and compare the three ways
+/// of running it on random inputs.
+fn split_is_exact(name: &str, machine: &Machine, min_passes: usize) {
+    let program = shader(name);
+    let compiled = compile(&program, machine).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let split = compiled.split.as_ref().expect("the program was split");
+    assert!(
+        compiled.schedules.len() >= min_passes,
+        "{name}: {} passes",
+        compiled.schedules.len()
+    );
+    assert_eq!(
+        split.carried.len() + program.stages.len(),
+        split.program.stages.len()
+    );
+    check(&split.program, &machine.limits()).expect("the split program is a valid program");
+    let vm = Vm::new(&compiled.bytecode);
+    let mut rng = Rng(0x5EED_0F5A_1170_u64);
+    for _ in 0..64 {
+        let inputs = constant_inputs(&program, &mut rng);
+        let want = run(&program, &inputs).unwrap().to_bits();
+        let naive_split = run(&split.program, &inputs).unwrap().to_bits();
+        assert_eq!(naive_split, want, "{name}: naive split vs naive original");
+        let mut out = [[0.0f32; 4]; 3];
+        vm.run(&inputs, 0..3, &mut out);
+        for px in out {
+            assert_eq!(
+                px.map(f32::to_bits),
+                want,
+                "{name}: vm split vs naive original"
+            );
+        }
+    }
+}
+
+#[test]
+fn too_many_live_values_split_exactly() {
+    split_is_exact("stress-twice", &Machine::default(), 2);
+}
+
+#[test]
+fn too_many_inputs_for_few_texture_units_split_exactly() {
+    let m8 = Machine::from_toml("max_inputs_per_pass = 8").unwrap();
+    split_is_exact("stress-inputs", &m8, 3);
+    // Figure 2 across passes: the second cut falls inside a `shift 1` region, restored.
+    // (With 2 inputs per pass it is refused: a cut carries the whole stack, and after the
+    // second pass two carried entries plus the next sample are already 3 inputs.)
+    let m3 = Machine::from_toml("max_inputs_per_pass = 3").unwrap();
+    split_is_exact("fig2.tsh", &m3, 3);
+}
+
+#[test]
+fn programs_that_fit_are_not_split() {
+    let m8 = Machine::from_toml("max_inputs_per_pass = 8").unwrap();
+    let c = compile(&shader("fig2.tsh"), &m8).unwrap();
+    assert!(c.split.is_none());
+    assert_eq!(c.schedules.len(), 1);
+}
+
+#[test]
+fn a_program_no_split_can_fit_is_refused_with_the_reason() {
+    let m1 = Machine::from_toml("max_inputs_per_pass = 1").unwrap();
+    let e = compile(&shader("fig2.tsh"), &m1).unwrap_err().to_string();
+    assert!(e.contains("at most 1 per pass"), "{e}");
+    assert!(e.contains("split"), "{e}");
+}
