@@ -84,3 +84,16 @@ fn a_program_no_split_can_fit_is_refused_with_the_reason() {
     assert!(e.contains("at most 1 per pass"), "{e}");
     assert!(e.contains("split"), "{e}");
 }
+
+#[test]
+fn the_verifier_enforces_the_input_limit() {
+    use texshade::compiler::scalarise::lower;
+    use texshade::compiler::sched::schedule;
+    use texshade::compiler::verify::verify;
+    let (scalar, _) = lower(&shader("stress-inputs")).unwrap();
+    let stage = &scalar.stages[scalar.output];
+    let s = schedule(stage, &Machine::default()).unwrap();
+    let m8 = Machine::from_toml("max_inputs_per_pass = 8").unwrap();
+    let e = verify(stage, &m8, &s).unwrap_err().to_string();
+    assert!(e.contains("at most 8"), "{e}");
+}

@@ -40,6 +40,27 @@
 //! Costs, stated honestly: an input read on both sides of a cut is delivered in both
 //! passes, and each carried entry is one more input of the later pass (II bounds grow
 //! accordingly; `texshade compile` prints each pass's schedule against its own bounds).
+//! A cut carries the whole stack at that point, so a machine with very few inputs per
+//! pass can still refuse a shader another partition (of the DAG) would fit: Figure 2
+//! splits into 3 passes at `max_inputs_per_pass = 3` and is refused at 2.
+//!
+//! # Measured
+//!
+//! Schedule numbers, deterministic: `cargo test -p texshade-compiler --test quality --
+//! --nocapture` and `texshade compile FILE [--machine M]` reproduce them.
+//!
+//! * `tests/shaders/stress-twice.tsh` (20 samples each used early and late: 80 scalars
+//!   live, 64 registers) on the default machine: 2 passes; `twice.pass1` II 80 (bound 80),
+//!   length 105 (bound 97), 56 live; `twice` II 36 (bound 36), length 37. 116 cycles per
+//!   fragment per PE in all, against the unsplit input-bus bound of 80 that no single
+//!   pass can reach on this machine.
+//! * `stress-inputs.tsh` (24 samples) with `max_inputs_per_pass = 8`: 4 passes, II 32 +
+//!   32 + 32 + 12 = 108 against 96 unsplit (the three carried sums are extra inputs).
+//! * On the quality test's 4-bank x 16-register machine, `stress-chain` and `stress-wide`,
+//!   refused before, now compile in 4 passes each.
+//! * The splitting search (bisection, each candidate lowered and scheduled) on
+//!   stress-twice: `texshade compile` takes about 3.5 s in a debug build on the loaded
+//!   2-core machine; shaders that fit pay nothing (no split is tried).
 
 use std::collections::HashMap;
 

@@ -530,6 +530,18 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
 }
 
 fn check_buses(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Violation> {
+    // A machine with few texture units: the pass may not read more distinct inputs.
+    if let Some(max) = m.max_inputs_per_pass {
+        if s.arrivals.len() as u64 > u64::from(max) {
+            return fail(
+                Rule::InputBus,
+                format!(
+                    "{} inputs arrive in one pass, the machine reads at most {max}",
+                    s.arrivals.len()
+                ),
+            );
+        }
+    }
     let pes = u64::from(m.processing_elements);
     let fragments = u64::from((s.length.max(1) + m.processing_elements).div_ceil(s.ii) + 2);
     let count = |cycles: Vec<u32>, cap: u32, rule: Rule, what: &str| -> Result<(), Violation> {
