@@ -254,6 +254,7 @@ pub fn far_texture() -> Texture {
             texels: vec![[f32::INFINITY, 0.0, 0.0, 1.0]],
         }],
         shape: crate::envmap::Shape::Flat,
+        packed: None,
     }
 }
 

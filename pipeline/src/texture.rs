@@ -17,6 +17,17 @@
 //! the llvmpipe peer script loads it). Coordinates are `(s / q, t / q)` of the coordinate
 //! set when `q` is finite and non-zero, `(s, t)` otherwise.
 //!
+//! `unsigned` textures made from RGBA8 bytes also keep the bytes of level 0
+//! ([`Texture::packed`]): the power-of-two repeat bilinear path with AVX2 and FMA gathers
+//! one `u32` per texel instead of four f32 channels (4 gathers per 8 lanes instead of 16)
+//! and rebuilds each channel's `c / 255` exactly (an FMA-corrected reciprocal product,
+//! checked for all 256 bytes), so the samples are bit for bit the f32 path's. Measured on
+//! fig2 at 2048x2048 (`texshade bench examples/scenes/peer-fig2.toml --size 2048x2048
+//! --frames 10 --json`, before/after binaries alternated, machine under load 5 on 2 cores):
+//! seven before/after pairs, Mfrag/s: 4.8/7.0, 9.1/7.7, 9.5/9.9, 14.5/15.4, 15.1/10.8,
+//! 9.5/10.1, 9.3/10.0: after faster in 5 of 7, about +6 % in the steady pairs; the load
+//! swamps a firmer number (llvmpipe in the same rounds: 17.2-23.8).
+//!
 //! Trilinear filtering takes its level of detail from the rasteriser: the analytic
 //! screen-space derivatives of the interpolated coordinate set at the fragment (see
 //! [`crate::raster`]), `lod = log2(max(|d(sW, tH)/dx|, |d(sW, tH)/dy|))`. A lookup whose
@@ -301,6 +312,12 @@ pub struct Texture {
     pub levels: Vec<Level>,
     /// Flat, or an environment map sampled by direction ([`crate::envmap`]).
     pub shape: Shape,
+    /// Level 0's RGBA8 bytes, one little-endian `u32` per texel (red in the low byte), kept
+    /// for [`Format::Unsigned`] textures made by [`Texture::from_rgba8`] only. Invariant:
+    /// `levels[0].texels[k][c]` is `byte c of packed[k] / 255` (f32 division); the
+    /// bilinear AVX2 path gathers these instead of the f32 texels (see [`blend_lanes_simd`]).
+    /// `None` for every other texture, and whoever edits `levels[0]` must reset it.
+    pub packed: Option<Vec<u32>>,
 }
 
 impl Texture {
@@ -340,6 +357,7 @@ impl Texture {
             wrap,
             levels,
             shape: Shape::Flat,
+            packed: None,
         })
     }
 
@@ -357,7 +375,15 @@ impl Texture {
             .chunks_exact(4)
             .map(|p| decode_rgba8(p, format))
             .collect();
-        Texture::new(width, height, texels, format, filter, wrap)
+        let mut tex = Texture::new(width, height, texels, format, filter, wrap)?;
+        if format == Format::Unsigned {
+            let packed = bytes
+                .chunks_exact(4)
+                .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]]))
+                .collect();
+            tex.packed = Some(packed);
+        }
+        Ok(tex)
     }
 
     /// Load a PNG file, with decode limits so that a huge image is an error, not an OOM.
@@ -475,7 +501,8 @@ impl Texture {
                         // Pass 2: wrap, fetch and blend one lane at a time.
                         let (mx, my) = (mask.0 as i32, mask.1 as i32);
                         let w = g.w as usize;
-                        let done = blend_lanes_simd(texels, g, (mx, my), &ij, &a, n, out);
+                        let packed = self.packed.as_deref();
+                        let done = blend_lanes_simd(texels, packed, g, (mx, my), &ij, &a, n, out);
                         for i in done..n {
                             let (xi, yi) = (ij[0][i], ij[1][i]);
                             let idx = [
@@ -684,8 +711,10 @@ fn positions_in<const N: usize>(
 /// per-lane index extraction costs more than the gathers save (fig2 at 2048x2048,
 /// `perf record -e cpu-clock` of `texshade bench`: 40 % of the samples against 32 %).
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn blend_lanes_simd<const N: usize>(
     texels: &[[f32; 4]],
+    packed: Option<&[u32]>,
     g: Grid,
     mask: (i32, i32),
     ij: &[[i32; N]; 2],
@@ -702,13 +731,92 @@ fn blend_lanes_simd<const N: usize>(
             && mask.1 as usize + 1 == h
             && texels.len() < (i32::MAX as usize) / 4;
         if sized && std::arch::is_x86_feature_detected!("avx2") {
+            if let Some(packed) = packed.filter(|p| p.len() >= w * h) {
+                if std::arch::is_x86_feature_detected!("fma") {
+                    // SAFETY: AVX2 and FMA are present (checked above), and every gathered
+                    // index is `(j & my) * w + (i & mx) < w * h <= packed.len()` texels.
+                    return unsafe { blend_lanes_u8_avx2(packed, w, mask, ij, a, n.min(N), out) };
+                }
+            }
             // SAFETY: AVX2 is present (checked above), and every gathered index is
             // `(j & my) * w + (i & mx) < w * h <= texels.len()` texels (checked above).
             return unsafe { blend_lanes_avx2(texels, w, mask, ij, a, n.min(N), out) };
         }
     }
-    let _ = (texels, g, mask, ij, a, n, out);
+    let _ = (texels, packed, g, mask, ij, a, n, out);
     0
+}
+
+/// `c / 255` (f32 division, correctly rounded) of eight byte values `c` held as floats,
+/// without a division: the product with the rounded reciprocal is within an ulp, and one
+/// FMA residual step (`r = c - q 255` is exact, `q + r k` rounds once) corrects it. Exact
+/// for all 256 bytes: `unorm_fma_matches_division` checks every one, through this function.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn unorm_avx2(c: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let k = _mm256_set1_ps(1.0 / 255.0);
+    let q = _mm256_mul_ps(c, k);
+    let r = _mm256_fnmadd_ps(q, _mm256_set1_ps(255.0), c);
+    _mm256_fmadd_ps(r, k, q)
+}
+
+/// [`blend_lanes_avx2`] reading the RGBA8 bytes ([`Texture::packed`]): one 32-bit gather
+/// per texel for all four channels instead of four, the channels unpacked and converted
+/// to exactly the stored f32 `c / 255` ([`unorm_avx2`]), then the same blend, in the same
+/// order, so every output is bit for bit the f32 path's.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn blend_lanes_u8_avx2<const N: usize>(
+    packed: &[u32],
+    w: usize,
+    mask: (i32, i32),
+    ij: &[[i32; N]; 2],
+    a: &[[f32; N]; 2],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) -> usize {
+    use std::arch::x86_64::*;
+    let base = packed.as_ptr() as *const i32;
+    let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
+    let one_i = _mm256_set1_epi32(1);
+    let one = _mm256_set1_ps(1.0);
+    let wv = _mm256_set1_epi32(w as i32);
+    let byte = _mm256_set1_epi32(0xff);
+    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    let mut i = 0;
+    while i + 8 <= n {
+        let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
+        let yi = _mm256_loadu_si256(ij[1].as_ptr().add(i) as *const __m256i);
+        let ax = _mm256_loadu_ps(a[0].as_ptr().add(i));
+        let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
+        let bx = _mm256_sub_ps(one, ax);
+        let by = _mm256_sub_ps(one, ay);
+        let c0 = _mm256_and_si256(xi, mx);
+        let c1 = _mm256_and_si256(_mm256_add_epi32(xi, one_i), mx);
+        let r0 = _mm256_mullo_epi32(_mm256_and_si256(yi, my), wv);
+        let r1 = _mm256_mullo_epi32(_mm256_and_si256(_mm256_add_epi32(yi, one_i), my), wv);
+        let p00 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r0, c0));
+        let p10 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r0, c1));
+        let p01 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r1, c0));
+        let p11 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r1, c1));
+        let channel = |p: __m256i, shift: __m128i| {
+            let c = _mm256_and_si256(_mm256_srl_epi32(p, shift), byte);
+            unorm_avx2(_mm256_cvtepi32_ps(c))
+        };
+        for (c, &dst) in outs.iter().enumerate() {
+            let shift = _mm_cvtsi32_si128(8 * c as i32);
+            let (t00, t10) = (channel(p00, shift), channel(p10, shift));
+            let (t01, t11) = (channel(p01, shift), channel(p11, shift));
+            let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
+            let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
+            let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
+            _mm256_storeu_ps(dst.add(i), v);
+        }
+        i += 8;
+    }
+    i
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -1050,6 +1158,69 @@ mod tests {
                                 );
                             }
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn unorm_fma_matches_division() {
+        use std::arch::x86_64::*;
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        for c0 in (0..256).step_by(8) {
+            let lanes: [f32; 8] = std::array::from_fn(|k| (c0 + k) as f32);
+            let mut got = [0.0f32; 8];
+            // SAFETY: AVX2 and FMA are present (checked above).
+            unsafe {
+                let v = unorm_avx2(_mm256_loadu_ps(lanes.as_ptr()));
+                _mm256_storeu_ps(got.as_mut_ptr(), v);
+            }
+            for (k, g) in got.iter().enumerate() {
+                let want = (c0 + k) as f32 / 255.0;
+                assert_eq!(g.to_bits(), want.to_bits(), "byte {}", c0 + k);
+            }
+        }
+    }
+
+    /// The RGBA8 lane path (gathering [`Texture::packed`]) gives bit for bit the f32
+    /// texels' samples, on textures holding every byte value in every channel.
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn rgba8_lane_sampling_is_bit_exact_with_single_samples() {
+        for (w, h) in [(16u32, 16u32), (32, 8), (1, 1), (6, 4)] {
+            let bytes: Vec<u8> = (0..w * h * 4)
+                .map(|k| (k.wrapping_mul(2654435761) >> 13) as u8 ^ (k as u8))
+                .collect();
+            let tx = Texture::from_rgba8(
+                w,
+                h,
+                &bytes,
+                Format::Unsigned,
+                Filter::Bilinear,
+                Wrap::Repeat,
+            )
+            .unwrap();
+            assert!(tx.packed.is_some());
+            const N: usize = 128;
+            let mut coords = [[0.0f32; N]; 4];
+            for i in 0..N {
+                let f = i as f32;
+                coords[0][i] = (f * 0.173).sin() * 2.0 + f * 0.01;
+                coords[1][i] = (f * 0.311).cos() * 3.0;
+                coords[3][i] = if i % 3 == 0 { 1.0 } else { 0.5 + f * 0.01 };
+            }
+            let mut out = [[0.0f32; N]; 4];
+            for n in [N, 61] {
+                tx.sample_lanes(&coords, n, None, &mut out);
+                for i in 0..n {
+                    let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+                    let want = tx.sample(c, 0.0);
+                    for k in 0..4 {
+                        assert_eq!(out[k][i].to_bits(), want[k].to_bits(), "{w}x{h} lane {i}");
                     }
                 }
             }
