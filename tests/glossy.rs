@@ -186,3 +186,82 @@ fn fig7_reference_measures_every_sphere_pixel() {
     // 16-texel maps and a 48-segment tessellation: an RMSE of a few percent.
     assert!(m.rmse_all < 0.06, "{m:?}");
 }
+
+/// bump-env's exact model (crate::envmap::bump): every sphere pixel measured, finite, and a
+/// tiny render within a stated bound of it (16-texel cube, 64 x 64: measured RMSE 0.022; at
+/// full size 0.021, docs/glossy.md, most of it the shader's single Newton step).
+#[test]
+fn bump_env_reference_bounds_the_render() {
+    use texshade_pipeline::reference::{self, compare, Coverage, ReferenceOptions};
+    let scene = small_maps("bump-env.toml");
+    let exact =
+        reference::render(&scene, &ReferenceOptions::for_scene(&scene, Some((64, 64)))).unwrap();
+    assert!(exact.unmeasured.is_empty(), "{:?}", exact.unmeasured);
+    assert!(!exact.coverage.contains(&Coverage::Unmeasured));
+    assert!(exact.rgba.iter().flatten().all(|c| c.is_finite()));
+    let fb = frame(&scene, EngineKind::Vm);
+    let m = compare(&exact, &fb.rgba32f.unwrap()).unwrap();
+    assert!(m.pixels > 64 * 64 / 3, "{m:?}");
+    assert!(m.rmse_all < 0.05, "{m:?}");
+    assert!(m.rmse_all.is_finite() && m.max_all.is_finite(), "{m:?}");
+}
+
+/// A flat bump (zero amplitude, no tint) makes the bump reference the single-map glossy
+/// mirror reference, pixel for pixel.
+#[test]
+fn flat_bump_reference_is_the_glossy_mirror() {
+    use texshade_pipeline::reference::{self, ReferenceOptions};
+    let path = root().join("examples/scenes/bump-env.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("size = 48", "size = 16")
+        .replace("amplitude = 0.3", "amplitude = 0.0")
+        .replace(", tint = [0.95, 0.9, 0.85]", "");
+    assert!(text.contains("bumps = { cells = 10, amplitude = 0.0 }"));
+    let mirror = text.replace(
+        "reference = { glossy = [1000.0], bumps = { cells = 10, amplitude = 0.0 } }",
+        "reference = { glossy = [1000.0] }",
+    );
+    assert_ne!(text, mirror);
+    let load = |t: &str| Scene::parse(t, path.parent().unwrap(), "bump-env.toml").unwrap();
+    let opts = ReferenceOptions {
+        size: Some((32, 32)),
+        shadows: Vec::new(),
+    };
+    let a = reference::render(&load(&text), &opts).unwrap();
+    let b = reference::render(&load(&mirror), &opts).unwrap();
+    assert!(a.coverage.contains(&reference::Coverage::Measured));
+    for (p, q) in a.rgba.iter().zip(&b.rgba) {
+        for c in 0..3 {
+            assert!((p[c] - q[c]).abs() < 1e-12, "{p:?} {q:?}");
+        }
+    }
+}
+
+/// A malformed bump reference is refused with the field named.
+#[test]
+fn bad_bump_reference_fields_are_clear_errors() {
+    let path = root().join("examples/scenes/bump-env.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("size = 48", "size = 16");
+    let good = "bumps = { cells = 10, amplitude = 0.3 }, tint";
+    assert!(text.contains(good));
+    for (from, to, field) in [
+        (
+            good,
+            "bumps = { cells = 10, amplitude = 2.0 }, tint",
+            "bumps.amplitude",
+        ),
+        (good, "tint", "tint"),
+        (
+            "glossy = [1000.0], bumps",
+            "glossy = [1000.0, 10.0], bumps",
+            "glossy",
+        ),
+    ] {
+        let bad = text.replace(from, to);
+        let e = Scene::parse(&bad, path.parent().unwrap(), "bump-env.toml").unwrap_err();
+        assert!(e.to_string().contains(field), "{field}: {e}");
+    }
+}

@@ -54,6 +54,9 @@
 //! #   1 to 3 prefiltering exponents (sharpest first) blended as glossy.tsh ("sum") or
 //! #   glossy3.tsh ("half-sum") do, or "none" (one map); `light` gives w_I of the weight
 //! #   (crate::envmap::reference). Without it a shader material is unmeasured.
+//! # reference = { glossy = [1000.0], bumps = { cells = 10, amplitude = 0.3 }, tint = [0.95, 0.9, 0.85] }
+//! #   the bump-mapped mirror of bump-reflect.tsh (crate::envmap::bump): the `bumps`
+//! #   texture's cells and amplitude, the env map's exponent, the shader's constant tint.
 //! [[materials.floor.coords]]         # coordinate set 0, 1, ... in order
 //! uv = true                          # the mesh's (u, v, 0, 1) ...
 //! matrix = [[8.0, 0.0, 0.0, 0.0], [0.0, 8.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
@@ -222,6 +225,18 @@ struct ReferenceDef {
     weight: Option<String>,
     sky: Option<String>,
     light: Option<u32>,
+    /// A bump-mapped mirror (`bump-reflect.tsh`): the `bumps` texture's parameters.
+    bumps: Option<BumpsDef>,
+    /// With `bumps`: the constant the shader multiplies the lookup by.
+    tint: Option<[f64; 3]>,
+}
+
+/// `bumps = { cells = 10, amplitude = 0.3 }` (those of the scene's `bumps` texture).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BumpsDef {
+    cells: u32,
+    amplitude: f64,
 }
 
 #[derive(Deserialize)]
@@ -1009,6 +1024,15 @@ fn resolve_reference(
             format!("`{sky_name}` is not one of {}", SKY_NAMES.join(", ")),
         );
     };
+    if r.tint.is_some() && r.bumps.is_none() {
+        return err(
+            format!("{at}.tint"),
+            "only a `bumps` reference takes a tint",
+        );
+    }
+    if let Some(b) = &r.bumps {
+        return bump_reference(at, r, b, sky);
+    }
     let light = r.light.unwrap_or(0);
     if weight != Weight::None && light as usize >= lights {
         return err(
@@ -1023,6 +1047,42 @@ fn resolve_reference(
         },
         sky,
         light,
+    })))
+}
+
+/// `reference = { glossy = [e], bumps = {...}, tint = [...] }`: the bump-mapped mirror
+/// ([`crate::envmap::bump`]); `e` is the env map's prefiltering exponent.
+fn bump_reference(
+    at: &str,
+    r: &ReferenceDef,
+    b: &BumpsDef,
+    sky: Sky,
+) -> Result<MaterialReference, SceneError> {
+    use crate::envmap::bump::{BumpReflection, Bumps};
+    if r.glossy.len() != 1 || r.weight.is_some() || r.light.is_some() {
+        return err(
+            format!("{at}.glossy"),
+            "a `bumps` reference takes one exponent (the map's) and no weight or light",
+        );
+    }
+    if !(b.amplitude.is_finite() && (0.0..=1.0).contains(&b.amplitude)) {
+        return err(
+            format!("{at}.bumps.amplitude"),
+            format!("{} is not in [0, 1]", b.amplitude),
+        );
+    }
+    let tint = r.tint.unwrap_or([1.0; 3]);
+    if !tint.iter().all(|c| c.is_finite()) {
+        return err(format!("{at}.tint"), "needs finite components");
+    }
+    Ok(MaterialReference::Exact(Arc::new(BumpReflection {
+        sky,
+        exponent: Some(r.glossy[0]),
+        bumps: Bumps {
+            cells: b.cells,
+            amplitude: b.amplitude,
+        },
+        tint,
     })))
 }
 

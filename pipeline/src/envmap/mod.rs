@@ -34,6 +34,7 @@
 //! projective texture matrix that computes `s = (r_x + 1 + r_z) / (2 (1 + r_z))` (see
 //! `examples/scenes/README.md`).
 
+pub mod bump;
 pub mod layout;
 pub mod reference;
 pub mod sky;
