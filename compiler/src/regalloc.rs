@@ -21,7 +21,10 @@
 //! 9.8 M; placement is most of the rest, 6.0 M). shadow3 9.3 M, brdf5 7.3 M, shadow2
 //! 6.2 M, eq8 4.8 M, fig2 3.2 M. At the ~10 instructions per ns the criterion bench gave
 //! on a quiet machine (shadow4's 26.7 M took 2.52 ms), shadow4 is still ~1.6 ms: over the
-//! 1 ms target.
+//! 1 ms target. After the placer moved from ordered maps to vectors (see
+//! [`crate::sched::modulo`]): shadow4 13.6 M in `sched::schedule`, of which rebalance
+//! 9.6 M (~1.4 ms at that rate; still over), shadow3 7.1 M (rebalance 4.3 M), brdf5
+//! 4.8 M, fig2 2.4 M.
 
 use std::collections::BTreeMap;
 use std::fmt;

@@ -13,6 +13,14 @@
 //! This is iterative modulo scheduling without the eviction step: when an item finds no
 //! cycle in a full turn of the table, or an operand would have to live longer than II,
 //! the attempt fails and the driver raises II.
+//!
+//! Per-value state (banks, landing cycles, readers, committed read rows) lives in
+//! vectors indexed by a dense value number (`ValueIds`); `Timing`'s maps are filled
+//! once at the end. Measured (callgrind, instructions in `sched::schedule` of `texshade
+//! compile tests/shaders/X.tsh --emit bytecode -o /tmp/x.bin`, release), ordered maps ->
+//! vectors: fig2 3.18 M -> 2.36 M, shadow3 9.43 M -> 7.06 M, shadow4 16.72 M -> 13.64 M,
+//! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M is
+//! [`crate::regalloc::rebalance`].
 
 use std::collections::BTreeMap;
 
@@ -20,6 +28,7 @@ use super::bounds::{input_reads, Bounds};
 use super::{distinct, is_preload, Resource};
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
+use texshade_vm::ParamId;
 
 /// When and where every value of one fragment is, before register assignment.
 #[derive(Clone, Debug, PartialEq)]
@@ -121,6 +130,75 @@ pub struct Options<'a> {
     pub long_lifetimes: bool,
 }
 
+/// Dense numbers for a stage's values (nodes, input components, constants, params), so
+/// that the placer's per-value state lives in vectors indexed by number rather than in
+/// ordered maps keyed by operand (the lookups were a fifth of shadow4's compile).
+struct ValueIds {
+    inputs_at: usize,
+    consts_at: usize,
+    params_at: usize,
+    /// The distinct params the stage reads, sorted.
+    params: Vec<ParamId>,
+    /// The operand of each number.
+    values: Vec<Operand>,
+}
+
+impl ValueIds {
+    fn new(stage: &ScalarStage) -> ValueIds {
+        let reads: Vec<Operand> = stage
+            .nodes
+            .iter()
+            .flat_map(|n| n.args[..n.op.arity()].iter().copied())
+            .chain(stage.results.iter().flatten().flatten().copied())
+            .collect();
+        // Sized by what is read too, so that no operand falls outside its range.
+        let (mut nodes, mut inputs, mut consts) =
+            (stage.nodes.len(), stage.inputs.len(), stage.consts.len());
+        let mut params = Vec::new();
+        for &o in &reads {
+            match o {
+                Operand::Node(i) => nodes = nodes.max(i as usize + 1),
+                Operand::Input { input, .. } => inputs = inputs.max(input as usize + 1),
+                Operand::Const(c) => consts = consts.max(c as usize + 1),
+                Operand::Param { param, .. } => params.push(param),
+            }
+        }
+        params.sort();
+        params.dedup();
+        let mut values: Vec<Operand> = (0..nodes as u32).map(Operand::Node).collect();
+        for input in 0..inputs as u16 {
+            values.extend((0..4u8).map(|comp| Operand::Input { input, comp }));
+        }
+        values.extend((0..consts as u16).map(Operand::Const));
+        for &param in &params {
+            values.extend((0..4u8).map(|comp| Operand::Param { param, comp }));
+        }
+        ValueIds {
+            inputs_at: nodes,
+            consts_at: nodes + 4 * inputs,
+            params_at: nodes + 4 * inputs + consts,
+            params,
+            values,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    fn of(&self, o: Operand) -> usize {
+        match o {
+            Operand::Node(i) => i as usize,
+            Operand::Input { input, comp } => self.inputs_at + 4 * input as usize + comp as usize,
+            Operand::Const(c) => self.consts_at + c as usize,
+            Operand::Param { param, comp } => {
+                let k = self.params.binary_search(&param).unwrap_or(0);
+                self.params_at + 4 * k + comp as usize
+            }
+        }
+    }
+}
+
 struct Placer<'a> {
     stage: &'a ScalarStage,
     machine: &'a Machine,
@@ -129,14 +207,22 @@ struct Placer<'a> {
     /// The value that found no bank (a clash copies or duplicates may resolve).
     clash: Option<Operand>,
     table: Table,
-    /// The distinct operand lists of each value's readers.
-    readers: BTreeMap<Operand, Vec<Vec<Operand>>>,
-    pending: BTreeMap<Operand, u32>,
+    ids: ValueIds,
+    /// The distinct operands of each reader (node, then result), in first-use order.
+    lists: Vec<Vec<Operand>>,
+    /// Per value (by number): the readers' entries in `lists`.
+    readers: Vec<Vec<u32>>,
+    /// Per value: reads not yet committed.
+    pending: Vec<u32>,
     load: Vec<u32>,
-    /// Rows of the table in which each value is read (committed reads).
-    read_rows: BTreeMap<Operand, Vec<usize>>,
-    /// The row in which each value lands (uses a write port).
-    write_row: BTreeMap<Operand, usize>,
+    /// Per value: rows of the table in which it is read (committed reads).
+    read_rows: Vec<Vec<usize>>,
+    /// Per value: the row in which it lands (uses a write port).
+    write_row: Vec<Option<usize>>,
+    /// Per value: its bank, once chosen (copied to `timing.bank` at the end).
+    bank: Vec<Option<u8>>,
+    /// Per value: the cycle it lands (copied to `timing.land` at the end).
+    land: Vec<Option<u32>>,
     /// Why the item being placed could not go at its earliest cycle.
     delayed_by: Option<Resource>,
     timing: Timing,
@@ -152,8 +238,8 @@ impl<'a> Placer<'a> {
         opts: Options<'a>,
     ) -> Placer<'a> {
         let banks = machine.register_banks as usize;
-        let mut readers: BTreeMap<Operand, Vec<Vec<Operand>>> = BTreeMap::new();
-        let lists = stage
+        let ids = ValueIds::new(stage);
+        let lists: Vec<Vec<Operand>> = stage
             .nodes
             .iter()
             .map(|n| distinct(n.args[..n.op.arity()].iter().copied()))
@@ -162,13 +248,16 @@ impl<'a> Placer<'a> {
                     .results
                     .iter()
                     .map(|r| distinct(r.iter().flatten().copied())),
-            );
-        for list in lists {
-            for &o in &list {
-                readers.entry(o).or_default().push(list.clone());
+            )
+            .collect();
+        let mut readers: Vec<Vec<u32>> = vec![Vec::new(); ids.len()];
+        for (k, list) in lists.iter().enumerate() {
+            for &o in list {
+                readers[ids.of(o)].push(k as u32);
             }
         }
-        let pending = readers.iter().map(|(&o, r)| (o, r.len() as u32)).collect();
+        let pending = readers.iter().map(|r| r.len() as u32).collect();
+        let values = ids.len();
         Placer {
             stage,
             machine,
@@ -176,11 +265,15 @@ impl<'a> Placer<'a> {
             opts,
             clash: None,
             table: Table::new(ii, banks),
+            ids,
+            lists,
             readers,
             pending,
             load: vec![0; banks],
-            read_rows: BTreeMap::new(),
-            write_row: BTreeMap::new(),
+            read_rows: vec![Vec::new(); values],
+            write_row: vec![None; values],
+            bank: vec![None; values],
+            land: vec![None; values],
             delayed_by: None,
             timing: Timing {
                 issue: vec![0; stage.nodes.len()],
@@ -198,15 +291,22 @@ impl<'a> Placer<'a> {
     /// True when bank `b` would make some reader of `v` read more distinct values from
     /// `b` than it has ports.
     fn excluded(&self, v: Operand, b: u8) -> bool {
-        self.readers.get(&v).is_some_and(|lists| {
-            lists.iter().any(|list| {
-                let others = list
-                    .iter()
-                    .filter(|&&o| o != v && self.timing.bank.get(&o) == Some(&b))
-                    .count();
-                others as u32 >= self.machine.read_ports
-            })
+        self.readers[self.ids.of(v)].iter().any(|&k| {
+            let others = self.lists[k as usize]
+                .iter()
+                .filter(|&&o| o != v && self.bank_of(o) == Some(b))
+                .count();
+            others as u32 >= self.machine.read_ports
         })
+    }
+
+    fn bank_of(&self, o: Operand) -> Option<u8> {
+        self.bank[self.ids.of(o)]
+    }
+
+    fn set_bank(&mut self, o: Operand, b: Option<u8>) {
+        let k = self.ids.of(o);
+        self.bank[k] = b;
     }
 
     /// A bank for `v` landing in table row `wrow`, next to `extra` writes landing with it.
@@ -245,45 +345,46 @@ impl<'a> Placer<'a> {
     }
 
     fn land_of(&self, o: Operand) -> u32 {
-        self.timing.land.get(&o).copied().unwrap_or(0)
+        self.land[self.ids.of(o)].unwrap_or(0)
     }
 
     /// True while `v` still occupies a register in the placement (not yet fully read).
     fn is_live(&self, v: Operand) -> bool {
-        is_preload(v) || self.pending.get(&v).is_some_and(|&p| p > 0)
+        is_preload(v) || self.pending[self.ids.of(v)] > 0
     }
 
     /// Can `v` move to bank `to` without breaking a committed read, its landing write or
     /// the co-read rule?
     fn can_move(&self, v: Operand, to: u8) -> bool {
         let ti = to as usize;
-        if self.timing.bank.get(&v) == Some(&to)
+        let k = self.ids.of(v);
+        if self.bank[k] == Some(to)
             || self.excluded(v, to)
             || self.load[ti] >= self.machine.registers_per_bank
         {
             return false;
         }
-        if let Some(&r) = self.write_row.get(&v) {
+        if let Some(r) = self.write_row[k] {
             if self.table.writes[r][ti] >= self.machine.write_ports {
                 return false;
             }
         }
-        self.read_rows.get(&v).is_none_or(|rows| {
-            rows.iter()
-                .all(|&r| (self.table.reads[r][ti].len() as u32) < self.machine.read_ports)
-        })
+        self.read_rows[k]
+            .iter()
+            .all(|&r| (self.table.reads[r][ti].len() as u32) < self.machine.read_ports)
     }
 
     fn move_value(&mut self, v: Operand, to: u8) {
-        let Some(&from) = self.timing.bank.get(&v) else {
+        let k = self.ids.of(v);
+        let Some(from) = self.bank[k] else {
             return;
         };
         let (fi, ti) = (from as usize, to as usize);
-        if let Some(&r) = self.write_row.get(&v) {
+        if let Some(r) = self.write_row[k] {
             self.table.writes[r][fi] -= 1;
             self.table.writes[r][ti] += 1;
         }
-        for &r in self.read_rows.get(&v).map_or(&[][..], |x| &x[..]) {
+        for &r in &self.read_rows[k] {
             self.table.reads[r][fi].retain(|&o| o != v);
             self.table.reads[r][ti].push(v);
         }
@@ -291,7 +392,7 @@ impl<'a> Placer<'a> {
             self.load[fi] -= 1;
             self.load[ti] += 1;
         }
-        self.timing.bank.insert(v, to);
+        self.bank[k] = Some(to);
     }
 
     /// New reads per bank if the distinct values `vals` (those with a bank) are read in
@@ -299,7 +400,7 @@ impl<'a> Placer<'a> {
     fn extra_reads(&self, row: usize, vals: &[Operand]) -> Vec<u32> {
         let mut extra = vec![0u32; self.table.banks];
         for v in vals {
-            if let Some(&b) = self.timing.bank.get(v) {
+            if let Some(b) = self.bank_of(*v) {
                 if !self.table.reads[row][b as usize].contains(v) {
                     extra[b as usize] += 1;
                 }
@@ -337,9 +438,7 @@ impl<'a> Placer<'a> {
             // that still has a port free in this row.
             let mut best: Option<(u32, Operand, u8)> = None;
             for &v in vals {
-                if self.timing.bank.get(&v) != Some(&(b as u8))
-                    || self.table.reads[row][b].contains(&v)
-                {
+                if self.bank_of(v) != Some(b as u8) || self.table.reads[row][b].contains(&v) {
                     continue;
                 }
                 for to in 0..self.machine.register_banks as u8 {
@@ -363,7 +462,7 @@ impl<'a> Placer<'a> {
             }
         }
         let mut fresh = Vec::new();
-        for &v in vals.iter().filter(|v| !self.timing.bank.contains_key(v)) {
+        for &v in vals.iter().filter(|&&v| self.bank_of(v).is_none()) {
             let mut best: Option<(u32, u8)> = None;
             for b in 0..self.machine.register_banks as u8 {
                 let bi = b as usize;
@@ -391,12 +490,15 @@ impl<'a> Placer<'a> {
             self.assign(v, b, None);
         }
         for &v in vals {
-            let b = self.timing.bank[&v] as usize;
+            let k = self.ids.of(v);
+            // Every value read has had a bank since `reads_fit` (or `fresh`).
+            let b = self.bank[k].unwrap_or(0) as usize;
             if !self.table.reads[row][b].contains(&v) {
                 self.table.reads[row][b].push(v);
-                self.read_rows.entry(v).or_default().push(row);
+                self.read_rows[k].push(row);
             }
-            if let Some(p) = self.pending.get_mut(&v) {
+            let p = &mut self.pending[k];
+            if *p > 0 {
                 *p -= 1;
                 if *p == 0 && !is_preload(v) {
                     self.load[b] -= 1;
@@ -406,10 +508,11 @@ impl<'a> Placer<'a> {
     }
 
     fn assign(&mut self, v: Operand, b: u8, land: Option<u32>) {
-        self.timing.bank.insert(v, b);
+        let k = self.ids.of(v);
+        self.bank[k] = Some(b);
         self.load[b as usize] += 1;
-        if let Some(l) = land {
-            self.timing.land.insert(v, l);
+        if land.is_some() {
+            self.land[k] = land;
         }
     }
 
@@ -447,25 +550,23 @@ impl<'a> Placer<'a> {
             );
         }
         let degree = |v: &Operand| -> usize {
-            self.readers
-                .get(v)
-                .map_or(0, |l| l.iter().map(|x| x.len()).sum())
+            self.readers[self.ids.of(*v)]
+                .iter()
+                .map(|&k| self.lists[k as usize].len())
+                .sum()
         };
         vals.sort_by_key(|v| std::cmp::Reverse(degree(v)));
         let mut count = vec![0u32; self.table.banks];
         for &v in &vals {
-            let same_input = |o: &Operand, b: u8, bank: &BTreeMap<Operand, u8>| match (o, v) {
+            let same_input = |o: &Operand, b: u8| match (o, v) {
                 (Operand::Input { input, .. }, Operand::Input { input: vi, .. }) => {
-                    *input == vi && bank.get(o) == Some(&b)
+                    *input == vi && self.bank_of(*o) == Some(b)
                 }
                 _ => false,
             };
             let mut best: Option<(u32, u8)> = None;
             for b in 0..self.machine.register_banks as u8 {
-                let landing = vals
-                    .iter()
-                    .filter(|o| same_input(o, b, &self.timing.bank))
-                    .count() as u32;
+                let landing = vals.iter().filter(|o| same_input(o, b)).count() as u32;
                 if self.excluded(v, b)
                     || landing >= self.machine.write_ports
                     || count[b as usize] >= self.machine.registers_per_bank
@@ -485,14 +586,14 @@ impl<'a> Placer<'a> {
                 |k| k.1,
             );
             count[b as usize] += 1;
-            self.timing.bank.insert(v, b);
+            self.set_bank(v, Some(b));
         }
         for v in vals {
-            let b = self.timing.bank[&v];
             if is_preload(v) {
+                let b = self.bank_of(v).unwrap_or(0);
                 self.load[b as usize] += 1;
             } else {
-                self.timing.bank.remove(&v);
+                self.set_bank(v, None);
             }
         }
     }
@@ -517,11 +618,11 @@ impl<'a> Placer<'a> {
                     Ok(Some(b)) => {
                         chosen.push(b);
                         // Tentatively, so that the next component avoids it if co-read.
-                        self.timing.bank.insert(c, b);
+                        self.set_bank(c, Some(b));
                     }
                     other => {
-                        for c in &comps {
-                            self.timing.bank.remove(c);
+                        for &c in &comps {
+                            self.set_bank(c, None);
                         }
                         if other.is_err() {
                             self.clash = Some(c);
@@ -535,7 +636,8 @@ impl<'a> Placer<'a> {
             self.table.in_bus[row] += 1;
             for (&c, &b) in comps.iter().zip(&chosen) {
                 self.table.writes[wrow][b as usize] += 1;
-                self.write_row.insert(c, wrow);
+                let k = self.ids.of(c);
+                self.write_row[k] = Some(wrow);
                 self.assign(c, b, Some(t + 1));
             }
             self.timing.arrival[i as usize] = t;
@@ -581,11 +683,11 @@ impl<'a> Placer<'a> {
             let v = Operand::Node(i);
             // The result's bank must also avoid the constants picked for this op.
             for &(p, b) in &fresh {
-                self.timing.bank.insert(p, b);
+                self.set_bank(p, Some(b));
             }
             let bank = self.pick_bank(v, Some(wrow), &[]);
             for &(p, _) in &fresh {
-                self.timing.bank.remove(&p);
+                self.set_bank(p, None);
             }
             if bank.is_err() {
                 self.clash = Some(v);
@@ -593,7 +695,7 @@ impl<'a> Placer<'a> {
             if let Some(b) = bank? {
                 self.table.slots[row] += 1;
                 self.table.writes[wrow][b as usize] += 1;
-                self.write_row.insert(v, wrow);
+                self.write_row[i as usize] = Some(wrow);
                 self.commit_reads(row, &vals, &fresh);
                 self.assign(v, b, Some(t + lat));
                 self.timing.issue[i as usize] = t;
@@ -748,6 +850,14 @@ impl<'a> Placer<'a> {
 
     fn finish(&mut self) {
         let t = &mut self.timing;
+        for (k, &v) in self.ids.values.iter().enumerate() {
+            if let Some(b) = self.bank[k] {
+                t.bank.insert(v, b);
+            }
+            if let Some(l) = self.land[k] {
+                t.land.insert(v, l);
+            }
+        }
         let mut note = |o: Operand, c: u32| {
             if !is_preload(o) {
                 let e = t.last_read.entry(o).or_insert(c);
