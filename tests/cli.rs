@@ -1,23 +1,10 @@
 //! The command line from outside: the shapes SPEC section 4 fixes, exit statuses, errors.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn texshade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_texshade"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod binary;
+use binary::{stderr, stdout, texshade};
 
 const FIG2_INPUTS: &[&str] = &[
     "--texture",

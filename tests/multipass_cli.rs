@@ -2,15 +2,9 @@
 //! outside: the plan text, the rendered image, and errors as exit statuses.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
-fn texshade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_texshade"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs")
-}
+mod binary;
+use binary::texshade;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("texshade-mp-cli-{}", std::process::id()));

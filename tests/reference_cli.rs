@@ -1,14 +1,9 @@
 //! `texshade reference` and `texshade tradeoff` from outside: files, formats, exit statuses.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
-fn texshade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_texshade"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
+mod binary;
+use binary::texshade;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("texshade-{name}-{}", std::process::id()));

@@ -1,19 +1,8 @@
 //! `texshade compile` shows an automatic split into passes, and `texshade eval` of the
 //! split shader agrees between the naive interpreter and the VM (compiler/src/split.rs).
 
-use std::process::{Command, Output};
-
-fn texshade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_texshade"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+mod binary;
+use binary::{stdout, texshade};
 
 const SHADER: &str = "tests/shaders/stress-twice.tsh";
 
