@@ -494,15 +494,11 @@ mod tests {
         (mesh, cam, lights)
     }
 
-    fn gen(a: Vector, b: Vector) -> f32 {
-        let (mesh, cam, lights) = frame_case();
+    /// The coordinate set `components` generates at [`frame_case`]'s vertex under `cam`.
+    fn generated(cam: &Camera, components: [Component; 4]) -> Vec<f32> {
+        let (mesh, _, lights) = frame_case();
         let sets = [CoordSet {
-            source: CoordSource::TexGen([
-                Component::Dot(a, b),
-                Component::Constant(0.0),
-                Component::Constant(0.0),
-                Component::Constant(1.0),
-            ]),
+            source: CoordSource::TexGen(components),
             matrix: Mat4::IDENTITY,
         }];
         let layout = Layout {
@@ -514,14 +510,20 @@ mod tests {
             &VertexInputs {
                 mesh: &mesh,
                 model: Mat4::IDENTITY,
-                camera: &cam,
+                camera: cam,
                 lights: &lights,
                 coord_sets: &sets,
                 color: Vec4::ONE,
             },
             &layout,
         );
-        out.varyings[0]
+        out.varyings[0..4].to_vec()
+    }
+
+    fn gen(a: Vector, b: Vector) -> f32 {
+        let (_, cam, _) = frame_case();
+        let c = |v| Component::Constant(v);
+        generated(&cam, [Component::Dot(a, b), c(0.0), c(0.0), c(1.0)])[0]
     }
 
     #[test]
@@ -558,7 +560,6 @@ mod tests {
     /// world z the eye's -x, world y stays y.
     #[test]
     fn world_axes_follow_the_view() {
-        let (mesh, _, lights) = frame_case();
         let cam = Camera::perspective(
             Vec3::new(5.0, 0.0, 0.0),
             Vec3::ZERO,
@@ -569,32 +570,16 @@ mod tests {
             100.0,
         );
         let comp = |a: Vector| Component::Dot(a, Vector::ZV);
-        let sets = [CoordSet {
-            source: CoordSource::TexGen([
+        let out = generated(
+            &cam,
+            [
                 comp(Vector::XW),
                 comp(Vector::YW),
                 Component::Dot(Vector::ZW, Vector::XV),
                 Component::Constant(1.0),
-            ]),
-            matrix: Mat4::IDENTITY,
-        }];
-        let layout = Layout {
-            coords: vec![(0, 0)],
-            stride: 4,
-            ..Layout::default()
-        };
-        let out = run(
-            &VertexInputs {
-                mesh: &mesh,
-                model: Mat4::IDENTITY,
-                camera: &cam,
-                lights: &lights,
-                coord_sets: &sets,
-                color: Vec4::ONE,
-            },
-            &layout,
+            ],
         );
-        let v = &out.varyings[0..3];
+        let v = &out[0..3];
         assert!(
             (v[0] - 1.0).abs() < 1e-6 && v[1].abs() < 1e-6 && (v[2] + 1.0).abs() < 1e-6,
             "{v:?}"
