@@ -339,7 +339,7 @@ fn expr_compiles_inline() {
 
 #[test]
 fn expr_is_wired_to_the_infix_compiler() {
-    // Whatever expr.rs answers today, its text reaches it with a span inside the quotes.
+    // Whatever the infix compiler answers today, its text reaches it with a span inside the quotes.
     let src = "shader s\n  expr \"a(0) * E0\"\nend";
     match concise::parse(src) {
         Ok(p) => assert!(!p.stages[0].instrs.is_empty()),
