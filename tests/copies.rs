@@ -4,12 +4,10 @@
 
 mod support;
 
-use support::{constant_inputs, corpus, Rng};
+use support::{assert_vm_matches_naive, corpus, Rng};
 use texshade::compiler::machine::Machine;
 use texshade::compiler::sched::COPY;
 use texshade::compiler::{compile, CompileError};
-use texshade::vm::exec::Vm;
-use texshade::vm::run;
 
 /// Compile the corpus on `machine`, run every compiled shader on the VM against the
 /// interpreter; returns how many schedules contain copies.
@@ -37,22 +35,8 @@ fn check(machine: &Machine) -> usize {
         if copies > 0 || dups {
             with_copies += 1;
         }
-        let vm = Vm::new(&compiled.bytecode);
-        for _ in 0..16 {
-            let inp = constant_inputs(&program, &mut rng);
-            let want = run(&program, &inp).unwrap();
-            let mut out = [[0.0f32; 4]; 3];
-            vm.run(&inp, 0..3, &mut out);
-            for px in out {
-                assert_eq!(
-                    px.map(f32::to_bits),
-                    want.to_bits(),
-                    "{name} on {}: vm {px:?} naive {:?}",
-                    machine.name,
-                    want.0
-                );
-            }
-        }
+        let label = format!("{name} on {}", machine.name);
+        assert_vm_matches_naive(&label, &program, &compiled.bytecode, &mut rng, 16);
     }
     with_copies
 }

@@ -13,29 +13,16 @@ use std::path::Path;
 use std::time::Instant;
 
 use texshade_compiler::machine::Machine;
-use texshade_pipeline::brdf::material::{override_text, Override, TextureFormat};
+use texshade_pipeline::brdf::material::{Override, TextureFormat};
 use texshade_pipeline::reference::{self, ReferenceOptions};
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Rendered, Scene};
 
+#[path = "../pipeline/tests/ward_sphere/mod.rs"]
+mod ward_sphere;
+use ward_sphere::WardSphere;
+
 const SIZE: (u32, u32) = (256, 256);
 const FRAMES: usize = 5;
-
-const BRDF_SPHERE: &str = r#"
-size = [256, 256]
-[camera]
-eye = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov_y = 35.0
-[[lights]]
-position = [3.0, 3.0, 4.0]
-color = [1.0, 1.0, 1.0, 1.0]
-[materials.metal]
-brdf = { model = "ward", params = "alpha_x=0.35,alpha_y=0.6,rho_s=0.5,rho_d=0.2", terms = 3, resolution = 16 }
-[[objects]]
-mesh = "sphere"
-material = "metal"
-segments = 48
-"#;
 
 fn brdf(n: usize) -> Scene {
     let o = Override {
@@ -44,12 +31,12 @@ fn brdf(n: usize) -> Scene {
         format: Some(TextureFormat::EightBit),
         ..Override::default()
     };
-    Scene::parse(
-        &override_text(BRDF_SPHERE, &o).unwrap(),
-        Path::new("."),
-        "brdf",
-    )
-    .unwrap()
+    WardSphere {
+        resolution: 16,
+        impute: None,
+        ..WardSphere::new(256, 48)
+    }
+    .scene(&o, "brdf")
 }
 
 struct Row {

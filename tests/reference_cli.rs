@@ -5,6 +5,10 @@ use std::path::PathBuf;
 mod binary;
 use binary::texshade;
 
+#[path = "../pipeline/tests/ward_sphere/mod.rs"]
+mod ward_sphere;
+use ward_sphere::WardSphere;
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("texshade-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -12,33 +16,27 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-const SCENE: &str = r#"
-size = [16, 16]
-[camera]
-eye = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov_y = 35.0
-[[lights]]
-position = [3.0, 3.0, 4.0]
-color = [1.0, 1.0, 1.0, 1.0]
-[materials.metal]
-brdf = { model = "ward", params = "alpha_x=0.35,alpha_y=0.6", terms = 1, resolution = 8, impute = 0 }
-[materials.plain]
+/// A one-term Ward sphere in front of a plain quad that the reference cannot measure.
+const SCENE: WardSphere = WardSphere {
+    size: 16,
+    segments: 12,
+    params: "alpha_x=0.35,alpha_y=0.6",
+    terms: 1,
+    resolution: 8,
+    impute: Some(0),
+    extra: r#"[materials.plain]
 source = "shader plain\ncolor\nend"
-[[objects]]
-mesh = "sphere"
-material = "metal"
-segments = 12
 [[objects]]
 mesh = "quad"
 material = "plain"
 translate = [0.0, 0.0, -2.0]
 scale = [3.0, 3.0, 1.0]
-"#;
+"#,
+};
 
 fn scene_file(dir: &std::path::Path) -> String {
     let p = dir.join("scene.toml");
-    std::fs::write(&p, SCENE).unwrap();
+    std::fs::write(&p, SCENE.toml()).unwrap();
     p.display().to_string()
 }
 

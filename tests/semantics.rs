@@ -3,7 +3,9 @@
 
 use texshade::compiler::front::builder::{ProgramBuilder, ShaderBuilder};
 use texshade::vm::interp::run_stages;
-use texshade::vm::{run, ConstantInputs, Entry, FragmentInputs, ParamId, Program, TexId, Value};
+use texshade::vm::{
+    run, Cmp, ConstantInputs, Entry, FragmentInputs, Instr, Op, ParamId, Program, TexId, Value,
+};
 
 /// The inputs most tests use: textures a = (0.5, 0.25, -0.5, 1), b = (0.5, 0.5, 0.5, 0.5).
 fn inputs() -> ConstantInputs {
@@ -375,48 +377,20 @@ fn comparisons_are_black_or_white() {
         s.texture("a", 0).texture("b", 0);
     };
     // a = (0.5, 0.25, -0.5, 1) against 0.5
-    assert_eq!(
-        top(|s| {
+    for (cmp, want) in [
+        (Cmp::Lt, v(0.0, 1.0, 1.0, 0.0)),
+        (Cmp::Le, v(1.0, 1.0, 1.0, 0.0)),
+        (Cmp::Gt, v(0.0, 0.0, 0.0, 1.0)),
+        (Cmp::Ge, v(1.0, 0.0, 0.0, 1.0)),
+        (Cmp::Eq, v(1.0, 0.0, 0.0, 0.0)),
+        (Cmp::Ne, v(0.0, 1.0, 1.0, 1.0)),
+    ] {
+        let got = top(|s| {
             ab(s);
-            s.lt();
-        }),
-        v(0.0, 1.0, 1.0, 0.0)
-    );
-    assert_eq!(
-        top(|s| {
-            ab(s);
-            s.le();
-        }),
-        v(1.0, 1.0, 1.0, 0.0)
-    );
-    assert_eq!(
-        top(|s| {
-            ab(s);
-            s.gt();
-        }),
-        v(0.0, 0.0, 0.0, 1.0)
-    );
-    assert_eq!(
-        top(|s| {
-            ab(s);
-            s.ge();
-        }),
-        v(1.0, 0.0, 0.0, 1.0)
-    );
-    assert_eq!(
-        top(|s| {
-            ab(s);
-            s.eq();
-        }),
-        v(1.0, 0.0, 0.0, 0.0)
-    );
-    assert_eq!(
-        top(|s| {
-            ab(s);
-            s.ne();
-        }),
-        v(0.0, 1.0, 1.0, 1.0)
-    );
+            s.push(Instr::Op(Op::Cmp(cmp)));
+        });
+        assert_eq!(got, want, "{}", Op::Cmp(cmp).name());
+    }
     // The shift applies to comparisons too.
     assert_eq!(
         top(|s| {

@@ -3,11 +3,9 @@
 
 mod support;
 
-use support::{constant_inputs, corpus, Rng};
+use support::{assert_vm_matches_naive, corpus, Rng};
 use texshade::compiler::machine::Machine;
 use texshade::compiler::{compile, CompileError};
-use texshade::vm::exec::Vm;
-use texshade::vm::run;
 
 #[test]
 fn vm_matches_the_interpreter_on_the_corpus() {
@@ -19,21 +17,7 @@ fn vm_matches_the_interpreter_on_the_corpus() {
             Err(CompileError::Schedule { .. }) => continue,
             Err(e) => panic!("{name}: {e}"),
         };
-        let vm = Vm::new(&compiled.bytecode);
-        for _ in 0..32 {
-            let inputs = constant_inputs(&program, &mut rng);
-            let want = run(&program, &inputs).unwrap();
-            let mut out = [[0.0f32; 4]; 3];
-            vm.run(&inputs, 0..3, &mut out);
-            for px in out {
-                assert_eq!(
-                    px.map(f32::to_bits),
-                    want.to_bits(),
-                    "{name}: vm {px:?} naive {:?}",
-                    want.0
-                );
-            }
-        }
+        assert_vm_matches_naive(&name, &program, &compiled.bytecode, &mut rng, 32);
     }
 }
 

@@ -2,30 +2,16 @@
 
 use std::path::Path;
 
-use texshade_pipeline::brdf::material::{override_text, Override, TextureFormat};
+use texshade_pipeline::brdf::material::{Override, TextureFormat};
 use texshade_pipeline::reference::{self, ReferenceOptions};
 use texshade_pipeline::{render, EngineKind, RenderOptions, Scene};
 
-const SPHERE: &str = r#"
-size = [48, 48]
-[camera]
-eye = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov_y = 35.0
-[[lights]]
-position = [3.0, 3.0, 4.0]
-color = [1.0, 1.0, 1.0, 1.0]
-[materials.metal]
-brdf = { model = "ward", params = "alpha_x=0.35,alpha_y=0.6,rho_s=0.5,rho_d=0.2", terms = 3, resolution = 8, impute = 1 }
-[[objects]]
-mesh = "sphere"
-material = "metal"
-segments = 24
-"#;
+mod ward_sphere;
+use ward_sphere::WardSphere;
 
-fn scene(text: &str, o: &Override) -> Scene {
-    let text = override_text(text, o).unwrap();
-    Scene::parse(&text, Path::new("."), "test").unwrap()
+/// The sphere the fit and image errors are measured on (48 x 48, 24 segments).
+fn sphere(o: &Override) -> Scene {
+    WardSphere::new(48, 24).scene(o, "test")
 }
 
 fn image_error(s: &Scene, engine: EngineKind) -> reference::Metrics {
@@ -47,15 +33,12 @@ fn fit_error_and_image_error_fall_together_as_terms_grow() {
     let mut rows = Vec::new();
     let r = 12;
     for n in [1, 3, 5] {
-        let s = scene(
-            SPHERE,
-            &Override {
-                terms: Some(n),
-                use_terms: None,
-                resolution: Some(r),
-                format: Some(TextureFormat::Float),
-            },
-        );
+        let s = sphere(&Override {
+            terms: Some(n),
+            use_terms: None,
+            resolution: Some(r),
+            format: Some(TextureFormat::Float),
+        });
         let fit = s.materials[0].brdf_fits[0].relative;
         let m = image_error(&s, EngineKind::Naive);
         assert!(m.pixels > 500, "{m:?}");

@@ -4,30 +4,16 @@
 
 use std::path::Path;
 
-use texshade_pipeline::brdf::material::{override_text, Override, TextureFormat};
+use texshade_pipeline::brdf::material::{Override, TextureFormat};
 use texshade_pipeline::{engines, render, EngineKind, RenderOptions, Rendered, Scene};
+
+mod ward_sphere;
+use ward_sphere::WardSphere;
 
 fn fig2() -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes/peer-fig2.toml");
     Scene::load(&path).unwrap()
 }
-
-const BRDF_SPHERE: &str = r#"
-size = [32, 32]
-[camera]
-eye = [0.0, 0.0, 4.0]
-target = [0.0, 0.0, 0.0]
-fov_y = 35.0
-[[lights]]
-position = [3.0, 3.0, 4.0]
-color = [1.0, 1.0, 1.0, 1.0]
-[materials.metal]
-brdf = { model = "ward", params = "alpha_x=0.35,alpha_y=0.6,rho_s=0.5,rho_d=0.2", terms = 3, resolution = 8, impute = 1 }
-[[objects]]
-mesh = "sphere"
-material = "metal"
-segments = 16
-"#;
 
 fn brdf_sphere(format: TextureFormat) -> Scene {
     let o = Override {
@@ -36,8 +22,7 @@ fn brdf_sphere(format: TextureFormat) -> Scene {
         format: Some(format),
         ..Override::default()
     };
-    let text = override_text(BRDF_SPHERE, &o).unwrap();
-    Scene::parse(&text, Path::new("."), "brdf").unwrap()
+    WardSphere::new(32, 16).scene(&o, "brdf")
 }
 
 fn draw(scene: &Scene, size: Option<(u32, u32)>, engine: EngineKind) -> Rendered {

@@ -411,3 +411,30 @@ pub fn constant_inputs(program: &Program, rng: &mut Rng) -> texshade::vm::Consta
         params: (0..program.params.len()).map(|_| rng.vec4()).collect(),
     }
 }
+
+/// The compiled `bytecode` on the batched VM (three lanes) against the naive interpreter
+/// on `program`, bit for bit, over `runs` draws of constant inputs from `rng`; `label`
+/// names the shader in a failure.
+pub fn assert_vm_matches_naive(
+    label: &str,
+    program: &Program,
+    bytecode: &texshade::vm::bytecode::Bytecode,
+    rng: &mut Rng,
+    runs: usize,
+) {
+    let vm = texshade::vm::exec::Vm::new(bytecode);
+    for _ in 0..runs {
+        let inputs = constant_inputs(program, rng);
+        let want = texshade::vm::run(program, &inputs).unwrap();
+        let mut out = [[0.0f32; 4]; 3];
+        vm.run(&inputs, 0..3, &mut out);
+        for px in out {
+            assert_eq!(
+                px.map(f32::to_bits),
+                want.to_bits(),
+                "{label}: vm {px:?} naive {:?}",
+                want.0
+            );
+        }
+    }
+}
