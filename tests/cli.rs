@@ -134,6 +134,25 @@ fn check_summarises_the_program() {
     assert!(out.contains("stage env (output)"), "{out}");
 }
 
+/// A constant outside [-1, 1] is valid (it clamps when pushed) but warned about on standard
+/// error, in the errors' form; the exit status and standard output are unchanged.
+#[test]
+fn check_and_compile_warn_of_a_clamped_constant() {
+    let file = "compiler/tests/diagnostics/warnings/constant_out_of_range.tsh";
+    let golden =
+        std::fs::read_to_string("compiler/tests/diagnostics/warnings/constant_out_of_range.stderr")
+            .unwrap();
+    let golden = golden.replace("constant_out_of_range.tsh", file);
+    for args in [vec!["check", file], vec!["compile", file, "--emit", "json"]] {
+        let o = texshade(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o), golden, "{args:?}");
+        assert!(!stdout(&o).contains("clamps"), "{args:?}");
+    }
+    let o = texshade(&["check", "tests/shaders/fig2.tsh"]);
+    assert_eq!(stderr(&o), "", "no warning without a clamped constant");
+}
+
 #[test]
 fn compile_json_has_the_spec_fields() {
     let o = texshade(&["compile", "tests/shaders/fig2.tsh", "--emit", "json"]);

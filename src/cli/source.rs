@@ -41,9 +41,21 @@ impl Source {
         Ok(Source { name, text })
     }
 
-    /// Parse and check; on failure the diagnostics rendered against the source.
+    /// Parse and check; on failure the diagnostics rendered against the source. The
+    /// warnings of a valid program go to standard error in the same form, and change
+    /// nothing else (the exit status stays 0).
     pub fn program(&self, limits: &Limits) -> Result<(Program, ProgramInfo), Failure> {
-        front::parse(&self.text, limits).map_err(|diags| {
+        let checked = front::parse(&self.text, limits);
+        if let Ok((_, info)) = &checked {
+            let warnings = front::warnings(info);
+            if !warnings.is_empty() {
+                eprint!(
+                    "{}",
+                    front::render_warnings(&warnings, &self.name, &self.text)
+                );
+            }
+        }
+        checked.map_err(|diags| {
             let mut out = front::render(&diags, &self.name, &self.text);
             let n = diags.len();
             out.push_str(&format!(

@@ -10,6 +10,7 @@ use std::fmt;
 
 use crate::ops::Op;
 use crate::program::{Instr, Item, Program, Span, StageId, TexId, TextureKind};
+use crate::warning::{warnings, CheckWarning};
 
 /// Limits the checks enforce; the stack depth comes from the machine description.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -169,6 +170,9 @@ pub struct StageInfo {
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct ProgramInfo {
     pub stages: Vec<StageInfo>,
+    /// What the program does that is valid but probably unintended, in source order
+    /// ([`crate::warning`]); the program means the same with or without them.
+    pub warnings: Vec<CheckWarning>,
 }
 
 impl ProgramInfo {
@@ -179,11 +183,13 @@ impl ProgramInfo {
     }
 }
 
-/// Check `program` against `limits`; all errors found, in source order.
+/// Check `program` against `limits`; all errors found, in source order. A program that
+/// passes comes with its warnings in [`ProgramInfo::warnings`].
 pub fn check(program: &Program, limits: &Limits) -> Result<ProgramInfo, Vec<CheckError>> {
     let mut errors = Vec::new();
     let mut info = ProgramInfo {
         stages: vec![StageInfo::default(); program.stages.len()],
+        warnings: Vec::new(),
     };
     if program.stages.is_empty() {
         errors.push(CheckError {
@@ -256,6 +262,7 @@ pub fn check(program: &Program, limits: &Limits) -> Result<ProgramInfo, Vec<Chec
         }
     }
     if errors.is_empty() {
+        info.warnings = warnings(program);
         Ok(info)
     } else {
         Err(errors)

@@ -9,6 +9,8 @@
 //!   Every engine and every constant folder calls these functions and nothing else.
 //! * [`program`]: the typed stack program: stages, `texgen` links, interned names.
 //! * [`check`]: static checks (stack discipline, depth values, `texgen` order), collected.
+//! * [`warning`]: what a valid program does that is probably unintended (a constant
+//!   outside [-1, 1]), reported by [`check`](check::check) beside the program.
 //! * [`interp`]: the naive stack interpreter, the oracle and the baseline.
 //!
 //! # Invariants
@@ -24,6 +26,7 @@ pub mod interp;
 pub mod ops;
 pub mod program;
 pub mod value;
+pub mod warning;
 
 pub use check::{check, CheckError, CheckErrorKind, Input, Limits, ProgramInfo};
 pub use interp::{run, ConstantInputs, FragmentInputs, RunError};
@@ -32,3 +35,4 @@ pub use program::{
     Instr, Item, ParamId, Program, Span, Stage, StageId, TexGen, TexId, TextureKind,
 };
 pub use value::{clamp, Entry, Shift, Value};
+pub use warning::{CheckWarning, CheckWarningKind};

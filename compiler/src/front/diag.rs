@@ -1,12 +1,16 @@
-//! Diagnostics shared by every front end: an error is a span, a one-line reason and a
-//! short label, rendered against the source with codespan-reporting.
+//! Diagnostics shared by every front end: an error (or a warning) is a span, a one-line
+//! reason and a short label, rendered against the source with codespan-reporting.
+//!
+//! Warnings come from [`texshade_vm::check`] beside a valid program
+//! ([`texshade_vm::ProgramInfo::warnings`]) and render the same way as errors, under
+//! `warning:`; they never make a program invalid.
 
-use codespan_reporting::diagnostic::{Diagnostic as CsDiagnostic, Label};
+use codespan_reporting::diagnostic::{Diagnostic as CsDiagnostic, Label, Severity};
 use codespan_reporting::files::SimpleFile;
 use codespan_reporting::term;
-use texshade_vm::{CheckError, Span};
+use texshade_vm::{CheckError, CheckWarning, Span};
 
-/// One error found in a shader source.
+/// One error (or warning) found in a shader source.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Diagnostic {
     pub span: Span,
@@ -51,6 +55,12 @@ impl From<&CheckError> for Diagnostic {
     }
 }
 
+impl From<&CheckWarning> for Diagnostic {
+    fn from(w: &CheckWarning) -> Diagnostic {
+        Diagnostic::new(w.span, w.kind.to_string(), w.kind.label())
+    }
+}
+
 /// 1-based line and column of byte offset `offset` in `src` (columns count chars).
 pub fn line_col(src: &str, offset: usize) -> (usize, usize) {
     let offset = offset.min(src.len());
@@ -71,12 +81,29 @@ fn floor_char_boundary(s: &str, mut i: usize) -> usize {
 ///
 /// ```text
 /// error: unknown instruction `modulat`
-///   ┌─ fig2.ts:4:3
-///   │
-/// 4 │   modulat
-///   │   ^^^^^^^ not an instruction
+///   --> fig2.tsh:4:3
+///   |
+/// 4 |   modulat
+///   |   ^^^^^^^ not an instruction
 /// ```
 pub fn render(diags: &[Diagnostic], file_name: &str, src: &str) -> String {
+    render_as(Severity::Error, diags, file_name, src)
+}
+
+/// Render warnings as [`render`] renders errors, under `warning:`:
+///
+/// ```text
+/// warning: constant 1.5 is outside [-1, 1] and clamps to 1
+///   --> bump.tsh:9:3
+///   |
+/// 9 |   constant1 1.5
+///   |   ^^^^^^^^^^^^^ clamped when pushed
+/// ```
+pub fn render_warnings(warnings: &[Diagnostic], file_name: &str, src: &str) -> String {
+    render_as(Severity::Warning, warnings, file_name, src)
+}
+
+fn render_as(severity: Severity, diags: &[Diagnostic], file_name: &str, src: &str) -> String {
     let file = SimpleFile::new(file_name, src);
     let mut out = String::new();
     let config = term::Config {
@@ -86,7 +113,7 @@ pub fn render(diags: &[Diagnostic], file_name: &str, src: &str) -> String {
     for d in diags {
         let start = floor_char_boundary(src, (d.span.start as usize).min(src.len()));
         let end = floor_char_boundary(src, (d.span.end as usize).clamp(start, src.len()));
-        let diag = CsDiagnostic::error()
+        let diag = CsDiagnostic::new(severity)
             .with_message(&d.message)
             .with_labels(vec![Label::primary((), start..end).with_message(&d.label)]);
         // The span is clamped to the source above, so the only failure left would be

@@ -6,7 +6,9 @@
 //! * [`builder`]: a Rust API mirroring the paper's calls; subroutines are Rust functions.
 //!
 //! [`parse`] picks the form by looking at the text and runs the static checks of
-//! [`texshade_vm::check`], so a program it returns may be run by any engine.
+//! [`texshade_vm::check`], so a program it returns may be run by any engine; the
+//! program's warnings (valid, probably unintended: a constant outside [-1, 1]) come in
+//! its [`ProgramInfo::warnings`], for [`render_warnings`] or [`warnings`].
 
 pub mod builder;
 pub mod concise;
@@ -14,7 +16,7 @@ pub mod diag;
 pub mod expr;
 pub mod paper;
 
-pub use diag::{line_col, render, Diagnostic};
+pub use diag::{line_col, render, render_warnings, Diagnostic};
 
 use texshade_vm::{check, Limits, Program, ProgramInfo};
 
@@ -41,6 +43,11 @@ pub fn parse_unchecked(src: &str) -> Result<Program, Vec<Diagnostic>> {
         Form::Concise => concise::parse(src),
         Form::Paper => paper::parse(src),
     }
+}
+
+/// The warnings of a checked program as diagnostics, in source order.
+pub fn warnings(info: &ProgramInfo) -> Vec<Diagnostic> {
+    info.warnings.iter().map(Diagnostic::from).collect()
 }
 
 /// Parse `src` and run the static checks under `limits`.
