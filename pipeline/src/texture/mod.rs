@@ -17,16 +17,11 @@
 //! the llvmpipe peer script loads it). Coordinates are `(s / q, t / q)` of the coordinate
 //! set when `q` is finite and non-zero, `(s, t)` otherwise.
 //!
-//! `unsigned` textures made from RGBA8 bytes also keep the bytes of level 0
-//! ([`Texture::packed`]): the power-of-two repeat bilinear path with AVX2 and FMA gathers
-//! one `u32` per texel instead of four f32 channels (4 gathers per 8 lanes instead of 16)
-//! and rebuilds each channel's `c / 255` exactly (an FMA-corrected reciprocal product,
-//! checked for all 256 bytes), so the samples are bit for bit the f32 path's. Measured on
-//! fig2 at 2048x2048 (`texshade bench examples/scenes/peer-fig2.toml --size 2048x2048
-//! --frames 10 --json`, before/after binaries alternated, machine under load 5 on 2 cores):
-//! seven before/after pairs, Mfrag/s: 4.8/7.0, 9.1/7.7, 9.5/9.9, 14.5/15.4, 15.1/10.8,
-//! 9.5/10.1, 9.3/10.0: after faster in 5 of 7, about +6 % in the steady pairs; the load
-//! swamps a firmer number (llvmpipe in the same rounds: 17.2-23.8).
+//! `unsigned` textures made from RGBA8 bytes also keep the bytes of level 0, padded by a
+//! column and a row ([`Texture::packed`], [`packed`]), which the SIMD bilinear paths read
+//! instead of the f32 texels, rebuilding each `c / 255` exactly: power-of-two repeat
+//! lookups of a batch go through [`lanes`] (two passes, AVX2) or [`avx512`] (one fused
+//! pass), bit for bit the values of [`Texture::sample`].
 //!
 //! Trilinear filtering takes its level of detail from the rasteriser: the analytic
 //! screen-space derivatives of the interpolated coordinate set at the fragment (see
@@ -40,6 +35,14 @@ use std::path::Path;
 use glam::Vec4;
 
 use crate::envmap::{self, Shape};
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+mod lanes;
+pub mod packed;
+
+use lanes::LanePath;
+pub use packed::PackedRgba8;
 
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
@@ -312,12 +315,13 @@ pub struct Texture {
     pub levels: Vec<Level>,
     /// Flat, or an environment map sampled by direction ([`crate::envmap`]).
     pub shape: Shape,
-    /// Level 0's RGBA8 bytes, one little-endian `u32` per texel (red in the low byte), kept
-    /// for [`Format::Unsigned`] textures made by [`Texture::from_rgba8`] only. Invariant:
-    /// `levels[0].texels[k][c]` is `byte c of packed[k] / 255` (f32 division); the
-    /// bilinear AVX2 path gathers these instead of the f32 texels (see [`blend_lanes_simd`]).
-    /// `None` for every other texture, and whoever edits `levels[0]` must reset it.
-    pub packed: Option<Vec<u32>>,
+    /// Level 0's RGBA8 bytes, padded by one column and one row for `wrap`
+    /// ([`PackedRgba8`] states the layout), kept for [`Format::Unsigned`] textures made by
+    /// [`Texture::from_rgba8`] only. Invariant: `levels[0].texels[j * w + i][c]` is
+    /// `byte c of packed.texels[j * pitch + i] / 255` (f32 division); the SIMD bilinear
+    /// paths gather these instead of the f32 texels. `None` for every other texture, and
+    /// whoever edits `levels[0]` must reset it (a changed `wrap` or size is detected).
+    pub packed: Option<PackedRgba8>,
 }
 
 impl Texture {
@@ -377,11 +381,7 @@ impl Texture {
             .collect();
         let mut tex = Texture::new(width, height, texels, format, filter, wrap)?;
         if format == Format::Unsigned {
-            let packed = bytes
-                .chunks_exact(4)
-                .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]]))
-                .collect();
-            tex.packed = Some(packed);
+            tex.packed = Some(PackedRgba8::new(width, height, bytes, wrap));
         }
         Ok(tex)
     }
@@ -478,55 +478,10 @@ impl Texture {
         out: &mut [[f32; N]; 4],
     ) {
         let n = n.min(N);
-        let base = &self.levels[0];
         let bilinear = self.filter == Filter::Bilinear
             || (self.filter == Filter::Trilinear && self.levels.len() == 1);
         if bilinear && !matches!(self.format, Format::Depth) && self.shape == Shape::Flat {
-            let g = Grid::new(base, self.wrap);
-            let [s, t, _, q] = coords;
-            let texels = &base.texels[..];
-            let put = |out: &mut [[f32; N]; 4], i: usize, x: [f32; 4]| {
-                for (o, v) in out.iter_mut().zip(x) {
-                    o[i] = v;
-                }
-            };
-            match g.mask {
-                Some(mask) => {
-                    // Pass 1, branch-free over the lanes (so it vectorises): projection,
-                    // texel-space position, floor and fractions.
-                    let mut ij = [[0i32; N]; 2];
-                    let mut a = [[0.0f32; N]; 2];
-                    let fractional = positions_simd(s, t, q, (g.wf, g.hf), n, &mut ij, &mut a);
-                    if fractional {
-                        // Pass 2: wrap, fetch and blend one lane at a time.
-                        let (mx, my) = (mask.0 as i32, mask.1 as i32);
-                        let w = g.w as usize;
-                        let packed = self.packed.as_deref();
-                        let done = blend_lanes_simd(texels, packed, g, (mx, my), &ij, &a, n, out);
-                        for i in done..n {
-                            let (xi, yi) = (ij[0][i], ij[1][i]);
-                            let idx = [
-                                (xi & mx) as usize,
-                                (xi.wrapping_add(1) & mx) as usize,
-                                (yi & my) as usize,
-                                (yi.wrapping_add(1) & my) as usize,
-                            ];
-                            put(out, i, Grid::blend(texels, w, idx, a[0][i], a[1][i]));
-                        }
-                    } else {
-                        for i in 0..n {
-                            let (u, v) = project([s[i], t[i], 0.0, q[i]]);
-                            put(out, i, g.bilinear_masked(texels, u, v, mask));
-                        }
-                    }
-                }
-                None => {
-                    for i in 0..n {
-                        let (u, v) = project([s[i], t[i], 0.0, q[i]]);
-                        put(out, i, g.bilinear(texels, u, v));
-                    }
-                }
-            }
+            self.bilinear_lanes(LanePath::best(), coords, n, out);
         } else {
             for i in 0..n {
                 let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
@@ -535,6 +490,32 @@ impl Texture {
                 for k in 0..4 {
                     out[k][i] = x[k];
                 }
+            }
+        }
+    }
+
+    /// The bilinear part of [`Texture::sample_lanes`] (a flat, filtered texture at level
+    /// 0), on the implementation `path`.
+    fn bilinear_lanes<const N: usize>(
+        &self,
+        path: LanePath,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        out: &mut [[f32; N]; 4],
+    ) {
+        let base = &self.levels[0];
+        let g = Grid::new(base, self.wrap);
+        let texels = &base.texels[..];
+        if let Some(mask) = g.mask {
+            let packed = self.packed.as_ref();
+            return lanes::bilinear_pow2(path, texels, packed, g, mask, coords, n, out);
+        }
+        let [s, t, _, q] = coords;
+        for i in 0..n.min(N) {
+            let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+            let x = g.bilinear(texels, u, v);
+            for (o, v) in out.iter_mut().zip(x) {
+                o[i] = v;
             }
         }
     }
@@ -582,307 +563,6 @@ fn project(c: [f32; 4]) -> (f32, f32) {
     };
     let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
     (fin(u), fin(v))
-}
-
-/// [`project`] of `(s, t, _, q)` written with selects instead of branches.
-#[inline(always)]
-fn project_lane(s: f32, t: f32, q: f32) -> (f32, f32) {
-    let divide = q.is_finite() & (q != 0.0) & (q != 1.0);
-    let (qs, qt) = (s / q, t / q);
-    let u = if divide { qs } else { s };
-    let v = if divide { qt } else { t };
-    let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
-    (fin(u), fin(v))
-}
-
-/// Pass 1 of the power-of-two repeat bilinear lookup for lanes `0..n`: texel-space
-/// position `(u W - 0.5, v H - 0.5)` of [`project_lane`]'s `(u, v)`, its floor (`ij`) and
-/// fractions (`a`). Returns whether every position was below [`SMALL`] (so the floors are
-/// exact). Compiled for AVX2 where the CPU has it (8 lanes instead of SSE2's 4), and
-/// without the two divisions when no lane's `q` asks for one (texture coordinates from
-/// `uv` have q = 1): the same values either way, since [`project_lane`] then selects
-/// `(s, t)` for every lane.
-#[inline]
-fn positions_simd<const N: usize>(
-    s: &[f32; N],
-    t: &[f32; N],
-    q: &[f32; N],
-    size: (f32, f32),
-    n: usize,
-    ij: &mut [[i32; N]; 2],
-    a: &mut [[f32; N]; 2],
-) -> bool {
-    let n = n.min(N);
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 is present (checked just above).
-        return unsafe { positions_avx2(s, t, q, size, n, ij, a) };
-    }
-    positions(s, t, q, size, n, ij, a)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn positions_avx2<const N: usize>(
-    s: &[f32; N],
-    t: &[f32; N],
-    q: &[f32; N],
-    size: (f32, f32),
-    n: usize,
-    ij: &mut [[i32; N]; 2],
-    a: &mut [[f32; N]; 2],
-) -> bool {
-    positions(s, t, q, size, n, ij, a)
-}
-
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn positions<const N: usize>(
-    s: &[f32; N],
-    t: &[f32; N],
-    q: &[f32; N],
-    (wf, hf): (f32, f32),
-    n: usize,
-    ij: &mut [[i32; N]; 2],
-    a: &mut [[f32; N]; 2],
-) -> bool {
-    // A count rather than `any`, so the scan vectorises (no early exit).
-    let dividing = q[..n]
-        .iter()
-        .map(|&q| u32::from(q.is_finite() & (q != 0.0) & (q != 1.0)))
-        .sum::<u32>();
-    if dividing > 0 {
-        positions_in(s, t, q, (wf, hf), n, true, ij, a)
-    } else {
-        positions_in(s, t, q, (wf, hf), n, false, ij, a)
-    }
-}
-
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn positions_in<const N: usize>(
-    s: &[f32; N],
-    t: &[f32; N],
-    q: &[f32; N],
-    (wf, hf): (f32, f32),
-    n: usize,
-    divide: bool,
-    ij: &mut [[i32; N]; 2],
-    a: &mut [[f32; N]; 2],
-) -> bool {
-    let mut fractional = true;
-    let [ix, iy] = ij;
-    let [ax, ay] = a;
-    let lanes = s[..n]
-        .iter()
-        .zip(&t[..n])
-        .zip(&q[..n])
-        .zip(ix[..n].iter_mut().zip(&mut iy[..n]))
-        .zip(ax[..n].iter_mut().zip(&mut ay[..n]));
-    for ((((&s, &t), &q), (xi, yi)), (fxo, fyo)) in lanes {
-        let (u, v) = if divide {
-            project_lane(s, t, q)
-        } else {
-            let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
-            (fin(s), fin(t))
-        };
-        let x = u * wf - 0.5;
-        let y = v * hf - 0.5;
-        fractional &= (x.abs() < SMALL) & (y.abs() < SMALL);
-        let (fx, i) = floor_small(x);
-        let (fy, j) = floor_small(y);
-        *xi = i;
-        *yi = j;
-        *fxo = x - fx;
-        *fyo = y - fy;
-    }
-    fractional
-}
-
-/// Pass 2 of the power-of-two repeat bilinear lookup, eight lanes at a time with AVX2
-/// where the CPU has it: wrap by mask, gather the four texels channel by channel, and
-/// blend in exactly [`Grid::blend`]'s order (separate multiplies and adds, no FMA), so
-/// every value is bit for bit the scalar one. Returns how many lanes it did (a multiple
-/// of 8; 0 without AVX2); the caller does the rest.
-///
-/// Tried and dropped: loading each lane's four texels whole (16-byte loads, blending
-/// `[t00 | t01]` and `[t10 | t11]` in one 8-wide multiply-add, then a 4x4 transpose): the
-/// per-lane index extraction costs more than the gathers save (fig2 at 2048x2048,
-/// `perf record -e cpu-clock` of `texshade bench`: 40 % of the samples against 32 %).
-#[inline]
-#[allow(clippy::too_many_arguments)]
-fn blend_lanes_simd<const N: usize>(
-    texels: &[[f32; 4]],
-    packed: Option<&[u32]>,
-    g: Grid,
-    mask: (i32, i32),
-    ij: &[[i32; N]; 2],
-    a: &[[f32; N]; 2],
-    n: usize,
-    out: &mut [[f32; N]; 4],
-) -> usize {
-    #[cfg(target_arch = "x86_64")]
-    {
-        let (w, h) = (g.w as usize, g.h as usize);
-        // The masks keep every index below w * h; the gathers rely on it.
-        let sized = texels.len() >= w * h
-            && mask.0 as usize + 1 == w
-            && mask.1 as usize + 1 == h
-            && texels.len() < (i32::MAX as usize) / 4;
-        if sized && std::arch::is_x86_feature_detected!("avx2") {
-            if let Some(packed) = packed.filter(|p| p.len() >= w * h) {
-                if std::arch::is_x86_feature_detected!("fma") {
-                    // SAFETY: AVX2 and FMA are present (checked above), and every gathered
-                    // index is `(j & my) * w + (i & mx) < w * h <= packed.len()` texels.
-                    return unsafe { blend_lanes_u8_avx2(packed, w, mask, ij, a, n.min(N), out) };
-                }
-            }
-            // SAFETY: AVX2 is present (checked above), and every gathered index is
-            // `(j & my) * w + (i & mx) < w * h <= texels.len()` texels (checked above).
-            return unsafe { blend_lanes_avx2(texels, w, mask, ij, a, n.min(N), out) };
-        }
-    }
-    let _ = (texels, packed, g, mask, ij, a, n, out);
-    0
-}
-
-/// `c / 255` (f32 division, correctly rounded) of eight byte values `c` held as floats,
-/// without a division: the product with the rounded reciprocal is within an ulp, and one
-/// FMA residual step (`r = c - q 255` is exact, `q + r k` rounds once) corrects it. Exact
-/// for all 256 bytes: `unorm_fma_matches_division` checks every one, through this function.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-unsafe fn unorm_avx2(c: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
-    use std::arch::x86_64::*;
-    let k = _mm256_set1_ps(1.0 / 255.0);
-    let q = _mm256_mul_ps(c, k);
-    let r = _mm256_fnmadd_ps(q, _mm256_set1_ps(255.0), c);
-    _mm256_fmadd_ps(r, k, q)
-}
-
-/// [`blend_lanes_avx2`] reading the RGBA8 bytes ([`Texture::packed`]): one 32-bit gather
-/// per texel for all four channels instead of four, the channels unpacked and converted
-/// to exactly the stored f32 `c / 255` ([`unorm_avx2`]), then the same blend, in the same
-/// order, so every output is bit for bit the f32 path's.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn blend_lanes_u8_avx2<const N: usize>(
-    packed: &[u32],
-    w: usize,
-    mask: (i32, i32),
-    ij: &[[i32; N]; 2],
-    a: &[[f32; N]; 2],
-    n: usize,
-    out: &mut [[f32; N]; 4],
-) -> usize {
-    use std::arch::x86_64::*;
-    let base = packed.as_ptr() as *const i32;
-    let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
-    let one_i = _mm256_set1_epi32(1);
-    let one = _mm256_set1_ps(1.0);
-    let wv = _mm256_set1_epi32(w as i32);
-    let byte = _mm256_set1_epi32(0xff);
-    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
-    let mut i = 0;
-    while i + 8 <= n {
-        let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
-        let yi = _mm256_loadu_si256(ij[1].as_ptr().add(i) as *const __m256i);
-        let ax = _mm256_loadu_ps(a[0].as_ptr().add(i));
-        let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
-        let bx = _mm256_sub_ps(one, ax);
-        let by = _mm256_sub_ps(one, ay);
-        let c0 = _mm256_and_si256(xi, mx);
-        let c1 = _mm256_and_si256(_mm256_add_epi32(xi, one_i), mx);
-        let r0 = _mm256_mullo_epi32(_mm256_and_si256(yi, my), wv);
-        let r1 = _mm256_mullo_epi32(_mm256_and_si256(_mm256_add_epi32(yi, one_i), my), wv);
-        let p00 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r0, c0));
-        let p10 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r0, c1));
-        let p01 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r1, c0));
-        let p11 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(r1, c1));
-        let channel = |p: __m256i, shift: __m128i| {
-            let c = _mm256_and_si256(_mm256_srl_epi32(p, shift), byte);
-            unorm_avx2(_mm256_cvtepi32_ps(c))
-        };
-        for (c, &dst) in outs.iter().enumerate() {
-            let shift = _mm_cvtsi32_si128(8 * c as i32);
-            let (t00, t10) = (channel(p00, shift), channel(p10, shift));
-            let (t01, t11) = (channel(p01, shift), channel(p11, shift));
-            let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
-            let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
-            let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
-            _mm256_storeu_ps(dst.add(i), v);
-        }
-        i += 8;
-    }
-    i
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn blend_lanes_avx2<const N: usize>(
-    texels: &[[f32; 4]],
-    w: usize,
-    mask: (i32, i32),
-    ij: &[[i32; N]; 2],
-    a: &[[f32; N]; 2],
-    n: usize,
-    out: &mut [[f32; N]; 4],
-) -> usize {
-    use std::arch::x86_64::*;
-    let base = texels.as_ptr() as *const f32;
-    let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
-    let one_i = _mm256_set1_epi32(1);
-    let one = _mm256_set1_ps(1.0);
-    let w4 = _mm256_set1_epi32(w as i32 * 4);
-    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
-    let mut i = 0;
-    while i + 8 <= n {
-        let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
-        let yi = _mm256_loadu_si256(ij[1].as_ptr().add(i) as *const __m256i);
-        let ax = _mm256_loadu_ps(a[0].as_ptr().add(i));
-        let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
-        let bx = _mm256_sub_ps(one, ax);
-        let by = _mm256_sub_ps(one, ay);
-        // Float offsets (4 per texel) of the columns and rows.
-        let c0 = _mm256_slli_epi32(_mm256_and_si256(xi, mx), 2);
-        let c1 = _mm256_slli_epi32(_mm256_and_si256(_mm256_add_epi32(xi, one_i), mx), 2);
-        let r0 = _mm256_mullo_epi32(_mm256_and_si256(yi, my), w4);
-        let r1 = _mm256_mullo_epi32(_mm256_and_si256(_mm256_add_epi32(yi, one_i), my), w4);
-        let (k00, k10) = (_mm256_add_epi32(r0, c0), _mm256_add_epi32(r0, c1));
-        let (k01, k11) = (_mm256_add_epi32(r1, c0), _mm256_add_epi32(r1, c1));
-        for (c, &dst) in outs.iter().enumerate() {
-            let p = base.add(c);
-            let t00 = _mm256_i32gather_ps::<4>(p, k00);
-            let t10 = _mm256_i32gather_ps::<4>(p, k10);
-            let t01 = _mm256_i32gather_ps::<4>(p, k01);
-            let t11 = _mm256_i32gather_ps::<4>(p, k11);
-            let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
-            let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
-            let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
-            _mm256_storeu_ps(dst.add(i), v);
-        }
-        i += 8;
-    }
-    i
-}
-
-/// 1.5 * 2^23: adding it to |x| < 2^22 rounds x to an integer held in the low mantissa bits.
-const MAGIC: f32 = 12_582_912.0;
-/// Below this magnitude [`floor_small`] is exact.
-const SMALL: f32 = 4_194_304.0;
-
-/// `(floor(x), floor(x) as i32)` for |x| < 2^22 (other values give garbage, which the
-/// caller discards), in float and integer operations only, so a loop of it vectorises:
-/// round to an integer by the magic-number addition, then one down where that rounded up.
-#[inline(always)]
-fn floor_small(x: f32) -> (f32, i32) {
-    let m = x + MAGIC;
-    let r = m - MAGIC;
-    let i = (m.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
-    let down = r > x;
-    (if down { r - 1.0 } else { r }, i - i32::from(down))
 }
 
 fn decode_rgba8(p: &[u8], format: Format) -> [f32; 4] {
@@ -1164,37 +844,83 @@ mod tests {
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
+    /// Every lane path this CPU runs (the RGBA8 ones gathering [`Texture::packed`]) gives
+    /// bit for bit the one-sample values, on textures holding every byte value in every
+    /// channel, with batch lengths that leave tails.
     #[test]
-    fn unorm_fma_matches_division() {
-        use std::arch::x86_64::*;
-        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
-            return;
-        }
-        for c0 in (0..256).step_by(8) {
-            let lanes: [f32; 8] = std::array::from_fn(|k| (c0 + k) as f32);
-            let mut got = [0.0f32; 8];
-            // SAFETY: AVX2 and FMA are present (checked above).
-            unsafe {
-                let v = unorm_avx2(_mm256_loadu_ps(lanes.as_ptr()));
-                _mm256_storeu_ps(got.as_mut_ptr(), v);
-            }
-            for (k, g) in got.iter().enumerate() {
-                let want = (c0 + k) as f32 / 255.0;
-                assert_eq!(g.to_bits(), want.to_bits(), "byte {}", c0 + k);
+    #[allow(clippy::needless_range_loop)]
+    fn rgba8_lane_sampling_is_bit_exact_with_single_samples() {
+        for (w, h) in [(16u32, 16u32), (32, 8), (1, 1), (6, 4), (256, 2)] {
+            let bytes: Vec<u8> = (0..w * h * 4)
+                .map(|k| (k.wrapping_mul(2654435761) >> 13) as u8 ^ (k as u8))
+                .collect();
+            for wrap in [Wrap::Repeat, Wrap::Clamp] {
+                let tx =
+                    Texture::from_rgba8(w, h, &bytes, Format::Unsigned, Filter::Bilinear, wrap)
+                        .unwrap();
+                assert!(tx.packed.is_some());
+                const N: usize = 128;
+                let mut coords = [[0.0f32; N]; 4];
+                for i in 0..N {
+                    let f = i as f32;
+                    coords[0][i] = (f * 0.173).sin() * 2.0 + f * 0.01;
+                    coords[1][i] = (f * 0.311).cos() * 3.0;
+                    coords[3][i] = if i % 3 == 0 { 1.0 } else { 0.5 + f * 0.01 };
+                }
+                for path in LanePath::available() {
+                    for n in [N, 61, 16, 7] {
+                        let mut out = [[0.0f32; N]; 4];
+                        tx.bilinear_lanes(path, &coords, n, &mut out);
+                        for i in 0..n {
+                            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+                            let want = tx.sample(c, 0.0);
+                            for k in 0..4 {
+                                assert_eq!(
+                                    out[k][i].to_bits(),
+                                    want[k].to_bits(),
+                                    "{w}x{h} {wrap:?} {path:?} n {n} lane {i}"
+                                );
+                            }
+                        }
+                        // Lanes past `n` are left alone.
+                        assert!(out.iter().all(|o| o[n..].iter().all(|&x| x == 0.0)));
+                    }
+                }
             }
         }
     }
 
-    /// The RGBA8 lane path (gathering [`Texture::packed`]) gives bit for bit the f32
-    /// texels' samples, on textures holding every byte value in every channel.
+    /// A seeded sweep of random RGBA8 textures and coordinates, specials mixed in (NaN,
+    /// infinities, huge, negative, q of 0, 1 and negative): every lane path against the
+    /// one-sample reference, bit for bit.
     #[test]
     #[allow(clippy::needless_range_loop)]
-    fn rgba8_lane_sampling_is_bit_exact_with_single_samples() {
-        for (w, h) in [(16u32, 16u32), (32, 8), (1, 1), (6, 4)] {
-            let bytes: Vec<u8> = (0..w * h * 4)
-                .map(|k| (k.wrapping_mul(2654435761) >> 13) as u8 ^ (k as u8))
-                .collect();
+    fn rgba8_lane_paths_agree_on_random_lookups() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let specials = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            4_194_304.0 / 256.0,
+            1e30,
+            -3e38,
+            0.5 / 256.0,
+            1.0 - f32::EPSILON,
+        ];
+        const N: usize = 128;
+        for case in 0..48 {
+            let (w, h) = (1u32 << (next() % 9), 1u32 << (next() % 7));
+            let bytes: Vec<u8> = (0..w * h * 4).map(|_| next() as u8).collect();
             let tx = Texture::from_rgba8(
                 w,
                 h,
@@ -1204,23 +930,34 @@ mod tests {
                 Wrap::Repeat,
             )
             .unwrap();
-            assert!(tx.packed.is_some());
-            const N: usize = 128;
             let mut coords = [[0.0f32; N]; 4];
             for i in 0..N {
-                let f = i as f32;
-                coords[0][i] = (f * 0.173).sin() * 2.0 + f * 0.01;
-                coords[1][i] = (f * 0.311).cos() * 3.0;
-                coords[3][i] = if i % 3 == 0 { 1.0 } else { 0.5 + f * 0.01 };
+                for k in [0, 1, 3] {
+                    let r = next();
+                    coords[k][i] = match r % 16 {
+                        0 => specials[(r >> 8) as usize % specials.len()],
+                        1..=4 if k == 3 => 1.0,
+                        _ => ((r >> 16) as u32 as f32 / u32::MAX as f32 - 0.25) * 6.0,
+                    };
+                }
             }
-            let mut out = [[0.0f32; N]; 4];
-            for n in [N, 61] {
-                tx.sample_lanes(&coords, n, None, &mut out);
+            let n = if case % 3 == 0 {
+                N
+            } else {
+                next() as usize % N
+            };
+            for path in LanePath::available() {
+                let mut out = [[0.0f32; N]; 4];
+                tx.bilinear_lanes(path, &coords, n, &mut out);
                 for i in 0..n {
                     let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
                     let want = tx.sample(c, 0.0);
                     for k in 0..4 {
-                        assert_eq!(out[k][i].to_bits(), want[k].to_bits(), "{w}x{h} lane {i}");
+                        assert_eq!(
+                            out[k][i].to_bits(),
+                            want[k].to_bits(),
+                            "case {case} {w}x{h} {path:?} lane {i} {c:?}"
+                        );
                     }
                 }
             }

@@ -1,0 +1,214 @@
+//! The power-of-two repeat bilinear lookup of a padded RGBA8 texture ([`PackedRgba8`]) in
+//! one AVX-512 pass, sixteen lanes at a time: the coordinates are read once and nothing
+//! goes through memory between the position and the blend (the two-pass AVX2 path of
+//! [`super::lanes`] stores floors and fractions and zeroes its arrays per call). Bit for
+//! bit the values of [`Grid::bilinear_masked`], for these reasons:
+//!
+//! - projection, texel-space position and fractions are the same IEEE operations in the
+//!   same order; the floor is `vrndscaleps` toward -inf, exact for every float, where the
+//!   reference's magic-number floor is exact below [`SMALL`]; a group of sixteen with a
+//!   lane at or above it is done lane by lane by the reference.
+//! - the texels come from the padded bytes: one 64-bit gather fetches a lane's two texels
+//!   of a row (they are adjacent, see [`PackedRgba8`]), so a lane costs two gathered
+//!   elements instead of four. One `vpermt2b` per (texel, channel) spreads byte `c` of
+//!   sixteen lanes into every byte of a dword, `N = c * 0x01010101`, and `vcvtudq2ps`
+//!   rounding *up* makes `fl(c / 255) * 2^32` of it exactly: `c / 255 = N / 2^32 * (1 +
+//!   2^-32 + ...)` is a little above `N`, and the bits of `N` a float drops are `c`'s own,
+//!   whose top bit is set, so the correctly rounded result always rounds `N` up (at
+//!   `c = 2^k`, `N` sits on the tie that `c / 255` is just above; `c = 0` is exact).
+//!   `texel_bytes_convert_exactly` checks all 256 bytes through the kernel's steps.
+//! - the blend is [`Grid::blend`]'s separate multiplies and adds in its order, on values
+//!   `2^32` times the texels, then one multiply by `2^-32` per channel. Scaling by a power
+//!   of two commutes with every rounding as long as nothing is subnormal: a non-zero texel
+//!   is at least `2^-8`, a non-zero weight at least `2^-26` (a fraction of
+//!   `x = fl(u W) - 0.5`, a multiple of `2^-26` or 0), so the smallest non-zero product
+//!   is near `2^-60`, far above `2^-126`.
+//!
+//! Needs AVX-512 F, BW (`vpmaddwd`), DQ (`vfpclassps`) and VBMI (`vpermt2b`); without them
+//! [`super::lanes::LanePath::best`] picks the AVX2 path.
+
+use std::arch::x86_64::*;
+
+use super::lanes::SMALL;
+use super::packed::PackedRgba8;
+use super::{project, Grid};
+
+/// Whether the CPU runs [`bilinear_rgba8`].
+pub(super) fn available() -> bool {
+    is_x86_feature_detected!("avx512f")
+        && is_x86_feature_detected!("avx512bw")
+        && is_x86_feature_detected!("avx512dq")
+        && is_x86_feature_detected!("avx512vbmi")
+}
+
+/// `vfpclassps` categories: quiet NaN, +inf, -inf, signalling NaN.
+const NOT_FINITE: i32 = 0x01 | 0x08 | 0x10 | 0x80;
+const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
+const ROUND_UP: i32 = _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC;
+
+/// `vpermt2b` indices over two gathers of eight lanes' `[texel | texel + 1]` qwords
+/// (128 bytes): dword `l` of the result is byte `channel` of texel `right` of lane `l`,
+/// in all four of its bytes.
+const fn spread(right: usize, channel: usize) -> [u8; 64] {
+    let mut idx = [0u8; 64];
+    let mut b = 0;
+    while b < 64 {
+        idx[b] = ((b / 4) * 8 + right * 4 + channel) as u8;
+        b += 1;
+    }
+    idx
+}
+
+const SPREAD: [[[u8; 64]; 4]; 2] = {
+    let mut t = [[[0u8; 64]; 4]; 2];
+    let mut c = 0;
+    while c < 4 {
+        t[0][c] = spread(0, c);
+        t[1][c] = spread(1, c);
+        c += 1;
+    }
+    t
+};
+
+/// Lanes `0..n` (`n <= N`) of a power-of-two repeat bilinear lookup (`mask` = sides - 1)
+/// of `packed`, whose decoded texels are `texels` (read only for lanes beyond [`SMALL`]).
+///
+/// # Safety
+///
+/// The CPU has the features [`available`] checks, and `packed.fits(mask.0 + 1, mask.1 + 1,
+/// Wrap::Repeat)`: every gathered index `(j & my) * pitch + (i & mx) + {0, 1}` and the
+/// same plus `pitch` is then below `packed.texels.len()`.
+#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+pub(super) unsafe fn bilinear_rgba8<const N: usize>(
+    packed: &PackedRgba8,
+    texels: &[[f32; 4]],
+    g: Grid,
+    mask: (i64, i64),
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    let n = n.min(N);
+    let [s, t, _, q] = coords;
+    let base = packed.texels.as_ptr() as *const i64;
+    let (mx, my) = (
+        _mm512_set1_epi32(mask.0 as i32),
+        _mm512_set1_epi32(mask.1 as i32),
+    );
+    let pitch = _mm512_set1_epi32(packed.pitch as i32);
+    let (wf, hf) = (_mm512_set1_ps(g.wf), _mm512_set1_ps(g.hf));
+    let (zero, half, one) = (
+        _mm512_setzero_ps(),
+        _mm512_set1_ps(0.5),
+        _mm512_set1_ps(1.0),
+    );
+    let small = _mm512_set1_ps(SMALL);
+    let unscale = _mm512_set1_ps(1.0 / 4_294_967_296.0);
+    let spread: [[__m512i; 4]; 2] =
+        SPREAD.map(|r| r.map(|idx| _mm512_loadu_si512(idx.as_ptr() as *const __m512i)));
+    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    let mut i = 0;
+    while i < n {
+        let m = (n - i).min(16);
+        let live: __mmask16 = (((1u32 << m) - 1) & 0xffff) as u16;
+        // Masked loads: lanes past `n` read 0, which makes a valid (discarded) lookup.
+        let sv = _mm512_maskz_loadu_ps(live, s.as_ptr().add(i));
+        let tv = _mm512_maskz_loadu_ps(live, t.as_ptr().add(i));
+        let qv = _mm512_maskz_loadu_ps(live, q.as_ptr().add(i));
+        // project: divide where q is finite, not 0 and not 1; non-finite results read 0.
+        let divide = !_mm512_fpclass_ps_mask::<NOT_FINITE>(qv)
+            & _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, zero)
+            & _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, one);
+        let (mut u, mut v) = (sv, tv);
+        if divide != 0 {
+            u = _mm512_mask_div_ps(sv, divide, sv, qv);
+            v = _mm512_mask_div_ps(tv, divide, tv, qv);
+        }
+        u = _mm512_mask_mov_ps(u, _mm512_fpclass_ps_mask::<NOT_FINITE>(u), zero);
+        v = _mm512_mask_mov_ps(v, _mm512_fpclass_ps_mask::<NOT_FINITE>(v), zero);
+        let x = _mm512_sub_ps(_mm512_mul_ps(u, wf), half);
+        let y = _mm512_sub_ps(_mm512_mul_ps(v, hf), half);
+        let far = _mm512_cmp_ps_mask::<_CMP_NLT_UQ>(_mm512_abs_ps(x), small)
+            | _mm512_cmp_ps_mask::<_CMP_NLT_UQ>(_mm512_abs_ps(y), small);
+        if far & live != 0 {
+            for l in i..i + m {
+                let (u, v) = project([s[l], t[l], 0.0, q[l]]);
+                let x = g.bilinear_masked(texels, u, v, mask);
+                for (c, &dst) in outs.iter().enumerate() {
+                    *dst.add(l) = x[c];
+                }
+            }
+            i += 16;
+            continue;
+        }
+        let (fx, fy) = (
+            _mm512_roundscale_ps::<FLOOR>(x),
+            _mm512_roundscale_ps::<FLOOR>(y),
+        );
+        let (ax, ay) = (_mm512_sub_ps(x, fx), _mm512_sub_ps(y, fy));
+        let (bx, by) = (_mm512_sub_ps(one, ax), _mm512_sub_ps(one, ay));
+        let col = _mm512_and_si512(_mm512_cvttps_epi32(fx), mx);
+        let row = _mm512_and_si512(_mm512_cvttps_epi32(fy), my);
+        // Row and pitch are below 2^15 (MAX_TEXTURE_SIDE + 1): one 16-bit multiply-add.
+        let k0 = _mm512_add_epi32(_mm512_madd_epi16(row, pitch), col);
+        let k1 = _mm512_add_epi32(k0, pitch);
+        let gather = |k: __m512i| {
+            let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(k), base);
+            let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(k), base);
+            (lo, hi)
+        };
+        let (bottom_lo, bottom_hi) = gather(k0);
+        let (top_lo, top_hi) = gather(k1);
+        for (c, &dst) in outs.iter().enumerate() {
+            let texel = |lo: __m512i, hi: __m512i, right: usize| {
+                let n = _mm512_permutex2var_epi8(lo, spread[right][c], hi);
+                _mm512_cvt_roundepu32_ps::<ROUND_UP>(n)
+            };
+            let t00 = texel(bottom_lo, bottom_hi, 0);
+            let t10 = texel(bottom_lo, bottom_hi, 1);
+            let t01 = texel(top_lo, top_hi, 0);
+            let t11 = texel(top_lo, top_hi, 1);
+            let bottom = _mm512_add_ps(_mm512_mul_ps(t00, bx), _mm512_mul_ps(t10, ax));
+            let top = _mm512_add_ps(_mm512_mul_ps(t01, bx), _mm512_mul_ps(t11, ax));
+            let v = _mm512_add_ps(_mm512_mul_ps(bottom, by), _mm512_mul_ps(top, ay));
+            _mm512_mask_storeu_ps(dst.add(i), live, _mm512_mul_ps(v, unscale));
+        }
+        i += 16;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The kernel's byte conversion (spread, convert rounding up, scale by 2^-32) gives
+    /// `c as f32 / 255.0` for every byte.
+    #[test]
+    fn texel_bytes_convert_exactly() {
+        if !available() {
+            return;
+        }
+        for c0 in (0..256).step_by(16) {
+            // One lane's qword per byte value: the byte as red of the left texel.
+            let words: [u64; 16] = std::array::from_fn(|k| (c0 + k) as u64);
+            let mut got = [0.0f32; 16];
+            // SAFETY: the features are present (checked above).
+            unsafe { convert(&words, &mut got) };
+            for (k, g) in got.iter().enumerate() {
+                let want = (c0 + k) as f32 / 255.0;
+                assert_eq!(g.to_bits(), want.to_bits(), "byte {}", c0 + k);
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+    unsafe fn convert(words: &[u64; 16], got: &mut [f32; 16]) {
+        let lo = _mm512_loadu_si512(words.as_ptr() as *const __m512i);
+        let hi = _mm512_loadu_si512(words.as_ptr().add(8) as *const __m512i);
+        let idx = _mm512_loadu_si512(SPREAD[0][0].as_ptr() as *const __m512i);
+        let n = _mm512_permutex2var_epi8(lo, idx, hi);
+        let x = _mm512_cvt_roundepu32_ps::<ROUND_UP>(n);
+        let x = _mm512_mul_ps(x, _mm512_set1_ps(1.0 / 4_294_967_296.0));
+        _mm512_storeu_ps(got.as_mut_ptr(), x);
+    }
+}

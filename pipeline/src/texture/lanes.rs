@@ -1,0 +1,453 @@
+//! Bilinear lookups of a power-of-two repeat texture for a batch of lanes, in two passes:
+//! positions (projection, texel-space position, floor and fractions, branch-free so it
+//! vectorises) into small arrays, then wrap, fetch and blend eight lanes at a time with
+//! AVX2, the leftover lanes one at a time. Every value is bit for bit [`Grid::bilinear`]'s
+//! (separate multiplies and adds in the same order, no FMA in the blend). Where the CPU has
+//! AVX-512 and the texture its padded RGBA8 bytes, [`super::avx512`] does both passes in
+//! one instead; [`LanePath`] says which implementation runs, decided per call.
+//!
+//! RGBA8 `unsigned` textures are read from their padded bytes ([`PackedRgba8`]): one 32-bit
+//! gather per texel for all four channels instead of four f32 gathers, each channel's
+//! `c / 255` rebuilt exactly ([`unorm_avx2`]). Measured on fig2 at 2048x2048 when that
+//! path came (`texshade bench examples/scenes/peer-fig2.toml --size 2048x2048 --frames 10
+//! --json`, before/after binaries alternated, machine under load 5 on 2 cores): seven
+//! before/after pairs, Mfrag/s 4.8/7.0, 9.1/7.7, 9.5/9.9, 14.5/15.4, 15.1/10.8, 9.5/10.1,
+//! 9.3/10.0: about +6 % in the steady pairs.
+//!
+//! Tried and dropped: loading each lane's four f32 texels whole (16-byte loads, blending
+//! `[t00 | t01]` and `[t10 | t11]` in one 8-wide multiply-add, then a 4x4 transpose): the
+//! per-lane index extraction costs more than the gathers save (fig2 at 2048x2048,
+//! `perf record -e cpu-clock` of `texshade bench`: 40 % of the samples against 32 %).
+
+use super::packed::PackedRgba8;
+use super::{project, Grid, Wrap};
+
+/// The implementation of the lane lookups. [`LanePath::best`] is what the CPU can run;
+/// tests run every available one against the one-sample reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum LanePath {
+    /// Plain Rust (what the compiler makes of it for the baseline target).
+    Scalar,
+    /// The positions pass compiled for AVX2, the blend in AVX2 gathers (RGBA8 textures
+    /// also need FMA for their byte conversion, else they take the f32 texels).
+    Avx2,
+    /// One fused AVX-512 pass for padded RGBA8 textures ([`super::avx512`]); others as
+    /// [`LanePath::Avx2`].
+    Avx512,
+}
+
+impl LanePath {
+    pub(super) fn best() -> LanePath {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if super::avx512::available() {
+                return LanePath::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return LanePath::Avx2;
+            }
+        }
+        LanePath::Scalar
+    }
+
+    /// Every path this CPU can run, the scalar one first.
+    #[cfg(test)]
+    pub(super) fn available() -> Vec<LanePath> {
+        let mut paths = vec![LanePath::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                paths.push(LanePath::Avx2);
+            }
+            if super::avx512::available() {
+                paths.push(LanePath::Avx512);
+            }
+        }
+        paths
+    }
+}
+
+/// Bilinear lookups of lanes `0..n` (`n <= N`) of a level whose sides are powers of two
+/// (`mask` = sides - 1), repeat wrap: the values of [`Grid::bilinear_masked`] per lane.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn bilinear_pow2<const N: usize>(
+    path: LanePath,
+    texels: &[[f32; 4]],
+    packed: Option<&PackedRgba8>,
+    g: Grid,
+    mask: (i64, i64),
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    let n = n.min(N);
+    let [s, t, _, q] = coords;
+    let (w, h) = (g.w as u32, g.h as u32);
+    let packed = packed.filter(|p| p.fits(w, h, Wrap::Repeat));
+    #[cfg(target_arch = "x86_64")]
+    if let (LanePath::Avx512, Some(p)) = (path, packed) {
+        // SAFETY: `Avx512` is only chosen when `avx512::available()` said so, and `fits`
+        // checked the padded layout the unchecked gathers rely on.
+        unsafe { super::avx512::bilinear_rgba8(p, texels, g, mask, coords, n, out) };
+        return;
+    }
+    let put = |out: &mut [[f32; N]; 4], i: usize, x: [f32; 4]| {
+        for (o, v) in out.iter_mut().zip(x) {
+            o[i] = v;
+        }
+    };
+    let mut ij = [[0i32; N]; 2];
+    let mut a = [[0.0f32; N]; 2];
+    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, &mut ij, &mut a);
+    if !fractional {
+        for i in 0..n {
+            let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+            put(out, i, g.bilinear_masked(texels, u, v, mask));
+        }
+        return;
+    }
+    let (mx, my) = (mask.0 as i32, mask.1 as i32);
+    let done = blend_lanes_simd(path, texels, packed, g, (mx, my), &ij, &a, n, out);
+    let w = g.w as usize;
+    for i in done..n {
+        let (xi, yi) = (ij[0][i], ij[1][i]);
+        let idx = [
+            (xi & mx) as usize,
+            (xi.wrapping_add(1) & mx) as usize,
+            (yi & my) as usize,
+            (yi.wrapping_add(1) & my) as usize,
+        ];
+        put(out, i, Grid::blend(texels, w, idx, a[0][i], a[1][i]));
+    }
+}
+
+/// [`project`] of `(s, t, _, q)` written with selects instead of branches.
+#[inline(always)]
+fn project_lane(s: f32, t: f32, q: f32) -> (f32, f32) {
+    let divide = q.is_finite() & (q != 0.0) & (q != 1.0);
+    let (qs, qt) = (s / q, t / q);
+    let u = if divide { qs } else { s };
+    let v = if divide { qt } else { t };
+    let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
+    (fin(u), fin(v))
+}
+
+/// Pass 1 of the power-of-two repeat bilinear lookup for lanes `0..n`: texel-space
+/// position `(u W - 0.5, v H - 0.5)` of [`project_lane`]'s `(u, v)`, its floor (`ij`) and
+/// fractions (`a`). Returns whether every position was below [`SMALL`] (so the floors are
+/// exact). Compiled for AVX2 on the SIMD paths (8 lanes instead of SSE2's 4), and
+/// without the two divisions when no lane's `q` asks for one (texture coordinates from
+/// `uv` have q = 1): the same values either way, since [`project_lane`] then selects
+/// `(s, t)` for every lane.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn positions_for<const N: usize>(
+    path: LanePath,
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    size: (f32, f32),
+    n: usize,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    let n = n.min(N);
+    #[cfg(target_arch = "x86_64")]
+    if path != LanePath::Scalar {
+        // SAFETY: the AVX2 and AVX-512 paths are only chosen where the CPU has AVX2.
+        return unsafe { positions_avx2(s, t, q, size, n, ij, a) };
+    }
+    positions(s, t, q, size, n, ij, a)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn positions_avx2<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    size: (f32, f32),
+    n: usize,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    positions(s, t, q, size, n, ij, a)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn positions<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    (wf, hf): (f32, f32),
+    n: usize,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    // A count rather than `any`, so the scan vectorises (no early exit).
+    let dividing = q[..n]
+        .iter()
+        .map(|&q| u32::from(q.is_finite() & (q != 0.0) & (q != 1.0)))
+        .sum::<u32>();
+    if dividing > 0 {
+        positions_in(s, t, q, (wf, hf), n, true, ij, a)
+    } else {
+        positions_in(s, t, q, (wf, hf), n, false, ij, a)
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn positions_in<const N: usize>(
+    s: &[f32; N],
+    t: &[f32; N],
+    q: &[f32; N],
+    (wf, hf): (f32, f32),
+    n: usize,
+    divide: bool,
+    ij: &mut [[i32; N]; 2],
+    a: &mut [[f32; N]; 2],
+) -> bool {
+    let mut fractional = true;
+    let [ix, iy] = ij;
+    let [ax, ay] = a;
+    let lanes = s[..n]
+        .iter()
+        .zip(&t[..n])
+        .zip(&q[..n])
+        .zip(ix[..n].iter_mut().zip(&mut iy[..n]))
+        .zip(ax[..n].iter_mut().zip(&mut ay[..n]));
+    for ((((&s, &t), &q), (xi, yi)), (fxo, fyo)) in lanes {
+        let (u, v) = if divide {
+            project_lane(s, t, q)
+        } else {
+            let fin = |x: f32| if x.is_finite() { x } else { 0.0 };
+            (fin(s), fin(t))
+        };
+        let x = u * wf - 0.5;
+        let y = v * hf - 0.5;
+        fractional &= (x.abs() < SMALL) & (y.abs() < SMALL);
+        let (fx, i) = floor_small(x);
+        let (fy, j) = floor_small(y);
+        *xi = i;
+        *yi = j;
+        *fxo = x - fx;
+        *fyo = y - fy;
+    }
+    fractional
+}
+
+/// Pass 2, eight lanes at a time with AVX2 on the SIMD paths: wrap by mask, gather the four
+/// texels, and blend in exactly [`Grid::blend`]'s order (separate multiplies and adds, no
+/// FMA), so every value is bit for bit the scalar one. Returns how many lanes it did (a
+/// multiple of 8; 0 on the scalar path); the caller does the rest.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn blend_lanes_simd<const N: usize>(
+    path: LanePath,
+    texels: &[[f32; 4]],
+    packed: Option<&PackedRgba8>,
+    g: Grid,
+    mask: (i32, i32),
+    ij: &[[i32; N]; 2],
+    a: &[[f32; N]; 2],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let (w, h) = (g.w as usize, g.h as usize);
+        // The masks keep every index below w * h; the gathers rely on it.
+        let sized = texels.len() >= w * h
+            && mask.0 as usize + 1 == w
+            && mask.1 as usize + 1 == h
+            && texels.len() < (i32::MAX as usize) / 4;
+        if sized && path != LanePath::Scalar {
+            if let Some(packed) = packed {
+                if std::arch::is_x86_feature_detected!("fma") {
+                    // SAFETY: AVX2 (the path) and FMA are present, and the caller checked
+                    // `packed.fits` the level, so every gathered index
+                    // `(j & my) * pitch + (i & mx) + {0, 1, pitch, pitch + 1}` is below
+                    // `pitch * (h + 1) = packed.texels.len()`.
+                    return unsafe { blend_lanes_u8_avx2(packed, mask, ij, a, n.min(N), out) };
+                }
+            }
+            // SAFETY: AVX2 is present (the path), and every gathered index is
+            // `(j & my) * w + (i & mx) < w * h <= texels.len()` texels (checked above).
+            return unsafe { blend_lanes_avx2(texels, w, mask, ij, a, n.min(N), out) };
+        }
+    }
+    let _ = (path, texels, packed, g, mask, ij, a, n, out);
+    0
+}
+
+/// `c / 255` (f32 division, correctly rounded) of eight byte values `c` held as floats,
+/// without a division: `c / 255 = c k_hi + c k_lo` with `k_hi = fl(1 / 255)` and `k_lo`
+/// the rest, summed by one FMA (one rounding). `c / 255` is never within 2^-9 ulp of a
+/// rounding boundary (its bits repeat `c` every 8), and the error of `c k_lo` is far below
+/// that, so the rounding is the division's. Exact for all 256 bytes:
+/// `unorm_fma_matches_division` checks every one, through this function. (It was a
+/// product and a two-FMA residual correction before: three operations instead of two.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn unorm_avx2(c: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let lo = _mm256_mul_ps(c, _mm256_set1_ps(UNORM_LO));
+    _mm256_fmadd_ps(c, _mm256_set1_ps(1.0 / 255.0), lo)
+}
+
+/// `1 / 255 - fl(1 / 255)`, rounded to f32.
+const UNORM_LO: f32 = (1.0f64 / 255.0 - (1.0f32 / 255.0) as f64) as f32;
+
+/// [`blend_lanes_avx2`] reading the padded RGBA8 bytes ([`PackedRgba8`]): one 32-bit
+/// gather per texel for all four channels instead of four, the right and upper texels at
+/// `+1` and `+pitch` (the padding wraps them), the channels unpacked and converted to
+/// exactly the stored f32 `c / 255` ([`unorm_avx2`]), then the same blend, in the same
+/// order, so every output is bit for bit the f32 path's.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn blend_lanes_u8_avx2<const N: usize>(
+    packed: &PackedRgba8,
+    mask: (i32, i32),
+    ij: &[[i32; N]; 2],
+    a: &[[f32; N]; 2],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) -> usize {
+    use std::arch::x86_64::*;
+    let base = packed.texels.as_ptr() as *const i32;
+    let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
+    let one = _mm256_set1_ps(1.0);
+    let pitch = _mm256_set1_epi32(packed.pitch as i32);
+    let one_i = _mm256_set1_epi32(1);
+    let byte = _mm256_set1_epi32(0xff);
+    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    let mut i = 0;
+    while i + 8 <= n {
+        let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
+        let yi = _mm256_loadu_si256(ij[1].as_ptr().add(i) as *const __m256i);
+        let ax = _mm256_loadu_ps(a[0].as_ptr().add(i));
+        let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
+        let bx = _mm256_sub_ps(one, ax);
+        let by = _mm256_sub_ps(one, ay);
+        let row = _mm256_and_si256(yi, my);
+        // The pitch and the row are below 2^15: one 16-bit multiply-add is the product.
+        let k00 = _mm256_add_epi32(_mm256_madd_epi16(row, pitch), _mm256_and_si256(xi, mx));
+        let k01 = _mm256_add_epi32(k00, pitch);
+        let p00 = _mm256_i32gather_epi32::<4>(base, k00);
+        let p10 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(k00, one_i));
+        let p01 = _mm256_i32gather_epi32::<4>(base, k01);
+        let p11 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(k01, one_i));
+        let channel = |p: __m256i, shift: __m128i| {
+            let c = _mm256_and_si256(_mm256_srl_epi32(p, shift), byte);
+            unorm_avx2(_mm256_cvtepi32_ps(c))
+        };
+        for (c, &dst) in outs.iter().enumerate() {
+            let shift = _mm_cvtsi32_si128(8 * c as i32);
+            let (t00, t10) = (channel(p00, shift), channel(p10, shift));
+            let (t01, t11) = (channel(p01, shift), channel(p11, shift));
+            let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
+            let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
+            let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
+            _mm256_storeu_ps(dst.add(i), v);
+        }
+        i += 8;
+    }
+    i
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn blend_lanes_avx2<const N: usize>(
+    texels: &[[f32; 4]],
+    w: usize,
+    mask: (i32, i32),
+    ij: &[[i32; N]; 2],
+    a: &[[f32; N]; 2],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) -> usize {
+    use std::arch::x86_64::*;
+    let base = texels.as_ptr() as *const f32;
+    let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
+    let one_i = _mm256_set1_epi32(1);
+    let one = _mm256_set1_ps(1.0);
+    let w4 = _mm256_set1_epi32(w as i32 * 4);
+    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    let mut i = 0;
+    while i + 8 <= n {
+        let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
+        let yi = _mm256_loadu_si256(ij[1].as_ptr().add(i) as *const __m256i);
+        let ax = _mm256_loadu_ps(a[0].as_ptr().add(i));
+        let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
+        let bx = _mm256_sub_ps(one, ax);
+        let by = _mm256_sub_ps(one, ay);
+        // Float offsets (4 per texel) of the columns and rows.
+        let c0 = _mm256_slli_epi32(_mm256_and_si256(xi, mx), 2);
+        let c1 = _mm256_slli_epi32(_mm256_and_si256(_mm256_add_epi32(xi, one_i), mx), 2);
+        let r0 = _mm256_mullo_epi32(_mm256_and_si256(yi, my), w4);
+        let r1 = _mm256_mullo_epi32(_mm256_and_si256(_mm256_add_epi32(yi, one_i), my), w4);
+        let (k00, k10) = (_mm256_add_epi32(r0, c0), _mm256_add_epi32(r0, c1));
+        let (k01, k11) = (_mm256_add_epi32(r1, c0), _mm256_add_epi32(r1, c1));
+        for (c, &dst) in outs.iter().enumerate() {
+            let p = base.add(c);
+            let t00 = _mm256_i32gather_ps::<4>(p, k00);
+            let t10 = _mm256_i32gather_ps::<4>(p, k10);
+            let t01 = _mm256_i32gather_ps::<4>(p, k01);
+            let t11 = _mm256_i32gather_ps::<4>(p, k11);
+            let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
+            let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
+            let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
+            _mm256_storeu_ps(dst.add(i), v);
+        }
+        i += 8;
+    }
+    i
+}
+
+/// 1.5 * 2^23: adding it to |x| < 2^22 rounds x to an integer held in the low mantissa bits.
+const MAGIC: f32 = 12_582_912.0;
+/// Below this magnitude [`floor_small`] is exact.
+pub(super) const SMALL: f32 = 4_194_304.0;
+
+/// `(floor(x), floor(x) as i32)` for |x| < 2^22 (other values give garbage, which the
+/// caller discards), in float and integer operations only, so a loop of it vectorises:
+/// round to an integer by the magic-number addition, then one down where that rounded up.
+#[inline(always)]
+fn floor_small(x: f32) -> (f32, i32) {
+    let m = x + MAGIC;
+    let r = m - MAGIC;
+    let i = (m.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    let down = r > x;
+    (if down { r - 1.0 } else { r }, i - i32::from(down))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn unorm_fma_matches_division() {
+        use std::arch::x86_64::*;
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        for c0 in (0..256).step_by(8) {
+            let lanes: [f32; 8] = std::array::from_fn(|k| (c0 + k) as f32);
+            let mut got = [0.0f32; 8];
+            // SAFETY: AVX2 and FMA are present (checked above).
+            unsafe {
+                let v = unorm_avx2(_mm256_loadu_ps(lanes.as_ptr()));
+                _mm256_storeu_ps(got.as_mut_ptr(), v);
+            }
+            for (k, g) in got.iter().enumerate() {
+                let want = (c0 + k) as f32 / 255.0;
+                assert_eq!(g.to_bits(), want.to_bits(), "byte {}", c0 + k);
+            }
+        }
+    }
+}
