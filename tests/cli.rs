@@ -153,6 +153,41 @@ fn check_and_compile_warn_of_a_clamped_constant() {
     assert_eq!(stderr(&o), "", "no warning without a clamped constant");
 }
 
+/// The commands that load a scene print its material shaders' warnings on standard error,
+/// each shader once (two materials share `clamped-constant.tsh`), named as the scene
+/// resolves it; `-q` hides progress, not warnings; exit status and stdout are unchanged.
+#[test]
+fn scene_commands_warn_of_their_shaders_once() {
+    let scene = "tests/scenes/clamped-constant.toml";
+    let golden = std::fs::read_to_string("tests/scenes/clamped-constant.stderr").unwrap();
+    let png = scratch("clamped.png");
+    let reference = scratch("clamped-reference.png");
+    let out_dir = scratch("clamped-tradeoff");
+    let runs: [Vec<&str>; 4] = [
+        vec!["render", scene, "-q", "-o", png.to_str().unwrap()],
+        vec!["bench", scene, "--frames", "1", "--json"],
+        vec!["reference", scene, "-o", reference.to_str().unwrap()],
+        vec![
+            "tradeoff",
+            scene,
+            "--quick",
+            "--out-dir",
+            out_dir.to_str().unwrap(),
+        ],
+    ];
+    for args in runs {
+        let o = texshade(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.starts_with(&golden), "{args:?}:\n{err}");
+        assert_eq!(err.matches("warning:").count(), 2, "{args:?}:\n{err}");
+        assert!(!stdout(&o).contains("clamps"), "{args:?}");
+        if args[0] == "bench" {
+            assert_eq!(err, golden, "nothing but the warnings beside bench's JSON");
+        }
+    }
+}
+
 #[test]
 fn compile_json_has_the_spec_fields() {
     let o = texshade(&["compile", "tests/shaders/fig2.tsh", "--emit", "json"]);

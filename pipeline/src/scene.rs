@@ -315,7 +315,13 @@ impl CameraSpec {
 pub struct Material {
     pub name: String,
     pub binding: Binding,
+    /// The checked program's facts; `info.warnings` are rendered against `shader_text`.
     pub info: ProgramInfo,
+    /// The shader's name in diagnostics: its file path as the scene resolves it,
+    /// `materials.NAME.source` or `materials.NAME (generated)`.
+    pub shader_name: String,
+    /// The shader's text, kept so a caller can show its warnings against the source.
+    pub shader_text: String,
     pub needs: Needs,
     pub layout: Layout,
     pub coords: Vec<CoordSet>,
@@ -1235,6 +1241,8 @@ fn bind_material(
             params,
         },
         info,
+        shader_name: shown.to_string(),
+        shader_text: text.to_string(),
         needs,
         layout,
         coords: Vec::new(),

@@ -128,6 +128,7 @@ pub fn run_scene(
         ));
     }
     let scene = Scene::load(Path::new(path)).map_err(|e| Failure::Error(format!("error: {e}")))?;
+    super::source::print_material_warnings(&scene);
     let b = bench_scene(&scene, path, size, frames, engine.kind()?)
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
     if json {

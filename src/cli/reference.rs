@@ -176,6 +176,7 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
         )));
     }
     let scene = Scene::load(Path::new(&args.scene)).map_err(error)?;
+    super::source::print_material_warnings(&scene);
     let t0 = std::time::Instant::now();
     let r = reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;
     let reference_ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -4,7 +4,8 @@
 //! Renders the scene (the embedded default scene when none is given), writes the PNG
 //! atomically (nothing is left at the output path on failure) and prints a one-line
 //! summary to standard error. Long renders on a terminal show a bar of tiles done
-//! ([`super::progress`]); `--quiet` hides it.
+//! ([`super::progress`]); `--quiet` hides it. The warnings of the material shaders go to
+//! standard error first, `--quiet` or not.
 
 use std::path::Path;
 use std::time::Instant;
@@ -13,7 +14,7 @@ use texshade_compiler::multipass::Target;
 use texshade_pipeline::raster::tile_count;
 use texshade_pipeline::{engines, render_observed, EngineKind, RenderOptions, Scene};
 
-use super::{progress, CmdResult, Failure};
+use super::{progress, source, CmdResult, Failure};
 
 /// The engine that shades the fragments (`--engine`, parsed by [`parse_engine`]).
 #[derive(Clone, Debug, PartialEq, Eq, Default)]
@@ -129,6 +130,7 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         None => Scene::default_scene(),
     }
     .map_err(|e| Failure::Error(format!("error: {e}")))?;
+    source::print_material_warnings(&scene);
     let opts = RenderOptions {
         size,
         keep_f32: false,

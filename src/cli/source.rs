@@ -1,8 +1,11 @@
-//! Reading a shader file and turning its errors into rendered diagnostics.
+//! Reading a shader file and turning its errors into rendered diagnostics; the warnings of
+//! a scene's material shaders shown the same way.
 
+use std::collections::BTreeSet;
 use std::io::Read;
 
 use texshade_compiler::front;
+use texshade_pipeline::Scene;
 use texshade_vm::{Limits, Program, ProgramInfo};
 
 use super::Failure;
@@ -65,5 +68,23 @@ impl Source {
             ));
             Failure::Error(out)
         })
+    }
+}
+
+/// Print the warnings of every material shader of `scene` on standard error, in the form
+/// [`Source::program`] prints a shader file's, under the name the scene resolved it by (the
+/// file path, `materials.NAME.source` or `materials.NAME (generated)`). A shader shared by
+/// several materials is shown once. Like a shader file's warnings they change nothing else,
+/// and `--quiet` (which hides progress) leaves them.
+pub fn print_material_warnings(scene: &Scene) {
+    let mut shown = BTreeSet::new();
+    for m in &scene.materials {
+        if m.info.warnings.is_empty() || !shown.insert((&m.shader_name, &m.shader_text)) {
+            continue;
+        }
+        eprint!(
+            "{}",
+            front::render_warnings(&front::warnings(&m.info), &m.shader_name, &m.shader_text)
+        );
     }
 }

@@ -274,6 +274,8 @@ pub fn sweep(
     frames: usize,
 ) -> Result<Table, Failure> {
     let scene = Scene::parse(text, dir, name).map_err(error)?;
+    // Once here: each point below reloads the scene with its settings forced.
+    super::source::print_material_warnings(&scene);
     let size = size.or(quick.then_some((24, 24)));
     let t0 = Instant::now();
     let reference =
