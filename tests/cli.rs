@@ -279,6 +279,42 @@ fn compile_dot_is_graphviz() {
     assert!(stdout(&o).starts_with("digraph"));
 }
 
+/// clap takes doc comments as help text, so a rustdoc link or path written there shows up
+/// in `--help`: none may.
+#[test]
+fn help_texts_hold_no_rustdoc_syntax() {
+    let commands = [
+        "check",
+        "eval",
+        "compile",
+        "render",
+        "factor",
+        "reference",
+        "tradeoff",
+        "bench",
+    ];
+    let top = stdout(&texshade(&["--help"]));
+    for c in commands {
+        assert!(
+            top.contains(&format!("  {c} ")),
+            "`{c}` is not a subcommand:\n{top}"
+        );
+    }
+    let mut texts = vec![("texshade --help".to_string(), top)];
+    for c in commands {
+        for flag in ["--help", "-h"] {
+            let o = texshade(&[c, flag]);
+            assert!(o.status.success(), "{c} {flag}: {}", stderr(&o));
+            texts.push((format!("{c} {flag}"), stdout(&o)));
+        }
+    }
+    for (what, text) in texts {
+        for leak in ["[`", "`]", "super::", "crate::", "self::"] {
+            assert!(!text.contains(leak), "{what} shows `{leak}`:\n{text}");
+        }
+    }
+}
+
 #[test]
 fn corpus_files_exist() {
     assert!(Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -416,8 +416,9 @@ pub enum InputMode {
     /// Procedural inputs computed inside the timed region (each engine in its format).
     Live,
     /// The inputs of the first 4096 fragments of each thread's chunk, recorded per
-    /// engine before timing and replayed from memory, over and over, in the timed rounds
-    /// ([`super::bench_tape`]).
+    /// engine before timing and replayed from memory, over and over, in the timed rounds.
+    // Recorded and replayed by super::bench_tape; a plain comment, as clap shows the doc
+    // comment as the help text.
     Precomputed,
 }
 
