@@ -76,7 +76,7 @@ impl fmt::Display for CompileError {
 
 impl std::error::Error for CompileError {}
 
-/// Compile a program that passed [`texshade_vm::check`] for `machine`, split into passes
+/// Compile a program that passed [`texshade_vm::check()`] for `machine`, split into passes
 /// when a stage does not fit (see the module doc).
 pub fn compile(program: &Program, machine: &Machine) -> Result<Compiled, CompileError> {
     let first = match compile_unsplit(program, machine) {

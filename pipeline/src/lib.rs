@@ -20,7 +20,7 @@
 //! * [`envmap`]: the analytic sky, environment maps (cube, dual paraboloid) prefiltered
 //!   with Phong lobes by the exact lobe integral, sampled by direction.
 //! * [`framebuffer`]: RGBA8 (and optional f32) targets, atomic PNG writes.
-//! * [`reference`]: the exact f64 reference renderer (ray cast, analytic models per
+//! * [`reference`](mod@reference): the exact f64 reference renderer (ray cast, analytic models per
 //!   material) and the error metrics against it.
 //! * [`shadow`]: shadow maps: light views fitted to the casters, the depth-only pass.
 //!

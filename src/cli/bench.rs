@@ -3,7 +3,7 @@
 //! Every engine shades fragments `0..N` of [`Procedural`] inputs (textures are cheap
 //! functions of the coordinates, coordinates vary per fragment) in one process, timed
 //! after one warm-up pass (one thread: the thread's CPU time, so that other processes
-//! holding the core are not counted; more threads: the wall clock): [`ROUNDS`] rounds that take the engines in
+//! holding the core are not counted; more threads: the wall clock): `ROUNDS` (5) rounds that take the engines in
 //! turn, each engine's fastest round reported (a shared machine only ever slows a round
 //! down; one round per engine, as before, gave lowp/vm anywhere from 1.3x to 2.2x on
 //! Figure 2 under a load of 10 on 2 cores). Before any number is printed the results

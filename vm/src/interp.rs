@@ -5,7 +5,7 @@
 //! every benchmark is measured from, so it is written to be obviously right rather than
 //! fast: one `match` per instruction, every value through [`Op::apply`] and the clamp.
 //!
-//! It never panics, even on a program that did not pass [`crate::check`]: a misuse the
+//! It never panics, even on a program that did not pass [`crate::check()`]: a misuse the
 //! checks would have caught comes back as a [`RunError`].
 
 use std::fmt;
@@ -38,7 +38,7 @@ pub trait FragmentInputs {
     fn param(&self, param: ParamId) -> [f32; 4];
 }
 
-/// A misuse of the stack found while running; [`crate::check`] rules all of these out.
+/// A misuse of the stack found while running; [`crate::check()`] rules all of these out.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RunError {
     StackUnderflow { stage: String, instr: usize },

@@ -8,7 +8,7 @@
 //! * [`ops`]: the semantics of every computing op, once, at vector and scalar level.
 //!   Every engine and every constant folder calls these functions and nothing else.
 //! * [`program`]: the typed stack program: stages, `texgen` links, interned names.
-//! * [`check`]: static checks (stack discipline, depth values, `texgen` order), collected.
+//! * [`check`](mod@check): static checks (stack discipline, depth values, `texgen` order), collected.
 //! * [`warning`]: what a valid program does that is probably unintended (a constant
 //!   outside [-1, 1]), reported by [`check`](check::check) beside the program.
 //! * [`interp`]: the naive stack interpreter, the oracle and the baseline.

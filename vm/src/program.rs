@@ -5,8 +5,8 @@
 //! rebinds coordinate sets for every stage that follows it. Texture and param names are
 //! interned per program ([`TexId`], [`ParamId`]) so that engines index, never hash.
 //!
-//! Programs are built by the front ends in the compiler or by [`crate::builder`], and
-//! checked by [`crate::check`] before any engine runs them.
+//! Programs are built by the compiler (its text front ends and the Rust builder
+//! `front::builder`) and checked by [`crate::check()`] before any engine runs them.
 
 use std::fmt;
 

@@ -7,7 +7,7 @@ use texshade_vm::{Input, Instr, Item, Op, Program, Shift, TextureKind, Value};
 
 use super::{CoordSource, Dag, DagStage, Node, NodeId};
 
-/// A misuse that [`texshade_vm::check`] rules out; building never panics on it.
+/// A misuse that [`texshade_vm::check()`] rules out; building never panics on it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DagError {
     NoStages,
@@ -38,7 +38,7 @@ impl fmt::Display for DagError {
 
 impl std::error::Error for DagError {}
 
-/// Build the DAG of a program that passed [`texshade_vm::check`]. Stages that do not
+/// Build the DAG of a program that passed [`texshade_vm::check()`]. Stages that do not
 /// reach the output are dropped; dead nodes inside a stage are left for the optimiser.
 pub fn build(program: &Program) -> Result<Dag, DagError> {
     let output = program.output_stage().ok_or(DagError::NoStages)?;

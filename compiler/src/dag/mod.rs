@@ -70,7 +70,7 @@ pub enum Node {
         pattern: [u8; 4],
         arg: NodeId,
     },
-    /// `mask P` a b: the components whose bit is set from `b` (args[1]), the rest from `a`.
+    /// `mask P` a b: the components whose bit is set from `b` (`args[1]`), the rest from `a`.
     Mask {
         mask: u8,
         args: [NodeId; 2],

@@ -2,7 +2,7 @@
 //!
 //! The paper's point about postfix notation is that it needs no names, so the host
 //! language's functions are the module system: a "subroutine" is an ordinary Rust function
-//! that emits instructions into an open shader. Figure 2, with the [0,1] -> [-1,1]
+//! that emits instructions into an open shader. Figure 2, with the [0, 1] -> [-1, 1]
 //! conversion written once as a subroutine:
 //!
 //! ```

@@ -1,7 +1,7 @@
 //! Diagnostics shared by every front end: an error (or a warning) is a span, a one-line
 //! reason and a short label, rendered against the source with codespan-reporting.
 //!
-//! Warnings come from [`texshade_vm::check`] beside a valid program
+//! Warnings come from [`texshade_vm::check()`] beside a valid program
 //! ([`texshade_vm::ProgramInfo::warnings`]) and render the same way as errors, under
 //! `warning:`; they never make a program invalid.
 

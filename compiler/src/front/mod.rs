@@ -6,7 +6,7 @@
 //! * [`builder`]: a Rust API mirroring the paper's calls; subroutines are Rust functions.
 //!
 //! [`parse`] picks the form by looking at the text and runs the static checks of
-//! [`texshade_vm::check`], so a program it returns may be run by any engine; the
+//! [`texshade_vm::check()`], so a program it returns may be run by any engine; the
 //! program's warnings (valid, probably unintended: a constant outside [-1, 1]) come in
 //! its [`ProgramInfo::warnings`], for [`render_warnings`] or [`warnings`].
 

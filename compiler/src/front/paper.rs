@@ -18,7 +18,7 @@
 //! carry a C `f` suffix. A stage is named by its `BeginShader` id written as a decimal
 //! number ("1"), so `ShaderTexGen(1, ...)` finds it.
 //!
-//! The statements drive the same [`Assembler`] as the concise form, so both forms share
+//! The statements drive the same assembler (`concise::assemble`) as the concise form, so both forms share
 //! one instruction table and the same messages (spelled with the paper's names here).
 
 use texshade_vm::{Program, Span};

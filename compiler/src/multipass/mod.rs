@@ -4,7 +4,7 @@
 //! * [`target`]: the multitexture hardware, TOML with embedded defaults (1999 unsigned
 //!   8-bit, and a float variant with signed buffers).
 //! * [`lower`]: the optimised DAG partitioned into passes ([`plan()`]).
-//! * [`plan`]: the pass plan, its totals and its text form.
+//! * [`plan`](mod@plan): the pass plan, its totals and its text form.
 //! * [`exec`]: a reference executor of the plan per fragment, for measuring error
 //!   against the naive interpreter.
 //!

@@ -1,6 +1,6 @@
 //! Environment maps: an analytic sky ([`sky`]), prefiltered with Phong lobes of chosen
 //! widths into cube or dual-paraboloid maps ([`layout`]), sampled by direction.
-//! [`reference`] holds the exact glossy shading the Figure 7 shaders approximate, plugged
+//! [`reference`](mod@reference) holds the exact glossy shading the Figure 7 shaders approximate, plugged
 //! into [`crate::reference`] by a material's `reference = { glossy = [...] }`.
 //!
 //! # Building

@@ -1,8 +1,8 @@
 //! The bytecode: a compiled shader as VLIW bundles of scalar operations on a banked
 //! register file, with its input schedule, constant pool and `texgen` links.
 //!
-//! The compiler emits it ([`encode`]); the vm owns the format and its loader
-//! ([`decode`]), which validates everything (magic, version, counts, every register,
+//! The compiler emits it ([`encode()`]); the vm owns the format and its loader
+//! ([`decode()`]), which validates everything (magic, version, counts, every register,
 //! stage, texture and param index) so that no byte string can make a reader go out of
 //! bounds. [`text`] is the disassembler and its inverse, the assembler: the text form
 //! round-trips.

@@ -1,6 +1,6 @@
 //! The opcode list, defined once.
 //!
-//! [`opcodes!`] takes one line per opcode (`Name = byte, "mnemonic", arity, scalar op`)
+//! `opcodes!` takes one line per opcode (`Name = byte, "mnemonic", arity, scalar op`)
 //! and generates the enum, the byte decoder, the mnemonic table (disassembler and
 //! assembler) and the mapping to the semantic [`ScalarOp`]. Adding an opcode is one line;
 //! the executors dispatch on [`Opcode::scalar_op`], whose semantics live in [`crate::ops`].

@@ -228,7 +228,7 @@ impl Asm {
 }
 
 /// Parse the text form back into bytecode. The result is not validated beyond the
-/// syntax: encode it and [`super::decode`] it to check it.
+/// syntax: encode it and [`decode`](fn@super::decode) it to check it.
 pub fn assemble(src: &str) -> Result<Bytecode, AsmError> {
     let mut asm = Asm {
         banks: 0,

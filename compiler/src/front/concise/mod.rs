@@ -36,7 +36,7 @@
 //!   in order of first use, which is exactly the numbering that parsing the program's
 //!   `Display` text gives: `parse(&p.to_string())` equals `p` up to spans.
 //! * Every `texgen` and `output` names a stage of the program (it may come later in the
-//!   file; [`texshade_vm::check`] reports a `texgen` that reads a stage not yet run).
+//!   file; [`texshade_vm::check()`] reports a `texgen` that reads a stage not yet run).
 
 mod args;
 mod assemble;
