@@ -9,12 +9,13 @@
 //! texture's filter and constants decided once per call ([`Texture::sample_lanes`]).
 
 use std::ops::Range;
+use std::sync::Mutex;
 
 use texshade_compiler::lowp::{eligible, LowpBound};
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
-use texshade_vm::exec::lowp::LowpVm;
-use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Vm, BATCH};
+use texshade_vm::exec::lowp::{LowpScratch, LowpVm};
+use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Scratch, Vm, BATCH};
 
 use crate::batch::{Columns4, FragmentBatch};
 use crate::engine::{Binding, ShadeEngine, ShadeError};
@@ -98,6 +99,42 @@ impl BatchInputs for Inputs<'_> {
     }
 }
 
+/// Working memory of an engine's VM, kept between calls: making it (slot arrays,
+/// constants and params in place) cost about as much as shading a VM batch of Figure 2,
+/// and the rasteriser calls an engine every few VM batches. Each rendering thread takes
+/// one out for the call and puts it back; a scratch is only ever used by the engine
+/// that made it (its constants and params are that engine's).
+struct ScratchPool<T>(Mutex<Vec<T>>);
+
+impl<T> ScratchPool<T> {
+    fn new() -> ScratchPool<T> {
+        ScratchPool(Mutex::new(Vec::new()))
+    }
+
+    fn take(&self) -> Option<T> {
+        self.0.lock().ok().and_then(|mut v| v.pop())
+    }
+
+    fn put(&self, s: T) {
+        if let Ok(mut v) = self.0.lock() {
+            v.push(s);
+        }
+    }
+}
+
+impl<T> Clone for ScratchPool<T> {
+    /// A clone starts with no scratch of its own.
+    fn clone(&self) -> ScratchPool<T> {
+        ScratchPool::new()
+    }
+}
+
+impl<T> std::fmt::Debug for ScratchPool<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ScratchPool")
+    }
+}
+
 fn compiled(binding: &Binding) -> Result<Compiled, ShadeError> {
     compile(&binding.program, &Machine::default())
         .map_err(|e| ShadeError(format!("cannot compile the shader: {e}")))
@@ -109,6 +146,7 @@ fn compiled(binding: &Binding) -> Result<Compiled, ShadeError> {
 pub struct VmEngine {
     pub binding: Binding,
     vm: Vm,
+    scratch: ScratchPool<Scratch>,
 }
 
 impl VmEngine {
@@ -118,6 +156,7 @@ impl VmEngine {
         Ok(VmEngine {
             vm: Vm::new(&c.bytecode),
             binding,
+            scratch: ScratchPool::new(),
         })
     }
 }
@@ -140,8 +179,17 @@ impl ShadeEngine for VmEngine {
             batch,
             binding: &self.binding,
         };
-        self.vm.run(&inputs, 0..n, &mut out[..n]);
+        let mut scratch = self
+            .scratch
+            .take()
+            .unwrap_or_else(|| self.vm.scratch(&inputs));
+        self.vm.run_with(&mut scratch, &inputs, 0..n, &mut out[..n]);
+        self.scratch.put(scratch);
         Ok(())
+    }
+
+    fn reads_window(&self) -> bool {
+        false
     }
 }
 
@@ -153,6 +201,7 @@ pub struct LowpEngine {
     pub binding: Binding,
     vm: LowpVm,
     bound: LowpBound,
+    scratch: ScratchPool<LowpScratch>,
 }
 
 impl LowpEngine {
@@ -165,6 +214,7 @@ impl LowpEngine {
             vm: LowpVm::new(&c.bytecode),
             bound,
             binding,
+            scratch: ScratchPool::new(),
         })
     }
 
@@ -181,7 +231,16 @@ impl ShadeEngine for LowpEngine {
             batch,
             binding: &self.binding,
         };
-        self.vm.run(&inputs, 0..n, &mut out[..n]);
+        let mut scratch = self
+            .scratch
+            .take()
+            .unwrap_or_else(|| self.vm.scratch(&inputs));
+        self.vm.run_with(&mut scratch, &inputs, 0..n, &mut out[..n]);
+        self.scratch.put(scratch);
         Ok(())
+    }
+
+    fn reads_window(&self) -> bool {
+        false
     }
 }

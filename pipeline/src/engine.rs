@@ -30,6 +30,13 @@ impl std::error::Error for ShadeError {}
 pub trait ShadeEngine: Sync + Send {
     fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError>;
 
+    /// Whether `shade` reads the batch's window position columns (`x`, `y`, `depth`);
+    /// when not, the rasteriser leaves them empty. Shaders read neither, so the shader
+    /// engines say no; an engine that places its results by pixel says yes.
+    fn reads_window(&self) -> bool {
+        true
+    }
+
     /// The multipass plan behind this engine, if it is one: the renderer then runs the
     /// plan pass by pass ([`crate::multipass::draw`]) instead of calling `shade`.
     fn multipass(&self) -> Option<&crate::multipass::MultipassEngine> {
@@ -104,5 +111,9 @@ impl ShadeEngine for NaiveEngine {
             *o = v.0;
         }
         Ok(())
+    }
+
+    fn reads_window(&self) -> bool {
+        false
     }
 }

@@ -57,6 +57,18 @@ pub fn quantise4(c: [f32; 4]) -> [u8; 4] {
     ]
 }
 
+/// [`quantise4`] of every colour of `src` into `dst` (as many as the shorter holds).
+/// Written over the flat components so that it vectorises; the rasteriser inlines it into
+/// its per-instruction-set copies of the band loop.
+#[inline(always)]
+pub fn quantise_into(src: &[[f32; 4]], dst: &mut [[u8; 4]]) {
+    let n = src.len().min(dst.len());
+    let (src, dst) = (src[..n].as_flattened(), dst[..n].as_flattened_mut());
+    for (d, &c) in dst.iter_mut().zip(src) {
+        *d = quantise(c);
+    }
+}
+
 impl Framebuffer {
     pub fn new(width: u32, height: u32, clear: [f32; 4], keep_f32: bool) -> Framebuffer {
         let n = width as usize * height as usize;
@@ -159,6 +171,45 @@ mod tests {
                 (x.clamp(0.0, 1.0) * 255.0).round() as u8,
                 "{x}"
             );
+        }
+    }
+
+    #[test]
+    fn quantise_into_is_quantise4_per_colour() {
+        // Every kind of value the scalar form handles: ties, near-ties, out of range,
+        // NaN and infinities; lengths around the vector widths.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let special = [
+            f32::NAN,
+            f32::INFINITY,
+            -f32::INFINITY,
+            -0.0,
+            1.0,
+            0.5 / 255.0,
+        ];
+        for len in [0usize, 1, 3, 4, 7, 8, 15, 16, 17, 33, 64, 131] {
+            let src: Vec<[f32; 4]> = (0..len)
+                .map(|_| {
+                    std::array::from_fn(|_| {
+                        let r = next();
+                        match r % 4 {
+                            0 => special[(r >> 8) as usize % special.len()],
+                            1 => ((r >> 8) % 256) as f32 / 255.0 + 0.5 / 255.0,
+                            _ => (r >> 40) as f32 / (1u64 << 24) as f32 * 1.2 - 0.1,
+                        }
+                    })
+                })
+                .collect();
+            let mut dst = vec![[7u8; 4]; len];
+            quantise_into(&src, &mut dst);
+            let want: Vec<[u8; 4]> = src.iter().map(|&c| quantise4(c)).collect();
+            assert_eq!(dst, want, "length {len}");
         }
     }
 

@@ -1,0 +1,222 @@
+//! Clipping, triangle setup, rasterisation, depth test and shading by tiles.
+//!
+//! # Conventions (OpenGL's)
+//!
+//! * Window coordinates have y up; pixel (x, y) has its centre at (x + 0.5, y + 0.5).
+//! * Vertices are snapped to fixed point with [`SUBPIXEL_BITS`] fractional bits and edge
+//!   functions are evaluated exactly in i64, so the coverage test is exact.
+//! * Fill rule: a pixel centre exactly on an edge belongs to the triangle when the edge is
+//!   a top or left edge (of the triangle wound counter-clockwise in y-up window space:
+//!   an edge going down, or a horizontal edge going left). Two triangles sharing an edge
+//!   therefore cover each pixel along it exactly once, whatever their winding.
+//! * Attributes are interpolated perspective-correctly: `a = sum(l_i a_i / w_i) /
+//!   sum(l_i / w_i)` with screen-space barycentrics `l_i`; window depth linearly in screen
+//!   space. The depth test is `less` against a buffer cleared to 1.
+//! * Triangles are clipped against the near and far planes and a guard band of
+//!   [`GUARD_BAND`] times the view volume in x and y (so fixed point never overflows).
+//!   Degenerate triangles (zero area after snapping, or non-finite vertices) are dropped.
+//!
+//! # Tiles
+//!
+//! The screen is cut into [`TILE`] x [`TILE`] tiles; a band (one row of tiles) is the unit
+//! of parallel work (rayon). Per tile, visibility: a depth test in submission order keeps
+//! the winning triangle per pixel. Its runs of equal owners in each row are then
+//! interpolated into one [`crate::batch::FragmentBatch`] per material, which the band
+//! hands to that material's engine whenever it holds `tile::FLUSH` fragments (whole VM
+//! batches; runs are cut to fit) and once at the end of the band, and the colours are
+//! quantised straight into the band's framebuffer rows. Every pixel is shaded at most
+//! once, and the result does not depend on the thread count. The band loop is compiled
+//! for AVX2 and AVX-512 besides the portable copy (`tile::shade_band`); all give the same
+//! bits (tested), as do cut and whole runs (`span`).
+//!
+//! The visibility pass finds, per row of a tile, the span of pixels a triangle covers by
+//! exact integer division of its edge functions (`Tri::row_span`) and depth-tests only
+//! those: no per-pixel coverage test, so fully covered and fully missed rows cost one
+//! division per edge. Measured on fig2 at 2048x2048 (`perf record -e cpu-clock` of
+//! `texshade bench`, share of the samples in the rasteriser's band closure): 31 % with the
+//! per-pixel test and edge stepping, 19 % with spans (together with skipping the f32
+//! colour copy when no f32 target is kept and i32 counters in the span interpolation).
+//!
+//! Whole frame, fig2 at 2048x2048, `texshade bench examples/scenes/peer-fig2.toml --size
+//! 2048x2048 --frames 10 --json` against `LP_NUM_THREADS=2 python3
+//! shared/peers/llvmpipe_fig2.py --json --frames 10`, interleaved, on the shared 2-core
+//! machine at load ~3 (so both got about one core): before these changes (3d52dee)
+//! 9.0-9.4 Mfragments/s, after 11.8-12.7, llvmpipe 30.6-34.5: 0.27x -> 0.37x (one thread
+//! each: 9.6 -> 12.9 against 35.9, 0.27x -> 0.36x). Where the frame goes now (cpu-clock
+//! samples): bilinear gathers 36 %, this closure 21 %, the VM 21 %, sampling pass 1 8 %.
+//!
+//! Then (this layout), measured with callgrind on fig2 at 512x512, one thread
+//! (`RAYON_NUM_THREADS=1 valgrind --tool=callgrind texshade bench
+//! examples/scenes/peer-fig2.toml --size 512x512 --frames 1`, 3 frames of 262144
+//! fragments plus scene load): the rasteriser's own instructions (everything in the band
+//! but the engine) went from ~139 to ~71 per fragment, the whole run from 334 M to 277 M
+//! instructions, every image bit-identical. What went: a coverage mask, an RGBA8 and an f32
+//! colour buffer per tile, the list of pixel indices and its scatter, a scalar quantise
+//! pass (the `Map::fold` of profiles: 14 instructions per fragment, now 9 vectorised),
+//! clearing the engine's output, the window position columns shader engines never read
+//! ([`crate::engine::ShadeEngine::reads_window`]), and the VM's scratch made afresh per
+//! call (the engines now keep theirs).
+//!
+//! Levels of detail for mipmapped textures come from the analytic screen-space
+//! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
+//! triangle's plane, no 2x2 quads or helper fragments needed).
+
+mod depth;
+mod setup;
+mod span;
+#[cfg(test)]
+mod tests;
+mod tile;
+
+use rayon::prelude::*;
+use texshade_vm::exec::Isa;
+
+use crate::engine::{ShadeEngine, ShadeError};
+use crate::framebuffer::Framebuffer;
+use crate::needs::{Layout, Needs};
+use crate::vertex::ClipMesh;
+
+pub use depth::{depth_map, DepthOffset};
+
+pub const SUBPIXEL_BITS: u32 = 8;
+const ONE: i64 = 1 << SUBPIXEL_BITS;
+const HALF: i64 = ONE / 2;
+pub const TILE: u32 = 32;
+pub const GUARD_BAND: f32 = 64.0;
+
+/// A material as the rasteriser sees it: its engine and what its shader reads.
+pub struct RasterMaterial<'a> {
+    pub engine: &'a dyn ShadeEngine,
+    pub needs: &'a Needs,
+    pub layout: &'a Layout,
+    /// Number of texture ids of the program (size of the batch's `lod` table).
+    pub textures: usize,
+    /// For each mipmapped texture: (tex id, coordinate set, width, height).
+    pub lod_textures: Vec<(usize, u32, u32, u32)>,
+}
+
+/// One object to draw: its vertex stage output and the index of its material.
+pub struct Draw<'a> {
+    pub mesh: &'a ClipMesh,
+    pub material: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Stats {
+    pub triangles: usize,
+    pub fragments: u64,
+}
+
+/// Rasterise and shade `draws` into a `width` x `height` framebuffer cleared to `clear`.
+pub fn draw(
+    width: u32,
+    height: u32,
+    clear: [f32; 4],
+    keep_f32: bool,
+    draws: &[Draw],
+    materials: &[RasterMaterial],
+) -> Result<(Framebuffer, Stats), ShadeError> {
+    draw_observed(width, height, clear, keep_f32, draws, materials, &|_| {})
+}
+
+/// The number of tiles of a `width` x `height` target (what [`draw_observed`] counts).
+pub fn tile_count(width: u32, height: u32) -> u64 {
+    width.div_ceil(TILE) as u64 * height.div_ceil(TILE) as u64
+}
+
+/// [`draw`], calling `tiles_done(k)` from the rendering threads as each band of `k`
+/// tiles is finished (a progress report; the calls add up to [`tile_count`]). It does not
+/// change what is drawn.
+pub fn draw_observed(
+    width: u32,
+    height: u32,
+    clear: [f32; 4],
+    keep_f32: bool,
+    draws: &[Draw],
+    materials: &[RasterMaterial],
+    tiles_done: &(dyn Fn(u64) + Sync),
+) -> Result<(Framebuffer, Stats), ShadeError> {
+    let target = Target {
+        width,
+        height,
+        clear,
+        keep_f32,
+    };
+    draw_isa(tile::band_isa(), &target, draws, materials, tiles_done)
+}
+
+/// The framebuffer to draw into.
+struct Target {
+    width: u32,
+    height: u32,
+    clear: [f32; 4],
+    keep_f32: bool,
+}
+
+/// [`draw_observed`] with the band loop compiled for `isa` (every copy gives the same
+/// bits; the tests compare them).
+fn draw_isa(
+    isa: Isa,
+    target: &Target,
+    draws: &[Draw],
+    materials: &[RasterMaterial],
+    tiles_done: &(dyn Fn(u64) + Sync),
+) -> Result<(Framebuffer, Stats), ShadeError> {
+    let Target {
+        width,
+        height,
+        clear,
+        keep_f32,
+    } = *target;
+    let tris = setup::setup_all(draws, materials, width, height);
+    let tiles_x = width.div_ceil(TILE);
+    let tiles_y = height.div_ceil(TILE);
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
+    for (i, t) in tris.iter().enumerate() {
+        for ty in t.bbox[1] / TILE..=t.bbox[3] / TILE {
+            for tx in t.bbox[0] / TILE..=t.bbox[2] / TILE {
+                if let Some(bin) = bins.get_mut((ty * tiles_x + tx) as usize) {
+                    bin.push(i as u32);
+                }
+            }
+        }
+    }
+    let window: Vec<bool> = materials.iter().map(|m| m.engine.reads_window()).collect();
+    let frame = tile::Frame {
+        width,
+        height,
+        tiles_x,
+        bins: &bins,
+        tris: &tris,
+        materials,
+        window: &window,
+    };
+    let mut fb = Framebuffer::new(width, height, clear, keep_f32);
+    // Bands of one tile row each, in parallel: every band shades its tiles left to right
+    // and writes their pixels straight into its rows of the framebuffer.
+    let band_len = (TILE * width) as usize;
+    let band = |ty: usize, rgba8: &mut [[u8; 4]], rgba32f: Option<&mut [[f32; 4]]>| {
+        let y0 = ty as u32 * TILE;
+        let target = tile::BandTarget { y0, rgba8, rgba32f };
+        let done = tile::shade_band(isa, &frame, ty as u32, target);
+        tiles_done(tiles_x as u64);
+        done
+    };
+    let Framebuffer { rgba8, rgba32f, .. } = &mut fb;
+    let bands8 = rgba8.par_chunks_mut(band_len).enumerate();
+    let done: Vec<Result<u64, ShadeError>> = match rgba32f {
+        Some(f) => bands8
+            .zip(f.par_chunks_mut(band_len))
+            .map(|((ty, b8), b32)| band(ty, b8, Some(b32)))
+            .collect(),
+        None => bands8.map(|(ty, b8)| band(ty, b8, None)).collect(),
+    };
+    let mut stats = Stats {
+        triangles: tris.len(),
+        fragments: 0,
+    };
+    for d in done {
+        stats.fragments += d?;
+    }
+    Ok((fb, stats))
+}

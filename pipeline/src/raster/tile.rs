@@ -1,0 +1,309 @@
+//! Shading one band (a row of tiles): visibility per tile, then the visible runs of
+//! pixels gathered into per-material batches that are shaded [`FLUSH`] fragments at a
+//! time and quantised straight into the band's rows of the framebuffer.
+//!
+//! # Invariants
+//!
+//! * A batch holds whole VM batches ([`FLUSH`] is a multiple of [`BATCH`]) until the band
+//!   ends: runs are cut where a batch fills, and the cut pieces are interpolated as parts
+//!   of the same span ([`Span::j0`]), so the fragments and their values are exactly those
+//!   of one batch per tile, only in fewer, fuller engine calls.
+//! * Every pixel a batch row came from is recorded as a place in the band; the engine's
+//!   colours go there (RGBA8 by [`quantise_into`], and f32 when kept) and nowhere else, so
+//!   no per-tile colour buffer, coverage mask or scatter list exists.
+//! * Depth and owner are per tile; nothing else is cleared (engines write every entry of
+//!   `out`, as [`ShadeEngine::shade`] requires).
+
+use texshade_vm::exec::{Isa, BATCH};
+
+use super::setup::Tri;
+use super::span::{push_span, Span};
+use super::{RasterMaterial, TILE};
+use crate::batch::FragmentBatch;
+use crate::engine::ShadeError;
+use crate::framebuffer::quantise_into;
+
+/// Fragments per engine call. Measured on fig2 at 2048x2048 (see the module docs of
+/// [`super`]): a whole tile (8 VM batches) per call left the columns of a tile (tens of
+/// KB) out of L1 by the time the VM read them; 2 VM batches keep them there.
+pub(super) const FLUSH: usize = 2 * BATCH;
+
+/// What every band of a frame reads.
+pub(super) struct Frame<'a> {
+    pub(super) width: u32,
+    pub(super) height: u32,
+    pub(super) tiles_x: u32,
+    /// Per tile, the triangles whose bounds touch it, in submission order.
+    pub(super) bins: &'a [Vec<u32>],
+    pub(super) tris: &'a [Tri],
+    pub(super) materials: &'a [RasterMaterial<'a>],
+    /// Per material: whether its engine reads the window position columns.
+    pub(super) window: &'a [bool],
+}
+
+/// The rows of the framebuffer one band writes (row 0 = window row `y0`).
+pub(super) struct BandTarget<'a> {
+    pub(super) y0: u32,
+    pub(super) rgba8: &'a mut [[u8; 4]],
+    pub(super) rgba32f: Option<&'a mut [[f32; 4]]>,
+}
+
+struct TileRect {
+    x0: u32,
+    y0: u32,
+    w: u32,
+    h: u32,
+}
+
+/// Visible pixels `(x .. x + len, y)` of triangle `tri`: a run of one row of a tile.
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    tri: u32,
+    x: u32,
+    y: u32,
+    len: u32,
+}
+
+/// One material's batch being filled, and for each of its spans in order the index of
+/// its first pixel in the band and its length.
+struct Pending {
+    batch: FragmentBatch,
+    places: Vec<(usize, usize)>,
+}
+
+/// A band's working memory.
+struct BandScratch {
+    depth: Vec<f32>,
+    owner: Vec<u32>,
+    runs: Vec<Run>,
+    pending: Vec<Pending>,
+    out: Vec<[f32; 4]>,
+    /// Per-span scratch: 1 / (perspective denominator) per pixel.
+    inv_d: Vec<f32>,
+}
+
+impl BandScratch {
+    fn new(materials: &[RasterMaterial]) -> BandScratch {
+        let n = (TILE * TILE) as usize;
+        BandScratch {
+            depth: Vec::with_capacity(n),
+            owner: Vec::with_capacity(n),
+            runs: Vec::with_capacity(2 * TILE as usize),
+            pending: materials
+                .iter()
+                .map(|m| Pending {
+                    batch: FragmentBatch::with_needs(m.needs, m.textures, FLUSH),
+                    places: Vec::with_capacity(FLUSH),
+                })
+                .collect(),
+            out: vec![[0.0; 4]; FLUSH],
+            inv_d: Vec::with_capacity(TILE as usize),
+        }
+    }
+}
+
+/// The instruction set the band loop is compiled for on this CPU: AVX2 when present
+/// (AVX-512 is not chosen until measured better); [`shade_band`] runs any available one.
+pub(super) fn band_isa() -> Isa {
+    Isa::detect()
+}
+
+/// Shade band `ty` of `frame` into `target`; returns the fragments shaded. `isa` picks
+/// the compiled copy of the loop (all give the same bits; one this CPU lacks runs the
+/// portable copy).
+pub(super) fn shade_band(
+    isa: Isa,
+    frame: &Frame,
+    ty: u32,
+    target: BandTarget,
+) -> Result<u64, ShadeError> {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2 (checked by `available`).
+        Isa::Avx2 if isa.available() => unsafe { band_avx2(frame, ty, target) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F (checked by `available`).
+        Isa::Avx512 if isa.available() => unsafe { band_avx512(frame, ty, target) },
+        _ => band(frame, ty, target),
+    }
+}
+
+/// The band loop compiled for AVX2. No "fma" feature, and Rust never contracts `a * b +
+/// c`, so every value is the same IEEE operations as the portable copy.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn band_avx2(frame: &Frame, ty: u32, target: BandTarget) -> Result<u64, ShadeError> {
+    band(frame, ty, target)
+}
+
+/// The band loop compiled for AVX-512F (no contraction either).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn band_avx512(frame: &Frame, ty: u32, target: BandTarget) -> Result<u64, ShadeError> {
+    band(frame, ty, target)
+}
+
+#[inline(always)]
+fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeError> {
+    let mut s = BandScratch::new(frame.materials);
+    let mut fragments = 0;
+    let band_w = frame.width as usize;
+    for tx in 0..frame.tiles_x {
+        let rect = TileRect {
+            x0: tx * TILE,
+            y0: ty * TILE,
+            w: TILE.min(frame.width - tx * TILE),
+            h: TILE.min(frame.height - ty * TILE),
+        };
+        let Some(bin) = frame.bins.get((ty * frame.tiles_x + tx) as usize) else {
+            continue;
+        };
+        if bin.is_empty() {
+            continue;
+        }
+        visibility(&rect, bin, frame.tris, &mut s.depth, &mut s.owner);
+        runs(&rect, &s.owner, &mut s.runs);
+        for run in &s.runs {
+            let Some(t) = frame.tris.get(run.tri as usize) else {
+                continue;
+            };
+            let (Some(mat), Some(pend)) = (
+                frame.materials.get(t.material),
+                s.pending.get_mut(t.material),
+            ) else {
+                continue;
+            };
+            let window = frame.window.get(t.material).copied().unwrap_or(true);
+            let at = (run.y - target.y0) as usize * band_w + run.x as usize;
+            let mut j0 = 0;
+            while j0 < run.len {
+                let n = (FLUSH - pend.batch.len).min((run.len - j0) as usize) as u32;
+                let span = Span {
+                    x: run.x,
+                    y: run.y,
+                    j0,
+                    n,
+                };
+                push_span(&mut pend.batch, t, mat, window, span, &mut s.inv_d);
+                pend.places.push((at + j0 as usize, n as usize));
+                j0 += n;
+                if pend.batch.len >= FLUSH {
+                    fragments += flush(pend, mat, &mut s.out, &mut target)?;
+                }
+            }
+        }
+    }
+    for (pend, mat) in s.pending.iter_mut().zip(frame.materials) {
+        if pend.batch.len > 0 {
+            fragments += flush(pend, mat, &mut s.out, &mut target)?;
+        }
+    }
+    Ok(fragments)
+}
+
+/// Depth-test the tile's triangles in submission order, keeping the winner per pixel in
+/// `owner` (`u32::MAX`: none). Each row of a triangle is its exact span ([`Tri::row_span`]).
+#[inline(always)]
+fn visibility(
+    rect: &TileRect,
+    bin: &[u32],
+    tris: &[Tri],
+    depth: &mut Vec<f32>,
+    owner: &mut Vec<u32>,
+) {
+    let n = (rect.w * rect.h) as usize;
+    depth.clear();
+    depth.resize(n, 1.0);
+    owner.clear();
+    owner.resize(n, u32::MAX);
+    for &ti in bin {
+        let Some(t) = tris.get(ti as usize) else {
+            continue;
+        };
+        let (x0, x1) = (t.bbox[0].max(rect.x0), t.bbox[2].min(rect.x0 + rect.w - 1));
+        if x0 > x1 {
+            continue;
+        }
+        let step = t.edge_steps();
+        for y in t.bbox[1].max(rect.y0)..=t.bbox[3].min(rect.y0 + rect.h - 1) {
+            let Some((a, b)) = t.row_span(t.edges(x0, y), step, x1 - x0) else {
+                continue;
+            };
+            let row = ((y - rect.y0) * rect.w + (x0 - rect.x0)) as usize;
+            let span = row + a as usize..row + b as usize + 1;
+            if let (Some(d), Some(o)) = (depth.get_mut(span.clone()), owner.get_mut(span)) {
+                depth_test(d, o, t.zplane.at(t.origin, x0, y), a, ti);
+            }
+        }
+    }
+}
+
+/// The `less` test of `z = clamp(z0 + dz * j)`, `j = j0, j0 + 1, ...`, against `depth`,
+/// recording `tri` where it passes; written without branches so that it vectorises.
+#[inline(always)]
+fn depth_test(depth: &mut [f32], owner: &mut [u32], (z0, dz): (f32, f32), j0: u32, tri: u32) {
+    let j0 = j0 as i32;
+    for (i, (d, o)) in depth.iter_mut().zip(owner.iter_mut()).enumerate() {
+        let z = (z0 + dz * (j0 + i as i32) as f32).clamp(0.0, 1.0);
+        let pass = z < *d;
+        *d = if pass { z } else { *d };
+        *o = if pass { tri } else { *o };
+    }
+}
+
+/// The runs of equal owners of each row of the tile, in raster order.
+#[inline(always)]
+fn runs(rect: &TileRect, owner: &[u32], runs: &mut Vec<Run>) {
+    runs.clear();
+    for (r, row) in owner.chunks_exact(rect.w as usize).enumerate() {
+        let mut k = 0;
+        while let Some(&o) = row.get(k) {
+            let len = 1 + row[k + 1..].iter().take_while(|&&v| v == o).count();
+            if o != u32::MAX {
+                runs.push(Run {
+                    tri: o,
+                    x: rect.x0 + k as u32,
+                    y: rect.y0 + r as u32,
+                    len: len as u32,
+                });
+            }
+            k += len;
+        }
+    }
+}
+
+/// Shade `pend`'s batch and put its colours at their places; empties `pend`.
+#[inline(always)]
+fn flush(
+    pend: &mut Pending,
+    mat: &RasterMaterial,
+    out: &mut [[f32; 4]],
+    target: &mut BandTarget,
+) -> Result<u64, ShadeError> {
+    let n = pend.batch.len;
+    let Some(out) = out.get_mut(..n) else {
+        return Err(ShadeError(format!(
+            "a batch of {n} fragments (at most {FLUSH})"
+        )));
+    };
+    mat.engine.shade(&pend.batch, out)?;
+    let mut k = 0;
+    for &(at, len) in &pend.places {
+        let rows = k..k + len;
+        k += len;
+        let (Some(src), Some(dst)) = (out.get(rows), target.rgba8.get_mut(at..at + len)) else {
+            continue;
+        };
+        quantise_into(src, dst);
+        if let Some(f) = target
+            .rgba32f
+            .as_mut()
+            .and_then(|f| f.get_mut(at..at + len))
+        {
+            f.copy_from_slice(src);
+        }
+    }
+    pend.batch.clear();
+    pend.places.clear();
+    Ok(n as u64)
+}
