@@ -104,9 +104,12 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
     );
     let small = _mm512_set1_ps(SMALL);
     let unscale = _mm512_set1_ps(1.0 / 4_294_967_296.0);
-    let spread: [[__m512i; 4]; 2] =
-        SPREAD.map(|r| r.map(|idx| _mm512_loadu_si512(idx.as_ptr() as *const __m512i)));
-    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    let ld = |r: usize, c: usize| _mm512_loadu_si512(SPREAD[r][c].as_ptr() as *const __m512i);
+    let spread = [
+        [ld(0, 0), ld(0, 1), ld(0, 2), ld(0, 3)],
+        [ld(1, 0), ld(1, 1), ld(1, 2), ld(1, 3)],
+    ];
+    let outs = [0, 1, 2, 3].map(|c| out[c].as_mut_ptr());
     let mut i = 0;
     while i < n {
         let m = (n - i).min(16);
@@ -149,25 +152,30 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         let (bx, by) = (_mm512_sub_ps(one, ax), _mm512_sub_ps(one, ay));
         let col = _mm512_and_si512(_mm512_cvttps_epi32(fx), mx);
         let row = _mm512_and_si512(_mm512_cvttps_epi32(fy), my);
-        // Row and pitch are below 2^15 (MAX_TEXTURE_SIDE + 1): one 16-bit multiply-add.
-        let k0 = _mm512_add_epi32(_mm512_madd_epi16(row, pitch), col);
-        let k1 = _mm512_add_epi32(k0, pitch);
-        let gather = |k: __m512i| {
-            let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(k), base);
-            let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(k), base);
-            (lo, hi)
+        // The texels as two pairs of byte tables (bottom row, top row) and, per texel of
+        // a row and channel, the `vpermt2b` indices that spread that byte of each lane.
+        let (bottom, top, spread) = match window(packed, col, row, live) {
+            Some(w) => w,
+            None => {
+                // Row and pitch are below 2^15 (MAX_TEXTURE_SIDE + 1): one 16-bit
+                // multiply-add is their product.
+                let k0 = _mm512_add_epi32(_mm512_madd_epi16(row, pitch), col);
+                let k1 = _mm512_add_epi32(k0, pitch);
+                let gather = |k: __m512i| {
+                    let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(k), base);
+                    let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(k), base);
+                    (lo, hi)
+                };
+                (gather(k0), gather(k1), spread)
+            }
         };
-        let (bottom_lo, bottom_hi) = gather(k0);
-        let (top_lo, top_hi) = gather(k1);
         for (c, &dst) in outs.iter().enumerate() {
-            let texel = |lo: __m512i, hi: __m512i, right: usize| {
+            let texel = |(lo, hi): (__m512i, __m512i), right: usize| {
                 let n = _mm512_permutex2var_epi8(lo, spread[right][c], hi);
                 _mm512_cvt_roundepu32_ps::<ROUND_UP>(n)
             };
-            let t00 = texel(bottom_lo, bottom_hi, 0);
-            let t10 = texel(bottom_lo, bottom_hi, 1);
-            let t01 = texel(top_lo, top_hi, 0);
-            let t11 = texel(top_lo, top_hi, 1);
+            let (t00, t10) = (texel(bottom, 0), texel(bottom, 1));
+            let (t01, t11) = (texel(top, 0), texel(top, 1));
             let bottom = _mm512_add_ps(_mm512_mul_ps(t00, bx), _mm512_mul_ps(t10, ax));
             let top = _mm512_add_ps(_mm512_mul_ps(t01, bx), _mm512_mul_ps(t11, ax));
             let v = _mm512_add_ps(_mm512_mul_ps(bottom, by), _mm512_mul_ps(top, ay));
@@ -176,6 +184,77 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         i += 16;
     }
 }
+
+/// Byte tables and spread indices for a group whose live lanes' footprints all lie in
+/// one window of 16 texels by three rows of the padded texture (columns `cb..cb + 16` of
+/// rows `rb..rb + 3`): the rows are then three plain 64-byte loads instead of four gathers
+/// of eight qwords. Neighbouring fragments read neighbouring texels, so this is the usual
+/// case (fig2: every group but those straddling a wrap seam). `None` when the footprints
+/// spread wider, or the texture is narrower than the window.
+///
+/// Every load is inside the texels: `rb + 2` is read only when at most `height` (the
+/// padding row), and `cb + 16 <= pitch`.
+#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+#[inline]
+#[allow(clippy::type_complexity)]
+unsafe fn window(
+    packed: &PackedRgba8,
+    col: __m512i,
+    row: __m512i,
+    live: __mmask16,
+) -> Option<((__m512i, __m512i), (__m512i, __m512i), [[__m512i; 4]; 2])> {
+    let pitch = packed.pitch as i32;
+    if pitch < 16 {
+        return None;
+    }
+    let (c0, r0) = (
+        _mm_cvtsi128_si32(_mm512_castsi512_si128(col)),
+        _mm_cvtsi128_si32(_mm512_castsi512_si128(row)),
+    );
+    // Centred on lane 0 where the texture allows; every lane's column and column + 1
+    // must fall inside (unsigned compares also reject lanes left of the window).
+    let cb = (c0 - 7).clamp(0, pitch - 16);
+    let dc = _mm512_sub_epi32(col, _mm512_set1_epi32(cb));
+    if _mm512_mask_cmple_epu32_mask(live, dc, _mm512_set1_epi32(14)) != live {
+        return None;
+    }
+    // The bottom rows must be lane 0's and the next, or the previous and lane 0's.
+    let one = _mm512_set1_epi32(1);
+    let mut rb = r0;
+    let mut dr = _mm512_sub_epi32(row, _mm512_set1_epi32(r0));
+    if _mm512_mask_cmple_epu32_mask(live, dr, one) != live {
+        rb = r0 - 1;
+        dr = _mm512_add_epi32(dr, one);
+        if rb < 0 || _mm512_mask_cmple_epu32_mask(live, dr, one) != live {
+            return None;
+        }
+    }
+    let texels = packed.texels.as_ptr();
+    let at = |r: i32| {
+        let r = r.min(packed.height as i32);
+        _mm512_loadu_si512(texels.add((r * pitch + cb) as usize) as *const __m512i)
+    };
+    let rows = [at(rb), at(rb + 1), at(rb + 2)];
+    // Byte `(dr << 6) | (dc << 2)` of the table pair is the lane's left texel's red, in
+    // every byte of the lane's dword; `+ 4 right + channel` moves to the others.
+    let first = _mm512_or_si512(_mm512_slli_epi32::<6>(dr), _mm512_slli_epi32::<2>(dc));
+    let first = _mm512_shuffle_epi8(first, _mm512_loadu_si512(REPLICATE.as_ptr() as *const _));
+    // Written out: `array::from_fn` here left calls in the loop (seen in `perf report`).
+    let to = |k: i32| _mm512_add_epi32(first, _mm512_set1_epi32(k * 0x0101_0101));
+    let spread = [[to(0), to(1), to(2), to(3)], [to(4), to(5), to(6), to(7)]];
+    Some(((rows[0], rows[1]), (rows[1], rows[2]), spread))
+}
+
+/// `vpshufb` control copying byte 0 of every dword into its four bytes.
+const REPLICATE: [u8; 64] = {
+    let mut t = [0u8; 64];
+    let mut b = 0;
+    while b < 64 {
+        t[b] = (b % 16 / 4 * 4) as u8;
+        b += 1;
+    }
+    t
+};
 
 #[cfg(test)]
 mod tests {

@@ -890,9 +890,9 @@ mod tests {
         }
     }
 
-    /// A seeded sweep of random RGBA8 textures and coordinates, specials mixed in (NaN,
-    /// infinities, huge, negative, q of 0, 1 and negative): every lane path against the
-    /// one-sample reference, bit for bit.
+    /// A seeded sweep of random RGBA8 textures and coordinates, scattered with specials
+    /// mixed in (NaN, infinities, huge, negative, q of 0, 1 and negative) or clustered:
+    /// every lane path against the one-sample reference, bit for bit.
     #[test]
     #[allow(clippy::needless_range_loop)]
     fn rgba8_lane_paths_agree_on_random_lookups() {
@@ -918,7 +918,7 @@ mod tests {
             1.0 - f32::EPSILON,
         ];
         const N: usize = 128;
-        for case in 0..48 {
+        for case in 0..96 {
             let (w, h) = (1u32 << (next() % 9), 1u32 << (next() % 7));
             let bytes: Vec<u8> = (0..w * h * 4).map(|_| next() as u8).collect();
             let tx = Texture::from_rgba8(
@@ -931,13 +931,23 @@ mod tests {
             )
             .unwrap();
             let mut coords = [[0.0f32; N]; 4];
+            // Odd cases: footprints close together, as neighbouring fragments have them
+            // (within a few texels of a centre, a row apart at most: the AVX-512 window
+            // path, sometimes just too wide for it, sometimes across the wrap seam).
+            let coherent = case % 2 == 1;
+            let centre = [next() as u32 as f32 / u32::MAX as f32 * 2.0 - 0.5, 0.0];
+            let centre = [centre[0], next() as u32 as f32 / u32::MAX as f32];
+            let reach = [(1 + next() % 12) as f32 / w as f32, 1.5 / h as f32];
             for i in 0..N {
                 for k in [0, 1, 3] {
                     let r = next();
+                    let unit = (r >> 16) as u32 as f32 / u32::MAX as f32;
                     coords[k][i] = match r % 16 {
-                        0 => specials[(r >> 8) as usize % specials.len()],
+                        0 if !coherent => specials[(r >> 8) as usize % specials.len()],
+                        _ if k == 3 && coherent => 1.0,
                         1..=4 if k == 3 => 1.0,
-                        _ => ((r >> 16) as u32 as f32 / u32::MAX as f32 - 0.25) * 6.0,
+                        _ if coherent => centre[k] + (unit - 0.5) * reach[k],
+                        _ => (unit - 0.25) * 6.0,
                     };
                 }
             }
