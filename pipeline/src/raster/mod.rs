@@ -49,13 +49,19 @@
 //! (`RAYON_NUM_THREADS=1 valgrind --tool=callgrind texshade bench
 //! examples/scenes/peer-fig2.toml --size 512x512 --frames 1`, 3 frames of 262144
 //! fragments plus scene load): the rasteriser's own instructions (everything in the band
-//! but the engine) went from ~139 to ~71 per fragment, the whole run from 334 M to 277 M
-//! instructions, every image bit-identical. What went: a coverage mask, an RGBA8 and an f32
-//! colour buffer per tile, the list of pixel indices and its scatter, a scalar quantise
-//! pass (the `Map::fold` of profiles: 14 instructions per fragment, now 9 vectorised),
-//! clearing the engine's output, the window position columns shader engines never read
-//! ([`crate::engine::ShadeEngine::reads_window`]), and the VM's scratch made afresh per
-//! call (the engines now keep theirs).
+//! but the engine) went from ~139 per fragment to ~71 with the batching below, then to
+//! ~57 with fixed-width rows; the whole run from 334 M to 266 M instructions (with the
+//! sampler's changes of the same days), every image bit-identical. What went: a coverage
+//! mask, an RGBA8 and an f32 colour buffer per tile, the list of pixel indices and its
+//! scatter, a scalar quantise pass (the `Map::fold` of profiles: 14 instructions per
+//! fragment, now 8 vectorised), clearing the engine's output, the window position
+//! columns shader engines never read ([`crate::engine::ShadeEngine::reads_window`]), the
+//! VM's scratch made afresh per call (the engines now keep theirs), and scalar loops:
+//! spans are mostly shorter than LLVM's unrolled vector loop (32 lanes), which left them
+//! to its scalar remainder, so interpolation, the depth test and the run scan now work
+//! on whole [`TILE`]-wide rows (depth and owner rows are padded to it) and store the
+//! span's part. Per run, the columns a material fills and the components constant over a
+//! triangle are decided before the loop (`span::columns`, `Tri::uniform`).
 //!
 //! Levels of detail for mipmapped textures come from the analytic screen-space
 //! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
@@ -182,6 +188,7 @@ fn draw_isa(
         }
     }
     let window: Vec<bool> = materials.iter().map(|m| m.engine.reads_window()).collect();
+    let columns: Vec<_> = materials.iter().map(span::columns).collect();
     let frame = tile::Frame {
         width,
         height,
@@ -190,6 +197,7 @@ fn draw_isa(
         tris: &tris,
         materials,
         window: &window,
+        columns: &columns,
     };
     let mut fb = Framebuffer::new(width, height, clear, keep_f32);
     // Bands of one tile row each, in parallel: every band shades its tiles left to right

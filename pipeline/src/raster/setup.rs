@@ -17,6 +17,10 @@ pub(super) struct Tri {
     /// Per varying component, its screen-space plane: of the attribute when `affine`,
     /// of attribute / w otherwise.
     pub(super) planes: Vec<Plane>,
+    /// Per varying component, its value at every pixel when that is known at setup: an
+    /// affine constant plane's `a0 + 0 x + 0 y` is exactly `a0` unless `a0` is zero (the
+    /// zero products then decide its sign) or not finite, which stay per span.
+    pub(super) uniform: Vec<Option<f32>>,
     /// The plane of 1 / w (the perspective denominator).
     pub(super) denom: Plane,
     /// The plane of window depth.
@@ -263,7 +267,7 @@ pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usi
     let g = Gradients::new(&v, area.abs());
     let affine = inv_w[0] == inv_w[1] && inv_w[1] == inv_w[2];
     let stride = vs[0].vary.len();
-    let planes = (0..stride)
+    let planes: Vec<Plane> = (0..stride)
         .map(|k| {
             let a = if affine {
                 order.map(|i| vs[i].vary.get(k).copied().unwrap_or(0.0))
@@ -271,6 +275,13 @@ pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usi
                 [0, 1, 2].map(|i| vary.get(i * stride + k).copied().unwrap_or(0.0))
             };
             g.plane(a)
+        })
+        .collect();
+    let uniform = planes
+        .iter()
+        .map(|p: &Plane| {
+            let known = affine && p.is_constant() && p.a0.is_finite() && p.a0 != 0.0;
+            known.then_some(p.a0 as f32)
         })
         .collect();
     let denom = g.plane(inv_w);
@@ -303,6 +314,7 @@ pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usi
         vary,
         affine,
         planes,
+        uniform,
         denom,
         zplane,
         origin: g.origin,

@@ -8,12 +8,12 @@
 //! ends never changes a bit. Stepping `v += s` instead would round differently at every
 //! pixel and move the golden images.
 //!
-//! The loops are written over `extend` of counted ranges so that they vectorise; the
-//! band that calls them is compiled once per instruction set ([`super::tile`]).
+//! The loops run over whole fixed-width rows ([`Row`]) so that they vectorise; the band
+//! that calls them is compiled once per instruction set ([`super::tile`]).
 
 use super::setup::{Plane, Tri};
-use super::RasterMaterial;
-use crate::batch::{Columns4, FragmentBatch};
+use super::{RasterMaterial, TILE};
+use crate::batch::FragmentBatch;
 
 /// Pixels `(x + j, y)`, `j0 <= j < j0 + n`, of a span of one triangle starting at `x`.
 #[derive(Clone, Copy, Debug)]
@@ -24,65 +24,118 @@ pub(super) struct Span {
     pub(super) n: u32,
 }
 
-impl Span {
-    /// The counter `j` of the span's pixels (i32: its conversion to f32 is one
-    /// instruction, and a span is at most a tile wide).
-    #[inline(always)]
-    fn js(&self) -> std::ops::Range<i32> {
-        self.j0 as i32..(self.j0 + self.n) as i32
-    }
-}
+/// A span's worth of values, lane `i` for `j = j0 + i`: a span is at most a tile wide.
+/// Values are computed for the whole row (a fixed length vectorises with no scalar
+/// remainder, which LLVM otherwise runs alone for spans shorter than its unrolled
+/// vector loop: most of them); only the first `n` lanes are stored.
+pub(super) type Row = [f32; TILE as usize];
 
-/// `b + s * j` for the span's `j`, appended to `col`.
+/// `b + s * j` for every lane of a row starting at `j0` (i32: its conversion to f32 is
+/// one instruction).
 #[inline(always)]
-fn extend_linear(col: &mut Vec<f32>, (b, s): (f32, f32), span: &Span) {
-    col.extend(span.js().map(|j| b + s * j as f32));
+pub(super) fn linear((b, s): (f32, f32), j0: i32) -> Row {
+    let mut row = [0.0; TILE as usize];
+    for (i, v) in row.iter_mut().enumerate() {
+        *v = b + s * (j0 + i as i32) as f32;
+    }
+    row
 }
 
-/// Append the span's pixels of `t` as batch rows, one attribute column at a time, each
-/// from its screen-space plane (affine triangles) or as the quotient of two planes
+/// Where one interpolated component goes: a batch column (coordinate set, light or
+/// colour, and the component) and the component's offset among the varyings.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Column {
+    dest: Dest,
+    off: usize,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Dest {
+    Coord(u32, usize),
+    Light(u32, usize),
+    Color(usize),
+}
+
+/// The columns a material's batches hold, decided once per frame: every component of
+/// its coordinate sets (but r where unread), lights and colour.
+pub(super) fn columns(mat: &RasterMaterial) -> Vec<Column> {
+    let mut cols = Vec::new();
+    for &(set, off) in &mat.layout.coords {
+        let skip_r = mat.needs.r_unread.contains(&set);
+        for k in (0..4).filter(|&k| !(skip_r && k == 2)) {
+            cols.push(Column {
+                dest: Dest::Coord(set, k),
+                off: off + k,
+            });
+        }
+    }
+    for &(light, off) in &mat.layout.lights {
+        cols.extend((0..4).map(|k| Column {
+            dest: Dest::Light(light, k),
+            off: off + k,
+        }));
+    }
+    if let Some(off) = mat.layout.color {
+        cols.extend((0..4).map(|k| Column {
+            dest: Dest::Color(k),
+            off: off + k,
+        }));
+    }
+    cols
+}
+
+#[inline(always)]
+fn column_mut(batch: &mut FragmentBatch, dest: Dest) -> Option<&mut Vec<f32>> {
+    let (cols, k) = match dest {
+        Dest::Coord(set, k) => (batch.coords.get_mut(set as usize)?.as_mut()?, k),
+        Dest::Light(l, k) => (batch.lights.get_mut(l as usize)?.as_mut()?, k),
+        Dest::Color(k) => (batch.color.as_mut()?, k),
+    };
+    cols.get_mut(k)
+}
+
+/// Append the span's pixels of `t` as batch rows, one column of `columns` at a time,
+/// each from its screen-space plane (affine triangles) or as the quotient of two planes
 /// (perspective-correct). `window`: whether to fill `x`, `y` and `depth` (only engines
-/// that read them ask). `inv_d` is scratch.
+/// that read them ask).
 #[inline(always)]
 pub(super) fn push_span(
     batch: &mut FragmentBatch,
     t: &Tri,
     mat: &RasterMaterial,
+    columns: &[Column],
     window: bool,
     span: Span,
-    inv_d: &mut Vec<f32>,
 ) {
     let Span { x, y, n, .. } = span;
-    if !t.affine {
-        let (b, s) = t.denom.at(t.origin, x, y);
-        inv_d.clear();
-        inv_d.extend(span.js().map(|j| {
-            let d = b + s * j as f32;
-            if d.is_finite() && d != 0.0 {
-                1.0 / d
+    let (j0, n) = (span.j0 as i32, (n as usize).min(TILE as usize));
+    let inv_d = (!t.affine).then(|| {
+        let mut d = linear(t.denom.at(t.origin, x, y), j0);
+        for v in d.iter_mut() {
+            *v = if v.is_finite() && *v != 0.0 {
+                1.0 / *v
             } else {
                 0.0
-            }
-        }));
-    }
+            };
+        }
+        d
+    });
     if window {
-        batch.x.extend(x + span.j0..x + span.j0 + n);
-        batch.y.extend(std::iter::repeat_n(y, n as usize));
-        extend_linear(&mut batch.depth, t.zplane.at(t.origin, x, y), &span);
+        batch.x.extend(x + span.j0..x + span.j0 + n as u32);
+        batch.y.extend(std::iter::repeat_n(y, n));
+        let z = linear(t.zplane.at(t.origin, x, y), j0);
+        batch.depth.extend_from_slice(&z[..n]);
     }
-    for &(set, off) in &mat.layout.coords {
-        let skip_r = mat.needs.r_unread.contains(&set);
-        if let Some(Some(cols)) = batch.coords.get_mut(set as usize) {
-            put(cols, t, off, skip_r, &span, inv_d);
-        }
-    }
-    for &(light, off) in &mat.layout.lights {
-        if let Some(Some(cols)) = batch.lights.get_mut(light as usize) {
-            put(cols, t, off, false, &span, inv_d);
-        }
-    }
-    if let (Some(off), Some(cols)) = (mat.layout.color, batch.color.as_mut()) {
-        put(cols, t, off, false, &span, inv_d);
+    for c in columns {
+        let Some(col) = column_mut(batch, c.dest) else {
+            continue;
+        };
+        let row = match (t.uniform.get(c.off), t.planes.get(c.off)) {
+            (Some(&Some(v)), _) => [v; TILE as usize],
+            (_, Some(p)) => plane_row(t, p, &span, inv_d.as_ref()),
+            (_, None) => [0.0; TILE as usize],
+        };
+        col.extend_from_slice(&row[..n]);
     }
     if !mat.lod_textures.is_empty() {
         // Edge functions are exact integers: at `x + j0` they are the span start's plus
@@ -103,41 +156,24 @@ pub(super) fn push_span(
             }
         }
     }
-    batch.len += n as usize;
+    batch.len += n;
 }
 
-/// The four components at varying offset `off` (r left out when `skip_r`).
+/// The values of plane `p` over the span's row: affine, or divided by the denominator
+/// (`inv_d` holds its reciprocals) on a perspective triangle.
 #[inline(always)]
-fn put(cols: &mut Columns4, t: &Tri, off: usize, skip_r: bool, span: &Span, inv_d: &[f32]) {
-    for (k, col) in cols.iter_mut().enumerate() {
-        if skip_r && k == 2 {
-            continue;
-        }
-        let Some(p) = t.planes.get(off + k) else {
-            col.extend(std::iter::repeat_n(0.0, span.n as usize));
-            continue;
-        };
-        put_plane(col, t, p, span, inv_d);
-    }
-}
-
-#[inline(always)]
-fn put_plane(col: &mut Vec<f32>, t: &Tri, p: &Plane, span: &Span, inv_d: &[f32]) {
+fn plane_row(t: &Tri, p: &Plane, span: &Span, inv_d: Option<&Row>) -> Row {
     let (b, s) = p.at(t.origin, span.x, span.y);
-    if t.affine {
-        if p.is_constant() {
-            col.extend(std::iter::repeat_n(b, span.n as usize));
-        } else {
-            extend_linear(col, (b, s), span);
+    match inv_d {
+        None if p.is_constant() => [b; TILE as usize],
+        None => linear((b, s), span.j0 as i32),
+        Some(inv_d) => {
+            let mut row = linear((b, s), span.j0 as i32);
+            for (v, id) in row.iter_mut().zip(inv_d) {
+                *v *= id;
+            }
+            row
         }
-    } else {
-        let j0 = span.j0 as i32;
-        col.extend(
-            inv_d
-                .iter()
-                .enumerate()
-                .map(|(i, &id)| (b + s * (j0 + i as i32) as f32) * id),
-        );
     }
 }
 

@@ -450,17 +450,49 @@ fn cut_spans_interpolate_as_whole_ones() {
         };
         let (x, y) = (t.bbox[0], (t.bbox[1] + t.bbox[3]) / 2);
         let n = 29;
-        let mut inv_d = Vec::new();
         let mut whole = FragmentBatch::with_needs(&needs, 1, 64);
         let span = |j0, n| span::Span { x, y, j0, n };
-        span::push_span(&mut whole, &t, &mat, true, span(0, n), &mut inv_d);
+        let cols = span::columns(&mat);
+        span::push_span(&mut whole, &t, &mat, &cols, true, span(0, n));
         let mut cut = FragmentBatch::with_needs(&needs, 1, 64);
         for (j0, k) in [(0, 5), (5, 1), (6, 16), (22, 7)] {
-            span::push_span(&mut cut, &t, &mat, true, span(j0, k), &mut inv_d);
+            span::push_span(&mut cut, &t, &mat, &cols, true, span(j0, k));
         }
         assert_eq!(format!("{whole:?}"), format!("{cut:?}"));
         assert_eq!(whole.len, n as usize);
         tested += 1;
     }
     assert!(tested >= 4);
+}
+
+#[test]
+fn uniform_components_are_the_per_pixel_values() {
+    // Constant varyings (signed zeros, ordinary values, a huge one) on affine triangles:
+    // where setup knows the value, it is the bits of the plane at every pixel.
+    let vary = [0.0f32, -0.0, 1.5, -3.25, 1e30, 0.1, -0.0, 7.0];
+    let (_, _, meshes) = probe_scene();
+    let mut known = 0;
+    for m in meshes.iter().filter(|m| m.clip.iter().all(|c| c.w == 1.0)) {
+        let vertex = |i: usize| ClipVertex {
+            pos: m.clip[i],
+            vary: vary.to_vec(),
+        };
+        let vs = [vertex(0), vertex(1), vertex(2)];
+        let Some(t) = setup([&vs[0], &vs[1], &vs[2]], 77, 45, 0) else {
+            continue;
+        };
+        assert!(t.affine);
+        for (p, u) in t.planes.iter().zip(&t.uniform) {
+            let Some(u) = u else { continue };
+            known += 1;
+            for y in t.bbox[1]..=t.bbox[3] {
+                for x in t.bbox[0]..=t.bbox[2] {
+                    assert_eq!(p.at(t.origin, x, y).0.to_bits(), u.to_bits());
+                }
+            }
+        }
+        // The zeros are left to the spans.
+        assert!(t.uniform[0].is_none() && t.uniform[1].is_none());
+    }
+    assert!(known >= 10, "{known}");
 }

@@ -17,7 +17,7 @@
 use texshade_vm::exec::{Isa, BATCH};
 
 use super::setup::Tri;
-use super::span::{push_span, Span};
+use super::span::{linear, push_span, Column, Row, Span};
 use super::{RasterMaterial, TILE};
 use crate::batch::FragmentBatch;
 use crate::engine::ShadeError;
@@ -39,6 +39,8 @@ pub(super) struct Frame<'a> {
     pub(super) materials: &'a [RasterMaterial<'a>],
     /// Per material: whether its engine reads the window position columns.
     pub(super) window: &'a [bool],
+    /// Per material: the columns its batches hold ([`super::span::columns`]).
+    pub(super) columns: &'a [Vec<Column>],
 }
 
 /// The rows of the framebuffer one band writes (row 0 = window row `y0`).
@@ -78,8 +80,6 @@ struct BandScratch {
     runs: Vec<Run>,
     pending: Vec<Pending>,
     out: Vec<[f32; 4]>,
-    /// Per-span scratch: 1 / (perspective denominator) per pixel.
-    inv_d: Vec<f32>,
 }
 
 impl BandScratch {
@@ -97,7 +97,6 @@ impl BandScratch {
                 })
                 .collect(),
             out: vec![[0.0; 4]; FLUSH],
-            inv_d: Vec::with_capacity(TILE as usize),
         }
     }
 }
@@ -174,6 +173,7 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
                 continue;
             };
             let window = frame.window.get(t.material).copied().unwrap_or(true);
+            let columns = frame.columns.get(t.material).map_or(&[][..], Vec::as_slice);
             let at = (run.y - target.y0) as usize * band_w + run.x as usize;
             let mut j0 = 0;
             while j0 < run.len {
@@ -184,7 +184,7 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
                     j0,
                     n,
                 };
-                push_span(&mut pend.batch, t, mat, window, span, &mut s.inv_d);
+                push_span(&mut pend.batch, t, mat, columns, window, span);
                 pend.places.push((at + j0 as usize, n as usize));
                 j0 += n;
                 if pend.batch.len >= FLUSH {
@@ -203,6 +203,8 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
 
 /// Depth-test the tile's triangles in submission order, keeping the winner per pixel in
 /// `owner` (`u32::MAX`: none). Each row of a triangle is its exact span ([`Tri::row_span`]).
+/// Both buffers have rows of [`TILE`] pixels whatever the tile's width (the lanes past it
+/// are never inside a span), so every row is tested and scanned at one fixed width.
 #[inline(always)]
 fn visibility(
     rect: &TileRect,
@@ -211,11 +213,12 @@ fn visibility(
     depth: &mut Vec<f32>,
     owner: &mut Vec<u32>,
 ) {
-    let n = (rect.w * rect.h) as usize;
+    let n = (TILE * rect.h) as usize;
     depth.clear();
     depth.resize(n, 1.0);
     owner.clear();
     owner.resize(n, u32::MAX);
+    let (depth_rows, owner_rows) = (depth.as_chunks_mut().0, owner.as_chunks_mut().0);
     for &ti in bin {
         let Some(t) = tris.get(ti as usize) else {
             continue;
@@ -229,45 +232,67 @@ fn visibility(
             let Some((a, b)) = t.row_span(t.edges(x0, y), step, x1 - x0) else {
                 continue;
             };
-            let row = ((y - rect.y0) * rect.w + (x0 - rect.x0)) as usize;
-            let span = row + a as usize..row + b as usize + 1;
-            if let (Some(d), Some(o)) = (depth.get_mut(span.clone()), owner.get_mut(span)) {
-                depth_test(d, o, t.zplane.at(t.origin, x0, y), a, ti);
+            let r = (y - rect.y0) as usize;
+            if let (Some(d), Some(o)) = (depth_rows.get_mut(r), owner_rows.get_mut(r)) {
+                let z = linear(t.zplane.at(t.origin, x0, y), -((x0 - rect.x0) as i32));
+                let lo = (x0 - rect.x0 + a) as usize;
+                depth_test(d, o, &z, lo..lo + (b - a) as usize + 1, ti);
             }
         }
     }
 }
 
-/// The `less` test of `z = clamp(z0 + dz * j)`, `j = j0, j0 + 1, ...`, against `depth`,
-/// recording `tri` where it passes; written without branches so that it vectorises.
+/// The `less` test of `clamp(z)` against `depth` for the lanes in `inside`, recording
+/// `tri` where it passes; over the whole row, without branches, so that it vectorises.
+/// `z` lane `i` is the plane at tile column `i` (its `j` counted from where the old
+/// per-span loop started, so the values are that loop's).
 #[inline(always)]
-fn depth_test(depth: &mut [f32], owner: &mut [u32], (z0, dz): (f32, f32), j0: u32, tri: u32) {
-    let j0 = j0 as i32;
-    for (i, (d, o)) in depth.iter_mut().zip(owner.iter_mut()).enumerate() {
-        let z = (z0 + dz * (j0 + i as i32) as f32).clamp(0.0, 1.0);
-        let pass = z < *d;
+fn depth_test(
+    depth: &mut Row,
+    owner: &mut [u32; TILE as usize],
+    z: &Row,
+    inside: std::ops::Range<usize>,
+    tri: u32,
+) {
+    for (i, ((d, o), &z)) in depth.iter_mut().zip(owner.iter_mut()).zip(z).enumerate() {
+        let z = z.clamp(0.0, 1.0);
+        let pass = inside.contains(&i) & (z < *d);
         *d = if pass { z } else { *d };
         *o = if pass { tri } else { *o };
     }
 }
 
-/// The runs of equal owners of each row of the tile, in raster order.
+/// The runs of equal owners of each row of the tile, in raster order (the padding lanes
+/// past the tile's width are unowned, so no run reaches into them). A row's run starts
+/// are the bits of a mask built without branches (so that it vectorises), then walked.
 #[inline(always)]
 fn runs(rect: &TileRect, owner: &[u32], runs: &mut Vec<Run>) {
+    const _: () = assert!(TILE <= 32, "a row's run starts are the bits of a u32");
     runs.clear();
-    for (r, row) in owner.chunks_exact(rect.w as usize).enumerate() {
-        let mut k = 0;
-        while let Some(&o) = row.get(k) {
-            let len = 1 + row[k + 1..].iter().take_while(|&&v| v == o).count();
+    for (r, row) in owner.as_chunks::<{ TILE as usize }>().0.iter().enumerate() {
+        let mut starts = 1u32;
+        for i in 1..TILE as usize {
+            starts |= u32::from(row[i] != row[i - 1]) << i;
+        }
+        while starts != 0 {
+            let k = starts.trailing_zeros();
+            starts &= starts - 1;
+            let end = if starts == 0 {
+                TILE
+            } else {
+                starts.trailing_zeros()
+            };
+            let Some(&o) = row.get(k as usize) else {
+                break;
+            };
             if o != u32::MAX {
                 runs.push(Run {
                     tri: o,
-                    x: rect.x0 + k as u32,
+                    x: rect.x0 + k,
                     y: rect.y0 + r as u32,
-                    len: len as u32,
+                    len: end - k,
                 });
             }
-            k += len;
         }
     }
 }
