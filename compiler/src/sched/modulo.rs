@@ -19,8 +19,8 @@
 //! once at the end. Measured (callgrind, instructions in `sched::schedule` of `texshade
 //! compile tests/shaders/X.tsh --emit bytecode -o /tmp/x.bin`, release), ordered maps ->
 //! vectors: fig2 3.18 M -> 2.36 M, shadow3 9.43 M -> 7.06 M, shadow4 16.72 M -> 13.64 M,
-//! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M is
-//! [`crate::regalloc::rebalance`].
+//! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M was
+//! [`crate::regalloc::rebalance`] (3.6 M since; placement is now ~2.9 M of 7.6 M).
 
 use std::collections::BTreeMap;
 
