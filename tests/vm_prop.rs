@@ -14,7 +14,7 @@ use proptest::test_runner::{Config, TestRunner};
 use support::{inputs, one_stage, steps, two_stages, ProcInputs};
 use texshade::compiler::machine::Machine;
 use texshade::compiler::{compile, CompileError};
-use texshade::vm::exec::Vm;
+use texshade::vm::exec::{Isa, Vm};
 use texshade::vm::{run, Program};
 
 fn machines() -> Vec<Machine> {
@@ -90,21 +90,26 @@ fn check(program: &Program, inputs: &ProcInputs) -> Result<(), TestCaseError> {
         };
         COMPILED.fetch_add(1, Ordering::Relaxed);
         let vm = Vm::new(&compiled.bytecode);
-        for &(start, n) in RUNS {
-            let mut out = vec![[f32::NAN; 4]; n];
-            vm.run(inputs, start..start + n, &mut out);
-            for (i, px) in out.iter().enumerate() {
-                prop_assert_eq!(
-                    px.map(f32::to_bits),
-                    want[start + i],
-                    "{}: fragment {} of {}..{}: vm {:?}\n{}",
-                    &machine.name,
-                    start + i,
-                    start,
-                    start + n,
-                    px,
-                    program
-                );
+        // Every copy of the batch loop this CPU runs (portable, AVX2, AVX-512).
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            let vm = Vm::with_isa(vm.loaded().clone(), isa);
+            for &(start, n) in RUNS {
+                let mut out = vec![[f32::NAN; 4]; n];
+                vm.run(inputs, start..start + n, &mut out);
+                for (i, px) in out.iter().enumerate() {
+                    prop_assert_eq!(
+                        px.map(f32::to_bits),
+                        want[start + i],
+                        "{} {:?}: fragment {} of {}..{}: vm {:?}\n{}",
+                        &machine.name,
+                        isa,
+                        start + i,
+                        start,
+                        start + n,
+                        px,
+                        program
+                    );
+                }
             }
         }
         for (k, pool) in pools().iter().enumerate() {

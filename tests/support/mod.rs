@@ -412,7 +412,8 @@ pub fn constant_inputs(program: &Program, rng: &mut Rng) -> texshade::vm::Consta
     }
 }
 
-/// The compiled `bytecode` on the batched VM (three lanes) against the naive interpreter
+/// The compiled `bytecode` on the batched VM (three lanes, every ISA copy the CPU runs)
+/// against the naive interpreter
 /// on `program`, bit for bit, over `runs` draws of constant inputs from `rng`; `label`
 /// names the shader in a failure.
 pub fn assert_vm_matches_naive(
@@ -422,19 +423,29 @@ pub fn assert_vm_matches_naive(
     rng: &mut Rng,
     runs: usize,
 ) {
-    let vm = texshade::vm::exec::Vm::new(bytecode);
+    use texshade::vm::exec::{Isa, Vm};
+    let vm = Vm::new(bytecode);
+    // Every copy of the batch loop this CPU runs (portable, AVX2, AVX-512).
+    let vms: Vec<Vm> = Isa::ALL
+        .into_iter()
+        .filter(|i| i.available())
+        .map(|i| Vm::with_isa(vm.loaded().clone(), i))
+        .collect();
     for _ in 0..runs {
         let inputs = constant_inputs(program, rng);
         let want = texshade::vm::run(program, &inputs).unwrap();
-        let mut out = [[0.0f32; 4]; 3];
-        vm.run(&inputs, 0..3, &mut out);
-        for px in out {
-            assert_eq!(
-                px.map(f32::to_bits),
-                want.to_bits(),
-                "{label}: vm {px:?} naive {:?}",
-                want.0
-            );
+        for vm in &vms {
+            let mut out = [[0.0f32; 4]; 3];
+            vm.run(&inputs, 0..3, &mut out);
+            for px in out {
+                assert_eq!(
+                    px.map(f32::to_bits),
+                    want.to_bits(),
+                    "{label} {:?}: vm {px:?} naive {:?}",
+                    vm.isa(),
+                    want.0
+                );
+            }
         }
     }
 }

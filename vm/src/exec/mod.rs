@@ -61,6 +61,8 @@
 
 pub mod load;
 pub mod lowp;
+#[cfg(target_arch = "x86_64")]
+mod simd;
 
 use std::ops::Range;
 
@@ -72,9 +74,12 @@ use load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, LoadedInput, ZERO};
 pub use load::load;
 
 /// Fragments per batch (see the module docs for how it was chosen). A build can override
-/// it with the environment variable `TEXSHADE_BATCH` (a power of two from 8 to 1024), which
+/// it with the environment variable `TEXSHADE_BATCH` (a power of two from 16 to 1024), which
 /// is how the batch width sweep was run.
 pub const BATCH: usize = batch_width(option_env!("TEXSHADE_BATCH"), 128);
+
+// The vector kernels tile a batch with 16-lane vectors.
+const _: () = assert!(BATCH % 16 == 0);
 
 const fn batch_width(env: Option<&str>, default: usize) -> usize {
     let Some(s) = env else { return default };
@@ -88,7 +93,7 @@ const fn batch_width(env: Option<&str>, default: usize) -> usize {
         n = n * 10 + (b[i] - b'0') as usize;
         i += 1;
     }
-    if n >= 8 && n <= 1024 && n.is_power_of_two() {
+    if n >= 16 && n <= 1024 && n.is_power_of_two() {
         n
     } else {
         default
@@ -152,23 +157,23 @@ pub trait BatchInputs: Sync {
 pub enum Isa {
     /// Whatever the build target allows (SSE2 on x86_64).
     Portable,
-    /// x86_64 with AVX2 (8 lanes of f32 per instruction; never FMA).
+    /// x86_64 with AVX2: explicit 8-lane kernels (never FMA).
     Avx2,
-    /// x86_64 with AVX-512F (16 lanes of f32 per instruction; never FMA).
+    /// x86_64 with AVX-512F: explicit 16-lane kernels (never FMA).
     Avx512,
 }
 
 impl Isa {
-    /// The best copy this CPU runs: AVX2 when present. [`Isa::Avx512`] is never chosen
-    /// here (it measured no better, see the module docs); [`Vm::with_isa`] runs it.
+    /// Every copy, slowest first (tests run each one the CPU has).
+    pub const ALL: [Isa; 3] = [Isa::Portable, Isa::Avx2, Isa::Avx512];
+
+    /// The best copy this CPU runs: AVX-512F, else AVX2, else portable.
     pub fn detect() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                return Isa::Avx2;
-            }
-        }
-        Isa::Portable
+        Isa::ALL
+            .into_iter()
+            .rev()
+            .find(|isa| isa.available())
+            .unwrap_or(Isa::Portable)
     }
 
     /// Whether this CPU runs the copy `self`.
@@ -197,10 +202,33 @@ pub struct Vm {
 
 /// Per-thread working memory: one lane array per slot, and the fetch buffers.
 pub struct Scratch {
-    slots: Vec<Lane>,
-    coords: Box<Lanes4>,
-    tmp: Box<Lanes4>,
+    slots: Vec<Aligned<Lane>>,
+    coords: Box<Aligned<Lanes4>>,
+    tmp: Box<Aligned<Lanes4>>,
 }
+
+/// A lane array on a cache-line boundary: a 64-byte vector load or store of it never
+/// splits across two lines. (In a plain `Vec<Lane>` the arrays were 16-byte aligned,
+/// and most 16-lane accesses touched two lines.)
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct Aligned<T>(pub(crate) T);
+
+impl<T> std::ops::Deref for Aligned<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl<T> std::ops::DerefMut for Aligned<T> {
+    fn deref_mut(&mut self) -> &mut T {
+        &mut self.0
+    }
+}
+
+/// The slot arrays of a scratch.
+type Slots = [Aligned<Lane>];
 
 impl Vm {
     pub fn new(bc: &Bytecode) -> Vm {
@@ -245,21 +273,21 @@ impl Vm {
 
     /// Working memory for one thread, with constants and params in place.
     pub fn scratch(&self, inputs: &dyn BatchInputs) -> Scratch {
-        let mut slots = vec![[0.0; BATCH]; self.program.slot_count.max(1)];
+        let mut slots = vec![Aligned([0.0; BATCH]); self.program.slot_count.max(1)];
         for &(s, v) in &self.program.consts {
             if let Some(l) = slots.get_mut(s as usize) {
-                *l = [v; BATCH];
+                **l = [v; BATCH];
             }
         }
         for &(s, p, c) in &self.program.params {
             if let Some(l) = slots.get_mut(s as usize) {
-                *l = [clamp(inputs.param(p)[c as usize & 3]); BATCH];
+                **l = [clamp(inputs.param(p)[c as usize & 3]); BATCH];
             }
         }
         Scratch {
             slots,
-            coords: Box::new([[0.0; BATCH]; 4]),
-            tmp: Box::new([[0.0; BATCH]; 4]),
+            coords: Box::new(Aligned([[0.0; BATCH]; 4])),
+            tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
         }
     }
 
@@ -284,57 +312,57 @@ impl Vm {
         }
         match self.isa {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: `isa` is Avx2 only when `Isa::detect` found AVX2 on this CPU.
-            Isa::Avx2 => unsafe { self.run_avx2(scratch, inputs, frags, out) },
+            Isa::Avx2 => match simd::Avx2::new() {
+                // SAFETY: the token proves AVX2 on this CPU.
+                Some(k) => unsafe { self.run_avx2(k, scratch, inputs, frags, out) },
+                None => self.run_batches(Scalar, scratch, inputs, frags, out),
+            },
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: `isa` is Avx512 only when this CPU has AVX-512F (`Isa::available`).
-            Isa::Avx512 => unsafe { self.run_avx512(scratch, inputs, frags, out) },
-            _ => self.run_portable(scratch, inputs, frags, out),
+            Isa::Avx512 => match simd::Avx512::new() {
+                // SAFETY: the token proves AVX-512F on this CPU.
+                Some(k) => unsafe { self.run_avx512(k, scratch, inputs, frags, out) },
+                None => self.run_batches(Scalar, scratch, inputs, frags, out),
+            },
+            _ => self.run_batches(Scalar, scratch, inputs, frags, out),
         }
     }
 
-    fn run_portable(
-        &self,
-        scratch: &mut Scratch,
-        inputs: &dyn BatchInputs,
-        frags: Range<usize>,
-        out: &mut [[f32; 4]],
-    ) {
-        self.run_batches(scratch, inputs, frags, out)
-    }
-
-    /// The same loop compiled for AVX2: every lane loop below is inlined into it and
-    /// vectorised 8 wide. The "fma" feature stays off, and Rust never contracts
-    /// `a * b + c` anyway, so the arithmetic is the same IEEE operations in the same order.
+    /// The batch loop compiled for AVX2 with the explicit 8-lane kernels inlined (the
+    /// rest of the loop, such as the output interleave, vectorised by the compiler). The
+    /// "fma" feature stays off, and Rust never contracts `a * b + c` anyway.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(
         &self,
+        k: simd::Avx2,
         scratch: &mut Scratch,
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
-        self.run_batches(scratch, inputs, frags, out)
+        self.run_batches(k, scratch, inputs, frags, out)
     }
 
-    /// The same loop compiled for AVX-512F (16 lanes). The target feature implies FMA
-    /// to LLVM, but Rust emits no contraction flags, so `a * b + c` stays two roundings.
+    /// The batch loop compiled for AVX-512F with the explicit 16-lane kernels. The target
+    /// feature implies FMA to LLVM, but Rust emits no contraction flags and the kernels
+    /// name their `mul` and `add`, so `a * b + c` stays two roundings.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn run_avx512(
         &self,
+        k: simd::Avx512,
         scratch: &mut Scratch,
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
-        self.run_batches(scratch, inputs, frags, out)
+        self.run_batches(k, scratch, inputs, frags, out)
     }
 
     #[inline(always)]
-    fn run_batches(
+    fn run_batches<K: Kernels>(
         &self,
+        k: K,
         scratch: &mut Scratch,
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
@@ -345,7 +373,13 @@ impl Vm {
         while done < n {
             let m = (n - done).min(BATCH);
             let start = frags.start + done;
-            self.batch(scratch, inputs, start..start + m, &mut out[done..done + m]);
+            self.batch(
+                k,
+                scratch,
+                inputs,
+                start..start + m,
+                &mut out[done..done + m],
+            );
             done += m;
         }
     }
@@ -361,14 +395,16 @@ impl Vm {
     }
 
     #[inline(always)]
-    fn batch(
+    fn batch<K: Kernels>(
         &self,
+        k: K,
         scratch: &mut Scratch,
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
         let Scratch { slots, coords, tmp } = scratch;
+        let (coords, tmp): (&mut Lanes4, &mut Lanes4) = (coords, tmp);
         for stage in &self.program.stages {
             // The coordinates `coords` holds: inputs at the same coordinates are adjacent
             // (`compact` orders them so), and each set is gathered once per stage.
@@ -382,15 +418,15 @@ impl Vm {
                 for (c, s) in inp.slots.iter().enumerate() {
                     if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
                         if clamped {
-                            clamp_into(dst, &tmp[c]);
+                            k.clamp_into(dst, &tmp[c]);
                         } else {
-                            *dst = tmp[c];
+                            **dst = tmp[c];
                         }
                     }
                 }
             }
             for op in &stage.ops {
-                exec(op, slots);
+                k.exec(op, slots);
             }
         }
         let Some(result) = self
@@ -404,9 +440,7 @@ impl Vm {
         // The output rule vectorised per component into `tmp`, then interleaved.
         for (c, &s) in result.iter().enumerate() {
             let src = slots.get(s as usize).unwrap_or(&slots[0]);
-            for (d, x) in tmp[c].iter_mut().zip(src) {
-                *d = fragment_component(*x);
-            }
+            k.fragment_into(&mut tmp[c], src);
         }
         for (px, i) in out.iter_mut().zip(0..BATCH) {
             *px = [tmp[0][i], tmp[1][i], tmp[2][i], tmp[3][i]];
@@ -416,7 +450,7 @@ impl Vm {
 
 #[inline(always)]
 fn gather(
-    slots: &[Lane],
+    slots: &Slots,
     c: CoordSlots,
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
@@ -426,17 +460,43 @@ fn gather(
         CoordSlots::Set(k) => inputs.coord_set(k, frags, out),
         CoordSlots::Slots(s) => {
             for i in 0..4 {
-                out[i] = slots.get(s[i] as usize).copied().unwrap_or([0.0; BATCH]);
+                out[i] = slots.get(s[i] as usize).map_or([0.0; BATCH], |l| l.0);
             }
         }
     }
 }
 
-/// `dst = clamp(src)`, lane by lane: an input's stored value.
-#[inline(always)]
-fn clamp_into(dst: &mut Lane, src: &Lane) {
-    for (d, x) in dst.iter_mut().zip(src) {
-        *d = clamp(*x);
+/// The lane loops of a batch: the portable ones ([`Scalar`]) or explicit vector ones
+/// (`simd`), every one with the meaning of the scalar semantic functions, bit for bit.
+trait Kernels: Copy {
+    /// Run one op over all lanes.
+    fn exec(self, op: &LaneOp, slots: &mut Slots);
+    /// `dst = clamp(src)`, lane by lane: an input's stored value.
+    fn clamp_into(self, dst: &mut Lane, src: &Lane);
+    /// `dst = fragment_component(src)`, lane by lane: the output rule.
+    fn fragment_into(self, dst: &mut Lane, src: &Lane);
+}
+
+/// The lane loops over the scalar semantic functions, left to the auto-vectoriser.
+#[derive(Clone, Copy)]
+struct Scalar;
+
+impl Kernels for Scalar {
+    #[inline(always)]
+    fn exec(self, op: &LaneOp, slots: &mut Slots) {
+        exec(op, slots)
+    }
+    #[inline(always)]
+    fn clamp_into(self, dst: &mut Lane, src: &Lane) {
+        for (d, x) in dst.iter_mut().zip(src) {
+            *d = clamp(*x);
+        }
+    }
+    #[inline(always)]
+    fn fragment_into(self, dst: &mut Lane, src: &Lane) {
+        for (d, x) in dst.iter_mut().zip(src) {
+            *d = fragment_component(*x);
+        }
     }
 }
 
@@ -445,7 +505,7 @@ fn clamp_into(dst: &mut Lane, src: &Lane) {
 #[inline(always)]
 fn fetch(
     inp: &LoadedInput,
-    slots: &[Lane],
+    slots: &Slots,
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
     coords: &mut Lanes4,
@@ -509,21 +569,21 @@ fn finish_lanes(dst: &mut Lane, fin: Finish, f: impl Fn(usize) -> f32) {
     }
 }
 
-/// Run one op over all lanes. The destination is never one of the op's sources
-/// ([`load::compact`]), so the scratch splits around it into the destination and the
-/// rest, and the lane loops see disjoint arrays (no alias checks, no bounds checks).
+/// An op's destination and its three sources. The destination is never one of the op's
+/// sources ([`load::compact`]), so the scratch splits around it into the destination and
+/// the rest, and the lane loops see disjoint arrays (no alias checks, no bounds checks).
+/// `None` for a destination of [`ZERO`] or out of range (nothing to do).
 #[inline(always)]
-fn exec(op: &LaneOp, slots: &mut [Lane]) {
+fn split_op<'a>(op: &LaneOp, slots: &'a mut Slots) -> Option<(&'a mut Lane, [&'a Lane; 3])> {
     let d = op.dst as usize;
     if d == ZERO as usize || d >= slots.len() {
-        return;
+        return None;
     }
     let (lo, hi) = slots.split_at_mut(d);
-    let Some((dst, above)) = hi.split_first_mut() else {
-        return;
-    };
+    let (dst, above) = hi.split_first_mut()?;
+    let (lo, above) = (&*lo, &*above);
     let zero = &lo[0];
-    let src = |i: usize| -> &Lane {
+    let src = |i: usize| -> &'a Lane {
         let s = op.src[i] as usize;
         if s < d {
             &lo[s]
@@ -532,7 +592,15 @@ fn exec(op: &LaneOp, slots: &mut [Lane]) {
             above.get(s.wrapping_sub(d + 1)).unwrap_or(zero)
         }
     };
-    let (a, b, c) = (src(0), src(1), src(2));
+    Some((dst, [src(0), src(1), src(2)]))
+}
+
+/// Run one op over all lanes, portable lane loops.
+#[inline(always)]
+fn exec(op: &LaneOp, slots: &mut Slots) {
+    let Some((dst, [a, b, c])) = split_op(op, slots) else {
+        return;
+    };
     let fin = op.finish;
     match op.op {
         ScalarOp::Mov => finish_lanes(dst, fin, |i| a[i]),
@@ -769,8 +837,9 @@ output 1
         let n = 3 * BATCH + 5;
         let mut want = vec![[0.0f32; 4]; n];
         reference.run(&Awkward, 7..7 + n, &mut want);
-        for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
             let vm = Vm::with_isa(l.clone(), isa);
+            assert_eq!(vm.isa(), isa);
             let mut got = vec![[0.0f32; 4]; n];
             vm.run(&Awkward, 7..7 + n, &mut got);
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
@@ -787,9 +856,9 @@ output 1
     fn a_scratch_of_another_program_is_replaced_not_trusted() {
         let vm = Vm::new(&assemble(PROGRAM).expect("assembles"));
         let mut small = Scratch {
-            slots: vec![[0.0; BATCH]; 1],
-            coords: Box::new([[0.0; BATCH]; 4]),
-            tmp: Box::new([[0.0; BATCH]; 4]),
+            slots: vec![Aligned([0.0; BATCH]); 1],
+            coords: Box::new(Aligned([[0.0; BATCH]; 4])),
+            tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
         };
         let mut a = [[0.0f32; 4]; 4];
         let mut b = [[0.0f32; 4]; 4];

@@ -1,0 +1,486 @@
+//! The lane loops written with explicit x86 vector instructions: 16 lanes (AVX-512F) or
+//! 8 lanes (AVX2) per instruction.
+//!
+//! The portable lane loops of [`super`] are written over the scalar semantic functions
+//! and left to the auto-vectoriser; it keeps their meaning but not their cost: the
+//! clamp `NaN ? 0 : max(min(x, 1), -1)` became compare, blend, compare-ordered, and, and
+//! another blend (about 10 instructions per 8 lanes for `clamp(a * b)`). Here every op
+//! is the one instruction whose x86 semantics *are* the scalar definition, and the clamp
+//! is three (AVX-512: ordered-compare into a mask, `min`, zero-masked `max`) or four
+//! (AVX2: `min`, `max`, ordered-compare, `and`).
+//!
+//! # Why each instruction is bit-exact with [`crate::ops::scalar`]
+//!
+//! * `add`, `sub`, `mul` are IEEE single operations (round to nearest, the MXCSR default
+//!   Rust never changes); `mad` is a `mul` then an `add`, never an FMA.
+//! * [`crate::value::min`] is `a < b ? a : b` and [`crate::value::max`] `a > b ? a : b`:
+//!   exactly `minps a, b` / `maxps a, b` (the second operand on NaN or equal zeros).
+//! * `neg` flips the sign bit and `abs` clears it, as Rust's `-x` and `f32::abs` do (NaN
+//!   payloads included).
+//! * Comparisons use the ordered predicates for `<`, `<=`, `>`, `>=`, `==` (false on NaN)
+//!   and the unordered one for `!=` (true on NaN), as Rust's operators; true is 1.0.
+//! * `clamp(x) = NaN ? +0 : max(min(x, 1), -1)`: `min(x, 1)` and `max(., -1)` in that
+//!   operand order are the scalar [`crate::value::clamp`] for every non-NaN `x`, and the
+//!   ordered mask turns a NaN lane into +0.
+//!
+//! # Safety
+//!
+//! A [`Vector`] method executes its ISA's instructions. The kernels are reached only
+//! through the tokens [`Avx2`] and [`Avx512`], which [`Avx2::new`] / [`Avx512::new`]
+//! hand out only after runtime detection found the feature, so holding a token proves
+//! that the instructions exist.
+
+use std::arch::x86_64::*;
+
+use super::load::{Finish, LaneOp};
+use super::{split_op, Kernels, Lane, Slots, BATCH};
+use crate::ops::{Cmp, ScalarOp};
+
+/// A vector of f32 lanes and the ops the executor needs, each with the scalar meaning.
+///
+/// # Safety
+///
+/// Every method runs the implementor's ISA: call them only when the CPU has it.
+/// `load` / `store` touch `LANES` floats from the pointer.
+unsafe trait Vector: Copy {
+    const LANES: usize;
+    unsafe fn load(p: *const f32) -> Self;
+    unsafe fn store(self, p: *mut f32);
+    unsafe fn splat(x: f32) -> Self;
+    unsafe fn add(self, b: Self) -> Self;
+    unsafe fn sub(self, b: Self) -> Self;
+    unsafe fn mul(self, b: Self) -> Self;
+    unsafe fn min(self, b: Self) -> Self;
+    unsafe fn max(self, b: Self) -> Self;
+    unsafe fn neg(self) -> Self;
+    unsafe fn abs(self) -> Self;
+    /// 1.0 where the comparison holds, else 0.0.
+    unsafe fn cmp(self, b: Self, c: Cmp) -> Self;
+    /// `self` where `m > 0`, else `b`.
+    unsafe fn select(self, b: Self, m: Self) -> Self;
+    /// [`crate::value::clamp`].
+    unsafe fn clamp(self) -> Self;
+}
+
+/// 8 lanes of AVX2 (FMA never used).
+#[derive(Clone, Copy)]
+struct F32x8(__m256);
+
+// SAFETY: each method is one or a few AVX instructions; callers hold an `Avx2` token.
+unsafe impl Vector for F32x8 {
+    const LANES: usize = 8;
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> Self {
+        F32x8(_mm256_loadu_ps(p))
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f32) {
+        _mm256_storeu_ps(p, self.0)
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> Self {
+        F32x8(_mm256_set1_ps(x))
+    }
+    #[inline(always)]
+    unsafe fn add(self, b: Self) -> Self {
+        F32x8(_mm256_add_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn sub(self, b: Self) -> Self {
+        F32x8(_mm256_sub_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn mul(self, b: Self) -> Self {
+        F32x8(_mm256_mul_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn min(self, b: Self) -> Self {
+        F32x8(_mm256_min_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn max(self, b: Self) -> Self {
+        F32x8(_mm256_max_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn neg(self) -> Self {
+        F32x8(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0)))
+    }
+    #[inline(always)]
+    unsafe fn abs(self) -> Self {
+        F32x8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0))
+    }
+    #[inline(always)]
+    unsafe fn cmp(self, b: Self, c: Cmp) -> Self {
+        let (a, b) = (self.0, b.0);
+        let m = match c {
+            Cmp::Lt => _mm256_cmp_ps::<_CMP_LT_OQ>(a, b),
+            Cmp::Le => _mm256_cmp_ps::<_CMP_LE_OQ>(a, b),
+            Cmp::Gt => _mm256_cmp_ps::<_CMP_GT_OQ>(a, b),
+            Cmp::Ge => _mm256_cmp_ps::<_CMP_GE_OQ>(a, b),
+            Cmp::Eq => _mm256_cmp_ps::<_CMP_EQ_OQ>(a, b),
+            Cmp::Ne => _mm256_cmp_ps::<_CMP_NEQ_UQ>(a, b),
+        };
+        F32x8(_mm256_and_ps(m, _mm256_set1_ps(1.0)))
+    }
+    #[inline(always)]
+    unsafe fn select(self, b: Self, m: Self) -> Self {
+        let on = _mm256_cmp_ps::<_CMP_GT_OQ>(m.0, _mm256_setzero_ps());
+        F32x8(_mm256_blendv_ps(b.0, self.0, on))
+    }
+    #[inline(always)]
+    unsafe fn clamp(self) -> Self {
+        let x = self.0;
+        let ordered = _mm256_cmp_ps::<_CMP_ORD_Q>(x, x);
+        let c = _mm256_max_ps(_mm256_min_ps(x, _mm256_set1_ps(1.0)), _mm256_set1_ps(-1.0));
+        F32x8(_mm256_and_ps(c, ordered))
+    }
+}
+
+/// 16 lanes of AVX-512F (FMA never used).
+#[derive(Clone, Copy)]
+struct F32x16(__m512);
+
+// SAFETY: each method is one or a few AVX-512F instructions; callers hold an `Avx512`
+// token.
+unsafe impl Vector for F32x16 {
+    const LANES: usize = 16;
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> Self {
+        F32x16(_mm512_loadu_ps(p))
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f32) {
+        _mm512_storeu_ps(p, self.0)
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> Self {
+        F32x16(_mm512_set1_ps(x))
+    }
+    #[inline(always)]
+    unsafe fn add(self, b: Self) -> Self {
+        F32x16(_mm512_add_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn sub(self, b: Self) -> Self {
+        F32x16(_mm512_sub_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn mul(self, b: Self) -> Self {
+        F32x16(_mm512_mul_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn min(self, b: Self) -> Self {
+        F32x16(_mm512_min_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn max(self, b: Self) -> Self {
+        F32x16(_mm512_max_ps(self.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn neg(self) -> Self {
+        // Integer xor: the f32 `xor` needs AVX-512DQ.
+        let sign = _mm512_set1_epi32(i32::MIN);
+        F32x16(_mm512_castsi512_ps(_mm512_xor_si512(
+            _mm512_castps_si512(self.0),
+            sign,
+        )))
+    }
+    #[inline(always)]
+    unsafe fn abs(self) -> Self {
+        F32x16(_mm512_abs_ps(self.0))
+    }
+    #[inline(always)]
+    unsafe fn cmp(self, b: Self, c: Cmp) -> Self {
+        let (a, b) = (self.0, b.0);
+        let k = match c {
+            Cmp::Lt => _mm512_cmp_ps_mask::<_CMP_LT_OQ>(a, b),
+            Cmp::Le => _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b),
+            Cmp::Gt => _mm512_cmp_ps_mask::<_CMP_GT_OQ>(a, b),
+            Cmp::Ge => _mm512_cmp_ps_mask::<_CMP_GE_OQ>(a, b),
+            Cmp::Eq => _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(a, b),
+            Cmp::Ne => _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(a, b),
+        };
+        F32x16(_mm512_maskz_mov_ps(k, _mm512_set1_ps(1.0)))
+    }
+    #[inline(always)]
+    unsafe fn select(self, b: Self, m: Self) -> Self {
+        let on = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(m.0, _mm512_setzero_ps());
+        F32x16(_mm512_mask_blend_ps(on, b.0, self.0))
+    }
+    #[inline(always)]
+    unsafe fn clamp(self) -> Self {
+        let x = self.0;
+        let ordered = _mm512_cmp_ps_mask::<_CMP_ORD_Q>(x, x);
+        let low = _mm512_min_ps(x, _mm512_set1_ps(1.0));
+        F32x16(_mm512_maskz_max_ps(ordered, low, _mm512_set1_ps(-1.0)))
+    }
+}
+
+/// `dst = finish(f(at))` for every vector of lanes, `at` the first lane of the vector.
+///
+/// # Safety
+///
+/// `V`'s ISA is present; `f` reads only lanes `at..at + V::LANES` of `BATCH`-lane arrays.
+#[inline(always)]
+unsafe fn finish_lanes<V: Vector>(dst: &mut Lane, fin: Finish, f: impl Fn(usize) -> V) {
+    let d = dst.as_mut_ptr();
+    // BATCH is a multiple of 16 (`super::BATCH`), so the vectors tile the batch.
+    match fin {
+        Finish::Raw => {
+            for at in (0..BATCH).step_by(V::LANES) {
+                f(at).store(d.add(at));
+            }
+        }
+        Finish::Clamp => {
+            for at in (0..BATCH).step_by(V::LANES) {
+                f(at).clamp().store(d.add(at));
+            }
+        }
+        Finish::Scale(k) => {
+            let k = V::splat(k);
+            for at in (0..BATCH).step_by(V::LANES) {
+                f(at).mul(k).clamp().store(d.add(at));
+            }
+        }
+    }
+}
+
+/// One op over all lanes (as [`super::Scalar`]'s, with `V`'s instructions).
+///
+/// # Safety
+///
+/// `V`'s ISA is present.
+#[inline(always)]
+unsafe fn exec<V: Vector>(op: &LaneOp, slots: &mut Slots) {
+    let Some((dst, [a, b, c])) = split_op(op, slots) else {
+        return;
+    };
+    let (a, b, c) = (a.as_ptr(), b.as_ptr(), c.as_ptr());
+    // SAFETY (every closure): `at + V::LANES <= BATCH`, the length of each source.
+    let ld = |p: *const f32, at: usize| V::load(p.add(at));
+    let fin = op.finish;
+    match op.op {
+        ScalarOp::Mov => finish_lanes(dst, fin, |i| ld(a, i)),
+        ScalarOp::Add => finish_lanes(dst, fin, |i| ld(a, i).add(ld(b, i))),
+        ScalarOp::Sub => finish_lanes(dst, fin, |i| ld(a, i).sub(ld(b, i))),
+        ScalarOp::Mul => finish_lanes(dst, fin, |i| ld(a, i).mul(ld(b, i))),
+        ScalarOp::Mad => finish_lanes(dst, fin, |i| ld(a, i).mul(ld(b, i)).add(ld(c, i))),
+        ScalarOp::Neg => finish_lanes(dst, fin, |i| ld(a, i).neg()),
+        ScalarOp::Min => finish_lanes(dst, fin, |i| ld(a, i).min(ld(b, i))),
+        ScalarOp::Max => finish_lanes(dst, fin, |i| ld(a, i).max(ld(b, i))),
+        ScalarOp::Abs => finish_lanes(dst, fin, |i| ld(a, i).abs()),
+        // One loop per comparison kind: `cmp` is inlined with its kind known.
+        ScalarOp::Cmp(Cmp::Lt) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Lt)),
+        ScalarOp::Cmp(Cmp::Le) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Le)),
+        ScalarOp::Cmp(Cmp::Gt) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Gt)),
+        ScalarOp::Cmp(Cmp::Ge) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Ge)),
+        ScalarOp::Cmp(Cmp::Eq) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Eq)),
+        ScalarOp::Cmp(Cmp::Ne) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Ne)),
+        ScalarOp::Select => finish_lanes(dst, fin, |i| ld(a, i).select(ld(b, i), ld(c, i))),
+    }
+}
+
+/// `dst = clamp(src)`.
+///
+/// # Safety
+///
+/// `V`'s ISA is present.
+#[inline(always)]
+unsafe fn clamp_into<V: Vector>(dst: &mut Lane, src: &Lane) {
+    let s = src.as_ptr();
+    finish_lanes(dst, Finish::Clamp, |at| V::load(s.add(at)))
+}
+
+/// `dst = fragment_component(src)`: `max(clamp(x), 0)` (`maxps` turns -0 into +0, as
+/// [`crate::value::max`] does).
+///
+/// # Safety
+///
+/// `V`'s ISA is present.
+#[inline(always)]
+unsafe fn fragment_into<V: Vector>(dst: &mut Lane, src: &Lane) {
+    let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+    let zero = V::splat(0.0);
+    for at in (0..BATCH).step_by(V::LANES) {
+        V::load(s.add(at)).clamp().max(zero).store(d.add(at));
+    }
+}
+
+/// Proof that this CPU runs AVX2: the AVX2 lane kernels.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Avx2(());
+
+/// Proof that this CPU runs AVX-512F: the AVX-512 lane kernels.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Avx512(());
+
+impl Avx2 {
+    pub(super) fn new() -> Option<Avx2> {
+        std::arch::is_x86_feature_detected!("avx2").then_some(Avx2(()))
+    }
+}
+
+impl Avx512 {
+    pub(super) fn new() -> Option<Avx512> {
+        std::arch::is_x86_feature_detected!("avx512f").then_some(Avx512(()))
+    }
+}
+
+impl Kernels for Avx2 {
+    #[inline(always)]
+    fn exec(self, op: &LaneOp, slots: &mut Slots) {
+        // SAFETY: an `Avx2` exists only where AVX2 was detected.
+        unsafe { exec::<F32x8>(op, slots) }
+    }
+    #[inline(always)]
+    fn clamp_into(self, dst: &mut Lane, src: &Lane) {
+        // SAFETY: as above.
+        unsafe { clamp_into::<F32x8>(dst, src) }
+    }
+    #[inline(always)]
+    fn fragment_into(self, dst: &mut Lane, src: &Lane) {
+        // SAFETY: as above.
+        unsafe { fragment_into::<F32x8>(dst, src) }
+    }
+}
+
+impl Kernels for Avx512 {
+    #[inline(always)]
+    fn exec(self, op: &LaneOp, slots: &mut Slots) {
+        // SAFETY: an `Avx512` exists only where AVX-512F was detected.
+        unsafe { exec::<F32x16>(op, slots) }
+    }
+    #[inline(always)]
+    fn clamp_into(self, dst: &mut Lane, src: &Lane) {
+        // SAFETY: as above.
+        unsafe { clamp_into::<F32x16>(dst, src) }
+    }
+    #[inline(always)]
+    fn fragment_into(self, dst: &mut Lane, src: &Lane) {
+        // SAFETY: as above.
+        unsafe { fragment_into::<F32x16>(dst, src) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::load::Slot;
+    use super::super::{Aligned, Scalar};
+    use super::*;
+
+    /// Values where the vector and scalar definitions could part: NaN (both signs),
+    /// infinities, signed zeros, subnormals, the clamp bounds and their neighbours.
+    const SPECIAL: [f32; 16] = [
+        f32::NAN,
+        -f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        0.0,
+        -0.0,
+        1e-40,
+        -1e-40,
+        1.0,
+        -1.0,
+        1.0000001,
+        -1.0000001,
+        0.99999994,
+        0.5,
+        -0.75,
+        3.0e38,
+    ];
+
+    /// Slots 1..=3 hold every (a, b, c) triple of specials across the lanes of several
+    /// batches (lane `i` of batch `k` takes triple `k * BATCH + i`).
+    fn slots(batch: usize) -> Vec<Aligned<Lane>> {
+        let mut s = vec![Aligned([0.0; BATCH]); 5];
+        let n = SPECIAL.len();
+        for i in 0..BATCH {
+            let t = batch * BATCH + i;
+            s[1][i] = SPECIAL[t % n];
+            s[2][i] = SPECIAL[(t / n) % n];
+            s[3][i] = SPECIAL[(t / (n * n)) % n];
+        }
+        s
+    }
+
+    fn every_op() -> Vec<ScalarOp> {
+        let mut ops = vec![
+            ScalarOp::Mov,
+            ScalarOp::Add,
+            ScalarOp::Sub,
+            ScalarOp::Mul,
+            ScalarOp::Mad,
+            ScalarOp::Neg,
+            ScalarOp::Min,
+            ScalarOp::Max,
+            ScalarOp::Abs,
+            ScalarOp::Select,
+        ];
+        for c in [Cmp::Lt, Cmp::Le, Cmp::Gt, Cmp::Ge, Cmp::Eq, Cmp::Ne] {
+            ops.push(ScalarOp::Cmp(c));
+        }
+        ops
+    }
+
+    fn check(kernels: impl Kernels, name: &str) {
+        let n = SPECIAL.len();
+        let batches = (n * n * n).div_ceil(BATCH);
+        let finishes = [
+            Finish::Raw,
+            Finish::Clamp,
+            Finish::Scale(2.0),
+            Finish::Scale(256.0),
+            Finish::Scale(1.0 / 256.0),
+        ];
+        for batch in 0..batches {
+            for op in every_op() {
+                for fin in finishes {
+                    let lane_op = LaneOp {
+                        op,
+                        finish: fin,
+                        dst: 4 as Slot,
+                        src: [1, 2, 3],
+                    };
+                    let mut want = slots(batch);
+                    Scalar.exec(&lane_op, &mut want);
+                    let mut got = slots(batch);
+                    kernels.exec(&lane_op, &mut got);
+                    for i in 0..BATCH {
+                        assert_eq!(
+                            got[4][i].to_bits(),
+                            want[4][i].to_bits(),
+                            "{name} {op:?} {fin:?} on {:?}",
+                            (want[1][i], want[2][i], want[3][i])
+                        );
+                    }
+                }
+            }
+            let src = slots(batch);
+            let (mut want, mut got) = ([0.0; BATCH], [0.0; BATCH]);
+            Scalar.clamp_into(&mut want, &src[1]);
+            kernels.clamp_into(&mut got, &src[1]);
+            assert_eq!(
+                got.map(f32::to_bits),
+                want.map(f32::to_bits),
+                "{name} clamp"
+            );
+            Scalar.fragment_into(&mut want, &src[1]);
+            kernels.fragment_into(&mut got, &src[1]);
+            assert_eq!(
+                got.map(f32::to_bits),
+                want.map(f32::to_bits),
+                "{name} output"
+            );
+        }
+    }
+
+    #[test]
+    fn the_vector_kernels_give_the_scalar_bits_on_every_special_triple() {
+        if let Some(k) = Avx2::new() {
+            check(k, "avx2");
+        }
+        if let Some(k) = Avx512::new() {
+            check(k, "avx512");
+        }
+    }
+}
