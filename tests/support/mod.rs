@@ -412,10 +412,9 @@ pub fn constant_inputs(program: &Program, rng: &mut Rng) -> texshade::vm::Consta
     }
 }
 
-/// The compiled `bytecode` on the batched VM (three lanes, every ISA copy the CPU runs)
-/// against the naive interpreter
-/// on `program`, bit for bit, over `runs` draws of constant inputs from `rng`; `label`
-/// names the shader in a failure.
+/// The compiled `bytecode` on the batched VM (three lanes, on every copy of the batch
+/// loop the CPU runs) against the naive interpreter on `program`, bit for bit, over
+/// `runs` draws of constant inputs from `rng`; `label` names the shader in a failure.
 pub fn assert_vm_matches_naive(
     label: &str,
     program: &Program,
