@@ -15,30 +15,36 @@
 //! * Scratch holds the fetch buffers: no allocation per batch. Comparisons are decided
 //!   per op (one loop per kind), the finish per op (one loop per finish kind).
 //! * Every lane loop is written over fixed-size arrays, the destination split off the
-//!   scratch (`split_at_mut`), so the loops vectorise without bounds or alias checks. The
-//!   whole batch loop is compiled twice, portable and with `#[target_feature(enable =
-//!   "avx2")]` (8 f32 lanes, never FMA), and [`Isa::detect`] picks one at load.
-//! * AVX-512 (`avx512f`, 16 lanes; rust-version 1.89 for the target feature) is a third
-//!   copy, measured against AVX2 and **not chosen at load**: it does not help. Best of
-//!   40 interleaved runs of 65536 fragments over the bench's procedural inputs
-//!   (`STAGES_PROFILE=NAME:isa:40 target/release/deps/stages-*`), Mfragments/s:
+//!   scratch (`split_at_mut`), so the loops run without bounds or alias checks. The lane
+//!   loops come in three copies behind `Kernels`: portable (the scalar semantic
+//!   functions, auto-vectorised for the build target), and explicit AVX2 (8 lanes) and
+//!   AVX-512F (16 lanes) instructions in `simd` (why each instruction is exact is
+//!   written there). The batch loop is compiled once per copy, the vector ones under
+//!   `#[target_feature]` (never FMA); [`Isa::detect`] picks the widest the CPU has.
+//! * The auto-vectorised AVX2 loops had spent about 10 instructions per 8 lanes on
+//!   `clamp(a * b)` (the NaN-to-zero clamp became compares and blends); the explicit
+//!   kernels spend 6 per 16 lanes (load, mul from memory, ordered-compare into a mask,
+//!   `min`, zero-masked `max`, store), and slot arrays are 64-byte aligned so no 16-lane
+//!   access splits a cache line. Earlier, the auto-vectorised AVX-512 copy measured
+//!   within +-7 % of AVX2 and was not chosen; the explicit one is. Measured on this
+//!   machine (Sapphire Rapids, 2 cores shared by 6 builds: ratios within one run, not
+//!   absolute times), main a43dc7a before vs after, two interleaved rounds of
+//!   `texshade bench examples/scenes/peer-fig2.toml --size 2048x2048 --frames 10 --json`,
+//!   `texshade bench tests/shaders/fig2.tsh --engines vm --fragments 1048576 --inputs
+//!   precomputed --json` and `LP_NUM_THREADS=2 ../shared/peers/llvmpipe_fig2.py --json
+//!   --frames 10` (the `perf record` share of the batch loop in a 5-frame scene run is
+//!   from f13df68 and this change without the alignment):
 //!
-//!   | shader | portable | AVX2 | AVX-512 |
-//!   | ---    | ---      | ---  | ---     |
-//!   | fig2   | 85.7     | 179  | 189     |
-//!   | brdf1  | 149      | 248  | 244     |
-//!   | brdf2  | 104      | 184  | 175     |
-//!   | brdf3  | 76.0     | 145  | 134     |
-//!   | brdf4  | 60.3     | 111  | 107     |
-//!   | brdf5  | 49.2     | 108  | 112     |
-//!   | shadow4| 30.6     | 57.7 | 60.1    |
-//!   | glossy | 157      | 288  | 299     |
+//!   | measure | before | after |
+//!   | ---     | ---    | ---   |
+//!   | fig2 VM alone, precomputed inputs, Mfragments/s | 57.4, 48.8 | 83.2, 70.4 |
+//!   | peer scene 2048x2048, ms/frame | 482, 516 | 414, 404 |
+//!   | llvmpipe / texshade (llvmpipe 219, 236 ms) | 0.45, 0.46 | 0.53, 0.58 |
+//!   | `perf` share of the batch loop in the scene | 22 % | 11 % |
 //!
-//!   Within +-7 % either way: a batch is 128 lanes, so a 16-wide lane loop is 8
-//!   iterations and its fixed costs (loop setup, the slot split, dispatch) weigh as much
-//!   as the arithmetic saved; the time not in lane loops (the inputs, the output
-//!   interleave) does not change; and the wider units cost clock on this CPU. It is kept
-//!   selectable ([`Vm::with_isa`]) so it can be re-measured on other machines.
+//! * [`Vm::run`] keeps its scratch per thread and re-binds only the constant and param
+//!   slots: the pipeline runs a VM once per tile and material (1024 fragments), and a
+//!   fresh zeroed scratch per call (about 14 KB for Figure 2) was memset time per tile.
 //! * Batch width, swept with `TEXSHADE_BATCH=N cargo build --release` and
 //!   `texshade bench FILE --engines vm`, counted with callgrind (instructions per fragment
 //!   including the procedural inputs; wall clock on the shared 2-core machine, load ~8,
@@ -56,14 +62,18 @@
 //!   amortised, and a slot is 512 bytes, so Figure 2's working set stays near 10 KB.
 //!
 //! highp: every lane computes with the vm's scalar semantic functions
-//! ([`crate::ops::scalar`], [`crate::value::clamp`]), the same f32 operations in the same
-//! order as the naive interpreter, so results agree bit for bit.
+//! ([`crate::ops::scalar`], [`crate::value::clamp`]) or, in `simd`, with the x86
+//! instruction whose definition is that function's, the same f32 operations in the same
+//! order as the naive interpreter, so results agree bit for bit. Tests run every copy
+//! the CPU has against the portable one (special values, every op and finish) and
+//! against the naive interpreter (`tests/vm_prop.rs`, `tests/vm_diff.rs`).
 
 pub mod load;
 pub mod lowp;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 
+use std::cell::RefCell;
 use std::ops::Range;
 
 use crate::bytecode::{decode, Bytecode, DecodeError};
@@ -79,7 +89,7 @@ pub use load::load;
 pub const BATCH: usize = batch_width(option_env!("TEXSHADE_BATCH"), 128);
 
 // The vector kernels tile a batch with 16-lane vectors.
-const _: () = assert!(BATCH % 16 == 0);
+const _: () = assert!(BATCH.is_multiple_of(16));
 
 const fn batch_width(env: Option<&str>, default: usize) -> usize {
     let Some(s) = env else { return default };
@@ -273,7 +283,25 @@ impl Vm {
 
     /// Working memory for one thread, with constants and params in place.
     pub fn scratch(&self, inputs: &dyn BatchInputs) -> Scratch {
-        let mut slots = vec![Aligned([0.0; BATCH]); self.program.slot_count.max(1)];
+        let mut scratch = Scratch {
+            slots: Vec::new(),
+            coords: Box::new(Aligned([[0.0; BATCH]; 4])),
+            tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
+        };
+        self.bind(&mut scratch, inputs);
+        scratch
+    }
+
+    /// Make `scratch` this program's for `inputs`: enough slots, and the constants and
+    /// params in theirs. The other slots need no clearing: in the compacted program every
+    /// slot an op, an input or the output reads is [`ZERO`] (never written), pinned (set
+    /// here), or written earlier in the same batch.
+    fn bind(&self, scratch: &mut Scratch, inputs: &dyn BatchInputs) {
+        let n = self.program.slot_count.max(1);
+        if scratch.slots.len() < n {
+            scratch.slots.resize(n, Aligned([0.0; BATCH]));
+        }
+        let slots = &mut scratch.slots;
         for &(s, v) in &self.program.consts {
             if let Some(l) = slots.get_mut(s as usize) {
                 **l = [v; BATCH];
@@ -284,18 +312,36 @@ impl Vm {
                 **l = [clamp(inputs.param(p)[c as usize & 3]); BATCH];
             }
         }
-        Scratch {
-            slots,
-            coords: Box::new(Aligned([[0.0; BATCH]; 4])),
-            tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
-        }
     }
 
     /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]),
     /// on the calling thread.
+    ///
+    /// The working memory is the thread's own, kept from call to call and re-bound to
+    /// this program (a few constant slots): the pipeline calls this once per tile and
+    /// material (1024 fragments), and a fresh zeroed scratch per call (about 14 KB for
+    /// Figure 2) was a visible share of the memset time in the scene profile.
     pub fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
-        let mut scratch = self.scratch(inputs);
-        self.run_with(&mut scratch, inputs, frags, out);
+        thread_local! {
+            static HELD: RefCell<Option<Scratch>> = const { RefCell::new(None) };
+        }
+        HELD.with(|held| match held.try_borrow_mut() {
+            Ok(mut held) => {
+                let scratch = match held.as_mut() {
+                    Some(s) => {
+                        self.bind(s, inputs);
+                        s
+                    }
+                    None => held.insert(self.scratch(inputs)),
+                };
+                self.run_with(scratch, inputs, frags, out);
+            }
+            // Re-entered (an input that runs a VM itself): a scratch of its own.
+            Err(_) => {
+                let mut scratch = self.scratch(inputs);
+                self.run_with(&mut scratch, inputs, frags, out);
+            }
+        });
     }
 
     /// As [`Vm::run`], reusing `scratch` (made by [`Vm::scratch`] for the same inputs;
@@ -865,6 +911,29 @@ output 1
         vm.run_with(&mut small, &Awkward, 0..4, &mut a);
         vm.run(&Awkward, 0..4, &mut b);
         assert_eq!(a, b);
+    }
+
+    /// `run` keeps one scratch per thread: programs run alternately on it give what each
+    /// gives on a fresh scratch (its constants re-bound every call).
+    #[test]
+    fn the_thread_scratch_is_rebound_to_each_program() {
+        let a = Vm::new(&assemble(PROGRAM).expect("assembles"));
+        let other = PROGRAM.replace("const b7r7 = 0.5", "const b7r7 = -0.75");
+        let b = Vm::new(&assemble(&other).expect("assembles"));
+        let n = BATCH + 3;
+        let fresh = |vm: &Vm| {
+            let mut out = vec![[0.0f32; 4]; n];
+            vm.run_with(&mut vm.scratch(&Awkward), &Awkward, 0..n, &mut out);
+            out
+        };
+        let (want_a, want_b) = (fresh(&a), fresh(&b));
+        assert_ne!(want_a, want_b, "the constant matters");
+        for vm_want in [(&a, &want_a), (&b, &want_b), (&a, &want_a)] {
+            let (vm, want) = vm_want;
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(&Awkward, 0..n, &mut got);
+            assert_eq!(&got, want);
+        }
     }
 
     #[test]

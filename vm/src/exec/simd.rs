@@ -363,6 +363,8 @@ impl Kernels for Avx512 {
 }
 
 #[cfg(test)]
+// The tests index several lane arrays by lane.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::super::load::Slot;
     use super::super::{Aligned, Scalar};
