@@ -42,9 +42,6 @@
 //!   | llvmpipe / texshade (llvmpipe 219, 236 ms) | 0.45, 0.46 | 0.53, 0.58 |
 //!   | `perf` share of the batch loop in the scene | 22 % | 11 % |
 //!
-//! * [`Vm::run`] keeps its scratch per thread and re-binds only the constant and param
-//!   slots: the pipeline runs a VM once per tile and material (1024 fragments), and a
-//!   fresh zeroed scratch per call (about 14 KB for Figure 2) was memset time per tile.
 //! * Batch width, swept with `TEXSHADE_BATCH=N cargo build --release` and
 //!   `texshade bench FILE --engines vm`, counted with callgrind (instructions per fragment
 //!   including the procedural inputs; wall clock on the shared 2-core machine, load ~8,
@@ -73,7 +70,6 @@ pub mod lowp;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 
-use std::cell::RefCell;
 use std::ops::Range;
 
 use crate::bytecode::{decode, Bytecode, DecodeError};
@@ -283,25 +279,7 @@ impl Vm {
 
     /// Working memory for one thread, with constants and params in place.
     pub fn scratch(&self, inputs: &dyn BatchInputs) -> Scratch {
-        let mut scratch = Scratch {
-            slots: Vec::new(),
-            coords: Box::new(Aligned([[0.0; BATCH]; 4])),
-            tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
-        };
-        self.bind(&mut scratch, inputs);
-        scratch
-    }
-
-    /// Make `scratch` this program's for `inputs`: enough slots, and the constants and
-    /// params in theirs. The other slots need no clearing: in the compacted program every
-    /// slot an op, an input or the output reads is [`ZERO`] (never written), pinned (set
-    /// here), or written earlier in the same batch.
-    fn bind(&self, scratch: &mut Scratch, inputs: &dyn BatchInputs) {
-        let n = self.program.slot_count.max(1);
-        if scratch.slots.len() < n {
-            scratch.slots.resize(n, Aligned([0.0; BATCH]));
-        }
-        let slots = &mut scratch.slots;
+        let mut slots = vec![Aligned([0.0; BATCH]); self.program.slot_count.max(1)];
         for &(s, v) in &self.program.consts {
             if let Some(l) = slots.get_mut(s as usize) {
                 **l = [v; BATCH];
@@ -312,36 +290,19 @@ impl Vm {
                 **l = [clamp(inputs.param(p)[c as usize & 3]); BATCH];
             }
         }
+        Scratch {
+            slots,
+            coords: Box::new(Aligned([[0.0; BATCH]; 4])),
+            tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
+        }
     }
 
     /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]),
-    /// on the calling thread.
-    ///
-    /// The working memory is the thread's own, kept from call to call and re-bound to
-    /// this program (a few constant slots): the pipeline calls this once per tile and
-    /// material (1024 fragments), and a fresh zeroed scratch per call (about 14 KB for
-    /// Figure 2) was a visible share of the memset time in the scene profile.
+    /// on the calling thread, with a fresh scratch (callers that run often keep one and
+    /// call [`Vm::run_with`]).
     pub fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
-        thread_local! {
-            static HELD: RefCell<Option<Scratch>> = const { RefCell::new(None) };
-        }
-        HELD.with(|held| match held.try_borrow_mut() {
-            Ok(mut held) => {
-                let scratch = match held.as_mut() {
-                    Some(s) => {
-                        self.bind(s, inputs);
-                        s
-                    }
-                    None => held.insert(self.scratch(inputs)),
-                };
-                self.run_with(scratch, inputs, frags, out);
-            }
-            // Re-entered (an input that runs a VM itself): a scratch of its own.
-            Err(_) => {
-                let mut scratch = self.scratch(inputs);
-                self.run_with(&mut scratch, inputs, frags, out);
-            }
-        });
+        let mut scratch = self.scratch(inputs);
+        self.run_with(&mut scratch, inputs, frags, out);
     }
 
     /// As [`Vm::run`], reusing `scratch` (made by [`Vm::scratch`] for the same inputs;
@@ -911,29 +872,6 @@ output 1
         vm.run_with(&mut small, &Awkward, 0..4, &mut a);
         vm.run(&Awkward, 0..4, &mut b);
         assert_eq!(a, b);
-    }
-
-    /// `run` keeps one scratch per thread: programs run alternately on it give what each
-    /// gives on a fresh scratch (its constants re-bound every call).
-    #[test]
-    fn the_thread_scratch_is_rebound_to_each_program() {
-        let a = Vm::new(&assemble(PROGRAM).expect("assembles"));
-        let other = PROGRAM.replace("const b7r7 = 0.5", "const b7r7 = -0.75");
-        let b = Vm::new(&assemble(&other).expect("assembles"));
-        let n = BATCH + 3;
-        let fresh = |vm: &Vm| {
-            let mut out = vec![[0.0f32; 4]; n];
-            vm.run_with(&mut vm.scratch(&Awkward), &Awkward, 0..n, &mut out);
-            out
-        };
-        let (want_a, want_b) = (fresh(&a), fresh(&b));
-        assert_ne!(want_a, want_b, "the constant matters");
-        for vm_want in [(&a, &want_a), (&b, &want_b), (&a, &want_a)] {
-            let (vm, want) = vm_want;
-            let mut got = vec![[0.0f32; 4]; n];
-            vm.run(&Awkward, 0..n, &mut got);
-            assert_eq!(&got, want);
-        }
     }
 
     #[test]
