@@ -26,6 +26,35 @@
 //!
 //! Needs AVX-512 F, BW (`vpmaddwd`), DQ (`vfpclassps`) and VBMI (`vpermt2b`); without them
 //! [`super::lanes::LanePath::best`] picks the AVX2 path.
+//!
+//! Groups whose footprints fit a 16-texel x 3-row window ([`window`], nearly all of them:
+//! neighbouring fragments read neighbouring texels) skip the gathers: three 64-byte row
+//! loads, and per-lane `vpermt2b` indices made from the offsets in the window.
+//!
+//! Measured on fig2 at 2048x2048, machine shared (load 10-11 on its 2 cores), so as CPU
+//! time from `perf record -e cpu-clock -F 999` of `texshade bench
+//! examples/scenes/peer-fig2.toml --size 2048x2048 --frames 5 --json` (the sampled CPU
+//! time in `texture::` functions, which the load hardly changes), two runs each:
+//!
+//! | texture lookups | CPU ms in `texture::` | share of the run |
+//! | --- | --- | --- |
+//! | before (two-pass AVX2, 32-bit gathers) | 585, 572 | 45 % |
+//! | two-pass AVX2 now (`TEXSHADE_TEXTURE_PATH=avx2`) | 565, 555 | 52-55 % |
+//! | this pass | 329, 385 | 38-42 % |
+//!
+//! The fused pass with gathers only (before [`window`]) took fig2's frame from 644-991 ms
+//! to 516-810 ms back to back; the window took it to 608-694 from 719-784 (same load).
+//! With both, fig2 ran at 0.57-0.65x llvmpipe's speed back to back (`LP_NUM_THREADS=2
+//! python3 shared/peers/llvmpipe_fig2.py --json --frames 10`), from 0.39x before (the
+//! other engineers' raster and VM work landed in the same hour, so not all of it is this).
+//! `perf annotate` puts most of the remaining samples on the blend's multiplies and adds
+//! (36 of about 120 operations per sixteen lanes), which exactness fixes.
+//!
+//! Weighed and not built: converting the window's rows to f32 once per group and picking
+//! texels with `vpermt2ps` (12 spreads and conversions plus 16 picks against 16 + 16);
+//! zero-extending bytes (masked `vpermt2b`) and the AVX2 path's FMA `c / 255` (4 operations
+//! per texel and channel against 2); converting `c * 0x01010101 | 1` to nearest (wrong at
+//! `c = 0` and `c = 1`, which rounding up has not).
 
 use std::arch::x86_64::*;
 

@@ -6,10 +6,15 @@
 //! AVX-512 and the texture its padded RGBA8 bytes, [`super::avx512`] does both passes in
 //! one instead; [`LanePath`] says which implementation runs, decided per call.
 //!
-//! RGBA8 `unsigned` textures are read from their padded bytes ([`PackedRgba8`]): one 32-bit
-//! gather per texel for all four channels instead of four f32 gathers, each channel's
-//! `c / 255` rebuilt exactly ([`unorm_avx2`]). Measured on fig2 at 2048x2048 when that
-//! path came (`texshade bench examples/scenes/peer-fig2.toml --size 2048x2048 --frames 10
+//! RGBA8 `unsigned` textures are read from their padded bytes ([`PackedRgba8`]): one 64-bit
+//! gather element per lane and row for both texels of the row (adjacent thanks to the
+//! padding), instead of four f32 gathers per texel, each channel's `c / 255` rebuilt
+//! exactly ([`unorm_avx2`], two operations). Against the previous 32-bit gather per texel
+//! (three-operation conversion, unpadded) this measured 565 and 555 CPU ms in `texture::`
+//! against 585 and 572 (fig2 2048x2048, `perf record -e cpu-clock` of 5 bench frames,
+//! `TEXSHADE_TEXTURE_PATH=avx2`, machine under load 10): a few percent, within the noise;
+//! kept because it halves the gathered elements and was no slower. Measured on fig2 at
+//! 2048x2048 when the bytes were first gathered (`texshade bench examples/scenes/peer-fig2.toml --size 2048x2048 --frames 10
 //! --json`, before/after binaries alternated, machine under load 5 on 2 cores): seven
 //! before/after pairs, Mfrag/s 4.8/7.0, 9.1/7.7, 9.5/9.9, 14.5/15.4, 15.1/10.8, 9.5/10.1,
 //! 9.3/10.0: about +6 % in the steady pairs.
@@ -37,7 +42,28 @@ pub(super) enum LanePath {
 }
 
 impl LanePath {
+    /// The fastest path the CPU runs, or the one `TEXSHADE_TEXTURE_PATH` (`scalar`, `avx2`
+    /// or `avx512`) names if the CPU runs it: a knob for measuring each path on one
+    /// machine. Decided once per process.
     pub(super) fn best() -> LanePath {
+        static CHOSEN: std::sync::OnceLock<LanePath> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let fastest = LanePath::fastest();
+            let asked = match std::env::var("TEXSHADE_TEXTURE_PATH").as_deref() {
+                Ok("scalar") => LanePath::Scalar,
+                Ok("avx2") => LanePath::Avx2,
+                _ => fastest,
+            };
+            // The paths are ordered by what they need: any one up to the fastest runs.
+            match (asked, fastest) {
+                (LanePath::Avx512, LanePath::Avx2 | LanePath::Scalar)
+                | (LanePath::Avx2, LanePath::Scalar) => fastest,
+                _ => asked,
+            }
+        })
+    }
+
+    fn fastest() -> LanePath {
         #[cfg(target_arch = "x86_64")]
         {
             if super::avx512::available() {
@@ -268,8 +294,8 @@ fn blend_lanes_simd<const N: usize>(
             if let Some(packed) = packed {
                 if std::arch::is_x86_feature_detected!("fma") {
                     // SAFETY: AVX2 (the path) and FMA are present, and the caller checked
-                    // `packed.fits` the level, so every gathered index
-                    // `(j & my) * pitch + (i & mx) + {0, 1, pitch, pitch + 1}` is below
+                    // `packed.fits` the level, so the 8-byte reads at `k = (j & my) * pitch
+                    // + (i & mx)` and `k + pitch` end at texel `k + pitch + 1`, below
                     // `pitch * (h + 1) = packed.texels.len()`.
                     return unsafe { blend_lanes_u8_avx2(packed, mask, ij, a, n.min(N), out) };
                 }
@@ -302,11 +328,12 @@ unsafe fn unorm_avx2(c: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 
 /// `1 / 255 - fl(1 / 255)`, rounded to f32.
 const UNORM_LO: f32 = (1.0f64 / 255.0 - (1.0f32 / 255.0) as f64) as f32;
 
-/// [`blend_lanes_avx2`] reading the padded RGBA8 bytes ([`PackedRgba8`]): one 32-bit
-/// gather per texel for all four channels instead of four, the right and upper texels at
-/// `+1` and `+pitch` (the padding wraps them), the channels unpacked and converted to
-/// exactly the stored f32 `c / 255` ([`unorm_avx2`]), then the same blend, in the same
-/// order, so every output is bit for bit the f32 path's.
+/// [`blend_lanes_avx2`] reading the padded RGBA8 bytes ([`PackedRgba8`]): one 64-bit
+/// gather element per lane and row fetches both texels of the row (adjacent thanks to the
+/// padding), so eight lanes gather 16 elements instead of 32; `vshufps` splits the pairs,
+/// `vpshufb` zero-extends each channel's byte (one operation instead of a shift and a
+/// mask), [`unorm_avx2`] makes exactly the stored f32 `c / 255`, then the same blend, in
+/// the same order, so every output is bit for bit the f32 path's.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn blend_lanes_u8_avx2<const N: usize>(
@@ -318,13 +345,52 @@ unsafe fn blend_lanes_u8_avx2<const N: usize>(
     out: &mut [[f32; N]; 4],
 ) -> usize {
     use std::arch::x86_64::*;
-    let base = packed.texels.as_ptr() as *const i32;
+    let base = packed.texels.as_ptr() as *const i64;
     let (mx, my) = (_mm256_set1_epi32(mask.0), _mm256_set1_epi32(mask.1));
     let one = _mm256_set1_ps(1.0);
     let pitch = _mm256_set1_epi32(packed.pitch as i32);
-    let one_i = _mm256_set1_epi32(1);
-    let byte = _mm256_set1_epi32(0xff);
-    let outs: [*mut f32; 4] = std::array::from_fn(|c| out[c].as_mut_ptr());
+    // `vshufps` of two gathers of lanes (0, 1, 4, 5) and (2, 3, 6, 7) yields lanes in order.
+    let split = _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7);
+    // Byte `c` of each dword, zero-extended (0x80 selects zero).
+    let channel: [__m256i; 4] = [0, 1, 2, 3].map(|c| {
+        let z = -128i8;
+        let b = c as i8;
+        _mm256_setr_epi8(
+            b,
+            z,
+            z,
+            z,
+            b + 4,
+            z,
+            z,
+            z,
+            b + 8,
+            z,
+            z,
+            z,
+            b + 12,
+            z,
+            z,
+            z, //
+            b,
+            z,
+            z,
+            z,
+            b + 4,
+            z,
+            z,
+            z,
+            b + 8,
+            z,
+            z,
+            z,
+            b + 12,
+            z,
+            z,
+            z,
+        )
+    });
+    let outs = [0, 1, 2, 3].map(|c| out[c].as_mut_ptr());
     let mut i = 0;
     while i + 8 <= n {
         let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
@@ -335,20 +401,24 @@ unsafe fn blend_lanes_u8_avx2<const N: usize>(
         let by = _mm256_sub_ps(one, ay);
         let row = _mm256_and_si256(yi, my);
         // The pitch and the row are below 2^15: one 16-bit multiply-add is the product.
-        let k00 = _mm256_add_epi32(_mm256_madd_epi16(row, pitch), _mm256_and_si256(xi, mx));
-        let k01 = _mm256_add_epi32(k00, pitch);
-        let p00 = _mm256_i32gather_epi32::<4>(base, k00);
-        let p10 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(k00, one_i));
-        let p01 = _mm256_i32gather_epi32::<4>(base, k01);
-        let p11 = _mm256_i32gather_epi32::<4>(base, _mm256_add_epi32(k01, one_i));
-        let channel = |p: __m256i, shift: __m128i| {
-            let c = _mm256_and_si256(_mm256_srl_epi32(p, shift), byte);
-            unorm_avx2(_mm256_cvtepi32_ps(c))
+        let k0 = _mm256_add_epi32(_mm256_madd_epi16(row, pitch), _mm256_and_si256(xi, mx));
+        let k0 = _mm256_permutevar8x32_epi32(k0, split);
+        let k1 = _mm256_add_epi32(k0, pitch);
+        let pairs = |k: __m256i| {
+            let lo = _mm256_i32gather_epi64::<4>(base, _mm256_castsi256_si128(k));
+            let hi = _mm256_i32gather_epi64::<4>(base, _mm256_extracti128_si256::<1>(k));
+            let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
+            let left = _mm256_shuffle_ps::<0x88>(lo, hi);
+            let right = _mm256_shuffle_ps::<0xdd>(lo, hi);
+            (_mm256_castps_si256(left), _mm256_castps_si256(right))
         };
+        let (p00, p10) = pairs(k0);
+        let (p01, p11) = pairs(k1);
         for (c, &dst) in outs.iter().enumerate() {
-            let shift = _mm_cvtsi32_si128(8 * c as i32);
-            let (t00, t10) = (channel(p00, shift), channel(p10, shift));
-            let (t01, t11) = (channel(p01, shift), channel(p11, shift));
+            let texel =
+                |p: __m256i| unorm_avx2(_mm256_cvtepi32_ps(_mm256_shuffle_epi8(p, channel[c])));
+            let (t00, t10) = (texel(p00), texel(p10));
+            let (t01, t11) = (texel(p01), texel(p11));
             let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
             let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
             let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));

@@ -21,7 +21,9 @@
 //! column and a row ([`Texture::packed`], [`packed`]), which the SIMD bilinear paths read
 //! instead of the f32 texels, rebuilding each `c / 255` exactly: power-of-two repeat
 //! lookups of a batch go through [`lanes`] (two passes, AVX2) or [`avx512`] (one fused
-//! pass), bit for bit the values of [`Texture::sample`].
+//! pass), bit for bit the values of [`Texture::sample`]. The fastest path the CPU runs is
+//! chosen once per process (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for
+//! measuring); the tests run every available one against [`Texture::sample`].
 //!
 //! Trilinear filtering takes its level of detail from the rasteriser: the analytic
 //! screen-space derivatives of the interpolated coordinate set at the fragment (see
