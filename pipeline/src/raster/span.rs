@@ -123,8 +123,7 @@ pub(super) fn push_span(
     if window {
         batch.x.extend(x + span.j0..x + span.j0 + n as u32);
         batch.y.extend(std::iter::repeat_n(y, n));
-        let z = linear(t.zplane.at(t.origin, x, y), j0);
-        batch.depth.extend_from_slice(&z[..n]);
+        push_row(&mut batch.depth, linear(t.zplane.at(t.origin, x, y), j0), n);
     }
     for c in columns {
         let Some(col) = column_mut(batch, c.dest) else {
@@ -135,7 +134,7 @@ pub(super) fn push_span(
             (_, Some(p)) => plane_row(t, p, &span, inv_d.as_ref()),
             (_, None) => [0.0; TILE as usize],
         };
-        col.extend_from_slice(&row[..n]);
+        push_row(col, row, n);
     }
     if !mat.lod_textures.is_empty() {
         // Edge functions are exact integers: at `x + j0` they are the span start's plus
@@ -157,6 +156,24 @@ pub(super) fn push_span(
         }
     }
     batch.len += n;
+}
+
+/// Append the first `n` lanes of `row` to `col`. The whole row is stored in place and
+/// the column cut back: copying `row[..n]` from the stack (a `memmove` per column and
+/// span) stalled on forwarding the row's vector stores, ~10 % of fig2's frame in
+/// `perf` though few instructions. The column's capacity allows a row past the batch
+/// ([`super::tile`] makes the batches so), so the resize does not reallocate.
+#[inline(always)]
+fn push_row(col: &mut Vec<f32>, row: Row, n: usize) {
+    let start = col.len();
+    col.resize(start + TILE as usize, 0.0);
+    if let Some(dst) = col
+        .get_mut(start..)
+        .and_then(|d| <&mut Row>::try_from(d).ok())
+    {
+        *dst = row;
+    }
+    col.truncate(start + n.min(TILE as usize));
 }
 
 /// The values of plane `p` over the span's row: affine, or divided by the denominator

@@ -92,7 +92,8 @@ impl BandScratch {
             pending: materials
                 .iter()
                 .map(|m| Pending {
-                    batch: FragmentBatch::with_needs(m.needs, m.textures, FLUSH),
+                    // A row past the batch's end: `span` stores whole rows.
+                    batch: FragmentBatch::with_needs(m.needs, m.textures, FLUSH + TILE as usize),
                     places: Vec::with_capacity(FLUSH),
                 })
                 .collect(),
