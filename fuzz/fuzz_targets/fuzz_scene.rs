@@ -5,11 +5,12 @@
 //! the naive engine and the highp VM with the same bytes and finite colours.
 //!
 //! Skipped, not fed (the loader would accept them, but at a cost that starves the
-//! fuzzer): integers from 257 to 2^20 (texture and shadow-map sizes, segments and
-//! resolutions far above what a seed needs; larger values are kept, since every limit is
-//! below them and they must be refused cheaply; the top-level framebuffer `size` is free,
-//! since the render is 8 x 8 whatever it says), and paths that leave the repository, are absolute or enter a
-//! `target` directory (a scene may name any file; reading /dev/zero is not a loader bug).
+//! fuzzer): integers from 257 to 2^20 (texture and shadow-map sizes, segments), brdf
+//! `resolution` above 8, `impute` above 2, environment `size` above 32 (far above what a test needs; larger values
+//! are fed, since every limit is below them and they must be refused cheaply; the
+//! top-level framebuffer `size` is free, the render being 8 x 8 whatever it says); and
+//! paths that are absolute, leave the repository or enter a `target` directory (a scene
+//! may name any file; reading /dev/zero is not a loader bug).
 #![no_main]
 
 use std::path::{Component, Path, PathBuf};
@@ -40,12 +41,24 @@ fn contained(path: &str) -> bool {
     true
 }
 
-fn affordable(key: &str, v: &toml::Value) -> bool {
+/// The largest value of `key` (in table `parent`) worth feeding, below 2^20: a brdf fit
+/// is an SVD of an R^2 x R^2 matrix per imputation round (R = 16, 4 rounds: 0.1 s in
+/// release), an environment map integrates a Phong lobe per texel of 6 faces.
+fn cheap_up_to(parent: &str, key: &str) -> i64 {
+    match (parent, key) {
+        (_, "resolution") => 8,
+        (_, "impute") => 2,
+        ("environment", "size") => 32,
+        _ => 256,
+    }
+}
+
+fn affordable(parent: &str, key: &str, v: &toml::Value) -> bool {
     match v {
-        toml::Value::Integer(i) => !(257..(1 << 20)).contains(i),
+        toml::Value::Integer(i) => !(cheap_up_to(parent, key) + 1..(1 << 20)).contains(i),
         toml::Value::String(s) => !matches!(key, "shader" | "file") || contained(s),
-        toml::Value::Array(a) => a.iter().all(|x| affordable(key, x)),
-        toml::Value::Table(t) => t.iter().all(|(k, x)| affordable(k, x)),
+        toml::Value::Array(a) => a.iter().all(|x| affordable(parent, key, x)),
+        toml::Value::Table(t) => t.iter().all(|(k, x)| affordable(key, k, x)),
         _ => true,
     }
 }
@@ -53,7 +66,7 @@ fn affordable(key: &str, v: &toml::Value) -> bool {
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
     if let Ok(doc) = toml::from_str::<toml::Table>(&text) {
-        if !doc.iter().all(|(k, v)| k == "size" || affordable(k, v)) {
+        if !doc.iter().all(|(k, v)| k == "size" || affordable("", k, v)) {
             return;
         }
     }
