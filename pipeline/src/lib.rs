@@ -2,7 +2,8 @@
 //!
 //! The data flows through the modules in this order:
 //!
-//! * [`scene`]: the TOML scene format, checked and resolved into a [`scene::Scene`].
+//! * [`scene`]: the TOML scene format, checked and resolved into a [`scene::Scene`]; the
+//!   files it names are read with a byte limit per kind ([`file_limit`]).
 //! * [`mesh`]: procedural meshes with normals and tangents (section 4.1 of the paper);
 //!   [`obj`] loads OBJ files, [`tangent_space`] generates the normals and tangents they lack.
 //! * [`needs`]: what the bound shader reads, derived from the static checks.
@@ -36,6 +37,7 @@ pub mod batched;
 pub mod brdf;
 pub mod engine;
 pub mod envmap;
+pub mod file_limit;
 pub mod framebuffer;
 pub mod mesh;
 pub mod multipass;

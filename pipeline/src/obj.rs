@@ -12,7 +12,7 @@
 //! or degenerate. Missing uvs read as (0, 0).
 //!
 //! Limits, checked before and after parsing so that a hostile file costs little: at most
-//! [`MAX_OBJ_BYTES`] of text, [`MAX_OBJ_VERTICES`] vertices and [`MAX_OBJ_TRIANGLES`]
+//! [`MAX_OBJ_BYTES`] of text (a bounded read: a device such as `/dev/zero` is refused), [`MAX_OBJ_VERTICES`] vertices and [`MAX_OBJ_TRIANGLES`]
 //! triangles. Every error names the file and the reason; the result passes
 //! [`Mesh::validate`] (finite numbers, indices in range).
 
@@ -31,15 +31,9 @@ pub const MAX_OBJ_TRIANGLES: usize = 8 * 1024 * 1024;
 /// Load the OBJ file at `path`; errors read `FILE: reason`.
 pub fn load(path: &Path) -> Result<Mesh, String> {
     let name = path.display();
-    let size = std::fs::metadata(path)
-        .map_err(|e| format!("{name}: cannot read the OBJ file: {e}"))?
-        .len();
-    if size > MAX_OBJ_BYTES {
-        return Err(format!(
-            "{name}: the OBJ file is {size} bytes, more than the limit of {MAX_OBJ_BYTES}"
-        ));
-    }
-    let text = std::fs::read(path).map_err(|e| format!("{name}: cannot read the OBJ file: {e}"))?;
+    // A bounded read, not the reported size: a device or FIFO reports 0 (file_limit).
+    let text = crate::file_limit::read(path, MAX_OBJ_BYTES)
+        .map_err(|e| format!("{name}: cannot read the OBJ file: {e}"))?;
     parse(&text).map_err(|e| format!("{name}: {e}"))
 }
 

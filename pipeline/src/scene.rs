@@ -369,7 +369,7 @@ pub const DEFAULT_SCENE: &str = include_str!("default_scene.toml");
 impl Scene {
     /// Read a scene file; shader and texture paths are relative to its directory.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::file_limit::read_text(path, crate::file_limit::MAX_SCENE_BYTES)
             .map_err(|e| SceneError(format!("cannot read `{}`: {e}", path.display())))?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Scene::parse(&text, &dir, &path.display().to_string())
@@ -951,12 +951,13 @@ fn resolve_material(
     let (text, shown) = match (&m.shader, &m.source) {
         (Some(file), None) => {
             let path = dir.join(file);
-            let text = std::fs::read_to_string(&path).map_err(|e| {
-                SceneError(format!(
-                    "{at}.shader: cannot read `{}`: {e}",
-                    path.display()
-                ))
-            })?;
+            let text = crate::file_limit::read_text(&path, crate::file_limit::MAX_SHADER_BYTES)
+                .map_err(|e| {
+                    SceneError(format!(
+                        "{at}.shader: cannot read `{}`: {e}",
+                        path.display()
+                    ))
+                })?;
             (text, path.display().to_string())
         }
         (None, Some(src)) => (src.clone(), format!("{at}.source")),

@@ -395,7 +395,7 @@ impl Texture {
         filter: Filter,
         wrap: Wrap,
     ) -> Result<Texture, TextureError> {
-        let bytes = std::fs::read(path)
+        let bytes = crate::file_limit::read(path, crate::file_limit::MAX_PNG_BYTES)
             .map_err(|e| TextureError::Io(format!("cannot read `{}`: {e}", path.display())))?;
         Texture::decode_png(&bytes, format, filter, wrap)
     }

@@ -1,0 +1,61 @@
+//! Reading the files a scene names (the scene itself, shaders, OBJ meshes, PNG textures)
+//! with a byte limit per kind of file.
+//!
+//! The size a file system reports cannot be trusted for this: a device (`/dev/zero`), a
+//! FIFO or a file still growing reports 0 or less than it yields. So the read itself
+//! stops one byte past the limit, and a file that reaches it is an error, not an
+//! allocation as large as memory. Each limit sits far above any real file of its kind
+//! and below what the kind's later checks would accept anyway.
+
+use std::fs::File;
+use std::io::Read;
+use std::path::Path;
+
+/// A scene file (explicit `triangles` meshes can be long).
+pub const MAX_SCENE_BYTES: u64 = 256 * 1024 * 1024;
+/// A shader file (the largest of tests/shaders is under 2 KB).
+pub const MAX_SHADER_BYTES: u64 = 16 * 1024 * 1024;
+/// A PNG texture file: what the decoder may allocate for the largest texture
+/// ([`crate::texture::MAX_TEXTURE_TEXELS`] at 8 bytes a texel, 16-bit RGBA), so that even
+/// a stored, uncompressed image of that size fits.
+pub const MAX_PNG_BYTES: u64 = crate::texture::MAX_TEXTURE_TEXELS * 8;
+
+/// The bytes of `path`, if there are at most `limit` of them. The error says why, without
+/// the path (the caller names the file and what it is).
+pub fn read(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
+    let file = File::open(path).map_err(|e| e.to_string())?;
+    let mut bytes = Vec::new();
+    file.take(limit.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > limit {
+        return Err(format!(
+            "the file is longer than the limit of {limit} bytes"
+        ));
+    }
+    Ok(bytes)
+}
+
+/// [`read`] as UTF-8 text.
+pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
+    String::from_utf8(read(path, limit)?).map_err(|_| "the file is not UTF-8 text".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_at_the_limit_reads_and_one_past_it_is_refused() {
+        let dir = std::env::temp_dir().join(format!("texshade-file-limit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("five");
+        std::fs::write(&path, b"12345").unwrap();
+        assert_eq!(read(&path, 5).unwrap(), b"12345");
+        assert!(read(&path, 4).unwrap_err().contains("limit of 4 bytes"));
+        std::fs::write(&path, [0xff, 0xfe]).unwrap();
+        assert!(read_text(&path, 5).unwrap_err().contains("UTF-8"));
+        assert!(read(&dir.join("missing"), 5).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
