@@ -118,7 +118,7 @@ impl History {
     }
 }
 
-/// Resolve `bc` (already validated by [`crate::bytecode::decode`]) into lane ops.
+/// Resolve `bc` (already validated by [`crate::bytecode::decode()`]) into lane ops.
 pub fn load(bc: &Bytecode) -> Loaded {
     let regs = bc.register_count();
     let mut next: Slot = 1;

@@ -49,7 +49,7 @@
 //! i16 (saturating ops), 16 lanes per AVX2 instruction; the rest widen to i32. Muls have
 //! two i16 kernels with the i32 path's exact results: at shift 0 with both operands known
 //! finished (in [-1, 1], tracked through the program at load) one `pmulhrsw` of `4a` and
-//! `b` ([`mul_q13`], proof there), otherwise `pmulhw` + `pmullw` ([`mul_narrow`]). The
+//! `b` (`mul_q13`, proof there), otherwise `pmulhw` + `pmullw` (`mul_narrow`). The
 //! batch loop has an AVX2 copy chosen at run time, as highp does, which calls those
 //! kernels and an interleaving store of the colour; the program is [`compact`]ed first.
 //!

@@ -1,6 +1,6 @@
 //! The batched bytecode executor.
 //!
-//! A loaded program ([`load`]) is a straight-line list of scalar operations over slots;
+//! A loaded program ([`load()`]) is a straight-line list of scalar operations over slots;
 //! the executor runs it over a batch of [`BATCH`] fragments at once in
 //! structure-of-arrays form: one slot is one lane array, and each op is one tight,
 //! branch-free loop over the lanes (the `match` on the op happens once per op per batch,
@@ -26,21 +26,31 @@
 //!   kernels spend 6 per 16 lanes (load, mul from memory, ordered-compare into a mask,
 //!   `min`, zero-masked `max`, store), and slot arrays are 64-byte aligned so no 16-lane
 //!   access splits a cache line. Earlier, the auto-vectorised AVX-512 copy measured
-//!   within +-7 % of AVX2 and was not chosen; the explicit one is. Measured on this
-//!   machine (Sapphire Rapids, 2 cores shared by 6 builds: ratios within one run, not
-//!   absolute times), main a43dc7a before vs after, two interleaved rounds of
-//!   `texshade bench examples/scenes/peer-fig2.toml --size 2048x2048 --frames 10 --json`,
-//!   `texshade bench tests/shaders/fig2.tsh --engines vm --fragments 1048576 --inputs
-//!   precomputed --json` and `LP_NUM_THREADS=2 ../shared/peers/llvmpipe_fig2.py --json
-//!   --frames 10` (the `perf record` share of the batch loop in a 5-frame scene run is
-//!   from f13df68 and this change without the alignment):
+//!   within +-7 % of AVX2 and was not chosen; the explicit one is.
+//! * The vector kernels address slots straight from the scratch base (slot `s` at
+//!   `s * BATCH` floats): the portable loop's per-op split and range checks compiled to
+//!   about 60 instructions, more than the 48 of the work of a 16-lane `clamp(a * b)`
+//!   over a batch. The invariants this trusts ([`load::compact`]'s) are checked once per
+//!   [`Vm`]; a program without them runs the portable loop.
 //!
-//!   | measure | before | after |
+//!   Measured on this machine (Sapphire Rapids, 2 cores shared by 6 builds: ratios
+//!   within one run, not absolute times), main 556c396 before vs after, two interleaved
+//!   rounds of `texshade bench examples/scenes/peer-fig2.toml --size 2048x2048 --frames
+//!   10 --json`, `texshade bench tests/shaders/fig2.tsh --engines vm --fragments 1048576
+//!   --inputs precomputed --json` and `LP_NUM_THREADS=2 ../shared/peers/llvmpipe_fig2.py
+//!   --json --frames 10`, and the `perf record` share of the batch loop in a 5-frame
+//!   scene run:
+//!
+//!   | measure | before (AVX2, auto-vectorised) | after (AVX-512 kernels) |
 //!   | ---     | ---    | ---   |
-//!   | fig2 VM alone, precomputed inputs, Mfragments/s | 57.4, 48.8 | 83.2, 70.4 |
-//!   | peer scene 2048x2048, ms/frame | 482, 516 | 414, 404 |
-//!   | llvmpipe / texshade (llvmpipe 219, 236 ms) | 0.45, 0.46 | 0.53, 0.58 |
-//!   | `perf` share of the batch loop in the scene | 22 % | 11 % |
+//!   | fig2 VM alone, precomputed inputs, Mfragments/s | 63.1, 57.2 | 118.9, 116.8 |
+//!   | peer scene 2048x2048, ms/frame | 432, 448 | 314, 314 |
+//!   | llvmpipe / texshade (llvmpipe 260, 224 ms) | 0.60, 0.50 | 0.83, 0.71 |
+//!   | share of the frame in the batch loop (`perf`) | 31.8 % | 14.2 % |
+//!
+//!   ([`Isa::detect`] also picks the raster's band loop copy, which now runs AVX-512
+//!   too; its time per frame, share times frame time, stayed about the same: 67 vs 65
+//!   ms.)
 //!
 //! * Batch width, swept with `TEXSHADE_BATCH=N cargo build --release` and
 //!   `texshade bench FILE --engines vm`, counted with callgrind (instructions per fragment
@@ -204,6 +214,22 @@ pub struct Vm {
     /// What runs: [`load::compact`] of `loaded`.
     program: Loaded,
     isa: Isa,
+    /// Whether `program` keeps the slot invariants the vector kernels take on trust
+    /// instead of checking per op ([`slots_in_range`]); without them the portable loop
+    /// runs.
+    in_range: bool,
+}
+
+/// Every op's destination is a real slot (not [`ZERO`]) that none of its sources is,
+/// and every slot it names is below `slot_count` ([`load::compact`] guarantees it; it is
+/// checked once here so that the vector kernels can index the scratch without checks).
+fn slots_in_range(p: &Loaded) -> bool {
+    let n = p.slot_count;
+    p.stages.iter().flat_map(|s| &s.ops).all(|op| {
+        op.dst != ZERO
+            && (op.dst as usize) < n
+            && op.src.iter().all(|&s| (s as usize) < n && s != op.dst)
+    })
 }
 
 /// Per-thread working memory: one lane array per slot, and the fetch buffers.
@@ -252,6 +278,7 @@ impl Vm {
         let isa = if isa.available() { isa } else { Isa::detect() };
         let program = load::compact(&loaded);
         Vm {
+            in_range: slots_in_range(&program),
             loaded,
             program,
             isa,
@@ -263,7 +290,7 @@ impl Vm {
         Ok(Vm::new(&decode(bytes)?))
     }
 
-    /// The program as [`load`] resolved it.
+    /// The program as [`load()`] resolved it.
     pub fn loaded(&self) -> &Loaded {
         &self.loaded
     }
@@ -318,6 +345,7 @@ impl Vm {
             *scratch = self.scratch(inputs);
         }
         match self.isa {
+            _ if !self.in_range => self.run_batches(Scalar, scratch, inputs, frags, out),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => match simd::Avx2::new() {
                 // SAFETY: the token proves AVX2 on this CPU.
@@ -433,7 +461,10 @@ impl Vm {
                 }
             }
             for op in &stage.ops {
-                k.exec(op, slots);
+                // SAFETY: `run_with` gives the scratch at least `slot_count` slots, and
+                // only a program whose ops keep `slots_in_range` reaches the kernels
+                // that rely on it (the portable ones check per op).
+                unsafe { k.exec(op, slots) };
             }
         }
         let Some(result) = self
@@ -477,7 +508,12 @@ fn gather(
 /// (`simd`), every one with the meaning of the scalar semantic functions, bit for bit.
 trait Kernels: Copy {
     /// Run one op over all lanes.
-    fn exec(self, op: &LaneOp, slots: &mut Slots);
+    ///
+    /// # Safety
+    ///
+    /// Unless `Self` is [`Scalar`]: the op's destination is not [`ZERO`] and none of its
+    /// sources, and every slot it names is below `slots.len()`.
+    unsafe fn exec(self, op: &LaneOp, slots: &mut Slots);
     /// `dst = clamp(src)`, lane by lane: an input's stored value.
     fn clamp_into(self, dst: &mut Lane, src: &Lane);
     /// `dst = fragment_component(src)`, lane by lane: the output rule.
@@ -490,7 +526,7 @@ struct Scalar;
 
 impl Kernels for Scalar {
     #[inline(always)]
-    fn exec(self, op: &LaneOp, slots: &mut Slots) {
+    unsafe fn exec(self, op: &LaneOp, slots: &mut Slots) {
         exec(op, slots)
     }
     #[inline(always)]
@@ -837,6 +873,7 @@ output 1
     fn compacted_and_vectorised_runs_match_the_loaded_program() {
         let l = loaded();
         let reference = Vm {
+            in_range: slots_in_range(&l),
             program: l.clone(),
             loaded: l.clone(),
             isa: Isa::Portable,
@@ -856,6 +893,43 @@ output 1
                     "{isa:?} fragment {i}"
                 );
             }
+        }
+    }
+
+    /// A program that breaks the slot invariants (which `compact` never makes) is not
+    /// trusted to the unchecked vector kernels: every copy runs the checked loop.
+    #[test]
+    fn a_program_outside_the_slot_invariants_runs_the_checked_loop() {
+        let mut l = loaded();
+        let beyond = l.slot_count as Slot + 5;
+        l.stages[0].ops.push(LaneOp {
+            op: ScalarOp::Add,
+            finish: Finish::Raw,
+            dst: beyond,
+            src: [1, beyond, 0],
+        });
+        l.stages[0].ops.push(LaneOp {
+            op: ScalarOp::Mul,
+            finish: Finish::Clamp,
+            dst: 3,
+            src: [3, 3, 0],
+        });
+        assert!(!slots_in_range(&l));
+        let n = BATCH + 9;
+        let run = |isa: Isa| {
+            let vm = Vm {
+                in_range: slots_in_range(&l),
+                program: l.clone(),
+                loaded: l.clone(),
+                isa,
+            };
+            let mut out = vec![[0.0f32; 4]; n];
+            vm.run(&Awkward, 0..n, &mut out);
+            out
+        };
+        let want = run(Isa::Portable);
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            assert_eq!(run(isa), want, "{isa:?}");
         }
     }
 

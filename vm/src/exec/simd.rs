@@ -33,7 +33,7 @@
 use std::arch::x86_64::*;
 
 use super::load::{Finish, LaneOp};
-use super::{split_op, Kernels, Lane, Slots, BATCH};
+use super::{Kernels, Lane, Slots, BATCH};
 use crate::ops::{Cmp, ScalarOp};
 
 /// A vector of f32 lanes and the ops the executor needs, each with the scalar meaning.
@@ -216,14 +216,14 @@ unsafe impl Vector for F32x16 {
     }
 }
 
-/// `dst = finish(f(at))` for every vector of lanes, `at` the first lane of the vector.
+/// `d[at..] = finish(f(at))` for every vector of lanes, `at` the first lane of the vector.
 ///
 /// # Safety
 ///
-/// `V`'s ISA is present; `f` reads only lanes `at..at + V::LANES` of `BATCH`-lane arrays.
+/// `V`'s ISA is present; `d` points at `BATCH` writable floats that `f` does not read;
+/// `f` reads only lanes `at..at + V::LANES` of `BATCH`-lane arrays.
 #[inline(always)]
-unsafe fn finish_lanes<V: Vector>(dst: &mut Lane, fin: Finish, f: impl Fn(usize) -> V) {
-    let d = dst.as_mut_ptr();
+unsafe fn finish_lanes<V: Vector>(d: *mut f32, fin: Finish, f: impl Fn(usize) -> V) {
     // BATCH is a multiple of 16 (`super::BATCH`), so the vectors tile the batch.
     match fin {
         Finish::Raw => {
@@ -245,17 +245,27 @@ unsafe fn finish_lanes<V: Vector>(dst: &mut Lane, fin: Finish, f: impl Fn(usize)
     }
 }
 
-/// One op over all lanes (as [`super::Scalar`]'s, with `V`'s instructions).
+/// One op over all lanes (as [`super::Scalar`]'s, with `V`'s instructions). The slots
+/// are addressed without the portable loop's checks (the split, the range tests): they
+/// were about 60 instructions per op, more than the 48 of a 16-lane `clamp(a * b)` over
+/// a batch.
 ///
 /// # Safety
 ///
-/// `V`'s ISA is present.
+/// `V`'s ISA is present; the op's destination is not [`super::ZERO`] and none of its
+/// sources, and every slot it names is below `slots.len()`.
 #[inline(always)]
 unsafe fn exec<V: Vector>(op: &LaneOp, slots: &mut Slots) {
-    let Some((dst, [a, b, c])) = split_op(op, slots) else {
-        return;
-    };
-    let (a, b, c) = (a.as_ptr(), b.as_ptr(), c.as_ptr());
+    // One `Aligned<Lane>` is `BATCH` floats and no padding (asserted below), so slot `s`
+    // starts `s * BATCH` floats in; every pointer comes from the one `&mut` borrow.
+    let base = slots.as_mut_ptr().cast::<f32>();
+    let at = |s: u32| base.add(s as usize * BATCH);
+    let dst = at(op.dst);
+    let (a, b, c) = (
+        at(op.src[0]).cast_const(),
+        at(op.src[1]).cast_const(),
+        at(op.src[2]).cast_const(),
+    );
     // SAFETY (every closure): `at + V::LANES <= BATCH`, the length of each source.
     let ld = |p: *const f32, at: usize| V::load(p.add(at));
     let fin = op.finish;
@@ -288,8 +298,10 @@ unsafe fn exec<V: Vector>(op: &LaneOp, slots: &mut Slots) {
 #[inline(always)]
 unsafe fn clamp_into<V: Vector>(dst: &mut Lane, src: &Lane) {
     let s = src.as_ptr();
-    finish_lanes(dst, Finish::Clamp, |at| V::load(s.add(at)))
+    finish_lanes(dst.as_mut_ptr(), Finish::Clamp, |at| V::load(s.add(at)))
 }
+
+const _: () = assert!(std::mem::size_of::<super::Aligned<Lane>>() == std::mem::size_of::<Lane>());
 
 /// `dst = fragment_component(src)`: `max(clamp(x), 0)` (`maxps` turns -0 into +0, as
 /// [`crate::value::max`] does).
@@ -328,9 +340,10 @@ impl Avx512 {
 
 impl Kernels for Avx2 {
     #[inline(always)]
-    fn exec(self, op: &LaneOp, slots: &mut Slots) {
-        // SAFETY: an `Avx2` exists only where AVX2 was detected.
-        unsafe { exec::<F32x8>(op, slots) }
+    unsafe fn exec(self, op: &LaneOp, slots: &mut Slots) {
+        // SAFETY: an `Avx2` exists only where AVX2 was detected; the caller keeps the
+        // slot conditions.
+        exec::<F32x8>(op, slots)
     }
     #[inline(always)]
     fn clamp_into(self, dst: &mut Lane, src: &Lane) {
@@ -346,9 +359,10 @@ impl Kernels for Avx2 {
 
 impl Kernels for Avx512 {
     #[inline(always)]
-    fn exec(self, op: &LaneOp, slots: &mut Slots) {
-        // SAFETY: an `Avx512` exists only where AVX-512F was detected.
-        unsafe { exec::<F32x16>(op, slots) }
+    unsafe fn exec(self, op: &LaneOp, slots: &mut Slots) {
+        // SAFETY: an `Avx512` exists only where AVX-512F was detected; the caller keeps
+        // the slot conditions.
+        exec::<F32x16>(op, slots)
     }
     #[inline(always)]
     fn clamp_into(self, dst: &mut Lane, src: &Lane) {
@@ -444,9 +458,12 @@ mod tests {
                         src: [1, 2, 3],
                     };
                     let mut want = slots(batch);
-                    Scalar.exec(&lane_op, &mut want);
                     let mut got = slots(batch);
-                    kernels.exec(&lane_op, &mut got);
+                    // SAFETY: slot 4 is neither ZERO nor a source; all five exist.
+                    unsafe {
+                        Scalar.exec(&lane_op, &mut want);
+                        kernels.exec(&lane_op, &mut got);
+                    }
                     for i in 0..BATCH {
                         assert_eq!(
                             got[4][i].to_bits(),
