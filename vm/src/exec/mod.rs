@@ -52,6 +52,23 @@
 //!   too; its time per frame, share times frame time, stayed about the same: 67 vs 65
 //!   ms.)
 //!
+//!   Every shader of the bench, over its procedural inputs (their arithmetic included),
+//!   best of 30 interleaved runs of 65536 fragments, Mfragments/s
+//!   (`STAGES_PROFILE=NAME:isa:30 target/release/deps/stages-*`; `native` is the bench's
+//!   hand-written auto-vectorised shader, the same in both runs, a yardstick for the
+//!   machine's load):
+//!
+//!   | shader | before: AVX2 (chosen) | auto AVX-512 | native | after: AVX2 | AVX-512 (chosen) | native |
+//!   | ---    | ---   | ---   | ---   | ---   | ---   | ---   |
+//!   | fig2   | 70.4  | 98.1  | 88.5  | 128   | 142   | 104   |
+//!   | brdf1  | 110   | 160   | 136   | 137   | 180   | 136   |
+//!   | brdf2  |       |       |       | 96.7  | 125   | 53.5  |
+//!   | brdf3  |       |       |       | 74.6  | 97.9  | 73.4  |
+//!   | brdf4  |       |       |       | 61.3  | 82.8  | 52.9  |
+//!   | brdf5  | 31.2  | 50.7  | 53.0  | 81.1  | 90.4  | 63.7  |
+//!   | shadow4| 20.5  | 25.4  | 28.9  | 42.2  | 46.6  | 35.5  |
+//!   | glossy | 133   | 127   | 109   | 205   | 239   | 142   |
+//!
 //! * Batch width, swept with `TEXSHADE_BATCH=N cargo build --release` and
 //!   `texshade bench FILE --engines vm`, counted with callgrind (instructions per fragment
 //!   including the procedural inputs; wall clock on the shared 2-core machine, load ~8,
