@@ -61,7 +61,20 @@
 //! to its scalar remainder, so interpolation, the depth test and the run scan now work
 //! on whole [`TILE`]-wide rows (depth and owner rows are padded to it) and store the
 //! span's part. Per run, the columns a material fills and the components constant over a
-//! triangle are decided before the loop (`span::columns`, `Tri::uniform`).
+//! triangle are decided before the loop (`span::columns`, `Tri::uniform`). Last, a
+//! `memmove` of each row's part from the stack into its column stalled on store
+//! forwarding (9.5 % of the frame's `perf` samples for few instructions); rows are now
+//! stored in place (`span::push_row`): 1.9 %.
+//!
+//! Whole frame after these changes (7bcbfe0, with the sampler's and the VM's changes of
+//! the same hours), the commands above, 5 interleaved pairs at load ~11-12 on the 2
+//! cores: texshade 198-264 ms per frame (median of each run), llvmpipe 164-220, ratio
+//! 0.71-0.95 (median 0.88); the 13:15 baseline binary in the same rounds 452-485 ms.
+//! Not comparable with the quiet machine's 0.39x of 13:15 (texshade 151 ms, llvmpipe
+//! 59): at this load neither gets its two cores, so a quiet re-run is the number that
+//! counts. Single-thread profile
+//! (`RAYON_NUM_THREADS=1 perf record`, cpu-clock): bilinear gathers 54 %, the band (all of
+//! this module but the engine) 22 %, the VM 13 %, memset 1.4 %, memmove 1.0 %.
 //!
 //! Levels of detail for mipmapped textures come from the analytic screen-space
 //! derivatives of the perspective-correct interpolant at the pixel centre (exact for the

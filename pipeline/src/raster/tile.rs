@@ -102,8 +102,12 @@ impl BandScratch {
     }
 }
 
-/// The instruction set the band loop is compiled for on this CPU: AVX2 when present
-/// (AVX-512 is not chosen until measured better); [`shade_band`] runs any available one.
+/// The copy of the band loop to run: the VM's choice ([`Isa::detect`]: AVX-512F, else
+/// AVX2, else portable); [`shade_band`] runs any available one. Measured on fig2 at
+/// 2048x2048, one thread, CPU time of `texshade bench --frames 6` (`perf stat -e
+/// task-clock`), 4 interleaved rounds at load ~11 with the band's copy forced: AVX-512
+/// 973-1122 ms, AVX2 998-1181, portable 1080-1324: the two wide copies are within the
+/// noise of each other, the portable one ~12 % slower.
 pub(super) fn band_isa() -> Isa {
     Isa::detect()
 }
