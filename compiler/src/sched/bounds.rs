@@ -7,8 +7,8 @@
 //! * slots: `ceil(ops / issue_slots)`;
 //! * read ports, before allocation (any bank): `ceil(reads / (banks x read_ports))`, where
 //!   `reads` is the fewest read events per fragment that the port broadcast allows (see
-//!   [`read_facts`]), and at least the rows that the ops reading a preload need when one
-//!   cycle's ports must carry each one's private operands ([`row_bound`]);
+//!   `read_facts`), and at least the rows that the ops reading a preload need when one
+//!   cycle's ports must carry each one's private operands (`row_bound`);
 //! * write ports: `ceil((ops + landed input components) / (banks x write_ports))`;
 //! * input bus: `ceil(inputs / input_bus) x PEs` (each PE owns every PEs-th bus cycle);
 //! * output bus: `ceil(results / output_bus) x PEs`.
@@ -17,7 +17,7 @@
 //! is used). The length bound is the critical path from the bus: inputs arriving in the
 //! best possible order (the input with the longest path below it first), the latencies
 //! along the longest chain, and the output transfer on an owned cycle; and, because the
-//! issue slots are finite, the slot bound of [`slot_bound`] (ops that cannot start before a
+//! issue slots are finite, the slot bound of `slot_bound` (ops that cannot start before a
 //! cycle need whole bundles after it).
 
 use std::collections::BTreeMap;

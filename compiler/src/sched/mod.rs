@@ -38,7 +38,7 @@
 //! * **Lifetimes.** A value occupies its register from the cycle it lands through the
 //!   cycle of its last read. Under the modulo schedule the next fragment's copy lands II
 //!   cycles later in the same register, so every lifetime must be at most II cycles; a
-//!   longer one is handed on through a chain of scheduled copies ([`copies`]), and when
+//!   longer one is handed on through a chain of scheduled copies (`copies`), and when
 //!   that does not fit either the schedule is retried at a higher II (at II >= length
 //!   nothing overlaps).
 //! * **Copies** ([`COPY`]) are raw `mov`s the scheduler adds; constants and params may be

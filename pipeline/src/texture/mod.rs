@@ -20,7 +20,7 @@
 //! `unsigned` textures made from RGBA8 bytes also keep the bytes of level 0, padded by a
 //! column and a row ([`Texture::packed`], [`packed`]), which the SIMD bilinear paths read
 //! instead of the f32 texels, rebuilding each `c / 255` exactly: power-of-two repeat
-//! lookups of a batch go through [`lanes`] (two passes, AVX2) or [`avx512`] (one fused
+//! lookups of a batch go through `lanes` (two passes, AVX2) or `avx512` (one fused
 //! pass), bit for bit the values of [`Texture::sample`]. The fastest path the CPU runs is
 //! chosen once per process (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for
 //! measuring); the tests run every available one against [`Texture::sample`].

@@ -1,5 +1,5 @@
 //! Level 0 of an RGBA8 `unsigned` texture kept as its bytes, padded by one column and one
-//! row, for the SIMD bilinear paths ([`super::lanes`], [`super::avx512`]).
+//! row, for the SIMD bilinear paths (`lanes`, `avx512`).
 //!
 //! Invariants, for a `width` x `height` level built with wrap `wrap`:
 //!
