@@ -5,8 +5,9 @@
 //! signature, the signature is put in front, so the fuzzer reaches the chunks quickly. Must hold: no panic and no
 //! allocation past the limits (libFuzzer's -rss_limit_mb catches one); what decodes is
 //! within MAX_TEXTURE_SIDE and MAX_TEXTURE_TEXELS, every texel of every mipmap level is
-//! finite (in [0, 1] for `unsigned`), samples are finite, and an `unsigned` texture's
-//! RGBA8 bytes re-encode as a PNG that decodes to the same texels.
+//! finite (in [0, 1] for `unsigned`), samples are finite, and an `unsigned` or `float`
+//! texture's RGBA8 bytes (level 0 times 255) re-encode as a PNG that decodes to the same
+//! texels.
 #![no_main]
 
 use std::io::Cursor;
@@ -65,8 +66,14 @@ fuzz_target!(|data: &[u8]| {
             assert!(tex.sample(coord, lod).iter().all(|c| c.is_finite()));
         }
     }
-    if let Some(packed) = &tex.packed {
-        let rgba: Vec<u8> = packed.iter().flat_map(|p| p.to_le_bytes()).collect();
+    if matches!(format, Format::Unsigned | Format::Float) {
+        // Both store byte / 255 per channel, so level 0 gives the RGBA8 bytes back.
+        let rgba: Vec<u8> = tex.levels[0]
+            .texels
+            .iter()
+            .flatten()
+            .map(|&c| (c * 255.0).round() as u8)
+            .collect();
         let mut png = Vec::new();
         image::write_buffer_with_format(
             &mut Cursor::new(&mut png),

@@ -6,11 +6,13 @@
 //!
 //! Skipped, not fed (the loader would accept them, but at a cost that starves the
 //! fuzzer): integers from 257 to 2^20 (texture and shadow-map sizes, segments), brdf
-//! `resolution` above 8, `impute` above 2, environment `size` above 32 (far above what a test needs; larger values
-//! are fed, since every limit is below them and they must be refused cheaply; the
-//! top-level framebuffer `size` is free, the render being 8 x 8 whatever it says); and
-//! paths that are absolute, leave the repository or enter a `target` directory (a scene
-//! may name any file; reading /dev/zero is not a loader bug).
+//! `resolution` above 8, `impute` above 2 and environment `size` above 32 (far above
+//! what a test needs; larger values are fed, since every limit is below them and they
+//! must be refused cheaply; the top-level framebuffer `size` is free, the render being
+//! 8 x 8 whatever it says); and
+//! paths that are absolute, leave the repository or enter a `target` directory (the
+//! fuzzer has no business reading the machine's files; that an endless file such as
+//! /dev/zero is refused by its byte limit is pipeline/tests/endless_files.rs).
 #![no_main]
 
 use std::path::{Component, Path, PathBuf};
