@@ -93,6 +93,13 @@
 //! So the engine is twice as fast as highp; with live procedural inputs the inputs'
 //! own f32 arithmetic and its conversion to Q2.13 (36 instructions per fragment against
 //! highp's 24) hold the whole run at 1.3x.
+//!
+//! The table above is against the compiler-vectorised AVX2 highp loop. Since highp has
+//! explicit AVX-512F kernels ([`super`]'s module doc) and lowp does not, the same
+//! commands, two runs each at load average ~2 (highp / lowp Mfragments/s): precomputed
+//! 85.8 / 98.7 and 98.3 / 141.0 (lowp/vm 1.15x, 1.43x), live 87.2 / 71.4 and 96.0 / 84.4
+//! (0.82x, 0.88x: lowp is now the slower engine with procedural inputs). A 16-lane lowp
+//! (32 i16 lanes in a 512-bit register) is the obvious next step; not built.
 
 use std::ops::Range;
 
