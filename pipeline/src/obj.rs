@@ -13,7 +13,8 @@
 //!
 //! Limits, checked before and after parsing so that a hostile file costs little: at most
 //! [`MAX_OBJ_BYTES`] of text (a bounded read: a device such as `/dev/zero` is refused), [`MAX_OBJ_VERTICES`] vertices and [`MAX_OBJ_TRIANGLES`]
-//! triangles. Every error names the file and the reason; the result passes
+//! triangles; face indices that name nothing are refused before tobj sees them (it
+//! would overflow on some). Every error names the file and the reason; the result passes
 //! [`Mesh::validate`] (finite numbers, indices in range).
 
 use std::io::BufReader;
@@ -42,6 +43,7 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
     if text.len() as u64 > MAX_OBJ_BYTES {
         return Err(format!("more than {MAX_OBJ_BYTES} bytes of OBJ text"));
     }
+    check_face_indices(text)?;
     let options = tobj::LoadOptions {
         single_index: true,
         triangulate: true,
@@ -116,6 +118,48 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
         tangent_space::tangents(&mesh.positions, &mesh.normals, &mesh.uvs, &mesh.triangles);
     mesh.validate()?;
     Ok(mesh)
+}
+
+/// Refuse the face indices tobj 4.0.5 would overflow on (a panic in debug builds): it
+/// resolves a relative index `-k` against the elements defined so far without checking
+/// that `k` is at most their number (the result wraps to a huge index), and computes
+/// `vt * 2 + 1` and `vn * 3 + 2` unchecked. So, in `f`, `l` and `p` lines, a relative
+/// index must reach an element defined before it, and no index may exceed the file's
+/// length (each element takes more than a byte, so such an index names nothing).
+fn check_face_indices(text: &[u8]) -> Result<(), String> {
+    let mut defined = [0i64; 3]; // v, vt, vn so far
+    for (n, line) in text.split(|&b| b == b'\n').enumerate() {
+        // tobj refuses a line that is not UTF-8 itself.
+        let Ok(line) = std::str::from_utf8(line) else {
+            continue;
+        };
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => defined[0] += 1,
+            Some("vt") => defined[1] += 1,
+            Some("vn") => defined[2] += 1,
+            Some("f" | "l" | "p") => {
+                for word in words {
+                    for (kind, part) in word.split('/').take(3).enumerate() {
+                        let Ok(i) = part.parse::<i64>() else {
+                            continue;
+                        };
+                        if (i < 0 && defined[kind] + i < 0) || i.unsigned_abs() > text.len() as u64
+                        {
+                            let what = ["vertex", "texture coordinate", "normal"][kind];
+                            return Err(format!(
+                                "line {}: face index {i} names no {what} ({} defined before it)",
+                                n + 1,
+                                defined[kind]
+                            ));
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -195,6 +239,29 @@ f 1/1 2/2 3/3 4/4
                 assert!(m.tangents.iter().chain(&m.normals).all(|v| v.is_finite()));
             }
         }
+    }
+
+    #[test]
+    fn face_indices_tobj_would_overflow_on_are_errors() {
+        // Found by fuzz/fuzz_obj: tobj 4.0.5 resolves a relative index reaching before the
+        // first element to a huge one and then computes `vt * 2 + 1` / `vn * 3 + 2`
+        // unchecked (a panic in debug builds); so does a huge positive normal index.
+        let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n";
+        for face in [
+            "f 1//-3 2//1 3//1",
+            "f 1/-3 2/1 3/1",
+            "f 1//6148914691236517206 2//1 3//1",
+            "f -4 1 2",
+        ] {
+            let e = parse(format!("{tri}{face}\n").as_bytes()).unwrap_err();
+            assert!(e.contains("face index"), "{face}: {e}");
+        }
+        // The fuzzer's input itself (relative normal index before any normal).
+        let found = "o quad\nv 0 0 0 1\nf 1/1/-2 2/1 1\nvt 0 1\nvn 0 0 1\nf 1/1/-2 2/\n";
+        assert!(parse(found.as_bytes()).is_err());
+        // Relative indices inside the range still load.
+        let m = parse(format!("{tri}f -3/-1/-1 -2/-1/-1 -1/-1/-1\n").as_bytes()).unwrap();
+        assert_eq!(m.triangles.len(), 1);
     }
 
     #[test]
