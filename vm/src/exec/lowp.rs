@@ -103,6 +103,9 @@
 
 use std::ops::Range;
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
 use super::load::{compact, CoordSlots, Fetch, Finish, LaneOp, Loaded, ZERO};
 use super::{load, BatchInputs, Lanes4, BATCH};
 use crate::bytecode::Bytecode;
@@ -149,6 +152,14 @@ pub fn quantize(x: f32) -> i16 {
 /// [`quantize`] lane by lane: the default of the fixed-point input methods.
 #[inline(always)]
 pub fn quantize_lanes(src: &super::Lanes4, dst: &mut QLanes4) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512::available() {
+        for (d, s) in dst.iter_mut().zip(src) {
+            // SAFETY: the CPU has AVX-512F and AVX-512BW.
+            unsafe { avx512::quantize_lane(s, d) };
+        }
+        return;
+    }
     for (d, s) in dst.iter_mut().zip(src) {
         quantize_lane(s, d);
     }
@@ -342,6 +353,9 @@ pub struct LowpVm {
     stages: Vec<QStage>,
     /// Run the copy of the batch loop compiled for AVX2 (16 lanes of i16 per instruction).
     avx2: bool,
+    /// Run the copy compiled for AVX-512BW (32 lanes of i16 per instruction; its own
+    /// kernels where it has them, the AVX2 ones elsewhere). Implies `avx2`.
+    avx512: bool,
 }
 
 /// The fetch buffers of one batch loop: coordinates (f32, as samplers take them), an f32
@@ -421,10 +435,15 @@ impl LowpVm {
         let avx2 = std::arch::is_x86_feature_detected!("avx2");
         #[cfg(not(target_arch = "x86_64"))]
         let avx2 = false;
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = avx2 && avx512::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
         LowpVm {
             loaded,
             stages,
             avx2,
+            avx512,
         }
     }
 
@@ -467,12 +486,32 @@ impl LowpVm {
             *scratch = self.scratch(inputs);
         }
         #[cfg(target_arch = "x86_64")]
+        if self.avx512 && self.avx2 {
+            // SAFETY: `avx512` is set only when the CPU reported AVX-512F and AVX-512BW,
+            // `avx2` only when it reported AVX2.
+            unsafe { self.run_avx512(scratch, inputs, frags, out) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only when the CPU reported AVX2.
             unsafe { self.run_avx2(scratch, inputs, frags, out) };
             return;
         }
-        self.run_batches::<false>(scratch, inputs, frags, out);
+        self.run_batches::<false, false>(scratch, inputs, frags, out);
+    }
+
+    /// The batch loop compiled for AVX-512BW (and AVX2, whose kernels it also calls).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512bw")]
+    unsafe fn run_avx512(
+        &self,
+        scratch: &mut LowpScratch,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) {
+        self.run_batches::<true, true>(scratch, inputs, frags, out);
     }
 
     /// The batch loop compiled for AVX2: every lane loop is inlined into it.
@@ -485,12 +524,14 @@ impl LowpVm {
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
-        self.run_batches::<true>(scratch, inputs, frags, out);
+        self.run_batches::<true, false>(scratch, inputs, frags, out);
     }
 
-    /// `AVX2`: the copy inside [`LowpVm::run_avx2`], which may call AVX2 kernels.
+    /// `AVX2`: the copy inside [`LowpVm::run_avx2`] or [`LowpVm::run_avx512`], which may
+    /// call AVX2 kernels; `AVX512`: the copy inside `run_avx512`, which may call AVX-512BW
+    /// kernels (always with `AVX2`).
     #[inline(always)]
-    fn run_batches<const AVX2: bool>(
+    fn run_batches<const AVX2: bool, const AVX512: bool>(
         &self,
         scratch: &mut LowpScratch,
         inputs: &dyn BatchInputs,
@@ -507,7 +548,7 @@ impl LowpVm {
         while done < n {
             let m = (n - done).min(BATCH);
             let start = frags.start + done;
-            self.batch::<AVX2>(
+            self.batch::<AVX2, AVX512>(
                 scratch,
                 inputs,
                 start..start + m,
@@ -528,7 +569,7 @@ impl LowpVm {
     }
 
     #[inline(always)]
-    fn batch<const AVX2: bool>(
+    fn batch<const AVX2: bool, const AVX512: bool>(
         &self,
         scratch: &mut LowpScratch,
         inputs: &dyn BatchInputs,
@@ -559,7 +600,7 @@ impl LowpVm {
                 }
             }
             for op in &qstage.ops {
-                exec::<AVX2>(op, slots);
+                exec::<AVX2, AVX512>(op, slots);
             }
         }
         let Some(result) = self
@@ -709,7 +750,7 @@ fn truth(c: bool) -> i32 {
 /// Run one op over all lanes. No source is the destination ([`LowpVm::from_loaded`]), so
 /// the scratch splits around it and the lane loops see disjoint arrays.
 #[inline(always)]
-fn exec<const AVX2: bool>(op: &QOp, slots: &mut [QLane]) {
+fn exec<const AVX2: bool, const AVX512: bool>(op: &QOp, slots: &mut [QLane]) {
     let d = op.dst as usize;
     let (lo, hi) = slots.split_at_mut(d);
     let Some((dst, above)) = hi.split_first_mut() else {
@@ -724,10 +765,23 @@ fn exec<const AVX2: bool>(op: &QOp, slots: &mut [QLane]) {
     };
     let (a, b, c) = (src(0), src(1), src(2));
     if op.narrow {
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 {
+            // SAFETY: AVX512 is true only inside `run_avx512`, run only when the CPU has
+            // AVX-512F and AVX-512BW.
+            unsafe { avx512::exec_narrow(op, dst, a, b, c) };
+            return;
+        }
         exec_narrow(op, dst, a, b, c);
         return;
     }
     if op.mul_q13 {
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 {
+            // SAFETY: as above.
+            unsafe { avx512::mul_q13(dst, a, b) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if AVX2 {
             // SAFETY: AVX2 is true only inside `run_avx2`, run only when the CPU has AVX2.
@@ -738,6 +792,12 @@ fn exec<const AVX2: bool>(op: &QOp, slots: &mut [QLane]) {
         return;
     }
     if op.narrow_mul {
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 {
+            // SAFETY: as above.
+            unsafe { avx512::mul_narrow(op.k, dst, a, b) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if AVX2 {
             // SAFETY: as above.
@@ -1073,8 +1133,8 @@ mod tests {
                     slots[1][0] = i16::MIN;
                     slots[2][1] = i16::MIN;
                     let mut other = slots.clone();
-                    exec::<false>(&q, &mut slots);
-                    exec::<false>(&wide_op, &mut other);
+                    exec::<false, false>(&q, &mut slots);
+                    exec::<false, false>(&wide_op, &mut other);
                     assert_eq!(slots[4], other[4], "{op:?} {fin:?}");
                 }
             }
@@ -1147,10 +1207,10 @@ mod tests {
         }
     }
 
-    /// The AVX2 copy of the batch loop (mulhrs kernels, the interleaving store) gives the
-    /// bits of the portable one, on full and partial batches.
+    /// The AVX-512 and AVX2 copies of the batch loop (mulhrs kernels, the narrow ops, the
+    /// interleaving store) give the bits of the portable one, on full and partial batches.
     #[test]
-    fn the_avx2_loop_equals_the_portable_loop() {
+    fn the_vector_loops_equal_the_portable_loop() {
         const PROGRAM: &str = "texshade bytecode 1
 machine banks 8 regs 8 latency 1 2 3 input 1
 texture a
@@ -1169,20 +1229,28 @@ output 0
         let fast = LowpVm::new(&bc);
         let slow = LowpVm {
             avx2: false,
+            avx512: false,
+            ..fast.clone()
+        };
+        let avx2_only = LowpVm {
+            avx512: false,
             ..fast.clone()
         };
         assert!(fast.stages[0].ops.iter().any(|q| q.mul_q13));
         let inputs = Wavy;
         let n = 2 * BATCH + 13;
-        let (mut a, mut b) = (vec![[0.0f32; 4]; n], vec![[0.0f32; 4]; n]);
+        let (mut a, mut b, mut c) = (
+            vec![[0.0f32; 4]; n],
+            vec![[0.0f32; 4]; n],
+            vec![[0.0f32; 4]; n],
+        );
         fast.run(&inputs, 5..5 + n, &mut a);
         slow.run(&inputs, 5..5 + n, &mut b);
+        avx2_only.run(&inputs, 5..5 + n, &mut c);
         for i in 0..n {
-            assert_eq!(
-                a[i].map(f32::to_bits),
-                b[i].map(f32::to_bits),
-                "fragment {i}"
-            );
+            let want = b[i].map(f32::to_bits);
+            assert_eq!(a[i].map(f32::to_bits), want, "fastest copy, fragment {i}");
+            assert_eq!(c[i].map(f32::to_bits), want, "avx2 copy, fragment {i}");
         }
         assert!(a.iter().flatten().any(|&x| x > 0.0 && x < 1.0));
     }

@@ -1,0 +1,336 @@
+//! lowp's kernels in AVX-512BW: 32 i16 lanes per instruction, twice the AVX2 copy's 16.
+//!
+//! Each kernel is a lane-for-lane transcription of a portable definition in [`super`],
+//! with the x86 instruction whose semantics *are* that definition:
+//!
+//! * i16 `saturating_add` / `saturating_sub` are `vpaddsw` / `vpsubsw`; `min` / `max`
+//!   are `vpminsw` / `vpmaxsw`; `saturating_neg(x)` is `0 -sat x`; `saturating_abs(x)` is
+//!   `max(x, 0 -sat x)` (`vpabsw` would leave `i16::MIN` as it is, Rust saturates it);
+//!   comparisons are the signed `vpcmpw` predicates into a mask, `ONE` where set.
+//! * `finish_narrow`'s clamp-then-`<< s` is `vpmaxsw`, `vpminsw`, `vpsllw` (the clamped
+//!   value fits in i16 after the shift, so the wrapping `<<` never wraps).
+//! * `mul_q13`, `mul_narrow`: the AVX2 kernels' instructions at twice the width
+//!   (`vpmulhrsw`, `vpmulhw` + `vpmullw`), proofs at the portable definitions.
+//! * [`quantize_lanes`]: `clamp(x * 2^13)` is `minps(t, 2^13)` then `maxps(., -2^13)` in
+//!   the scalar code's operand order, a NaN `x` zeroed through the ordered-compare mask,
+//!   and the round-to-nearest-even of the magic-number addition is `vcvtps2dq` under the
+//!   default rounding mode (exact for |t| <= 2^13); `vpmovdw` truncates values that fit.
+//!
+//! Tails of a batch whose width is not a multiple of 32 (a `TEXSHADE_BATCH` build) run
+//! the portable definition. Tests at the end compare every kernel with the portable one
+//! on special values (the i16 ends, 0, +-1, the clamp bounds and their neighbours).
+//!
+//! # Safety
+//!
+//! Every function here executes AVX-512F and AVX-512BW instructions: call them only from
+//! [`super::LowpVm`]'s AVX-512 batch loop, which runs only where both were detected, or
+//! after checking [`available`].
+
+use std::arch::x86_64::*;
+
+use super::{QLane, QOp, ONE};
+use crate::exec::BATCH;
+use crate::ops::{Cmp, ScalarOp};
+
+/// 32 i16 lanes per vector.
+const W: usize = 32;
+
+/// Whether this CPU runs the kernels (AVX-512F and AVX-512BW).
+pub fn available() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+}
+
+#[inline(always)]
+unsafe fn ld(l: &QLane, j: usize) -> __m512i {
+    // SAFETY (callers): j + W <= BATCH, the length of every lane array.
+    _mm512_loadu_si512(l.as_ptr().add(j).cast())
+}
+
+#[inline(always)]
+unsafe fn st(l: &mut QLane, j: usize, v: __m512i) {
+    _mm512_storeu_si512(l.as_mut_ptr().add(j).cast(), v)
+}
+
+/// Where the lanes past the last whole vector start.
+const N: usize = BATCH / W * W;
+
+/// As [`super::exec_narrow`] (with its [`super::finish_narrow`]), for every narrow op.
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+pub unsafe fn exec_narrow(op: &QOp, dst: &mut QLane, a: &QLane, b: &QLane, c: &QLane) {
+    let s = super::FRAC_BITS - op.k;
+    let (lo, hi) = ((op.lo >> s) as i16, (op.hi >> s) as i16);
+    let (vlo, vhi) = (_mm512_set1_epi16(lo), _mm512_set1_epi16(hi));
+    let count = _mm_cvtsi32_si128(s as i32);
+    let zero = _mm512_setzero_si512();
+    let one = _mm512_set1_epi16(ONE);
+    // One loop per op kind, the op inlined with its kind known.
+    macro_rules! lanes {
+        (|$x:ident, $y:ident, $m:ident| $e:expr) => {{
+            for j in (0..N).step_by(W) {
+                let ($x, $y, $m) = (ld(a, j), ld(b, j), ld(c, j));
+                let r = _mm512_min_epi16(_mm512_max_epi16($e, vlo), vhi);
+                st(dst, j, _mm512_sll_epi16(r, count));
+            }
+        }};
+    }
+    macro_rules! truth {
+        ($k:expr) => {
+            _mm512_maskz_mov_epi16($k, one)
+        };
+    }
+    match op.op {
+        ScalarOp::Mov => lanes!(|x, _y, _m| x),
+        ScalarOp::Add => lanes!(|x, y, _m| _mm512_adds_epi16(x, y)),
+        ScalarOp::Sub => lanes!(|x, y, _m| _mm512_subs_epi16(x, y)),
+        ScalarOp::Neg => lanes!(|x, _y, _m| _mm512_subs_epi16(zero, x)),
+        ScalarOp::Min => lanes!(|x, y, _m| _mm512_min_epi16(x, y)),
+        ScalarOp::Max => lanes!(|x, y, _m| _mm512_max_epi16(x, y)),
+        ScalarOp::Abs => lanes!(|x, _y, _m| _mm512_max_epi16(x, _mm512_subs_epi16(zero, x))),
+        ScalarOp::Cmp(Cmp::Lt) => lanes!(|x, y, _m| truth!(_mm512_cmplt_epi16_mask(x, y))),
+        ScalarOp::Cmp(Cmp::Le) => lanes!(|x, y, _m| truth!(_mm512_cmple_epi16_mask(x, y))),
+        ScalarOp::Cmp(Cmp::Gt) => lanes!(|x, y, _m| truth!(_mm512_cmpgt_epi16_mask(x, y))),
+        ScalarOp::Cmp(Cmp::Ge) => lanes!(|x, y, _m| truth!(_mm512_cmpge_epi16_mask(x, y))),
+        ScalarOp::Cmp(Cmp::Eq) => lanes!(|x, y, _m| truth!(_mm512_cmpeq_epi16_mask(x, y))),
+        ScalarOp::Cmp(Cmp::Ne) => lanes!(|x, y, _m| truth!(_mm512_cmpneq_epi16_mask(x, y))),
+        ScalarOp::Select => {
+            lanes!(|x, y, m| _mm512_mask_blend_epi16(_mm512_cmpgt_epi16_mask(m, zero), y, x))
+        }
+        // Not on the grid: never narrow (QOp::new).
+        ScalarOp::Mul | ScalarOp::Mad => return,
+    }
+    if N < BATCH {
+        let mut tail = [0i16; BATCH];
+        super::exec_narrow(op, &mut tail, a, b, c);
+        dst[N..].copy_from_slice(&tail[N..]);
+    }
+}
+
+/// As [`super::mul_q13`].
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+pub unsafe fn mul_q13(dst: &mut QLane, a: &QLane, b: &QLane) {
+    for j in (0..N).step_by(W) {
+        let x = ld(a, j);
+        let x2 = _mm512_adds_epi16(x, x);
+        let x4 = _mm512_adds_epi16(x2, x2);
+        st(dst, j, _mm512_mulhrs_epi16(x4, ld(b, j)));
+    }
+    if N < BATCH {
+        let mut tail = [0i16; BATCH];
+        super::mul_q13(&mut tail, a, b);
+        dst[N..].copy_from_slice(&tail[N..]);
+    }
+}
+
+/// As [`super::mul_narrow`], for `5 <= k <= 15`.
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+pub unsafe fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
+    let lim = 1i16 << (k - 3);
+    let (lo_hi, hi_hi) = (_mm512_set1_epi16(-lim - 1), _mm512_set1_epi16(lim));
+    let (m1, p1) = (_mm512_set1_epi16(-ONE), _mm512_set1_epi16(ONE));
+    let one = _mm512_set1_epi16(1);
+    let up = _mm_cvtsi32_si128(16 - k as i32);
+    let down = _mm_cvtsi32_si128(k as i32);
+    let down1 = _mm_cvtsi32_si128(k as i32 - 1);
+    for j in (0..N).step_by(W) {
+        let (x, y) = (ld(a, j), ld(b, j));
+        let hi = _mm512_min_epi16(_mm512_max_epi16(_mm512_mulhi_epi16(x, y), lo_hi), hi_hi);
+        let lo = _mm512_mullo_epi16(x, y);
+        let q = _mm512_or_si512(_mm512_sll_epi16(hi, up), _mm512_srl_epi16(lo, down));
+        let r = _mm512_add_epi16(q, _mm512_and_si512(_mm512_srl_epi16(lo, down1), one));
+        st(dst, j, _mm512_min_epi16(_mm512_max_epi16(r, m1), p1));
+    }
+    if N < BATCH {
+        let mut tail = [0i16; BATCH];
+        super::mul_narrow(k, &mut tail, a, b);
+        dst[N..].copy_from_slice(&tail[N..]);
+    }
+}
+
+/// As [`super::quantize`] on every lane of `src`, 16 at a time.
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+pub unsafe fn quantize_lane(src: &[f32; BATCH], dst: &mut QLane) {
+    const LIM: f32 = ONE as f32;
+    let (lim, nlim) = (_mm512_set1_ps(LIM), _mm512_set1_ps(-LIM));
+    let n = BATCH / 16 * 16;
+    for j in (0..n).step_by(16) {
+        // SAFETY: j + 16 <= BATCH.
+        let x = _mm512_loadu_ps(src.as_ptr().add(j));
+        let ordered = _mm512_cmp_ps_mask::<_CMP_ORD_Q>(x, x);
+        let t = _mm512_max_ps(_mm512_min_ps(_mm512_mul_ps(x, lim), lim), nlim);
+        let q = _mm512_maskz_cvtps_epi32(ordered, t);
+        _mm256_storeu_si256(dst.as_mut_ptr().add(j).cast(), _mm512_cvtepi32_epi16(q));
+    }
+    for j in n..BATCH {
+        dst[j] = super::quantize(src[j]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::load::{Finish, LaneOp};
+    use super::super::{exec_narrow as portable_narrow, mul_narrow as portable_mul_narrow};
+    use super::*;
+    use crate::value::Shift;
+
+    /// The i16 values where the definitions could part: the ends and their neighbours,
+    /// zero, the clamp bounds +-ONE and their neighbours, the shifted bounds.
+    const SPECIAL: [i16; 16] = [
+        i16::MIN,
+        i16::MIN + 1,
+        i16::MAX,
+        i16::MAX - 1,
+        0,
+        1,
+        -1,
+        ONE,
+        -ONE,
+        ONE + 1,
+        -ONE - 1,
+        ONE - 1,
+        -ONE + 1,
+        ONE / 2,
+        -ONE / 256,
+        3 * ONE + 5,
+    ];
+
+    /// Lane `i` of batch `k` holds special triple `k * BATCH + i`, then pseudo-random
+    /// values once the triples run out.
+    fn lanes(batch: usize) -> [QLane; 3] {
+        let n = SPECIAL.len();
+        let mut x = 0x2545_f491u32 ^ batch as u32;
+        let mut out = [[0i16; BATCH]; 3];
+        for i in 0..BATCH {
+            let t = batch * BATCH + i;
+            for (v, l) in out.iter_mut().enumerate() {
+                l[i] = if t < n * n * n {
+                    SPECIAL[(t / n.pow(v as u32)) % n]
+                } else {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x as i16
+                };
+            }
+        }
+        out
+    }
+
+    fn ops() -> Vec<ScalarOp> {
+        let mut ops = vec![
+            ScalarOp::Mov,
+            ScalarOp::Add,
+            ScalarOp::Sub,
+            ScalarOp::Neg,
+            ScalarOp::Min,
+            ScalarOp::Max,
+            ScalarOp::Abs,
+            ScalarOp::Select,
+            ScalarOp::Mul,
+        ];
+        for c in [Cmp::Lt, Cmp::Le, Cmp::Gt, Cmp::Ge, Cmp::Eq, Cmp::Ne] {
+            ops.push(ScalarOp::Cmp(c));
+        }
+        ops
+    }
+
+    #[test]
+    fn every_avx512_kernel_gives_the_portable_bits() {
+        if !available() {
+            return;
+        }
+        let batches = SPECIAL.len().pow(3).div_ceil(BATCH) + 4;
+        let finishes = [Finish::Raw, Finish::Clamp]
+            .into_iter()
+            .chain((-8..=8).map(|s| Finish::Scale(Shift::new(s).unwrap().factor())));
+        for fin in finishes {
+            for op in ops() {
+                let q = QOp::new(&LaneOp {
+                    op,
+                    finish: fin,
+                    dst: 4,
+                    src: [1, 2, 3],
+                });
+                for batch in 0..batches {
+                    let [a, b, c] = lanes(batch);
+                    let (mut want, mut got) = ([0i16; BATCH], [0i16; BATCH]);
+                    if q.narrow {
+                        portable_narrow(&q, &mut want, &a, &b, &c);
+                        // SAFETY: `available` checked.
+                        unsafe { exec_narrow(&q, &mut got, &a, &b, &c) };
+                        assert_eq!(got, want, "{op:?} {fin:?} batch {batch}");
+                    }
+                    if q.narrow_mul {
+                        portable_mul_narrow(q.k, &mut want, &a, &b);
+                        // SAFETY: as above.
+                        unsafe { mul_narrow(q.k, &mut got, &a, &b) };
+                        assert_eq!(got, want, "mul_narrow {fin:?} batch {batch}");
+                    }
+                }
+            }
+        }
+        // mul_q13's domain: operands in [-ONE, ONE]; every a against a spread of b.
+        let bs = (-ONE..=ONE)
+            .step_by(7)
+            .chain([-ONE, -ONE + 1, -1, 0, 1, ONE - 1, ONE]);
+        let a_all: Vec<i16> = (-ONE..=ONE).collect();
+        for b in bs {
+            for chunk in a_all.chunks(BATCH) {
+                let mut a = [0i16; BATCH];
+                a[..chunk.len()].copy_from_slice(chunk);
+                let bl = [b; BATCH];
+                let (mut want, mut got) = ([0i16; BATCH], [0i16; BATCH]);
+                super::super::mul_q13(&mut want, &a, &bl);
+                // SAFETY: as above.
+                unsafe { mul_q13(&mut got, &a, &bl) };
+                assert_eq!(got, want, "mul_q13 b = {b}");
+            }
+        }
+    }
+
+    /// Every 997th f32 bit pattern, and the specials (NaNs, infinities, zeros, the
+    /// clamp bounds' neighbours, exact ties of the grid).
+    #[test]
+    fn the_avx512_conversion_is_quantize() {
+        if !available() {
+            return;
+        }
+        let specials = [
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1e-40,
+            -1e-40,
+            1.5 / ONE as f32,
+            2.5 / ONE as f32,
+            -2.5 / ONE as f32,
+            3.0e38,
+        ];
+        let ends = [1.0f32, -1.0].into_iter().flat_map(|e| {
+            let b = e.to_bits();
+            [b - 1, b, b + 1].map(f32::from_bits)
+        });
+        let xs: Vec<f32> = (0..=u32::MAX)
+            .step_by(997)
+            .map(f32::from_bits)
+            .chain(specials)
+            .chain(ends)
+            .collect();
+        for chunk in xs.chunks(BATCH) {
+            let mut src = [0.0f32; BATCH];
+            src[..chunk.len()].copy_from_slice(chunk);
+            let want: QLane = src.map(super::super::quantize);
+            let mut got = [0i16; BATCH];
+            // SAFETY: `available` checked.
+            unsafe { quantize_lane(&src, &mut got) };
+            assert_eq!(got, want, "{:?}", &src[..4]);
+        }
+    }
+}
