@@ -51,7 +51,8 @@
 //! finished (in [-1, 1], tracked through the program at load) one `pmulhrsw` of `4a` and
 //! `b` (`mul_q13`, proof there), otherwise `pmulhw` + `pmullw` (`mul_narrow`). The
 //! batch loop has an AVX2 copy chosen at run time, as highp does, which calls those
-//! kernels and an interleaving store of the colour; the program is [`compact`]ed first.
+//! kernels and an interleaving store of the colour, and an AVX-512BW copy (32 lanes; end
+//! of this doc); the program is [`compact`]ed first.
 //!
 //! Inputs come through the fixed-point methods of [`BatchInputs`] (`sample_q`, `light_q`,
 //! ...): a source that holds or computes Q2.13 directly skips the f32 values and their
@@ -98,11 +99,32 @@
 //! explicit AVX-512F kernels ([`super`]'s module doc) and lowp does not, the same
 //! commands, two runs each at load average ~2 (highp / lowp Mfragments/s): precomputed
 //! 85.8 / 98.7 and 98.3 / 141.0 (lowp/vm 1.15x, 1.43x), live 87.2 / 71.4 and 96.0 / 84.4
-//! (0.82x, 0.88x: lowp is now the slower engine with procedural inputs). A 16-lane lowp
-//! (32 i16 lanes in a 512-bit register) is the obvious next step; not built.
+//! (0.82x, 0.88x: lowp is now the slower engine with procedural inputs).
+//!
+//! So the batch loop now has an AVX-512BW copy (`avx512`, chosen when the CPU has
+//! AVX-512F and AVX-512BW): the narrow ops (saturating add/sub/neg/abs, min/max,
+//! comparisons, select, with their clamp and left shift), `mul_q13` and `mul_narrow` run
+//! 32 i16 lanes per instruction; the wide i32 ops and the colour store keep the AVX2
+//! copy's code (per op fallback). [`quantize_lanes`], the default fixed-point input
+//! conversion, has an AVX-512 kernel too, picked at run time. Every kernel is tested
+//! bit for bit against the portable one on special values (`avx512`'s tests), and the
+//! whole loop against the portable and the AVX2 copies. The same commands, 13 runs each
+//! (release, load average ~4.4; highp / lowp Mfragments/s):
+//!
+//! | inputs | highp VM | lowp | lowp/vm (median of the runs' ratios) |
+//! | --- | --- | --- | --- |
+//! | live | 80-105 | 74-102 | 0.96x (0.84-1.07) |
+//! | precomputed | 92-110 | 121-172 | 1.45x (1.25-1.76) |
+//!
+//! Not measured before/after at the same load (the baseline build was lost); against the
+//! two-run figures above, live moved from 0.82-0.88x to a median of 0.96x, precomputed from
+//! 1.15-1.43x to 1.45x. With live inputs the bench's procedural inputs (f32 functions,
+//! quantized per lane in `src/cli/bench.rs`, compiled for AVX2) are most of the time;
+//! they are outside this engine and were left as they are.
 
 use std::ops::Range;
 
+// The AVX-512BW kernels (32 i16 lanes), each bit-exact with its portable definition.
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 
