@@ -108,19 +108,21 @@
 //! copy's code (per op fallback). [`quantize_lanes`], the default fixed-point input
 //! conversion, has an AVX-512 kernel too, picked at run time. Every kernel is tested
 //! bit for bit against the portable one on special values (`avx512`'s tests), and the
-//! whole loop against the portable and the AVX2 copies. The same commands, 13 runs each
-//! (release, load average ~4.4; highp / lowp Mfragments/s):
+//! whole loop against the portable and the AVX2 copies. The same commands, release,
+//! load average ~3-4, 8 runs of each binary interleaved (before: the AVX2 copy, commit
+//! 9609a4b; after: this), lowp/vm median of the runs' ratios (range), lowp Mfragments/s
+//! median:
 //!
-//! | inputs | highp VM | lowp | lowp/vm (median of the runs' ratios) |
-//! | --- | --- | --- | --- |
-//! | live | 80-105 | 74-102 | 0.96x (0.84-1.07) |
-//! | precomputed | 92-110 | 121-172 | 1.45x (1.25-1.76) |
+//! | inputs | before | after |
+//! | --- | --- | --- |
+//! | live | 0.92x (0.78-1.06), 84 | 0.90x (0.84-1.07), 85 |
+//! | precomputed | 1.15x (1.06-1.46), 117 | 1.42x (1.34-1.70), 140 |
 //!
-//! Not measured before/after at the same load (the baseline build was lost); against the
-//! two-run figures above, live moved from 0.82-0.88x to a median of 0.96x, precomputed from
-//! 1.15-1.43x to 1.45x. With live inputs the bench's procedural inputs (f32 functions,
-//! quantized per lane in `src/cli/bench.rs`, compiled for AVX2) are most of the time;
-//! they are outside this engine and were left as they are.
+//! (13 further runs of the new binary alone: 0.96x live, 1.45x precomputed.) So the
+//! engine itself gained ~20 %, and with live inputs nothing measurable: there the bench's
+//! procedural inputs (`src/cli/bench.rs`: f32 functions, quantized per lane for lowp,
+//! compiled for AVX2 for both engines) are most of the time; they are outside this
+//! engine and were left as they are.
 
 use std::ops::Range;
 
