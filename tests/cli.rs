@@ -321,3 +321,49 @@ fn corpus_files_exist() {
         .join("tests/shaders/fig2.paper")
         .exists());
 }
+
+/// Every file the command line reads itself (a shader, `--machine`, `--target`,
+/// `--engine multipass=FILE`, a tradeoff scene) has a byte limit, as the pipeline's
+/// files do (pipeline/tests/endless_files.rs): a device that never ends is an error
+/// naming the file and the limit, exit 1, not an allocation as large as memory.
+#[cfg(unix)]
+#[test]
+fn endless_input_files_are_errors() {
+    let endless = "/dev/zero";
+    let cases: [&[&str]; 5] = [
+        &["check", endless],
+        &["compile", "tests/shaders/fig2.tsh", "--machine", endless],
+        &[
+            "compile",
+            "tests/shaders/fig2.tsh",
+            "--target",
+            &format!("multipass={endless}"),
+        ],
+        &[
+            "render",
+            "examples/scenes/peer-fig2.toml",
+            "--size",
+            "8x8",
+            "-o",
+            "-",
+            "--engine",
+            &format!("multipass={endless}"),
+        ],
+        &[
+            "tradeoff",
+            endless,
+            "--quick",
+            "--out-dir",
+            "target/endless-tradeoff",
+        ],
+    ];
+    for args in cases {
+        let o = texshade(args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains(endless) && err.contains("limit"),
+            "{args:?}: {err}"
+        );
+    }
+}

@@ -20,6 +20,9 @@ pub const MAX_SHADER_BYTES: u64 = 16 * 1024 * 1024;
 /// a stored, uncompressed image of that size fits.
 pub const MAX_PNG_BYTES: u64 = crate::texture::MAX_TEXTURE_TEXELS * 8;
 
+/// A machine or multitexture target description (a few dozen TOML lines).
+pub const MAX_DESCRIPTION_BYTES: u64 = 1024 * 1024;
+
 /// The bytes of `path`, if there are at most `limit` of them. The error says why, without
 /// the path (the caller names the file and what it is).
 pub fn read(path: &Path, limit: u64) -> Result<Vec<u8>, String> {

@@ -60,8 +60,7 @@ fn run_multipass(args: &CompileArgs, file: Option<&str>) -> CmdResult {
     let target = match file {
         None => Target::multitexture_1999(),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| Failure::Error(format!("error: cannot read `{p}`: {e}")))?;
+            let text = super::source::read_description(p)?;
             Target::from_toml(&text).map_err(|e| Failure::Error(format!("error: {p}: {e}")))?
         }
     };
@@ -85,8 +84,7 @@ pub fn machine(path: Option<&str>) -> Result<Machine, Failure> {
     match path {
         None => Ok(Machine::default()),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| Failure::Error(format!("error: cannot read `{p}`: {e}")))?;
+            let text = super::source::read_description(p)?;
             Machine::from_toml(&text).map_err(|e| Failure::Error(format!("error: {p}: {e}")))
         }
     }

@@ -70,8 +70,7 @@ impl RenderEngine {
             RenderEngine::Multipass1999 => EngineKind::multipass_1999(),
             RenderEngine::MultipassFloat => EngineKind::multipass_float(),
             RenderEngine::MultipassFile(file) => {
-                let text = std::fs::read_to_string(file)
-                    .map_err(|e| Failure::Error(format!("error: {file}: {e}")))?;
+                let text = super::source::read_description(file)?;
                 let target = Target::from_toml(&text)
                     .map_err(|e| Failure::Error(format!("error: {file}: {e}")))?;
                 EngineKind::Multipass(Box::leak(Box::new(target)))

@@ -3,14 +3,25 @@
 
 use std::collections::BTreeSet;
 use std::io::Read;
+use std::path::Path;
 
 use texshade_compiler::front;
+use texshade_pipeline::file_limit::{self, MAX_DESCRIPTION_BYTES, MAX_SHADER_BYTES};
 use texshade_pipeline::Scene;
 use texshade_vm::{Limits, Program, ProgramInfo};
 
 use super::Failure;
 
-/// A shader source read from a file (or standard input for `-`).
+/// A machine (`--machine`) or multitexture target (`--target`, `--engine multipass=`)
+/// description, read with the same byte limit as every file the pipeline reads, so a
+/// device or an endless file is an error rather than an allocation as large as memory.
+pub fn read_description(path: &str) -> Result<String, Failure> {
+    file_limit::read_text(Path::new(path), MAX_DESCRIPTION_BYTES)
+        .map_err(|e| Failure::Error(format!("error: cannot read `{path}`: {e}")))
+}
+
+/// A shader source read from a file (or standard input for `-`), at most
+/// [`MAX_SHADER_BYTES`] long.
 pub struct Source {
     pub name: String,
     pub text: String,
@@ -21,11 +32,17 @@ impl Source {
         let text = if path == "-" {
             let mut s = String::new();
             std::io::stdin()
+                .take(MAX_SHADER_BYTES + 1)
                 .read_to_string(&mut s)
                 .map_err(|e| Failure::Error(format!("error: cannot read standard input: {e}")))?;
+            if s.len() as u64 > MAX_SHADER_BYTES {
+                return Err(Failure::Error(format!(
+                    "error: standard input is longer than the shader limit of {MAX_SHADER_BYTES} bytes"
+                )));
+            }
             s
         } else {
-            let bytes = std::fs::read(path)
+            let bytes = file_limit::read(Path::new(path), MAX_SHADER_BYTES)
                 .map_err(|e| Failure::Error(format!("error: cannot read `{path}`: {e}")))?;
             String::from_utf8(bytes).map_err(|e| {
                 let at = e.utf8_error().valid_up_to();

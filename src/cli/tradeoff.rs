@@ -33,6 +33,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 use texshade_pipeline::brdf::material::{has_brdf, override_text, Override, TextureFormat};
+use texshade_pipeline::file_limit;
 use texshade_pipeline::reference::{self, ReferenceImage, ReferenceOptions};
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
 
@@ -371,7 +372,7 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
         )));
     }
     let path = Path::new(&args.scene);
-    let text = std::fs::read_to_string(path)
+    let text = file_limit::read_text(path, file_limit::MAX_SCENE_BYTES)
         .map_err(|e| error(format!("cannot read `{}`: {e}", args.scene)))?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let table = sweep(&text, &dir, &args.scene, args.quick, size, frames)?;
