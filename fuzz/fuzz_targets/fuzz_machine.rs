@@ -9,8 +9,10 @@ use libfuzzer_sys::fuzz_target;
 use texshade_compiler::compile::CompileError;
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, front};
-use texshade_vm::exec::Vm;
-use texshade_vm::{run, ConstantInputs, Limits};
+use texshade_vm::Limits;
+
+#[path = "common.rs"]
+mod common;
 
 const SHADERS: &[&str] = &[
     include_str!("../../tests/shaders/eq7.tsh"),
@@ -38,18 +40,11 @@ fuzz_target!(|data: &[u8]| {
             Err(e @ CompileError::Invalid { .. }) => panic!("{e}\non {machine}"),
             Err(_) => continue,
         };
-        let inputs = ConstantInputs {
-            textures: vec![[0.5, -0.25, 1.0, 0.75]; program.textures.len()],
-            coord_sets: vec![[0.25, 0.5, 0.75, 1.0]; 8],
-            lights: vec![[1.0, 0.5, 0.25, 1.0]; 4],
-            color: [0.1, 0.2, 0.3, 0.4],
-            params: vec![[0.9, -0.9, 0.0, 1.0]; program.params.len()],
-        };
-        let want = run(&program, &inputs).expect("a checked program runs");
-        let mut out = [[0.0f32; 4]; 3];
-        Vm::new(&compiled.bytecode).run(&inputs, 0..3, &mut out);
-        for lane in out {
-            assert_eq!(lane.map(f32::to_bits), want.to_bits(), "on {machine}");
-        }
+        common::assert_vm_matches_naive(
+            &program,
+            &compiled.bytecode,
+            3,
+            &format_args!("on {machine}"),
+        );
     }
 });
