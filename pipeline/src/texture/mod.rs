@@ -829,17 +829,9 @@ mod tests {
                     let mut out = [[0.0f32; N]; 4];
                     for n in [N, 37] {
                         tx.sample_lanes(&coords, n, Some(&lod), &mut out);
-                        for i in 0..n {
-                            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
-                            let want = tx.sample(c, lod[i]);
-                            for k in 0..4 {
-                                assert_eq!(
-                                    out[k][i].to_bits(),
-                                    want[k].to_bits(),
-                                    "{w}x{h} {wrap:?} {filter:?} lane {i} {c:?}"
-                                );
-                            }
-                        }
+                        assert_lanes_are_samples(&tx, &coords, &lod, n, &out, &|i, c| {
+                            format!("{w}x{h} {wrap:?} {filter:?} lane {i} {c:?}")
+                        });
                     }
                 }
             }
@@ -873,17 +865,9 @@ mod tests {
                     for n in [N, 61, 16, 7] {
                         let mut out = [[0.0f32; N]; 4];
                         tx.bilinear_lanes(path, &coords, n, &mut out);
-                        for i in 0..n {
-                            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
-                            let want = tx.sample(c, 0.0);
-                            for k in 0..4 {
-                                assert_eq!(
-                                    out[k][i].to_bits(),
-                                    want[k].to_bits(),
-                                    "{w}x{h} {wrap:?} {path:?} n {n} lane {i}"
-                                );
-                            }
-                        }
+                        assert_lanes_are_samples(&tx, &coords, &[0.0; N], n, &out, &|i, _| {
+                            format!("{w}x{h} {wrap:?} {path:?} n {n} lane {i}")
+                        });
                         // Lanes past `n` are left alone.
                         assert!(out.iter().all(|o| o[n..].iter().all(|&x| x == 0.0)));
                     }
@@ -961,17 +945,28 @@ mod tests {
             for path in LanePath::available() {
                 let mut out = [[0.0f32; N]; 4];
                 tx.bilinear_lanes(path, &coords, n, &mut out);
-                for i in 0..n {
-                    let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
-                    let want = tx.sample(c, 0.0);
-                    for k in 0..4 {
-                        assert_eq!(
-                            out[k][i].to_bits(),
-                            want[k].to_bits(),
-                            "case {case} {w}x{h} {path:?} lane {i} {c:?}"
-                        );
-                    }
-                }
+                assert_lanes_are_samples(&tx, &coords, &[0.0; N], n, &out, &|i, c| {
+                    format!("case {case} {w}x{h} {path:?} lane {i} {c:?}")
+                });
+            }
+        }
+    }
+
+    /// Asserts that the first `n` lanes of `out` are, bit for bit, `tx.sample` of each
+    /// lane's coordinates at its `lod`; `what(lane, coords)` names a failing lane.
+    fn assert_lanes_are_samples<const N: usize>(
+        tx: &Texture,
+        coords: &[[f32; N]; 4],
+        lod: &[f32; N],
+        n: usize,
+        out: &[[f32; N]; 4],
+        what: &dyn Fn(usize, [f32; 4]) -> String,
+    ) {
+        for i in 0..n {
+            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+            let want = tx.sample(c, lod[i]);
+            for k in 0..4 {
+                assert_eq!(out[k][i].to_bits(), want[k].to_bits(), "{}", what(i, c));
             }
         }
     }
