@@ -711,3 +711,57 @@ proptest! {
         }
     }
 }
+
+/// A random stage `random_stages_schedule_verify_and_simulate` found (a CI run of
+/// 2026-12-13; the same at the session's first commit, f13df68, so not a regression):
+/// the one-fragment list schedule already fails, "input 0: no bus cycle where its 4
+/// components can land", and the clash fixes do not free a bank set (64 fixes instead of
+/// 16 change nothing). A clear refusal, never an invalid schedule, but a stage this
+/// small should fit: kept here, ignored, until input placement is fixed (issue 3).
+#[test]
+#[ignore = "known: input placement refuses this stage (issue 3)"]
+fn proptest_finding_input_bus() {
+    let picks: Vec<(u8, [u16; 3], i8)> = vec![
+        (0, [19, 0, 0], 0),
+        (0, [68, 0, 0], 0),
+        (6, [195, 16, 0], 0),
+        (3, [117, 173, 0], 0),
+        (1, [42, 17, 0], 0),
+        (9, [192, 27, 0], 0),
+        (3, [91, 66, 0], 0),
+        (0, [194, 0, 0], 0),
+        (0, [0, 0, 0], 0),
+        (0, [0, 0, 0], 0),
+        (1, [0, 23, 0], 0),
+        (0, [14, 0, 0], 0),
+        (4, [94, 100, 20], 0),
+        (0, [0, 0, 0], 0),
+        (8, [15, 0, 0], 0),
+        (1, [145, 167, 0], 0),
+        (0, [62, 10, 60], 2),
+        (2, [129, 118, 69], -1),
+        (0, [120, 140, 141], -8),
+        (11, [157, 168, 37], 8),
+        (3, [111, 150, 141], 3),
+        (9, [185, 48, 96], 1),
+        (3, [199, 99, 20], 0),
+        (2, [89, 191, 173], -7),
+        (5, [103, 65, 199], 8),
+        (1, [171, 102, 100], -7),
+        (0, [34, 141, 49], -8),
+        (1, [78, 90, 74], -3),
+        (9, [83, 49, 53], -9),
+        (2, [165, 166, 156], 6),
+        (5, [179, 155, 103], -4),
+        (4, [33, 131, 86], 0),
+        (4, [184, 105, 168], -5),
+        (3, [45, 49, 61], 0),
+        (11, [190, 124, 123], 4),
+        (0, [124, 149, 5], -8),
+        (9, [40, 111, 48], -5),
+    ];
+    let stage = random_stage(3, 1, &picks, &[[48, 27, 18, 5]]);
+    for m in machines() {
+        check_stage(&stage, &m);
+    }
+}
