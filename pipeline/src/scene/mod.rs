@@ -364,7 +364,7 @@ pub struct Scene {
 
 /// The embedded default scene: separable-BRDF torus, sphere and floor under two shadowed
 /// point lights.
-pub const DEFAULT_SCENE: &str = include_str!("default_scene.toml");
+pub const DEFAULT_SCENE: &str = include_str!("../default_scene.toml");
 
 impl Scene {
     /// Read a scene file; shader and texture paths are relative to its directory.
