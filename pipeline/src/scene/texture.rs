@@ -1,0 +1,195 @@
+//! `[textures.NAME]`: a PNG file, a procedural texture or an environment map, built
+//! into a [`Texture`] when the scene is resolved.
+
+use std::path::{Path, PathBuf};
+
+use super::file::{EnvironmentDef, TextureDef};
+use super::{choice, err, finite, SceneError};
+use crate::envmap::{EnvLayout, EnvSpec, Sky, MAX_ENV_SIZE, SKY_NAMES};
+use crate::texture::{Filter, Format, Procedural, Texture, Wrap};
+
+pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, SceneError> {
+    let format = choice(
+        &format!("{at}.format"),
+        t.format.as_deref(),
+        Format::Unsigned,
+        &[
+            ("unsigned", Format::Unsigned),
+            ("signed", Format::Signed),
+            ("float", Format::Float),
+            ("depth", Format::Depth),
+            ("stencil", Format::Stencil),
+        ],
+    )?;
+    let filter = choice(
+        &format!("{at}.filter"),
+        t.filter.as_deref(),
+        Filter::Bilinear,
+        &[
+            ("nearest", Filter::Nearest),
+            ("bilinear", Filter::Bilinear),
+            ("trilinear", Filter::Trilinear),
+        ],
+    )?;
+    let wrap = choice(
+        &format!("{at}.wrap"),
+        t.wrap.as_deref(),
+        Wrap::Repeat,
+        &[("repeat", Wrap::Repeat), ("clamp", Wrap::Clamp)],
+    )?;
+    if let Some(env) = &t.environment {
+        return resolve_environment(at, t, env, filter);
+    }
+    match (&t.file, &t.procedural) {
+        (Some(file), None) => {
+            for (field, set) in [
+                ("size", t.size.is_some()),
+                ("cells", t.cells.is_some()),
+                ("colors", t.colors.is_some()),
+                ("amplitude", t.amplitude.is_some()),
+            ] {
+                if set {
+                    return err(
+                        format!("{at}.{field}"),
+                        "only procedural textures take this field",
+                    );
+                }
+            }
+            let path: PathBuf = dir.join(file);
+            Texture::load_png(&path, format, filter, wrap)
+                .map_err(|e| SceneError(format!("{at}.file: {e}")))
+        }
+        (None, Some(kind)) => {
+            let [w, h] = t.size.unwrap_or([256, 256]);
+            let colors = t
+                .colors
+                .clone()
+                .unwrap_or_else(|| vec![[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]]);
+            for (i, c) in colors.iter().enumerate() {
+                finite(&format!("{at}.colors[{i}]"), *c)?;
+            }
+            let two = |colors: &[[f32; 4]]| -> Result<[[f32; 4]; 2], SceneError> {
+                match colors {
+                    [a, b] => Ok([*a, *b]),
+                    _ => err(
+                        format!("{at}.colors"),
+                        format!("needs two colours, got {}", colors.len()),
+                    ),
+                }
+            };
+            let p = match kind.as_str() {
+                "checker" => Procedural::Checker {
+                    cells: t.cells.unwrap_or(8),
+                    colors: two(&colors)?,
+                },
+                "gradient" => Procedural::Gradient {
+                    colors: two(&colors)?,
+                },
+                "solid" => Procedural::Solid {
+                    color: *colors.first().unwrap_or(&[1.0; 4]),
+                },
+                "bumps" => {
+                    let amplitude = t.amplitude.unwrap_or(0.25);
+                    if !(amplitude.is_finite() && (0.0..=1.0).contains(&amplitude)) {
+                        return err(
+                            format!("{at}.amplitude"),
+                            format!("{amplitude} is not in [0, 1]"),
+                        );
+                    }
+                    Procedural::Bumps {
+                        cells: t.cells.unwrap_or(8),
+                        amplitude,
+                    }
+                }
+                k => {
+                    return err(
+                        format!("{at}.procedural"),
+                        format!("`{k}` is not one of checker, gradient, solid, bumps"),
+                    )
+                }
+            };
+            if t.amplitude.is_some() && kind != "bumps" {
+                return err(
+                    format!("{at}.amplitude"),
+                    "only `procedural = \"bumps\"` takes an amplitude",
+                );
+            }
+            let texels = p
+                .texels(w, h, format)
+                .map_err(|e| SceneError(format!("{at}.size: {e}")))?;
+            Texture::new(w, h, texels, format, filter, wrap)
+                .map_err(|e| SceneError(format!("{at}: {e}")))
+        }
+        _ => err(
+            at,
+            "give exactly one of `file`, `procedural` and `environment`",
+        ),
+    }
+}
+
+pub(super) fn resolve_environment(
+    at: &str,
+    t: &TextureDef,
+    env: &EnvironmentDef,
+    filter: Filter,
+) -> Result<Texture, SceneError> {
+    for (field, set) in [
+        ("file", t.file.is_some()),
+        ("procedural", t.procedural.is_some()),
+        ("size", t.size.is_some()),
+        ("cells", t.cells.is_some()),
+        ("colors", t.colors.is_some()),
+        ("format", t.format.is_some()),
+        ("wrap", t.wrap.is_some()),
+        ("amplitude", t.amplitude.is_some()),
+    ] {
+        if set {
+            return err(
+                format!("{at}.{field}"),
+                "an environment texture takes only `environment` and `filter`",
+            );
+        }
+    }
+    let sky_name = env.sky.as_deref().unwrap_or("day");
+    let Some(sky) = Sky::named(sky_name) else {
+        return err(
+            format!("{at}.environment.sky"),
+            format!("`{sky_name}` is not one of {}", SKY_NAMES.join(", ")),
+        );
+    };
+    let layout = choice(
+        &format!("{at}.environment.layout"),
+        Some(env.layout.as_str()),
+        EnvLayout::Cube,
+        &[
+            ("cube", EnvLayout::Cube),
+            ("dual-paraboloid", EnvLayout::DualParaboloid),
+            ("paraboloid-front", EnvLayout::ParaboloidFront),
+            ("paraboloid-back", EnvLayout::ParaboloidBack),
+        ],
+    )?;
+    let size = env.size.unwrap_or(64);
+    if size == 0 || size > MAX_ENV_SIZE {
+        return err(
+            format!("{at}.environment.size"),
+            format!("{size} is not a face side from 1 to {MAX_ENV_SIZE}"),
+        );
+    }
+    if let Some(e) = env.exponent {
+        if !(e.is_finite() && (0.0..=1e6).contains(&e)) {
+            return err(
+                format!("{at}.environment.exponent"),
+                format!("{e} is not a Phong exponent from 0 to 1e6"),
+            );
+        }
+    }
+    EnvSpec {
+        sky,
+        layout,
+        size,
+        exponent: env.exponent,
+        filter,
+    }
+    .build()
+    .map_err(|e| SceneError(format!("{at}.environment: {e}")))
+}
