@@ -11,7 +11,7 @@
 //!   value fits in i16 after the shift, so the wrapping `<<` never wraps).
 //! * `mul_q13`, `mul_narrow`: the AVX2 kernels' instructions at twice the width
 //!   (`vpmulhrsw`, `vpmulhw` + `vpmullw`), proofs at the portable definitions.
-//! * [`quantize_lanes`]: `clamp(x * 2^13)` is `minps(t, 2^13)` then `maxps(., -2^13)` in
+//! * [`super::quantize_lanes`]: `clamp(x * 2^13)` is `minps(t, 2^13)` then `maxps(., -2^13)` in
 //!   the scalar code's operand order, a NaN `x` zeroed through the ordered-compare mask,
 //!   and the round-to-nearest-even of the magic-number addition is `vcvtps2dq` under the
 //!   default rounding mode (exact for |t| <= 2^13); `vpmovdw` truncates values that fit.
@@ -28,7 +28,8 @@
 
 use std::arch::x86_64::*;
 
-use super::{QLane, QOp, ONE};
+use super::kernels::QOp;
+use super::q13::{QLane, ONE};
 use crate::exec::BATCH;
 use crate::ops::{Cmp, ScalarOp};
 
@@ -55,11 +56,11 @@ unsafe fn st(l: &mut QLane, j: usize, v: __m512i) {
 /// Where the lanes past the last whole vector start.
 const N: usize = BATCH / W * W;
 
-/// As [`super::exec_narrow`] (with its [`super::finish_narrow`]), for every narrow op.
+/// As [`super::kernels::exec_narrow`] (with its `finish_narrow`), for every narrow op.
 #[target_feature(enable = "avx512f,avx512bw")]
 #[inline]
 pub unsafe fn exec_narrow(op: &QOp, dst: &mut QLane, a: &QLane, b: &QLane, c: &QLane) {
-    let s = super::FRAC_BITS - op.k;
+    let s = super::q13::FRAC_BITS - op.k;
     let (lo, hi) = ((op.lo >> s) as i16, (op.hi >> s) as i16);
     let (vlo, vhi) = (_mm512_set1_epi16(lo), _mm512_set1_epi16(hi));
     let count = _mm_cvtsi32_si128(s as i32);
@@ -102,12 +103,12 @@ pub unsafe fn exec_narrow(op: &QOp, dst: &mut QLane, a: &QLane, b: &QLane, c: &Q
     }
     if N < BATCH {
         let mut tail = [0i16; BATCH];
-        super::exec_narrow(op, &mut tail, a, b, c);
+        super::kernels::exec_narrow(op, &mut tail, a, b, c);
         dst[N..].copy_from_slice(&tail[N..]);
     }
 }
 
-/// As [`super::mul_q13`].
+/// As [`super::kernels::mul_q13`].
 #[target_feature(enable = "avx512f,avx512bw")]
 #[inline]
 pub unsafe fn mul_q13(dst: &mut QLane, a: &QLane, b: &QLane) {
@@ -119,12 +120,12 @@ pub unsafe fn mul_q13(dst: &mut QLane, a: &QLane, b: &QLane) {
     }
     if N < BATCH {
         let mut tail = [0i16; BATCH];
-        super::mul_q13(&mut tail, a, b);
+        super::kernels::mul_q13(&mut tail, a, b);
         dst[N..].copy_from_slice(&tail[N..]);
     }
 }
 
-/// As [`super::mul_narrow`], for `5 <= k <= 15`.
+/// As [`super::kernels::mul_narrow`], for `5 <= k <= 15`.
 #[target_feature(enable = "avx512f,avx512bw")]
 #[inline]
 pub unsafe fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
@@ -145,7 +146,7 @@ pub unsafe fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
     }
     if N < BATCH {
         let mut tail = [0i16; BATCH];
-        super::mul_narrow(k, &mut tail, a, b);
+        super::kernels::mul_narrow(k, &mut tail, a, b);
         dst[N..].copy_from_slice(&tail[N..]);
     }
 }
@@ -172,9 +173,11 @@ pub unsafe fn quantize_lane(src: &[f32; BATCH], dst: &mut QLane) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::load::{Finish, LaneOp};
-    use super::super::{exec_narrow as portable_narrow, mul_narrow as portable_mul_narrow};
+    use super::super::kernels::{
+        exec_narrow as portable_narrow, mul_narrow as portable_mul_narrow,
+    };
     use super::*;
+    use crate::exec::load::{Finish, LaneOp};
     use crate::value::Shift;
 
     /// The i16 values where the definitions could part: the ends and their neighbours,
@@ -284,7 +287,7 @@ mod tests {
                 a[..chunk.len()].copy_from_slice(chunk);
                 let bl = [b; BATCH];
                 let (mut want, mut got) = ([0i16; BATCH], [0i16; BATCH]);
-                super::super::mul_q13(&mut want, &a, &bl);
+                super::super::kernels::mul_q13(&mut want, &a, &bl);
                 // SAFETY: as above.
                 unsafe { mul_q13(&mut got, &a, &bl) };
                 assert_eq!(got, want, "mul_q13 b = {b}");
