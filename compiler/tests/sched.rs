@@ -696,8 +696,17 @@ fn random_stage(
     s
 }
 
+/// Cases for the random-stage sweep: `default`, or `TEXSHADE_SCHED_CASES`.
+fn sweep_cases(default: u32) -> u32 {
+    std::env::var("TEXSHADE_SCHED_CASES")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(default)
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
+    // 128 cases in the suite; `TEXSHADE_SCHED_CASES=N` for a longer hunt.
+    #![proptest_config(ProptestConfig { cases: sweep_cases(128), .. ProptestConfig::default() })]
     #[test]
     fn random_stages_schedule_verify_and_simulate(
         n_inputs in 1u16..6,
@@ -712,14 +721,15 @@ proptest! {
     }
 }
 
-/// A random stage `random_stages_schedule_verify_and_simulate` found (a CI run of
-/// 2026-12-13; the same at the session's first commit, f13df68, so not a regression):
-/// the one-fragment list schedule already fails, "input 0: no bus cycle where its 4
-/// components can land", and the clash fixes do not free a bank set (64 fixes instead of
-/// 16 change nothing). A clear refusal, never an invalid schedule, but a stage this
-/// small should fit: kept here, ignored, until input placement is fixed (issue 3).
+/// A random stage `random_stages_schedule_verify_and_simulate` found in CI (2026-12-13):
+/// the one-fragment list schedule refused it, "input 0: no bus cycle where its 4
+/// components can land", because the components took banks greedily, least loaded
+/// first, and the third (read with values in six banks) was left no bank although an
+/// assignment existed. Input placement now searches when the greedy choice fails
+/// (`search_banks` in sched/modulo.rs); before, a sweep of 20 000 random stages hit such
+/// a refusal every time, after it 60 000 pass (`TEXSHADE_SCHED_CASES=60000 cargo test
+/// --release -p texshade-compiler --test sched random_stages`).
 #[test]
-#[ignore = "known: input placement refuses this stage (issue 3)"]
 fn proptest_finding_input_bus() {
     let picks: Vec<(u8, [u16; 3], i8)> = vec![
         (0, [19, 0, 0], 0),

@@ -8,7 +8,10 @@
 //! earliest cycle where its issue slot, the read ports of its operands' banks, the write
 //! port of its result's bank and its bus are free. A value's bank is chosen when it is
 //! placed: never a bank where a consumer's other operands already use up the read ports,
-//! then the bank with the fewest live values.
+//! then the bank with the fewest live values. An input's components land in the same
+//! cycle (one bus transfer), each through a write port of its own bank, so they are
+//! chosen together: greedily in component order, and by a small search when that
+//! leaves a component without a bank although an assignment exists.
 //!
 //! This is iterative modulo scheduling without the eviction step: when an item finds no
 //! cycle in a full turn of the table, or an operand would have to live longer than II,
@@ -229,6 +232,9 @@ struct Placer<'a> {
 }
 
 type Attempt<T> = Result<T, String>;
+
+/// Bank choices tried for one input's components in one row before giving up on it.
+const SEARCH_STEPS: u32 = 512;
 
 impl<'a> Placer<'a> {
     fn new(
@@ -605,34 +611,28 @@ impl<'a> Placer<'a> {
             .map(|comp| Operand::Input { input: i, comp })
             .collect();
         let cycles: Vec<u32> = self.window(0, pes).collect();
-        'cycle: for t in cycles {
+        for t in cycles {
             let row = self.table.row(t);
             if self.table.in_bus[row] >= self.machine.input_bus {
                 self.refuse(Resource::InputBus);
                 continue;
             }
             let wrow = self.table.row(t + 1);
-            let mut chosen: Vec<u8> = Vec::new();
-            for &c in &comps {
-                match self.pick_bank(c, Some(wrow), &chosen) {
-                    Ok(Some(b)) => {
-                        chosen.push(b);
-                        // Tentatively, so that the next component avoids it if co-read.
-                        self.set_bank(c, Some(b));
-                    }
-                    other => {
-                        for &c in &comps {
-                            self.set_bank(c, None);
-                        }
-                        if other.is_err() {
+            let greedy = self.greedy_banks(&comps, wrow);
+            let chosen = match greedy {
+                Ok(Some(chosen)) => chosen,
+                greedy => match self.search_banks(&comps, wrow) {
+                    Some(chosen) => chosen,
+                    None => {
+                        if let Err((c, why)) = greedy {
                             self.clash = Some(c);
+                            return Err(why);
                         }
-                        other?;
                         self.refuse(Resource::WritePorts);
-                        continue 'cycle;
+                        continue;
                     }
-                }
-            }
+                },
+            };
             self.table.in_bus[row] += 1;
             for (&c, &b) in comps.iter().zip(&chosen) {
                 self.table.writes[wrow][b as usize] += 1;
@@ -651,6 +651,107 @@ impl<'a> Placer<'a> {
             self.machine.register_banks,
             self.machine.register_banks * self.machine.write_ports
         ))
+    }
+
+    /// Banks for an input's components landing in `wrow`, each in turn taking the bank
+    /// `pick_bank` prefers. `Ok(None)`: some component found no free write port; `Err`:
+    /// some component can go in no bank at all, given the others' choices.
+    fn greedy_banks(
+        &mut self,
+        comps: &[Operand],
+        wrow: usize,
+    ) -> Result<Option<Vec<u8>>, (Operand, String)> {
+        let mut chosen: Vec<u8> = Vec::new();
+        let mut outcome = Ok(None);
+        for &c in comps {
+            match self.pick_bank(c, Some(wrow), &chosen) {
+                Ok(Some(b)) => {
+                    chosen.push(b);
+                    // Tentatively, so that the next component avoids it if co-read.
+                    self.set_bank(c, Some(b));
+                }
+                Ok(None) => break,
+                Err(why) => {
+                    outcome = Err((c, why));
+                    break;
+                }
+            }
+        }
+        for &c in comps {
+            self.set_bank(c, None);
+        }
+        if chosen.len() == comps.len() {
+            outcome = Ok(Some(chosen));
+        }
+        outcome
+    }
+
+    /// Banks for an input's components landing in `wrow` where the greedy choice found
+    /// none: early components taking the least loaded banks can leave a later one, read
+    /// with values in most banks, nowhere to land although an assignment exists (the
+    /// scheduler proptest found one: components allowed in 7, 5, 2 and 8 banks). A
+    /// depth-first search, the component with the fewest banks left first, each trying
+    /// banks in `pick_bank`'s order; which banks a component may take depends on where
+    /// co-read components went, so they are recounted at every depth. `SEARCH_STEPS`
+    /// bounds the work on wide machines where no assignment exists.
+    fn search_banks(&mut self, comps: &[Operand], wrow: usize) -> Option<Vec<u8>> {
+        let mut chosen: Vec<Option<u8>> = vec![None; comps.len()];
+        let mut steps = SEARCH_STEPS;
+        let found = self.search_step(comps, wrow, &mut chosen, &mut steps);
+        for &c in comps {
+            self.set_bank(c, None);
+        }
+        found.then(|| chosen.iter().map(|b| b.unwrap_or(0)).collect())
+    }
+
+    fn search_step(
+        &mut self,
+        comps: &[Operand],
+        wrow: usize,
+        chosen: &mut [Option<u8>],
+        steps: &mut u32,
+    ) -> bool {
+        // The unplaced component with the fewest candidate banks, and those banks.
+        let mut next: Option<(usize, Vec<u8>)> = None;
+        for (k, &c) in comps.iter().enumerate() {
+            if chosen[k].is_some() {
+                continue;
+            }
+            let mut banks: Vec<u8> = (0..self.machine.register_banks as u8)
+                .filter(|&b| {
+                    let landing = chosen.iter().filter(|&&x| x == Some(b)).count() as u32;
+                    !self.excluded(c, b)
+                        && self.table.writes[wrow][b as usize] + landing < self.machine.write_ports
+                })
+                .collect();
+            if next
+                .as_ref()
+                .is_none_or(|(_, best)| banks.len() < best.len())
+            {
+                banks.sort_by_key(|&b| {
+                    let load = self.load[b as usize];
+                    (load >= self.machine.registers_per_bank, load, b)
+                });
+                next = Some((k, banks));
+            }
+        }
+        let Some((k, banks)) = next else {
+            return true;
+        };
+        for b in banks {
+            if *steps == 0 {
+                return false;
+            }
+            *steps -= 1;
+            chosen[k] = Some(b);
+            self.set_bank(comps[k], Some(b));
+            if self.search_step(comps, wrow, chosen, steps) {
+                return true;
+            }
+            chosen[k] = None;
+            self.set_bank(comps[k], None);
+        }
+        false
     }
 
     fn place_node(&mut self, i: u32) -> Attempt<()> {
