@@ -3,7 +3,7 @@
 //!
 //! The procedural inputs are a few f32 operations per component (and, for lowp, a
 //! conversion to Q2.13); on Figure 2 they were a quarter of the highp VM's instructions
-//! and half of lowp's (callgrind, `vm/src/exec/lowp.rs`). Recorded, each input fetch is a
+//! and half of lowp's (callgrind, `vm/src/exec/lowp/mod.rs`). Recorded, each input fetch is a
 //! copy of what the engine would have been given, in its own format (f32 lanes for highp
 //! and the naive interpreter, Q2.13 lanes where lowp asks for them), so the timed region
 //! holds the engine's own work plus the same kind of memory traffic for every engine.
