@@ -27,7 +27,7 @@ use texshade_vm::exec::lowp::QLanes4;
 use texshade_vm::exec::{BatchInputs, Lane, Lanes4, BATCH};
 use texshade_vm::{FragmentInputs, ParamId, TexId};
 
-use super::bench::{Procedural, ProceduralFragment};
+use super::bench_inputs::{Procedural, ProceduralFragment};
 
 /// Fragments recorded per chunk: a multiple of every batch width.
 pub const WINDOW: usize = 4096;

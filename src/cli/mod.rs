@@ -2,6 +2,8 @@
 
 pub mod args;
 pub mod bench;
+pub mod bench_engines;
+pub mod bench_inputs;
 pub mod bench_scene;
 pub mod bench_tape;
 pub mod check;

@@ -120,7 +120,7 @@
 //!
 //! (13 further runs of the new binary alone: 0.96x live, 1.45x precomputed.) So the
 //! engine itself gained ~20 %, and with live inputs nothing measurable: there the bench's
-//! procedural inputs (`src/cli/bench.rs`: f32 functions, quantized per lane for lowp,
+//! procedural inputs (`src/cli/bench_inputs.rs`: f32 functions, quantized per lane for lowp,
 //! compiled for AVX2 for both engines) are most of the time; they are outside this
 //! engine and were left as they are.
 //!
