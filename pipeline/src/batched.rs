@@ -172,20 +172,35 @@ fn check_len(batch: &FragmentBatch, out: &[[f32; 4]]) -> Result<usize, ShadeErro
     Ok(n)
 }
 
+/// Shade `batch` with `binding`'s textures and params on a VM, given by its `scratch` and
+/// `run_with` (the same calls on both VMs, each in its own number format), in a scratch
+/// of `pool` (made when none is free, kept for the next call).
+fn shade_on<T>(
+    binding: &Binding,
+    pool: &ScratchPool<T>,
+    batch: &FragmentBatch,
+    out: &mut [[f32; 4]],
+    scratch: impl FnOnce(&dyn BatchInputs) -> T,
+    run_with: impl FnOnce(&mut T, &dyn BatchInputs, Range<usize>, &mut [[f32; 4]]),
+) -> Result<(), ShadeError> {
+    let n = check_len(batch, out)?;
+    let inputs = Inputs { batch, binding };
+    let mut s = pool.take().unwrap_or_else(|| scratch(&inputs));
+    run_with(&mut s, &inputs, 0..n, &mut out[..n]);
+    pool.put(s);
+    Ok(())
+}
+
 impl ShadeEngine for VmEngine {
     fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
-        let n = check_len(batch, out)?;
-        let inputs = Inputs {
+        shade_on(
+            &self.binding,
+            &self.scratch,
             batch,
-            binding: &self.binding,
-        };
-        let mut scratch = self
-            .scratch
-            .take()
-            .unwrap_or_else(|| self.vm.scratch(&inputs));
-        self.vm.run_with(&mut scratch, &inputs, 0..n, &mut out[..n]);
-        self.scratch.put(scratch);
-        Ok(())
+            out,
+            |i| self.vm.scratch(i),
+            |s, i, f, o| self.vm.run_with(s, i, f, o),
+        )
     }
 
     fn reads_window(&self) -> bool {
@@ -226,18 +241,14 @@ impl LowpEngine {
 
 impl ShadeEngine for LowpEngine {
     fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
-        let n = check_len(batch, out)?;
-        let inputs = Inputs {
+        shade_on(
+            &self.binding,
+            &self.scratch,
             batch,
-            binding: &self.binding,
-        };
-        let mut scratch = self
-            .scratch
-            .take()
-            .unwrap_or_else(|| self.vm.scratch(&inputs));
-        self.vm.run_with(&mut scratch, &inputs, 0..n, &mut out[..n]);
-        self.scratch.put(scratch);
-        Ok(())
+            out,
+            |i| self.vm.scratch(i),
+            |s, i, f, o| self.vm.run_with(s, i, f, o),
+        )
     }
 
     fn reads_window(&self) -> bool {

@@ -47,8 +47,8 @@ fn diff(a: f64, b: f64) -> f64 {
     }
 }
 
-/// Compare `image` (row 0 = bottom, as the framebuffer; linear `[0, 1]`) with `reference`.
-pub fn compare(reference: &ReferenceImage, image: &[[f32; 4]]) -> Result<Metrics, String> {
+/// Both images have a pixel for each of the reference's, or an error saying otherwise.
+fn same_size(reference: &ReferenceImage, image: &[[f32; 4]]) -> Result<(), String> {
     let n = reference.width as usize * reference.height as usize;
     if image.len() != n {
         return Err(format!(
@@ -58,6 +58,12 @@ pub fn compare(reference: &ReferenceImage, image: &[[f32; 4]]) -> Result<Metrics
             reference.height
         ));
     }
+    Ok(())
+}
+
+/// Compare `image` (row 0 = bottom, as the framebuffer; linear `[0, 1]`) with `reference`.
+pub fn compare(reference: &ReferenceImage, image: &[[f32; 4]]) -> Result<Metrics, String> {
+    same_size(reference, image)?;
     let mut sum = [0.0f64; 3];
     let mut max = [0.0f64; 3];
     let mut pixels = 0;
@@ -121,19 +127,11 @@ pub fn error_map(
     image: &[[f32; 4]],
     full_scale: f64,
 ) -> Result<Vec<[u8; 4]>, String> {
-    let n = reference.width as usize * reference.height as usize;
-    if image.len() != n {
-        return Err(format!(
-            "the image has {} pixels, the reference {}x{}",
-            image.len(),
-            reference.width,
-            reference.height
-        ));
-    }
+    same_size(reference, image)?;
     if !(full_scale > 0.0 && full_scale.is_finite()) {
         return Err(format!("the error map scale {full_scale} must be positive"));
     }
-    Ok((0..n)
+    Ok((0..image.len())
         .map(|i| match reference.coverage[i] {
             super::Coverage::Background => BACKGROUND,
             super::Coverage::Unmeasured => UNMEASURED,
