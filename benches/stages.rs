@@ -1,5 +1,7 @@
-//! Benchmarks per stage of the data's way: parse, lower, schedule, emit (compile time of
-//! the paper's shaders) and execute (fragments per second of every engine).
+//! Benchmarks per stage of the data's way: parse, build (the DAG), optimise, scalarise,
+//! schedule (placement with the allocations that decide II), allocate (the final bank
+//! rebalancing and registers alone), emit, and all of it as `compile` (compile time of the
+//! paper's shaders), then execute (fragments per second of every engine).
 //!
 //! Execute runs Figure 2, the separable BRDFs N = 1..5, four shadowed lights and the
 //! glossy blend over [`Procedural`] inputs on
@@ -26,9 +28,10 @@ use texshade::cli::bench::Procedural;
 use texshade::compiler::emit::emit;
 use texshade::compiler::front;
 use texshade::compiler::machine::Machine;
-use texshade::compiler::scalarise::lower;
-use texshade::compiler::sched::schedule;
+use texshade::compiler::scalarise::{lower, scalarise};
+use texshade::compiler::sched::{placement, schedule};
 use texshade::compiler::{compile, lowp};
+use texshade::compiler::{dag, opt};
 use texshade::vm::exec::lowp::LowpVm;
 use texshade::vm::exec::{BatchInputs, Isa, Lanes4, Vm, BATCH};
 use texshade::vm::value::{clamp, fragment_component};
@@ -434,9 +437,29 @@ fn compile_stages(c: &mut Criterion) {
     g.finish();
 
     let programs: Vec<(&str, Program)> = sources.iter().map(|(n, s)| (*n, parse(s))).collect();
-    let mut g = c.benchmark_group("lower");
+    // `lower` is these three: the DAG, the optimiser's passes to a fixed point, scalars.
+    let mut g = c.benchmark_group("build");
     for (name, p) in &programs {
-        g.bench_function(*name, |b| b.iter(|| lower(black_box(p)).is_ok()));
+        g.bench_function(*name, |b| b.iter(|| dag::build(black_box(p)).is_ok()));
+    }
+    g.finish();
+    let dags: Vec<_> = programs
+        .iter()
+        .map(|(n, p)| (*n, dag::build(p).unwrap_or_else(|e| panic!("{n}: {e}"))))
+        .collect();
+    let mut g = c.benchmark_group("optimise");
+    for (name, d) in &dags {
+        g.bench_function(*name, |b| {
+            b.iter(|| opt::optimise(black_box(d)).0.op_count())
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("scalarise");
+    for (name, d) in &dags {
+        let optimised = opt::optimise(d).0;
+        g.bench_function(*name, |b| {
+            b.iter(|| scalarise(black_box(&optimised)).stages.len())
+        });
     }
     g.finish();
 
@@ -452,6 +475,25 @@ fn compile_stages(c: &mut Criterion) {
                     .stages
                     .iter()
                     .all(|s| schedule(black_box(s), &machine).is_ok())
+            })
+        });
+    }
+    g.finish();
+
+    // `schedule` includes the allocations that decide II; this is the final one alone
+    // (bank rebalancing and registers) on the placement the schedule was built from.
+    let mut g = c.benchmark_group("allocate");
+    for (name, _, scalar) in &lowered {
+        let placements: Vec<_> = scalar
+            .stages
+            .iter()
+            .map(|s| placement(s, &machine).unwrap_or_else(|e| panic!("{name}: {e}")))
+            .collect();
+        g.bench_function(*name, |b| {
+            b.iter(|| {
+                placements
+                    .iter()
+                    .all(|p| black_box(p).allocate(&machine).is_ok())
             })
         });
     }

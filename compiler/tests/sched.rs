@@ -263,6 +263,24 @@ fn synthetic_stages_verify_on_every_machine() {
     }
 }
 
+/// The placement the bench times allocation on is the one the schedule was built from:
+/// allocating it again gives the schedule's II, registers and MaxLive.
+#[test]
+fn placement_allocates_as_the_schedule_did() {
+    let stages = [fig2(), chain(12), wide(3), wide(6)];
+    for m in machines() {
+        for st in &stages {
+            let s = check_stage(st, &m);
+            let p = sched::placement(st, &m).unwrap();
+            let regs = p.allocate(&m).unwrap();
+            let what = format!("{} on {}", st.name, m.name);
+            assert_eq!(p.ii(), s.ii, "{what}");
+            assert_eq!(regs.used, s.registers_used, "{what}");
+            assert_eq!(regs.max_live, s.registers, "{what}");
+        }
+    }
+}
+
 #[test]
 fn one_and_two_ports_and_buses() {
     for text in [

@@ -58,6 +58,7 @@ pub(crate) struct Plan {
 }
 
 /// A plan applied to a stage.
+#[derive(Clone)]
 pub(crate) struct Augmented {
     pub stage: ScalarStage,
     /// Per node of `stage`: the original node, or `None` for a copy.

@@ -305,6 +305,52 @@ pub(crate) fn ii_step(stage: &ScalarStage, machine: &Machine) -> u32 {
 /// Schedule a stage: the best overlapped schedule the heuristics find, allocated and
 /// ready for the verifier.
 pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, SchedError> {
+    search(stage, machine, None)
+}
+
+/// Where [`schedule`] settles before its final register allocation: the stage with the
+/// copies it added, the placer's timing (before [`regalloc::rebalance`] moves values
+/// between banks) and II. For timing placement and allocation apart (`benches/stages.rs`,
+/// `allocate/`).
+pub struct Placement {
+    aug: Augmented,
+    timing: modulo::Timing,
+    ii: u32,
+}
+
+impl Placement {
+    pub fn ii(&self) -> u32 {
+        self.ii
+    }
+
+    /// The allocation [`schedule`] ends with: rebalance the banks, then a register for
+    /// every value.
+    pub fn allocate(
+        &self,
+        machine: &Machine,
+    ) -> Result<regalloc::Allocation, regalloc::AllocError> {
+        let mut timing = self.timing.clone();
+        allocate(&self.aug.stage, machine, &mut timing, self.ii).map(|(regs, _)| regs)
+    }
+}
+
+/// [`schedule`]'s search, keeping the placement it ends with.
+pub fn placement(stage: &ScalarStage, machine: &Machine) -> Result<Placement, SchedError> {
+    let mut kept = None;
+    search(stage, machine, Some(&mut kept))?;
+    kept.ok_or_else(|| SchedError::DoesNotFit {
+        reason: "the search ended without a placement".into(),
+    })
+}
+
+/// Try II = bound, bound + step, ... below the list schedule's length, then the list
+/// schedule itself. With `keep`, each placement is copied there before it is allocated,
+/// so it holds the one the schedule was built from.
+fn search(
+    stage: &ScalarStage,
+    machine: &Machine,
+    mut keep: Option<&mut Option<Placement>>,
+) -> Result<Schedule, SchedError> {
     validate(stage)?;
     if let Some(max) = machine.max_inputs_per_pass {
         if stage.inputs.len() as u64 > u64::from(max) {
@@ -340,14 +386,17 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
     while ii < cap {
         let mut plan = base.clone();
         match attempt(stage, machine, Some(ii), &bounds, &mut plan) {
-            Ok((aug, mut timing)) => match allocate(&aug.stage, machine, &mut timing, ii) {
-                Ok(regs) => {
-                    return Ok(build(
-                        stage, &aug, machine, &bounds, &timing, &regs, ii, raised_by,
-                    ))
+            Ok((aug, mut timing)) => {
+                keep_placement(&mut keep, &aug, &timing, ii);
+                match allocate(&aug.stage, machine, &mut timing, ii) {
+                    Ok(regs) => {
+                        return Ok(build(
+                            stage, &aug, machine, &bounds, &timing, &regs, ii, raised_by,
+                        ))
+                    }
+                    Err(_) => raised_by = raised_by.or(Some(Resource::Registers)),
                 }
-                Err(_) => raised_by = raised_by.or(Some(Resource::Registers)),
-            },
+            }
             Err(f) => raised_by = raised_by.or(Some(f.resource)),
         }
         ii += step;
@@ -356,6 +405,7 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
         raised_by = Some(Resource::Slots);
     }
     let mut list = list;
+    keep_placement(&mut keep, &list_aug, &list, cap);
     match allocate(&list_aug.stage, machine, &mut list, cap) {
         Ok(regs) => Ok(build(
             stage, &list_aug, machine, &bounds, &list, &regs, cap, raised_by,
@@ -363,6 +413,21 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
         Err(e) => Err(SchedError::DoesNotFit {
             reason: e.to_string(),
         }),
+    }
+}
+
+fn keep_placement(
+    keep: &mut Option<&mut Option<Placement>>,
+    aug: &Augmented,
+    timing: &modulo::Timing,
+    ii: u32,
+) {
+    if let Some(k) = keep {
+        **k = Some(Placement {
+            aug: aug.clone(),
+            timing: timing.clone(),
+            ii,
+        });
     }
 }
 
