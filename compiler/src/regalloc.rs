@@ -105,16 +105,18 @@ pub fn allocate(
     ii: u32,
 ) -> Result<Allocation, AllocError> {
     let ii = ii.max(1);
+    let rows = ii as usize;
     let per_bank = machine.registers_per_bank as usize;
     let banks = machine.register_banks as usize;
-    // occupied[bank][reg][row]
-    let mut occupied = vec![vec![vec![false; ii as usize]; per_bank]; banks];
+    // occupied[bank][reg * rows + row]
+    let mut occupied = vec![vec![false; per_bank * rows]; banks];
     let mut next_free = vec![0usize; banks];
-    let mut reg = BTreeMap::new();
+    let mut reg: Vec<(Operand, Reg)> = Vec::new();
     let preloads = crate::sched::modulo::preload_values(stage);
 
-    let mut live = vec![0u32; ii as usize];
-    let mut values: Vec<(u32, u32, Operand)> = Vec::new();
+    let mut live = vec![0u32; rows];
+    // (land, last, value, bank): the bank looked up once per value.
+    let mut values: Vec<(u32, u32, Operand, usize)> = Vec::new();
     for (&v, &land) in &timing.land {
         let last = timing.last_read.get(&v).copied().unwrap_or(land).max(land);
         if last - land + 1 > ii {
@@ -125,7 +127,8 @@ pub fn allocate(
             });
         }
         arc(land, last, ii).for_each(|r| live[r] += 1);
-        values.push((land, last, v));
+        let b = timing.bank.get(&v).copied().unwrap_or(0) as usize;
+        values.push((land, last, v, b));
     }
     let max_live = live.iter().copied().max().unwrap_or(0) + preloads.len() as u32;
     let full = |bank: u8, cycle: u32, live_in_bank: u32| AllocError::BankFull {
@@ -143,75 +146,88 @@ pub fn allocate(
         if next_free[bi] >= per_bank {
             return Err(full(b, 0, per_bank as u32 + 1));
         }
-        occupied[bi][next_free[bi]]
-            .iter_mut()
-            .for_each(|x| *x = true);
-        reg.insert(
+        let r = next_free[bi];
+        occupied[bi][r * rows..(r + 1) * rows].fill(true);
+        reg.push((
             v,
             Reg {
                 bank: b,
-                index: next_free[bi] as u8,
+                index: r as u8,
             },
-        );
+        ));
         next_free[bi] += 1;
     }
 
-    values.sort();
+    // By landing cycle (values are distinct, so the bank never decides the order).
+    values.sort_unstable();
     let mut bank_peaks = 0;
+    let mut mine: Vec<(u32, u32, Operand)> = Vec::new();
+    let mut order: Vec<usize> = Vec::new();
+    let mut occ: Vec<bool> = Vec::new();
+    let mut got: Vec<usize> = Vec::new();
+    let mut best_got: Vec<usize> = Vec::new();
     for b in 0..banks {
-        let mine: Vec<(u32, u32, Operand)> = values
-            .iter()
-            .copied()
-            .filter(|&(_, _, v)| timing.bank.get(&v).copied().unwrap_or(0) as usize == b)
-            .collect();
-        let mut rows = vec![next_free[b] as u32; ii as usize];
+        mine.clear();
+        mine.extend(
+            values
+                .iter()
+                .filter(|x| x.3 == b)
+                .map(|&(land, last, v, _)| (land, last, v)),
+        );
+        let mut in_rows = vec![next_free[b] as u32; rows];
         for &(land, last, _) in &mine {
-            arc(land, last, ii).for_each(|r| rows[r] += 1);
+            arc(land, last, ii).for_each(|r| in_rows[r] += 1);
         }
-        let peak = rows.iter().copied().max().unwrap_or(0);
+        let peak = in_rows.iter().copied().max().unwrap_or(0);
         bank_peaks += peak;
         // First fit by landing cycle is optimal when nothing wraps around the II circle;
         // when arcs wrap, try each row as the starting point and keep the best.
-        let mut best: Option<(usize, Vec<usize>)> = None;
+        let mut best: Option<usize> = None;
         for start in 0..ii {
-            let mut order: Vec<usize> = (0..mine.len()).collect();
+            order.clear();
+            order.extend(0..mine.len());
             order.sort_by_key(|&k| ((mine[k].0 % ii + ii - start) % ii, mine[k].0));
-            let mut occ = occupied[b].clone();
-            let mut got = vec![usize::MAX; mine.len()];
+            occ.clear();
+            occ.extend_from_slice(&occupied[b]);
+            got.clear();
+            got.resize(mine.len(), usize::MAX);
             let mut top = next_free[b];
             for &k in &order {
                 let (land, last, _) = mine[k];
-                let free = (0..per_bank).find(|&r| arc(land, last, ii).all(|row| !occ[r][row]));
+                let free =
+                    (0..per_bank).find(|&r| arc(land, last, ii).all(|row| !occ[r * rows + row]));
                 let Some(r) = free else {
                     top = usize::MAX;
                     break;
                 };
-                arc(land, last, ii).for_each(|row| occ[r][row] = true);
+                arc(land, last, ii).for_each(|row| occ[r * rows + row] = true);
                 got[k] = r;
                 top = top.max(r + 1);
             }
-            if top != usize::MAX && best.as_ref().is_none_or(|(t, _)| top < *t) {
-                best = Some((top, got));
+            if top != usize::MAX && best.is_none_or(|t| top < t) {
+                best = Some(top);
+                std::mem::swap(&mut best_got, &mut got);
             }
-            if best.as_ref().is_some_and(|(t, _)| *t as u32 <= peak) || mine.is_empty() {
+            if best.is_some_and(|t| t as u32 <= peak) || mine.is_empty() {
                 break;
             }
         }
-        let Some((_, got)) = best else {
+        if best.is_none() {
             let (land, _, _) = mine[0];
-            let live_in_bank = rows.iter().copied().max().unwrap_or(0);
+            let live_in_bank = in_rows.iter().copied().max().unwrap_or(0);
             return Err(full(b as u8, land, live_in_bank));
-        };
+        }
         for (k, &(_, _, v)) in mine.iter().enumerate() {
-            reg.insert(
+            reg.push((
                 v,
                 Reg {
                     bank: b as u8,
-                    index: got[k] as u8,
+                    index: best_got[k] as u8,
                 },
-            );
+            ));
         }
     }
+    let reg: BTreeMap<Operand, Reg> = reg.into_iter().collect();
     let used = {
         let mut regs: Vec<Reg> = reg.values().copied().collect();
         regs.sort();

@@ -39,7 +39,8 @@
 //!   rebalance 3.6 M, `sched::schedule` 7.6 M (shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M).
 //!   Every decision and the bytecode of the corpus unchanged under five machines.
 
-use std::collections::BTreeMap;
+use std::collections::btree_map;
+use std::iter::Peekable;
 
 use super::arc;
 use crate::machine::Machine;
@@ -94,26 +95,40 @@ fn members(words: impl Iterator<Item = u64>) -> impl Iterator<Item = usize> {
 
 /// What one value uses: its land row, its read rows (distinct), its live rows.
 struct Footprint {
-    v: Operand,
     write: Option<usize>,
     reads: Vec<usize>,
     live: Vec<usize>,
 }
 
-fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> Vec<Footprint> {
-    let mut reads: BTreeMap<Operand, Vec<usize>> = BTreeMap::new();
+/// The footprints of every value with a bank, in the order of `timing.bank`, and each
+/// value's bank. The three maps are walked side by side (their keys are sorted, and a
+/// value with a last read has landed and one that landed has a bank), and reads are
+/// found by position, not by map.
+fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>, Vec<usize>) {
+    let keys: Vec<Operand> = timing.bank.keys().copied().collect();
+    // Nodes come first in operand order, all of them normally with a bank.
+    let index = |o: Operand| -> Option<usize> {
+        if let Operand::Node(i) = o {
+            if keys.get(i as usize) == Some(&o) {
+                return Some(i as usize);
+            }
+        }
+        keys.binary_search(&o).ok()
+    };
+    let mut reads: Vec<Vec<usize>> = vec![Vec::new(); keys.len()];
     let mut note = |o: Operand, c: u32| {
-        let r = reads.entry(o).or_default();
-        let row = (c % ii) as usize;
-        if !r.contains(&row) {
-            r.push(row);
+        if let Some(k) = index(o) {
+            let r = &mut reads[k];
+            let row = (c % ii) as usize;
+            if !r.contains(&row) {
+                r.push(row);
+            }
         }
     };
     for (i, n) in stage.nodes.iter().enumerate() {
-        let mut seen = Vec::new();
-        for &a in &n.args[..n.op.arity()] {
-            if !seen.contains(&a) {
-                seen.push(a);
+        let args = &n.args[..n.op.arity()];
+        for (x, &a) in args.iter().enumerate() {
+            if !args[..x].contains(&a) {
                 note(a, timing.issue[i]);
             }
         }
@@ -123,26 +138,41 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> Vec<Footprint> {
             note(o, timing.output[r]);
         }
     }
-    timing
+    let mut land = timing.land.iter().peekable();
+    let mut last = timing.last_read.iter().peekable();
+    let mut banks = Vec::with_capacity(keys.len());
+    let prints = timing
         .bank
-        .keys()
-        .map(|&v| {
-            let land = timing.land.get(&v).copied();
-            let live = match land {
+        .iter()
+        .zip(reads)
+        .map(|((&v, &b), reads)| {
+            banks.push(b as usize);
+            let l = entry_at(&mut land, v);
+            let lr = entry_at(&mut last, v);
+            let live = match l {
                 Some(l) => {
-                    let last = timing.last_read.get(&v).copied().unwrap_or(l).max(l);
+                    let last = lr.unwrap_or(l).max(l);
                     arc(l, last, ii).collect()
                 }
                 None => (0..ii as usize).collect(),
             };
             Footprint {
-                v,
-                write: land.map(|l| (l % ii) as usize),
-                reads: reads.remove(&v).unwrap_or_default(),
+                write: l.map(|l| (l % ii) as usize),
+                reads,
                 live,
             }
         })
-        .collect()
+        .collect();
+    (prints, banks)
+}
+
+/// The value of key `v` in a map being walked in key order, the walk left past `v`.
+fn entry_at<V: Copy>(
+    walk: &mut Peekable<btree_map::Iter<'_, Operand, V>>,
+    v: Operand,
+) -> Option<V> {
+    while walk.next_if(|&(&o, _)| o < v).is_some() {}
+    walk.next_if(|&(&o, _)| o == v).map(|(_, &x)| x)
 }
 
 /// Per row of the II circle, per bank: values live, distinct values read, writes; and per
@@ -617,7 +647,7 @@ fn rebalance_in(
     let ii = ii.max(1);
     let rows = ii as usize;
     let banks = machine.register_banks as usize;
-    let prints = footprints(stage, timing, ii);
+    let (prints, mut bank) = footprints(stage, timing, ii);
     let mut p = Pressure::new(rows, banks, &prints);
     // Each value's live rows as a bit set.
     let mut sets = BitSets::new(rows, prints.len());
@@ -625,7 +655,6 @@ fn rebalance_in(
         f.live.iter().for_each(|&r| sets.insert(k, r));
     }
     let nothing = vec![0u64; sets.words];
-    let mut bank: Vec<usize> = prints.iter().map(|f| timing.bank[&f.v] as usize).collect();
     for (f, &b) in prints.iter().zip(&bank) {
         p.apply(f, b, true);
     }
@@ -699,8 +728,9 @@ fn rebalance_in(
             break;
         }
     }
-    for (f, &b) in prints.iter().zip(&bank) {
-        timing.bank.insert(f.v, b as u8);
+    // `prints` is in the order of `timing.bank`.
+    for (slot, &b) in timing.bank.values_mut().zip(&bank) {
+        *slot = b as u8;
     }
     blocked
 }
@@ -788,10 +818,9 @@ mod tests {
             (*seed >> 8) as usize % m
         };
         (0..count)
-            .map(|k| {
+            .map(|_| {
                 let (land, len) = (next(rows), 1 + next(rows));
                 Footprint {
-                    v: Operand::Node(k as u32),
                     write: None,
                     reads: Vec::new(),
                     live: (land..land + len).map(|c| c % rows).collect(),

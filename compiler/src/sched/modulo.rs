@@ -25,7 +25,8 @@
 //! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M was
 //! [`crate::regalloc::rebalance`] (3.6 M since; placement is now ~2.9 M of 7.6 M).
 
-use std::collections::BTreeMap;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
 
 use super::bounds::{input_reads, Bounds};
 use super::{distinct, is_preload, Resource};
@@ -63,6 +64,11 @@ pub fn preload_values(stage: &ScalarStage) -> Vec<Operand> {
     distinct(reads.filter(|&o| is_preload(o)))
 }
 
+/// Bank `b` as a bit of a bank set (a validated machine has at most 64 banks).
+fn bank_bit(b: u8) -> u64 {
+    1u64.checked_shl(u32::from(b)).unwrap_or(0)
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Item {
     Input(u16),
@@ -75,8 +81,8 @@ struct Table {
     ii: Option<u32>,
     banks: usize,
     slots: Vec<u32>,
-    /// Distinct values read from each bank in the row.
-    reads: Vec<Vec<Vec<Operand>>>,
+    /// Distinct values read from each bank in the row: `reads[row * banks + bank]`.
+    reads: Vec<Vec<Operand>>,
     writes: Vec<Vec<u32>>,
     in_bus: Vec<u32>,
     out_bus: Vec<u32>,
@@ -102,7 +108,7 @@ impl Table {
     fn grow(&mut self, rows: usize) {
         while self.slots.len() < rows {
             self.slots.push(0);
-            self.reads.push(vec![Vec::new(); self.banks]);
+            self.reads.extend((0..self.banks).map(|_| Vec::new()));
             self.writes.push(vec![0; self.banks]);
             self.in_bus.push(0);
             self.out_bus.push(0);
@@ -116,6 +122,15 @@ impl Table {
         };
         self.grow(r + 1);
         r
+    }
+
+    /// The distinct values read from bank `b` in `row`.
+    fn reads(&self, row: usize, b: usize) -> &Vec<Operand> {
+        &self.reads[row * self.banks + b]
+    }
+
+    fn reads_mut(&mut self, row: usize, b: usize) -> &mut Vec<Operand> {
+        &mut self.reads[row * self.banks + b]
     }
 
     /// Rows in use (list mode): beyond them the table is empty.
@@ -213,6 +228,8 @@ struct Placer<'a> {
     ids: ValueIds,
     /// The distinct operands of each reader (node, then result), in first-use order.
     lists: Vec<Vec<Operand>>,
+    /// The same lists as value numbers.
+    list_ids: Vec<Vec<u32>>,
     /// Per value (by number): the readers' entries in `lists`.
     readers: Vec<Vec<u32>>,
     /// Per value: reads not yet committed.
@@ -256,6 +273,10 @@ impl<'a> Placer<'a> {
                     .map(|r| distinct(r.iter().flatten().copied())),
             )
             .collect();
+        let list_ids: Vec<Vec<u32>> = lists
+            .iter()
+            .map(|l| l.iter().map(|&o| ids.of(o) as u32).collect())
+            .collect();
         let mut readers: Vec<Vec<u32>> = vec![Vec::new(); ids.len()];
         for (k, list) in lists.iter().enumerate() {
             for &o in list {
@@ -273,6 +294,7 @@ impl<'a> Placer<'a> {
             table: Table::new(ii, banks),
             ids,
             lists,
+            list_ids,
             readers,
             pending,
             load: vec![0; banks],
@@ -297,13 +319,38 @@ impl<'a> Placer<'a> {
     /// True when bank `b` would make some reader of `v` read more distinct values from
     /// `b` than it has ports.
     fn excluded(&self, v: Operand, b: u8) -> bool {
-        self.readers[self.ids.of(v)].iter().any(|&k| {
-            let others = self.lists[k as usize]
-                .iter()
-                .filter(|&&o| o != v && self.bank_of(o) == Some(b))
-                .count();
-            others as u32 >= self.machine.read_ports
-        })
+        self.excluded_banks(v) & bank_bit(b) != 0
+    }
+
+    /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks): one pass
+    /// over the readers' operand lists instead of one per bank.
+    fn excluded_banks(&self, v: Operand) -> u64 {
+        let vk = self.ids.of(v) as u32;
+        let readers = &self.readers[vk as usize];
+        let ports = self.machine.read_ports;
+        if ports == 0 {
+            return if readers.is_empty() { 0 } else { !0 };
+        }
+        let mut mask = 0u64;
+        for &k in readers {
+            let list = &self.list_ids[k as usize];
+            for &o in list.iter().filter(|&&o| o != vk) {
+                let Some(b) = self.bank[o as usize] else {
+                    continue;
+                };
+                if mask & bank_bit(b) != 0 {
+                    continue;
+                }
+                let others = list
+                    .iter()
+                    .filter(|&&q| q != vk && self.bank[q as usize] == Some(b))
+                    .count();
+                if others as u32 >= ports {
+                    mask |= bank_bit(b);
+                }
+            }
+        }
+        mask
     }
 
     fn bank_of(&self, o: Operand) -> Option<u8> {
@@ -320,8 +367,9 @@ impl<'a> Placer<'a> {
     fn pick_bank(&self, v: Operand, wrow: Option<usize>, extra: &[u8]) -> Attempt<Option<u8>> {
         let mut best: Option<(bool, u32, u8)> = None;
         let mut any_allowed = false;
+        let excluded = self.excluded_banks(v);
         for b in 0..self.machine.register_banks as u8 {
-            if self.excluded(v, b) {
+            if excluded & bank_bit(b) != 0 {
                 continue;
             }
             any_allowed = true;
@@ -377,7 +425,7 @@ impl<'a> Placer<'a> {
         }
         self.read_rows[k]
             .iter()
-            .all(|&r| (self.table.reads[r][ti].len() as u32) < self.machine.read_ports)
+            .all(|&r| (self.table.reads(r, ti).len() as u32) < self.machine.read_ports)
     }
 
     fn move_value(&mut self, v: Operand, to: u8) {
@@ -391,8 +439,8 @@ impl<'a> Placer<'a> {
             self.table.writes[r][ti] += 1;
         }
         for &r in &self.read_rows[k] {
-            self.table.reads[r][fi].retain(|&o| o != v);
-            self.table.reads[r][ti].push(v);
+            self.table.reads_mut(r, fi).retain(|&o| o != v);
+            self.table.reads_mut(r, ti).push(v);
         }
         if self.is_live(v) {
             self.load[fi] -= 1;
@@ -407,7 +455,7 @@ impl<'a> Placer<'a> {
         let mut extra = vec![0u32; self.table.banks];
         for v in vals {
             if let Some(b) = self.bank_of(*v) {
-                if !self.table.reads[row][b as usize].contains(v) {
+                if !self.table.reads(row, b as usize).contains(v) {
                     extra[b as usize] += 1;
                 }
             }
@@ -435,7 +483,7 @@ impl<'a> Placer<'a> {
         }
         let ports = self.machine.read_ports;
         let over = |p: &Placer, extra: &[u32]| {
-            (0..p.table.banks).find(|&b| p.table.reads[row][b].len() as u32 + extra[b] > ports)
+            (0..p.table.banks).find(|&b| p.table.reads(row, b).len() as u32 + extra[b] > ports)
         };
         let mut extra = self.extra_reads(row, vals);
         let mut moves = 0;
@@ -444,12 +492,12 @@ impl<'a> Placer<'a> {
             // that still has a port free in this row.
             let mut best: Option<(u32, Operand, u8)> = None;
             for &v in vals {
-                if self.bank_of(v) != Some(b as u8) || self.table.reads[row][b].contains(&v) {
+                if self.bank_of(v) != Some(b as u8) || self.table.reads(row, b).contains(&v) {
                     continue;
                 }
                 for to in 0..self.machine.register_banks as u8 {
                     let t = to as usize;
-                    let room = self.table.reads[row][t].len() as u32 + extra[t] < ports;
+                    let room = self.table.reads(row, t).len() as u32 + extra[t] < ports;
                     if room && self.can_move(v, to) {
                         let key = (self.load[t], v, to);
                         if best.is_none_or(|k| key.0 < k.0) {
@@ -473,7 +521,7 @@ impl<'a> Placer<'a> {
             for b in 0..self.machine.register_banks as u8 {
                 let bi = b as usize;
                 let taken = fresh.iter().filter(|&&(_, fb)| fb == b).count() as u32;
-                if self.table.reads[row][bi].len() as u32 + extra[bi] + taken >= ports
+                if self.table.reads(row, bi).len() as u32 + extra[bi] + taken >= ports
                     || self.load[bi] >= self.machine.registers_per_bank
                     || self.excluded(v, b)
                 {
@@ -499,8 +547,8 @@ impl<'a> Placer<'a> {
             let k = self.ids.of(v);
             // Every value read has had a bank since `reads_fit` (or `fresh`).
             let b = self.bank[k].unwrap_or(0) as usize;
-            if !self.table.reads[row][b].contains(&v) {
-                self.table.reads[row][b].push(v);
+            if !self.table.reads(row, b).contains(&v) {
+                self.table.reads_mut(row, b).push(v);
                 self.read_rows[k].push(row);
             }
             let p = &mut self.pending[k];
@@ -862,22 +910,38 @@ impl<'a> Placer<'a> {
         );
         items.extend((0..self.stage.results.len()).map(|r| (Item::Output(r as u32), 1)));
         let preds: Vec<Vec<Item>> = items.iter().map(|&(it, _)| self.producers(it)).collect();
-        let mut done = vec![false; items.len()];
         let mut delays: Vec<Option<Resource>> = vec![None; items.len()];
         let index_of = |it: Item, stage: &ScalarStage| match it {
             Item::Input(i) => i as usize,
             Item::Node(i) => stage.inputs.len() + i as usize,
             Item::Output(r) => stage.inputs.len() + stage.nodes.len() + r as usize,
         };
-        for _ in 0..items.len() {
-            let mut best: Option<usize> = None;
-            for k in 0..items.len() {
-                let ready = !done[k] && preds[k].iter().all(|&p| done[index_of(p, self.stage)]);
-                if ready && best.is_none_or(|b| items[k].1 > items[b].1) {
-                    best = Some(k);
-                }
+        // The next item is the ready one of greatest height, the first in item order on
+        // a tie: a heap of the ready items, fed as each item's last producer is placed
+        // (a scan of all items per step was a tenth of the placement).
+        let mut waiting: Vec<u32> = preds.iter().map(|p| p.len() as u32).collect();
+        let mut first = vec![0usize; items.len() + 1];
+        for p in preds.iter().flatten() {
+            first[index_of(*p, self.stage) + 1] += 1;
+        }
+        for k in 0..items.len() {
+            first[k + 1] += first[k];
+        }
+        let mut consumers = vec![0u32; first[items.len()]];
+        let mut fill = first.clone();
+        for (k, p) in preds.iter().enumerate() {
+            for &q in p {
+                let q = index_of(q, self.stage);
+                consumers[fill[q]] = k as u32;
+                fill[q] += 1;
             }
-            let Some(k) = best else {
+        }
+        let mut ready: BinaryHeap<(u32, Reverse<usize>)> = (0..items.len())
+            .filter(|&k| waiting[k] == 0)
+            .map(|k| (items[k].1, Reverse(k)))
+            .collect();
+        for _ in 0..items.len() {
+            let Some((_, Reverse(k))) = ready.pop() else {
                 return Err("the stage has a dependency cycle".into());
             };
             self.delayed_by = None;
@@ -887,7 +951,13 @@ impl<'a> Placer<'a> {
                 Item::Output(r) => self.place_output(r)?,
             }
             delays[k] = self.delayed_by.take();
-            done[k] = true;
+            for &c in &consumers[first[k]..first[k + 1]] {
+                let c = c as usize;
+                waiting[c] -= 1;
+                if waiting[c] == 0 {
+                    ready.push((items[c].1, Reverse(c)));
+                }
+            }
         }
         self.finish();
         if self.timing.length > bounds.length {
@@ -951,18 +1021,17 @@ impl<'a> Placer<'a> {
 
     fn finish(&mut self) {
         let t = &mut self.timing;
-        for (k, &v) in self.ids.values.iter().enumerate() {
-            if let Some(b) = self.bank[k] {
-                t.bank.insert(v, b);
-            }
-            if let Some(l) = self.land[k] {
-                t.land.insert(v, l);
-            }
-        }
+        // The value numbers run in operand order, so the maps are built from sorted
+        // sequences (in bulk) rather than by one insert each.
+        let values = &self.ids.values;
+        t.bank = by_operand(values, &self.bank);
+        t.land = by_operand(values, &self.land);
+        let mut last: Vec<Option<u32>> = vec![None; values.len()];
+        let ids = &self.ids;
         let mut note = |o: Operand, c: u32| {
             if !is_preload(o) {
-                let e = t.last_read.entry(o).or_insert(c);
-                *e = (*e).max(c);
+                let e = &mut last[ids.of(o)];
+                *e = Some(e.map_or(c, |x| x.max(c)));
             }
         };
         for (i, n) in self.stage.nodes.iter().enumerate() {
@@ -975,6 +1044,7 @@ impl<'a> Placer<'a> {
                 note(o, t.output[r]);
             }
         }
+        t.last_read = by_operand(values, &last);
         // One more than the last cycle in use: output transfers, landings (which use a
         // write port), and input transfers that land nothing.
         let lands = t.land.values().map(|c| c + 1).max().unwrap_or(0);
@@ -982,6 +1052,17 @@ impl<'a> Placer<'a> {
         let ins = t.arrival.iter().map(|c| c + 2).max().unwrap_or(0);
         t.length = lands.max(outs).max(ins).max(1);
     }
+}
+
+/// The values that have an `x`, as a map; `values` in operand order (a map built from a
+/// sorted sequence is built in bulk).
+fn by_operand<T: Copy>(values: &[Operand], x: &[Option<T>]) -> BTreeMap<Operand, T> {
+    debug_assert!(values.windows(2).all(|w| w[0] < w[1]));
+    values
+        .iter()
+        .zip(x)
+        .filter_map(|(&v, &x)| Some((v, x?)))
+        .collect()
 }
 
 /// Why one placement attempt failed: the resource that refused the item that could not
