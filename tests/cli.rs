@@ -272,6 +272,34 @@ fn a_malformed_machine_file_is_a_clear_error() {
     }
 }
 
+/// A shader the machine cannot hold (one bank: Figure 2's operands cannot spread) is an
+/// error naming the value in the timeline's terms, with nothing written.
+#[test]
+fn an_unschedulable_shader_is_a_clear_error() {
+    let machine = scratch("one-bank.toml");
+    let out = scratch("one-bank.bin");
+    let _ = std::fs::remove_file(&out);
+    std::fs::write(&machine, "register_banks = 1\nregisters_per_bank = 2\n").unwrap();
+    let o = texshade(&[
+        "compile",
+        "tests/shaders/fig2.tsh",
+        "--machine",
+        machine.to_str().unwrap(),
+        "--emit",
+        "bytecode",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("does not fit") && err.contains("input "),
+        "{err}"
+    );
+    assert!(!err.contains('{') && !err.contains("panicked"), "{err}");
+    assert!(!out.exists());
+}
+
 #[test]
 fn compile_dot_is_graphviz() {
     let o = texshade(&["compile", "tests/shaders/bump-env.tsh", "--emit", "dot"]);

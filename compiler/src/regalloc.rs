@@ -121,7 +121,7 @@ pub fn allocate(
         let last = timing.last_read.get(&v).copied().unwrap_or(land).max(land);
         if last - land + 1 > ii {
             return Err(AllocError::Lifetime {
-                value: format!("{v:?}"),
+                value: v.to_string(),
                 cycles: last - land + 1,
                 ii,
             });

@@ -18,6 +18,8 @@
 //!   components any node or output reads. Colour inputs arrive already clamped to [-1, 1];
 //!   depth inputs arrive raw, in component 0.
 
+use std::fmt;
+
 use texshade_vm::{Input, ParamId, ScalarOp, Shift, StageId};
 
 /// Where a scalar operand comes from.
@@ -31,6 +33,20 @@ pub enum Operand {
     Const(u16),
     /// Component `comp` of a host-set param, loaded when the shader is bound.
     Param { param: ParamId, comp: u8 },
+}
+
+/// As messages name it: `node 3`, `input 2.r` (the timeline's `in 2`), `const 0`,
+/// `param 1.g`.
+impl fmt::Display for Operand {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let letter = |c: u8| ['r', 'g', 'b', 'a'][c as usize & 3];
+        match *self {
+            Operand::Node(i) => write!(f, "node {i}"),
+            Operand::Input { input, comp } => write!(f, "input {input}.{}", letter(comp)),
+            Operand::Const(i) => write!(f, "const {i}"),
+            Operand::Param { param, comp } => write!(f, "param {}.{}", param.0, letter(comp)),
+        }
+    }
 }
 
 /// One scalar operation.
@@ -125,5 +141,25 @@ impl ScalarStage {
             .iter()
             .map(|r| r.map(|o| o.map_or(0.0, |o| read(&vals, o))))
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn operands_read_as_messages_name_them() {
+        let shown = [
+            Operand::Node(3),
+            Operand::Input { input: 2, comp: 0 },
+            Operand::Const(0),
+            Operand::Param {
+                param: ParamId(1),
+                comp: 1,
+            },
+        ]
+        .map(|o| o.to_string());
+        assert_eq!(shown, ["node 3", "input 2.r", "const 0", "param 1.g"]);
     }
 }

@@ -271,7 +271,7 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
         ready.insert(v, 0);
     }
     if let Some(v) = preloads_needed.iter().find(|v| !reg.contains_key(v)) {
-        return fail(Rule::Coverage, format!("{v:?} is read but never preloaded"));
+        return fail(Rule::Coverage, format!("{v} is read but never preloaded"));
     }
     let mut sent = vec![false; stage.results.len()];
     for o in &s.outputs {
@@ -306,14 +306,14 @@ fn check_operands(stage: &ScalarStage, s: &Schedule, p: &Places) -> Result<(), V
             if !p.may_hold(arg, *src) {
                 return fail(
                     Rule::Operands,
-                    format!("node {node} operand {k} ({arg:?}) read from {src}"),
+                    format!("node {node} operand {k} ({arg}) read from {src}"),
                 );
             }
             if p.reg.get(&arg) == Some(src) && cycle < p.ready[&arg] {
                 return fail(
                     Rule::Latency,
                     format!(
-                        "node {node} reads {arg:?} in cycle {cycle}, ready in {}",
+                        "node {node} reads {arg} in cycle {cycle}, ready in {}",
                         p.ready[&arg]
                     ),
                 );
@@ -466,7 +466,7 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
                 if pv != v {
                     return fail(
                         Rule::Operands,
-                        format!("cycle {cycle}: {v:?} read from {r}, preloaded with {pv:?}"),
+                        format!("cycle {cycle}: {v} read from {r}, preloaded with {pv:?}"),
                     );
                 }
                 continue;
@@ -474,7 +474,7 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
             if p.ready[&v] > s.length {
                 return fail(
                     Rule::Shape,
-                    format!("{v:?} is ready after the fragment's length"),
+                    format!("{v} is ready after the fragment's length"),
                 );
             }
             // A preload's value belongs to every fragment (u32::MAX), also through a copy.
@@ -483,7 +483,7 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
                 return fail(
                     Rule::Overwrite,
                     format!(
-                        "cycle {cycle}: fragment {f} reads {v:?} from {r}, which holds {:?}",
+                        "cycle {cycle}: fragment {f} reads {v} from {r}, which holds {:?}",
                         file.get(&r)
                     ),
                 );

@@ -257,7 +257,7 @@ pub fn validate(stage: &ScalarStage) -> Result<(), SchedError> {
             Ok(())
         } else {
             Err(SchedError::InvalidStage(format!(
-                "{what} reads {o:?}, which does not exist"
+                "{what} reads {o}, which does not exist"
             )))
         }
     };

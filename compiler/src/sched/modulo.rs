@@ -391,7 +391,7 @@ impl<'a> Placer<'a> {
         }
         if !any_allowed {
             return Err(format!(
-                "the operands read together with {v:?} cannot be spread over {} banks",
+                "the operands read together with {v} cannot be spread over {} banks",
                 self.machine.register_banks
             ));
         }
@@ -477,7 +477,7 @@ impl<'a> Placer<'a> {
         if let Some(ii) = self.ii.filter(|_| !self.opts.long_lifetimes) {
             for &v in vals.iter().filter(|&&v| !is_preload(v)) {
                 if cycle - self.land_of(v) + 1 > ii {
-                    return Err(format!("{v:?} would live longer than II = {ii}"));
+                    return Err(format!("{v} would live longer than II = {ii}"));
                 }
             }
         }
