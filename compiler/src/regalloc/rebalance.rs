@@ -80,19 +80,6 @@ impl BitSets {
     }
 }
 
-/// The members of a bit set given as words, in increasing order.
-fn members(words: impl Iterator<Item = u64>) -> impl Iterator<Item = usize> {
-    words.enumerate().flat_map(|(w, mut m)| {
-        std::iter::from_fn(move || {
-            (m != 0).then(|| {
-                let x = m.trailing_zeros() as usize;
-                m &= m - 1;
-                w * 64 + x
-            })
-        })
-    })
-}
-
 /// What one value uses: its land row, its read rows (distinct), its live rows.
 struct Footprint {
     write: Option<usize>,
@@ -369,7 +356,9 @@ impl SwapView {
         }
     }
 
-    /// Prepare for the value with live rows `vi`.
+    /// Prepare for the value with live rows `vi`. Inlined into the caller so that its
+    /// bit counts use `popcnt` where [`rebalance`] enabled it.
+    #[inline(always)]
     fn prepare(&mut self, p: &Pressure, vi: &[u64]) {
         for (b, side) in self.sides.iter_mut().enumerate() {
             let top = p.top[b];
@@ -520,9 +509,13 @@ impl Partners {
     /// `out` |= the values live in some row of mask `k` of bank `b`'s `steps`.
     fn union(&self, view: &SwapView, b: usize, k: usize, out: &mut [u64]) {
         let steps = &view.steps[b * view.words..(b + 1) * view.words];
-        for r in members(steps.iter().map(|q| q[k])) {
-            let held = self.holders.get(r);
-            out.iter_mut().zip(held).for_each(|(o, h)| *o |= h);
+        for (w, q) in steps.iter().enumerate() {
+            let mut rows = q[k];
+            while rows != 0 {
+                let held = self.holders.get(w * 64 + rows.trailing_zeros() as usize);
+                rows &= rows - 1;
+                out.iter_mut().zip(held).for_each(|(o, h)| *o |= h);
+            }
         }
     }
 
@@ -530,15 +523,19 @@ impl Partners {
     /// when `out` ends empty.
     fn intersect(&self, view: &SwapView, b: usize, k: usize, out: &mut [u64]) -> bool {
         let steps = &view.steps[b * view.words..(b + 1) * view.words];
-        for r in members(steps.iter().map(|q| q[k])) {
-            let held = self.holders.get(r);
-            let mut any = 0;
-            out.iter_mut().zip(held).for_each(|(o, h)| {
-                *o &= h;
-                any |= *o;
-            });
-            if any == 0 {
-                return false;
+        for (w, q) in steps.iter().enumerate() {
+            let mut rows = q[k];
+            while rows != 0 {
+                let held = self.holders.get(w * 64 + rows.trailing_zeros() as usize);
+                rows &= rows - 1;
+                let mut any = 0;
+                out.iter_mut().zip(held).for_each(|(o, h)| {
+                    *o &= h;
+                    any |= *o;
+                });
+                if any == 0 {
+                    return false;
+                }
             }
         }
         true
@@ -589,14 +586,15 @@ impl Partners {
     /// The first value worth scoring at or after `j`, and whether its swap moves neither
     /// peak.
     fn next(&self, j: usize) -> Option<(usize, bool)> {
-        let words = self.even.iter().zip(&self.other).enumerate().skip(j / 64);
-        for (w, (&e, &o)) in words {
-            let from = if w == j / 64 { !0u64 << (j % 64) } else { !0 };
+        let (mut w, mut from) = (j / 64, !0u64 << (j % 64));
+        while w < self.even.len() {
+            let (e, o) = (self.even[w], self.other[w]);
             let any = (e | o) & from;
             if any != 0 {
                 let bit = any.trailing_zeros();
                 return Some((w * 64 + bit as usize, e >> bit & 1 == 1));
             }
+            (w, from) = (w + 1, !0);
         }
         None
     }

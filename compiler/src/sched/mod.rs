@@ -246,7 +246,8 @@ impl std::error::Error for SchedError {}
 /// Check the operand indices of a stage (the scalar IR's invariants the scheduler relies
 /// on), so that later code may index without checks.
 pub fn validate(stage: &ScalarStage) -> Result<(), SchedError> {
-    let check = |o: Operand, before: usize, what: &str| -> Result<(), SchedError> {
+    // `what` names the reader, formatted only for the error.
+    let check = |o: Operand, before: usize, what: &dyn Fn() -> String| -> Result<(), SchedError> {
         let ok = match o {
             Operand::Node(i) => (i as usize) < before,
             Operand::Input { input, comp } => (input as usize) < stage.inputs.len() && comp < 4,
@@ -257,7 +258,8 @@ pub fn validate(stage: &ScalarStage) -> Result<(), SchedError> {
             Ok(())
         } else {
             Err(SchedError::InvalidStage(format!(
-                "{what} reads {o}, which does not exist"
+                "{} reads {o}, which does not exist",
+                what()
             )))
         }
     };
@@ -266,12 +268,12 @@ pub fn validate(stage: &ScalarStage) -> Result<(), SchedError> {
     }
     for (i, n) in stage.nodes.iter().enumerate() {
         for &a in &n.args[..n.op.arity()] {
-            check(a, i, &format!("node {i}"))?;
+            check(a, i, &|| format!("node {i}"))?;
         }
     }
     for (r, res) in stage.results.iter().enumerate() {
         for o in res.iter().flatten() {
-            check(*o, stage.nodes.len(), &format!("result {r}"))?;
+            check(*o, stage.nodes.len(), &|| format!("result {r}"))?;
         }
     }
     Ok(())
@@ -377,7 +379,8 @@ fn search(
     // Clash fixes found for the list schedule hold at every II; lifetime splits are
     // made per II.
     let mut base = Plan::default();
-    let (list_aug, list) = attempt(stage, machine, None, &bounds, &mut base)
+    let memo = modulo::PreloadMemo::default();
+    let (list_aug, list) = attempt(stage, machine, None, &bounds, &mut base, &memo)
         .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
     let cap = list.length.div_ceil(step).max(1) * step;
     let cap = cap.max(bounds.ii);
@@ -385,7 +388,7 @@ fn search(
     let mut ii = bounds.ii;
     while ii < cap {
         let mut plan = base.clone();
-        match attempt(stage, machine, Some(ii), &bounds, &mut plan) {
+        match attempt(stage, machine, Some(ii), &bounds, &mut plan, &memo) {
             Ok((aug, mut timing)) => {
                 keep_placement(&mut keep, &aug, &timing, ii);
                 match allocate(&aug.stage, machine, &mut timing, ii) {
@@ -438,12 +441,14 @@ const MAX_SPLIT_ROUNDS: u32 = 8;
 
 /// Place the stage at `ii` (`None`: list schedule), adding copies and duplicated
 /// preloads to `plan` where a bank clash or a lifetime longer than II calls for them.
+/// `memo` carries the preloads' banks from one placement of a stage to the next.
 fn attempt(
     stage: &ScalarStage,
     machine: &Machine,
     ii: Option<u32>,
     bounds: &Bounds,
     plan: &mut Plan,
+    memo: &modulo::PreloadMemo,
 ) -> Result<(Augmented, modulo::Timing), modulo::Failure> {
     let (mut clash_fixes, mut splits) = (0, 0);
     loop {
@@ -461,6 +466,7 @@ fn attempt(
         let opts = modulo::Options {
             not_before: &aug.not_before,
             long_lifetimes: false,
+            preloads: Some(memo),
         };
         let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
             Ok(t) => return Ok((aug, t)),

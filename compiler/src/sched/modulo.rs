@@ -25,13 +25,14 @@
 //! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M was
 //! [`crate::regalloc::rebalance`] (3.6 M since; placement is now ~2.9 M of 7.6 M).
 
+use std::cell::RefCell;
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 
 use super::bounds::{input_reads, Bounds};
 use super::{distinct, is_preload, Resource};
 use crate::machine::Machine;
-use crate::scalar::{Operand, ScalarStage};
+use crate::scalar::{Operand, ResultValue, ScalarNode, ScalarStage};
 use texshade_vm::ParamId;
 
 /// When and where every value of one fragment is, before register assignment.
@@ -146,6 +147,37 @@ impl Table {
 pub struct Options<'a> {
     pub not_before: &'a [u32],
     pub long_lifetimes: bool,
+    /// Where the preloads' banks of earlier placements of the same stage are kept.
+    pub preloads: Option<&'a PreloadMemo>,
+}
+
+/// The banks [`Placer::place_preloads`] chose, kept for the next placement of the same
+/// stage on the same machine (one schedule search: the list schedule and the first II
+/// place the same stage, and the colouring was a sixth of shadow4's schedule). The
+/// colouring reads only the stage's operands and the machine, never II or the table;
+/// debug builds recompute it on every reuse and check that it agrees.
+#[derive(Debug, Default)]
+pub struct PreloadMemo(RefCell<Option<PreloadBanks>>);
+
+#[derive(Debug)]
+struct PreloadBanks {
+    /// The operands of the stage the banks are for.
+    nodes: Vec<ScalarNode>,
+    results: Vec<ResultValue>,
+    inputs: usize,
+    consts: usize,
+    /// Per value number: the bank (preloads only), and the values per bank.
+    bank: Vec<Option<u8>>,
+    load: Vec<u32>,
+}
+
+impl PreloadBanks {
+    fn is_for(&self, stage: &ScalarStage) -> bool {
+        self.inputs == stage.inputs.len()
+            && self.consts == stage.consts.len()
+            && self.nodes == stage.nodes
+            && self.results == stage.results
+    }
 }
 
 /// Dense numbers for a stage's values (nodes, input components, constants, params), so
@@ -900,7 +932,7 @@ impl<'a> Placer<'a> {
 
     fn run(&mut self, bounds: &Bounds) -> Attempt<()> {
         let masks = input_reads(self.stage);
-        self.place_preloads(&masks);
+        self.remembered_preloads(&masks);
         let mut items: Vec<(Item, u32)> = Vec::new();
         items.extend(
             (0..self.stage.inputs.len()).map(|i| (Item::Input(i as u16), bounds.input_height[i])),
@@ -965,6 +997,35 @@ impl<'a> Placer<'a> {
             self.timing.length_held_by = Some(blame);
         }
         Ok(())
+    }
+
+    /// [`Placer::place_preloads`], or its result for this stage from the memo.
+    fn remembered_preloads(&mut self, masks: &[u8]) {
+        let Some(memo) = self.opts.preloads else {
+            self.place_preloads(masks);
+            return;
+        };
+        if let Some(kept) = memo.0.borrow().as_ref().filter(|k| k.is_for(self.stage)) {
+            if cfg!(debug_assertions) {
+                self.place_preloads(masks);
+                assert!(
+                    self.bank == kept.bank && self.load == kept.load,
+                    "the preloads' banks depend on more than the stage and the machine"
+                );
+            }
+            self.bank.clone_from(&kept.bank);
+            self.load.clone_from(&kept.load);
+            return;
+        }
+        self.place_preloads(masks);
+        *memo.0.borrow_mut() = Some(PreloadBanks {
+            nodes: self.stage.nodes.clone(),
+            results: self.stage.results.clone(),
+            inputs: self.stage.inputs.len(),
+            consts: self.stage.consts.len(),
+            bank: self.bank.clone(),
+            load: self.load.clone(),
+        });
     }
 
     /// The resource that delayed the critical path most: walk back from the last output
