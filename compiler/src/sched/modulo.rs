@@ -151,7 +151,7 @@ pub struct Options<'a> {
     pub preloads: Option<&'a PreloadMemo>,
 }
 
-/// The banks [`Placer::place_preloads`] chose, kept for the next placement of the same
+/// The banks `Placer::place_preloads` chose, kept for the next placement of the same
 /// stage on the same machine (one schedule search: the list schedule and the first II
 /// place the same stage, and the colouring was a sixth of shadow4's schedule). The
 /// colouring reads only the stage's operands and the machine, never II or the table;
