@@ -42,7 +42,6 @@
 use std::collections::btree_map;
 use std::iter::Peekable;
 
-use super::arc;
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
 use crate::sched::modulo::Timing;
@@ -84,7 +83,32 @@ impl BitSets {
 struct Footprint {
     write: Option<usize>,
     reads: Vec<usize>,
-    live: Vec<usize>,
+    live: Arc,
+}
+
+/// The rows of `len` successive cycles from row `start` on a circle of `rows`: a
+/// value's live rows (a row twice if it lives longer than the circle), without a vector
+/// per value.
+#[derive(Clone, Copy)]
+struct Arc {
+    start: usize,
+    len: usize,
+    rows: usize,
+}
+
+impl Arc {
+    fn len(self) -> usize {
+        self.len
+    }
+
+    fn rows(self) -> impl Iterator<Item = usize> {
+        let mut r = self.start;
+        (0..self.len).map(move |_| {
+            let row = r;
+            r = if r + 1 == self.rows { 0 } else { r + 1 };
+            row
+        })
+    }
 }
 
 /// The footprints of every value with a bank, in the order of `timing.bank`, and each
@@ -136,12 +160,21 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>,
             banks.push(b as usize);
             let l = entry_at(&mut land, v);
             let lr = entry_at(&mut last, v);
+            let rows = ii as usize;
             let live = match l {
                 Some(l) => {
                     let last = lr.unwrap_or(l).max(l);
-                    arc(l, last, ii).collect()
+                    Arc {
+                        start: (l % ii) as usize,
+                        len: (last - l) as usize + 1,
+                        rows,
+                    }
                 }
-                None => (0..ii as usize).collect(),
+                None => Arc {
+                    start: 0,
+                    len: rows,
+                    rows,
+                },
             };
             Footprint {
                 write: l.map(|l| (l % ii) as usize),
@@ -248,7 +281,7 @@ impl Pressure {
             }
         };
         let base = b * self.levels;
-        for &r in &f.live {
+        for r in f.live.rows() {
             let x = &mut self.live[b * self.rows + r];
             self.hist[base + *x as usize] -= 1;
             self.at.remove(base + *x as usize, r);
@@ -443,19 +476,28 @@ impl SwapView {
     /// rows of `i` below the peak that `j` does not hold (`in1`). So the total falls by
     /// `held0(a) - held1(b)` plus `j`'s rows in `out0(b) | in1(b)`, less its rows in
     /// `in0(a) | out1(a)`.
-    #[inline(always)]
+    #[cfg(test)]
     fn level_gain(&self, a: usize, vj: &[u64], b: usize) -> bool {
         let w = self.words;
-        let (qa, qb) = (
+        let lim = self.sides[a].held[0] - self.sides[b].held[1];
+        even_gain(
             &self.steps[a * w..(a + 1) * w],
             &self.steps[b * w..(b + 1) * w],
-        );
-        let mut more = 0i64;
-        for ((&v, qa), qb) in vj.iter().zip(qa).zip(qb) {
-            more += i64::from((v & qa[1]).count_ones()) - i64::from((v & qb[4]).count_ones());
-        }
-        more < self.sides[a].held[0] - self.sides[b].held[1]
+            vj,
+            lim,
+        )
     }
+}
+
+/// [`SwapView::level_gain`] with the two banks' `steps` and `held0(a) - held1(b)` taken
+/// once per bank rather than per pair.
+#[inline(always)]
+fn even_gain(qa: &[[u64; 5]], qb: &[[u64; 5]], vj: &[u64], lim: i64) -> bool {
+    let mut more = 0i64;
+    for ((&v, qa), qb) in vj.iter().zip(qa).zip(qb) {
+        more += i64::from((v & qa[1]).count_ones()) - i64::from((v & qb[4]).count_ones());
+    }
+    more < lim
 }
 
 /// The values `j` that a swap with `i` does not raise the two banks' peaks' sum for, as
@@ -490,7 +532,7 @@ impl Partners {
         let mut holders = BitSets::new(prints.len(), rows);
         let mut members = BitSets::new(prints.len(), banks);
         for (k, f) in prints.iter().enumerate() {
-            f.live.iter().for_each(|&r| holders.insert(r, k));
+            f.live.rows().for_each(|r| holders.insert(r, k));
             members.insert(bank[k], k);
         }
         let words = holders.words;
@@ -584,7 +626,8 @@ impl Partners {
     }
 
     /// The first value worth scoring at or after `j`, and whether its swap moves neither
-    /// peak.
+    /// peak (the swap pass walks the same sets bank by bank).
+    #[cfg(test)]
     fn next(&self, j: usize) -> Option<(usize, bool)> {
         let (mut w, mut from) = (j / 64, !0u64 << (j % 64));
         while w < self.even.len() {
@@ -650,7 +693,7 @@ fn rebalance_in(
     // Each value's live rows as a bit set.
     let mut sets = BitSets::new(rows, prints.len());
     for (k, f) in prints.iter().enumerate() {
-        f.live.iter().for_each(|&r| sets.insert(k, r));
+        f.live.rows().for_each(|r| sets.insert(k, r));
     }
     let nothing = vec![0u64; sets.words];
     for (f, &b) in prints.iter().zip(&bank) {
@@ -764,29 +807,60 @@ fn swap_pass(
         }
         // The pairs in value order, as a scan of every `j` would take them; those that
         // raise the sum of the two peaks are skipped, being refused whatever the counts.
-        let mut prepared = false;
+        // The first pair at or after `next` that gains and fits is found bank by bank
+        // (each bank's candidates in value order, the least of the banks' firsts taken),
+        // so that what a bank's pairs share is looked up once per bank.
         let mut next = 0;
         loop {
-            if !prepared {
-                view.prepare(p, sets.get(i));
-                partners.find(view, bank[i]);
-                prepared = true;
+            // Prepared afresh after each swap.
+            view.prepare(p, sets.get(i));
+            partners.find(view, bank[i]);
+            let a = bank[i];
+            let w = view.words;
+            let (sa, qa) = (view.sides[a], &view.steps[a * w..(a + 1) * w]);
+            let mut first: Option<usize> = None;
+            for b in (0..banks).filter(|&b| b != a) {
+                let (sb, qb) = (view.sides[b], &view.steps[b * w..(b + 1) * w]);
+                let even_ok = sa.top <= cap && sb.top <= cap;
+                let lim = sa.held[0] - sb.held[1];
+                let words = partners.banks.get(b).iter();
+                let sets_of = words.zip(partners.even.iter().zip(&partners.other));
+                'bank: for (vw, (&m, (&e, &o))) in sets_of.enumerate().skip(next / 64) {
+                    let from = if vw == next / 64 {
+                        !0u64 << (next % 64)
+                    } else {
+                        !0
+                    };
+                    let mut cands = (e | o) & m & from;
+                    while cands != 0 {
+                        let t = cands.trailing_zeros();
+                        cands &= cands - 1;
+                        let j = vw * 64 + t as usize;
+                        if first.is_some_and(|f| j > f) {
+                            break 'bank;
+                        }
+                        let vj = sets.get(j);
+                        let gain = if e >> t & 1 == 1 {
+                            even_ok && even_gain(qa, qb, vj, lim)
+                        } else {
+                            let (x, y) = view.scores(a, vj, b);
+                            total(x, y) < view.before(a, b) && x.0 <= cap && y.0 <= cap
+                        };
+                        if gain
+                            && fits(p, &prints[i], &prints[j], b)
+                            && fits(p, &prints[j], &prints[i], a)
+                        {
+                            first = Some(j);
+                            break 'bank;
+                        }
+                    }
+                }
             }
-            let Some((j, even)) = partners.next(next) else {
+            let Some(j) = first else {
                 break;
             };
             next = j + 1;
-            let (a, b) = (bank[i], bank[j]);
-            let gain = if even {
-                let (sa, sb) = (&view.sides[a], &view.sides[b]);
-                sa.top <= cap && sb.top <= cap && view.level_gain(a, sets.get(j), b)
-            } else {
-                let (sa, sb) = view.scores(a, sets.get(j), b);
-                total(sa, sb) < view.before(a, b) && sa.0 <= cap && sb.0 <= cap
-            };
-            if !gain || !fits(p, &prints[i], &prints[j], b) || !fits(p, &prints[j], &prints[i], a) {
-                continue;
-            }
+            let b = bank[j];
             p.apply(&prints[i], a, false);
             p.apply(&prints[j], b, false);
             p.apply(&prints[i], b, true);
@@ -795,7 +869,6 @@ fn swap_pass(
             bank[j] = a;
             partners.moved(i, a, b);
             partners.moved(j, b, a);
-            prepared = false;
             swapped = true;
             if !p.touches_peak(sets.get(i), bank[i]) {
                 break;
@@ -821,7 +894,11 @@ mod tests {
                 Footprint {
                     write: None,
                     reads: Vec::new(),
-                    live: (land..land + len).map(|c| c % rows).collect(),
+                    live: Arc {
+                        start: land,
+                        len,
+                        rows,
+                    },
                 }
             })
             .collect()
@@ -829,7 +906,7 @@ mod tests {
 
     fn bits(f: &Footprint, rows: usize) -> BitSets {
         let mut s = BitSets::new(rows, 1);
-        f.live.iter().for_each(|&r| s.insert(0, r));
+        f.live.rows().for_each(|r| s.insert(0, r));
         s
     }
 
