@@ -489,7 +489,7 @@ impl SwapView {
     }
 }
 
-/// [`SwapView::level_gain`] with the two banks' `steps` and `held0(a) - held1(b)` taken
+/// `SwapView::level_gain` with the two banks' `steps` and `held0(a) - held1(b)` taken
 /// once per bank rather than per pair.
 #[inline(always)]
 fn even_gain(qa: &[[u64; 5]], qb: &[[u64; 5]], vj: &[u64], lim: i64) -> bool {
