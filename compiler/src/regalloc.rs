@@ -108,8 +108,9 @@ pub fn allocate(
     let rows = ii as usize;
     let per_bank = machine.registers_per_bank as usize;
     let banks = machine.register_banks as usize;
-    // occupied[bank][reg * rows + row]
-    let mut occupied = vec![vec![false; per_bank * rows]; banks];
+    // Rows of each register as bit sets: occupied[bank][reg * words + row / 64].
+    let words = rows.div_ceil(64);
+    let mut occupied = vec![vec![0u64; per_bank * words]; banks];
     let mut next_free = vec![0usize; banks];
     let mut reg: Vec<(Operand, Reg)> = Vec::new();
     let preloads = crate::sched::modulo::preload_values(stage);
@@ -147,7 +148,7 @@ pub fn allocate(
             return Err(full(b, 0, per_bank as u32 + 1));
         }
         let r = next_free[bi];
-        occupied[bi][r * rows..(r + 1) * rows].fill(true);
+        occupied[bi][r * words..(r + 1) * words].fill(!0);
         reg.push((
             v,
             Reg {
@@ -162,8 +163,10 @@ pub fn allocate(
     values.sort_unstable();
     let mut bank_peaks = 0;
     let mut mine: Vec<(u32, u32, Operand)> = Vec::new();
+    // Each of `mine`'s arcs as a bit set of rows: arcs[k * words + row / 64].
+    let mut arcs: Vec<u64> = Vec::new();
     let mut order: Vec<usize> = Vec::new();
-    let mut occ: Vec<bool> = Vec::new();
+    let mut occ: Vec<u64> = Vec::new();
     let mut got: Vec<usize> = Vec::new();
     let mut best_got: Vec<usize> = Vec::new();
     for b in 0..banks {
@@ -175,8 +178,13 @@ pub fn allocate(
                 .map(|&(land, last, v, _)| (land, last, v)),
         );
         let mut in_rows = vec![next_free[b] as u32; rows];
-        for &(land, last, _) in &mine {
-            arc(land, last, ii).for_each(|r| in_rows[r] += 1);
+        arcs.clear();
+        arcs.resize(mine.len() * words, 0);
+        for (k, &(land, last, _)) in mine.iter().enumerate() {
+            arc(land, last, ii).for_each(|r| {
+                in_rows[r] += 1;
+                arcs[k * words + r / 64] |= 1 << (r % 64);
+            });
         }
         let peak = in_rows.iter().copied().max().unwrap_or(0);
         bank_peaks += peak;
@@ -193,14 +201,17 @@ pub fn allocate(
             got.resize(mine.len(), usize::MAX);
             let mut top = next_free[b];
             for &k in &order {
-                let (land, last, _) = mine[k];
-                let free =
-                    (0..per_bank).find(|&r| arc(land, last, ii).all(|row| !occ[r * rows + row]));
+                let mask = &arcs[k * words..(k + 1) * words];
+                let free = (0..per_bank).find(|&r| {
+                    let held = &occ[r * words..(r + 1) * words];
+                    held.iter().zip(mask).all(|(h, m)| h & m == 0)
+                });
                 let Some(r) = free else {
                     top = usize::MAX;
                     break;
                 };
-                arc(land, last, ii).for_each(|row| occ[r * rows + row] = true);
+                let held = &mut occ[r * words..(r + 1) * words];
+                held.iter_mut().zip(mask).for_each(|(h, m)| *h |= m);
                 got[k] = r;
                 top = top.max(r + 1);
             }

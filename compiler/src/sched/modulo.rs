@@ -151,27 +151,39 @@ pub struct Options<'a> {
     pub preloads: Option<&'a PreloadMemo>,
 }
 
-/// The banks `Placer::place_preloads` chose, kept for the next placement of the same
-/// stage on the same machine (one schedule search: the list schedule and the first II
-/// place the same stage, and the colouring was a sixth of shadow4's schedule). The
-/// colouring reads only the stage's operands and the machine, never II or the table;
-/// debug builds recompute it on every reuse and check that it agrees.
+/// What one schedule search keeps from one placement of a stage for the next placement
+/// of the same stage on the same machine (the list schedule and the first II place the
+/// same stage):
+///
+/// * the banks `Placer::place_preloads` chose (the colouring was a sixth of shadow4's
+///   schedule). It reads only the stage's operands and the machine, never II or the
+///   table; debug builds recompute it on every reuse and check that it agrees;
+/// * the value numbers, operand lists and readers, which depend on the operands alone.
 #[derive(Debug, Default)]
-pub struct PreloadMemo(RefCell<Option<PreloadBanks>>);
+pub struct PreloadMemo {
+    banks: RefCell<Option<PreloadBanks>>,
+    facts: RefCell<Option<StageFacts>>,
+}
 
+/// The operands of a stage: what the memo's entries are for.
 #[derive(Debug)]
-struct PreloadBanks {
-    /// The operands of the stage the banks are for.
+struct StageKey {
     nodes: Vec<ScalarNode>,
     results: Vec<ResultValue>,
     inputs: usize,
     consts: usize,
-    /// Per value number: the bank (preloads only), and the values per bank.
-    bank: Vec<Option<u8>>,
-    load: Vec<u32>,
 }
 
-impl PreloadBanks {
+impl StageKey {
+    fn new(stage: &ScalarStage) -> StageKey {
+        StageKey {
+            nodes: stage.nodes.clone(),
+            results: stage.results.clone(),
+            inputs: stage.inputs.len(),
+            consts: stage.consts.len(),
+        }
+    }
+
     fn is_for(&self, stage: &ScalarStage) -> bool {
         self.inputs == stage.inputs.len()
             && self.consts == stage.consts.len()
@@ -180,9 +192,65 @@ impl PreloadBanks {
     }
 }
 
+#[derive(Debug)]
+struct PreloadBanks {
+    key: StageKey,
+    /// Per value number: the bank (preloads only), and the values per bank.
+    bank: Vec<Option<u8>>,
+    load: Vec<u32>,
+}
+
+/// What the placer derives from a stage's operands alone.
+#[derive(Debug)]
+struct StageFacts {
+    key: StageKey,
+    ids: ValueIds,
+    /// The distinct operands of each reader (node, then result), in first-use order.
+    lists: Vec<Vec<Operand>>,
+    /// The same lists as value numbers.
+    list_ids: Vec<Vec<u32>>,
+    /// Per value (by number): the readers' entries in `lists`.
+    readers: Vec<Vec<u32>>,
+}
+
+impl StageFacts {
+    fn new(stage: &ScalarStage) -> StageFacts {
+        let ids = ValueIds::new(stage);
+        let lists: Vec<Vec<Operand>> = stage
+            .nodes
+            .iter()
+            .map(|n| distinct(n.args[..n.op.arity()].iter().copied()))
+            .chain(
+                stage
+                    .results
+                    .iter()
+                    .map(|r| distinct(r.iter().flatten().copied())),
+            )
+            .collect();
+        let list_ids: Vec<Vec<u32>> = lists
+            .iter()
+            .map(|l| l.iter().map(|&o| ids.of(o) as u32).collect())
+            .collect();
+        let mut readers: Vec<Vec<u32>> = vec![Vec::new(); ids.len()];
+        for (k, list) in lists.iter().enumerate() {
+            for &o in list {
+                readers[ids.of(o)].push(k as u32);
+            }
+        }
+        StageFacts {
+            key: StageKey::new(stage),
+            ids,
+            lists,
+            list_ids,
+            readers,
+        }
+    }
+}
+
 /// Dense numbers for a stage's values (nodes, input components, constants, params), so
 /// that the placer's per-value state lives in vectors indexed by number rather than in
 /// ordered maps keyed by operand (the lookups were a fifth of shadow4's compile).
+#[derive(Debug)]
 struct ValueIds {
     inputs_at: usize,
     consts_at: usize,
@@ -257,13 +325,11 @@ struct Placer<'a> {
     /// The value that found no bank (a clash copies or duplicates may resolve).
     clash: Option<Operand>,
     table: Table,
-    ids: ValueIds,
-    /// The distinct operands of each reader (node, then result), in first-use order.
-    lists: Vec<Vec<Operand>>,
-    /// The same lists as value numbers.
-    list_ids: Vec<Vec<u32>>,
-    /// Per value (by number): the readers' entries in `lists`.
-    readers: Vec<Vec<u32>>,
+    /// From [`StageFacts`].
+    ids: &'a ValueIds,
+    lists: &'a [Vec<Operand>],
+    list_ids: &'a [Vec<u32>],
+    readers: &'a [Vec<u32>],
     /// Per value: reads not yet committed.
     pending: Vec<u32>,
     load: Vec<u32>,
@@ -291,30 +357,10 @@ impl<'a> Placer<'a> {
         machine: &'a Machine,
         ii: Option<u32>,
         opts: Options<'a>,
+        facts: &'a StageFacts,
     ) -> Placer<'a> {
         let banks = machine.register_banks as usize;
-        let ids = ValueIds::new(stage);
-        let lists: Vec<Vec<Operand>> = stage
-            .nodes
-            .iter()
-            .map(|n| distinct(n.args[..n.op.arity()].iter().copied()))
-            .chain(
-                stage
-                    .results
-                    .iter()
-                    .map(|r| distinct(r.iter().flatten().copied())),
-            )
-            .collect();
-        let list_ids: Vec<Vec<u32>> = lists
-            .iter()
-            .map(|l| l.iter().map(|&o| ids.of(o) as u32).collect())
-            .collect();
-        let mut readers: Vec<Vec<u32>> = vec![Vec::new(); ids.len()];
-        for (k, list) in lists.iter().enumerate() {
-            for &o in list {
-                readers[ids.of(o)].push(k as u32);
-            }
-        }
+        let (ids, readers) = (&facts.ids, &facts.readers);
         let pending = readers.iter().map(|r| r.len() as u32).collect();
         let values = ids.len();
         Placer {
@@ -325,8 +371,8 @@ impl<'a> Placer<'a> {
             clash: None,
             table: Table::new(ii, banks),
             ids,
-            lists,
-            list_ids,
+            lists: &facts.lists,
+            list_ids: &facts.list_ids,
             readers,
             pending,
             load: vec![0; banks],
@@ -1005,7 +1051,12 @@ impl<'a> Placer<'a> {
             self.place_preloads(masks);
             return;
         };
-        if let Some(kept) = memo.0.borrow().as_ref().filter(|k| k.is_for(self.stage)) {
+        if let Some(kept) = memo
+            .banks
+            .borrow()
+            .as_ref()
+            .filter(|k| k.key.is_for(self.stage))
+        {
             if cfg!(debug_assertions) {
                 self.place_preloads(masks);
                 assert!(
@@ -1018,11 +1069,8 @@ impl<'a> Placer<'a> {
             return;
         }
         self.place_preloads(masks);
-        *memo.0.borrow_mut() = Some(PreloadBanks {
-            nodes: self.stage.nodes.clone(),
-            results: self.stage.results.clone(),
-            inputs: self.stage.inputs.len(),
-            consts: self.stage.consts.len(),
+        *memo.banks.borrow_mut() = Some(PreloadBanks {
+            key: StageKey::new(self.stage),
             bank: self.bank.clone(),
             load: self.load.clone(),
         });
@@ -1144,7 +1192,33 @@ pub fn place(
     bounds: &Bounds,
     opts: Options,
 ) -> Result<Timing, Failure> {
-    let mut p = Placer::new(stage, machine, ii, opts);
+    // The stage's facts: the memo's when it holds this stage's, else made (and kept).
+    let (local, kept);
+    let facts: &StageFacts = match opts.preloads {
+        Some(memo) => {
+            let held = memo
+                .facts
+                .borrow()
+                .as_ref()
+                .is_some_and(|f| f.key.is_for(stage));
+            if !held {
+                *memo.facts.borrow_mut() = Some(StageFacts::new(stage));
+            }
+            kept = memo.facts.borrow();
+            match kept.as_ref() {
+                Some(f) => f,
+                None => {
+                    local = StageFacts::new(stage);
+                    &local
+                }
+            }
+        }
+        None => {
+            local = StageFacts::new(stage);
+            &local
+        }
+    };
+    let mut p = Placer::new(stage, machine, ii, opts, facts);
     match p.run(bounds) {
         Ok(()) => Ok(p.timing),
         Err(reason) => {
