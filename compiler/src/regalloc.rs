@@ -26,7 +26,13 @@
 //! 9.6 M (~1.4 ms at that rate; still over), shadow3 7.1 M (rebalance 4.3 M), brdf5
 //! 4.8 M, fig2 2.4 M. After the swap pass scored only the pairs that can gain (see
 //! [`rebalance`]'s module): shadow4 7.6 M (rebalance 3.6 M; ~0.75 ms at that rate),
-//! shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M.
+//! shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M. After the placer's memo and ready heap (see
+//! [`crate::sched::modulo`]), the rebalance changes in its module, and [`allocate`]
+//! looking each value's bank up once and keeping registers' rows as bit sets (0.53 M ->
+//! 0.26 M): shadow4 5.10 M (rebalance 2.83 M, placement 1.63 M), shadow3 3.11 M, brdf5
+//! 2.15 M, fig2 1.70 M; every schedule of the corpus and of 1,500 random stages under six
+//! machines unchanged. The count is `sched::search` (which [`crate::sched::schedule`]
+//! calls) in `callgrind_annotate --inclusive=yes`.
 
 use std::collections::BTreeMap;
 use std::fmt;

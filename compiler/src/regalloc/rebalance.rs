@@ -38,6 +38,16 @@
 //!   those that move neither peak (most of that third) decided by two `popcnt`s a word:
 //!   rebalance 3.6 M, `sched::schedule` 7.6 M (shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M).
 //!   Every decision and the bytecode of the corpus unchanged under five machines.
+//! * Footprints from the timing maps walked side by side (0.29 M -> 0.16 M, and a
+//!   value's live rows an [`Arc`], not a vector); [`SwapView::prepare`] inlined where
+//!   `popcnt` is enabled (it had been counting bits in software); the row walks of
+//!   [`Partners`] plain bit loops; the first pair that gains found bank by bank, what a
+//!   bank's pairs share looked up once per bank: rebalance 2.83 M (`Partners::find`
+//!   0.79 M of it). Tried and dropped: intersecting the first and last peak rows first
+//!   (the sets rarely empty early: no gain), testing each member of a bank against the
+//!   rows instead of intersecting rows (find 0.79 M -> 1.10 M), and a sparse table of
+//!   a bank's peak rows (an arc's peak rows are one or two runs of them) rebuilt when
+//!   the bank changes (the rebuilds cost more than the intersections: 5.27 M -> 5.63 M).
 
 use std::collections::btree_map;
 use std::iter::Peekable;
@@ -917,6 +927,65 @@ mod tests {
             q.apply(&prints[k], b, true);
         }
         q.score(b)
+    }
+
+    /// The swap pass makes the swaps a plain scan makes: for each `i` live at its bank's
+    /// peak, the pairs `(i, j)` in value order, each scored on fresh tables, the first
+    /// that lowers the two banks' scores taken and the scan going on from the next `j`
+    /// (the pass finds that pair bank by bank, from bit sets).
+    #[test]
+    fn the_swap_pass_swaps_as_a_plain_scan_would() {
+        let mut seed = 777u32;
+        let machine = Machine {
+            registers_per_bank: 128,
+            ..Machine::default()
+        };
+        let mut swaps = 0;
+        for (rows, count, banks) in [(80, 32, 4), (150, 32, 6), (20, 20, 3), (64, 24, 8)] {
+            let prints = random_prints(rows, count, &mut seed);
+            let start: Vec<usize> = (0..count).map(|k| (k * 7 + k / 3) % banks).collect();
+            let tables = |bank: &[usize]| {
+                let mut q = Pressure::new(rows, banks, &prints);
+                for (f, &b) in prints.iter().zip(bank) {
+                    q.apply(f, b, true);
+                }
+                q
+            };
+            let mut sets = BitSets::new(rows, count);
+            for (k, f) in prints.iter().enumerate() {
+                f.live.rows().for_each(|r| sets.insert(k, r));
+            }
+            let mut bank = start.clone();
+            let mut p = tables(&bank);
+            let mut view = SwapView::new(banks, sets.words);
+            swap_pass(&machine, &prints, &sets, &mut bank, &mut p, &mut view);
+
+            let mut want = start.clone();
+            for i in 0..count {
+                let mut next = 0;
+                'scan: loop {
+                    let (a, q) = (want[i], tables(&want));
+                    if !q.touches_peak(sets.get(i), a) {
+                        break;
+                    }
+                    for j in (next..count).filter(|&j| want[j] != a) {
+                        let b = want[j];
+                        let mut after = want.clone();
+                        (after[i], after[j]) = (b, a);
+                        let r = tables(&after);
+                        if total(r.score(a), r.score(b)) < total(q.score(a), q.score(b)) {
+                            want = after;
+                            next = j + 1;
+                            swaps += 1;
+                            continue 'scan;
+                        }
+                    }
+                    break;
+                }
+            }
+            assert_eq!(bank, want, "{rows} rows, {count} values, {banks} banks");
+        }
+        assert!(swaps > 5, "only {swaps} swaps");
     }
 
     /// `score_with` and the swap view give the score the tables would have after the

@@ -24,6 +24,17 @@
 //! vectors: fig2 3.18 M -> 2.36 M, shadow3 9.43 M -> 7.06 M, shadow4 16.72 M -> 13.64 M,
 //! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M was
 //! [`crate::regalloc::rebalance`] (3.6 M since; placement is now ~2.9 M of 7.6 M).
+//!
+//! Since (same command; decisions unchanged, checked on the corpus and 1,500 random
+//! stages under six machines): the next item taken from a heap of ready items instead of
+//! a scan of all items per step; a value's excluded banks found in one pass over value
+//! numbers; `Timing`'s maps built in bulk from sorted sequences; read sets flat; and a
+//! [`PreloadMemo`] per schedule search, so that the list schedule and the first II share
+//! the preloads' bank colouring and the stage's value numbers, lists and readers.
+//! Placement of shadow4 2.9 M -> 1.63 M (the list schedule 1.02 M, which colours the
+//! preloads, 0.35 M of it; II = 80 0.61 M). The colouring's count of components landing
+//! together is a scan of all input components per candidate bank (quadratic in the
+//! inputs); it is left as it is here, being the input placement's code.
 
 use std::cell::RefCell;
 use std::cmp::Reverse;
