@@ -32,9 +32,10 @@
 //! [`PreloadMemo`] per schedule search, so that the list schedule and the first II share
 //! the preloads' bank colouring and the stage's value numbers, lists and readers.
 //! Placement of shadow4 2.9 M -> 1.63 M (the list schedule 1.02 M, which colours the
-//! preloads, 0.35 M of it; II = 80 0.61 M). The colouring's count of components landing
-//! together is a scan of all input components per candidate bank (quadratic in the
-//! inputs); it is left as it is here, being the input placement's code.
+//! preloads, 0.35 M of it; II = 80 0.61 M). The colouring then counted the components
+//! landing together by a scan of all input components per candidate bank (quadratic in
+//! the inputs); counted as they are coloured: shadow4 5.10 M -> 4.80 M, shadow3 3.11 M ->
+//! 2.93 M, brdf5 2.15 M -> 1.96 M, fig2 1.70 M -> 1.64 M.
 
 use std::cell::RefCell;
 use std::cmp::Reverse;
@@ -699,18 +700,21 @@ impl<'a> Placer<'a> {
                 .sum()
         };
         vals.sort_by_key(|v| std::cmp::Reverse(degree(v)));
-        let mut count = vec![0u32; self.table.banks];
+        let banks = self.table.banks;
+        let mut count = vec![0u32; banks];
+        // Components of each input already given each bank: `landing[input * banks + b]`
+        // (counted as they are coloured, not by a scan of every component per bank).
+        let mut landing = vec![0u32; masks.len() * banks];
         for &v in &vals {
-            let same_input = |o: &Operand, b: u8| match (o, v) {
-                (Operand::Input { input, .. }, Operand::Input { input: vi, .. }) => {
-                    *input == vi && self.bank_of(*o) == Some(b)
-                }
-                _ => false,
+            let input = match v {
+                Operand::Input { input, .. } => Some(input as usize),
+                _ => None,
             };
+            let excluded = self.excluded_banks(v);
             let mut best: Option<(u32, u8)> = None;
             for b in 0..self.machine.register_banks as u8 {
-                let landing = vals.iter().filter(|o| same_input(o, b)).count() as u32;
-                if self.excluded(v, b)
+                let landing = input.map_or(0, |i| landing[i * banks + b as usize]);
+                if excluded & bank_bit(b) != 0
                     || landing >= self.machine.write_ports
                     || count[b as usize] >= self.machine.registers_per_bank
                 {
@@ -730,6 +734,9 @@ impl<'a> Placer<'a> {
             );
             count[b as usize] += 1;
             self.set_bank(v, Some(b));
+            if let Some(i) = input {
+                landing[i * banks + b as usize] += 1;
+            }
         }
         for v in vals {
             if is_preload(v) {
