@@ -11,3 +11,9 @@ pub use texshade_pipeline as pipeline;
 pub use texshade_vm as vm;
 
 pub mod cli;
+
+/// The allocator of every binary built on this crate (the CLI, its tests and benches).
+/// The scheduler's search makes and drops many small vectors; under glibc's malloc the
+/// allocator was a sixth of its instructions (callgrind, `schedule` of shadow4).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;

@@ -32,7 +32,14 @@
 //! 0.26 M): shadow4 5.10 M (rebalance 2.83 M, placement 1.63 M), shadow3 3.11 M, brdf5
 //! 2.15 M, fig2 1.70 M; every schedule of the corpus and of 1,500 random stages under six
 //! machines unchanged. The count is `sched::search` (which [`crate::sched::schedule`]
-//! calls) in `callgrind_annotate --inclusive=yes`.
+//! calls) in `callgrind_annotate --inclusive=yes`. Then 4.80 M (the preloads' colouring
+//! counted as it goes, see [`crate::sched::modulo`]) took 1.03-1.05 ms in criterion on a
+//! quiet machine (`cargo bench --bench stages -- '^schedule/shadow4$' --noplot`, three
+//! runs): ~4.6 instructions per ns, so the early "~10 per ns" calibration was optimistic
+//! and the counts above overstate the margin. A sixth of the instructions were glibc's
+//! malloc and free (the search makes and drops many small vectors); with mimalloc as the
+//! binaries' allocator (the root crate's `src/lib.rs`) shadow4 takes 0.76-0.87 ms,
+//! shadow3 0.43-0.47 ms, fig2 0.19-0.22 ms.
 
 use std::collections::BTreeMap;
 use std::fmt;
