@@ -23,7 +23,7 @@ use std::hint::black_box;
 use std::ops::Range;
 use std::path::Path;
 
-use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, BatchSize, BenchmarkId, Criterion, Throughput};
 use texshade::cli::bench::Procedural;
 use texshade::compiler::emit::emit;
 use texshade::compiler::front;
@@ -489,12 +489,16 @@ fn compile_stages(c: &mut Criterion) {
             .iter()
             .map(|s| placement(s, &machine).unwrap_or_else(|e| panic!("{name}: {e}")))
             .collect();
+        // The copy rebalancing may change is made outside the timed routine.
         g.bench_function(*name, |b| {
-            b.iter(|| {
-                placements
-                    .iter()
-                    .all(|p| black_box(p).allocate(&machine).is_ok())
-            })
+            b.iter_batched(
+                || placements.clone(),
+                |ps| {
+                    ps.into_iter()
+                        .all(|p| black_box(p).allocate(&machine).is_ok())
+                },
+                BatchSize::SmallInput,
+            )
         });
     }
     g.finish();

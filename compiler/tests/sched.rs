@@ -272,9 +272,15 @@ fn placement_allocates_as_the_schedule_did() {
         for st in &stages {
             let s = check_stage(st, &m);
             let p = sched::placement(st, &m).unwrap();
-            let regs = p.allocate(&m).unwrap();
+            let ii = p.ii();
+            let regs = p.clone().allocate(&m).unwrap();
+            assert_eq!(
+                p.allocate(&m).unwrap().reg,
+                regs.reg,
+                "allocating a copy is the same"
+            );
             let what = format!("{} on {}", st.name, m.name);
-            assert_eq!(p.ii(), s.ii, "{what}");
+            assert_eq!(ii, s.ii, "{what}");
             assert_eq!(regs.used, s.registers_used, "{what}");
             assert_eq!(regs.max_live, s.registers, "{what}");
         }

@@ -314,6 +314,7 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
 /// copies it added, the placer's timing (before [`regalloc::rebalance`] moves values
 /// between banks) and II. For timing placement and allocation apart (`benches/stages.rs`,
 /// `allocate/`).
+#[derive(Clone)]
 pub struct Placement {
     aug: Augmented,
     timing: modulo::Timing,
@@ -325,14 +326,14 @@ impl Placement {
         self.ii
     }
 
-    /// The allocation [`schedule`] ends with: rebalance the banks, then a register for
-    /// every value.
+    /// The allocation [`schedule`] ends with: rebalance the banks (which moves values in
+    /// the timing, hence by value: clone a placement to allocate it again), then a
+    /// register for every value.
     pub fn allocate(
-        &self,
+        mut self,
         machine: &Machine,
     ) -> Result<regalloc::Allocation, regalloc::AllocError> {
-        let mut timing = self.timing.clone();
-        allocate(&self.aug.stage, machine, &mut timing, self.ii).map(|(regs, _)| regs)
+        allocate(&self.aug.stage, machine, &mut self.timing, self.ii).map(|(regs, _)| regs)
     }
 }
 
