@@ -327,6 +327,26 @@ pub enum ScalarOp {
 }
 
 impl ScalarOp {
+    /// Every scalar op, in declaration order (the kernel tests run each of them).
+    pub const ALL: [ScalarOp; 16] = [
+        ScalarOp::Mov,
+        ScalarOp::Add,
+        ScalarOp::Sub,
+        ScalarOp::Mul,
+        ScalarOp::Mad,
+        ScalarOp::Neg,
+        ScalarOp::Min,
+        ScalarOp::Max,
+        ScalarOp::Abs,
+        ScalarOp::Cmp(Cmp::Lt),
+        ScalarOp::Cmp(Cmp::Le),
+        ScalarOp::Cmp(Cmp::Gt),
+        ScalarOp::Cmp(Cmp::Ge),
+        ScalarOp::Cmp(Cmp::Eq),
+        ScalarOp::Cmp(Cmp::Ne),
+        ScalarOp::Select,
+    ];
+
     pub fn arity(self) -> usize {
         match self {
             ScalarOp::Mov | ScalarOp::Neg | ScalarOp::Abs => 1,

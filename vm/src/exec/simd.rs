@@ -419,25 +419,6 @@ mod tests {
         s
     }
 
-    fn every_op() -> Vec<ScalarOp> {
-        let mut ops = vec![
-            ScalarOp::Mov,
-            ScalarOp::Add,
-            ScalarOp::Sub,
-            ScalarOp::Mul,
-            ScalarOp::Mad,
-            ScalarOp::Neg,
-            ScalarOp::Min,
-            ScalarOp::Max,
-            ScalarOp::Abs,
-            ScalarOp::Select,
-        ];
-        for c in [Cmp::Lt, Cmp::Le, Cmp::Gt, Cmp::Ge, Cmp::Eq, Cmp::Ne] {
-            ops.push(ScalarOp::Cmp(c));
-        }
-        ops
-    }
-
     fn check(kernels: impl Kernels, name: &str) {
         let n = SPECIAL.len();
         let batches = (n * n * n).div_ceil(BATCH);
@@ -449,7 +430,7 @@ mod tests {
             Finish::Scale(1.0 / 256.0),
         ];
         for batch in 0..batches {
-            for op in every_op() {
+            for op in ScalarOp::ALL {
                 for fin in finishes {
                     let lane_op = LaneOp {
                         op,

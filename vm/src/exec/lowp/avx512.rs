@@ -223,24 +223,6 @@ mod tests {
         out
     }
 
-    fn ops() -> Vec<ScalarOp> {
-        let mut ops = vec![
-            ScalarOp::Mov,
-            ScalarOp::Add,
-            ScalarOp::Sub,
-            ScalarOp::Neg,
-            ScalarOp::Min,
-            ScalarOp::Max,
-            ScalarOp::Abs,
-            ScalarOp::Select,
-            ScalarOp::Mul,
-        ];
-        for c in [Cmp::Lt, Cmp::Le, Cmp::Gt, Cmp::Ge, Cmp::Eq, Cmp::Ne] {
-            ops.push(ScalarOp::Cmp(c));
-        }
-        ops
-    }
-
     #[test]
     fn every_avx512_kernel_gives_the_portable_bits() {
         if !available() {
@@ -251,7 +233,8 @@ mod tests {
             .into_iter()
             .chain((-8..=8).map(|s| Finish::Scale(Shift::new(s).unwrap().factor())));
         for fin in finishes {
-            for op in ops() {
+            // Mad is never narrow (`QOp::new`): the loop tests nothing for it.
+            for op in ScalarOp::ALL {
                 let q = QOp::new(&LaneOp {
                     op,
                     finish: fin,
