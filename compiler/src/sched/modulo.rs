@@ -470,11 +470,7 @@ impl<'a> Placer<'a> {
                     continue;
                 }
             }
-            let key = (
-                self.load[b as usize] >= self.machine.registers_per_bank,
-                self.load[b as usize],
-                b,
-            );
+            let key = self.bank_preference(b);
             if best.is_none_or(|k| key < k) {
                 best = Some(key);
             }
@@ -486,6 +482,13 @@ impl<'a> Placer<'a> {
             ));
         }
         Ok(best.map(|k| k.2))
+    }
+
+    /// How banks rank for a new value, least first: one with a free register, then the
+    /// fewest live values, then the lowest number.
+    fn bank_preference(&self, b: u8) -> (bool, u32, u8) {
+        let load = self.load[b as usize];
+        (load >= self.machine.registers_per_bank, load, b)
     }
 
     fn land_of(&self, o: Operand) -> u32 {
@@ -861,10 +864,11 @@ impl<'a> Placer<'a> {
             if chosen[k].is_some() {
                 continue;
             }
+            let excluded = self.excluded_banks(c);
             let mut banks: Vec<u8> = (0..self.machine.register_banks as u8)
                 .filter(|&b| {
                     let landing = chosen.iter().filter(|&&x| x == Some(b)).count() as u32;
-                    !self.excluded(c, b)
+                    excluded & bank_bit(b) == 0
                         && self.table.writes[wrow][b as usize] + landing < self.machine.write_ports
                 })
                 .collect();
@@ -872,10 +876,7 @@ impl<'a> Placer<'a> {
                 .as_ref()
                 .is_none_or(|(_, best)| banks.len() < best.len())
             {
-                banks.sort_by_key(|&b| {
-                    let load = self.load[b as usize];
-                    (load >= self.machine.registers_per_bank, load, b)
-                });
+                banks.sort_by_key(|&b| self.bank_preference(b));
                 next = Some((k, banks));
             }
         }
