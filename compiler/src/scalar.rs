@@ -20,6 +20,7 @@
 
 use std::fmt;
 
+use texshade_vm::program::COMPONENTS;
 use texshade_vm::{Input, ParamId, ScalarOp, Shift, StageId};
 
 /// Where a scalar operand comes from.
@@ -39,7 +40,7 @@ pub enum Operand {
 /// `param 1.g`.
 impl fmt::Display for Operand {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let letter = |c: u8| ['r', 'g', 'b', 'a'][c as usize & 3];
+        let letter = |c: u8| COMPONENTS[c as usize & 3];
         match *self {
             Operand::Node(i) => write!(f, "node {i}"),
             Operand::Input { input, comp } => write!(f, "input {input}.{}", letter(comp)),

@@ -233,7 +233,8 @@ impl Program {
     }
 }
 
-const COMPONENTS: [char; 4] = ['r', 'g', 'b', 'a'];
+/// The component letters of every text form, indexed by component.
+pub const COMPONENTS: [char; 4] = ['r', 'g', 'b', 'a'];
 
 pub(crate) fn swizzle_text(p: [u8; 4]) -> String {
     p.iter().map(|&i| COMPONENTS[i as usize & 3]).collect()

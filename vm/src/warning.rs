@@ -14,7 +14,7 @@
 
 use std::fmt;
 
-use crate::program::{Instr, Item, Program, Span};
+use crate::program::{Instr, Item, Program, Span, COMPONENTS};
 use crate::value::clamp;
 
 /// One warning, at the span of the instruction it is about.
@@ -64,7 +64,7 @@ impl fmt::Display for CheckWarningKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             CheckWarningKind::ConstantOutOfRange { arity, components } => {
-                let name = |i: usize| ["r", "g", "b", "a"].get(i).copied().unwrap_or("?");
+                let name = |i: usize| COMPONENTS.get(i).copied().unwrap_or('?');
                 match components.as_slice() {
                     [(_, v)] if *arity == 1 => write!(
                         f,

@@ -4,11 +4,10 @@ use std::fmt;
 
 use petgraph::dot::Dot;
 use petgraph::graph::{Graph, NodeIndex};
+use texshade_vm::program::COMPONENTS;
 use texshade_vm::{Input, Value};
 
 use super::{CoordSource, Dag, DagStage, Node, NodeId};
-
-const COMPONENTS: [char; 4] = ['r', 'g', 'b', 'a'];
 
 /// Formats a [`Dag`]:
 ///

@@ -11,6 +11,7 @@ use std::collections::BTreeSet;
 use std::fmt::Write;
 
 use super::{PreloadValue, Reg, Schedule, ScheduledOp};
+use texshade_vm::program::COMPONENTS;
 
 fn op_text(o: &ScheduledOp) -> String {
     let shift = match o.shift {
@@ -132,7 +133,7 @@ impl Schedule {
             let what = match p.value {
                 PreloadValue::Const { index, value } => format!("const {index} ({value:?})"),
                 PreloadValue::Param { param, comp } => {
-                    format!("param {param}.{}", ["r", "g", "b", "a"][comp as usize & 3])
+                    format!("param {param}.{}", COMPONENTS[comp as usize & 3])
                 }
             };
             let _ = writeln!(out, "  {} = {what}", p.reg);

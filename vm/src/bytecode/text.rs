@@ -28,9 +28,8 @@ use super::{
     Bundle, Bytecode, Coords, Input, InputSource, Latencies, Opcode, Output, Reg, SlotOp, Stage,
     VERSION,
 };
+use crate::program::COMPONENTS;
 use crate::value::Shift;
-
-const COMPONENTS: [char; 4] = ['r', 'g', 'b', 'a'];
 
 fn reg_text(bc: &Bytecode, r: Reg) -> String {
     let (bank, idx) = bc.bank_of(r);
