@@ -15,10 +15,13 @@ use std::path::Path;
 pub const MAX_SCENE_BYTES: u64 = 256 * 1024 * 1024;
 /// A shader file (the largest of tests/shaders is under 2 KB).
 pub const MAX_SHADER_BYTES: u64 = 16 * 1024 * 1024;
+/// The largest texel count of a texture, loaded or procedural ([`crate::texture`] enforces
+/// it before any allocation; defined here, below the textures, since it bounds a PNG file).
+pub const MAX_TEXTURE_TEXELS: u64 = 64 * 1024 * 1024;
 /// A PNG texture file: what the decoder may allocate for the largest texture
-/// ([`crate::texture::MAX_TEXTURE_TEXELS`] at 8 bytes a texel, 16-bit RGBA), so that even
-/// a stored, uncompressed image of that size fits.
-pub const MAX_PNG_BYTES: u64 = crate::texture::MAX_TEXTURE_TEXELS * 8;
+/// ([`MAX_TEXTURE_TEXELS`] at 8 bytes a texel, 16-bit RGBA), so that even a stored,
+/// uncompressed image of that size fits.
+pub const MAX_PNG_BYTES: u64 = MAX_TEXTURE_TEXELS * 8;
 
 /// A machine or multitexture target description (a few dozen TOML lines).
 pub const MAX_DESCRIPTION_BYTES: u64 = 1024 * 1024;

@@ -49,7 +49,7 @@ pub use packed::PackedRgba8;
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
 pub const MAX_TEXTURE_SIDE: u32 = 16384;
-pub const MAX_TEXTURE_TEXELS: u64 = 64 * 1024 * 1024;
+pub use crate::file_limit::MAX_TEXTURE_TEXELS;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Format {
