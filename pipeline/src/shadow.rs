@@ -253,7 +253,7 @@ pub fn far_texture() -> Texture {
             height: 1,
             texels: vec![[f32::INFINITY, 0.0, 0.0, 1.0]],
         }],
-        shape: crate::envmap::Shape::Flat,
+        shape: crate::texture::Shape::Flat,
         packed: None,
     }
 }

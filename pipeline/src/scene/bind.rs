@@ -9,11 +9,10 @@ use texshade_vm::{Limits, TextureKind};
 
 use super::{err, finite, Material, SceneError};
 use crate::engine::Binding;
-use crate::envmap::Shape;
 use crate::needs::Needs;
 use crate::reference::MaterialReference;
 use crate::shadow::ShadowSpec;
-use crate::texture::{Filter, Format, Texture};
+use crate::texture::{Filter, Format, Shape, Texture};
 
 /// Parse and check shader `text` and bind its textures (`bindings`: shader name -> key of
 /// `textures`) and params; the coordinate sets are left empty for the caller.

@@ -36,15 +36,16 @@ use std::path::Path;
 
 use glam::Vec4;
 
-use crate::envmap::{self, Shape};
-
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 mod lanes;
+pub mod layout;
 pub mod packed;
+pub mod shape;
 
 use lanes::LanePath;
 pub use packed::PackedRgba8;
+pub use shape::Shape;
 
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
@@ -315,7 +316,7 @@ pub struct Texture {
     pub filter: Filter,
     pub wrap: Wrap,
     pub levels: Vec<Level>,
-    /// Flat, or an environment map sampled by direction ([`crate::envmap`]).
+    /// Flat, or an environment map sampled by direction ([`shape`]).
     pub shape: Shape,
     /// Level 0's RGBA8 bytes, padded by one column and one row for `wrap`
     /// ([`PackedRgba8`] states the layout), kept for [`Format::Unsigned`] textures made by
@@ -440,7 +441,7 @@ impl Texture {
     /// of detail `lod` (only trilinear textures use it).
     pub fn sample(&self, coord: [f32; 4], lod: f32) -> [f32; 4] {
         if self.shape != Shape::Flat {
-            return envmap::sample(self, coord);
+            return shape::sample(self, coord);
         }
         let (u, v) = project(coord);
         let base = &self.levels[0];
