@@ -81,6 +81,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn half_angle_sets_are_the_parabolic_maps_at_a_vertex() {
+        use crate::vertex::{half_angle, HalfSide};
+        use glam::Vec3;
+        let t = Vec3::new(0.6, 0.0, -0.8);
+        let n = Vec3::new(0.8, 0.0, 0.6);
+        let b = n.cross(t);
+        let wo = Vec3::new(0.2, 0.5, 0.9).normalize();
+        let wi = Vec3::new(0.7, -0.3, 0.4).normalize();
+        let tangent = |w: Vec3| DVec3::new(w.dot(t) as f64, w.dot(b) as f64, w.dot(n) as f64);
+        let want = project(tangent(wo), tangent(wi)).unwrap();
+        let st = half_angle(t, n, wo, wi, HalfSide::Half);
+        let uv = half_angle(t, n, wo, wi, HalfSide::Difference);
+        let got = [st.x / st.w, st.y / st.w, uv.x / uv.w, uv.y / uv.w];
+        for (g, w) in got.iter().zip(want) {
+            assert!((*g as f64 - w).abs() < 1e-6, "{got:?} vs {want:?}");
+        }
+        // Opposite light and view, and degenerate frames: defined, never NaN.
+        for (t, wi) in [(t, -wo), (Vec3::ZERO, wi), (n, wi), (Vec3::NAN, wi)] {
+            for side in [HalfSide::Half, HalfSide::Difference] {
+                let c = half_angle(t, n, wo, wi, side);
+                assert!(c.is_finite() && c.w >= 2.0, "{c:?}");
+            }
+        }
+    }
+
+    #[test]
     fn project_and_unproject_are_inverse() {
         let wo = DVec3::new(0.3, -0.2, 0.9).normalize();
         let wi = DVec3::new(-0.5, 0.4, 0.5).normalize();
