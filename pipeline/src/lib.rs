@@ -37,6 +37,7 @@ pub mod batched;
 pub mod brdf;
 pub mod engine;
 pub mod envmap;
+pub mod exact;
 pub mod file_limit;
 pub mod framebuffer;
 pub mod mesh;

@@ -48,7 +48,7 @@
 //! board read the mesh uv at set `2 L`. Factor textures are named `a_g{i}`, `a_h{i}` (and
 //! `b_...` for the blend's second BRDF), bilinear, clamped at the edges (the parabolic
 //! disk never reaches them). Term 0 is unsigned, later terms signed (8-bit), or all
-//! `float`. The material's reference model is [`crate::reference::brdf::BrdfReference`].
+//! `float`. The material's reference model is [`crate::brdf::reference::BrdfReference`].
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -59,8 +59,8 @@ use super::encode::{decode_byte, term_scale};
 use super::factor::Fill;
 use super::shader::{self, Factored, Form, MAX_LIGHTS};
 use super::{fit, Brdf, Fit, FitOptions};
-use crate::reference::brdf::{BrdfReference, Form as RefForm};
-use crate::reference::MaterialReference;
+use crate::brdf::reference::{BrdfReference, Form as RefForm};
+use crate::exact::MaterialReference;
 use crate::texture::{Filter, Format, Texture, Wrap};
 use crate::vertex::{CoordSet, CoordSource, HalfSide};
 

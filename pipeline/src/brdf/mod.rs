@@ -15,7 +15,8 @@
 //!   and 8 (a blend of two BRDFs by a board's alpha) for any number of terms, summed over
 //!   one to four lights.
 //! * [`material`]: `brdf = { ... }` materials in scenes: fitted at load, with generated
-//!   textures, shader, half-angle coordinate sets and the exact reference model.
+//!   textures, shader, half-angle coordinate sets and the exact reference model
+//!   ([`reference`](mod@reference)).
 //!
 //! # Fit errors and where the separable fit breaks down
 //!
@@ -47,6 +48,7 @@ pub mod factor;
 pub mod material;
 pub mod model;
 pub mod param;
+pub mod reference;
 pub mod shader;
 
 pub use encode::Encoded;

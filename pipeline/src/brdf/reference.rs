@@ -15,8 +15,8 @@ use std::sync::Arc;
 
 use glam::DVec4;
 
-use super::{ExactShading, LightSample, SurfacePoint};
-use crate::brdf::Brdf;
+use super::Brdf;
+use crate::exact::{ExactShading, LightSample, SurfacePoint};
 use crate::texture::Texture;
 
 #[derive(Clone, Debug)]

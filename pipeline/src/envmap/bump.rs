@@ -8,7 +8,7 @@
 //!   at texel centres, here evaluated at the pixel's own `uv` (no texel grid, no bilinear
 //!   filtering of the slopes);
 //! * `n' = n + s_u t + s_v b` in the reference's exact surface frame, with `b = t x n` as the
-//!   vertex stage defines texgen `b` ([`crate::reference::SurfacePoint::bitangent`] is
+//!   vertex stage defines texgen `b` ([`crate::exact::SurfacePoint::bitangent`] is
 //!   `n x t`, the opposite sign), then normalised exactly (the shader takes one Newton step);
 //! * `r = 2 (n'.w_O) n' - w_O` (the shader computes `r / 2` from the interpolated vectors);
 //! * the map's value in direction `r`: the env texture is prefiltered with a Phong lobe of
@@ -22,7 +22,7 @@
 use glam::{DVec2, DVec3, DVec4};
 
 use super::sky::Sky;
-use crate::reference::{ExactShading, LightSample, SurfacePoint};
+use crate::exact::{ExactShading, LightSample, SurfacePoint};
 
 /// The `bumps` procedural height field's parameters (as in its texture definition).
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -19,7 +19,7 @@
 use glam::{DVec3, DVec4};
 
 use super::sky::Sky;
-use crate::reference::{ExactShading, LightSample, SurfacePoint};
+use crate::exact::{ExactShading, LightSample, SurfacePoint};
 
 /// How the blend weight comes from the geometry.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -9,8 +9,8 @@ use texshade_vm::{Limits, TextureKind};
 
 use super::{err, finite, Material, SceneError};
 use crate::engine::Binding;
+use crate::exact::MaterialReference;
 use crate::needs::Needs;
-use crate::reference::MaterialReference;
 use crate::shadow::ShadowSpec;
 use crate::texture::{Filter, Format, Shape, Texture};
 

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use super::file::{BumpsDef, ReferenceDef};
 use super::{choice, err, SceneError};
 use crate::envmap::{Sky, SKY_NAMES};
-use crate::reference::MaterialReference;
+use crate::exact::MaterialReference;
 
 /// A shader material's declared exact model ([`crate::envmap::reference`]).
 pub(super) fn resolve_reference(
