@@ -40,6 +40,7 @@ pub mod envmap;
 pub mod exact;
 pub mod file_limit;
 pub mod framebuffer;
+pub mod load;
 pub mod mesh;
 pub mod multipass;
 pub mod needs;

@@ -47,10 +47,10 @@ use std::time::{Duration, Instant};
 
 use glam::{Mat4, Vec3, Vec4};
 
+use crate::mesh::Mesh;
 use crate::raster::{self, DepthOffset};
-use crate::scene::{Material, Object};
 use crate::texture::{Filter, Format, Texture, Wrap};
-use crate::vertex::{CoordSource, Light, LightKind};
+use crate::vertex::{CoordSet, CoordSource, Light, LightKind};
 
 /// Field of view of a point light that sits within its casters (degrees).
 pub const INSIDE_FOV: f32 = 120.0;
@@ -166,30 +166,49 @@ impl ShadowView {
     }
 }
 
-/// Fit every shadowing light to the casters, run the depth pass of each light whose map a
-/// drawn material binds, and bind the maps and the map coordinates into `materials`.
-/// Returns the views (per light) and the time the depth passes took.
+/// An object drawn into the shadow maps: its mesh and model transform.
+#[derive(Clone, Copy, Debug)]
+pub struct Caster<'a> {
+    pub mesh: &'a Mesh,
+    pub model: Mat4,
+}
+
+/// A material's share of the shadow maps, filled in by [`bake`].
+#[derive(Debug)]
+pub struct Receiver<'a> {
+    /// Whether some drawn object uses the material (only those make a map worth a pass).
+    pub drawn: bool,
+    /// (tex id, light) of the textures bound to a light's map (`"light:L"`).
+    pub shadow_maps: &'a [(usize, u32)],
+    /// The material's textures by tex id: the bound maps are replaced.
+    pub textures: &'a mut [Arc<Texture>],
+    /// The material's coordinate sets: those of `shadow = L` get light L's map matrix.
+    pub coords: &'a mut [CoordSet],
+}
+
+/// Fit every shadowing light (`specs`, per light) to the casters, run the depth pass of
+/// each light whose map a drawn receiver binds, and bind the maps and the map coordinates
+/// into the receivers. Returns the views (per light) and the time the depth passes took.
 pub fn bake(
     lights: &[Light],
     specs: &[Option<ShadowSpec>],
-    materials: &mut [Material],
-    objects: &[Object],
+    receivers: &mut [Receiver],
+    casters: &[Caster],
 ) -> (Vec<Option<ShadowView>>, Duration) {
     let start = Instant::now();
     if specs.iter().all(Option::is_none) {
         return (vec![None; lights.len()], Duration::ZERO);
     }
-    let casters: Vec<(Vec<Vec3>, &[[u32; 3]])> = objects
+    let casters: Vec<(Vec<Vec3>, &[[u32; 3]])> = casters
         .iter()
-        .filter(|o| o.casts_shadow)
-        .map(|o| {
-            let world = o
+        .map(|c| {
+            let world = c
                 .mesh
                 .positions
                 .iter()
-                .map(|&p| o.model.transform_point3(p))
+                .map(|&p| c.model.transform_point3(p))
                 .collect();
-            (world, o.mesh.triangles.as_slice())
+            (world, c.mesh.triangles.as_slice())
         })
         .collect();
     let points: Vec<Vec3> = casters
@@ -201,12 +220,10 @@ pub fn bake(
         .zip(specs)
         .map(|(l, s)| s.and_then(|s| ShadowView::fit(l, s, &points)))
         .collect();
-    let drawn = |mi: usize| objects.iter().any(|o| o.material == mi);
     let sampled = |l: usize| {
-        materials
+        receivers
             .iter()
-            .enumerate()
-            .any(|(mi, m)| drawn(mi) && m.shadow_maps.iter().any(|&(_, ml)| ml as usize == l))
+            .any(|r| r.drawn && r.shadow_maps.iter().any(|&(_, ml)| ml as usize == l))
     };
     let maps: Vec<Option<Arc<Texture>>> = views
         .iter()
@@ -217,15 +234,13 @@ pub fn bake(
                 .map(|v| Arc::new(v.render(&casters)))
         })
         .collect();
-    for m in materials.iter_mut() {
-        for &(tex, l) in &m.shadow_maps {
-            if let (Some(Some(map)), Some(slot)) =
-                (maps.get(l as usize), m.binding.textures.get_mut(tex))
-            {
+    for r in receivers.iter_mut() {
+        for &(tex, l) in r.shadow_maps {
+            if let (Some(Some(map)), Some(slot)) = (maps.get(l as usize), r.textures.get_mut(tex)) {
                 *slot = Arc::clone(map);
             }
         }
-        for c in &mut m.coords {
+        for c in r.coords.iter_mut() {
             if let CoordSource::Shadow {
                 light,
                 offset,

@@ -83,9 +83,12 @@
 //! # tangents always (see crate::obj).
 //! ```
 //!
-//! Shadow maps depend only on the lights and the casters, so their depth passes run here,
-//! when the scene is resolved, for the lights whose map a drawn material binds
+//! Shadow maps depend only on the lights and the casters, so their depth passes run once
+//! the scene is resolved, for the lights whose map a drawn material binds
 //! ([`Scene::shadow_pass`] is their time); a render then samples them like any texture.
+//! That step is [`crate::load`]'s, after this module's: resolution leaves every map the
+//! far texture, and [`Scene::load`] and [`Scene::parse`] (defined there) resolve, then
+//! bake.
 //!
 //! Unknown fields are errors. Every error names the field (`materials.floor.coords[1]`)
 //! and says what is wrong; TOML syntax and type errors come with the line and column.
@@ -99,7 +102,8 @@
 //! texture or param, a coordinate set or light a shader reads but the scene lacks, or a
 //! material index out of range. Textures are shared (`Arc`) between the materials that
 //! bind them, built once per scene. Resolution reads files (shaders, PNGs, OBJs) only
-//! through `crate::file_limit`, and bakes the shadow maps last, once the casters are known.
+//! through `crate::file_limit`; the shadow maps are baked after it, once the casters are
+//! known.
 
 mod bind;
 mod camera;
@@ -117,7 +121,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::shadow::ShadowView;
+use crate::shadow::{ShadowSpec, ShadowView};
 use crate::vertex::Light;
 
 pub use camera::CameraSpec;
@@ -159,7 +163,10 @@ pub struct Scene {
     pub lights: Vec<Light>,
     pub materials: Vec<Material>,
     pub objects: Vec<Object>,
-    /// Per light: its fitted shadow view when it has `shadow = { .. }`.
+    /// Per light: what its `shadow = { .. }` asks for, if it has one.
+    pub shadow_specs: Vec<Option<ShadowSpec>>,
+    /// Per light: its fitted shadow view when it has `shadow = { .. }` (`None` until the
+    /// maps are baked).
     pub shadows: Vec<Option<ShadowView>>,
     /// Time the depth-only passes took when the scene was resolved (the maps depend on
     /// lights and casters only, not on the camera or the framebuffer size).
@@ -171,21 +178,18 @@ pub struct Scene {
 pub const DEFAULT_SCENE: &str = include_str!("../default_scene.toml");
 
 impl Scene {
-    /// Read a scene file; shader and texture paths are relative to its directory.
-    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    /// Read and resolve a scene file, its shadow maps not baked ([`Scene::load`] bakes
+    /// them); shader and texture paths are relative to its directory.
+    pub fn resolve_file(path: &Path) -> Result<Scene, SceneError> {
         let text = crate::file_limit::read_text(path, crate::file_limit::MAX_SCENE_BYTES)
             .map_err(|e| SceneError(format!("cannot read `{}`: {e}", path.display())))?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Scene::parse(&text, &dir, &path.display().to_string())
+        Scene::resolve_text(&text, &dir, &path.display().to_string())
     }
 
-    /// The embedded default scene.
-    pub fn default_scene() -> Result<Scene, SceneError> {
-        Scene::parse(DEFAULT_SCENE, Path::new("."), "<default scene>")
-    }
-
-    /// Parse scene text; `dir` resolves relative paths, `name` is used in messages.
-    pub fn parse(text: &str, dir: &Path, name: &str) -> Result<Scene, SceneError> {
+    /// Parse and resolve scene text, its shadow maps not baked ([`Scene::parse`] bakes
+    /// them); `dir` resolves relative paths, `name` is used in messages.
+    pub fn resolve_text(text: &str, dir: &Path, name: &str) -> Result<Scene, SceneError> {
         let file: SceneFile =
             toml::from_str(text).map_err(|e| SceneError(format!("{name}: {e}")))?;
         resolve(file, dir).map_err(|SceneError(m)| SceneError(format!("{name}: {m}")))
@@ -266,8 +270,6 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         };
         objects.push(resolve_object(&at, o, material, dir)?);
     }
-    let (shadows, shadow_pass) =
-        crate::shadow::bake(&lights, &shadow_specs, &mut materials, &objects);
     Ok(Scene {
         width,
         height,
@@ -276,8 +278,9 @@ fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         lights,
         materials,
         objects,
-        shadows,
-        shadow_pass,
+        shadows: vec![None; shadow_specs.len()],
+        shadow_specs,
+        shadow_pass: Duration::ZERO,
     })
 }
 
