@@ -39,7 +39,8 @@
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
-use texshade_compiler::multipass::{exec, plan_program, Assumptions, Plan, Target};
+use texshade_compiler::multipass::{plan_program, Assumptions};
+use texshade_vm::multipass::{exec, Plan, Target};
 use texshade_vm::{FragmentInputs, ParamId, TexId, Value};
 
 use crate::batch::FragmentBatch;

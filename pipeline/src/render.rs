@@ -4,7 +4,7 @@ use std::fmt;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use texshade_compiler::multipass::Target;
+use texshade_vm::multipass::Target;
 
 use crate::batched::{LowpEngine, VmEngine};
 use crate::engine::{NaiveEngine, ShadeEngine};

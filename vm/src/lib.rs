@@ -12,6 +12,7 @@
 //! * [`warning`]: what a valid program does that is probably unintended (a constant
 //!   outside [-1, 1]), reported by [`check`](check::check) beside the program.
 //! * [`interp`]: the naive stack interpreter, the oracle and the baseline.
+//! * [`multipass`]: multitexture pass plans, their targets and the combiner executor.
 //!
 //! # Invariants
 //!
@@ -23,6 +24,7 @@ pub mod bytecode;
 pub mod check;
 pub mod exec;
 pub mod interp;
+pub mod multipass;
 pub mod ops;
 pub mod program;
 pub mod value;

@@ -5,8 +5,12 @@
 //!   8-bit, and a float variant with signed buffers).
 //! * [`lower`]: the optimised DAG partitioned into passes ([`plan()`]).
 //! * [`plan`](mod@plan): the pass plan, its totals and its text form.
-//! * [`exec`]: a reference executor of the plan per fragment, for measuring error
-//!   against the naive interpreter.
+//! * [`exec`]: the executor of the plan per fragment, for measuring error against the
+//!   naive interpreter.
+//!
+//! The target, the plan and the executor are [`texshade_vm::multipass`]'s (a renderer runs
+//! plans without the compiler), re-exported here under their old paths; the lowering is
+//! this crate's.
 //!
 //! # Invariants
 //!
@@ -20,15 +24,11 @@
 //!   exact), except that a shift below the target's `min_shift` is applied in steps and
 //!   may round a subnormal result twice (see [`lower`]).
 
-pub mod exec;
 pub mod lower;
-pub mod plan;
-pub mod target;
-mod text;
 
 pub use lower::{plan, Assumptions, Refusal};
-pub use plan::{Plan, PlanStats};
-pub use target::{Target, TargetError};
+pub use texshade_vm::multipass::{exec, plan, target};
+pub use texshade_vm::multipass::{Plan, PlanStats, Target, TargetError};
 
 use texshade_vm::Program;
 

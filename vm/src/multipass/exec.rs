@@ -10,8 +10,8 @@
 //! Inputs (texture samples, colours) are taken as given: the test feeds both engines the
 //! same samples, so the error measured is the passes' own.
 
-use texshade_vm::{FragmentInputs, ScalarOp};
-use texshade_vm::{Input, Op, Shift, Value};
+use crate::{FragmentInputs, ScalarOp};
+use crate::{Input, Op, Shift, Value};
 
 use super::plan::{Expr, Leaf, Map, Pass, Plan};
 use super::target::{BlendOp, BufferFormat, CombinerOp};
@@ -96,7 +96,7 @@ pub fn composite(format: BufferFormat, pass: &Pass, dst: Value, src: Value) -> V
 
 /// The fragment colour read out of the output buffer's stored value.
 pub fn fragment_colour(stored: Value) -> Value {
-    stored.map(texshade_vm::value::fragment_component)
+    stored.map(crate::value::fragment_component)
 }
 
 /// The fragment colour the plan computes (components in [0, 1]).

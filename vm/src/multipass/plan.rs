@@ -2,7 +2,7 @@
 
 use std::collections::HashSet;
 
-use texshade_vm::{Input, ParamId, Shift};
+use crate::{Input, ParamId, Shift};
 
 use super::target::{BlendOp, CombinerOp, Target};
 

@@ -1,6 +1,6 @@
 //! The fixed-function multitexture target: what one rendering pass can do.
 //!
-//! Described in TOML like the VLIW machine ([`crate::machine`]): the embedded default
+//! Described in TOML like the VLIW machine (`texshade_compiler::machine`): the embedded default
 //! `machines/multitexture-1999.toml`; [`Target::from_toml`] reads another description,
 //! inheriting left-out fields from the default. Unknown fields are errors and every value
 //! is range checked, so a [`Target`] that exists is usable.

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use texshade_vm::Input;
+use crate::Input;
 
 use super::plan::{Expr, Leaf, Map, Plan};
 use super::target::BlendOp;
