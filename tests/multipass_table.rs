@@ -114,7 +114,7 @@ fn row(
     let (passes, bytes) = match engine {
         EngineKind::Multipass(_) => {
             let e = engines(scene, engine).unwrap();
-            let st = e[0].multipass().unwrap().plan.stats();
+            let st = e.plans().unwrap()[0].plan.stats();
             (st.passes.to_string(), st.buffer_bytes_per_pixel.to_string())
         }
         _ => {
@@ -178,7 +178,7 @@ fn multipass_comparison_table() {
     let s3 = brdf(3);
     let program = &s3.materials[0].binding.program;
     let e = engines(&s3, EngineKind::multipass_1999()).unwrap();
-    let plan = &e[0].multipass().unwrap().plan;
+    let plan = &e.plans().unwrap()[0].plan;
     println!(
         "\n```text\n{}```\n",
         plan.text(&program.textures, &program.params)

@@ -36,12 +36,6 @@ pub trait ShadeEngine: Sync + Send {
     fn reads_window(&self) -> bool {
         true
     }
-
-    /// The multipass plan behind this engine, if it is one: the renderer then runs the
-    /// plan pass by pass ([`crate::multipass::draw`]) instead of calling `shade`.
-    fn multipass(&self) -> Option<&crate::multipass::MultipassEngine> {
-        None
-    }
 }
 
 /// A shader bound to its resources.

@@ -55,6 +55,7 @@ pub mod texture;
 pub mod vertex;
 
 pub use render::{
-    engines, render, render_observed, render_with, EngineKind, RenderError, RenderOptions, Rendered,
+    engines, render, render_observed, render_with, EngineKind, RenderError, RenderOptions,
+    Rendered, Shading,
 };
 pub use scene::{Scene, SceneError};

@@ -49,11 +49,10 @@ use crate::framebuffer::{quantise4, Framebuffer};
 use crate::raster::{self, Draw, RasterMaterial, Stats};
 use crate::texture::Format;
 
-/// A material bound to its multipass plan.
-///
-/// As a [`ShadeEngine`] it evaluates the whole plan per fragment (the same values as the
-/// pass-by-pass execution, since a pass only reads its own pixel); the renderer instead
-/// runs it pass by pass through [`draw`], re-rasterising per geometry pass.
+/// A material bound to its multipass plan, drawn pass by pass through [`draw`]
+/// (re-rasterising per geometry pass). It is no [`ShadeEngine`]: the renderer chooses
+/// multipass or per-fragment shading for the whole scene before it draws
+/// ([`crate::render::Shading`]).
 #[derive(Clone, Debug)]
 pub struct MultipassEngine {
     pub plan: Plan,
@@ -80,24 +79,6 @@ impl MultipassEngine {
                 ))
             })?;
         Ok(MultipassEngine { plan, binding })
-    }
-}
-
-impl ShadeEngine for MultipassEngine {
-    fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
-        for (i, o) in out.iter_mut().enumerate().take(batch.len) {
-            let row = Row {
-                batch,
-                binding: &self.binding,
-                i,
-            };
-            *o = exec::run(&self.plan, &row).0;
-        }
-        Ok(())
-    }
-
-    fn multipass(&self) -> Option<&MultipassEngine> {
-        Some(self)
     }
 }
 

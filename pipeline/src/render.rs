@@ -6,8 +6,9 @@ use std::time::{Duration, Instant};
 
 use texshade_vm::multipass::Target;
 
+use crate::batch::FragmentBatch;
 use crate::batched::{LowpEngine, VmEngine};
-use crate::engine::{NaiveEngine, ShadeEngine};
+use crate::engine::{NaiveEngine, ShadeEngine, ShadeError};
 use crate::framebuffer::Framebuffer;
 use crate::multipass::{self, MultipassEngine};
 use crate::raster::{self, Draw, RasterMaterial, Stats};
@@ -94,31 +95,68 @@ pub struct Rendered {
     pub geometry_passes: u32,
 }
 
-/// One engine per material of `scene`, as `kind` asks (the VM engines compile here).
-pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Vec<Box<dyn ShadeEngine>>, RenderError> {
-    scene
+/// How the materials of a scene are shaded, one entry per material, chosen before
+/// drawing: the render loop draws either way and never asks an engine which it is.
+pub enum Shading {
+    /// Each fragment shaded by its material's engine as the rasteriser produces it, in
+    /// one rasterisation.
+    PerFragment(Vec<Box<dyn ShadeEngine>>),
+    /// Each material's multipass plan, run pass by pass ([`multipass::draw`]).
+    Multipass(Vec<MultipassEngine>),
+}
+
+impl Shading {
+    /// The number of materials shaded.
+    pub fn len(&self) -> usize {
+        match self {
+            Shading::PerFragment(e) => e.len(),
+            Shading::Multipass(p) => p.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The multipass plans, one per material, when the scene is shaded by them.
+    pub fn plans(&self) -> Option<&[MultipassEngine]> {
+        match self {
+            Shading::PerFragment(_) => None,
+            Shading::Multipass(p) => Some(p),
+        }
+    }
+}
+
+/// One engine (or multipass plan) per material of `scene`, as `kind` asks (the VM engines
+/// compile here, the multipass plans are planned here).
+pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Shading, RenderError> {
+    let named = |m: &crate::scene::Material| {
+        let name = m.name.clone();
+        move |e: ShadeError| RenderError(format!("material `{name}`: {e}"))
+    };
+    if let EngineKind::Multipass(t) = kind {
+        let plans = scene
+            .materials
+            .iter()
+            .map(|m| MultipassEngine::new(m.binding.clone(), t).map_err(named(m)))
+            .collect::<Result<Vec<_>, _>>()?;
+        return Ok(Shading::Multipass(plans));
+    }
+    let engines = scene
         .materials
         .iter()
         .map(|m| {
             let b = m.binding.clone();
             let e: Box<dyn ShadeEngine> = match kind {
                 EngineKind::Naive => Box::new(NaiveEngine { binding: b }),
-                EngineKind::Vm => Box::new(
-                    VmEngine::new(b)
-                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
-                ),
-                EngineKind::Lowp => Box::new(
-                    LowpEngine::new(b)
-                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
-                ),
-                EngineKind::Multipass(t) => Box::new(
-                    MultipassEngine::new(b, t)
-                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
-                ),
+                EngineKind::Vm => Box::new(VmEngine::new(b).map_err(named(m))?),
+                EngineKind::Lowp => Box::new(LowpEngine::new(b).map_err(named(m))?),
+                EngineKind::Multipass(_) => unreachable!("planned above"),
             };
             Ok(e)
         })
-        .collect()
+        .collect::<Result<Vec<_>, RenderError>>()?;
+    Ok(Shading::PerFragment(engines))
 }
 
 /// Render `scene` with the engine `opts.engine` (compiled on the way).
@@ -131,12 +169,12 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Rendered, RenderErr
 }
 
 /// Render `scene` with ready engines (one per material, as [`engines`] makes them;
-/// `opts.engine` is ignored: when every engine is a [`MultipassEngine`] the scene is drawn
-/// pass by pass with [`multipass::draw`]). `elapsed` covers the vertex stage,
-/// rasterisation and shading only.
+/// `opts.engine` is ignored: [`Shading::Multipass`] draws the scene pass by pass with
+/// [`multipass::draw`]). `elapsed` covers the vertex stage, rasterisation and shading
+/// only.
 pub fn render_with(
     scene: &Scene,
-    engines: &[Box<dyn ShadeEngine>],
+    engines: &Shading,
     opts: &RenderOptions,
 ) -> Result<Rendered, RenderError> {
     render_observed(scene, engines, opts, &|_| {})
@@ -147,7 +185,7 @@ pub fn render_with(
 /// [`crate::raster::tile_count`] of the size (the multipass executor reports nothing).
 pub fn render_observed(
     scene: &Scene,
-    engines: &[Box<dyn ShadeEngine>],
+    engines: &Shading,
     opts: &RenderOptions,
     tiles_done: &(dyn Fn(u64) + Sync),
 ) -> Result<Rendered, RenderError> {
@@ -162,18 +200,6 @@ pub fn render_observed(
         )));
     }
     let camera = scene.camera.camera(width as f32 / height as f32);
-    let materials: Vec<RasterMaterial> = scene
-        .materials
-        .iter()
-        .zip(engines)
-        .map(|(m, e)| RasterMaterial {
-            engine: e.as_ref(),
-            needs: &m.needs,
-            layout: &m.layout,
-            textures: m.binding.program.textures.len(),
-            lod_textures: m.lod_textures.clone(),
-        })
-        .collect();
     let meshes: Vec<vertex::ClipMesh> = scene
         .objects
         .iter()
@@ -200,9 +226,27 @@ pub fn render_observed(
             material: o.material,
         })
         .collect();
-    let plans: Option<Vec<&MultipassEngine>> = engines.iter().map(|e| e.multipass()).collect();
-    let (framebuffer, stats, geometry_passes) = match plans {
-        Some(plans) if !plans.is_empty() => {
+    // The multipass executor gives each pass its own engine; until then the rasteriser's
+    // view of a material shades nothing.
+    let idle = NoShading;
+    let materials: Vec<RasterMaterial> = scene
+        .materials
+        .iter()
+        .enumerate()
+        .map(|(i, m)| RasterMaterial {
+            engine: match engines {
+                Shading::PerFragment(e) => e[i].as_ref(),
+                Shading::Multipass(_) => &idle,
+            },
+            needs: &m.needs,
+            layout: &m.layout,
+            textures: m.binding.program.textures.len(),
+            lod_textures: m.lod_textures.clone(),
+        })
+        .collect();
+    let (framebuffer, stats, geometry_passes) = match engines {
+        Shading::Multipass(plans) if !plans.is_empty() => {
+            let plans: Vec<&MultipassEngine> = plans.iter().collect();
             let (fb, stats, counts) = multipass::draw(
                 width,
                 height,
@@ -235,6 +279,17 @@ pub fn render_observed(
         elapsed: start.elapsed(),
         geometry_passes,
     })
+}
+
+/// The engine of a material's rasteriser view before the multipass executor gives it one.
+struct NoShading;
+
+impl ShadeEngine for NoShading {
+    fn shade(&self, _: &FragmentBatch, _: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+        Err(ShadeError(
+            "a multipass material is shaded by its passes".into(),
+        ))
+    }
 }
 
 /// The number of threads rendering uses (the rayon pool the caller runs in).

@@ -44,8 +44,10 @@ fn colours(r: &Rendered) -> &[[f32; 4]] {
 /// The plans' geometry passes (every material has the same count in these scenes).
 fn plan_geometry_passes(scene: &Scene, engine: EngineKind) -> u32 {
     let e = engines(scene, engine).unwrap();
-    e.iter()
-        .map(|e| e.multipass().unwrap().plan.stats().geometry_passes)
+    e.plans()
+        .unwrap()
+        .iter()
+        .map(|e| e.plan.stats().geometry_passes)
         .max()
         .unwrap()
 }
