@@ -20,30 +20,13 @@ use texshade_compiler::compile;
 use texshade_compiler::machine::Machine;
 use texshade_vm::Limits;
 
-use super::bench_engines::Engines;
+pub use super::bench_engines::BenchEngine;
+use super::bench_engines::{check_agreement, Engines};
 use super::bench_tape::Tape;
 use super::source::Source;
 use super::{CmdResult, Failure};
 
 pub use super::bench_inputs::{Procedural, ProceduralFragment};
-
-/// An engine of the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BenchEngine {
-    Naive,
-    Vm,
-    Lowp,
-}
-
-impl BenchEngine {
-    pub fn name(self) -> &'static str {
-        match self {
-            BenchEngine::Naive => "naive",
-            BenchEngine::Vm => "vm",
-            BenchEngine::Lowp => "lowp",
-        }
-    }
-}
 
 /// `--engines naive,vm,lowp`: a comma-separated list, each at most once.
 pub fn parse_engines(s: &str) -> Result<Vec<BenchEngine>, String> {
@@ -213,35 +196,6 @@ pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
         .collect();
     check_agreement(&engines, &outputs)?;
     print_report(args, &measured);
-    Ok(())
-}
-
-/// highp engines bit for bit; lowp within its bound of the highp result.
-pub(super) fn check_agreement(
-    engines: &Engines,
-    outputs: &[(BenchEngine, Vec<[f32; 4]>)],
-) -> CmdResult {
-    let get = |e| outputs.iter().find(|(x, _)| *x == e).map(|(_, o)| o);
-    if let (Some(naive), Some(vm)) = (get(BenchEngine::Naive), get(BenchEngine::Vm)) {
-        if let Some(i) =
-            (0..naive.len()).find(|&i| naive[i].map(f32::to_bits) != vm[i].map(f32::to_bits))
-        {
-            return Err(Failure::Error(format!(
-                "error: the vm disagrees with the naive interpreter at fragment {i}: vm {:?}, naive {:?}",
-                vm[i], naive[i]
-            )));
-        }
-    }
-    let highp = get(BenchEngine::Vm).or(get(BenchEngine::Naive));
-    if let (Some(hi), Some(lo), Ok((_, bound))) = (highp, get(BenchEngine::Lowp), &engines.lowp) {
-        for (i, (h, l)) in hi.iter().zip(lo).enumerate() {
-            if (0..4).any(|c| (h[c] - l[c]).abs() > *bound) {
-                return Err(Failure::Error(format!(
-                    "error: lowp is further than its bound {bound} from highp at fragment {i}: lowp {l:?}, highp {h:?}"
-                )));
-            }
-        }
-    }
     Ok(())
 }
 

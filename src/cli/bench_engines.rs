@@ -10,9 +10,27 @@ use texshade_vm::exec::lowp::LowpVm;
 use texshade_vm::exec::{BatchInputs, Vm, BATCH};
 use texshade_vm::Program;
 
-use super::bench::BenchEngine;
 use super::bench_inputs::Procedural;
 use super::bench_tape::{FragmentTape, Recorder, Tape, WINDOW};
+use super::{CmdResult, Failure};
+
+/// An engine of the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchEngine {
+    Naive,
+    Vm,
+    Lowp,
+}
+
+impl BenchEngine {
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchEngine::Naive => "naive",
+            BenchEngine::Vm => "vm",
+            BenchEngine::Lowp => "lowp",
+        }
+    }
+}
 
 /// A compiled shader and the engines that can run it.
 pub(super) struct Engines {
@@ -174,10 +192,38 @@ impl Engines {
     }
 }
 
+/// highp engines bit for bit; lowp within its bound of the highp result.
+pub(super) fn check_agreement(
+    engines: &Engines,
+    outputs: &[(BenchEngine, Vec<[f32; 4]>)],
+) -> CmdResult {
+    let get = |e| outputs.iter().find(|(x, _)| *x == e).map(|(_, o)| o);
+    if let (Some(naive), Some(vm)) = (get(BenchEngine::Naive), get(BenchEngine::Vm)) {
+        if let Some(i) =
+            (0..naive.len()).find(|&i| naive[i].map(f32::to_bits) != vm[i].map(f32::to_bits))
+        {
+            return Err(Failure::Error(format!(
+                "error: the vm disagrees with the naive interpreter at fragment {i}: vm {:?}, naive {:?}",
+                vm[i], naive[i]
+            )));
+        }
+    }
+    let highp = get(BenchEngine::Vm).or(get(BenchEngine::Naive));
+    if let (Some(hi), Some(lo), Ok((_, bound))) = (highp, get(BenchEngine::Lowp), &engines.lowp) {
+        for (i, (h, l)) in hi.iter().zip(lo).enumerate() {
+            if (0..4).any(|c| (h[c] - l[c]).abs() > *bound) {
+                return Err(Failure::Error(format!(
+                    "error: lowp is further than its bound {bound} from highp at fragment {i}: lowp {l:?}, highp {h:?}"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::bench::check_agreement;
     use texshade_compiler::compile;
     use texshade_compiler::machine::Machine;
     use texshade_vm::Limits;
