@@ -46,7 +46,7 @@ enum Command {
         #[arg(long = "param", value_name = "NAME=r,g,b,a", value_parser = args::param)]
         params: Vec<(String, [f32; 4])>,
         /// The interpolated vertex colour.
-        #[arg(long, value_name = "r,g,b,a", value_parser = args::parse_rgba)]
+        #[arg(long, value_name = "r,g,b,a", value_parser = args::parse_rgba, allow_hyphen_values = true)]
         color: Option<[f32; 4]>,
         /// Print `{"rgba":[r,g,b,a]}` instead of four numbers.
         #[arg(long)]

@@ -1,4 +1,21 @@
-//! Parsers for the values of command-line options (`NAME=r,g,b,a` and friends).
+//! Parsers for the values of command-line options (`NAME=r,g,b,a` and friends), and the
+//! ranges of the numeric ones.
+
+use clap::builder::RangedU64ValueParser;
+
+/// Most fragments `bench` shades per engine: each engine keeps an output of 16 bytes a
+/// fragment (512 MiB here), so a larger count is memory, not a measurement.
+pub const MAX_FRAGMENTS: u64 = 1 << 25;
+/// Most threads `bench` runs an engine on (each is an OS thread with its own scratch).
+pub const MAX_THREADS: u64 = 256;
+/// Most timed frames of `bench SCENE` and `tradeoff` (a median of more says nothing new).
+pub const MAX_FRAMES: u64 = 10_000;
+
+/// A count option in `1..=max`; clap refuses anything else as a usage error (exit 2),
+/// naming the range.
+pub fn count(max: u64) -> RangedU64ValueParser<usize> {
+    RangedU64ValueParser::<usize>::new().range(1..=max)
+}
 
 /// Four comma-separated numbers, or one number meaning all four.
 pub fn parse_rgba(s: &str) -> Result<[f32; 4], String> {

@@ -84,11 +84,13 @@ pub struct BenchArgs {
     /// for a program it cannot run within a proven bound).
     #[arg(long, value_name = "LIST", value_parser = engine_list, default_value = "naive,vm,lowp")]
     pub engines: EngineList,
-    /// Fragments to shade per engine.
-    #[arg(long, value_name = "N", default_value_t = 1 << 20)]
+    /// Fragments to shade per engine (1 to 2^25).
+    #[arg(long, value_name = "N", default_value_t = 1 << 20,
+          value_parser = super::args::count(super::args::MAX_FRAGMENTS))]
     pub fragments: usize,
-    /// Threads per engine (contiguous chunks of the fragments).
-    #[arg(long, value_name = "T", default_value_t = 1)]
+    /// Threads per engine, contiguous chunks of the fragments (1 to 256).
+    #[arg(long, value_name = "T", default_value_t = 1,
+          value_parser = super::args::count(super::args::MAX_THREADS))]
     pub threads: usize,
     /// Print `{"fragments": N, "threads": T, "engines": {NAME: {"mfrag_per_s": X}}}`.
     #[arg(long)]
@@ -128,14 +130,6 @@ struct Measured {
 pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
     if args.file.ends_with(".toml") {
         return super::bench_scene::run(&args.file, &args.scene, args.json);
-    }
-    if args.fragments == 0 {
-        return Err(Failure::Usage(
-            "error: --fragments must be at least 1".into(),
-        ));
-    }
-    if args.threads == 0 {
-        return Err(Failure::Usage("error: --threads must be at least 1".into()));
     }
     if args.engines.0.is_empty() {
         return Err(Failure::Usage("error: --engines names no engine".into()));

@@ -97,8 +97,9 @@ pub struct SceneArgs {
     /// Scene files: image size as WIDTHxHEIGHT (overrides the scene's).
     #[arg(long, value_name = "WxH")]
     pub size: Option<String>,
-    /// Scene files: timed frames (the median is reported).
-    #[arg(long, value_name = "K", default_value_t = 20)]
+    /// Scene files: timed frames, 1 to 10000 (the median is reported).
+    #[arg(long, value_name = "K", default_value_t = 20,
+          value_parser = super::args::count(super::args::MAX_FRAMES))]
     pub frames: usize,
     /// Scene files: which engine shades the fragments (as `render --engine`).
     #[arg(long, value_parser = super::render::parse_engine, default_value = "vm")]

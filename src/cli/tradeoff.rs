@@ -58,8 +58,8 @@ pub struct TradeoffArgs {
     /// Image size as WIDTHxHEIGHT (default: the scene's; --quick: 24x24).
     #[arg(long)]
     pub size: Option<String>,
-    /// Timed frames per point (default 5; --quick: 1).
-    #[arg(long)]
+    /// Timed frames per point, 1 to 10000 (default 5; --quick: 1).
+    #[arg(long, value_parser = super::args::count(super::args::MAX_FRAMES))]
     pub frames: Option<usize>,
 }
 
