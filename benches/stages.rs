@@ -24,6 +24,10 @@ use std::ops::Range;
 use std::path::Path;
 
 use criterion::{criterion_group, BatchSize, BenchmarkId, Criterion, Throughput};
+
+/// The allocator the command uses (src/main.rs), so compile times here are the command's.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use texshade::cli::bench::Procedural;
 use texshade::compiler::emit::emit;
 use texshade::compiler::front;

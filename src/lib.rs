@@ -10,10 +10,6 @@ pub use texshade_compiler as compiler;
 pub use texshade_pipeline as pipeline;
 pub use texshade_vm as vm;
 
+/// The command line, one module per subcommand (feature `cli`, on by default).
+#[cfg(feature = "cli")]
 pub mod cli;
-
-/// The allocator of every binary built on this crate (the CLI, its tests and benches).
-/// The scheduler's search makes and drops many small vectors; under glibc's malloc the
-/// allocator was a sixth of its instructions (callgrind, `schedule` of shadow4).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;

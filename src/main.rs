@@ -5,6 +5,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use texshade::cli::{self, args, eval::Engine};
 
+/// The allocator of the command. It is the binary's choice, not the library's: a crate that
+/// embeds texshade keeps its own. The scheduler's search makes and drops many small
+/// vectors; under glibc's malloc the allocator was a sixth of its instructions
+/// (callgrind, `schedule` of shadow4).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "texshade",
