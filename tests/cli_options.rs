@@ -66,3 +66,91 @@ fn a_colour_may_start_with_a_minus() {
         "0.000000 0.500000 0.000000 1.000000"
     );
 }
+
+#[test]
+fn bench_refuses_the_options_of_its_other_form() {
+    let o = texshade(&["bench", "examples/scenes/peer-fig2.toml", "--engines", "vm"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--engines is for a shader"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).contains("--engine E"), "{}", stderr(&o));
+    for (opt, value) in [("--size", "8x8"), ("--frames", "3"), ("--engine", "vm")] {
+        let o = texshade(&["bench", "tests/shaders/fig2.tsh", opt, value]);
+        assert_eq!(o.status.code(), Some(2), "{opt}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(&format!("{opt} is for a scene file")),
+            "{opt}: {}",
+            stderr(&o)
+        );
+        assert!(stderr(&o).contains("--engines LIST"), "{}", stderr(&o));
+    }
+}
+
+#[test]
+fn eval_warns_of_lights_and_coordinate_sets_the_shader_does_not_read() {
+    // fig2 reads light 0 and coordinate sets 0 and 1.
+    let fig2 = "tests/shaders/fig2.tsh";
+    let o = texshade(&[
+        "eval",
+        fig2,
+        "--light",
+        "5=1",
+        "--texcoord",
+        "3=1",
+        "--texcoord",
+        "1=1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("warning: the shader reads no light 5"),
+        "{err}"
+    );
+    assert!(
+        err.contains("reads no interpolated coordinate set 3"),
+        "{err}"
+    );
+    assert!(!err.contains("coordinate set 1"), "{err}");
+    let quiet = texshade(&["eval", fig2, "--light", "0=1", "--texcoord", "0=1"]);
+    assert_eq!(stderr(&quiet), "");
+}
+
+#[test]
+fn eval_refuses_a_binding_given_twice() {
+    let fig2 = "tests/shaders/fig2.tsh";
+    for (opt, a, b) in [
+        ("--texture", "a=1", "a=0.5"),
+        ("--light", "0=1", "0=0.5"),
+        ("--texcoord", "1=1", "1=0"),
+        ("--param", "p=1", "p=0"),
+    ] {
+        let o = texshade(&["eval", fig2, opt, a, opt, b]);
+        assert_eq!(o.status.code(), Some(2), "{opt}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("is given more than once"),
+            "{}",
+            stderr(&o)
+        );
+    }
+}
+
+#[test]
+fn eval_runs_on_lowp_or_says_why_not() {
+    let o = texshade(&[
+        "eval",
+        "tests/shaders/fig2.tsh",
+        "--engine",
+        "lowp",
+        "--texture",
+        "a=0.5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(stdout(&o).split_whitespace().count(), 4);
+    // A depth comparison has no lowp form.
+    let o = texshade(&["eval", "tests/shaders/shadow1.tsh", "--engine", "lowp"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("lowp cannot run it"), "{}", stderr(&o));
+}

@@ -75,33 +75,81 @@ fn engine_list(s: &str) -> Result<EngineList, String> {
     parse_engines(s).map(EngineList)
 }
 
-/// The options of `texshade bench`.
+/// The options of `texshade bench`. A shader takes the engine options, a scene file the
+/// scene options; an option of the other form is refused, naming the right one.
 #[derive(Clone, Debug, clap::Args)]
 pub struct BenchArgs {
-    /// Shader file (concise form or the paper's listing); `-` for standard input.
+    /// Shader file (concise form or the paper's listing); `-` for standard input; or a
+    /// scene file (`.toml`).
     pub file: String,
-    /// Engines to run, comma-separated: naive, vm, lowp (lowp is skipped, with a note,
-    /// for a program it cannot run within a proven bound).
-    #[arg(long, value_name = "LIST", value_parser = engine_list, default_value = "naive,vm,lowp")]
-    pub engines: EngineList,
-    /// Fragments to shade per engine (1 to 2^25).
-    #[arg(long, value_name = "N", default_value_t = 1 << 20,
-          value_parser = super::args::count(super::args::MAX_FRAGMENTS))]
-    pub fragments: usize,
-    /// Threads per engine, contiguous chunks of the fragments (1 to 256).
-    #[arg(long, value_name = "T", default_value_t = 1,
-          value_parser = super::args::count(super::args::MAX_THREADS))]
-    pub threads: usize,
+    /// Shaders: engines to run, comma-separated: naive, vm, lowp (default all three; lowp
+    /// is skipped, with a note, for a program it cannot run within a proven bound).
+    #[arg(long, value_name = "LIST", value_parser = engine_list)]
+    pub engines: Option<EngineList>,
+    /// Shaders: fragments to shade per engine, 1 to 2^25 (default 2^20).
+    #[arg(long, value_name = "N", value_parser = super::args::count(super::args::MAX_FRAGMENTS))]
+    pub fragments: Option<usize>,
+    /// Shaders: threads per engine, contiguous chunks of the fragments, 1 to 256 (default 1).
+    #[arg(long, value_name = "T", value_parser = super::args::count(super::args::MAX_THREADS))]
+    pub threads: Option<usize>,
     /// Print `{"fragments": N, "threads": T, "engines": {NAME: {"mfrag_per_s": X}}}`.
     #[arg(long)]
     pub json: bool,
-    /// Inputs computed in the timed region (`live`), or recorded per engine beforehand
-    /// and replayed from memory (`precomputed`: the engines' own speed).
-    #[arg(long, value_enum, value_name = "MODE", default_value = "live")]
-    pub inputs: InputMode,
+    /// Shaders: inputs computed in the timed region (`live`, the default), or recorded per
+    /// engine beforehand and replayed from memory (`precomputed`: the engines' own speed).
+    #[arg(long, value_enum, value_name = "MODE")]
+    pub inputs: Option<InputMode>,
     /// For a scene file (`.toml`): --size, --frames, --engine.
     #[command(flatten)]
     pub scene: super::bench_scene::SceneArgs,
+}
+
+/// What `bench SHADER` runs, with the defaults filled in.
+struct ShaderBench<'a> {
+    file: &'a str,
+    engines: EngineList,
+    fragments: usize,
+    threads: usize,
+    inputs: InputMode,
+    json: bool,
+}
+
+impl BenchArgs {
+    fn is_scene(&self) -> bool {
+        self.file.ends_with(".toml")
+    }
+
+    /// The first option given that belongs to the other form of the command.
+    fn misplaced(&self) -> Option<&'static str> {
+        let given: &[(&'static str, bool)] = if self.is_scene() {
+            &[
+                ("--engines", self.engines.is_some()),
+                ("--fragments", self.fragments.is_some()),
+                ("--threads", self.threads.is_some()),
+                ("--inputs", self.inputs.is_some()),
+            ]
+        } else {
+            &[
+                ("--size", self.scene.size.is_some()),
+                ("--frames", self.scene.frames.is_some()),
+                ("--engine", self.scene.engine.is_some()),
+            ]
+        };
+        given.iter().find_map(|&(name, is)| is.then_some(name))
+    }
+
+    fn shader(&self) -> ShaderBench<'_> {
+        ShaderBench {
+            file: &self.file,
+            engines: self.engines.clone().unwrap_or_else(|| {
+                EngineList(vec![BenchEngine::Naive, BenchEngine::Vm, BenchEngine::Lowp])
+            }),
+            fragments: self.fragments.unwrap_or(1 << 20),
+            threads: self.threads.unwrap_or(1),
+            inputs: self.inputs.unwrap_or(InputMode::Live),
+            json: self.json,
+        }
+    }
 }
 
 /// `--inputs`: computed while timed, or recorded first and replayed.
@@ -128,13 +176,21 @@ struct Measured {
 }
 
 pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
-    if args.file.ends_with(".toml") {
+    if let Some(option) = args.misplaced() {
+        return Err(Failure::Usage(if args.is_scene() {
+            format!("error: {option} is for a shader; a scene file takes `bench SCENE.toml [--size WxH] [--frames K] [--engine E]`")
+        } else {
+            format!("error: {option} is for a scene file; a shader takes `bench SHADER [--engines LIST] [--fragments N] [--threads T] [--inputs live|precomputed]`")
+        }));
+    }
+    if args.is_scene() {
         return super::bench_scene::run(&args.file, &args.scene, args.json);
     }
+    let args = &args.shader();
     if args.engines.0.is_empty() {
         return Err(Failure::Usage("error: --engines names no engine".into()));
     }
-    let source = Source::read(&args.file)?;
+    let source = Source::read(args.file)?;
     let (program, _) = source.program(limits)?;
     let compiled = compile(&program, &Machine::default())
         .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
@@ -239,7 +295,7 @@ pub(super) fn check_agreement(
     Ok(())
 }
 
-fn print_report(args: &BenchArgs, measured: &[Measured]) {
+fn print_report(args: &ShaderBench, measured: &[Measured]) {
     let rate = |e| {
         measured
             .iter()

@@ -97,18 +97,24 @@ pub struct SceneArgs {
     /// Scene files: image size as WIDTHxHEIGHT (overrides the scene's).
     #[arg(long, value_name = "WxH")]
     pub size: Option<String>,
-    /// Scene files: timed frames, 1 to 10000 (the median is reported).
-    #[arg(long, value_name = "K", default_value_t = 20,
-          value_parser = super::args::count(super::args::MAX_FRAMES))]
-    pub frames: usize,
-    /// Scene files: which engine shades the fragments (as `render --engine`).
-    #[arg(long, value_parser = super::render::parse_engine, default_value = "vm")]
-    pub engine: RenderEngine,
+    /// Scene files: timed frames, 1 to 10000 (default 20; the median is reported).
+    #[arg(long, value_name = "K", value_parser = super::args::count(super::args::MAX_FRAMES))]
+    pub frames: Option<usize>,
+    /// Scene files: which engine shades the fragments, as `render --engine` (default vm).
+    #[arg(long, value_parser = super::render::parse_engine)]
+    pub engine: Option<RenderEngine>,
 }
 
 /// `texshade bench SCENE.toml` with the scene options `args`.
 pub fn run(path: &str, args: &SceneArgs, json: bool) -> CmdResult {
-    run_scene(path, args.size.as_deref(), args.frames, &args.engine, json)
+    let engine = args.engine.clone().unwrap_or(RenderEngine::Vm);
+    run_scene(
+        path,
+        args.size.as_deref(),
+        args.frames.unwrap_or(20),
+        &engine,
+        json,
+    )
 }
 
 /// The `bench` subcommand for a scene file.

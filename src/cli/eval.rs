@@ -1,8 +1,12 @@
 //! `texshade eval FILE`: run a shader on one fragment with inputs from the command line.
 
+use std::collections::BTreeSet;
+
 use texshade_compiler::machine::Machine;
+use texshade_vm::exec::lowp::LowpVm;
 use texshade_vm::exec::Vm;
-use texshade_vm::{ConstantInputs, Program, Value};
+use texshade_vm::program::Item;
+use texshade_vm::{ConstantInputs, Input, Program, ProgramInfo, Value};
 
 use super::source::Source;
 use super::{CmdResult, Failure};
@@ -14,6 +18,9 @@ pub enum Engine {
     Naive,
     /// The compiled bytecode VM, on a batch of one.
     Vm,
+    /// The compiled bytecode on the Q2.13 fixed-point VM (refused, with the reason, for a
+    /// program the compiler cannot bound in lowp).
+    Lowp,
 }
 
 /// The fragment's inputs as given on the command line.
@@ -33,18 +40,23 @@ pub fn run(
     json: bool,
     machine: &Machine,
 ) -> CmdResult {
+    bindings.check_repeats()?;
     let source = Source::read(file)?;
-    let (program, _info) = source.program(&machine.limits())?;
-    let inputs = constant_inputs(&program, bindings);
+    let (program, info) = source.program(&machine.limits())?;
+    let inputs = constant_inputs(&program, &info, bindings);
+    let failed = |e: &dyn std::fmt::Display| Failure::Error(format!("error: {}: {e}", source.name));
     let rgba = match engine {
-        Engine::Naive => texshade_vm::run(&program, &inputs)
-            .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?,
-        Engine::Vm => {
-            let compiled = texshade_compiler::compile(&program, machine)
-                .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
-            let vm = Vm::new(&compiled.bytecode);
+        Engine::Naive => texshade_vm::run(&program, &inputs).map_err(|e| failed(&e))?,
+        Engine::Vm | Engine::Lowp => {
+            let compiled = texshade_compiler::compile(&program, machine).map_err(|e| failed(&e))?;
             let mut out = [[0.0f32; 4]; 1];
-            vm.run(&inputs, 0..1, &mut out);
+            if engine == Engine::Vm {
+                Vm::new(&compiled.bytecode).run(&inputs, 0..1, &mut out);
+            } else {
+                texshade_compiler::lowp::eligible(&compiled.scalar)
+                    .map_err(|e| failed(&format_args!("lowp cannot run it: {e}")))?;
+                LowpVm::new(&compiled.bytecode).run(&inputs, 0..1, &mut out);
+            }
             Value(out[0])
         }
     };
@@ -64,9 +76,70 @@ pub fn format_rgba(v: Value, json: bool) -> String {
     }
 }
 
-/// Map names on the command line to the program's interned ids. A name the program does
-/// not use is reported on standard error and otherwise ignored.
-pub fn constant_inputs(program: &Program, b: &Bindings) -> ConstantInputs {
+impl Bindings {
+    /// The same texture, param, light or coordinate set given twice is a usage error: which
+    /// value was meant cannot be known.
+    fn check_repeats(&self) -> Result<(), Failure> {
+        fn first_repeat<K: Ord + Clone>(keys: impl Iterator<Item = K>) -> Option<K> {
+            let mut seen = BTreeSet::new();
+            keys.into_iter().find(|k| !seen.insert(k.clone()))
+        }
+        let repeat = first_repeat(self.textures.iter().map(|t| &t.0))
+            .map(|n| format!("--texture {n}"))
+            .or_else(|| {
+                first_repeat(self.params.iter().map(|p| &p.0)).map(|n| format!("--param {n}"))
+            })
+            .or_else(|| {
+                first_repeat(self.lights.iter().map(|l| l.0)).map(|l| format!("--light {l}"))
+            })
+            .or_else(|| {
+                first_repeat(self.texcoords.iter().map(|c| c.0)).map(|k| format!("--texcoord {k}"))
+            });
+        match repeat {
+            Some(what) => Err(Failure::Usage(format!(
+                "error: {what} is given more than once"
+            ))),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The lights and the interpolated coordinate sets the program reads from its inputs: a
+/// set rebound by `texgen` before a stage reads it comes from that `texgen`, not from the
+/// command line.
+fn read_from_inputs(program: &Program, info: &ProgramInfo) -> (BTreeSet<u32>, BTreeSet<u32>) {
+    let (mut lights, mut sets) = (BTreeSet::new(), BTreeSet::new());
+    let mut rebound = BTreeSet::new();
+    for item in &program.items {
+        match item {
+            Item::Stage(id) => {
+                let Some(stage) = info.stages.get(id.0 as usize) else {
+                    continue;
+                };
+                for input in &stage.inputs {
+                    match *input {
+                        Input::Lighting(l) => {
+                            lights.insert(l);
+                        }
+                        Input::Texture { set, .. } | Input::TexCoord(set) | Input::Depth(set) => {
+                            if !rebound.contains(&set) {
+                                sets.insert(set);
+                            }
+                        }
+                        Input::Color => {}
+                    }
+                }
+            }
+            Item::TexGen(tg) => rebound.extend((0..tg.count).map(|i| tg.set.saturating_add(i))),
+        }
+    }
+    (lights, sets)
+}
+
+/// Map names on the command line to the program's interned ids. A texture, param, light
+/// or coordinate set the program does not read is reported on standard error and
+/// otherwise ignored.
+pub fn constant_inputs(program: &Program, info: &ProgramInfo, b: &Bindings) -> ConstantInputs {
     let mut inputs = ConstantInputs {
         textures: vec![[0.0; 4]; program.textures.len()],
         params: vec![[0.0; 4]; program.params.len()],
@@ -85,10 +158,17 @@ pub fn constant_inputs(program: &Program, b: &Bindings) -> ConstantInputs {
             None => eprintln!("warning: the shader reads no param named `{name}`"),
         }
     }
+    let (lights, sets) = read_from_inputs(program, info);
     for (i, v) in &b.lights {
+        if !lights.contains(i) {
+            eprintln!("warning: the shader reads no light {i}");
+        }
         put(&mut inputs.lights, *i, *v);
     }
     for (k, v) in &b.texcoords {
+        if !sets.contains(k) {
+            eprintln!("warning: the shader reads no interpolated coordinate set {k}");
+        }
         put(&mut inputs.coord_sets, *k, *v);
     }
     inputs
