@@ -17,7 +17,7 @@ use std::path::Path;
 
 use serde::Serialize;
 use texshade_pipeline::framebuffer::Framebuffer;
-use texshade_pipeline::reference::{self, Metrics, ReferenceImage, ReferenceOptions};
+use texshade_pipeline::reference::{self, Coverage, Metrics, ReferenceImage, ReferenceOptions};
 use texshade_pipeline::texture::{Filter, Format, Texture, Wrap};
 use texshade_pipeline::{render, RenderOptions, Scene};
 
@@ -180,6 +180,18 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
     let t0 = std::time::Instant::now();
     let r = reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;
     let reference_ms = t0.elapsed().as_secs_f64() * 1e3;
+    // An RMSE over no pixel is no measurement (it printed 0 and PSNR inf): refused before
+    // the engine renders.
+    if r.coverage.iter().all(|c| !matches!(c, Coverage::Measured)) {
+        let mut why = format!(
+            "error: {}: nothing was measured: no pixel shows a material with an exact model",
+            args.scene
+        );
+        for (m, reason) in &r.unmeasured {
+            why.push_str(&format!("\n  material `{m}`: {reason}"));
+        }
+        return Err(Failure::Error(why));
+    }
     let image = match (&args.engine, &args.against) {
         (Some(engine), _) => {
             let out = render(

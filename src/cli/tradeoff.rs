@@ -95,7 +95,9 @@ pub struct Point {
     pub ms_per_frame: f64,
     pub ms_min: f64,
     pub ms_max: f64,
-    pub metrics: MetricsJson,
+    /// The error against the reference; `None` (JSON `null`) where no pixel shows a
+    /// material with an exact model: such a point is timed, listed and left off the chart.
+    pub metrics: Option<MetricsJson>,
     /// Mean relative fit error (float factors) over the scene's BRDFs.
     pub fit_relative: Option<f64>,
     /// The same with the 8-bit factors.
@@ -173,18 +175,19 @@ pub fn methods(brdf: bool, quick: bool) -> Vec<Method> {
     }
 }
 
-/// Marks the points no other point beats in both time and error.
+/// Marks the measured points no other measured point beats in both time and error (a
+/// point without an error is on no front).
 pub fn mark_pareto(points: &mut [Point]) {
-    let keys: Vec<(f64, f64)> = points
+    let keys: Vec<Option<(f64, f64)>> = points
         .iter()
-        .map(|p| (p.ms_per_frame, p.metrics.rmse))
+        .map(|p| p.metrics.as_ref().map(|m| (p.ms_per_frame, m.rmse)))
         .collect();
     for (i, p) in points.iter_mut().enumerate() {
-        let (t, e) = keys[i];
-        p.pareto = !keys
-            .iter()
-            .enumerate()
-            .any(|(j, &(tj, ej))| j != i && tj <= t && ej <= e && (tj < t || ej < e));
+        p.pareto = keys[i].is_some_and(|(t, e)| {
+            !keys.iter().enumerate().any(|(j, k)| {
+                k.is_some_and(|(tj, ej)| j != i && tj <= t && ej <= e && (tj < t || ej < e))
+            })
+        });
     }
 }
 
@@ -258,7 +261,7 @@ fn measure(
         ms_per_frame: times[times.len() / 2],
         ms_min: times[0],
         ms_max: times[times.len() - 1],
-        metrics: MetricsJson::from(&metrics),
+        metrics: (metrics.pixels > 0).then(|| MetricsJson::from(&metrics)),
         fit_relative: mean(&|s| s.relative),
         fit_relative_8bit: mean(&|s| s.relative_8bit),
         pareto: false,
@@ -289,10 +292,16 @@ pub fn sweep(
     for m in &list {
         match measure(text, dir, name, m, max_terms, &reference, frames)? {
             Ok(p) => {
-                eprintln!(
-                    "{:<24} {:>9.2} ms  rmse {:.5}  max {:.4}",
-                    p.label, p.ms_per_frame, p.metrics.rmse, p.metrics.max
-                );
+                match &p.metrics {
+                    Some(e) => eprintln!(
+                        "{:<24} {:>9.2} ms  rmse {:.5}  max {:.4}",
+                        p.label, p.ms_per_frame, e.rmse, e.max
+                    ),
+                    None => eprintln!(
+                        "{:<24} {:>9.2} ms  error not measured",
+                        p.label, p.ms_per_frame
+                    ),
+                }
                 points.push(p);
             }
             Err(reason) => {
@@ -325,7 +334,8 @@ fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
-/// The table as CSV (one row per measured point; PSNR empty when infinite).
+/// The table as CSV (one row per point; PSNR empty when infinite, the error columns empty
+/// and pixels 0 where nothing was measured).
 pub fn csv(t: &Table) -> String {
     let mut s = String::from(
         "label,engine,terms,resolution,format,ms_per_frame,ms_min,ms_max,rmse,max,psnr,\
@@ -333,7 +343,7 @@ pub fn csv(t: &Table) -> String {
     );
     for p in &t.points {
         s.push_str(&format!(
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
+            "{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{},{}\n",
             p.label,
             p.engine,
             opt(p.terms),
@@ -342,10 +352,14 @@ pub fn csv(t: &Table) -> String {
             p.ms_per_frame,
             p.ms_min,
             p.ms_max,
-            p.metrics.rmse,
-            p.metrics.max,
-            opt(p.metrics.psnr.map(|x| format!("{x:.3}"))),
-            p.metrics.pixels,
+            opt(p.metrics.as_ref().map(|m| format!("{:.6}", m.rmse))),
+            opt(p.metrics.as_ref().map(|m| format!("{:.6}", m.max))),
+            opt(p
+                .metrics
+                .as_ref()
+                .and_then(|m| m.psnr)
+                .map(|x| format!("{x:.3}"))),
+            p.metrics.as_ref().map_or(0, |m| m.pixels),
             opt(p.fit_relative.map(|x| format!("{x:.5}"))),
             opt(p.fit_relative_8bit.map(|x| format!("{x:.5}"))),
             p.pareto
@@ -393,8 +407,9 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
     write_atomic(&out("json"), json.as_bytes())?;
     write_atomic(&out("png"), &png)?;
     write_atomic(&out("svg"), svg.as_bytes())?;
+    let unmeasured = table.points.iter().filter(|p| p.metrics.is_none()).count();
     println!(
-        "{}: {} points ({} refused), {} on the Pareto front; reference {:.0} ms; wrote {}.{{csv,json,png,svg}}{}",
+        "{}: {} points ({} refused), {} on the Pareto front; reference {:.0} ms; wrote {}.{{csv,json,png,svg}}{}{}",
         args.scene,
         table.points.len(),
         table.refused.len(),
@@ -405,6 +420,12 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
             ""
         } else {
             " (no font found: chart without text; set TEXSHADE_FONT to a .ttf)"
+        },
+        match unmeasured {
+            0 => String::new(),
+            n => format!(
+                "\nnote: {n} of the points have no measured error (no pixel shows a material with an exact model): timed, listed, and left off the chart"
+            ),
         }
     );
     Ok(())
@@ -424,7 +445,7 @@ mod tests {
             ms_per_frame: ms,
             ms_min: ms,
             ms_max: ms,
-            metrics: MetricsJson {
+            metrics: Some(MetricsJson {
                 pixels: 1,
                 unmeasured_pixels: 0,
                 rmse,
@@ -433,7 +454,7 @@ mod tests {
                 psnr_infinite: true,
                 rmse_rgb: [rmse; 3],
                 max_rgb: [rmse; 3],
-            },
+            }),
             fit_relative: None,
             fit_relative_8bit: None,
             pareto: false,
@@ -452,6 +473,26 @@ mod tests {
         mark_pareto(&mut p);
         let front: Vec<bool> = p.iter().map(|p| p.pareto).collect();
         assert_eq!(front, [true, true, false, true, true]);
+    }
+
+    #[test]
+    fn a_point_without_an_error_is_on_no_front_and_hides_none() {
+        let mut p = vec![point(1.0, 0.5), point(0.5, 0.0), point(2.0, 0.1)];
+        p[1].metrics = None;
+        mark_pareto(&mut p);
+        let front: Vec<bool> = p.iter().map(|p| p.pareto).collect();
+        assert_eq!(front, [true, false, true]);
+        assert!(csv(&Table {
+            scene: "s".into(),
+            size: [1, 1],
+            frames: 1,
+            threads: 1,
+            reference_ms: 0.0,
+            unmeasured: vec![],
+            points: p,
+            refused: vec![],
+        })
+        .contains(",0.5000,0.5000,0.5000,,,,0,"));
     }
 
     #[test]

@@ -57,8 +57,56 @@ fn engine_colour(engine: &str) -> RGBColor {
     }
 }
 
-fn xy(p: &Point) -> (f64, f64) {
-    (p.ms_per_frame.max(1e-3), p.metrics.rmse.max(1e-6))
+/// Where a point sits on the chart; `None` for a point without a measured error.
+fn xy(p: &Point) -> Option<(f64, f64)> {
+    let m = p.metrics.as_ref()?;
+    Some((p.ms_per_frame.max(1e-3), m.rmse.max(1e-6)))
+}
+
+/// Ticks of a log axis over `lo..hi`, (labelled, unlabelled): 1, 2, 5 per decade where
+/// that gives at least three, every 1..9 where not, and evenly spaced round values when
+/// the range is narrower than that (a `--quick` sweep spans a fraction of a decade).
+fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    let decades = lo.log10().floor() as i32..=hi.log10().ceil() as i32;
+    let within = |mantissas: &[f64]| -> Vec<f64> {
+        decades
+            .clone()
+            .flat_map(|k| mantissas.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let all: Vec<f64> = within(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+    let mut bold = within(&[1.0, 2.0, 5.0]);
+    if bold.len() < 3 {
+        bold = all.clone();
+    }
+    if bold.len() < 3 {
+        // A round step of at most a third of the range: three to eight ticks.
+        let raw = (hi - lo) / 7.5;
+        let scale = 10f64.powf(raw.log10().floor());
+        let step = [1.0, 2.0, 5.0, 10.0]
+            .iter()
+            .map(|m| m * scale)
+            .find(|&s| s >= raw)
+            .unwrap_or(10.0 * scale);
+        let first = (lo / step).ceil() as i64;
+        bold = (first..)
+            .map(|i| i as f64 * step)
+            .take_while(|&v| v <= hi)
+            .collect();
+    }
+    (bold, all)
+}
+
+/// A tick value with three significant digits and no trailing zeros.
+fn tick_label(v: f64) -> String {
+    let decimals = (2 - v.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
 }
 
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -79,16 +127,30 @@ fn draw_on<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let (x0, x1) = range(t.points.iter().map(|p| xy(p).0));
-    let (y0, y1) = range(t.points.iter().map(|p| xy(p).1));
+    let plotted: Vec<&Point> = t.points.iter().filter(|p| xy(p).is_some()).collect();
+    let left_off = t.points.len() - plotted.len();
+    let (x0, x1) = range(plotted.iter().filter_map(|p| xy(p)).map(|c| c.0));
+    let (y0, y1) = range(plotted.iter().filter_map(|p| xy(p)).map(|c| c.1));
+    let (x_bold, x_light) = log_ticks(x0, x1);
+    let (y_bold, y_light) = log_ticks(y0, y1);
     let mut builder = ChartBuilder::on(root);
     builder.margin(20);
     if text {
         builder
             .caption(
                 format!(
-                    "{}: time per frame against error ({}x{}, {} threads)",
-                    t.scene, t.size[0], t.size[1], t.threads
+                    "{}: time per frame against error ({}x{}, {} threads){}",
+                    t.scene,
+                    t.size[0],
+                    t.size[1],
+                    t.threads,
+                    match left_off {
+                        0 => String::new(),
+                        n => format!(
+                            "; {n} point{} without a measured error left off",
+                            if n == 1 { "" } else { "s" }
+                        ),
+                    }
                 ),
                 ("sans-serif", 20),
             )
@@ -96,16 +158,24 @@ fn draw_on<DB: DrawingBackend>(
             .y_label_area_size(70);
     }
     let mut chart = builder
-        .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+        .build_cartesian_2d(
+            (x0..x1)
+                .log_scale()
+                .with_key_points(x_bold)
+                .with_light_points(x_light),
+            (y0..y1)
+                .log_scale()
+                .with_key_points(y_bold)
+                .with_light_points(y_light),
+        )
         .map_err(e)?;
     if text {
         chart
             .configure_mesh()
             .x_desc("time per frame (ms, log scale)")
             .y_desc("RMSE against the exact reference (log scale)")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_label_formatter(&|y| format!("{y:.3}"))
-            .y_labels(12)
+            .x_label_formatter(&|x| tick_label(*x))
+            .y_label_formatter(&|y| tick_label(*y))
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(e)?;
@@ -118,18 +188,17 @@ fn draw_on<DB: DrawingBackend>(
         .map_err(e)?;
     }
     let mut groups: Vec<(&str, Option<&str>)> = Vec::new();
-    for p in &t.points {
+    for p in &plotted {
         if !groups.contains(&(p.engine.as_str(), p.format)) {
             groups.push((p.engine.as_str(), p.format));
         }
     }
     for (engine, format) in groups {
         let colour = engine_colour(engine);
-        let pts: Vec<(f64, f64)> = t
-            .points
+        let pts: Vec<(f64, f64)> = plotted
             .iter()
             .filter(|p| p.engine == engine && p.format == format)
-            .map(xy)
+            .filter_map(|p| xy(p))
             .collect();
         let name = match format {
             Some(f) => format!("{engine}, {f} factors"),
@@ -163,11 +232,11 @@ fn draw_on<DB: DrawingBackend>(
             });
         }
     }
-    let mut front: Vec<&Point> = t.points.iter().filter(|p| p.pareto).collect();
+    let mut front: Vec<&Point> = plotted.iter().copied().filter(|p| p.pareto).collect();
     front.sort_by(|a, b| a.ms_per_frame.total_cmp(&b.ms_per_frame));
     chart
         .draw_series(LineSeries::new(
-            front.iter().map(|p| xy(p)),
+            front.iter().filter_map(|p| xy(p)),
             BLACK.stroke_width(2),
         ))
         .map_err(e)?
@@ -177,7 +246,8 @@ fn draw_on<DB: DrawingBackend>(
         .draw_series(
             front
                 .iter()
-                .map(|p| Circle::new(xy(p), 9, BLACK.stroke_width(1))),
+                .filter_map(|p| xy(p))
+                .map(|c| Circle::new(c, 9, BLACK.stroke_width(1))),
         )
         .map_err(e)?;
     if text {
@@ -185,7 +255,7 @@ fn draw_on<DB: DrawingBackend>(
         let mut last: Option<(f64, f64)> = None;
         let mut labelled = Vec::new();
         for p in &front {
-            let (x, y) = xy(p);
+            let Some((x, y)) = xy(p) else { continue };
             let (lx, ly) = (x.log10(), y.log10());
             if last.is_none_or(|(a, b)| (lx - a).abs() > 0.06 || (ly - b).abs() > 0.04) {
                 labelled.push(*p);
@@ -193,14 +263,19 @@ fn draw_on<DB: DrawingBackend>(
             }
         }
         chart
-            .draw_series(labelled.iter().map(|p| {
-                EmptyElement::at(xy(p))
-                    + Text::new(
-                        p.label.clone(),
-                        (10, -16),
-                        ("sans-serif", 13).into_font().color(&BLACK),
-                    )
-            }))
+            .draw_series(
+                labelled
+                    .iter()
+                    .filter_map(|p| Some((p, xy(p)?)))
+                    .map(|(p, c)| {
+                        EmptyElement::at(c)
+                            + Text::new(
+                                p.label.clone(),
+                                (10, -16),
+                                ("sans-serif", 13).into_font().color(&BLACK),
+                            )
+                    }),
+            )
             .map_err(e)?;
         chart
             .configure_series_labels()
@@ -243,4 +318,32 @@ pub fn draw(t: &Table) -> Result<(Vec<u8>, String, bool), String> {
     .encode_png()
     .map_err(|e| e.to_string())?;
     Ok((png, svg, text))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_axes_have_labelled_ticks_over_any_range() {
+        // Several decades: 1, 2, 5 per decade.
+        assert_eq!(log_ticks(0.9, 60.0).0, [1.0, 2.0, 5.0, 10.0, 20.0, 50.0]);
+        // Within a decade: every integer mantissa.
+        assert_eq!(log_ticks(1.5, 6.5).0, [2.0, 3.0, 4.0, 5.0, 6.0]);
+        // A quick sweep's sliver of a decade still gets at least three labels.
+        for (lo, hi) in [(0.21, 0.29), (3.1, 3.9), (0.0123, 0.0131), (150.0, 170.0)] {
+            let (bold, _) = log_ticks(lo, hi);
+            assert!(bold.len() >= 3, "{lo}..{hi}: {bold:?}");
+            assert!(bold.iter().all(|v| (lo..=hi).contains(v)), "{bold:?}");
+        }
+    }
+
+    #[test]
+    fn tick_labels_keep_three_significant_digits() {
+        assert_eq!(tick_label(0.25), "0.25");
+        assert_eq!(tick_label(0.0125), "0.0125");
+        assert_eq!(tick_label(20.0), "20");
+        assert_eq!(tick_label(3.5), "3.5");
+        assert_eq!(tick_label(1500.0), "1500");
+    }
 }
