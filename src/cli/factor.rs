@@ -9,18 +9,21 @@
 //!   with format `signed`). The first PNG row is `t = 0`; `(s, t)` is coordinate set 0 and
 //!   `(u, v)` set 1 (see `texshade_pipeline::brdf::param` for how to compute them).
 //! * `P.tsh`: equation 6 times `lighting 0`; `P_diffuse.tsh`: equation 7, with a diffuse
-//!   texture `diffuse` at set 2 storing `d(x) / 2^D` (`--diffuse-exponent D`, default -1).
+//!   texture `diffuse` at set 2 storing `d(x) / 2^D` (`--diffuse-exponent D`, default 0).
 //! * `P.json`: the parameters, scales, files and the fit error per number of terms.
 //!
 //! It prints the fit error for 1..N terms (or, with `--json`, the JSON). Everything is
 //! computed before the first file is written, and each file is written whole (temporary
 //! file + rename). Bad parameters are usage errors (exit status 2).
+//!
+//! The defaults of `--resolution`, `--terms`, `--impute` and `--diffuse-exponent` are a
+//! scene `brdf` material's ([`material`]), so a model factors the same here as in a scene.
 
 use std::path::Path;
 
 use texshade_pipeline::brdf::factor::{Fill, FitError};
 use texshade_pipeline::brdf::shader::{generate, texture_name, Factored, Form};
-use texshade_pipeline::brdf::{encode, fit, Brdf, FitOptions};
+use texshade_pipeline::brdf::{encode, fit, material, Brdf, FitOptions};
 
 use super::output::{emit, write_atomic};
 use super::{CmdResult, Failure};
@@ -44,11 +47,13 @@ pub struct FactorArgs {
     /// Model parameters as KEY=VALUE pairs separated by commas (e.g. alpha_x=0.1,rho_s=0.2).
     #[arg(long, default_value = "")]
     pub params: String,
-    /// Texels per side of each factor texture (the table has R^4 samples).
-    #[arg(long, default_value_t = 16)]
+    /// Texels per side of each factor texture. The table has R^4 samples and each
+    /// imputation round is an SVD of an R^2 x R^2 matrix: R = 16 takes about 0.1 s, R = 32
+    /// tens of seconds (54 s at 10 rounds), R = 48 minutes.
+    #[arg(long, default_value_t = material::DEFAULT_RESOLUTION)]
     pub resolution: usize,
     /// Number of separable terms N.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = material::DEFAULT_TERMS)]
     pub terms: usize,
     /// Largest tabulated f_R (1/sr); grazing values above it are saturated.
     #[arg(long, default_value_t = 4.0)]
@@ -57,10 +62,10 @@ pub struct FactorArgs {
     #[arg(long)]
     pub mirror_fill: bool,
     /// Rounds of missing-data imputation of those entries (0: the plain SVD).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = material::DEFAULT_IMPUTE)]
     pub impute: usize,
     /// The diffuse texture of equation 7 stores d(x) / 2^D.
-    #[arg(long, default_value_t = -1, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = material::DEFAULT_DIFFUSE_EXPONENT, allow_hyphen_values = true)]
     pub diffuse_exponent: i32,
     /// Directory for the textures, shaders and JSON.
     #[arg(long, default_value = ".")]

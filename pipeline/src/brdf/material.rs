@@ -93,6 +93,8 @@ pub struct BlendDef {
 pub const DEFAULT_TERMS: usize = 3;
 pub const DEFAULT_RESOLUTION: usize = 16;
 pub const DEFAULT_IMPUTE: usize = 4;
+/// `D` of equation 7 when a `brdf` material names a `diffuse` texture but no exponent.
+pub const DEFAULT_DIFFUSE_EXPONENT: i32 = 0;
 
 /// How a factor texture stores its values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -340,7 +342,10 @@ pub fn build(
             let tex = scene_tex("diffuse", name)?;
             textures.insert("diffuse".into(), Arc::clone(&tex));
             needs_surface = true;
-            Some((tex, def.diffuse_exponent.unwrap_or(0)))
+            Some((
+                tex,
+                def.diffuse_exponent.unwrap_or(DEFAULT_DIFFUSE_EXPONENT),
+            ))
         }
     };
     let (form, ref_form) = match (&fit_b, &diffuse) {
