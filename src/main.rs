@@ -77,6 +77,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // An interrupted command leaves no temporary output behind.
+    cli::output::guard_signals();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

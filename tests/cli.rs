@@ -155,7 +155,8 @@ fn check_and_compile_warn_of_a_clamped_constant() {
 
 /// The commands that load a scene print its material shaders' warnings on standard error,
 /// each shader once (two materials share `clamped-constant.tsh`), named as the scene
-/// resolves it; `-q` hides progress, not warnings; exit status and stdout are unchanged.
+/// resolves it; `-q` hides progress, not warnings; exit status and stdout are unchanged
+/// (`reference` refuses this scene, which has nothing to measure, after its warnings).
 #[test]
 fn scene_commands_warn_of_their_shaders_once() {
     let scene = "tests/scenes/clamped-constant.toml";
@@ -177,8 +178,14 @@ fn scene_commands_warn_of_their_shaders_once() {
     ];
     for args in runs {
         let o = texshade(&args);
-        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
         let err = stderr(&o);
+        if args[0] == "reference" {
+            // No material here has an exact model: nothing to measure, after the warnings.
+            assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+            assert!(err.contains("nothing was measured"), "{args:?}: {err}");
+        } else {
+            assert!(o.status.success(), "{args:?}: {err}");
+        }
         assert!(err.starts_with(&golden), "{args:?}:\n{err}");
         assert_eq!(err.matches("warning:").count(), 2, "{args:?}:\n{err}");
         assert!(!stdout(&o).contains("clamps"), "{args:?}");

@@ -6,7 +6,7 @@ use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, dag, opt, Compiled};
 use texshade_vm::bytecode;
 
-use super::output;
+use super::output::{self, Planned};
 use super::source::Source;
 use super::{CmdResult, Failure};
 
@@ -34,7 +34,7 @@ pub struct CompileArgs {
     /// What to write.
     #[arg(long, value_enum, default_value = "schedule")]
     pub emit: Emit,
-    /// Output file (default: standard output).
+    /// Output file (default, or `-`: standard output).
     #[arg(short = 'o', long = "output")]
     pub output: Option<String>,
     /// Print what each optimisation pass removed, to standard error.
@@ -55,7 +55,7 @@ pub struct CompileArgs {
 }
 
 /// `--target multipass[=FILE]`: plan the shader as multitexture passes and print the plan.
-fn run_multipass(args: &CompileArgs, file: Option<&str>) -> CmdResult {
+fn run_multipass(args: &CompileArgs, file: Option<&str>, out: Planned) -> CmdResult {
     use texshade_compiler::multipass::{self, Assumptions, Target};
     let target = match file {
         None => Target::multitexture_1999(),
@@ -76,7 +76,7 @@ fn run_multipass(args: &CompileArgs, file: Option<&str>) -> CmdResult {
         ))
     })?;
     let text = plan.text(&program.textures, &program.params);
-    output::emit(args.output.as_deref(), text.as_bytes())
+    out.write(text.as_bytes())
 }
 
 /// Load `--machine FILE` or the embedded default.
@@ -103,10 +103,23 @@ pub fn compile_file(
 }
 
 pub fn run(args: &CompileArgs) -> CmdResult {
+    let out = output::plan(args.output.as_deref().unwrap_or("-"))?;
+    let target_file = args.target.strip_prefix("multipass=");
+    let inputs: Vec<&str> = [
+        Some(args.file.as_str()),
+        args.machine.as_deref(),
+        target_file,
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    Planned::distinct(&[&out], &inputs)?;
     match args.target.split_once('=') {
         _ if args.target == "vliw" => {}
-        None if args.target == "multipass" => return run_multipass(args, None),
-        Some(("multipass", file)) if !file.is_empty() => return run_multipass(args, Some(file)),
+        None if args.target == "multipass" => return run_multipass(args, None, out),
+        Some(("multipass", file)) if !file.is_empty() => {
+            return run_multipass(args, Some(file), out)
+        }
         _ => {
             return Err(Failure::Usage(format!(
                 "error: --target `{}`: expected `vliw`, `multipass` or `multipass=FILE`",
@@ -139,10 +152,11 @@ pub fn run(args: &CompileArgs) -> CmdResult {
             let (dag, _) = opt::optimise(&dag);
             dag.to_dot().into_bytes()
         }
+        // Binary where the user named the output (`-o -` too); its text on a bare stdout.
         Emit::Bytecode if args.output.is_some() => bytecode::encode(&compiled.bytecode),
         Emit::Bytecode | Emit::Asm => bytecode::text::disassemble(&compiled.bytecode).into_bytes(),
     };
-    output::emit(args.output.as_deref(), &bytes)
+    out.write(&bytes)
 }
 
 /// Every stage's schedule, the output stage marked when there are several.

@@ -25,7 +25,7 @@ use texshade_pipeline::brdf::factor::{Fill, FitError};
 use texshade_pipeline::brdf::shader::{generate, texture_name, Factored, Form};
 use texshade_pipeline::brdf::{encode, fit, material, Brdf, FitOptions};
 
-use super::output::{emit, write_atomic};
+use super::output::{self, emit, Batch, Planned};
 use super::{CmdResult, Failure};
 
 /// The analytic model to factor.
@@ -100,11 +100,20 @@ pub fn run(args: &FactorArgs) -> CmdResult {
         impute: args.impute,
     };
     opts.validate().map_err(usage)?;
+    let prefix = name.replace('-', "_");
+    // The outputs checked before the fit (which takes seconds at R = 32).
+    let dir = Path::new(&args.out_dir);
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Failure::Error(format!("error: cannot create `{}`: {e}", args.out_dir)))?;
+    let mut planned: Vec<(String, Planned)> = Vec::new();
+    for file in file_names(&prefix, args.terms) {
+        let p = output::plan(&dir.join(&file).to_string_lossy())?;
+        planned.push((file, p));
+    }
     let fitted = fit(&brdf, &opts).map_err(|e| match e {
         FitError::BadOptions(m) => usage(m),
         FitError::NoConvergence => Failure::Error(format!("error: {e}")),
     })?;
-    let prefix = name.replace('-', "_");
     let factored = Factored {
         prefix: &prefix,
         encoded: &fitted.encoded,
@@ -175,12 +184,19 @@ pub fn run(args: &FactorArgs) -> CmdResult {
     files.push((format!("{prefix}_diffuse.tsh"), diffuse.text.into_bytes()));
     files.push((format!("{prefix}.json"), format!("{json}\n").into_bytes()));
 
-    let dir = Path::new(&args.out_dir);
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Failure::Error(format!("error: cannot create `{}`: {e}", args.out_dir)))?;
-    for (file, bytes) in &files {
-        write_atomic(&dir.join(file).to_string_lossy(), bytes)?;
+    // All the files or none: every one written before any is renamed into place.
+    let n_files = files.len();
+    let mut batch = Batch::default();
+    for (file, bytes) in files {
+        let at = planned
+            .iter()
+            .position(|(f, _)| *f == file)
+            .ok_or_else(|| {
+                Failure::Error(format!("error: `{file}` was not among the planned outputs"))
+            })?;
+        batch.add(planned.swap_remove(at).1, bytes);
     }
+    batch.commit()?;
 
     let report = if args.json {
         format!("{json}\n")
@@ -201,11 +217,21 @@ pub fn run(args: &FactorArgs) -> CmdResult {
                 fitted.encoded.quantised_relative(&fitted.table, rep.terms)
             );
         }
-        t + &format!("wrote {} files to {}\n", files.len(), args.out_dir)
+        t + &format!("wrote {n_files} files to {}\n", args.out_dir)
     };
     // Through `emit`, so a closed standard output is an error, not a panic.
     emit(None, report.as_bytes())?;
     Ok(())
+}
+
+/// The files `factor` writes for `prefix` and `terms` terms, in the order it writes them.
+fn file_names(prefix: &str, terms: usize) -> Vec<String> {
+    let mut names: Vec<String> = (0..terms)
+        .flat_map(|i| ['g', 'h'].map(|k| format!("{}.png", texture_name(prefix, k, i))))
+        .collect();
+    names.extend(["", "_diffuse"].map(|s| format!("{prefix}{s}.tsh")));
+    names.push(format!("{prefix}.json"));
+    names
 }
 
 #[cfg(test)]

@@ -21,6 +21,7 @@ use texshade_pipeline::reference::{self, Coverage, Metrics, ReferenceImage, Refe
 use texshade_pipeline::texture::{Filter, Format, Texture, Wrap};
 use texshade_pipeline::{render, RenderOptions, Scene};
 
+use super::output::{self, Batch, Planned};
 use super::render::{parse_engine, parse_size, RenderEngine};
 use super::{CmdResult, Failure};
 
@@ -28,7 +29,8 @@ use super::{CmdResult, Failure};
 pub struct ReferenceArgs {
     /// Scene file (TOML).
     pub scene: String,
-    /// Output PNG of the reference.
+    /// Output PNG of the reference (`-`: standard output; the report then goes to
+    /// standard error).
     #[arg(short = 'o', long = "output", default_value = "reference.png")]
     pub output: String,
     /// Image size as WIDTHxHEIGHT (overrides the scene's).
@@ -141,13 +143,12 @@ fn load_image(path: &str, width: u32, height: u32) -> Result<Vec<[f32; 4]>, Fail
         .collect())
 }
 
-/// Write the error map of `image` against `r`.
-pub fn write_error_map(
-    path: &str,
+/// The error map of `image` against `r`, as PNG bytes.
+pub fn error_map_png(
     r: &ReferenceImage,
     image: &[[f32; 4]],
     scale: f64,
-) -> Result<(), Failure> {
+) -> Result<Vec<u8>, Failure> {
     let map = reference::error_map(r, image, scale).map_err(error)?;
     Framebuffer {
         width: r.width,
@@ -155,7 +156,7 @@ pub fn write_error_map(
         rgba8: map,
         rgba32f: None,
     }
-    .write_png(Path::new(path))
+    .encode_png()
     .map_err(error)
 }
 
@@ -175,6 +176,20 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
             args.scale
         )));
     }
+    // Every output checked, and kept apart from the inputs and each other, before any work.
+    let out_ref = output::plan(&args.output)?;
+    let out_render = args.render.as_deref().map(output::plan).transpose()?;
+    let out_map = args.error_map.as_deref().map(output::plan).transpose()?;
+    let planned: Vec<&Planned> = [Some(&out_ref), out_render.as_ref(), out_map.as_ref()]
+        .into_iter()
+        .flatten()
+        .collect();
+    let inputs: Vec<&str> = [Some(args.scene.as_str()), args.against.as_deref()]
+        .into_iter()
+        .flatten()
+        .collect();
+    Planned::distinct(&planned, &inputs)?;
+    let report_to_stderr = planned.iter().any(|p| p.is_stdout());
     let scene = Scene::load(Path::new(&args.scene)).map_err(error)?;
     super::source::print_material_warnings(&scene);
     let t0 = std::time::Instant::now();
@@ -192,6 +207,7 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
         }
         return Err(Failure::Error(why));
     }
+    let mut batch = Batch::default();
     let image = match (&args.engine, &args.against) {
         (Some(engine), _) => {
             let out = render(
@@ -203,8 +219,9 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
                 },
             )
             .map_err(error)?;
-            if let Some(path) = &args.render {
-                out.framebuffer.write_png(Path::new(path)).map_err(error)?;
+            if let Some(o) = out_render {
+                let png = out.framebuffer.encode_png().map_err(error)?;
+                batch.add(o, png);
             }
             out.framebuffer.rgba32f
         }
@@ -215,12 +232,34 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
         Some(img) => Some(reference::compare(&r, img).map_err(error)?),
         None => None,
     };
-    reference_framebuffer(&r)
-        .write_png(Path::new(&args.output))
-        .map_err(error)?;
-    if let (Some(path), Some(img)) = (&args.error_map, &image) {
-        write_error_map(path, &r, img, args.scale)?;
+    batch.add(
+        out_ref,
+        reference_framebuffer(&r).encode_png().map_err(error)?,
+    );
+    if let (Some(o), Some(img)) = (out_map, &image) {
+        batch.add(o, error_map_png(&r, img, args.scale)?);
     }
+    batch.commit()?;
+    let mut report = String::new();
+    write_report(args, &r, reference_ms, metrics.as_ref(), &mut report)?;
+    if report_to_stderr {
+        eprint!("{report}");
+    } else {
+        print!("{report}");
+    }
+    Ok(())
+}
+
+/// The report `reference` prints: the JSON with `--json`, else the text summary.
+fn write_report(
+    args: &ReferenceArgs,
+    r: &ReferenceImage,
+    reference_ms: f64,
+    metrics: Option<&Metrics>,
+    out: &mut String,
+) -> CmdResult {
+    use std::fmt::Write;
+    let w = |e: std::fmt::Error| error(e);
     if args.json {
         let report = Report {
             scene: &args.scene,
@@ -231,18 +270,20 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
                 .iter()
                 .map(|(m, why)| [m.clone(), why.clone()])
                 .collect(),
-            metrics: metrics.as_ref().map(MetricsJson::from),
+            metrics: metrics.map(MetricsJson::from),
         };
         let text = serde_json::to_string_pretty(&report).map_err(error)?;
-        println!("{text}");
+        writeln!(out, "{text}").map_err(w)?;
         return Ok(());
     }
-    println!(
+    writeln!(
+        out,
         "{}: {}x{} reference in {reference_ms:.0} ms",
         args.output, r.width, r.height
-    );
+    )
+    .map_err(w)?;
     for (m, why) in &r.unmeasured {
-        println!("material `{m}`: not measured ({why})");
+        writeln!(out, "material `{m}`: not measured ({why})").map_err(w)?;
     }
     if let Some(m) = metrics {
         let psnr = if m.psnr.is_infinite() {
@@ -250,7 +291,8 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
         } else {
             format!("{:.2}", m.psnr)
         };
-        println!(
+        writeln!(
+            out,
             "pixels {} measured, {} unmeasured\nrmse  {:.6}  (r {:.6} g {:.6} b {:.6})\n\
              max   {:.6}  (r {:.6} g {:.6} b {:.6})\npsnr  {psnr} dB",
             m.pixels,
@@ -263,9 +305,10 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
             m.max[0],
             m.max[1],
             m.max[2]
-        );
+        )
+        .map_err(w)?;
         if let Some(path) = &args.error_map {
-            println!("{path}: error map, full red at {}", args.scale);
+            writeln!(out, "{path}: error map, full red at {}", args.scale).map_err(w)?;
         }
     }
     Ok(())

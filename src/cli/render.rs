@@ -14,6 +14,7 @@ use texshade_compiler::multipass::Target;
 use texshade_pipeline::raster::tile_count;
 use texshade_pipeline::{engines, render_observed, EngineKind, RenderOptions, Scene};
 
+use super::output::{self, Planned};
 use super::{progress, source, CmdResult, Failure};
 
 /// The engine that shades the fragments (`--engine`, parsed by [`parse_engine`]).
@@ -83,7 +84,7 @@ impl RenderEngine {
 pub struct RenderArgs {
     /// Scene file (TOML); with none, the embedded default scene.
     pub scene: Option<String>,
-    /// Output PNG file.
+    /// Output PNG file (`-`: standard output, and the summary goes to standard error).
     #[arg(short = 'o', long = "output", default_value = "texshade.png")]
     pub output: String,
     /// Image size as WIDTHxHEIGHT (overrides the scene's).
@@ -124,6 +125,9 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         Some(s) => Some(parse_size(s).map_err(|e| Failure::Usage(format!("error: --size: {e}")))?),
         None => None,
     };
+    let output = output::plan(&args.output)?;
+    let inputs: Vec<&str> = args.scene.iter().map(String::as_str).collect();
+    Planned::distinct(&[&output], &inputs)?;
     let scene = match &args.scene {
         Some(path) => Scene::load(Path::new(path)),
         None => Scene::default_scene(),
@@ -144,9 +148,11 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
     bar.finish_and_clear();
     out.elapsed = start.elapsed();
-    out.framebuffer
-        .write_png(Path::new(&args.output))
+    let png = out
+        .framebuffer
+        .encode_png()
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
+    output.write(&png)?;
     let ms = out.elapsed.as_secs_f64() * 1e3;
     let frags = out.stats.fragments;
     let rate = if ms > 0.0 {

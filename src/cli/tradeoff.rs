@@ -37,7 +37,7 @@ use texshade_pipeline::file_limit;
 use texshade_pipeline::reference::{self, ReferenceImage, ReferenceOptions};
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
 
-use super::output::write_atomic;
+use super::output::{self, Batch};
 use super::reference::MetricsJson;
 use super::render::parse_size;
 use super::{CmdResult, Failure};
@@ -389,24 +389,31 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
     let text = file_limit::read_text(path, file_limit::MAX_SCENE_BYTES)
         .map_err(|e| error(format!("cannot read `{}`: {e}", args.scene)))?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    // The four outputs checked before the sweep (minutes), written all or none after it.
+    std::fs::create_dir_all(&args.out_dir)
+        .map_err(|e| error(format!("cannot create `{}`: {e}", args.out_dir)))?;
+    let out = |ext: &str| {
+        output::plan(
+            &Path::new(&args.out_dir)
+                .join(format!("{}.{ext}", args.name))
+                .display()
+                .to_string(),
+        )
+    };
+    let (o_csv, o_json, o_png, o_svg) = (out("csv")?, out("json")?, out("png")?, out("svg")?);
+    output::Planned::distinct(&[&o_csv, &o_json, &o_png, &o_svg], &[&args.scene])?;
     let table = sweep(&text, &dir, &args.scene, args.quick, size, frames)?;
     if table.points.is_empty() {
         return Err(error("no method could be measured"));
     }
-    std::fs::create_dir_all(&args.out_dir)
-        .map_err(|e| error(format!("cannot create `{}`: {e}", args.out_dir)))?;
-    let out = |ext: &str| {
-        Path::new(&args.out_dir)
-            .join(format!("{}.{ext}", args.name))
-            .display()
-            .to_string()
-    };
     let json = serde_json::to_string_pretty(&table).map_err(error)?;
     let (png, svg, labelled) = super::tradeoff_chart::draw(&table).map_err(error)?;
-    write_atomic(&out("csv"), csv(&table).as_bytes())?;
-    write_atomic(&out("json"), json.as_bytes())?;
-    write_atomic(&out("png"), &png)?;
-    write_atomic(&out("svg"), svg.as_bytes())?;
+    let mut batch = Batch::default();
+    batch.add(o_csv, csv(&table).into_bytes());
+    batch.add(o_json, json.into_bytes());
+    batch.add(o_png, png);
+    batch.add(o_svg, svg.into_bytes());
+    batch.commit()?;
     let unmeasured = table.points.iter().filter(|p| p.metrics.is_none()).count();
     println!(
         "{}: {} points ({} refused), {} on the Pareto front; reference {:.0} ms; wrote {}.{{csv,json,png,svg}}{}{}",
