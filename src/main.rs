@@ -5,6 +5,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use texshade::cli::{self, args, eval::Engine};
 
+/// The allocator of the command. It is the binary's choice, not the library's: a crate that
+/// embeds texshade keeps its own. The scheduler's search makes and drops many small
+/// vectors; under glibc's malloc the allocator was a sixth of its instructions
+/// (callgrind, `schedule` of shadow4).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "texshade",
@@ -46,7 +53,7 @@ enum Command {
         #[arg(long = "param", value_name = "NAME=r,g,b,a", value_parser = args::param)]
         params: Vec<(String, [f32; 4])>,
         /// The interpolated vertex colour.
-        #[arg(long, value_name = "r,g,b,a", value_parser = args::parse_rgba)]
+        #[arg(long, value_name = "r,g,b,a", value_parser = args::parse_rgba, allow_hyphen_values = true)]
         color: Option<[f32; 4]>,
         /// Print `{"rgba":[r,g,b,a]}` instead of four numbers.
         #[arg(long)]
@@ -70,6 +77,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // An interrupted command leaves no temporary output behind.
+    cli::output::guard_signals();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
