@@ -120,3 +120,83 @@ fn bench_reports_geometry_passes() {
     assert_eq!(j["geometry_passes"], 4);
     assert_eq!(j["engine"], "multipass:multitexture-1999");
 }
+
+#[test]
+fn the_plan_has_a_json_form_and_refuses_forms_that_do_not_apply() {
+    let o = texshade(&[
+        "compile",
+        "tests/shaders/fig2.tsh",
+        "--target",
+        "multipass",
+        "--emit",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let passes = v["passes"].as_array().unwrap();
+    assert_eq!(passes.len(), 5);
+    assert_eq!(v["totals"]["passes"], 5);
+    assert_eq!(v["totals"]["geometry_passes"], 4);
+    assert_eq!(passes[4]["dest"], "framebuffer");
+    for p in passes {
+        for key in [
+            "textures", "stages", "dest", "blend", "value", "biased", "geometry",
+        ] {
+            assert!(p.get(key).is_some(), "pass without {key}: {p}");
+        }
+    }
+    // The text form and the JSON describe the same plan.
+    let text = texshade(&["compile", "tests/shaders/fig2.tsh", "--target", "multipass"]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    let stages: usize = passes
+        .iter()
+        .map(|p| p["stages"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("  r")).count(),
+        stages
+    );
+
+    for form in ["dot", "bytecode", "asm"] {
+        let out = scratch(&format!("plan.{form}"));
+        let o = texshade(&[
+            "compile",
+            "tests/shaders/fig2.tsh",
+            "--target",
+            "multipass",
+            "--emit",
+            form,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{form}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("does not apply"));
+        assert!(!out.exists(), "{form}: nothing written");
+    }
+}
+
+#[test]
+fn compile_takes_the_float_target_and_checks_signed_texture_names() {
+    let o = texshade(&[
+        "compile",
+        "tests/shaders/fig2.tsh",
+        "--target",
+        "multipass-float",
+    ]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("target multitexture-float"));
+    let o = texshade(&[
+        "compile",
+        "tests/shaders/fig2.tsh",
+        "--target",
+        "multipass",
+        "--signed-texture",
+        "nope",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("samples no texture of that name (it has: a, b, c, d)"),
+        "{err}"
+    );
+}

@@ -19,9 +19,10 @@ use crate::vertex::{self, VertexInputs};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum EngineKind {
     /// One [`texshade_vm::run`] per fragment: the oracle.
-    #[default]
     Naive,
-    /// The compiled program on the batched highp VM: bit-exact with `Naive`.
+    /// The compiled program on the batched highp VM: bit-exact with `Naive`. The default,
+    /// as on the command line (`texshade render --engine vm`).
+    #[default]
     Vm,
     /// The compiled program on the Q2.13 fixed-point VM, within the compiler's bound.
     Lowp,
@@ -295,4 +296,14 @@ impl ShadeEngine for NoShading {
 /// The number of threads rendering uses (the rayon pool the caller runs in).
 pub fn threads() -> usize {
     rayon::current_num_threads()
+}
+
+#[cfg(test)]
+mod default_tests {
+    use super::*;
+
+    #[test]
+    fn the_default_engine_is_the_command_lines() {
+        assert_eq!(RenderOptions::default().engine, EngineKind::Vm);
+    }
 }

@@ -43,9 +43,9 @@ pub struct CompileArgs {
     /// Print the time of each compiler phase, to standard error.
     #[arg(long)]
     pub timing: bool,
-    /// `vliw` (the single-pass machine) or `multipass[=FILE]`: the fixed-function
-    /// multitexture fallback (default target: 1999 hardware, 8-bit buffers; FILE a target
-    /// TOML), printing the pass plan.
+    /// `vliw` (the single-pass machine), or the fixed-function multitexture fallback,
+    /// printing the pass plan (text, or `--emit json`): `multipass` (1999 hardware, 8-bit
+    /// buffers), `multipass-float` (signed f32 buffers) or `multipass=FILE` (a target TOML).
     #[arg(long, default_value = "vliw")]
     pub target: String,
     /// For `--target multipass`: a texture that samples signed values (stored biased on
@@ -54,18 +54,48 @@ pub struct CompileArgs {
     pub signed_textures: Vec<String>,
 }
 
-/// `--target multipass[=FILE]`: plan the shader as multitexture passes and print the plan.
-fn run_multipass(args: &CompileArgs, file: Option<&str>, out: Planned) -> CmdResult {
+/// Which multitexture target `--target multipass...` names.
+enum MultipassTarget<'a> {
+    Embedded1999,
+    EmbeddedFloat,
+    File(&'a str),
+}
+
+/// `--target multipass[=FILE]` or `multipass-float`: plan the shader as multitexture
+/// passes and write the plan as text (`--emit schedule`, the default) or JSON.
+fn run_multipass(args: &CompileArgs, which: MultipassTarget, out: Planned) -> CmdResult {
     use texshade_compiler::multipass::{self, Assumptions, Target};
-    let target = match file {
-        None => Target::multitexture_1999(),
-        Some(p) => {
+    if !matches!(args.emit, Emit::Schedule | Emit::Json) {
+        return Err(Failure::Usage(format!(
+            "error: --emit {} does not apply to --target multipass: a pass plan has a text form (the default) and json",
+            clap::ValueEnum::to_possible_value(&args.emit).map_or("?".into(), |v| v.get_name().to_string())
+        )));
+    }
+    let target = match which {
+        MultipassTarget::Embedded1999 => Target::multitexture_1999(),
+        MultipassTarget::EmbeddedFloat => Target::multitexture_float(),
+        MultipassTarget::File(p) => {
             let text = super::source::read_description(p)?;
             Target::from_toml(&text).map_err(|e| Failure::Error(format!("error: {p}: {e}")))?
         }
     };
     let source = Source::read(&args.file)?;
     let (program, _info) = source.program(&Machine::default().limits())?;
+    if let Some(name) = args
+        .signed_textures
+        .iter()
+        .find(|n| !program.textures.contains(n))
+    {
+        return Err(Failure::Usage(format!(
+            "error: --signed-texture {name}: {} samples no texture of that name (it has: {})",
+            source.name,
+            if program.textures.is_empty() {
+                "none".to_string()
+            } else {
+                program.textures.join(", ")
+            }
+        )));
+    }
     let assume = Assumptions {
         signed_textures: args.signed_textures.clone(),
     };
@@ -75,8 +105,17 @@ fn run_multipass(args: &CompileArgs, file: Option<&str>, out: Planned) -> CmdRes
             source.name, target.name
         ))
     })?;
-    let text = plan.text(&program.textures, &program.params);
-    out.write(text.as_bytes())
+    let view = plan.view(&program.textures, &program.params);
+    let bytes = match args.emit {
+        Emit::Json => {
+            let mut s = serde_json::to_string_pretty(&view)
+                .map_err(|e| Failure::Error(format!("error: {e}")))?;
+            s.push('\n');
+            s
+        }
+        _ => view.text(),
+    };
+    out.write(bytes.as_bytes())
 }
 
 /// Load `--machine FILE` or the embedded default.
@@ -116,13 +155,18 @@ pub fn run(args: &CompileArgs) -> CmdResult {
     Planned::distinct(&[&out], &inputs)?;
     match args.target.split_once('=') {
         _ if args.target == "vliw" => {}
-        None if args.target == "multipass" => return run_multipass(args, None, out),
+        None if args.target == "multipass" => {
+            return run_multipass(args, MultipassTarget::Embedded1999, out)
+        }
+        None if args.target == "multipass-float" => {
+            return run_multipass(args, MultipassTarget::EmbeddedFloat, out)
+        }
         Some(("multipass", file)) if !file.is_empty() => {
-            return run_multipass(args, Some(file), out)
+            return run_multipass(args, MultipassTarget::File(file), out)
         }
         _ => {
             return Err(Failure::Usage(format!(
-                "error: --target `{}`: expected `vliw`, `multipass` or `multipass=FILE`",
+                "error: --target `{}`: expected `vliw`, `multipass`, `multipass-float` or `multipass=FILE`",
                 args.target
             )))
         }

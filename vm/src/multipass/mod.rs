@@ -26,3 +26,4 @@ mod text;
 
 pub use plan::{Plan, PlanStats};
 pub use target::{Target, TargetError};
+pub use text::{PassView, PlanView, StageView, TotalsView};
