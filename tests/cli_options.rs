@@ -154,3 +154,22 @@ fn eval_runs_on_lowp_or_says_why_not() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("lowp cannot run it"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_machine_the_bytecode_cannot_encode_is_refused_by_check() {
+    let m = std::env::temp_dir().join(format!("texshade-m16-{}.toml", std::process::id()));
+    std::fs::write(&m, "register_banks = 16\nregisters_per_bank = 32\n").unwrap();
+    let o = texshade(&[
+        "check",
+        "tests/shaders/fig2.tsh",
+        "--machine",
+        m.to_str().unwrap(),
+    ]);
+    let _ = std::fs::remove_file(&m);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("512 registers, more than the bytecode's 256"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -11,6 +11,7 @@ use std::fmt;
 
 use texshade_vm::bytecode::{
     self, Bundle, Bytecode, Coords, Input, InputSource, Latencies, Opcode, Output, Reg, SlotOp,
+    MAX_REGISTERS,
 };
 use texshade_vm::{Program, Shift};
 
@@ -49,10 +50,11 @@ pub fn emit(
     }
     let banks: u8 = small(machine.register_banks, "bank count")?;
     let per: u8 = small(machine.registers_per_bank, "registers per bank")?;
-    if banks as usize * per as usize > 256 {
-        return Err(EmitError(
-            "more than 256 registers per processing element".into(),
-        ));
+    // Machine::from_toml refuses such a machine; a Machine built by hand may still be one.
+    if banks as usize * per as usize > MAX_REGISTERS {
+        return Err(EmitError(format!(
+            "more than {MAX_REGISTERS} registers per processing element"
+        )));
     }
     let reg = |r: sched::Reg| Reg(r.bank * per + r.index);
     let latencies = Latencies {

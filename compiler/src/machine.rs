@@ -10,12 +10,14 @@
 //! # Invariants
 //!
 //! * Every count and latency is at least 1 and at most the limit in [`LIMITS`].
-//! * `register_banks` and `registers_per_bank` fit in a `u8` register name.
+//! * `register_banks x registers_per_bank` is at most the bytecode's
+//!   [`MAX_REGISTERS`] per processing element (a register name is one byte).
 
 use std::fmt;
 use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
+use texshade_vm::bytecode::MAX_REGISTERS;
 use texshade_vm::ScalarOp;
 
 /// The embedded default machine description.
@@ -109,6 +111,8 @@ pub enum MachineError {
         min: u32,
         max: u32,
     },
+    /// More registers than the bytecode can name.
+    TooManyRegisters { banks: u32, per_bank: u32 },
 }
 
 /// One line naming the machine and its shape, as schedules and reports print it:
@@ -150,6 +154,11 @@ impl fmt::Display for MachineError {
             } => write!(
                 f,
                 "machine description: `{field}` = {value} is out of range (must be {min}..={max})"
+            ),
+            MachineError::TooManyRegisters { banks, per_bank } => write!(
+                f,
+                "machine description: {banks} register_banks x {per_bank} registers_per_bank = {} registers, more than the bytecode's {MAX_REGISTERS} per processing element",
+                *banks as u64 * *per_bank as u64
             ),
         }
     }
@@ -222,7 +231,7 @@ impl Machine {
             (None, Some(m)) => m.name.clone(),
             (None, None) => return Err(MachineError::Missing("name")),
         };
-        Ok(Machine {
+        let m = Machine {
             name,
             processing_elements: field(
                 "processing_elements",
@@ -258,7 +267,14 @@ impl Machine {
                 Some(v) => Some(field("max_inputs_per_pass", Some(v), None)?),
                 None => base.and_then(|m| m.max_inputs_per_pass),
             },
-        })
+        };
+        if m.registers() as usize > MAX_REGISTERS {
+            return Err(MachineError::TooManyRegisters {
+                banks: m.register_banks,
+                per_bank: m.registers_per_bank,
+            });
+        }
+        Ok(m)
     }
 
     /// Cycles from issuing `op` until its result can be read.
@@ -339,6 +355,18 @@ mod tests {
 
     fn err(text: &str) -> String {
         Machine::from_toml(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_register_file_the_bytecode_cannot_name_is_refused_at_load() {
+        let e = err("register_banks = 16\nregisters_per_bank = 32");
+        assert!(
+            e.contains("16 register_banks x 32 registers_per_bank = 512"),
+            "{e}"
+        );
+        assert!(e.contains("bytecode's 256"), "{e}");
+        let m = Machine::from_toml("register_banks = 16\nregisters_per_bank = 16").unwrap();
+        assert_eq!(m.registers(), 256);
     }
 
     #[test]

@@ -157,9 +157,10 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
     let banks = r.u8()?;
     let regs_per_bank = r.u8()?;
     let registers = banks as usize * regs_per_bank as usize;
-    if registers == 0 || registers > 256 {
+    if registers == 0 || registers > super::MAX_REGISTERS {
         return r.fail(format!(
-            "{banks} banks x {regs_per_bank} registers: need 1 to 256 registers"
+            "{banks} banks x {regs_per_bank} registers: need 1 to {} registers",
+            super::MAX_REGISTERS
         ));
     }
     let latencies = Latencies {

@@ -47,6 +47,8 @@ use crate::value::Shift;
 
 pub const MAGIC: &[u8; 4] = b"TSBC";
 pub const VERSION: u16 = 1;
+/// Registers of one processing element a program can name: a register is one byte.
+pub const MAX_REGISTERS: usize = 256;
 
 /// A register: `bank * regs_per_bank + index`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -260,8 +260,8 @@ pub fn assemble(src: &str) -> Result<Bytecode, AsmError> {
             (None, ["machine", "banks", b, "regs", r, "latency", s, m, ma, "input", inp]) => {
                 bc.banks = asm.num(Some(b), "a bank count")?;
                 bc.regs_per_bank = asm.num(Some(r), "a register count")?;
-                if bc.banks as usize * bc.regs_per_bank as usize > 256 {
-                    return asm.err("more than 256 registers");
+                if bc.banks as usize * bc.regs_per_bank as usize > super::MAX_REGISTERS {
+                    return asm.err(format!("more than {} registers", super::MAX_REGISTERS));
                 }
                 asm.banks = bc.banks;
                 asm.regs_per_bank = bc.regs_per_bank;
