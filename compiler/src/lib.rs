@@ -8,6 +8,7 @@
 //! * [`opt`]: exact optimisation passes run to a fixed point.
 //! * [`scalarise`]: the DAG split into per-component scalar ops, the [`scalar`] IR.
 //! * [`machine`]: the VLIW machine description (SPEC section 3), embedded default + TOML.
+//! * [`timing`]: where and when a fragment's values are ([`entity`]: the dense keys).
 //! * [`sched`]: lower bounds, list scheduling and modulo scheduling onto the machine.
 //! * [`regalloc`]: registers in banks, respecting the banks' ports.
 //! * [`verify`]: an independent checker of every rule of SPEC section 3.
@@ -18,6 +19,7 @@
 pub mod compile;
 pub mod dag;
 pub mod emit;
+pub mod entity;
 pub mod front;
 pub mod lowp;
 pub mod machine;
@@ -28,6 +30,7 @@ pub mod scalar;
 pub mod scalarise;
 pub mod sched;
 pub mod split;
+pub mod timing;
 pub mod verify;
 
 pub use compile::{compile, CompileError, Compiled};

@@ -46,8 +46,9 @@ use std::fmt;
 
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
-use crate::sched::modulo::Timing;
-use crate::sched::{is_preload, Reg};
+use crate::timing::Timing;
+use crate::sched::is_preload;
+use crate::timing::Reg;
 
 mod rebalance;
 pub use rebalance::rebalance;

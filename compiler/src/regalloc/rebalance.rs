@@ -54,8 +54,8 @@ use std::iter::Peekable;
 
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
-use crate::sched::modulo::Timing;
-use crate::sched::Resource;
+use crate::timing::Timing;
+use crate::timing::Resource;
 
 /// A bank's score: (peak of live values, rows at the peak). Lower is better.
 type Score = (u32, usize);

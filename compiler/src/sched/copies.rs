@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 
 use texshade_vm::ScalarOp;
 
-use super::modulo::Timing;
+use crate::timing::Timing;
 use super::{distinct, is_preload};
 use crate::scalar::{Operand, ScalarNode, ScalarStage};
 

@@ -71,48 +71,11 @@ use texshade_vm::ScalarOp;
 use crate::machine::Machine;
 use crate::regalloc;
 use crate::scalar::{Operand, ScalarStage};
+use crate::timing::Timing;
 use copies::{Augmented, Plan};
 
+pub use crate::timing::{Reg, Resource};
 pub use bounds::Bounds;
-
-/// A physical register: bank and index within the bank.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-pub struct Reg {
-    pub bank: u8,
-    pub index: u8,
-}
-
-impl fmt::Display for Reg {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "b{}r{}", self.bank, self.index)
-    }
-}
-
-/// A machine resource, as named in bounds and pressure tables.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Resource {
-    Slots,
-    ReadPorts,
-    WritePorts,
-    InputBus,
-    OutputBus,
-    /// Register lifetimes (no modulo variable expansion) or bank ports after allocation.
-    Registers,
-}
-
-impl fmt::Display for Resource {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Resource::Slots => "issue slots",
-            Resource::ReadPorts => "bank read ports",
-            Resource::WritePorts => "bank write ports",
-            Resource::InputBus => "input bus",
-            Resource::OutputBus => "output bus",
-            Resource::Registers => "registers",
-        })
-    }
-}
 
 /// The `node` of a scheduled copy: a `mov` (raw, `shift: None`, one source) the
 /// scheduler added to give a value a second register, in another bank (so that the
@@ -317,7 +280,7 @@ pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, Sche
 #[derive(Clone)]
 pub struct Placement {
     aug: Augmented,
-    timing: modulo::Timing,
+    timing: Timing,
     ii: u32,
 }
 
@@ -423,7 +386,7 @@ fn search(
 fn keep_placement(
     keep: &mut Option<&mut Option<Placement>>,
     aug: &Augmented,
-    timing: &modulo::Timing,
+    timing: &Timing,
     ii: u32,
 ) {
     if let Some(k) = keep {
@@ -450,7 +413,7 @@ fn attempt(
     bounds: &Bounds,
     plan: &mut Plan,
     memo: &modulo::PreloadMemo,
-) -> Result<(Augmented, modulo::Timing), modulo::Failure> {
+) -> Result<(Augmented, Timing), modulo::Failure> {
     let (mut clash_fixes, mut splits) = (0, 0);
     loop {
         let aug = plan.materialise(stage);
@@ -513,7 +476,7 @@ fn attempt(
 fn allocate(
     stage: &ScalarStage,
     machine: &Machine,
-    timing: &mut modulo::Timing,
+    timing: &mut Timing,
     ii: u32,
 ) -> Result<(regalloc::Allocation, Option<Resource>), regalloc::AllocError> {
     let blocked = regalloc::rebalance(stage, machine, timing, ii);
@@ -536,7 +499,7 @@ fn build(
     aug: &Augmented,
     machine: &Machine,
     bounds: &Bounds,
-    timing: &modulo::Timing,
+    timing: &Timing,
     (regs, registers_held_by): &(regalloc::Allocation, Option<Resource>),
     ii: u32,
     ii_raised_by: Option<Resource>,

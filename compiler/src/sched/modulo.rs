@@ -42,30 +42,11 @@ use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 
 use super::bounds::{input_reads, Bounds};
-use super::{distinct, is_preload, Resource};
+use super::{distinct, is_preload};
+use crate::timing::{Resource, Timing};
 use crate::machine::Machine;
 use crate::scalar::{Operand, ResultValue, ScalarNode, ScalarStage};
 use texshade_vm::ParamId;
-
-/// When and where every value of one fragment is, before register assignment.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Timing {
-    /// Issue cycle of each node.
-    pub issue: Vec<u32>,
-    /// Bus cycle of each input transfer (its components land one cycle later).
-    pub arrival: Vec<u32>,
-    /// Bus cycle of each result's output transfer.
-    pub output: Vec<u32>,
-    /// The bank of every value: nodes, landed input components, preloads.
-    pub bank: BTreeMap<Operand, u8>,
-    /// Cycle each non-preload value lands in its register.
-    pub land: BTreeMap<Operand, u32>,
-    /// Cycle of each non-preload value's last read.
-    pub last_read: BTreeMap<Operand, u32>,
-    pub length: u32,
-    /// What delayed the items on the critical path (`None`: nothing was delayed).
-    pub length_held_by: Option<Resource>,
-}
 
 /// The distinct constants and params a stage reads, in first-use order.
 pub fn preload_values(stage: &ScalarStage) -> Vec<Operand> {
