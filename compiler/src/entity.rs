@@ -158,6 +158,16 @@ impl<K: EntityRef, V> SecondaryMap<K, V> {
     }
 }
 
+impl<K: EntityRef, V> Default for SecondaryMap<K, V> {
+    /// No keys.
+    fn default() -> Self {
+        SecondaryMap {
+            elems: Vec::new(),
+            unused: PhantomData,
+        }
+    }
+}
+
 impl<K: EntityRef, V> FromIterator<V> for SecondaryMap<K, V> {
     /// The map whose key `i` holds the iterator's `i`-th item.
     fn from_iter<I: IntoIterator<Item = V>>(iter: I) -> Self {

@@ -23,6 +23,12 @@ use std::fmt;
 use texshade_vm::program::COMPONENTS;
 use texshade_vm::{Input, ParamId, ScalarOp, Shift, StageId};
 
+#[cfg(test)]
+pub(crate) mod fixtures;
+pub mod values;
+
+pub use values::{Value, Values};
+
 /// Where a scalar operand comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Operand {
