@@ -41,22 +41,40 @@
 //! binaries' allocator (the root crate's `src/lib.rs`) shadow4 takes 0.76-0.87 ms,
 //! shadow3 0.43-0.47 ms, fig2 0.19-0.22 ms.
 
-use std::collections::BTreeMap;
 use std::fmt;
 
+use crate::entity::{EntityRef, SecondaryMap};
 use crate::machine::Machine;
-use crate::scalar::{Operand, ScalarStage};
-use crate::timing::Timing;
-use crate::sched::is_preload;
 use crate::timing::Reg;
 
-mod rebalance;
-pub use rebalance::rebalance;
+/// What the allocator needs to know of a schedule, and no more (in the spirit of
+/// regalloc2's `Function`): values by dense key, each value's bank, when the values the
+/// schedule writes are defined and last used, which values are held for ever, and the
+/// initiation interval.
+pub trait Lifetimes {
+    /// A dense key: values are `Value::new(0..values())`.
+    type Value: EntityRef + Ord;
+    /// The initiation interval: a register's cycles are a circle of `ii()` rows.
+    fn ii(&self) -> u32;
+    /// The number of keys (not all of them need be values in registers).
+    fn values(&self) -> usize;
+    /// Values held in a register for ever (constants and params), in the order they
+    /// take registers.
+    fn permanent(&self) -> &[Self::Value];
+    /// `Some((def, last_use))` for a value the schedule writes: it lands at cycle `def`
+    /// and is read last at `last_use >= def`. `None` for the others.
+    fn lifetime(&self, v: Self::Value) -> Option<(u32, u32)>;
+    /// The bank of a permanent or written value.
+    fn bank(&self, v: Self::Value) -> u8;
+    /// The value as a message names it.
+    fn describe(&self, v: Self::Value) -> String;
+}
 
 /// The register of every value, and the register pressure.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Allocation {
-    pub reg: BTreeMap<Operand, Reg>,
+pub struct Allocation<V> {
+    /// The register of each permanent or written value.
+    pub reg: SecondaryMap<V, Option<Reg>>,
     /// Peak live scalars in the steady state, preloads included.
     pub max_live: u32,
     /// Distinct registers used.
@@ -111,14 +129,9 @@ fn arc(land: u32, last: u32, ii: u32) -> impl Iterator<Item = usize> {
     (land..=last).map(move |c| (c % ii) as usize)
 }
 
-/// Allocate registers for a timing at initiation interval `ii` (>= 1).
-pub fn allocate(
-    stage: &ScalarStage,
-    machine: &Machine,
-    timing: &Timing,
-    ii: u32,
-) -> Result<Allocation, AllocError> {
-    let ii = ii.max(1);
+/// Allocate a register for every permanent and written value of `f`.
+pub fn allocate<F: Lifetimes>(f: &F, machine: &Machine) -> Result<Allocation<F::Value>, AllocError> {
+    let ii = f.ii().max(1);
     let rows = ii as usize;
     let per_bank = machine.registers_per_bank as usize;
     let banks = machine.register_banks as usize;
@@ -126,24 +139,25 @@ pub fn allocate(
     let words = rows.div_ceil(64);
     let mut occupied = vec![vec![0u64; per_bank * words]; banks];
     let mut next_free = vec![0usize; banks];
-    let mut reg: Vec<(Operand, Reg)> = Vec::new();
-    let preloads = crate::sched::modulo::preload_values(stage);
+    let mut reg: Vec<(F::Value, Reg)> = Vec::new();
+    let preloads = f.permanent();
 
     let mut live = vec![0u32; rows];
     // (land, last, value, bank): the bank looked up once per value.
-    let mut values: Vec<(u32, u32, Operand, usize)> = Vec::new();
-    for (&v, &land) in &timing.land {
-        let last = timing.last_read.get(&v).copied().unwrap_or(land).max(land);
+    let mut values: Vec<(u32, u32, F::Value, usize)> = Vec::new();
+    for v in (0..f.values()).map(F::Value::new) {
+        let Some((land, last)) = f.lifetime(v) else {
+            continue;
+        };
         if last - land + 1 > ii {
             return Err(AllocError::Lifetime {
-                value: v.to_string(),
+                value: f.describe(v),
                 cycles: last - land + 1,
                 ii,
             });
         }
         arc(land, last, ii).for_each(|r| live[r] += 1);
-        let b = timing.bank.get(&v).copied().unwrap_or(0) as usize;
-        values.push((land, last, v, b));
+        values.push((land, last, v, f.bank(v) as usize));
     }
     let max_live = live.iter().copied().max().unwrap_or(0) + preloads.len() as u32;
     let full = |bank: u8, cycle: u32, live_in_bank: u32| AllocError::BankFull {
@@ -155,8 +169,8 @@ pub fn allocate(
         per_bank: machine.registers_per_bank,
     };
 
-    for &v in &preloads {
-        let b = timing.bank.get(&v).copied().unwrap_or(0);
+    for &v in preloads {
+        let b = f.bank(v);
         let bi = b as usize;
         if next_free[bi] >= per_bank {
             return Err(full(b, 0, per_bank as u32 + 1));
@@ -176,7 +190,7 @@ pub fn allocate(
     // By landing cycle (values are distinct, so the bank never decides the order).
     values.sort_unstable();
     let mut bank_peaks = 0;
-    let mut mine: Vec<(u32, u32, Operand)> = Vec::new();
+    let mut mine: Vec<(u32, u32, F::Value)> = Vec::new();
     // Each of `mine`'s arcs as a bit set of rows: arcs[k * words + row / 64].
     let mut arcs: Vec<u64> = Vec::new();
     let mut order: Vec<usize> = Vec::new();
@@ -252,18 +266,18 @@ pub fn allocate(
             ));
         }
     }
-    let reg: BTreeMap<Operand, Reg> = reg.into_iter().collect();
     let used = {
-        let mut regs: Vec<Reg> = reg.values().copied().collect();
+        let mut regs: Vec<Reg> = reg.iter().map(|&(_, r)| r).collect();
         regs.sort();
         regs.dedup();
         regs.len() as u32
     };
-    debug_assert!(reg
-        .keys()
-        .all(|&o| is_preload(o) || timing.land.contains_key(&o)));
+    let mut map = SecondaryMap::with_len(f.values(), None);
+    for (v, r) in reg {
+        map[v] = Some(r);
+    }
     Ok(Allocation {
-        reg,
+        reg: map,
         max_live,
         used,
         bank_peaks,

@@ -3,12 +3,13 @@
 //! [`crate::sched`] and [`crate::regalloc`], so that neither needs the other's module
 //! for it.
 
-use std::collections::BTreeMap;
 use std::fmt;
+use std::sync::Arc;
 
 use serde::Serialize;
 
-use crate::scalar::Operand;
+use crate::entity::SecondaryMap;
+use crate::scalar::{Operand, Value, Values};
 
 /// A physical register: bank and index within the bank.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
@@ -58,14 +59,27 @@ pub struct Timing {
     pub arrival: Vec<u32>,
     /// Bus cycle of each result's output transfer.
     pub output: Vec<u32>,
-    /// The bank of every value: nodes, landed input components, preloads.
-    pub bank: BTreeMap<Operand, u8>,
+    /// The numbering of the stage's values the maps below are keyed by.
+    pub values: Arc<Values>,
+    /// The bank of every value that has one: nodes, landed input components, preloads.
+    pub bank: SecondaryMap<Value, Option<u8>>,
     /// Cycle each non-preload value lands in its register.
-    pub land: BTreeMap<Operand, u32>,
+    pub land: SecondaryMap<Value, Option<u32>>,
     /// Cycle of each non-preload value's last read.
-    pub last_read: BTreeMap<Operand, u32>,
+    pub last_read: SecondaryMap<Value, Option<u32>>,
     pub length: u32,
     /// What delayed the items on the critical path (`None`: nothing was delayed).
     pub length_held_by: Option<Resource>,
 }
 
+impl Timing {
+    /// The bank of operand `o` of the stage.
+    pub fn bank_of(&self, o: Operand) -> Option<u8> {
+        self.bank[self.values.of(o)]
+    }
+
+    /// The cycle operand `o` of the stage lands (`None` for preloads).
+    pub fn land_of(&self, o: Operand) -> Option<u32> {
+        self.land[self.values.of(o)]
+    }
+}

@@ -366,7 +366,7 @@ impl Plan {
         let reach = ii.saturating_sub(MARGIN).max(mov_latency + 1);
         let mut changed = false;
         for (o, mut reads) in by_value {
-            let land = timing.land.get(&o).copied().unwrap_or(0);
+            let land = timing.land_of(o).unwrap_or(0);
             reads.sort();
             if reads.last().is_none_or(|&(c, _)| c + 1 - land <= ii) {
                 continue;

@@ -39,14 +39,15 @@
 
 use std::cell::RefCell;
 use std::cmp::Reverse;
-use std::collections::{BTreeMap, BinaryHeap};
+use std::collections::BinaryHeap;
+use std::sync::Arc;
 
 use super::bounds::{input_reads, Bounds};
 use super::{distinct, is_preload};
 use crate::timing::{Resource, Timing};
+use crate::entity::SecondaryMap;
 use crate::machine::Machine;
-use crate::scalar::{Operand, ResultValue, ScalarNode, ScalarStage};
-use texshade_vm::ParamId;
+use crate::scalar::{Operand, ResultValue, ScalarNode, ScalarStage, Value, Values};
 
 /// The distinct constants and params a stage reads, in first-use order.
 pub fn preload_values(stage: &ScalarStage) -> Vec<Operand> {
@@ -189,7 +190,7 @@ impl StageKey {
 struct PreloadBanks {
     key: StageKey,
     /// Per value number: the bank (preloads only), and the values per bank.
-    bank: Vec<Option<u8>>,
+    bank: SecondaryMap<Value, Option<u8>>,
     load: Vec<u32>,
 }
 
@@ -197,18 +198,18 @@ struct PreloadBanks {
 #[derive(Debug)]
 struct StageFacts {
     key: StageKey,
-    ids: ValueIds,
+    ids: Arc<Values>,
     /// The distinct operands of each reader (node, then result), in first-use order.
     lists: Vec<Vec<Operand>>,
     /// The same lists as value numbers.
-    list_ids: Vec<Vec<u32>>,
-    /// Per value (by number): the readers' entries in `lists`.
-    readers: Vec<Vec<u32>>,
+    list_ids: Vec<Vec<Value>>,
+    /// Per value: the readers' entries in `lists`.
+    readers: SecondaryMap<Value, Vec<u32>>,
 }
 
 impl StageFacts {
     fn new(stage: &ScalarStage) -> StageFacts {
-        let ids = ValueIds::new(stage);
+        let ids = Arc::new(Values::new(stage));
         let lists: Vec<Vec<Operand>> = stage
             .nodes
             .iter()
@@ -220,11 +221,11 @@ impl StageFacts {
                     .map(|r| distinct(r.iter().flatten().copied())),
             )
             .collect();
-        let list_ids: Vec<Vec<u32>> = lists
+        let list_ids: Vec<Vec<Value>> = lists
             .iter()
-            .map(|l| l.iter().map(|&o| ids.of(o) as u32).collect())
+            .map(|l| l.iter().map(|&o| ids.of(o)).collect())
             .collect();
-        let mut readers: Vec<Vec<u32>> = vec![Vec::new(); ids.len()];
+        let mut readers = SecondaryMap::with_len(ids.len(), Vec::new());
         for (k, list) in lists.iter().enumerate() {
             for &o in list {
                 readers[ids.of(o)].push(k as u32);
@@ -240,76 +241,6 @@ impl StageFacts {
     }
 }
 
-/// Dense numbers for a stage's values (nodes, input components, constants, params), so
-/// that the placer's per-value state lives in vectors indexed by number rather than in
-/// ordered maps keyed by operand (the lookups were a fifth of shadow4's compile).
-#[derive(Debug)]
-struct ValueIds {
-    inputs_at: usize,
-    consts_at: usize,
-    params_at: usize,
-    /// The distinct params the stage reads, sorted.
-    params: Vec<ParamId>,
-    /// The operand of each number.
-    values: Vec<Operand>,
-}
-
-impl ValueIds {
-    fn new(stage: &ScalarStage) -> ValueIds {
-        let reads: Vec<Operand> = stage
-            .nodes
-            .iter()
-            .flat_map(|n| n.args[..n.op.arity()].iter().copied())
-            .chain(stage.results.iter().flatten().flatten().copied())
-            .collect();
-        // Sized by what is read too, so that no operand falls outside its range.
-        let (mut nodes, mut inputs, mut consts) =
-            (stage.nodes.len(), stage.inputs.len(), stage.consts.len());
-        let mut params = Vec::new();
-        for &o in &reads {
-            match o {
-                Operand::Node(i) => nodes = nodes.max(i as usize + 1),
-                Operand::Input { input, .. } => inputs = inputs.max(input as usize + 1),
-                Operand::Const(c) => consts = consts.max(c as usize + 1),
-                Operand::Param { param, .. } => params.push(param),
-            }
-        }
-        params.sort();
-        params.dedup();
-        let mut values: Vec<Operand> = (0..nodes as u32).map(Operand::Node).collect();
-        for input in 0..inputs as u16 {
-            values.extend((0..4u8).map(|comp| Operand::Input { input, comp }));
-        }
-        values.extend((0..consts as u16).map(Operand::Const));
-        for &param in &params {
-            values.extend((0..4u8).map(|comp| Operand::Param { param, comp }));
-        }
-        ValueIds {
-            inputs_at: nodes,
-            consts_at: nodes + 4 * inputs,
-            params_at: nodes + 4 * inputs + consts,
-            params,
-            values,
-        }
-    }
-
-    fn len(&self) -> usize {
-        self.values.len()
-    }
-
-    fn of(&self, o: Operand) -> usize {
-        match o {
-            Operand::Node(i) => i as usize,
-            Operand::Input { input, comp } => self.inputs_at + 4 * input as usize + comp as usize,
-            Operand::Const(c) => self.consts_at + c as usize,
-            Operand::Param { param, comp } => {
-                let k = self.params.binary_search(&param).unwrap_or(0);
-                self.params_at + 4 * k + comp as usize
-            }
-        }
-    }
-}
-
 struct Placer<'a> {
     stage: &'a ScalarStage,
     machine: &'a Machine,
@@ -319,21 +250,21 @@ struct Placer<'a> {
     clash: Option<Operand>,
     table: Table,
     /// From [`StageFacts`].
-    ids: &'a ValueIds,
+    ids: &'a Arc<Values>,
     lists: &'a [Vec<Operand>],
-    list_ids: &'a [Vec<u32>],
-    readers: &'a [Vec<u32>],
+    list_ids: &'a [Vec<Value>],
+    readers: &'a SecondaryMap<Value, Vec<u32>>,
     /// Per value: reads not yet committed.
-    pending: Vec<u32>,
+    pending: SecondaryMap<Value, u32>,
     load: Vec<u32>,
     /// Per value: rows of the table in which it is read (committed reads).
-    read_rows: Vec<Vec<usize>>,
+    read_rows: SecondaryMap<Value, Vec<usize>>,
     /// Per value: the row in which it lands (uses a write port).
-    write_row: Vec<Option<usize>>,
-    /// Per value: its bank, once chosen (copied to `timing.bank` at the end).
-    bank: Vec<Option<u8>>,
-    /// Per value: the cycle it lands (copied to `timing.land` at the end).
-    land: Vec<Option<u32>>,
+    write_row: SecondaryMap<Value, Option<usize>>,
+    /// Per value: its bank, once chosen (moved to `timing.bank` at the end).
+    bank: SecondaryMap<Value, Option<u8>>,
+    /// Per value: the cycle it lands (moved to `timing.land` at the end).
+    land: SecondaryMap<Value, Option<u32>>,
     /// Why the item being placed could not go at its earliest cycle.
     delayed_by: Option<Resource>,
     timing: Timing,
@@ -354,7 +285,7 @@ impl<'a> Placer<'a> {
     ) -> Placer<'a> {
         let banks = machine.register_banks as usize;
         let (ids, readers) = (&facts.ids, &facts.readers);
-        let pending = readers.iter().map(|r| r.len() as u32).collect();
+        let pending = readers.values().map(|r| r.len() as u32).collect();
         let values = ids.len();
         Placer {
             stage,
@@ -369,18 +300,19 @@ impl<'a> Placer<'a> {
             readers,
             pending,
             load: vec![0; banks],
-            read_rows: vec![Vec::new(); values],
-            write_row: vec![None; values],
-            bank: vec![None; values],
-            land: vec![None; values],
+            read_rows: SecondaryMap::with_len(values, Vec::new()),
+            write_row: SecondaryMap::with_len(values, None),
+            bank: SecondaryMap::with_len(values, None),
+            land: SecondaryMap::with_len(values, None),
             delayed_by: None,
             timing: Timing {
                 issue: vec![0; stage.nodes.len()],
                 arrival: vec![0; stage.inputs.len()],
                 output: vec![0; stage.results.len()],
-                bank: BTreeMap::new(),
-                land: BTreeMap::new(),
-                last_read: BTreeMap::new(),
+                values: Arc::clone(ids),
+                bank: SecondaryMap::default(),
+                land: SecondaryMap::default(),
+                last_read: SecondaryMap::default(),
                 length: 0,
                 length_held_by: None,
             },
@@ -396,8 +328,8 @@ impl<'a> Placer<'a> {
     /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks): one pass
     /// over the readers' operand lists instead of one per bank.
     fn excluded_banks(&self, v: Operand) -> u64 {
-        let vk = self.ids.of(v) as u32;
-        let readers = &self.readers[vk as usize];
+        let vk = self.ids.of(v);
+        let readers = &self.readers[vk];
         let ports = self.machine.read_ports;
         if ports == 0 {
             return if readers.is_empty() { 0 } else { !0 };
@@ -406,7 +338,7 @@ impl<'a> Placer<'a> {
         for &k in readers {
             let list = &self.list_ids[k as usize];
             for &o in list.iter().filter(|&&o| o != vk) {
-                let Some(b) = self.bank[o as usize] else {
+                let Some(b) = self.bank[o] else {
                     continue;
                 };
                 if mask & bank_bit(b) != 0 {
@@ -414,7 +346,7 @@ impl<'a> Placer<'a> {
                 }
                 let others = list
                     .iter()
-                    .filter(|&&q| q != vk && self.bank[q as usize] == Some(b))
+                    .filter(|&&q| q != vk && self.bank[q] == Some(b))
                     .count();
                 if others as u32 >= ports {
                     mask |= bank_bit(b);
@@ -922,7 +854,7 @@ impl<'a> Placer<'a> {
             if let Some(b) = bank? {
                 self.table.slots[row] += 1;
                 self.table.writes[wrow][b as usize] += 1;
-                self.write_row[i as usize] = Some(wrow);
+                self.write_row[self.ids.of(v)] = Some(wrow);
                 self.commit_reads(row, &vals, &fresh);
                 self.assign(v, b, Some(t + lat));
                 self.timing.issue[i as usize] = t;
@@ -1130,12 +1062,10 @@ impl<'a> Placer<'a> {
 
     fn finish(&mut self) {
         let t = &mut self.timing;
-        // The value numbers run in operand order, so the maps are built from sorted
-        // sequences (in bulk) rather than by one insert each.
-        let values = &self.ids.values;
-        t.bank = by_operand(values, &self.bank);
-        t.land = by_operand(values, &self.land);
-        let mut last: Vec<Option<u32>> = vec![None; values.len()];
+        t.bank = std::mem::take(&mut self.bank);
+        t.land = std::mem::take(&mut self.land);
+        let mut last: SecondaryMap<Value, Option<u32>> =
+            SecondaryMap::with_len(self.ids.len(), None);
         let ids = &self.ids;
         let mut note = |o: Operand, c: u32| {
             if !is_preload(o) {
@@ -1153,25 +1083,14 @@ impl<'a> Placer<'a> {
                 note(o, t.output[r]);
             }
         }
-        t.last_read = by_operand(values, &last);
+        t.last_read = last;
         // One more than the last cycle in use: output transfers, landings (which use a
         // write port), and input transfers that land nothing.
-        let lands = t.land.values().map(|c| c + 1).max().unwrap_or(0);
+        let lands = t.land.values().flatten().map(|c| c + 1).max().unwrap_or(0);
         let outs = t.output.iter().map(|c| c + 1).max().unwrap_or(0);
         let ins = t.arrival.iter().map(|c| c + 2).max().unwrap_or(0);
         t.length = lands.max(outs).max(ins).max(1);
     }
-}
-
-/// The values that have an `x`, as a map; `values` in operand order (a map built from a
-/// sorted sequence is built in bulk).
-fn by_operand<T: Copy>(values: &[Operand], x: &[Option<T>]) -> BTreeMap<Operand, T> {
-    debug_assert!(values.windows(2).all(|w| w[0] < w[1]));
-    values
-        .iter()
-        .zip(x)
-        .filter_map(|(&v, &x)| Some((v, x?)))
-        .collect()
 }
 
 /// Why one placement attempt failed: the resource that refused the item that could not

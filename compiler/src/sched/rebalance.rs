@@ -49,13 +49,11 @@
 //!   a bank's peak rows (an arc's peak rows are one or two runs of them) rebuilt when
 //!   the bank changes (the rebuilds cost more than the intersections: 5.27 M -> 5.63 M).
 
-use std::collections::btree_map;
-use std::iter::Peekable;
-
+use crate::entity::SecondaryMap;
 use crate::machine::Machine;
-use crate::scalar::{Operand, ScalarStage};
-use crate::timing::Timing;
-use crate::timing::Resource;
+use crate::scalar::{Operand, ScalarStage, Value};
+use crate::timing::{Resource, Timing};
+
 
 /// A bank's score: (peak of live values, rows at the peak). Lower is better.
 type Score = (u32, usize);
@@ -121,24 +119,26 @@ impl Arc {
     }
 }
 
-/// The footprints of every value with a bank, in the order of `timing.bank`, and each
-/// value's bank. The three maps are walked side by side (their keys are sorted, and a
-/// value with a last read has landed and one that landed has a bank), and reads are
-/// found by position, not by map.
-fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>, Vec<usize>) {
-    let keys: Vec<Operand> = timing.bank.keys().copied().collect();
-    // Nodes come first in operand order, all of them normally with a bank.
-    let index = |o: Operand| -> Option<usize> {
-        if let Operand::Node(i) = o {
-            if keys.get(i as usize) == Some(&o) {
-                return Some(i as usize);
-            }
-        }
-        keys.binary_search(&o).ok()
-    };
+/// The footprints of every value with a bank, in value order, each value's bank, and
+/// the values themselves. Reads are found by position, not by map.
+fn footprints(
+    stage: &ScalarStage,
+    timing: &Timing,
+    ii: u32,
+) -> (Vec<Footprint>, Vec<usize>, Vec<Value>) {
+    let values = &timing.values;
+    let keys: Vec<Value> = timing
+        .bank
+        .iter()
+        .filter_map(|(v, b)| b.map(|_| v))
+        .collect();
+    let mut at: SecondaryMap<Value, Option<usize>> = SecondaryMap::with_len(values.len(), None);
+    for (k, &v) in keys.iter().enumerate() {
+        at[v] = Some(k);
+    }
     let mut reads: Vec<Vec<usize>> = vec![Vec::new(); keys.len()];
     let mut note = |o: Operand, c: u32| {
-        if let Some(k) = index(o) {
+        if let Some(k) = at[values.of(o)] {
             let r = &mut reads[k];
             let row = (c % ii) as usize;
             if !r.contains(&row) {
@@ -159,21 +159,17 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>,
             note(o, timing.output[r]);
         }
     }
-    let mut land = timing.land.iter().peekable();
-    let mut last = timing.last_read.iter().peekable();
+    let rows = ii as usize;
     let mut banks = Vec::with_capacity(keys.len());
-    let prints = timing
-        .bank
+    let prints = keys
         .iter()
         .zip(reads)
-        .map(|((&v, &b), reads)| {
-            banks.push(b as usize);
-            let l = entry_at(&mut land, v);
-            let lr = entry_at(&mut last, v);
-            let rows = ii as usize;
+        .map(|(&v, reads)| {
+            banks.push(timing.bank[v].unwrap_or(0) as usize);
+            let l = timing.land[v];
             let live = match l {
                 Some(l) => {
-                    let last = lr.unwrap_or(l).max(l);
+                    let last = timing.last_read[v].unwrap_or(l).max(l);
                     Arc {
                         start: (l % ii) as usize,
                         len: (last - l) as usize + 1,
@@ -193,16 +189,7 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>,
             }
         })
         .collect();
-    (prints, banks)
-}
-
-/// The value of key `v` in a map being walked in key order, the walk left past `v`.
-fn entry_at<V: Copy>(
-    walk: &mut Peekable<btree_map::Iter<'_, Operand, V>>,
-    v: Operand,
-) -> Option<V> {
-    while walk.next_if(|&(&o, _)| o < v).is_some() {}
-    walk.next_if(|&(&o, _)| o == v).map(|(_, &x)| x)
+    (prints, banks, keys)
 }
 
 /// Per row of the II circle, per bank: values live, distinct values read, writes; and per
@@ -698,7 +685,7 @@ fn rebalance_in(
     let ii = ii.max(1);
     let rows = ii as usize;
     let banks = machine.register_banks as usize;
-    let (prints, mut bank) = footprints(stage, timing, ii);
+    let (prints, mut bank, keys) = footprints(stage, timing, ii);
     let mut p = Pressure::new(rows, banks, &prints);
     // Each value's live rows as a bit set.
     let mut sets = BitSets::new(rows, prints.len());
@@ -779,9 +766,8 @@ fn rebalance_in(
             break;
         }
     }
-    // `prints` is in the order of `timing.bank`.
-    for (slot, &b) in timing.bank.values_mut().zip(&bank) {
-        *slot = b as u8;
+    for (&v, &b) in keys.iter().zip(&bank) {
+        timing.bank[v] = Some(b as u8);
     }
     blocked
 }

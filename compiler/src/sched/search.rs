@@ -1,0 +1,444 @@
+//! The search for a schedule: II = bound, bound + step, ... and at each II the steps in
+//! order, place -> rebalance -> allocate ([`settle`]). The placer ([`super::modulo`])
+//! chooses times and banks, the rebalancer ([`super::rebalance`]) moves values between
+//! banks for registers, and the allocator ([`crate::regalloc`]) sees only lifetimes
+//! ([`Lives`], a [`Lifetimes`]).
+
+use std::collections::BTreeMap;
+
+use texshade_vm::ScalarOp;
+
+use super::bounds::{self, Bounds};
+use super::copies::{Augmented, Plan};
+use super::{
+    modulo, rebalance, validate, Arrival, Bundle, OutputTransfer, Preload, PreloadValue,
+    ScheduledOp, SchedError, Schedule, COPY,
+};
+use crate::machine::Machine;
+use crate::regalloc::{self, AllocError, Allocation, Lifetimes};
+use crate::scalar::{Operand, ScalarStage, Value};
+use crate::timing::{Resource, Timing};
+
+/// Schedule a stage: the best overlapped schedule the heuristics find, allocated and
+/// ready for the verifier.
+pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, SchedError> {
+    search(stage, machine, None)
+}
+
+/// Where [`schedule`] settles before its final register allocation: the stage with the
+/// copies it added, the placer's timing (before the rebalancer moves values between
+/// banks) and II. For timing placement and allocation apart (`benches/stages.rs`,
+/// `allocate/`).
+#[derive(Clone)]
+pub struct Placement {
+    aug: Augmented,
+    timing: Timing,
+    ii: u32,
+}
+
+impl Placement {
+    pub fn ii(&self) -> u32 {
+        self.ii
+    }
+
+    /// The allocation [`schedule`] ends with: rebalance the banks (which moves values in
+    /// the timing, hence by value: clone a placement to allocate it again), then a
+    /// register for every value.
+    pub fn allocate(mut self, machine: &Machine) -> Result<Allocation<Value>, AllocError> {
+        self.settle(machine).map(|(regs, _)| regs)
+    }
+
+    /// The steps after placement, in order: rebalance the banks for registers, then
+    /// allocate; the allocation knows what kept it above MaxLive + 1.
+    fn settle(
+        &mut self,
+        machine: &Machine,
+    ) -> Result<(Allocation<Value>, Option<Resource>), AllocError> {
+        let blocked = rebalance::rebalance(&self.aug.stage, machine, &mut self.timing, self.ii);
+        let lives = Lives::new(&self.aug.stage, &self.timing, self.ii);
+        let regs = regalloc::allocate(&lives, machine)?;
+        let held = if regs.used <= regs.max_live + 1 {
+            None
+        } else if regs.bank_peaks > regs.max_live + 1 {
+            // The banks' peaks do not line up: the ports kept values where they are.
+            Some(blocked.unwrap_or(Resource::ReadPorts))
+        } else {
+            // Lifetimes wrap around the II circle and do not pack into that many registers.
+            Some(Resource::Registers)
+        };
+        Ok((regs, held))
+    }
+}
+
+/// A timing as the allocator sees it: each value's bank and lifetime, the preloads.
+struct Lives<'a> {
+    timing: &'a Timing,
+    ii: u32,
+    preloads: Vec<Value>,
+}
+
+impl<'a> Lives<'a> {
+    fn new(stage: &ScalarStage, timing: &'a Timing, ii: u32) -> Lives<'a> {
+        let preloads = modulo::preload_values(stage)
+            .into_iter()
+            .map(|o| timing.values.of(o))
+            .collect();
+        Lives {
+            timing,
+            ii,
+            preloads,
+        }
+    }
+}
+
+impl Lifetimes for Lives<'_> {
+    type Value = Value;
+
+    fn ii(&self) -> u32 {
+        self.ii
+    }
+
+    fn values(&self) -> usize {
+        self.timing.values.len()
+    }
+
+    fn permanent(&self) -> &[Value] {
+        &self.preloads
+    }
+
+    fn lifetime(&self, v: Value) -> Option<(u32, u32)> {
+        let land = self.timing.land[v]?;
+        Some((land, self.timing.last_read[v].unwrap_or(land).max(land)))
+    }
+
+    fn bank(&self, v: Value) -> u8 {
+        self.timing.bank[v].unwrap_or(0)
+    }
+
+    fn describe(&self, v: Value) -> String {
+        self.timing.values.operand(v).to_string()
+    }
+}
+
+/// [`schedule`]'s search, keeping the placement it ends with.
+pub fn placement(stage: &ScalarStage, machine: &Machine) -> Result<Placement, SchedError> {
+    let mut kept = None;
+    search(stage, machine, Some(&mut kept))?;
+    kept.ok_or_else(|| SchedError::DoesNotFit {
+        reason: "the search ended without a placement".into(),
+    })
+}
+
+/// What one schedule search holds for all its IIs.
+struct Search<'a> {
+    stage: &'a ScalarStage,
+    machine: &'a Machine,
+    bounds: Bounds,
+    /// Clash fixes found for the list schedule hold at every II; lifetime splits are
+    /// made per II.
+    base: Plan,
+    memo: modulo::PreloadMemo,
+}
+
+/// Why one II did not give a schedule.
+enum Refused {
+    Place(modulo::Failure),
+    Allocate(AllocError),
+}
+
+impl Refused {
+    fn resource(&self) -> Resource {
+        match self {
+            Refused::Place(f) => f.resource,
+            Refused::Allocate(_) => Resource::Registers,
+        }
+    }
+}
+
+impl Search<'_> {
+    /// Place the stage at `ii` (`None`: the list schedule) with the copies it calls for.
+    fn place(&self, ii: Option<u32>, plan: &mut Plan) -> Result<Placement, modulo::Failure> {
+        let (aug, timing) = attempt(self.stage, self.machine, ii, &self.bounds, plan, &self.memo)?;
+        Ok(Placement {
+            aug,
+            timing,
+            ii: ii.unwrap_or(0),
+        })
+    }
+
+    /// The steps at one II, in order: place (unless `placed` already is), rebalance,
+    /// allocate; then the schedule. With `keep`, the placement is copied there before
+    /// it is allocated.
+    fn sequence(
+        &self,
+        ii: u32,
+        placed: Option<Placement>,
+        keep: &mut Option<&mut Option<Placement>>,
+        raised_by: Option<Resource>,
+    ) -> Result<Schedule, Refused> {
+        let mut p = match placed {
+            Some(p) => p,
+            None => self.place(Some(ii), &mut self.base.clone()).map_err(Refused::Place)?,
+        };
+        p.ii = ii;
+        if let Some(k) = keep {
+            **k = Some(p.clone());
+        }
+        let regs = p.settle(self.machine).map_err(Refused::Allocate)?;
+        Ok(build(
+            self.stage,
+            &p.aug,
+            self.machine,
+            &self.bounds,
+            &p.timing,
+            &regs,
+            ii,
+            raised_by,
+        ))
+    }
+}
+
+/// Try II = bound, bound + step, ... below the list schedule's length, then the list
+/// schedule itself. With `keep`, each placement is copied there before it is allocated,
+/// so it holds the one the schedule was built from.
+fn search(
+    stage: &ScalarStage,
+    machine: &Machine,
+    mut keep: Option<&mut Option<Placement>>,
+) -> Result<Schedule, SchedError> {
+    validate(stage)?;
+    if let Some(max) = machine.max_inputs_per_pass {
+        if stage.inputs.len() as u64 > u64::from(max) {
+            return Err(SchedError::DoesNotFit {
+                reason: format!(
+                    "{} inputs, the machine reads at most {max} per pass",
+                    stage.inputs.len()
+                ),
+            });
+        }
+    }
+    let bounds = bounds::compute(stage, machine);
+    let preloads = modulo::preload_values(stage);
+    if preloads.len() as u64 > u64::from(machine.registers()) {
+        return Err(SchedError::DoesNotFit {
+            reason: format!(
+                "{} constants and params need a register each, the machine has {} registers",
+                preloads.len(),
+                machine.registers()
+            ),
+        });
+    }
+    let step = super::ii_step(stage, machine);
+    let mut search = Search {
+        stage,
+        machine,
+        bounds,
+        base: Plan::default(),
+        memo: modulo::PreloadMemo::default(),
+    };
+    let mut base = Plan::default();
+    let list = search
+        .place(None, &mut base)
+        .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
+    search.base = base;
+    let cap = list.timing.length.div_ceil(step).max(1) * step;
+    let cap = cap.max(search.bounds.ii);
+    let mut raised_by = None;
+    let mut ii = search.bounds.ii;
+    while ii < cap {
+        match search.sequence(ii, None, &mut keep, raised_by) {
+            Ok(s) => return Ok(s),
+            Err(r) => raised_by = raised_by.or(Some(r.resource())),
+        }
+        ii += step;
+    }
+    if cap > search.bounds.ii && raised_by.is_none() {
+        raised_by = Some(Resource::Slots);
+    }
+    match search.sequence(cap, Some(list), &mut keep, raised_by) {
+        Ok(s) => Ok(s),
+        Err(Refused::Allocate(e)) => Err(SchedError::DoesNotFit {
+            reason: e.to_string(),
+        }),
+        Err(Refused::Place(f)) => Err(SchedError::DoesNotFit { reason: f.reason }),
+    }
+}
+
+/// Bank clashes fixed per placement attempt, at most.
+const MAX_CLASH_FIXES: u32 = 16;
+/// Rounds of lifetime splitting per II, at most.
+const MAX_SPLIT_ROUNDS: u32 = 8;
+
+/// Place the stage at `ii` (`None`: list schedule), adding copies and duplicated
+/// preloads to `plan` where a bank clash or a lifetime longer than II calls for them.
+/// `memo` carries the preloads' banks from one placement of a stage to the next.
+fn attempt(
+    stage: &ScalarStage,
+    machine: &Machine,
+    ii: Option<u32>,
+    bounds: &Bounds,
+    plan: &mut Plan,
+    memo: &modulo::PreloadMemo,
+) -> Result<(Augmented, Timing), modulo::Failure> {
+    let (mut clash_fixes, mut splits) = (0, 0);
+    loop {
+        let aug = plan.materialise(stage);
+        let b = if plan.is_empty() {
+            bounds.clone()
+        } else {
+            let (node_height, input_height) = bounds::heights(&aug.stage, machine);
+            Bounds {
+                node_height,
+                input_height,
+                ..bounds.clone()
+            }
+        };
+        let opts = modulo::Options {
+            not_before: &aug.not_before,
+            long_lifetimes: false,
+            preloads: Some(memo),
+        };
+        let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
+            Ok(t) => return Ok((aug, t)),
+            Err(f) => f,
+        };
+        if let Some(v) = failure.clash {
+            if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
+                clash_fixes += 1;
+                continue;
+            }
+            return Err(failure);
+        }
+        if let (Some(ii), Resource::Registers) = (ii, failure.resource) {
+            if splits < MAX_SPLIT_ROUNDS {
+                let trial = modulo::Options {
+                    long_lifetimes: true,
+                    ..opts
+                };
+                match modulo::place(&aug.stage, machine, Some(ii), &b, trial) {
+                    Ok(t) => {
+                        let lat = machine.latency(ScalarOp::Mov);
+                        if plan.split_lifetimes(stage, &aug, &t, ii, lat) {
+                            splits += 1;
+                            continue;
+                        }
+                    }
+                    Err(modulo::Failure { clash: Some(v), .. })
+                        if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) =>
+                    {
+                        clash_fixes += 1;
+                        continue;
+                    }
+                    Err(_) => {}
+                }
+            }
+        }
+        return Err(failure);
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build(
+    stage: &ScalarStage,
+    aug: &Augmented,
+    machine: &Machine,
+    bounds: &Bounds,
+    timing: &Timing,
+    (regs, registers_held_by): &(Allocation<Value>, Option<Resource>),
+    ii: u32,
+    ii_raised_by: Option<Resource>,
+) -> Schedule {
+    let values = &timing.values;
+    let reg = |o: Operand| regs.reg[values.of(o)].expect("the allocator gave every value read a register");
+    let mut by_cycle: BTreeMap<u32, Vec<ScheduledOp>> = BTreeMap::new();
+    for (i, n) in aug.stage.nodes.iter().enumerate() {
+        let cycle = timing.issue[i];
+        let ops = by_cycle.entry(cycle).or_default();
+        ops.push(ScheduledOp {
+            slot: 0,
+            node: aug.origin[i].unwrap_or(COPY),
+            op: n.op.name(),
+            shift: n.shift.map(|s| s.get()),
+            dst: reg(Operand::Node(i as u32)),
+            srcs: n.args[..n.op.arity()].iter().map(|&a| reg(a)).collect(),
+        });
+    }
+    let bundles: Vec<Bundle> = by_cycle
+        .into_iter()
+        .map(|(cycle, mut ops)| {
+            for (s, op) in ops.iter_mut().enumerate() {
+                op.slot = s as u32;
+            }
+            Bundle { cycle, ops }
+        })
+        .collect();
+    let arrivals = timing
+        .arrival
+        .iter()
+        .enumerate()
+        .map(|(i, &cycle)| Arrival {
+            cycle,
+            input: i as u16,
+            components: (0..4u8)
+                .filter_map(|comp| {
+                    let o = Operand::Input {
+                        input: i as u16,
+                        comp,
+                    };
+                    regs.reg[values.of(o)].map(|r| (comp, r))
+                })
+                .collect(),
+        })
+        .collect();
+    let outputs = aug
+        .stage
+        .results
+        .iter()
+        .enumerate()
+        .map(|(r, res)| OutputTransfer {
+            cycle: timing.output[r],
+            result: r as u32,
+            components: res.map(|c| c.map(reg)),
+        })
+        .collect();
+    let preloads = modulo::preload_values(&aug.stage)
+        .into_iter()
+        .map(|o| Preload {
+            reg: reg(o),
+            value: match aug.original_preload(o) {
+                Operand::Const(index) => PreloadValue::Const {
+                    index,
+                    value: stage.consts[index as usize],
+                },
+                Operand::Param { param, comp } => PreloadValue::Param {
+                    param: param.0,
+                    comp,
+                },
+                _ => unreachable!("preload_values yields only consts and params"),
+            },
+        })
+        .collect();
+    let slots = f64::from(ii) * f64::from(machine.issue_slots);
+    Schedule {
+        stage: stage.name.clone(),
+        machine: machine.clone(),
+        ii,
+        ii_lower_bound: bounds.ii,
+        ii_binding: bounds.binding,
+        ii_raised_by: if ii > bounds.ii { ii_raised_by } else { None },
+        ii_bounds: bounds.parts.clone(),
+        length: timing.length,
+        length_lower_bound: bounds.length,
+        length_held_by: timing.length_held_by,
+        registers: regs.max_live,
+        registers_used: regs.used,
+        registers_held_by: *registers_held_by,
+        passes: 1,
+        slot_utilisation: aug.stage.nodes.len() as f64 / slots,
+        fragments_per_cycle: f64::from(machine.processing_elements) / f64::from(ii),
+        bundles,
+        arrivals,
+        outputs,
+        preloads,
+    }
+}
