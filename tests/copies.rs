@@ -6,7 +6,7 @@ mod support;
 
 use support::{assert_vm_matches_naive, corpus, Rng};
 use texshade::compiler::machine::Machine;
-use texshade::compiler::sched::COPY;
+use texshade::compiler::sched::Origin;
 use texshade::compiler::{compile, CompileError};
 
 /// Compile the corpus on `machine`, run every compiled shader on the VM against the
@@ -24,7 +24,7 @@ fn check(machine: &Machine) -> usize {
             .schedules
             .iter()
             .flat_map(|s| s.bundles.iter().flat_map(|b| &b.ops))
-            .filter(|o| o.node == COPY)
+            .filter(|o| o.origin == Origin::Copy)
             .count();
         let dups = compiled.schedules.iter().any(|s| {
             s.preloads

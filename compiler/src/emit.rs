@@ -149,18 +149,19 @@ fn emit_stage(
         let mut ops = Vec::with_capacity(b.ops.len());
         for op in &b.ops {
             // A copy is a raw mov (shift None: exact); every other op is its node's.
-            let (opcode, shift) = if op.node == sched::COPY {
-                (Opcode::from_scalar_op(texshade_vm::ScalarOp::Mov), None)
-            } else {
-                let node = stage.nodes.get(op.node as usize).ok_or_else(|| {
-                    EmitError(format!("scheduled op of unknown node {}", op.node))
-                })?;
-                (Opcode::from_scalar_op(node.op), node.shift)
+            let (opcode, shift) = match op.origin {
+                sched::Origin::Copy => (Opcode::from_scalar_op(texshade_vm::ScalarOp::Mov), None),
+                sched::Origin::Node(i) => {
+                    let node = stage.nodes.get(i as usize).ok_or_else(|| {
+                        EmitError(format!("scheduled op of unknown node {i}"))
+                    })?;
+                    (Opcode::from_scalar_op(node.op), node.shift)
+                }
             };
             if op.srcs.len() != opcode.arity() {
                 return Err(EmitError(format!(
                     "op `{}` with {} sources",
-                    op.op,
+                    op.op.name(),
                     op.srcs.len()
                 )));
             }

@@ -15,7 +15,7 @@
 //!   and the buses carry at most `input_bus` / `output_bus` transfers per global cycle,
 //!   over all PEs together.
 //!
-//! Copies ([`COPY`]: a raw `mov` the scheduler added) are not trusted for what they copy:
+//! Copies ([`Origin::Copy`]: a raw `mov` the scheduler added) are not trusted for what they copy:
 //! the replay reads the copy's source register in its cycle, whatever (fragment, value)
 //! it holds then, and puts exactly that in the destination when the copy lands. A value
 //! may therefore sit in several registers (its home, copies, duplicated preloads); an
@@ -28,7 +28,7 @@ use texshade_vm::{ParamId, ScalarOp, Shift};
 
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
-use crate::sched::{PreloadValue, Reg, Schedule, COPY};
+use crate::sched::{Origin, PreloadValue, Reg, Schedule};
 
 /// Which rule a schedule breaks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -91,8 +91,8 @@ impl Places {
     }
 }
 
-/// The op issues of one fragment: (cycle, node, dst, srcs).
-type Issue<'a> = (u32, u32, Reg, &'a [Reg]);
+/// The op issues of one fragment: (cycle, origin, dst, srcs).
+type Issue<'a> = (u32, Origin, Reg, &'a [Reg]);
 
 fn issues(s: &Schedule) -> Vec<Issue<'_>> {
     s.bundles
@@ -100,7 +100,7 @@ fn issues(s: &Schedule) -> Vec<Issue<'_>> {
         .flat_map(|b| {
             b.ops
                 .iter()
-                .map(move |o| (b.cycle, o.node, o.dst, &o.srcs[..]))
+                .map(move |o| (b.cycle, o.origin, o.dst, &o.srcs[..]))
         })
         .collect()
 }
@@ -127,10 +127,7 @@ fn check_shape(m: &Machine, s: &Schedule) -> Result<(), Violation> {
             if !reg_ok(&o.dst) || !o.srcs.iter().all(reg_ok) {
                 return fail(
                     Rule::Shape,
-                    format!(
-                        "cycle {}: node {} names a missing register",
-                        b.cycle, o.node
-                    ),
+                    format!("cycle {}: {} names a missing register", b.cycle, o.origin),
                 );
             }
         }
@@ -162,8 +159,8 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
     let mut copies = BTreeSet::new();
     for b in &s.bundles {
         for o in &b.ops {
-            if o.node == COPY {
-                if o.op != ScalarOp::Mov.name() || o.shift.is_some() || o.srcs.len() != 1 {
+            let Origin::Node(node) = o.origin else {
+                if o.op != ScalarOp::Mov || o.shift.is_some() || o.srcs.len() != 1 {
                     return fail(
                         Rule::Coverage,
                         format!("cycle {}: a copy that is not a raw mov", b.cycle),
@@ -171,27 +168,24 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
                 }
                 copies.insert(o.dst);
                 continue;
-            }
-            let Some(n) = stage.nodes.get(o.node as usize) else {
-                return fail(
-                    Rule::Coverage,
-                    format!("node {} is not in the stage", o.node),
-                );
             };
-            if std::mem::replace(&mut seen[o.node as usize], true) {
-                return fail(Rule::Coverage, format!("node {} issued twice", o.node));
+            let Some(n) = stage.nodes.get(node as usize) else {
+                return fail(Rule::Coverage, format!("node {node} is not in the stage"));
+            };
+            if std::mem::replace(&mut seen[node as usize], true) {
+                return fail(Rule::Coverage, format!("node {node} issued twice"));
             }
-            if o.op != n.op.name()
+            if o.op != n.op
                 || o.shift != n.shift.map(|x| x.get())
                 || o.srcs.len() != n.op.arity()
             {
                 return fail(
                     Rule::Coverage,
-                    format!("node {} is not the stage's op", o.node),
+                    format!("node {node} is not the stage's op"),
                 );
             }
-            reg.insert(Operand::Node(o.node), o.dst);
-            ready.insert(Operand::Node(o.node), b.cycle + m.latency(n.op));
+            reg.insert(Operand::Node(node), o.dst);
+            ready.insert(Operand::Node(node), b.cycle + m.latency(n.op));
         }
     }
     if let Some(i) = seen.iter().position(|x| !x) {
@@ -297,10 +291,10 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
 }
 
 fn check_operands(stage: &ScalarStage, s: &Schedule, p: &Places) -> Result<(), Violation> {
-    for (cycle, node, _, srcs) in issues(s) {
-        if node == COPY {
+    for (cycle, origin, _, srcs) in issues(s) {
+        let Origin::Node(node) = origin else {
             continue;
-        }
+        };
         let n = &stage.nodes[node as usize];
         for (k, (&arg, src)) in n.args[..n.op.arity()].iter().zip(srcs).enumerate() {
             if !p.may_hold(arg, *src) {
@@ -370,9 +364,9 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
     let mut timeline: BTreeMap<u64, CycleUse> = BTreeMap::new();
     let at = |f: usize, c: u32| f as u64 * u64::from(s.ii) + u64::from(c);
     for f in 0..fragments {
-        for (k, (cycle, node, dst, srcs)) in issues(s).into_iter().enumerate() {
+        for (k, (cycle, origin, dst, srcs)) in issues(s).into_iter().enumerate() {
             timeline.entry(at(f, cycle)).or_default().issued += 1;
-            if node == COPY {
+            let Origin::Node(node) = origin else {
                 let key = Held::Copy(f as u32, k);
                 let land = cycle + m.latency(ScalarOp::Mov);
                 let w = (dst, f as u32, key);
@@ -382,7 +376,7 @@ fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<
                     timeline.entry(at(f, cycle)).or_default().reads.push(read);
                 }
                 continue;
-            }
+            };
             let n = &stage.nodes[node as usize];
             let land = cycle + m.latency(n.op);
             timeline.entry(at(f, land)).or_default().writes.push((
@@ -581,13 +575,12 @@ fn check_buses(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Vio
         .chain(s.arrivals.iter().map(|a| a.cycle + 2))
         .chain(s.bundles.iter().flat_map(|b| {
             b.ops.iter().map(move |o| {
-                let lat = if o.node == COPY {
-                    m.latency(ScalarOp::Mov)
-                } else {
-                    stage
+                let lat = match o.origin {
+                    Origin::Copy => m.latency(ScalarOp::Mov),
+                    Origin::Node(i) => stage
                         .nodes
-                        .get(o.node as usize)
-                        .map_or(0, |n| m.latency(n.op))
+                        .get(i as usize)
+                        .map_or(0, |n| m.latency(n.op)),
                 };
                 b.cycle + lat + 1
             })
@@ -709,13 +702,12 @@ pub fn simulate(
         for e in rest {
             match e {
                 Event::Issue(o) => {
-                    let op = if o.node == COPY {
-                        ScalarOp::Mov
-                    } else {
-                        match stage.nodes.get(o.node as usize) {
+                    let op = match o.origin {
+                        Origin::Copy => ScalarOp::Mov,
+                        Origin::Node(i) => match stage.nodes.get(i as usize) {
                             Some(n) => n.op,
                             None => continue,
-                        }
+                        },
                     };
                     let a: Vec<f32> = o.srcs.iter().map(|&r| get(&file, r)).collect();
                     let arg = |k: usize| a.get(k).or(a.first()).copied().unwrap_or(0.0);

@@ -368,7 +368,7 @@ fn verifier_rejects_missing_and_duplicated_ops() {
     s.bundles[last].ops.last_mut().unwrap().slot = n + 10;
     expect(Rule::Slots, &st, &s);
     let (st, mut s) = good();
-    s.bundles[0].ops[0].op = "sub";
+    s.bundles[0].ops[0].op = ScalarOp::Sub;
     expect(Rule::Coverage, &st, &s);
     let (st, mut s) = good();
     s.arrivals.pop();
@@ -392,7 +392,7 @@ fn verifier_rejects_early_reads() {
         for o in &mut b.ops {
             if o.shift == Some(3) {
                 let op = o.clone();
-                b.ops.retain(|x| x.node != op.node);
+                b.ops.retain(|x| x.origin != op.origin);
                 s.bundles.push(sched::Bundle {
                     cycle: 0,
                     ops: vec![sched::ScheduledOp { slot: 0, ..op }],
@@ -434,7 +434,8 @@ fn verifier_rejects_overwrites() {
     let mut span: Vec<(u32, u32, u32, sched::Reg)> = Vec::new(); // (node, land, last read, reg)
     for b in &s.bundles {
         for o in &b.ops {
-            let land = b.cycle + m.latency(st.nodes[o.node as usize].op);
+            let node = o.node().expect("no copies in this schedule");
+            let land = b.cycle + m.latency(st.nodes[node as usize].op);
             let last = s
                 .bundles
                 .iter()
@@ -448,7 +449,7 @@ fn verifier_rejects_overwrites() {
                 )
                 .max()
                 .unwrap_or(land);
-            span.push((o.node, land, last, o.dst));
+            span.push((node, land, last, o.dst));
         }
     }
     let (a, b) = span
@@ -461,10 +462,11 @@ fn verifier_rejects_overwrites() {
         .expect("two overlapping lifetimes");
     for bb in &mut s.bundles {
         for o in &mut bb.ops {
-            if o.node == b.0 {
+            let node = o.node().expect("no copies in this schedule");
+            if node == b.0 {
                 o.dst = a.3;
             }
-            let n = &st.nodes[o.node as usize];
+            let n = &st.nodes[node as usize];
             for (k, arg) in n.args[..n.op.arity()].iter().enumerate() {
                 if *arg == Operand::Node(b.0) {
                     o.srcs[k] = a.3;

@@ -210,7 +210,7 @@ pub(crate) struct ReadFacts {
 ///   itself or a scheduled copy of it.
 ///
 /// Events of different values are distinct (two values read in one cycle are live at once,
-/// so they sit in different registers). Copies ([`super::COPY`]) add none: a copy may read
+/// so they sit in different registers). Copies ([`super::Origin::Copy`]) add none: a copy may read
 /// its source in a cycle where a consumer already reads it. Each term is a lower bound on
 /// its own value's events, so the sum is a lower bound on a fragment's read events, and
 /// over many fragments `II x banks x read_ports` must cover them.

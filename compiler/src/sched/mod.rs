@@ -41,7 +41,7 @@
 //!   longer one is handed on through a chain of scheduled copies (`copies`), and when
 //!   that does not fit either the schedule is retried at a higher II (at II >= length
 //!   nothing overlaps).
-//! * **Copies** ([`COPY`]) are raw `mov`s the scheduler adds; constants and params may be
+//! * **Copies** ([`Origin::Copy`]) are raw `mov`s the scheduler adds; constants and params may be
 //!   preloaded into more than one register.
 //!
 //! # The algorithm
@@ -67,6 +67,8 @@ use std::fmt;
 
 use serde::Serialize;
 
+use texshade_vm::ScalarOp;
+
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
 
@@ -74,25 +76,71 @@ pub use crate::timing::{Reg, Resource};
 pub use bounds::Bounds;
 pub use search::{placement, schedule, Placement};
 
-/// The `node` of a scheduled copy: a `mov` (raw, `shift: None`, one source) the
-/// scheduler added to give a value a second register, in another bank (so that the
-/// operands of one op can be read through different banks' ports) or later in time (so
-/// that no register holds one value for more than II cycles).
-pub const COPY: u32 = u32::MAX;
+/// What a scheduled op does the work of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origin {
+    /// `nodes[i]` of the stage.
+    Node(u32),
+    /// A `mov` (raw, `shift: None`, one source) the scheduler added to give a value a
+    /// second register, in another bank (so that the operands of one op can be read
+    /// through different banks' ports) or later in time (so that no register holds one
+    /// value for more than II cycles).
+    Copy,
+}
+
+impl Origin {
+    /// The `node` field of the JSON form: the node's index, `u32::MAX` for a copy (the
+    /// form the schedule goldens were written in).
+    const COPY_INDEX: u32 = u32::MAX;
+}
+
+impl Serialize for Origin {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u32(match *self {
+            Origin::Node(i) => i,
+            Origin::Copy => Origin::COPY_INDEX,
+        })
+    }
+}
+
+impl fmt::Display for Origin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Origin::Node(i) => write!(f, "node {i}"),
+            Origin::Copy => f.write_str("a copy"),
+        }
+    }
+}
+
+fn serialize_op<S: serde::Serializer>(op: &ScalarOp, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(op.name())
+}
 
 /// One scheduled scalar op.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ScheduledOp {
     pub slot: u32,
-    /// Index into the stage's `nodes`, or [`COPY`].
-    pub node: u32,
-    /// The op's name (`ScalarOp::name`).
-    pub op: &'static str,
+    /// The stage's node it computes, or a copy (`node` in the JSON form).
+    #[serde(rename = "node")]
+    pub origin: Origin,
+    /// The op (its name in the JSON form).
+    #[serde(serialize_with = "serialize_op")]
+    pub op: ScalarOp,
     /// The result rule's shift, `None` for a raw intermediate.
     pub shift: Option<i8>,
     pub dst: Reg,
     /// One register per operand, `arity` of them, in operand order.
     pub srcs: Vec<Reg>,
+}
+
+impl ScheduledOp {
+    /// The stage's node it computes (`None` for a copy).
+    pub fn node(&self) -> Option<u32> {
+        match self.origin {
+            Origin::Node(i) => Some(i),
+            Origin::Copy => None,
+        }
+    }
 }
 
 /// The ops issued in one cycle of a fragment.

@@ -12,7 +12,7 @@ use super::bounds::{self, Bounds};
 use super::copies::{Augmented, Plan};
 use super::{
     modulo, rebalance, validate, Arrival, Bundle, OutputTransfer, Preload, PreloadValue,
-    ScheduledOp, SchedError, Schedule, COPY,
+    Origin, ScheduledOp, SchedError, Schedule,
 };
 use crate::machine::Machine;
 use crate::regalloc::{self, AllocError, Allocation, Lifetimes};
@@ -356,8 +356,8 @@ fn build(
         let ops = by_cycle.entry(cycle).or_default();
         ops.push(ScheduledOp {
             slot: 0,
-            node: aug.origin[i].unwrap_or(COPY),
-            op: n.op.name(),
+            origin: aug.origin[i].map_or(Origin::Copy, Origin::Node),
+            op: n.op,
             shift: n.shift.map(|s| s.get()),
             dst: reg(Operand::Node(i as u32)),
             srcs: n.args[..n.op.arity()].iter().map(|&a| reg(a)).collect(),

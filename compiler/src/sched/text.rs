@@ -21,7 +21,7 @@ fn op_text(o: &ScheduledOp) -> String {
         Some(s) => format!(">>{}", -i32::from(s)),
     };
     let srcs: Vec<String> = o.srcs.iter().map(Reg::to_string).collect();
-    format!("{} = {}{} {}", o.dst, o.op, shift, srcs.join(", "))
+    format!("{} = {}{} {}", o.dst, o.op.name(), shift, srcs.join(", "))
 }
 
 fn regs_text(regs: impl Iterator<Item = Option<Reg>>) -> String {
