@@ -152,9 +152,10 @@ fn emit_stage(
             let (opcode, shift) = match op.origin {
                 sched::Origin::Copy => (Opcode::from_scalar_op(texshade_vm::ScalarOp::Mov), None),
                 sched::Origin::Node(i) => {
-                    let node = stage.nodes.get(i as usize).ok_or_else(|| {
-                        EmitError(format!("scheduled op of unknown node {i}"))
-                    })?;
+                    let node = stage
+                        .nodes
+                        .get(i as usize)
+                        .ok_or_else(|| EmitError(format!("scheduled op of unknown node {i}")))?;
                     (Opcode::from_scalar_op(node.op), node.shift)
                 }
             };

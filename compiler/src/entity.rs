@@ -211,7 +211,10 @@ mod tests {
         assert!(a < b);
         assert_eq!(m[b], "b");
         assert_eq!(m.keys().collect::<Vec<_>>(), [a, b]);
-        assert_eq!(m.iter().map(|(k, v)| (k, *v)).collect::<Vec<_>>(), [(a, "a"), (b, "b")]);
+        assert_eq!(
+            m.iter().map(|(k, v)| (k, *v)).collect::<Vec<_>>(),
+            [(a, "a"), (b, "b")]
+        );
         assert_eq!(b.to_string(), "t1");
     }
 
@@ -219,7 +222,10 @@ mod tests {
     fn secondary_holds_the_default_until_set() {
         let mut s: SecondaryMap<Thing, Option<u8>> = SecondaryMap::with_len(3, None);
         s[Thing::new(2)] = Some(7);
-        assert_eq!(s.values().copied().collect::<Vec<_>>(), [None, None, Some(7)]);
+        assert_eq!(
+            s.values().copied().collect::<Vec<_>>(),
+            [None, None, Some(7)]
+        );
         assert_eq!(s.get(Thing::new(3)), None);
         let t: SecondaryMap<Thing, u32> = [4, 5].into_iter().collect();
         assert_eq!(t[Thing::new(1)], 5);

@@ -130,7 +130,10 @@ fn arc(land: u32, last: u32, ii: u32) -> impl Iterator<Item = usize> {
 }
 
 /// Allocate a register for every permanent and written value of `f`.
-pub fn allocate<F: Lifetimes>(f: &F, machine: &Machine) -> Result<Allocation<F::Value>, AllocError> {
+pub fn allocate<F: Lifetimes>(
+    f: &F,
+    machine: &Machine,
+) -> Result<Allocation<F::Value>, AllocError> {
     let ii = f.ii().max(1);
     let rows = ii as usize;
     let per_bank = machine.registers_per_bank as usize;

@@ -175,14 +175,8 @@ fn places(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<Places, Viol
             if std::mem::replace(&mut seen[node as usize], true) {
                 return fail(Rule::Coverage, format!("node {node} issued twice"));
             }
-            if o.op != n.op
-                || o.shift != n.shift.map(|x| x.get())
-                || o.srcs.len() != n.op.arity()
-            {
-                return fail(
-                    Rule::Coverage,
-                    format!("node {node} is not the stage's op"),
-                );
+            if o.op != n.op || o.shift != n.shift.map(|x| x.get()) || o.srcs.len() != n.op.arity() {
+                return fail(Rule::Coverage, format!("node {node} is not the stage's op"));
             }
             reg.insert(Operand::Node(node), o.dst);
             ready.insert(Operand::Node(node), b.cycle + m.latency(n.op));
@@ -577,10 +571,7 @@ fn check_buses(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Vio
             b.ops.iter().map(move |o| {
                 let lat = match o.origin {
                     Origin::Copy => m.latency(ScalarOp::Mov),
-                    Origin::Node(i) => stage
-                        .nodes
-                        .get(i as usize)
-                        .map_or(0, |n| m.latency(n.op)),
+                    Origin::Node(i) => stage.nodes.get(i as usize).map_or(0, |n| m.latency(n.op)),
                 };
                 b.cycle + lat + 1
             })

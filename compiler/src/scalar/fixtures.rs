@@ -7,7 +7,10 @@ use super::{Operand, ScalarNode, ScalarStage, StageInput};
 /// A texture input reading all four components.
 pub fn tex(t: u16) -> StageInput {
     StageInput {
-        input: Input::Texture { tex: TexId(t), set: 0 },
+        input: Input::Texture {
+            tex: TexId(t),
+            set: 0,
+        },
         coords: None,
         used: 0b1111,
         is_depth: false,
@@ -52,7 +55,8 @@ pub fn blend() -> ScalarStage {
             Some(0),
         ));
         let m = Operand::Node(s.nodes.len() as u32 - 1);
-        s.nodes.push(node(ScalarOp::Mul, &[m, param(0, c)], Some(0)));
+        s.nodes
+            .push(node(ScalarOp::Mul, &[m, param(0, c)], Some(0)));
         result[c as usize] = Some(Operand::Node(s.nodes.len() as u32 - 1));
     }
     s.results = vec![result];

@@ -69,7 +69,10 @@ impl Values {
                 operands.push(Operand::Param { param, comp });
             }
         }
-        debug_assert!(operands.values().zip(operands.values().skip(1)).all(|(a, b)| a < b));
+        debug_assert!(operands
+            .values()
+            .zip(operands.values().skip(1))
+            .all(|(a, b)| a < b));
         Values {
             inputs_at: nodes,
             consts_at: nodes + 4 * inputs,

@@ -25,9 +25,9 @@ use std::collections::BTreeMap;
 
 use texshade_vm::ScalarOp;
 
-use crate::timing::Timing;
 use super::{distinct, is_preload};
 use crate::scalar::{Operand, ScalarNode, ScalarStage};
+use crate::timing::Timing;
 
 /// A value of the original stage, a copy, or a duplicated preload.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]

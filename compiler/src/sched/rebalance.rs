@@ -54,7 +54,6 @@ use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage, Value};
 use crate::timing::{Resource, Timing};
 
-
 /// A bank's score: (peak of live values, rows at the peak). Lower is better.
 type Score = (u32, usize);
 

@@ -11,8 +11,8 @@ use texshade_vm::ScalarOp;
 use super::bounds::{self, Bounds};
 use super::copies::{Augmented, Plan};
 use super::{
-    modulo, rebalance, validate, Arrival, Bundle, OutputTransfer, Preload, PreloadValue,
-    Origin, ScheduledOp, SchedError, Schedule,
+    modulo, rebalance, validate, Arrival, Bundle, Origin, OutputTransfer, Preload, PreloadValue,
+    SchedError, Schedule, ScheduledOp,
 };
 use crate::machine::Machine;
 use crate::regalloc::{self, AllocError, Allocation, Lifetimes};
@@ -178,7 +178,9 @@ impl Search<'_> {
     ) -> Result<Schedule, Refused> {
         let mut p = match placed {
             Some(p) => p,
-            None => self.place(Some(ii), &mut self.base.clone()).map_err(Refused::Place)?,
+            None => self
+                .place(Some(ii), &mut self.base.clone())
+                .map_err(Refused::Place)?,
         };
         p.ii = ii;
         if let Some(k) = keep {
@@ -349,7 +351,9 @@ fn build(
     ii_raised_by: Option<Resource>,
 ) -> Schedule {
     let values = &timing.values;
-    let reg = |o: Operand| regs.reg[values.of(o)].expect("the allocator gave every value read a register");
+    let reg = |o: Operand| {
+        regs.reg[values.of(o)].expect("the allocator gave every value read a register")
+    };
     let mut by_cycle: BTreeMap<u32, Vec<ScheduledOp>> = BTreeMap::new();
     for (i, n) in aug.stage.nodes.iter().enumerate() {
         let cycle = timing.issue[i];

@@ -37,17 +37,24 @@
 //! the inputs); counted as they are coloured: shadow4 5.10 M -> 4.80 M, shadow3 3.11 M ->
 //! 2.93 M, brdf5 2.15 M -> 1.96 M, fig2 1.70 M -> 1.64 M.
 
-use std::cell::RefCell;
+mod banks;
+mod facts;
+mod table;
+
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::sync::Arc;
 
 use super::bounds::{input_reads, Bounds};
 use super::{distinct, is_preload};
-use crate::timing::{Resource, Timing};
 use crate::entity::SecondaryMap;
 use crate::machine::Machine;
-use crate::scalar::{Operand, ResultValue, ScalarNode, ScalarStage, Value, Values};
+use crate::scalar::{Operand, ScalarStage, Value, Values};
+use crate::timing::{Resource, Timing};
+use facts::{PreloadBanks, StageFacts, StageKey};
+use table::Table;
+
+pub use facts::PreloadMemo;
 
 /// The distinct constants and params a stage reads, in first-use order.
 pub fn preload_values(stage: &ScalarStage) -> Vec<Operand> {
@@ -59,79 +66,11 @@ pub fn preload_values(stage: &ScalarStage) -> Vec<Operand> {
     distinct(reads.filter(|&o| is_preload(o)))
 }
 
-/// Bank `b` as a bit of a bank set (a validated machine has at most 64 banks).
-fn bank_bit(b: u8) -> u64 {
-    1u64.checked_shl(u32::from(b)).unwrap_or(0)
-}
-
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Item {
     Input(u16),
     Node(u32),
     Output(u32),
-}
-
-/// The reservation table: one row per cycle (list) or per cycle mod II (modulo).
-struct Table {
-    ii: Option<u32>,
-    banks: usize,
-    slots: Vec<u32>,
-    /// Distinct values read from each bank in the row: `reads[row * banks + bank]`.
-    reads: Vec<Vec<Operand>>,
-    writes: Vec<Vec<u32>>,
-    in_bus: Vec<u32>,
-    out_bus: Vec<u32>,
-}
-
-impl Table {
-    fn new(ii: Option<u32>, banks: usize) -> Table {
-        let mut t = Table {
-            ii,
-            banks,
-            slots: Vec::new(),
-            reads: Vec::new(),
-            writes: Vec::new(),
-            in_bus: Vec::new(),
-            out_bus: Vec::new(),
-        };
-        if let Some(ii) = ii {
-            t.grow(ii as usize);
-        }
-        t
-    }
-
-    fn grow(&mut self, rows: usize) {
-        while self.slots.len() < rows {
-            self.slots.push(0);
-            self.reads.extend((0..self.banks).map(|_| Vec::new()));
-            self.writes.push(vec![0; self.banks]);
-            self.in_bus.push(0);
-            self.out_bus.push(0);
-        }
-    }
-
-    fn row(&mut self, cycle: u32) -> usize {
-        let r = match self.ii {
-            Some(ii) => (cycle % ii) as usize,
-            None => cycle as usize,
-        };
-        self.grow(r + 1);
-        r
-    }
-
-    /// The distinct values read from bank `b` in `row`.
-    fn reads(&self, row: usize, b: usize) -> &Vec<Operand> {
-        &self.reads[row * self.banks + b]
-    }
-
-    fn reads_mut(&mut self, row: usize, b: usize) -> &mut Vec<Operand> {
-        &mut self.reads[row * self.banks + b]
-    }
-
-    /// Rows in use (list mode): beyond them the table is empty.
-    fn used_rows(&self) -> u32 {
-        self.slots.len() as u32
-    }
 }
 
 /// How to place: earliest issue cycles per node (copies placed late on purpose), and
@@ -143,102 +82,6 @@ pub struct Options<'a> {
     pub long_lifetimes: bool,
     /// Where the preloads' banks of earlier placements of the same stage are kept.
     pub preloads: Option<&'a PreloadMemo>,
-}
-
-/// What one schedule search keeps from one placement of a stage for the next placement
-/// of the same stage on the same machine (the list schedule and the first II place the
-/// same stage):
-///
-/// * the banks `Placer::place_preloads` chose (the colouring was a sixth of shadow4's
-///   schedule). It reads only the stage's operands and the machine, never II or the
-///   table; debug builds recompute it on every reuse and check that it agrees;
-/// * the value numbers, operand lists and readers, which depend on the operands alone.
-#[derive(Debug, Default)]
-pub struct PreloadMemo {
-    banks: RefCell<Option<PreloadBanks>>,
-    facts: RefCell<Option<StageFacts>>,
-}
-
-/// The operands of a stage: what the memo's entries are for.
-#[derive(Debug)]
-struct StageKey {
-    nodes: Vec<ScalarNode>,
-    results: Vec<ResultValue>,
-    inputs: usize,
-    consts: usize,
-}
-
-impl StageKey {
-    fn new(stage: &ScalarStage) -> StageKey {
-        StageKey {
-            nodes: stage.nodes.clone(),
-            results: stage.results.clone(),
-            inputs: stage.inputs.len(),
-            consts: stage.consts.len(),
-        }
-    }
-
-    fn is_for(&self, stage: &ScalarStage) -> bool {
-        self.inputs == stage.inputs.len()
-            && self.consts == stage.consts.len()
-            && self.nodes == stage.nodes
-            && self.results == stage.results
-    }
-}
-
-#[derive(Debug)]
-struct PreloadBanks {
-    key: StageKey,
-    /// Per value number: the bank (preloads only), and the values per bank.
-    bank: SecondaryMap<Value, Option<u8>>,
-    load: Vec<u32>,
-}
-
-/// What the placer derives from a stage's operands alone.
-#[derive(Debug)]
-struct StageFacts {
-    key: StageKey,
-    ids: Arc<Values>,
-    /// The distinct operands of each reader (node, then result), in first-use order.
-    lists: Vec<Vec<Operand>>,
-    /// The same lists as value numbers.
-    list_ids: Vec<Vec<Value>>,
-    /// Per value: the readers' entries in `lists`.
-    readers: SecondaryMap<Value, Vec<u32>>,
-}
-
-impl StageFacts {
-    fn new(stage: &ScalarStage) -> StageFacts {
-        let ids = Arc::new(Values::new(stage));
-        let lists: Vec<Vec<Operand>> = stage
-            .nodes
-            .iter()
-            .map(|n| distinct(n.args[..n.op.arity()].iter().copied()))
-            .chain(
-                stage
-                    .results
-                    .iter()
-                    .map(|r| distinct(r.iter().flatten().copied())),
-            )
-            .collect();
-        let list_ids: Vec<Vec<Value>> = lists
-            .iter()
-            .map(|l| l.iter().map(|&o| ids.of(o)).collect())
-            .collect();
-        let mut readers = SecondaryMap::with_len(ids.len(), Vec::new());
-        for (k, list) in lists.iter().enumerate() {
-            for &o in list {
-                readers[ids.of(o)].push(k as u32);
-            }
-        }
-        StageFacts {
-            key: StageKey::new(stage),
-            ids,
-            lists,
-            list_ids,
-            readers,
-        }
-    }
 }
 
 struct Placer<'a> {
@@ -271,9 +114,6 @@ struct Placer<'a> {
 }
 
 type Attempt<T> = Result<T, String>;
-
-/// Bank choices tried for one input's components in one row before giving up on it.
-const SEARCH_STEPS: u32 = 512;
 
 impl<'a> Placer<'a> {
     fn new(
@@ -319,91 +159,6 @@ impl<'a> Placer<'a> {
         }
     }
 
-    /// True when bank `b` would make some reader of `v` read more distinct values from
-    /// `b` than it has ports.
-    fn excluded(&self, v: Operand, b: u8) -> bool {
-        self.excluded_banks(v) & bank_bit(b) != 0
-    }
-
-    /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks): one pass
-    /// over the readers' operand lists instead of one per bank.
-    fn excluded_banks(&self, v: Operand) -> u64 {
-        let vk = self.ids.of(v);
-        let readers = &self.readers[vk];
-        let ports = self.machine.read_ports;
-        if ports == 0 {
-            return if readers.is_empty() { 0 } else { !0 };
-        }
-        let mut mask = 0u64;
-        for &k in readers {
-            let list = &self.list_ids[k as usize];
-            for &o in list.iter().filter(|&&o| o != vk) {
-                let Some(b) = self.bank[o] else {
-                    continue;
-                };
-                if mask & bank_bit(b) != 0 {
-                    continue;
-                }
-                let others = list
-                    .iter()
-                    .filter(|&&q| q != vk && self.bank[q] == Some(b))
-                    .count();
-                if others as u32 >= ports {
-                    mask |= bank_bit(b);
-                }
-            }
-        }
-        mask
-    }
-
-    fn bank_of(&self, o: Operand) -> Option<u8> {
-        self.bank[self.ids.of(o)]
-    }
-
-    fn set_bank(&mut self, o: Operand, b: Option<u8>) {
-        let k = self.ids.of(o);
-        self.bank[k] = b;
-    }
-
-    /// A bank for `v` landing in table row `wrow`, next to `extra` writes landing with it.
-    /// `Ok(None)`: no write port free in that row; `Err`: no bank can ever work.
-    fn pick_bank(&self, v: Operand, wrow: Option<usize>, extra: &[u8]) -> Attempt<Option<u8>> {
-        let mut best: Option<(bool, u32, u8)> = None;
-        let mut any_allowed = false;
-        let excluded = self.excluded_banks(v);
-        for b in 0..self.machine.register_banks as u8 {
-            if excluded & bank_bit(b) != 0 {
-                continue;
-            }
-            any_allowed = true;
-            if let Some(r) = wrow {
-                let w = self.table.writes[r][b as usize]
-                    + extra.iter().filter(|&&e| e == b).count() as u32;
-                if w >= self.machine.write_ports {
-                    continue;
-                }
-            }
-            let key = self.bank_preference(b);
-            if best.is_none_or(|k| key < k) {
-                best = Some(key);
-            }
-        }
-        if !any_allowed {
-            return Err(format!(
-                "the operands read together with {v} cannot be spread over {} banks",
-                self.machine.register_banks
-            ));
-        }
-        Ok(best.map(|k| k.2))
-    }
-
-    /// How banks rank for a new value, least first: one with a free register, then the
-    /// fewest live values, then the lowest number.
-    fn bank_preference(&self, b: u8) -> (bool, u32, u8) {
-        let load = self.load[b as usize];
-        (load >= self.machine.registers_per_bank, load, b)
-    }
-
     fn land_of(&self, o: Operand) -> u32 {
         self.land[self.ids.of(o)].unwrap_or(0)
     }
@@ -411,48 +166,6 @@ impl<'a> Placer<'a> {
     /// True while `v` still occupies a register in the placement (not yet fully read).
     fn is_live(&self, v: Operand) -> bool {
         is_preload(v) || self.pending[self.ids.of(v)] > 0
-    }
-
-    /// Can `v` move to bank `to` without breaking a committed read, its landing write or
-    /// the co-read rule?
-    fn can_move(&self, v: Operand, to: u8) -> bool {
-        let ti = to as usize;
-        let k = self.ids.of(v);
-        if self.bank[k] == Some(to)
-            || self.excluded(v, to)
-            || self.load[ti] >= self.machine.registers_per_bank
-        {
-            return false;
-        }
-        if let Some(r) = self.write_row[k] {
-            if self.table.writes[r][ti] >= self.machine.write_ports {
-                return false;
-            }
-        }
-        self.read_rows[k]
-            .iter()
-            .all(|&r| (self.table.reads(r, ti).len() as u32) < self.machine.read_ports)
-    }
-
-    fn move_value(&mut self, v: Operand, to: u8) {
-        let k = self.ids.of(v);
-        let Some(from) = self.bank[k] else {
-            return;
-        };
-        let (fi, ti) = (from as usize, to as usize);
-        if let Some(r) = self.write_row[k] {
-            self.table.writes[r][fi] -= 1;
-            self.table.writes[r][ti] += 1;
-        }
-        for &r in &self.read_rows[k] {
-            self.table.reads_mut(r, fi).retain(|&o| o != v);
-            self.table.reads_mut(r, ti).push(v);
-        }
-        if self.is_live(v) {
-            self.load[fi] -= 1;
-            self.load[ti] += 1;
-        }
-        self.bank[k] = Some(to);
     }
 
     /// New reads per bank if the distinct values `vals` (those with a bank) are read in
@@ -591,79 +304,6 @@ impl<'a> Placer<'a> {
         self.delayed_by.get_or_insert(why);
     }
 
-    /// Banks for the constants and params, chosen before anything is placed: a greedy
-    /// colouring of the values read together (the constants, params and input
-    /// components), busiest first, so that a value read with many others (a constant
-    /// shared by every component, an input read by a whole chain) gets a bank first and
-    /// the rest avoid it. Input components only guide the choice here; they take their
-    /// banks when they land.
-    fn place_preloads(&mut self, masks: &[u8]) {
-        let mut vals: Vec<Operand> = preload_values(self.stage);
-        for (i, &m) in masks.iter().enumerate() {
-            vals.extend(
-                (0..4u8)
-                    .filter(|c| m & (1 << c) != 0)
-                    .map(|comp| Operand::Input {
-                        input: i as u16,
-                        comp,
-                    }),
-            );
-        }
-        let degree = |v: &Operand| -> usize {
-            self.readers[self.ids.of(*v)]
-                .iter()
-                .map(|&k| self.lists[k as usize].len())
-                .sum()
-        };
-        vals.sort_by_key(|v| std::cmp::Reverse(degree(v)));
-        let banks = self.table.banks;
-        let mut count = vec![0u32; banks];
-        // Components of each input already given each bank: `landing[input * banks + b]`
-        // (counted as they are coloured, not by a scan of every component per bank).
-        let mut landing = vec![0u32; masks.len() * banks];
-        for &v in &vals {
-            let input = match v {
-                Operand::Input { input, .. } => Some(input as usize),
-                _ => None,
-            };
-            let excluded = self.excluded_banks(v);
-            let mut best: Option<(u32, u8)> = None;
-            for b in 0..self.machine.register_banks as u8 {
-                let landing = input.map_or(0, |i| landing[i * banks + b as usize]);
-                if excluded & bank_bit(b) != 0
-                    || landing >= self.machine.write_ports
-                    || count[b as usize] >= self.machine.registers_per_bank
-                {
-                    continue;
-                }
-                if best.is_none_or(|k| count[b as usize] < k.0) {
-                    best = Some((count[b as usize], b));
-                }
-            }
-            let b = best.map_or_else(
-                || {
-                    (0..self.machine.register_banks as u8)
-                        .min_by_key(|&b| count[b as usize])
-                        .unwrap_or(0)
-                },
-                |k| k.1,
-            );
-            count[b as usize] += 1;
-            self.set_bank(v, Some(b));
-            if let Some(i) = input {
-                landing[i * banks + b as usize] += 1;
-            }
-        }
-        for v in vals {
-            if is_preload(v) {
-                let b = self.bank_of(v).unwrap_or(0);
-                self.load[b as usize] += 1;
-            } else {
-                self.set_bank(v, None);
-            }
-        }
-    }
-
     fn place_input(&mut self, i: u16, mask: u8) -> Attempt<()> {
         let pes = self.machine.processing_elements;
         let comps: Vec<Operand> = (0..4u8)
@@ -711,105 +351,6 @@ impl<'a> Placer<'a> {
             self.machine.register_banks,
             self.machine.register_banks * self.machine.write_ports
         ))
-    }
-
-    /// Banks for an input's components landing in `wrow`, each in turn taking the bank
-    /// `pick_bank` prefers. `Ok(None)`: some component found no free write port; `Err`:
-    /// some component can go in no bank at all, given the others' choices.
-    fn greedy_banks(
-        &mut self,
-        comps: &[Operand],
-        wrow: usize,
-    ) -> Result<Option<Vec<u8>>, (Operand, String)> {
-        let mut chosen: Vec<u8> = Vec::new();
-        let mut outcome = Ok(None);
-        for &c in comps {
-            match self.pick_bank(c, Some(wrow), &chosen) {
-                Ok(Some(b)) => {
-                    chosen.push(b);
-                    // Tentatively, so that the next component avoids it if co-read.
-                    self.set_bank(c, Some(b));
-                }
-                Ok(None) => break,
-                Err(why) => {
-                    outcome = Err((c, why));
-                    break;
-                }
-            }
-        }
-        for &c in comps {
-            self.set_bank(c, None);
-        }
-        if chosen.len() == comps.len() {
-            outcome = Ok(Some(chosen));
-        }
-        outcome
-    }
-
-    /// Banks for an input's components landing in `wrow` where the greedy choice found
-    /// none: early components taking the least loaded banks can leave a later one, read
-    /// with values in most banks, nowhere to land although an assignment exists (the
-    /// scheduler proptest found one: components allowed in 7, 5, 2 and 8 banks). A
-    /// depth-first search, the component with the fewest banks left first, each trying
-    /// banks in `pick_bank`'s order; which banks a component may take depends on where
-    /// co-read components went, so they are recounted at every depth. `SEARCH_STEPS`
-    /// bounds the work on wide machines where no assignment exists.
-    fn search_banks(&mut self, comps: &[Operand], wrow: usize) -> Option<Vec<u8>> {
-        let mut chosen: Vec<Option<u8>> = vec![None; comps.len()];
-        let mut steps = SEARCH_STEPS;
-        let found = self.search_step(comps, wrow, &mut chosen, &mut steps);
-        for &c in comps {
-            self.set_bank(c, None);
-        }
-        found.then(|| chosen.iter().map(|b| b.unwrap_or(0)).collect())
-    }
-
-    fn search_step(
-        &mut self,
-        comps: &[Operand],
-        wrow: usize,
-        chosen: &mut [Option<u8>],
-        steps: &mut u32,
-    ) -> bool {
-        // The unplaced component with the fewest candidate banks, and those banks.
-        let mut next: Option<(usize, Vec<u8>)> = None;
-        for (k, &c) in comps.iter().enumerate() {
-            if chosen[k].is_some() {
-                continue;
-            }
-            let excluded = self.excluded_banks(c);
-            let mut banks: Vec<u8> = (0..self.machine.register_banks as u8)
-                .filter(|&b| {
-                    let landing = chosen.iter().filter(|&&x| x == Some(b)).count() as u32;
-                    excluded & bank_bit(b) == 0
-                        && self.table.writes[wrow][b as usize] + landing < self.machine.write_ports
-                })
-                .collect();
-            if next
-                .as_ref()
-                .is_none_or(|(_, best)| banks.len() < best.len())
-            {
-                banks.sort_by_key(|&b| self.bank_preference(b));
-                next = Some((k, banks));
-            }
-        }
-        let Some((k, banks)) = next else {
-            return true;
-        };
-        for b in banks {
-            if *steps == 0 {
-                return false;
-            }
-            *steps -= 1;
-            chosen[k] = Some(b);
-            self.set_bank(comps[k], Some(b));
-            if self.search_step(comps, wrow, chosen, steps) {
-                return true;
-            }
-            chosen[k] = None;
-            self.set_bank(comps[k], None);
-        }
-        false
     }
 
     fn place_node(&mut self, i: u32) -> Attempt<()> {
@@ -977,37 +518,6 @@ impl<'a> Placer<'a> {
         Ok(())
     }
 
-    /// [`Placer::place_preloads`], or its result for this stage from the memo.
-    fn remembered_preloads(&mut self, masks: &[u8]) {
-        let Some(memo) = self.opts.preloads else {
-            self.place_preloads(masks);
-            return;
-        };
-        if let Some(kept) = memo
-            .banks
-            .borrow()
-            .as_ref()
-            .filter(|k| k.key.is_for(self.stage))
-        {
-            if cfg!(debug_assertions) {
-                self.place_preloads(masks);
-                assert!(
-                    self.bank == kept.bank && self.load == kept.load,
-                    "the preloads' banks depend on more than the stage and the machine"
-                );
-            }
-            self.bank.clone_from(&kept.bank);
-            self.load.clone_from(&kept.load);
-            return;
-        }
-        self.place_preloads(masks);
-        *memo.banks.borrow_mut() = Some(PreloadBanks {
-            key: StageKey::new(self.stage),
-            bank: self.bank.clone(),
-            load: self.load.clone(),
-        });
-    }
-
     /// The resource that delayed the critical path most: walk back from the last output
     /// through the operand that arrived last, adding up the cycles each item waited
     /// beyond its operands. With no such wait the bus order is to blame (the bound
@@ -1152,5 +662,86 @@ pub fn place(
                 clash: p.clash,
             })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scalar::fixtures::blend;
+    use crate::sched::bounds;
+
+    fn opts() -> Options<'static> {
+        Options {
+            not_before: &[],
+            long_lifetimes: false,
+            preloads: None,
+        }
+    }
+
+    /// Every node issues once its operands have landed, every output once its
+    /// components have.
+    fn check_order(st: &ScalarStage, m: &Machine, t: &Timing) {
+        let ready = |o: Operand| t.land_of(o).unwrap_or(0);
+        for (i, n) in st.nodes.iter().enumerate() {
+            for &a in &n.args[..n.op.arity()] {
+                assert!(ready(a) <= t.issue[i], "node {i} reads {a} before it lands");
+            }
+            let land = t.land_of(Operand::Node(i as u32));
+            assert_eq!(land, Some(t.issue[i] + m.latency(n.op)));
+        }
+        for (r, res) in st.results.iter().enumerate() {
+            assert!(res.iter().flatten().all(|&o| ready(o) <= t.output[r]));
+        }
+    }
+
+    #[test]
+    fn a_list_schedule_keeps_the_dependences() {
+        let (st, m) = (blend(), Machine::default());
+        let b = bounds::compute(&st, &m);
+        let t = place(&st, &m, None, &b, opts()).unwrap();
+        check_order(&st, &m, &t);
+        assert!(t.length >= b.length);
+        // Preloads have a bank and no landing; every value read has a bank.
+        for o in preload_values(&st) {
+            assert!(t.bank_of(o).is_some() && t.land_of(o).is_none());
+        }
+    }
+
+    #[test]
+    fn a_modulo_schedule_fits_its_table() {
+        let (st, m) = (blend(), Machine::default());
+        let b = bounds::compute(&st, &m);
+        let ii = b.ii;
+        let t = place(&st, &m, Some(ii), &b, opts()).unwrap();
+        check_order(&st, &m, &t);
+        let mut slots = vec![0; ii as usize];
+        t.issue.iter().for_each(|&c| slots[(c % ii) as usize] += 1);
+        assert!(slots.iter().all(|&s| s <= m.issue_slots));
+        let mut bus = vec![0; ii as usize];
+        t.arrival.iter().for_each(|&c| bus[(c % ii) as usize] += 1);
+        assert!(bus.iter().all(|&s| s <= m.input_bus));
+        for (v, land) in t.land.iter() {
+            if let (Some(land), Some(last)) = (*land, t.last_read[v]) {
+                assert!(last + 1 - land <= ii, "{v} lives longer than II");
+            }
+        }
+    }
+
+    #[test]
+    fn too_small_an_ii_fails_on_the_bus() {
+        let (st, m) = (blend(), Machine::default());
+        let b = bounds::compute(&st, &m);
+        // Two inputs, one transfer per owned cycle: one owned cycle per II is too few.
+        let f = place(&st, &m, Some(m.processing_elements), &b, opts()).unwrap_err();
+        assert_eq!(f.resource, Resource::InputBus, "{}", f.reason);
+    }
+
+    #[test]
+    fn preload_values_are_in_first_use_order() {
+        let st = blend();
+        let p = preload_values(&st);
+        assert_eq!(p[0], Operand::Const(0));
+        assert_eq!(p.len(), 5);
     }
 }
