@@ -20,11 +20,10 @@
 //! issue slots are finite, the slot bound of `slot_bound` (ops that cannot start before a
 //! cycle need whole bundles after it).
 
-use std::collections::BTreeMap;
-
 use super::{distinct, ii_step, is_preload, BoundPart, Resource};
+use crate::entity::SecondaryMap;
 use crate::machine::Machine;
-use crate::scalar::{Operand, ScalarStage};
+use crate::scalar::{Operand, ScalarStage, Value, Values};
 
 /// The lower bounds of a stage on a machine, and the heights used as priorities.
 #[derive(Clone, Debug, PartialEq)]
@@ -218,24 +217,31 @@ pub(crate) struct ReadFacts {
 /// A value whose longest reader chain is all of its readers is *private* to each reader
 /// (listed in [`ReadFacts::private`], used by [`row_bound`]).
 pub(crate) fn read_facts(stage: &ScalarStage, machine: &Machine) -> ReadFacts {
-    // readers[v]: ops reading v (each op once), outputs: values read by some transfer.
-    let mut readers: BTreeMap<Operand, Vec<usize>> = BTreeMap::new();
+    // readers[v]: ops reading v (each op once), outputs: values read by some transfer;
+    // `None` for a value nothing reads. Walked in value (= operand) order.
+    let values = Values::new(stage);
+    let mut readers: SecondaryMap<Value, Option<Vec<usize>>> =
+        SecondaryMap::with_len(values.len(), None);
     for (i, n) in stage.nodes.iter().enumerate() {
         for &a in &n.args[..n.op.arity()] {
-            let list = readers.entry(a).or_default();
+            let list = readers[values.of(a)].get_or_insert_with(Vec::new);
             if list.last() != Some(&i) {
                 list.push(i);
             }
         }
     }
     for o in stage.results.iter().flatten().flatten() {
-        readers.entry(*o).or_default();
+        readers[values.of(*o)].get_or_insert_with(Vec::new);
     }
     let slots = machine.issue_slots.max(1);
     let mut total = 0u32;
     let mut private = Vec::new();
     let mut chain = vec![0u32; stage.nodes.len()];
-    for (&v, list) in &readers {
+    for (k, list) in readers.iter() {
+        let Some(list) = list else {
+            continue;
+        };
+        let v = values.operand(k);
         let mut need = (list.len() as u32).div_ceil(slots).max(1);
         if !is_preload(v) && list.len() == 1 {
             private.push(v);
