@@ -1,45 +1,25 @@
-//! Register allocation: each scalar value gets one register in the bank the scheduler
-//! chose for it ([`crate::sched::modulo`] picks banks while placing, because the banks'
-//! ports are scheduling resources).
+//! Register allocation: each value gets one register in the bank it was given (the
+//! banks' ports are scheduling resources, so banks are chosen before allocation). The
+//! allocator knows nothing of the scheduler: it reads a [`Lifetimes`] description
+//! (values by dense key, each value's bank, def and last use, the II) and answers with a
+//! register per value.
 //!
 //! A value occupies its register from the cycle it lands through its last read
 //! (inclusive); a new value may land in the cycle after. Under a modulo schedule with
 //! initiation interval II, fragment `f`'s copy of a value occupies the same cycles shifted
 //! by `f * II`, so a register is a circle of II cycles and a value an arc on it; arcs in
 //! one register must not overlap. There is no modulo variable expansion: an arc longer
-//! than II cannot be allocated, and the driver raises II instead. Constants and params
-//! (preloads) own a register for ever. Within a bank, values are taken by landing cycle
-//! and given the first register whose arc is free (first fit; optimal when nothing
-//! wraps, i.e. when II >= length).
+//! than II cannot be allocated ([`AllocError::Lifetime`]), and the caller raises II
+//! instead. Permanent values (constants and params) own a register for ever, taken in
+//! the order [`Lifetimes::permanent`] lists them. Within a bank, values are taken by
+//! landing cycle (then last read, then key) and given the first register whose arc is free (first
+//! fit, which is optimal when nothing wraps, i.e. when II >= length); when arcs wrap,
+//! each row is tried as the starting point and the fewest registers kept.
 //!
 //! MaxLive is the largest number of values live in one cycle of the steady state (all
-//! overlapping fragments counted), preloads included.
+//! overlapping fragments counted), permanent values included.
 //!
-//! Measured (callgrind, instructions in `sched::schedule` of `texshade compile
-//! tests/shaders/shadow4.tsh --emit bytecode -o /dev/null`, release): 26.7 M before
-//! [`rebalance`] scored candidates on row bit sets, 16.8 M after (rebalance 19.7 M ->
-//! 9.8 M; placement is most of the rest, 6.0 M). shadow3 9.3 M, brdf5 7.3 M, shadow2
-//! 6.2 M, eq8 4.8 M, fig2 3.2 M. At the ~10 instructions per ns the criterion bench gave
-//! on a quiet machine (shadow4's 26.7 M took 2.52 ms), shadow4 is still ~1.6 ms: over the
-//! 1 ms target. After the placer moved from ordered maps to vectors (see
-//! [`crate::sched::modulo`]): shadow4 13.6 M in `sched::schedule`, of which rebalance
-//! 9.6 M (~1.4 ms at that rate; still over), shadow3 7.1 M (rebalance 4.3 M), brdf5
-//! 4.8 M, fig2 2.4 M. After the swap pass scored only the pairs that can gain (see
-//! [`rebalance`]'s module): shadow4 7.6 M (rebalance 3.6 M; ~0.75 ms at that rate),
-//! shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M. After the placer's memo and ready heap (see
-//! [`crate::sched::modulo`]), the rebalance changes in its module, and [`allocate`]
-//! looking each value's bank up once and keeping registers' rows as bit sets (0.53 M ->
-//! 0.26 M): shadow4 5.10 M (rebalance 2.83 M, placement 1.63 M), shadow3 3.11 M, brdf5
-//! 2.15 M, fig2 1.70 M; every schedule of the corpus and of 1,500 random stages under six
-//! machines unchanged. The count is `sched::search` (which [`crate::sched::schedule`]
-//! calls) in `callgrind_annotate --inclusive=yes`. Then 4.80 M (the preloads' colouring
-//! counted as it goes, see [`crate::sched::modulo`]) took 1.03-1.05 ms in criterion on a
-//! quiet machine (`cargo bench --bench stages -- '^schedule/shadow4$' --noplot`, three
-//! runs): ~4.6 instructions per ns, so the early "~10 per ns" calibration was optimistic
-//! and the counts above overstate the margin. A sixth of the instructions were glibc's
-//! malloc and free (the search makes and drops many small vectors); with mimalloc as the
-//! binaries' allocator (the root crate's `src/lib.rs`) shadow4 takes 0.76-0.87 ms,
-//! shadow3 0.43-0.47 ms, fig2 0.19-0.22 ms.
+//! What was measured is in `docs/perf.md`.
 
 use std::fmt;
 

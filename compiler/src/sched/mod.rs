@@ -51,10 +51,14 @@
 //! possible order of bus arrivals). [`modulo`] places inputs, ops and outputs one at a
 //! time by critical-path height into a modulo reservation table (slots, each bank's read
 //! and write ports, both buses), choosing each value's bank when it is placed (spreading
-//! the operands of one op over banks, balancing live values). [`crate::regalloc`] then
-//! gives each value a register in its bank. The driver tries II = bound, bound + PEs, ...
-//! and falls back to the plain list schedule (II = its length) when no overlapped schedule
-//! fits; if even that does not allocate, the stage does not fit ([`SchedError::DoesNotFit`]).
+//! the operands of one op over banks, balancing live values). `rebalance` then moves
+//! values between banks so that the banks' peaks of live values add up to little, and
+//! [`crate::regalloc`] gives each value a register in its bank, seeing only lifetimes.
+//! The search (`search.rs`) runs these steps in that order at II = bound, bound + PEs,
+//! ... and falls back to the plain list schedule (II = its length) when no overlapped
+//! schedule fits; if even that does not allocate, the stage does not fit
+//! ([`SchedError::DoesNotFit`]). The vocabulary the steps share (registers, resources,
+//! timings) is [`crate::timing`], below both the scheduler and the allocator.
 
 pub mod bounds;
 mod copies;

@@ -2,7 +2,7 @@
 //! add up to as little as possible: registers are named per bank, so the number used is
 //! at least the sum of the per-bank peaks, while MaxLive is the peak of the sum.
 //!
-//! Each value's bank was chosen by the placer ([`crate::sched::modulo`]) for the ports;
+//! Each value's bank was chosen by the placer ([`super::modulo`]) for the ports;
 //! a move or a swap here keeps every read and write port count of every row within the
 //! machine. Moves come first (one value to another bank); when no move gains, a pass of
 //! swaps (two values of different banks exchange banks); the rounds stop when neither
@@ -21,33 +21,10 @@
 //! in value order, scored exactly. The prunings below only skip candidates that cannot
 //! pass.
 //!
-//! Measured (callgrind, instructions in `sched::schedule` of `texshade compile
-//! tests/shaders/shadow4.tsh --emit bytecode -o /tmp/x.bin`, release; shadow4 has 125
-//! values on an 80-row circle, 3 swap passes of ~6,500 pairs each, 22 swaps):
-//!
-//! * 26.7 M with the scores counted row by row; 16.8 M once candidates were scored on
-//!   row bit sets (rebalance 19.7 M -> 9.8 M); 13.5 M once the placer kept its state in
-//!   vectors (rebalance 9.6 M: ~430 instructions per pair of the swap pass, in bounds
-//!   checks and indirections of nested vectors and two general scorings per pair).
-//! * A lower bound per bank ("floor"), tried before scoring a swap exactly, let 96% of
-//!   the pairs through and was dropped. Flat tables and a per-`i` [`SwapView`] (a pair
-//!   is ten `popcnt`s a word): rebalance 6.3 M. Refusing on the peaks' moves (bit tests)
-//!   before counting: 5.4 M (still ~106 instructions a pair in loop overhead).
-//! * [`Partners`]: the pairs that do not raise the peaks' sum found for all `j` at once
-//!   by unions and intersections of bit sets over values (a third of the pairs), and
-//!   those that move neither peak (most of that third) decided by two `popcnt`s a word:
-//!   rebalance 3.6 M, `sched::schedule` 7.6 M (shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M).
-//!   Every decision and the bytecode of the corpus unchanged under five machines.
-//! * Footprints from the timing maps walked side by side (0.29 M -> 0.16 M, and a
-//!   value's live rows an [`Arc`], not a vector); [`SwapView::prepare`] inlined where
-//!   `popcnt` is enabled (it had been counting bits in software); the row walks of
-//!   [`Partners`] plain bit loops; the first pair that gains found bank by bank, what a
-//!   bank's pairs share looked up once per bank: rebalance 2.83 M (`Partners::find`
-//!   0.79 M of it). Tried and dropped: intersecting the first and last peak rows first
-//!   (the sets rarely empty early: no gain), testing each member of a bank against the
-//!   rows instead of intersecting rows (find 0.79 M -> 1.10 M), and a sparse table of
-//!   a bank's peak rows (an arc's peak rows are one or two runs of them) rebuilt when
-//!   the bank changes (the rebuilds cost more than the intersections: 5.27 M -> 5.63 M).
+//! The footprints are gathered in value order and every scan runs in it, so the
+//! decisions are those of the plain scan whatever the data structures. What was
+//! measured and tried (the bit sets, [`SwapView`], [`Partners`], and the prunings that
+//! were dropped) is in `docs/perf.md`.
 
 use crate::entity::SecondaryMap;
 use crate::machine::Machine;

@@ -17,25 +17,23 @@
 //! cycle in a full turn of the table, or an operand would have to live longer than II,
 //! the attempt fails and the driver raises II.
 //!
-//! Per-value state (banks, landing cycles, readers, committed read rows) lives in
-//! vectors indexed by a dense value number (`ValueIds`); `Timing`'s maps are filled
-//! once at the end. Measured (callgrind, instructions in `sched::schedule` of `texshade
-//! compile tests/shaders/X.tsh --emit bytecode -o /tmp/x.bin`, release), ordered maps ->
-//! vectors: fig2 3.18 M -> 2.36 M, shadow3 9.43 M -> 7.06 M, shadow4 16.72 M -> 13.64 M,
-//! brdf5 7.08 M -> 4.80 M; bytecode byte-identical. Of shadow4's 13.6 M, 9.6 M was
-//! [`crate::regalloc::rebalance`] (3.6 M since; placement is now ~2.9 M of 7.6 M).
+//! The jobs live apart: `table` is the reservation table, `facts` what the placer
+//! derives from the stage's operands alone (kept across placements by a
+//! [`PreloadMemo`]), `banks` the choice of banks, and this module the placement in
+//! time.
 //!
-//! Since (same command; decisions unchanged, checked on the corpus and 1,500 random
-//! stages under six machines): the next item taken from a heap of ready items instead of
-//! a scan of all items per step; a value's excluded banks found in one pass over value
-//! numbers; `Timing`'s maps built in bulk from sorted sequences; read sets flat; and a
-//! [`PreloadMemo`] per schedule search, so that the list schedule and the first II share
-//! the preloads' bank colouring and the stage's value numbers, lists and readers.
-//! Placement of shadow4 2.9 M -> 1.63 M (the list schedule 1.02 M, which colours the
-//! preloads, 0.35 M of it; II = 80 0.61 M). The colouring then counted the components
-//! landing together by a scan of all input components per candidate bank (quadratic in
-//! the inputs); counted as they are coloured: shadow4 5.10 M -> 4.80 M, shadow3 3.11 M ->
-//! 2.93 M, brdf5 2.15 M -> 1.96 M, fig2 1.70 M -> 1.64 M.
+//! # Invariants
+//!
+//! * Per-value state (banks, landing cycles, readers, committed read rows) is indexed by
+//!   the stage's dense [`Value`] numbers, which run in [`Operand`] order; every walk over
+//!   values is in that order, and the decisions depend on it (a different order gives
+//!   different, equally valid, schedules).
+//! * The preloads' banks depend only on the stage's operands and the machine, never on
+//!   II or the table: the memo reuses them across the placements of one search (debug
+//!   builds recompute and compare).
+//! * Read ports broadcast: a row's cost in a bank is the distinct values read from it.
+//!
+//! What was measured and tried is in `docs/perf.md`.
 
 mod banks;
 mod facts;
