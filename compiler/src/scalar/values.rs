@@ -104,6 +104,12 @@ impl Values {
         })
     }
 
+    /// True for the constants and params (numbered last).
+    #[inline]
+    pub fn is_preload(&self, v: Value) -> bool {
+        v.index() >= self.consts_at
+    }
+
     /// The operand numbered `v`.
     #[inline]
     pub fn operand(&self, v: Value) -> Operand {
@@ -147,6 +153,7 @@ mod tests {
         assert!(ops.windows(2).all(|w| w[0] < w[1]));
         for (v, o) in values.iter() {
             assert_eq!(values.of(o), v);
+            assert_eq!(values.is_preload(v), crate::sched::is_preload(o));
             assert_eq!(values.operand(v), o);
         }
     }

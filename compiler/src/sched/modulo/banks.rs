@@ -7,7 +7,7 @@
 //! ([`Placer::greedy_banks`], then [`Placer::search_banks`]).
 
 use super::{preload_values, Attempt, Placer, PreloadBanks, StageKey};
-use crate::scalar::Operand;
+use crate::scalar::{Operand, Value};
 use crate::sched::is_preload;
 
 /// Bank `b` as a bit of a bank set (a validated machine has at most 64 banks).
@@ -21,14 +21,13 @@ const SEARCH_STEPS: u32 = 512;
 impl Placer<'_> {
     /// True when bank `b` would make some reader of `v` read more distinct values from
     /// `b` than it has ports.
-    pub(super) fn excluded(&self, v: Operand, b: u8) -> bool {
+    pub(super) fn excluded(&self, v: Value, b: u8) -> bool {
         self.excluded_banks(v) & bank_bit(b) != 0
     }
 
     /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks): one pass
     /// over the readers' operand lists instead of one per bank.
-    pub(super) fn excluded_banks(&self, v: Operand) -> u64 {
-        let vk = self.ids.of(v);
+    pub(super) fn excluded_banks(&self, vk: Value) -> u64 {
         let readers = &self.readers[vk];
         let ports = self.machine.read_ports;
         if ports == 0 {
@@ -75,7 +74,7 @@ impl Placer<'_> {
     ) -> Attempt<Option<u8>> {
         let mut best: Option<(bool, u32, u8)> = None;
         let mut any_allowed = false;
-        let excluded = self.excluded_banks(v);
+        let excluded = self.excluded_banks(self.ids.of(v));
         for b in 0..self.machine.register_banks as u8 {
             if excluded & bank_bit(b) != 0 {
                 continue;
@@ -111,11 +110,10 @@ impl Placer<'_> {
 
     /// Can `v` move to bank `to` without breaking a committed read, its landing write or
     /// the co-read rule?
-    pub(super) fn can_move(&self, v: Operand, to: u8) -> bool {
+    pub(super) fn can_move(&self, k: Value, to: u8) -> bool {
         let ti = to as usize;
-        let k = self.ids.of(v);
         if self.bank[k] == Some(to)
-            || self.excluded(v, to)
+            || self.excluded(k, to)
             || self.load[ti] >= self.machine.registers_per_bank
         {
             return false;
@@ -130,8 +128,7 @@ impl Placer<'_> {
             .all(|&r| (self.table.reads(r, ti).len() as u32) < self.machine.read_ports)
     }
 
-    pub(super) fn move_value(&mut self, v: Operand, to: u8) {
-        let k = self.ids.of(v);
+    pub(super) fn move_value(&mut self, k: Value, to: u8) {
         let Some(from) = self.bank[k] else {
             return;
         };
@@ -141,10 +138,10 @@ impl Placer<'_> {
             self.table.writes[r][ti] += 1;
         }
         for &r in &self.read_rows[k] {
-            self.table.reads_mut(r, fi).retain(|&o| o != v);
-            self.table.reads_mut(r, ti).push(v);
+            self.table.reads_mut(r, fi).retain(|&o| o != k);
+            self.table.reads_mut(r, ti).push(k);
         }
-        if self.is_live(v) {
+        if self.is_live(k) {
             self.load[fi] -= 1;
             self.load[ti] += 1;
         }
@@ -186,7 +183,7 @@ impl Placer<'_> {
                 Operand::Input { input, .. } => Some(input as usize),
                 _ => None,
             };
-            let excluded = self.excluded_banks(v);
+            let excluded = self.excluded_banks(self.ids.of(v));
             let mut best: Option<(u32, u8)> = None;
             for b in 0..self.machine.register_banks as u8 {
                 let landing = input.map_or(0, |i| landing[i * banks + b as usize]);
@@ -288,7 +285,7 @@ impl Placer<'_> {
             if chosen[k].is_some() {
                 continue;
             }
-            let excluded = self.excluded_banks(c);
+            let excluded = self.excluded_banks(self.ids.of(c));
             let mut banks: Vec<u8> = (0..self.machine.register_banks as u8)
                 .filter(|&b| {
                     let landing = chosen.iter().filter(|&&x| x == Some(b)).count() as u32;
@@ -400,9 +397,9 @@ mod tests {
         // Node 0 reads in0.r, in1.r and the constant: with one read port a bank per value.
         p.set_bank(inp(1, 0), Some(3));
         p.set_bank(Operand::Const(0), Some(5));
-        let ex = p.excluded_banks(inp(0, 0));
-        assert_eq!(ex, bank_bit(3) | bank_bit(5));
-        assert!(p.excluded(inp(0, 0), 3) && !p.excluded(inp(0, 0), 4));
+        let v = p.ids.of(inp(0, 0));
+        assert_eq!(p.excluded_banks(v), bank_bit(3) | bank_bit(5));
+        assert!(p.excluded(v, 3) && !p.excluded(v, 4));
     }
 
     #[test]

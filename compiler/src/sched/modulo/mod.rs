@@ -157,21 +157,21 @@ impl<'a> Placer<'a> {
         }
     }
 
-    fn land_of(&self, o: Operand) -> u32 {
-        self.land[self.ids.of(o)].unwrap_or(0)
+    fn land_of(&self, v: Value) -> u32 {
+        self.land[v].unwrap_or(0)
     }
 
     /// True while `v` still occupies a register in the placement (not yet fully read).
-    fn is_live(&self, v: Operand) -> bool {
-        is_preload(v) || self.pending[self.ids.of(v)] > 0
+    fn is_live(&self, v: Value) -> bool {
+        self.ids.is_preload(v) || self.pending[v] > 0
     }
 
     /// New reads per bank if the distinct values `vals` (those with a bank) are read in
     /// `row`.
-    fn extra_reads(&self, row: usize, vals: &[Operand]) -> Vec<u32> {
+    fn extra_reads(&self, row: usize, vals: &[Value]) -> Vec<u32> {
         let mut extra = vec![0u32; self.table.banks];
         for v in vals {
-            if let Some(b) = self.bank_of(*v) {
+            if let Some(b) = self.bank[*v] {
                 if !self.table.reads(row, b as usize).contains(v) {
                     extra[b as usize] += 1;
                 }
@@ -189,12 +189,13 @@ impl<'a> Placer<'a> {
         &mut self,
         row: usize,
         cycle: u32,
-        vals: &[Operand],
-    ) -> Attempt<Option<Vec<(Operand, u8)>>> {
+        vals: &[Value],
+    ) -> Attempt<Option<Vec<(Value, u8)>>> {
         if let Some(ii) = self.ii.filter(|_| !self.opts.long_lifetimes) {
-            for &v in vals.iter().filter(|&&v| !is_preload(v)) {
+            for &v in vals.iter().filter(|&&v| !self.ids.is_preload(v)) {
                 if cycle - self.land_of(v) + 1 > ii {
-                    return Err(format!("{v} would live longer than II = {ii}"));
+                    let o = self.ids.operand(v);
+                    return Err(format!("{o} would live longer than II = {ii}"));
                 }
             }
         }
@@ -207,9 +208,9 @@ impl<'a> Placer<'a> {
         while let Some(b) = over(self, &extra) {
             // Move one of our operands out of the crowded bank, to the least loaded bank
             // that still has a port free in this row.
-            let mut best: Option<(u32, Operand, u8)> = None;
+            let mut best: Option<(u32, Value, u8)> = None;
             for &v in vals {
-                if self.bank_of(v) != Some(b as u8) || self.table.reads(row, b).contains(&v) {
+                if self.bank[v] != Some(b as u8) || self.table.reads(row, b).contains(&v) {
                     continue;
                 }
                 for to in 0..self.machine.register_banks as u8 {
@@ -233,7 +234,7 @@ impl<'a> Placer<'a> {
             }
         }
         let mut fresh = Vec::new();
-        for &v in vals.iter().filter(|&&v| self.bank_of(v).is_none()) {
+        for &v in vals.iter().filter(|&&v| self.bank[v].is_none()) {
             let mut best: Option<(u32, u8)> = None;
             for b in 0..self.machine.register_banks as u8 {
                 let bi = b as usize;
@@ -256,30 +257,28 @@ impl<'a> Placer<'a> {
         Ok(Some(fresh))
     }
 
-    fn commit_reads(&mut self, row: usize, vals: &[Operand], fresh: &[(Operand, u8)]) {
+    fn commit_reads(&mut self, row: usize, vals: &[Value], fresh: &[(Value, u8)]) {
         for &(v, b) in fresh {
             self.assign(v, b, None);
         }
-        for &v in vals {
-            let k = self.ids.of(v);
+        for &k in vals {
             // Every value read has had a bank since `reads_fit` (or `fresh`).
             let b = self.bank[k].unwrap_or(0) as usize;
-            if !self.table.reads(row, b).contains(&v) {
-                self.table.reads_mut(row, b).push(v);
+            if !self.table.reads(row, b).contains(&k) {
+                self.table.reads_mut(row, b).push(k);
                 self.read_rows[k].push(row);
             }
             let p = &mut self.pending[k];
             if *p > 0 {
                 *p -= 1;
-                if *p == 0 && !is_preload(v) {
+                if *p == 0 && !self.ids.is_preload(k) {
                     self.load[b] -= 1;
                 }
             }
         }
     }
 
-    fn assign(&mut self, v: Operand, b: u8, land: Option<u32>) {
-        let k = self.ids.of(v);
+    fn assign(&mut self, k: Value, b: u8, land: Option<u32>) {
         self.bank[k] = Some(b);
         self.load[b as usize] += 1;
         if land.is_some() {
@@ -336,7 +335,7 @@ impl<'a> Placer<'a> {
                 self.table.writes[wrow][b as usize] += 1;
                 let k = self.ids.of(c);
                 self.write_row[k] = Some(wrow);
-                self.assign(c, b, Some(t + 1));
+                self.assign(k, b, Some(t + 1));
             }
             self.timing.arrival[i as usize] = t;
             return Ok(());
@@ -353,7 +352,9 @@ impl<'a> Placer<'a> {
 
     fn place_node(&mut self, i: u32) -> Attempt<()> {
         let n = self.stage.nodes[i as usize];
-        let vals = distinct(n.args[..n.op.arity()].iter().copied());
+        // The node's distinct operands (`lists[i]`), as value numbers.
+        let list_ids = self.list_ids;
+        let vals = &list_ids[i as usize];
         let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
         let asked = self.opts.not_before.get(i as usize).copied().unwrap_or(0);
         let lat = self.machine.latency(n.op);
@@ -369,7 +370,7 @@ impl<'a> Placer<'a> {
                 self.refuse(Resource::Slots);
                 continue;
             }
-            let fits = match self.reads_fit(row, t, &vals) {
+            let fits = match self.reads_fit(row, t, vals) {
                 Err(_) if late => continue,
                 other => other?,
             };
@@ -381,11 +382,11 @@ impl<'a> Placer<'a> {
             let v = Operand::Node(i);
             // The result's bank must also avoid the constants picked for this op.
             for &(p, b) in &fresh {
-                self.set_bank(p, Some(b));
+                self.bank[p] = Some(b);
             }
             let bank = self.pick_bank(v, Some(wrow), &[]);
             for &(p, _) in &fresh {
-                self.set_bank(p, None);
+                self.bank[p] = None;
             }
             if bank.is_err() {
                 self.clash = Some(v);
@@ -393,9 +394,10 @@ impl<'a> Placer<'a> {
             if let Some(b) = bank? {
                 self.table.slots[row] += 1;
                 self.table.writes[wrow][b as usize] += 1;
-                self.write_row[self.ids.of(v)] = Some(wrow);
-                self.commit_reads(row, &vals, &fresh);
-                self.assign(v, b, Some(t + lat));
+                let k = self.ids.of(v);
+                self.write_row[k] = Some(wrow);
+                self.commit_reads(row, vals, &fresh);
+                self.assign(k, b, Some(t + lat));
                 self.timing.issue[i as usize] = t;
                 return Ok(());
             }
@@ -406,7 +408,9 @@ impl<'a> Placer<'a> {
 
     fn place_output(&mut self, r: u32) -> Attempt<()> {
         let pes = self.machine.processing_elements;
-        let vals = distinct(self.stage.results[r as usize].iter().flatten().copied());
+        // The result's distinct operands (`lists[nodes + r]`), as value numbers.
+        let list_ids = self.list_ids;
+        let vals = &list_ids[self.stage.nodes.len() + r as usize];
         let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
         let cycles: Vec<u32> = self.window(earliest.div_ceil(pes) * pes, pes).collect();
         for t in cycles {
@@ -415,12 +419,12 @@ impl<'a> Placer<'a> {
                 self.refuse(Resource::OutputBus);
                 continue;
             }
-            let Some(fresh) = self.reads_fit(row, t, &vals)? else {
+            let Some(fresh) = self.reads_fit(row, t, vals)? else {
                 self.refuse(Resource::ReadPorts);
                 continue;
             };
             self.table.out_bus[row] += 1;
-            self.commit_reads(row, &vals, &fresh);
+            self.commit_reads(row, vals, &fresh);
             self.timing.output[r as usize] = t;
             return Ok(());
         }

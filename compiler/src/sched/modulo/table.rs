@@ -4,7 +4,7 @@
 //! cycle `t` using row `t mod II`, so that fragments started every II cycles never
 //! compete for a resource.
 
-use crate::scalar::Operand;
+use crate::scalar::Value;
 
 /// The reservation table: one row per cycle (list) or per cycle mod II (modulo).
 pub(super) struct Table {
@@ -12,7 +12,7 @@ pub(super) struct Table {
     pub(super) banks: usize,
     pub(super) slots: Vec<u32>,
     /// Distinct values read from each bank in the row: `reads[row * banks + bank]`.
-    reads: Vec<Vec<Operand>>,
+    reads: Vec<Vec<Value>>,
     pub(super) writes: Vec<Vec<u32>>,
     pub(super) in_bus: Vec<u32>,
     pub(super) out_bus: Vec<u32>,
@@ -55,11 +55,11 @@ impl Table {
     }
 
     /// The distinct values read from bank `b` in `row`.
-    pub(super) fn reads(&self, row: usize, b: usize) -> &Vec<Operand> {
+    pub(super) fn reads(&self, row: usize, b: usize) -> &Vec<Value> {
         &self.reads[row * self.banks + b]
     }
 
-    pub(super) fn reads_mut(&mut self, row: usize, b: usize) -> &mut Vec<Operand> {
+    pub(super) fn reads_mut(&mut self, row: usize, b: usize) -> &mut Vec<Value> {
         &mut self.reads[row * self.banks + b]
     }
 
@@ -72,6 +72,7 @@ impl Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::entity::EntityRef;
 
     #[test]
     fn modulo_rows_wrap_at_ii() {
@@ -97,8 +98,8 @@ mod tests {
     #[test]
     fn reads_are_kept_per_row_and_bank() {
         let mut t = Table::new(Some(2), 2);
-        t.reads_mut(1, 1).push(Operand::Const(0));
-        assert_eq!(t.reads(1, 1), &vec![Operand::Const(0)]);
+        t.reads_mut(1, 1).push(Value::new(7));
+        assert_eq!(t.reads(1, 1), &vec![Value::new(7)]);
         assert!(t.reads(1, 0).is_empty() && t.reads(0, 1).is_empty());
     }
 }
