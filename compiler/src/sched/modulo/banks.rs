@@ -272,7 +272,7 @@ impl Placer<'_> {
         found.then(|| chosen.iter().map(|b| b.unwrap_or(0)).collect())
     }
 
-    pub(super) fn search_step(
+    fn search_step(
         &mut self,
         comps: &[Operand],
         wrow: usize,
