@@ -266,3 +266,116 @@ pub fn allocate<F: Lifetimes>(
         bank_peaks,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    crate::entity_ref! {
+        /// A value of the hand-written lifetimes below.
+        struct V, "v";
+    }
+
+    /// Values `0..`: `(bank, Some((def, last_use)))`, or `(bank, None)` for a permanent
+    /// one; no scheduler involved.
+    struct Hand {
+        ii: u32,
+        values: Vec<(u8, Option<(u32, u32)>)>,
+        permanent: Vec<V>,
+    }
+
+    impl Hand {
+        fn new(ii: u32, values: Vec<(u8, Option<(u32, u32)>)>) -> Hand {
+            let permanent = (0..values.len())
+                .filter(|&i| values[i].1.is_none())
+                .map(V::new)
+                .collect();
+            Hand {
+                ii,
+                values,
+                permanent,
+            }
+        }
+    }
+
+    impl Lifetimes for Hand {
+        type Value = V;
+
+        fn ii(&self) -> u32 {
+            self.ii
+        }
+
+        fn values(&self) -> usize {
+            self.values.len()
+        }
+
+        fn permanent(&self) -> &[V] {
+            &self.permanent
+        }
+
+        fn lifetime(&self, v: V) -> Option<(u32, u32)> {
+            self.values[v.index()].1
+        }
+
+        fn bank(&self, v: V) -> u8 {
+            self.values[v.index()].0
+        }
+
+        fn describe(&self, v: V) -> String {
+            v.to_string()
+        }
+    }
+
+    fn reg(a: &Allocation<V>, v: usize) -> Reg {
+        a.reg[V::new(v)].expect("a register")
+    }
+
+    #[test]
+    fn arcs_that_do_not_overlap_share_a_register() {
+        let m = Machine::default();
+        // Bank 0: v0 lives 0..=2, v1 3..=5 (free after v0), v2 1..=4 (overlaps both).
+        let f = Hand::new(
+            8,
+            vec![(0, Some((0, 2))), (0, Some((3, 5))), (0, Some((1, 4)))],
+        );
+        let a = allocate(&f, &m).unwrap();
+        assert_eq!(reg(&a, 0), reg(&a, 1));
+        assert_ne!(reg(&a, 0), reg(&a, 2));
+        assert_eq!((a.used, a.max_live, a.bank_peaks), (2, 2, 2));
+    }
+
+    #[test]
+    fn permanent_values_take_the_first_registers_in_their_order() {
+        let m = Machine::default();
+        let mut f = Hand::new(4, vec![(1, Some((0, 1))), (1, None), (1, None)]);
+        f.permanent.reverse();
+        let a = allocate(&f, &m).unwrap();
+        assert_eq!([2, 1, 0].map(|v| reg(&a, v).index), [0, 1, 2]);
+        assert!([0, 1, 2].iter().all(|&v| reg(&a, v).bank == 1));
+        assert_eq!(a.max_live, 3);
+    }
+
+    #[test]
+    fn an_arc_longer_than_ii_is_refused() {
+        let f = Hand::new(4, vec![(0, Some((0, 4)))]);
+        let e = allocate(&f, &Machine::default()).unwrap_err();
+        assert_eq!(
+            e,
+            AllocError::Lifetime {
+                value: "v0".into(),
+                cycles: 5,
+                ii: 4
+            }
+        );
+    }
+
+    #[test]
+    fn arcs_wrap_around_the_ii_circle() {
+        let m = Machine::default();
+        // On a circle of 4: v0 rows 3, 0; v1 rows 1, 2: one register holds both.
+        let f = Hand::new(4, vec![(2, Some((3, 4))), (2, Some((1, 2)))]);
+        let a = allocate(&f, &m).unwrap();
+        assert_eq!(reg(&a, 0), reg(&a, 1));
+        assert_eq!(a.used, 1);
+    }
+}

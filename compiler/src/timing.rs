@@ -1,7 +1,7 @@
 //! Where and when a fragment's values are: the vocabulary the scheduler produces and
-//! the rebalancer, the allocator, the verifier and the emitter read. Below both
-//! [`crate::sched`] and [`crate::regalloc`], so that neither needs the other's module
-//! for it.
+//! the rebalancer, the allocator, the verifier and the emitter read. It sits below both
+//! the scheduler and the allocator (and names neither), so that the allocator can name
+//! registers without importing the scheduler.
 
 use std::fmt;
 use std::sync::Arc;

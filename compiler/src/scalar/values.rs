@@ -153,7 +153,8 @@ mod tests {
         assert!(ops.windows(2).all(|w| w[0] < w[1]));
         for (v, o) in values.iter() {
             assert_eq!(values.of(o), v);
-            assert_eq!(values.is_preload(v), crate::sched::is_preload(o));
+            let preload = matches!(o, Operand::Const(_) | Operand::Param { .. });
+            assert_eq!(values.is_preload(v), preload);
             assert_eq!(values.operand(v), o);
         }
     }
