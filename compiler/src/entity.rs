@@ -1,5 +1,5 @@
 //! Dense typed keys, in the manner of cranelift's `entity` crate: a key is a small index
-//! with a type of its own ([`EntityRef`], made by [`entity_ref!`](crate::entity_ref)), a
+//! with a type of its own ([`EntityRef`], declared with `entity_ref!`), a
 //! [`PrimaryMap`] hands out keys as it stores what they name, and a [`SecondaryMap`]
 //! attaches more per-key state beside it. Both are vectors underneath: no hashing, no
 //! ordered-map walks, and iteration in key order.
@@ -17,7 +17,6 @@ pub trait EntityRef: Copy + Eq {
 
 /// Declare a `u32` key type implementing [`EntityRef`], ordered like its index and shown
 /// as `prefix` followed by the index.
-#[macro_export]
 macro_rules! entity_ref {
     ($(#[$attr:meta])* $vis:vis struct $name:ident, $prefix:literal;) => {
         $(#[$attr])*
@@ -44,6 +43,8 @@ macro_rules! entity_ref {
         }
     };
 }
+
+pub(crate) use entity_ref;
 
 /// The owner of a set of keys: `push` stores a value and returns its new key.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -198,7 +199,7 @@ impl<K: EntityRef, V> IndexMut<K> for SecondaryMap<K, V> {
 mod tests {
     use super::*;
 
-    crate::entity_ref! {
+    crate::entity::entity_ref! {
         /// A key for the tests.
         struct Thing, "t";
     }

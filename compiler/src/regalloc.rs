@@ -271,7 +271,7 @@ pub fn allocate<F: Lifetimes>(
 mod tests {
     use super::*;
 
-    crate::entity_ref! {
+    crate::entity::entity_ref! {
         /// A value of the hand-written lifetimes below.
         struct V, "v";
     }

@@ -12,7 +12,7 @@ use texshade_vm::ParamId;
 use super::{Operand, ScalarStage};
 use crate::entity::{EntityRef, PrimaryMap};
 
-crate::entity_ref! {
+crate::entity::entity_ref! {
     /// The dense number of one value of a stage (see [`Values`]).
     pub struct Value, "v";
 }
