@@ -1,61 +1,60 @@
-//! Register allocation: each scalar value gets one register in the bank the scheduler
-//! chose for it ([`crate::sched::modulo`] picks banks while placing, because the banks'
-//! ports are scheduling resources).
+//! Register allocation: each value gets one register in the bank it was given (the
+//! banks' ports are scheduling resources, so banks are chosen before allocation). The
+//! allocator knows nothing of the scheduler: it reads a [`Lifetimes`] description
+//! (values by dense key, each value's bank, def and last use, the II) and answers with a
+//! register per value.
 //!
 //! A value occupies its register from the cycle it lands through its last read
 //! (inclusive); a new value may land in the cycle after. Under a modulo schedule with
 //! initiation interval II, fragment `f`'s copy of a value occupies the same cycles shifted
 //! by `f * II`, so a register is a circle of II cycles and a value an arc on it; arcs in
 //! one register must not overlap. There is no modulo variable expansion: an arc longer
-//! than II cannot be allocated, and the driver raises II instead. Constants and params
-//! (preloads) own a register for ever. Within a bank, values are taken by landing cycle
-//! and given the first register whose arc is free (first fit; optimal when nothing
-//! wraps, i.e. when II >= length).
+//! than II cannot be allocated ([`AllocError::Lifetime`]), and the caller raises II
+//! instead. Permanent values (constants and params) own a register for ever, taken in
+//! the order [`Lifetimes::permanent`] lists them. Within a bank, values are taken by
+//! landing cycle (then last read, then key) and given the first register whose arc is free (first
+//! fit, which is optimal when nothing wraps, i.e. when II >= length); when arcs wrap,
+//! each row is tried as the starting point and the fewest registers kept.
 //!
 //! MaxLive is the largest number of values live in one cycle of the steady state (all
-//! overlapping fragments counted), preloads included.
+//! overlapping fragments counted), permanent values included.
 //!
-//! Measured (callgrind, instructions in `sched::schedule` of `texshade compile
-//! tests/shaders/shadow4.tsh --emit bytecode -o /dev/null`, release): 26.7 M before
-//! [`rebalance`] scored candidates on row bit sets, 16.8 M after (rebalance 19.7 M ->
-//! 9.8 M; placement is most of the rest, 6.0 M). shadow3 9.3 M, brdf5 7.3 M, shadow2
-//! 6.2 M, eq8 4.8 M, fig2 3.2 M. At the ~10 instructions per ns the criterion bench gave
-//! on a quiet machine (shadow4's 26.7 M took 2.52 ms), shadow4 is still ~1.6 ms: over the
-//! 1 ms target. After the placer moved from ordered maps to vectors (see
-//! [`crate::sched::modulo`]): shadow4 13.6 M in `sched::schedule`, of which rebalance
-//! 9.6 M (~1.4 ms at that rate; still over), shadow3 7.1 M (rebalance 4.3 M), brdf5
-//! 4.8 M, fig2 2.4 M. After the swap pass scored only the pairs that can gain (see
-//! [`rebalance`]'s module): shadow4 7.6 M (rebalance 3.6 M; ~0.75 ms at that rate),
-//! shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M. After the placer's memo and ready heap (see
-//! [`crate::sched::modulo`]), the rebalance changes in its module, and [`allocate`]
-//! looking each value's bank up once and keeping registers' rows as bit sets (0.53 M ->
-//! 0.26 M): shadow4 5.10 M (rebalance 2.83 M, placement 1.63 M), shadow3 3.11 M, brdf5
-//! 2.15 M, fig2 1.70 M; every schedule of the corpus and of 1,500 random stages under six
-//! machines unchanged. The count is `sched::search` (which [`crate::sched::schedule`]
-//! calls) in `callgrind_annotate --inclusive=yes`. Then 4.80 M (the preloads' colouring
-//! counted as it goes, see [`crate::sched::modulo`]) took 1.03-1.05 ms in criterion on a
-//! quiet machine (`cargo bench --bench stages -- '^schedule/shadow4$' --noplot`, three
-//! runs): ~4.6 instructions per ns, so the early "~10 per ns" calibration was optimistic
-//! and the counts above overstate the margin. A sixth of the instructions were glibc's
-//! malloc and free (the search makes and drops many small vectors); with mimalloc as the
-//! binaries' allocator (the root crate's `src/lib.rs`) shadow4 takes 0.76-0.87 ms,
-//! shadow3 0.43-0.47 ms, fig2 0.19-0.22 ms.
+//! What was measured is in `docs/perf.md`.
 
-use std::collections::BTreeMap;
 use std::fmt;
 
+use crate::entity::{EntityRef, SecondaryMap};
 use crate::machine::Machine;
-use crate::scalar::{Operand, ScalarStage};
-use crate::sched::modulo::Timing;
-use crate::sched::{is_preload, Reg};
+use crate::timing::Reg;
 
-mod rebalance;
-pub use rebalance::rebalance;
+/// What the allocator needs to know of a schedule, and no more (in the spirit of
+/// regalloc2's `Function`): values by dense key, each value's bank, when the values the
+/// schedule writes are defined and last used, which values are held for ever, and the
+/// initiation interval.
+pub trait Lifetimes {
+    /// A dense key: values are `Value::new(0..values())`.
+    type Value: EntityRef + Ord;
+    /// The initiation interval: a register's cycles are a circle of `ii()` rows.
+    fn ii(&self) -> u32;
+    /// The number of keys (not all of them need be values in registers).
+    fn values(&self) -> usize;
+    /// Values held in a register for ever (constants and params), in the order they
+    /// take registers.
+    fn permanent(&self) -> &[Self::Value];
+    /// `Some((def, last_use))` for a value the schedule writes: it lands at cycle `def`
+    /// and is read last at `last_use >= def`. `None` for the others.
+    fn lifetime(&self, v: Self::Value) -> Option<(u32, u32)>;
+    /// The bank of a permanent or written value.
+    fn bank(&self, v: Self::Value) -> u8;
+    /// The value as a message names it.
+    fn describe(&self, v: Self::Value) -> String;
+}
 
 /// The register of every value, and the register pressure.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Allocation {
-    pub reg: BTreeMap<Operand, Reg>,
+pub struct Allocation<V> {
+    /// The register of each permanent or written value.
+    pub reg: SecondaryMap<V, Option<Reg>>,
     /// Peak live scalars in the steady state, preloads included.
     pub max_live: u32,
     /// Distinct registers used.
@@ -110,14 +109,12 @@ fn arc(land: u32, last: u32, ii: u32) -> impl Iterator<Item = usize> {
     (land..=last).map(move |c| (c % ii) as usize)
 }
 
-/// Allocate registers for a timing at initiation interval `ii` (>= 1).
-pub fn allocate(
-    stage: &ScalarStage,
+/// Allocate a register for every permanent and written value of `f`.
+pub fn allocate<F: Lifetimes>(
+    f: &F,
     machine: &Machine,
-    timing: &Timing,
-    ii: u32,
-) -> Result<Allocation, AllocError> {
-    let ii = ii.max(1);
+) -> Result<Allocation<F::Value>, AllocError> {
+    let ii = f.ii().max(1);
     let rows = ii as usize;
     let per_bank = machine.registers_per_bank as usize;
     let banks = machine.register_banks as usize;
@@ -125,24 +122,25 @@ pub fn allocate(
     let words = rows.div_ceil(64);
     let mut occupied = vec![vec![0u64; per_bank * words]; banks];
     let mut next_free = vec![0usize; banks];
-    let mut reg: Vec<(Operand, Reg)> = Vec::new();
-    let preloads = crate::sched::modulo::preload_values(stage);
+    let mut reg: Vec<(F::Value, Reg)> = Vec::new();
+    let preloads = f.permanent();
 
     let mut live = vec![0u32; rows];
     // (land, last, value, bank): the bank looked up once per value.
-    let mut values: Vec<(u32, u32, Operand, usize)> = Vec::new();
-    for (&v, &land) in &timing.land {
-        let last = timing.last_read.get(&v).copied().unwrap_or(land).max(land);
+    let mut values: Vec<(u32, u32, F::Value, usize)> = Vec::new();
+    for v in (0..f.values()).map(F::Value::new) {
+        let Some((land, last)) = f.lifetime(v) else {
+            continue;
+        };
         if last - land + 1 > ii {
             return Err(AllocError::Lifetime {
-                value: v.to_string(),
+                value: f.describe(v),
                 cycles: last - land + 1,
                 ii,
             });
         }
         arc(land, last, ii).for_each(|r| live[r] += 1);
-        let b = timing.bank.get(&v).copied().unwrap_or(0) as usize;
-        values.push((land, last, v, b));
+        values.push((land, last, v, f.bank(v) as usize));
     }
     let max_live = live.iter().copied().max().unwrap_or(0) + preloads.len() as u32;
     let full = |bank: u8, cycle: u32, live_in_bank: u32| AllocError::BankFull {
@@ -154,8 +152,8 @@ pub fn allocate(
         per_bank: machine.registers_per_bank,
     };
 
-    for &v in &preloads {
-        let b = timing.bank.get(&v).copied().unwrap_or(0);
+    for &v in preloads {
+        let b = f.bank(v);
         let bi = b as usize;
         if next_free[bi] >= per_bank {
             return Err(full(b, 0, per_bank as u32 + 1));
@@ -175,7 +173,7 @@ pub fn allocate(
     // By landing cycle (values are distinct, so the bank never decides the order).
     values.sort_unstable();
     let mut bank_peaks = 0;
-    let mut mine: Vec<(u32, u32, Operand)> = Vec::new();
+    let mut mine: Vec<(u32, u32, F::Value)> = Vec::new();
     // Each of `mine`'s arcs as a bit set of rows: arcs[k * words + row / 64].
     let mut arcs: Vec<u64> = Vec::new();
     let mut order: Vec<usize> = Vec::new();
@@ -251,20 +249,133 @@ pub fn allocate(
             ));
         }
     }
-    let reg: BTreeMap<Operand, Reg> = reg.into_iter().collect();
     let used = {
-        let mut regs: Vec<Reg> = reg.values().copied().collect();
+        let mut regs: Vec<Reg> = reg.iter().map(|&(_, r)| r).collect();
         regs.sort();
         regs.dedup();
         regs.len() as u32
     };
-    debug_assert!(reg
-        .keys()
-        .all(|&o| is_preload(o) || timing.land.contains_key(&o)));
+    let mut map = SecondaryMap::with_len(f.values(), None);
+    for (v, r) in reg {
+        map[v] = Some(r);
+    }
     Ok(Allocation {
-        reg,
+        reg: map,
         max_live,
         used,
         bank_peaks,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    crate::entity::entity_ref! {
+        /// A value of the hand-written lifetimes below.
+        struct V, "v";
+    }
+
+    /// Values `0..`: `(bank, Some((def, last_use)))`, or `(bank, None)` for a permanent
+    /// one; no scheduler involved.
+    struct Hand {
+        ii: u32,
+        values: Vec<(u8, Option<(u32, u32)>)>,
+        permanent: Vec<V>,
+    }
+
+    impl Hand {
+        fn new(ii: u32, values: Vec<(u8, Option<(u32, u32)>)>) -> Hand {
+            let permanent = (0..values.len())
+                .filter(|&i| values[i].1.is_none())
+                .map(V::new)
+                .collect();
+            Hand {
+                ii,
+                values,
+                permanent,
+            }
+        }
+    }
+
+    impl Lifetimes for Hand {
+        type Value = V;
+
+        fn ii(&self) -> u32 {
+            self.ii
+        }
+
+        fn values(&self) -> usize {
+            self.values.len()
+        }
+
+        fn permanent(&self) -> &[V] {
+            &self.permanent
+        }
+
+        fn lifetime(&self, v: V) -> Option<(u32, u32)> {
+            self.values[v.index()].1
+        }
+
+        fn bank(&self, v: V) -> u8 {
+            self.values[v.index()].0
+        }
+
+        fn describe(&self, v: V) -> String {
+            v.to_string()
+        }
+    }
+
+    fn reg(a: &Allocation<V>, v: usize) -> Reg {
+        a.reg[V::new(v)].expect("a register")
+    }
+
+    #[test]
+    fn arcs_that_do_not_overlap_share_a_register() {
+        let m = Machine::default();
+        // Bank 0: v0 lives 0..=2, v1 3..=5 (free after v0), v2 1..=4 (overlaps both).
+        let f = Hand::new(
+            8,
+            vec![(0, Some((0, 2))), (0, Some((3, 5))), (0, Some((1, 4)))],
+        );
+        let a = allocate(&f, &m).unwrap();
+        assert_eq!(reg(&a, 0), reg(&a, 1));
+        assert_ne!(reg(&a, 0), reg(&a, 2));
+        assert_eq!((a.used, a.max_live, a.bank_peaks), (2, 2, 2));
+    }
+
+    #[test]
+    fn permanent_values_take_the_first_registers_in_their_order() {
+        let m = Machine::default();
+        let mut f = Hand::new(4, vec![(1, Some((0, 1))), (1, None), (1, None)]);
+        f.permanent.reverse();
+        let a = allocate(&f, &m).unwrap();
+        assert_eq!([2, 1, 0].map(|v| reg(&a, v).index), [0, 1, 2]);
+        assert!([0, 1, 2].iter().all(|&v| reg(&a, v).bank == 1));
+        assert_eq!(a.max_live, 3);
+    }
+
+    #[test]
+    fn an_arc_longer_than_ii_is_refused() {
+        let f = Hand::new(4, vec![(0, Some((0, 4)))]);
+        let e = allocate(&f, &Machine::default()).unwrap_err();
+        assert_eq!(
+            e,
+            AllocError::Lifetime {
+                value: "v0".into(),
+                cycles: 5,
+                ii: 4
+            }
+        );
+    }
+
+    #[test]
+    fn arcs_wrap_around_the_ii_circle() {
+        let m = Machine::default();
+        // On a circle of 4: v0 rows 3, 0; v1 rows 1, 2: one register holds both.
+        let f = Hand::new(4, vec![(2, Some((3, 4))), (2, Some((1, 2)))]);
+        let a = allocate(&f, &m).unwrap();
+        assert_eq!(reg(&a, 0), reg(&a, 1));
+        assert_eq!(a.used, 1);
+    }
 }

@@ -41,7 +41,7 @@
 //!   longer one is handed on through a chain of scheduled copies (`copies`), and when
 //!   that does not fit either the schedule is retried at a higher II (at II >= length
 //!   nothing overlaps).
-//! * **Copies** ([`COPY`]) are raw `mov`s the scheduler adds; constants and params may be
+//! * **Copies** ([`Origin::Copy`]) are raw `mov`s the scheduler adds; constants and params may be
 //!   preloaded into more than one register.
 //!
 //! # The algorithm
@@ -51,17 +51,22 @@
 //! possible order of bus arrivals). [`modulo`] places inputs, ops and outputs one at a
 //! time by critical-path height into a modulo reservation table (slots, each bank's read
 //! and write ports, both buses), choosing each value's bank when it is placed (spreading
-//! the operands of one op over banks, balancing live values). [`crate::regalloc`] then
-//! gives each value a register in its bank. The driver tries II = bound, bound + PEs, ...
-//! and falls back to the plain list schedule (II = its length) when no overlapped schedule
-//! fits; if even that does not allocate, the stage does not fit ([`SchedError::DoesNotFit`]).
+//! the operands of one op over banks, balancing live values). `rebalance` then moves
+//! values between banks so that the banks' peaks of live values add up to little, and
+//! [`crate::regalloc`] gives each value a register in its bank, seeing only lifetimes.
+//! The search (`search.rs`) runs these steps in that order at II = bound, bound + PEs,
+//! ... and falls back to the plain list schedule (II = its length) when no overlapped
+//! schedule fits; if even that does not allocate, the stage does not fit
+//! ([`SchedError::DoesNotFit`]). The vocabulary the steps share (registers, resources,
+//! timings) is [`crate::timing`], below both the scheduler and the allocator.
 
 pub mod bounds;
 mod copies;
 pub mod modulo;
+mod rebalance;
+mod search;
 pub mod text;
 
-use std::collections::BTreeMap;
 use std::fmt;
 
 use serde::Serialize;
@@ -69,70 +74,77 @@ use serde::Serialize;
 use texshade_vm::ScalarOp;
 
 use crate::machine::Machine;
-use crate::regalloc;
 use crate::scalar::{Operand, ScalarStage};
-use copies::{Augmented, Plan};
 
+pub use crate::timing::{Reg, Resource};
 pub use bounds::Bounds;
+pub use search::{placement, schedule, Placement};
 
-/// A physical register: bank and index within the bank.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-pub struct Reg {
-    pub bank: u8,
-    pub index: u8,
+/// What a scheduled op does the work of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origin {
+    /// `nodes[i]` of the stage.
+    Node(u32),
+    /// A `mov` (raw, `shift: None`, one source) the scheduler added to give a value a
+    /// second register, in another bank (so that the operands of one op can be read
+    /// through different banks' ports) or later in time (so that no register holds one
+    /// value for more than II cycles).
+    Copy,
 }
 
-impl fmt::Display for Reg {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "b{}r{}", self.bank, self.index)
-    }
+impl Origin {
+    /// The `node` field of the JSON form: the node's index, `u32::MAX` for a copy (the
+    /// form the schedule goldens were written in).
+    const COPY_INDEX: u32 = u32::MAX;
 }
 
-/// A machine resource, as named in bounds and pressure tables.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Resource {
-    Slots,
-    ReadPorts,
-    WritePorts,
-    InputBus,
-    OutputBus,
-    /// Register lifetimes (no modulo variable expansion) or bank ports after allocation.
-    Registers,
-}
-
-impl fmt::Display for Resource {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Resource::Slots => "issue slots",
-            Resource::ReadPorts => "bank read ports",
-            Resource::WritePorts => "bank write ports",
-            Resource::InputBus => "input bus",
-            Resource::OutputBus => "output bus",
-            Resource::Registers => "registers",
+impl Serialize for Origin {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u32(match *self {
+            Origin::Node(i) => i,
+            Origin::Copy => Origin::COPY_INDEX,
         })
     }
 }
 
-/// The `node` of a scheduled copy: a `mov` (raw, `shift: None`, one source) the
-/// scheduler added to give a value a second register, in another bank (so that the
-/// operands of one op can be read through different banks' ports) or later in time (so
-/// that no register holds one value for more than II cycles).
-pub const COPY: u32 = u32::MAX;
+impl fmt::Display for Origin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Origin::Node(i) => write!(f, "node {i}"),
+            Origin::Copy => f.write_str("a copy"),
+        }
+    }
+}
+
+fn serialize_op<S: serde::Serializer>(op: &ScalarOp, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(op.name())
+}
 
 /// One scheduled scalar op.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ScheduledOp {
     pub slot: u32,
-    /// Index into the stage's `nodes`, or [`COPY`].
-    pub node: u32,
-    /// The op's name (`ScalarOp::name`).
-    pub op: &'static str,
+    /// The stage's node it computes, or a copy (`node` in the JSON form).
+    #[serde(rename = "node")]
+    pub origin: Origin,
+    /// The op (its name in the JSON form).
+    #[serde(serialize_with = "serialize_op")]
+    pub op: ScalarOp,
     /// The result rule's shift, `None` for a raw intermediate.
     pub shift: Option<i8>,
     pub dst: Reg,
     /// One register per operand, `arity` of them, in operand order.
     pub srcs: Vec<Reg>,
+}
+
+impl ScheduledOp {
+    /// The stage's node it computes (`None` for a copy).
+    pub fn node(&self) -> Option<u32> {
+        match self.origin {
+            Origin::Node(i) => Some(i),
+            Origin::Copy => None,
+        }
+    }
 }
 
 /// The ops issued in one cycle of a fragment.
@@ -301,336 +313,5 @@ pub(crate) fn ii_step(stage: &ScalarStage, machine: &Machine) -> u32 {
         1
     } else {
         machine.processing_elements
-    }
-}
-
-/// Schedule a stage: the best overlapped schedule the heuristics find, allocated and
-/// ready for the verifier.
-pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, SchedError> {
-    search(stage, machine, None)
-}
-
-/// Where [`schedule`] settles before its final register allocation: the stage with the
-/// copies it added, the placer's timing (before [`regalloc::rebalance`] moves values
-/// between banks) and II. For timing placement and allocation apart (`benches/stages.rs`,
-/// `allocate/`).
-#[derive(Clone)]
-pub struct Placement {
-    aug: Augmented,
-    timing: modulo::Timing,
-    ii: u32,
-}
-
-impl Placement {
-    pub fn ii(&self) -> u32 {
-        self.ii
-    }
-
-    /// The allocation [`schedule`] ends with: rebalance the banks (which moves values in
-    /// the timing, hence by value: clone a placement to allocate it again), then a
-    /// register for every value.
-    pub fn allocate(
-        mut self,
-        machine: &Machine,
-    ) -> Result<regalloc::Allocation, regalloc::AllocError> {
-        allocate(&self.aug.stage, machine, &mut self.timing, self.ii).map(|(regs, _)| regs)
-    }
-}
-
-/// [`schedule`]'s search, keeping the placement it ends with.
-pub fn placement(stage: &ScalarStage, machine: &Machine) -> Result<Placement, SchedError> {
-    let mut kept = None;
-    search(stage, machine, Some(&mut kept))?;
-    kept.ok_or_else(|| SchedError::DoesNotFit {
-        reason: "the search ended without a placement".into(),
-    })
-}
-
-/// Try II = bound, bound + step, ... below the list schedule's length, then the list
-/// schedule itself. With `keep`, each placement is copied there before it is allocated,
-/// so it holds the one the schedule was built from.
-fn search(
-    stage: &ScalarStage,
-    machine: &Machine,
-    mut keep: Option<&mut Option<Placement>>,
-) -> Result<Schedule, SchedError> {
-    validate(stage)?;
-    if let Some(max) = machine.max_inputs_per_pass {
-        if stage.inputs.len() as u64 > u64::from(max) {
-            return Err(SchedError::DoesNotFit {
-                reason: format!(
-                    "{} inputs, the machine reads at most {max} per pass",
-                    stage.inputs.len()
-                ),
-            });
-        }
-    }
-    let bounds = bounds::compute(stage, machine);
-    let preloads = modulo::preload_values(stage);
-    if preloads.len() as u64 > u64::from(machine.registers()) {
-        return Err(SchedError::DoesNotFit {
-            reason: format!(
-                "{} constants and params need a register each, the machine has {} registers",
-                preloads.len(),
-                machine.registers()
-            ),
-        });
-    }
-    let step = ii_step(stage, machine);
-    // Clash fixes found for the list schedule hold at every II; lifetime splits are
-    // made per II.
-    let mut base = Plan::default();
-    let memo = modulo::PreloadMemo::default();
-    let (list_aug, list) = attempt(stage, machine, None, &bounds, &mut base, &memo)
-        .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
-    let cap = list.length.div_ceil(step).max(1) * step;
-    let cap = cap.max(bounds.ii);
-    let mut raised_by = None;
-    let mut ii = bounds.ii;
-    while ii < cap {
-        let mut plan = base.clone();
-        match attempt(stage, machine, Some(ii), &bounds, &mut plan, &memo) {
-            Ok((aug, mut timing)) => {
-                keep_placement(&mut keep, &aug, &timing, ii);
-                match allocate(&aug.stage, machine, &mut timing, ii) {
-                    Ok(regs) => {
-                        return Ok(build(
-                            stage, &aug, machine, &bounds, &timing, &regs, ii, raised_by,
-                        ))
-                    }
-                    Err(_) => raised_by = raised_by.or(Some(Resource::Registers)),
-                }
-            }
-            Err(f) => raised_by = raised_by.or(Some(f.resource)),
-        }
-        ii += step;
-    }
-    if cap > bounds.ii && raised_by.is_none() {
-        raised_by = Some(Resource::Slots);
-    }
-    let mut list = list;
-    keep_placement(&mut keep, &list_aug, &list, cap);
-    match allocate(&list_aug.stage, machine, &mut list, cap) {
-        Ok(regs) => Ok(build(
-            stage, &list_aug, machine, &bounds, &list, &regs, cap, raised_by,
-        )),
-        Err(e) => Err(SchedError::DoesNotFit {
-            reason: e.to_string(),
-        }),
-    }
-}
-
-fn keep_placement(
-    keep: &mut Option<&mut Option<Placement>>,
-    aug: &Augmented,
-    timing: &modulo::Timing,
-    ii: u32,
-) {
-    if let Some(k) = keep {
-        **k = Some(Placement {
-            aug: aug.clone(),
-            timing: timing.clone(),
-            ii,
-        });
-    }
-}
-
-/// Bank clashes fixed per placement attempt, at most.
-const MAX_CLASH_FIXES: u32 = 16;
-/// Rounds of lifetime splitting per II, at most.
-const MAX_SPLIT_ROUNDS: u32 = 8;
-
-/// Place the stage at `ii` (`None`: list schedule), adding copies and duplicated
-/// preloads to `plan` where a bank clash or a lifetime longer than II calls for them.
-/// `memo` carries the preloads' banks from one placement of a stage to the next.
-fn attempt(
-    stage: &ScalarStage,
-    machine: &Machine,
-    ii: Option<u32>,
-    bounds: &Bounds,
-    plan: &mut Plan,
-    memo: &modulo::PreloadMemo,
-) -> Result<(Augmented, modulo::Timing), modulo::Failure> {
-    let (mut clash_fixes, mut splits) = (0, 0);
-    loop {
-        let aug = plan.materialise(stage);
-        let b = if plan.is_empty() {
-            bounds.clone()
-        } else {
-            let (node_height, input_height) = bounds::heights(&aug.stage, machine);
-            Bounds {
-                node_height,
-                input_height,
-                ..bounds.clone()
-            }
-        };
-        let opts = modulo::Options {
-            not_before: &aug.not_before,
-            long_lifetimes: false,
-            preloads: Some(memo),
-        };
-        let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
-            Ok(t) => return Ok((aug, t)),
-            Err(f) => f,
-        };
-        if let Some(v) = failure.clash {
-            if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
-                clash_fixes += 1;
-                continue;
-            }
-            return Err(failure);
-        }
-        if let (Some(ii), Resource::Registers) = (ii, failure.resource) {
-            if splits < MAX_SPLIT_ROUNDS {
-                let trial = modulo::Options {
-                    long_lifetimes: true,
-                    ..opts
-                };
-                match modulo::place(&aug.stage, machine, Some(ii), &b, trial) {
-                    Ok(t) => {
-                        let lat = machine.latency(ScalarOp::Mov);
-                        if plan.split_lifetimes(stage, &aug, &t, ii, lat) {
-                            splits += 1;
-                            continue;
-                        }
-                    }
-                    Err(modulo::Failure { clash: Some(v), .. })
-                        if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) =>
-                    {
-                        clash_fixes += 1;
-                        continue;
-                    }
-                    Err(_) => {}
-                }
-            }
-        }
-        return Err(failure);
-    }
-}
-
-/// Rebalance the banks for registers, then allocate; the allocation knows what kept it
-/// above MaxLive + 1.
-fn allocate(
-    stage: &ScalarStage,
-    machine: &Machine,
-    timing: &mut modulo::Timing,
-    ii: u32,
-) -> Result<(regalloc::Allocation, Option<Resource>), regalloc::AllocError> {
-    let blocked = regalloc::rebalance(stage, machine, timing, ii);
-    let regs = regalloc::allocate(stage, machine, timing, ii)?;
-    let held = if regs.used <= regs.max_live + 1 {
-        None
-    } else if regs.bank_peaks > regs.max_live + 1 {
-        // The banks' peaks do not line up: the ports kept values where they are.
-        Some(blocked.unwrap_or(Resource::ReadPorts))
-    } else {
-        // Lifetimes wrap around the II circle and do not pack into that many registers.
-        Some(Resource::Registers)
-    };
-    Ok((regs, held))
-}
-
-#[allow(clippy::too_many_arguments)]
-fn build(
-    stage: &ScalarStage,
-    aug: &Augmented,
-    machine: &Machine,
-    bounds: &Bounds,
-    timing: &modulo::Timing,
-    (regs, registers_held_by): &(regalloc::Allocation, Option<Resource>),
-    ii: u32,
-    ii_raised_by: Option<Resource>,
-) -> Schedule {
-    let reg = |o: Operand| regs.reg[&o];
-    let mut by_cycle: BTreeMap<u32, Vec<ScheduledOp>> = BTreeMap::new();
-    for (i, n) in aug.stage.nodes.iter().enumerate() {
-        let cycle = timing.issue[i];
-        let ops = by_cycle.entry(cycle).or_default();
-        ops.push(ScheduledOp {
-            slot: 0,
-            node: aug.origin[i].unwrap_or(COPY),
-            op: n.op.name(),
-            shift: n.shift.map(|s| s.get()),
-            dst: reg(Operand::Node(i as u32)),
-            srcs: n.args[..n.op.arity()].iter().map(|&a| reg(a)).collect(),
-        });
-    }
-    let bundles: Vec<Bundle> = by_cycle
-        .into_iter()
-        .map(|(cycle, mut ops)| {
-            for (s, op) in ops.iter_mut().enumerate() {
-                op.slot = s as u32;
-            }
-            Bundle { cycle, ops }
-        })
-        .collect();
-    let arrivals = timing
-        .arrival
-        .iter()
-        .enumerate()
-        .map(|(i, &cycle)| Arrival {
-            cycle,
-            input: i as u16,
-            components: (0..4u8)
-                .filter_map(|comp| {
-                    let o = Operand::Input {
-                        input: i as u16,
-                        comp,
-                    };
-                    regs.reg.get(&o).map(|&r| (comp, r))
-                })
-                .collect(),
-        })
-        .collect();
-    let outputs = aug
-        .stage
-        .results
-        .iter()
-        .enumerate()
-        .map(|(r, res)| OutputTransfer {
-            cycle: timing.output[r],
-            result: r as u32,
-            components: res.map(|c| c.map(reg)),
-        })
-        .collect();
-    let preloads = modulo::preload_values(&aug.stage)
-        .into_iter()
-        .map(|o| Preload {
-            reg: reg(o),
-            value: match aug.original_preload(o) {
-                Operand::Const(index) => PreloadValue::Const {
-                    index,
-                    value: stage.consts[index as usize],
-                },
-                Operand::Param { param, comp } => PreloadValue::Param {
-                    param: param.0,
-                    comp,
-                },
-                _ => unreachable!("preload_values yields only consts and params"),
-            },
-        })
-        .collect();
-    let slots = f64::from(ii) * f64::from(machine.issue_slots);
-    Schedule {
-        stage: stage.name.clone(),
-        machine: machine.clone(),
-        ii,
-        ii_lower_bound: bounds.ii,
-        ii_binding: bounds.binding,
-        ii_raised_by: if ii > bounds.ii { ii_raised_by } else { None },
-        ii_bounds: bounds.parts.clone(),
-        length: timing.length,
-        length_lower_bound: bounds.length,
-        length_held_by: timing.length_held_by,
-        registers: regs.max_live,
-        registers_used: regs.used,
-        registers_held_by: *registers_held_by,
-        passes: 1,
-        slot_utilisation: aug.stage.nodes.len() as f64 / slots,
-        fragments_per_cycle: f64::from(machine.processing_elements) / f64::from(ii),
-        bundles,
-        arrivals,
-        outputs,
-        preloads,
     }
 }

@@ -2,7 +2,7 @@
 //! add up to as little as possible: registers are named per bank, so the number used is
 //! at least the sum of the per-bank peaks, while MaxLive is the peak of the sum.
 //!
-//! Each value's bank was chosen by the placer ([`crate::sched::modulo`]) for the ports;
+//! Each value's bank was chosen by the placer ([`super::modulo`]) for the ports;
 //! a move or a swap here keeps every read and write port count of every row within the
 //! machine. Moves come first (one value to another bank); when no move gains, a pass of
 //! swaps (two values of different banks exchange banks); the rounds stop when neither
@@ -21,41 +21,15 @@
 //! in value order, scored exactly. The prunings below only skip candidates that cannot
 //! pass.
 //!
-//! Measured (callgrind, instructions in `sched::schedule` of `texshade compile
-//! tests/shaders/shadow4.tsh --emit bytecode -o /tmp/x.bin`, release; shadow4 has 125
-//! values on an 80-row circle, 3 swap passes of ~6,500 pairs each, 22 swaps):
-//!
-//! * 26.7 M with the scores counted row by row; 16.8 M once candidates were scored on
-//!   row bit sets (rebalance 19.7 M -> 9.8 M); 13.5 M once the placer kept its state in
-//!   vectors (rebalance 9.6 M: ~430 instructions per pair of the swap pass, in bounds
-//!   checks and indirections of nested vectors and two general scorings per pair).
-//! * A lower bound per bank ("floor"), tried before scoring a swap exactly, let 96% of
-//!   the pairs through and was dropped. Flat tables and a per-`i` [`SwapView`] (a pair
-//!   is ten `popcnt`s a word): rebalance 6.3 M. Refusing on the peaks' moves (bit tests)
-//!   before counting: 5.4 M (still ~106 instructions a pair in loop overhead).
-//! * [`Partners`]: the pairs that do not raise the peaks' sum found for all `j` at once
-//!   by unions and intersections of bit sets over values (a third of the pairs), and
-//!   those that move neither peak (most of that third) decided by two `popcnt`s a word:
-//!   rebalance 3.6 M, `sched::schedule` 7.6 M (shadow3 4.5 M, brdf5 3.3 M, fig2 2.2 M).
-//!   Every decision and the bytecode of the corpus unchanged under five machines.
-//! * Footprints from the timing maps walked side by side (0.29 M -> 0.16 M, and a
-//!   value's live rows an [`Arc`], not a vector); [`SwapView::prepare`] inlined where
-//!   `popcnt` is enabled (it had been counting bits in software); the row walks of
-//!   [`Partners`] plain bit loops; the first pair that gains found bank by bank, what a
-//!   bank's pairs share looked up once per bank: rebalance 2.83 M (`Partners::find`
-//!   0.79 M of it). Tried and dropped: intersecting the first and last peak rows first
-//!   (the sets rarely empty early: no gain), testing each member of a bank against the
-//!   rows instead of intersecting rows (find 0.79 M -> 1.10 M), and a sparse table of
-//!   a bank's peak rows (an arc's peak rows are one or two runs of them) rebuilt when
-//!   the bank changes (the rebuilds cost more than the intersections: 5.27 M -> 5.63 M).
+//! The footprints are gathered in value order and every scan runs in it, so the
+//! decisions are those of the plain scan whatever the data structures. What was
+//! measured and tried (the bit sets, [`SwapView`], [`Partners`], and the prunings that
+//! were dropped) is in `docs/perf.md`.
 
-use std::collections::btree_map;
-use std::iter::Peekable;
-
+use crate::entity::SecondaryMap;
 use crate::machine::Machine;
-use crate::scalar::{Operand, ScalarStage};
-use crate::sched::modulo::Timing;
-use crate::sched::Resource;
+use crate::scalar::{Operand, ScalarStage, Value};
+use crate::timing::{Resource, Timing};
 
 /// A bank's score: (peak of live values, rows at the peak). Lower is better.
 type Score = (u32, usize);
@@ -121,24 +95,26 @@ impl Arc {
     }
 }
 
-/// The footprints of every value with a bank, in the order of `timing.bank`, and each
-/// value's bank. The three maps are walked side by side (their keys are sorted, and a
-/// value with a last read has landed and one that landed has a bank), and reads are
-/// found by position, not by map.
-fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>, Vec<usize>) {
-    let keys: Vec<Operand> = timing.bank.keys().copied().collect();
-    // Nodes come first in operand order, all of them normally with a bank.
-    let index = |o: Operand| -> Option<usize> {
-        if let Operand::Node(i) = o {
-            if keys.get(i as usize) == Some(&o) {
-                return Some(i as usize);
-            }
-        }
-        keys.binary_search(&o).ok()
-    };
+/// The footprints of every value with a bank, in value order, each value's bank, and
+/// the values themselves. Reads are found by position, not by map.
+fn footprints(
+    stage: &ScalarStage,
+    timing: &Timing,
+    ii: u32,
+) -> (Vec<Footprint>, Vec<usize>, Vec<Value>) {
+    let values = &timing.values;
+    let keys: Vec<Value> = timing
+        .bank
+        .iter()
+        .filter_map(|(v, b)| b.map(|_| v))
+        .collect();
+    let mut at: SecondaryMap<Value, Option<usize>> = SecondaryMap::with_len(values.len(), None);
+    for (k, &v) in keys.iter().enumerate() {
+        at[v] = Some(k);
+    }
     let mut reads: Vec<Vec<usize>> = vec![Vec::new(); keys.len()];
     let mut note = |o: Operand, c: u32| {
-        if let Some(k) = index(o) {
+        if let Some(k) = at[values.of(o)] {
             let r = &mut reads[k];
             let row = (c % ii) as usize;
             if !r.contains(&row) {
@@ -159,21 +135,17 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>,
             note(o, timing.output[r]);
         }
     }
-    let mut land = timing.land.iter().peekable();
-    let mut last = timing.last_read.iter().peekable();
+    let rows = ii as usize;
     let mut banks = Vec::with_capacity(keys.len());
-    let prints = timing
-        .bank
+    let prints = keys
         .iter()
         .zip(reads)
-        .map(|((&v, &b), reads)| {
-            banks.push(b as usize);
-            let l = entry_at(&mut land, v);
-            let lr = entry_at(&mut last, v);
-            let rows = ii as usize;
+        .map(|(&v, reads)| {
+            banks.push(timing.bank[v].unwrap_or(0) as usize);
+            let l = timing.land[v];
             let live = match l {
                 Some(l) => {
-                    let last = lr.unwrap_or(l).max(l);
+                    let last = timing.last_read[v].unwrap_or(l).max(l);
                     Arc {
                         start: (l % ii) as usize,
                         len: (last - l) as usize + 1,
@@ -193,16 +165,7 @@ fn footprints(stage: &ScalarStage, timing: &Timing, ii: u32) -> (Vec<Footprint>,
             }
         })
         .collect();
-    (prints, banks)
-}
-
-/// The value of key `v` in a map being walked in key order, the walk left past `v`.
-fn entry_at<V: Copy>(
-    walk: &mut Peekable<btree_map::Iter<'_, Operand, V>>,
-    v: Operand,
-) -> Option<V> {
-    while walk.next_if(|&(&o, _)| o < v).is_some() {}
-    walk.next_if(|&(&o, _)| o == v).map(|(_, &x)| x)
+    (prints, banks, keys)
 }
 
 /// Per row of the II circle, per bank: values live, distinct values read, writes; and per
@@ -698,7 +661,7 @@ fn rebalance_in(
     let ii = ii.max(1);
     let rows = ii as usize;
     let banks = machine.register_banks as usize;
-    let (prints, mut bank) = footprints(stage, timing, ii);
+    let (prints, mut bank, keys) = footprints(stage, timing, ii);
     let mut p = Pressure::new(rows, banks, &prints);
     // Each value's live rows as a bit set.
     let mut sets = BitSets::new(rows, prints.len());
@@ -779,9 +742,8 @@ fn rebalance_in(
             break;
         }
     }
-    // `prints` is in the order of `timing.bank`.
-    for (slot, &b) in timing.bank.values_mut().zip(&bank) {
-        *slot = b as u8;
+    for (&v, &b) in keys.iter().zip(&bank) {
+        timing.bank[v] = Some(b as u8);
     }
     blocked
 }
