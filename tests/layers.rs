@@ -371,7 +371,6 @@ fn vm_has_no_import_cycle() {
 }
 
 #[test]
-#[ignore = "sched<->regalloc cycle removed on house/sched"]
 fn compiler_has_no_import_cycle() {
     assert_acyclic("compiler", &[]);
 }
@@ -382,7 +381,6 @@ fn pipeline_has_no_import_cycle() {
 }
 
 #[test]
-#[ignore = "tradeoff <-> tradeoff_chart: the chart reads tradeoff's Table, tradeoff calls the chart"]
 fn cli_has_no_import_cycle() {
     assert_acyclic(".", &["cli"]);
 }

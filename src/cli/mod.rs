@@ -17,6 +17,7 @@ pub mod render;
 pub mod source;
 pub mod tradeoff;
 pub mod tradeoff_chart;
+pub mod tradeoff_table;
 
 use std::fmt;
 

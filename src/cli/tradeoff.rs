@@ -31,7 +31,6 @@
 use std::path::Path;
 use std::time::Instant;
 
-use serde::Serialize;
 use texshade_pipeline::brdf::material::{has_brdf, override_text, Override, TextureFormat};
 use texshade_pipeline::file_limit;
 use texshade_pipeline::reference::{self, ReferenceImage, ReferenceOptions};
@@ -40,6 +39,7 @@ use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
 use super::output::{self, Batch};
 use super::reference::MetricsJson;
 use super::render::parse_size;
+pub use super::tradeoff_table::{csv, mark_pareto, Point, Refused, Table};
 use super::{CmdResult, Failure};
 
 #[derive(clap::Args, Debug)]
@@ -82,46 +82,6 @@ impl Method {
             _ => self.engine.name(),
         }
     }
-}
-
-/// A measured point.
-#[derive(Clone, Debug, Serialize)]
-pub struct Point {
-    pub label: String,
-    pub engine: String,
-    pub terms: Option<usize>,
-    pub resolution: Option<usize>,
-    pub format: Option<&'static str>,
-    pub ms_per_frame: f64,
-    pub ms_min: f64,
-    pub ms_max: f64,
-    /// The error against the reference; `None` (JSON `null`) where no pixel shows a
-    /// material with an exact model: such a point is timed, listed and left off the chart.
-    pub metrics: Option<MetricsJson>,
-    /// Mean relative fit error (float factors) over the scene's BRDFs.
-    pub fit_relative: Option<f64>,
-    /// The same with the 8-bit factors.
-    pub fit_relative_8bit: Option<f64>,
-    pub pareto: bool,
-}
-
-/// A method the engine refused.
-#[derive(Clone, Debug, Serialize)]
-pub struct Refused {
-    pub label: String,
-    pub reason: String,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct Table {
-    pub scene: String,
-    pub size: [u32; 2],
-    pub frames: usize,
-    pub threads: usize,
-    pub reference_ms: f64,
-    pub unmeasured: Vec<[String; 2]>,
-    pub points: Vec<Point>,
-    pub refused: Vec<Refused>,
 }
 
 /// The methods of the sweep.
@@ -172,22 +132,6 @@ pub fn methods(brdf: bool, quick: bool) -> Vec<Method> {
             }
             v
         }
-    }
-}
-
-/// Marks the measured points no other measured point beats in both time and error (a
-/// point without an error is on no front).
-pub fn mark_pareto(points: &mut [Point]) {
-    let keys: Vec<Option<(f64, f64)>> = points
-        .iter()
-        .map(|p| p.metrics.as_ref().map(|m| (p.ms_per_frame, m.rmse)))
-        .collect();
-    for (i, p) in points.iter_mut().enumerate() {
-        p.pareto = keys[i].is_some_and(|(t, e)| {
-            !keys.iter().enumerate().any(|(j, k)| {
-                k.is_some_and(|(tj, ej)| j != i && tj <= t && ej <= e && (tj < t || ej < e))
-            })
-        });
     }
 }
 
@@ -330,44 +274,6 @@ pub fn sweep(
     })
 }
 
-fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
-    v.map_or(String::new(), |x| x.to_string())
-}
-
-/// The table as CSV (one row per point; PSNR empty when infinite, the error columns empty
-/// and pixels 0 where nothing was measured).
-pub fn csv(t: &Table) -> String {
-    let mut s = String::from(
-        "label,engine,terms,resolution,format,ms_per_frame,ms_min,ms_max,rmse,max,psnr,\
-         pixels,fit_relative,fit_relative_8bit,pareto\n",
-    );
-    for p in &t.points {
-        s.push_str(&format!(
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{},{}\n",
-            p.label,
-            p.engine,
-            opt(p.terms),
-            opt(p.resolution),
-            opt(p.format),
-            p.ms_per_frame,
-            p.ms_min,
-            p.ms_max,
-            opt(p.metrics.as_ref().map(|m| format!("{:.6}", m.rmse))),
-            opt(p.metrics.as_ref().map(|m| format!("{:.6}", m.max))),
-            opt(p
-                .metrics
-                .as_ref()
-                .and_then(|m| m.psnr)
-                .map(|x| format!("{x:.3}"))),
-            p.metrics.as_ref().map_or(0, |m| m.pixels),
-            opt(p.fit_relative.map(|x| format!("{x:.5}"))),
-            opt(p.fit_relative_8bit.map(|x| format!("{x:.5}"))),
-            p.pareto
-        ));
-    }
-    s
-}
-
 pub fn run(args: &TradeoffArgs) -> CmdResult {
     let size = match &args.size {
         Some(s) => Some(parse_size(s).map_err(|e| Failure::Usage(format!("error: --size: {e}")))?),
@@ -441,66 +347,6 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn point(ms: f64, rmse: f64) -> Point {
-        Point {
-            label: String::new(),
-            engine: "vm".into(),
-            terms: None,
-            resolution: None,
-            format: None,
-            ms_per_frame: ms,
-            ms_min: ms,
-            ms_max: ms,
-            metrics: Some(MetricsJson {
-                pixels: 1,
-                unmeasured_pixels: 0,
-                rmse,
-                max: rmse,
-                psnr: None,
-                psnr_infinite: true,
-                rmse_rgb: [rmse; 3],
-                max_rgb: [rmse; 3],
-            }),
-            fit_relative: None,
-            fit_relative_8bit: None,
-            pareto: false,
-        }
-    }
-
-    #[test]
-    fn pareto_front_keeps_the_undominated_points() {
-        let mut p = vec![
-            point(1.0, 0.5),
-            point(2.0, 0.1),
-            point(3.0, 0.2),
-            point(2.0, 0.1),
-            point(0.5, 0.9),
-        ];
-        mark_pareto(&mut p);
-        let front: Vec<bool> = p.iter().map(|p| p.pareto).collect();
-        assert_eq!(front, [true, true, false, true, true]);
-    }
-
-    #[test]
-    fn a_point_without_an_error_is_on_no_front_and_hides_none() {
-        let mut p = vec![point(1.0, 0.5), point(0.5, 0.0), point(2.0, 0.1)];
-        p[1].metrics = None;
-        mark_pareto(&mut p);
-        let front: Vec<bool> = p.iter().map(|p| p.pareto).collect();
-        assert_eq!(front, [true, false, true]);
-        assert!(csv(&Table {
-            scene: "s".into(),
-            size: [1, 1],
-            frames: 1,
-            threads: 1,
-            reference_ms: 0.0,
-            unmeasured: vec![],
-            points: p,
-            refused: vec![],
-        })
-        .contains(",0.5000,0.5000,0.5000,,,,0,"));
-    }
 
     #[test]
     fn sweeps_have_the_documented_sizes() {

@@ -16,7 +16,7 @@ use plotters::prelude::*;
 use std::sync::OnceLock;
 use texshade_pipeline::framebuffer::Framebuffer;
 
-use super::tradeoff::{Point, Table};
+use super::tradeoff_table::{Point, Table};
 
 pub const WIDTH: u32 = 1000;
 pub const HEIGHT: u32 = 700;
