@@ -17,11 +17,13 @@
 //! would overflow on some). Every error names the file and the reason; the result passes
 //! [`Mesh::validate`] (finite numbers, indices in range).
 
+use std::fmt;
 use std::io::BufReader;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
 
+use crate::file_limit::FileError;
 use crate::mesh::Mesh;
 use crate::tangent_space;
 
@@ -29,19 +31,123 @@ pub const MAX_OBJ_BYTES: u64 = 256 * 1024 * 1024;
 pub const MAX_OBJ_VERTICES: usize = 4 * 1024 * 1024;
 pub const MAX_OBJ_TRIANGLES: usize = 8 * 1024 * 1024;
 
-/// Load the OBJ file at `path`; errors read `FILE: reason`.
-pub fn load(path: &Path) -> Result<Mesh, String> {
-    let name = path.display();
+/// Why OBJ text is refused ([`parse`]), or its file unread ([`load`]).
+#[derive(Clone, Debug)]
+pub enum ObjError {
+    Read(FileError),
+    TooLong,
+    TooManyVertices,
+    TooManyTriangles,
+    /// tobj refused the text.
+    Invalid(tobj::LoadError),
+    /// A face index that names nothing, refused before tobj sees it (1-based `line`).
+    FaceIndex {
+        line: usize,
+        index: i64,
+        what: &'static str,
+        defined: i64,
+    },
+    /// A triangle of `object` uses a vertex beyond its `count`.
+    Vertex {
+        object: String,
+        triangle: usize,
+        vertex: u32,
+        count: usize,
+    },
+    NoTriangles,
+    PositionNotFinite {
+        vertex: usize,
+        position: Vec3,
+    },
+    /// A texture coordinate or normal.
+    NotFinite {
+        what: &'static str,
+        vertex: usize,
+    },
+    /// The merged mesh fails [`Mesh::validate`] (its message).
+    Mesh(String),
+}
+
+impl fmt::Display for ObjError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ObjError::Read(e) => write!(f, "cannot read the OBJ file: {e}"),
+            ObjError::TooLong => write!(f, "more than {MAX_OBJ_BYTES} bytes of OBJ text"),
+            ObjError::TooManyVertices => write!(
+                f,
+                "more than {MAX_OBJ_VERTICES} vertices (after splitting by attributes)"
+            ),
+            ObjError::TooManyTriangles => write!(f, "more than {MAX_OBJ_TRIANGLES} triangles"),
+            ObjError::Invalid(e) => write!(f, "not a valid OBJ file: {e}"),
+            ObjError::FaceIndex {
+                line,
+                index,
+                what,
+                defined,
+            } => write!(
+                f,
+                "line {line}: face index {index} names no {what} ({defined} defined before it)"
+            ),
+            ObjError::Vertex {
+                object,
+                triangle,
+                vertex,
+                count,
+            } => write!(
+                f,
+                "triangle {triangle} of object `{object}` uses vertex {vertex} of {count}"
+            ),
+            ObjError::NoTriangles => {
+                f.write_str("no triangles (an OBJ mesh needs `v` and `f` lines)")
+            }
+            ObjError::PositionNotFinite { vertex, position } => {
+                write!(f, "vertex {vertex} is not finite: {position:?}")
+            }
+            ObjError::NotFinite { what, vertex } => {
+                write!(f, "{what} of vertex {vertex} is not finite")
+            }
+            ObjError::Mesh(e) => f.write_str(e),
+        }
+    }
+}
+
+impl std::error::Error for ObjError {}
+
+/// [`load`]'s error: the file and what is wrong with it; reads `FILE: reason`.
+#[derive(Clone, Debug)]
+pub struct LoadError {
+    pub path: PathBuf,
+    pub error: ObjError,
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.error)
+    }
+}
+
+impl std::error::Error for LoadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.error)
+    }
+}
+
+/// Load the OBJ file at `path`.
+pub fn load(path: &Path) -> Result<Mesh, LoadError> {
+    let error = |error| LoadError {
+        path: path.to_path_buf(),
+        error,
+    };
     // A bounded read, not the reported size: a device or FIFO reports 0 (file_limit).
-    let text = crate::file_limit::read(path, MAX_OBJ_BYTES)
-        .map_err(|e| format!("{name}: cannot read the OBJ file: {e}"))?;
-    parse(&text).map_err(|e| format!("{name}: {e}"))
+    let text =
+        crate::file_limit::read(path, MAX_OBJ_BYTES).map_err(|e| error(ObjError::Read(e)))?;
+    parse(&text).map_err(error)
 }
 
 /// Parse OBJ text (materials are not loaded).
-pub fn parse(text: &[u8]) -> Result<Mesh, String> {
+pub fn parse(text: &[u8]) -> Result<Mesh, ObjError> {
     if text.len() as u64 > MAX_OBJ_BYTES {
-        return Err(format!("more than {MAX_OBJ_BYTES} bytes of OBJ text"));
+        return Err(ObjError::TooLong);
     }
     check_face_indices(text)?;
     let options = tobj::LoadOptions {
@@ -53,7 +159,7 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
     let (models, _) = tobj::load_obj_buf(&mut BufReader::new(text), &options, |_| {
         Ok((Vec::new(), Default::default()))
     })
-    .map_err(|e| format!("not a valid OBJ file: {e}"))?;
+    .map_err(ObjError::Invalid)?;
     let mut mesh = Mesh::default();
     let mut all_normals = true;
     let mut normals = Vec::new();
@@ -62,12 +168,10 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
         let base = mesh.positions.len();
         let n = m.positions.len() / 3;
         if base + n > MAX_OBJ_VERTICES {
-            return Err(format!(
-                "more than {MAX_OBJ_VERTICES} vertices (after splitting by attributes)"
-            ));
+            return Err(ObjError::TooManyVertices);
         }
         if mesh.triangles.len() + m.indices.len() / 3 > MAX_OBJ_TRIANGLES {
-            return Err(format!("more than {MAX_OBJ_TRIANGLES} triangles"));
+            return Err(ObjError::TooManyTriangles);
         }
         let vec3 = |v: &[f32], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
         mesh.positions.extend((0..n).map(|i| vec3(&m.positions, i)));
@@ -85,10 +189,12 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
         }
         for (k, t) in m.indices.chunks_exact(3).enumerate() {
             if let Some(&i) = t.iter().find(|&&i| i as usize >= n) {
-                return Err(format!(
-                    "triangle {k} of object `{}` uses vertex {i} of {n}",
-                    model.name
-                ));
+                return Err(ObjError::Vertex {
+                    object: model.name.clone(),
+                    triangle: k,
+                    vertex: i,
+                    count: n,
+                });
             }
             let offset = |i: u32| (base + i as usize) as u32;
             mesh.triangles
@@ -96,16 +202,25 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
         }
     }
     if mesh.positions.is_empty() || mesh.triangles.is_empty() {
-        return Err("no triangles (an OBJ mesh needs `v` and `f` lines)".into());
+        return Err(ObjError::NoTriangles);
     }
     if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
-        return Err(format!("vertex {i} is not finite: {:?}", mesh.positions[i]));
+        return Err(ObjError::PositionNotFinite {
+            vertex: i,
+            position: mesh.positions[i],
+        });
     }
     if let Some(i) = mesh.uvs.iter().position(|p| !p.is_finite()) {
-        return Err(format!("texture coordinate of vertex {i} is not finite"));
+        return Err(ObjError::NotFinite {
+            what: "texture coordinate",
+            vertex: i,
+        });
     }
     if let Some(i) = normals.iter().position(|p| !p.is_finite()) {
-        return Err(format!("normal of vertex {i} is not finite"));
+        return Err(ObjError::NotFinite {
+            what: "normal",
+            vertex: i,
+        });
     }
     mesh.normals = if all_normals {
         // Given normals need not be unit (or non-zero); the vertex stage normalises with
@@ -116,7 +231,7 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
     };
     mesh.tangents =
         tangent_space::tangents(&mesh.positions, &mesh.normals, &mesh.uvs, &mesh.triangles);
-    mesh.validate()?;
+    mesh.validate().map_err(ObjError::Mesh)?;
     Ok(mesh)
 }
 
@@ -126,7 +241,7 @@ pub fn parse(text: &[u8]) -> Result<Mesh, String> {
 /// `vt * 2 + 1` and `vn * 3 + 2` unchecked. So, in `f`, `l` and `p` lines, a relative
 /// index must reach an element defined before it, and no index may exceed the file's
 /// length (each element takes more than a byte, so such an index names nothing).
-fn check_face_indices(text: &[u8]) -> Result<(), String> {
+fn check_face_indices(text: &[u8]) -> Result<(), ObjError> {
     let mut defined = [0i64; 3]; // v, vt, vn so far
     for (n, line) in text.split(|&b| b == b'\n').enumerate() {
         // tobj refuses a line that is not UTF-8 itself.
@@ -147,11 +262,12 @@ fn check_face_indices(text: &[u8]) -> Result<(), String> {
                         if (i < 0 && defined[kind] + i < 0) || i.unsigned_abs() > text.len() as u64
                         {
                             let what = ["vertex", "texture coordinate", "normal"][kind];
-                            return Err(format!(
-                                "line {}: face index {i} names no {what} ({} defined before it)",
-                                n + 1,
-                                defined[kind]
-                            ));
+                            return Err(ObjError::FaceIndex {
+                                line: n + 1,
+                                index: i,
+                                what,
+                                defined: defined[kind],
+                            });
                         }
                     }
                 }
@@ -253,7 +369,9 @@ f 1/1 2/2 3/3 4/4
             "f 1//6148914691236517206 2//1 3//1",
             "f -4 1 2",
         ] {
-            let e = parse(format!("{tri}{face}\n").as_bytes()).unwrap_err();
+            let e = parse(format!("{tri}{face}\n").as_bytes())
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("face index"), "{face}: {e}");
         }
         // The fuzzer's input itself (relative normal index before any normal).
@@ -277,10 +395,12 @@ f 1/1 2/2 3/3 4/4
                 "not a valid OBJ",
             ),
         ] {
-            let e = parse(text.as_bytes()).unwrap_err();
+            let e = parse(text.as_bytes()).unwrap_err().to_string();
             assert!(e.contains(want), "{text:?}: {e}");
         }
-        let e = load(Path::new("/nonexistent/x.obj")).unwrap_err();
+        let e = load(Path::new("/nonexistent/x.obj"))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("/nonexistent/x.obj: cannot read"), "{e}");
     }
 }

@@ -17,7 +17,7 @@ const ENDLESS: &str = "/dev/zero";
 
 #[test]
 fn an_endless_obj_file_is_an_error() {
-    let e = obj::load(Path::new(ENDLESS)).unwrap_err();
+    let e = obj::load(Path::new(ENDLESS)).unwrap_err().to_string();
     assert!(e.starts_with(ENDLESS) && e.contains("limit"), "{e}");
 }
 
