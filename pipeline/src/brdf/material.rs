@@ -51,17 +51,19 @@
 //! `float`. The material's reference model is [`crate::reference::brdf::BrdfReference`].
 
 use std::collections::BTreeMap;
+use std::fmt;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use serde::Deserialize;
 
 use super::encode::{decode_byte, term_scale};
-use super::factor::Fill;
-use super::shader::{self, Factored, Form, MAX_LIGHTS};
+use super::factor::{Fill, FitError};
+use super::model::ParamError;
+use super::shader::{self, Factored, Form, GenerateError, MAX_LIGHTS};
 use super::{fit, Brdf, Fit, FitOptions};
 use crate::reference::brdf::{BrdfReference, Form as RefForm};
 use crate::reference::MaterialReference;
-use crate::texture::{Filter, Format, Texture, Wrap};
+use crate::texture::{Filter, Format, Texture, TextureError, Wrap};
 use crate::vertex::{CoordSet, CoordSource, HalfSide};
 
 #[derive(Deserialize, Clone, Debug, PartialEq)]
@@ -145,10 +147,66 @@ pub struct Built {
     pub fits: Vec<FitSummary>,
 }
 
-fn model(at: &str, name: &str, params: Option<&str>) -> Result<Brdf, String> {
-    let mut b = Brdf::by_name(name).map_err(|e| format!("{at}.model: {e}"))?;
-    b.set_all(params.unwrap_or(""))
-        .map_err(|e| format!("{at}.params: {e}"))?;
+/// Why a `brdf` material cannot be built: the field it is about
+/// (`materials.NAME.brdf.terms`) and what is wrong with it.
+#[derive(Clone, Debug)]
+pub struct BuildError {
+    pub field: String,
+    pub reason: BuildReason,
+}
+
+/// What is wrong with a field of a `brdf` material.
+#[derive(Clone, Debug)]
+pub enum BuildReason {
+    /// `model` or `params` (the model's message).
+    Model(ParamError),
+    /// The fit's options, or the fit itself.
+    Fit(FitError),
+    Texture(TextureError),
+    Shader(GenerateError),
+    /// A value out of its range, or fields that exclude each other: the reason.
+    Invalid(String),
+}
+
+impl fmt::Display for BuildReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BuildReason::Model(e) => write!(f, "{e}"),
+            BuildReason::Fit(e) => write!(f, "{e}"),
+            BuildReason::Texture(e) => write!(f, "factor texture: {e}"),
+            BuildReason::Shader(e) => write!(f, "{e}"),
+            BuildReason::Invalid(e) => f.write_str(e),
+        }
+    }
+}
+
+impl fmt::Display for BuildError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for BuildError {}
+
+fn fail<T>(field: impl Into<String>, reason: BuildReason) -> Result<T, BuildError> {
+    Err(BuildError {
+        field: field.into(),
+        reason,
+    })
+}
+
+fn invalid<T>(field: impl Into<String>, reason: impl Into<String>) -> Result<T, BuildError> {
+    fail(field, BuildReason::Invalid(reason.into()))
+}
+
+fn model(at: &str, name: &str, params: Option<&str>) -> Result<Brdf, BuildError> {
+    let mut b = match Brdf::by_name(name) {
+        Ok(b) => b,
+        Err(e) => return fail(format!("{at}.model"), BuildReason::Model(e)),
+    };
+    if let Err(e) = b.set_all(params.unwrap_or("")) {
+        return fail(format!("{at}.params"), BuildReason::Model(e));
+    }
     Ok(b)
 }
 
@@ -159,7 +217,7 @@ fn factor_textures(
     terms: usize,
     format: TextureFormat,
     out: &mut BTreeMap<String, Arc<Texture>>,
-) -> Result<(), String> {
+) -> Result<(), TextureError> {
     let r = f.encoded.resolution;
     let side = r as u32;
     for (i, term) in f.encoded.terms.iter().take(terms).enumerate() {
@@ -193,8 +251,7 @@ fn factor_textures(
         };
         for (sidec, values) in [('g', g), ('h', h)] {
             let texels = values.iter().map(|&v| [v, v, v, 1.0]).collect();
-            let tex = Texture::new(side, side, texels, fmt, Filter::Bilinear, Wrap::Clamp)
-                .map_err(|e| format!("factor texture: {e}"))?;
+            let tex = Texture::new(side, side, texels, fmt, Filter::Bilinear, Wrap::Clamp)?;
             out.insert(shader::texture_name(prefix, sidec, i), Arc::new(tex));
         }
     }
@@ -254,7 +311,7 @@ pub fn build(
     scene_textures: &BTreeMap<String, Arc<Texture>>,
     lights: usize,
     shadowed: &[bool],
-) -> Result<Built, String> {
+) -> Result<Built, BuildError> {
     let at = format!("{at}.brdf");
     let a = model(&at, &def.model, def.params.as_deref())?;
     let opts = FitOptions {
@@ -264,50 +321,83 @@ pub fn build(
         fill: Fill::Zero,
         impute: def.impute.unwrap_or(DEFAULT_IMPUTE),
     };
-    opts.validate().map_err(|e| format!("{at}: {e}"))?;
+    if let Err(e) = opts.validate() {
+        return fail(at, BuildReason::Fit(e));
+    }
     let format = match def.texture_format.as_deref() {
         None => TextureFormat::EightBit,
-        Some(s) => TextureFormat::parse(s)
-            .ok_or_else(|| format!("{at}.texture_format: `{s}` is not one of 8bit, float"))?,
+        Some(s) => match TextureFormat::parse(s) {
+            Some(f) => f,
+            None => {
+                return invalid(
+                    format!("{at}.texture_format"),
+                    format!("`{s}` is not one of 8bit, float"),
+                )
+            }
+        },
     };
     let light_list = def.lights.clone().unwrap_or_else(|| vec![0]);
     if light_list.is_empty() || light_list.len() > MAX_LIGHTS {
-        return Err(format!("{at}.lights: give 1 to {MAX_LIGHTS} lights"));
+        return invalid(
+            format!("{at}.lights"),
+            format!("give 1 to {MAX_LIGHTS} lights"),
+        );
     }
     for (i, &l) in light_list.iter().enumerate() {
         if l as usize >= lights {
-            return Err(format!(
-                "{at}.lights[{i}]: light {l} does not exist (the scene has {lights})"
-            ));
+            return invalid(
+                format!("{at}.lights[{i}]"),
+                format!("light {l} does not exist (the scene has {lights})"),
+            );
         }
         if light_list[..i].contains(&l) {
-            return Err(format!("{at}.lights[{i}]: light {l} is listed twice"));
+            return invalid(
+                format!("{at}.lights[{i}]"),
+                format!("light {l} is listed twice"),
+            );
         }
     }
-    let scene_tex = |field: &str, name: &str| {
-        scene_textures
-            .get(name)
-            .cloned()
-            .ok_or_else(|| format!("{at}.{field}: no texture named `{name}`"))
+    let scene_tex = |field: &str, name: &str| match scene_textures.get(name) {
+        Some(t) => Ok(Arc::clone(t)),
+        None => invalid(
+            format!("{at}.{field}"),
+            format!("no texture named `{name}`"),
+        ),
     };
     if def.diffuse.is_some() && def.blend.is_some() {
-        return Err(format!(
-            "{at}: give at most one of `diffuse` (equation 7) and `blend` (equation 8)"
-        ));
+        return invalid(
+            &at,
+            "give at most one of `diffuse` (equation 7) and `blend` (equation 8)",
+        );
     }
     if def.diffuse.is_none() && def.diffuse_exponent.is_some() {
-        return Err(format!("{at}.diffuse_exponent: only with `diffuse`"));
+        return invalid(format!("{at}.diffuse_exponent"), "only with `diffuse`");
     }
     let use_terms = def.use_terms.unwrap_or(opts.terms);
     if !(1..=opts.terms).contains(&use_terms) {
-        return Err(format!(
-            "{at}.use_terms: {use_terms} is outside 1..={} (the fitted terms)",
-            opts.terms
-        ));
+        return invalid(
+            format!("{at}.use_terms"),
+            format!(
+                "{use_terms} is outside 1..={} (the fitted terms)",
+                opts.terms
+            ),
+        );
     }
-    let fit_a = cached_fit(&a, &opts).map_err(|e| format!("{at}: {e}"))?;
+    let fit = |at: &str, brdf: &Brdf, opts: &FitOptions| {
+        cached_fit(brdf, opts).map_err(|e| BuildError {
+            field: at.to_string(),
+            reason: BuildReason::Fit(e),
+        })
+    };
+    let textures_of = |prefix, f: &Fit, out: &mut BTreeMap<String, Arc<Texture>>| {
+        factor_textures(prefix, f, use_terms, format, out).map_err(|e| BuildError {
+            field: at.clone(),
+            reason: BuildReason::Texture(e),
+        })
+    };
+    let fit_a = fit(&at, &a, &opts)?;
     let mut textures = BTreeMap::new();
-    factor_textures("a", &fit_a, use_terms, format, &mut textures)?;
+    textures_of("a", &fit_a, &mut textures)?;
     let mut fits = vec![summary(a.name(), &fit_a, use_terms, format)];
     let fa = Factored {
         prefix: "a",
@@ -324,9 +414,11 @@ pub fn build(
                 cap: bd.cap.unwrap_or(opts.cap),
                 ..opts
             };
-            bopts.validate().map_err(|e| format!("{bat}: {e}"))?;
-            let fb = cached_fit(&b, &bopts).map_err(|e| format!("{bat}: {e}"))?;
-            factor_textures("b", &fb, use_terms, format, &mut textures)?;
+            if let Err(e) = bopts.validate() {
+                return fail(bat, BuildReason::Fit(e));
+            }
+            let fb = fit(&bat, &b, &bopts)?;
+            textures_of("b", &fb, &mut textures)?;
             fits.push(summary(b.name(), &fb, use_terms, format));
             let board = scene_tex("blend.board", &bd.board)?;
             textures.insert("board".into(), Arc::clone(&board));
@@ -385,8 +477,10 @@ pub fn build(
             shadow_sets.push(None);
         }
     }
-    let generated = shader::generate_shadowed("brdf", &form, &light_list, &shadow_sets)
-        .map_err(|e| format!("{at}: {e}"))?;
+    let generated = match shader::generate_shadowed("brdf", &form, &light_list, &shadow_sets) {
+        Ok(g) => g,
+        Err(e) => return fail(at, BuildReason::Shader(e)),
+    };
     let mut coords = Vec::new();
     for &l in &light_list {
         for side in [HalfSide::Half, HalfSide::Difference] {

@@ -21,6 +21,8 @@
 //! `texture board 2; swizzle aaaa; lerp` (`(1 - alpha) A + alpha B`; an unsigned board
 //! keeps the lerp a convex combination, so it cannot saturate either).
 
+use std::fmt;
+
 use texshade_compiler::front::builder::{ProgramBuilder, ShaderBuilder};
 use texshade_vm::Program;
 
@@ -80,16 +82,74 @@ fn ident_ok(name: &str) -> bool {
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
-fn check(f: &Factored<'_>) -> Result<(), String> {
-    if !ident_ok(f.prefix) {
-        return Err(format!("`{}` is not an identifier", f.prefix));
+/// Why a BRDF shader cannot be generated.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GenerateError {
+    /// A shader, texture or board name (or a texture prefix) that is not an identifier.
+    NotIdentifier(String),
+    /// More terms asked of a factorisation than it has (or none).
+    Terms {
+        asked: usize,
+        fitted: usize,
+    },
+    /// The sum of the terms' bounds needs a shift beyond the shift state's `2^8`.
+    Bound(f64),
+    /// Not 1 to [`MAX_LIGHTS`] lights.
+    Lights(usize),
+    DiffuseExponent(i32),
+    /// A blend needs an identifier board and two different prefixes.
+    Blend {
+        board: String,
+        a: String,
+        b: String,
+    },
+    /// The builder refused the program (a bug of the generator): the diagnostics' messages.
+    Build(Vec<String>),
+}
+
+impl fmt::Display for GenerateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GenerateError::NotIdentifier(name) => write!(f, "`{name}` is not an identifier"),
+            GenerateError::Terms { asked, fitted } => {
+                write!(f, "{asked} terms asked of a factorisation with {fitted}")
+            }
+            GenerateError::Bound(bound) => write!(
+                f,
+                "the reconstruction reaches {bound}, beyond the shift state's 2^8: lower the cap"
+            ),
+            GenerateError::Lights(n) => {
+                write!(f, "a BRDF shader sums 1 to {MAX_LIGHTS} lights, not {n}")
+            }
+            GenerateError::DiffuseExponent(e) => {
+                write!(f, "diffuse exponent {e} is outside -16..=8")
+            }
+            GenerateError::Blend { board, a, b } => write!(
+                f,
+                "blend needs an identifier board and two prefixes (`{board}`, `{a}`, `{b}`)"
+            ),
+            GenerateError::Build(messages) => f.write_str(&messages.join("; ")),
+        }
     }
+}
+
+impl std::error::Error for GenerateError {}
+
+fn identifier(name: &str) -> Result<(), GenerateError> {
+    if ident_ok(name) {
+        Ok(())
+    } else {
+        Err(GenerateError::NotIdentifier(name.to_string()))
+    }
+}
+
+fn check(f: &Factored<'_>) -> Result<(), GenerateError> {
+    identifier(f.prefix)?;
     if f.terms == 0 || f.terms > f.encoded.terms.len() {
-        return Err(format!(
-            "{} terms asked of a factorisation with {}",
-            f.terms,
-            f.encoded.terms.len()
-        ));
+        return Err(GenerateError::Terms {
+            asked: f.terms,
+            fitted: f.encoded.terms.len(),
+        });
     }
     Ok(())
 }
@@ -104,16 +164,14 @@ fn bound(f: &Factored<'_>) -> f64 {
 }
 
 /// The smallest `K` in `-8..=8` with `2^K >= bound`.
-fn scale_exponent(bound: f64) -> Result<i32, String> {
+fn scale_exponent(bound: f64) -> Result<i32, GenerateError> {
     let k = if bound > 0.0 {
         bound.log2().ceil() as i32
     } else {
         -8
     };
     if k > 8 {
-        return Err(format!(
-            "the reconstruction reaches {bound}, beyond the shift state's 2^8: lower the cap"
-        ));
+        return Err(GenerateError::Bound(bound));
     }
     Ok(k.max(-8))
 }
@@ -175,7 +233,7 @@ pub fn surface_set(lights: usize) -> u32 {
 
 /// Build the shader `name` for `form` under light 0 (sets [`G_SET`], [`H_SET`],
 /// [`SURFACE_SET`]).
-pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, String> {
+pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, GenerateError> {
     generate_lit(name, form, &[0])
 }
 
@@ -184,7 +242,11 @@ pub fn generate(name: &str, form: &Form<'_>) -> Result<Generated, String> {
 /// modulate`, then `shift 0; add` to the lights before it. Each light's product is clamped
 /// to `[-1, 1]` before the sum (only saturated values, which the fragment clamp cuts
 /// anyway, change). The diffuse texture and the board are read at [`surface_set`].
-pub fn generate_lit(name: &str, form: &Form<'_>, lights: &[u32]) -> Result<Generated, String> {
+pub fn generate_lit(
+    name: &str,
+    form: &Form<'_>,
+    lights: &[u32],
+) -> Result<Generated, GenerateError> {
     generate_shadowed(name, form, lights, &[])
 }
 
@@ -203,16 +265,11 @@ pub fn generate_shadowed(
     form: &Form<'_>,
     lights: &[u32],
     shadow_sets: &[Option<u32>],
-) -> Result<Generated, String> {
+) -> Result<Generated, GenerateError> {
     if lights.is_empty() || lights.len() > MAX_LIGHTS {
-        return Err(format!(
-            "a BRDF shader sums 1 to {MAX_LIGHTS} lights, not {}",
-            lights.len()
-        ));
+        return Err(GenerateError::Lights(lights.len()));
     }
-    if !ident_ok(name) {
-        return Err(format!("`{name}` is not an identifier"));
-    }
+    identifier(name)?;
     let total = match form {
         Form::Separable(f) => {
             check(f)?;
@@ -224,11 +281,9 @@ pub fn generate_shadowed(
             exponent,
         } => {
             check(brdf)?;
-            if !ident_ok(texture) {
-                return Err(format!("`{texture}` is not an identifier"));
-            }
+            identifier(texture)?;
             if !(-16..=8).contains(exponent) {
-                return Err(format!("diffuse exponent {exponent} is outside -16..=8"));
+                return Err(GenerateError::DiffuseExponent(*exponent));
             }
             bound(brdf) + 2f64.powi(*exponent)
         }
@@ -236,10 +291,11 @@ pub fn generate_shadowed(
             check(a)?;
             check(b)?;
             if !ident_ok(board) || a.prefix == b.prefix {
-                return Err(format!(
-                    "blend needs an identifier board and two prefixes (`{board}`, `{}`, `{}`)",
-                    a.prefix, b.prefix
-                ));
+                return Err(GenerateError::Blend {
+                    board: board.to_string(),
+                    a: a.prefix.to_string(),
+                    b: b.prefix.to_string(),
+                });
             }
             bound(a).max(bound(b))
         }
@@ -295,13 +351,9 @@ pub fn generate_shadowed(
         sh.set(&mut s, 0);
         s.constant1(1.0).constant4(0.0, 0.0, 0.0, 1.0).lerp();
     }
-    let program = builder.finish().map_err(|diags| {
-        diags
-            .iter()
-            .map(|d| d.message.clone())
-            .collect::<Vec<_>>()
-            .join("; ")
-    })?;
+    let program = builder
+        .finish()
+        .map_err(|diags| GenerateError::Build(diags.into_iter().map(|d| d.message).collect()))?;
     let text = program.to_string();
     Ok(Generated {
         program,

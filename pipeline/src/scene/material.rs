@@ -69,7 +69,7 @@ pub(super) fn resolve_material(
         }
         let shadowed: Vec<bool> = shadows.iter().map(Option::is_some).collect();
         let built = crate::brdf::material::build(at, def, textures, lights, &shadowed)
-            .map_err(SceneError)?;
+            .map_err(|e| SceneError(e.to_string()))?;
         let mut bindings: BTreeMap<String, String> = built
             .textures
             .keys()
