@@ -274,8 +274,8 @@ fn lowp_engine_stays_within_its_bound() {
                 // bump-env's dependent lookup has no bound; the default scene's shadow
                 // tests compare depths, which the fixed-point VM does not hold.
                 match name {
-                    "bump-env" => assert!(e.0.contains("computed coordinates"), "{e}"),
-                    "default" => assert!(e.0.contains("depth value"), "{e}"),
+                    "bump-env" => assert!(e.to_string().contains("computed coordinates"), "{e}"),
+                    "default" => assert!(e.to_string().contains("depth value"), "{e}"),
                     _ => panic!("{name}: {e}"),
                 }
                 let opts = RenderOptions {

@@ -136,8 +136,7 @@ impl<T> std::fmt::Debug for ScratchPool<T> {
 }
 
 fn compiled(binding: &Binding) -> Result<Compiled, ShadeError> {
-    compile(&binding.program, &Machine::default())
-        .map_err(|e| ShadeError(format!("cannot compile the shader: {e}")))
+    compile(&binding.program, &Machine::default()).map_err(ShadeError::Compile)
 }
 
 /// The compiled program on the highp batched VM: the same colours as
@@ -164,10 +163,10 @@ impl VmEngine {
 fn check_len(batch: &FragmentBatch, out: &[[f32; 4]]) -> Result<usize, ShadeError> {
     let n = batch.len;
     if out.len() < n {
-        return Err(ShadeError(format!(
-            "output has {} entries for {n} fragments",
-            out.len()
-        )));
+        return Err(ShadeError::Output {
+            room: out.len(),
+            fragments: n,
+        });
     }
     Ok(n)
 }
@@ -223,8 +222,7 @@ impl LowpEngine {
     /// Compile the bound program and check that it may run in lowp.
     pub fn new(binding: Binding) -> Result<LowpEngine, ShadeError> {
         let c = compiled(&binding)?;
-        let bound = eligible(&c.scalar)
-            .map_err(|e| ShadeError(format!("the shader cannot run in lowp: {e}")))?;
+        let bound = eligible(&c.scalar).map_err(ShadeError::Lowp)?;
         Ok(LowpEngine {
             vm: LowpVm::new(&c.bytecode),
             bound,

@@ -9,21 +9,64 @@
 use std::fmt;
 use std::sync::Arc;
 
-use texshade_vm::{FragmentInputs, ParamId, Program, TexId};
+use texshade_compiler::lowp::Ineligible;
+use texshade_compiler::multipass::Refusal;
+use texshade_compiler::CompileError;
+use texshade_vm::{FragmentInputs, ParamId, Program, RunError, TexId};
 
 use crate::batch::FragmentBatch;
 use crate::texture::Texture;
 
-#[derive(Clone, Debug, PartialEq)]
-pub struct ShadeError(pub String);
+/// Why an engine cannot be made for a binding, or a batch cannot be shaded.
+#[derive(Clone, Debug)]
+pub enum ShadeError {
+    /// The stack interpreter stopped ([`texshade_vm::run`]).
+    Run(RunError),
+    /// The bound program does not compile for the batched VM.
+    Compile(CompileError),
+    /// The program may not run in lowp.
+    Lowp(Ineligible),
+    /// The program has no multipass implementation on the target named `target`.
+    Multipass { target: String, refusal: Refusal },
+    /// An engine was given `room` output entries for `fragments` fragments.
+    Output { room: usize, fragments: usize },
+    /// The rasteriser gathered a batch of `fragments`, more than its `most`.
+    Batch { fragments: usize, most: usize },
+    /// [`crate::multipass::draw`] was given `plans` plans for `materials` materials.
+    Plans { plans: usize, materials: usize },
+}
 
 impl fmt::Display for ShadeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            ShadeError::Run(e) => write!(f, "{e}"),
+            ShadeError::Compile(e) => write!(f, "cannot compile the shader: {e}"),
+            ShadeError::Lowp(e) => write!(f, "the shader cannot run in lowp: {e}"),
+            ShadeError::Multipass { target, refusal } => {
+                write!(f, "no multipass implementation on `{target}`: {refusal}")
+            }
+            ShadeError::Output { room, fragments } => {
+                write!(f, "output has {room} entries for {fragments} fragments")
+            }
+            ShadeError::Batch { fragments, most } => {
+                write!(f, "a batch of {fragments} fragments (at most {most})")
+            }
+            ShadeError::Plans { plans, materials } => {
+                write!(f, "{plans} multipass plans for {materials} materials")
+            }
+        }
     }
 }
 
-impl std::error::Error for ShadeError {}
+impl std::error::Error for ShadeError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ShadeError::Run(e) => Some(e),
+            ShadeError::Compile(e) => Some(e),
+            _ => None,
+        }
+    }
+}
 
 /// Shades batches. `out` has `batch.len` entries; entry `i` receives the fragment colour
 /// of row `i`, each component in [0, 1].
@@ -106,8 +149,7 @@ impl ShadeEngine for NaiveEngine {
                 binding: &self.binding,
                 i,
             };
-            let v = texshade_vm::run(&self.binding.program, &row)
-                .map_err(|e| ShadeError(e.to_string()))?;
+            let v = texshade_vm::run(&self.binding.program, &row).map_err(ShadeError::Run)?;
             *o = v.0;
         }
         Ok(())

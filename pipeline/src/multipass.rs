@@ -72,11 +72,9 @@ impl MultipassEngine {
             .map(|(name, _)| name.clone())
             .collect();
         let plan = plan_program(&binding.program, target, &Assumptions { signed_textures })
-            .map_err(|e| {
-                ShadeError(format!(
-                    "no multipass implementation on `{}`: {e}",
-                    target.name
-                ))
+            .map_err(|refusal| ShadeError::Multipass {
+                target: target.name.clone(),
+                refusal,
             })?;
         Ok(MultipassEngine { plan, binding })
     }
@@ -247,11 +245,10 @@ pub fn draw(
     plans: &[&MultipassEngine],
 ) -> Result<(Framebuffer, Stats, PassCounts), ShadeError> {
     if plans.len() != materials.len() {
-        return Err(ShadeError(format!(
-            "{} multipass plans for {} materials",
-            plans.len(),
-            materials.len()
-        )));
+        return Err(ShadeError::Plans {
+            plans: plans.len(),
+            materials: materials.len(),
+        });
     }
     let buffers = plans.iter().map(|e| e.plan.buffers).max().unwrap_or(0);
     let bufs = PixelBuffers::new(width, height, buffers);

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use texshade_compiler::multipass::Target;
 
 use crate::batched::{LowpEngine, VmEngine};
-use crate::engine::{NaiveEngine, ShadeEngine};
+use crate::engine::{NaiveEngine, ShadeEngine, ShadeError};
 use crate::framebuffer::Framebuffer;
 use crate::multipass::{self, MultipassEngine};
 use crate::raster::{self, Draw, RasterMaterial, Stats};
@@ -66,20 +66,39 @@ pub struct RenderOptions {
     pub engine: EngineKind,
 }
 
-#[derive(Clone, Debug, PartialEq)]
-pub struct RenderError(pub String);
+/// Why a scene cannot be rendered.
+#[derive(Clone, Debug)]
+pub enum RenderError {
+    /// The size asked is not a valid framebuffer size.
+    Size(SceneError),
+    /// The engine of the material named `material` cannot be made.
+    Engine { material: String, error: ShadeError },
+    /// [`render_with`] was given `engines` engines for `materials` materials.
+    Engines { engines: usize, materials: usize },
+    /// Shading failed while drawing.
+    Shade(ShadeError),
+}
 
 impl fmt::Display for RenderError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            RenderError::Size(e) => write!(f, "{e}"),
+            RenderError::Engine { material, error } => write!(f, "material `{material}`: {error}"),
+            RenderError::Engines { engines, materials } => {
+                write!(f, "{engines} engines for {materials} materials")
+            }
+            RenderError::Shade(e) => write!(f, "shading failed: {e}"),
+        }
     }
 }
 
-impl std::error::Error for RenderError {}
-
-impl From<SceneError> for RenderError {
-    fn from(e: SceneError) -> RenderError {
-        RenderError(e.0)
+impl std::error::Error for RenderError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RenderError::Size(e) => Some(e),
+            RenderError::Engine { error, .. } | RenderError::Shade(error) => Some(error),
+            RenderError::Engines { .. } => None,
+        }
     }
 }
 
@@ -103,18 +122,24 @@ pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Vec<Box<dyn ShadeEngin
             let b = m.binding.clone();
             let e: Box<dyn ShadeEngine> = match kind {
                 EngineKind::Naive => Box::new(NaiveEngine { binding: b }),
-                EngineKind::Vm => Box::new(
-                    VmEngine::new(b)
-                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
-                ),
-                EngineKind::Lowp => Box::new(
-                    LowpEngine::new(b)
-                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
-                ),
-                EngineKind::Multipass(t) => Box::new(
-                    MultipassEngine::new(b, t)
-                        .map_err(|e| RenderError(format!("material `{}`: {e}", m.name)))?,
-                ),
+                EngineKind::Vm => {
+                    Box::new(VmEngine::new(b).map_err(|error| RenderError::Engine {
+                        material: m.name.clone(),
+                        error,
+                    })?)
+                }
+                EngineKind::Lowp => {
+                    Box::new(LowpEngine::new(b).map_err(|error| RenderError::Engine {
+                        material: m.name.clone(),
+                        error,
+                    })?)
+                }
+                EngineKind::Multipass(t) => Box::new(MultipassEngine::new(b, t).map_err(
+                    |error| RenderError::Engine {
+                        material: m.name.clone(),
+                        error,
+                    },
+                )?),
             };
             Ok(e)
         })
@@ -153,13 +178,12 @@ pub fn render_observed(
 ) -> Result<Rendered, RenderError> {
     let start = Instant::now();
     let (width, height) = opts.size.unwrap_or((scene.width, scene.height));
-    check_size("size", width, height)?;
+    check_size("size", width, height).map_err(RenderError::Size)?;
     if engines.len() != scene.materials.len() {
-        return Err(RenderError(format!(
-            "{} engines for {} materials",
-            engines.len(),
-            scene.materials.len()
-        )));
+        return Err(RenderError::Engines {
+            engines: engines.len(),
+            materials: scene.materials.len(),
+        });
     }
     let camera = scene.camera.camera(width as f32 / height as f32);
     let materials: Vec<RasterMaterial> = scene
@@ -212,7 +236,7 @@ pub fn render_observed(
                 &materials,
                 &plans,
             )
-            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+            .map_err(RenderError::Shade)?;
             (fb, stats, counts.geometry)
         }
         _ => {
@@ -225,7 +249,7 @@ pub fn render_observed(
                 &materials,
                 tiles_done,
             )
-            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+            .map_err(RenderError::Shade)?;
             (fb, stats, 1)
         }
     };

@@ -218,7 +218,9 @@ fn measure(
     let scene = Scene::parse(&text, dir, name).map_err(error)?;
     let engines = match engines(&scene, m.engine) {
         Ok(e) => e,
-        Err(e) if !matches!(m.engine, EngineKind::Naive | EngineKind::Vm) => return Ok(Err(e.0)),
+        Err(e) if !matches!(m.engine, EngineKind::Naive | EngineKind::Vm) => {
+            return Ok(Err(e.to_string()))
+        }
         Err(e) => return Err(error(e)),
     };
     let size = Some((reference.width, reference.height));

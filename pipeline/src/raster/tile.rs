@@ -312,9 +312,10 @@ fn flush(
 ) -> Result<u64, ShadeError> {
     let n = pend.batch.len;
     let Some(out) = out.get_mut(..n) else {
-        return Err(ShadeError(format!(
-            "a batch of {n} fragments (at most {FLUSH})"
-        )));
+        return Err(ShadeError::Batch {
+            fragments: n,
+            most: FLUSH,
+        });
     };
     mat.engine.shade(&pend.batch, out)?;
     let mut k = 0;
