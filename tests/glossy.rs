@@ -165,7 +165,7 @@ fn bad_environment_fields_are_clear_errors() {
         assert!(base.contains(from), "{from}");
         let text = base.replacen(from, to, 1);
         let e = Scene::parse(&text, Path::new("."), "t").unwrap_err();
-        assert!(e.0.contains(needle), "{to}: {e}");
+        assert!(e.to_string().contains(needle), "{to}: {e}");
     }
 }
 

@@ -46,7 +46,7 @@ fn scene_error(object: &str, obj_text: Option<&str>) -> String {
     );
     match Scene::parse(&text, dir.path(), "bad.toml") {
         Ok(_) => panic!("accepted {object:?}"),
-        Err(e) => e.0,
+        Err(e) => e.to_string(),
     }
 }
 

@@ -77,7 +77,7 @@ fn bad_scene(text: &str) -> String {
     let dir = root().join("examples/scenes");
     match Scene::parse(text, &dir, "bad.toml") {
         Ok(_) => panic!("accepted a bad scene"),
-        Err(e) => e.0,
+        Err(e) => e.to_string(),
     }
 }
 

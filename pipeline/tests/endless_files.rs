@@ -36,7 +36,7 @@ fn an_endless_png_file_is_an_error() {
 
 #[test]
 fn an_endless_scene_or_shader_file_is_an_error() {
-    let e = Scene::load(Path::new(ENDLESS)).unwrap_err().0;
+    let e = Scene::load(Path::new(ENDLESS)).unwrap_err().to_string();
     assert!(e.contains(ENDLESS) && e.contains("limit"), "{e}");
     let text = format!(
         "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n\
@@ -44,7 +44,7 @@ fn an_endless_scene_or_shader_file_is_an_error() {
     );
     let e = Scene::parse(&text, Path::new("."), "endless.toml")
         .unwrap_err()
-        .0;
+        .to_string();
     assert!(
         e.contains("materials.m.shader") && e.contains(ENDLESS) && e.contains("limit"),
         "{e}"

@@ -147,7 +147,7 @@ fn a_scene_file_cannot_write_non_finite_texels() {
     );
     let err = Scene::parse(&text, Path::new("."), "nonfinite.toml").unwrap_err();
     assert!(
-        err.0.contains("textures.bad.colors[0]") && err.0.contains("finite"),
+        err.to_string().contains("textures.bad.colors[0]") && err.to_string().contains("finite"),
         "{err}"
     );
 }

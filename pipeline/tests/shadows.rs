@@ -364,7 +364,7 @@ fn bad_shadow_fields_are_reported() {
         assert!(base.contains(from), "{from}");
         match Scene::parse(&base.replace(from, to), Path::new("."), "bad.toml") {
             Ok(_) => panic!("accepted {to}"),
-            Err(e) => e.0,
+            Err(e) => e.to_string(),
         }
     };
     assert!(bad("size = 64", "size = 0").contains("lights[0].shadow.size"));

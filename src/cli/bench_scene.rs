@@ -127,7 +127,7 @@ pub fn run_scene(
             "error: --frames: at least one frame is needed".into(),
         ));
     }
-    let scene = Scene::load(Path::new(path)).map_err(|e| Failure::Error(format!("error: {e}")))?;
+    let scene = Scene::load(Path::new(path)).map_err(|e| Failure::from(&e))?;
     super::source::print_material_warnings(&scene);
     let b = bench_scene(&scene, path, size, frames, engine.kind()?)
         .map_err(|e| Failure::Error(format!("error: {e}")))?;

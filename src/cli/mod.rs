@@ -48,3 +48,11 @@ impl fmt::Display for Failure {
 }
 
 pub type CmdResult = Result<(), Failure>;
+
+impl From<&texshade_pipeline::SceneError> for Failure {
+    /// A scene error, shown against the scene text (`error:`, `--> file:line:col`, the
+    /// line and a caret; a shader's diagnostics below): exit status 1.
+    fn from(e: &texshade_pipeline::SceneError) -> Failure {
+        Failure::Error(e.render())
+    }
+}

@@ -175,7 +175,7 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
             args.scale
         )));
     }
-    let scene = Scene::load(Path::new(&args.scene)).map_err(error)?;
+    let scene = Scene::load(Path::new(&args.scene)).map_err(|e| Failure::from(&e))?;
     super::source::print_material_warnings(&scene);
     let t0 = std::time::Instant::now();
     let r = reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;

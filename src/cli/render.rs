@@ -128,7 +128,7 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         Some(path) => Scene::load(Path::new(path)),
         None => Scene::default_scene(),
     }
-    .map_err(|e| Failure::Error(format!("error: {e}")))?;
+    .map_err(|e| Failure::from(&e))?;
     source::print_material_warnings(&scene);
     let opts = RenderOptions {
         size,

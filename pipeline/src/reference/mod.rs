@@ -284,8 +284,9 @@ pub fn render(scene: &Scene, opts: &ReferenceOptions) -> Result<ReferenceImage, 
     let clip: DMat4 = (camera.projection * camera.view).as_dmat4();
     let unclip = clip.inverse();
     if !unclip.is_finite() {
-        return Err(SceneError(
-            "camera: the view matrix is not invertible".into(),
+        return Err(SceneError::invalid(
+            "camera",
+            "the view matrix is not invertible",
         ));
     }
     let world = World::new(scene);

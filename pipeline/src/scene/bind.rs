@@ -7,7 +7,7 @@ use std::sync::Arc;
 use texshade_vm::check::Input;
 use texshade_vm::{Limits, TextureKind};
 
-use super::{err, finite, Material, SceneError};
+use super::{err, finite, Material, SceneError, SceneErrorKind, ShaderErrors};
 use crate::engine::Binding;
 use crate::envmap::Shape;
 use crate::needs::Needs;
@@ -16,10 +16,12 @@ use crate::shadow::ShadowSpec;
 use crate::texture::{Filter, Format, Texture};
 
 /// Parse and check shader `text` and bind its textures (`bindings`: shader name -> key of
-/// `textures`) and params; the coordinate sets are left empty for the caller.
+/// `textures`) and params; the coordinate sets are left empty for the caller. A shader
+/// that does not compile is an error of `shader_field` (where the scene names it).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn bind_material(
     at: &str,
+    shader_field: &str,
     name: &str,
     text: &str,
     shown: &str,
@@ -30,9 +32,15 @@ pub(super) fn bind_material(
 ) -> Result<Material, SceneError> {
     let lights = shadows.len();
     let (program, info) =
-        texshade_compiler::front::parse(text, &Limits::default()).map_err(|diags| {
-            let rendered = texshade_compiler::front::render(&diags, shown, text);
-            SceneError(format!("{at}: the shader has errors:\n{rendered}"))
+        texshade_compiler::front::parse(text, &Limits::default()).map_err(|diagnostics| {
+            SceneError::new(
+                shader_field,
+                SceneErrorKind::Shader(ShaderErrors {
+                    name: shown.to_string(),
+                    text: text.to_string(),
+                    diagnostics,
+                }),
+            )
         })?;
     let mut bound = Vec::with_capacity(program.textures.len());
     let mut shadow_maps = Vec::new();

@@ -11,7 +11,7 @@ use super::bind::bind_material;
 use super::coords::resolve_coords;
 use super::file::MaterialDef;
 use super::reference::resolve_reference;
-use super::{err, SceneError};
+use super::{err, SceneError, SceneErrorKind};
 use crate::engine::Binding;
 use crate::needs::{Layout, Needs};
 use crate::reference::MaterialReference;
@@ -69,7 +69,7 @@ pub(super) fn resolve_material(
         }
         let shadowed: Vec<bool> = shadows.iter().map(Option::is_some).collect();
         let built = crate::brdf::material::build(at, def, textures, lights, &shadowed)
-            .map_err(|e| SceneError(e.to_string()))?;
+            .map_err(|e| SceneError::new(e.field, SceneErrorKind::Brdf(e.reason)))?;
         let mut bindings: BTreeMap<String, String> = built
             .textures
             .keys()
@@ -80,6 +80,7 @@ pub(super) fn resolve_material(
         }
         let mut material = bind_material(
             at,
+            &format!("{at}.brdf"),
             name,
             &built.text,
             &format!("{at} (generated)"),
@@ -94,19 +95,23 @@ pub(super) fn resolve_material(
         material.brdf_fits = built.fits;
         return Ok(material);
     }
-    let (text, shown) = match (&m.shader, &m.source) {
+    let (text, shown, field) = match (&m.shader, &m.source) {
         (Some(file), None) => {
             let path = dir.join(file);
+            let field = format!("{at}.shader");
             let text = crate::file_limit::read_text(&path, crate::file_limit::MAX_SHADER_BYTES)
-                .map_err(|e| {
-                    SceneError(format!(
-                        "{at}.shader: cannot read `{}`: {e}",
-                        path.display()
-                    ))
+                .map_err(|error| {
+                    SceneError::new(
+                        &field,
+                        SceneErrorKind::Read {
+                            path: path.clone(),
+                            error,
+                        },
+                    )
                 })?;
-            (text, path.display().to_string())
+            (text, path.display().to_string(), field)
         }
-        (None, Some(src)) => (src.clone(), format!("{at}.source")),
+        (None, Some(src)) => (src.clone(), format!("{at}.source"), format!("{at}.source")),
         _ => {
             return err(
                 at,
@@ -116,6 +121,7 @@ pub(super) fn resolve_material(
     };
     let mut material = bind_material(
         at,
+        &field,
         name,
         &text,
         &shown,

@@ -104,7 +104,8 @@
 mod bind;
 mod camera;
 mod coords;
-mod file;
+mod error;
+pub mod file;
 mod light;
 mod material;
 mod object;
@@ -121,11 +122,12 @@ use crate::shadow::ShadowView;
 use crate::vertex::Light;
 
 pub use camera::CameraSpec;
+pub use error::{Location, SceneError, SceneErrorKind, ShaderErrors};
+pub use file::SceneFile;
 pub use material::Material;
 pub use object::Object;
 
 use camera::resolve_camera;
-use file::SceneFile;
 use light::{resolve_light, resolve_shadow};
 use material::resolve_material;
 use object::resolve_object;
@@ -134,19 +136,8 @@ use texture::resolve_texture;
 /// Largest framebuffer side.
 pub const MAX_SIZE: u32 = 16384;
 
-#[derive(Clone, Debug, PartialEq)]
-pub struct SceneError(pub String);
-
-impl fmt::Display for SceneError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SceneError {}
-
 fn err<T>(at: impl fmt::Display, what: impl fmt::Display) -> Result<T, SceneError> {
-    Err(SceneError(format!("{at}: {what}")))
+    Err(SceneError::invalid(at.to_string(), what))
 }
 
 /// A resolved scene: everything loaded and checked.
@@ -173,10 +164,9 @@ pub const DEFAULT_SCENE: &str = include_str!("../default_scene.toml");
 impl Scene {
     /// Read a scene file; shader and texture paths are relative to its directory.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let text = crate::file_limit::read_text(path, crate::file_limit::MAX_SCENE_BYTES)
-            .map_err(|e| SceneError(format!("cannot read `{}`: {e}", path.display())))?;
+        let doc = SceneDocument::load(path)?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Scene::parse(&text, &dir, &path.display().to_string())
+        Scene::resolve(&doc, &dir)
     }
 
     /// The embedded default scene.
@@ -186,9 +176,52 @@ impl Scene {
 
     /// Parse scene text; `dir` resolves relative paths, `name` is used in messages.
     pub fn parse(text: &str, dir: &Path, name: &str) -> Result<Scene, SceneError> {
-        let file: SceneFile =
-            toml::from_str(text).map_err(|e| SceneError(format!("{name}: {e}")))?;
-        resolve(file, dir).map_err(|SceneError(m)| SceneError(format!("{name}: {m}")))
+        Scene::resolve(&SceneDocument::parse(text, name)?, dir)
+    }
+
+    /// Resolve a parsed scene (its fields perhaps changed since, as a sweep does); `dir`
+    /// resolves relative paths. An error points at its field in the document's text.
+    pub fn resolve(doc: &SceneDocument, dir: &Path) -> Result<Scene, SceneError> {
+        resolve(&doc.file, dir).map_err(|e| e.in_file(&doc.name, &doc.text))
+    }
+}
+
+/// A scene file as written: its typed fields ([`SceneFile`], checked only for TOML's
+/// types) and the text they were read from, which errors found later point into.
+#[derive(Clone, Debug)]
+pub struct SceneDocument {
+    /// The file as messages name it.
+    pub name: String,
+    pub text: Arc<str>,
+    /// The fields; a variation of the scene changes these, not the text.
+    pub file: SceneFile,
+}
+
+impl SceneDocument {
+    /// Parse scene text named `name` in messages.
+    pub fn parse(text: &str, name: &str) -> Result<SceneDocument, SceneError> {
+        let file = toml::from_str(text).map_err(|e| SceneError::toml(name, text, &e))?;
+        Ok(SceneDocument {
+            name: name.to_string(),
+            text: Arc::from(text),
+            file,
+        })
+    }
+
+    /// Read and parse the scene file at `path`.
+    pub fn load(path: &Path) -> Result<SceneDocument, SceneError> {
+        let text = crate::file_limit::read_text(path, crate::file_limit::MAX_SCENE_BYTES).map_err(
+            |error| {
+                SceneError::new(
+                    "",
+                    SceneErrorKind::Read {
+                        path: path.to_path_buf(),
+                        error,
+                    },
+                )
+            },
+        )?;
+        SceneDocument::parse(&text, &path.display().to_string())
     }
 }
 
@@ -216,7 +249,7 @@ fn choice<T: Copy>(
     }
 }
 
-fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
+fn resolve(f: &SceneFile, dir: &Path) -> Result<Scene, SceneError> {
     let [width, height] = f.size.unwrap_or([512, 512]);
     check_size("size", width, height)?;
     let background = finite("background", f.background.unwrap_or([0.0, 0.0, 0.0, 1.0]))?;

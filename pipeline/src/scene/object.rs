@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::{EulerRot, Mat4, Vec2, Vec3, Vec4};
 
 use super::file::ObjectDef;
-use super::{err, finite, SceneError};
+use super::{err, finite, SceneError, SceneErrorKind};
 use crate::mesh::Mesh;
 
 #[derive(Clone, Debug)]
@@ -56,7 +56,8 @@ pub(super) fn resolve_object(
             let Some(file) = &o.file else {
                 return err(at, "`mesh = \"obj\"` needs `file`");
             };
-            crate::obj::load(&dir.join(file)).map_err(|e| SceneError(format!("{at}.file: {e}")))?
+            crate::obj::load(&dir.join(file))
+                .map_err(|e| SceneError::new(format!("{at}.file"), SceneErrorKind::Obj(e)))?
         }
         m => {
             return err(
@@ -68,8 +69,7 @@ pub(super) fn resolve_object(
     if o.file.is_some() && o.mesh != "obj" {
         return err(format!("{at}.file"), "only `mesh = \"obj\"` takes a file");
     }
-    mesh.validate()
-        .map_err(|e| SceneError(format!("{at}: {e}")))?;
+    mesh.validate().map_err(|e| SceneError::invalid(at, e))?;
     let t = Vec3::from(finite(
         &format!("{at}.translate"),
         o.translate.unwrap_or([0.0; 3]),

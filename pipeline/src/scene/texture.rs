@@ -4,7 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use super::file::{EnvironmentDef, TextureDef};
-use super::{choice, err, finite, SceneError};
+use super::{choice, err, finite, SceneError, SceneErrorKind};
+use crate::texture::TextureError;
+
+fn texture_error(field: impl Into<String>, e: TextureError) -> SceneError {
+    SceneError::new(field, SceneErrorKind::Texture(e))
+}
 use crate::envmap::{EnvLayout, EnvSpec, Sky, MAX_ENV_SIZE, SKY_NAMES};
 use crate::texture::{Filter, Format, Procedural, Texture, Wrap};
 
@@ -57,7 +62,7 @@ pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Te
             }
             let path: PathBuf = dir.join(file);
             Texture::load_png(&path, format, filter, wrap)
-                .map_err(|e| SceneError(format!("{at}.file: {e}")))
+                .map_err(|e| texture_error(format!("{at}.file"), e))
         }
         (None, Some(kind)) => {
             let [w, h] = t.size.unwrap_or([256, 256]);
@@ -116,9 +121,8 @@ pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Te
             }
             let texels = p
                 .texels(w, h, format)
-                .map_err(|e| SceneError(format!("{at}.size: {e}")))?;
-            Texture::new(w, h, texels, format, filter, wrap)
-                .map_err(|e| SceneError(format!("{at}: {e}")))
+                .map_err(|e| texture_error(format!("{at}.size"), e))?;
+            Texture::new(w, h, texels, format, filter, wrap).map_err(|e| texture_error(at, e))
         }
         _ => err(
             at,
@@ -191,5 +195,5 @@ pub(super) fn resolve_environment(
         filter,
     }
     .build()
-    .map_err(|e| SceneError(format!("{at}.environment: {e}")))
+    .map_err(|e| texture_error(format!("{at}.environment"), e))
 }
