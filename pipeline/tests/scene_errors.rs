@@ -1,9 +1,10 @@
 //! Scene errors as values: the field, its place in the file, the shader's diagnostics
-//! kept structured.
+//! kept structured, and a sweep's variation made on the parsed fields.
 
 use std::path::Path;
 
-use texshade_pipeline::scene::SceneErrorKind;
+use texshade_pipeline::brdf::material::{Override, TextureFormat};
+use texshade_pipeline::scene::{SceneDocument, SceneErrorKind};
 use texshade_pipeline::Scene;
 
 const HEAD: &str = "size = [8, 8]\n\
@@ -115,4 +116,40 @@ fn a_shader_that_does_not_compile_keeps_its_diagnostics() {
         rendered.contains("error: unknown instruction `colour`\n  --> materials.gold.source:2:3\n"),
         "{rendered}"
     );
+}
+
+#[test]
+fn a_sweep_overrides_fields_of_the_parsed_scene() {
+    let text = scene("brdf = { model = \"ward\", terms = 2, resolution = 8, impute = 1 }");
+    let mut doc = SceneDocument::parse(&text, "gold.toml").unwrap();
+    assert!(doc.file.has_brdf());
+    doc.file.override_brdf(&Override {
+        terms: Some(3),
+        use_terms: Some(1),
+        resolution: None,
+        format: Some(TextureFormat::Float),
+    });
+    let def = doc.file.materials["gold"].brdf.as_ref().unwrap();
+    assert_eq!(
+        (
+            def.terms,
+            def.use_terms,
+            def.resolution,
+            def.texture_format.as_deref()
+        ),
+        (Some(3), Some(1), Some(8), Some("float"))
+    );
+    // The text is the file's, unchanged; the resolved scene follows the fields.
+    assert_eq!(&*doc.text, text);
+    let scene = Scene::resolve(&doc, Path::new(".")).unwrap();
+    let fit = &scene.materials[0].brdf_fits[0];
+    assert_eq!((fit.terms, fit.format), (1, TextureFormat::Float));
+    // An overridden value that is wrong points at the field the file writes.
+    doc.file.override_brdf(&Override {
+        use_terms: Some(4),
+        ..Override::default()
+    });
+    let e = Scene::resolve(&doc, Path::new(".")).unwrap_err();
+    assert_eq!(e.field, "materials.gold.brdf.use_terms");
+    assert_eq!(e.location.unwrap().found, "materials.gold.brdf");
 }

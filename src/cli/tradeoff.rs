@@ -32,9 +32,10 @@ use std::path::Path;
 use std::time::Instant;
 
 use serde::Serialize;
-use texshade_pipeline::brdf::material::{has_brdf, override_text, Override, TextureFormat};
+use texshade_pipeline::brdf::material::{Override, TextureFormat};
 use texshade_pipeline::file_limit;
 use texshade_pipeline::reference::{self, ReferenceImage, ReferenceOptions};
+use texshade_pipeline::scene::SceneDocument;
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
 
 use super::output::write_atomic;
@@ -192,30 +193,29 @@ fn error(e: impl std::fmt::Display) -> Failure {
     Failure::Error(format!("error: {e}"))
 }
 
-/// Load, render and time one method. `Ok(Err(reason))` when the engine refuses it.
+/// Resolve, render and time one method. `Ok(Err(reason))` when the engine refuses it.
 fn measure(
-    text: &str,
+    doc: &SceneDocument,
     dir: &Path,
-    name: &str,
     m: &Method,
     max_terms: usize,
     reference: &ReferenceImage,
     frames: usize,
 ) -> Result<Result<Point, String>, Failure> {
-    let text = match m.terms {
-        Some(n) => override_text(
-            text,
-            &Override {
+    let scene = match m.terms {
+        Some(n) => {
+            let mut doc = doc.clone();
+            doc.file.override_brdf(&Override {
                 terms: Some(max_terms),
                 use_terms: Some(n),
                 resolution: m.resolution,
                 format: m.format,
-            },
-        )
-        .map_err(error)?,
-        None => text.to_string(),
-    };
-    let scene = Scene::parse(&text, dir, name).map_err(error)?;
+            });
+            Scene::resolve(&doc, dir)
+        }
+        None => Scene::resolve(doc, dir),
+    }
+    .map_err(|e| Failure::from(&e))?;
     let engines = match engines(&scene, m.engine) {
         Ok(e) => e,
         Err(e) if !matches!(m.engine, EngineKind::Naive | EngineKind::Vm) => {
@@ -276,20 +276,21 @@ pub fn sweep(
     size: Option<(u32, u32)>,
     frames: usize,
 ) -> Result<Table, Failure> {
-    let scene = Scene::parse(text, dir, name).map_err(error)?;
-    // Once here: each point below reloads the scene with its settings forced.
+    let doc = SceneDocument::parse(text, name).map_err(|e| Failure::from(&e))?;
+    let scene = Scene::resolve(&doc, dir).map_err(|e| Failure::from(&e))?;
+    // Once here: each point below resolves the scene again with its settings forced.
     super::source::print_material_warnings(&scene);
     let size = size.or(quick.then_some((24, 24)));
     let t0 = Instant::now();
     let reference =
         reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;
     let reference_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let list = methods(has_brdf(text), quick);
+    let list = methods(doc.file.has_brdf(), quick);
     let max_terms = list.iter().filter_map(|m| m.terms).max().unwrap_or(1);
     let mut points = Vec::new();
     let mut refused = Vec::new();
     for m in &list {
-        match measure(text, dir, name, m, max_terms, &reference, frames)? {
+        match measure(&doc, dir, m, max_terms, &reference, frames)? {
             Ok(p) => {
                 eprintln!(
                     "{:<24} {:>9.2} ms  rmse {:.5}  max {:.4}",

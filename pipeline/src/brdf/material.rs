@@ -520,7 +520,8 @@ pub fn build(
     })
 }
 
-/// Settings a sweep forces on every `brdf` material of a scene text.
+/// Settings a sweep forces on every `brdf` material of a scene
+/// ([`crate::scene::SceneFile::override_brdf`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Override {
     pub terms: Option<usize>,
@@ -529,47 +530,22 @@ pub struct Override {
     pub format: Option<TextureFormat>,
 }
 
-/// `text` (a scene) with `o` written into every `materials.*.brdf` table; an error when
-/// the text is not TOML. Other materials are untouched.
-pub fn override_text(text: &str, o: &Override) -> Result<String, String> {
-    let mut doc: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
-    if let Some(toml::Value::Table(materials)) = doc.get_mut("materials") {
-        for (_, m) in materials.iter_mut() {
-            let Some(toml::Value::Table(b)) = m.as_table_mut().and_then(|m| m.get_mut("brdf"))
-            else {
-                continue;
-            };
-            if let Some(n) = o.terms {
-                b.insert("terms".into(), toml::Value::Integer(n as i64));
-            }
-            if let Some(n) = o.use_terms {
-                b.insert("use_terms".into(), toml::Value::Integer(n as i64));
-            }
-            if let Some(r) = o.resolution {
-                b.insert("resolution".into(), toml::Value::Integer(r as i64));
-            }
-            if let Some(f) = o.format {
-                b.insert(
-                    "texture_format".into(),
-                    toml::Value::String(f.name().into()),
-                );
-            }
+impl Override {
+    /// `def` with every setting of `self` written into it; the others as they were.
+    pub fn apply(&self, def: &mut BrdfDef) {
+        if let Some(n) = self.terms {
+            def.terms = Some(n);
+        }
+        if let Some(n) = self.use_terms {
+            def.use_terms = Some(n);
+        }
+        if let Some(r) = self.resolution {
+            def.resolution = Some(r);
+        }
+        if let Some(f) = self.format {
+            def.texture_format = Some(f.name().to_string());
         }
     }
-    toml::to_string(&doc).map_err(|e| e.to_string())
-}
-
-/// Whether the scene text has any `brdf` material.
-pub fn has_brdf(text: &str) -> bool {
-    let Ok(doc) = toml::from_str::<toml::Table>(text) else {
-        return false;
-    };
-    doc.get("materials")
-        .and_then(toml::Value::as_table)
-        .is_some_and(|ms| {
-            ms.values()
-                .any(|m| m.as_table().is_some_and(|m| m.contains_key("brdf")))
-        })
 }
 
 #[cfg(test)]

@@ -4,13 +4,15 @@
 //! leave out, and its default is decided where the field is resolved (the sibling
 //! modules). `deny_unknown_fields` everywhere: a misspelt field is an error, not ignored.
 //!
-//! The types are public: a [`super::SceneDocument`] holds a [`SceneFile`].
+//! The types are public: a [`super::SceneDocument`] holds a [`SceneFile`], and a
+//! variation of a scene (the tradeoff sweep's [`SceneFile::override_brdf`]) changes its
+//! fields and resolves it again, never the TOML text.
 
 use std::collections::BTreeMap;
 
 use serde::Deserialize;
 
-use crate::brdf::material::BrdfDef;
+use crate::brdf::material::{BrdfDef, Override};
 
 #[derive(Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -26,6 +28,21 @@ pub struct SceneFile {
     pub materials: BTreeMap<String, MaterialDef>,
     #[serde(default)]
     pub objects: Vec<ObjectDef>,
+}
+
+impl SceneFile {
+    /// Force `o`'s settings on every `brdf` material (a sweep's variation of the scene);
+    /// other materials are untouched.
+    pub fn override_brdf(&mut self, o: &Override) {
+        for def in self.materials.values_mut().filter_map(|m| m.brdf.as_mut()) {
+            o.apply(def);
+        }
+    }
+
+    /// Whether any material is a `brdf` material.
+    pub fn has_brdf(&self) -> bool {
+        self.materials.values().any(|m| m.brdf.is_some())
+    }
 }
 
 #[derive(Deserialize, Clone, Debug, PartialEq)]

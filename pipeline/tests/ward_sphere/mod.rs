@@ -11,7 +11,8 @@
 
 use std::path::Path;
 
-use texshade_pipeline::brdf::material::{override_text, Override};
+use texshade_pipeline::brdf::material::Override;
+use texshade_pipeline::scene::SceneDocument;
 use texshade_pipeline::Scene;
 
 /// The anisotropic Ward lobe most of the tests fit.
@@ -80,10 +81,11 @@ segments = {segments}
         )
     }
 
-    /// The scene with the material's fit overridden by `o` (as `render --terms ...` does),
+    /// The scene with the material's fit overridden by `o` (as the tradeoff sweep does),
     /// named `name`.
     pub fn scene(&self, o: &Override, name: &str) -> Scene {
-        let text = override_text(&self.toml(), o).unwrap();
-        Scene::parse(&text, Path::new("."), name).unwrap()
+        let mut doc = SceneDocument::parse(&self.toml(), name).unwrap();
+        doc.file.override_brdf(o);
+        Scene::resolve(&doc, Path::new(".")).unwrap()
     }
 }
