@@ -75,7 +75,9 @@ fuzz_target!(|data: &[u8]| {
     let scene = match Scene::parse(&text, &scenes_dir(), "fuzz.toml") {
         Ok(scene) => scene,
         Err(e) => {
-            assert!(e.0.len() > "fuzz.toml: ".len(), "empty error");
+            assert!(e.to_string().len() > "fuzz.toml: ".len(), "empty error");
+            // Locating and showing the error against arbitrary text must not panic.
+            assert!(e.render().starts_with("error: "));
             return;
         }
     };

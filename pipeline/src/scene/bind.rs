@@ -35,11 +35,11 @@ pub(super) fn bind_material(
         texshade_compiler::front::parse(text, &Limits::default()).map_err(|diagnostics| {
             SceneError::new(
                 shader_field,
-                SceneErrorKind::Shader(ShaderErrors {
+                SceneErrorKind::Shader(Box::new(ShaderErrors {
                     name: shown.to_string(),
                     text: text.to_string(),
                     diagnostics,
-                }),
+                })),
             )
         })?;
     let mut bound = Vec::with_capacity(program.textures.len());

@@ -38,8 +38,9 @@ pub struct SceneError {
     pub field: String,
     pub kind: SceneErrorKind,
     /// Where the scene text writes the field (absent when the error has no text to point
-    /// into, e.g. a size given on the command line).
-    pub location: Option<Location>,
+    /// into, e.g. a size given on the command line). Boxed, as the large kinds are, to
+    /// keep the error small on the `Err` path.
+    pub location: Option<Box<Location>>,
 }
 
 /// What is wrong.
@@ -56,12 +57,12 @@ pub enum SceneErrorKind {
     /// A value out of its range or a reference to nothing: the reason.
     Invalid(String),
     /// The material's shader does not compile.
-    Shader(ShaderErrors),
+    Shader(Box<ShaderErrors>),
     /// An OBJ mesh.
-    Obj(LoadError),
+    Obj(Box<LoadError>),
     Texture(TextureError),
     /// A `brdf` material.
-    Brdf(BuildReason),
+    Brdf(Box<BuildReason>),
 }
 
 /// A material's shader and the compiler's diagnostics of it.
@@ -106,12 +107,12 @@ impl SceneError {
     /// A TOML error of `text` (the scene file `file`), located by toml's span.
     pub(super) fn toml(file: &str, text: &str, e: &toml::de::Error) -> SceneError {
         let text: Arc<str> = Arc::from(text);
-        let located = e.span().and_then(|span| {
+        let located = e.span().map(|span| {
             let root = DeTable::parse(&text).ok();
             let found = root
                 .map(|r| path_at(r.get_ref(), span.start))
                 .unwrap_or_default();
-            Some(Location::new(&text, span, found))
+            Box::new(Location::new(&text, span, found))
         });
         SceneError {
             file: file.to_string(),
@@ -131,7 +132,7 @@ impl SceneError {
         if self.location.is_none() && !self.field.is_empty() {
             if let Ok(root) = DeTable::parse(text) {
                 self.location = locate(root.get_ref(), &self.field)
-                    .map(|(span, found)| Location::new(text, span, found.to_string()));
+                    .map(|(span, found)| Box::new(Location::new(text, span, found.to_string())));
             }
         }
         self
@@ -220,7 +221,7 @@ impl std::error::Error for SceneError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match &self.kind {
             SceneErrorKind::Read { error, .. } => Some(error),
-            SceneErrorKind::Obj(e) => Some(e),
+            SceneErrorKind::Obj(e) => Some(e.as_ref()),
             SceneErrorKind::Texture(e) => Some(e),
             _ => None,
         }

@@ -69,7 +69,7 @@ pub(super) fn resolve_material(
         }
         let shadowed: Vec<bool> = shadows.iter().map(Option::is_some).collect();
         let built = crate::brdf::material::build(at, def, textures, lights, &shadowed)
-            .map_err(|e| SceneError::new(e.field, SceneErrorKind::Brdf(e.reason)))?;
+            .map_err(|e| SceneError::new(e.field, SceneErrorKind::Brdf(Box::new(e.reason))))?;
         let mut bindings: BTreeMap<String, String> = built
             .textures
             .keys()

@@ -87,8 +87,12 @@
 //! when the scene is resolved, for the lights whose map a drawn material binds
 //! ([`Scene::shadow_pass`] is their time); a render then samples them like any texture.
 //!
-//! Unknown fields are errors. Every error names the field (`materials.floor.coords[1]`)
-//! and says what is wrong; TOML syntax and type errors come with the line and column.
+//! Unknown fields are errors. Every error ([`SceneError`]) names the field
+//! (`materials.floor.coords[1]`), says what is wrong, and points at the line and column
+//! where the file writes the field (or the table that would hold it);
+//! [`SceneError::render`] shows it against the file as a shader diagnostic is shown.
+//! A variation of a scene (the tradeoff sweep) parses it once ([`SceneDocument`]),
+//! changes the fields ([`SceneFile`]) and resolves again ([`Scene::resolve`]).
 //!
 //! # How it is organised, and what holds
 //!

@@ -56,8 +56,9 @@ pub(super) fn resolve_object(
             let Some(file) = &o.file else {
                 return err(at, "`mesh = \"obj\"` needs `file`");
             };
-            crate::obj::load(&dir.join(file))
-                .map_err(|e| SceneError::new(format!("{at}.file"), SceneErrorKind::Obj(e)))?
+            crate::obj::load(&dir.join(file)).map_err(|e| {
+                SceneError::new(format!("{at}.file"), SceneErrorKind::Obj(Box::new(e)))
+            })?
         }
         m => {
             return err(
