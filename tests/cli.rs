@@ -395,3 +395,43 @@ fn endless_input_files_are_errors() {
         );
     }
 }
+
+/// A scene error is shown against the scene file as a shader diagnostic is (SPEC: file,
+/// line and column), a material's shader diagnostics below it; exit status 1.
+#[test]
+fn scene_errors_point_into_the_scene_file() {
+    let path = scratch("bad-scene.toml");
+    std::fs::write(
+        &path,
+        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n\
+         [materials.m]\nsource = \"shader s\\n  colour\\nend\\n\"\n\
+         [[objects]]\nmesh = \"quad\"\nmaterial = \"m\"\n",
+    )
+    .unwrap();
+    let file = path.to_str().unwrap();
+    let png = scratch("bad-scene.png");
+    let o = texshade(&["render", file, "-q", "-o", png.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    let want = format!(
+        "error: materials.m.source: the shader has errors\n  --> {file}:5:10\n  |\n\
+         5 | source = \"shader s\\n  colour\\nend\\n\"\n  |          ^^^^^^^^^^^^^^^^^^^^^^^^^^^ here\n\n\
+         error: unknown instruction `colour`\n  --> materials.m.source:2:3\n  |\n\
+         2 |   colour\n  |   ^^^^^^ did you mean `color`?\n"
+    );
+    assert_eq!(err, want);
+    std::fs::write(
+        &path,
+        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0]\n",
+    )
+    .unwrap();
+    let o = texshade(&["render", file, "-q", "-o", png.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.starts_with("error: camera.target: invalid length 2, expected an array of length 3\n")
+            && err.contains(&format!("--> {file}:3:10\n"))
+            && err.contains("3 | target = [0.0, 0.0]\n  |          ^^^^^^^^^^ here\n"),
+        "{err}"
+    );
+}
