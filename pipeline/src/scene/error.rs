@@ -141,11 +141,11 @@ impl SceneError {
     /// The error against the scene text as a shader diagnostic is shown (no colour):
     ///
     /// ```text
-    /// error: materials.gold.brdf.terms: 0 terms asked of a factorisation with 3
-    ///   --> gold.toml:9:56
+    /// error: materials.gold.brdf.use_terms: 0 is outside 1..=3 (the fitted terms)
+    ///   --> gold.toml:9:65
     ///   |
     /// 9 | brdf = { model = "ward", terms = 3, resolution = 8, use_terms = 0 }
-    ///   |                                                     ^ here
+    ///   |                                                                 ^ here
     /// ```
     ///
     /// followed, for a shader that does not compile, by its diagnostics against its own
@@ -189,19 +189,17 @@ impl SceneError {
         out
     }
 
-    /// `file:line:col: field: ` before the reason (each part when there is one).
+    /// `file:line:col: field` before the reason (each part there is).
     fn head(&self) -> String {
         let mut head = self.file.clone();
         if let (Some(at), false) = (&self.location, head.is_empty()) {
             head.push_str(&format!(":{}:{}", at.line, at.column));
         }
-        for part in [&self.field] {
-            if !part.is_empty() {
-                if !head.is_empty() {
-                    head.push_str(": ");
-                }
-                head.push_str(part);
+        if !self.field.is_empty() {
+            if !head.is_empty() {
+                head.push_str(": ");
             }
+            head.push_str(&self.field);
         }
         head
     }
