@@ -34,6 +34,8 @@ pub enum ShadeError {
     Batch { fragments: usize, most: usize },
     /// [`crate::multipass::draw`] was given `plans` plans for `materials` materials.
     Plans { plans: usize, materials: usize },
+    /// A multipass material was asked to shade per fragment.
+    ByPasses,
 }
 
 impl fmt::Display for ShadeError {
@@ -54,6 +56,7 @@ impl fmt::Display for ShadeError {
             ShadeError::Plans { plans, materials } => {
                 write!(f, "{plans} multipass plans for {materials} materials")
             }
+            ShadeError::ByPasses => f.write_str("a multipass material is shaded by its passes"),
         }
     }
 }
@@ -78,12 +81,6 @@ pub trait ShadeEngine: Sync + Send {
     /// engines say no; an engine that places its results by pixel says yes.
     fn reads_window(&self) -> bool {
         true
-    }
-
-    /// The multipass plan behind this engine, if it is one: the renderer then runs the
-    /// plan pass by pass ([`crate::multipass::draw`]) instead of calling `shade`.
-    fn multipass(&self) -> Option<&crate::multipass::MultipassEngine> {
-        None
     }
 }
 

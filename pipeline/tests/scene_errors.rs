@@ -141,7 +141,7 @@ fn a_sweep_overrides_fields_of_the_parsed_scene() {
     );
     // The text is the file's, unchanged; the resolved scene follows the fields.
     assert_eq!(&*doc.text, text);
-    let scene = Scene::resolve(&doc, Path::new(".")).unwrap();
+    let scene = Scene::from_document(&doc, Path::new(".")).unwrap();
     let fit = &scene.materials[0].brdf_fits[0];
     assert_eq!((fit.terms, fit.format), (1, TextureFormat::Float));
     // An overridden value that is wrong points at the field the file writes.
@@ -149,7 +149,7 @@ fn a_sweep_overrides_fields_of_the_parsed_scene() {
         use_terms: Some(4),
         ..Override::default()
     });
-    let e = Scene::resolve(&doc, Path::new(".")).unwrap_err();
+    let e = Scene::from_document(&doc, Path::new(".")).unwrap_err();
     assert_eq!(e.field, "materials.gold.brdf.use_terms");
     assert_eq!(e.location.unwrap().found, "materials.gold.brdf");
 }

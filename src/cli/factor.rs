@@ -9,20 +9,23 @@
 //!   with format `signed`). The first PNG row is `t = 0`; `(s, t)` is coordinate set 0 and
 //!   `(u, v)` set 1 (see `texshade_pipeline::brdf::param` for how to compute them).
 //! * `P.tsh`: equation 6 times `lighting 0`; `P_diffuse.tsh`: equation 7, with a diffuse
-//!   texture `diffuse` at set 2 storing `d(x) / 2^D` (`--diffuse-exponent D`, default -1).
+//!   texture `diffuse` at set 2 storing `d(x) / 2^D` (`--diffuse-exponent D`, default 0).
 //! * `P.json`: the parameters, scales, files and the fit error per number of terms.
 //!
 //! It prints the fit error for 1..N terms (or, with `--json`, the JSON). Everything is
 //! computed before the first file is written, and each file is written whole (temporary
 //! file + rename). Bad parameters are usage errors (exit status 2).
+//!
+//! The defaults of `--resolution`, `--terms`, `--impute` and `--diffuse-exponent` are a
+//! scene `brdf` material's ([`material`]), so a model factors the same here as in a scene.
 
 use std::path::Path;
 
 use texshade_pipeline::brdf::factor::{Fill, FitError};
 use texshade_pipeline::brdf::shader::{generate, texture_name, Factored, Form};
-use texshade_pipeline::brdf::{encode, fit, Brdf, FitOptions};
+use texshade_pipeline::brdf::{encode, fit, material, Brdf, FitOptions};
 
-use super::output::{emit, write_atomic};
+use super::output::{self, emit, Batch, Planned};
 use super::{CmdResult, Failure};
 
 /// The analytic model to factor.
@@ -44,11 +47,13 @@ pub struct FactorArgs {
     /// Model parameters as KEY=VALUE pairs separated by commas (e.g. alpha_x=0.1,rho_s=0.2).
     #[arg(long, default_value = "")]
     pub params: String,
-    /// Texels per side of each factor texture (the table has R^4 samples).
-    #[arg(long, default_value_t = 16)]
+    /// Texels per side of each factor texture. The table has R^4 samples and each
+    /// imputation round is an SVD of an R^2 x R^2 matrix: R = 16 takes about 0.1 s, R = 32
+    /// tens of seconds (54 s at 10 rounds), R = 48 minutes.
+    #[arg(long, default_value_t = material::DEFAULT_RESOLUTION)]
     pub resolution: usize,
     /// Number of separable terms N.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = material::DEFAULT_TERMS)]
     pub terms: usize,
     /// Largest tabulated f_R (1/sr); grazing values above it are saturated.
     #[arg(long, default_value_t = 4.0)]
@@ -57,10 +62,10 @@ pub struct FactorArgs {
     #[arg(long)]
     pub mirror_fill: bool,
     /// Rounds of missing-data imputation of those entries (0: the plain SVD).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = material::DEFAULT_IMPUTE)]
     pub impute: usize,
     /// The diffuse texture of equation 7 stores d(x) / 2^D.
-    #[arg(long, default_value_t = -1, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = material::DEFAULT_DIFFUSE_EXPONENT, allow_hyphen_values = true)]
     pub diffuse_exponent: i32,
     /// Directory for the textures, shaders and JSON.
     #[arg(long, default_value = ".")]
@@ -95,11 +100,20 @@ pub fn run(args: &FactorArgs) -> CmdResult {
         impute: args.impute,
     };
     opts.validate().map_err(usage)?;
+    let prefix = name.replace('-', "_");
+    // The outputs checked before the fit (which takes seconds at R = 32).
+    let dir = Path::new(&args.out_dir);
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Failure::Error(format!("error: cannot create `{}`: {e}", args.out_dir)))?;
+    let mut planned: Vec<(String, Planned)> = Vec::new();
+    for file in file_names(&prefix, args.terms) {
+        let p = output::plan(&dir.join(&file).to_string_lossy())?;
+        planned.push((file, p));
+    }
     let fitted = fit(&brdf, &opts).map_err(|e| match e {
         FitError::BadOptions(m) => usage(m),
         FitError::NoConvergence => Failure::Error(format!("error: {e}")),
     })?;
-    let prefix = name.replace('-', "_");
     let factored = Factored {
         prefix: &prefix,
         encoded: &fitted.encoded,
@@ -170,12 +184,19 @@ pub fn run(args: &FactorArgs) -> CmdResult {
     files.push((format!("{prefix}_diffuse.tsh"), diffuse.text.into_bytes()));
     files.push((format!("{prefix}.json"), format!("{json}\n").into_bytes()));
 
-    let dir = Path::new(&args.out_dir);
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Failure::Error(format!("error: cannot create `{}`: {e}", args.out_dir)))?;
-    for (file, bytes) in &files {
-        write_atomic(&dir.join(file).to_string_lossy(), bytes)?;
+    // All the files or none: every one written before any is renamed into place.
+    let n_files = files.len();
+    let mut batch = Batch::default();
+    for (file, bytes) in files {
+        let at = planned
+            .iter()
+            .position(|(f, _)| *f == file)
+            .ok_or_else(|| {
+                Failure::Error(format!("error: `{file}` was not among the planned outputs"))
+            })?;
+        batch.add(planned.swap_remove(at).1, bytes);
     }
+    batch.commit()?;
 
     let report = if args.json {
         format!("{json}\n")
@@ -196,11 +217,21 @@ pub fn run(args: &FactorArgs) -> CmdResult {
                 fitted.encoded.quantised_relative(&fitted.table, rep.terms)
             );
         }
-        t + &format!("wrote {} files to {}\n", files.len(), args.out_dir)
+        t + &format!("wrote {n_files} files to {}\n", args.out_dir)
     };
     // Through `emit`, so a closed standard output is an error, not a panic.
     emit(None, report.as_bytes())?;
     Ok(())
+}
+
+/// The files `factor` writes for `prefix` and `terms` terms, in the order it writes them.
+fn file_names(prefix: &str, terms: usize) -> Vec<String> {
+    let mut names: Vec<String> = (0..terms)
+        .flat_map(|i| ['g', 'h'].map(|k| format!("{}.png", texture_name(prefix, k, i))))
+        .collect();
+    names.extend(["", "_diffuse"].map(|s| format!("{prefix}{s}.tsh")));
+    names.push(format!("{prefix}.json"));
+    names
 }
 
 #[cfg(test)]

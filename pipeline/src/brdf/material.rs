@@ -48,7 +48,7 @@
 //! board read the mesh uv at set `2 L`. Factor textures are named `a_g{i}`, `a_h{i}` (and
 //! `b_...` for the blend's second BRDF), bilinear, clamped at the edges (the parabolic
 //! disk never reaches them). Term 0 is unsigned, later terms signed (8-bit), or all
-//! `float`. The material's reference model is [`crate::reference::brdf::BrdfReference`].
+//! `float`. The material's reference model is [`crate::brdf::reference::BrdfReference`].
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -61,8 +61,8 @@ use super::factor::{Fill, FitError};
 use super::model::ParamError;
 use super::shader::{self, Factored, Form, GenerateError, MAX_LIGHTS};
 use super::{fit, Brdf, Fit, FitOptions};
-use crate::reference::brdf::{BrdfReference, Form as RefForm};
-use crate::reference::MaterialReference;
+use crate::brdf::reference::{BrdfReference, Form as RefForm};
+use crate::exact::MaterialReference;
 use crate::texture::{Filter, Format, Texture, TextureError, Wrap};
 use crate::vertex::{CoordSet, CoordSource, HalfSide};
 
@@ -95,6 +95,8 @@ pub struct BlendDef {
 pub const DEFAULT_TERMS: usize = 3;
 pub const DEFAULT_RESOLUTION: usize = 16;
 pub const DEFAULT_IMPUTE: usize = 4;
+/// `D` of equation 7 when a `brdf` material names a `diffuse` texture but no exponent.
+pub const DEFAULT_DIFFUSE_EXPONENT: i32 = 0;
 
 /// How a factor texture stores its values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -432,7 +434,10 @@ pub fn build(
             let tex = scene_tex("diffuse", name)?;
             textures.insert("diffuse".into(), Arc::clone(&tex));
             needs_surface = true;
-            Some((tex, def.diffuse_exponent.unwrap_or(0)))
+            Some((
+                tex,
+                def.diffuse_exponent.unwrap_or(DEFAULT_DIFFUSE_EXPONENT),
+            ))
         }
     };
     let (form, ref_form) = match (&fit_b, &diffuse) {

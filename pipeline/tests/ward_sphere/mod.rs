@@ -86,6 +86,6 @@ segments = {segments}
     pub fn scene(&self, o: &Override, name: &str) -> Scene {
         let mut doc = SceneDocument::parse(&self.toml(), name).unwrap();
         doc.file.override_brdf(o);
-        Scene::resolve(&doc, Path::new(".")).unwrap()
+        Scene::from_document(&doc, Path::new(".")).unwrap()
     }
 }
