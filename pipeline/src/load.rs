@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use crate::scene::{Scene, SceneError, DEFAULT_SCENE};
+use crate::scene::{Scene, SceneDocument, SceneError, DEFAULT_SCENE};
 use crate::shadow::{self, Caster, Receiver};
 
 impl Scene {
@@ -26,6 +26,12 @@ impl Scene {
     /// Parse scene text; `dir` resolves relative paths, `name` is used in messages.
     pub fn parse(text: &str, dir: &Path, name: &str) -> Result<Scene, SceneError> {
         Scene::resolve_text(text, dir, name).map(baked)
+    }
+
+    /// Resolve a parsed scene (its fields perhaps changed since, as a sweep does); `dir`
+    /// resolves relative paths. An error points at its field in the document's text.
+    pub fn from_document(doc: &SceneDocument, dir: &Path) -> Result<Scene, SceneError> {
+        Scene::resolve_document(doc, dir).map(baked)
     }
 }
 

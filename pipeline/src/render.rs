@@ -68,20 +68,39 @@ pub struct RenderOptions {
     pub engine: EngineKind,
 }
 
-#[derive(Clone, Debug, PartialEq)]
-pub struct RenderError(pub String);
+/// Why a scene cannot be rendered.
+#[derive(Clone, Debug)]
+pub enum RenderError {
+    /// The size asked is not a valid framebuffer size.
+    Size(SceneError),
+    /// The engine of the material named `material` cannot be made.
+    Engine { material: String, error: ShadeError },
+    /// [`render_with`] was given `engines` engines for `materials` materials.
+    Engines { engines: usize, materials: usize },
+    /// Shading failed while drawing.
+    Shade(ShadeError),
+}
 
 impl fmt::Display for RenderError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            RenderError::Size(e) => write!(f, "{e}"),
+            RenderError::Engine { material, error } => write!(f, "material `{material}`: {error}"),
+            RenderError::Engines { engines, materials } => {
+                write!(f, "{engines} engines for {materials} materials")
+            }
+            RenderError::Shade(e) => write!(f, "shading failed: {e}"),
+        }
     }
 }
 
-impl std::error::Error for RenderError {}
-
-impl From<SceneError> for RenderError {
-    fn from(e: SceneError) -> RenderError {
-        RenderError(e.0)
+impl std::error::Error for RenderError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RenderError::Size(e) => Some(e),
+            RenderError::Engine { error, .. } | RenderError::Shade(error) => Some(error),
+            RenderError::Engines { .. } => None,
+        }
     }
 }
 
@@ -133,7 +152,10 @@ impl Shading {
 pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Shading, RenderError> {
     let named = |m: &crate::scene::Material| {
         let name = m.name.clone();
-        move |e: ShadeError| RenderError(format!("material `{name}`: {e}"))
+        move |error: ShadeError| RenderError::Engine {
+            material: name,
+            error,
+        }
     };
     if let EngineKind::Multipass(t) = kind {
         let plans = scene
@@ -192,13 +214,12 @@ pub fn render_observed(
 ) -> Result<Rendered, RenderError> {
     let start = Instant::now();
     let (width, height) = opts.size.unwrap_or((scene.width, scene.height));
-    check_size("size", width, height)?;
+    check_size("size", width, height).map_err(RenderError::Size)?;
     if engines.len() != scene.materials.len() {
-        return Err(RenderError(format!(
-            "{} engines for {} materials",
-            engines.len(),
-            scene.materials.len()
-        )));
+        return Err(RenderError::Engines {
+            engines: engines.len(),
+            materials: scene.materials.len(),
+        });
     }
     let camera = scene.camera.camera(width as f32 / height as f32);
     let meshes: Vec<vertex::ClipMesh> = scene
@@ -257,7 +278,7 @@ pub fn render_observed(
                 &materials,
                 &plans,
             )
-            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+            .map_err(RenderError::Shade)?;
             (fb, stats, counts.geometry)
         }
         _ => {
@@ -270,7 +291,7 @@ pub fn render_observed(
                 &materials,
                 tiles_done,
             )
-            .map_err(|e| RenderError(format!("shading failed: {e}")))?;
+            .map_err(RenderError::Shade)?;
             (fb, stats, 1)
         }
     };
@@ -287,9 +308,7 @@ struct NoShading;
 
 impl ShadeEngine for NoShading {
     fn shade(&self, _: &FragmentBatch, _: &mut [[f32; 4]]) -> Result<(), ShadeError> {
-        Err(ShadeError(
-            "a multipass material is shaded by its passes".into(),
-        ))
+        Err(ShadeError::ByPasses)
     }
 }
 

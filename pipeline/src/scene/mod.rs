@@ -90,8 +90,12 @@
 //! far texture, and [`Scene::load`] and [`Scene::parse`] (defined there) resolve, then
 //! bake.
 //!
-//! Unknown fields are errors. Every error names the field (`materials.floor.coords[1]`)
-//! and says what is wrong; TOML syntax and type errors come with the line and column.
+//! Unknown fields are errors. Every error ([`SceneError`]) names the field
+//! (`materials.floor.coords[1]`), says what is wrong, and points at the line and column
+//! where the file writes the field (or the table that would hold it);
+//! [`SceneError::render`] shows it against the file as a shader diagnostic is shown.
+//! A variation of a scene (the tradeoff sweep) parses it once ([`SceneDocument`]),
+//! changes the fields ([`SceneFile`]) and resolves again ([`Scene::from_document`]).
 //!
 //! # How it is organised, and what holds
 //!
@@ -108,7 +112,8 @@
 mod bind;
 mod camera;
 mod coords;
-mod file;
+mod error;
+pub mod file;
 mod light;
 mod material;
 mod object;
@@ -125,11 +130,12 @@ use crate::shadow::{ShadowSpec, ShadowView};
 use crate::vertex::Light;
 
 pub use camera::CameraSpec;
+pub use error::{Location, SceneError, SceneErrorKind, ShaderErrors};
+pub use file::SceneFile;
 pub use material::Material;
 pub use object::Object;
 
 use camera::resolve_camera;
-use file::SceneFile;
 use light::{resolve_light, resolve_shadow};
 use material::resolve_material;
 use object::resolve_object;
@@ -138,19 +144,8 @@ use texture::resolve_texture;
 /// Largest framebuffer side.
 pub const MAX_SIZE: u32 = 16384;
 
-#[derive(Clone, Debug, PartialEq)]
-pub struct SceneError(pub String);
-
-impl fmt::Display for SceneError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SceneError {}
-
 fn err<T>(at: impl fmt::Display, what: impl fmt::Display) -> Result<T, SceneError> {
-    Err(SceneError(format!("{at}: {what}")))
+    Err(SceneError::invalid(at.to_string(), what))
 }
 
 /// A resolved scene: everything loaded and checked.
@@ -181,18 +176,61 @@ impl Scene {
     /// Read and resolve a scene file, its shadow maps not baked ([`Scene::load`] bakes
     /// them); shader and texture paths are relative to its directory.
     pub fn resolve_file(path: &Path) -> Result<Scene, SceneError> {
-        let text = crate::file_limit::read_text(path, crate::file_limit::MAX_SCENE_BYTES)
-            .map_err(|e| SceneError(format!("cannot read `{}`: {e}", path.display())))?;
+        let doc = SceneDocument::load(path)?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Scene::resolve_text(&text, &dir, &path.display().to_string())
+        Scene::resolve_document(&doc, &dir)
     }
 
     /// Parse and resolve scene text, its shadow maps not baked ([`Scene::parse`] bakes
     /// them); `dir` resolves relative paths, `name` is used in messages.
     pub fn resolve_text(text: &str, dir: &Path, name: &str) -> Result<Scene, SceneError> {
-        let file: SceneFile =
-            toml::from_str(text).map_err(|e| SceneError(format!("{name}: {e}")))?;
-        resolve(file, dir).map_err(|SceneError(m)| SceneError(format!("{name}: {m}")))
+        Scene::resolve_document(&SceneDocument::parse(text, name)?, dir)
+    }
+
+    /// Resolve a parsed scene (its fields perhaps changed since, as a sweep does), its
+    /// shadow maps not baked ([`Scene::from_document`] bakes them); `dir` resolves
+    /// relative paths. An error points at its field in the document's text.
+    pub fn resolve_document(doc: &SceneDocument, dir: &Path) -> Result<Scene, SceneError> {
+        resolve(&doc.file, dir).map_err(|e| e.in_file(&doc.name, &doc.text))
+    }
+}
+
+/// A scene file as written: its typed fields ([`SceneFile`], checked only for TOML's
+/// types) and the text they were read from, which errors found later point into.
+#[derive(Clone, Debug)]
+pub struct SceneDocument {
+    /// The file as messages name it.
+    pub name: String,
+    pub text: Arc<str>,
+    /// The fields; a variation of the scene changes these, not the text.
+    pub file: SceneFile,
+}
+
+impl SceneDocument {
+    /// Parse scene text named `name` in messages.
+    pub fn parse(text: &str, name: &str) -> Result<SceneDocument, SceneError> {
+        let file = toml::from_str(text).map_err(|e| SceneError::toml(name, text, &e))?;
+        Ok(SceneDocument {
+            name: name.to_string(),
+            text: Arc::from(text),
+            file,
+        })
+    }
+
+    /// Read and parse the scene file at `path`.
+    pub fn load(path: &Path) -> Result<SceneDocument, SceneError> {
+        let text = crate::file_limit::read_text(path, crate::file_limit::MAX_SCENE_BYTES).map_err(
+            |error| {
+                SceneError::new(
+                    "",
+                    SceneErrorKind::Read {
+                        path: path.to_path_buf(),
+                        error,
+                    },
+                )
+            },
+        )?;
+        SceneDocument::parse(&text, &path.display().to_string())
     }
 }
 
@@ -220,7 +258,7 @@ fn choice<T: Copy>(
     }
 }
 
-fn resolve(f: SceneFile, dir: &Path) -> Result<Scene, SceneError> {
+fn resolve(f: &SceneFile, dir: &Path) -> Result<Scene, SceneError> {
     let [width, height] = f.size.unwrap_or([512, 512]);
     check_size("size", width, height)?;
     let background = finite("background", f.background.unwrap_or([0.0, 0.0, 0.0, 1.0]))?;
