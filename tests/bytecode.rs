@@ -20,10 +20,17 @@ fn corpus_bytecode() -> Vec<(String, Vec<u8>)> {
 fn compile_corpus() -> Vec<(String, Vec<u8>)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/shaders");
     let mut out = Vec::new();
+    // The shaders, not the golden schedules beside them.
     let mut paths: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .flatten()
         .map(|e| e.path())
+        .filter(|p| {
+            matches!(
+                p.extension().and_then(|x| x.to_str()),
+                Some("tsh" | "paper")
+            )
+        })
         .collect();
     paths.sort();
     for path in paths {

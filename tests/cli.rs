@@ -159,13 +159,19 @@ fn check_and_compile_warn_of_a_clamped_constant() {
 #[test]
 fn scene_commands_warn_of_their_shaders_once() {
     let scene = "tests/scenes/clamped-constant.toml";
-    let golden = std::fs::read_to_string("tests/scenes/clamped-constant.stderr").unwrap();
+    let golden_path = Path::new("tests/scenes/clamped-constant.stderr");
+    // bench prints nothing but the warnings beside its JSON: its standard error is the
+    // golden (blessed from it); the other commands print it first, then their progress.
+    let o = texshade(&["bench", scene, "--frames", "1", "--json"]);
+    assert!(o.status.success(), "bench: {}", stderr(&o));
+    assert!(!stdout(&o).contains("clamps"), "bench");
+    texshade_golden::assert_text(golden_path, &stderr(&o));
+    let golden = std::fs::read_to_string(golden_path).unwrap();
     let png = scratch("clamped.png");
     let reference = scratch("clamped-reference.png");
     let out_dir = scratch("clamped-tradeoff");
-    let runs: [Vec<&str>; 4] = [
+    let runs: [Vec<&str>; 3] = [
         vec!["render", scene, "-q", "-o", png.to_str().unwrap()],
-        vec!["bench", scene, "--frames", "1", "--json"],
         vec!["reference", scene, "-o", reference.to_str().unwrap()],
         vec![
             "tradeoff",
@@ -182,9 +188,6 @@ fn scene_commands_warn_of_their_shaders_once() {
         assert!(err.starts_with(&golden), "{args:?}:\n{err}");
         assert_eq!(err.matches("warning:").count(), 2, "{args:?}:\n{err}");
         assert!(!stdout(&o).contains("clamps"), "{args:?}");
-        if args[0] == "bench" {
-            assert_eq!(err, golden, "nothing but the warnings beside bench's JSON");
-        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! End-to-end tests of the rendering pipeline and `texshade render`.
 //!
-//! Golden images live in tests/golden/ and are compared exactly; re-bless them with
-//! `BLESS=1 cargo test --test render`.
+//! Golden images live in tests/scenes/ and are compared pixel for pixel; re-bless them
+//! with `BLESS=1 cargo test --test render`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -22,30 +22,34 @@ fn render_png(scene: &Scene, size: (u32, u32)) -> Vec<u8> {
     out.framebuffer.encode_png().expect("encodes")
 }
 
-/// Compare the decoded pixels with the golden PNG (or write it under BLESS=1).
+/// Compare the decoded pixels with the golden PNG `tests/scenes/NAME` (or write it under
+/// BLESS=1): the encoder's bytes may change while the image does not.
 fn golden(name: &str, png: &[u8]) {
-    let path = root().join("tests/golden").join(name);
-    if std::env::var_os("BLESS").is_some() {
-        std::fs::write(&path, png).unwrap();
-        return;
+    let path = root().join("tests/scenes").join(name);
+    let same = |want: &[u8], got: &[u8]| {
+        let decode = |b: &[u8]| image::load_from_memory(b).map(|i| i.into_rgba8());
+        let want = decode(want).map_err(|e| format!("the golden does not decode: {e}"))?;
+        let got = decode(got).map_err(|e| format!("the output does not decode: {e}"))?;
+        if got.dimensions() != want.dimensions() {
+            return Err(format!(
+                "{:?} pixels expected, {:?} got",
+                want.dimensions(),
+                got.dimensions()
+            ));
+        }
+        let diff = got
+            .pixels()
+            .zip(want.pixels())
+            .filter(|(a, b)| a != b)
+            .count();
+        match diff {
+            0 => Ok(()),
+            n => Err(format!("{n} pixels differ")),
+        }
+    };
+    if let Err(m) = texshade_golden::check_with(&path, png, same) {
+        panic!("{m}");
     }
-    let want = image::load_from_memory(
-        &std::fs::read(&path)
-            .unwrap_or_else(|e| panic!("{}: {e} (run with BLESS=1 to create it)", path.display())),
-    )
-    .unwrap()
-    .into_rgba8();
-    let got = image::load_from_memory(png).unwrap().into_rgba8();
-    assert_eq!(got.dimensions(), want.dimensions());
-    let diff = got
-        .pixels()
-        .zip(want.pixels())
-        .filter(|(a, b)| a != b)
-        .count();
-    assert_eq!(
-        diff, 0,
-        "{name}: {diff} pixels differ from the golden image"
-    );
 }
 
 #[test]

@@ -559,21 +559,12 @@ proptest! {
 
 // ---------------------------------------------------------------- golden DAG text
 
+/// The DAG text of a program built in this file against `tests/golden/dag/NAME.txt`.
 fn golden(name: &str, text: &str) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/golden/dag")
         .join(format!("{name}.txt"));
-    if std::env::var_os("BLESS").is_some() {
-        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-        std::fs::write(&path, text).unwrap();
-        return;
-    }
-    let want = std::fs::read_to_string(&path)
-        .unwrap_or_else(|_| panic!("missing {}; run with BLESS=1", path.display()));
-    assert_eq!(
-        text, want,
-        "golden {name} differs; re-bless with BLESS=1 if intended"
-    );
+    texshade_golden::assert_text(&path, text);
 }
 
 /// The built DAG, the optimised DAG and the pass statistics, as one golden text.

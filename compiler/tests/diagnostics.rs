@@ -83,7 +83,6 @@ fn golden_warnings() {
 /// Each of `paths` rendered by `render` must start with `head` and equal the `.stderr`
 /// file beside it (or rewrite it under `BLESS=1`).
 fn compare_with_golden(paths: &[PathBuf], head: &str, render: fn(&Path) -> String) {
-    let bless = std::env::var_os("BLESS").is_some_and(|v| v != "0");
     let mut failures = Vec::new();
     for path in paths {
         let got = render(path);
@@ -92,17 +91,8 @@ fn compare_with_golden(paths: &[PathBuf], head: &str, render: fn(&Path) -> Strin
             "{}: rendering does not start with `{head}`\n{got}",
             path.display()
         );
-        let golden = path.with_extension("stderr");
-        if bless {
-            std::fs::write(&golden, &got).unwrap_or_else(|e| panic!("{}: {e}", golden.display()));
-            continue;
-        }
-        let want = std::fs::read_to_string(&golden).unwrap_or_default();
-        if want != got {
-            failures.push(format!(
-                "--- {} (run with BLESS=1 to accept)\n--- expected:\n{want}\n--- got:\n{got}",
-                golden.display()
-            ));
+        if let Err(m) = texshade_golden::check_text(&path.with_extension("stderr"), &got) {
+            failures.push(format!("--- {m}\n--- got:\n{got}"));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

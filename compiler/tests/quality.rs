@@ -3,8 +3,8 @@
 //! the critical-path bound, and the registers named are within MaxLive + 1; on the
 //! default machine (targets asserted) and on other machines (reported). Every schedule
 //! is checked by the independent verifier. The golden schedule text of every corpus
-//! shader on the default machine lives in `tests/golden/schedules/NAME.txt` (BLESS=1 to
-//! rewrite).
+//! shader on the default machine lives beside it, `tests/shaders/NAME.schedule` (BLESS=1
+//! to rewrite).
 //!
 //! `cargo test -p texshade-compiler --test quality -- --nocapture` prints the tables.
 
@@ -242,8 +242,6 @@ fn figure_2_fits_four_banks_with_one_read_port() {
 #[test]
 fn golden_schedules_of_the_corpus() {
     let m = Machine::default();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/schedules");
-    let bless = std::env::var_os("BLESS").is_some();
     let mut changed = Vec::new();
     for (name, src) in corpus() {
         let mut text = String::new();
@@ -254,19 +252,10 @@ fn golden_schedules_of_the_corpus() {
             }
             text.push('\n');
         }
-        let path = dir.join(format!("{name}.txt"));
-        if bless || !path.exists() {
-            std::fs::create_dir_all(&dir).expect("golden dir");
-            std::fs::write(&path, &text).expect("write golden");
-            continue;
-        }
-        let want = std::fs::read_to_string(&path).expect("golden file");
-        if want != text {
-            changed.push(name);
+        let path = corpus_dir().join(format!("{name}.schedule"));
+        if let Err(m) = texshade_golden::check_text(&path, &text) {
+            changed.push(m);
         }
     }
-    assert!(
-        changed.is_empty(),
-        "schedules changed: {changed:?}; rerun with BLESS=1 to accept"
-    );
+    assert!(changed.is_empty(), "{}", changed.join("\n"));
 }

@@ -624,15 +624,11 @@ fn text_and_json_forms_are_stable() {
     golden("fig2.schedule.json", &json);
 }
 
+/// The schedule of the hand-built stage above against `tests/golden/NAME` (BLESS=1 to
+/// rewrite): the stage is made in this file, so its golden sits beside it.
 fn golden(name: &str, got: &str) {
-    let path = format!("{}/tests/golden/{name}", env!("CARGO_MANIFEST_DIR"));
-    if std::env::var_os("BLESS").is_some() || !std::path::Path::new(&path).exists() {
-        std::fs::create_dir_all(format!("{}/tests/golden", env!("CARGO_MANIFEST_DIR"))).unwrap();
-        std::fs::write(&path, got).unwrap();
-        return;
-    }
-    let want = std::fs::read_to_string(&path).unwrap();
-    assert_eq!(got, want, "{name} changed; rerun with BLESS=1 to accept");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    texshade_golden::assert_text(&dir.join(name), got);
 }
 
 // ---- random DAG-shaped stages ----

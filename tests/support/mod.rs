@@ -359,13 +359,21 @@ pub fn two_stages(a: &[Step], b: &[Step], set: u32) -> Program {
     pb.finish().expect("generated programs are valid")
 }
 
-/// The shader corpus `tests/shaders/*`, by file name, in name order.
+/// The shader corpus `tests/shaders/*.{tsh,paper}` (not the golden schedules beside
+/// them), by file name, in name order.
 pub fn corpus() -> Vec<(String, Program)> {
     use texshade::compiler::front;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/shaders");
     let mut entries: Vec<_> = std::fs::read_dir(&dir)
         .expect("the corpus directory")
         .flatten()
+        .filter(|e| {
+            let path = e.path();
+            matches!(
+                path.extension().and_then(|x| x.to_str()),
+                Some("tsh" | "paper")
+            )
+        })
         .collect();
     entries.sort_by_key(|e| e.path());
     entries
