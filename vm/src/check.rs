@@ -6,6 +6,7 @@
 //! passes may be run by any engine: no underflow, no depth value outside a depth
 //! comparison, every `texgen` reading a finished earlier stage, every result a colour.
 
+use std::collections::HashSet;
 use std::fmt;
 
 use crate::ops::Op;
@@ -285,6 +286,8 @@ fn check_stage(
     let mut base_light = 0u64;
     let mut base_param = 0u64;
     let mut too_deep_reported = false;
+    // `info.inputs` as a set: a stage of 65,000 textures took 10 s searching the list.
+    let mut seen_inputs: HashSet<Input> = HashSet::new();
 
     for (i, instr) in stage.instrs.iter().enumerate() {
         let span = stage.spans.get(i).copied().unwrap_or(stage.span);
@@ -309,7 +312,7 @@ fn check_stage(
             abs.min(u32::MAX as u64) as u32
         };
         let mut add_input = |inp: Input| {
-            if !info.inputs.contains(&inp) {
+            if seen_inputs.insert(inp) {
                 info.inputs.push(inp);
             }
         };

@@ -8,6 +8,7 @@
 //! Programs are built by the compiler (its text front ends and the Rust builder
 //! `front::builder`) and checked by [`crate::check()`] before any engine runs them.
 
+use std::collections::HashMap;
 use std::fmt;
 
 use crate::ops::Op;
@@ -148,6 +149,87 @@ pub struct Program {
     pub params: Vec<String>,
     /// The stage whose result is the fragment colour; `None` means the last stage.
     pub output: Option<StageId>,
+    /// `textures` and `params` by name, for [`Program::texture_id`] and the like.
+    names: Names,
+}
+
+/// Where each name of `textures` and of `params` stands, so interning a name is a hash
+/// lookup rather than a search (65,000 texture names took 10 s to read).
+///
+/// The lists are public fields, so the index may fall behind them: it is checked on use.
+/// A name found must be the name at its position and the index must cover the whole list;
+/// otherwise it is rebuilt. A list edited in place to the same length with a name
+/// renamed is not noticed until that name is looked up; nothing in texshade does that (the
+/// front end renumbers textures by permutation, which the check catches).
+#[derive(Clone, Default)]
+struct Names {
+    textures: NameIndex,
+    params: NameIndex,
+}
+
+/// Shown as nothing: it says no more than the name lists.
+impl fmt::Debug for Names {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("..")
+    }
+}
+
+/// Every program is equal in its index: it is a cache of the name lists.
+impl PartialEq for Names {
+    fn eq(&self, _: &Names) -> bool {
+        true
+    }
+}
+
+#[derive(Clone, Debug, Default)]
+struct NameIndex {
+    at: HashMap<String, usize>,
+    /// How many names of the list `at` has seen.
+    covered: usize,
+}
+
+impl NameIndex {
+    /// The position of `name` in `list`, bringing the index up to date with `list`.
+    fn find(&mut self, list: &[String], name: &str) -> Option<usize> {
+        if self.covered > list.len() {
+            *self = NameIndex::default();
+        }
+        for (i, n) in list.iter().enumerate().skip(self.covered) {
+            self.at.entry(n.clone()).or_insert(i);
+        }
+        self.covered = list.len();
+        match self.at.get(name) {
+            Some(&i) if list.get(i).is_some_and(|n| n == name) => Some(i),
+            Some(_) => {
+                *self = NameIndex::default();
+                self.find(list, name)
+            }
+            None => None,
+        }
+    }
+
+    /// The position of `name` without updating the index: from it while it is current,
+    /// by a search otherwise.
+    fn get(&self, list: &[String], name: &str) -> Option<usize> {
+        match self.at.get(name) {
+            Some(&i) if self.covered == list.len() && list.get(i).is_some_and(|n| n == name) => {
+                Some(i)
+            }
+            None if self.covered == list.len() => None,
+            _ => list.iter().position(|n| n == name),
+        }
+    }
+
+    /// Intern `name` in `list`: its position, appending it if new.
+    fn intern(&mut self, list: &mut Vec<String>, name: &str) -> (usize, bool) {
+        if let Some(i) = self.find(list, name) {
+            return (i, false);
+        }
+        list.push(name.to_string());
+        self.at.insert(name.to_string(), list.len() - 1);
+        self.covered = list.len();
+        (list.len() - 1, true)
+    }
 }
 
 impl Program {
@@ -155,37 +237,28 @@ impl Program {
         Program::default()
     }
 
-    /// Intern a texture name.
+    /// Intern a texture name (a hash lookup; a new name is a colour texture).
     pub fn texture_id(&mut self, name: &str) -> TexId {
-        if let Some(i) = self.textures.iter().position(|t| t == name) {
-            return TexId(i as u16);
+        let (i, new) = self.names.textures.intern(&mut self.textures, name);
+        if new {
+            self.texture_kinds.push(TextureKind::Color);
         }
-        self.textures.push(name.to_string());
-        self.texture_kinds.push(TextureKind::Color);
-        TexId((self.textures.len() - 1) as u16)
+        TexId(i as u16)
     }
 
-    /// Intern a param name.
+    /// Intern a param name (a hash lookup).
     pub fn param_id(&mut self, name: &str) -> ParamId {
-        if let Some(i) = self.params.iter().position(|t| t == name) {
-            return ParamId(i as u16);
-        }
-        self.params.push(name.to_string());
-        ParamId((self.params.len() - 1) as u16)
+        ParamId(self.names.params.intern(&mut self.params, name).0 as u16)
     }
 
     pub fn find_texture(&self, name: &str) -> Option<TexId> {
-        self.textures
-            .iter()
-            .position(|t| t == name)
-            .map(|i| TexId(i as u16))
+        let i = self.names.textures.get(&self.textures, name)?;
+        Some(TexId(i as u16))
     }
 
     pub fn find_param(&self, name: &str) -> Option<ParamId> {
-        self.params
-            .iter()
-            .position(|t| t == name)
-            .map(|i| ParamId(i as u16))
+        let i = self.names.params.get(&self.params, name)?;
+        Some(ParamId(i as u16))
     }
 
     pub fn find_stage(&self, name: &str) -> Option<StageId> {
@@ -340,5 +413,64 @@ impl fmt::Display for Program {
             writeln!(f, "output {}", self.stage(out).name)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_intern_once_and_are_found_after_direct_edits() {
+        let mut p = Program::new();
+        assert_eq!(p.texture_id("a"), TexId(0));
+        assert_eq!(p.texture_id("b"), TexId(1));
+        assert_eq!(p.texture_id("a"), TexId(0));
+        assert_eq!(p.texture_kinds.len(), 2);
+        // Renumbered by permutation, as the front end does with depth textures.
+        p.textures = vec!["b".into(), "a".into()];
+        assert_eq!(p.find_texture("a"), Some(TexId(1)));
+        assert_eq!(p.texture_id("a"), TexId(1));
+        // Pushed directly.
+        p.textures.push("c".into());
+        p.texture_kinds.push(TextureKind::Color);
+        assert_eq!(p.find_texture("c"), Some(TexId(2)));
+        assert_eq!(p.texture_id("c"), TexId(2));
+        assert_eq!(p.find_texture("z"), None);
+        // Shortened.
+        p.textures.truncate(1);
+        assert_eq!(p.texture_id("a"), TexId(1));
+        assert_eq!(p.textures, ["b", "a"]);
+        assert_eq!(p.param_id("k"), ParamId(0));
+        assert_eq!(p.param_id("k"), ParamId(0));
+        assert_eq!(p.find_param("k"), Some(ParamId(0)));
+    }
+
+    #[test]
+    fn the_name_index_does_not_change_equality() {
+        let mut a = Program::new();
+        a.texture_id("t");
+        let b = Program {
+            textures: vec!["t".into()],
+            texture_kinds: vec![TextureKind::Color],
+            ..Program::default()
+        };
+        assert_eq!(a, b);
+    }
+
+    /// 65,000 texture names took 10 s to read when each was searched for linearly.
+    #[test]
+    fn interning_many_names_takes_linear_time() {
+        let names: Vec<String> = (0..65_000).map(|i| format!("t{i}")).collect();
+        let start = std::time::Instant::now();
+        let mut p = Program::new();
+        for (i, n) in names.iter().enumerate() {
+            assert_eq!(p.texture_id(n), TexId(i as u16));
+        }
+        for (i, n) in names.iter().enumerate() {
+            assert_eq!(p.find_texture(n), Some(TexId(i as u16)));
+        }
+        let took = start.elapsed();
+        assert!(took.as_secs_f64() < 3.0, "65,000 names took {took:?}");
     }
 }
