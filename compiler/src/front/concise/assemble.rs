@@ -10,6 +10,8 @@
 //! * `OpenStage::shift` is the shift state at the end of the open stage so far, which is
 //!   the surrounding state an `expr` compiles under.
 
+use std::collections::HashMap;
+
 use texshade_vm::{Instr, Program, Shift, Span, Stage, StageId};
 
 use super::args::{build, parse_arg, signature, stage_mnemonics, Dialect, TOP_LEVEL};
@@ -44,6 +46,12 @@ pub(crate) struct Assembler {
     pub(super) open: Option<OpenStage>,
     pub(super) output: Option<(String, Span)>,
     pub(super) diags: Vec<Diagnostic>,
+    /// The program's stages by name, so a file of many stages is read in linear time.
+    pub(super) stage_ids: HashMap<String, StageId>,
+    /// Stages past the program's limit: the first is an error (`too_many_stages_at` in
+    /// `diags`), the rest only counted in its label.
+    pub(super) stages_over: usize,
+    pub(super) too_many_stages_at: usize,
 }
 
 impl Assembler {
@@ -55,6 +63,9 @@ impl Assembler {
             open: None,
             output: None,
             diags: Vec::new(),
+            stage_ids: HashMap::new(),
+            stages_over: 0,
+            too_many_stages_at: 0,
         }
     }
 

@@ -40,7 +40,7 @@ impl Assembler {
                     set,
                     count,
                     span,
-                } => match self.program.find_stage(&name) {
+                } => match self.stage_ids.get(&name).copied() {
                     Some(stage) => self.program.items.push(Item::TexGen(TexGen {
                         stage,
                         set,
@@ -55,7 +55,7 @@ impl Assembler {
             }
         }
         if let Some((name, span)) = self.output.take() {
-            match self.program.find_stage(&name) {
+            match self.stage_ids.get(&name).copied() {
                 Some(id) => self.program.output = Some(id),
                 None => {
                     let msg = format!("output of a missing stage `{name}`");

@@ -49,7 +49,7 @@ impl Assembler {
     }
 
     fn stage_named(&self, name: &str) -> bool {
-        self.program.find_stage(name).is_some()
+        self.stage_ids.contains_key(name)
             || self
                 .open
                 .as_ref()
@@ -72,11 +72,20 @@ impl Assembler {
             return;
         }
         if self.program.stages.len() > u16::MAX as usize {
-            let msg = "too many stages: a program holds at most 65536";
-            self.error(Diagnostic::new(open.stage.span, msg, "one stage too many"));
+            // One error for all of them: 70,000 stages are not 4,464 mistakes.
+            self.stages_over += 1;
+            if self.stages_over == 1 {
+                self.too_many_stages_at = self.diags.len();
+                let msg = "too many stages: a program holds at most 65536";
+                self.error(Diagnostic::new(open.stage.span, msg, "one stage too many"));
+            } else {
+                let label = format!("{} stages too many, from here on", self.stages_over);
+                self.diags[self.too_many_stages_at].label = label;
+            }
             return;
         }
         let id = StageId(self.program.stages.len() as u16);
+        self.stage_ids.insert(open.stage.name.clone(), id);
         self.program.stages.push(open.stage);
         self.items.push(PendingItem::Stage(id));
     }
