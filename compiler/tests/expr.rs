@@ -184,7 +184,9 @@ fn every_operation_clamps() {
     // A literal outside [-1, 1] is clamped like any constant.
     assert_eq!(eval("2").0, [1.0; 4]);
     assert_eq!(eval("-3 * 0.5").0, [-0.5; 4]);
-    assert_eq!(eval("1e39").0, [1.0; 4]);
+    // The largest finite literals too (`1e39` is infinite in f32, refused as by
+    // `constant1`: see front's unit tests).
+    assert_eq!(eval("1e38").0, [1.0; 4]);
 }
 
 #[test]

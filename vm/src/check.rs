@@ -383,8 +383,9 @@ fn check_stage(
             Instr::Roll(n) => {
                 let n = n as usize;
                 if stack.len() <= n {
+                    // A roll keeps the depth: growing the stack to n + 1 here made
+                    // `roll 20` on a short stack also report a stack too deep.
                     err(underflow(name(), n + 1, stack.len()));
-                    stack.resize(n + 1, false);
                 } else {
                     let kind = stack.remove(stack.len() - 1 - n);
                     stack.push(kind);

@@ -5,7 +5,7 @@
 //! * [`expr`]: the infix language of `expr "..."`, compiled to stack instructions.
 //! * [`builder`]: a Rust API mirroring the paper's calls; subroutines are Rust functions.
 //!
-//! [`parse`] picks the form by looking at the text and runs the static checks of
+//! [`parse`] picks the form by the text's first word and runs the static checks of
 //! [`texshade_vm::check()`], so a program it returns may be run by any engine; the
 //! program's warnings (valid, probably unintended: a constant outside [-1, 1]) come in
 //! its [`ProgramInfo::warnings`], for [`render_warnings`] or [`warnings`].
@@ -15,6 +15,7 @@ pub mod concise;
 pub mod diag;
 pub mod expr;
 pub mod paper;
+pub mod text;
 
 pub use diag::{line_col, render, render_warnings, Diagnostic};
 
@@ -27,10 +28,15 @@ pub enum Form {
     Paper,
 }
 
-/// The paper's listing form is recognised by its `BeginShader(` call; everything else is
-/// read as the concise form.
+/// The paper's listing form is recognised by its first word (after white space and
+/// comments) being one of its calls, `BeginShader`, `EndShader` or `ShaderXxx`; everything
+/// else is read as the concise form, whatever its comments mention.
 pub fn detect_form(src: &str) -> Form {
-    if src.contains("BeginShader") {
+    let word = text::first_word(src);
+    let call = word
+        .strip_prefix("Shader")
+        .is_some_and(|rest| rest.starts_with(|c: char| c.is_ascii_uppercase()));
+    if call || word == "BeginShader" || word == "EndShader" {
         Form::Paper
     } else {
         Form::Concise
@@ -56,5 +62,89 @@ pub fn parse(src: &str, limits: &Limits) -> Result<(Program, ProgramInfo), Vec<D
     match check(&program, limits) {
         Ok(info) => Ok((program, info)),
         Err(errors) => Err(errors.iter().map(Diagnostic::from).collect()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn errors(src: &str) -> Vec<Diagnostic> {
+        parse(src, &Limits::default()).expect_err("the source has an error")
+    }
+
+    #[test]
+    fn a_comment_mentioning_the_paper_does_not_switch_the_parser() {
+        let src =
+            "# written after the paper's BeginShader(1) listing\nshader s\n  texture a 0\nend\n";
+        assert_eq!(detect_form(src), Form::Concise);
+        assert!(parse(src, &Limits::default()).is_ok());
+        let paper = "// the paper's Figure 2\n/* shader s */\nBeginShader(1);\nShaderTexture(a,0);\nEndShader();\n";
+        assert_eq!(detect_form(paper), Form::Paper);
+        assert!(parse(paper, &Limits::default()).is_ok());
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_in_both_forms() {
+        let concise = "\u{feff}shader s\n  texture a 0\nend\n";
+        let (p, _) = parse(concise, &Limits::default()).expect("a BOM is not an instruction");
+        assert_eq!(p.stages[0].name, "s");
+        let paper = "\u{feff}BeginShader(1);\nShaderTexture(a,0);\nEndShader();\n";
+        assert_eq!(detect_form(paper), Form::Paper);
+        assert!(parse(paper, &Limits::default()).is_ok());
+    }
+
+    #[test]
+    fn carriage_returns_alone_end_lines() {
+        let concise = "shader s # a comment\r  texture a 0\r  texture b 1\r  add\rend\r";
+        let (p, _) = parse(concise, &Limits::default()).expect("CR-only line endings");
+        assert_eq!(p.stages[0].instrs.len(), 3);
+        let paper = "BeginShader(1); // a comment\rShaderTexture(a,0);\rEndShader();\r";
+        assert!(parse(paper, &Limits::default()).is_ok());
+        let d = errors("shader s\r  texture a 0\r  modulat\rend\r");
+        assert_eq!(
+            line_col(
+                "shader s\r  texture a 0\r  modulat\rend\r",
+                d[0].span.start as usize
+            ),
+            (3, 3)
+        );
+    }
+
+    #[test]
+    fn an_infinite_constant_in_an_expression_is_refused_as_constant1_is() {
+        let d = errors("shader s\n  expr \"a(0) * 1e39\"\nend\n");
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert!(
+            d[0].message.contains("`1e39`") && d[0].message.contains("finite"),
+            "{d:?}"
+        );
+        let d = errors("shader s\n  constant1 1e39\nend\n");
+        assert!(d[0].message.contains("finite"), "{d:?}");
+    }
+
+    #[test]
+    fn roll_on_a_short_stack_is_one_underflow() {
+        let d = errors("shader s\n  texture a 0\n  roll 20\nend\n");
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert_eq!(
+            d[0].message,
+            "stack underflow: `roll` needs 21 entries but the stack holds 1"
+        );
+    }
+
+    #[test]
+    fn too_many_stages_is_one_error() {
+        let src: String = (0..70_000)
+            .map(|i| format!("shader s{i}\n  texture a 0\nend\n"))
+            .collect();
+        let d = parse_unchecked(&src).expect_err("over the stage limit");
+        assert_eq!(d.len(), 1, "{}", d.len());
+        assert!(
+            d[0].message.starts_with("too many stages"),
+            "{}",
+            d[0].message
+        );
+        assert_eq!(d[0].label, "4464 stages too many, from here on");
     }
 }

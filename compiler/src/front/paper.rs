@@ -28,6 +28,7 @@ use super::diag::Diagnostic;
 
 /// Parse `src` (no static checks: see [`super::parse`]).
 pub fn parse(src: &str) -> Result<Program, Vec<Diagnostic>> {
+    let src = &*super::text::lexable(src);
     let mut asm = Assembler::new(Dialect::Paper);
     let toks = lex(src, &mut asm);
     let mut parser = Parser {

@@ -58,6 +58,7 @@ use lex::{is_name, tokenize};
 
 /// Parse `src` (no static checks: see [`super::parse`]).
 pub fn parse(src: &str) -> Result<Program, Vec<Diagnostic>> {
+    let src = &*super::text::lexable(src);
     let mut asm = Assembler::new(Dialect::Concise);
     let mut offset = 0;
     for line in src.split('\n') {

@@ -222,8 +222,14 @@ impl<'s> Parser<'s> {
             Tok::Number { .. } => {
                 let text = self.text(t);
                 // The lexer only makes literals Rust's float syntax accepts; a huge one
-                // reads as infinity, which the constant's clamp turns into 1.
+                // reads as infinity, refused as `constant1 1e39` is.
                 let c = text.parse::<f32>().unwrap_or(0.0);
+                if !c.is_finite() {
+                    let msg = format!("bad number `{text}`: expected a finite number");
+                    self.sink
+                        .error(t.start, t.end, msg, "expected a finite number");
+                }
+                let c = if c.is_finite() { c } else { 0.0 };
                 Ok(self.push(NodeKind::Constant(c), t.start, t.end))
             }
             Tok::LParen => {
