@@ -21,6 +21,13 @@ fn check(path: &PathBuf) -> std::process::Output {
     texshade(&["check", path.to_str().unwrap()])
 }
 
+/// The standard error of `texshade check` on `text`, which must fail with exit status 1.
+fn refused(name: &str, text: &[u8]) -> String {
+    let o = check(&file(name, text));
+    assert_eq!(o.status.code(), Some(1), "{name}: {}", stderr(&o));
+    stderr(&o)
+}
+
 #[test]
 fn a_byte_order_mark_and_cr_only_line_endings_are_read() {
     for (name, text) in [
@@ -52,45 +59,33 @@ fn a_comment_mentioning_begin_shader_does_not_make_a_paper_listing() {
 
 #[test]
 fn control_bytes_are_escaped_in_diagnostics() {
-    let o = check(&file("esc.tsh", b"shader s\n  \x1b[2J\x07oops\nend\n"));
-    assert_eq!(o.status.code(), Some(1));
-    assert!(
-        !o.stderr.iter().any(|&b| b == 0x1b || b == 0x07),
-        "{:?}",
-        stderr(&o)
-    );
-    assert!(
-        stderr(&o).contains("\\u{1b}[2J\\u{7}oops"),
-        "{}",
-        stderr(&o)
-    );
+    let err = refused("esc.tsh", b"shader s\n  \x1b[2J\x07oops\nend\n");
+    assert!(!err.contains(['\u{1b}', '\u{7}']), "{err:?}");
+    assert!(err.contains("\\u{1b}[2J\\u{7}oops"), "{err}");
 }
 
+/// `expr "a(0) * 1e39"` is refused as `constant1 1e39` is (it clamped infinity to 1);
+/// `roll 20` on a short stack is an underflow and only that (it also said the stack was
+/// deeper than the machine allows).
 #[test]
-fn an_infinite_literal_in_expr_is_refused_as_constant1_is() {
-    let o = check(&file("inf.tsh", b"shader s\n  expr \"a(0) * 1e39\"\nend\n"));
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("bad number `1e39`: expected a finite number"),
-        "{}",
-        stderr(&o)
-    );
-}
-
-#[test]
-fn roll_on_a_short_stack_says_only_that() {
-    let o = check(&file(
-        "roll.tsh",
-        b"shader s\n  texture a 0\n  roll 20\nend\n",
-    ));
-    assert_eq!(o.status.code(), Some(1));
-    let err = stderr(&o);
-    assert!(
-        err.contains("`roll` needs 21 entries but the stack holds 1"),
-        "{err}"
-    );
-    assert!(!err.contains("deeper"), "{err}");
-    assert!(err.contains("has 1 error"), "{err}");
+fn one_error_that_says_what_is_wrong() {
+    let cases: [(&str, &[u8], &str); 2] = [
+        (
+            "inf.tsh",
+            b"shader s\n  expr \"a(0) * 1e39\"\nend\n",
+            "bad number `1e39`: expected a finite number",
+        ),
+        (
+            "roll.tsh",
+            b"shader s\n  texture a 0\n  roll 20\nend\n",
+            "`roll` needs 21 entries but the stack holds 1",
+        ),
+    ];
+    for (name, text, message) in cases {
+        let err = refused(name, text);
+        assert!(err.contains(message), "{err}");
+        assert!(err.contains("has 1 error\n"), "{err}");
+    }
 }
 
 /// 70,000 stages printed 4,464 identical errors (728 KB) and took 10 s.
@@ -99,9 +94,7 @@ fn too_many_stages_is_one_error() {
     let text: String = (0..70_000)
         .map(|i| format!("shader s{i}\n  texture a 0\nend\n"))
         .collect();
-    let o = check(&file("stages.tsh", text.as_bytes()));
-    assert_eq!(o.status.code(), Some(1));
-    let err = stderr(&o);
+    let err = refused("stages.tsh", text.as_bytes());
     assert_eq!(err.matches("error: too many stages").count(), 1, "{err}");
     assert!(err.contains("4464 stages too many, from here on"), "{err}");
     assert!(err.len() < 1_000, "{} bytes", err.len());
@@ -114,20 +107,17 @@ fn many_errors_are_capped_and_long_lines_cut() {
     for _ in 0..100 {
         e = format!("nope(1, {e})");
     }
-    let o = check(&file(
+    let err = refused(
         "nested.tsh",
         format!("shader s\n  expr \"{e}\"\nend\n").as_bytes(),
-    ));
-    assert_eq!(o.status.code(), Some(1));
-    let err = stderr(&o);
+    );
     assert_eq!(err.matches("error: unknown function").count(), 20, "{err}");
     assert!(err.contains("... and 80 more errors\n"), "{err}");
     assert!(err.ends_with("has 100 errors\n"), "{err}");
     assert!(err.len() < 12_000, "{} bytes", err.len());
 
     let line = format!("shader s\n  texture a 0 {}\nend\n", "x".repeat(100_000));
-    let o = check(&file("long.tsh", line.as_bytes()));
-    let err = stderr(&o);
+    let err = refused("long.tsh", line.as_bytes());
     assert!(err.contains("long.tsh:2:15"), "{err}");
     assert!(err.len() < 1_000, "{} bytes", err.len());
 }

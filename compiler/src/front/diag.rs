@@ -267,6 +267,19 @@ mod tests {
         Diagnostic::new(Span::new(start, start + needle.len()), "bad", "here")
     }
 
+    /// The quoted line 2 of `out`, after checking that the caret stands under `text` in it.
+    fn assert_caret_under<'o>(out: &'o str, text: &str) -> &'o str {
+        let line = out.lines().find(|l| l.starts_with("2 |"));
+        let line = line.expect("the source line");
+        let caret = out
+            .lines()
+            .find(|l| l.contains('^'))
+            .expect("the caret line");
+        let at = line.find(text).expect("the label's text is shown");
+        assert_eq!(caret.find('^'), Some(at), "{out}");
+        line
+    }
+
     #[test]
     fn diagnostics_past_the_cap_are_counted_not_rendered() {
         let src = "x\n".repeat(30);
@@ -295,18 +308,7 @@ mod tests {
         let out = render(&[error_at(&src, "oops")], "f.tsh", &src);
         assert!(out.len() < 1_000, "{} bytes rendered", out.len());
         assert!(out.contains("--> f.tsh:2:50003"), "{out}");
-        let line = out
-            .lines()
-            .find(|l| l.starts_with("2 |"))
-            .expect("the source line");
-        let caret = out
-            .lines()
-            .find(|l| l.contains('^'))
-            .expect("the caret line");
-        let at = line
-            .find("oops")
-            .expect("the label's text is in the window");
-        assert_eq!(caret.find('^'), Some(at), "{out}");
+        let line = assert_caret_under(&out, "oops");
         assert!(line.contains("...x") && line.ends_with("y..."), "{line}");
     }
 
@@ -318,15 +320,7 @@ mod tests {
         let out = render(&[d], "f.tsh", src);
         assert!(!out.contains('\u{1b}'), "{out:?}");
         assert!(out.contains("`\\u{1b}[31mred`"), "{out}");
-        let line = out
-            .lines()
-            .find(|l| l.starts_with("2 |"))
-            .expect("the source line");
-        let caret = out
-            .lines()
-            .find(|l| l.contains('^'))
-            .expect("the caret line");
-        assert_eq!(caret.find('^'), line.find("red"), "{out}");
+        assert_caret_under(&out, "red");
         assert!(out.contains("--> f.tsh:2:8"), "{out}");
     }
 

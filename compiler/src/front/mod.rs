@@ -73,42 +73,50 @@ mod tests {
         parse(src, &Limits::default()).expect_err("the source has an error")
     }
 
+    /// The program of `src`, which must be valid and written in `form`.
+    fn valid(src: &str, form: Form) -> Program {
+        assert_eq!(detect_form(src), form, "{src:?}");
+        match parse(src, &Limits::default()) {
+            Ok((p, _)) => p,
+            Err(d) => panic!("{src:?}: {}", render(&d, "src", src)),
+        }
+    }
+
     #[test]
     fn a_comment_mentioning_the_paper_does_not_switch_the_parser() {
-        let src =
-            "# written after the paper's BeginShader(1) listing\nshader s\n  texture a 0\nend\n";
-        assert_eq!(detect_form(src), Form::Concise);
-        assert!(parse(src, &Limits::default()).is_ok());
-        let paper = "// the paper's Figure 2\n/* shader s */\nBeginShader(1);\nShaderTexture(a,0);\nEndShader();\n";
-        assert_eq!(detect_form(paper), Form::Paper);
-        assert!(parse(paper, &Limits::default()).is_ok());
+        valid(
+            "# after the paper's BeginShader(1) listing\nshader s\n  texture a 0\nend\n",
+            Form::Concise,
+        );
+        valid(
+            "// Figure 2\n/* shader s */\nBeginShader(1);\nShaderTexture(a,0);\nEndShader();\n",
+            Form::Paper,
+        );
     }
 
     #[test]
     fn a_byte_order_mark_is_skipped_in_both_forms() {
-        let concise = "\u{feff}shader s\n  texture a 0\nend\n";
-        let (p, _) = parse(concise, &Limits::default()).expect("a BOM is not an instruction");
+        let p = valid("\u{feff}shader s\n  texture a 0\nend\n", Form::Concise);
         assert_eq!(p.stages[0].name, "s");
-        let paper = "\u{feff}BeginShader(1);\nShaderTexture(a,0);\nEndShader();\n";
-        assert_eq!(detect_form(paper), Form::Paper);
-        assert!(parse(paper, &Limits::default()).is_ok());
+        valid(
+            "\u{feff}BeginShader(1);\nShaderTexture(a,0);\nEndShader();\n",
+            Form::Paper,
+        );
     }
 
     #[test]
     fn carriage_returns_alone_end_lines() {
-        let concise = "shader s # a comment\r  texture a 0\r  texture b 1\r  add\rend\r";
-        let (p, _) = parse(concise, &Limits::default()).expect("CR-only line endings");
-        assert_eq!(p.stages[0].instrs.len(), 3);
-        let paper = "BeginShader(1); // a comment\rShaderTexture(a,0);\rEndShader();\r";
-        assert!(parse(paper, &Limits::default()).is_ok());
-        let d = errors("shader s\r  texture a 0\r  modulat\rend\r");
-        assert_eq!(
-            line_col(
-                "shader s\r  texture a 0\r  modulat\rend\r",
-                d[0].span.start as usize
-            ),
-            (3, 3)
+        let p = valid(
+            "shader s # c\r  texture a 0\r  texture b 1\r  add\rend\r",
+            Form::Concise,
         );
+        assert_eq!(p.stages[0].instrs.len(), 3);
+        valid(
+            "BeginShader(1); // c\rShaderTexture(a,0);\rEndShader();\r",
+            Form::Paper,
+        );
+        let src = "shader s\r  texture a 0\r  modulat\rend\r";
+        assert_eq!(line_col(src, errors(src)[0].span.start as usize), (3, 3));
     }
 
     #[test]

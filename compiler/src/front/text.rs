@@ -4,7 +4,7 @@
 //! by accident, control bytes. The lexers see a same-length copy ([`lexable`]): the mark
 //! becomes three spaces and a lone `\r` a `\n`, so every span found in the copy is a span
 //! of the caller's text too, and a program's spans need no translation. Diagnostics show
-//! the text without the mark ([`shown`]), with the line endings the lexers saw.
+//! the text without the mark (`shown`), with the line endings the lexers saw.
 //!
 //! # Invariants
 //!
