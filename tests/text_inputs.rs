@@ -2,7 +2,7 @@
 //! marks, old line endings, control bytes, huge files of one kind of mistake, very long
 //! lines and very many names. The output stays readable and bounded, the time linear.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 mod binary;
@@ -17,7 +17,7 @@ fn file(name: &str, text: &[u8]) -> PathBuf {
     path
 }
 
-fn check(path: &PathBuf) -> std::process::Output {
+fn check(path: &Path) -> std::process::Output {
     texshade(&["check", path.to_str().unwrap()])
 }
 
