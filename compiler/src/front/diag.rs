@@ -188,8 +188,10 @@ impl<'a> Excerpt<'a> {
         if chars <= MAX_LINE_CHARS && !line.chars().any(needs_escape) {
             return None;
         }
-        // A label running past its line (none does today) shows on its first line.
-        let label = span.start - line_start..span.end.min(line_start + line.len()) - line_start;
+        // A label running past its line (none does today) shows on its first line, and
+        // one on a line's `\r\n` at its end.
+        let from = (span.start - line_start).min(line.len());
+        let label = from..(span.end.min(line_start + line.len()) - line_start).max(from);
         let before = line[..label.start].chars().count();
         let (first, last) = if chars <= MAX_LINE_CHARS {
             (0, chars)
@@ -322,6 +324,21 @@ mod tests {
         assert!(out.contains("`\\u{1b}[31mred`"), "{out}");
         assert_caret_under(&out, "red");
         assert!(out.contains("--> f.tsh:2:8"), "{out}");
+    }
+
+    /// Every span of a source with a long line, control characters, CRLF, a BOM and
+    /// multibyte characters renders without a panic.
+    #[test]
+    fn every_span_renders() {
+        let src = format!("\u{feff}shader é\r\n  {}\u{7}ü\r\nend\r\n", "x".repeat(200));
+        let n = src.len() as u32;
+        for start in 0..=n + 1 {
+            for end in [start, start + 1, start + 7, n + 3] {
+                let d = Diagnostic::new(Span { start, end }, "m", "l");
+                let out = render(&[d], "f.tsh", &src);
+                assert!(out.starts_with("error: m"), "{start}..{end}: {out}");
+            }
+        }
     }
 
     #[test]
