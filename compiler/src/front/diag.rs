@@ -125,6 +125,8 @@ pub fn render_warnings(warnings: &[Diagnostic], file_name: &str, src: &str) -> S
 fn render_as(severity: Severity, diags: &[Diagnostic], file_name: &str, src: &str) -> String {
     let (src, cut) = shown(src);
     let src = &*src;
+    // A file name comes from the command line or a scene and may hold control characters too.
+    let file_name = &*escape_controls(file_name);
     let file = SimpleFile::new(file_name, src);
     let mut out = String::new();
     let config = term::Config {
@@ -319,11 +321,12 @@ mod tests {
         let src = "shader s\n  \u{1b}[31mred\nend\n";
         let mut d = error_at(src, "red");
         d.message = "unknown instruction `\u{1b}[31mred`".into();
-        let out = render(&[d], "f.tsh", src);
+        let out = render(&[d], "f\u{1b}.tsh", src);
+        assert!(out.contains("--> f\\u{1b}.tsh:"), "{out}");
         assert!(!out.contains('\u{1b}'), "{out:?}");
         assert!(out.contains("`\\u{1b}[31mred`"), "{out}");
         assert_caret_under(&out, "red");
-        assert!(out.contains("--> f.tsh:2:8"), "{out}");
+        assert!(out.contains(".tsh:2:8"), "{out}");
     }
 
     /// Every span of a source with a long line, control characters, CRLF, a BOM and
