@@ -6,6 +6,7 @@
 //! passes may be run by any engine: no underflow, no depth value outside a depth
 //! comparison, every `texgen` reading a finished earlier stage, every result a colour.
 
+use std::collections::HashSet;
 use std::fmt;
 
 use crate::ops::Op;
@@ -285,6 +286,8 @@ fn check_stage(
     let mut base_light = 0u64;
     let mut base_param = 0u64;
     let mut too_deep_reported = false;
+    // `info.inputs` as a set: a stage of 65,000 textures took 10 s searching the list.
+    let mut seen_inputs: HashSet<Input> = HashSet::new();
 
     for (i, instr) in stage.instrs.iter().enumerate() {
         let span = stage.spans.get(i).copied().unwrap_or(stage.span);
@@ -309,7 +312,7 @@ fn check_stage(
             abs.min(u32::MAX as u64) as u32
         };
         let mut add_input = |inp: Input| {
-            if !info.inputs.contains(&inp) {
+            if seen_inputs.insert(inp) {
                 info.inputs.push(inp);
             }
         };
@@ -380,8 +383,9 @@ fn check_stage(
             Instr::Roll(n) => {
                 let n = n as usize;
                 if stack.len() <= n {
+                    // A roll keeps the depth: growing the stack to n + 1 here made
+                    // `roll 20` on a short stack also report a stack too deep.
                     err(underflow(name(), n + 1, stack.len()));
-                    stack.resize(n + 1, false);
                 } else {
                     let kind = stack.remove(stack.len() - 1 - n);
                     stack.push(kind);
