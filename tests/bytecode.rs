@@ -67,6 +67,30 @@ fn truncations_and_bad_headers_are_errors() {
     assert!(decode(&long).unwrap_err().reason.contains("trailing"));
 }
 
+/// Whatever the decoder accepts has a text form the assembler reads back to the same
+/// program: every single-bit flip of two corpus files, decoded, disassembled, assembled.
+#[test]
+fn every_decodable_bit_flip_round_trips_through_text() {
+    let corpus = corpus_bytecode();
+    let mut decoded = 0;
+    for (name, bytes) in corpus.iter().take(2) {
+        for bit in 0..bytes.len() * 8 {
+            let mut b = bytes.clone();
+            b[bit / 8] ^= 1 << (bit % 8);
+            let Ok(bc) = decode(&b) else { continue };
+            decoded += 1;
+            let asm = text::disassemble(&bc);
+            let back =
+                text::assemble(&asm).unwrap_or_else(|e| panic!("{name}, bit {bit}: {e}\n{asm}"));
+            assert_eq!(back, bc, "{name}, bit {bit}");
+        }
+    }
+    assert!(
+        decoded > 0,
+        "some flips decode (an op's register, a constant)"
+    );
+}
+
 #[test]
 fn assembler_errors_name_the_line() {
     let (_, bytes) = corpus_bytecode().remove(0);

@@ -83,6 +83,24 @@ impl<'a> Reader<'a> {
             reason: "a name is not UTF-8".into(),
         })
     }
+    /// A name the text form can hold: one word, no `#` (the assembler's comment), no
+    /// control character. So whatever decodes also disassembles and assembles back.
+    fn name(&mut self, what: &str) -> R<String> {
+        let at = self.at;
+        let s = self.str()?;
+        let word = !s.is_empty()
+            && !s
+                .chars()
+                .any(|c| c.is_whitespace() || c.is_control() || c == '#');
+        if word {
+            Ok(s)
+        } else {
+            Err(DecodeError {
+                offset: at,
+                reason: format!("{what} name {s:?} is not one word without `#`"),
+            })
+        }
+    }
 }
 
 struct Ctx {
@@ -175,7 +193,14 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
     let n = r.count("textures", 3)?;
     let mut textures = Vec::with_capacity(n);
     for _ in 0..n {
-        let name = r.str()?;
+        let at = r.at;
+        let name = r.name("a texture")?;
+        if textures.iter().any(|(t, _)| *t == name) {
+            return Err(DecodeError {
+                offset: at,
+                reason: format!("texture `{name}` is named twice"),
+            });
+        }
         let depth = match r.u8()? {
             0 => false,
             1 => true,
@@ -186,7 +211,15 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
     let n = r.count("params", 2)?;
     let mut params = Vec::with_capacity(n);
     for _ in 0..n {
-        params.push(r.str()?);
+        let at = r.at;
+        let name = r.name("a param")?;
+        if params.contains(&name) {
+            return Err(DecodeError {
+                offset: at,
+                reason: format!("param `{name}` is named twice"),
+            });
+        }
+        params.push(name);
     }
     let ctx = Ctx {
         registers,
@@ -226,7 +259,7 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
 }
 
 fn decode_stage(r: &mut Reader, ctx: &Ctx, results: &[usize]) -> R<Stage> {
-    let name = r.str()?;
+    let name = r.name("a stage")?;
     let ii = r.u16()?;
     let length = r.u16()?;
     let stages_before = results.len();
