@@ -7,6 +7,9 @@
 //! * [`value`]: stack values, the clamp (NaN -> 0), x86-style min/max and the shift state.
 //! * [`ops`]: the semantics of every computing op, once, at vector and scalar level.
 //!   Every engine and every constant folder calls these functions and nothing else.
+//! * [`isa`]: the instruction set, one table of scalar ops (byte, mnemonic, arity, latency
+//!   class, lowp properties, meaning on lane vectors) from which [`ScalarOp`], the
+//!   opcodes, the decoder and every executor's dispatch are generated.
 //! * [`program`]: the typed stack program: stages, `texgen` links, interned names.
 //! * [`check`](mod@check): static checks (stack discipline, depth values, `texgen` order), collected.
 //! * [`warning`]: what a valid program does that is probably unintended (a constant
@@ -23,6 +26,7 @@ pub mod bytecode;
 pub mod check;
 pub mod exec;
 pub mod interp;
+pub mod isa;
 pub mod ops;
 pub mod program;
 pub mod value;
@@ -30,6 +34,7 @@ pub mod warning;
 
 pub use check::{check, CheckError, CheckErrorKind, Input, Limits, ProgramInfo};
 pub use interp::{run, ConstantInputs, FragmentInputs, RunError};
+pub use isa::LatencyClass;
 pub use ops::{Cmp, Op, ScalarOp};
 pub use program::{
     Instr, Item, ParamId, Program, Span, Stage, StageId, TexGen, TexId, TextureKind,

@@ -4,7 +4,8 @@
 //!
 //! * [`Op`] is a stack-program operation on whole 4-vectors, applied with the shift state.
 //!   The naive interpreter and the constant folder call [`Op::apply`].
-//! * [`ScalarOp`] is one component's worth of work, the unit the VLIW machine issues.
+//! * [`ScalarOp`] is one component's worth of work, the unit the VLIW machine issues,
+//!   defined with its meaning on lane vectors in the table of [`crate::isa`].
 //!   A scalar op either *finishes* (its result goes through `clamp(x * 2^shift)`) or is
 //!   *raw* (an unclamped intermediate inside `dot3`, `dot4` or `lerp`). Every [`Op`]
 //!   decomposes into scalar ops (see [`ScalarOp`]) in the compiler's scalarisation, and
@@ -16,6 +17,7 @@
 //! `a*(1-t) + b*t`, `mad` is `a*b + c`. Rust never contracts `a*b + c` into a fused
 //! multiply-add, so the plain expressions here are exact.
 
+pub use crate::isa::ScalarOp;
 use crate::value::{Shift, Value};
 
 /// Scalar functions: the raw f32 result of one component, before the result rule.
@@ -301,108 +303,6 @@ pub fn mask(a: Value, b: Value, mask: u8) -> Value {
         }
     }
     out
-}
-
-/// One component's operation on the VLIW machine. Operand order is as for [`Op`].
-///
-/// The decomposition of stack ops into these is exact: `lerp` is `sub(1, t)`, two `mul`s
-/// and an `add`; `dot3` is `mul, mul, add, mul, add`; `complement` and `not` are
-/// `sub(1, a)`; `and`/`or` are `min`/`max`. Each scalar op performs exactly one rounded
-/// f32 operation (two for `mad`), so the raw results are the same bits the vector form
-/// computes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum ScalarOp {
-    /// Copy a value (used for moves between banks and for pass-through results).
-    Mov,
-    Add,
-    Sub,
-    Mul,
-    Mad,
-    Neg,
-    Min,
-    Max,
-    Abs,
-    Cmp(Cmp),
-    Select,
-}
-
-impl ScalarOp {
-    /// Every scalar op, in declaration order (the kernel tests run each of them).
-    pub const ALL: [ScalarOp; 16] = [
-        ScalarOp::Mov,
-        ScalarOp::Add,
-        ScalarOp::Sub,
-        ScalarOp::Mul,
-        ScalarOp::Mad,
-        ScalarOp::Neg,
-        ScalarOp::Min,
-        ScalarOp::Max,
-        ScalarOp::Abs,
-        ScalarOp::Cmp(Cmp::Lt),
-        ScalarOp::Cmp(Cmp::Le),
-        ScalarOp::Cmp(Cmp::Gt),
-        ScalarOp::Cmp(Cmp::Ge),
-        ScalarOp::Cmp(Cmp::Eq),
-        ScalarOp::Cmp(Cmp::Ne),
-        ScalarOp::Select,
-    ];
-
-    pub fn arity(self) -> usize {
-        match self {
-            ScalarOp::Mov | ScalarOp::Neg | ScalarOp::Abs => 1,
-            ScalarOp::Mad | ScalarOp::Select => 3,
-            _ => 2,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            ScalarOp::Mov => "mov",
-            ScalarOp::Add => "add",
-            ScalarOp::Sub => "sub",
-            ScalarOp::Mul => "mul",
-            ScalarOp::Mad => "mad",
-            ScalarOp::Neg => "neg",
-            ScalarOp::Min => "min",
-            ScalarOp::Max => "max",
-            ScalarOp::Abs => "abs",
-            ScalarOp::Cmp(Cmp::Lt) => "lt",
-            ScalarOp::Cmp(Cmp::Le) => "le",
-            ScalarOp::Cmp(Cmp::Gt) => "gt",
-            ScalarOp::Cmp(Cmp::Ge) => "ge",
-            ScalarOp::Cmp(Cmp::Eq) => "eq",
-            ScalarOp::Cmp(Cmp::Ne) => "ne",
-            ScalarOp::Select => "select",
-        }
-    }
-
-    /// The raw f32 result.
-    #[inline]
-    pub fn eval(self, a: f32, b: f32, c: f32) -> f32 {
-        match self {
-            ScalarOp::Mov => a,
-            ScalarOp::Add => scalar::add(a, b),
-            ScalarOp::Sub => scalar::sub(a, b),
-            ScalarOp::Mul => scalar::mul(a, b),
-            ScalarOp::Mad => scalar::mad(a, b, c),
-            ScalarOp::Neg => scalar::negate(a),
-            ScalarOp::Min => scalar::min(a, b),
-            ScalarOp::Max => scalar::max(a, b),
-            ScalarOp::Abs => scalar::abs(a),
-            ScalarOp::Cmp(cmp) => cmp.eval(a, b),
-            ScalarOp::Select => scalar::select(a, b, c),
-        }
-    }
-
-    /// `eval` followed by the result rule under `shift` when `finish` is set.
-    #[inline]
-    pub fn eval_finished(self, a: f32, b: f32, c: f32, shift: Option<Shift>) -> f32 {
-        let x = self.eval(a, b, c);
-        match shift {
-            Some(s) => s.finish(x),
-            None => x,
-        }
-    }
 }
 
 #[cfg(test)]

@@ -92,6 +92,7 @@
 //! the CPU has against the portable one (special values, every op and finish) and
 //! against the naive interpreter (`tests/vm_prop.rs`, `tests/vm_diff.rs`).
 
+pub(crate) mod lanes;
 pub mod load;
 pub mod lowp;
 #[cfg(target_arch = "x86_64")]
@@ -100,9 +101,8 @@ mod simd;
 use std::ops::Range;
 
 use crate::bytecode::{decode, Bytecode, DecodeError};
-use crate::ops::{scalar, Cmp, ScalarOp};
-use crate::value::{clamp, fragment_component};
-use load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, LoadedInput, ZERO};
+use crate::value::clamp;
+use load::{CoordSlots, Fetch, LaneOp, Loaded, LoadedInput, ZERO};
 
 pub use load::load;
 
@@ -548,15 +548,13 @@ impl Kernels for Scalar {
     }
     #[inline(always)]
     fn clamp_into(self, dst: &mut Lane, src: &Lane) {
-        for (d, x) in dst.iter_mut().zip(src) {
-            *d = clamp(*x);
-        }
+        // SAFETY: as in `exec`.
+        unsafe { lanes::clamp_into::<f32>(dst, src) }
     }
     #[inline(always)]
     fn fragment_into(self, dst: &mut Lane, src: &Lane) {
-        for (d, x) in dst.iter_mut().zip(src) {
-            *d = fragment_component(*x);
-        }
+        // SAFETY: as in `exec`.
+        unsafe { lanes::fragment_into::<f32>(dst, src) }
     }
 }
 
@@ -607,28 +605,6 @@ fn fetch(
     }
 }
 
-/// `dst[i] = finish(f(i))` for every lane; the `match` on the finish is outside the loop.
-#[inline(always)]
-fn finish_lanes(dst: &mut Lane, fin: Finish, f: impl Fn(usize) -> f32) {
-    match fin {
-        Finish::Raw => {
-            for (i, d) in dst.iter_mut().enumerate() {
-                *d = f(i);
-            }
-        }
-        Finish::Clamp => {
-            for (i, d) in dst.iter_mut().enumerate() {
-                *d = clamp(f(i));
-            }
-        }
-        Finish::Scale(k) => {
-            for (i, d) in dst.iter_mut().enumerate() {
-                *d = clamp(f(i) * k);
-            }
-        }
-    }
-}
-
 /// An op's destination and its three sources. The destination is never one of the op's
 /// sources ([`load::compact`]), so the scratch splits around it into the destination and
 /// the rest, and the lane loops see disjoint arrays (no alias checks, no bounds checks).
@@ -655,32 +631,16 @@ fn split_op<'a>(op: &LaneOp, slots: &'a mut Slots) -> Option<(&'a mut Lane, [&'a
     Some((dst, [src(0), src(1), src(2)]))
 }
 
-/// Run one op over all lanes, portable lane loops.
+/// Run one op over all lanes, portable: the table's semantic function on `f32`, over the
+/// checked split of the scratch.
 #[inline(always)]
 fn exec(op: &LaneOp, slots: &mut Slots) {
-    let Some((dst, [a, b, c])) = split_op(op, slots) else {
+    let Some((dst, src)) = split_op(op, slots) else {
         return;
     };
-    let fin = op.finish;
-    match op.op {
-        ScalarOp::Mov => finish_lanes(dst, fin, |i| a[i]),
-        ScalarOp::Add => finish_lanes(dst, fin, |i| scalar::add(a[i], b[i])),
-        ScalarOp::Sub => finish_lanes(dst, fin, |i| scalar::sub(a[i], b[i])),
-        ScalarOp::Mul => finish_lanes(dst, fin, |i| scalar::mul(a[i], b[i])),
-        ScalarOp::Mad => finish_lanes(dst, fin, |i| scalar::mad(a[i], b[i], c[i])),
-        ScalarOp::Neg => finish_lanes(dst, fin, |i| scalar::negate(a[i])),
-        ScalarOp::Min => finish_lanes(dst, fin, |i| scalar::min(a[i], b[i])),
-        ScalarOp::Max => finish_lanes(dst, fin, |i| scalar::max(a[i], b[i])),
-        ScalarOp::Abs => finish_lanes(dst, fin, |i| scalar::abs(a[i])),
-        // One loop per comparison: the kind is decided here, not per lane.
-        ScalarOp::Cmp(Cmp::Lt) => finish_lanes(dst, fin, |i| scalar::lt(a[i], b[i])),
-        ScalarOp::Cmp(Cmp::Le) => finish_lanes(dst, fin, |i| scalar::le(a[i], b[i])),
-        ScalarOp::Cmp(Cmp::Gt) => finish_lanes(dst, fin, |i| scalar::gt(a[i], b[i])),
-        ScalarOp::Cmp(Cmp::Ge) => finish_lanes(dst, fin, |i| scalar::ge(a[i], b[i])),
-        ScalarOp::Cmp(Cmp::Eq) => finish_lanes(dst, fin, |i| scalar::eq(a[i], b[i])),
-        ScalarOp::Cmp(Cmp::Ne) => finish_lanes(dst, fin, |i| scalar::ne(a[i], b[i])),
-        ScalarOp::Select => finish_lanes(dst, fin, |i| scalar::select(a[i], b[i], c[i])),
-    }
+    // SAFETY: `f32`'s lane ops are plain Rust: every CPU runs them.
+    op.op
+        .highp::<f32, _>(unsafe { lanes::OpLoop::new(op.finish, dst, src) });
 }
 
 /// The same constant inputs for every fragment (what `texshade eval --engine vm` feeds a
@@ -754,7 +714,8 @@ pub fn broadcast(v: [f32; 4], out: &mut Lanes4) {
 mod tests {
     use super::*;
     use crate::bytecode::text::assemble;
-    use load::Slot;
+    use crate::ops::ScalarOp;
+    use load::{Finish, Slot};
 
     /// Every op and finish, raw moves (copy-propagated), a dead op, a depth compare, a
     /// param, a texgen-style second stage and an unwritten register (reads zero).

@@ -1,8 +1,10 @@
 //! The lane loops written with explicit x86 vector instructions: 16 lanes (AVX-512F) or
 //! 8 lanes (AVX2) per instruction.
 //!
-//! The portable lane loops of [`super`] are written over the scalar semantic functions
-//! and left to the auto-vectoriser; it keeps their meaning but not their cost: the
+//! The lane loop ([`super::lanes`]) and each op's meaning (the table of [`crate::isa`])
+//! are written once over [`Lanes`]; this file gives them two more lane vectors. The
+//! portable copy runs them on `f32`, the scalar semantic functions, left to the
+//! auto-vectoriser; it keeps their meaning but not their cost: the
 //! clamp `NaN ? 0 : max(min(x, 1), -1)` became compare, blend, compare-ordered, and, and
 //! another blend (about 10 instructions per 8 lanes for `clamp(a * b)`). Here every op
 //! is the one instruction whose x86 semantics *are* the scalar definition, and the clamp
@@ -25,298 +27,230 @@
 //!
 //! # Safety
 //!
-//! A [`Vector`] method executes its ISA's instructions. The kernels are reached only
+//! A [`Lanes`] value exists only where its ISA does. The kernels are reached only
 //! through the tokens [`Avx2`] and [`Avx512`], which [`Avx2::new`] / [`Avx512::new`]
 //! hand out only after runtime detection found the feature, so holding a token proves
 //! that the instructions exist.
 
 use std::arch::x86_64::*;
 
-use super::load::{Finish, LaneOp};
-use super::{Kernels, Lane, Slots, BATCH};
-use crate::ops::{Cmp, ScalarOp};
+use super::lanes::{self, Lanes, OpLoop};
+use super::load::LaneOp;
+use super::{Kernels, Lane, Slots};
+use crate::ops::Cmp;
 
-/// A vector of f32 lanes and the ops the executor needs, each with the scalar meaning.
-///
-/// # Safety
-///
-/// Every method runs the implementor's ISA: call them only when the CPU has it.
-/// `load` / `store` touch `LANES` floats from the pointer.
-unsafe trait Vector: Copy {
-    const LANES: usize;
-    unsafe fn load(p: *const f32) -> Self;
-    unsafe fn store(self, p: *mut f32);
-    unsafe fn splat(x: f32) -> Self;
-    unsafe fn add(self, b: Self) -> Self;
-    unsafe fn sub(self, b: Self) -> Self;
-    unsafe fn mul(self, b: Self) -> Self;
-    unsafe fn min(self, b: Self) -> Self;
-    unsafe fn max(self, b: Self) -> Self;
-    unsafe fn neg(self) -> Self;
-    unsafe fn abs(self) -> Self;
-    /// 1.0 where the comparison holds, else 0.0.
-    unsafe fn cmp(self, b: Self, c: Cmp) -> Self;
-    /// `self` where `m > 0`, else `b`.
-    unsafe fn select(self, b: Self, m: Self) -> Self;
-    /// [`crate::value::clamp`].
-    unsafe fn clamp(self) -> Self;
-}
-
-/// 8 lanes of AVX2 (FMA never used).
+/// 8 lanes of AVX2 (FMA never used). A value exists only where AVX2 does ([`Lanes`]).
 #[derive(Clone, Copy)]
 struct F32x8(__m256);
 
-// SAFETY: each method is one or a few AVX instructions; callers hold an `Avx2` token.
-unsafe impl Vector for F32x8 {
+// SAFETY: each method is one or a few AVX instructions, and a value exists only where
+// they do: the constructors are reached through an `Avx2` token. (Likewise the `unsafe`
+// blocks below: each holds a `Self`, so the instructions exist.)
+unsafe impl Lanes for F32x8 {
     const LANES: usize = 8;
     #[inline(always)]
-    unsafe fn load(p: *const f32) -> Self {
-        F32x8(_mm256_loadu_ps(p))
+    unsafe fn load(l: &Lane, at: usize) -> Self {
+        F32x8(_mm256_loadu_ps(l.as_ptr().add(at)))
     }
     #[inline(always)]
-    unsafe fn store(self, p: *mut f32) {
-        _mm256_storeu_ps(p, self.0)
+    unsafe fn store(self, l: &mut Lane, at: usize) {
+        _mm256_storeu_ps(l.as_mut_ptr().add(at), self.0)
     }
     #[inline(always)]
     unsafe fn splat(x: f32) -> Self {
         F32x8(_mm256_set1_ps(x))
     }
     #[inline(always)]
-    unsafe fn add(self, b: Self) -> Self {
-        F32x8(_mm256_add_ps(self.0, b.0))
+    fn add(self, b: Self) -> Self {
+        // SAFETY: `self` exists, so AVX does.
+        unsafe { F32x8(_mm256_add_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn sub(self, b: Self) -> Self {
-        F32x8(_mm256_sub_ps(self.0, b.0))
+    fn sub(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x8(_mm256_sub_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn mul(self, b: Self) -> Self {
-        F32x8(_mm256_mul_ps(self.0, b.0))
+    fn mul(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x8(_mm256_mul_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn min(self, b: Self) -> Self {
-        F32x8(_mm256_min_ps(self.0, b.0))
+    fn min(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x8(_mm256_min_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn max(self, b: Self) -> Self {
-        F32x8(_mm256_max_ps(self.0, b.0))
+    fn max(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x8(_mm256_max_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn neg(self) -> Self {
-        F32x8(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0)))
+    fn neg(self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x8(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))) }
     }
     #[inline(always)]
-    unsafe fn abs(self) -> Self {
-        F32x8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0))
+    fn abs(self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0)) }
     }
     #[inline(always)]
-    unsafe fn cmp(self, b: Self, c: Cmp) -> Self {
+    fn cmp(self, b: Self, c: Cmp) -> Self {
         let (a, b) = (self.0, b.0);
-        let m = match c {
-            Cmp::Lt => _mm256_cmp_ps::<_CMP_LT_OQ>(a, b),
-            Cmp::Le => _mm256_cmp_ps::<_CMP_LE_OQ>(a, b),
-            Cmp::Gt => _mm256_cmp_ps::<_CMP_GT_OQ>(a, b),
-            Cmp::Ge => _mm256_cmp_ps::<_CMP_GE_OQ>(a, b),
-            Cmp::Eq => _mm256_cmp_ps::<_CMP_EQ_OQ>(a, b),
-            Cmp::Ne => _mm256_cmp_ps::<_CMP_NEQ_UQ>(a, b),
-        };
-        F32x8(_mm256_and_ps(m, _mm256_set1_ps(1.0)))
+        // SAFETY: as in `add`.
+        unsafe {
+            let m = match c {
+                Cmp::Lt => _mm256_cmp_ps::<_CMP_LT_OQ>(a, b),
+                Cmp::Le => _mm256_cmp_ps::<_CMP_LE_OQ>(a, b),
+                Cmp::Gt => _mm256_cmp_ps::<_CMP_GT_OQ>(a, b),
+                Cmp::Ge => _mm256_cmp_ps::<_CMP_GE_OQ>(a, b),
+                Cmp::Eq => _mm256_cmp_ps::<_CMP_EQ_OQ>(a, b),
+                Cmp::Ne => _mm256_cmp_ps::<_CMP_NEQ_UQ>(a, b),
+            };
+            F32x8(_mm256_and_ps(m, _mm256_set1_ps(1.0)))
+        }
     }
     #[inline(always)]
-    unsafe fn select(self, b: Self, m: Self) -> Self {
-        let on = _mm256_cmp_ps::<_CMP_GT_OQ>(m.0, _mm256_setzero_ps());
-        F32x8(_mm256_blendv_ps(b.0, self.0, on))
+    fn select(self, b: Self, m: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe {
+            let on = _mm256_cmp_ps::<_CMP_GT_OQ>(m.0, _mm256_setzero_ps());
+            F32x8(_mm256_blendv_ps(b.0, self.0, on))
+        }
     }
     #[inline(always)]
-    unsafe fn clamp(self) -> Self {
+    fn clamp(self) -> Self {
         let x = self.0;
-        let ordered = _mm256_cmp_ps::<_CMP_ORD_Q>(x, x);
-        let c = _mm256_max_ps(_mm256_min_ps(x, _mm256_set1_ps(1.0)), _mm256_set1_ps(-1.0));
-        F32x8(_mm256_and_ps(c, ordered))
+        // SAFETY: as in `add`.
+        unsafe {
+            let ordered = _mm256_cmp_ps::<_CMP_ORD_Q>(x, x);
+            let c = _mm256_max_ps(_mm256_min_ps(x, _mm256_set1_ps(1.0)), _mm256_set1_ps(-1.0));
+            F32x8(_mm256_and_ps(c, ordered))
+        }
     }
 }
 
-/// 16 lanes of AVX-512F (FMA never used).
+/// 16 lanes of AVX-512F (FMA never used). A value exists only where AVX-512F does.
 #[derive(Clone, Copy)]
 struct F32x16(__m512);
 
-// SAFETY: each method is one or a few AVX-512F instructions; callers hold an `Avx512`
-// token.
-unsafe impl Vector for F32x16 {
+// SAFETY: each method is one or a few AVX-512F instructions, and a value exists only
+// where they do: the constructors are reached through an `Avx512` token.
+unsafe impl Lanes for F32x16 {
     const LANES: usize = 16;
     #[inline(always)]
-    unsafe fn load(p: *const f32) -> Self {
-        F32x16(_mm512_loadu_ps(p))
+    unsafe fn load(l: &Lane, at: usize) -> Self {
+        F32x16(_mm512_loadu_ps(l.as_ptr().add(at)))
     }
     #[inline(always)]
-    unsafe fn store(self, p: *mut f32) {
-        _mm512_storeu_ps(p, self.0)
+    unsafe fn store(self, l: &mut Lane, at: usize) {
+        _mm512_storeu_ps(l.as_mut_ptr().add(at), self.0)
     }
     #[inline(always)]
     unsafe fn splat(x: f32) -> Self {
         F32x16(_mm512_set1_ps(x))
     }
     #[inline(always)]
-    unsafe fn add(self, b: Self) -> Self {
-        F32x16(_mm512_add_ps(self.0, b.0))
+    fn add(self, b: Self) -> Self {
+        // SAFETY: `self` exists, so AVX-512F does.
+        unsafe { F32x16(_mm512_add_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn sub(self, b: Self) -> Self {
-        F32x16(_mm512_sub_ps(self.0, b.0))
+    fn sub(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x16(_mm512_sub_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn mul(self, b: Self) -> Self {
-        F32x16(_mm512_mul_ps(self.0, b.0))
+    fn mul(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x16(_mm512_mul_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn min(self, b: Self) -> Self {
-        F32x16(_mm512_min_ps(self.0, b.0))
+    fn min(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x16(_mm512_min_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn max(self, b: Self) -> Self {
-        F32x16(_mm512_max_ps(self.0, b.0))
+    fn max(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x16(_mm512_max_ps(self.0, b.0)) }
     }
     #[inline(always)]
-    unsafe fn neg(self) -> Self {
+    fn neg(self) -> Self {
         // Integer xor: the f32 `xor` needs AVX-512DQ.
-        let sign = _mm512_set1_epi32(i32::MIN);
-        F32x16(_mm512_castsi512_ps(_mm512_xor_si512(
-            _mm512_castps_si512(self.0),
-            sign,
-        )))
+        // SAFETY: as in `add`.
+        unsafe {
+            let sign = _mm512_set1_epi32(i32::MIN);
+            F32x16(_mm512_castsi512_ps(_mm512_xor_si512(
+                _mm512_castps_si512(self.0),
+                sign,
+            )))
+        }
     }
     #[inline(always)]
-    unsafe fn abs(self) -> Self {
-        F32x16(_mm512_abs_ps(self.0))
+    fn abs(self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { F32x16(_mm512_abs_ps(self.0)) }
     }
     #[inline(always)]
-    unsafe fn cmp(self, b: Self, c: Cmp) -> Self {
+    fn cmp(self, b: Self, c: Cmp) -> Self {
         let (a, b) = (self.0, b.0);
-        let k = match c {
-            Cmp::Lt => _mm512_cmp_ps_mask::<_CMP_LT_OQ>(a, b),
-            Cmp::Le => _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b),
-            Cmp::Gt => _mm512_cmp_ps_mask::<_CMP_GT_OQ>(a, b),
-            Cmp::Ge => _mm512_cmp_ps_mask::<_CMP_GE_OQ>(a, b),
-            Cmp::Eq => _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(a, b),
-            Cmp::Ne => _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(a, b),
-        };
-        F32x16(_mm512_maskz_mov_ps(k, _mm512_set1_ps(1.0)))
+        // SAFETY: as in `add`.
+        unsafe {
+            let k = match c {
+                Cmp::Lt => _mm512_cmp_ps_mask::<_CMP_LT_OQ>(a, b),
+                Cmp::Le => _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b),
+                Cmp::Gt => _mm512_cmp_ps_mask::<_CMP_GT_OQ>(a, b),
+                Cmp::Ge => _mm512_cmp_ps_mask::<_CMP_GE_OQ>(a, b),
+                Cmp::Eq => _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(a, b),
+                Cmp::Ne => _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(a, b),
+            };
+            F32x16(_mm512_maskz_mov_ps(k, _mm512_set1_ps(1.0)))
+        }
     }
     #[inline(always)]
-    unsafe fn select(self, b: Self, m: Self) -> Self {
-        let on = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(m.0, _mm512_setzero_ps());
-        F32x16(_mm512_mask_blend_ps(on, b.0, self.0))
+    fn select(self, b: Self, m: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe {
+            let on = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(m.0, _mm512_setzero_ps());
+            F32x16(_mm512_mask_blend_ps(on, b.0, self.0))
+        }
     }
     #[inline(always)]
-    unsafe fn clamp(self) -> Self {
+    fn clamp(self) -> Self {
         let x = self.0;
-        let ordered = _mm512_cmp_ps_mask::<_CMP_ORD_Q>(x, x);
-        let low = _mm512_min_ps(x, _mm512_set1_ps(1.0));
-        F32x16(_mm512_maskz_max_ps(ordered, low, _mm512_set1_ps(-1.0)))
-    }
-}
-
-/// `d[at..] = finish(f(at))` for every vector of lanes, `at` the first lane of the vector.
-///
-/// # Safety
-///
-/// `V`'s ISA is present; `d` points at `BATCH` writable floats that `f` does not read;
-/// `f` reads only lanes `at..at + V::LANES` of `BATCH`-lane arrays.
-#[inline(always)]
-unsafe fn finish_lanes<V: Vector>(d: *mut f32, fin: Finish, f: impl Fn(usize) -> V) {
-    // BATCH is a multiple of 16 (`super::BATCH`), so the vectors tile the batch.
-    match fin {
-        Finish::Raw => {
-            for at in (0..BATCH).step_by(V::LANES) {
-                f(at).store(d.add(at));
-            }
-        }
-        Finish::Clamp => {
-            for at in (0..BATCH).step_by(V::LANES) {
-                f(at).clamp().store(d.add(at));
-            }
-        }
-        Finish::Scale(k) => {
-            let k = V::splat(k);
-            for at in (0..BATCH).step_by(V::LANES) {
-                f(at).mul(k).clamp().store(d.add(at));
-            }
+        // SAFETY: as in `add`.
+        unsafe {
+            let ordered = _mm512_cmp_ps_mask::<_CMP_ORD_Q>(x, x);
+            let low = _mm512_min_ps(x, _mm512_set1_ps(1.0));
+            F32x16(_mm512_maskz_max_ps(ordered, low, _mm512_set1_ps(-1.0)))
         }
     }
 }
 
-/// One op over all lanes (as [`super::Scalar`]'s, with `V`'s instructions). The slots
-/// are addressed without the portable loop's checks (the split, the range tests): they
-/// were about 60 instructions per op, more than the 48 of a 16-lane `clamp(a * b)` over
-/// a batch.
+/// One op over all lanes, the op's semantic function from the table on `V`'s
+/// instructions. The slots are addressed without the portable loop's checks (the split,
+/// the range tests): they were about 60 instructions per op, more than the 48 of a
+/// 16-lane `clamp(a * b)` over a batch.
 ///
 /// # Safety
 ///
 /// `V`'s ISA is present; the op's destination is not [`super::ZERO`] and none of its
 /// sources, and every slot it names is below `slots.len()`.
 #[inline(always)]
-unsafe fn exec<V: Vector>(op: &LaneOp, slots: &mut Slots) {
-    // One `Aligned<Lane>` is `BATCH` floats and no padding (asserted below), so slot `s`
-    // starts `s * BATCH` floats in; every pointer comes from the one `&mut` borrow.
-    let base = slots.as_mut_ptr().cast::<f32>();
-    let at = |s: u32| base.add(s as usize * BATCH);
-    let dst = at(op.dst);
-    let (a, b, c) = (
-        at(op.src[0]).cast_const(),
-        at(op.src[1]).cast_const(),
-        at(op.src[2]).cast_const(),
-    );
-    // SAFETY (every closure): `at + V::LANES <= BATCH`, the length of each source.
-    let ld = |p: *const f32, at: usize| V::load(p.add(at));
-    let fin = op.finish;
-    match op.op {
-        ScalarOp::Mov => finish_lanes(dst, fin, |i| ld(a, i)),
-        ScalarOp::Add => finish_lanes(dst, fin, |i| ld(a, i).add(ld(b, i))),
-        ScalarOp::Sub => finish_lanes(dst, fin, |i| ld(a, i).sub(ld(b, i))),
-        ScalarOp::Mul => finish_lanes(dst, fin, |i| ld(a, i).mul(ld(b, i))),
-        ScalarOp::Mad => finish_lanes(dst, fin, |i| ld(a, i).mul(ld(b, i)).add(ld(c, i))),
-        ScalarOp::Neg => finish_lanes(dst, fin, |i| ld(a, i).neg()),
-        ScalarOp::Min => finish_lanes(dst, fin, |i| ld(a, i).min(ld(b, i))),
-        ScalarOp::Max => finish_lanes(dst, fin, |i| ld(a, i).max(ld(b, i))),
-        ScalarOp::Abs => finish_lanes(dst, fin, |i| ld(a, i).abs()),
-        // One loop per comparison kind: `cmp` is inlined with its kind known.
-        ScalarOp::Cmp(Cmp::Lt) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Lt)),
-        ScalarOp::Cmp(Cmp::Le) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Le)),
-        ScalarOp::Cmp(Cmp::Gt) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Gt)),
-        ScalarOp::Cmp(Cmp::Ge) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Ge)),
-        ScalarOp::Cmp(Cmp::Eq) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Eq)),
-        ScalarOp::Cmp(Cmp::Ne) => finish_lanes(dst, fin, |i| ld(a, i).cmp(ld(b, i), Cmp::Ne)),
-        ScalarOp::Select => finish_lanes(dst, fin, |i| ld(a, i).select(ld(b, i), ld(c, i))),
-    }
-}
-
-/// `dst = clamp(src)`.
-///
-/// # Safety
-///
-/// `V`'s ISA is present.
-#[inline(always)]
-unsafe fn clamp_into<V: Vector>(dst: &mut Lane, src: &Lane) {
-    let s = src.as_ptr();
-    finish_lanes(dst.as_mut_ptr(), Finish::Clamp, |at| V::load(s.add(at)))
+unsafe fn exec<V: Lanes>(op: &LaneOp, slots: &mut Slots) {
+    // One `Aligned<Lane>` is one `Lane` and no padding (asserted below), so slot `s` is
+    // at `base + s`; every reference comes from the one `&mut` borrow, the destination's
+    // is the only mutable one and no source is the destination.
+    let base = slots.as_mut_ptr().cast::<Lane>();
+    let src = |s: u32| &*base.add(s as usize);
+    let dst = &mut *base.add(op.dst as usize);
+    let src = [src(op.src[0]), src(op.src[1]), src(op.src[2])];
+    op.op.highp::<V, _>(OpLoop::new(op.finish, dst, src));
 }
 
 const _: () = assert!(std::mem::size_of::<super::Aligned<Lane>>() == std::mem::size_of::<Lane>());
-
-/// `dst = fragment_component(src)`: `max(clamp(x), 0)` (`maxps` turns -0 into +0, as
-/// [`crate::value::max`] does).
-///
-/// # Safety
-///
-/// `V`'s ISA is present.
-#[inline(always)]
-unsafe fn fragment_into<V: Vector>(dst: &mut Lane, src: &Lane) {
-    let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
-    let zero = V::splat(0.0);
-    for at in (0..BATCH).step_by(V::LANES) {
-        V::load(s.add(at)).clamp().max(zero).store(d.add(at));
-    }
-}
 
 /// Proof that this CPU runs AVX2: the AVX2 lane kernels.
 #[derive(Clone, Copy, Debug)]
@@ -348,12 +282,12 @@ impl Kernels for Avx2 {
     #[inline(always)]
     fn clamp_into(self, dst: &mut Lane, src: &Lane) {
         // SAFETY: as above.
-        unsafe { clamp_into::<F32x8>(dst, src) }
+        unsafe { lanes::clamp_into::<F32x8>(dst, src) }
     }
     #[inline(always)]
     fn fragment_into(self, dst: &mut Lane, src: &Lane) {
         // SAFETY: as above.
-        unsafe { fragment_into::<F32x8>(dst, src) }
+        unsafe { lanes::fragment_into::<F32x8>(dst, src) }
     }
 }
 
@@ -367,12 +301,12 @@ impl Kernels for Avx512 {
     #[inline(always)]
     fn clamp_into(self, dst: &mut Lane, src: &Lane) {
         // SAFETY: as above.
-        unsafe { clamp_into::<F32x16>(dst, src) }
+        unsafe { lanes::clamp_into::<F32x16>(dst, src) }
     }
     #[inline(always)]
     fn fragment_into(self, dst: &mut Lane, src: &Lane) {
         // SAFETY: as above.
-        unsafe { fragment_into::<F32x16>(dst, src) }
+        unsafe { lanes::fragment_into::<F32x16>(dst, src) }
     }
 }
 
@@ -380,9 +314,11 @@ impl Kernels for Avx512 {
 // The tests index several lane arrays by lane.
 #[allow(clippy::needless_range_loop)]
 mod tests {
+    use super::super::load::Finish;
     use super::super::load::Slot;
-    use super::super::{Aligned, Scalar};
+    use super::super::{Aligned, Scalar, BATCH};
     use super::*;
+    use crate::ops::ScalarOp;
 
     /// Values where the vector and scalar definitions could part: NaN (both signs),
     /// infinities, signed zeros, subnormals, the clamp bounds and their neighbours.

@@ -29,9 +29,10 @@
 use std::arch::x86_64::*;
 
 use super::kernels::QOp;
+use super::lanes::{Narrow, NarrowLanes};
 use super::q13::{QLane, ONE};
 use crate::exec::BATCH;
-use crate::ops::{Cmp, ScalarOp};
+use crate::ops::Cmp;
 
 /// 32 i16 lanes per vector.
 const W: usize = 32;
@@ -56,51 +57,108 @@ unsafe fn st(l: &mut QLane, j: usize, v: __m512i) {
 /// Where the lanes past the last whole vector start.
 const N: usize = BATCH / W * W;
 
-/// As [`super::kernels::exec_narrow`] (with its `finish_narrow`), for every narrow op.
+/// 32 i16 lanes of AVX-512BW. A value exists only where AVX-512F and AVX-512BW do
+/// ([`Narrow`]).
+#[derive(Clone, Copy)]
+struct I16x32(__m512i);
+
+// SAFETY: each method is one or a few AVX-512F/BW instructions, and a value exists only
+// where they do: the constructors are reached from `exec_narrow`, whose caller promises
+// the features. (Likewise the `unsafe` blocks below: each holds a `Self`.)
+unsafe impl Narrow for I16x32 {
+    const LANES: usize = W;
+    /// The clamp's bounds and the shift count.
+    type Finish = (__m512i, __m512i, __m128i);
+    #[inline(always)]
+    unsafe fn load(l: &QLane, at: usize) -> Self {
+        I16x32(ld(l, at))
+    }
+    #[inline(always)]
+    unsafe fn store(self, l: &mut QLane, at: usize) {
+        st(l, at, self.0)
+    }
+    #[inline(always)]
+    unsafe fn finish_of(lo: i16, hi: i16, s: u32) -> Self::Finish {
+        (
+            _mm512_set1_epi16(lo),
+            _mm512_set1_epi16(hi),
+            _mm_cvtsi32_si128(s as i32),
+        )
+    }
+    #[inline(always)]
+    fn finish(self, (lo, hi, count): Self::Finish) -> Self {
+        // SAFETY: `self` exists, so AVX-512BW does.
+        unsafe {
+            let r = _mm512_min_epi16(_mm512_max_epi16(self.0, lo), hi);
+            I16x32(_mm512_sll_epi16(r, count))
+        }
+    }
+    #[inline(always)]
+    fn add_sat(self, b: Self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe { I16x32(_mm512_adds_epi16(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn sub_sat(self, b: Self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe { I16x32(_mm512_subs_epi16(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn neg_sat(self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe { I16x32(_mm512_subs_epi16(_mm512_setzero_si512(), self.0)) }
+    }
+    #[inline(always)]
+    fn abs_sat(self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe {
+            let neg = _mm512_subs_epi16(_mm512_setzero_si512(), self.0);
+            I16x32(_mm512_max_epi16(self.0, neg))
+        }
+    }
+    #[inline(always)]
+    fn min(self, b: Self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe { I16x32(_mm512_min_epi16(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn max(self, b: Self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe { I16x32(_mm512_max_epi16(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn cmp(self, b: Self, c: Cmp) -> Self {
+        let (x, y) = (self.0, b.0);
+        // SAFETY: as in `finish`.
+        unsafe {
+            let k = match c {
+                Cmp::Lt => _mm512_cmplt_epi16_mask(x, y),
+                Cmp::Le => _mm512_cmple_epi16_mask(x, y),
+                Cmp::Gt => _mm512_cmpgt_epi16_mask(x, y),
+                Cmp::Ge => _mm512_cmpge_epi16_mask(x, y),
+                Cmp::Eq => _mm512_cmpeq_epi16_mask(x, y),
+                Cmp::Ne => _mm512_cmpneq_epi16_mask(x, y),
+            };
+            I16x32(_mm512_maskz_mov_epi16(k, _mm512_set1_epi16(ONE)))
+        }
+    }
+    #[inline(always)]
+    fn select(self, b: Self, m: Self) -> Self {
+        // SAFETY: as in `finish`.
+        unsafe {
+            let on = _mm512_cmpgt_epi16_mask(m.0, _mm512_setzero_si512());
+            I16x32(_mm512_mask_blend_epi16(on, b.0, self.0))
+        }
+    }
+}
+
+/// As [`super::kernels::exec_narrow`]: the table's i16 function on 32 lanes.
 #[target_feature(enable = "avx512f,avx512bw")]
 #[inline]
 pub unsafe fn exec_narrow(op: &QOp, dst: &mut QLane, a: &QLane, b: &QLane, c: &QLane) {
-    let s = super::q13::FRAC_BITS - op.k;
-    let (lo, hi) = ((op.lo >> s) as i16, (op.hi >> s) as i16);
-    let (vlo, vhi) = (_mm512_set1_epi16(lo), _mm512_set1_epi16(hi));
-    let count = _mm_cvtsi32_si128(s as i32);
-    let zero = _mm512_setzero_si512();
-    let one = _mm512_set1_epi16(ONE);
-    // One loop per op kind, the op inlined with its kind known.
-    macro_rules! lanes {
-        (|$x:ident, $y:ident, $m:ident| $e:expr) => {{
-            for j in (0..N).step_by(W) {
-                let ($x, $y, $m) = (ld(a, j), ld(b, j), ld(c, j));
-                let r = _mm512_min_epi16(_mm512_max_epi16($e, vlo), vhi);
-                st(dst, j, _mm512_sll_epi16(r, count));
-            }
-        }};
-    }
-    macro_rules! truth {
-        ($k:expr) => {
-            _mm512_maskz_mov_epi16($k, one)
-        };
-    }
-    match op.op {
-        ScalarOp::Mov => lanes!(|x, _y, _m| x),
-        ScalarOp::Add => lanes!(|x, y, _m| _mm512_adds_epi16(x, y)),
-        ScalarOp::Sub => lanes!(|x, y, _m| _mm512_subs_epi16(x, y)),
-        ScalarOp::Neg => lanes!(|x, _y, _m| _mm512_subs_epi16(zero, x)),
-        ScalarOp::Min => lanes!(|x, y, _m| _mm512_min_epi16(x, y)),
-        ScalarOp::Max => lanes!(|x, y, _m| _mm512_max_epi16(x, y)),
-        ScalarOp::Abs => lanes!(|x, _y, _m| _mm512_max_epi16(x, _mm512_subs_epi16(zero, x))),
-        ScalarOp::Cmp(Cmp::Lt) => lanes!(|x, y, _m| truth!(_mm512_cmplt_epi16_mask(x, y))),
-        ScalarOp::Cmp(Cmp::Le) => lanes!(|x, y, _m| truth!(_mm512_cmple_epi16_mask(x, y))),
-        ScalarOp::Cmp(Cmp::Gt) => lanes!(|x, y, _m| truth!(_mm512_cmpgt_epi16_mask(x, y))),
-        ScalarOp::Cmp(Cmp::Ge) => lanes!(|x, y, _m| truth!(_mm512_cmpge_epi16_mask(x, y))),
-        ScalarOp::Cmp(Cmp::Eq) => lanes!(|x, y, _m| truth!(_mm512_cmpeq_epi16_mask(x, y))),
-        ScalarOp::Cmp(Cmp::Ne) => lanes!(|x, y, _m| truth!(_mm512_cmpneq_epi16_mask(x, y))),
-        ScalarOp::Select => {
-            lanes!(|x, y, m| _mm512_mask_blend_epi16(_mm512_cmpgt_epi16_mask(m, zero), y, x))
-        }
-        // Not on the grid: never narrow (QOp::new).
-        ScalarOp::Mul | ScalarOp::Mad => return,
-    }
+    // SAFETY: the caller promised AVX-512F/BW; W divides N <= BATCH.
+    op.op
+        .lowp_narrow::<I16x32, _>(NarrowLanes::<I16x32, N>::new(op, dst, [a, b, c]));
     if N < BATCH {
         let mut tail = [0i16; BATCH];
         super::kernels::exec_narrow(op, &mut tail, a, b, c);
@@ -178,6 +236,7 @@ mod tests {
     };
     use super::*;
     use crate::exec::load::{Finish, LaneOp};
+    use crate::ops::ScalarOp;
     use crate::value::Shift;
 
     /// The i16 values where the definitions could part: the ends and their neighbours,

@@ -51,35 +51,10 @@ impl Tracked {
     /// finished under `shift` (`None`: a raw intermediate). See the module doc.
     pub fn of_op(op: ScalarOp, shift: Option<Shift>, args: [Tracked; 3]) -> Tracked {
         let [a, b, c] = args;
-        // (P, R, highp roundings, lowp result on the Q.13 grid before the shift)
-        let (p, r, roundings, on_grid) = match op {
-            ScalarOp::Add | ScalarOp::Sub => (a.err + b.err, a.mag + b.mag, 1.0, true),
-            ScalarOp::Mul => (
-                a.mag * b.err + b.mag * a.err + a.err * b.err,
-                a.mag * b.mag,
-                1.0,
-                false,
-            ),
-            ScalarOp::Mad => (
-                a.mag * b.err + b.mag * a.err + a.err * b.err + c.err,
-                a.mag * b.mag + c.mag,
-                2.0,
-                false,
-            ),
-            ScalarOp::Neg | ScalarOp::Abs | ScalarOp::Mov => (a.err, a.mag, 0.0, true),
-            ScalarOp::Min | ScalarOp::Max => (a.err.max(b.err), a.mag.max(b.mag), 0.0, true),
-            // Discontinuous: any error may flip the result (0 <-> 1, or a <-> b).
-            ScalarOp::Cmp(_) => (
-                if a.err > 0.0 || b.err > 0.0 { 1.0 } else { 0.0 },
-                1.0,
-                0.0,
-                true,
-            ),
-            ScalarOp::Select => {
-                let flip = if c.err > 0.0 { a.mag + b.mag } else { 0.0 };
-                (a.err.max(b.err) + flip, a.mag.max(b.mag), 0.0, true)
-            }
-        };
+        // P, R and highp's roundings: the op's row of the table (`crate::isa`).
+        let (p, r, roundings) = op.lowp_bound(a, b, c);
+        // Whether lowp's result is on the Q.13 grid before the shift.
+        let on_grid = op.on_lowp_grid();
         let rho = roundings * (r * F32_ROUND + UNDERFLOW);
         match shift {
             None => {

@@ -3,11 +3,13 @@
 //! bits, in i16. [`exec`] picks the kernel per op (and, inside the vector copies of the
 //! batch loop, the AVX2 or AVX-512BW one); every faster kernel is tested against these.
 
+use super::lanes::{NarrowLanes, Wide};
 use super::q13::{QLane, FRAC_BITS, ONE};
 #[cfg(target_arch = "x86_64")]
 use super::{avx2, avx512};
 use crate::exec::load::{Finish, LaneOp};
-use crate::ops::{Cmp, ScalarOp};
+use crate::exec::BATCH;
+use crate::ops::ScalarOp;
 use crate::value::Shift;
 
 /// One lane op with its finish decided: the Q.26 result is shifted right by `k` with
@@ -45,7 +47,7 @@ impl QOp {
                 ((FRAC_BITS as i32 - s) as u32, -(ONE as i32), ONE as i32)
             }
         };
-        let on_grid = !matches!(op.op, ScalarOp::Mul | ScalarOp::Mad);
+        let on_grid = op.op.on_lowp_grid();
         QOp {
             op: op.op,
             dst: op.dst,
@@ -58,26 +60,6 @@ impl QOp {
             mul_q13: false,
         }
     }
-}
-
-/// The finish of every op: `f(i)` is lane i's exact result in Q.26.
-#[inline(always)]
-fn finish_lanes(dst: &mut QLane, op: &QOp, f: impl Fn(usize) -> i32) {
-    let (k, lo, hi) = (op.k, op.lo, op.hi);
-    let half = 1i32 << (k - 1);
-    for (i, d) in dst.iter_mut().enumerate() {
-        *d = ((f(i) + half) >> k).clamp(lo, hi) as i16;
-    }
-}
-
-#[inline(always)]
-fn wide(x: i16) -> i32 {
-    (x as i32) << FRAC_BITS
-}
-
-#[inline(always)]
-fn truth(c: bool) -> i32 {
-    wide(ONE) * c as i32
 }
 
 /// Run one op over all lanes. No source is the destination ([`super::LowpVm::from_loaded`]), so
@@ -140,38 +122,11 @@ pub(super) fn exec<const AVX2: bool, const AVX512: bool>(op: &QOp, slots: &mut [
         mul_narrow(op.k, dst, a, b);
         return;
     }
-    match op.op {
-        ScalarOp::Mov => finish_lanes(dst, op, |i| wide(a[i])),
-        ScalarOp::Add => finish_lanes(dst, op, |i| (a[i] as i32 + b[i] as i32) << FRAC_BITS),
-        ScalarOp::Sub => finish_lanes(dst, op, |i| (a[i] as i32 - b[i] as i32) << FRAC_BITS),
-        ScalarOp::Mul => finish_lanes(dst, op, |i| a[i] as i32 * b[i] as i32),
-        ScalarOp::Mad => finish_lanes(dst, op, |i| a[i] as i32 * b[i] as i32 + wide(c[i])),
-        ScalarOp::Neg => finish_lanes(dst, op, |i| -wide(a[i])),
-        ScalarOp::Min => finish_lanes(dst, op, |i| wide(a[i].min(b[i]))),
-        ScalarOp::Max => finish_lanes(dst, op, |i| wide(a[i].max(b[i]))),
-        ScalarOp::Abs => finish_lanes(dst, op, |i| wide(a[i]).abs()),
-        ScalarOp::Cmp(cmp) => match cmp {
-            Cmp::Lt => finish_lanes(dst, op, |i| truth(a[i] < b[i])),
-            Cmp::Le => finish_lanes(dst, op, |i| truth(a[i] <= b[i])),
-            Cmp::Gt => finish_lanes(dst, op, |i| truth(a[i] > b[i])),
-            Cmp::Ge => finish_lanes(dst, op, |i| truth(a[i] >= b[i])),
-            Cmp::Eq => finish_lanes(dst, op, |i| truth(a[i] == b[i])),
-            Cmp::Ne => finish_lanes(dst, op, |i| truth(a[i] != b[i])),
-        },
-        ScalarOp::Select => finish_lanes(dst, op, |i| wide(if c[i] > 0 { a[i] } else { b[i] })),
-    }
-}
-
-/// The i16 finish of an op on the grid with shift `s = 13 - k >= 0`: `clamp(x << s)` is
-/// `clamp(x, lo >> s, hi >> s) << s` for an integer `x` (the bounds are multiples of
-/// `2^s`), and a saturated `x` is beyond either bound, so saturating ops lose nothing.
-#[inline(always)]
-fn finish_narrow(dst: &mut QLane, op: &QOp, f: impl Fn(usize) -> i16) {
-    let s = FRAC_BITS - op.k;
-    let (lo, hi) = ((op.lo >> s) as i16, (op.hi >> s) as i16);
-    for (i, d) in dst.iter_mut().enumerate() {
-        *d = f(i).clamp(lo, hi) << s;
-    }
+    op.op.lowp_wide(Wide {
+        op,
+        dst,
+        src: [a, b, c],
+    });
 }
 
 /// `clamp(round(a*b / 2^k), -1, 1)` for `5 <= k <= 15` in i16 only: with `p = a*b =
@@ -199,7 +154,7 @@ pub(super) fn mulhrs(x: i16, y: i16) -> i16 {
     ((x as i32 * y as i32 + (1 << 14)) >> 15) as i16
 }
 
-/// `clamp(round(a*b / 2^13), -1, 1)` (rounding half up, as [`finish_lanes`]) for
+/// `clamp(round(a*b / 2^13), -1, 1)` (rounding half up, as the i32 path) for
 /// operands in [-ONE, ONE], as `mulhrs(sat(4a), b)`. Exact: when `4a` does not saturate
 /// (every `a` but `ONE`), `(4ab + 2^14) >> 15` is
 /// `(ab + 2^12) >> 13`; for `a = ONE` it is `floor(b - b/2^15 + 1/2)`, which is `b` (the
@@ -212,46 +167,19 @@ pub(super) fn mul_q13(dst: &mut QLane, a: &QLane, b: &QLane) {
     }
 }
 
-#[inline(always)]
-fn truth16(c: bool) -> i16 {
-    ONE * c as i16
-}
-
+/// The i16 path, portable: the table's i16 function on `i16` for an op on the grid.
 #[inline(always)]
 pub(super) fn exec_narrow(op: &QOp, dst: &mut QLane, a: &QLane, b: &QLane, c: &QLane) {
-    // One monomorphic lane loop per op.
-    macro_rules! lanes {
-        (|$x:ident, $y:ident, $m:ident| $e:expr) => {
-            finish_narrow(dst, op, |i| {
-                let ($x, $y, $m) = (a[i], b[i], c[i]);
-                $e
-            })
-        };
-    }
-    match op.op {
-        ScalarOp::Mov => lanes!(|x, _y, _m| x),
-        ScalarOp::Add => lanes!(|x, y, _m| x.saturating_add(y)),
-        ScalarOp::Sub => lanes!(|x, y, _m| x.saturating_sub(y)),
-        ScalarOp::Neg => lanes!(|x, _y, _m| x.saturating_neg()),
-        ScalarOp::Min => lanes!(|x, y, _m| x.min(y)),
-        ScalarOp::Max => lanes!(|x, y, _m| x.max(y)),
-        ScalarOp::Abs => lanes!(|x, _y, _m| x.saturating_abs()),
-        ScalarOp::Cmp(Cmp::Lt) => lanes!(|x, y, _m| truth16(x < y)),
-        ScalarOp::Cmp(Cmp::Le) => lanes!(|x, y, _m| truth16(x <= y)),
-        ScalarOp::Cmp(Cmp::Gt) => lanes!(|x, y, _m| truth16(x > y)),
-        ScalarOp::Cmp(Cmp::Ge) => lanes!(|x, y, _m| truth16(x >= y)),
-        ScalarOp::Cmp(Cmp::Eq) => lanes!(|x, y, _m| truth16(x == y)),
-        ScalarOp::Cmp(Cmp::Ne) => lanes!(|x, y, _m| truth16(x != y)),
-        ScalarOp::Select => lanes!(|x, y, m| if m > 0 { x } else { y }),
-        // Not on the grid: never narrow (QOp::new).
-        ScalarOp::Mul | ScalarOp::Mad => {}
-    }
+    // SAFETY: `i16`'s lane ops are plain Rust, and one lane divides BATCH.
+    let l = unsafe { NarrowLanes::<i16, BATCH>::new(op, dst, [a, b, c]) };
+    op.op.lowp_narrow::<i16, _>(l);
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::lanes::WideLoop;
     use super::*;
-    use crate::exec::BATCH;
+    use crate::ops::Cmp;
 
     #[test]
     fn finish_decodes_the_shift_from_the_factor() {
@@ -358,7 +286,12 @@ mod tests {
                 a[..chunk.len()].copy_from_slice(chunk);
                 let bl = [b; BATCH];
                 let mut want = [0i16; BATCH];
-                finish_lanes(&mut want, &q, |i| a[i] as i32 * bl[i] as i32);
+                Wide {
+                    op: &q,
+                    dst: &mut want,
+                    src: [&a, &bl, &bl],
+                }
+                .run(|x, y, _| x as i32 * y as i32);
                 let mut got = [0i16; BATCH];
                 mul_q13(&mut got, &a, &bl);
                 assert_eq!(got, want, "b = {b}");

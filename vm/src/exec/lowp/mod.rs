@@ -140,6 +140,7 @@
 mod bound;
 mod fetch;
 mod kernels;
+mod lanes;
 mod q13;
 mod vm;
 
@@ -150,6 +151,7 @@ mod avx2;
 mod avx512;
 
 pub use bound::Tracked;
+pub(crate) use lanes::{truth_wide, wide, Narrow, NarrowLoop, WideLoop};
 pub use q13::{
     broadcast_q, dequantize, quantize, quantize_lanes, quantize_wide, QLane, QLanes4, FRAC_BITS,
     ONE, RAW_LIMIT, ULP,
