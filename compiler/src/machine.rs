@@ -16,40 +16,12 @@ use std::fmt;
 use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
-use texshade_vm::ScalarOp;
+use texshade_vm::{LatencyClass, ScalarOp};
 
 /// The embedded default machine description.
 pub const DEFAULT_TOML: &str = include_str!("../machines/default.toml");
 
-/// The latency class of a scalar op.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OpClass {
-    /// add, sub, min, max, abs, negate, compare, select, move.
-    Simple,
-    Multiply,
-    MultiplyAdd,
-}
-
-impl OpClass {
-    pub fn of(op: ScalarOp) -> OpClass {
-        match op {
-            ScalarOp::Mul => OpClass::Multiply,
-            ScalarOp::Mad => OpClass::MultiplyAdd,
-            ScalarOp::Mov
-            | ScalarOp::Add
-            | ScalarOp::Sub
-            | ScalarOp::Neg
-            | ScalarOp::Min
-            | ScalarOp::Max
-            | ScalarOp::Abs
-            | ScalarOp::Cmp(_)
-            | ScalarOp::Select => OpClass::Simple,
-        }
-    }
-}
-
-/// Cycles from issue until the result can be read, per op class.
+/// Cycles from issue until the result can be read, per latency class.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct Latencies {
     pub simple: u32,
@@ -261,12 +233,13 @@ impl Machine {
         })
     }
 
-    /// Cycles from issuing `op` until its result can be read.
+    /// Cycles from issuing `op` until its result can be read (its latency class is the
+    /// vm's instruction table's).
     pub fn latency(&self, op: ScalarOp) -> u32 {
-        match OpClass::of(op) {
-            OpClass::Simple => self.latency.simple,
-            OpClass::Multiply => self.latency.multiply,
-            OpClass::MultiplyAdd => self.latency.multiply_add,
+        match op.latency_class() {
+            LatencyClass::Simple => self.latency.simple,
+            LatencyClass::Multiply => self.latency.multiply,
+            LatencyClass::MultiplyAdd => self.latency.multiply_add,
         }
     }
 

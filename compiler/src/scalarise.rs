@@ -23,7 +23,7 @@
 use std::collections::HashMap;
 use std::fmt;
 
-use texshade_vm::{Cmp, Op, Program, ScalarOp, Shift};
+use texshade_vm::{Op, Program, ScalarOp, Shift};
 
 use crate::dag::{self, Dag, DagError, DagStage, Node};
 use crate::opt::{self, components, PassStats};
@@ -103,13 +103,6 @@ struct Lowering {
     pool: HashMap<u32, u16>,
 }
 
-fn is_commutative(op: ScalarOp) -> bool {
-    matches!(
-        op,
-        ScalarOp::Add | ScalarOp::Mul | ScalarOp::Cmp(Cmp::Eq) | ScalarOp::Cmp(Cmp::Ne)
-    )
-}
-
 impl Lowering {
     fn stage(mut self, stage: &DagStage, dem: &[u8], results: impl Fn(u32) -> u8) -> ScalarStage {
         self.out.name = stage.name.clone();
@@ -179,7 +172,7 @@ impl Lowering {
     fn emit(&mut self, op: ScalarOp, operands: &[Operand], shift: Option<Shift>) -> Operand {
         let mut args = [operands[0]; 3];
         args[..operands.len()].copy_from_slice(operands);
-        if is_commutative(op) && args[1] < args[0] {
+        if op.is_commutative() && args[1] < args[0] {
             args.swap(0, 1);
             if operands.len() < 3 {
                 args[2] = args[0];
