@@ -154,25 +154,22 @@ unsafe fn finish_lanes<V: Lanes>(d: &mut Lane, fin: Finish, f: impl Fn(usize) ->
     const { assert!(BATCH.is_multiple_of(16)) };
     match fin {
         Finish::Raw => {
-            let mut at = 0;
-            while at < BATCH {
+            for j in 0..BATCH / V::LANES {
+                let at = j * V::LANES;
                 f(at).store(d, at);
-                at += V::LANES;
             }
         }
         Finish::Clamp => {
-            let mut at = 0;
-            while at < BATCH {
+            for j in 0..BATCH / V::LANES {
+                let at = j * V::LANES;
                 f(at).clamp().store(d, at);
-                at += V::LANES;
             }
         }
         Finish::Scale(k) => {
             let k = V::splat(k);
-            let mut at = 0;
-            while at < BATCH {
+            for j in 0..BATCH / V::LANES {
+                let at = j * V::LANES;
                 f(at).mul(k).clamp().store(d, at);
-                at += V::LANES;
             }
         }
     }
@@ -196,9 +193,8 @@ pub(crate) unsafe fn clamp_into<V: Lanes>(dst: &mut Lane, src: &Lane) {
 #[inline(always)]
 pub(crate) unsafe fn fragment_into<V: Lanes>(dst: &mut Lane, src: &Lane) {
     let zero = V::splat(0.0);
-    let mut at = 0;
-    while at < BATCH {
+    for j in 0..BATCH / V::LANES {
+        let at = j * V::LANES;
         V::load(src, at).clamp().max(zero).store(dst, at);
-        at += V::LANES;
     }
 }

@@ -16,10 +16,11 @@
 //!   per op (one loop per kind), the finish per op (one loop per finish kind).
 //! * Every lane loop is written over fixed-size arrays, the destination split off the
 //!   scratch (`split_at_mut`), so the loops run without bounds or alias checks. The lane
-//!   loops come in three copies behind `Kernels`: portable (the scalar semantic
-//!   functions, auto-vectorised for the build target), and explicit AVX2 (8 lanes) and
-//!   AVX-512F (16 lanes) instructions in `simd` (why each instruction is exact is
-//!   written there). The batch loop is compiled once per copy, the vector ones under
+//!   loop is written once (`lanes`, over the lane vector `Lanes`) and each op's meaning
+//!   once (the table of [`crate::isa`]); the three copies behind `Kernels` instantiate
+//!   them: portable on `f32` (the scalar semantic functions, auto-vectorised for the
+//!   build target), and explicit AVX2 (8 lanes) and AVX-512F (16 lanes) instructions in
+//!   `simd` (why each instruction is exact is written there). The batch loop is compiled once per copy, the vector ones under
 //!   `#[target_feature]` (never FMA); [`Isa::detect`] picks the widest the CPU has.
 //! * The auto-vectorised AVX2 loops had spent about 10 instructions per 8 lanes on
 //!   `clamp(a * b)` (the NaN-to-zero clamp became compares and blends); the explicit

@@ -184,11 +184,10 @@ impl<V: Narrow, const N: usize> NarrowLoop<V> for NarrowLanes<'_, V, N> {
         // `N <= BATCH`, so `at + V::LANES <= BATCH`.
         unsafe {
             let fin = V::finish_of(lo, hi, s);
-            let mut at = 0;
-            while at < N {
+            for j in 0..N / V::LANES {
+                let at = j * V::LANES;
                 let r = f(V::load(a, at), V::load(b, at), V::load(c, at));
                 r.finish(fin).store(self.dst, at);
-                at += V::LANES;
             }
         }
     }

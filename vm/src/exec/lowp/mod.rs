@@ -129,8 +129,10 @@
 //! `q13`: the format and its conversions; `bound`: the error bound above; `vm`:
 //! [`LowpVm`], the program's ops with their finish decided and the batch loop, which per
 //! stage runs `fetch` (the inputs into Q2.13) then `kernels` (each op over the batch,
-//! portable); `avx2` and `avx512`: the vector kernels, each bit-exact with its portable
-//! one.
+//! portable); `lanes`: the i32 and i16 lane loops, written once, and the i16 lane vector
+//! `Narrow` (each op's function for both paths is its row in the table of
+//! [`crate::isa`]); `avx2` and `avx512`: the vector kernels, each bit-exact with its
+//! portable one.
 //!
 //! [`Loaded`]: super::load::Loaded
 //! [`compact`]: super::load::compact
