@@ -67,6 +67,34 @@ fn truncations_and_bad_headers_are_errors() {
     assert!(decode(&long).unwrap_err().reason.contains("trailing"));
 }
 
+/// Every byte the instruction table does not assign is a decode error in an opcode's
+/// place (never read as another op, such as `mov`).
+#[test]
+fn unassigned_opcode_bytes_are_errors() {
+    use texshade::vm::bytecode::Opcode;
+    let (name, bytes) = corpus_bytecode().remove(0);
+    let bc = decode(&bytes).unwrap();
+    // Find the first op's byte: swap it for another opcode of the same arity and diff.
+    let mut other = bc.clone();
+    let op = &mut other.stages[0].bundles[0].ops[0];
+    op.opcode = *Opcode::ALL
+        .iter()
+        .find(|o| **o != op.opcode && o.arity() == op.opcode.arity())
+        .unwrap();
+    let swapped = encode(&other);
+    assert_eq!(swapped.len(), bytes.len(), "{name}");
+    let at: Vec<usize> = (0..bytes.len())
+        .filter(|&i| bytes[i] != swapped[i])
+        .collect();
+    assert_eq!(at.len(), 1, "{name}");
+    for b in Opcode::ALL.len() as u8..=u8::MAX {
+        let mut bad = bytes.clone();
+        bad[at[0]] = b;
+        let err = decode(&bad).unwrap_err();
+        assert!(err.reason.contains("unknown opcode"), "{b}: {err}");
+    }
+}
+
 #[test]
 fn assembler_errors_name_the_line() {
     let (_, bytes) = corpus_bytecode().remove(0);

@@ -1,25 +1,25 @@
 //! The instruction set, defined once.
 //!
-//! [`scalar_ops!`] below is the one list of the scalar operations the VLIW machine issues.
+//! `scalar_ops!` below is the one list of the scalar operations the VLIW machine issues.
 //! Each row gives an op's opcode name and byte, its mnemonic, arity, latency class,
 //! whether its lowp result lies on the Q.13 grid (exact before the shift) and whether it
 //! commutes bit for bit, then its meaning four ways:
 //!
-//! * `highp`: the f32 result over a lane vector ([`Lanes`]): the portable executor runs
-//!   it on `f32` (the scalar semantic functions of [`crate::ops::scalar`]), the AVX2 and
-//!   AVX-512 executors on 8 and 16 lanes, and [`ScalarOp::eval`] (the constant folder) on
-//!   one `f32`;
+//! * `highp`: the f32 result over a lane vector (`exec::lanes::Lanes`): the portable
+//!   executor runs it on `f32` (the scalar semantic functions of [`crate::ops::scalar`]),
+//!   the AVX2 and AVX-512 executors on 8 and 16 lanes, and [`ScalarOp::eval`] (the
+//!   constant folder) on one `f32`;
 //! * `wide`: the exact lowp result in Q.26 from Q.13 operands (the i32 path);
 //! * `narrow`: the lowp result in i16 with saturating ops over a lane vector
-//!   ([`Narrow`]), for ops on the grid (portable, and AVX-512BW), or `[]`;
+//!   (`exec::lowp::Narrow`), for ops on the grid (portable, and AVX-512BW), or `[]`;
 //! * `bound`: the lowp error terms `(P, R, roundings)` of [`Tracked::of_op`] (the
 //!   derivation is in [`crate::exec::lowp`]'s module doc).
 //!
-//! From it the macro generates [`ScalarOp`] (a group row such as `Cmp(Cmp) { .. }` is one
-//! variant with a payload), [`Opcode`] (the bytecode's byte for each op, the decoder and
-//! the mnemonics), the latency classes, and each executor's dispatch: one `match` on the
-//! op outside the lane loop, each arm handing the op's semantic function to the loop, so
-//! that every op gets its own monomorphic loop. `docs/adding-an-op.md` says what else a
+//! From it `scalar_ops!` generates [`ScalarOp`] (a group row such as `Cmp(Cmp) { .. }` is
+//! one variant with a payload), [`Opcode`] (the bytecode's byte for each op, the decoder
+//! and the mnemonics), the latency classes, and each executor's dispatch: one `match` on
+//! the op outside the lane loop, each arm handing the op's semantic function to the loop,
+//! so that every op gets its own monomorphic loop. `docs/adding-an-op.md` says what else a
 //! new op needs.
 //!
 //! [`Tracked::of_op`]: crate::exec::lowp::Tracked::of_op

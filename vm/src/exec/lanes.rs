@@ -28,6 +28,15 @@ pub(crate) unsafe trait Lanes: Copy {
     unsafe fn load(l: &Lane, at: usize) -> Self;
     unsafe fn store(self, l: &mut Lane, at: usize);
     unsafe fn splat(x: f32) -> Self;
+    /// `d[at..at + LANES] = f(at)` for every vector of the batch, `at` its first lane:
+    /// the lane loop's driver.
+    #[inline(always)]
+    unsafe fn each(d: &mut Lane, f: impl Fn(usize) -> Self) {
+        for j in 0..BATCH / Self::LANES {
+            let at = j * Self::LANES;
+            f(at).store(d, at);
+        }
+    }
     fn add(self, b: Self) -> Self;
     fn sub(self, b: Self) -> Self;
     fn mul(self, b: Self) -> Self;
@@ -154,23 +163,14 @@ unsafe fn finish_lanes<V: Lanes>(d: &mut Lane, fin: Finish, f: impl Fn(usize) ->
     const { assert!(BATCH.is_multiple_of(16)) };
     match fin {
         Finish::Raw => {
-            for j in 0..BATCH / V::LANES {
-                let at = j * V::LANES;
-                f(at).store(d, at);
-            }
+            V::each(d, |at| f(at));
         }
         Finish::Clamp => {
-            for j in 0..BATCH / V::LANES {
-                let at = j * V::LANES;
-                f(at).clamp().store(d, at);
-            }
+            V::each(d, |at| f(at).clamp());
         }
         Finish::Scale(k) => {
             let k = V::splat(k);
-            for j in 0..BATCH / V::LANES {
-                let at = j * V::LANES;
-                f(at).mul(k).clamp().store(d, at);
-            }
+            V::each(d, |at| f(at).mul(k).clamp());
         }
     }
 }
@@ -193,8 +193,5 @@ pub(crate) unsafe fn clamp_into<V: Lanes>(dst: &mut Lane, src: &Lane) {
 #[inline(always)]
 pub(crate) unsafe fn fragment_into<V: Lanes>(dst: &mut Lane, src: &Lane) {
     let zero = V::splat(0.0);
-    for j in 0..BATCH / V::LANES {
-        let at = j * V::LANES;
-        V::load(src, at).clamp().max(zero).store(dst, at);
-    }
+    V::each(dst, |at| V::load(src, at).clamp().max(zero));
 }

@@ -62,6 +62,15 @@ pub(crate) unsafe trait Narrow: Copy {
     type Finish: Copy;
     unsafe fn load(l: &QLane, at: usize) -> Self;
     unsafe fn store(self, l: &mut QLane, at: usize);
+    /// `d[at..at + LANES] = f(at)` for every vector of the first `N` lanes, `at` its
+    /// first lane (`LANES` divides `N <= BATCH`): the lane loop's driver.
+    #[inline(always)]
+    unsafe fn each<const N: usize>(d: &mut QLane, f: impl Fn(usize) -> Self) {
+        for j in 0..N / Self::LANES {
+            let at = j * Self::LANES;
+            f(at).store(d, at);
+        }
+    }
     /// `clamp(x, lo, hi) << s`.
     unsafe fn finish_of(lo: i16, hi: i16, s: u32) -> Self::Finish;
     fn finish(self, f: Self::Finish) -> Self;
@@ -184,11 +193,9 @@ impl<V: Narrow, const N: usize> NarrowLoop<V> for NarrowLanes<'_, V, N> {
         // `N <= BATCH`, so `at + V::LANES <= BATCH`.
         unsafe {
             let fin = V::finish_of(lo, hi, s);
-            for j in 0..N / V::LANES {
-                let at = j * V::LANES;
-                let r = f(V::load(a, at), V::load(b, at), V::load(c, at));
-                r.finish(fin).store(self.dst, at);
-            }
+            V::each::<N>(self.dst, |at| {
+                f(V::load(a, at), V::load(b, at), V::load(c, at)).finish(fin)
+            });
         }
     }
 }
