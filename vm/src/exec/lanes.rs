@@ -163,7 +163,7 @@ unsafe fn finish_lanes<V: Lanes>(d: &mut Lane, fin: Finish, f: impl Fn(usize) ->
     const { assert!(BATCH.is_multiple_of(16)) };
     match fin {
         Finish::Raw => {
-            V::each(d, |at| f(at));
+            V::each(d, f);
         }
         Finish::Clamp => {
             V::each(d, |at| f(at).clamp());
