@@ -5,6 +5,19 @@
 //! to the auto-vectoriser), the AVX2 and AVX-512 copies on the vectors of `simd`. The
 //! loop here, [`OpLoop`], is the only one: the finish is decided outside it, the op by
 //! the table's `match` outside that.
+//!
+//! Measured when the three copies became one loop (main 220d7d6 against the table), fig2,
+//! callgrind instructions (valgrind has no AVX-512, so it runs the AVX2 copy): inclusive
+//! `Vm::run_with` of `texshade bench tests/shaders/fig2.tsh --engines vm,lowp
+//! --fragments 200000 --inputs precomputed`, AVX2 72,445,039 -> 72,444,782; of
+//! `STAGES_PROFILE=fig2:isa:3 benches/stages`, AVX2 32,222,694 both, portable 47.75 M ->
+//! 48.99 M (+2.6 %: LLVM now interleaves two SSE vectors per step), while the portable
+//! copy's best-of-15 wall clock went from 40.7, 42.9, 41.9 to 44.7, 44.8, 45.2
+//! Mfragments/s (3 interleaved rounds). AVX-512, wall clock in the same rounds: 139.6,
+//! 173.2, 141.4 -> 140.7, 141.2, 141.2; `texshade bench` (6 interleaved rounds) median
+//! ~168 -> ~170 Mfragments/s. The vector copies are the same instructions (ymm / zmm
+//! throughout). The iterator form of the old portable loop as `f32`'s `each` counted
+//! 0.5 % more, so the counted default stays.
 
 use std::marker::PhantomData;
 

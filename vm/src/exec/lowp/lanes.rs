@@ -2,6 +2,15 @@
 //! i16 path over a lane vector ([`Narrow`]); each op's function for both is in the table
 //! of [`crate::isa`]. The portable copy runs the i16 path on `i16` (auto-vectorised in
 //! the AVX2 batch loop), the AVX-512 copy on 32 lanes of `avx512`.
+//!
+//! Measured when the loops became one (main 220d7d6 against the table): callgrind
+//! instructions, inclusive `LowpVm::run_with`, of `texshade bench tests/shaders/fig2.tsh
+//! --engines vm,lowp --fragments 200000 --inputs precomputed` (the AVX2 copy: valgrind
+//! has no AVX-512) 48,460,737 -> 49,464,529, +2.1 %. The i16 loops are the same instructions; the difference is about
+//! five register spills and reloads per op in the batch loop's per-op prologue (the
+//! source addresses), the inlined function being larger. The iterator form for `i16`'s
+//! `each` counted 0.4 % more again. AVX-512, wall clock, 6 interleaved rounds: median
+//! ~230 -> ~231 Mfragments/s.
 
 use std::marker::PhantomData;
 
