@@ -129,8 +129,10 @@
 //! `q13`: the format and its conversions; `bound`: the error bound above; `vm`:
 //! [`LowpVm`], the program's ops with their finish decided and the batch loop, which per
 //! stage runs `fetch` (the inputs into Q2.13) then `kernels` (each op over the batch,
-//! portable); `avx2` and `avx512`: the vector kernels, each bit-exact with its portable
-//! one.
+//! portable); `lanes`: the i32 and i16 lane loops, written once, and the i16 lane vector
+//! `Narrow` (each op's function for both paths is its row in the table of
+//! [`crate::isa`]); `avx2` and `avx512`: the vector kernels, each bit-exact with its
+//! portable one.
 //!
 //! [`Loaded`]: super::load::Loaded
 //! [`compact`]: super::load::compact
@@ -140,6 +142,7 @@
 mod bound;
 mod fetch;
 mod kernels;
+mod lanes;
 mod q13;
 mod vm;
 
@@ -150,6 +153,7 @@ mod avx2;
 mod avx512;
 
 pub use bound::Tracked;
+pub(crate) use lanes::{truth_wide, wide, Narrow, NarrowLoop, WideLoop};
 pub use q13::{
     broadcast_q, dequantize, quantize, quantize_lanes, quantize_wide, QLane, QLanes4, FRAC_BITS,
     ONE, RAW_LIMIT, ULP,
