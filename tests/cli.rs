@@ -363,7 +363,8 @@ fn corpus_files_exist() {
 /// Every file the command line reads itself (a shader, `--machine`, `--target`,
 /// `--engine multipass=FILE`, a tradeoff scene) has a byte limit, as the pipeline's
 /// files do (pipeline/tests/endless_files.rs): a device that never ends is an error
-/// naming the file and the limit, exit 1, not an allocation as large as memory.
+/// naming the file and the limit (or, for text, the NUL byte that ends the read at its
+/// first chunk), exit 1, not an allocation as large as memory.
 #[cfg(unix)]
 #[test]
 fn endless_input_files_are_errors() {
@@ -400,7 +401,7 @@ fn endless_input_files_are_errors() {
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
         assert!(
-            err.contains(endless) && err.contains("limit"),
+            err.contains(endless) && (err.contains("limit") || err.contains("NUL byte")),
             "{args:?}: {err}"
         );
     }

@@ -139,9 +139,10 @@ pub fn load(path: &Path) -> Result<Mesh, LoadError> {
         error,
     };
     // A bounded read, not the reported size: a device or FIFO reports 0 (file_limit).
+    // Read as text, so a file that is not (`/dev/zero`) stops at its first chunk.
     let text =
-        crate::file_limit::read(path, MAX_OBJ_BYTES).map_err(|e| error(ObjError::Read(e)))?;
-    parse(&text).map_err(error)
+        crate::file_limit::read_text(path, MAX_OBJ_BYTES).map_err(|e| error(ObjError::Read(e)))?;
+    parse(text.as_bytes()).map_err(error)
 }
 
 /// Parse OBJ text (materials are not loaded).

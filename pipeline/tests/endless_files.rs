@@ -5,6 +5,10 @@
 //! target (fuzz/README.md): before, `obj::load` checked the size the file system reports
 //! (0 for a device) and then read to the end, and the scene, shader and PNG reads had no
 //! limit at all.
+//!
+//! A limit of hundreds of megabytes still lets `/dev/zero` cost that much, so text is
+//! checked as it is read (a NUL byte ends it at the first chunk) and a PNG's limit comes
+//! from its header (no PNG header: refused after 33 bytes).
 #![cfg(unix)]
 
 use std::path::Path;
@@ -18,7 +22,7 @@ const ENDLESS: &str = "/dev/zero";
 #[test]
 fn an_endless_obj_file_is_an_error() {
     let e = obj::load(Path::new(ENDLESS)).unwrap_err().to_string();
-    assert!(e.starts_with(ENDLESS) && e.contains("limit"), "{e}");
+    assert!(e.starts_with(ENDLESS) && e.contains("NUL byte"), "{e}");
 }
 
 #[test]
@@ -31,13 +35,13 @@ fn an_endless_png_file_is_an_error() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains(ENDLESS) && e.contains("limit"), "{e}");
+    assert!(e.contains(ENDLESS) && e.contains("not a PNG file"), "{e}");
 }
 
 #[test]
 fn an_endless_scene_or_shader_file_is_an_error() {
     let e = Scene::load(Path::new(ENDLESS)).unwrap_err().to_string();
-    assert!(e.contains(ENDLESS) && e.contains("limit"), "{e}");
+    assert!(e.contains(ENDLESS) && e.contains("NUL byte"), "{e}");
     let text = format!(
         "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n\
          [materials.m]\nshader = \"{ENDLESS}\"\n"
@@ -46,7 +50,7 @@ fn an_endless_scene_or_shader_file_is_an_error() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("materials.m.shader") && e.contains(ENDLESS) && e.contains("limit"),
+        e.contains("materials.m.shader") && e.contains(ENDLESS) && e.contains("NUL byte"),
         "{e}"
     );
 }

@@ -396,7 +396,7 @@ impl Texture {
         filter: Filter,
         wrap: Wrap,
     ) -> Result<Texture, TextureError> {
-        let bytes = crate::file_limit::read(path, crate::file_limit::MAX_PNG_BYTES)
+        let bytes = crate::file_limit::read_with_header(path, PNG_HEADER, png_limit)
             .map_err(|e| TextureError::Io(format!("cannot read `{}`: {e}", path.display())))?;
         Texture::decode_png(&bytes, format, filter, wrap)
     }
@@ -639,6 +639,32 @@ impl Procedural {
         }
         Ok(out)
     }
+}
+
+/// Bytes of a PNG's signature and its IHDR chunk, which every PNG starts with.
+const PNG_HEADER: usize = 8 + 8 + 13 + 4;
+
+/// The most bytes a PNG file with this header can sensibly have: its image data stored
+/// uncompressed at the widest pixel (16-bit RGBA) with deflate's stored-block overhead,
+/// plus a megabyte for other chunks; so a wrong file (`/dev/zero`) costs its header, and a
+/// real one at most a little more than its pixels.
+fn png_limit(header: &[u8]) -> Result<u64, String> {
+    const SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+    if header.len() < PNG_HEADER || !header.starts_with(SIGNATURE) || &header[12..16] != b"IHDR" {
+        return Err("not a PNG file (no PNG signature and IHDR header)".into());
+    }
+    let be = |at: usize| {
+        u32::from_be_bytes([header[at], header[at + 1], header[at + 2], header[at + 3]])
+    };
+    let (w, h) = (be(16) as u64, be(20) as u64);
+    if w == 0 || h == 0 || w * h > crate::file_limit::MAX_TEXTURE_TEXELS {
+        return Err(format!(
+            "the PNG is {w}x{h}: a texture has 1 to {} texels",
+            crate::file_limit::MAX_TEXTURE_TEXELS
+        ));
+    }
+    let raw = h * (1 + 8 * w);
+    Ok((raw + raw / 1024 + (1 << 20)).min(crate::file_limit::MAX_PNG_BYTES))
 }
 
 #[cfg(test)]
