@@ -15,18 +15,29 @@
 //! * `bound`: the lowp error terms `(P, R, roundings)` of [`Tracked::of_op`] (the
 //!   derivation is in [`crate::exec::lowp`]'s module doc).
 //!
-//! From it `scalar_ops!` generates [`ScalarOp`] (a group row such as `Cmp(Cmp) { .. }` is
-//! one variant with a payload), [`Opcode`] (the bytecode's byte for each op, the decoder
-//! and the mnemonics), the latency classes, and each executor's dispatch: one `match` on
-//! the op outside the lane loop, each arm handing the op's semantic function to the loop,
-//! so that every op gets its own monomorphic loop. `docs/adding-an-op.md` says what else a
-//! new op needs.
+//! The table is the body of `scalar_table!`, expanded twice. Here, as `scalar_table!(meta)`,
+//! it generates [`ScalarOp`] (a group row such as `Cmp(Cmp) { .. }` is one variant with a
+//! payload), [`Opcode`] (the bytecode's byte for each op, the decoder and the mnemonics)
+//! and the latency classes, naming nothing of the engines, so the instruction set sits at
+//! the bottom of the crate (bytecode, ops and exec all import it). In `exec::semantics`, as
+//! `scalar_table!(semantics)`, it generates each executor's dispatch, where the engines'
+//! lane types are in scope: one `match` on the op outside the lane loop, each arm handing
+//! the op's semantic function to the loop, so that every op gets its own monomorphic loop.
+//! `docs/adding-an-op.md` says what else a new op needs.
 //!
 //! [`Tracked::of_op`]: crate::exec::lowp::Tracked::of_op
 
-use crate::exec::lanes::{HighpLoop, Lanes};
-use crate::exec::lowp::{truth_wide, wide, Narrow, NarrowLoop, Tracked, WideLoop, FRAC_BITS};
-use crate::ops::Cmp;
+/// The kind of comparison, shared by colour and depth comparisons (its meaning is
+/// [`Cmp::eval`], in [`crate::ops`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Cmp {
+    Lt,
+    Le,
+    Gt,
+    Ge,
+    Eq,
+    Ne,
+}
 
 /// SPEC section 3's latency classes: which of the machine's latencies an op waits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -39,7 +50,7 @@ pub enum LatencyClass {
 
 macro_rules! scalar_ops {
     // A plain row: the variant `$name` and the opcode `$name`.
-    (@munch [$($variant:tt)*] [$($row:tt)*]
+    (@munch $mode:ident [$($variant:tt)*] [$($row:tt)*]
         $name:ident = $byte:literal, $mn:literal, arity $arity:literal, $class:ident,
             grid $grid:literal, commutes $comm:literal,
             highp |$ha:tt, $hb:tt, $hc:tt| $highp:expr,
@@ -48,13 +59,13 @@ macro_rules! scalar_ops {
             bound |$ba:tt, $bb:tt, $bc:tt| $bound:expr;
         $($rest:tt)*
     ) => {
-        scalar_ops!(@munch [$($variant)* $name,] [$($row)* {
+        $crate::isa::scalar_ops!(@munch $mode [$($variant)* $name,] [$($row)* {
             $name [ScalarOp::$name] $byte $mn $arity $class $grid $comm
             [$ha $hb $hc] [$highp] [$wa $wb $wc] [$wide] [$($narrow)*] [$ba $bb $bc] [$bound]
         }] $($rest)*);
     };
     // A group: the variant `$group($payload)`, one opcode per value `$payload::$name`.
-    (@munch [$($variant:tt)*] [$($row:tt)*]
+    (@munch $mode:ident [$($variant:tt)*] [$($row:tt)*]
         $group:ident($payload:ident) {
             $($name:ident = $byte:literal, $mn:literal, arity $arity:literal, $class:ident,
                 grid $grid:literal, commutes $comm:literal,
@@ -65,7 +76,7 @@ macro_rules! scalar_ops {
         }
         $($rest:tt)*
     ) => {
-        scalar_ops!(@munch [$($variant)* $group($payload),] [$($row)* $({
+        $crate::isa::scalar_ops!(@munch $mode [$($variant)* $group($payload),] [$($row)* $({
             $name [ScalarOp::$group($payload::$name)] $byte $mn $arity $class $grid $comm
             [$ha $hb $hc] [$highp] [$wa $wb $wc] [$wide] [$($narrow)*] [$ba $bb $bc] [$bound]
         })*] $($rest)*);
@@ -79,7 +90,7 @@ macro_rules! scalar_ops {
     };
     (@has_narrow []) => { false };
     (@has_narrow [$($t:tt)+]) => { true };
-    (@munch [$($variant:tt)*] [$({
+    (@munch meta [$($variant:tt)*] [$({
         $name:ident [$($op:tt)*] $byte:literal $mn:literal $arity:literal $class:ident
         $grid:literal $comm:literal
         [$ha:tt $hb:tt $hc:tt] [$highp:expr] [$wa:tt $wb:tt $wc:tt] [$wide:expr]
@@ -157,50 +168,6 @@ macro_rules! scalar_ops {
                 }
             }
 
-            /// Hand the op's highp semantic function over lane vectors `V` to the loop `l`.
-            #[inline(always)]
-            pub(crate) fn highp<V: Lanes, L: HighpLoop<V>>(self, l: L) {
-                match self {
-                    $($($op)* => l.run(|$ha: V, $hb: V, $hc: V| $highp),)*
-                }
-            }
-
-            /// Hand the op's exact lowp function (Q.13 operands, Q.26 result) to `l`.
-            #[inline(always)]
-            pub(crate) fn lowp_wide<L: WideLoop>(self, l: L) {
-                match self {
-                    $($($op)* => l.run(|$wa: i16, $wb: i16, $wc: i16| -> i32 { $wide }),)*
-                }
-            }
-
-            /// Hand the op's i16 function over lane vectors `V` to `l`; nothing for an
-            /// op off the grid.
-            #[inline(always)]
-            pub(crate) fn lowp_narrow<V: Narrow, L: NarrowLoop<V>>(self, l: L) {
-                match self {
-                    $($($op)* => scalar_ops!(@narrow l V [$($narrow)*]),)*
-                }
-            }
-
-            /// Whether the op has an i16 function (the ops on the grid, and only those).
-            #[cfg(test)]
-            fn has_lowp_narrow(self) -> bool {
-                match self {
-                    $($($op)* => scalar_ops!(@has_narrow [$($narrow)*]),)*
-                }
-            }
-
-            /// The op's lowp error terms on operands bounded by `a`, `b`, `c`: the error
-            /// `P` of the exact result, the magnitude `R` of highp's raw result, and how
-            /// many times highp rounds.
-            pub(crate) fn lowp_bound(self, a: Tracked, b: Tracked, c: Tracked) -> (f64, f64, f64) {
-                match self {
-                    $($($op)* => {
-                        let ($ba, $bb, $bc) = (a, b, c);
-                        $bound
-                    })*
-                }
-            }
         }
 
         impl Opcode {
@@ -253,173 +220,171 @@ macro_rules! scalar_ops {
             }
         }
     };
-    ($($table:tt)*) => {
-        scalar_ops!(@munch [] [] $($table)*);
-    };
-}
+    (@munch semantics [$($variant:tt)*] [$({
+        $name:ident [$($op:tt)*] $byte:literal $mn:literal $arity:literal $class:ident
+        $grid:literal $comm:literal
+        [$ha:tt $hb:tt $hc:tt] [$highp:expr] [$wa:tt $wb:tt $wc:tt] [$wide:expr]
+        [$($narrow:tt)*] [$ba:tt $bb:tt $bc:tt] [$bound:expr]
+    })*]) => {
+        impl ScalarOp {
+            /// Hand the op's highp semantic function over lane vectors `V` to the loop `l`.
+            #[inline(always)]
+            pub(crate) fn highp<V: Lanes, L: HighpLoop<V>>(self, l: L) {
+                match self {
+                    $($($op)* => l.run(|$ha: V, $hb: V, $hc: V| $highp),)*
+                }
+            }
 
-// The error of the exact result of the 1-Lipschitz ops of one operand, and of two.
-macro_rules! lipschitz {
-    ($a:ident) => {
-        ($a.err, $a.mag, 0.0)
-    };
-    ($a:ident, $b:ident) => {
-        ($a.err.max($b.err), $a.mag.max($b.mag), 0.0)
-    };
-}
+            /// Hand the op's exact lowp function (Q.13 operands, Q.26 result) to `l`.
+            #[inline(always)]
+            pub(crate) fn lowp_wide<L: WideLoop>(self, l: L) {
+                match self {
+                    $($($op)* => l.run(|$wa: i16, $wb: i16, $wc: i16| -> i32 { $wide }),)*
+                }
+            }
 
-// A comparison: discontinuous, any error may flip the result (0 <-> 1).
-macro_rules! flips {
-    ($a:ident, $b:ident) => {
-        (
-            if $a.err > 0.0 || $b.err > 0.0 {
-                1.0
-            } else {
-                0.0
-            },
-            1.0,
-            0.0,
-        )
+            /// Hand the op's i16 function over lane vectors `V` to `l`; nothing for an
+            /// op off the grid.
+            #[inline(always)]
+            pub(crate) fn lowp_narrow<V: Narrow, L: NarrowLoop<V>>(self, l: L) {
+                match self {
+                    $($($op)* => $crate::isa::scalar_ops!(@narrow l V [$($narrow)*]),)*
+                }
+            }
+
+            /// Whether the op has an i16 function (the ops on the grid, and only those).
+            #[cfg(test)]
+            fn has_lowp_narrow(self) -> bool {
+                match self {
+                    $($($op)* => $crate::isa::scalar_ops!(@has_narrow [$($narrow)*]),)*
+                }
+            }
+
+            /// The op's lowp error terms on operands bounded by `a`, `b`, `c`: the error
+            /// `P` of the exact result, the magnitude `R` of highp's raw result, and how
+            /// many times highp rounds.
+            pub(crate) fn lowp_bound(self, a: Tracked, b: Tracked, c: Tracked) -> (f64, f64, f64) {
+                match self {
+                    $($($op)* => {
+                        let ($ba, $bb, $bc) = (a, b, c);
+                        $bound
+                    })*
+                }
+            }
+        }
+    };
+    (mode $mode:ident; $($table:tt)*) => {
+        $crate::isa::scalar_ops!(@munch $mode [] [] $($table)*);
     };
 }
+pub(crate) use scalar_ops;
 
 // The table. Bytes are the bytecode format's (SPEC section 4) and never change; a new op
-// takes the next free byte.
-scalar_ops! {
-    Mov = 0, "mov", arity 1, Simple, grid true, commutes false,
-        highp |a, _, _| a,
-        wide |a, _, _| wide(a),
-        narrow [|x, _, _| x],
-        bound |a, _, _| lipschitz!(a);
-    Add = 1, "add", arity 2, Simple, grid true, commutes true,
-        highp |a, b, _| a.add(b),
-        wide |a, b, _| (a as i32 + b as i32) << FRAC_BITS,
-        narrow [|x, y, _| x.add_sat(y)],
-        bound |a, b, _| (a.err + b.err, a.mag + b.mag, 1.0);
-    Sub = 2, "sub", arity 2, Simple, grid true, commutes false,
-        highp |a, b, _| a.sub(b),
-        wide |a, b, _| (a as i32 - b as i32) << FRAC_BITS,
-        narrow [|x, y, _| x.sub_sat(y)],
-        bound |a, b, _| (a.err + b.err, a.mag + b.mag, 1.0);
-    Mul = 3, "mul", arity 2, Multiply, grid false, commutes true,
-        highp |a, b, _| a.mul(b),
-        wide |a, b, _| a as i32 * b as i32,
-        narrow [],
-        bound |a, b, _| (a.mag * b.err + b.mag * a.err + a.err * b.err, a.mag * b.mag, 1.0);
-    Mad = 4, "mad", arity 3, MultiplyAdd, grid false, commutes false,
-        highp |a, b, c| a.mul(b).add(c),
-        wide |a, b, c| a as i32 * b as i32 + wide(c),
-        narrow [],
-        bound |a, b, c| (
-            a.mag * b.err + b.mag * a.err + a.err * b.err + c.err,
-            a.mag * b.mag + c.mag,
-            2.0,
-        );
-    Neg = 5, "neg", arity 1, Simple, grid true, commutes false,
-        highp |a, _, _| a.neg(),
-        wide |a, _, _| -wide(a),
-        narrow [|x, _, _| x.neg_sat()],
-        bound |a, _, _| lipschitz!(a);
-    Min = 6, "min", arity 2, Simple, grid true, commutes false,
-        highp |a, b, _| a.min(b),
-        wide |a, b, _| wide(Ord::min(a, b)),
-        narrow [|x, y, _| x.min(y)],
-        bound |a, b, _| lipschitz!(a, b);
-    Max = 7, "max", arity 2, Simple, grid true, commutes false,
-        highp |a, b, _| a.max(b),
-        wide |a, b, _| wide(Ord::max(a, b)),
-        narrow [|x, y, _| x.max(y)],
-        bound |a, b, _| lipschitz!(a, b);
-    Abs = 8, "abs", arity 1, Simple, grid true, commutes false,
-        highp |a, _, _| a.abs(),
-        wide |a, _, _| wide(a).abs(),
-        narrow [|x, _, _| x.abs_sat()],
-        bound |a, _, _| lipschitz!(a);
-    Cmp(Cmp) {
-        Lt = 9, "lt", arity 2, Simple, grid true, commutes false,
-            highp |a, b, _| a.cmp(b, Cmp::Lt),
-            wide |a, b, _| truth_wide(a < b),
-            narrow [|x, y, _| x.cmp(y, Cmp::Lt)],
-            bound |a, b, _| flips!(a, b);
-        Le = 10, "le", arity 2, Simple, grid true, commutes false,
-            highp |a, b, _| a.cmp(b, Cmp::Le),
-            wide |a, b, _| truth_wide(a <= b),
-            narrow [|x, y, _| x.cmp(y, Cmp::Le)],
-            bound |a, b, _| flips!(a, b);
-        Gt = 11, "gt", arity 2, Simple, grid true, commutes false,
-            highp |a, b, _| a.cmp(b, Cmp::Gt),
-            wide |a, b, _| truth_wide(a > b),
-            narrow [|x, y, _| x.cmp(y, Cmp::Gt)],
-            bound |a, b, _| flips!(a, b);
-        Ge = 12, "ge", arity 2, Simple, grid true, commutes false,
-            highp |a, b, _| a.cmp(b, Cmp::Ge),
-            wide |a, b, _| truth_wide(a >= b),
-            narrow [|x, y, _| x.cmp(y, Cmp::Ge)],
-            bound |a, b, _| flips!(a, b);
-        Eq = 13, "eq", arity 2, Simple, grid true, commutes true,
-            highp |a, b, _| a.cmp(b, Cmp::Eq),
-            wide |a, b, _| truth_wide(a == b),
-            narrow [|x, y, _| x.cmp(y, Cmp::Eq)],
-            bound |a, b, _| flips!(a, b);
-        Ne = 14, "ne", arity 2, Simple, grid true, commutes true,
-            highp |a, b, _| a.cmp(b, Cmp::Ne),
-            wide |a, b, _| truth_wide(a != b),
-            narrow [|x, y, _| x.cmp(y, Cmp::Ne)],
-            bound |a, b, _| flips!(a, b);
-    }
-    // `a` where `m > 0`, else `b`; an error in `m` may flip it (a <-> b).
-    Select = 15, "select", arity 3, Simple, grid true, commutes false,
-        highp |a, b, m| a.select(b, m),
-        wide |a, b, m| wide(if m > 0 { a } else { b }),
-        narrow [|x, y, m| x.select(y, m)],
-        bound |a, b, m| (
-            a.err.max(b.err) + if m.err > 0.0 { a.mag + b.mag } else { 0.0 },
-            a.mag.max(b.mag),
-            0.0,
-        );
-}
-
-/// One value through [`ScalarOp::highp`] on `f32`.
-struct Eval<'a> {
-    args: [f32; 3],
-    out: &'a mut f32,
-}
-
-impl HighpLoop<f32> for Eval<'_> {
-    #[inline(always)]
-    fn run(self, f: impl Fn(f32, f32, f32) -> f32) {
-        let [a, b, c] = self.args;
-        *self.out = f(a, b, c);
-    }
-}
-
-impl ScalarOp {
-    /// The raw f32 result: the highp semantic function on one `f32`.
-    #[inline]
-    pub fn eval(self, a: f32, b: f32, c: f32) -> f32 {
-        let mut out = 0.0;
-        self.highp::<f32, _>(Eval {
-            args: [a, b, c],
-            out: &mut out,
-        });
-        out
-    }
-
-    /// `eval` followed by the result rule under `shift` when `finish` is set.
-    #[inline]
-    pub fn eval_finished(self, a: f32, b: f32, c: f32, shift: Option<crate::Shift>) -> f32 {
-        let x = self.eval(a, b, c);
-        match shift {
-            Some(s) => s.finish(x),
-            None => x,
+// takes the next free byte. `$mode` is `meta` (here) or `semantics` (exec::semantics).
+macro_rules! scalar_table {
+    ($mode:ident) => {
+        $crate::isa::scalar_ops! { mode $mode;
+        Mov = 0, "mov", arity 1, Simple, grid true, commutes false,
+            highp |a, _, _| a,
+            wide |a, _, _| wide(a),
+            narrow [|x, _, _| x],
+            bound |a, _, _| lipschitz!(a);
+        Add = 1, "add", arity 2, Simple, grid true, commutes true,
+            highp |a, b, _| a.add(b),
+            wide |a, b, _| (a as i32 + b as i32) << FRAC_BITS,
+            narrow [|x, y, _| x.add_sat(y)],
+            bound |a, b, _| (a.err + b.err, a.mag + b.mag, 1.0);
+        Sub = 2, "sub", arity 2, Simple, grid true, commutes false,
+            highp |a, b, _| a.sub(b),
+            wide |a, b, _| (a as i32 - b as i32) << FRAC_BITS,
+            narrow [|x, y, _| x.sub_sat(y)],
+            bound |a, b, _| (a.err + b.err, a.mag + b.mag, 1.0);
+        Mul = 3, "mul", arity 2, Multiply, grid false, commutes true,
+            highp |a, b, _| a.mul(b),
+            wide |a, b, _| a as i32 * b as i32,
+            narrow [],
+            bound |a, b, _| (a.mag * b.err + b.mag * a.err + a.err * b.err, a.mag * b.mag, 1.0);
+        Mad = 4, "mad", arity 3, MultiplyAdd, grid false, commutes false,
+            highp |a, b, c| a.mul(b).add(c),
+            wide |a, b, c| a as i32 * b as i32 + wide(c),
+            narrow [],
+            bound |a, b, c| (
+                a.mag * b.err + b.mag * a.err + a.err * b.err + c.err,
+                a.mag * b.mag + c.mag,
+                2.0,
+            );
+        Neg = 5, "neg", arity 1, Simple, grid true, commutes false,
+            highp |a, _, _| a.neg(),
+            wide |a, _, _| -wide(a),
+            narrow [|x, _, _| x.neg_sat()],
+            bound |a, _, _| lipschitz!(a);
+        Min = 6, "min", arity 2, Simple, grid true, commutes false,
+            highp |a, b, _| a.min(b),
+            wide |a, b, _| wide(Ord::min(a, b)),
+            narrow [|x, y, _| x.min(y)],
+            bound |a, b, _| lipschitz!(a, b);
+        Max = 7, "max", arity 2, Simple, grid true, commutes false,
+            highp |a, b, _| a.max(b),
+            wide |a, b, _| wide(Ord::max(a, b)),
+            narrow [|x, y, _| x.max(y)],
+            bound |a, b, _| lipschitz!(a, b);
+        Abs = 8, "abs", arity 1, Simple, grid true, commutes false,
+            highp |a, _, _| a.abs(),
+            wide |a, _, _| wide(a).abs(),
+            narrow [|x, _, _| x.abs_sat()],
+            bound |a, _, _| lipschitz!(a);
+        Cmp(Cmp) {
+            Lt = 9, "lt", arity 2, Simple, grid true, commutes false,
+                highp |a, b, _| a.cmp(b, Cmp::Lt),
+                wide |a, b, _| truth_wide(a < b),
+                narrow [|x, y, _| x.cmp(y, Cmp::Lt)],
+                bound |a, b, _| flips!(a, b);
+            Le = 10, "le", arity 2, Simple, grid true, commutes false,
+                highp |a, b, _| a.cmp(b, Cmp::Le),
+                wide |a, b, _| truth_wide(a <= b),
+                narrow [|x, y, _| x.cmp(y, Cmp::Le)],
+                bound |a, b, _| flips!(a, b);
+            Gt = 11, "gt", arity 2, Simple, grid true, commutes false,
+                highp |a, b, _| a.cmp(b, Cmp::Gt),
+                wide |a, b, _| truth_wide(a > b),
+                narrow [|x, y, _| x.cmp(y, Cmp::Gt)],
+                bound |a, b, _| flips!(a, b);
+            Ge = 12, "ge", arity 2, Simple, grid true, commutes false,
+                highp |a, b, _| a.cmp(b, Cmp::Ge),
+                wide |a, b, _| truth_wide(a >= b),
+                narrow [|x, y, _| x.cmp(y, Cmp::Ge)],
+                bound |a, b, _| flips!(a, b);
+            Eq = 13, "eq", arity 2, Simple, grid true, commutes true,
+                highp |a, b, _| a.cmp(b, Cmp::Eq),
+                wide |a, b, _| truth_wide(a == b),
+                narrow [|x, y, _| x.cmp(y, Cmp::Eq)],
+                bound |a, b, _| flips!(a, b);
+            Ne = 14, "ne", arity 2, Simple, grid true, commutes true,
+                highp |a, b, _| a.cmp(b, Cmp::Ne),
+                wide |a, b, _| truth_wide(a != b),
+                narrow [|x, y, _| x.cmp(y, Cmp::Ne)],
+                bound |a, b, _| flips!(a, b);
         }
-    }
+        // `a` where `m > 0`, else `b`; an error in `m` may flip it (a <-> b).
+        Select = 15, "select", arity 3, Simple, grid true, commutes false,
+            highp |a, b, m| a.select(b, m),
+            wide |a, b, m| wide(if m > 0 { a } else { b }),
+            narrow [|x, y, m| x.select(y, m)],
+            bound |a, b, m| (
+                a.err.max(b.err) + if m.err > 0.0 { a.mag + b.mag } else { 0.0 },
+                a.mag.max(b.mag),
+                0.0,
+            );
+        }
+    };
 }
+pub(crate) use scalar_table;
+
+scalar_table!(meta);
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ops::scalar;
 
     #[test]
     fn tables_agree() {
@@ -433,9 +398,6 @@ mod tests {
             assert_eq!(ScalarOp::ALL[i], op.scalar_op());
         }
         assert_eq!(ScalarOp::ALL.len(), Opcode::ALL.len());
-        for op in ScalarOp::ALL {
-            assert_eq!(op.has_lowp_narrow(), op.on_lowp_grid(), "{op:?}");
-        }
     }
 
     /// Every byte is an opcode of the table or a decode error: nothing falls back to
@@ -461,33 +423,5 @@ mod tests {
                 "ge", "eq", "ne", "select"
             ]
         );
-    }
-
-    /// `eval` (the table's highp functions on `f32`) is the scalar semantic functions.
-    #[test]
-    fn eval_is_the_scalar_semantics() {
-        let xs = [f32::NAN, -0.0, 0.0, 0.5, -1.5, f32::INFINITY, 1e-40];
-        for &a in &xs {
-            for &b in &xs {
-                for &c in &xs {
-                    let want = |op: ScalarOp| match op {
-                        ScalarOp::Mov => a,
-                        ScalarOp::Add => scalar::add(a, b),
-                        ScalarOp::Sub => scalar::sub(a, b),
-                        ScalarOp::Mul => scalar::mul(a, b),
-                        ScalarOp::Mad => scalar::mad(a, b, c),
-                        ScalarOp::Neg => scalar::negate(a),
-                        ScalarOp::Min => scalar::min(a, b),
-                        ScalarOp::Max => scalar::max(a, b),
-                        ScalarOp::Abs => scalar::abs(a),
-                        ScalarOp::Cmp(cmp) => cmp.eval(a, b),
-                        ScalarOp::Select => scalar::select(a, b, c),
-                    };
-                    for op in ScalarOp::ALL {
-                        assert_eq!(op.eval(a, b, c).to_bits(), want(op).to_bits(), "{op:?}");
-                    }
-                }
-            }
-        }
     }
 }

@@ -17,7 +17,7 @@
 //! `a*(1-t) + b*t`, `mad` is `a*b + c`. Rust never contracts `a*b + c` into a fused
 //! multiply-add, so the plain expressions here are exact.
 
-pub use crate::isa::ScalarOp;
+pub use crate::isa::{Cmp, ScalarOp};
 use crate::value::{Shift, Value};
 
 /// Scalar functions: the raw f32 result of one component, before the result rule.
@@ -107,17 +107,6 @@ pub mod scalar {
             b
         }
     }
-}
-
-/// The kind of comparison, shared by colour and depth comparisons.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Cmp {
-    Lt,
-    Le,
-    Gt,
-    Ge,
-    Eq,
-    Ne,
 }
 
 impl Cmp {

@@ -96,6 +96,7 @@
 pub(crate) mod lanes;
 pub mod load;
 pub mod lowp;
+mod semantics;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 
