@@ -173,3 +173,23 @@ fn a_machine_the_bytecode_cannot_encode_is_refused_by_check() {
         stderr(&o)
     );
 }
+
+#[test]
+fn unknown_fields_are_named_in_file_order() {
+    let m = std::env::temp_dir().join(format!("texshade-unknown-{}.toml", std::process::id()));
+    std::fs::write(&m, "zeta = 1\nissue_slots = 4\nalpha = 2\n").unwrap();
+    let o = texshade(&[
+        "check",
+        "tests/shaders/fig2.tsh",
+        "--machine",
+        m.to_str().unwrap(),
+    ]);
+    let _ = std::fs::remove_file(&m);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("line 1, column 1") && err.contains("unknown field `zeta`"),
+        "{err}"
+    );
+    assert!(!err.contains("`alpha`"), "{err}");
+}

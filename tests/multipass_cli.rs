@@ -200,3 +200,38 @@ fn compile_takes_the_float_target_and_checks_signed_texture_names() {
         "{err}"
     );
 }
+
+/// Refusals are sentences: over the corpus on the embedded targets and on cramped ones,
+/// no message shows a Rust `Debug` form (a struct's `Name { field: .. }`, `Some(..)`).
+#[test]
+fn refusals_never_show_debug_forms() {
+    let cramped = [
+        ("one-unit", "texture_units = 1\n"),
+        ("one-stage", "combiner_stages = 1\ntexture_units = 1\n"),
+        ("no-expand", "expand_mapping = false\nconstants = 1\n"),
+    ];
+    let mut targets = vec!["multipass".to_string(), "multipass-float".to_string()];
+    for (name, text) in cramped {
+        let path = scratch(&format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        targets.push(format!("multipass={}", path.display()));
+    }
+    let mut refused = 0;
+    for entry in std::fs::read_dir("tests/shaders").unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "tsh") {
+            continue;
+        }
+        for t in &targets {
+            let o = texshade(&["compile", path.to_str().unwrap(), "--target", t]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            if !o.status.success() {
+                refused += 1;
+            }
+            for debug in [" { ", "Some(", "None", "Usage", "\")"] {
+                assert!(!err.contains(debug), "{} on {t}: {err}", path.display());
+            }
+        }
+    }
+    assert!(refused > 0);
+}

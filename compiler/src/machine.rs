@@ -194,8 +194,8 @@ impl Machine {
     }
 
     fn parse(text: &str, base: Option<&Machine>) -> Result<Machine, MachineError> {
-        let raw: RawMachine =
-            toml::from_str(text).map_err(|e| MachineError::Parse(e.to_string()))?;
+        let raw: RawMachine = toml::from_str(text)
+            .map_err(|e| MachineError::Parse(texshade_vm::toml_error::render(text, &e)))?;
         let lat = raw.latency.unwrap_or_default();
         let b = |f: fn(&Machine) -> u32| base.map(f);
         let name = match (raw.name, base) {

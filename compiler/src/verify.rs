@@ -60,9 +60,32 @@ pub struct Violation {
     pub message: String,
 }
 
+impl Rule {
+    /// The rule as the messages name it (`read ports`, `input bus`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::Shape => "shape",
+            Rule::Coverage => "coverage",
+            Rule::Operands => "operands",
+            Rule::Latency => "latency",
+            Rule::Overwrite => "overwrite",
+            Rule::Slots => "slots",
+            Rule::ReadPorts => "read ports",
+            Rule::WritePorts => "write ports",
+            Rule::InputBus => "input bus",
+            Rule::OutputBus => "output bus",
+        }
+    }
+}
+
 impl fmt::Display for Violation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid schedule ({:?}): {}", self.rule, self.message)
+        write!(
+            f,
+            "invalid schedule ({}): {}",
+            self.rule.name(),
+            self.message
+        )
     }
 }
 

@@ -31,6 +31,7 @@ pub mod isa;
 pub mod multipass;
 pub mod ops;
 pub mod program;
+pub mod toml_error;
 pub mod value;
 pub mod warning;
 

@@ -24,7 +24,7 @@ use std::fmt;
 
 use texshade_vm::{Input, Op, Shift};
 
-use super::plan::{BufId, Expr, Leaf, Map, Pass, Plan};
+use super::plan::{BufId, Expr, Leaf, Map, Pass, Plan, Usage};
 use super::target::{BlendOp, BufferFormat, CombinerOp, Target};
 use crate::dag::{CoordSource, Dag, DagStage, Node, NodeId};
 
@@ -269,9 +269,15 @@ impl Lower<'_> {
     fn materialise(&mut self, expr: Expr, node: NodeId) -> Result<Loc, Refusal> {
         if !expr.fits(self.target) {
             return refuse(format!(
-                "a single operation needs more than one pass of target `{}` ({:?})",
+                "a single operation needs more than one pass of target `{}`: it uses {}, a pass has {}",
                 self.target.name,
-                expr.usage()
+                expr.usage(),
+                Usage {
+                    textures: self.target.texture_units,
+                    colours: self.target.colour_inputs,
+                    constants: self.target.constants,
+                    stages: self.target.combiner_stages,
+                }
             ));
         }
         let biased = self.unorm() && !self.unsigned[node.index()];

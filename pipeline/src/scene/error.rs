@@ -107,7 +107,8 @@ impl SceneError {
     /// A TOML error of `text` (the scene file `file`), located by toml's span.
     pub(super) fn toml(file: &str, text: &str, e: &toml::de::Error) -> SceneError {
         let text: Arc<str> = Arc::from(text);
-        let located = e.span().map(|span| {
+        let (message, span) = texshade_vm::toml_error::in_file_order(&text, e);
+        let located = span.map(|span| {
             let root = DeTable::parse(&text).ok();
             let found = root
                 .map(|r| path_at(r.get_ref(), span.start))
@@ -120,7 +121,7 @@ impl SceneError {
                 .as_ref()
                 .map(|l| l.found.clone())
                 .unwrap_or_default(),
-            kind: SceneErrorKind::Toml(e.message().trim_end().to_string()),
+            kind: SceneErrorKind::Toml(message),
             location: located,
         }
     }

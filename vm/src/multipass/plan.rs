@@ -60,6 +60,21 @@ pub struct Usage {
     pub stages: u32,
 }
 
+impl std::fmt::Display for Usage {
+    /// `2 textures, 1 colour input, 0 constants, 3 combiner stages`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = |k: u32, one: &str, many: &str| format!("{k} {}", if k == 1 { one } else { many });
+        write!(
+            f,
+            "{}, {}, {}, {}",
+            n(self.textures, "texture", "textures"),
+            n(self.colours, "colour input", "colour inputs"),
+            n(self.constants, "constant", "constants"),
+            n(self.stages, "combiner stage", "combiner stages")
+        )
+    }
+}
+
 impl Expr {
     fn leaves<'a>(&'a self, out: &mut HashSet<&'a Leaf>) {
         match self {
@@ -234,5 +249,24 @@ impl Plan {
             biased_buffers: biased,
             bias_bits_lost: u32::from(biased > 0),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn usage_reads_as_words() {
+        let u = Usage {
+            textures: 2,
+            colours: 1,
+            constants: 0,
+            stages: 3,
+        };
+        assert_eq!(
+            u.to_string(),
+            "2 textures, 1 colour input, 0 constants, 3 combiner stages"
+        );
     }
 }

@@ -153,7 +153,7 @@ struct RawTarget {
 }
 
 fn parse_raw(text: &str) -> Result<RawTarget, TargetError> {
-    toml::from_str(text).map_err(|e| TargetError::Parse(e.to_string()))
+    toml::from_str(text).map_err(|e| TargetError::Parse(crate::toml_error::render(text, &e)))
 }
 
 fn ranged(field: &'static str, v: Option<i64>, min: i64, max: i64) -> Result<i64, TargetError> {
