@@ -293,3 +293,20 @@ fn factor_writes_all_its_files_or_none() {
         ]
     );
 }
+
+#[test]
+fn an_output_onto_a_file_the_scene_reads_is_refused() {
+    // peer-fig2 samples examples/textures/a.png; fig7 reads no file but its own.
+    let texture = "examples/textures/a.png";
+    let before = std::fs::read(texture).unwrap();
+    let o = texshade(&["render", "examples/scenes/peer-fig2.toml", "-o", texture]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("is also an input") && err.contains("a.png"),
+        "{err}"
+    );
+    let o = texshade(&["reference", "examples/scenes/peer-fig2.toml", "-o", texture]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(std::fs::read(texture).unwrap(), before, "untouched");
+}

@@ -19,7 +19,7 @@ use serde::Serialize;
 use texshade_pipeline::framebuffer::Framebuffer;
 use texshade_pipeline::reference::{self, Coverage, Metrics, ReferenceImage, ReferenceOptions};
 use texshade_pipeline::texture::{Filter, Format, Texture, Wrap};
-use texshade_pipeline::{render, RenderOptions, Scene};
+use texshade_pipeline::{render, RenderOptions};
 
 use super::output::{self, Batch, Planned};
 use super::render::{parse_engine, parse_size, RenderEngine};
@@ -184,13 +184,9 @@ pub fn run(args: &ReferenceArgs) -> CmdResult {
         .into_iter()
         .flatten()
         .collect();
-    let inputs: Vec<&str> = [Some(args.scene.as_str()), args.against.as_deref()]
-        .into_iter()
-        .flatten()
-        .collect();
-    Planned::distinct(&planned, &inputs)?;
+    let against: Vec<&str> = args.against.iter().map(String::as_str).collect();
+    let scene = super::source::load_scene_apart_from(&args.scene, &planned, &against)?;
     let report_to_stderr = planned.iter().any(|p| p.is_stdout());
-    let scene = Scene::load(Path::new(&args.scene)).map_err(|e| Failure::from(&e))?;
     super::source::print_material_warnings(&scene);
     let t0 = std::time::Instant::now();
     let r = reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;

@@ -7,14 +7,13 @@
 //! ([`super::progress`]); `--quiet` hides it. The warnings of the material shaders go to
 //! standard error first, `--quiet` or not.
 
-use std::path::Path;
 use std::time::Instant;
 
 use texshade_compiler::multipass::Target;
 use texshade_pipeline::raster::tile_count;
 use texshade_pipeline::{engines, render_observed, EngineKind, RenderOptions, Scene};
 
-use super::output::{self, Planned};
+use super::output;
 use super::{progress, source, CmdResult, Failure};
 
 /// The engine that shades the fragments (`--engine`, parsed by [`parse_engine`]).
@@ -126,13 +125,10 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         None => None,
     };
     let output = output::plan(&args.output)?;
-    let inputs: Vec<&str> = args.scene.iter().map(String::as_str).collect();
-    Planned::distinct(&[&output], &inputs)?;
     let scene = match &args.scene {
-        Some(path) => Scene::load(Path::new(path)),
-        None => Scene::default_scene(),
-    }
-    .map_err(|e| Failure::from(&e))?;
+        Some(path) => source::load_scene_apart_from(path, &[&output], &[])?,
+        None => Scene::default_scene().map_err(|e| Failure::from(&e))?,
+    };
     source::print_material_warnings(&scene);
     let opts = RenderOptions {
         size,

@@ -105,3 +105,28 @@ pub fn print_material_warnings(scene: &Scene) {
         );
     }
 }
+
+/// Load the scene at `path` after checking that none of `outputs` is the scene file,
+/// one of the files it names (textures, shaders, meshes) or one of `inputs`: the scene's
+/// text is read and parsed first, the files it names listed, and only then is it
+/// resolved (which may fit BRDFs and bake shadow maps for seconds).
+pub fn load_scene_apart_from(
+    path: &str,
+    outputs: &[&super::output::Planned],
+    inputs: &[&str],
+) -> Result<Scene, Failure> {
+    let file = Path::new(path);
+    let doc = texshade_pipeline::scene::SceneDocument::load(file).map_err(|e| Failure::from(&e))?;
+    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+    let named: Vec<String> = doc
+        .file
+        .files(&dir)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    let mut all: Vec<&str> = vec![path];
+    all.extend(inputs);
+    all.extend(named.iter().map(String::as_str));
+    super::output::Planned::distinct(outputs, &all)?;
+    Scene::from_document(&doc, &dir).map_err(|e| Failure::from(&e))
+}

@@ -310,7 +310,16 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
         )
     };
     let (o_csv, o_json, o_png, o_svg) = (out("csv")?, out("json")?, out("png")?, out("svg")?);
-    output::Planned::distinct(&[&o_csv, &o_json, &o_png, &o_svg], &[&args.scene])?;
+    let named: Vec<String> = SceneDocument::parse(&text, &args.scene)
+        .map_err(|e| Failure::from(&e))?
+        .file
+        .files(&dir)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    let mut inputs = vec![args.scene.as_str()];
+    inputs.extend(named.iter().map(String::as_str));
+    output::Planned::distinct(&[&o_csv, &o_json, &o_png, &o_svg], &inputs)?;
     let table = sweep(&text, &dir, &args.scene, args.quick, size, frames)?;
     if table.points.is_empty() {
         return Err(error("no method could be measured"));

@@ -9,6 +9,7 @@
 //! fields and resolves it again, never the TOML text.
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
@@ -42,6 +43,24 @@ impl SceneFile {
     /// Whether any material is a `brdf` material.
     pub fn has_brdf(&self) -> bool {
         self.materials.values().any(|m| m.brdf.is_some())
+    }
+
+    /// Every file the scene reads when it is resolved from `dir` (texture PNGs, shader
+    /// files, OBJ meshes), so that a command can refuse to write over one before it
+    /// starts: the fields the resolvers read (textures, then shaders, then meshes).
+    pub fn files(&self, dir: &Path) -> Vec<PathBuf> {
+        let textures = self.textures.values().filter_map(|t| t.file.as_ref());
+        let shaders = self.materials.values().filter_map(|m| m.shader.as_ref());
+        let meshes = self
+            .objects
+            .iter()
+            .filter(|o| o.mesh == "obj")
+            .filter_map(|o| o.file.as_ref());
+        textures
+            .chain(shaders)
+            .chain(meshes)
+            .map(|f| dir.join(f))
+            .collect()
     }
 }
 
