@@ -389,3 +389,27 @@ fn bad_options_are_errors() {
     };
     assert!(generate("s", &Form::Separable(bad_prefix)).is_err());
 }
+
+/// `fit_observed` reports each of its SVDs once, in order, and fits what `fit` fits.
+#[test]
+fn a_fit_reports_its_svds_in_order() {
+    use std::cell::RefCell;
+    let brdf = texshade_pipeline::brdf::Brdf::by_name("ward").unwrap();
+    let opts = texshade_pipeline::brdf::FitOptions {
+        resolution: 8,
+        terms: 2,
+        impute: 3,
+        ..Default::default()
+    };
+    let seen = RefCell::new(Vec::new());
+    let observed =
+        texshade_pipeline::brdf::fit_observed(&brdf, &opts, &|k| seen.borrow_mut().push(k))
+            .unwrap();
+    assert_eq!(*seen.borrow(), [1, 2, 3, 4]);
+    let plain = texshade_pipeline::brdf::fit(&brdf, &opts).unwrap();
+    assert_eq!(observed.encoded.terms.len(), plain.encoded.terms.len());
+    assert_eq!(observed.reports.len(), plain.reports.len());
+    for (a, b) in observed.reports.iter().zip(&plain.reports) {
+        assert_eq!(a.relative.to_bits(), b.relative.to_bits());
+    }
+}

@@ -23,7 +23,7 @@ use std::path::Path;
 
 use texshade_pipeline::brdf::factor::{Fill, FitError};
 use texshade_pipeline::brdf::shader::{generate, texture_name, Factored, Form};
-use texshade_pipeline::brdf::{encode, fit, material, Brdf, FitOptions};
+use texshade_pipeline::brdf::{encode, fit_observed, material, Brdf, FitOptions};
 
 use super::output::{self, emit, Batch, Planned};
 use super::{CmdResult, Failure};
@@ -73,6 +73,9 @@ pub struct FactorArgs {
     /// Print the JSON summary instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// No progress bar (shown only on a terminal, for resolutions of 24 or more).
+    #[arg(short = 'q', long)]
+    pub quiet: bool,
 }
 
 fn usage(e: impl std::fmt::Display) -> Failure {
@@ -110,7 +113,10 @@ pub fn run(args: &FactorArgs) -> CmdResult {
         let p = output::plan(&dir.join(&file).to_string_lossy())?;
         planned.push((file, p));
     }
-    let fitted = fit(&brdf, &opts).map_err(|e| match e {
+    let bar = super::progress::fit_bar(opts.impute as u64 + 1, opts.resolution, args.quiet);
+    let fitted = fit_observed(&brdf, &opts, &|k| bar.set_position(k as u64));
+    bar.finish_and_clear();
+    let fitted = fitted.map_err(|e| match e {
         FitError::BadOptions(m) => usage(m),
         FitError::NoConvergence => Failure::Error(format!("error: {e}")),
     })?;
@@ -250,6 +256,7 @@ mod tests {
             diffuse_exponent: -1,
             out_dir: dir.to_string_lossy().into_owned(),
             json: true,
+            quiet: true,
         }
     }
 

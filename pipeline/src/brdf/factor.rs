@@ -241,10 +241,22 @@ impl Factors {
     /// (expectation-maximisation for a low-rank fit with missing data). Each round can only
     /// lower the error over the valid samples at `terms` terms.
     pub fn imputed(table: &Table, terms: usize, iterations: usize) -> Result<Factors, FitError> {
+        Factors::imputed_observed(table, terms, iterations, &|_| {})
+    }
+
+    /// [`Factors::imputed`], calling `done(k)` after the `k`-th of its `iterations + 1`
+    /// SVDs (the first is the plain fit), for a progress display.
+    pub fn imputed_observed(
+        table: &Table,
+        terms: usize,
+        iterations: usize,
+        done: &dyn Fn(usize),
+    ) -> Result<Factors, FitError> {
         let mut factors = Factors::new(table, terms)?;
+        done(1);
         let n = table.side();
         let mut values = table.values.clone();
-        for _ in 0..iterations {
+        for round in 0..iterations {
             for row in 0..n {
                 for col in 0..n {
                     if !table.valid[row * n + col] {
@@ -253,6 +265,7 @@ impl Factors {
                 }
             }
             factors = Factors::of_matrix(table, &values, terms)?;
+            done(round + 2);
         }
         Ok(factors)
     }

@@ -66,8 +66,18 @@ pub struct Fit {
 
 /// Tabulate, factor, report and encode `brdf` under `opts`.
 pub fn fit(brdf: &Brdf, opts: &FitOptions) -> Result<Fit, factor::FitError> {
+    fit_observed(brdf, opts, &|_| {})
+}
+
+/// [`fit`], calling `done(k)` after the `k`-th of its `opts.impute + 1` SVDs (the bulk of
+/// its time: an SVD of an `R^2 x R^2` matrix each), for a progress display.
+pub fn fit_observed(
+    brdf: &Brdf,
+    opts: &FitOptions,
+    done: &dyn Fn(usize),
+) -> Result<Fit, factor::FitError> {
     let table = Table::tabulate(brdf, opts)?;
-    let factors = Factors::imputed(&table, opts.terms, opts.impute)?;
+    let factors = Factors::imputed_observed(&table, opts.terms, opts.impute, done)?;
     let reports = factors.reports(&table);
     let encoded = Encoded::new(&factors);
     Ok(Fit {
