@@ -155,10 +155,10 @@ fn eval_runs_on_lowp_or_says_why_not() {
     assert!(stderr(&o).contains("lowp cannot run it"), "{}", stderr(&o));
 }
 
-#[test]
-fn a_machine_the_bytecode_cannot_encode_is_refused_by_check() {
-    let m = std::env::temp_dir().join(format!("texshade-m16-{}.toml", std::process::id()));
-    std::fs::write(&m, "register_banks = 16\nregisters_per_bank = 32\n").unwrap();
+/// `check fig2 --machine FILE` with `text` as the machine file.
+fn check_on_machine(name: &str, text: &str) -> std::process::Output {
+    let m = std::env::temp_dir().join(format!("texshade-{name}-{}.toml", std::process::id()));
+    std::fs::write(&m, text).unwrap();
     let o = texshade(&[
         "check",
         "tests/shaders/fig2.tsh",
@@ -166,6 +166,12 @@ fn a_machine_the_bytecode_cannot_encode_is_refused_by_check() {
         m.to_str().unwrap(),
     ]);
     let _ = std::fs::remove_file(&m);
+    o
+}
+
+#[test]
+fn a_machine_the_bytecode_cannot_encode_is_refused_by_check() {
+    let o = check_on_machine("m16", "register_banks = 16\nregisters_per_bank = 32\n");
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
         stderr(&o).contains("512 registers, more than the bytecode's 256"),
@@ -176,15 +182,7 @@ fn a_machine_the_bytecode_cannot_encode_is_refused_by_check() {
 
 #[test]
 fn unknown_fields_are_named_in_file_order() {
-    let m = std::env::temp_dir().join(format!("texshade-unknown-{}.toml", std::process::id()));
-    std::fs::write(&m, "zeta = 1\nissue_slots = 4\nalpha = 2\n").unwrap();
-    let o = texshade(&[
-        "check",
-        "tests/shaders/fig2.tsh",
-        "--machine",
-        m.to_str().unwrap(),
-    ]);
-    let _ = std::fs::remove_file(&m);
+    let o = check_on_machine("unknown", "zeta = 1\nissue_slots = 4\nalpha = 2\n");
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);
     assert!(

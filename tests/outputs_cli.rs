@@ -253,32 +253,25 @@ fn factor_writes_all_its_files_or_none() {
     // One of its outputs cannot be written (a directory has its name): refused before
     // the fit, and nothing else is written.
     std::fs::create_dir(d.join("ward.json")).unwrap();
-    let o = texshade(&[
-        "factor",
-        "--brdf",
-        "ward",
-        "--resolution",
-        "8",
-        "--terms",
-        "2",
-        "--out-dir",
-        d.to_str().unwrap(),
-    ]);
+    let factor = || {
+        texshade(&[
+            "factor",
+            "--brdf",
+            "ward",
+            "--resolution",
+            "8",
+            "--terms",
+            "2",
+            "--out-dir",
+            d.to_str().unwrap(),
+        ])
+    };
+    let o = factor();
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("ward.json"), "{}", stderr(&o));
     assert_eq!(names(&d), ["ward.json"]);
     std::fs::remove_dir(d.join("ward.json")).unwrap();
-    let o = texshade(&[
-        "factor",
-        "--brdf",
-        "ward",
-        "--resolution",
-        "8",
-        "--terms",
-        "2",
-        "--out-dir",
-        d.to_str().unwrap(),
-    ]);
+    let o = factor();
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         names(&d),

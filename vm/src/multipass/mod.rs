@@ -26,4 +26,4 @@ mod text;
 
 pub use plan::{Plan, PlanStats};
 pub use target::{Target, TargetError};
-pub use text::{PassView, PlanView, StageView, TotalsView};
+pub use text::{PassView, PlanView, StageView};

@@ -180,7 +180,7 @@ pub struct Plan {
 }
 
 /// The totals of a plan.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct PlanStats {
     pub passes: u32,
     /// Passes that re-rasterise the geometry (the others are screen-aligned quads).

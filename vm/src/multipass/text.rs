@@ -4,7 +4,7 @@ use std::fmt::Write;
 
 use crate::Input;
 
-use super::plan::{Expr, Leaf, Map, Plan};
+use super::plan::{Expr, Leaf, Map, Plan, PlanStats};
 use super::target::BlendOp;
 
 fn leaf_name(l: &Leaf, plan: &Plan, textures: &[String], params: &[String]) -> String {
@@ -70,17 +70,6 @@ pub struct PassView {
     pub biased: bool,
 }
 
-/// The totals of a plan (see [`super::plan::PlanStats`]).
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct TotalsView {
-    pub passes: u32,
-    pub geometry_passes: u32,
-    pub buffer_bytes_per_pixel: u32,
-    pub live_buffers: u32,
-    pub biased_buffers: u32,
-    pub bias_bits_lost: u32,
-}
-
 /// A plan with its names resolved: what `texshade compile --target multipass` prints as
 /// text and, serialised, as `--emit json`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -90,7 +79,7 @@ pub struct PlanView {
     pub combiner_stages: u32,
     pub buffer_format: &'static str,
     pub passes: Vec<PassView>,
-    pub totals: TotalsView,
+    pub totals: PlanStats,
 }
 
 /// Stages of `e` in evaluation order; returns the name of `e`'s value.
@@ -172,21 +161,13 @@ impl Plan {
                 }
             })
             .collect();
-        let st = self.stats();
         PlanView {
             target: self.target.name.clone(),
             texture_units: self.target.texture_units,
             combiner_stages: self.target.combiner_stages,
             buffer_format: self.target.buffer_format.name(),
             passes,
-            totals: TotalsView {
-                passes: st.passes,
-                geometry_passes: st.geometry_passes,
-                buffer_bytes_per_pixel: st.buffer_bytes_per_pixel,
-                live_buffers: st.live_buffers,
-                biased_buffers: st.biased_buffers,
-                bias_bits_lost: st.bias_bits_lost,
-            },
+            totals: self.stats(),
         }
     }
 
