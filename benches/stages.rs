@@ -381,7 +381,7 @@ fn execute(c: &mut Criterion) {
                 .0;
         }
         let mut got = vec![[0.0f32; 4]; NAIVE_FRAGMENTS];
-        vm.run(&inputs, 0..NAIVE_FRAGMENTS, &mut got);
+        vm.run(&inputs, 0..NAIVE_FRAGMENTS, &mut got).unwrap();
         assert_eq!(bits(&got), bits(&want), "{name}: vm != naive");
         native.run(&inputs, 0..NAIVE_FRAGMENTS, &mut got);
         assert_eq!(bits(&got), bits(&want), "{name}: native != naive");
@@ -402,7 +402,10 @@ fn execute(c: &mut Criterion) {
         group.throughput(Throughput::Elements(FRAGMENTS as u64));
         let mut scratch = vm.scratch(&inputs);
         group.bench_function(BenchmarkId::new("vm", name), |b| {
-            b.iter(|| vm.run_with(&mut scratch, &inputs, 0..FRAGMENTS, black_box(&mut out)))
+            b.iter(|| {
+                vm.run_with(&mut scratch, &inputs, 0..FRAGMENTS, black_box(&mut out))
+                    .unwrap()
+            })
         });
         group.bench_function(BenchmarkId::new("vm-par", name), |b| {
             b.iter(|| vm.run_parallel(&inputs, black_box(&mut out)))
@@ -410,7 +413,7 @@ fn execute(c: &mut Criterion) {
         if lowp::eligible(&compiled.scalar).is_ok() {
             let lvm = LowpVm::new(&compiled.bytecode);
             group.bench_function(BenchmarkId::new("lowp", name), |b| {
-                b.iter(|| lvm.run(&inputs, 0..FRAGMENTS, black_box(&mut out)))
+                b.iter(|| lvm.run(&inputs, 0..FRAGMENTS, black_box(&mut out)).unwrap())
             });
             group.bench_function(BenchmarkId::new("lowp-par", name), |b| {
                 b.iter(|| lvm.run_parallel(&inputs, black_box(&mut out)))
@@ -560,7 +563,9 @@ fn profile(spec: &str) {
     }
     let mut run = || match engine {
         "native" => native.run(&Procedural, 0..FRAGMENTS, &mut out),
-        _ => vm.run_with(&mut scratch, &Procedural, 0..FRAGMENTS, &mut out),
+        _ => vm
+            .run_with(&mut scratch, &Procedural, 0..FRAGMENTS, &mut out)
+            .unwrap(),
     };
     run();
     profile_run(reps, &mut run);
@@ -582,7 +587,8 @@ fn compare_isas(vm: &Vm, native: &Native, reps: usize) {
     for _ in 0..reps {
         for (k, v) in vms.iter().enumerate() {
             let t = std::time::Instant::now();
-            v.run_with(&mut scratch, &Procedural, 0..FRAGMENTS, &mut out);
+            v.run_with(&mut scratch, &Procedural, 0..FRAGMENTS, &mut out)
+                .unwrap();
             best[k] = best[k].min(t.elapsed().as_secs_f64());
         }
         let t = std::time::Instant::now();

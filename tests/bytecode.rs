@@ -129,7 +129,7 @@ proptest! {
             let vm = Vm::new(&bc);
             let inputs = ConstantInputs::default();
             let mut out = [[0.0f32; 4]; 2];
-            vm.run(&inputs, 0..2, &mut out);
+            vm.run(&inputs, 0..2, &mut out).unwrap();
         }
     }
 
@@ -141,7 +141,7 @@ proptest! {
         if let Ok(bc) = decode(&with_header) {
             let vm = Vm::new(&bc);
             let mut out = [[0.0f32; 4]; 1];
-            vm.run(&ConstantInputs::default(), 0..1, &mut out);
+            vm.run(&ConstantInputs::default(), 0..1, &mut out).unwrap();
         }
     }
 

@@ -26,8 +26,8 @@ fn worst_diff(c: &Compiled, inputs: &dyn BatchInputs, start: usize) -> f64 {
     let (hi, lo) = (Vm::new(&c.bytecode), LowpVm::new(&c.bytecode));
     let mut want = vec![[0.0f32; 4]; N];
     let mut got = vec![[0.0f32; 4]; N];
-    hi.run(inputs, start..start + N, &mut want);
-    lo.run(inputs, start..start + N, &mut got);
+    hi.run(inputs, start..start + N, &mut want).unwrap();
+    lo.run(inputs, start..start + N, &mut got).unwrap();
     want.iter()
         .zip(&got)
         .flat_map(|(w, g)| (0..4).map(move |k| (w[k] as f64 - g[k] as f64).abs()))
@@ -153,8 +153,10 @@ fn a_comparison_flips_under_rounding_and_is_refused() {
     };
     let mut hi = [[0.0f32; 4]; 1];
     let mut lo = [[0.0f32; 4]; 1];
-    Vm::new(&c.bytecode).run(&inputs, 0..1, &mut hi);
-    LowpVm::new(&c.bytecode).run(&inputs, 0..1, &mut lo);
+    Vm::new(&c.bytecode).run(&inputs, 0..1, &mut hi).unwrap();
+    LowpVm::new(&c.bytecode)
+        .run(&inputs, 0..1, &mut lo)
+        .unwrap();
     assert_eq!(hi[0], [1.0; 4]);
     assert_eq!(
         lo[0], [0.0; 4],
@@ -202,8 +204,8 @@ fn lowp_speed_on_figure_2() {
         [("constant", &constant), ("procedural", &procedural)];
     for (what, inputs) in cases {
         let (h, l) = time_both(
-            |out| hi.run(inputs, 0..out.len(), out),
-            |out| lo.run(inputs, 0..out.len(), out),
+            |out| hi.run(inputs, 0..out.len(), out).unwrap(),
+            |out| lo.run(inputs, 0..out.len(), out).unwrap(),
         );
         eprintln!(
             "fig2, {what} inputs, 1 thread: highp {h:.2} ns/fragment, lowp {l:.2} ns/fragment ({:.2}x)",

@@ -45,7 +45,7 @@ fn split_is_exact(name: &str, machine: &Machine, min_passes: usize) {
         let naive_split = run(&split.program, &inputs).unwrap().to_bits();
         assert_eq!(naive_split, want, "{name}: naive split vs naive original");
         let mut out = [[0.0f32; 4]; 3];
-        vm.run(&inputs, 0..3, &mut out);
+        vm.run(&inputs, 0..3, &mut out).unwrap();
         for px in out {
             assert_eq!(
                 px.map(f32::to_bits),
@@ -153,7 +153,7 @@ fn check_split(
     let vm = Vm::new(&compiled.bytecode);
     let n = 8;
     let mut out = vec![[f32::NAN; 4]; n];
-    vm.run(inputs, 0..n, &mut out);
+    vm.run(inputs, 0..n, &mut out).unwrap();
     for (f, px) in out.iter().enumerate() {
         let want = run(program, &inputs.at(f))
             .expect("checked programs run")

@@ -95,7 +95,7 @@ fn check(program: &Program, inputs: &ProcInputs) -> Result<(), TestCaseError> {
             let vm = Vm::with_isa(vm.loaded().clone(), isa);
             for &(start, n) in RUNS {
                 let mut out = vec![[f32::NAN; 4]; n];
-                vm.run(inputs, start..start + n, &mut out);
+                vm.run(inputs, start..start + n, &mut out).unwrap();
                 for (i, px) in out.iter().enumerate() {
                     prop_assert_eq!(
                         px.map(f32::to_bits),

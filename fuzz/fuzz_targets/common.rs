@@ -25,7 +25,9 @@ pub fn assert_vm_matches_naive(
     };
     let want = run(program, &inputs).expect("a checked program runs");
     let mut out = vec![[0.0f32; 4]; lanes];
-    Vm::new(bytecode).run(&inputs, 0..lanes, &mut out);
+    Vm::new(bytecode)
+        .run(&inputs, 0..lanes, &mut out)
+        .expect("the output has room");
     for lane in out {
         assert_eq!(lane.map(f32::to_bits), want.to_bits(), "{context}");
     }

@@ -25,7 +25,7 @@ fuzz_target!(|data: &[u8]| {
             params: vec![[0.9, -0.9, 0.0, 1.0]; 4],
         };
         let mut out = vec![[0.0f32; 4]; 70];
-        vm.run(&inputs, 0..70, &mut out);
+        vm.run(&inputs, 0..70, &mut out).expect("the output has room");
         assert!(out.iter().flatten().all(|x| (0.0..=1.0).contains(x) || x.is_nan()));
     }
 });

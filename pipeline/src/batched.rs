@@ -15,7 +15,7 @@ use texshade_compiler::lowp::{eligible, LowpBound};
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
 use texshade_vm::exec::lowp::{LowpScratch, LowpVm};
-use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Scratch, Vm, BATCH};
+use texshade_vm::exec::{BatchInputs, Lane, Lanes4, OutputTooShort, Scratch, Vm, BATCH};
 
 use crate::batch::{Columns4, FragmentBatch};
 use crate::engine::{Binding, ShadeEngine, ShadeError};
@@ -180,14 +180,19 @@ fn shade_on<T>(
     batch: &FragmentBatch,
     out: &mut [[f32; 4]],
     scratch: impl FnOnce(&dyn BatchInputs) -> T,
-    run_with: impl FnOnce(&mut T, &dyn BatchInputs, Range<usize>, &mut [[f32; 4]]),
+    run_with: impl FnOnce(
+        &mut T,
+        &dyn BatchInputs,
+        Range<usize>,
+        &mut [[f32; 4]],
+    ) -> Result<(), OutputTooShort>,
 ) -> Result<(), ShadeError> {
     let n = check_len(batch, out)?;
     let inputs = Inputs { batch, binding };
     let mut s = pool.take().unwrap_or_else(|| scratch(&inputs));
-    run_with(&mut s, &inputs, 0..n, &mut out[..n]);
+    let ran = run_with(&mut s, &inputs, 0..n, &mut out[..n]);
     pool.put(s);
-    Ok(())
+    ran.map_err(ShadeError::from)
 }
 
 impl ShadeEngine for VmEngine {

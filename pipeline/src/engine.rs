@@ -61,6 +61,17 @@ impl fmt::Display for ShadeError {
     }
 }
 
+/// A VM refused an output shorter than its fragments: the same refusal as
+/// [`ShadeError::Output`].
+impl From<texshade_vm::exec::OutputTooShort> for ShadeError {
+    fn from(e: texshade_vm::exec::OutputTooShort) -> ShadeError {
+        ShadeError::Output {
+            room: e.room,
+            fragments: e.fragments,
+        }
+    }
+}
+
 impl std::error::Error for ShadeError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {

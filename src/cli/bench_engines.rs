@@ -109,9 +109,12 @@ impl Engines {
                     *px = v.0;
                 }
             }
-            BenchEngine::Vm => self.vm.run(batched, frags, out),
+            BenchEngine::Vm => self
+                .vm
+                .run(batched, frags, out)
+                .map_err(|e| e.to_string())?,
             BenchEngine::Lowp => match &self.lowp {
-                Ok((vm, _)) => vm.run(batched, frags, out),
+                Ok((vm, _)) => vm.run(batched, frags, out).map_err(|e| e.to_string())?,
                 Err(why) => return Err(why.clone()),
             },
         }

@@ -51,11 +51,15 @@ pub fn run(
             let compiled = texshade_compiler::compile(&program, machine).map_err(|e| failed(&e))?;
             let mut out = [[0.0f32; 4]; 1];
             if engine == Engine::Vm {
-                Vm::new(&compiled.bytecode).run(&inputs, 0..1, &mut out);
+                Vm::new(&compiled.bytecode)
+                    .run(&inputs, 0..1, &mut out)
+                    .map_err(|e| failed(&e))?;
             } else {
                 texshade_compiler::lowp::eligible(&compiled.scalar)
                     .map_err(|e| failed(&format_args!("lowp cannot run it: {e}")))?;
-                LowpVm::new(&compiled.bytecode).run(&inputs, 0..1, &mut out);
+                LowpVm::new(&compiled.bytecode)
+                    .run(&inputs, 0..1, &mut out)
+                    .map_err(|e| failed(&e))?;
             }
             Value(out[0])
         }

@@ -443,7 +443,7 @@ pub fn assert_vm_matches_naive(
         let want = texshade::vm::run(program, &inputs).unwrap();
         for vm in &vms {
             let mut out = [[0.0f32; 4]; 3];
-            vm.run(&inputs, 0..3, &mut out);
+            vm.run(&inputs, 0..3, &mut out).unwrap();
             for px in out {
                 assert_eq!(
                     px.map(f32::to_bits),

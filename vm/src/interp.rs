@@ -14,28 +14,56 @@ use crate::ops::{self, compare_depth, Op};
 use crate::program::{Instr, Item, ParamId, Program, StageId, TexId, TextureKind};
 use crate::value::{fragment_component, Entry, Shift, Value};
 
-/// Everything a fragment reads from outside the shader. The pipeline implements this
-/// for real fragments; tests implement it with constants and procedural textures.
+/// Everything one fragment reads from outside the shader: the input trait an embedder
+/// implements. The naive interpreter ([`run`]) takes it for one fragment; for the batched
+/// engines, [`PerFragment`](crate::exec::PerFragment) turns a function from a fragment's
+/// index to its inputs into [`BatchInputs`](crate::exec::BatchInputs), so one description
+/// of a fragment feeds every engine. The pipeline implements it for real fragments; tests
+/// implement it with constants and procedural textures.
+///
+/// Only [`sample`](FragmentInputs::sample) and [`coord_set`](FragmentInputs::coord_set)
+/// must be written. The rest default to what an unbound input is everywhere in texshade
+/// (`texshade eval` included): (0, 0, 0, 0) for a light, the vertex colour and a param,
+/// and a depth texture's depth is the red component of [`sample`](FragmentInputs::sample).
+/// A program that never reads them needs nothing more.
+///
+/// Indices: a texture `tex` is its position in [`Program::textures`], the texture names
+/// in order of first use in the source ([`Program::find_texture`] maps a name to it; the
+/// bytecode's texture table keeps the same order). A param is its position in
+/// [`Program::params`] ([`Program::find_param`]). Coordinate sets and lights are
+/// absolute: `texture a 1` after `base_param 2` reads set 3.
 ///
 /// Coordinates handed to [`FragmentInputs::sample`] are whatever the coordinate set holds
 /// at that point: the interpolated set, or after a `texgen` the values an earlier stage
-/// produced (a dependent lookup).
+/// produced (a dependent lookup). Every value returned is clamped to [-1, 1] by the
+/// engine (a depth is not).
 pub trait FragmentInputs {
     /// Sample colour texture `tex` (an index into [`Program::textures`]) at `coord`.
     /// The engine clamps the result to [-1, 1].
     fn sample(&self, tex: TexId, coord: [f32; 4]) -> [f32; 4];
-    /// The stored depth of depth texture `tex` at `coord`; unclamped.
+    /// The stored depth of depth texture `tex` at `coord`; unclamped. By default the red
+    /// component of [`FragmentInputs::sample`].
     fn sample_depth(&self, tex: TexId, coord: [f32; 4]) -> f32 {
         self.sample(tex, coord)[0]
     }
-    /// Interpolated coordinate set `set` (absolute index).
+    /// Interpolated coordinate set `set` (absolute index), (s, t, r, q).
     fn coord_set(&self, set: u32) -> [f32; 4];
-    /// Primary colour of light `light` (absolute index): its irradiance E_l.
-    fn light(&self, light: u32) -> [f32; 4];
-    /// Interpolated vertex colour.
-    fn color(&self) -> [f32; 4];
-    /// Host-set param `param` (an index into [`Program::params`]).
-    fn param(&self, param: ParamId) -> [f32; 4];
+    /// Primary colour of light `light` (absolute index): its irradiance E_l. By default
+    /// (0, 0, 0, 0).
+    fn light(&self, light: u32) -> [f32; 4] {
+        let _ = light;
+        [0.0; 4]
+    }
+    /// Interpolated vertex colour. By default (0, 0, 0, 0).
+    fn color(&self) -> [f32; 4] {
+        [0.0; 4]
+    }
+    /// Host-set param `param` (an index into [`Program::params`]). By default
+    /// (0, 0, 0, 0). The batched engines read params once per run, not per fragment.
+    fn param(&self, param: ParamId) -> [f32; 4] {
+        let _ = param;
+        [0.0; 4]
+    }
 }
 
 /// A misuse of the stack found while running; [`crate::check()`] rules all of these out.

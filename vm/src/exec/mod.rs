@@ -94,6 +94,8 @@
 
 pub mod load;
 pub mod lowp;
+mod output;
+pub mod per_fragment;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 
@@ -105,6 +107,8 @@ use crate::value::{clamp, fragment_component};
 use load::{CoordSlots, Fetch, Finish, LaneOp, Loaded, LoadedInput, ZERO};
 
 pub use load::load;
+pub use output::OutputTooShort;
+pub use per_fragment::PerFragment;
 
 /// Fragments per batch (see the module docs for how it was chosen). A build can override
 /// it with the environment variable `TEXSHADE_BATCH` (a power of two from 16 to 1024), which
@@ -343,10 +347,17 @@ impl Vm {
 
     /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]),
     /// on the calling thread, with a fresh scratch (callers that run often keep one and
-    /// call [`Vm::run_with`]).
-    pub fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+    /// call [`Vm::run_with`]). Fragment `frags.start + i` goes to `out[i]`; an `out`
+    /// shorter than `frags` is refused before anything is shaded.
+    pub fn run(
+        &self,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) -> Result<(), OutputTooShort> {
+        output::room_for(&frags, out)?;
         let mut scratch = self.scratch(inputs);
-        self.run_with(&mut scratch, inputs, frags, out);
+        self.run_with(&mut scratch, inputs, frags, out)
     }
 
     /// As [`Vm::run`], reusing `scratch` (made by [`Vm::scratch`] for the same inputs;
@@ -357,7 +368,8 @@ impl Vm {
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
-    ) {
+    ) -> Result<(), OutputTooShort> {
+        output::room_for(&frags, out)?;
         if scratch.slots.len() < self.program.slot_count {
             *scratch = self.scratch(inputs);
         }
@@ -377,6 +389,7 @@ impl Vm {
             },
             _ => self.run_batches(Scalar, scratch, inputs, frags, out),
         }
+        Ok(())
     }
 
     /// The batch loop compiled for AVX2 with the explicit 8-lane kernels inlined (the
@@ -442,7 +455,10 @@ impl Vm {
         par_chunks(
             out,
             || self.scratch(inputs),
-            |scratch, frags, chunk| self.run_with(scratch, inputs, frags, chunk),
+            // Each chunk's range is its own length: never short.
+            |scratch, frags, chunk| {
+                let _ = self.run_with(scratch, inputs, frags, chunk);
+            },
         );
     }
 
@@ -897,12 +913,12 @@ output 1
         };
         let n = 3 * BATCH + 5;
         let mut want = vec![[0.0f32; 4]; n];
-        reference.run(&Awkward, 7..7 + n, &mut want);
+        reference.run(&Awkward, 7..7 + n, &mut want).unwrap();
         for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
             let vm = Vm::with_isa(l.clone(), isa);
             assert_eq!(vm.isa(), isa);
             let mut got = vec![[0.0f32; 4]; n];
-            vm.run(&Awkward, 7..7 + n, &mut got);
+            vm.run(&Awkward, 7..7 + n, &mut got).unwrap();
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                 assert_eq!(
                     g.map(f32::to_bits),
@@ -941,7 +957,7 @@ output 1
                 isa,
             };
             let mut out = vec![[0.0f32; 4]; n];
-            vm.run(&Awkward, 0..n, &mut out);
+            vm.run(&Awkward, 0..n, &mut out).unwrap();
             out
         };
         let want = run(Isa::Portable);
@@ -960,8 +976,8 @@ output 1
         };
         let mut a = [[0.0f32; 4]; 4];
         let mut b = [[0.0f32; 4]; 4];
-        vm.run_with(&mut small, &Awkward, 0..4, &mut a);
-        vm.run(&Awkward, 0..4, &mut b);
+        vm.run_with(&mut small, &Awkward, 0..4, &mut a).unwrap();
+        vm.run(&Awkward, 0..4, &mut b).unwrap();
         assert_eq!(a, b);
     }
 

@@ -11,7 +11,8 @@ use super::q13::{dequantize, quantize, quantize_wide, QLane, QLanes4, FRAC_BITS,
 use super::{avx2, avx512};
 use crate::bytecode::Bytecode;
 use crate::exec::load::{compact, Finish, Loaded, ZERO};
-use crate::exec::{load, BatchInputs, Lanes4, BATCH};
+use crate::exec::output::room_for;
+use crate::exec::{load, BatchInputs, Lanes4, OutputTooShort, BATCH};
 use crate::ops::ScalarOp;
 
 #[derive(Clone, Debug)]
@@ -141,10 +142,19 @@ impl LowpVm {
         LowpScratch { slots }
     }
 
-    /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]).
-    pub fn run(&self, inputs: &dyn BatchInputs, frags: Range<usize>, out: &mut [[f32; 4]]) {
+    /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]); an
+    /// `out` shorter than `frags` is refused before anything is shaded, as by [`Vm::run`].
+    ///
+    /// [`Vm::run`]: crate::exec::Vm::run
+    pub fn run(
+        &self,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+        out: &mut [[f32; 4]],
+    ) -> Result<(), OutputTooShort> {
+        room_for(&frags, out)?;
         let mut scratch = self.scratch(inputs);
-        self.run_with(&mut scratch, inputs, frags, out);
+        self.run_with(&mut scratch, inputs, frags, out)
     }
 
     /// As [`LowpVm::run`], reusing `scratch` (made by [`LowpVm::scratch`]).
@@ -154,7 +164,8 @@ impl LowpVm {
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
-    ) {
+    ) -> Result<(), OutputTooShort> {
+        room_for(&frags, out)?;
         if scratch.slots.len() < self.loaded.slot_count.max(1) {
             *scratch = self.scratch(inputs);
         }
@@ -163,15 +174,16 @@ impl LowpVm {
             // SAFETY: `avx512` is set only when the CPU reported AVX-512F and AVX-512BW,
             // `avx2` only when it reported AVX2.
             unsafe { self.run_avx512(scratch, inputs, frags, out) };
-            return;
+            return Ok(());
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only when the CPU reported AVX2.
             unsafe { self.run_avx2(scratch, inputs, frags, out) };
-            return;
+            return Ok(());
         }
         self.run_batches::<false, false>(scratch, inputs, frags, out);
+        Ok(())
     }
 
     /// The batch loop compiled for AVX-512BW (and AVX2, whose kernels it also calls).
@@ -237,7 +249,10 @@ impl LowpVm {
         crate::exec::par_chunks(
             out,
             || self.scratch(inputs),
-            |scratch, frags, chunk| self.run_with(scratch, inputs, frags, chunk),
+            // Each chunk's range is its own length: never short.
+            |scratch, frags, chunk| {
+                let _ = self.run_with(scratch, inputs, frags, chunk);
+            },
         );
     }
 
@@ -347,9 +362,9 @@ output 0
             vec![[0.0f32; 4]; n],
             vec![[0.0f32; 4]; n],
         );
-        fast.run(&inputs, 5..5 + n, &mut a);
-        slow.run(&inputs, 5..5 + n, &mut b);
-        avx2_only.run(&inputs, 5..5 + n, &mut c);
+        fast.run(&inputs, 5..5 + n, &mut a).unwrap();
+        slow.run(&inputs, 5..5 + n, &mut b).unwrap();
+        avx2_only.run(&inputs, 5..5 + n, &mut c).unwrap();
         for i in 0..n {
             let want = b[i].map(f32::to_bits);
             assert_eq!(a[i].map(f32::to_bits), want, "fastest copy, fragment {i}");
