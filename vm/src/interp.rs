@@ -27,9 +27,10 @@ use crate::value::{fragment_component, Entry, Shift, Value};
 /// and a depth texture's depth is the red component of [`sample`](FragmentInputs::sample).
 /// A program that never reads them needs nothing more.
 ///
-/// Indices: a texture `tex` is its position in [`Program::textures`], the texture names
-/// in order of first use in the source ([`Program::find_texture`] maps a name to it; the
-/// bytecode's texture table keeps the same order). A param is its position in
+/// Indices: a texture `tex` is its position in [`Program::textures`]: the text front ends
+/// number declared depth textures first, then the others in order of first use
+/// ([`Program::find_texture`] maps a name to it; the bytecode's texture table keeps the
+/// same order, so the batched engines' `tex: u16` is the same number). A param is its position in
 /// [`Program::params`] ([`Program::find_param`]). Coordinate sets and lights are
 /// absolute: `texture a 1` after `base_param 2` reads set 3.
 ///

@@ -34,7 +34,9 @@ impl Span {
     }
 }
 
-/// Index of a texture object name in [`Program::textures`].
+/// Index of a texture object name in [`Program::textures`] (the text front ends number
+/// declared depth textures first, then the others in order of first use; the bytecode and
+/// the batched engines use the same numbers).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct TexId(pub u16);
 
