@@ -35,11 +35,12 @@ enum Command {
     },
     /// Run a shader on one fragment and print the fragment colour.
     Eval {
-        /// Shader file (concise form or the paper's listing); `-` for standard input.
+        /// Shader file (concise form or the paper's listing) or bytecode (`compile --emit
+        /// bytecode`, recognised by its header); `-` for standard input.
         file: String,
-        /// Which engine runs the fragment.
-        #[arg(long, value_enum, default_value = "naive")]
-        engine: Engine,
+        /// Which engine runs the fragment [default: naive for a shader, vm for bytecode].
+        #[arg(long, value_enum)]
+        engine: Option<Engine>,
         /// The sample texture NAME returns (a bare NAME samples as 0,0,0,0).
         #[arg(long = "texture", value_name = "NAME=r,g,b,a", value_parser = args::texture)]
         textures: Vec<(String, [f32; 4])>,

@@ -10,6 +10,10 @@
 //! compared: the highp VM must equal the naive interpreter bit for bit, and lowp must stay
 //! within the error bound the compiler proved for the program.
 //!
+//! FILE may be bytecode (`texshade compile --emit bytecode`), recognised by its header:
+//! it runs on the vm alone (no stack program for the naive interpreter, no lowp bound
+//! without the compiler's form of the program), so nothing is compared.
+//!
 //! The inputs are in [`super::bench_inputs`], the engines and their timed runs in
 //! [`super::bench_engines`], the recorded inputs of `--inputs precomputed` in
 //! [`super::bench_tape`], scene files in [`super::bench_scene`].
@@ -23,7 +27,7 @@ use texshade_vm::Limits;
 pub use super::bench_engines::BenchEngine;
 use super::bench_engines::{check_agreement, Engines};
 use super::bench_tape::Tape;
-use super::source::Source;
+use super::source::ShaderFile;
 use super::{CmdResult, Failure};
 
 pub use super::bench_inputs::{Procedural, ProceduralFragment};
@@ -62,11 +66,13 @@ fn engine_list(s: &str) -> Result<EngineList, String> {
 /// scene options; an option of the other form is refused, naming the right one.
 #[derive(Clone, Debug, clap::Args)]
 pub struct BenchArgs {
-    /// Shader file (concise form or the paper's listing); `-` for standard input; or a
-    /// scene file (`.toml`).
+    /// Shader file (concise form or the paper's listing), or bytecode (`compile --emit
+    /// bytecode`, recognised by its header); `-` for standard input; or a scene file
+    /// (`.toml`).
     pub file: String,
     /// Shaders: engines to run, comma-separated: naive, vm, lowp (default all three; lowp
     /// is skipped, with a note, for a program it cannot run within a proven bound).
+    /// Bytecode runs on vm only: naive is refused and lowp skipped, each with the reason.
     #[arg(long, value_name = "LIST", value_parser = engine_list)]
     pub engines: Option<EngineList>,
     /// Shaders: fragments to shade per engine, 1 to 2^25 (default 2^20).
@@ -121,12 +127,17 @@ impl BenchArgs {
         given.iter().find_map(|&(name, is)| is.then_some(name))
     }
 
-    fn shader(&self) -> ShaderBench<'_> {
+    /// The shader form with its defaults: every engine, or for bytecode (`bytecode`)
+    /// those that can run it.
+    fn shader(&self, bytecode: bool) -> ShaderBench<'_> {
+        let all = if bytecode {
+            vec![BenchEngine::Vm, BenchEngine::Lowp]
+        } else {
+            vec![BenchEngine::Naive, BenchEngine::Vm, BenchEngine::Lowp]
+        };
         ShaderBench {
             file: &self.file,
-            engines: self.engines.clone().unwrap_or_else(|| {
-                EngineList(vec![BenchEngine::Naive, BenchEngine::Vm, BenchEngine::Lowp])
-            }),
+            engines: self.engines.clone().unwrap_or(EngineList(all)),
             fragments: self.fragments.unwrap_or(1 << 20),
             threads: self.threads.unwrap_or(1),
             inputs: self.inputs.unwrap_or(InputMode::Live),
@@ -169,15 +180,28 @@ pub fn run(args: &BenchArgs, limits: &Limits) -> CmdResult {
     if args.is_scene() {
         return super::bench_scene::run(&args.file, &args.scene, args.json);
     }
-    let args = &args.shader();
-    if args.engines.0.is_empty() {
+    if args.engines.as_ref().is_some_and(|e| e.0.is_empty()) {
         return Err(Failure::Usage("error: --engines names no engine".into()));
     }
-    let source = Source::read(args.file)?;
-    let (program, _) = source.program(limits)?;
-    let compiled = compile(&program, &Machine::default())
-        .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
-    let engines = Engines::new(program, &compiled);
+    let (args, engines) = match ShaderFile::read(&args.file)? {
+        ShaderFile::Text(source) => {
+            let (program, _) = source.program(limits)?;
+            let compiled = compile(&program, &Machine::default())
+                .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
+            (args.shader(false), Engines::new(program, &compiled))
+        }
+        ShaderFile::Bytecode { name, bytecode } => {
+            let args = args.shader(true);
+            if args.engines.0.contains(&BenchEngine::Naive) {
+                return Err(Failure::Usage(format!(
+                    "error: {name} is bytecode, which holds no stack program for the naive \
+                     interpreter: leave naive out of --engines, or bench the shader's source"
+                )));
+            }
+            (args, Engines::of_bytecode(&bytecode))
+        }
+    };
+    let args = &args;
 
     let n = args.fragments;
     let run_engines: Vec<BenchEngine> = args

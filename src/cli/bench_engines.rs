@@ -6,6 +6,7 @@ use std::ops::Range;
 use std::time::{Duration, Instant};
 
 use texshade_compiler::{lowp, Compiled};
+use texshade_vm::bytecode::Bytecode;
 use texshade_vm::exec::lowp::LowpVm;
 use texshade_vm::exec::{BatchInputs, Vm, BATCH};
 use texshade_vm::Program;
@@ -34,7 +35,8 @@ impl BenchEngine {
 
 /// A compiled shader and the engines that can run it.
 pub(super) struct Engines {
-    program: Program,
+    /// The stack program for the naive interpreter (`None` for bytecode, which has none).
+    program: Option<Program>,
     vm: Vm,
     /// The lowp engine and its proven bound, or why the program has none.
     pub(super) lowp: Result<(LowpVm, f32), String>,
@@ -75,7 +77,17 @@ impl Engines {
             lowp: lowp::eligible(&compiled.scalar)
                 .map(|b| (LowpVm::new(&compiled.bytecode), b.max_abs_error))
                 .map_err(|e| e.to_string()),
-            program,
+            program: Some(program),
+        }
+    }
+
+    /// The engines that run bytecode: the vm (lowp has no proven bound without the
+    /// compiler's form of the program).
+    pub(super) fn of_bytecode(bytecode: &Bytecode) -> Engines {
+        Engines {
+            vm: Vm::new(bytecode),
+            lowp: Err(super::eval::LOWP_ON_BYTECODE.to_string()),
+            program: None,
         }
     }
 
@@ -94,16 +106,15 @@ impl Engines {
         };
         match e {
             BenchEngine::Naive => {
+                let Some(program) = &self.program else {
+                    return Err("bytecode holds no stack program for the naive interpreter".into());
+                };
                 for (px, i) in out.iter_mut().zip(frags) {
                     let f = Procedural::fragment(i);
                     let v = match feed {
-                        Feed::Live => texshade_vm::run(&self.program, &f),
-                        Feed::Record(r) => {
-                            texshade_vm::run(&self.program, &FragmentTape::Record(f, r))
-                        }
-                        Feed::Replay(t) => {
-                            texshade_vm::run(&self.program, &FragmentTape::Replay(f, t))
-                        }
+                        Feed::Live => texshade_vm::run(program, &f),
+                        Feed::Record(r) => texshade_vm::run(program, &FragmentTape::Record(f, r)),
+                        Feed::Replay(t) => texshade_vm::run(program, &FragmentTape::Replay(f, t)),
                     }
                     .map_err(|e| e.to_string())?;
                     *px = v.0;

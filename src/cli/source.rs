@@ -8,6 +8,7 @@ use std::path::Path;
 use texshade_compiler::front;
 use texshade_pipeline::file_limit::{self, MAX_DESCRIPTION_BYTES, MAX_SHADER_BYTES};
 use texshade_pipeline::Scene;
+use texshade_vm::bytecode::{self, Bytecode};
 use texshade_vm::{Limits, Program, ProgramInfo};
 
 use super::Failure;
@@ -27,37 +28,43 @@ pub struct Source {
     pub text: String,
 }
 
+/// A file named on the command line, at most [`MAX_SHADER_BYTES`] long: its name as shown
+/// in messages (`<stdin>` for `-`) and its bytes.
+fn read_bytes(path: &str) -> Result<(String, Vec<u8>), Failure> {
+    if path == "-" {
+        let mut bytes = Vec::new();
+        std::io::stdin()
+            .take(MAX_SHADER_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| Failure::Error(format!("error: cannot read standard input: {e}")))?;
+        if bytes.len() as u64 > MAX_SHADER_BYTES {
+            return Err(Failure::Error(format!(
+                "error: standard input is longer than the shader limit of {MAX_SHADER_BYTES} bytes"
+            )));
+        }
+        return Ok(("<stdin>".to_string(), bytes));
+    }
+    let bytes = file_limit::read(Path::new(path), MAX_SHADER_BYTES)
+        .map_err(|e| Failure::Error(format!("error: cannot read `{path}`: {e}")))?;
+    Ok((path.to_string(), bytes))
+}
+
 impl Source {
     pub fn read(path: &str) -> Result<Source, Failure> {
-        let text = if path == "-" {
-            let mut s = String::new();
-            std::io::stdin()
-                .take(MAX_SHADER_BYTES + 1)
-                .read_to_string(&mut s)
-                .map_err(|e| Failure::Error(format!("error: cannot read standard input: {e}")))?;
-            if s.len() as u64 > MAX_SHADER_BYTES {
-                return Err(Failure::Error(format!(
-                    "error: standard input is longer than the shader limit of {MAX_SHADER_BYTES} bytes"
-                )));
-            }
-            s
-        } else {
-            let bytes = file_limit::read(Path::new(path), MAX_SHADER_BYTES)
-                .map_err(|e| Failure::Error(format!("error: cannot read `{path}`: {e}")))?;
-            String::from_utf8(bytes).map_err(|e| {
-                let at = e.utf8_error().valid_up_to();
-                let valid = std::str::from_utf8(&e.as_bytes()[..at]).unwrap_or("");
-                let (line, col) = front::line_col(valid, at);
-                Failure::Error(format!(
-                    "error: {path}:{line}:{col}: not UTF-8 text (invalid byte at offset {at})"
-                ))
-            })?
-        };
-        let name = if path == "-" {
-            "<stdin>".to_string()
-        } else {
-            path.to_string()
-        };
+        let (name, bytes) = read_bytes(path)?;
+        Source::from_bytes(name, bytes)
+    }
+
+    /// The text of a file, which must be UTF-8.
+    fn from_bytes(name: String, bytes: Vec<u8>) -> Result<Source, Failure> {
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let at = e.utf8_error().valid_up_to();
+            let valid = std::str::from_utf8(&e.as_bytes()[..at]).unwrap_or("");
+            let (line, col) = front::line_col(valid, at);
+            Failure::Error(format!(
+                "error: {name}:{line}:{col}: not UTF-8 text (invalid byte at offset {at})"
+            ))
+        })?;
         Ok(Source { name, text })
     }
 
@@ -85,6 +92,29 @@ impl Source {
             ));
             Failure::Error(out)
         })
+    }
+}
+
+/// What `eval` and `bench` run: shader text, or bytecode (`texshade compile --emit
+/// bytecode`), told apart by the bytecode's magic number at the start of the file, whatever
+/// the file is called.
+pub enum ShaderFile {
+    Text(Source),
+    Bytecode { name: String, bytecode: Bytecode },
+}
+
+impl ShaderFile {
+    /// Read `path` (`-` for standard input); bytecode is decoded here, and a decoding error
+    /// names the file and the byte offset.
+    pub fn read(path: &str) -> Result<ShaderFile, Failure> {
+        let (name, bytes) = read_bytes(path)?;
+        if !bytes.starts_with(bytecode::MAGIC) {
+            return Source::from_bytes(name, bytes).map(ShaderFile::Text);
+        }
+        match bytecode::decode(&bytes) {
+            Ok(bytecode) => Ok(ShaderFile::Bytecode { name, bytecode }),
+            Err(e) => Err(Failure::Error(format!("error: {name}: {e}"))),
+        }
     }
 }
 
