@@ -179,7 +179,7 @@ impl Shader {
         }
     }
 
-    /// The bytecode ([`texshade_vm::bytecode::encode`] writes it as a `.tsb` file, which
+    /// The bytecode ([`texshade_vm::bytecode::encode()`] writes it as a `.tsb` file, which
     /// [`Vm::from_bytes`] and `texshade eval` load).
     pub fn bytecode(&self) -> &Bytecode {
         &self.compiled.bytecode
