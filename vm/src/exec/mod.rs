@@ -98,6 +98,7 @@ pub mod load;
 pub mod lowp;
 mod output;
 pub mod per_fragment;
+mod semantics;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 
