@@ -247,22 +247,80 @@ fn search(
     let cap = cap.max(search.bounds.ii);
     let mut raised_by = None;
     let mut ii = search.bounds.ii;
+    // First the IIs one step apart, as far as a schedule is usually found; past them the
+    // step doubles per refusal, and a schedule found that way is brought down by
+    // bisection to the least II that gives one between it and the last refusal. On a long
+    // stage (thousands of ops, II in the thousands) the gap between the bound and the
+    // first II that allocates spans hundreds of steps, each a whole placement; this takes
+    // their logarithm. Every stage of the corpus finds its II within the first steps, so
+    // its schedules are those of the plain walk.
+    let mut stride = step;
+    let mut tried = 0;
+    let mut refused = None;
     while ii < cap {
         match search.sequence(ii, None, &mut keep, raised_by) {
-            Ok(s) => return Ok(s),
+            Ok(s) => {
+                return Ok(match refused {
+                    Some(lo) => search.lower(lo, (ii, s), step, &mut keep, raised_by),
+                    None => s,
+                })
+            }
             Err(r) => raised_by = raised_by.or(Some(r.resource())),
         }
-        ii += step;
+        tried += 1;
+        if tried >= STEPS_BEFORE_DOUBLING {
+            refused = Some(ii);
+            stride *= 2;
+        }
+        ii += stride;
     }
     if cap > search.bounds.ii && raised_by.is_none() {
         raised_by = Some(Resource::Slots);
     }
     match search.sequence(cap, Some(list), &mut keep, raised_by) {
-        Ok(s) => Ok(s),
+        // Between the last refusal and the cap, a lower II may still schedule.
+        Ok(s) => Ok(match refused {
+            Some(lo) => search.lower(lo, (cap, s), step, &mut keep, raised_by),
+            None => s,
+        }),
         Err(Refused::Allocate(e)) => Err(SchedError::DoesNotFit {
             reason: e.to_string(),
         }),
         Err(Refused::Place(f)) => Err(SchedError::DoesNotFit { reason: f.reason }),
+    }
+}
+
+/// IIs tried one step apart before the step starts doubling (see [`search`]).
+const STEPS_BEFORE_DOUBLING: u32 = 8;
+
+impl Search<'_> {
+    /// The least II that gives a schedule in `lo + step ..= hi` by bisection (in steps),
+    /// given that `lo` was refused and `hi` gave `found`: as if success were monotone in
+    /// II, which it nearly is; where it is not, the II found is still one that schedules.
+    /// With `keep`, it holds the placement of the schedule returned.
+    fn lower(
+        &self,
+        mut lo: u32,
+        (mut hi, mut found): (u32, Schedule),
+        step: u32,
+        keep: &mut Option<&mut Option<Placement>>,
+        raised_by: Option<Resource>,
+    ) -> Schedule {
+        let mut kept = keep.as_mut().and_then(|k| k.take());
+        while hi - lo > step {
+            let mid = lo + ((hi - lo) / step / 2).max(1) * step;
+            match self.sequence(mid, None, keep, raised_by) {
+                Ok(s) => {
+                    (hi, found) = (mid, s);
+                    kept = keep.as_mut().and_then(|k| k.take());
+                }
+                Err(_) => lo = mid,
+            }
+        }
+        if let Some(k) = keep {
+            **k = kept;
+        }
+        found
     }
 }
 
