@@ -63,6 +63,33 @@ impl BitSets {
     }
 }
 
+/// The words of each set of a [`BitSets`] that are not zero, in order. A value is live in
+/// one arc of the II circle, so its rows fill a few words of the `II / 64`: scoring a swap
+/// on those alone makes a pair cost the value's lifetime rather than II (on a stage of
+/// thousands of ops, II is in the thousands and a lifetime a few dozen rows).
+struct NonZero {
+    starts: Vec<usize>,
+    words: Vec<usize>,
+}
+
+impl NonZero {
+    fn of(sets: &BitSets, count: usize) -> NonZero {
+        let mut starts = Vec::with_capacity(count + 1);
+        let mut words = Vec::new();
+        starts.push(0);
+        for k in 0..count {
+            let set = sets.get(k);
+            words.extend((0..set.len()).filter(|&w| set[w] != 0));
+            starts.push(words.len());
+        }
+        NonZero { starts, words }
+    }
+
+    fn get(&self, k: usize) -> &[usize] {
+        &self.words[self.starts[k]..self.starts[k + 1]]
+    }
+}
+
 /// What one value uses: its land row, its read rows (distinct), its live rows.
 struct Footprint {
     write: Option<usize>,
@@ -401,8 +428,16 @@ impl SwapView {
 
     /// Bank `a`'s and bank `b`'s scores after `i` (in `a`) and `j` (rows `vj`, in `b`)
     /// exchange banks: what [`score_with`] gives for `(a, vi, vj)` and `(b, vj, vi)`.
-    #[inline(always)]
+    #[cfg(test)]
     fn scores(&self, a: usize, vj: &[u64], b: usize) -> (Score, Score) {
+        let all: Vec<usize> = (0..vj.len()).collect();
+        self.scores_on(a, vj, &all, b)
+    }
+
+    /// [`SwapView::scores`] given the words of `vj` that are not zero (the others count
+    /// nothing).
+    #[inline(always)]
+    fn scores_on(&self, a: usize, vj: &[u64], nonzero: &[usize], b: usize) -> (Score, Score) {
         let w = self.words;
         let (ma, mb) = (
             &self.masks[a * w..(a + 1) * w],
@@ -410,7 +445,8 @@ impl SwapView {
         );
         // Rows of j in: a's in0, in1, out0, out1, out2; b's in0, in1, in2, out0, out1.
         let mut n = [0i64; 10];
-        for ((&v, ma), mb) in vj.iter().zip(ma).zip(mb) {
+        for &x in nonzero {
+            let (v, ma, mb) = (vj[x], &ma[x], &mb[x]);
             let c = |x: u64| i64::from((v & x).count_ones());
             n[0] += c(ma[0]);
             n[1] += c(ma[1]);
@@ -453,10 +489,12 @@ impl SwapView {
     fn level_gain(&self, a: usize, vj: &[u64], b: usize) -> bool {
         let w = self.words;
         let lim = self.sides[a].held[0] - self.sides[b].held[1];
+        let all: Vec<usize> = (0..vj.len()).collect();
         even_gain(
             &self.steps[a * w..(a + 1) * w],
             &self.steps[b * w..(b + 1) * w],
             vj,
+            &all,
             lim,
         )
     }
@@ -465,9 +503,10 @@ impl SwapView {
 /// `SwapView::level_gain` with the two banks' `steps` and `held0(a) - held1(b)` taken
 /// once per bank rather than per pair.
 #[inline(always)]
-fn even_gain(qa: &[[u64; 5]], qb: &[[u64; 5]], vj: &[u64], lim: i64) -> bool {
+fn even_gain(qa: &[[u64; 5]], qb: &[[u64; 5]], vj: &[u64], nonzero: &[usize], lim: i64) -> bool {
     let mut more = 0i64;
-    for ((&v, qa), qb) in vj.iter().zip(qa).zip(qb) {
+    for &x in nonzero {
+        let (v, qa, qb) = (vj[x], &qa[x], &qb[x]);
         more += i64::from((v & qa[1]).count_ones()) - i64::from((v & qb[4]).count_ones());
     }
     more < lim
@@ -770,6 +809,7 @@ fn swap_pass(
     };
     let cap = machine.registers_per_bank;
     let mut partners = Partners::new(prints, p.rows, bank, banks);
+    let nonzero = NonZero::of(sets, prints.len());
     let mut swapped = false;
     for i in 0..prints.len() {
         // A swap lowers the scores only if one of the two values is live at its bank's
@@ -811,11 +851,11 @@ fn swap_pass(
                         if first.is_some_and(|f| j > f) {
                             break 'bank;
                         }
-                        let vj = sets.get(j);
+                        let (vj, nz) = (sets.get(j), nonzero.get(j));
                         let gain = if e >> t & 1 == 1 {
-                            even_ok && even_gain(qa, qb, vj, lim)
+                            even_ok && even_gain(qa, qb, vj, nz, lim)
                         } else {
-                            let (x, y) = view.scores(a, vj, b);
+                            let (x, y) = view.scores_on(a, vj, nz, b);
                             total(x, y) < view.before(a, b) && x.0 <= cap && y.0 <= cap
                         };
                         if gain
