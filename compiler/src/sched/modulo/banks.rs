@@ -27,7 +27,40 @@ impl Placer<'_> {
 
     /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks): one pass
     /// over the readers' operand lists instead of one per bank.
+    ///
+    /// Memoised per value: a value read by hundreds of ops (a constant, an input of a long
+    /// stage) is asked about for each op that reads it, and a scan of all its readers per
+    /// question made the placement quadratic in the stage's length. [`Placer::put_bank`]
+    /// forgets the answers a bank change can alter.
     pub(super) fn excluded_banks(&self, vk: Value) -> u64 {
+        if let Some(mask) = self.excluded[vk].get() {
+            return mask;
+        }
+        let mask = self.scan_excluded(vk);
+        self.excluded[vk].set(Some(mask));
+        mask
+    }
+
+    /// Set a value's bank (`None`: none yet). The values read together with it (in the
+    /// operand list of one of its readers) may gain or lose an excluded bank, so their
+    /// memoised [`Placer::excluded_banks`] are forgotten.
+    pub(super) fn put_bank(&mut self, k: Value, b: Option<u8>) {
+        if self.bank[k] == b {
+            return;
+        }
+        self.bank[k] = b;
+        self.forget_excluded(k);
+    }
+
+    fn forget_excluded(&self, k: Value) {
+        for &r in &self.readers[k] {
+            for &q in &self.list_ids[r as usize] {
+                self.excluded[q].set(None);
+            }
+        }
+    }
+
+    fn scan_excluded(&self, vk: Value) -> u64 {
         let readers = &self.readers[vk];
         let ports = self.machine.read_ports;
         if ports == 0 {
@@ -61,7 +94,7 @@ impl Placer<'_> {
 
     pub(super) fn set_bank(&mut self, o: Operand, b: Option<u8>) {
         let k = self.ids.of(o);
-        self.bank[k] = b;
+        self.put_bank(k, b);
     }
 
     /// A bank for `v` landing in table row `wrow`, next to `extra` writes landing with it.
@@ -145,7 +178,7 @@ impl Placer<'_> {
             self.load[fi] -= 1;
             self.load[ti] += 1;
         }
-        self.bank[k] = Some(to);
+        self.put_bank(k, Some(to));
     }
 
     /// Banks for the constants and params, chosen before anything is placed: a greedy
@@ -340,6 +373,7 @@ impl Placer<'_> {
                 );
             }
             self.bank.clone_from(&kept.bank);
+            self.excluded.values().for_each(|m| m.set(None));
             self.load.clone_from(&kept.load);
             return;
         }

@@ -39,6 +39,7 @@ mod banks;
 mod facts;
 mod table;
 
+use std::cell::Cell;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::sync::Arc;
@@ -102,8 +103,12 @@ struct Placer<'a> {
     read_rows: SecondaryMap<Value, Vec<usize>>,
     /// Per value: the row in which it lands (uses a write port).
     write_row: SecondaryMap<Value, Option<usize>>,
-    /// Per value: its bank, once chosen (moved to `timing.bank` at the end).
+    /// Per value: its bank, once chosen (moved to `timing.bank` at the end). Written
+    /// through [`Placer::put_bank`], which keeps `excluded` true.
     bank: SecondaryMap<Value, Option<u8>>,
+    /// Per value: [`Placer::excluded_banks`] as last computed, `None` once the bank of a
+    /// value read with it changes (see `banks.rs`).
+    excluded: SecondaryMap<Value, Cell<Option<u64>>>,
     /// Per value: the cycle it lands (moved to `timing.land` at the end).
     land: SecondaryMap<Value, Option<u32>>,
     /// Why the item being placed could not go at its earliest cycle.
@@ -141,6 +146,7 @@ impl<'a> Placer<'a> {
             read_rows: SecondaryMap::with_len(values, Vec::new()),
             write_row: SecondaryMap::with_len(values, None),
             bank: SecondaryMap::with_len(values, None),
+            excluded: SecondaryMap::with_len(values, Cell::new(None)),
             land: SecondaryMap::with_len(values, None),
             delayed_by: None,
             timing: Timing {
@@ -279,7 +285,7 @@ impl<'a> Placer<'a> {
     }
 
     fn assign(&mut self, k: Value, b: u8, land: Option<u32>) {
-        self.bank[k] = Some(b);
+        self.put_bank(k, Some(b));
         self.load[b as usize] += 1;
         if land.is_some() {
             self.land[k] = land;
@@ -382,11 +388,11 @@ impl<'a> Placer<'a> {
             let v = Operand::Node(i);
             // The result's bank must also avoid the constants picked for this op.
             for &(p, b) in &fresh {
-                self.bank[p] = Some(b);
+                self.put_bank(p, Some(b));
             }
             let bank = self.pick_bank(v, Some(wrow), &[]);
             for &(p, _) in &fresh {
-                self.bank[p] = None;
+                self.put_bank(p, None);
             }
             if bank.is_err() {
                 self.clash = Some(v);
