@@ -177,6 +177,8 @@ pub fn allocate<F: Lifetimes>(
     // Each of `mine`'s arcs as a bit set of rows: arcs[k * words + row / 64].
     let mut arcs: Vec<u64> = Vec::new();
     let mut order: Vec<usize> = Vec::new();
+    let mut base: Vec<usize> = Vec::new();
+    let (mut nonzero, mut nonzero_at): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
     let mut occ: Vec<u64> = Vec::new();
     let mut got: Vec<usize> = Vec::new();
     let mut best_got: Vec<usize> = Vec::new();
@@ -197,15 +199,39 @@ pub fn allocate<F: Lifetimes>(
                 arcs[k * words + r / 64] |= 1 << (r % 64);
             });
         }
+        // The words of each arc that are not zero: an arc is one run of rows, so a fit
+        // compares a few words, not II / 64 of them.
+        nonzero.clear();
+        nonzero_at.clear();
+        nonzero_at.push(0);
+        for k in 0..mine.len() {
+            let a = &arcs[k * words..(k + 1) * words];
+            nonzero.extend((0..words).filter(|&w| a[w] != 0));
+            nonzero_at.push(nonzero.len());
+        }
         let peak = in_rows.iter().copied().max().unwrap_or(0);
         bank_peaks += peak;
         // First fit by landing cycle is optimal when nothing wraps around the II circle;
-        // when arcs wrap, try each row as the starting point and keep the best.
+        // when arcs wrap, try each row as the starting point and keep the best. The
+        // order from row `start` (by landing row counted from `start`, then landing
+        // cycle) is the order from row 0 rotated to its first arc landing at or after
+        // `start`, so the starts between two arcs' landing rows give the same order and
+        // the same fit: only the first of them is tried (a later one could neither be
+        // better, nor end the search sooner).
+        base.clear();
+        base.extend(0..mine.len());
+        base.sort_by_key(|&k| (mine[k].0 % ii, mine[k].0));
         let mut best: Option<usize> = None;
+        let mut last_turn = None;
         for start in 0..ii {
+            let turn = base.partition_point(|&k| mine[k].0 % ii < start) % base.len().max(1);
+            let before = last_turn.replace(turn);
+            if before.is_some() && (turn == 0 || before == Some(turn)) {
+                continue;
+            }
             order.clear();
-            order.extend(0..mine.len());
-            order.sort_by_key(|&k| ((mine[k].0 % ii + ii - start) % ii, mine[k].0));
+            order.extend_from_slice(&base[turn..]);
+            order.extend_from_slice(&base[..turn]);
             occ.clear();
             occ.extend_from_slice(&occupied[b]);
             got.clear();
@@ -213,16 +239,17 @@ pub fn allocate<F: Lifetimes>(
             let mut top = next_free[b];
             for &k in &order {
                 let mask = &arcs[k * words..(k + 1) * words];
+                let spans = &nonzero[nonzero_at[k]..nonzero_at[k + 1]];
                 let free = (0..per_bank).find(|&r| {
                     let held = &occ[r * words..(r + 1) * words];
-                    held.iter().zip(mask).all(|(h, m)| h & m == 0)
+                    spans.iter().all(|&w| held[w] & mask[w] == 0)
                 });
                 let Some(r) = free else {
                     top = usize::MAX;
                     break;
                 };
                 let held = &mut occ[r * words..(r + 1) * words];
-                held.iter_mut().zip(mask).for_each(|(h, m)| *h |= m);
+                spans.iter().for_each(|&w| held[w] |= mask[w]);
                 got[k] = r;
                 top = top.max(r + 1);
             }
