@@ -14,7 +14,8 @@
 //!   [`BatchInputs`] calls: the ceiling for an interpreter of this program. It is checked
 //!   bit-equal to the VM before it is timed.
 //!
-//! `cargo bench --bench stages -- execute` for the engines only.
+//! `cargo bench --bench stages -- execute` for the engines only; `-- compile_growth` for
+//! compile time against the shader's length (see [`compile_growth`]).
 
 // The native shaders index several lane arrays by lane, as a hand-written kernel would.
 #![allow(clippy::needless_range_loop)]
@@ -29,6 +30,10 @@ use criterion::{criterion_group, BatchSize, BenchmarkId, Criterion, Throughput};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use texshade::cli::bench::Procedural;
+
+#[path = "../tests/long_shaders/mod.rs"]
+mod long_shaders;
+use long_shaders::{long_shader, Kind, SIZES};
 use texshade::compiler::emit::emit;
 use texshade::compiler::front;
 use texshade::compiler::machine::Machine;
@@ -608,7 +613,53 @@ fn profile_run(reps: usize, run: &mut dyn FnMut()) {
     }
 }
 
-criterion_group!(benches, compile_stages, execute);
+/// The long shaders' machine: the default with 32 registers a bank (256 in all, the most
+/// the bytecode names), on which a [`Kind::Few`] shader of any of the [`SIZES`] fits in one
+/// pass, so that its compile time is the scheduler's on one long stage.
+fn growth_machine() -> Machine {
+    Machine {
+        name: "wide".into(),
+        registers_per_bank: 32,
+        ..Machine::default()
+    }
+}
+
+/// Compile time against the shader's length (issue 14, item 10): the [`long_shaders`]
+/// of 500 to 8,000 instructions, whole compiles (lower, schedule, verify, emit). `few`
+/// is one stage on [`growth_machine`]; `many` runs on the default machine, where its
+/// constants outgrow the registers and the shader is split into passes (up to 2,000:
+/// beyond, the splitter runs out of coordinate sets).
+///
+/// Measured (`docs/perf.md`, "Compiler: scheduling and allocation", has the table and
+/// the commands), `few`, one `texshade compile` each, release build, on the shared
+/// 2-core Xeon under load: 0.15 s, 0.36 s, 0.77 s, 2.1 s, 44 s at 500, 1,000, 2,000,
+/// 4,000, 8,000 instructions, i.e. 2.4x, 2.1x, 2.7x per doubling and then a jump
+/// (before: 0.20 s, 5.7 s, and 2,000 over a minute). Still above linear: the bank
+/// rebalancer's swap pass scores pairs of values, quadratic in a stage's values.
+fn compile_growth(c: &mut Criterion) {
+    let mut g = c.benchmark_group("compile_growth");
+    g.sample_size(10);
+    for kind in Kind::ALL {
+        let machine = match kind {
+            Kind::Few => growth_machine(),
+            Kind::Many => Machine::default(),
+        };
+        let sizes = match kind {
+            Kind::Few => &SIZES[..],
+            Kind::Many => &SIZES[..3],
+        };
+        for &n in sizes {
+            let p = parse(&long_shader(n, kind));
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(BenchmarkId::new(kind.name(), n), |b| {
+                b.iter(|| compile(black_box(&p), &machine).is_ok())
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, compile_stages, execute, compile_growth);
 
 fn main() {
     if let Ok(spec) = std::env::var("STAGES_PROFILE") {

@@ -1,0 +1,71 @@
+//! The long shaders of the compile-time growth bench (`benches/stages.rs`,
+//! `compile_growth`) compile, and every schedule passes the verifier (which `compile`
+//! runs on each stage): that the II search's doubling steps and bisection end on a valid
+//! schedule. No timing is asserted; the bench measures it.
+//!
+//! A debug build compiles the 500- and 1,000-instruction shaders in seconds; the larger
+//! ones (minutes in a debug build) are `#[ignore]`d: `cargo test --release --test
+//! compile_growth -- --include-ignored` runs them all.
+
+#[path = "long_shaders/mod.rs"]
+mod long_shaders;
+
+use long_shaders::{long_shader, Kind};
+use texshade::compiler::machine::Machine;
+use texshade::compiler::verify::verify;
+use texshade::compiler::{compile, front};
+use texshade::vm::Limits;
+
+/// As the bench's: the default machine with 32 registers a bank.
+fn wide() -> Machine {
+    Machine {
+        name: "wide".into(),
+        registers_per_bank: 32,
+        ..Machine::default()
+    }
+}
+
+fn compiles(n: usize, kind: Kind, machine: &Machine) {
+    let text = long_shader(n, kind);
+    assert_eq!(
+        text.lines().count(),
+        n + 3,
+        "{n} instructions, a comment, `shader` and `end`"
+    );
+    // `parse` checks the program too.
+    let (program, _) = front::parse(&text, &Limits::default())
+        .unwrap_or_else(|d| panic!("{n} {}: {}", kind.name(), d[0].message));
+    let c = compile(&program, machine).unwrap_or_else(|e| panic!("{n} {}: {e}", kind.name()));
+    for (stage, s) in c.scalar.stages.iter().zip(&c.schedules) {
+        verify(stage, machine, s).unwrap_or_else(|v| panic!("{n} {}: {v}", kind.name()));
+        assert!(s.ii >= s.ii_lower_bound);
+    }
+}
+
+#[test]
+fn few_inputs_500_and_1000_compile_in_one_pass() {
+    for n in [500, 1000] {
+        compiles(n, Kind::Few, &wide());
+    }
+}
+
+#[test]
+fn many_inputs_500_split_into_passes() {
+    compiles(500, Kind::Many, &Machine::default());
+}
+
+#[test]
+#[ignore = "minutes in a debug build; seconds with --release"]
+fn few_inputs_2000_to_8000_compile() {
+    for n in [2000, 4000, 8000] {
+        compiles(n, Kind::Few, &wide());
+    }
+}
+
+#[test]
+#[ignore = "minutes in a debug build; seconds with --release"]
+fn many_inputs_1000_and_2000_split_into_passes() {
+    for n in [1000, 2000] {
+        compiles(n, Kind::Many, &Machine::default());
+    }
+}
