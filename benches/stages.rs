@@ -632,9 +632,9 @@ fn growth_machine() -> Machine {
 ///
 /// Measured (`docs/perf.md`, "Compiler: scheduling and allocation", has the table and
 /// the commands), `few`, one `texshade compile` each, release build, on the shared
-/// 2-core Xeon under load: 0.15 s, 0.36 s, 0.77 s, 2.1 s, 44 s at 500, 1,000, 2,000,
-/// 4,000, 8,000 instructions, i.e. 2.4x, 2.1x, 2.7x per doubling and then a jump
-/// (before: 0.20 s, 5.7 s, and 2,000 over a minute). Still above linear: the bank
+/// 2-core Xeon: 0.07 s, 0.25 s, 0.61 s, 1.9 s, 9.6 s at 500, 1,000, 2,000, 4,000, 8,000
+/// instructions, i.e. 2.4x to 5.1x per doubling (before: 0.14 s and 3.4 s at 500 and
+/// 1,000; 2,000 took minutes). Still above linear: the bank
 /// rebalancer's swap pass scores pairs of values, quadratic in a stage's values.
 fn compile_growth(c: &mut Criterion) {
     let mut g = c.benchmark_group("compile_growth");

@@ -55,7 +55,8 @@
 //! values between banks so that the banks' peaks of live values add up to little, and
 //! [`crate::regalloc`] gives each value a register in its bank, seeing only lifetimes.
 //! The search (`search.rs`) runs these steps in that order at II = bound, bound + PEs,
-//! ... and falls back to the plain list schedule (II = its length) when no overlapped
+//! ... (past the first eight the step doubles, and a schedule found so is brought down by
+//! bisection) and falls back to the plain list schedule (II = its length) when no overlapped
 //! schedule fits; if even that does not allocate, the stage does not fit
 //! ([`SchedError::DoesNotFit`]). The vocabulary the steps share (registers, resources,
 //! timings) is [`crate::timing`], below both the scheduler and the allocator.

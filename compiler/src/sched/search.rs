@@ -1,4 +1,5 @@
-//! The search for a schedule: II = bound, bound + step, ... and at each II the steps in
+//! The search for a schedule: II = bound, bound + step, ... (then doubling steps and a
+//! bisection back, see [`search`]) and at each II the steps in
 //! order, place -> rebalance -> allocate ([`settle`]). The placer ([`super::modulo`])
 //! chooses times and banks, the rebalancer ([`super::rebalance`]) moves values between
 //! banks for registers, and the allocator ([`crate::regalloc`]) sees only lifetimes
