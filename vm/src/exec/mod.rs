@@ -357,7 +357,7 @@ impl Vm {
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) -> Result<(), OutputTooShort> {
-        output::room_for(&frags, out)?;
+        // run_with refuses a short output before it shades anything.
         let mut scratch = self.scratch(inputs);
         self.run_with(&mut scratch, inputs, frags, out)
     }

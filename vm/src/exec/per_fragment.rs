@@ -55,6 +55,17 @@ where
     }
 }
 
+/// Lane `lane` of `coords` as one coordinate.
+#[inline(always)]
+fn at(coords: &Lanes4, lane: usize) -> [f32; 4] {
+    [
+        coords[0][lane],
+        coords[1][lane],
+        coords[2][lane],
+        coords[3][lane],
+    ]
+}
+
 /// Component `c` of lane `lane` of `out` set from `v`, for every `c`.
 #[inline(always)]
 fn put(out: &mut Lanes4, lane: usize, v: [f32; 4]) {
@@ -76,25 +87,13 @@ where
 
     fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
         for (lane, i) in (0..BATCH).zip(frags) {
-            let c = [
-                coords[0][lane],
-                coords[1][lane],
-                coords[2][lane],
-                coords[3][lane],
-            ];
-            put(out, lane, (self.0)(i).sample(TexId(tex), c));
+            put(out, lane, (self.0)(i).sample(TexId(tex), at(coords, lane)));
         }
     }
 
     fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
         for (lane, i) in (0..BATCH).zip(frags) {
-            let c = [
-                coords[0][lane],
-                coords[1][lane],
-                coords[2][lane],
-                coords[3][lane],
-            ];
-            out[lane] = (self.0)(i).sample_depth(TexId(tex), c);
+            out[lane] = (self.0)(i).sample_depth(TexId(tex), at(coords, lane));
         }
     }
 

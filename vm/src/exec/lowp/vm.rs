@@ -152,7 +152,7 @@ impl LowpVm {
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) -> Result<(), OutputTooShort> {
-        room_for(&frags, out)?;
+        // run_with refuses a short output before it shades anything.
         let mut scratch = self.scratch(inputs);
         self.run_with(&mut scratch, inputs, frags, out)
     }
