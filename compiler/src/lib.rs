@@ -63,6 +63,7 @@ pub mod compile;
 pub mod dag;
 pub mod emit;
 pub mod entity;
+pub mod exact;
 pub mod front;
 pub mod lowp;
 pub mod machine;

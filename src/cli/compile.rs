@@ -52,6 +52,14 @@ pub struct CompileArgs {
     /// 8-bit targets); repeatable. Other textures are taken as unsigned.
     #[arg(long = "signed-texture")]
     pub signed_textures: Vec<String>,
+    /// Search for the optimal II, then the optimal length at that II (a branch and
+    /// bound over copy-free schedules, the heuristic schedule as fallback), reporting
+    /// the best found and the gap when the time limit passes.
+    #[arg(long)]
+    pub exact: bool,
+    /// With `--exact`: seconds of search per stage (default 10).
+    #[arg(long = "time-limit", value_name = "S")]
+    pub time_limit: Option<f64>,
 }
 
 /// Which multitexture target `--target multipass...` names.
@@ -153,6 +161,7 @@ pub fn run(args: &CompileArgs) -> CmdResult {
     .flatten()
     .collect();
     Planned::distinct(&[&out], &inputs)?;
+    super::compile_exact::check_target(args.exact, args.time_limit, &args.target)?;
     match args.target.split_once('=') {
         _ if args.target == "vliw" => {}
         None if args.target == "multipass" => {
@@ -172,7 +181,14 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         }
     }
     let machine = machine(args.machine.as_deref())?;
-    let (source, compiled, program) = compile_file(&args.file, &machine)?;
+    let exact = super::compile_exact::options(args.exact, args.time_limit)?;
+    let (source, compiled, program, reports) = match exact {
+        None => {
+            let (s, c, p) = compile_file(&args.file, &machine)?;
+            (s, c, p, None)
+        }
+        Some(opts) => super::compile_exact::compile_file(&args.file, &machine, opts)?,
+    };
     if args.stats {
         eprint!("{}", stats_text(&compiled));
     }
@@ -184,9 +200,19 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         );
     }
     let bytes: Vec<u8> = match args.emit {
-        Emit::Schedule => schedule_text(&compiled).into_bytes(),
+        Emit::Schedule => {
+            let mut s = schedule_text(&compiled);
+            if let Some(r) = &reports {
+                s.push_str(&super::compile_exact::text(r));
+            }
+            s.into_bytes()
+        }
         Emit::Json => {
-            let mut s = json(&compiled).to_string();
+            let mut v = json(&compiled);
+            if let Some(r) = &reports {
+                super::compile_exact::add_json(&mut v, r);
+            }
+            let mut s = v.to_string();
             s.push('\n');
             s.into_bytes()
         }

@@ -1,0 +1,164 @@
+//! Tiny hand-made stages whose optima are known by hand.
+
+use std::time::Duration;
+
+use texshade_vm::ScalarOp;
+
+use super::search::colour_arcs;
+use super::*;
+use crate::scalar::fixtures::{inp, node, tex};
+use crate::scalar::StageInput;
+
+fn opts() -> Options {
+    Options {
+        time_limit: Duration::from_secs(5),
+        use_heuristic: false,
+    }
+}
+
+fn one_comp(t: u16) -> StageInput {
+    StageInput {
+        used: 0b0001,
+        ..tex(t)
+    }
+}
+
+/// `out.r = in0.r + c0`.
+fn add_const() -> ScalarStage {
+    ScalarStage {
+        name: "add".into(),
+        inputs: vec![one_comp(0)],
+        consts: vec![0.5],
+        nodes: vec![node(
+            ScalarOp::Add,
+            &[inp(0, 0), Operand::Const(0)],
+            Some(0),
+        )],
+        results: vec![[Some(Operand::Node(0)), None, None, None]],
+        ..ScalarStage::default()
+    }
+}
+
+/// `out.r = in0.r * in1.r`.
+fn mul2() -> ScalarStage {
+    ScalarStage {
+        name: "mul2".into(),
+        inputs: vec![one_comp(0), one_comp(1)],
+        nodes: vec![node(ScalarOp::Mul, &[inp(0, 0), inp(1, 0)], Some(0))],
+        results: vec![[Some(Operand::Node(0)), None, None, None]],
+        ..ScalarStage::default()
+    }
+}
+
+fn machine(toml: &str) -> Machine {
+    Machine::from_toml(toml).unwrap()
+}
+
+#[test]
+fn one_input_one_add_is_the_bus_bound_and_the_path() {
+    let e = solve(&add_const(), &Machine::default(), opts(), None).unwrap();
+    // In at 0, lands 1; add at 1 lands 2; out at 2: length 3. One input and one result
+    // each occupy 4 bus cycles: II 4.
+    assert_eq!((e.report.ii, e.report.length), (4, 3));
+    assert!(e.report.optimal(), "{:?}", e.report);
+    assert_eq!(e.report.source, Found::Exact);
+}
+
+#[test]
+fn two_inputs_on_one_bus_arrive_four_cycles_apart() {
+    let e = solve(&mul2(), &Machine::default(), opts(), None).unwrap();
+    // The second input at 4 lands 5; mul at 5 lands 7; out at 7.
+    assert_eq!((e.report.ii, e.report.length), (8, 8));
+    assert!(e.report.optimal());
+    let wide = machine("input_bus = 2");
+    let e = solve(&mul2(), &wide, opts(), None).unwrap();
+    assert_eq!((e.report.ii, e.report.length), (4, 4));
+    assert!(e.report.optimal());
+}
+
+#[test]
+fn ii_need_not_be_a_multiple_of_the_pes() {
+    // Two transfers of 4 bus cycles each on a bus of width 3: 8 / 3 -> II 3, with the
+    // transfers one cycle apart (both at 0 would put 4 on one cycle); then the mul and
+    // the output: length 5, which only the exhausted search shows (the bound says 4).
+    let m = machine("input_bus = 3\noutput_bus = 2");
+    let e = solve(&mul2(), &m, opts(), None).unwrap();
+    assert_eq!((e.report.ii, e.report.length), (3, 5), "{:?}", e.report);
+    assert!(e.report.optimal(), "{:?}", e.report);
+    assert_eq!(e.report.length_resource_bound, 4);
+    let arrivals: Vec<u32> = e.schedule.arrivals.iter().map(|a| a.cycle).collect();
+    assert_eq!(
+        arrivals.iter().max().unwrap() - arrivals.iter().min().unwrap(),
+        1
+    );
+}
+
+#[test]
+fn a_stage_no_machine_can_read_is_an_error_not_a_panic() {
+    // One bank with one read port: `mul in0.r, in0.g` must read two registers of it in
+    // one cycle (and the components land together through one write port).
+    let st = ScalarStage {
+        name: "clash".into(),
+        inputs: vec![StageInput {
+            used: 0b0011,
+            ..tex(0)
+        }],
+        nodes: vec![node(ScalarOp::Mul, &[inp(0, 0), inp(0, 1)], Some(0))],
+        results: vec![[Some(Operand::Node(0)), None, None, None]],
+        ..ScalarStage::default()
+    };
+    let m = machine("register_banks = 1");
+    let o = Options {
+        time_limit: Duration::from_millis(300),
+        use_heuristic: false,
+    };
+    assert!(solve(&st, &m, o, None).is_err());
+}
+
+#[test]
+fn the_same_constant_read_twice_in_a_cycle_costs_one_port() {
+    // Four adds of one constant, one per component: at II 4 and length 4 (input at 0,
+    // the four adds at 1, output at 2... 3 with the landing) the constant is read once
+    // per cycle by all four, or from copies.
+    let st = ScalarStage {
+        name: "bias".into(),
+        inputs: vec![tex(0)],
+        consts: vec![0.25],
+        nodes: (0..4)
+            .map(|c| node(ScalarOp::Add, &[inp(0, c), Operand::Const(0)], Some(0)))
+            .collect(),
+        results: vec![[0, 1, 2, 3].map(|i| Some(Operand::Node(i)))],
+        ..ScalarStage::default()
+    };
+    let e = solve(&st, &Machine::default(), opts(), None).unwrap();
+    assert_eq!((e.report.ii, e.report.length), (4, 3));
+    assert!(e.report.optimal());
+}
+
+#[test]
+fn arcs_that_wrap_need_more_registers_than_maxlive() {
+    // Three arcs of 2 cycles on a circle of 3: every cycle has 2 live, but each pair
+    // overlaps.
+    let arcs = [(0, 2), (1, 2), (2, 2)];
+    let mut steps = 0;
+    assert!(colour_arcs(&arcs, 3, 2, &mut steps).is_none());
+    let c = colour_arcs(&arcs, 3, 3, &mut steps).unwrap();
+    assert_eq!(c, vec![0, 1, 2]);
+    // Without wrapping, first fit is enough.
+    let c = colour_arcs(&[(0, 1), (1, 1), (0, 2)], 3, 2, &mut steps).unwrap();
+    assert_eq!(c.len(), 3);
+}
+
+#[test]
+fn the_heuristic_is_the_fallback_and_never_beaten_by_a_worse_search() {
+    let st = crate::scalar::fixtures::blend();
+    let m = Machine::default();
+    let h = sched::schedule(&st, &m).unwrap();
+    let o = Options {
+        time_limit: Duration::from_secs(1),
+        use_heuristic: true,
+    };
+    let e = solve(&st, &m, o, Some(&h)).unwrap();
+    assert!((e.report.ii, e.report.length) <= (h.ii, h.length));
+    assert_eq!(e.report.heuristic_ii, Some(h.ii));
+}
