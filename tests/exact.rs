@@ -187,7 +187,7 @@ fn program(file: &str) -> Program {
 
 #[test]
 fn exact_bytecode_runs_like_the_interpreter() {
-    let mut rng = Rng(0x5EED_0F_E8AC7);
+    let mut rng = Rng(0x05EE_D0FE_8AC7);
     for file in [
         "fig2.tsh",
         "bump-env.tsh",
@@ -277,5 +277,81 @@ fn time_limits_are_checked() {
         let o = texshade(&a);
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+    }
+}
+
+/// docs/exact.md's table: every corpus stage on the four machines, heuristic against
+/// exact at `TEXSHADE_EXACT_SECONDS` (default 2) per stage.
+#[test]
+#[ignore = "a sweep of minutes: TEXSHADE_EXACT_TABLE=1"]
+fn table() {
+    if std::env::var_os("TEXSHADE_EXACT_TABLE").is_none() {
+        return;
+    }
+    let seconds: f64 = std::env::var("TEXSHADE_EXACT_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2.0);
+    for m in machines() {
+        // The stages compile schedules: a shader that does not fit is split into passes.
+        let stages: Vec<(String, ScalarStage)> = corpus()
+            .into_iter()
+            .filter(|(n, _)| n.ends_with(".tsh"))
+            .flat_map(|(name, p)| {
+                let scalar = match texshade::compiler::compile(&p, &m) {
+                    Ok(c) => c.scalar,
+                    Err(_) => lower(&p).map(|l| l.0).unwrap_or_default(),
+                };
+                scalar
+                    .stages
+                    .into_iter()
+                    .map(move |s| (format!("{name}:{}", s.name), s))
+            })
+            .collect();
+        println!("\n### {m}\n");
+        println!("| stage | ops | heuristic II / length | exact II / length | II bound | length bound at that II | proven | from | seconds |");
+        println!("| --- | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: |");
+        let (mut ii_eq, mut len_eq, mut n) = (0, 0, 0);
+        for (name, stage) in &stages {
+            let opts = Options {
+                time_limit: Duration::from_secs_f64(seconds),
+                use_heuristic: true,
+            };
+            let h = sched::schedule(stage, &m).ok();
+            let e = exact::solve(stage, &m, opts, h.as_ref());
+            let hs = h
+                .as_ref()
+                .map_or("-".into(), |h| format!("{} / {}", h.ii, h.length));
+            match e {
+                Ok(e) => {
+                    let r = &e.report;
+                    n += 1;
+                    if let Some(h) = &h {
+                        ii_eq += usize::from(h.ii == r.ii);
+                        len_eq += usize::from(h.ii == r.ii && h.length == r.length);
+                    }
+                    let proven = match (r.ii_optimal, r.length_optimal) {
+                        (true, true) => "both",
+                        (true, false) => "II",
+                        _ => "no",
+                    };
+                    println!(
+                        "| {name} | {} | {hs} | {} / {} | {} | {} | {proven} | {:?} | {:.2} |",
+                        stage.nodes.len(),
+                        r.ii,
+                        r.length,
+                        r.ii_lower_bound,
+                        r.length_lower_bound,
+                        r.source,
+                        r.seconds
+                    );
+                }
+                Err(err) => println!(
+                    "| {name} | {} | {hs} | {err} | | | | | |",
+                    stage.nodes.len()
+                ),
+            }
+        }
+        println!("\nheuristic II equal to the exact mode's: {ii_eq} of {n}; II and length equal: {len_eq} of {n}");
     }
 }

@@ -54,6 +54,8 @@
 //! * [`sched`]: lower bounds, list scheduling and modulo scheduling onto the machine.
 //! * [`regalloc`]: registers in banks, respecting the banks' ports.
 //! * [`verify`]: an independent checker of every rule of SPEC section 3.
+//! * [`exact`]: the exact mode, a branch and bound for the least II and length, the
+//!   heuristic scheduler's yardstick (`docs/exact.md`).
 //! * [`emit`]: the schedules as bytecode ([`texshade_vm::bytecode`]).
 //! * [`split`]: a stage that does not fit rewritten into passes joined by `texgen`.
 //! * [`compile()`]: the whole way, program to bytecode.

@@ -50,12 +50,12 @@ pub fn options(exact: bool, time_limit: Option<f64>) -> Result<Option<Options>, 
     Ok(Some(o))
 }
 
+/// What `compile` writes from: the source, the compiled program, the checked program,
+/// and the exact mode's reports (`None` without `--exact`).
+pub type Compilation = (Source, Compiled, texshade_vm::Program, Option<Vec<Report>>);
+
 /// Parse, check and compile `file` with the exact mode.
-pub fn compile_file(
-    file: &str,
-    machine: &Machine,
-    opts: Options,
-) -> Result<(Source, Compiled, texshade_vm::Program, Option<Vec<Report>>), Failure> {
+pub fn compile_file(file: &str, machine: &Machine, opts: Options) -> Result<Compilation, Failure> {
     let source = Source::read(file)?;
     let (program, _info) = source.program(&machine.limits())?;
     let (compiled, reports) = exact::compile_exact(&program, machine, opts)

@@ -203,10 +203,7 @@ pub fn solve(
         ii += 1;
     }
     let heur_at = |h: &Schedule| (h.ii, h.length);
-    let exact = match found {
-        Some((sol, exhausted)) => Some((build(stage, machine, &prob, &sol, lb), exhausted)),
-        None => None,
-    };
+    let exact = found.map(|(sol, ex)| (build(stage, machine, &prob, &sol, lb), ex));
     let (schedule, source, length_proved) = match (exact, heur) {
         (Some((s, ex)), Some(h)) if heur_at(h) < (s.ii, s.length) => {
             // The heuristic did better (with copies); the search proved what it proved

@@ -90,8 +90,8 @@ impl Problem {
             match o {
                 Operand::Input { input, comp } => used[input as usize] |= 1 << comp,
                 Operand::Const(_) | Operand::Param { .. } => {
-                    if !pre_num.contains_key(&o) {
-                        pre_num.insert(o, preloads.len() as u32);
+                    if let std::collections::btree_map::Entry::Vacant(e) = pre_num.entry(o) {
+                        e.insert(preloads.len() as u32);
                         preloads.push(o);
                     }
                 }

@@ -195,7 +195,7 @@ impl<'a> Solver<'a> {
 
     fn tick(&mut self) -> bool {
         self.nodes += 1;
-        if self.nodes % 1024 == 0 && Instant::now() >= self.deadline {
+        if self.nodes.is_multiple_of(1024) && Instant::now() >= self.deadline {
             self.stopped = true;
         }
         self.stopped
