@@ -26,12 +26,12 @@
 //!
 //! II from the resource bound upward; at each II a depth-first search ([`search`]) over
 //! the items (transfers and ops) in a topological order by estimated start, each given
-//! a cycle (earliest first) and banks, booked in modulo reservation tables, with
-//! pruning by propagated earliest starts, lifetimes, read-port clashes and bank symmetry.
-//! A search that ends without a schedule proves the II infeasible (for copy-free
-//! schedules: the start cycles are bounded because each value is read within II - 1
-//! cycles of landing, and each connected part of the stage can be moved by whole IIs);
-//! one that runs out of its share of the time leaves the II open and the next is tried.
+//! a cycle and banks, booked in modulo reservation tables, with windows from difference
+//! constraints (a copy-free value is read within II - 1 cycles of landing, so every
+//! data edge spans at most its delay plus II - 1), read-port clashes and bank symmetry.
+//! A search that ends without a schedule proves the II infeasible for copy-free
+//! schedules; one that runs out of its share of the time leaves the II open and the next
+//! is tried.
 //! At the first II with a schedule, the same search goes on with the length limit one
 //! below the best found, until it is exhausted (the length is optimal) or the time
 //! limit passes (the gap is reported). Every schedule is checked by the verifier before

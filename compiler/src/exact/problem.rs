@@ -61,6 +61,13 @@ pub(crate) struct Problem {
     /// The operand of each preload number.
     pub preloads: Vec<Operand>,
     pub values: usize,
+    /// An estimate of each item's start (bus order, then the critical path), where the
+    /// search tries it first.
+    pub guess: Vec<u32>,
+    /// The connected part (through data edges) of each item.
+    pub component: Vec<usize>,
+    /// Whether the item is the first of its part in the decision order.
+    pub first_of_part: Vec<bool>,
     /// Valid lower bounds (see [`Problem::ii_bound`], [`Problem::length_bound`]).
     pub ii_bound: u32,
     pub length_bound: u32,
@@ -271,12 +278,45 @@ impl Problem {
             readers,
             preloads,
             values,
+            guess,
+            component: vec![],
+            first_of_part: vec![],
             ii_bound: 0,
             length_bound: 0,
         };
+        p.parts();
         p.ii_bound = p.compute_ii_bound(m);
         p.length_bound = p.compute_length_bound(m);
         Ok(p)
+    }
+
+    /// Connected parts by union-find over the data edges.
+    fn parts(&mut self) {
+        let n = self.items.len();
+        let mut up: Vec<usize> = (0..n).collect();
+        fn root(up: &mut [usize], mut x: usize) -> usize {
+            while up[x] != x {
+                up[x] = up[up[x]];
+                x = up[x];
+            }
+            x
+        }
+        for k in 0..n {
+            for &(q, _) in &self.items[k].preds {
+                let (a, b) = (root(&mut up, k), root(&mut up, q));
+                up[a] = b;
+            }
+        }
+        self.component = (0..n).map(|k| root(&mut up, k)).collect();
+        let mut seen = vec![false; n];
+        self.first_of_part = vec![false; n];
+        for &k in &self.order {
+            let c = self.component[k];
+            if !seen[c] {
+                seen[c] = true;
+                self.first_of_part[k] = true;
+            }
+        }
     }
 
     pub fn n_inputs(&self) -> u32 {

@@ -1,17 +1,24 @@
 //! The branch and bound at one II: a depth-first search over the items in decision
-//! order, each given a start cycle (earliest first) and a bank for every value it writes
-//! (and a bank for every preload it reads: an existing copy of the constant or a new
-//! one), booked in modulo reservation tables; a leaf is checked for registers by an
-//! exact colouring of each bank's lifetime arcs. Each leaf found tightens the length
-//! limit to one less than its length, so the search ends with the shortest schedule at
-//! that II (or runs out of time).
+//! order, each given a start cycle and a bank for every value it writes (and a bank for
+//! every preload it reads: an existing copy of the constant or a new one), booked in
+//! modulo reservation tables; a leaf is checked for registers by an exact colouring of
+//! each bank's lifetime arcs. Each leaf found tightens the length limit to one less than
+//! its length, so the search ends with the shortest schedule at that II (or runs out of
+//! time).
 //!
-//! Pruning: earliest starts propagated through the unplaced items against the length
-//! limit (each item's tail) and against the lifetimes of the values already placed (a
-//! value is read no later than II - 1 cycles after it lands); a bank is refused for a
-//! value when a reader's operands already placed there would need more read ports than
-//! the bank has; banks nothing has used yet are interchangeable, so only the first is
-//! tried.
+//! Times are relative: the first item decided starts at 0 and the others may start
+//! before it (the schedule is moved to start at 0 when a leaf is found). In a copy-free
+//! schedule every value is read within II - 1 cycles of landing, so along each data
+//! edge the reader starts `delay ..= delay + II - 1` after the producer: propagating
+//! these difference constraints (with the length limit between every item's head and
+//! tail) gives each unplaced item a window at most a few IIs wide, and the search is
+//! finite without a horizon. A connected part of the stage not yet touched is anchored
+//! in `0 .. II - 1` (moving a part by whole IIs keeps a schedule valid).
+//!
+//! Pruning: the windows (an empty one ends the branch); a bank is refused for a value
+//! when a reader's operands already placed there would need more read ports than the
+//! bank has; banks nothing has used yet are interchangeable, so only the first is tried.
+//! Values order: a start from the item's estimate upwards, then below it downwards.
 
 use std::time::Instant;
 
@@ -41,7 +48,7 @@ enum Undo {
     InBus(usize),
     OutBus(usize),
     Press(usize),
-    Last(u32, u32),
+    Last(u32, i64),
     Start(usize),
     Touch(usize),
     PreInst(u32, usize),
@@ -66,10 +73,12 @@ pub(crate) struct Solver<'a> {
     pes: u32,
     in_w: u32,
     out_w: u32,
-    start: Vec<u32>,
+    /// Start of each item ([`NONE`] while unplaced); times are relative: the first
+    /// item decided starts at 0, others may start before it.
+    start: Vec<i64>,
     vbank: Vec<u8>,
-    vland: Vec<u32>,
-    vlast: Vec<u32>,
+    vland: Vec<i64>,
+    vlast: Vec<i64>,
     pre_mask: Vec<u64>,
     pre_bank: Vec<Vec<u8>>,
     slot_use: Vec<u32>,
@@ -81,11 +90,13 @@ pub(crate) struct Solver<'a> {
     pre_count: Vec<u32>,
     touch: Vec<u32>,
     trail: Vec<Undo>,
-    scratch: Vec<u32>,
+    /// The window of each item's start, from [`Solver::propagate`].
+    lo: Vec<i64>,
+    hi: Vec<i64>,
     /// The longest length still wanted (one less than the best found).
-    limit: u32,
-    /// Stop at the first leaf below this length: it cannot be beaten.
-    floor: u32,
+    limit: i64,
+    /// Stop at the first leaf of this length or less: it cannot be beaten.
+    floor: i64,
     best: Option<Solution>,
     deadline: Instant,
     /// Moved to when the first leaf is found (the search for a first schedule may have
@@ -99,11 +110,19 @@ pub(crate) struct Solver<'a> {
     nodes: u64,
 }
 
+/// An unplaced item's start not yet bounded.
+const NONE: i64 = i64::MIN;
+/// Beyond every window.
+const INF: i64 = 1 << 40;
+/// Propagation passes per search node, at most.
+const MAX_PASSES: usize = 64;
+
 /// Colourings give up past this many steps (and the search is then not a proof).
 const COLOUR_STEPS: u64 = 200_000;
 
 impl<'a> Solver<'a> {
     pub fn new(p: &'a Problem, m: &Machine, ii: u32, limit: u32, floor: u32) -> Solver<'a> {
+        let (limit, floor) = (i64::from(limit), i64::from(floor));
         let banks = m.register_banks as usize;
         let iiu = ii as usize;
         Solver {
@@ -117,7 +136,7 @@ impl<'a> Solver<'a> {
             pes: m.processing_elements,
             in_w: m.input_bus,
             out_w: m.output_bus,
-            start: vec![u32::MAX; p.items.len()],
+            start: vec![NONE; p.items.len()],
             vbank: vec![0; p.values],
             vland: vec![0; p.values],
             vlast: vec![0; p.values],
@@ -132,7 +151,8 @@ impl<'a> Solver<'a> {
             pre_count: vec![0; banks],
             touch: vec![0; banks],
             trail: Vec::new(),
-            scratch: vec![0; p.items.len()],
+            lo: vec![0; p.items.len()],
+            hi: vec![0; p.items.len()],
             limit,
             floor,
             best: None,
@@ -150,7 +170,7 @@ impl<'a> Solver<'a> {
     pub fn run(mut self, first_deadline: Instant, deadline: Instant) -> Outcome {
         self.deadline = first_deadline.min(deadline);
         self.later_deadline = deadline;
-        if self.bound_ok(0) {
+        if self.propagate() {
             self.dfs(0);
         }
         Outcome {
@@ -160,8 +180,8 @@ impl<'a> Solver<'a> {
         }
     }
 
-    fn c(&self, t: u32) -> usize {
-        (t % self.ii) as usize
+    fn c(&self, t: i64) -> usize {
+        t.rem_euclid(i64::from(self.ii)) as usize
     }
 
     fn undo_to(&mut self, mark: usize) {
@@ -182,7 +202,7 @@ impl<'a> Solver<'a> {
                 Some(Undo::OutBus(c)) => self.outbus[c] -= 1,
                 Some(Undo::Press(i)) => self.press[i] -= 1,
                 Some(Undo::Last(v, old)) => self.vlast[v as usize] = old,
-                Some(Undo::Start(k)) => self.start[k] = u32::MAX,
+                Some(Undo::Start(k)) => self.start[k] = NONE,
                 Some(Undo::Touch(b)) => self.touch[b] -= 1,
                 Some(Undo::PreInst(p, b)) => {
                     self.pre_mask[p as usize] &= !(1u64 << b);
@@ -202,7 +222,7 @@ impl<'a> Solver<'a> {
     }
 
     /// Read register `key` of bank `b` in cycle `t`.
-    fn read(&mut self, b: usize, t: u32, key: u32) -> bool {
+    fn read(&mut self, b: usize, t: i64, key: u32) -> bool {
         let i = b * self.ii as usize + self.c(t);
         let list = &mut self.rport[i];
         if let Some(e) = list.iter_mut().find(|e| e.0 == key) {
@@ -221,13 +241,13 @@ impl<'a> Solver<'a> {
     }
 
     /// Value `v` is read at `t`: its lifetime reaches `t`.
-    fn extend(&mut self, v: u32, t: u32) -> bool {
+    fn extend(&mut self, v: u32, t: i64) -> bool {
         let vi = v as usize;
         let (land, last) = (self.vland[vi], self.vlast[vi]);
         if t <= last {
             return true;
         }
-        if t - land + 1 > self.ii {
+        if t - land + 1 > i64::from(self.ii) {
             return false;
         }
         let b = self.vbank[vi] as usize;
@@ -246,7 +266,7 @@ impl<'a> Solver<'a> {
     }
 
     /// Value `v` lands in bank `b` at `land`.
-    fn put(&mut self, v: u32, b: usize, land: u32) -> bool {
+    fn put(&mut self, v: u32, b: usize, land: i64) -> bool {
         let vi = v as usize;
         self.vbank[vi] = b as u8;
         self.vland[vi] = land;
@@ -280,10 +300,10 @@ impl<'a> Solver<'a> {
         true
     }
 
-    fn bus(&mut self, out: bool, t: u32) -> bool {
+    fn bus(&mut self, out: bool, t: i64) -> bool {
         let mut ok = true;
         for k in 0..self.pes {
-            let c = self.c(t + k);
+            let c = self.c(t + i64::from(k));
             if out {
                 self.outbus[c] += 1;
                 self.trail.push(Undo::OutBus(c));
@@ -300,31 +320,95 @@ impl<'a> Solver<'a> {
         true
     }
 
-    /// Earliest starts of the unplaced items `order[from..]` given the placed ones, and
-    /// whether each still fits the length limit and the lifetimes of placed values.
-    fn bound_ok(&mut self, from: usize) -> bool {
+    /// The windows of the unplaced items' starts given the placed ones, by propagating
+    /// difference constraints to a fixed point (or a pass limit; every pass is sound):
+    /// along each data edge the reader starts `delay .. delay + II - 1` after the
+    /// producer (the value is read within II - 1 cycles of landing); every item starts
+    /// at least its head (`est`) after the first item of the fragment and ends (`tail`)
+    /// at most the length limit after it. The first item decided starts at 0 (a
+    /// schedule moved by whole cycles stays valid) and the first of every other
+    /// connected part in `0 .. II - 1` (a part moved by whole IIs stays valid). `false`
+    /// when some window is empty.
+    fn propagate(&mut self) -> bool {
         let p = self.p;
-        for &k in &p.order[from..] {
-            let it = &p.items[k];
-            let mut est = it.est;
-            for &(q, d) in &it.preds {
-                let s = if self.start[q] != u32::MAX {
-                    self.start[q]
+        let n = p.items.len();
+        let ii = i64::from(self.ii);
+        let part0 = p.component[p.order[0]];
+        for k in 0..n {
+            (self.lo[k], self.hi[k]) = if self.start[k] != NONE {
+                (self.start[k], self.start[k])
+            } else if p.first_of_part[k] {
+                if p.component[k] == part0 {
+                    (0, 0)
                 } else {
-                    self.scratch[q]
-                };
-                est = est.max(s + d);
-            }
-            if est + it.tail > self.limit + 1 {
-                return false;
-            }
-            for &v in &it.reads {
-                let q = p.producer[v as usize];
-                if self.start[q] != u32::MAX && est > self.vland[v as usize] + self.ii - 1 {
-                    return false;
+                    (0, ii - 1)
+                }
+            } else {
+                (-INF, INF)
+            };
+        }
+        let finite = |x: i64| x > -INF / 2 && x < INF / 2;
+        for _pass in 0..MAX_PASSES {
+            let mut changed = false;
+            let (mut a, mut b) = (INF, -INF);
+            for (k, it) in p.items.iter().enumerate() {
+                if finite(self.hi[k]) {
+                    a = a.min(self.hi[k] - i64::from(it.est));
+                }
+                if finite(self.lo[k]) {
+                    b = b.max(self.lo[k] + i64::from(it.tail));
                 }
             }
-            self.scratch[k] = est;
+            for (k, it) in p.items.iter().enumerate() {
+                if finite(a) {
+                    let h = a + self.limit - i64::from(it.tail);
+                    if h < self.hi[k] {
+                        self.hi[k] = h;
+                        changed = true;
+                    }
+                }
+                if finite(b) {
+                    let l = b - self.limit + i64::from(it.est);
+                    if l > self.lo[k] {
+                        self.lo[k] = l;
+                        changed = true;
+                    }
+                }
+            }
+            let mut edge = |lo: &mut [i64], hi: &mut [i64], r: usize, q: usize, d: i64| {
+                if finite(lo[q]) && lo[q] + d > lo[r] {
+                    lo[r] = lo[q] + d;
+                    changed = true;
+                }
+                if finite(hi[q]) && hi[q] + d + ii - 1 < hi[r] {
+                    hi[r] = hi[q] + d + ii - 1;
+                    changed = true;
+                }
+                if finite(lo[r]) && lo[r] - d - ii + 1 > lo[q] {
+                    lo[q] = lo[r] - d - ii + 1;
+                    changed = true;
+                }
+                if finite(hi[r]) && hi[r] - d < hi[q] {
+                    hi[q] = hi[r] - d;
+                    changed = true;
+                }
+            };
+            for r in 0..n {
+                for &(q, d) in &p.items[r].preds {
+                    edge(&mut self.lo, &mut self.hi, r, q, i64::from(d));
+                }
+            }
+            for r in (0..n).rev() {
+                for &(q, d) in &p.items[r].preds {
+                    edge(&mut self.lo, &mut self.hi, r, q, i64::from(d));
+                }
+            }
+            if (0..n).any(|k| self.lo[k] > self.hi[k]) {
+                return false;
+            }
+            if !changed {
+                break;
+            }
         }
         true
     }
@@ -339,17 +423,17 @@ impl<'a> Solver<'a> {
             return;
         }
         let k = p.order[pos];
-        let it = &p.items[k];
-        let mut est = it.est;
-        for &(q, d) in &it.preds {
-            est = est.max(self.start[q] + d);
+        let (lo, hi) = (self.lo[k], self.hi[k]);
+        if lo <= -INF / 2 || hi >= INF / 2 {
+            // Unbounded: cannot happen (every item is tied to a placed one or anchored).
+            self.incomplete = true;
+            return;
         }
-        let mut lst = (self.limit + 1).saturating_sub(it.tail);
-        for &v in &it.reads {
-            lst = lst.min(self.vland[v as usize] + self.ii - 1);
-        }
-        let mut t = est;
-        while t <= lst {
+        // From the estimate up, then below it downwards: an item the placed ones do not
+        // hold back (an input, say) is tried where the fragment wants it first.
+        let pref = i64::from(p.guess[k]).clamp(lo, hi);
+        let ups = (pref..=hi).chain((lo..pref).rev());
+        for t in ups {
             if self.tick() {
                 return;
             }
@@ -361,14 +445,11 @@ impl<'a> Solver<'a> {
             if self.stopped {
                 return;
             }
-            // The limit may have dropped when a leaf was found.
-            lst = lst.min((self.limit + 1).saturating_sub(it.tail));
-            t += 1;
         }
     }
 
     /// Book item `k` at `t`: its slot or bus cycles and its reads of values.
-    fn book(&mut self, k: usize, t: u32) -> bool {
+    fn book(&mut self, k: usize, t: i64) -> bool {
         let p = self.p;
         let it = &p.items[k];
         self.start[k] = t;
@@ -403,7 +484,7 @@ impl<'a> Solver<'a> {
     }
 
     /// Banks for the preloads item `k` reads, from the `j`-th on.
-    fn pres(&mut self, pos: usize, k: usize, t: u32, j: usize) {
+    fn pres(&mut self, pos: usize, k: usize, t: i64, j: usize) {
         let p = self.p;
         let it = &p.items[k];
         if j == it.pres.len() {
@@ -466,7 +547,7 @@ impl<'a> Solver<'a> {
             let mut n = 1;
             for &w in &p.items[r].reads {
                 if w != v
-                    && self.start[p.producer[w as usize]] != u32::MAX
+                    && self.start[p.producer[w as usize]] != NONE
                     && self.vbank[w as usize] as usize == b
                 {
                     n += 1;
@@ -480,17 +561,17 @@ impl<'a> Solver<'a> {
     }
 
     /// Banks for the values item `k` writes, from the `j`-th on; then the next item.
-    fn banks_for(&mut self, pos: usize, k: usize, t: u32, j: usize) {
+    fn banks_for(&mut self, pos: usize, k: usize, t: i64, j: usize) {
         let p = self.p;
         let it = &p.items[k];
         if j == it.writes.len() {
-            if self.bound_ok(pos + 1) {
+            if self.propagate() {
                 self.dfs(pos + 1);
             }
             return;
         }
         let v = it.writes[j];
-        let land = t + it.delay;
+        let land = t + i64::from(it.delay);
         let mut fresh_tried = false;
         for b in self.bank_order() {
             if self.touch[b] == 0 {
@@ -515,20 +596,22 @@ impl<'a> Solver<'a> {
 
     fn leaf(&mut self) {
         let p = self.p;
-        let length = p
+        let first = self.start.iter().copied().min().unwrap_or(0);
+        let end = p
             .items
             .iter()
             .enumerate()
             .map(|(k, it)| {
                 self.start[k]
-                    + match it.kind {
+                    + i64::from(match it.kind {
                         Kind::Input { .. } => 2,
                         Kind::Node { lat, .. } => lat + 1,
                         Kind::Output { .. } => 1,
-                    }
+                    })
             })
             .max()
             .unwrap_or(0);
+        let length = end - first;
         if length > self.limit {
             return;
         }
@@ -537,8 +620,8 @@ impl<'a> Solver<'a> {
         };
         self.best = Some(Solution {
             ii: self.ii,
-            length,
-            start: self.start.clone(),
+            length: length as u32,
+            start: self.start.iter().map(|&t| (t - first) as u32).collect(),
             reg,
             pre_regs,
             pre_bank: self.pre_bank.clone(),
@@ -569,22 +652,25 @@ impl<'a> Solver<'a> {
             }
         }
         let mut reg = vec![(0u8, 0u8); p.values];
-        let ii = self.ii;
+        let ii = i64::from(self.ii);
         for (b, &first) in next.iter().enumerate() {
             let mut vals: Vec<u32> = (0..p.values as u32)
                 .filter(|&v| self.vbank[v as usize] as usize == b)
                 .collect();
-            vals.sort_by_key(|&v| (self.vland[v as usize] % ii, v));
+            vals.sort_by_key(|&v| (self.vland[v as usize].rem_euclid(ii), v));
             let arcs: Vec<(u32, u32)> = vals
                 .iter()
                 .map(|&v| {
                     let vi = v as usize;
-                    (self.vland[vi] % ii, self.vlast[vi] - self.vland[vi] + 1)
+                    (
+                        self.vland[vi].rem_euclid(ii) as u32,
+                        (self.vlast[vi] - self.vland[vi] + 1) as u32,
+                    )
                 })
                 .collect();
             let k = self.per_bank.saturating_sub(first) as usize;
             let mut steps = 0u64;
-            let Some(colours) = colour_arcs(&arcs, ii, k, &mut steps) else {
+            let Some(colours) = colour_arcs(&arcs, self.ii, k, &mut steps) else {
                 if steps >= COLOUR_STEPS {
                     self.incomplete = true;
                 }
