@@ -39,6 +39,8 @@ fn search_only(seconds: f64) -> Options {
     Options {
         time_limit: Duration::from_secs_f64(seconds),
         use_heuristic: false,
+        copies: false,
+        first_ii: None,
     }
 }
 
@@ -200,6 +202,8 @@ fn exact_bytecode_runs_like_the_interpreter() {
             let opts = Options {
                 time_limit: Duration::from_millis(500),
                 use_heuristic: true,
+                copies: false,
+                first_ii: None,
             };
             let (c, reports) =
                 exact::compile_exact(&p, m, opts).unwrap_or_else(|e| panic!("{file}: {e}"));
@@ -316,6 +320,8 @@ fn table() {
             let opts = Options {
                 time_limit: Duration::from_secs_f64(seconds),
                 use_heuristic: true,
+                copies: false,
+                first_ii: None,
             };
             let h = sched::schedule(stage, &m).ok();
             let e = exact::solve(stage, &m, opts, h.as_ref());
@@ -353,5 +359,46 @@ fn table() {
             }
         }
         println!("\nheuristic II equal to the exact mode's: {ii_eq} of {n}; II and length equal: {len_eq} of {n}");
+    }
+}
+
+/// Issue 16, item 5: is stress-chain's II below 72 reachable? Copy-free it is not (its
+/// `b` components are read along 40-mad chains); with the search's copies, the least II
+/// it finds in `TEXSHADE_EXACT_SECONDS` (default 60).
+#[test]
+#[ignore = "a search of a minute: TEXSHADE_EXACT_TABLE=1"]
+fn stress_chain_with_copies() {
+    if std::env::var_os("TEXSHADE_EXACT_TABLE").is_none() {
+        return;
+    }
+    let seconds: f64 = std::env::var("TEXSHADE_EXACT_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60.0);
+    let (_, stage) = corpus_stages()
+        .into_iter()
+        .find(|(n, _)| n.starts_with("stress-chain"))
+        .expect("stress-chain");
+    let m = Machine::default();
+    let opts = Options {
+        time_limit: Duration::from_secs_f64(seconds),
+        use_heuristic: false,
+        copies: true,
+        first_ii: std::env::var("TEXSHADE_EXACT_FIRST_II")
+            .ok()
+            .and_then(|s| s.parse().ok()),
+    };
+    match exact::solve(&stage, &m, opts, None) {
+        Ok(e) => {
+            let copies = e
+                .schedule
+                .bundles
+                .iter()
+                .flat_map(|b| &b.ops)
+                .filter(|o| o.origin == Origin::Copy)
+                .count();
+            println!("stress-chain with copies: {:?}; {copies} copies", e.report);
+        }
+        Err(err) => println!("stress-chain with copies: {err}"),
     }
 }

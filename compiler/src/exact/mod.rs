@@ -66,6 +66,13 @@ pub struct Options {
     /// better). Off, the result is the search's alone (for tests that use the exact
     /// mode as an oracle of the heuristic).
     pub use_heuristic: bool,
+    /// Let the search copy values read by many ops (4 or more) to other registers, as
+    /// the heuristic does for a value that must outlive II. Off by default: with it the
+    /// search is over copy-free schedules plus those copies, and its proofs hold there.
+    pub copies: bool,
+    /// Start the II search here rather than at the resource bound (the IIs below are
+    /// then not searched, and II is not claimed optimal unless it meets the bound).
+    pub first_ii: Option<u32>,
 }
 
 impl Default for Options {
@@ -73,9 +80,14 @@ impl Default for Options {
         Options {
             time_limit: Duration::from_secs(10),
             use_heuristic: true,
+            copies: false,
+            first_ii: None,
         }
     }
 }
+
+/// With [`Options::copies`], values read by this many ops may be copied.
+const COPY_READERS: usize = 4;
 
 /// Which search produced the schedule returned.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -164,7 +176,11 @@ pub fn solve(
         }
         _ => None,
     };
-    let prob = Problem::new(stage, machine).map_err(|reason| SchedError::DoesNotFit { reason })?;
+    let mut prob =
+        Problem::new(stage, machine).map_err(|reason| SchedError::DoesNotFit { reason })?;
+    if opts.copies {
+        prob.allow_copies(COPY_READERS);
+    }
     if machine.register_banks > 64 {
         return Err(SchedError::DoesNotFit {
             reason: "the exact mode handles at most 64 banks".into(),
@@ -176,6 +192,10 @@ pub fn solve(
     let mut found: Option<(Solution, bool)> = None;
     let mut nodes = 0;
     let mut ii = prob.ii_bound;
+    if let Some(f) = opts.first_ii.filter(|&f| f > prob.ii_bound) {
+        ii = f;
+        chain = false;
+    }
     while ii <= cap {
         let now = Instant::now();
         if now >= deadline {
@@ -221,7 +241,8 @@ pub fn solve(
         (None, None) => {
             return Err(SchedError::DoesNotFit {
                 reason: format!(
-                    "the exact search found no copy-free schedule within {:.1} s",
+                    "the exact search found no {}schedule within {:.1} s",
+                    if opts.copies { "" } else { "copy-free " },
                     opts.time_limit.as_secs_f64()
                 ),
             })
@@ -296,7 +317,11 @@ fn build(
         }
     };
     let src_reg = |k: usize, s: Src| match s {
-        Src::Val(v) => reg(sol.reg[v as usize]),
+        Src::Val(v) => {
+            let j = p.items[k].reads.iter().position(|&w| w == v).unwrap_or(0);
+            let key = sol.sel[k].get(j).copied().unwrap_or(v);
+            reg(sol.reg[key as usize])
+        }
         Src::Pre(q) => pre_reg(k, q),
     };
     let mut ops: Vec<(u32, ScheduledOp)> = Vec::new();
@@ -342,6 +367,19 @@ fn build(
             }
         }
     }
+    for &(from, t, key) in &sol.copies {
+        ops.push((
+            t,
+            ScheduledOp {
+                slot: 0,
+                origin: Origin::Copy,
+                op: texshade_vm::ScalarOp::Mov,
+                shift: None,
+                dst: reg(sol.reg[key as usize]),
+                srcs: vec![reg(sol.reg[from as usize])],
+            },
+        ));
+    }
     ops.sort_by_key(|o| o.0);
     let mut bundles: Vec<Bundle> = Vec::new();
     for (t, mut op) in ops {
@@ -373,25 +411,7 @@ fn build(
             preloads.push(Preload { reg: reg(r), value });
         }
     }
-    // MaxLive over the II circle, preloads included; distinct registers named.
     let ii = sol.ii;
-    let mut live = vec![preloads.len() as u32; ii as usize];
-    let mut named: std::collections::BTreeSet<(u8, u8)> =
-        sol.pre_regs.iter().flatten().copied().collect();
-    for (v, &r) in sol.reg.iter().enumerate() {
-        named.insert(r);
-        let k = p.producer[v];
-        let land = sol.start[k] + p.items[k].delay;
-        let last = p.readers[v]
-            .iter()
-            .map(|&r| sol.start[r])
-            .max()
-            .unwrap_or(land)
-            .max(land);
-        for x in land..=last {
-            live[(x % ii) as usize] += 1;
-        }
-    }
     let parts = bound_parts(p, machine);
     let binding = parts
         .iter()
@@ -409,8 +429,8 @@ fn build(
         length: sol.length,
         length_lower_bound: p.length_bound.min(sol.length),
         length_held_by: None,
-        registers: live.iter().copied().max().unwrap_or(0),
-        registers_used: named.len() as u32,
+        registers: sol.max_live,
+        registers_used: sol.named,
         registers_held_by: None,
         passes: 1,
         slot_utilisation: stage.nodes.len() as f64 / slots,

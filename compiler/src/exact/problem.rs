@@ -61,6 +61,9 @@ pub(crate) struct Problem {
     /// The operand of each preload number.
     pub preloads: Vec<Operand>,
     pub values: usize,
+    /// Values the search may hand on to a second register by copies (see
+    /// [`Problem::allow_copies`]); none by default.
+    pub copyable: Vec<bool>,
     /// An estimate of each item's start (bus order, then the critical path), where the
     /// search tries it first.
     pub guess: Vec<u32>,
@@ -278,6 +281,7 @@ impl Problem {
             readers,
             preloads,
             values,
+            copyable: vec![false; values],
             guess,
             component: vec![],
             first_of_part: vec![],
@@ -288,6 +292,14 @@ impl Problem {
         p.ii_bound = p.compute_ii_bound(m);
         p.length_bound = p.compute_length_bound(m);
         Ok(p)
+    }
+
+    /// Let the search copy the values read by at least `readers` items (a value read
+    /// along a long chain cannot live in one register for the whole chain).
+    pub fn allow_copies(&mut self, readers: usize) {
+        for (v, r) in self.readers.iter().enumerate() {
+            self.copyable[v] = r.len() >= readers;
+        }
     }
 
     /// Connected parts by union-find over the data edges.

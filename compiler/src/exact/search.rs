@@ -32,12 +32,22 @@ pub(crate) struct Solution {
     pub length: u32,
     /// Start cycle of each item.
     pub start: Vec<u32>,
-    /// Bank and register index of each value.
+    /// Bank and register index of each value (then of each copy, by key; see
+    /// `copies`).
     pub reg: Vec<(u8, u8)>,
+    /// Each copy: (key of the register it reads, its issue cycle, its own key).
+    pub copies: Vec<(u32, u32, u32)>,
+    /// For each item, the key of the register each of its reads uses (parallel to
+    /// `Item::reads`): the value's own, or a copy's.
+    pub sel: Vec<Vec<u32>>,
     /// (bank, index) of each preload's copies.
     pub pre_regs: Vec<Vec<(u8, u8)>>,
     /// For each item, the bank of each preload it reads (parallel to `Item::pres`).
     pub pre_bank: Vec<Vec<u8>>,
+    /// Peak live registers on the II circle (preload copies included), and the
+    /// registers named.
+    pub max_live: u32,
+    pub named: u32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -52,6 +62,8 @@ enum Undo {
     Start(usize),
     Touch(usize),
     PreInst(u32, usize),
+    Copy,
+    Latest(u32, u32),
 }
 
 /// How a search at one II ended.
@@ -81,6 +93,15 @@ pub(crate) struct Solver<'a> {
     vlast: Vec<i64>,
     pre_mask: Vec<u64>,
     pre_bank: Vec<Vec<u8>>,
+    /// Keys from here on are copies (`values + preloads`), `copy_src[i]` the value and
+    /// the key of what copy `i` reads, `copy_at[i]` its issue cycle.
+    copy_base: u32,
+    copy_src: Vec<(u32, u32)>,
+    copy_at: Vec<i64>,
+    /// The key of each value's last copy (its own key when it has none).
+    latest: Vec<u32>,
+    sel: Vec<Vec<u32>>,
+    mov_lat: u32,
     slot_use: Vec<u32>,
     wport: Vec<u32>,
     rport: Vec<Vec<(u32, u32)>>,
@@ -114,6 +135,8 @@ pub(crate) struct Solver<'a> {
 const NONE: i64 = i64::MIN;
 /// Beyond every window.
 const INF: i64 = 1 << 40;
+/// Copies per schedule, at most.
+const MAX_COPIES: usize = 64;
 /// Propagation passes per search node, at most.
 const MAX_PASSES: usize = 64;
 
@@ -137,9 +160,15 @@ impl<'a> Solver<'a> {
             in_w: m.input_bus,
             out_w: m.output_bus,
             start: vec![NONE; p.items.len()],
-            vbank: vec![0; p.values],
-            vland: vec![0; p.values],
-            vlast: vec![0; p.values],
+            vbank: vec![0; p.values + p.preloads.len() + MAX_COPIES],
+            vland: vec![0; p.values + p.preloads.len() + MAX_COPIES],
+            vlast: vec![0; p.values + p.preloads.len() + MAX_COPIES],
+            copy_base: (p.values + p.preloads.len()) as u32,
+            copy_src: Vec::new(),
+            copy_at: Vec::new(),
+            latest: (0..p.values as u32).collect(),
+            sel: p.items.iter().map(|it| it.reads.clone()).collect(),
+            mov_lat: m.latency(texshade_vm::ScalarOp::Mov),
             pre_mask: vec![0; p.preloads.len()],
             pre_bank: p.items.iter().map(|it| vec![0; it.pres.len()]).collect(),
             slot_use: vec![0; iiu],
@@ -204,6 +233,11 @@ impl<'a> Solver<'a> {
                 Some(Undo::Last(v, old)) => self.vlast[v as usize] = old,
                 Some(Undo::Start(k)) => self.start[k] = NONE,
                 Some(Undo::Touch(b)) => self.touch[b] -= 1,
+                Some(Undo::Copy) => {
+                    self.copy_src.pop();
+                    self.copy_at.pop();
+                }
+                Some(Undo::Latest(v, old)) => self.latest[v as usize] = old,
                 Some(Undo::PreInst(p, b)) => {
                     self.pre_mask[p as usize] &= !(1u64 << b);
                     self.pre_count[b] -= 1;
@@ -375,17 +409,17 @@ impl<'a> Solver<'a> {
                     }
                 }
             }
-            let mut edge = |lo: &mut [i64], hi: &mut [i64], r: usize, q: usize, d: i64| {
+            let mut edge = |lo: &mut [i64], hi: &mut [i64], r: usize, q: usize, d: i64, w: i64| {
                 if finite(lo[q]) && lo[q] + d > lo[r] {
                     lo[r] = lo[q] + d;
                     changed = true;
                 }
-                if finite(hi[q]) && hi[q] + d + ii - 1 < hi[r] {
-                    hi[r] = hi[q] + d + ii - 1;
+                if w < INF && finite(hi[q]) && hi[q] + d + w < hi[r] {
+                    hi[r] = hi[q] + d + w;
                     changed = true;
                 }
-                if finite(lo[r]) && lo[r] - d - ii + 1 > lo[q] {
-                    lo[q] = lo[r] - d - ii + 1;
+                if w < INF && finite(lo[r]) && lo[r] - d - w > lo[q] {
+                    lo[q] = lo[r] - d - w;
                     changed = true;
                 }
                 if finite(hi[r]) && hi[r] - d < hi[q] {
@@ -393,14 +427,18 @@ impl<'a> Solver<'a> {
                     changed = true;
                 }
             };
+            // A value that may be copied is read any time after it lands.
+            let span = |v: u32| if p.copyable[v as usize] { INF } else { ii - 1 };
             for r in 0..n {
-                for &(q, d) in &p.items[r].preds {
-                    edge(&mut self.lo, &mut self.hi, r, q, i64::from(d));
+                let it = &p.items[r];
+                for (&(q, d), &v) in it.preds.iter().zip(&it.reads) {
+                    edge(&mut self.lo, &mut self.hi, r, q, i64::from(d), span(v));
                 }
             }
             for r in (0..n).rev() {
-                for &(q, d) in &p.items[r].preds {
-                    edge(&mut self.lo, &mut self.hi, r, q, i64::from(d));
+                let it = &p.items[r];
+                for (&(q, d), &v) in it.preds.iter().zip(&it.reads) {
+                    edge(&mut self.lo, &mut self.hi, r, q, i64::from(d), span(v));
                 }
             }
             if (0..n).any(|k| self.lo[k] > self.hi[k]) {
@@ -439,7 +477,7 @@ impl<'a> Solver<'a> {
             }
             let mark = self.trail.len();
             if self.book(k, t) {
-                self.pres(pos, k, t, 0);
+                self.holders(pos, k, t, 0);
             }
             self.undo_to(mark);
             if self.stopped {
@@ -475,12 +513,152 @@ impl<'a> Solver<'a> {
             }
         }
         for &v in &it.reads {
+            if p.copyable[v as usize] {
+                continue;
+            }
             let b = self.vbank[v as usize] as usize;
             if !self.read(b, t, v) || !self.extend(v, t) {
                 return false;
             }
         }
         true
+    }
+
+    /// For the `j`-th read of item `k` on, if the value may be copied: a register that
+    /// holds it at `t` (its own, a copy's, or a new copy of its last holder); then the
+    /// preloads.
+    fn holders(&mut self, pos: usize, k: usize, t: i64, j: usize) {
+        let p = self.p;
+        let it = &p.items[k];
+        if j == it.reads.len() {
+            self.pres(pos, k, t, 0);
+            return;
+        }
+        let v = it.reads[j];
+        if !p.copyable[v as usize] {
+            self.sel[k][j] = v;
+            self.holders(pos, k, t, j + 1);
+            return;
+        }
+        let ii = i64::from(self.ii);
+        // Existing holders that still can: the value itself, its copies.
+        let mut keys = vec![v];
+        keys.extend(
+            self.copy_src
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.0 == v)
+                .map(|(i, _)| self.copy_base + i as u32),
+        );
+        for &key in keys.iter().rev() {
+            let ki = key as usize;
+            if t < self.vland[ki] || t > self.vland[ki] + ii - 1 {
+                continue;
+            }
+            let mark = self.trail.len();
+            let b = self.vbank[ki] as usize;
+            if self.read(b, t, key) && self.extend(key, t) {
+                self.sel[k][j] = key;
+                self.holders(pos, k, t, j + 1);
+            }
+            self.undo_to(mark);
+            if self.stopped {
+                return;
+            }
+        }
+        // A new copy of the last holder, latest first, landing in time for `t` or
+        // handing on to a further copy.
+        let h = self.latest[v as usize];
+        let hl = self.vland[h as usize];
+        if self.copy_src.len() >= MAX_COPIES || (t < hl + ii && h == v && keys.len() == 1) {
+            // The value itself still reaches `t` (tried above): a copy is no help.
+            if self.copy_src.len() >= MAX_COPIES {
+                self.incomplete = true;
+            }
+            return;
+        }
+        let lat = i64::from(self.mov_lat);
+        let top = (hl + ii - 1).min(t - lat);
+        let bottom = hl.max(t - lat - ii + 1).max(hl);
+        let mut tc = top;
+        while tc >= bottom.min(top) && tc >= hl {
+            if self.tick() {
+                return;
+            }
+            let mark = self.trail.len();
+            if self.new_copy(v, h, tc) {
+                // Now the last holder: try again (it reads it, or copies further).
+                self.holders_again(pos, k, t, j);
+            }
+            self.undo_to(mark);
+            if self.stopped {
+                return;
+            }
+            tc -= 1;
+        }
+    }
+
+    /// After a new copy: the `j`-th read again, with only the new copy (or a further
+    /// copy of it) as holders.
+    fn holders_again(&mut self, pos: usize, k: usize, t: i64, j: usize) {
+        let p = self.p;
+        let v = p.items[k].reads[j];
+        let key = self.latest[v as usize];
+        let ki = key as usize;
+        let ii = i64::from(self.ii);
+        if t >= self.vland[ki] && t < self.vland[ki] + ii {
+            let mark = self.trail.len();
+            let b = self.vbank[ki] as usize;
+            if self.read(b, t, key) && self.extend(key, t) {
+                self.sel[k][j] = key;
+                self.holders(pos, k, t, j + 1);
+            }
+            self.undo_to(mark);
+            return;
+        }
+        if t > self.vland[ki] + ii - 1 {
+            let lat = i64::from(self.mov_lat);
+            let hl = self.vland[ki];
+            let tc = (hl + ii - 1).min(t - lat);
+            let mark = self.trail.len();
+            if self.copy_src.len() < MAX_COPIES && tc >= hl && self.new_copy(v, key, tc) {
+                self.holders_again(pos, k, t, j);
+            }
+            self.undo_to(mark);
+        }
+    }
+
+    /// Copy `v` from the register of key `h` at cycle `tc`, into the least used bank
+    /// that takes it (the first of the untouched banks stands for all).
+    fn new_copy(&mut self, v: u32, h: u32, tc: i64) -> bool {
+        let c = self.c(tc);
+        self.slot_use[c] += 1;
+        self.trail.push(Undo::Slot(c));
+        if self.slot_use[c] > self.slots {
+            return false;
+        }
+        let hb = self.vbank[h as usize] as usize;
+        if !self.read(hb, tc, h) || !self.extend(h, tc) {
+            return false;
+        }
+        let key = self.copy_base + self.copy_src.len() as u32;
+        let land = tc + i64::from(self.mov_lat);
+        for b in self.bank_order() {
+            if b == hb {
+                continue;
+            }
+            let mark = self.trail.len();
+            if self.put(key, b, land) {
+                self.copy_src.push((v, h));
+                self.copy_at.push(tc);
+                self.trail.push(Undo::Copy);
+                self.trail.push(Undo::Latest(v, self.latest[v as usize]));
+                self.latest[v as usize] = key;
+                return true;
+            }
+            self.undo_to(mark);
+        }
+        false
     }
 
     /// Banks for the preloads item `k` reads, from the `j`-th on.
@@ -543,10 +721,14 @@ impl<'a> Solver<'a> {
     /// the bank's read ports (all its operands are read in one cycle)?
     fn clash(&self, v: u32, b: usize) -> bool {
         let p = self.p;
+        if p.copyable[v as usize] {
+            return false;
+        }
         for &r in &p.readers[v as usize] {
             let mut n = 1;
             for &w in &p.items[r].reads {
                 if w != v
+                    && !p.copyable[w as usize]
                     && self.start[p.producer[w as usize]] != NONE
                     && self.vbank[w as usize] as usize == b
                 {
@@ -611,6 +793,12 @@ impl<'a> Solver<'a> {
             })
             .max()
             .unwrap_or(0);
+        let lat = i64::from(self.mov_lat);
+        let end = self
+            .copy_at
+            .iter()
+            .map(|&t| t + lat + 1)
+            .fold(end, i64::max);
         let length = end - first;
         if length > self.limit {
             return;
@@ -618,11 +806,34 @@ impl<'a> Solver<'a> {
         let Some((reg, pre_regs)) = self.colour() else {
             return;
         };
+        let ii = i64::from(self.ii);
+        let keys =
+            (0..p.values as u32).chain(self.copy_base..self.copy_base + self.copy_src.len() as u32);
+        let preload_regs: u32 = self.pre_count.iter().sum();
+        let mut live = vec![preload_regs; self.ii as usize];
+        let mut named = preload_regs;
+        for key in keys {
+            let ki = key as usize;
+            named += 1;
+            for x in self.vland[ki]..=self.vlast[ki] {
+                live[x.rem_euclid(ii) as usize] += 1;
+            }
+        }
         self.best = Some(Solution {
+            max_live: live.iter().copied().max().unwrap_or(0),
+            named,
             ii: self.ii,
             length: length as u32,
             start: self.start.iter().map(|&t| (t - first) as u32).collect(),
             reg,
+            copies: self
+                .copy_src
+                .iter()
+                .zip(&self.copy_at)
+                .enumerate()
+                .map(|(i, (&(_, h), &t))| (h, (t - first) as u32, self.copy_base + i as u32))
+                .collect(),
+            sel: self.sel.clone(),
             pre_regs,
             pre_bank: self.pre_bank.clone(),
         });
@@ -651,10 +862,12 @@ impl<'a> Solver<'a> {
                 }
             }
         }
-        let mut reg = vec![(0u8, 0u8); p.values];
+        let copies = self.copy_base..self.copy_base + self.copy_src.len() as u32;
+        let mut reg = vec![(0u8, 0u8); copies.end as usize];
         let ii = i64::from(self.ii);
         for (b, &first) in next.iter().enumerate() {
             let mut vals: Vec<u32> = (0..p.values as u32)
+                .chain(copies.clone())
                 .filter(|&v| self.vbank[v as usize] as usize == b)
                 .collect();
             vals.sort_by_key(|&v| (self.vland[v as usize].rem_euclid(ii), v));

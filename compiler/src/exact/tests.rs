@@ -13,6 +13,8 @@ fn opts() -> Options {
     Options {
         time_limit: Duration::from_secs(5),
         use_heuristic: false,
+        copies: false,
+        first_ii: None,
     }
 }
 
@@ -111,6 +113,8 @@ fn a_stage_no_machine_can_read_is_an_error_not_a_panic() {
     let o = Options {
         time_limit: Duration::from_millis(300),
         use_heuristic: false,
+        copies: false,
+        first_ii: None,
     };
     assert!(solve(&st, &m, o, None).is_err());
 }
@@ -157,8 +161,55 @@ fn the_heuristic_is_the_fallback_and_never_beaten_by_a_worse_search() {
     let o = Options {
         time_limit: Duration::from_secs(1),
         use_heuristic: true,
+        copies: false,
+        first_ii: None,
     };
     let e = solve(&st, &m, o, Some(&h)).unwrap();
     assert!((e.report.ii, e.report.length) <= (h.ii, h.length));
     assert_eq!(e.report.heuristic_ii, Some(h.ii));
+}
+
+/// `x` read along a chain `mul, mad, mad, mad` (latencies 2, 3, 3): it lives at least
+/// 2 + 3 + 3 + 1 = 9 cycles in one register.
+fn long_lived() -> ScalarStage {
+    let x = inp(0, 0);
+    let c = Operand::Const(0);
+    ScalarStage {
+        name: "long".into(),
+        inputs: vec![one_comp(0)],
+        consts: vec![0.5],
+        nodes: vec![
+            node(ScalarOp::Mul, &[x, c], Some(0)),
+            node(ScalarOp::Mad, &[Operand::Node(0), c, x], Some(0)),
+            node(ScalarOp::Mad, &[Operand::Node(1), c, x], Some(0)),
+            node(ScalarOp::Mad, &[Operand::Node(2), c, x], Some(0)),
+        ],
+        results: vec![[Some(Operand::Node(3)), None, None, None]],
+        ..ScalarStage::default()
+    }
+}
+
+#[test]
+fn copy_free_a_long_lifetime_raises_ii_and_copies_bring_it_down() {
+    let st = long_lived();
+    let m = Machine::default();
+    let e = solve(&st, &m, opts(), None).unwrap();
+    // Copy-free: II 9, the lifetime of `x`, proven by exhausting II 4..8.
+    assert_eq!((e.report.ii, e.report.length), (9, 13), "{:?}", e.report);
+    assert!(e.report.optimal(), "{:?}", e.report);
+    let with = Options {
+        copies: true,
+        ..opts()
+    };
+    let e = solve(&st, &m, with, None).unwrap();
+    // With copies: the bus bound, 4, and the same critical path.
+    assert_eq!((e.report.ii, e.report.length), (4, 13), "{:?}", e.report);
+    let copies = e
+        .schedule
+        .bundles
+        .iter()
+        .flat_map(|b| &b.ops)
+        .filter(|o| o.origin == Origin::Copy)
+        .count();
+    assert!(copies >= 2, "{copies} copies");
 }
