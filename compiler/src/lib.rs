@@ -64,6 +64,7 @@ pub mod dag;
 pub mod emit;
 pub mod entity;
 pub mod front;
+pub mod gpu;
 pub mod lowp;
 pub mod machine;
 pub mod multipass;

@@ -22,6 +22,11 @@ pub enum Emit {
     Bytecode,
     /// The bytecode's text form (disassembly).
     Asm,
+    /// An OpenGL fragment shader (GLSL 3.30, or 4.00 with `precise`) with the exact
+    /// semantics; its interface in the header comment (docs/gpu.md).
+    Glsl,
+    /// A WGSL fragment shader with the exact semantics (docs/gpu.md).
+    Wgsl,
 }
 
 #[derive(clap::Args, Debug)]
@@ -49,9 +54,14 @@ pub struct CompileArgs {
     #[arg(long, default_value = "vliw")]
     pub target: String,
     /// For `--target multipass`: a texture that samples signed values (stored biased on
-    /// 8-bit targets); repeatable. Other textures are taken as unsigned.
+    /// 8-bit targets); repeatable. Other textures are taken as unsigned. For `--emit
+    /// glsl|wgsl`: a texture stored biased in UNORM, which the shader maps by 2x - 1.
     #[arg(long = "signed-texture")]
     pub signed_textures: Vec<String>,
+    /// For `--emit glsl|wgsl`: a stencil texture, bound as one channel s that the shader
+    /// samples as (1, 1, 1, s); repeatable.
+    #[arg(long = "stencil-texture")]
+    pub stencil_textures: Vec<String>,
 }
 
 /// Which multitexture target `--target multipass...` names.
@@ -172,6 +182,9 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         }
     }
     let machine = machine(args.machine.as_deref())?;
+    if matches!(args.emit, Emit::Glsl | Emit::Wgsl) {
+        return super::compile_gpu::run(args, &machine);
+    }
     let (source, compiled, program) = compile_file(&args.file, &machine)?;
     if args.stats {
         eprint!("{}", stats_text(&compiled));
@@ -186,7 +199,15 @@ pub fn run(args: &CompileArgs) -> CmdResult {
     let bytes: Vec<u8> = match args.emit {
         Emit::Schedule => schedule_text(&compiled).into_bytes(),
         Emit::Json => {
-            let mut s = json(&compiled).to_string();
+            let mut v = json(&compiled);
+            if let Some(o) = v.as_object_mut() {
+                let gpu = super::compile_gpu::options(args, &source.name);
+                o.insert(
+                    "interface".into(),
+                    super::compile_gpu::interface_json(&program, &gpu),
+                );
+            }
+            let mut s = v.to_string();
             s.push('\n');
             s.into_bytes()
         }
@@ -199,6 +220,13 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         // Binary where the user named the output (`-o -` too); its text on a bare stdout.
         Emit::Bytecode if args.output.is_some() => bytecode::encode(&compiled.bytecode),
         Emit::Bytecode | Emit::Asm => bytecode::text::disassemble(&compiled.bytecode).into_bytes(),
+        // Returned above without the schedule; the same text here.
+        Emit::Glsl | Emit::Wgsl => {
+            let gpu = super::compile_gpu::options(args, &source.name);
+            super::compile_gpu::emit(&program, &gpu, args.emit)
+                .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?
+                .into_bytes()
+        }
     };
     out.write(&bytes)
 }

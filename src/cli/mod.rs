@@ -8,6 +8,7 @@ pub mod bench_scene;
 pub mod bench_tape;
 pub mod check;
 pub mod compile;
+pub mod compile_gpu;
 pub mod eval;
 pub mod factor;
 pub mod output;
