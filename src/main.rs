@@ -62,6 +62,11 @@ enum Command {
         /// Machine description (TOML) for the vm engine and the stack depth limit.
         #[arg(long)]
         machine: Option<String>,
+        /// Run every fragment of a batch file (JSON of f32 bit patterns: per-fragment
+        /// coordinate sets, lights, params, colour, and textures with texels) and print
+        /// each fragment's colour bits as JSON (src/cli/eval_batch.rs, docs/gpu.md).
+        #[arg(long, value_name = "INPUTS.json", conflicts_with_all = ["textures", "lights", "texcoords", "params", "color", "json"])]
+        batch: Option<String>,
     },
     /// Compile a shader for the VLIW machine and show its schedule (or JSON, dot, bytecode).
     Compile(cli::compile::CompileArgs),
@@ -101,6 +106,7 @@ fn main() -> ExitCode {
             color,
             json,
             machine,
+            batch,
         } => {
             let bindings = cli::eval::Bindings {
                 textures,
@@ -109,8 +115,10 @@ fn main() -> ExitCode {
                 params,
                 color,
             };
-            cli::compile::machine(machine.as_deref())
-                .and_then(|m| cli::eval::run(&file, engine, &bindings, json, &m))
+            cli::compile::machine(machine.as_deref()).and_then(|m| match &batch {
+                Some(b) => cli::eval_batch::run(&file, b, engine, &m),
+                None => cli::eval::run(&file, engine, &bindings, json, &m),
+            })
         }
         Command::Compile(args) => cli::compile::run(&args),
         Command::Render(args) => cli::render::run(&args),

@@ -10,6 +10,7 @@ pub mod check;
 pub mod compile;
 pub mod compile_gpu;
 pub mod eval;
+pub mod eval_batch;
 pub mod factor;
 pub mod output;
 pub mod progress;

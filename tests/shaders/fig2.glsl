@@ -40,7 +40,12 @@ vec2 ts_uv(vec4 c) {
   vec2 uv = divide ? c.xy / c.w : c.xy;
   return mix(vec2(0.0), uv, lessThan(floatBitsToUint(uv) & uvec2(0x7fffffffu), uvec2(0x7f800000u)));
 }
-vec4 ts_out(vec4 x) { return mix(vec4(0.0), x, greaterThan(x, vec4(0.0))); }
+// The fragment colour: x where x > 0, else +0 (by the bits: a compiler may turn a
+// select against 0 into max(x, 0), which can keep -0).
+vec4 ts_out(vec4 x) {
+  uvec4 keep = uvec4(greaterThan(x, vec4(0.0))) * 0xffffffffu;
+  return uintBitsToFloat(floatBitsToUint(x) & keep);
+}
 void main() {
   // stage `fig2`
   vec4 v0_0 = ts_in(ts_tex_a(ts_uv(t0)));

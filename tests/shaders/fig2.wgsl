@@ -41,7 +41,12 @@ fn ts_uv(c: vec4<f32>) -> vec2<f32> {
   return select(vec2<f32>(0.0), uv, (bitcast<vec2<u32>>(uv) & vec2<u32>(0x7fffffffu)) < vec2<u32>(0x7f800000u));
 }
 fn ts_c(x: vec4<f32>) -> vec4<f32> { return clamp(x, vec4<f32>(-1.0), vec4<f32>(1.0)); }
-fn ts_out(x: vec4<f32>) -> vec4<f32> { return select(vec4<f32>(0.0), x, x > vec4<f32>(0.0)); }
+// The fragment colour: x where x > 0, else +0 (by the bits: a compiler may turn a
+// select against 0 into max(x, 0), which can keep -0).
+fn ts_out(x: vec4<f32>) -> vec4<f32> {
+  let keep = select(vec4<u32>(0u), vec4<u32>(0xffffffffu), x > vec4<f32>(0.0));
+  return bitcast<vec4<f32>>(bitcast<vec4<u32>>(x) & keep);
+}
 @fragment
 fn ts_main(@location(0) t0: vec4<f32>, @location(1) t1: vec4<f32>) -> @location(0) vec4<f32> {
   // stage `fig2`

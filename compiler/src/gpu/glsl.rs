@@ -260,7 +260,14 @@ fn body(s: &mut String, l: &Lowered) {
             "vec4 ts_select(vec4 a, vec4 b, vec4 m) { return mix(b, a, greaterThan(m, vec4(0.0))); }\n",
         );
     }
-    s.push_str("vec4 ts_out(vec4 x) { return mix(vec4(0.0), x, greaterThan(x, vec4(0.0))); }\n");
+    s.push_str(
+        "// The fragment colour: x where x > 0, else +0 (by the bits: a compiler may turn a\n\
+         // select against 0 into max(x, 0), which can keep -0).\n\
+         vec4 ts_out(vec4 x) {\n\
+         \x20 uvec4 keep = uvec4(greaterThan(x, vec4(0.0))) * 0xffffffffu;\n\
+         \x20 return uintBitsToFloat(floatBitsToUint(x) & keep);\n\
+         }\n",
+    );
     s.push_str("void main() {\n");
     for stage in &l.stages {
         let _ = writeln!(s, "  // stage `{}`", stage.name);

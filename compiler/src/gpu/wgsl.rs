@@ -161,7 +161,12 @@ fn helpers(s: &mut String, l: &Lowered) {
         );
     }
     s.push_str(
-        "fn ts_out(x: vec4<f32>) -> vec4<f32> { return select(vec4<f32>(0.0), x, x > vec4<f32>(0.0)); }\n",
+        "// The fragment colour: x where x > 0, else +0 (by the bits: a compiler may turn a\n\
+         // select against 0 into max(x, 0), which can keep -0).\n\
+         fn ts_out(x: vec4<f32>) -> vec4<f32> {\n\
+         \x20 let keep = select(vec4<u32>(0u), vec4<u32>(0xffffffffu), x > vec4<f32>(0.0));\n\
+         \x20 return bitcast<vec4<f32>>(bitcast<vec4<u32>>(x) & keep);\n\
+         }\n",
     );
 }
 
