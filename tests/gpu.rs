@@ -217,3 +217,16 @@ fn figure_2_glsl_and_wgsl_are_golden() {
     );
     texshade_golden::assert_text(&root().join("tests/shaders/fig2.wgsl"), &wgsl::emit(&l));
 }
+
+/// The README shows Figure 2's GLSL and WGSL as emitted: the golden texts, whole.
+#[test]
+fn the_readme_shows_the_emitted_figure_2() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    for f in ["tests/shaders/fig2.glsl", "tests/shaders/fig2.wgsl"] {
+        let text = std::fs::read_to_string(root().join(f)).unwrap();
+        assert!(
+            readme.contains(&text),
+            "README.md does not show {f} as it stands"
+        );
+    }
+}
