@@ -182,8 +182,9 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         }
     }
     let machine = machine(args.machine.as_deref())?;
-    if matches!(args.emit, Emit::Glsl | Emit::Wgsl) {
-        return super::compile_gpu::run(args, &machine);
+    if let Some(lang) = gpu_lang(args.emit) {
+        let (signed, stencil) = (&args.signed_textures, &args.stencil_textures);
+        return super::compile_gpu::run(&args.file, lang, signed, stencil, &machine, out);
     }
     let (source, compiled, program) = compile_file(&args.file, &machine)?;
     if args.stats {
@@ -201,7 +202,11 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         Emit::Json => {
             let mut v = json(&compiled);
             if let Some(o) = v.as_object_mut() {
-                let gpu = super::compile_gpu::options(args, &source.name);
+                let gpu = super::compile_gpu::options(
+                    &source.name,
+                    &args.signed_textures,
+                    &args.stencil_textures,
+                );
                 o.insert(
                     "interface".into(),
                     super::compile_gpu::interface_json(&program, &gpu),
@@ -222,13 +227,27 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         Emit::Bytecode | Emit::Asm => bytecode::text::disassemble(&compiled.bytecode).into_bytes(),
         // Returned above without the schedule; the same text here.
         Emit::Glsl | Emit::Wgsl => {
-            let gpu = super::compile_gpu::options(args, &source.name);
-            super::compile_gpu::emit(&program, &gpu, args.emit)
+            let gpu = super::compile_gpu::options(
+                &source.name,
+                &args.signed_textures,
+                &args.stencil_textures,
+            );
+            let lang = gpu_lang(args.emit).unwrap_or(super::compile_gpu::Lang::Glsl);
+            super::compile_gpu::emit(&program, &gpu, lang)
                 .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?
                 .into_bytes()
         }
     };
     out.write(&bytes)
+}
+
+/// The GPU back end `--emit` names, if it names one.
+fn gpu_lang(emit: Emit) -> Option<super::compile_gpu::Lang> {
+    match emit {
+        Emit::Glsl => Some(super::compile_gpu::Lang::Glsl),
+        Emit::Wgsl => Some(super::compile_gpu::Lang::Wgsl),
+        _ => None,
+    }
 }
 
 /// Every stage's schedule, the output stage marked when there are several.

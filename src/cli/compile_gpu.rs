@@ -8,17 +8,24 @@ use texshade_compiler::gpu::{self, GpuOptions};
 use texshade_compiler::machine::Machine;
 use texshade_vm::Program;
 
-use super::compile::{CompileArgs, Emit};
-use super::output;
+use super::output::Planned;
 use super::source::Source;
 use super::{CmdResult, Failure};
 
-/// The GPU options from the command line, for `program` read from `name`.
-pub fn options(args: &CompileArgs, name: &str) -> GpuOptions {
+/// Which back end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lang {
+    Glsl,
+    Wgsl,
+}
+
+/// The GPU options from the command line (`--signed-texture`, `--stencil-texture`), for a
+/// shader read from `name`.
+pub fn options(name: &str, signed: &[String], stencil: &[String]) -> GpuOptions {
     GpuOptions {
         source_name: display_name(name),
-        signed_textures: args.signed_textures.clone(),
-        stencil_textures: args.stencil_textures.clone(),
+        signed_textures: signed.to_vec(),
+        stencil_textures: stencil.to_vec(),
     }
 }
 
@@ -27,30 +34,36 @@ fn display_name(name: &str) -> String {
     Path::new(name).to_string_lossy().replace('\\', "/")
 }
 
-/// `--emit glsl` or `--emit wgsl`.
-pub fn run(args: &CompileArgs, machine: &Machine) -> CmdResult {
-    let out = output::plan(args.output.as_deref().unwrap_or("-"))?;
-    let source = Source::read(&args.file)?;
+/// `--emit glsl` or `--emit wgsl` of `file` to `out`.
+pub fn run(
+    file: &str,
+    lang: Lang,
+    signed: &[String],
+    stencil: &[String],
+    machine: &Machine,
+    out: Planned,
+) -> CmdResult {
+    let source = Source::read(file)?;
     let (program, _info) = source.program(&machine.limits())?;
-    let text = emit(&program, &options(args, &source.name), args.emit)
+    let text = emit(&program, &options(&source.name, signed, stencil), lang)
         .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?;
     out.write(text.as_bytes())
 }
 
 /// The GLSL or WGSL text of `program`.
-pub fn emit(program: &Program, options: &GpuOptions, emit: Emit) -> Result<String, String> {
+pub fn emit(program: &Program, options: &GpuOptions, lang: Lang) -> Result<String, String> {
     let lowered = gpu::lower(program, options).map_err(|e| {
         format!(
             "no exact {} form: {e}",
-            if emit == Emit::Wgsl { "WGSL" } else { "GLSL" }
+            if lang == Lang::Wgsl { "WGSL" } else { "GLSL" }
         )
     })?;
     for n in &lowered.interface.notes {
         eprintln!("warning: {n}");
     }
-    Ok(match emit {
-        Emit::Wgsl => gpu::wgsl::emit(&lowered),
-        _ => gpu::glsl::emit(&lowered, gpu::glsl::Dialect::OpenGl),
+    Ok(match lang {
+        Lang::Wgsl => gpu::wgsl::emit(&lowered),
+        Lang::Glsl => gpu::glsl::emit(&lowered, gpu::glsl::Dialect::OpenGl),
     })
 }
 
