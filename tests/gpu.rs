@@ -1,5 +1,5 @@
 //! The GPU back ends without a GPU: every corpus shader (tests/shaders, examples/**,
-//! the scenes' materials) emits GLSL and WGSL that naga's front ends parse and its
+//! tools/gl_check_ops.tsh, the scenes' materials) emits GLSL and WGSL that naga's front ends parse and its
 //! validator accepts, and Figure 2's texts are golden files
 //! (`BLESS=1 cargo test --test gpu` rewrites them).
 //!
@@ -40,6 +40,7 @@ fn corpus(slow: bool) -> Vec<(String, String)> {
     if !slow {
         tsh_files(&root().join("tests/shaders"), &mut files);
         tsh_files(&root().join("examples"), &mut files);
+        tsh_files(&root().join("tools"), &mut files);
     }
     files.sort();
     let mut out: Vec<(String, String)> = files

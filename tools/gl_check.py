@@ -44,6 +44,8 @@ def corpus():
     """(name, path) of every corpus shader file, and the scenes' inline shaders."""
     files = sorted(glob.glob(os.path.join(ROOT, 'tests/shaders/*.tsh')))
     files += sorted(glob.glob(os.path.join(ROOT, 'examples/**/*.tsh'), recursive=True))
+    # Every op once, each feeding the next (the corpus leaves some out).
+    files.append(os.path.join(HERE, 'gl_check_ops.tsh'))
     out = [(os.path.relpath(f, ROOT), f) for f in files]
     try:
         import tomllib
