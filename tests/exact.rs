@@ -275,6 +275,7 @@ fn time_limits_are_checked() {
         (&["--exact", "--time-limit", "0"][..], "more than 0"),
         (&["--exact", "--time-limit", "nan"][..], "more than 0"),
         (&["--exact", "--target", "multipass"][..], "does not apply"),
+        (&["--exact", "--emit", "glsl"][..], "does not apply"),
     ] {
         let mut a = vec!["compile", "tests/shaders/fig2.tsh"];
         a.extend_from_slice(args);

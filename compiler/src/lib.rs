@@ -67,6 +67,7 @@ pub mod emit;
 pub mod entity;
 pub mod exact;
 pub mod front;
+pub mod gpu;
 pub mod lowp;
 pub mod machine;
 pub mod multipass;

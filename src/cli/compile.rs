@@ -22,6 +22,11 @@ pub enum Emit {
     Bytecode,
     /// The bytecode's text form (disassembly).
     Asm,
+    /// An OpenGL fragment shader (GLSL 3.30, or 4.00 with `precise`) with the exact
+    /// semantics; its interface in the header comment (docs/gpu.md).
+    Glsl,
+    /// A WGSL fragment shader with the exact semantics (docs/gpu.md).
+    Wgsl,
 }
 
 #[derive(clap::Args, Debug)]
@@ -49,7 +54,8 @@ pub struct CompileArgs {
     #[arg(long, default_value = "vliw")]
     pub target: String,
     /// For `--target multipass`: a texture that samples signed values (stored biased on
-    /// 8-bit targets); repeatable. Other textures are taken as unsigned.
+    /// 8-bit targets); repeatable. Other textures are taken as unsigned. For `--emit
+    /// glsl|wgsl`: a texture stored biased in UNORM, which the shader maps by 2x - 1.
     #[arg(long = "signed-texture")]
     pub signed_textures: Vec<String>,
     /// Search for the optimal II, then the optimal length at that II (a branch and
@@ -60,6 +66,10 @@ pub struct CompileArgs {
     /// With `--exact`: seconds of search per stage (default 10).
     #[arg(long = "time-limit", value_name = "S")]
     pub time_limit: Option<f64>,
+    /// For `--emit glsl|wgsl`: a stencil texture, bound as one channel s that the shader
+    /// samples as (1, 1, 1, s); repeatable.
+    #[arg(long = "stencil-texture")]
+    pub stencil_textures: Vec<String>,
 }
 
 /// Which multitexture target `--target multipass...` names.
@@ -182,6 +192,16 @@ pub fn run(args: &CompileArgs) -> CmdResult {
     }
     let machine = machine(args.machine.as_deref())?;
     let exact = super::compile_exact::options(args.exact, args.time_limit)?;
+    if let Some(lang) = gpu_lang(args.emit) {
+        if exact.is_some() {
+            return Err(Failure::Usage(
+                "error: --exact schedules for the VLIW machine; it does not apply to --emit glsl|wgsl"
+                    .into(),
+            ));
+        }
+        let (signed, stencil) = (&args.signed_textures, &args.stencil_textures);
+        return super::compile_gpu::run(&args.file, lang, signed, stencil, &machine, out);
+    }
     let (source, compiled, program, reports) = match exact {
         None => {
             let (s, c, p) = compile_file(&args.file, &machine)?;
@@ -212,6 +232,17 @@ pub fn run(args: &CompileArgs) -> CmdResult {
             if let Some(r) = &reports {
                 super::compile_exact::add_json(&mut v, r);
             }
+            if let Some(o) = v.as_object_mut() {
+                let gpu = super::compile_gpu::options(
+                    &source.name,
+                    &args.signed_textures,
+                    &args.stencil_textures,
+                );
+                o.insert(
+                    "interface".into(),
+                    super::compile_gpu::interface_json(&program, &gpu),
+                );
+            }
             let mut s = v.to_string();
             s.push('\n');
             s.into_bytes()
@@ -225,8 +256,29 @@ pub fn run(args: &CompileArgs) -> CmdResult {
         // Binary where the user named the output (`-o -` too); its text on a bare stdout.
         Emit::Bytecode if args.output.is_some() => bytecode::encode(&compiled.bytecode),
         Emit::Bytecode | Emit::Asm => bytecode::text::disassemble(&compiled.bytecode).into_bytes(),
+        // Returned above without the schedule; the same text here.
+        Emit::Glsl | Emit::Wgsl => {
+            let gpu = super::compile_gpu::options(
+                &source.name,
+                &args.signed_textures,
+                &args.stencil_textures,
+            );
+            let lang = gpu_lang(args.emit).unwrap_or(super::compile_gpu::Lang::Glsl);
+            super::compile_gpu::emit(&program, &gpu, lang)
+                .map_err(|e| Failure::Error(format!("error: {}: {e}", source.name)))?
+                .into_bytes()
+        }
     };
     out.write(&bytes)
+}
+
+/// The GPU back end `--emit` names, if it names one.
+fn gpu_lang(emit: Emit) -> Option<super::compile_gpu::Lang> {
+    match emit {
+        Emit::Glsl => Some(super::compile_gpu::Lang::Glsl),
+        Emit::Wgsl => Some(super::compile_gpu::Lang::Wgsl),
+        _ => None,
+    }
 }
 
 /// Every stage's schedule, the output stage marked when there are several.
