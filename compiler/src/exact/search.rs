@@ -367,7 +367,10 @@ impl<'a> Solver<'a> {
         let p = self.p;
         let n = p.items.len();
         let ii = i64::from(self.ii);
-        let part0 = p.component[p.order[0]];
+        let Some(&first) = p.order.first() else {
+            return true;
+        };
+        let part0 = p.component[first];
         for k in 0..n {
             (self.lo[k], self.hi[k]) = if self.start[k] != NONE {
                 (self.start[k], self.start[k])

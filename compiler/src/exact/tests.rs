@@ -213,3 +213,28 @@ fn copy_free_a_long_lifetime_raises_ii_and_copies_bring_it_down() {
         .count();
     assert!(copies >= 2, "{copies} copies");
 }
+
+#[test]
+fn a_constant_result_and_an_empty_stage_do_not_panic() {
+    let st = ScalarStage {
+        name: "const".into(),
+        consts: vec![0.5],
+        results: vec![[Some(Operand::Const(0)), None, None, None]],
+        ..ScalarStage::default()
+    };
+    let e = solve(&st, &Machine::default(), opts(), None).unwrap();
+    // One output transfer of a preloaded register: 4 bus cycles, length 1.
+    assert_eq!((e.report.ii, e.report.length), (4, 1));
+    let empty = ScalarStage {
+        name: "empty".into(),
+        ..ScalarStage::default()
+    };
+    let o = Options {
+        time_limit: Duration::from_millis(200),
+        ..opts()
+    };
+    // Nothing to schedule: the empty schedule at II 1, which the verifier accepts.
+    let e = solve(&empty, &Machine::default(), o, None).unwrap();
+    assert_eq!((e.report.ii, e.report.length), (1, 0));
+    assert!(e.report.optimal());
+}
