@@ -255,13 +255,21 @@ impl TempFile {
     fn create(target: &Path) -> std::io::Result<TempFile> {
         let name = target.file_name().unwrap_or_default().to_string_lossy();
         let path = parent(target).join(format!(".{name}.tmp-{}", std::process::id()));
+        // Registered before it exists: a signal between the open and the registration
+        // would otherwise leave the file behind (unlinking a name not yet made is harmless).
+        let slot = register(&path);
         let file = OpenOptions::new()
             .write(true)
             .create(true)
             .truncate(true)
-            .open(&path)?;
-        let slot = register(&path);
-        Ok(TempFile { path, file, slot })
+            .open(&path);
+        match file {
+            Ok(file) => Ok(TempFile { path, file, slot }),
+            Err(e) => {
+                unregister(slot);
+                Err(e)
+            }
+        }
     }
 
     fn fill(&self, bytes: &[u8]) -> std::io::Result<()> {
