@@ -179,6 +179,8 @@ fn machine(text: &str) -> Machine {
 fn other_machines() -> Vec<Machine> {
     vec![
         machine("name = \"2-slot\"\nissue_slots = 2"),
+        machine("name = \"8-slot\"\nissue_slots = 8"),
+        machine("name = \"2-port\"\nread_ports = 2\nwrite_ports = 2"),
         machine("name = \"8-slot 2-port\"\nissue_slots = 8\nread_ports = 2\nwrite_ports = 2"),
         machine("name = \"bus 2\"\ninput_bus = 2\noutput_bus = 2"),
         machine("name = \"8-slot bus 2\"\nissue_slots = 8\nread_ports = 2\ninput_bus = 2"),

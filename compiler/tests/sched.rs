@@ -197,12 +197,12 @@ fn five_inputs_bound_ii_at_twenty() {
 fn bounds_follow_the_machine() {
     let wide_m = &machines()[1];
     let b = sched::bounds::compute(&fig2(), wide_m);
-    assert_eq!(b.ii, 12, "ceil(5 / 2) owned cycles x 4 PEs");
+    assert_eq!(b.ii, 10, "5 inputs x 4 PEs over a bus 2 wide");
     let b = sched::bounds::compute(&wide(1), &Machine::default());
     assert_eq!((b.ii, b.binding), (4, Resource::InputBus));
     let b = sched::bounds::compute(&chain(10), &Machine::default());
-    // Input lands at 1, ten mads of 3, output on the next owned cycle (32), length 33.
-    assert_eq!(b.length, 33);
+    // Input lands at 1, ten mads of 3, output when the last lands (31), length 32.
+    assert_eq!(b.length, 32);
     let slots = Machine::from_toml("issue_slots = 1\nprocessing_elements = 1").unwrap();
     let b = sched::bounds::compute(&fig2(), &slots);
     assert_eq!((b.ii, b.binding), (24, Resource::Slots));
@@ -240,7 +240,7 @@ fn one_cycle_carries_at_most_three_mads_with_private_operands() {
     let b = sched::bounds::compute(&four_chains(10), &Machine::default());
     let rows = b.parts.iter().find(|p| p.resource == Resource::ReadPorts);
     assert_eq!(rows.map(|p| p.cycles), Some(14));
-    assert_eq!(b.ii, 16);
+    assert_eq!(b.ii, 14, "not rounded up to a multiple of the PEs");
     // Two ports per bank: 7 such mads per cycle, 4 slots bind first.
     let m = Machine::from_toml("read_ports = 2").unwrap();
     let b = sched::bounds::compute(&four_chains(10), &m);

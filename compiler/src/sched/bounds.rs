@@ -1,5 +1,7 @@
 //! Lower bounds on II and on the length of one fragment, and the critical-path heights
-//! the list and modulo schedulers order by.
+//! the list and modulo schedulers order by. Every bound is a bound of the machine model
+//! of SPEC section 3 (module doc of [`super`]): no schedule the verifier accepts beats
+//! one. Each comes with the argument that makes it valid.
 //!
 //! II bounds (cycles per fragment per PE), each a resource's demand per fragment over its
 //! capacity per cycle:
@@ -10,17 +12,19 @@
 //!   `read_facts`), and at least the rows that the ops reading a preload need when one
 //!   cycle's ports must carry each one's private operands (`row_bound`);
 //! * write ports: `ceil((ops + landed input components) / (banks x write_ports))`;
-//! * input bus: `ceil(inputs / input_bus) x PEs` (each PE owns every PEs-th bus cycle);
-//! * output bus: `ceil(results / output_bus) x PEs`.
+//! * input bus: `ceil(inputs x PEs / input_bus)`. A PE's transfer at local cycle `t` is
+//!   a transfer in each of the global cycles `t .. t + PEs - 1` (one per PE), so in the
+//!   steady state the II rows of the modulo circle carry `inputs x PEs` transfers in
+//!   all, at most `input_bus` in a row;
+//! * output bus: `ceil(results x PEs / output_bus)`, likewise.
 //!
-//! The bound is the largest, rounded up to the II step (a multiple of the PEs when a bus
-//! is used). The length bound is the critical path from the bus: inputs arriving in the
-//! best possible order (the input with the longest path below it first), the latencies
-//! along the longest chain, and the output transfer on an owned cycle; and, because the
-//! issue slots are finite, the slot bound of `slot_bound` (ops that cannot start before a
-//! cycle need whole bundles after it).
+//! The bound is the largest; II steps by 1 (no cycle is owned, so II need not be a
+//! multiple of the PEs). The length bound ([`length_bound`]) takes the inputs in the
+//! order that suits the bound best, and from their landings the latencies along every
+//! chain, the issue slots and read ports that late ops compete for, and the output
+//! transfers from their earliest ready cycles.
 
-use super::{distinct, ii_step, is_preload, BoundPart, Resource};
+use super::{distinct, is_preload, BoundPart, Resource};
 use crate::entity::SecondaryMap;
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage, Value, Values};
@@ -105,11 +109,11 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
     let parts = vec![
         BoundPart {
             resource: Resource::InputBus,
-            cycles: inputs.div_ceil(machine.input_bus) * pes,
+            cycles: (inputs * pes).div_ceil(machine.input_bus),
         },
         BoundPart {
             resource: Resource::OutputBus,
-            cycles: results.div_ceil(machine.output_bus) * pes,
+            cycles: (results * pes).div_ceil(machine.output_bus),
         },
         BoundPart {
             resource: Resource::Slots,
@@ -132,46 +136,9 @@ pub fn compute(stage: &ScalarStage, machine: &Machine) -> Bounds {
             top = *p;
         }
     }
-    let step = ii_step(stage, machine);
-    let ii = top.cycles.max(1).div_ceil(step) * step;
-
+    let ii = top.cycles.max(1);
     let (node_height, input_height) = heights(stage, machine);
-    let mut order = input_height.clone();
-    order.sort_unstable_by(|a, b| b.cmp(a));
-    let mut length = 0u32;
-    for (k, h) in order.iter().enumerate() {
-        length = length.max(pes * (k as u32 / machine.input_bus) + h);
-    }
-    length = length.max(slot_bound(stage, machine, &node_height));
-    for (i, n) in stage.nodes.iter().enumerate() {
-        let from_preloads = n.args[..n.op.arity()]
-            .iter()
-            .all(|a| matches!(a, Operand::Const(_) | Operand::Param { .. }));
-        if from_preloads {
-            length = length.max(node_height[i]);
-        }
-    }
-    // The last cycle is an output transfer only when everything reaches an output (the
-    // scalar IR's invariant); dead code or an unread input may end the fragment instead.
-    let mut read = vec![false; stage.nodes.len()];
-    for n in &stage.nodes {
-        for a in &n.args[..n.op.arity()] {
-            if let Operand::Node(j) = a {
-                read[*j as usize] = true;
-            }
-        }
-    }
-    for o in stage.results.iter().flatten().flatten() {
-        if let Operand::Node(j) = o {
-            read[*j as usize] = true;
-        }
-    }
-    let all_live = read.iter().all(|&r| r) && input_reads(stage).iter().all(|&m| m != 0);
-    if results > 0 && all_live {
-        let last_owned = (length.max(1) - 1).div_ceil(pes) * pes;
-        let by_bus = pes * (results.div_ceil(machine.output_bus) - 1);
-        length = last_owned.max(by_bus) + 1;
-    }
+    let length = length_bound(stage, machine, &node_height, &input_height, &facts.private);
     Bounds {
         ii,
         binding: top.resource,
@@ -330,103 +297,285 @@ pub(crate) fn row_bound(stage: &ScalarStage, machine: &Machine, private: &[Opera
     (costs.len() as u32).div_ceil(kmax)
 }
 
-/// Orders of the inputs tried exhaustively by [`slot_bound`] (5! = 120).
-const MAX_ORDERED_INPUTS: usize = 5;
+/// Input orders [`length_bound`] evaluates, at most (5! = 120: every order of up to five
+/// inputs).
+const MAX_ORDERS: usize = 120;
 
-/// A length bound from the issue slots.
+/// The earliest cycle at which the transfer in position `pos` (from 0) of a bus order
+/// can start: `PEs x floor(pos / width)` (see [`length_bound`]).
+fn slot(pos: usize, pes: u32, width: u32) -> u32 {
+    pes * (pos as u32 / width.max(1))
+}
+
+/// A lower bound on the length of one fragment.
 ///
-/// Fix an order in which the inputs cross the bus. The input in position `j` starts its
-/// transfer no earlier than owned cycle `PEs * floor(j / input_bus)` and lands one cycle
-/// later, so with `e_i` the earliest start of node `i` by dependences and latencies from
-/// those landings (0 for nodes of preloads only), node `i` issues at `e_i` or later.
-/// Let `q_i` be node `i`'s height (its latency chain to an output plus the output
-/// transfer): the fragment lasts at least `issue_i + q_i` cycles.
+/// **The bus order.** Sort one fragment's input transfers by cycle, `c_0 <= c_1 <= ...`.
+/// Transfers `j < k` with `c_k - c_j < PEs` meet in global cycle `c_k`: PE `c_k - c_j`
+/// runs transfer `j` there while PE 0 runs transfer `k` (each PE's fragment starts at
+/// the same local cycle). So at most `input_bus` of them start in any `PEs` consecutive
+/// cycles, `c_k >= c_(k - input_bus) + PEs`, and `c_k >= slot(k) = PEs x floor(k /
+/// input_bus)`: the input in position `k` lands at `slot(k) + 1` or later. Other
+/// fragments only take more of the bus.
 ///
-/// Claim: for every cycle `t` and height `q`, with `n` the number of nodes having
-/// `e_i >= t` and `q_i >= q`, the length is at least `t + ceil(n / slots) - 1 + q`.
-/// Proof: those `n` nodes all issue in cycles `>= t`, at most `slots` per cycle (a
-/// fragment's own ops alone; other fragments only take more slots), so the last of them
-/// issues at `t + ceil(n / slots) - 1` or later; it has height `>= q`, so the fragment
-/// lasts until at least that cycle plus `q`.
+/// Given lower bounds on the landing cycles, three terms bound the length (one more
+/// than the last cycle in use):
 ///
-/// A real schedule moves its inputs in some order; the bound for that order holds for it,
-/// so the minimum over orders is a bound for every schedule. Beyond
-/// [`MAX_ORDERED_INPUTS`] inputs the orders are not enumerated and every input is taken
-/// to land at cycle 1, which weakens the bound but keeps it valid.
-pub(crate) fn slot_bound(stage: &ScalarStage, machine: &Machine, height: &[u32]) -> u32 {
+/// 1. **Chains.** With `h_i` input `i`'s height ([`heights`]: its transfer, the
+///    latencies of its longest chain and the output transfer), length >= `land_i - 1 +
+///    h_i`. Over all orders at once: giving the tallest input the first position, and so
+///    on, minimises the largest `slot(k) + h` (exchanging two inputs that are not so
+///    paired never lowers it), so `max_k slot(k) + h_(k)`, heights in decreasing order,
+///    holds for every order.
+/// 2. **Slots and read ports** ([`issue_bound`]). With `e_i` the earliest issue of node
+///    `i` by dependences and latencies from the landings (0 from preloads alone) and
+///    `q_i` its height, the nodes `S` with `e_i >= t` and `q_i >= q` issue in at least
+///    `cycles(S)` distinct cycles from `t` on, the last at `t + cycles(S) - 1` or later,
+///    and that one's height gives length >= `t + cycles(S) - 1 + q`. `cycles(S)` is at
+///    least `|S| / kmax` and `private(S) / ports`, rounded up: in its cycle a node needs
+///    its own read event for each of its private operands ([`ReadFacts::private`]: no
+///    other node of the cycle reads them, and distinct values read in one cycle are in
+///    distinct registers), the cycle has `ports = banks x read_ports` events, and `kmax`
+///    is the most nodes of `S` one cycle can hold: the cheapest first while they fit the
+///    slots and the ports. (Four last mads of three private operands each, on 8 ports:
+///    two a cycle, so two cycles.) Other fragments' ops only take more.
+/// 3. **Outputs** ([`output_bound`]). Result `r` cannot be sent before its components are
+///    ready: `e_j + latency_j` for a node, the landing for an input, 0 for a preload. By
+///    the argument of the bus order, at most `output_bus` transfers start in any `PEs`
+///    consecutive cycles, so the sorted transfers are `output_bus` machines that take
+///    `PEs` cycles a job; with equal job times, sending in order of readiness, each at
+///    the earliest cycle that allows, gives the least last cycle of all schedules
+///    (release-date order is optimal for the makespan of equal jobs), so length >= that
+///    cycle + 1.
+///
+/// Each term grows with the landings, so it holds for every schedule whose landings are
+/// no earlier than those assumed. Every schedule moves its inputs in some order, so the
+/// least, over orders, of the largest term is a bound. With `k` inputs the orders are
+/// enumerated up to [`MAX_ORDERS`]: every choice of the inputs in the last `m` positions,
+/// in order, for the largest `m` with `k! / (k - m)!` within the limit (every order
+/// when `k <= 5`; which input arrives last, at least, for any `k`). The inputs not
+/// placed are taken to land at cycle 1, which weakens the bound but keeps it valid.
+pub(crate) fn length_bound(
+    stage: &ScalarStage,
+    machine: &Machine,
+    node_height: &[u32],
+    input_height: &[u32],
+    private: &[Operand],
+) -> u32 {
+    let (pes, width) = (machine.processing_elements, machine.input_bus);
     let k = stage.inputs.len();
-    if stage.nodes.is_empty() {
-        return 0;
+    let mut sorted = input_height.to_vec();
+    sorted.sort_unstable_by(|a, b| b.cmp(a));
+    let chains = sorted
+        .iter()
+        .enumerate()
+        .map(|(pos, h)| slot(pos, pes, width) + h)
+        .max()
+        .unwrap_or(0);
+    let ctx = Orders::new(stage, machine, node_height, input_height, private);
+    let mut m = 0;
+    let mut count = 1usize;
+    while m < k && count * (k - m) <= MAX_ORDERS {
+        count *= k - m;
+        m += 1;
     }
-    let bus = machine.input_bus as usize;
-    let pes = machine.processing_elements;
-    let mut order: Vec<usize> = (0..k).collect();
-    if k > MAX_ORDERED_INPUTS {
-        return bound_for(stage, machine, height, &vec![1; k]);
-    }
-    let mut best = u32::MAX;
-    loop {
-        let mut land = vec![0u32; k];
-        for (pos, &i) in order.iter().enumerate() {
-            land[i] = pes * (pos / bus) as u32 + 1;
+    let mut land = vec![1u32; k];
+    let mut used = vec![false; k];
+    let best = ctx.least(k, k - m, &mut land, &mut used);
+    chains.max(best).max(1)
+}
+
+/// What [`length_bound`] evaluates per order of the inputs.
+struct Orders<'a> {
+    stage: &'a ScalarStage,
+    machine: &'a Machine,
+    latency: Vec<u32>,
+    input_height: &'a [u32],
+    /// Per node: its distinct private operands ([`ReadFacts::private`]).
+    private: Vec<u32>,
+    /// Per node: the index of its height among the distinct heights, tallest first.
+    height_rank: Vec<usize>,
+    /// The distinct node heights, tallest first.
+    heights: Vec<u32>,
+}
+
+impl<'a> Orders<'a> {
+    fn new(
+        stage: &'a ScalarStage,
+        machine: &'a Machine,
+        node_height: &[u32],
+        input_height: &'a [u32],
+        private: &[Operand],
+    ) -> Orders<'a> {
+        let mut heights = node_height.to_vec();
+        heights.sort_unstable_by(|a, b| b.cmp(a));
+        heights.dedup();
+        let height_rank = node_height
+            .iter()
+            .map(|h| heights.partition_point(|x| x > h))
+            .collect();
+        let private = stage
+            .nodes
+            .iter()
+            .map(|n| {
+                distinct(n.args[..n.op.arity()].iter().copied())
+                    .into_iter()
+                    .filter(|a| private.binary_search(a).is_ok())
+                    .count() as u32
+            })
+            .collect();
+        Orders {
+            stage,
+            machine,
+            latency: stage.nodes.iter().map(|n| machine.latency(n.op)).collect(),
+            input_height,
+            private,
+            height_rank,
+            heights,
         }
-        best = best.min(bound_for(stage, machine, height, &land));
-        if !next_permutation(&mut order) {
+    }
+
+    /// The least bound over the orders that put unused inputs in positions `from..pos`
+    /// (`pos` counts down to `from`; the inputs left over land at cycle 1).
+    fn least(&self, pos: usize, from: usize, land: &mut [u32], used: &mut [bool]) -> u32 {
+        if pos == from {
+            return self.bound(land);
+        }
+        let m = self.machine;
+        let at = slot(pos - 1, m.processing_elements, m.input_bus) + 1;
+        let mut best = u32::MAX;
+        for i in 0..land.len() {
+            if used[i] {
+                continue;
+            }
+            used[i] = true;
+            land[i] = at;
+            best = best.min(self.least(pos - 1, from, land, used));
+            land[i] = 1;
+            used[i] = false;
+        }
+        best
+    }
+
+    /// The largest of the three terms of [`length_bound`] for these landings.
+    fn bound(&self, land: &[u32]) -> u32 {
+        let mut earliest: Vec<u32> = Vec::with_capacity(self.stage.nodes.len());
+        for n in &self.stage.nodes {
+            let e = n.args[..n.op.arity()]
+                .iter()
+                .map(|&a| self.ready(&earliest, land, a))
+                .max()
+                .unwrap_or(0);
+            earliest.push(e);
+        }
+        let chains = land
+            .iter()
+            .zip(self.input_height)
+            .map(|(l, h)| l - 1 + h)
+            .max()
+            .unwrap_or(0);
+        chains
+            .max(self.issue_bound(&earliest))
+            .max(self.output_bound(&earliest, land))
+    }
+
+    /// When operand `o` can first be read.
+    fn ready(&self, earliest: &[u32], land: &[u32], o: Operand) -> u32 {
+        match o {
+            Operand::Node(j) => earliest[j as usize] + self.latency[j as usize],
+            Operand::Input { input, .. } => land[input as usize],
+            _ => 0,
+        }
+    }
+
+    /// Term 2 of [`length_bound`]: slots and read ports of the nodes that cannot issue
+    /// before a cycle.
+    fn issue_bound(&self, earliest: &[u32]) -> u32 {
+        let m = self.machine;
+        let ports = m.register_banks * m.read_ports;
+        let slots = m.issue_slots;
+        let mut by_start: Vec<usize> = (0..earliest.len()).collect();
+        by_start.sort_unstable_by_key(|&i| std::cmp::Reverse(earliest[i]));
+        // count[rank][c]: nodes so far (all with e >= t) of that height and c private
+        // operands (at most 3, the largest arity).
+        let mut count = vec![[0u32; 4]; self.heights.len()];
+        let mut best = 0u32;
+        let mut k = 0;
+        while k < by_start.len() {
+            let t = earliest[by_start[k]];
+            while k < by_start.len() && earliest[by_start[k]] == t {
+                let i = by_start[k];
+                count[self.height_rank[i]][self.private[i].min(3) as usize] += 1;
+                k += 1;
+            }
+            let mut cum = [0u32; 4];
+            for (rank, &q) in self.heights.iter().enumerate() {
+                for c in 0..4 {
+                    cum[c] += count[rank][c];
+                }
+                let n: u32 = cum.iter().sum();
+                if n == 0 {
+                    continue;
+                }
+                let private: u32 = (0..4).map(|c| c as u32 * cum[c]).sum();
+                let mut cycles = n.div_ceil(slots).max(private.div_ceil(ports.max(1)));
+                let kmax = most_in_a_cycle(&cum, slots, ports);
+                if kmax > 0 {
+                    cycles = cycles.max(n.div_ceil(kmax));
+                }
+                best = best.max(t + cycles - 1 + q);
+            }
+        }
+        best
+    }
+
+    /// Term 3 of [`length_bound`]: the outputs from their earliest ready cycles.
+    fn output_bound(&self, earliest: &[u32], land: &[u32]) -> u32 {
+        let m = self.machine;
+        let mut release: Vec<u32> = self
+            .stage
+            .results
+            .iter()
+            .map(|res| {
+                res.iter()
+                    .flatten()
+                    .map(|&o| self.ready(earliest, land, o))
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect();
+        release.sort_unstable();
+        let w = m.output_bus.max(1) as usize;
+        let mut sent: Vec<u32> = Vec::with_capacity(release.len());
+        for (k, &r) in release.iter().enumerate() {
+            let after = if k >= w {
+                sent[k - w] + m.processing_elements
+            } else {
+                0
+            };
+            sent.push(r.max(after));
+        }
+        sent.iter().map(|c| c + 1).max().unwrap_or(0)
+    }
+}
+
+/// The most nodes one cycle can hold, of `count[c]` nodes with `c` private operands
+/// each: the cheapest first, while they fit `slots` and `ports`.
+fn most_in_a_cycle(count: &[u32; 4], slots: u32, ports: u32) -> u32 {
+    let (mut k, mut used) = (0u32, 0u32);
+    for (c, &avail) in count.iter().enumerate() {
+        let c = c as u32;
+        let by_ports = if c == 0 {
+            u32::MAX
+        } else {
+            (ports - used) / c
+        };
+        let take = avail.min(slots - k).min(by_ports);
+        k += take;
+        used += take * c;
+        if take < avail {
             break;
         }
     }
-    best
+    k
 }
 
-/// The slot bound for one set of input landing cycles (see [`slot_bound`]).
-fn bound_for(stage: &ScalarStage, machine: &Machine, height: &[u32], land: &[u32]) -> u32 {
-    let mut earliest: Vec<u32> = Vec::with_capacity(stage.nodes.len());
-    for n in &stage.nodes {
-        let e = n.args[..n.op.arity()]
-            .iter()
-            .map(|a| match *a {
-                Operand::Node(j) => {
-                    earliest[j as usize] + machine.latency(stage.nodes[j as usize].op)
-                }
-                Operand::Input { input, .. } => land[input as usize],
-                _ => 0,
-            })
-            .max()
-            .unwrap_or(0);
-        earliest.push(e);
-    }
-    let top_q = height.iter().copied().max().unwrap_or(0) as usize;
-    let mut by_start: Vec<usize> = (0..stage.nodes.len()).collect();
-    by_start.sort_unstable_by_key(|&i| std::cmp::Reverse(earliest[i]));
-    // count[q]: nodes so far (all with e >= t) of height exactly q.
-    let mut count = vec![0u32; top_q + 1];
-    let slots = machine.issue_slots;
-    let mut best = 0u32;
-    let mut k = 0;
-    while k < by_start.len() {
-        let t = earliest[by_start[k]];
-        while k < by_start.len() && earliest[by_start[k]] == t {
-            count[height[by_start[k]] as usize] += 1;
-            k += 1;
-        }
-        let mut n = 0u32;
-        for q in (1..=top_q).rev() {
-            n += count[q];
-            if n > 0 {
-                best = best.max(t + n.div_ceil(slots) - 1 + q as u32);
-            }
-        }
-    }
-    best
-}
-
-/// The next permutation in lexicographic order; false after the last.
-fn next_permutation(v: &mut [usize]) -> bool {
-    let Some(i) = (1..v.len()).rev().find(|&i| v[i - 1] < v[i]) else {
-        return false;
-    };
-    let j = (i..v.len()).rev().find(|&j| v[j] > v[i - 1]).unwrap_or(i);
-    v.swap(i - 1, j);
-    v[i..].reverse();
-    true
-}

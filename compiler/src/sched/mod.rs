@@ -20,19 +20,21 @@
 //!   of *distinct registers* read from it, not the number of operand uses. So `mul x, x`
 //!   costs one read, and two ops reading the same constant in one cycle cost one read.
 //! * **Input bus.** Each distinct input is one bus transfer per fragment. The bus is
-//!   shared round-robin: PE `p` owns the global cycles `g` with `g mod PEs == p`, which in
-//!   its own timeline are the cycles `t` with `t mod PEs == 0`, whatever `p` is. In each
-//!   owned cycle a PE may start up to `input_bus` transfers. A transfer in cycle `t` lands
-//!   its components (those the stage reads) in registers at cycle `t + 1`, each using a
-//!   write port of its bank in that cycle. Because fragment `f`'s transfers must also fall
-//!   on owned cycles, **II is a multiple of the number of PEs** whenever the stage has an
-//!   input or a result: a stage with `k` inputs needs `ceil(k / input_bus)` owned cycles,
-//!   so II >= `ceil(k / input_bus) * PEs` (SPEC: five inputs on the default machine give
-//!   II >= 5 x 4 / 1 = 20).
-//! * **Output bus.** Each result (a 4-vector) is one transfer, started on an owned cycle
-//!   (same rule, capacity `output_bus`), reading its components through the bank read
-//!   ports of that cycle. The fragment's **length** is one more than its last cycle in use
-//!   (normally the last output transfer).
+//!   shared by the PEs and no cycle belongs to one of them (SPEC section 3): a transfer
+//!   at local cycle `t` of PE `p` is on the bus at global cycle `t + p`, so one PE's
+//!   transfer at `t` is, over the PEs, a transfer in each of the global cycles `t, t +
+//!   1, ..., t + PEs - 1`, modulo II in the steady state. The bus is valid when no
+//!   global cycle carries more than `input_bus` transfers: with width 1 one PE's
+//!   transfers are at least PEs cycles apart, circularly modulo II, and **II need not be
+//!   a multiple of the PEs**. The II rows carry `inputs x PEs` transfers, so II >=
+//!   `ceil(inputs x PEs / input_bus)` (SPEC: five inputs on the default machine give
+//!   II >= 5 x 4 / 1 = 20). A transfer in cycle `t` lands its components (those the
+//!   stage reads) in registers at cycle `t + 1`, each using a write port of its bank in
+//!   that cycle.
+//! * **Output bus.** Each result (a 4-vector) is one transfer, shared the same way
+//!   (capacity `output_bus`), reading its components through the bank read ports of its
+//!   cycle. The fragment's **length** is one more than its last cycle in use (normally
+//!   the last output transfer).
 //! * **Constants and params** are loaded into registers when the shader is bound
 //!   ([`Preload`]); they live forever and are never written by the schedule.
 //! * **Lifetimes.** A value occupies its register from the cycle it lands through the
@@ -48,15 +50,17 @@
 //!
 //! [`bounds`] computes the II lower bound (slots, aggregate read and write ports, the
 //! input and output buses) and the length lower bound (critical path with the best
-//! possible order of bus arrivals). [`modulo`] places inputs, ops and outputs one at a
+//! possible order of bus arrivals, the slots and read ports of late ops, the outputs from
+//! their earliest ready cycles). [`modulo`] places inputs, ops and outputs one at a
 //! time by critical-path height into a modulo reservation table (slots, each bank's read
 //! and write ports, both buses), choosing each value's bank when it is placed (spreading
 //! the operands of one op over banks, balancing live values). `rebalance` then moves
 //! values between banks so that the banks' peaks of live values add up to little, and
 //! [`crate::regalloc`] gives each value a register in its bank, seeing only lifetimes.
-//! The search (`search.rs`) runs these steps in that order at II = bound, bound + PEs,
+//! The search (`search.rs`) runs these steps in that order at II = bound, bound + 1,
 //! ... (past the first eight the step doubles, and a schedule found so is brought down by
-//! bisection) and falls back to the plain list schedule (II = its length) when no overlapped
+//! bisection) and falls back to the plain list schedule (II = its length, or more so that
+//! no bus transfer meets the next fragment's) when no overlapped
 //! schedule fits; if even that does not allocate, the stage does not fit
 //! ([`SchedError::DoesNotFit`]). The vocabulary the steps share (registers, resources,
 //! timings) is [`crate::timing`], below both the scheduler and the allocator.
@@ -306,13 +310,4 @@ pub(crate) fn distinct(ops: impl IntoIterator<Item = Operand>) -> Vec<Operand> {
 /// True for values loaded when the shader is bound.
 pub(crate) fn is_preload(o: Operand) -> bool {
     matches!(o, Operand::Const(_) | Operand::Param { .. })
-}
-
-/// The II step: a multiple of the PEs when a bus is used (see the module doc).
-pub(crate) fn ii_step(stage: &ScalarStage, machine: &Machine) -> u32 {
-    if stage.inputs.is_empty() && stage.results.is_empty() {
-        1
-    } else {
-        machine.processing_elements
-    }
 }

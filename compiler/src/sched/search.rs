@@ -231,7 +231,8 @@ fn search(
             ),
         });
     }
-    let step = super::ii_step(stage, machine);
+    // II steps by 1: no bus cycle is owned (SPEC section 3).
+    let step = 1;
     let mut search = Search {
         stage,
         machine,
@@ -244,8 +245,7 @@ fn search(
         .place(None, &mut base)
         .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
     search.base = base;
-    let cap = list.timing.length.div_ceil(step).max(1) * step;
-    let cap = cap.max(search.bounds.ii);
+    let cap = list_ii(&list.timing, machine).max(search.bounds.ii);
     let mut raised_by = None;
     let mut ii = search.bounds.ii;
     // First the IIs one step apart, as far as a schedule is usually found; past them the
@@ -289,6 +289,16 @@ fn search(
         }),
         Err(Refused::Place(f)) => Err(SchedError::DoesNotFit { reason: f.reason }),
     }
+}
+
+/// The least II at which the list schedule `t` (one fragment alone) is a valid modulo
+/// schedule: its length, so that no fragment overlaps the next, and past every bus
+/// transfer's last row (a transfer at `c` occupies the bus through `c + PEs - 1`), so
+/// that no transfer meets the next fragment's around the circle.
+fn list_ii(t: &Timing, machine: &Machine) -> u32 {
+    let pes = machine.processing_elements;
+    let transfers = t.arrival.iter().chain(&t.output).map(|c| c + pes);
+    transfers.fold(t.length, u32::max).max(1)
 }
 
 /// IIs tried one step apart before the step starts doubling (see [`search`]).
@@ -342,6 +352,7 @@ fn attempt(
     memo: &modulo::PreloadMemo,
 ) -> Result<(Augmented, Timing), modulo::Failure> {
     let (mut clash_fixes, mut splits) = (0, 0);
+    let mut stagger = false;
     loop {
         let aug = plan.materialise(stage);
         let b = if plan.is_empty() {
@@ -358,11 +369,18 @@ fn attempt(
             not_before: &aug.not_before,
             long_lifetimes: false,
             preloads: Some(memo),
+            stagger,
         };
         let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
             Ok(t) => return Ok((aug, t)),
             Err(f) => f,
         };
+        // A bus that refused may fit its transfers spread (`Options::stagger`).
+        let bus = matches!(failure.resource, Resource::InputBus | Resource::OutputBus);
+        if bus && ii.is_some() && !stagger {
+            stagger = true;
+            continue;
+        }
         if let Some(v) = failure.clash {
             if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
                 clash_fixes += 1;

@@ -260,16 +260,17 @@ impl Schedule {
                 ii * f64::from(m.write_ports),
             );
         }
-        let owned = (self.ii / m.processing_elements.max(1)).max(1);
+        // A transfer occupies the bus in one cycle per PE (SPEC section 3).
+        let pes = f64::from(m.processing_elements);
         row(
             "input bus".into(),
-            self.arrivals.len() as f64,
-            f64::from(owned * m.input_bus),
+            self.arrivals.len() as f64 * pes,
+            ii * f64::from(m.input_bus),
         );
         row(
             "output bus".into(),
-            self.outputs.len() as f64,
-            f64::from(owned * m.output_bus),
+            self.outputs.len() as f64 * pes,
+            ii * f64::from(m.output_bus),
         );
     }
 

@@ -400,6 +400,7 @@ mod tests {
         not_before: &[],
         long_lifetimes: false,
         preloads: None,
+        stagger: false,
     };
 
     fn placer<'a>(st: &'a ScalarStage, m: &'a Machine, facts: &'a StageFacts) -> Placer<'a> {

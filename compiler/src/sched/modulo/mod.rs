@@ -51,7 +51,7 @@ use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage, Value, Values};
 use crate::timing::{Resource, Timing};
 use facts::{PreloadBanks, StageFacts, StageKey};
-use table::Table;
+use table::{Bus, Table};
 
 pub use facts::PreloadMemo;
 
@@ -81,6 +81,12 @@ pub struct Options<'a> {
     pub long_lifetimes: bool,
     /// Where the preloads' banks of earlier placements of the same stage are kept.
     pub preloads: Option<&'a PreloadMemo>,
+    /// Spread the bus transfers: the `j`-th transfer placed on a bus of width `w` starts
+    /// no earlier than `floor(j x PEs / w)`. Placing each transfer at its earliest free
+    /// cycle packs a bus wider than 1 in blocks (two transfers at 0, two at PEs, ...),
+    /// which needs `ceil(k / w) x PEs` rows; spread, `k` transfers fit the `ceil(k x PEs
+    /// / w)` rows of the bound. The search asks for it when a bus refused a placement.
+    pub stagger: bool,
 }
 
 struct Placer<'a> {
@@ -113,6 +119,8 @@ struct Placer<'a> {
     land: SecondaryMap<Value, Option<u32>>,
     /// Why the item being placed could not go at its earliest cycle.
     delayed_by: Option<Resource>,
+    /// Input and output transfers placed so far.
+    placed: (u32, u32),
     timing: Timing,
 }
 
@@ -149,6 +157,7 @@ impl<'a> Placer<'a> {
             excluded: SecondaryMap::with_len(values, Cell::new(None)),
             land: SecondaryMap::with_len(values, None),
             delayed_by: None,
+            placed: (0, 0),
             timing: Timing {
                 issue: vec![0; stage.nodes.len()],
                 arrival: vec![0; stage.inputs.len()],
@@ -302,6 +311,19 @@ impl<'a> Placer<'a> {
         (0..span.div_ceil(step)).map(move |k| earliest + k * step)
     }
 
+    /// The earliest start [`Options::stagger`] allows the next transfer on `bus` (0
+    /// without it), counting the transfers placed so far.
+    fn staggered(&self, bus: Bus) -> u32 {
+        if !self.opts.stagger {
+            return 0;
+        }
+        let (placed, width) = match bus {
+            Bus::Input => (self.placed.0, self.machine.input_bus),
+            Bus::Output => (self.placed.1, self.machine.output_bus),
+        };
+        placed * self.machine.processing_elements / width.max(1)
+    }
+
     /// Note why a candidate cycle was refused (the first reason counts).
     fn refuse(&mut self, why: Resource) {
         self.delayed_by.get_or_insert(why);
@@ -313,10 +335,13 @@ impl<'a> Placer<'a> {
             .filter(|c| mask & (1 << c) != 0)
             .map(|comp| Operand::Input { input: i, comp })
             .collect();
-        let cycles: Vec<u32> = self.window(0, pes).collect();
+        let from = self.staggered(Bus::Input);
+        let cycles: Vec<u32> = self.window(from, 1).collect();
         for t in cycles {
-            let row = self.table.row(t);
-            if self.table.in_bus[row] >= self.machine.input_bus {
+            if !self
+                .table
+                .bus_fits(Bus::Input, t, pes, self.machine.input_bus)
+            {
                 self.refuse(Resource::InputBus);
                 continue;
             }
@@ -336,7 +361,7 @@ impl<'a> Placer<'a> {
                     }
                 },
             };
-            self.table.in_bus[row] += 1;
+            self.table.take_bus(Bus::Input, t, pes);
             for (&c, &b) in comps.iter().zip(&chosen) {
                 self.table.writes[wrow][b as usize] += 1;
                 let k = self.ids.of(c);
@@ -344,6 +369,7 @@ impl<'a> Placer<'a> {
                 self.assign(k, b, Some(t + 1));
             }
             self.timing.arrival[i as usize] = t;
+            self.placed.0 += 1;
             return Ok(());
         }
         self.clash = comps.first().copied();
@@ -418,20 +444,25 @@ impl<'a> Placer<'a> {
         let list_ids = self.list_ids;
         let vals = &list_ids[self.stage.nodes.len() + r as usize];
         let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
-        let cycles: Vec<u32> = self.window(earliest.div_ceil(pes) * pes, pes).collect();
+        let from = earliest.max(self.staggered(Bus::Output));
+        let cycles: Vec<u32> = self.window(from, 1).collect();
         for t in cycles {
-            let row = self.table.row(t);
-            if self.table.out_bus[row] >= self.machine.output_bus {
+            if !self
+                .table
+                .bus_fits(Bus::Output, t, pes, self.machine.output_bus)
+            {
                 self.refuse(Resource::OutputBus);
                 continue;
             }
+            let row = self.table.row(t);
             let Some(fresh) = self.reads_fit(row, t, vals)? else {
                 self.refuse(Resource::ReadPorts);
                 continue;
             };
-            self.table.out_bus[row] += 1;
+            self.table.take_bus(Bus::Output, t, pes);
             self.commit_reads(row, vals, &fresh);
             self.timing.output[r as usize] = t;
+            self.placed.1 += 1;
             return Ok(());
         }
         Err(format!("no bus cycle for result {r}"))
@@ -556,13 +587,6 @@ impl<'a> Placer<'a> {
         while let Some(it) = cur {
             let k = index_of(it, self.stage);
             let earliest = preds[k].iter().map(|&p| ready(p)).max().unwrap_or(0);
-            let earliest = match it {
-                Item::Output(_) => {
-                    earliest.div_ceil(self.machine.processing_elements)
-                        * self.machine.processing_elements
-                }
-                _ => earliest,
-            };
             if let Some(r) = delays[k] {
                 let waited = start(it).saturating_sub(earliest).max(1);
                 match tally.iter_mut().find(|e| e.0 == r) {
@@ -684,6 +708,7 @@ mod tests {
             not_before: &[],
             long_lifetimes: false,
             preloads: None,
+            stagger: false,
         }
     }
 
@@ -740,7 +765,7 @@ mod tests {
     fn too_small_an_ii_fails_on_the_bus() {
         let (st, m) = (blend(), Machine::default());
         let b = bounds::compute(&st, &m);
-        // Two inputs, one transfer per owned cycle: one owned cycle per II is too few.
+        // Two inputs take 2 x 4 bus rows (one per PE each): 4 rows are too few.
         let f = place(&st, &m, Some(m.processing_elements), &b, opts()).unwrap_err();
         assert_eq!(f.resource, Resource::InputBus, "{}", f.reason);
     }

@@ -3,8 +3,23 @@
 //! schedule has one row per cycle and grows as it goes; a modulo schedule has II rows,
 //! cycle `t` using row `t mod II`, so that fragments started every II cycles never
 //! compete for a resource.
+//!
+//! The buses are shared by the processing elements (SPEC section 3): PE `p` runs local
+//! cycle `t` at global cycle `t + p`, so one PE's transfer at local cycle `t` is, over
+//! the PEs, a transfer in each of the global cycles `t, t + 1, ..., t + PEs - 1`. The
+//! bus rows count those: a transfer at `t` adds one to rows `t .. t + PEs - 1` (mod II,
+//! a row more than once when PEs > II), and it fits when no row it adds to then exceeds
+//! the bus width. With width 1 a PE's transfers are at least PEs cycles apart,
+//! circularly mod II; no row belongs to one PE and II need not be a multiple of PEs.
 
 use crate::scalar::Value;
+
+/// Which bus a transfer uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Bus {
+    Input,
+    Output,
+}
 
 /// The reservation table: one row per cycle (list) or per cycle mod II (modulo).
 pub(super) struct Table {
@@ -14,8 +29,9 @@ pub(super) struct Table {
     /// Distinct values read from each bank in the row: `reads[row * banks + bank]`.
     reads: Vec<Vec<Value>>,
     pub(super) writes: Vec<Vec<u32>>,
-    pub(super) in_bus: Vec<u32>,
-    pub(super) out_bus: Vec<u32>,
+    /// Transfers occupying each row of the buses, all PEs together (module doc).
+    in_bus: Vec<u32>,
+    out_bus: Vec<u32>,
 }
 
 impl Table {
@@ -42,6 +58,53 @@ impl Table {
             self.writes.push(vec![0; self.banks]);
             self.in_bus.push(0);
             self.out_bus.push(0);
+        }
+    }
+
+    /// The rows a transfer at `cycle` occupies, each with how many times (`pes` in
+    /// all: once each, or, in a modulo table with PEs > II, whole turns and a part). A
+    /// list table must have grown to `cycle + pes` rows.
+    fn bus_rows(&self, cycle: u32, pes: u32) -> impl Iterator<Item = (usize, u32)> {
+        let (span, ii) = match self.ii {
+            Some(ii) => (pes.min(ii), ii),
+            None => (pes, u32::MAX),
+        };
+        // Offset k < II recurs at k, k + II, ...: ceil((pes - k) / II) times.
+        (0..span).map(move |k| (((cycle + k) % ii) as usize, (pes - k).div_ceil(ii)))
+    }
+
+    /// Can one more transfer start at `cycle` on `bus`, `width` transfers a cycle wide?
+    /// See the module doc.
+    pub(super) fn bus_fits(&mut self, bus: Bus, cycle: u32, pes: u32, width: u32) -> bool {
+        if self.ii.is_none() {
+            self.grow((cycle + pes) as usize);
+        }
+        let counts = self.bus(bus);
+        self.bus_rows(cycle, pes)
+            .all(|(r, hits)| counts[r] + hits <= width)
+    }
+
+    /// Take the bus rows of a transfer at `cycle` (after [`Table::bus_fits`]).
+    pub(super) fn take_bus(&mut self, bus: Bus, cycle: u32, pes: u32) {
+        if self.ii.is_none() {
+            self.grow((cycle + pes) as usize);
+        }
+        for (r, hits) in self.bus_rows(cycle, pes).collect::<Vec<_>>() {
+            self.bus_mut(bus)[r] += hits;
+        }
+    }
+
+    fn bus(&self, bus: Bus) -> &[u32] {
+        match bus {
+            Bus::Input => &self.in_bus,
+            Bus::Output => &self.out_bus,
+        }
+    }
+
+    fn bus_mut(&mut self, bus: Bus) -> &mut Vec<u32> {
+        match bus {
+            Bus::Input => &mut self.in_bus,
+            Bus::Output => &mut self.out_bus,
         }
     }
 
@@ -93,6 +156,47 @@ mod tests {
             (t.slots.len(), t.writes[5].len(), t.in_bus.len()),
             (6, 3, 6)
         );
+    }
+
+    #[test]
+    fn a_transfer_occupies_one_row_per_pe_around_the_circle() {
+        // II 6, 4 PEs, width 1: a transfer at 4 takes rows 4, 5, 0, 1.
+        let mut t = Table::new(Some(6), 1);
+        assert!(t.bus_fits(Bus::Input, 4, 4, 1));
+        t.take_bus(Bus::Input, 4, 4);
+        assert_eq!(t.in_bus, [1, 1, 0, 0, 1, 1]);
+        // Nothing else fits at width 1: every start within 3 rows of 4, circularly, clashes,
+        // and 6 rows hold one 4-row transfer.
+        assert!((0..6).all(|c| !t.bus_fits(Bus::Input, c, 4, 1)));
+        // At width 2, a second and a third fit where they pack (0 and 2 wrap together).
+        assert!(t.bus_fits(Bus::Input, 0, 4, 2));
+        t.take_bus(Bus::Input, 0, 4);
+        assert!(t.bus_fits(Bus::Input, 2, 4, 2));
+        t.take_bus(Bus::Input, 2, 4);
+        assert_eq!(t.in_bus, [2, 2, 2, 2, 2, 2]);
+        // The output bus is apart.
+        assert!(t.bus_fits(Bus::Output, 3, 4, 1));
+    }
+
+    #[test]
+    fn ii_below_the_pes_takes_rows_more_than_once() {
+        // II 3, 4 PEs: rows 1, 2, 0, 1: row 1 twice.
+        let mut t = Table::new(Some(3), 1);
+        assert!(!t.bus_fits(Bus::Input, 1, 4, 1));
+        assert!(t.bus_fits(Bus::Input, 1, 4, 2));
+        t.take_bus(Bus::Input, 1, 4);
+        assert_eq!(t.in_bus, [1, 2, 1]);
+        assert!(!t.bus_fits(Bus::Input, 0, 4, 2));
+        assert!(t.bus_fits(Bus::Input, 0, 4, 3));
+    }
+
+    #[test]
+    fn list_tables_grow_to_the_last_pes_row() {
+        let mut t = Table::new(None, 1);
+        t.take_bus(Bus::Input, 2, 4);
+        assert_eq!(t.in_bus, [0, 0, 1, 1, 1, 1]);
+        assert!(!t.bus_fits(Bus::Input, 5, 4, 1));
+        assert!(t.bus_fits(Bus::Input, 6, 4, 1));
     }
 
     #[test]
