@@ -741,3 +741,166 @@ pub fn simulate(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    //! Hand-made schedules of a stage that passes its inputs straight to its result, so
+    //! that only the buses decide: valid under SPEC section 3's shared bus (no cycle is
+    //! owned, II need not be a multiple of the PEs) or invalid by it, around the wrap.
+
+    use super::*;
+    use crate::scalar::fixtures::{inp, tex};
+    use crate::sched::{Arrival, OutputTransfer, Resource};
+
+    /// `n` inputs, component x of each sent as one result.
+    fn pass_through(n: u16) -> ScalarStage {
+        let mut comps = [None; 4];
+        for (i, c) in comps.iter_mut().enumerate().take(n as usize) {
+            *c = Some(inp(i as u16, 0));
+        }
+        ScalarStage {
+            name: "pass".into(),
+            inputs: (0..n).map(tex).collect(),
+            results: vec![comps],
+            ..ScalarStage::default()
+        }
+    }
+
+    /// Input `i` arrives at `arrive[i]` into bank `i` register 0; the result goes out at
+    /// `out`.
+    fn hand(m: &Machine, ii: u32, arrive: &[u32], out: u32) -> Schedule {
+        let reg = |i: usize| Reg {
+            bank: i as u8,
+            index: 0,
+        };
+        let mut comps = [None; 4];
+        for (i, c) in comps.iter_mut().enumerate().take(arrive.len()) {
+            *c = Some(reg(i));
+        }
+        let length = arrive.iter().map(|a| a + 2).fold(out + 1, u32::max);
+        Schedule {
+            stage: "pass".into(),
+            machine: m.clone(),
+            ii,
+            ii_lower_bound: 1,
+            ii_binding: Resource::InputBus,
+            ii_raised_by: None,
+            ii_bounds: Vec::new(),
+            length,
+            length_lower_bound: 1,
+            length_held_by: None,
+            registers: arrive.len() as u32,
+            registers_used: arrive.len() as u32,
+            registers_held_by: None,
+            passes: 1,
+            slot_utilisation: 0.0,
+            fragments_per_cycle: 0.0,
+            bundles: Vec::new(),
+            arrivals: arrive
+                .iter()
+                .enumerate()
+                .map(|(i, &cycle)| Arrival {
+                    cycle,
+                    input: i as u16,
+                    components: vec![(0, reg(i))],
+                })
+                .collect(),
+            outputs: vec![OutputTransfer {
+                cycle: out,
+                result: 0,
+                components: comps,
+            }],
+            preloads: Vec::new(),
+        }
+    }
+
+    fn rule(m: &Machine, n: u16, ii: u32, arrive: &[u32], out: u32) -> Option<Rule> {
+        verify(&pass_through(n), m, &hand(m, ii, arrive, out))
+            .err()
+            .map(|v| v.rule)
+    }
+
+    #[test]
+    fn no_bus_cycle_is_owned() {
+        let m = Machine::default();
+        // II 9 (not a multiple of the 4 PEs): rows 0-3 and 4-7 of the circle, 8 free.
+        assert_eq!(rule(&m, 2, 9, &[0, 4], 5), None);
+        // Transfers on cycles no PE would own under a round-robin rule.
+        assert_eq!(rule(&m, 2, 8, &[1, 5], 6), None);
+        assert_eq!(rule(&m, 2, 11, &[3, 9], 10), None);
+        // The output bus alike: one result at II 5, out at 3.
+        assert_eq!(rule(&m, 1, 5, &[1], 3), None);
+    }
+
+    #[test]
+    fn transfers_closer_than_the_pes_clash() {
+        let m = Machine::default();
+        assert_eq!(rule(&m, 2, 9, &[0, 3], 4), Some(Rule::InputBus));
+        assert_eq!(rule(&m, 2, 9, &[2, 0], 4), Some(Rule::InputBus));
+    }
+
+    #[test]
+    fn the_bus_wraps_modulo_ii() {
+        let m = Machine::default();
+        // 0-3 and 4, 5, 6, 0 at II 7: the next fragment's first transfer meets the last.
+        assert_eq!(rule(&m, 2, 7, &[0, 4], 5), Some(Rule::InputBus));
+        // II 8 leaves room.
+        assert_eq!(rule(&m, 2, 8, &[0, 4], 5), None);
+        // One result at II 3 is on the bus in 4 cycles of a 3-cycle circle.
+        assert_eq!(rule(&m, 1, 3, &[0], 1), Some(Rule::InputBus));
+    }
+
+    #[test]
+    fn a_wider_bus_packs_transfers_around_the_circle() {
+        let m = Machine::from_toml("input_bus = 2\noutput_bus = 2").unwrap();
+        // Three transfers of 4 cycles on a 2-wide bus: 12 of the 6 x 2 row slots.
+        assert_eq!(rule(&m, 3, 6, &[0, 2, 4], 5), None);
+        // Two at once and the third at 4: rows 4, 5, 0, 1 carry three around the wrap.
+        assert_eq!(rule(&m, 3, 6, &[0, 0, 4], 5), Some(Rule::InputBus));
+        // II below the PEs: one transfer covers each of 2 rows twice, width 2 holds it.
+        assert_eq!(rule(&m, 1, 2, &[0], 1), None);
+        assert_eq!(rule(&m, 1, 1, &[0], 1), Some(Rule::InputBus));
+    }
+
+    /// Machines with 1 to 4 PEs and buses 1 to 3 wide.
+    fn bus_machine(pes: u32, width: u32) -> Machine {
+        Machine::from_toml(&format!(
+            "processing_elements = {pes}\ninput_bus = {width}\noutput_bus = {width}"
+        ))
+        .unwrap()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 256,
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+        /// Any hand-made pass-through schedule the verifier accepts, whatever its
+        /// cycles and II, meets the bus bounds of `sched::bounds` (II and length): the
+        /// bounds are bounds of the model the verifier checks.
+        #[test]
+        fn accepted_schedules_meet_the_bus_bounds(
+            pes in 1u32..5,
+            width in 1u32..4,
+            arrive in proptest::collection::vec(0u32..12, 1..5),
+            wait in 1u32..4,
+            ii in 1u32..20,
+        ) {
+            let m = bus_machine(pes, width);
+            let n = arrive.len() as u16;
+            let out = arrive.iter().max().unwrap_or(&0) + wait;
+            let stage = pass_through(n);
+            let s = hand(&m, ii, &arrive, out);
+            if verify(&stage, &m, &s).is_ok() {
+                let b = crate::sched::bounds::compute(&stage, &m);
+                proptest::prop_assert!(ii >= b.ii, "II {ii} beats the bound {}", b.ii);
+                proptest::prop_assert!(
+                    s.length >= b.length,
+                    "length {} beats the bound {}",
+                    s.length,
+                    b.length
+                );
+            }
+        }
+    }
+}

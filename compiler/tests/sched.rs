@@ -743,6 +743,57 @@ proptest! {
     }
 }
 
+/// The machines of the quality report (`tests/quality.rs`), and one with 3 PEs so that II
+/// is rarely a multiple of the PEs: each parameter the bus model and the bounds read.
+fn bound_machines() -> Vec<Machine> {
+    [
+        "name = \"default\"",
+        "name = \"bus 2\"\ninput_bus = 2\noutput_bus = 2",
+        "name = \"4-bank\"\nregister_banks = 4\nregisters_per_bank = 16",
+        "name = \"2-slot\"\nissue_slots = 2",
+        "name = \"8-slot\"\nissue_slots = 8",
+        "name = \"2-port\"\nread_ports = 2\nwrite_ports = 2",
+        "name = \"narrow\"\nissue_slots = 2\nregister_banks = 6\nregisters_per_bank = 12\n\
+         processing_elements = 2\n[latency]\nmultiply = 3\nmultiply_add = 4",
+        "name = \"3-PE bus 3\"\nprocessing_elements = 3\ninput_bus = 3\noutput_bus = 2",
+    ]
+    .iter()
+    .map(|t| Machine::from_toml(t).unwrap())
+    .collect()
+}
+
+proptest! {
+    // A fixed modest count: 32 stages x 8 machines.
+    #![proptest_config(ProptestConfig { cases: sweep_cases(32), .. ProptestConfig::default() })]
+    /// Every schedule the compiler makes of a random stage verifies (SPEC section 3's
+    /// shared buses among the rest), computes what the stage computes, and is no better
+    /// than its lower bounds (`check_stage`); and the II bound is at least the bus terms
+    /// of the model, `ceil(inputs x PEs / input_bus)` and likewise for the outputs.
+    #[test]
+    fn schedules_verify_and_meet_their_bounds_on_every_machine(
+        n_inputs in 1u16..7,
+        n_consts in 0u16..3,
+        picks in prop::collection::vec((0u8..12, [0u16..200, 0u16..200, 0u16..200], -9i8..9), 1..30),
+        outs in prop::collection::vec([1u16..50, 1u16..50, 1u16..50, 1u16..50], 1..4),
+    ) {
+        let stage = random_stage(n_inputs, n_consts, &picks, &outs);
+        for m in bound_machines() {
+            // Four banks of one write port: an input's four components take every bank
+            // of their landing cycle, and the placer may find no banks for what is read
+            // with them (a refusal with its reason, not a schedule to check).
+            if m.register_banks == 4 && sched::schedule(&stage, &m).is_err() {
+                continue;
+            }
+            let s = check_stage(&stage, &m);
+            let pes = m.processing_elements;
+            let inputs = stage.inputs.len() as u32 * pes;
+            let results = stage.results.len() as u32 * pes;
+            prop_assert!(s.ii_lower_bound >= inputs.div_ceil(m.input_bus));
+            prop_assert!(s.ii_lower_bound >= results.div_ceil(m.output_bus));
+        }
+    }
+}
+
 /// A random stage `random_stages_schedule_verify_and_simulate` found in CI (2026-12-13):
 /// the one-fragment list schedule refused it, "input 0: no bus cycle where its 4
 /// components can land", because the components took banks greedily, least loaded

@@ -564,11 +564,7 @@ fn most_in_a_cycle(count: &[u32; 4], slots: u32, ports: u32) -> u32 {
     let (mut k, mut used) = (0u32, 0u32);
     for (c, &avail) in count.iter().enumerate() {
         let c = c as u32;
-        let by_ports = if c == 0 {
-            u32::MAX
-        } else {
-            (ports - used) / c
-        };
+        let by_ports = if c == 0 { u32::MAX } else { (ports - used) / c };
         let take = avail.min(slots - k).min(by_ports);
         k += take;
         used += take * c;
@@ -578,4 +574,3 @@ fn most_in_a_cycle(count: &[u32; 4], slots: u32, ports: u32) -> u32 {
     }
     k
 }
-
