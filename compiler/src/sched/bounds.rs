@@ -574,3 +574,108 @@ fn most_in_a_cycle(count: &[u32; 4], slots: u32, ports: u32) -> u32 {
     }
     k
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scalar::fixtures::{inp, node, tex};
+    use crate::scalar::ScalarStage;
+    use crate::verify::verify;
+    use texshade_vm::ScalarOp;
+
+    fn stage(inputs: u16) -> ScalarStage {
+        ScalarStage {
+            name: "t".into(),
+            inputs: (0..inputs).map(tex).collect(),
+            ..ScalarStage::default()
+        }
+    }
+
+    /// The schedule the compiler makes verifies and is no better than the bound.
+    fn scheduled_length(st: &ScalarStage, m: &Machine) -> u32 {
+        let s = crate::sched::schedule(st, m).unwrap();
+        verify(st, m, &s).unwrap();
+        assert!(s.ii >= s.ii_lower_bound && s.length >= s.length_lower_bound);
+        s.length
+    }
+
+    #[test]
+    fn late_ops_with_private_operands_share_the_read_ports() {
+        // Inputs land at 1, 5, 9; then four mads, each of three private components (8
+        // ports hold two of them a cycle): mads at 9 and 10, the last lands at 13, out at
+        // 13, length 14. The slots alone would allow all four at 9 (length 13).
+        let mut st = stage(3);
+        for c in 0..4 {
+            st.nodes
+                .push(node(ScalarOp::Mad, &[inp(0, c), inp(1, c), inp(2, c)], None));
+        }
+        st.results = vec![[0, 1, 2, 3].map(|i| Some(Operand::Node(i)))];
+        let m = Machine::default();
+        assert_eq!(compute(&st, &m).length, 14);
+        assert_eq!(scheduled_length(&st, &m), 14);
+    }
+
+    #[test]
+    fn outputs_count_from_their_earliest_ready_cycle() {
+        // One input landing at 1, three adds (the last lands at 4), two results of it:
+        // sent at 4 and 8 at the earliest (4 PEs share a 1-wide output bus), length 9.
+        // From cycle 0 the output bus alone would say 5.
+        let mut st = stage(1);
+        st.nodes.push(node(ScalarOp::Add, &[inp(0, 0), inp(0, 1)], None));
+        for i in 0..2 {
+            st.nodes
+                .push(node(ScalarOp::Add, &[Operand::Node(i), inp(0, 2)], None));
+        }
+        st.results = vec![[Some(Operand::Node(2)); 4]; 2];
+        let m = Machine::default();
+        assert_eq!(compute(&st, &m).length, 9);
+        assert_eq!(scheduled_length(&st, &m), 9);
+    }
+
+    #[test]
+    fn beyond_five_inputs_the_last_arrival_still_counts() {
+        // Six inputs, eight muls on each; a 16-wide output bus takes the outputs out of
+        // the picture. Whichever input is last lands at 21 and its eight muls need two
+        // cycles of four slots: the last issues at 22, lands at 24, length 25. With every
+        // input taken to land at 1 (all that was claimed beyond five inputs), only the
+        // chains count: 20 + 4 = 24.
+        let mut st = stage(6);
+        for i in 0..6 {
+            for j in 0..8u8 {
+                let args = [inp(i, j % 4), inp(i, (j + 1) % 4)];
+                st.nodes.push(node(ScalarOp::Mul, &args, None));
+                if j % 4 == 3 {
+                    let n = st.nodes.len() as u32;
+                    let res = [n - 4, n - 3, n - 2, n - 1].map(|k| Some(Operand::Node(k)));
+                    st.results.push(res);
+                }
+            }
+        }
+        let m = Machine::from_toml("output_bus = 16").unwrap();
+        let b = compute(&st, &m);
+        assert_eq!(b.length, 25);
+        let facts = read_facts(&st, &m);
+        let orders = Orders::new(&st, &m, &b.node_height, &b.input_height, &facts.private);
+        // Every input at 1: slots give 1 + 12 - 1 + 3 = 15, below the chains' 24.
+        let (mut land, mut used) = (vec![1; 6], vec![false; 6]);
+        assert_eq!(orders.least(6, 6, &mut land, &mut used), 15);
+        assert!(scheduled_length(&st, &m) >= 25);
+    }
+
+    #[test]
+    fn the_bus_bounds_are_not_rounded_to_the_pes() {
+        // Three inputs on a 2-wide bus: 12 transfer-cycles over 2 a row, II >= 6 (a
+        // multiple of the 4 PEs would say 8), and a schedule at 6 exists.
+        let mut st = stage(3);
+        st.nodes.push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
+        st.nodes
+            .push(node(ScalarOp::Add, &[Operand::Node(0), inp(2, 0)], None));
+        st.results = vec![[Some(Operand::Node(1)); 4]];
+        let m = Machine::from_toml("input_bus = 2").unwrap();
+        let b = compute(&st, &m);
+        assert_eq!((b.ii, b.binding), (6, Resource::InputBus));
+        let s = crate::sched::schedule(&st, &m).unwrap();
+        verify(&st, &m, &s).unwrap();
+        assert_eq!(s.ii, 6);
+    }
+}
