@@ -606,8 +606,11 @@ mod tests {
         // 13, length 14. The slots alone would allow all four at 9 (length 13).
         let mut st = stage(3);
         for c in 0..4 {
-            st.nodes
-                .push(node(ScalarOp::Mad, &[inp(0, c), inp(1, c), inp(2, c)], None));
+            st.nodes.push(node(
+                ScalarOp::Mad,
+                &[inp(0, c), inp(1, c), inp(2, c)],
+                None,
+            ));
         }
         st.results = vec![[0, 1, 2, 3].map(|i| Some(Operand::Node(i)))];
         let m = Machine::default();
@@ -621,7 +624,8 @@ mod tests {
         // sent at 4 and 8 at the earliest (4 PEs share a 1-wide output bus), length 9.
         // From cycle 0 the output bus alone would say 5.
         let mut st = stage(1);
-        st.nodes.push(node(ScalarOp::Add, &[inp(0, 0), inp(0, 1)], None));
+        st.nodes
+            .push(node(ScalarOp::Add, &[inp(0, 0), inp(0, 1)], None));
         for i in 0..2 {
             st.nodes
                 .push(node(ScalarOp::Add, &[Operand::Node(i), inp(0, 2)], None));
@@ -667,7 +671,8 @@ mod tests {
         // Three inputs on a 2-wide bus: 12 transfer-cycles over 2 a row, II >= 6 (a
         // multiple of the 4 PEs would say 8), and a schedule at 6 exists.
         let mut st = stage(3);
-        st.nodes.push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
+        st.nodes
+            .push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
         st.nodes
             .push(node(ScalarOp::Add, &[Operand::Node(0), inp(2, 0)], None));
         st.results = vec![[Some(Operand::Node(1)); 4]];

@@ -337,6 +337,9 @@ impl Search<'_> {
 
 /// Bank clashes fixed per placement attempt, at most.
 const MAX_CLASH_FIXES: u32 = 16;
+/// Inputs moved to the end of the bus order, and nodes moved to the front of the
+/// placement, per II, at most.
+const MAX_REORDERS: usize = 4;
 /// Rounds of lifetime splitting per II, at most.
 const MAX_SPLIT_ROUNDS: u32 = 8;
 
@@ -353,6 +356,7 @@ fn attempt(
 ) -> Result<(Augmented, Timing), modulo::Failure> {
     let (mut clash_fixes, mut splits) = (0, 0);
     let mut stagger = false;
+    let (mut late, mut early): (Vec<u16>, Vec<u32>) = (Vec::new(), Vec::new());
     loop {
         let aug = plan.materialise(stage);
         let b = if plan.is_empty() {
@@ -370,6 +374,8 @@ fn attempt(
             long_lifetimes: false,
             preloads: Some(memo),
             stagger,
+            late_inputs: &late,
+            early_nodes: &early,
         };
         let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
             Ok(t) => return Ok((aug, t)),
@@ -380,6 +386,22 @@ fn attempt(
         if bus && ii.is_some() && !stagger {
             stagger = true;
             continue;
+        }
+        // Before copies or a higher II: an input that lives too long may arrive later,
+        // and a node that found the table full may find room placed earlier.
+        if ii.is_some() {
+            if let Some(Operand::Input { input, .. }) = failure.too_long {
+                if late.len() < MAX_REORDERS && !late.contains(&input) {
+                    late.push(input);
+                    continue;
+                }
+            }
+            if let Some(n) = failure.no_cycle {
+                if early.len() < MAX_REORDERS && !early.contains(&n) {
+                    early.push(n);
+                    continue;
+                }
+            }
         }
         if let Some(v) = failure.clash {
             if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
@@ -406,6 +428,12 @@ fn attempt(
                         if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) =>
                     {
                         clash_fixes += 1;
+                        continue;
+                    }
+                    Err(modulo::Failure {
+                        no_cycle: Some(n), ..
+                    }) if early.len() < MAX_REORDERS && !early.contains(&n) => {
+                        early.push(n);
                         continue;
                     }
                     Err(_) => {}

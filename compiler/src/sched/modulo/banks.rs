@@ -401,6 +401,8 @@ mod tests {
         long_lifetimes: false,
         preloads: None,
         stagger: false,
+        late_inputs: &[],
+        early_nodes: &[],
     };
 
     fn placer<'a>(st: &'a ScalarStage, m: &'a Machine, facts: &'a StageFacts) -> Placer<'a> {

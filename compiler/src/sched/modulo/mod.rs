@@ -87,6 +87,12 @@ pub struct Options<'a> {
     /// which needs `ceil(k / w) x PEs` rows; spread, `k` transfers fit the `ceil(k x PEs
     /// / w)` rows of the bound. The search asks for it when a bus refused a placement.
     pub stagger: bool,
+    /// Inputs whose transfers go after all others (one whose lifetime was too long for
+    /// II may fit arriving later), in this order.
+    pub late_inputs: &'a [u16],
+    /// Nodes placed as soon as they are ready, before any other item (ones that found no
+    /// cycle when the table was full may find one earlier in the placement), in order.
+    pub early_nodes: &'a [u32],
 }
 
 struct Placer<'a> {
@@ -96,6 +102,9 @@ struct Placer<'a> {
     opts: Options<'a>,
     /// The value that found no bank (a clash copies or duplicates may resolve).
     clash: Option<Operand>,
+    /// See [`Failure`].
+    too_long: Option<Operand>,
+    no_cycle: Option<u32>,
     table: Table,
     /// From [`StageFacts`].
     ids: &'a Arc<Values>,
@@ -144,6 +153,8 @@ impl<'a> Placer<'a> {
             ii,
             opts,
             clash: None,
+            too_long: None,
+            no_cycle: None,
             table: Table::new(ii, banks),
             ids,
             lists: &facts.lists,
@@ -210,6 +221,7 @@ impl<'a> Placer<'a> {
             for &v in vals.iter().filter(|&&v| !self.ids.is_preload(v)) {
                 if cycle - self.land_of(v) + 1 > ii {
                     let o = self.ids.operand(v);
+                    self.too_long = Some(o);
                     return Err(format!("{o} would live longer than II = {ii}"));
                 }
             }
@@ -435,11 +447,27 @@ impl<'a> Placer<'a> {
             }
             self.refuse(Resource::WritePorts);
         }
+        self.no_cycle = Some(i);
         Err(format!("no cycle for node {i}"))
     }
 
     fn place_output(&mut self, r: u32) -> Attempt<()> {
+        // First only where the transfers still to come keep room (see `Table::room`),
+        // then wherever this one fits.
+        for keep_room in [true, false] {
+            if self.try_output(r, keep_room)? {
+                return Ok(());
+            }
+        }
+        Err(format!("no bus cycle for result {r}"))
+    }
+
+    /// Place result `r`'s transfer at the first cycle that fits (and, with `keep_room`,
+    /// leaves room on the bus for the results not yet placed); false if none does.
+    fn try_output(&mut self, r: u32, keep_room: bool) -> Attempt<bool> {
         let pes = self.machine.processing_elements;
+        let width = self.machine.output_bus;
+        let still = self.stage.results.len() as u32 - self.placed.1 - 1;
         // The result's distinct operands (`lists[nodes + r]`), as value numbers.
         let list_ids = self.list_ids;
         let vals = &list_ids[self.stage.nodes.len() + r as usize];
@@ -447,9 +475,8 @@ impl<'a> Placer<'a> {
         let from = earliest.max(self.staggered(Bus::Output));
         let cycles: Vec<u32> = self.window(from, 1).collect();
         for t in cycles {
-            if !self
-                .table
-                .bus_fits(Bus::Output, t, pes, self.machine.output_bus)
+            if !self.table.bus_fits(Bus::Output, t, pes, width)
+                || (keep_room && self.table.room(Bus::Output, t, pes, width) < still)
             {
                 self.refuse(Resource::OutputBus);
                 continue;
@@ -463,9 +490,9 @@ impl<'a> Placer<'a> {
             self.commit_reads(row, vals, &fresh);
             self.timing.output[r as usize] = t;
             self.placed.1 += 1;
-            return Ok(());
+            return Ok(true);
         }
-        Err(format!("no bus cycle for result {r}"))
+        Ok(false)
     }
 
     fn producers(&self, item: Item) -> Vec<Item> {
@@ -491,13 +518,25 @@ impl<'a> Placer<'a> {
     fn run(&mut self, bounds: &Bounds) -> Attempt<()> {
         let masks = input_reads(self.stage);
         self.remembered_preloads(&masks);
+        // Priorities: heights, above them the early nodes, below them the late inputs
+        // (each list in its order).
+        let top = bounds.node_height.iter().copied().max().unwrap_or(0) + 1;
+        let (late, early) = (self.opts.late_inputs, self.opts.early_nodes);
         let mut items: Vec<(Item, u32)> = Vec::new();
-        items.extend(
-            (0..self.stage.inputs.len()).map(|i| (Item::Input(i as u16), bounds.input_height[i])),
-        );
-        items.extend(
-            (0..self.stage.nodes.len()).map(|i| (Item::Node(i as u32), bounds.node_height[i])),
-        );
+        items.extend((0..self.stage.inputs.len()).map(|i| {
+            let h = match late.iter().position(|&l| usize::from(l) == i) {
+                Some(k) => (late.len() - k) as u32,
+                None => bounds.input_height[i] + late.len() as u32,
+            };
+            (Item::Input(i as u16), h)
+        }));
+        items.extend((0..self.stage.nodes.len()).map(|i| {
+            let h = match early.iter().position(|&e| e as usize == i) {
+                Some(k) => top + (2 * early.len() - k) as u32,
+                None => bounds.node_height[i],
+            };
+            (Item::Node(i as u32), h + late.len() as u32)
+        }));
         items.extend((0..self.stage.results.len()).map(|r| (Item::Output(r as u32), 1)));
         let preds: Vec<Vec<Item>> = items.iter().map(|&(it, _)| self.producers(it)).collect();
         let mut delays: Vec<Option<Resource>> = vec![None; items.len()];
@@ -643,6 +682,10 @@ pub struct Failure {
     pub reason: String,
     /// A value that found no bank: copies or duplicated preloads may resolve it.
     pub clash: Option<Operand>,
+    /// The value that would have lived longer than II (`Resource::Registers`).
+    pub too_long: Option<Operand>,
+    /// The node that found no cycle in a whole turn of the table.
+    pub no_cycle: Option<u32>,
 }
 
 /// Place a fragment: a list schedule (`ii = None`) or a modulo schedule at `ii`.
@@ -692,6 +735,8 @@ pub fn place(
                 resource,
                 reason,
                 clash: p.clash,
+                too_long: p.too_long,
+                no_cycle: p.no_cycle,
             })
         }
     }
@@ -709,6 +754,8 @@ mod tests {
             long_lifetimes: false,
             preloads: None,
             stagger: false,
+            late_inputs: &[],
+            early_nodes: &[],
         }
     }
 

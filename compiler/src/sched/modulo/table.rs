@@ -94,6 +94,37 @@ impl Table {
         }
     }
 
+    /// How many more transfers the bus would still hold after one at `cycle` (which
+    /// must fit): exact for a bus 1 wide in a modulo table, where each run of `L` free
+    /// rows around the circle holds `floor(L / PEs)`; unlimited for a list table or a
+    /// wider bus (whose packings the placer does not count).
+    pub(super) fn room(&self, bus: Bus, cycle: u32, pes: u32, width: u32) -> u32 {
+        let Some(ii) = self.ii.filter(|_| width == 1 && pes > 0) else {
+            return u32::MAX;
+        };
+        if pes > ii {
+            return 0;
+        }
+        let counts = self.bus(bus);
+        let busy = |r: u32| {
+            let off = (r + ii - cycle % ii) % ii;
+            off < pes || counts[r as usize] > 0
+        };
+        // Walk the circle from the end of the new transfer, which is busy.
+        let start = (cycle + pes - 1) % ii;
+        let (mut run, mut room) = (0u32, 0u32);
+        for k in 1..=ii {
+            let r = (start + k) % ii;
+            if busy(r) {
+                room += run / pes;
+                run = 0;
+            } else {
+                run += 1;
+            }
+        }
+        room + run / pes
+    }
+
     fn bus(&self, bus: Bus) -> &[u32] {
         match bus {
             Bus::Input => &self.in_bus,
@@ -188,6 +219,23 @@ mod tests {
         assert_eq!(t.in_bus, [1, 2, 1]);
         assert!(!t.bus_fits(Bus::Input, 0, 4, 2));
         assert!(t.bus_fits(Bus::Input, 0, 4, 3));
+    }
+
+    #[test]
+    fn room_counts_whole_transfers_in_the_free_runs() {
+        // II 12, 4 PEs: a transfer at 0 leaves 4..11, room for two; one at 3 leaves 7..11
+        // and 0..2, a run of 8 around the wrap, room for two.
+        let mut t = Table::new(Some(12), 1);
+        assert_eq!(t.room(Bus::Output, 0, 4, 1), 2);
+        assert_eq!(t.room(Bus::Output, 3, 4, 1), 2);
+        t.take_bus(Bus::Output, 0, 4);
+        // Now 4..11 is free: at 4 or 8 one more fits, at 5 none (4 and 9..11 are short).
+        assert_eq!(t.room(Bus::Output, 4, 4, 1), 1);
+        assert_eq!(t.room(Bus::Output, 5, 4, 1), 0);
+        assert_eq!(t.room(Bus::Output, 8, 4, 1), 1);
+        // Wider buses and list tables are not counted.
+        assert_eq!(t.room(Bus::Output, 5, 4, 2), u32::MAX);
+        assert_eq!(Table::new(None, 1).room(Bus::Output, 5, 4, 1), u32::MAX);
     }
 
     #[test]
