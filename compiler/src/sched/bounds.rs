@@ -19,7 +19,7 @@
 //! * output bus: `ceil(results x PEs / output_bus)`, likewise.
 //!
 //! The bound is the largest; II steps by 1 (no cycle is owned, so II need not be a
-//! multiple of the PEs). The length bound ([`length_bound`]) takes the inputs in the
+//! multiple of the PEs). The length bound (`length_bound`) takes the inputs in the
 //! order that suits the bound best, and from their landings the latencies along every
 //! chain, the issue slots and read ports that late ops compete for, and the output
 //! transfers from their earliest ready cycles.

@@ -13,9 +13,17 @@
 //! chosen together: greedily in component order, and by a small search when that
 //! leaves a component without a bank although an assignment exists.
 //!
+//! Bus transfers follow SPEC section 3's shared buses (`table`): a transfer at cycle `t`
+//! occupies one bus row per PE, `t .. t + PEs - 1` mod II. An output on a 1-wide bus
+//! goes first only where the results still to come keep room (whole runs of PEs free
+//! rows); with [`Options::stagger`] transfers are spread for a wider bus.
+//!
 //! This is iterative modulo scheduling without the eviction step: when an item finds no
 //! cycle in a full turn of the table, or an operand would have to live longer than II,
-//! the attempt fails and the driver raises II.
+//! the attempt fails. The driver (`search.rs`) then backs up before it raises II: it
+//! places again with the bus transfers spread, the input that lived too long last on the
+//! bus ([`Options::late_inputs`]), the node that found no cycle first
+//! ([`Options::early_nodes`]), copies for bank clashes and long lifetimes.
 //!
 //! The jobs live apart: `table` is the reservation table, `facts` what the placer
 //! derives from the stage's operands alone (kept across placements by a
