@@ -380,7 +380,8 @@ pub(crate) fn length_bound(
     }
     let mut land = vec![1u32; k];
     let mut used = vec![false; k];
-    let best = ctx.least(k, k - m, &mut land, &mut used);
+    let mut best = u32::MAX;
+    ctx.search(k, k - m, &mut land, &mut used, chains, &mut best);
     chains.max(best).max(1)
 }
 
@@ -437,23 +438,48 @@ impl<'a> Orders<'a> {
     /// The least bound over the orders that put unused inputs in positions `from..pos`
     /// (`pos` counts down to `from`; the inputs left over land at cycle 1).
     fn least(&self, pos: usize, from: usize, land: &mut [u32], used: &mut [bool]) -> u32 {
+        let mut best = u32::MAX;
+        self.search(pos, from, land, used, 0, &mut best);
+        best
+    }
+
+    /// [`Orders::least`] by branch and bound: `best` is the least bound found so far.
+    /// With some positions still open, the bound of the landings so far (the others at
+    /// 1) is at most that of any completion (every term grows with the landings), so a
+    /// branch that already reaches `best` is cut; and once `best` is at most `floor` (a
+    /// bound that holds for every order) nothing can lower the result.
+    fn search(
+        &self,
+        pos: usize,
+        from: usize,
+        land: &mut [u32],
+        used: &mut [bool],
+        floor: u32,
+        best: &mut u32,
+    ) {
+        if *best <= floor {
+            return;
+        }
+        let here = self.bound(land);
         if pos == from {
-            return self.bound(land);
+            *best = (*best).min(here);
+            return;
+        }
+        if here >= *best {
+            return;
         }
         let m = self.machine;
         let at = slot(pos - 1, m.processing_elements, m.input_bus) + 1;
-        let mut best = u32::MAX;
         for i in 0..land.len() {
             if used[i] {
                 continue;
             }
             used[i] = true;
             land[i] = at;
-            best = best.min(self.least(pos - 1, from, land, used));
+            self.search(pos - 1, from, land, used, floor, best);
             land[i] = 1;
             used[i] = false;
         }
-        best
     }
 
     /// The largest of the three terms of [`length_bound`] for these landings.

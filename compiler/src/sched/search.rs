@@ -5,6 +5,7 @@
 //! banks for registers, and the allocator ([`crate::regalloc`]) sees only lifetimes
 //! ([`Lives`], a [`Lifetimes`]).
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
 
 use texshade_vm::ScalarOp;
@@ -139,6 +140,10 @@ struct Search<'a> {
     /// made per II.
     base: Plan,
     memo: modulo::PreloadMemo,
+    /// Placements left for backing up (bus spread, late inputs, early nodes) in this
+    /// whole search: each is a whole placement, and a stage whose II is raised far
+    /// would otherwise pay them at every II tried.
+    retries: Cell<u32>,
 }
 
 /// Why one II did not give a schedule.
@@ -159,7 +164,7 @@ impl Refused {
 impl Search<'_> {
     /// Place the stage at `ii` (`None`: the list schedule) with the copies it calls for.
     fn place(&self, ii: Option<u32>, plan: &mut Plan) -> Result<Placement, modulo::Failure> {
-        let (aug, timing) = attempt(self.stage, self.machine, ii, &self.bounds, plan, &self.memo)?;
+        let (aug, timing) = attempt(self, ii, plan)?;
         Ok(Placement {
             aug,
             timing,
@@ -239,6 +244,7 @@ fn search(
         bounds,
         base: Plan::default(),
         memo: modulo::PreloadMemo::default(),
+        retries: Cell::new(MAX_RETRIES),
     };
     let mut base = Plan::default();
     let list = search
@@ -340,6 +346,8 @@ const MAX_CLASH_FIXES: u32 = 16;
 /// Inputs moved to the end of the bus order, and nodes moved to the front of the
 /// placement, per II, at most.
 const MAX_REORDERS: usize = 4;
+/// Placements for backing up per search, at most (see [`Search::retries`]).
+const MAX_RETRIES: u32 = 12;
 /// Rounds of lifetime splitting per II, at most.
 const MAX_SPLIT_ROUNDS: u32 = 8;
 
@@ -347,13 +355,18 @@ const MAX_SPLIT_ROUNDS: u32 = 8;
 /// preloads to `plan` where a bank clash or a lifetime longer than II calls for them.
 /// `memo` carries the preloads' banks from one placement of a stage to the next.
 fn attempt(
-    stage: &ScalarStage,
-    machine: &Machine,
+    search: &Search,
     ii: Option<u32>,
-    bounds: &Bounds,
     plan: &mut Plan,
-    memo: &modulo::PreloadMemo,
 ) -> Result<(Augmented, Timing), modulo::Failure> {
+    let (stage, machine, bounds, memo) =
+        (search.stage, search.machine, &search.bounds, &search.memo);
+    // Take one placement from the search's budget for backing up.
+    let retry = || {
+        let left = search.retries.get();
+        search.retries.set(left.saturating_sub(1));
+        left > 0
+    };
     let (mut clash_fixes, mut splits) = (0, 0);
     let mut stagger = false;
     let (mut late, mut early): (Vec<u16>, Vec<u32>) = (Vec::new(), Vec::new());
@@ -383,7 +396,7 @@ fn attempt(
         };
         // A bus that refused may fit its transfers spread (`Options::stagger`).
         let bus = matches!(failure.resource, Resource::InputBus | Resource::OutputBus);
-        if bus && ii.is_some() && !stagger {
+        if bus && ii.is_some() && !stagger && retry() {
             stagger = true;
             continue;
         }
@@ -391,13 +404,13 @@ fn attempt(
         // and a node that found the table full may find room placed earlier.
         if ii.is_some() {
             if let Some(Operand::Input { input, .. }) = failure.too_long {
-                if late.len() < MAX_REORDERS && !late.contains(&input) {
+                if late.len() < MAX_REORDERS && !late.contains(&input) && retry() {
                     late.push(input);
                     continue;
                 }
             }
             if let Some(n) = failure.no_cycle {
-                if early.len() < MAX_REORDERS && !early.contains(&n) {
+                if early.len() < MAX_REORDERS && !early.contains(&n) && retry() {
                     early.push(n);
                     continue;
                 }
@@ -432,7 +445,7 @@ fn attempt(
                     }
                     Err(modulo::Failure {
                         no_cycle: Some(n), ..
-                    }) if early.len() < MAX_REORDERS && !early.contains(&n) => {
+                    }) if early.len() < MAX_REORDERS && !early.contains(&n) && retry() => {
                         early.push(n);
                         continue;
                     }
