@@ -397,6 +397,8 @@ struct Orders<'a> {
     height_rank: Vec<usize>,
     /// The distinct node heights, tallest first.
     heights: Vec<u32>,
+    /// The inputs by height, shortest first.
+    shortest_first: Vec<usize>,
 }
 
 impl<'a> Orders<'a> {
@@ -424,7 +426,10 @@ impl<'a> Orders<'a> {
                     .count() as u32
             })
             .collect();
+        let mut shortest_first: Vec<usize> = (0..input_height.len()).collect();
+        shortest_first.sort_by_key(|&i| input_height[i]);
         Orders {
+            shortest_first,
             stage,
             machine,
             latency: stage.nodes.iter().map(|n| machine.latency(n.op)).collect(),
@@ -437,6 +442,7 @@ impl<'a> Orders<'a> {
 
     /// The least bound over the orders that put unused inputs in positions `from..pos`
     /// (`pos` counts down to `from`; the inputs left over land at cycle 1).
+    #[cfg(test)]
     fn least(&self, pos: usize, from: usize, land: &mut [u32], used: &mut [bool]) -> u32 {
         let mut best = u32::MAX;
         self.search(pos, from, land, used, 0, &mut best);
@@ -470,7 +476,9 @@ impl<'a> Orders<'a> {
         }
         let m = self.machine;
         let at = slot(pos - 1, m.processing_elements, m.input_bus) + 1;
-        for i in 0..land.len() {
+        // Shortest inputs last first: the order the chain term likes, so that a bound at
+        // `floor` is found early and ends the search.
+        for &i in &self.shortest_first {
             if used[i] {
                 continue;
             }

@@ -308,7 +308,7 @@ fn list_ii(t: &Timing, machine: &Machine) -> u32 {
 }
 
 /// IIs tried one step apart before the step starts doubling (see [`search`]).
-const STEPS_BEFORE_DOUBLING: u32 = 8;
+const STEPS_BEFORE_DOUBLING: u32 = 4;
 
 impl Search<'_> {
     /// The least II that gives a schedule in `lo + step ..= hi` by bisection (in steps),
