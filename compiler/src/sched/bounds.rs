@@ -450,10 +450,11 @@ impl<'a> Orders<'a> {
     }
 
     /// [`Orders::least`] by branch and bound: `best` is the least bound found so far.
-    /// With some positions still open, the bound of the landings so far (the others at
-    /// 1) is at most that of any completion (every term grows with the landings), so a
-    /// branch that already reaches `best` is cut; and once `best` is at most `floor` (a
-    /// bound that holds for every order) nothing can lower the result.
+    /// With some positions still open, the bound of the landings so far (the inputs not
+    /// placed landing at cycle 1) is at most that of any completion (every term grows
+    /// with the landings), so a branch that already reaches `best` is cut; and once
+    /// `best` is at most `floor` (a bound that holds for every order) nothing can lower
+    /// the result.
     fn search(
         &self,
         pos: usize,
@@ -598,7 +599,7 @@ fn most_in_a_cycle(count: &[u32; 4], slots: u32, ports: u32) -> u32 {
     let (mut k, mut used) = (0u32, 0u32);
     for (c, &avail) in count.iter().enumerate() {
         let c = c as u32;
-        let by_ports = if c == 0 { u32::MAX } else { (ports - used) / c };
+        let by_ports = (ports - used).checked_div(c).unwrap_or(u32::MAX);
         let take = avail.min(slots - k).min(by_ports);
         k += take;
         used += take * c;
