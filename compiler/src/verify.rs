@@ -862,6 +862,17 @@ mod tests {
         assert_eq!(rule(&m, 1, 1, &[0], 1), Some(Rule::InputBus));
     }
 
+    #[test]
+    fn the_compiler_schedules_below_a_multiple_of_the_pes() {
+        // `bounds::tests`: three inputs on a 2-wide bus at II 6, two transfers sharing
+        // the bus in most global cycles.
+        let st = crate::sched::bounds::three_on_a_wide_bus();
+        let m = Machine::from_toml("input_bus = 2").unwrap();
+        let s = crate::sched::schedule(&st, &m).unwrap();
+        assert_eq!(s.ii, 6);
+        verify(&st, &m, &s).unwrap();
+    }
+
     /// Machines with 1 to 4 PEs and buses 1 to 3 wide.
     fn bus_machine(pes: u32, width: u32) -> Machine {
         Machine::from_toml(&format!(

@@ -615,7 +615,6 @@ mod tests {
     use super::*;
     use crate::scalar::fixtures::{inp, node, tex};
     use crate::scalar::ScalarStage;
-    use crate::verify::verify;
     use texshade_vm::ScalarOp;
 
     fn stage(inputs: u16) -> ScalarStage {
@@ -626,10 +625,11 @@ mod tests {
         }
     }
 
-    /// The schedule the compiler makes verifies and is no better than the bound.
+    /// The length of the compiler's schedule, no better than the bounds (the verifier,
+    /// which sits above the scheduler, checks such schedules in `verify.rs`'s tests and
+    /// the compiler's `tests/sched.rs`).
     fn scheduled_length(st: &ScalarStage, m: &Machine) -> u32 {
         let s = crate::sched::schedule(st, m).unwrap();
-        verify(st, m, &s).unwrap();
         assert!(s.ii >= s.ii_lower_bound && s.length >= s.length_lower_bound);
         s.length
     }
@@ -704,18 +704,30 @@ mod tests {
     #[test]
     fn the_bus_bounds_are_not_rounded_to_the_pes() {
         // Three inputs on a 2-wide bus: 12 transfer-cycles over 2 a row, II >= 6 (a
-        // multiple of the 4 PEs would say 8), and a schedule at 6 exists.
-        let mut st = stage(3);
-        st.nodes
-            .push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
-        st.nodes
-            .push(node(ScalarOp::Add, &[Operand::Node(0), inp(2, 0)], None));
-        st.results = vec![[Some(Operand::Node(1)); 4]];
+        // multiple of the 4 PEs would say 8), and the compiler schedules at 6 (verified
+        // in `verify.rs`'s tests).
         let m = Machine::from_toml("input_bus = 2").unwrap();
-        let b = compute(&st, &m);
+        let b = compute(&three_on_a_wide_bus(), &m);
         assert_eq!((b.ii, b.binding), (6, Resource::InputBus));
-        let s = crate::sched::schedule(&st, &m).unwrap();
-        verify(&st, &m, &s).unwrap();
+        let s = crate::sched::schedule(&three_on_a_wide_bus(), &m).unwrap();
         assert_eq!(s.ii, 6);
     }
+}
+
+/// Three inputs summed (`bounds::tests`, `verify::tests`).
+#[cfg(test)]
+pub(crate) fn three_on_a_wide_bus() -> ScalarStage {
+    use crate::scalar::fixtures::{inp, node, tex};
+    use texshade_vm::ScalarOp;
+    let mut st = ScalarStage {
+        name: "three".into(),
+        inputs: (0..3).map(tex).collect(),
+        ..ScalarStage::default()
+    };
+    st.nodes
+        .push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
+    st.nodes
+        .push(node(ScalarOp::Add, &[Operand::Node(0), inp(2, 0)], None));
+    st.results = vec![[Some(Operand::Node(1)); 4]];
+    st
 }
