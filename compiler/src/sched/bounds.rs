@@ -610,6 +610,24 @@ fn most_in_a_cycle(count: &[u32; 4], slots: u32, ports: u32) -> u32 {
     k
 }
 
+/// Three inputs summed (`bounds::tests`, `verify::tests`).
+#[cfg(test)]
+pub(crate) fn three_on_a_wide_bus() -> ScalarStage {
+    use crate::scalar::fixtures::{inp, node, tex};
+    use texshade_vm::ScalarOp;
+    let mut st = ScalarStage {
+        name: "three".into(),
+        inputs: (0..3).map(tex).collect(),
+        ..ScalarStage::default()
+    };
+    st.nodes
+        .push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
+    st.nodes
+        .push(node(ScalarOp::Add, &[Operand::Node(0), inp(2, 0)], None));
+    st.results = vec![[Some(Operand::Node(1)); 4]];
+    st
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -712,22 +730,4 @@ mod tests {
         let s = crate::sched::schedule(&three_on_a_wide_bus(), &m).unwrap();
         assert_eq!(s.ii, 6);
     }
-}
-
-/// Three inputs summed (`bounds::tests`, `verify::tests`).
-#[cfg(test)]
-pub(crate) fn three_on_a_wide_bus() -> ScalarStage {
-    use crate::scalar::fixtures::{inp, node, tex};
-    use texshade_vm::ScalarOp;
-    let mut st = ScalarStage {
-        name: "three".into(),
-        inputs: (0..3).map(tex).collect(),
-        ..ScalarStage::default()
-    };
-    st.nodes
-        .push(node(ScalarOp::Add, &[inp(0, 0), inp(1, 0)], None));
-    st.nodes
-        .push(node(ScalarOp::Add, &[Operand::Node(0), inp(2, 0)], None));
-    st.results = vec![[Some(Operand::Node(1)); 4]];
-    st
 }
