@@ -5,6 +5,7 @@
 //! banks for registers, and the allocator ([`crate::regalloc`]) sees only lifetimes
 //! ([`Lives`], a [`Lifetimes`]).
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
 
 use texshade_vm::ScalarOp;
@@ -139,6 +140,10 @@ struct Search<'a> {
     /// made per II.
     base: Plan,
     memo: modulo::PreloadMemo,
+    /// Placements left for backing up (bus spread, late inputs, early nodes) in this
+    /// whole search: each is a whole placement, and a stage whose II is raised far
+    /// would otherwise pay them at every II tried.
+    retries: Cell<u32>,
 }
 
 /// Why one II did not give a schedule.
@@ -159,7 +164,7 @@ impl Refused {
 impl Search<'_> {
     /// Place the stage at `ii` (`None`: the list schedule) with the copies it calls for.
     fn place(&self, ii: Option<u32>, plan: &mut Plan) -> Result<Placement, modulo::Failure> {
-        let (aug, timing) = attempt(self.stage, self.machine, ii, &self.bounds, plan, &self.memo)?;
+        let (aug, timing) = attempt(self, ii, plan)?;
         Ok(Placement {
             aug,
             timing,
@@ -231,21 +236,22 @@ fn search(
             ),
         });
     }
-    let step = super::ii_step(stage, machine);
+    // II steps by 1: no bus cycle is owned (SPEC section 3).
+    let step = 1;
     let mut search = Search {
         stage,
         machine,
         bounds,
         base: Plan::default(),
         memo: modulo::PreloadMemo::default(),
+        retries: Cell::new(MAX_RETRIES),
     };
     let mut base = Plan::default();
     let list = search
         .place(None, &mut base)
         .map_err(|f| SchedError::DoesNotFit { reason: f.reason })?;
     search.base = base;
-    let cap = list.timing.length.div_ceil(step).max(1) * step;
-    let cap = cap.max(search.bounds.ii);
+    let cap = list_ii(&list.timing, machine).max(search.bounds.ii);
     let mut raised_by = None;
     let mut ii = search.bounds.ii;
     // First the IIs one step apart, as far as a schedule is usually found; past them the
@@ -291,8 +297,18 @@ fn search(
     }
 }
 
+/// The least II at which the list schedule `t` (one fragment alone) is a valid modulo
+/// schedule: its length, so that no fragment overlaps the next, and past every bus
+/// transfer's last row (a transfer at `c` occupies the bus through `c + PEs - 1`), so
+/// that no transfer meets the next fragment's around the circle.
+fn list_ii(t: &Timing, machine: &Machine) -> u32 {
+    let pes = machine.processing_elements;
+    let transfers = t.arrival.iter().chain(&t.output).map(|c| c + pes);
+    transfers.fold(t.length, u32::max).max(1)
+}
+
 /// IIs tried one step apart before the step starts doubling (see [`search`]).
-const STEPS_BEFORE_DOUBLING: u32 = 8;
+const STEPS_BEFORE_DOUBLING: u32 = 4;
 
 impl Search<'_> {
     /// The least II that gives a schedule in `lo + step ..= hi` by bisection (in steps),
@@ -327,6 +343,11 @@ impl Search<'_> {
 
 /// Bank clashes fixed per placement attempt, at most.
 const MAX_CLASH_FIXES: u32 = 16;
+/// Inputs moved to the end of the bus order, and nodes moved to the front of the
+/// placement, per II, at most.
+const MAX_REORDERS: usize = 4;
+/// Placements for backing up per search, at most (see [`Search::retries`]).
+const MAX_RETRIES: u32 = 12;
 /// Rounds of lifetime splitting per II, at most.
 const MAX_SPLIT_ROUNDS: u32 = 8;
 
@@ -334,14 +355,21 @@ const MAX_SPLIT_ROUNDS: u32 = 8;
 /// preloads to `plan` where a bank clash or a lifetime longer than II calls for them.
 /// `memo` carries the preloads' banks from one placement of a stage to the next.
 fn attempt(
-    stage: &ScalarStage,
-    machine: &Machine,
+    search: &Search,
     ii: Option<u32>,
-    bounds: &Bounds,
     plan: &mut Plan,
-    memo: &modulo::PreloadMemo,
 ) -> Result<(Augmented, Timing), modulo::Failure> {
+    let (stage, machine, bounds, memo) =
+        (search.stage, search.machine, &search.bounds, &search.memo);
+    // Take one placement from the search's budget for backing up.
+    let retry = || {
+        let left = search.retries.get();
+        search.retries.set(left.saturating_sub(1));
+        left > 0
+    };
     let (mut clash_fixes, mut splits) = (0, 0);
+    let mut stagger = false;
+    let (mut late, mut early): (Vec<u16>, Vec<u32>) = (Vec::new(), Vec::new());
     loop {
         let aug = plan.materialise(stage);
         let b = if plan.is_empty() {
@@ -358,11 +386,36 @@ fn attempt(
             not_before: &aug.not_before,
             long_lifetimes: false,
             preloads: Some(memo),
+            stagger,
+            late_inputs: &late,
+            early_nodes: &early,
         };
         let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
             Ok(t) => return Ok((aug, t)),
             Err(f) => f,
         };
+        // A bus that refused may fit its transfers spread (`Options::stagger`).
+        let bus = matches!(failure.resource, Resource::InputBus | Resource::OutputBus);
+        if bus && ii.is_some() && !stagger && retry() {
+            stagger = true;
+            continue;
+        }
+        // Before copies or a higher II: an input that lives too long may arrive later,
+        // and a node that found the table full may find room placed earlier.
+        if ii.is_some() {
+            if let Some(Operand::Input { input, .. }) = failure.too_long {
+                if late.len() < MAX_REORDERS && !late.contains(&input) && retry() {
+                    late.push(input);
+                    continue;
+                }
+            }
+            if let Some(n) = failure.no_cycle {
+                if early.len() < MAX_REORDERS && !early.contains(&n) && retry() {
+                    early.push(n);
+                    continue;
+                }
+            }
+        }
         if let Some(v) = failure.clash {
             if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
                 clash_fixes += 1;
@@ -388,6 +441,12 @@ fn attempt(
                         if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) =>
                     {
                         clash_fixes += 1;
+                        continue;
+                    }
+                    Err(modulo::Failure {
+                        no_cycle: Some(n), ..
+                    }) if early.len() < MAX_REORDERS && !early.contains(&n) && retry() => {
+                        early.push(n);
                         continue;
                     }
                     Err(_) => {}

@@ -400,6 +400,9 @@ mod tests {
         not_before: &[],
         long_lifetimes: false,
         preloads: None,
+        stagger: false,
+        late_inputs: &[],
+        early_nodes: &[],
     };
 
     fn placer<'a>(st: &'a ScalarStage, m: &'a Machine, facts: &'a StageFacts) -> Placer<'a> {

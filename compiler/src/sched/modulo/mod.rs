@@ -13,9 +13,17 @@
 //! chosen together: greedily in component order, and by a small search when that
 //! leaves a component without a bank although an assignment exists.
 //!
+//! Bus transfers follow SPEC section 3's shared buses (`table`): a transfer at cycle `t`
+//! occupies one bus row per PE, `t .. t + PEs - 1` mod II. An output on a 1-wide bus
+//! goes first only where the results still to come keep room (whole runs of PEs free
+//! rows); with [`Options::stagger`] transfers are spread for a wider bus.
+//!
 //! This is iterative modulo scheduling without the eviction step: when an item finds no
 //! cycle in a full turn of the table, or an operand would have to live longer than II,
-//! the attempt fails and the driver raises II.
+//! the attempt fails. The driver (`search.rs`) then backs up before it raises II: it
+//! places again with the bus transfers spread, the input that lived too long last on the
+//! bus ([`Options::late_inputs`]), the node that found no cycle first
+//! ([`Options::early_nodes`]), copies for bank clashes and long lifetimes.
 //!
 //! The jobs live apart: `table` is the reservation table, `facts` what the placer
 //! derives from the stage's operands alone (kept across placements by a
@@ -51,7 +59,7 @@ use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage, Value, Values};
 use crate::timing::{Resource, Timing};
 use facts::{PreloadBanks, StageFacts, StageKey};
-use table::Table;
+use table::{Bus, Table};
 
 pub use facts::PreloadMemo;
 
@@ -81,6 +89,18 @@ pub struct Options<'a> {
     pub long_lifetimes: bool,
     /// Where the preloads' banks of earlier placements of the same stage are kept.
     pub preloads: Option<&'a PreloadMemo>,
+    /// Spread the bus transfers: the `j`-th transfer placed on a bus of width `w` starts
+    /// no earlier than `floor(j x PEs / w)`. Placing each transfer at its earliest free
+    /// cycle packs a bus wider than 1 in blocks (two transfers at 0, two at PEs, ...),
+    /// which needs `ceil(k / w) x PEs` rows; spread, `k` transfers fit the `ceil(k x PEs
+    /// / w)` rows of the bound. The search asks for it when a bus refused a placement.
+    pub stagger: bool,
+    /// Inputs whose transfers go after all others (one whose lifetime was too long for
+    /// II may fit arriving later), in this order.
+    pub late_inputs: &'a [u16],
+    /// Nodes placed as soon as they are ready, before any other item (ones that found no
+    /// cycle when the table was full may find one earlier in the placement), in order.
+    pub early_nodes: &'a [u32],
 }
 
 struct Placer<'a> {
@@ -90,6 +110,9 @@ struct Placer<'a> {
     opts: Options<'a>,
     /// The value that found no bank (a clash copies or duplicates may resolve).
     clash: Option<Operand>,
+    /// See [`Failure`].
+    too_long: Option<Operand>,
+    no_cycle: Option<u32>,
     table: Table,
     /// From [`StageFacts`].
     ids: &'a Arc<Values>,
@@ -113,6 +136,8 @@ struct Placer<'a> {
     land: SecondaryMap<Value, Option<u32>>,
     /// Why the item being placed could not go at its earliest cycle.
     delayed_by: Option<Resource>,
+    /// Input and output transfers placed so far.
+    placed: (u32, u32),
     timing: Timing,
 }
 
@@ -136,6 +161,8 @@ impl<'a> Placer<'a> {
             ii,
             opts,
             clash: None,
+            too_long: None,
+            no_cycle: None,
             table: Table::new(ii, banks),
             ids,
             lists: &facts.lists,
@@ -149,6 +176,7 @@ impl<'a> Placer<'a> {
             excluded: SecondaryMap::with_len(values, Cell::new(None)),
             land: SecondaryMap::with_len(values, None),
             delayed_by: None,
+            placed: (0, 0),
             timing: Timing {
                 issue: vec![0; stage.nodes.len()],
                 arrival: vec![0; stage.inputs.len()],
@@ -201,6 +229,7 @@ impl<'a> Placer<'a> {
             for &v in vals.iter().filter(|&&v| !self.ids.is_preload(v)) {
                 if cycle - self.land_of(v) + 1 > ii {
                     let o = self.ids.operand(v);
+                    self.too_long = Some(o);
                     return Err(format!("{o} would live longer than II = {ii}"));
                 }
             }
@@ -302,6 +331,19 @@ impl<'a> Placer<'a> {
         (0..span.div_ceil(step)).map(move |k| earliest + k * step)
     }
 
+    /// The earliest start [`Options::stagger`] allows the next transfer on `bus` (0
+    /// without it), counting the transfers placed so far.
+    fn staggered(&self, bus: Bus) -> u32 {
+        if !self.opts.stagger {
+            return 0;
+        }
+        let (placed, width) = match bus {
+            Bus::Input => (self.placed.0, self.machine.input_bus),
+            Bus::Output => (self.placed.1, self.machine.output_bus),
+        };
+        placed * self.machine.processing_elements / width.max(1)
+    }
+
     /// Note why a candidate cycle was refused (the first reason counts).
     fn refuse(&mut self, why: Resource) {
         self.delayed_by.get_or_insert(why);
@@ -313,10 +355,13 @@ impl<'a> Placer<'a> {
             .filter(|c| mask & (1 << c) != 0)
             .map(|comp| Operand::Input { input: i, comp })
             .collect();
-        let cycles: Vec<u32> = self.window(0, pes).collect();
+        let from = self.staggered(Bus::Input);
+        let cycles: Vec<u32> = self.window(from, 1).collect();
         for t in cycles {
-            let row = self.table.row(t);
-            if self.table.in_bus[row] >= self.machine.input_bus {
+            if !self
+                .table
+                .bus_fits(Bus::Input, t, pes, self.machine.input_bus)
+            {
                 self.refuse(Resource::InputBus);
                 continue;
             }
@@ -336,7 +381,7 @@ impl<'a> Placer<'a> {
                     }
                 },
             };
-            self.table.in_bus[row] += 1;
+            self.table.take_bus(Bus::Input, t, pes);
             for (&c, &b) in comps.iter().zip(&chosen) {
                 self.table.writes[wrow][b as usize] += 1;
                 let k = self.ids.of(c);
@@ -344,6 +389,7 @@ impl<'a> Placer<'a> {
                 self.assign(k, b, Some(t + 1));
             }
             self.timing.arrival[i as usize] = t;
+            self.placed.0 += 1;
             return Ok(());
         }
         self.clash = comps.first().copied();
@@ -409,32 +455,52 @@ impl<'a> Placer<'a> {
             }
             self.refuse(Resource::WritePorts);
         }
+        self.no_cycle = Some(i);
         Err(format!("no cycle for node {i}"))
     }
 
     fn place_output(&mut self, r: u32) -> Attempt<()> {
+        // First only where the transfers still to come keep room (see `Table::room`),
+        // then wherever this one fits.
+        for keep_room in [true, false] {
+            if self.try_output(r, keep_room)? {
+                return Ok(());
+            }
+        }
+        Err(format!("no bus cycle for result {r}"))
+    }
+
+    /// Place result `r`'s transfer at the first cycle that fits (and, with `keep_room`,
+    /// leaves room on the bus for the results not yet placed); false if none does.
+    fn try_output(&mut self, r: u32, keep_room: bool) -> Attempt<bool> {
         let pes = self.machine.processing_elements;
+        let width = self.machine.output_bus;
+        let still = self.stage.results.len() as u32 - self.placed.1 - 1;
         // The result's distinct operands (`lists[nodes + r]`), as value numbers.
         let list_ids = self.list_ids;
         let vals = &list_ids[self.stage.nodes.len() + r as usize];
         let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
-        let cycles: Vec<u32> = self.window(earliest.div_ceil(pes) * pes, pes).collect();
+        let from = earliest.max(self.staggered(Bus::Output));
+        let cycles: Vec<u32> = self.window(from, 1).collect();
         for t in cycles {
-            let row = self.table.row(t);
-            if self.table.out_bus[row] >= self.machine.output_bus {
+            if !self.table.bus_fits(Bus::Output, t, pes, width)
+                || (keep_room && self.table.room(Bus::Output, t, pes, width) < still)
+            {
                 self.refuse(Resource::OutputBus);
                 continue;
             }
+            let row = self.table.row(t);
             let Some(fresh) = self.reads_fit(row, t, vals)? else {
                 self.refuse(Resource::ReadPorts);
                 continue;
             };
-            self.table.out_bus[row] += 1;
+            self.table.take_bus(Bus::Output, t, pes);
             self.commit_reads(row, vals, &fresh);
             self.timing.output[r as usize] = t;
-            return Ok(());
+            self.placed.1 += 1;
+            return Ok(true);
         }
-        Err(format!("no bus cycle for result {r}"))
+        Ok(false)
     }
 
     fn producers(&self, item: Item) -> Vec<Item> {
@@ -460,13 +526,25 @@ impl<'a> Placer<'a> {
     fn run(&mut self, bounds: &Bounds) -> Attempt<()> {
         let masks = input_reads(self.stage);
         self.remembered_preloads(&masks);
+        // Priorities: heights, above them the early nodes, below them the late inputs
+        // (each list in its order).
+        let top = bounds.node_height.iter().copied().max().unwrap_or(0) + 1;
+        let (late, early) = (self.opts.late_inputs, self.opts.early_nodes);
         let mut items: Vec<(Item, u32)> = Vec::new();
-        items.extend(
-            (0..self.stage.inputs.len()).map(|i| (Item::Input(i as u16), bounds.input_height[i])),
-        );
-        items.extend(
-            (0..self.stage.nodes.len()).map(|i| (Item::Node(i as u32), bounds.node_height[i])),
-        );
+        items.extend((0..self.stage.inputs.len()).map(|i| {
+            let h = match late.iter().position(|&l| usize::from(l) == i) {
+                Some(k) => (late.len() - k) as u32,
+                None => bounds.input_height[i] + late.len() as u32,
+            };
+            (Item::Input(i as u16), h)
+        }));
+        items.extend((0..self.stage.nodes.len()).map(|i| {
+            let h = match early.iter().position(|&e| e as usize == i) {
+                Some(k) => top + (2 * early.len() - k) as u32,
+                None => bounds.node_height[i],
+            };
+            (Item::Node(i as u32), h + late.len() as u32)
+        }));
         items.extend((0..self.stage.results.len()).map(|r| (Item::Output(r as u32), 1)));
         let preds: Vec<Vec<Item>> = items.iter().map(|&(it, _)| self.producers(it)).collect();
         let mut delays: Vec<Option<Resource>> = vec![None; items.len()];
@@ -556,13 +634,6 @@ impl<'a> Placer<'a> {
         while let Some(it) = cur {
             let k = index_of(it, self.stage);
             let earliest = preds[k].iter().map(|&p| ready(p)).max().unwrap_or(0);
-            let earliest = match it {
-                Item::Output(_) => {
-                    earliest.div_ceil(self.machine.processing_elements)
-                        * self.machine.processing_elements
-                }
-                _ => earliest,
-            };
             if let Some(r) = delays[k] {
                 let waited = start(it).saturating_sub(earliest).max(1);
                 match tally.iter_mut().find(|e| e.0 == r) {
@@ -619,6 +690,10 @@ pub struct Failure {
     pub reason: String,
     /// A value that found no bank: copies or duplicated preloads may resolve it.
     pub clash: Option<Operand>,
+    /// The value that would have lived longer than II (`Resource::Registers`).
+    pub too_long: Option<Operand>,
+    /// The node that found no cycle in a whole turn of the table.
+    pub no_cycle: Option<u32>,
 }
 
 /// Place a fragment: a list schedule (`ii = None`) or a modulo schedule at `ii`.
@@ -668,6 +743,8 @@ pub fn place(
                 resource,
                 reason,
                 clash: p.clash,
+                too_long: p.too_long,
+                no_cycle: p.no_cycle,
             })
         }
     }
@@ -684,6 +761,9 @@ mod tests {
             not_before: &[],
             long_lifetimes: false,
             preloads: None,
+            stagger: false,
+            late_inputs: &[],
+            early_nodes: &[],
         }
     }
 
@@ -740,7 +820,7 @@ mod tests {
     fn too_small_an_ii_fails_on_the_bus() {
         let (st, m) = (blend(), Machine::default());
         let b = bounds::compute(&st, &m);
-        // Two inputs, one transfer per owned cycle: one owned cycle per II is too few.
+        // Two inputs take 2 x 4 bus rows (one per PE each): 4 rows are too few.
         let f = place(&st, &m, Some(m.processing_elements), &b, opts()).unwrap_err();
         assert_eq!(f.resource, Resource::InputBus, "{}", f.reason);
     }
