@@ -38,14 +38,19 @@ use glam::Vec4;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+mod kernel;
 mod lanes;
 pub mod layout;
 pub mod packed;
 pub mod shape;
+mod simd;
+#[cfg(test)]
+mod sweep;
 
 use lanes::LanePath;
 pub use packed::PackedRgba8;
 pub use shape::Shape;
+use simd::IsaKind;
 
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
@@ -481,18 +486,54 @@ impl Texture {
         out: &mut [[f32; N]; 4],
     ) {
         let n = n.min(N);
-        let bilinear = self.filter == Filter::Bilinear
-            || (self.filter == Filter::Trilinear && self.levels.len() == 1);
-        if bilinear && !matches!(self.format, Format::Depth) && self.shape == Shape::Flat {
+        if self.packed_pow2_bilinear() {
             self.bilinear_lanes(LanePath::best(), coords, n, out);
         } else {
-            for i in 0..n {
-                let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
-                let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
-                let x = self.sample(c, l);
-                for k in 0..4 {
-                    out[k][i] = x[k];
-                }
+            self.sample_lanes_on(IsaKind::best(), coords, n, lod, out);
+        }
+    }
+
+    /// Whether [`Texture::sample_lanes`] takes the tuned power-of-two repeat RGBA8 bilinear
+    /// paths ([`lanes`], [`avx512`]) rather than the general kernels ([`kernel`]).
+    fn packed_pow2_bilinear(&self) -> bool {
+        let bilinear = self.filter == Filter::Bilinear
+            || (self.filter == Filter::Trilinear && self.levels.len() == 1);
+        let base = &self.levels[0];
+        let (w, h) = (base.width, base.height);
+        bilinear
+            && self.format == Format::Unsigned
+            && self.shape == Shape::Flat
+            && self.wrap == Wrap::Repeat
+            && w.is_power_of_two()
+            && h.is_power_of_two()
+            && base.texels.len() == w as usize * h as usize
+            && self
+                .packed
+                .as_ref()
+                .is_some_and(|p| p.fits(w, h, Wrap::Repeat))
+    }
+
+    /// [`Texture::sample_lanes`] on the general kernels' copy `isa` (one the CPU runs),
+    /// or lane by lane through [`Texture::sample`] where no kernel reads the texture (its
+    /// texel arrays edited out of shape).
+    fn sample_lanes_on<const N: usize>(
+        &self,
+        isa: IsaKind,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        lod: Option<&[f32]>,
+        out: &mut [[f32; N]; 4],
+    ) {
+        let n = n.min(N);
+        if let Some(plan) = kernel::Plan::colour(self) {
+            return kernel::sample(isa, &plan, coords, n, lod, out);
+        }
+        for i in 0..n {
+            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+            let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
+            let x = self.sample(c, l);
+            for k in 0..4 {
+                out[k][i] = x[k];
             }
         }
     }
@@ -530,7 +571,22 @@ impl Texture {
         n: usize,
         out: &mut [f32; N],
     ) {
-        for (i, o) in out.iter_mut().enumerate().take(n.min(N)) {
+        self.sample_depth_lanes_on(IsaKind::best(), coords, n, out);
+    }
+
+    /// [`Texture::sample_depth_lanes`] on the copy `isa` (one the CPU runs).
+    fn sample_depth_lanes_on<const N: usize>(
+        &self,
+        isa: IsaKind,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        out: &mut [f32; N],
+    ) {
+        let n = n.min(N);
+        if let Some(plan) = kernel::Plan::depth(self) {
+            return kernel::sample_depth(isa, &plan, coords, n, out);
+        }
+        for (i, o) in out.iter_mut().enumerate().take(n) {
             *o = self.sample_depth([coords[0][i], coords[1][i], coords[2][i], coords[3][i]]);
         }
     }

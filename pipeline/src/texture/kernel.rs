@@ -1,0 +1,673 @@
+//! The sampler kernels: every lookup path of [`Texture::sample`] and
+//! [`Texture::sample_depth`], vectorised over the lanes of a batch.
+//!
+//! A [`Plan`] is picked from the texture's state once per batch call (shape, filter,
+//! format, and per level the wrap class of each axis: clamp, power-of-two repeat, any-size
+//! repeat; RGBA8 bytes or f32 texels): a few dozen scalar operations, so a texture whose
+//! public fields were edited is never sampled with a stale kernel. Then every group of
+//! lanes (8 on [`Portable`] and [`super::simd::Avx2`], 16 on [`super::simd::Avx512`]) runs
+//! the plan's kernel without a per-lane branch: projection, texel-space position, floor,
+//! wrap, gather, blend, all as selects and masks. Each kernel is written once, generic over
+//! [`Isa`], and compiled three times.
+//!
+//! Bit for bit the reference's values, for these reasons:
+//!
+//! - Positions, fractions and blends are the reference's IEEE operations in its order
+//!   (separate multiplies and adds, no FMA); the floor is exact for every float
+//!   (`vroundps`/`vrndscaleps` toward -inf), as the reference's is.
+//! - Indices are computed on the float floor `f`, exactly, for every value including huge
+//!   and infinite ones (the reference works on `f` as an i64 clamped to `±2^40`): clamp
+//!   clamps `f` itself to `[0, n - 1]`; power-of-two repeat takes `g - n floor(g / n)` of
+//!   `g = clamp(f, ±2^40)` (every step exact: `1 / n` and the products are powers of two
+//!   apart, the result an integer below `n`); any-size repeat does the same in f64 with one
+//!   correction each way ([`Isa::rem_any`]). `f + 1` is never formed where it could round:
+//!   repeat wraps `i + 1` from the wrapped `i`, as the reference's `pair` does.
+//! - RGBA8 texels are gathered as words from [`super::PackedRgba8`] (level 0 of `unsigned`
+//!   textures made from bytes) and converted by [`Isa::unorm_byte`], exactly `c / 255`.
+//! - Trilinear lookups evaluate each level some live lane reads once for the whole group
+//!   and pick per lane (a group almost always reads two levels), then blend where the LOD
+//!   has a fraction and keep the lower level's value bit for bit where it has none (the
+//!   reference returns it without the blend).
+//!
+//! The tests in `sweep` run every plan on every copy the CPU has against the reference.
+
+#[cfg(target_arch = "x86_64")]
+use super::simd::{Avx2, Avx512};
+use super::simd::{Isa, IsaKind, Portable};
+use super::{Filter, Format, Level, Shape, Texture, Wrap};
+
+/// `2^40`: the reference clamps its integer indices to `±2^40`.
+const LIMIT: f32 = 1_099_511_627_776.0;
+/// Levels a texture can have: 16384 on a side is 15.
+const MAX_LEVELS: usize = 16;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum AxisWrap {
+    /// Clamp to edge (also `Border` for colour lookups).
+    Clamp,
+    /// Repeat, the side a power of two.
+    Pow2,
+    /// Repeat, any side.
+    Any,
+}
+
+/// One axis of a level: its size and wrap.
+#[derive(Clone, Copy, Debug)]
+struct Axis {
+    wrap: AxisWrap,
+    size: f32,
+    last: f32,
+    n: i32,
+    inv: f32,
+    inv64: f64,
+}
+
+impl Axis {
+    const EMPTY: Axis = Axis {
+        wrap: AxisWrap::Clamp,
+        size: 1.0,
+        last: 0.0,
+        n: 1,
+        inv: 1.0,
+        inv64: 1.0,
+    };
+
+    fn new(n: u32, wrap: Wrap) -> Axis {
+        let wrap = match wrap {
+            Wrap::Clamp | Wrap::Border => AxisWrap::Clamp,
+            Wrap::Repeat if n.is_power_of_two() => AxisWrap::Pow2,
+            Wrap::Repeat => AxisWrap::Any,
+        };
+        Axis {
+            wrap,
+            size: n as f32,
+            last: (n - 1) as f32,
+            n: n as i32,
+            inv: 1.0 / n as f32,
+            inv64: 1.0 / n as f64,
+        }
+    }
+}
+
+/// Where a level's texels are gathered from.
+#[derive(Clone, Copy, Debug)]
+enum Texels {
+    /// `[f32; 4]` texels, `w` to a row.
+    F32(*const f32),
+    /// RGBA8 words ([`super::PackedRgba8`]), `pitch` to a row.
+    Rgba8 { words: *const u32, pitch: i32 },
+}
+
+/// A level's sampling constants. Invariant (checked by [`LevelPlan::new`]): every texel
+/// `(i, j)` with `i < x.n`, `j < y.n` is readable at `texels`.
+#[derive(Clone, Copy, Debug)]
+struct LevelPlan {
+    x: Axis,
+    y: Axis,
+    texels: Texels,
+}
+
+impl LevelPlan {
+    const EMPTY: LevelPlan = LevelPlan {
+        x: Axis::EMPTY,
+        y: Axis::EMPTY,
+        texels: Texels::F32(std::ptr::null()),
+    };
+
+    /// `None` when the level's texels are not `width * height` (an edited texture): the
+    /// caller then takes the reference, which reads such a texture without panicking.
+    fn new(tex: &Texture, index: usize, wrap: Wrap) -> Option<LevelPlan> {
+        let level: &Level = &tex.levels[index];
+        let (w, h) = (level.width, level.height);
+        if w == 0 || h == 0 || level.texels.len() != w as usize * h as usize {
+            return None;
+        }
+        let packed = tex.packed.as_ref().filter(|p| {
+            index == 0
+                && tex.format == Format::Unsigned
+                && p.width == w
+                && p.height == h
+                && p.pitch == w + 1
+                && p.texels.len() == p.pitch as usize * (h as usize + 1)
+        });
+        let texels = match packed {
+            Some(p) => Texels::Rgba8 {
+                words: p.texels.as_ptr(),
+                pitch: p.pitch as i32,
+            },
+            None => Texels::F32(level.texels.as_ptr() as *const f32),
+        };
+        Some(LevelPlan {
+            x: Axis::new(w, wrap),
+            y: Axis::new(h, wrap),
+            texels,
+        })
+    }
+}
+
+/// What a colour lookup of the texture does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Kind {
+    Nearest,
+    Bilinear,
+    Trilinear,
+    /// An environment map looked up by direction ([`super::shape`]).
+    Env {
+        cube: bool,
+        nearest: bool,
+    },
+    /// Reads 0 (an environment map too small to have a face).
+    Zero,
+}
+
+/// A texture's lookup kernel and constants, picked from its state.
+pub(super) struct Plan {
+    pub(super) kind: Kind,
+    levels: [LevelPlan; MAX_LEVELS],
+    count: usize,
+    /// Environment maps: the side of a bordered face, and level 0's f32 texels.
+    side: i32,
+    env: *const f32,
+    /// Depth lookups: `+inf` outside the map ([`Wrap::Border`]).
+    border: bool,
+}
+
+impl Plan {
+    fn empty(kind: Kind) -> Plan {
+        Plan {
+            kind,
+            levels: [LevelPlan::EMPTY; MAX_LEVELS],
+            count: 0,
+            side: 0,
+            env: std::ptr::null(),
+            border: false,
+        }
+    }
+
+    /// The plan of [`Texture::sample`] for `tex`; `None` where only the reference can read
+    /// it (texel arrays that do not match the sizes).
+    pub(super) fn colour(tex: &Texture) -> Option<Plan> {
+        let base = tex.levels.first()?;
+        if tex.shape != Shape::Flat {
+            let side = base.width as usize;
+            if side < 3 {
+                return Some(Plan::empty(Kind::Zero));
+            }
+            let faces = if tex.shape == Shape::Cube { 6 } else { 2 };
+            if base.texels.len() < faces * side * side || side > super::MAX_TEXTURE_SIDE as usize {
+                return None;
+            }
+            let mut plan = Plan::empty(Kind::Env {
+                cube: tex.shape == Shape::Cube,
+                nearest: tex.filter == Filter::Nearest,
+            });
+            plan.side = side as i32;
+            plan.env = base.texels.as_ptr() as *const f32;
+            return Some(plan);
+        }
+        let kind = match tex.filter {
+            _ if tex.format == Format::Depth => Kind::Nearest,
+            Filter::Nearest => Kind::Nearest,
+            Filter::Bilinear => Kind::Bilinear,
+            Filter::Trilinear if tex.levels.len() > 1 => Kind::Trilinear,
+            Filter::Trilinear => Kind::Bilinear,
+        };
+        let count = if kind == Kind::Trilinear {
+            tex.levels.len()
+        } else {
+            1
+        };
+        if count > MAX_LEVELS {
+            return None;
+        }
+        let mut plan = Plan::empty(kind);
+        for l in 0..count {
+            plan.levels[l] = LevelPlan::new(tex, l, tex.wrap)?;
+        }
+        plan.count = count;
+        Some(plan)
+    }
+
+    /// The plan of [`Texture::sample_depth`]: the nearest texel of level 0.
+    pub(super) fn depth(tex: &Texture) -> Option<Plan> {
+        tex.levels.first()?;
+        let mut plan = Plan::empty(Kind::Nearest);
+        plan.levels[0] = LevelPlan::new(tex, 0, tex.wrap)?;
+        plan.count = 1;
+        plan.border = tex.wrap == Wrap::Border;
+        Some(plan)
+    }
+}
+
+/// Colour lookups of lanes `0..n` (`n <= N`) on the copy `isa` (which the CPU runs:
+/// [`IsaKind::available`]); `lod` as [`Texture::sample_lanes`] takes it. Lanes `n..` of
+/// `out` are left alone.
+pub(super) fn sample<const N: usize>(
+    isa: IsaKind,
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    lod: Option<&[f32]>,
+    out: &mut [[f32; N]; 4],
+) {
+    let n = n.min(N);
+    let mut lods = None;
+    if plan.kind == Kind::Trilinear {
+        let mut l = [0.0f32; N];
+        if let Some(src) = lod {
+            let k = src.len().min(n);
+            l[..k].copy_from_slice(&src[..k]);
+        }
+        lods = Some(l);
+    }
+    let lods = lods.as_ref();
+    match isa {
+        // SAFETY: the portable copy needs no CPU feature; the plan's invariants keep every
+        // gather inside the texels.
+        IsaKind::Portable => unsafe { colour::<Portable, N>(plan, coords, n, lods, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa` is a copy the CPU runs (the caller's contract).
+        IsaKind::Avx2 => unsafe { colour_avx2(plan, coords, n, lods, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        IsaKind::Avx512 => unsafe { colour_avx512(plan, coords, n, lods, out) },
+        #[cfg(not(target_arch = "x86_64"))]
+        // SAFETY: as the portable copy.
+        _ => unsafe { colour::<Portable, N>(plan, coords, n, lods, out) },
+    }
+}
+
+/// Depth lookups of lanes `0..n` with a [`Plan::depth`], on the copy `isa`.
+pub(super) fn sample_depth<const N: usize>(
+    isa: IsaKind,
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [f32; N],
+) {
+    let n = n.min(N);
+    match isa {
+        // SAFETY: as in [`sample`].
+        IsaKind::Portable => unsafe { depth::<Portable, N>(plan, coords, n, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as in [`sample`].
+        IsaKind::Avx2 => unsafe { depth_avx2(plan, coords, n, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as in [`sample`].
+        IsaKind::Avx512 => unsafe { depth_avx512(plan, coords, n, out) },
+        #[cfg(not(target_arch = "x86_64"))]
+        // SAFETY: as in [`sample`].
+        _ => unsafe { depth::<Portable, N>(plan, coords, n, out) },
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn colour_avx2<const N: usize>(
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    lod: Option<&[f32; N]>,
+    out: &mut [[f32; N]; 4],
+) {
+    colour::<Avx2, N>(plan, coords, n, lod, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
+unsafe fn colour_avx512<const N: usize>(
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    lod: Option<&[f32; N]>,
+    out: &mut [[f32; N]; 4],
+) {
+    colour::<Avx512, N>(plan, coords, n, lod, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn depth_avx2<const N: usize>(
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [f32; N],
+) {
+    depth::<Avx2, N>(plan, coords, n, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
+unsafe fn depth_avx512<const N: usize>(
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [f32; N],
+) {
+    depth::<Avx512, N>(plan, coords, n, out)
+}
+
+/// Lanes `i..i + W` of `a`, zeros past its end.
+#[inline(always)]
+unsafe fn load<S: Isa, const N: usize>(a: &[f32; N], i: usize) -> S::F {
+    if i + S::W <= N {
+        S::load(a.as_ptr().add(i))
+    } else {
+        let mut buf = [0.0f32; 16];
+        buf[..N - i].copy_from_slice(&a[i..]);
+        S::load(buf.as_ptr())
+    }
+}
+
+/// `v` into lanes `i..i + live` of `a` (`live <= W`, `i + live <= N`), the rest untouched.
+#[inline(always)]
+unsafe fn store<S: Isa, const N: usize>(a: &mut [f32; N], i: usize, live: usize, v: S::F) {
+    if live == S::W {
+        S::store(a.as_mut_ptr().add(i), v)
+    } else {
+        let mut buf = [0.0f32; 16];
+        S::store(buf.as_mut_ptr(), v);
+        a[i..i + live].copy_from_slice(&buf[..live]);
+    }
+}
+
+#[inline(always)]
+unsafe fn colour<S: Isa, const N: usize>(
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    lod: Option<&[f32; N]>,
+    out: &mut [[f32; N]; 4],
+) {
+    let mut i = 0;
+    while i < n {
+        let live = (n - i).min(S::W);
+        let s = load::<S, N>(&coords[0], i);
+        let t = load::<S, N>(&coords[1], i);
+        let v = match plan.kind {
+            Kind::Env { cube, nearest } => {
+                let r = load::<S, N>(&coords[2], i);
+                env::<S>(plan, cube, nearest, s, t, r)
+            }
+            Kind::Zero => [S::splat(0.0); 4],
+            kind => {
+                let q = load::<S, N>(&coords[3], i);
+                let (u, v) = project::<S>(s, t, q);
+                match (kind, lod) {
+                    (Kind::Nearest, _) => nearest::<S>(&plan.levels[0], u, v),
+                    (Kind::Trilinear, Some(l)) => {
+                        trilinear::<S>(plan, u, v, load::<S, N>(l, i), live)
+                    }
+                    _ => bilinear::<S>(&plan.levels[0], u, v),
+                }
+            }
+        };
+        for (o, v) in out.iter_mut().zip(v) {
+            store::<S, N>(o, i, live, v);
+        }
+        i += S::W;
+    }
+}
+
+#[inline(always)]
+unsafe fn depth<S: Isa, const N: usize>(
+    plan: &Plan,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [f32; N],
+) {
+    let level = &plan.levels[0];
+    let (zero, one) = (S::splat(0.0), S::splat(1.0));
+    let mut i = 0;
+    while i < n {
+        let live = (n - i).min(S::W);
+        let s = load::<S, N>(&coords[0], i);
+        let t = load::<S, N>(&coords[1], i);
+        let q = load::<S, N>(&coords[3], i);
+        let (u, v) = project::<S>(s, t, q);
+        let (x, y) = (
+            S::mul(u, S::splat(level.x.size)),
+            S::mul(v, S::splat(level.y.size)),
+        );
+        let ii = wrap_one::<S>(&level.x, S::floor(x));
+        let jj = wrap_one::<S>(&level.y, S::floor(y));
+        let mut d = fetch::<S>(level, ii, jj, 1)[0];
+        if plan.border {
+            // `!(q > 0 && q finite)`, or (s/q, t/q) outside [0, 1]^2 (NaN included): +inf.
+            let (bu, bv) = (S::div(s, q), S::div(t, q));
+            let inside = |c: S::F| S::and_m(S::ge(c, zero), S::le(c, one));
+            let ok = S::and_m(S::gt(q, zero), S::finite(q));
+            let ok = S::and_m(ok, S::and_m(inside(bu), inside(bv)));
+            d = S::sel(ok, d, S::splat(f32::INFINITY));
+        }
+        store::<S, N>(out, i, live, d);
+        i += S::W;
+    }
+}
+
+/// `(s/q, t/q)` where `q` is finite, not 0 and not 1, else `(s, t)`; non-finite results
+/// read 0 (the reference's `project`). The divisions are skipped when no lane needs them.
+#[inline(always)]
+unsafe fn project<S: Isa>(s: S::F, t: S::F, q: S::F) -> (S::F, S::F) {
+    let (zero, one) = (S::splat(0.0), S::splat(1.0));
+    let divide = S::and_m(S::finite(q), S::and_m(S::ne(q, zero), S::ne(q, one)));
+    let (u, v) = if S::bits(divide) != 0 {
+        (
+            S::sel(divide, S::div(s, q), s),
+            S::sel(divide, S::div(t, q), t),
+        )
+    } else {
+        (s, t)
+    };
+    (S::sel(S::finite(u), u, zero), S::sel(S::finite(v), v, zero))
+}
+
+#[inline(always)]
+unsafe fn limit<S: Isa>(f: S::F) -> S::F {
+    S::max(S::min(f, S::splat(LIMIT)), S::splat(-LIMIT))
+}
+
+/// The index along `a` of the texel at integral position `f` (a floor).
+#[inline(always)]
+unsafe fn wrap_one<S: Isa>(a: &Axis, f: S::F) -> S::I {
+    match a.wrap {
+        AxisWrap::Clamp => S::to_i(S::min(S::max(f, S::splat(0.0)), S::splat(a.last))),
+        AxisWrap::Pow2 => {
+            let g = limit::<S>(f);
+            let q = S::floor(S::mul(g, S::splat(a.inv)));
+            S::to_i(S::sub(g, S::mul(q, S::splat(a.size))))
+        }
+        AxisWrap::Any => S::rem_any(limit::<S>(f), a.n, a.inv64),
+    }
+}
+
+/// The indices of the texels at `f` and `f + 1`.
+#[inline(always)]
+unsafe fn wrap_pair<S: Isa>(a: &Axis, f: S::F) -> (S::I, S::I) {
+    let i0 = wrap_one::<S>(a, f);
+    let one = S::splat_i(1);
+    let i1 = match a.wrap {
+        AxisWrap::Clamp => {
+            let g = S::add(f, S::splat(1.0));
+            S::to_i(S::min(S::max(g, S::splat(0.0)), S::splat(a.last)))
+        }
+        AxisWrap::Pow2 => S::and_i(S::add_i(i0, one), S::splat_i(a.n - 1)),
+        AxisWrap::Any => {
+            let i1 = S::add_i(i0, one);
+            S::sel_i(S::eq_i(i1, S::splat_i(a.n)), S::splat_i(0), i1)
+        }
+    };
+    (i0, i1)
+}
+
+/// The first `C` channels of texels `(i, j)` of a level.
+#[inline(always)]
+unsafe fn fetch<S: Isa>(l: &LevelPlan, i: S::I, j: S::I, channels: usize) -> [S::F; 4] {
+    let zero = S::splat(0.0);
+    let mut o = [zero; 4];
+    match l.texels {
+        Texels::F32(p) => {
+            let k = S::add_i(S::mul_small(j, S::splat_i(l.x.n)), i);
+            let k2 = S::add_i(k, k);
+            let k4 = S::add_i(k2, k2);
+            for (c, o) in o.iter_mut().enumerate().take(channels) {
+                *o = S::gather_f(p.add(c), k4);
+            }
+        }
+        Texels::Rgba8 { words, pitch } => {
+            let k = S::add_i(S::mul_small(j, S::splat_i(pitch)), i);
+            let w = S::gather_u(words, k);
+            for (c, o) in o.iter_mut().enumerate().take(channels) {
+                *o = S::unorm_byte(w, c as u32);
+            }
+        }
+    }
+    o
+}
+
+/// `(t00 (1 - ax) + t10 ax) (1 - ay) + (t01 (1 - ax) + t11 ax) ay` per channel, in the
+/// reference's order.
+#[inline(always)]
+unsafe fn blend<S: Isa>(t: [[S::F; 4]; 4], ax: S::F, ay: S::F) -> [S::F; 4] {
+    let one = S::splat(1.0);
+    let (bx, by) = (S::sub(one, ax), S::sub(one, ay));
+    let [t00, t10, t01, t11] = t;
+    let mut o = [one; 4];
+    for c in 0..4 {
+        let bottom = S::add(S::mul(t00[c], bx), S::mul(t10[c], ax));
+        let top = S::add(S::mul(t01[c], bx), S::mul(t11[c], ax));
+        o[c] = S::add(S::mul(bottom, by), S::mul(top, ay));
+    }
+    o
+}
+
+#[inline(always)]
+unsafe fn nearest<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
+    let x = S::mul(u, S::splat(l.x.size));
+    let y = S::mul(v, S::splat(l.y.size));
+    let i = wrap_one::<S>(&l.x, S::floor(x));
+    let j = wrap_one::<S>(&l.y, S::floor(y));
+    fetch::<S>(l, i, j, 4)
+}
+
+#[inline(always)]
+unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
+    let half = S::splat(0.5);
+    let x = S::sub(S::mul(u, S::splat(l.x.size)), half);
+    let y = S::sub(S::mul(v, S::splat(l.y.size)), half);
+    let (fx, fy) = (S::floor(x), S::floor(y));
+    let (i0, i1) = wrap_pair::<S>(&l.x, fx);
+    let (j0, j1) = wrap_pair::<S>(&l.y, fy);
+    let t = [
+        fetch::<S>(l, i0, j0, 4),
+        fetch::<S>(l, i1, j0, 4),
+        fetch::<S>(l, i0, j1, 4),
+        fetch::<S>(l, i1, j1, 4),
+    ];
+    blend::<S>(t, S::sub(x, fx), S::sub(y, fy))
+}
+
+#[inline(always)]
+unsafe fn trilinear<S: Isa>(plan: &Plan, u: S::F, v: S::F, lod: S::F, live: usize) -> [S::F; 4] {
+    let zero = S::splat(0.0);
+    let top = plan.count as i32 - 1;
+    // NaN reads 0 (`maxps` returns its second operand when one is NaN, as `max` does).
+    let lod = S::min(S::max(lod, zero), S::splat(top as f32));
+    let l0 = S::floor(lod);
+    let t = S::sub(lod, l0);
+    let l0i = S::to_i(l0);
+    let l1i = S::min_i(S::add_i(l0i, S::splat_i(1)), S::splat_i(top));
+    let (mut lo, mut hi) = ([0i32; 16], [0i32; 16]);
+    S::store_i(lo.as_mut_ptr(), l0i);
+    S::store_i(hi.as_mut_ptr(), l1i);
+    let first = lo[..live].iter().copied().min().unwrap_or(0).clamp(0, top);
+    let last = hi[..live].iter().copied().max().unwrap_or(0).clamp(0, top);
+    let (mut a, mut b) = ([zero; 4], [zero; 4]);
+    for level in first..=last {
+        let x = bilinear::<S>(&plan.levels[level as usize], u, v);
+        let at = S::splat_i(level);
+        let (ma, mb) = (S::eq_i(l0i, at), S::eq_i(l1i, at));
+        for c in 0..4 {
+            a[c] = S::sel(ma, x[c], a[c]);
+            b[c] = S::sel(mb, x[c], b[c]);
+        }
+    }
+    let exact = S::eq(t, zero);
+    let bt = S::sub(S::splat(1.0), t);
+    let mut o = a;
+    for c in 0..4 {
+        let mixed = S::add(S::mul(a[c], bt), S::mul(b[c], t));
+        o[c] = S::sel(exact, a[c], mixed);
+    }
+    o
+}
+
+/// An environment lookup in direction `(x, y, z)` ([`super::shape::sample`] and
+/// [`super::layout`]'s `cube_lookup` / `paraboloid_lookup`, lane by lane).
+#[inline(always)]
+unsafe fn env<S: Isa>(
+    plan: &Plan,
+    cube: bool,
+    nearest: bool,
+    x: S::F,
+    y: S::F,
+    z: S::F,
+) -> [S::F; 4] {
+    let (zero, one, half) = (S::splat(0.0), S::splat(1.0), S::splat(0.5));
+    // The unit direction, or +z.
+    let len = S::sqrt(S::add(S::add(S::mul(x, x), S::mul(y, y)), S::mul(z, z)));
+    let ok = S::and_m(S::finite(len), S::gt(len, S::splat(1e-30)));
+    let x = S::sel(ok, S::div(x, len), zero);
+    let y = S::sel(ok, S::div(y, len), zero);
+    let z = S::sel(ok, S::div(z, len), one);
+    let clamp01 = |c: S::F| S::min(S::max(c, zero), one);
+    let (face, s, t) = if cube {
+        let (ax, ay, az) = (S::abs(x), S::abs(y), S::abs(z));
+        let xm = S::and_m(S::ge(ax, ay), S::ge(ax, az));
+        let ym = S::and_m(S::not_m(xm), S::ge(ay, az));
+        let (px, py, pz) = (S::ge(x, zero), S::ge(y, zero), S::ge(z, zero));
+        let pick = |xv: S::F, yv: S::F, zv: S::F| S::sel(xm, xv, S::sel(ym, yv, zv));
+        let f = |a: f32, b: f32, p: S::M| S::sel(p, S::splat(a), S::splat(b));
+        let face = pick(f(0.0, 1.0, px), f(2.0, 3.0, py), f(4.0, 5.0, pz));
+        let (nx, ny, nz) = (S::neg(x), S::neg(y), S::neg(z));
+        let sc = pick(S::sel(px, nz, z), x, S::sel(pz, x, nx));
+        let tc = pick(ny, S::sel(py, z, nz), ny);
+        let m = pick(ax, ay, az);
+        let st = |c: S::F| clamp01(S::mul(S::add(S::div(c, m), one), half));
+        (face, st(sc), st(tc))
+    } else {
+        let face = S::sel(S::lt(z, zero), one, zero);
+        let k = S::div(one, S::add(one, S::abs(z)));
+        let st = |c: S::F| clamp01(S::mul(S::add(S::mul(c, k), one), half));
+        (face, st(x), st(y))
+    };
+    let side = plan.side;
+    let n = S::splat((side - 2) as f32);
+    let sidei = S::splat_i(side);
+    let edge = S::splat_i(side - 1);
+    let base = S::mul_i(S::to_i(face), sidei);
+    let p = plan.env;
+    let fetch = |i: S::I, j: S::I| {
+        let row = S::mul_i(S::add_i(base, S::min_i(j, edge)), sidei);
+        let k = S::add_i(row, S::min_i(i, edge));
+        let k2 = S::add_i(k, k);
+        let k4 = S::add_i(k2, k2);
+        [0, 1, 2, 3].map(|c| S::gather_f(p.add(c), k4))
+    };
+    if nearest {
+        let inner = |c: S::F| {
+            let i = S::min_i(S::to_i(S::mul(c, n)), S::splat_i(side - 3));
+            S::add_i(i, S::splat_i(1))
+        };
+        return fetch(inner(s), inner(t));
+    }
+    let top = S::add(n, one);
+    let xx = S::min(S::max(S::add(S::mul(s, n), half), zero), top);
+    let yy = S::min(S::max(S::add(S::mul(t, n), half), zero), top);
+    let (fx, fy) = (S::floor(xx), S::floor(yy));
+    let (i, j) = (S::to_i(fx), S::to_i(fy));
+    let one_i = S::splat_i(1);
+    let (i1, j1) = (S::add_i(i, one_i), S::add_i(j, one_i));
+    let t4 = [fetch(i, j), fetch(i1, j), fetch(i, j1), fetch(i1, j1)];
+    blend::<S>(t4, S::sub(xx, fx), S::sub(yy, fy))
+}

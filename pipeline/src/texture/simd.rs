@@ -1,0 +1,827 @@
+//! The vector operations the sampler kernels ([`super::kernel`]) are written in, with three
+//! implementations: [`Portable`] (eight lanes of plain Rust, what the compiler makes of it
+//! for the baseline target), [`Avx2`] (eight lanes, AVX2 and FMA) and [`Avx512`] (sixteen
+//! lanes, AVX-512 F and BW). A kernel is one generic function; each copy is that function
+//! instantiated for one [`Isa`] inside a `#[target_feature]` entry point, so every operation
+//! inlines into the copy's own instructions.
+//!
+//! Every operation is the IEEE operation of the scalar reference ([`super::Texture::sample`]),
+//! lane by lane, with the same NaN and signed-zero behaviour where a kernel can meet them:
+//! `min(a, b)` is `if a < b { a } else { b }` and `max(a, b)` is `if a > b { a } else { b }`
+//! (x86's `minps`/`maxps`), comparisons are ordered unless named otherwise, and nothing is
+//! fused (no FMA) except in [`Isa::unorm_byte`], whose single rounding is proven exact there.
+
+/// Whether the CPU runs each copy, and which one runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum IsaKind {
+    Portable,
+    Avx2,
+    Avx512,
+}
+
+impl IsaKind {
+    /// The fastest copy the CPU runs, or the one `TEXSHADE_TEXTURE_PATH` (`scalar`, `avx2`)
+    /// names if the CPU runs it (the knob [`super::lanes::LanePath::best`] reads too).
+    /// Decided once per process.
+    pub(super) fn best() -> IsaKind {
+        static CHOSEN: std::sync::OnceLock<IsaKind> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let fastest = IsaKind::fastest();
+            match std::env::var("TEXSHADE_TEXTURE_PATH").as_deref() {
+                Ok("scalar") => IsaKind::Portable,
+                Ok("avx2") if fastest != IsaKind::Portable => IsaKind::Avx2,
+                _ => fastest,
+            }
+        })
+    }
+
+    fn fastest() -> IsaKind {
+        let all = IsaKind::available();
+        all[all.len() - 1]
+    }
+
+    /// Every copy this CPU runs, the portable one first.
+    pub(super) fn available() -> Vec<IsaKind> {
+        let mut v = vec![IsaKind::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                v.push(IsaKind::Avx2);
+                if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512bw") {
+                    v.push(IsaKind::Avx512);
+                }
+            }
+        }
+        v
+    }
+}
+
+/// A set of lanes and the operations on them. Methods are `unsafe`: the caller runs them
+/// only on a CPU with the implementation's features, and gathers only at valid indices.
+#[allow(clippy::missing_safety_doc)]
+pub(super) trait Isa: Copy {
+    /// Lanes per vector.
+    const W: usize;
+    type F: Copy;
+    type I: Copy;
+    type M: Copy;
+
+    unsafe fn load(p: *const f32) -> Self::F;
+    unsafe fn store(p: *mut f32, v: Self::F);
+    unsafe fn store_i(p: *mut i32, v: Self::I);
+    #[cfg_attr(not(test), allow(dead_code))]
+    unsafe fn load_i(p: *const i32) -> Self::I;
+    unsafe fn splat(x: f32) -> Self::F;
+    unsafe fn splat_i(x: i32) -> Self::I;
+    unsafe fn add(a: Self::F, b: Self::F) -> Self::F;
+    unsafe fn sub(a: Self::F, b: Self::F) -> Self::F;
+    unsafe fn mul(a: Self::F, b: Self::F) -> Self::F;
+    unsafe fn div(a: Self::F, b: Self::F) -> Self::F;
+    /// `if a < b { a } else { b }`.
+    unsafe fn min(a: Self::F, b: Self::F) -> Self::F;
+    /// `if a > b { a } else { b }`.
+    unsafe fn max(a: Self::F, b: Self::F) -> Self::F;
+    /// Exact floor of every float (infinities stay).
+    unsafe fn floor(a: Self::F) -> Self::F;
+    unsafe fn sqrt(a: Self::F) -> Self::F;
+    unsafe fn abs(a: Self::F) -> Self::F;
+    unsafe fn neg(a: Self::F) -> Self::F;
+    unsafe fn lt(a: Self::F, b: Self::F) -> Self::M;
+    unsafe fn le(a: Self::F, b: Self::F) -> Self::M;
+    unsafe fn gt(a: Self::F, b: Self::F) -> Self::M;
+    unsafe fn ge(a: Self::F, b: Self::F) -> Self::M;
+    unsafe fn eq(a: Self::F, b: Self::F) -> Self::M;
+    /// `a != b` as Rust has it (true when either is NaN).
+    unsafe fn ne(a: Self::F, b: Self::F) -> Self::M;
+    unsafe fn finite(a: Self::F) -> Self::M;
+    /// `if m { a } else { b }` per lane.
+    unsafe fn sel(m: Self::M, a: Self::F, b: Self::F) -> Self::F;
+    unsafe fn and_m(a: Self::M, b: Self::M) -> Self::M;
+    unsafe fn not_m(a: Self::M) -> Self::M;
+    /// Lane `l` set in bit `l`.
+    unsafe fn bits(m: Self::M) -> u32;
+    /// Truncation toward zero; the caller keeps the value in i32 range.
+    unsafe fn to_i(a: Self::F) -> Self::I;
+    unsafe fn add_i(a: Self::I, b: Self::I) -> Self::I;
+    unsafe fn and_i(a: Self::I, b: Self::I) -> Self::I;
+    unsafe fn mul_i(a: Self::I, b: Self::I) -> Self::I;
+    /// `a * b` for `0 <= a, b < 2^15` (one 16-bit multiply-add).
+    unsafe fn mul_small(a: Self::I, b: Self::I) -> Self::I;
+    unsafe fn eq_i(a: Self::I, b: Self::I) -> Self::M;
+    unsafe fn sel_i(m: Self::M, a: Self::I, b: Self::I) -> Self::I;
+    unsafe fn min_i(a: Self::I, b: Self::I) -> Self::I;
+    /// `base[idx]` per lane (f32 elements).
+    unsafe fn gather_f(base: *const f32, idx: Self::I) -> Self::F;
+    /// `base[idx]` per lane (u32 elements).
+    unsafe fn gather_u(base: *const u32, idx: Self::I) -> Self::I;
+    /// Byte `c` (0 = low) of each lane's word, as `byte as f32 / 255.0`, bit for bit.
+    unsafe fn unorm_byte(words: Self::I, c: u32) -> Self::F;
+    /// `g.rem_euclid(n)` of an integral `g` with `|g| <= 2^40` and `2 <= n <= 2^14`
+    /// (`inv = 1 / n` in f64): in f64, `g - n floor(g inv)` is exact (every term is an
+    /// integer below 2^53) and the floor is off by at most one (the quotient's error is
+    /// below 2^-12), which one correction each way repairs.
+    unsafe fn rem_any(g: Self::F, n: i32, inv: f64) -> Self::I;
+}
+
+/// Eight lanes of plain Rust.
+#[derive(Clone, Copy)]
+pub(super) struct Portable;
+
+const PW: usize = 8;
+
+#[inline(always)]
+fn map<T: Copy, U: Copy + Default>(a: [T; PW], f: impl Fn(T) -> U) -> [U; PW] {
+    let mut o = [U::default(); PW];
+    for l in 0..PW {
+        o[l] = f(a[l]);
+    }
+    o
+}
+
+#[inline(always)]
+fn zip<T: Copy, U: Copy, V: Copy + Default>(
+    a: [T; PW],
+    b: [U; PW],
+    f: impl Fn(T, U) -> V,
+) -> [V; PW] {
+    let mut o = [V::default(); PW];
+    for l in 0..PW {
+        o[l] = f(a[l], b[l]);
+    }
+    o
+}
+
+impl Isa for Portable {
+    const W: usize = PW;
+    type F = [f32; PW];
+    type I = [i32; PW];
+    type M = [bool; PW];
+
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> Self::F {
+        std::ptr::read_unaligned(p as *const [f32; PW])
+    }
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: Self::F) {
+        std::ptr::write_unaligned(p as *mut [f32; PW], v)
+    }
+    #[inline(always)]
+    unsafe fn store_i(p: *mut i32, v: Self::I) {
+        std::ptr::write_unaligned(p as *mut [i32; PW], v)
+    }
+    #[inline(always)]
+    unsafe fn load_i(p: *const i32) -> Self::I {
+        std::ptr::read_unaligned(p as *const [i32; PW])
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> Self::F {
+        [x; PW]
+    }
+    #[inline(always)]
+    unsafe fn splat_i(x: i32) -> Self::I {
+        [x; PW]
+    }
+    #[inline(always)]
+    unsafe fn add(a: Self::F, b: Self::F) -> Self::F {
+        zip(a, b, |a, b| a + b)
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self::F, b: Self::F) -> Self::F {
+        zip(a, b, |a, b| a - b)
+    }
+    #[inline(always)]
+    unsafe fn mul(a: Self::F, b: Self::F) -> Self::F {
+        zip(a, b, |a, b| a * b)
+    }
+    #[inline(always)]
+    unsafe fn div(a: Self::F, b: Self::F) -> Self::F {
+        zip(a, b, |a, b| a / b)
+    }
+    #[inline(always)]
+    unsafe fn min(a: Self::F, b: Self::F) -> Self::F {
+        zip(a, b, |a, b| if a < b { a } else { b })
+    }
+    #[inline(always)]
+    unsafe fn max(a: Self::F, b: Self::F) -> Self::F {
+        zip(a, b, |a, b| if a > b { a } else { b })
+    }
+    #[inline(always)]
+    unsafe fn floor(a: Self::F) -> Self::F {
+        map(a, f32::floor)
+    }
+    #[inline(always)]
+    unsafe fn sqrt(a: Self::F) -> Self::F {
+        map(a, f32::sqrt)
+    }
+    #[inline(always)]
+    unsafe fn abs(a: Self::F) -> Self::F {
+        map(a, f32::abs)
+    }
+    #[inline(always)]
+    unsafe fn neg(a: Self::F) -> Self::F {
+        map(a, |a| -a)
+    }
+    #[inline(always)]
+    unsafe fn lt(a: Self::F, b: Self::F) -> Self::M {
+        zip(a, b, |a, b| a < b)
+    }
+    #[inline(always)]
+    unsafe fn le(a: Self::F, b: Self::F) -> Self::M {
+        zip(a, b, |a, b| a <= b)
+    }
+    #[inline(always)]
+    unsafe fn gt(a: Self::F, b: Self::F) -> Self::M {
+        zip(a, b, |a, b| a > b)
+    }
+    #[inline(always)]
+    unsafe fn ge(a: Self::F, b: Self::F) -> Self::M {
+        zip(a, b, |a, b| a >= b)
+    }
+    #[inline(always)]
+    unsafe fn eq(a: Self::F, b: Self::F) -> Self::M {
+        zip(a, b, |a, b| a == b)
+    }
+    #[inline(always)]
+    unsafe fn ne(a: Self::F, b: Self::F) -> Self::M {
+        zip(a, b, |a, b| a != b)
+    }
+    #[inline(always)]
+    unsafe fn finite(a: Self::F) -> Self::M {
+        map(a, f32::is_finite)
+    }
+    #[inline(always)]
+    unsafe fn sel(m: Self::M, a: Self::F, b: Self::F) -> Self::F {
+        let mut o = b;
+        for l in 0..PW {
+            if m[l] {
+                o[l] = a[l];
+            }
+        }
+        o
+    }
+    #[inline(always)]
+    unsafe fn and_m(a: Self::M, b: Self::M) -> Self::M {
+        zip(a, b, |a, b| a & b)
+    }
+    #[inline(always)]
+    unsafe fn not_m(a: Self::M) -> Self::M {
+        map(a, |a| !a)
+    }
+    #[inline(always)]
+    unsafe fn bits(m: Self::M) -> u32 {
+        (0..PW).map(|l| u32::from(m[l]) << l).sum()
+    }
+    #[inline(always)]
+    unsafe fn to_i(a: Self::F) -> Self::I {
+        map(a, |a| a as i32)
+    }
+    #[inline(always)]
+    unsafe fn add_i(a: Self::I, b: Self::I) -> Self::I {
+        zip(a, b, i32::wrapping_add)
+    }
+    #[inline(always)]
+    unsafe fn and_i(a: Self::I, b: Self::I) -> Self::I {
+        zip(a, b, |a, b| a & b)
+    }
+    #[inline(always)]
+    unsafe fn mul_i(a: Self::I, b: Self::I) -> Self::I {
+        zip(a, b, i32::wrapping_mul)
+    }
+    #[inline(always)]
+    unsafe fn mul_small(a: Self::I, b: Self::I) -> Self::I {
+        zip(a, b, i32::wrapping_mul)
+    }
+    #[inline(always)]
+    unsafe fn eq_i(a: Self::I, b: Self::I) -> Self::M {
+        zip(a, b, |a, b| a == b)
+    }
+    #[inline(always)]
+    unsafe fn sel_i(m: Self::M, a: Self::I, b: Self::I) -> Self::I {
+        let mut o = b;
+        for l in 0..PW {
+            if m[l] {
+                o[l] = a[l];
+            }
+        }
+        o
+    }
+    #[inline(always)]
+    unsafe fn min_i(a: Self::I, b: Self::I) -> Self::I {
+        zip(a, b, i32::min)
+    }
+    #[inline(always)]
+    unsafe fn gather_f(base: *const f32, idx: Self::I) -> Self::F {
+        map(idx, |k| *base.offset(k as isize))
+    }
+    #[inline(always)]
+    unsafe fn gather_u(base: *const u32, idx: Self::I) -> Self::I {
+        map(idx, |k| *base.offset(k as isize) as i32)
+    }
+    #[inline(always)]
+    unsafe fn unorm_byte(words: Self::I, c: u32) -> Self::F {
+        map(words, |w| ((w as u32 >> (8 * c)) & 0xff) as f32 / 255.0)
+    }
+    #[inline(always)]
+    unsafe fn rem_any(g: Self::F, n: i32, _inv: f64) -> Self::I {
+        map(g, |g| (g as i64).rem_euclid(n as i64) as i32)
+    }
+}
+
+/// `1 / 255 - fl(1 / 255)`, rounded to f32 (see [`Isa::unorm_byte`] of [`Avx2`]).
+#[cfg(target_arch = "x86_64")]
+const UNORM_LO: f32 = (1.0f64 / 255.0 - (1.0f32 / 255.0) as f64) as f32;
+
+#[cfg(target_arch = "x86_64")]
+pub(super) use x86::{Avx2, Avx512};
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{Isa, UNORM_LO};
+    use std::arch::x86_64::*;
+
+    /// Eight lanes in AVX2 registers (the CPU also has FMA).
+    #[derive(Clone, Copy)]
+    pub(in crate::texture) struct Avx2;
+
+    /// Sixteen lanes in AVX-512 registers (F and BW).
+    #[derive(Clone, Copy)]
+    pub(in crate::texture) struct Avx512;
+
+    impl Isa for Avx2 {
+        const W: usize = 8;
+        type F = __m256;
+        type I = __m256i;
+        type M = __m256;
+
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> __m256 {
+            _mm256_loadu_ps(p)
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: __m256) {
+            _mm256_storeu_ps(p, v)
+        }
+        #[inline(always)]
+        unsafe fn store_i(p: *mut i32, v: __m256i) {
+            _mm256_storeu_si256(p as *mut __m256i, v)
+        }
+        #[inline(always)]
+        unsafe fn load_i(p: *const i32) -> __m256i {
+            _mm256_loadu_si256(p as *const __m256i)
+        }
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> __m256 {
+            _mm256_set1_ps(x)
+        }
+        #[inline(always)]
+        unsafe fn splat_i(x: i32) -> __m256i {
+            _mm256_set1_epi32(x)
+        }
+        #[inline(always)]
+        unsafe fn add(a: __m256, b: __m256) -> __m256 {
+            _mm256_add_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn sub(a: __m256, b: __m256) -> __m256 {
+            _mm256_sub_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul(a: __m256, b: __m256) -> __m256 {
+            _mm256_mul_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn div(a: __m256, b: __m256) -> __m256 {
+            _mm256_div_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn min(a: __m256, b: __m256) -> __m256 {
+            _mm256_min_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn max(a: __m256, b: __m256) -> __m256 {
+            _mm256_max_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn floor(a: __m256) -> __m256 {
+            _mm256_round_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(a)
+        }
+        #[inline(always)]
+        unsafe fn sqrt(a: __m256) -> __m256 {
+            _mm256_sqrt_ps(a)
+        }
+        #[inline(always)]
+        unsafe fn abs(a: __m256) -> __m256 {
+            _mm256_and_ps(a, _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff)))
+        }
+        #[inline(always)]
+        unsafe fn neg(a: __m256) -> __m256 {
+            _mm256_xor_ps(a, _mm256_set1_ps(-0.0))
+        }
+        #[inline(always)]
+        unsafe fn lt(a: __m256, b: __m256) -> __m256 {
+            _mm256_cmp_ps::<_CMP_LT_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn le(a: __m256, b: __m256) -> __m256 {
+            _mm256_cmp_ps::<_CMP_LE_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn gt(a: __m256, b: __m256) -> __m256 {
+            _mm256_cmp_ps::<_CMP_GT_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn ge(a: __m256, b: __m256) -> __m256 {
+            _mm256_cmp_ps::<_CMP_GE_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn eq(a: __m256, b: __m256) -> __m256 {
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn ne(a: __m256, b: __m256) -> __m256 {
+            _mm256_cmp_ps::<_CMP_NEQ_UQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn finite(a: __m256) -> __m256 {
+            Self::lt(Self::abs(a), _mm256_set1_ps(f32::INFINITY))
+        }
+        #[inline(always)]
+        unsafe fn sel(m: __m256, a: __m256, b: __m256) -> __m256 {
+            _mm256_blendv_ps(b, a, m)
+        }
+        #[inline(always)]
+        unsafe fn and_m(a: __m256, b: __m256) -> __m256 {
+            _mm256_and_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn not_m(a: __m256) -> __m256 {
+            _mm256_xor_ps(a, _mm256_castsi256_ps(_mm256_set1_epi32(-1)))
+        }
+        #[inline(always)]
+        unsafe fn bits(m: __m256) -> u32 {
+            _mm256_movemask_ps(m) as u32
+        }
+        #[inline(always)]
+        unsafe fn to_i(a: __m256) -> __m256i {
+            _mm256_cvttps_epi32(a)
+        }
+        #[inline(always)]
+        unsafe fn add_i(a: __m256i, b: __m256i) -> __m256i {
+            _mm256_add_epi32(a, b)
+        }
+        #[inline(always)]
+        unsafe fn and_i(a: __m256i, b: __m256i) -> __m256i {
+            _mm256_and_si256(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul_i(a: __m256i, b: __m256i) -> __m256i {
+            _mm256_mullo_epi32(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul_small(a: __m256i, b: __m256i) -> __m256i {
+            _mm256_madd_epi16(a, b)
+        }
+        #[inline(always)]
+        unsafe fn eq_i(a: __m256i, b: __m256i) -> __m256 {
+            _mm256_castsi256_ps(_mm256_cmpeq_epi32(a, b))
+        }
+        #[inline(always)]
+        unsafe fn sel_i(m: __m256, a: __m256i, b: __m256i) -> __m256i {
+            _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(b),
+                _mm256_castsi256_ps(a),
+                m,
+            ))
+        }
+        #[inline(always)]
+        unsafe fn min_i(a: __m256i, b: __m256i) -> __m256i {
+            _mm256_min_epi32(a, b)
+        }
+        #[inline(always)]
+        unsafe fn gather_f(base: *const f32, idx: __m256i) -> __m256 {
+            _mm256_i32gather_ps::<4>(base, idx)
+        }
+        #[inline(always)]
+        unsafe fn gather_u(base: *const u32, idx: __m256i) -> __m256i {
+            _mm256_i32gather_epi32::<4>(base as *const i32, idx)
+        }
+        /// `c / 255 = c k_hi + c k_lo` with `k_hi = fl(1 / 255)`, summed by one FMA: `c / 255`
+        /// is never within 2^-9 ulp of a rounding boundary (its bits repeat `c` every 8), and
+        /// the error of `c k_lo` is far below that, so the rounding is the division's
+        /// (`lanes::unorm_fma_matches_division` and this module's tests check all 256).
+        #[inline(always)]
+        unsafe fn unorm_byte(words: __m256i, c: u32) -> __m256 {
+            let b = _mm256_and_si256(
+                _mm256_srlv_epi32(words, _mm256_set1_epi32(8 * c as i32)),
+                _mm256_set1_epi32(0xff),
+            );
+            let x = _mm256_cvtepi32_ps(b);
+            let lo = _mm256_mul_ps(x, _mm256_set1_ps(UNORM_LO));
+            _mm256_fmadd_ps(x, _mm256_set1_ps(1.0 / 255.0), lo)
+        }
+        #[inline(always)]
+        unsafe fn rem_any(g: __m256, n: i32, inv: f64) -> __m256i {
+            let (nd, invd) = (_mm256_set1_pd(n as f64), _mm256_set1_pd(inv));
+            let half = |d: __m256d| {
+                let q = _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(
+                    _mm256_mul_pd(d, invd),
+                );
+                _mm256_cvtpd_epi32(_mm256_sub_pd(d, _mm256_mul_pd(q, nd)))
+            };
+            let lo = half(_mm256_cvtps_pd(_mm256_castps256_ps128(g)));
+            let hi = half(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(g)));
+            let r = _mm256_set_m128i(hi, lo);
+            let ni = _mm256_set1_epi32(n);
+            // r in [-n, 2n): add n where negative, subtract it where n or more.
+            let r = _mm256_add_epi32(
+                r,
+                _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), r), ni),
+            );
+            let over = _mm256_cmpgt_epi32(r, _mm256_set1_epi32(n - 1));
+            _mm256_sub_epi32(r, _mm256_and_si256(over, ni))
+        }
+    }
+
+    const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
+
+    impl Isa for Avx512 {
+        const W: usize = 16;
+        type F = __m512;
+        type I = __m512i;
+        type M = __mmask16;
+
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> __m512 {
+            _mm512_loadu_ps(p)
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: __m512) {
+            _mm512_storeu_ps(p, v)
+        }
+        #[inline(always)]
+        unsafe fn store_i(p: *mut i32, v: __m512i) {
+            _mm512_storeu_si512(p as *mut __m512i, v)
+        }
+        #[inline(always)]
+        unsafe fn load_i(p: *const i32) -> __m512i {
+            _mm512_loadu_si512(p as *const __m512i)
+        }
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> __m512 {
+            _mm512_set1_ps(x)
+        }
+        #[inline(always)]
+        unsafe fn splat_i(x: i32) -> __m512i {
+            _mm512_set1_epi32(x)
+        }
+        #[inline(always)]
+        unsafe fn add(a: __m512, b: __m512) -> __m512 {
+            _mm512_add_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn sub(a: __m512, b: __m512) -> __m512 {
+            _mm512_sub_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul(a: __m512, b: __m512) -> __m512 {
+            _mm512_mul_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn div(a: __m512, b: __m512) -> __m512 {
+            _mm512_div_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn min(a: __m512, b: __m512) -> __m512 {
+            _mm512_min_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn max(a: __m512, b: __m512) -> __m512 {
+            _mm512_max_ps(a, b)
+        }
+        #[inline(always)]
+        unsafe fn floor(a: __m512) -> __m512 {
+            _mm512_roundscale_ps::<FLOOR>(a)
+        }
+        #[inline(always)]
+        unsafe fn sqrt(a: __m512) -> __m512 {
+            _mm512_sqrt_ps(a)
+        }
+        #[inline(always)]
+        unsafe fn abs(a: __m512) -> __m512 {
+            _mm512_castsi512_ps(_mm512_and_si512(
+                _mm512_castps_si512(a),
+                _mm512_set1_epi32(0x7fff_ffff),
+            ))
+        }
+        #[inline(always)]
+        unsafe fn neg(a: __m512) -> __m512 {
+            _mm512_castsi512_ps(_mm512_xor_si512(
+                _mm512_castps_si512(a),
+                _mm512_set1_epi32(i32::MIN),
+            ))
+        }
+        #[inline(always)]
+        unsafe fn lt(a: __m512, b: __m512) -> __mmask16 {
+            _mm512_cmp_ps_mask::<_CMP_LT_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn le(a: __m512, b: __m512) -> __mmask16 {
+            _mm512_cmp_ps_mask::<_CMP_LE_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn gt(a: __m512, b: __m512) -> __mmask16 {
+            _mm512_cmp_ps_mask::<_CMP_GT_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn ge(a: __m512, b: __m512) -> __mmask16 {
+            _mm512_cmp_ps_mask::<_CMP_GE_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn eq(a: __m512, b: __m512) -> __mmask16 {
+            _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn ne(a: __m512, b: __m512) -> __mmask16 {
+            _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(a, b)
+        }
+        #[inline(always)]
+        unsafe fn finite(a: __m512) -> __mmask16 {
+            Self::lt(Self::abs(a), _mm512_set1_ps(f32::INFINITY))
+        }
+        #[inline(always)]
+        unsafe fn sel(m: __mmask16, a: __m512, b: __m512) -> __m512 {
+            _mm512_mask_blend_ps(m, b, a)
+        }
+        #[inline(always)]
+        unsafe fn and_m(a: __mmask16, b: __mmask16) -> __mmask16 {
+            a & b
+        }
+        #[inline(always)]
+        unsafe fn not_m(a: __mmask16) -> __mmask16 {
+            !a
+        }
+        #[inline(always)]
+        unsafe fn bits(m: __mmask16) -> u32 {
+            m as u32
+        }
+        #[inline(always)]
+        unsafe fn to_i(a: __m512) -> __m512i {
+            _mm512_cvttps_epi32(a)
+        }
+        #[inline(always)]
+        unsafe fn add_i(a: __m512i, b: __m512i) -> __m512i {
+            _mm512_add_epi32(a, b)
+        }
+        #[inline(always)]
+        unsafe fn and_i(a: __m512i, b: __m512i) -> __m512i {
+            _mm512_and_si512(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul_i(a: __m512i, b: __m512i) -> __m512i {
+            _mm512_mullo_epi32(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul_small(a: __m512i, b: __m512i) -> __m512i {
+            _mm512_madd_epi16(a, b)
+        }
+        #[inline(always)]
+        unsafe fn eq_i(a: __m512i, b: __m512i) -> __mmask16 {
+            _mm512_cmpeq_epi32_mask(a, b)
+        }
+        #[inline(always)]
+        unsafe fn sel_i(m: __mmask16, a: __m512i, b: __m512i) -> __m512i {
+            _mm512_mask_blend_epi32(m, b, a)
+        }
+        #[inline(always)]
+        unsafe fn min_i(a: __m512i, b: __m512i) -> __m512i {
+            _mm512_min_epi32(a, b)
+        }
+        #[inline(always)]
+        unsafe fn gather_f(base: *const f32, idx: __m512i) -> __m512 {
+            _mm512_i32gather_ps::<4>(idx, base)
+        }
+        #[inline(always)]
+        unsafe fn gather_u(base: *const u32, idx: __m512i) -> __m512i {
+            _mm512_i32gather_epi32::<4>(idx, base as *const i32)
+        }
+        /// The FMA conversion of [`Avx2`]'s `unorm_byte`, sixteen lanes.
+        #[inline(always)]
+        unsafe fn unorm_byte(words: __m512i, c: u32) -> __m512 {
+            let b = _mm512_and_si512(
+                _mm512_srlv_epi32(words, _mm512_set1_epi32(8 * c as i32)),
+                _mm512_set1_epi32(0xff),
+            );
+            let x = _mm512_cvtepi32_ps(b);
+            let lo = _mm512_mul_ps(x, _mm512_set1_ps(UNORM_LO));
+            _mm512_fmadd_ps(x, _mm512_set1_ps(1.0 / 255.0), lo)
+        }
+        #[inline(always)]
+        unsafe fn rem_any(g: __m512, n: i32, inv: f64) -> __m512i {
+            let (nd, invd) = (_mm512_set1_pd(n as f64), _mm512_set1_pd(inv));
+            let half = |d: __m512d| {
+                let q = _mm512_roundscale_pd::<FLOOR>(_mm512_mul_pd(d, invd));
+                _mm512_cvtpd_epi32(_mm512_sub_pd(d, _mm512_mul_pd(q, nd)))
+            };
+            let lo = half(_mm512_cvtps_pd(_mm512_castps512_ps256(g)));
+            let upper = _mm512_castpd_ps(_mm512_castpd256_pd512(_mm256_castsi256_pd(
+                _mm512_extracti64x4_epi64::<1>(_mm512_castps_si512(g)),
+            )));
+            let hi = half(_mm512_cvtps_pd(_mm512_castps512_ps256(upper)));
+            let r = _mm512_inserti64x4::<1>(_mm512_castsi256_si512(lo), hi);
+            let ni = _mm512_set1_epi32(n);
+            let neg = _mm512_cmplt_epi32_mask(r, _mm512_setzero_si512());
+            let r = _mm512_mask_add_epi32(r, neg, r, ni);
+            let over = _mm512_cmpge_epi32_mask(r, ni);
+            _mm512_mask_sub_epi32(r, over, r, ni)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every copy's byte conversion is the f32 division, for all 256 bytes in every byte
+    /// position of a word.
+    #[test]
+    fn unorm_bytes_are_divisions_on_every_copy() {
+        fn check<S: Isa>() {
+            let mut words = vec![0i32; 256];
+            for (k, w) in words.iter_mut().enumerate() {
+                *w = i32::from_le_bytes([k as u8, (k as u8) ^ 0x5a, 255 - k as u8, (k * 7) as u8]);
+            }
+            for chunk in words.chunks(S::W) {
+                let mut got = vec![0.0f32; S::W];
+                for c in 0..4u32 {
+                    // SAFETY: the caller checked the CPU runs `S`; the gather reads `chunk`.
+                    unsafe {
+                        let idx: Vec<i32> = (0..S::W as i32).collect();
+                        let w = S::gather_u(chunk.as_ptr() as *const u32, S::load_i(idx.as_ptr()));
+                        S::store(got.as_mut_ptr(), S::unorm_byte(w, c));
+                    }
+                    for (l, g) in got.iter().enumerate() {
+                        let b = chunk[l].to_le_bytes()[c as usize];
+                        assert_eq!(g.to_bits(), (b as f32 / 255.0).to_bits(), "byte {b}");
+                    }
+                }
+            }
+        }
+        check::<Portable>();
+        #[cfg(target_arch = "x86_64")]
+        {
+            let all = IsaKind::available();
+            if all.contains(&IsaKind::Avx2) {
+                check::<Avx2>();
+            }
+            if all.contains(&IsaKind::Avx512) {
+                check::<Avx512>();
+            }
+        }
+    }
+
+    /// Euclidean remainders of integers up to 2^40 by sizes up to 2^14, every copy against
+    /// `i64::rem_euclid`.
+    #[test]
+    fn remainders_are_euclidean_on_every_copy() {
+        fn check<S: Isa>() {
+            let mut gs = vec![];
+            for e in 0..=40 {
+                let p = (1i64 << e) as f32;
+                for g in [p, -p, p - 1.0, 1.0 - p, p + 1.0, -p - 1.0] {
+                    gs.push(g.clamp(-((1u64 << 40) as f32), (1u64 << 40) as f32));
+                }
+            }
+            gs.extend((-300..300).map(|k| k as f32 * 3.0 + 0.0));
+            for n in [2, 3, 5, 7, 12, 100, 255, 300, 1000, 4095, 16383, 16384] {
+                for chunk in gs.chunks(S::W) {
+                    let mut lanes = vec![0.0f32; S::W];
+                    lanes[..chunk.len()].copy_from_slice(chunk);
+                    let mut got = vec![0i32; S::W];
+                    // SAFETY: the caller checked the CPU runs `S`.
+                    unsafe {
+                        let r = S::rem_any(S::load(lanes.as_ptr()), n, 1.0 / n as f64);
+                        S::store_i(got.as_mut_ptr(), r);
+                    }
+                    for (l, &g) in lanes.iter().enumerate() {
+                        assert_eq!(
+                            got[l] as i64,
+                            (g as i64).rem_euclid(n as i64),
+                            "{g} mod {n}"
+                        );
+                    }
+                }
+            }
+        }
+        check::<Portable>();
+        #[cfg(target_arch = "x86_64")]
+        {
+            let all = IsaKind::available();
+            if all.contains(&IsaKind::Avx2) {
+                check::<Avx2>();
+            }
+            if all.contains(&IsaKind::Avx512) {
+                check::<Avx512>();
+            }
+        }
+    }
+}

@@ -1,0 +1,452 @@
+//! Sweeps of every sampler kernel on every copy this CPU runs against the one-sample
+//! reference ([`Texture::sample`], [`Texture::sample_depth`]), bit for bit: every format,
+//! wrap, filter and shape, power-of-two and other sizes, coordinates at and around every
+//! texel edge and wrap seam, NaN, infinite and huge coordinates and `q`, every mip level
+//! boundary, cube and paraboloid face seams, and batch lengths that leave tails.
+
+use super::simd::IsaKind;
+use super::*;
+
+/// A xorshift stream (seeded: the sweeps are the same every run).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+
+    fn unit(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+const SPECIALS: [f32; 22] = [
+    f32::NAN,
+    f32::INFINITY,
+    f32::NEG_INFINITY,
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    0.5,
+    1e30,
+    -1e30,
+    3e38,
+    -3e38,
+    4_194_304.0,
+    8_388_608.0,
+    16_777_216.0,
+    2_147_483_648.0,
+    1_099_511_627_776.0,
+    -1_099_511_627_776.0,
+    2.2e12,
+    1e-30,
+    f32::MIN_POSITIVE,
+    1.0 - f32::EPSILON / 2.0,
+];
+
+/// Coordinates for a `w` x `h` texture: texel edges and centres across two periods on
+/// either side (and one ulp off them), seams, specials, random values.
+fn coordinate_values(w: u32, h: u32, rng: &mut Rng) -> [Vec<f32>; 2] {
+    let axis = |n: u32, rng: &mut Rng| {
+        let mut v = Vec::new();
+        let nf = n as f32;
+        for k in -(2 * n as i32) - 1..=(2 * n as i32) + 1 {
+            for off in [0.0, 0.5] {
+                let x = (k as f32 + off) / nf;
+                v.extend([
+                    x,
+                    f32::from_bits(x.to_bits() + 1),
+                    x - f32::EPSILON * x.abs(),
+                ]);
+            }
+        }
+        v.extend(SPECIALS);
+        for _ in 0..64 {
+            v.push((rng.unit() - 0.3) * 7.0);
+        }
+        v
+    };
+    [axis(w, rng), axis(h, rng)]
+}
+
+/// Values of `q`: 1 mostly, and every special.
+const QS: [f32; 12] = [
+    1.0,
+    1.0,
+    2.0,
+    0.5,
+    -1.0,
+    0.0,
+    -0.0,
+    f32::NAN,
+    f32::INFINITY,
+    1e-30,
+    1e30,
+    3.0,
+];
+
+const N: usize = 64;
+type Lanes = [[f32; N]; 4];
+
+/// Every lookup of `lookups` through `run` (a batch call on one copy), in batches of
+/// several lengths, against `want`, bit for bit; lanes past each batch's length untouched.
+fn check_batches(
+    lookups: &[([f32; 4], f32)],
+    what: &str,
+    run: &dyn Fn(&Lanes, usize, &[f32; N], &mut Lanes),
+    want: &dyn Fn([f32; 4], f32) -> [f32; 4],
+) {
+    let lens = [N, 37, 16, 9, 1];
+    let mut at = 0;
+    let mut which = 0;
+    while at < lookups.len() {
+        let n = lens[which % lens.len()].min(lookups.len() - at);
+        which += 1;
+        let mut coords = [[0.0f32; N]; 4];
+        let mut lod = [0.0f32; N];
+        for (i, (c, l)) in lookups[at..at + n].iter().enumerate() {
+            for k in 0..4 {
+                coords[k][i] = c[k];
+            }
+            lod[i] = *l;
+        }
+        // Lanes past `n` hold leftovers, as the VM's arrays do.
+        for i in n..N {
+            coords[0][i] = 1e38;
+            coords[1][i] = f32::NAN;
+            coords[3][i] = 0.3;
+            lod[i] = 99.0;
+        }
+        let sentinel = f32::from_bits(0x7fc0_1234);
+        let mut out = [[sentinel; N]; 4];
+        run(&coords, n, &lod, &mut out);
+        for i in 0..N {
+            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+            for k in 0..4 {
+                if i < n {
+                    let w = want(c, lod[i]);
+                    assert_eq!(
+                        out[k][i].to_bits(),
+                        w[k].to_bits(),
+                        "{what}: lane {i} of {n}, coords {c:?} lod {}, channel {k}: got {} want {}",
+                        lod[i],
+                        out[k][i],
+                        w[k]
+                    );
+                } else {
+                    assert_eq!(
+                        out[k][i].to_bits(),
+                        sentinel.to_bits(),
+                        "{what}: lane {i} past {n}"
+                    );
+                }
+            }
+        }
+        at += n;
+    }
+}
+
+fn bytes(w: u32, h: u32, rng: &mut Rng) -> Vec<u8> {
+    (0..w * h * 4).map(|_| rng.next() as u8).collect()
+}
+
+/// Textures of every format for one size, filter and wrap.
+fn textures(w: u32, h: u32, filter: Filter, wrap: Wrap, rng: &mut Rng) -> Vec<Texture> {
+    let mut v = Vec::new();
+    for format in [
+        Format::Unsigned,
+        Format::Signed,
+        Format::Depth,
+        Format::Stencil,
+    ] {
+        v.push(Texture::from_rgba8(w, h, &bytes(w, h, rng), format, filter, wrap).unwrap());
+    }
+    let floats = (0..w * h)
+        .map(|_| [rng.unit() * 4.0 - 2.0, rng.unit(), -rng.unit(), 0.25])
+        .collect();
+    v.push(Texture::new(w, h, floats, Format::Float, filter, wrap).unwrap());
+    // An unsigned texture without its bytes (a procedural one).
+    let unorm = (0..w * h)
+        .map(|_| [rng.unit(), rng.unit(), rng.unit(), 1.0])
+        .collect();
+    v.push(Texture::new(w, h, unorm, Format::Unsigned, filter, wrap).unwrap());
+    v
+}
+
+fn lookups_for(tx: &Texture, rng: &mut Rng) -> Vec<([f32; 4], f32)> {
+    let [us, vs] = coordinate_values(tx.width(), tx.height(), rng);
+    let top = (tx.levels.len() - 1) as f32;
+    let mut lods: Vec<f32> = vec![f32::NAN, f32::NEG_INFINITY, f32::INFINITY, -1.0, -0.0];
+    for l in 0..=tx.levels.len() {
+        let l = l as f32;
+        lods.extend([
+            l,
+            l + 0.25,
+            l + 0.5,
+            f32::from_bits(l.to_bits() + 1),
+            l - 1e-6,
+        ]);
+    }
+    lods.push(top + 0.75);
+    let mut out = Vec::new();
+    let count = us.len().max(vs.len()) * 3;
+    for k in 0..count {
+        let u = us[k % us.len()];
+        let v = vs[(k * 7 + k / vs.len()) % vs.len()];
+        let q = QS[k % QS.len()];
+        // With q != 1 the lookup divides: scale s and t so that most still land near texels.
+        let (s, t) = if q.is_finite() && q != 0.0 {
+            (u * q, v * q)
+        } else {
+            (u, v)
+        };
+        let lod = if rng.next() % 4 == 0 {
+            lods[rng.next() as usize % lods.len()]
+        } else {
+            // Coherent levels within a group, as neighbouring fragments have them.
+            lods[(k / 16) % lods.len()]
+        };
+        out.push(([s, t, rng.unit(), q], lod));
+    }
+    out
+}
+
+#[test]
+fn flat_colour_kernels_match_the_reference_on_every_copy() {
+    let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+    let sizes = [
+        (1, 1),
+        (2, 2),
+        (8, 4),
+        (3, 5),
+        (5, 3),
+        (1, 7),
+        (6, 1),
+        (16, 16),
+        (12, 10),
+    ];
+    for (w, h) in sizes {
+        for filter in [Filter::Nearest, Filter::Bilinear, Filter::Trilinear] {
+            for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
+                for tx in textures(w, h, filter, wrap, &mut rng) {
+                    let lookups = lookups_for(&tx, &mut rng);
+                    for isa in IsaKind::available() {
+                        let what = format!("{w}x{h} {:?} {filter:?} {wrap:?} {isa:?}", tx.format);
+                        check_batches(
+                            &lookups,
+                            &what,
+                            &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                            &|c, l| tx.sample(c, l),
+                        );
+                    }
+                    // What `sample_lanes` runs (the tuned RGBA8 paths included).
+                    check_batches(
+                        &lookups,
+                        &format!("{w}x{h} {:?} {filter:?} {wrap:?} best", tx.format),
+                        &|c, n, lod, out| tx.sample_lanes(c, n, Some(lod), out),
+                        &|c, l| tx.sample(c, l),
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// A texture big enough for many mip levels, non-square and not a power of two, looked
+/// up at every level boundary: the kernels pick each lane's two levels.
+#[test]
+fn trilinear_kernels_match_at_every_level_boundary() {
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    for (w, h) in [(64, 64), (100, 37), (256, 4)] {
+        for wrap in [Wrap::Repeat, Wrap::Clamp] {
+            let b = bytes(w, h, &mut rng);
+            let tx =
+                Texture::from_rgba8(w, h, &b, Format::Unsigned, Filter::Trilinear, wrap).unwrap();
+            let top = tx.levels.len() as f32 - 1.0;
+            let mut lookups = Vec::new();
+            for k in 0..2000 {
+                let l = (k % 40) as f32 * (top + 2.0) / 40.0 - 1.0;
+                let lod = match k % 5 {
+                    0 => l.round(),
+                    1 => f32::from_bits(l.round().to_bits().wrapping_add(1)),
+                    _ => l,
+                };
+                let c = [rng.unit() * 3.0 - 1.0, rng.unit() * 3.0 - 1.0, 0.0, 1.0];
+                lookups.push((c, lod));
+            }
+            for isa in IsaKind::available() {
+                check_batches(
+                    &lookups,
+                    &format!("{w}x{h} {wrap:?} trilinear {isa:?}"),
+                    &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                    &|c, l| tx.sample(c, l),
+                );
+            }
+            // A missing or short LOD column reads 0.
+            let mut coords = [[0.3f32; N]; 4];
+            coords[0][5] = 0.77;
+            let mut out = [[0.0f32; N]; 4];
+            tx.sample_lanes(&coords, N, Some(&[2.5; 10]), &mut out);
+            for i in 0..N {
+                let want = tx.sample(
+                    [coords[0][i], 0.3, 0.3, 0.3],
+                    if i < 10 { 2.5 } else { 0.0 },
+                );
+                assert_eq!(out[0][i].to_bits(), want[0].to_bits(), "lane {i}");
+            }
+        }
+    }
+}
+
+/// Directions for environment lookups: random, every axis, face seams (two or three
+/// components of equal size), and degenerate ones.
+fn directions(rng: &mut Rng) -> Vec<[f32; 4]> {
+    let mut v = Vec::new();
+    let vals = [
+        0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 0.999_999, 1e-20, -3e38, 3e38,
+    ];
+    for &x in &vals {
+        for &y in &vals {
+            for &z in &vals {
+                v.push([x, y, z, 1.0]);
+            }
+        }
+    }
+    for s in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e-36] {
+        v.push([s, 0.3, 0.2, 1.0]);
+        v.push([0.1, s, -0.2, 1.0]);
+    }
+    for _ in 0..1500 {
+        let mut d = [0.0f32; 4];
+        for c in d.iter_mut().take(3) {
+            *c = rng.unit() * 2.0 - 1.0;
+        }
+        // Near a seam: two components almost equal in size.
+        if rng.next() % 3 == 0 {
+            let (a, b) = ((rng.next() % 3) as usize, (rng.next() % 3) as usize);
+            let sign = if rng.next() % 2 == 0 { 1.0 } else { -1.0 };
+            d[b] = sign * f32::from_bits(d[a].abs().to_bits() + (rng.next() % 3) as u32);
+        }
+        d[3] = QS[rng.next() as usize % QS.len()];
+        v.push(d);
+    }
+    v
+}
+
+#[test]
+fn environment_kernels_match_the_reference_on_every_copy() {
+    let mut rng = Rng(0x1234_5678_9abc_def1);
+    let dirs: Vec<([f32; 4], f32)> = directions(&mut rng).into_iter().map(|d| (d, 0.0)).collect();
+    for shape in [Shape::Cube, Shape::DualParaboloid] {
+        let faces = if shape == Shape::Cube { 6 } else { 2 };
+        for side in [1u32, 2, 3, 4, 9, 16] {
+            for filter in [Filter::Nearest, Filter::Bilinear, Filter::Trilinear] {
+                let texels = (0..side * side * faces)
+                    .map(|_| [rng.unit(), rng.unit() * 2.0 - 1.0, rng.unit(), 1.0])
+                    .collect();
+                let mut tx = Texture::new(
+                    side,
+                    side * faces,
+                    texels,
+                    Format::Float,
+                    filter,
+                    Wrap::Clamp,
+                )
+                .unwrap();
+                tx.shape = shape;
+                for isa in IsaKind::available() {
+                    check_batches(
+                        &dirs,
+                        &format!("{shape:?} side {side} {filter:?} {isa:?}"),
+                        &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                        &|c, l| tx.sample(c, l),
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn depth_kernels_match_the_reference_on_every_copy() {
+    let mut rng = Rng(0x0dd_ba11_cafe_f00d);
+    for (w, h) in [(1, 1), (2, 1), (8, 8), (7, 5), (32, 3)] {
+        for wrap in [Wrap::Border, Wrap::Clamp, Wrap::Repeat] {
+            let b = bytes(w, h, &mut rng);
+            let byte_map =
+                Texture::from_rgba8(w, h, &b, Format::Depth, Filter::Nearest, wrap).unwrap();
+            let floats = (0..w * h).map(|_| [rng.unit(), 0.0, 0.0, 1.0]).collect();
+            let float_map =
+                Texture::new(w, h, floats, Format::Depth, Filter::Bilinear, wrap).unwrap();
+            for tx in [byte_map, float_map] {
+                let lookups = lookups_for(&tx, &mut rng);
+                for isa in IsaKind::available() {
+                    check_batches(
+                        &lookups,
+                        &format!("depth {w}x{h} {wrap:?} {isa:?}"),
+                        &|c, n, _, out| {
+                            let mut d = [out[0][0]; N];
+                            d.copy_from_slice(&out[0]);
+                            tx.sample_depth_lanes_on(isa, c, n, &mut d);
+                            out[0] = d;
+                            for k in 1..4 {
+                                out[k][..n].fill(0.0);
+                            }
+                        },
+                        &|c, _| [tx.sample_depth(c), 0.0, 0.0, 0.0],
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// A texture whose texel array was edited out of shape still samples as the reference
+/// does (the kernels decline it; the reference reads what is there).
+#[test]
+fn edited_textures_fall_back_to_the_reference() {
+    let mut tx = Texture::new(
+        4,
+        4,
+        vec![[0.5; 4]; 16],
+        Format::Float,
+        Filter::Bilinear,
+        Wrap::Repeat,
+    )
+    .unwrap();
+    tx.levels[0].texels.truncate(10);
+    let coords = [[0.9f32; N]; 4];
+    let mut out = [[0.0f32; N]; 4];
+    tx.sample_lanes(&coords, N, None, &mut out);
+    let want = tx.sample([0.9; 4], 0.0);
+    assert_eq!(out[0][3].to_bits(), want[0].to_bits());
+}
+
+/// At an integral LOD the reference returns the lower level's value without blending:
+/// a `-0.0` there stays `-0.0` even where the upper level is positive (a blend would make
+/// it `+0.0`).
+#[test]
+fn integral_lods_keep_the_lower_level_bit_for_bit() {
+    let mut texels = vec![[1.0f32; 4]; 16];
+    texels[0][0] = -0.0;
+    texels[1][0] = -1.0;
+    texels[4][0] = -1.0;
+    texels[5][0] = 10.0;
+    let tx = Texture::new(4, 4, texels, Format::Float, Filter::Trilinear, Wrap::Clamp).unwrap();
+    let c = [0.125, 0.125, 0.0, 1.0];
+    assert_eq!(tx.sample(c, 0.0)[0].to_bits(), (-0.0f32).to_bits());
+    assert!(tx.sample(c, 1.0)[0] > 0.0);
+    let lookups = vec![(c, 0.0); 20];
+    for isa in IsaKind::available() {
+        check_batches(
+            &lookups,
+            &format!("-0 at lod 0 {isa:?}"),
+            &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+            &|c, l| tx.sample(c, l),
+        );
+    }
+}
