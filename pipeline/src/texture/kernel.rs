@@ -35,6 +35,7 @@
 use super::simd::{Avx2, Avx512};
 use super::simd::{Isa, IsaKind, Portable};
 use super::{Filter, Format, Level, Shape, Texture, Wrap};
+use std::mem::MaybeUninit;
 
 /// `2^40`: the reference clamps its integer indices to `±2^40`.
 const LIMIT: f32 = 1_099_511_627_776.0;
@@ -63,15 +64,6 @@ struct Axis {
 }
 
 impl Axis {
-    const EMPTY: Axis = Axis {
-        wrap: AxisWrap::Clamp,
-        size: 1.0,
-        last: 0.0,
-        n: 1,
-        inv: 1.0,
-        inv64: 1.0,
-    };
-
     fn new(n: u32, wrap: Wrap) -> Axis {
         let wrap = match wrap {
             Wrap::Clamp | Wrap::Border => AxisWrap::Clamp,
@@ -94,8 +86,13 @@ impl Axis {
 enum Texels {
     /// `[f32; 4]` texels, `w` to a row.
     F32(*const f32),
-    /// RGBA8 words ([`super::PackedRgba8`]), `pitch` to a row.
-    Rgba8 { words: *const u32, pitch: i32 },
+    /// RGBA8 words ([`super::PackedRgba8`]), `pitch` to a row; `paired` when the padding
+    /// was built for the texture's wrap, so a bilinear footprint is two 64-bit reads.
+    Rgba8 {
+        words: *const u32,
+        pitch: i32,
+        paired: bool,
+    },
 }
 
 /// A level's sampling constants. Invariant (checked by [`LevelPlan::new`]): every texel
@@ -108,12 +105,6 @@ struct LevelPlan {
 }
 
 impl LevelPlan {
-    const EMPTY: LevelPlan = LevelPlan {
-        x: Axis::EMPTY,
-        y: Axis::EMPTY,
-        texels: Texels::F32(std::ptr::null()),
-    };
-
     /// `None` when the level's texels are not `width * height` (an edited texture): the
     /// caller then takes the reference, which reads such a texture without panicking.
     fn new(tex: &Texture, index: usize, wrap: Wrap) -> Option<LevelPlan> {
@@ -124,7 +115,7 @@ impl LevelPlan {
         }
         let packed = tex.packed.as_ref().filter(|p| {
             index == 0
-                && tex.format == Format::Unsigned
+                && matches!(tex.format, Format::Unsigned | Format::Depth)
                 && p.width == w
                 && p.height == h
                 && p.pitch == w + 1
@@ -134,6 +125,7 @@ impl LevelPlan {
             Some(p) => Texels::Rgba8 {
                 words: p.texels.as_ptr(),
                 pitch: p.pitch as i32,
+                paired: (p.wrap == Wrap::Repeat) == (wrap == Wrap::Repeat),
             },
             None => Texels::F32(level.texels.as_ptr() as *const f32),
         };
@@ -163,7 +155,9 @@ pub(super) enum Kind {
 /// A texture's lookup kernel and constants, picked from its state.
 pub(super) struct Plan {
     pub(super) kind: Kind,
-    levels: [LevelPlan; MAX_LEVELS],
+    /// Levels `0..count` are initialised (a plan is made per batch call: writing all
+    /// sixteen showed in profiles).
+    levels: [MaybeUninit<LevelPlan>; MAX_LEVELS],
     count: usize,
     /// Environment maps: the side of a bordered face, and level 0's f32 texels.
     side: i32,
@@ -173,10 +167,18 @@ pub(super) struct Plan {
 }
 
 impl Plan {
+    /// Level `l` (below `count`, which the kernels keep to).
+    #[inline(always)]
+    fn level(&self, l: usize) -> &LevelPlan {
+        assert!(l < self.count);
+        // SAFETY: levels below `count` are initialised (`colour`, `depth`).
+        unsafe { self.levels[l].assume_init_ref() }
+    }
+
     fn empty(kind: Kind) -> Plan {
         Plan {
             kind,
-            levels: [LevelPlan::EMPTY; MAX_LEVELS],
+            levels: [MaybeUninit::uninit(); MAX_LEVELS],
             count: 0,
             side: 0,
             env: std::ptr::null(),
@@ -222,9 +224,9 @@ impl Plan {
         }
         let mut plan = Plan::empty(kind);
         for l in 0..count {
-            plan.levels[l] = LevelPlan::new(tex, l, tex.wrap)?;
+            plan.levels[l] = MaybeUninit::new(LevelPlan::new(tex, l, tex.wrap)?);
+            plan.count = l + 1;
         }
-        plan.count = count;
         Some(plan)
     }
 
@@ -232,7 +234,7 @@ impl Plan {
     pub(super) fn depth(tex: &Texture) -> Option<Plan> {
         tex.levels.first()?;
         let mut plan = Plan::empty(Kind::Nearest);
-        plan.levels[0] = LevelPlan::new(tex, 0, tex.wrap)?;
+        plan.levels[0] = MaybeUninit::new(LevelPlan::new(tex, 0, tex.wrap)?);
         plan.count = 1;
         plan.border = tex.wrap == Wrap::Border;
         Some(plan)
@@ -394,11 +396,11 @@ unsafe fn colour<S: Isa, const N: usize>(
                 let q = load::<S, N>(&coords[3], i);
                 let (u, v) = project::<S>(s, t, q);
                 match (kind, lod) {
-                    (Kind::Nearest, _) => nearest::<S>(&plan.levels[0], u, v),
+                    (Kind::Nearest, _) => nearest::<S>(plan.level(0), u, v),
                     (Kind::Trilinear, Some(l)) => {
                         trilinear::<S>(plan, u, v, load::<S, N>(l, i), live)
                     }
-                    _ => bilinear::<S>(&plan.levels[0], u, v),
+                    _ => bilinear::<S>(plan.level(0), u, v),
                 }
             }
         };
@@ -416,7 +418,7 @@ unsafe fn depth<S: Isa, const N: usize>(
     n: usize,
     out: &mut [f32; N],
 ) {
-    let level = &plan.levels[0];
+    let level = plan.level(0);
     let (zero, one) = (S::splat(0.0), S::splat(1.0));
     let mut i = 0;
     while i < n {
@@ -435,9 +437,10 @@ unsafe fn depth<S: Isa, const N: usize>(
         if plan.border {
             // `!(q > 0 && q finite)`, or (s/q, t/q) outside [0, 1]^2 (NaN included): +inf.
             let (bu, bv) = (S::div(s, q), S::div(t, q));
-            let inside = |c: S::F| S::and_m(S::ge(c, zero), S::le(c, one));
             let ok = S::and_m(S::gt(q, zero), S::finite(q));
-            let ok = S::and_m(ok, S::and_m(inside(bu), inside(bv)));
+            let inside_u = S::and_m(S::ge(bu, zero), S::le(bu, one));
+            let inside_v = S::and_m(S::ge(bv, zero), S::le(bv, one));
+            let ok = S::and_m(ok, S::and_m(inside_u, inside_v));
             d = S::sel(ok, d, S::splat(f32::INFINITY));
         }
         store::<S, N>(out, i, live, d);
@@ -510,11 +513,13 @@ unsafe fn fetch<S: Isa>(l: &LevelPlan, i: S::I, j: S::I, channels: usize) -> [S:
             let k = S::add_i(S::mul_small(j, S::splat_i(l.x.n)), i);
             let k2 = S::add_i(k, k);
             let k4 = S::add_i(k2, k2);
-            for (c, o) in o.iter_mut().enumerate().take(channels) {
-                *o = S::gather_f(p.add(c), k4);
+            if channels == 1 {
+                o[0] = S::gather_f(p, k4);
+            } else {
+                o = texel_f32::<S>(p, k4);
             }
         }
-        Texels::Rgba8 { words, pitch } => {
+        Texels::Rgba8 { words, pitch, .. } => {
             let k = S::add_i(S::mul_small(j, S::splat_i(pitch)), i);
             let w = S::gather_u(words, k);
             for (c, o) in o.iter_mut().enumerate().take(channels) {
@@ -523,6 +528,15 @@ unsafe fn fetch<S: Isa>(l: &LevelPlan, i: S::I, j: S::I, channels: usize) -> [S:
         }
     }
     o
+}
+
+/// The four channels of the f32 texels at element offsets `k4` (texel index times 4):
+/// two 64-bit gathers, red-green and blue-alpha.
+#[inline(always)]
+unsafe fn texel_f32<S: Isa>(p: *const f32, k4: S::I) -> [S::F; 4] {
+    let (r, g) = S::gather2(p as *const u32, k4);
+    let (b, a) = S::gather2(p.add(2) as *const u32, k4);
+    [S::cast_f(r), S::cast_f(g), S::cast_f(b), S::cast_f(a)]
 }
 
 /// `(t00 (1 - ax) + t10 ax) (1 - ay) + (t01 (1 - ax) + t11 ax) ay` per channel, in the
@@ -556,6 +570,44 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
     let x = S::sub(S::mul(u, S::splat(l.x.size)), half);
     let y = S::sub(S::mul(v, S::splat(l.y.size)), half);
     let (fx, fy) = (S::floor(x), S::floor(y));
+    let (ax, ay) = (S::sub(x, fx), S::sub(y, fy));
+    if let Texels::Rgba8 {
+        words,
+        pitch,
+        paired: true,
+    } = l.texels
+    {
+        // The padded words put texel `i + 1` of the wrap right of texel `i` and row
+        // `j + 1` a pitch above row `j` (`PackedRgba8`), except that clamp at `f < 0`
+        // reads texel 0 twice: selected below, exact (a copy, not arithmetic).
+        let i0 = wrap_one::<S>(&l.x, fx);
+        let j0 = wrap_one::<S>(&l.y, fy);
+        let k0 = S::add_i(S::mul_small(j0, S::splat_i(pitch)), i0);
+        let (w00, w10) = S::gather2(words, k0);
+        let (w01, w11) = S::gather2(words, S::add_i(k0, S::splat_i(pitch)));
+        let zero = S::splat(0.0);
+        let left = S::lt(fx, zero);
+        let below = S::lt(fy, zero);
+        let mut t = [[zero; 4]; 4];
+        for c in 0..4 {
+            let u = c as u32;
+            let (t00, mut t10) = (S::unorm_byte(w00, u), S::unorm_byte(w10, u));
+            let (mut t01, mut t11) = (S::unorm_byte(w01, u), S::unorm_byte(w11, u));
+            if l.x.wrap == AxisWrap::Clamp {
+                t10 = S::sel(left, t00, t10);
+                t11 = S::sel(left, t01, t11);
+            }
+            if l.y.wrap == AxisWrap::Clamp {
+                t01 = S::sel(below, t00, t01);
+                t11 = S::sel(below, t10, t11);
+            }
+            t[0][c] = t00;
+            t[1][c] = t10;
+            t[2][c] = t01;
+            t[3][c] = t11;
+        }
+        return blend::<S>(t, ax, ay);
+    }
     let (i0, i1) = wrap_pair::<S>(&l.x, fx);
     let (j0, j1) = wrap_pair::<S>(&l.y, fy);
     let t = [
@@ -564,7 +616,7 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
         fetch::<S>(l, i0, j1, 4),
         fetch::<S>(l, i1, j1, 4),
     ];
-    blend::<S>(t, S::sub(x, fx), S::sub(y, fy))
+    blend::<S>(t, ax, ay)
 }
 
 #[inline(always)]
@@ -584,7 +636,7 @@ unsafe fn trilinear<S: Isa>(plan: &Plan, u: S::F, v: S::F, lod: S::F, live: usiz
     let last = hi[..live].iter().copied().max().unwrap_or(0).clamp(0, top);
     let (mut a, mut b) = ([zero; 4], [zero; 4]);
     for level in first..=last {
-        let x = bilinear::<S>(&plan.levels[level as usize], u, v);
+        let x = bilinear::<S>(plan.level(level as usize), u, v);
         let at = S::splat_i(level);
         let (ma, mb) = (S::eq_i(l0i, at), S::eq_i(l1i, at));
         for c in 0..4 {
@@ -603,7 +655,9 @@ unsafe fn trilinear<S: Isa>(plan: &Plan, u: S::F, v: S::F, lod: S::F, live: usiz
 }
 
 /// An environment lookup in direction `(x, y, z)` ([`super::shape::sample`] and
-/// [`super::layout`]'s `cube_lookup` / `paraboloid_lookup`, lane by lane).
+/// [`super::layout`]'s `cube_lookup` / `paraboloid_lookup`, lane by lane). No closures:
+/// a closure's body is compiled without the copy's target features, so the intrinsics in
+/// it would stay calls.
 #[inline(always)]
 unsafe fn env<S: Isa>(
     plan: &Plan,
@@ -620,46 +674,34 @@ unsafe fn env<S: Isa>(
     let x = S::sel(ok, S::div(x, len), zero);
     let y = S::sel(ok, S::div(y, len), zero);
     let z = S::sel(ok, S::div(z, len), one);
-    let clamp01 = |c: S::F| S::min(S::max(c, zero), one);
     let (face, s, t) = if cube {
         let (ax, ay, az) = (S::abs(x), S::abs(y), S::abs(z));
         let xm = S::and_m(S::ge(ax, ay), S::ge(ax, az));
         let ym = S::and_m(S::not_m(xm), S::ge(ay, az));
         let (px, py, pz) = (S::ge(x, zero), S::ge(y, zero), S::ge(z, zero));
-        let pick = |xv: S::F, yv: S::F, zv: S::F| S::sel(xm, xv, S::sel(ym, yv, zv));
-        let f = |a: f32, b: f32, p: S::M| S::sel(p, S::splat(a), S::splat(b));
-        let face = pick(f(0.0, 1.0, px), f(2.0, 3.0, py), f(4.0, 5.0, pz));
+        let face = pick::<S>(
+            xm,
+            ym,
+            S::sel(px, zero, one),
+            S::sel(py, S::splat(2.0), S::splat(3.0)),
+            S::sel(pz, S::splat(4.0), S::splat(5.0)),
+        );
         let (nx, ny, nz) = (S::neg(x), S::neg(y), S::neg(z));
-        let sc = pick(S::sel(px, nz, z), x, S::sel(pz, x, nx));
-        let tc = pick(ny, S::sel(py, z, nz), ny);
-        let m = pick(ax, ay, az);
-        let st = |c: S::F| clamp01(S::mul(S::add(S::div(c, m), one), half));
-        (face, st(sc), st(tc))
+        let sc = pick::<S>(xm, ym, S::sel(px, nz, z), x, S::sel(pz, x, nx));
+        let tc = pick::<S>(xm, ym, ny, S::sel(py, z, nz), ny);
+        let m = pick::<S>(xm, ym, ax, ay, az);
+        (face, cube_st::<S>(sc, m), cube_st::<S>(tc, m))
     } else {
         let face = S::sel(S::lt(z, zero), one, zero);
         let k = S::div(one, S::add(one, S::abs(z)));
-        let st = |c: S::F| clamp01(S::mul(S::add(S::mul(c, k), one), half));
-        (face, st(x), st(y))
+        (face, paraboloid_st::<S>(x, k), paraboloid_st::<S>(y, k))
     };
     let side = plan.side;
     let n = S::splat((side - 2) as f32);
-    let sidei = S::splat_i(side);
-    let edge = S::splat_i(side - 1);
-    let base = S::mul_i(S::to_i(face), sidei);
-    let p = plan.env;
-    let fetch = |i: S::I, j: S::I| {
-        let row = S::mul_i(S::add_i(base, S::min_i(j, edge)), sidei);
-        let k = S::add_i(row, S::min_i(i, edge));
-        let k2 = S::add_i(k, k);
-        let k4 = S::add_i(k2, k2);
-        [0, 1, 2, 3].map(|c| S::gather_f(p.add(c), k4))
-    };
+    let base = S::mul_i(S::to_i(face), S::splat_i(side));
     if nearest {
-        let inner = |c: S::F| {
-            let i = S::min_i(S::to_i(S::mul(c, n)), S::splat_i(side - 3));
-            S::add_i(i, S::splat_i(1))
-        };
-        return fetch(inner(s), inner(t));
+        let (i, j) = (env_inner::<S>(s, n, side), env_inner::<S>(t, n, side));
+        return env_fetch::<S>(plan, base, i, j);
     }
     let top = S::add(n, one);
     let xx = S::min(S::max(S::add(S::mul(s, n), half), zero), top);
@@ -668,6 +710,52 @@ unsafe fn env<S: Isa>(
     let (i, j) = (S::to_i(fx), S::to_i(fy));
     let one_i = S::splat_i(1);
     let (i1, j1) = (S::add_i(i, one_i), S::add_i(j, one_i));
-    let t4 = [fetch(i, j), fetch(i1, j), fetch(i, j1), fetch(i1, j1)];
+    let t4 = [
+        env_fetch::<S>(plan, base, i, j),
+        env_fetch::<S>(plan, base, i1, j),
+        env_fetch::<S>(plan, base, i, j1),
+        env_fetch::<S>(plan, base, i1, j1),
+    ];
     blend::<S>(t4, S::sub(xx, fx), S::sub(yy, fy))
+}
+
+/// The x-major value where `xm`, else the y-major one where `ym`, else the z-major one.
+#[inline(always)]
+unsafe fn pick<S: Isa>(xm: S::M, ym: S::M, xv: S::F, yv: S::F, zv: S::F) -> S::F {
+    S::sel(xm, xv, S::sel(ym, yv, zv))
+}
+
+/// `((c / m + 1) * 0.5).clamp(0, 1)`.
+#[inline(always)]
+unsafe fn cube_st<S: Isa>(c: S::F, m: S::F) -> S::F {
+    let one = S::splat(1.0);
+    let v = S::mul(S::add(S::div(c, m), one), S::splat(0.5));
+    S::min(S::max(v, S::splat(0.0)), one)
+}
+
+/// `((c * k + 1) * 0.5).clamp(0, 1)`.
+#[inline(always)]
+unsafe fn paraboloid_st<S: Isa>(c: S::F, k: S::F) -> S::F {
+    let one = S::splat(1.0);
+    let v = S::mul(S::add(S::mul(c, k), one), S::splat(0.5));
+    S::min(S::max(v, S::splat(0.0)), one)
+}
+
+/// The nearest bordered texel index of face coordinate `c`: `min(c n, side - 3) + 1`.
+#[inline(always)]
+unsafe fn env_inner<S: Isa>(c: S::F, n: S::F, side: i32) -> S::I {
+    let i = S::min_i(S::to_i(S::mul(c, n)), S::splat_i(side - 3));
+    S::add_i(i, S::splat_i(1))
+}
+
+/// Texels `(min(i, side - 1), min(j, side - 1))` of the faces at rows `base`.
+#[inline(always)]
+unsafe fn env_fetch<S: Isa>(plan: &Plan, base: S::I, i: S::I, j: S::I) -> [S::F; 4] {
+    let side = S::splat_i(plan.side);
+    let edge = S::splat_i(plan.side - 1);
+    let row = S::mul_i(S::add_i(base, S::min_i(j, edge)), side);
+    let k = S::add_i(row, S::min_i(i, edge));
+    let k2 = S::add_i(k, k);
+    let k4 = S::add_i(k2, k2);
+    texel_f32::<S>(plan.env, k4)
 }

@@ -325,10 +325,13 @@ pub struct Texture {
     pub shape: Shape,
     /// Level 0's RGBA8 bytes, padded by one column and one row for `wrap`
     /// ([`PackedRgba8`] states the layout), kept for [`Format::Unsigned`] textures made by
-    /// [`Texture::from_rgba8`] only. Invariant: `levels[0].texels[j * w + i][c]` is
-    /// `byte c of packed.texels[j * pitch + i] / 255` (f32 division); the SIMD bilinear
-    /// paths gather these instead of the f32 texels. `None` for every other texture, and
-    /// whoever edits `levels[0]` must reset it (a changed `wrap` or size is detected).
+    /// [`Texture::from_rgba8`], and for its [`Format::Depth`] ones as the bytes
+    /// `(red, 0, 0, 255)` (what their texels decode to). Invariant:
+    /// `levels[0].texels[j * w + i][c]` is `byte c of packed.texels[j * pitch + i] / 255`
+    /// (f32 division); the SIMD paths gather these instead of the f32 texels (a quarter of
+    /// the memory: a 1024x1024 depth map is 4 MiB instead of 16). `None` for every other
+    /// texture, and whoever edits `levels[0]` must reset it (a changed `wrap` or size is
+    /// detected; the kernels also take it only for those two formats).
     pub packed: Option<PackedRgba8>,
 }
 
@@ -388,8 +391,16 @@ impl Texture {
             .map(|p| decode_rgba8(p, format))
             .collect();
         let mut tex = Texture::new(width, height, texels, format, filter, wrap)?;
-        if format == Format::Unsigned {
-            tex.packed = Some(PackedRgba8::new(width, height, bytes, wrap));
+        match format {
+            Format::Unsigned => tex.packed = Some(PackedRgba8::new(width, height, bytes, wrap)),
+            Format::Depth => {
+                let red: Vec<u8> = bytes
+                    .chunks_exact(4)
+                    .flat_map(|p| [p[0], 0, 0, 255])
+                    .collect();
+                tex.packed = Some(PackedRgba8::new(width, height, &red, wrap));
+            }
+            _ => {}
         }
         Ok(tex)
     }

@@ -114,6 +114,10 @@ pub(super) trait Isa: Copy {
     unsafe fn gather_f(base: *const f32, idx: Self::I) -> Self::F;
     /// `base[idx]` per lane (u32 elements).
     unsafe fn gather_u(base: *const u32, idx: Self::I) -> Self::I;
+    /// The two words at `base[idx]` and `base[idx + 1]` per lane (one 64-bit element).
+    unsafe fn gather2(base: *const u32, idx: Self::I) -> (Self::I, Self::I);
+    /// The bits of each lane as an f32.
+    unsafe fn cast_f(a: Self::I) -> Self::F;
     /// Byte `c` (0 = low) of each lane's word, as `byte as f32 / 255.0`, bit for bit.
     unsafe fn unorm_byte(words: Self::I, c: u32) -> Self::F;
     /// `g.rem_euclid(n)` of an integral `g` with `|g| <= 2^40` and `2 <= n <= 2^14`
@@ -318,6 +322,16 @@ impl Isa for Portable {
         map(idx, |k| *base.offset(k as isize) as i32)
     }
     #[inline(always)]
+    unsafe fn gather2(base: *const u32, idx: Self::I) -> (Self::I, Self::I) {
+        let a = map(idx, |k| *base.offset(k as isize) as i32);
+        let b = map(idx, |k| *base.offset(k as isize + 1) as i32);
+        (a, b)
+    }
+    #[inline(always)]
+    unsafe fn cast_f(a: Self::I) -> Self::F {
+        map(a, |a| f32::from_bits(a as u32))
+    }
+    #[inline(always)]
     unsafe fn unorm_byte(words: Self::I, c: u32) -> Self::F {
         map(words, |w| ((w as u32 >> (8 * c)) & 0xff) as f32 / 255.0)
     }
@@ -504,6 +518,26 @@ mod x86 {
         #[inline(always)]
         unsafe fn gather_u(base: *const u32, idx: __m256i) -> __m256i {
             _mm256_i32gather_epi32::<4>(base as *const i32, idx)
+        }
+        /// Two 64-bit gathers of four lanes each, the lanes permuted first so that
+        /// `vshufps` of the two leaves them in order.
+        #[inline(always)]
+        unsafe fn gather2(base: *const u32, idx: __m256i) -> (__m256i, __m256i) {
+            let k = _mm256_permutevar8x32_epi32(idx, _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7));
+            let b = base as *const i64;
+            let lo = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(b, _mm256_castsi256_si128(k)));
+            let hi = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(
+                b,
+                _mm256_extracti128_si256::<1>(k),
+            ));
+            (
+                _mm256_castps_si256(_mm256_shuffle_ps::<0x88>(lo, hi)),
+                _mm256_castps_si256(_mm256_shuffle_ps::<0xdd>(lo, hi)),
+            )
+        }
+        #[inline(always)]
+        unsafe fn cast_f(a: __m256i) -> __m256 {
+            _mm256_castsi256_ps(a)
         }
         /// `c / 255 = c k_hi + c k_lo` with `k_hi = fl(1 / 255)`, summed by one FMA: `c / 255`
         /// is never within 2^-9 ulp of a rounding boundary (its bits repeat `c` every 8), and
@@ -703,6 +737,23 @@ mod x86 {
         #[inline(always)]
         unsafe fn gather_u(base: *const u32, idx: __m512i) -> __m512i {
             _mm512_i32gather_epi32::<4>(idx, base as *const i32)
+        }
+        /// Two 64-bit gathers of eight lanes each, split into first and second words.
+        #[inline(always)]
+        unsafe fn gather2(base: *const u32, idx: __m512i) -> (__m512i, __m512i) {
+            let b = base as *const i64;
+            let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(idx), b);
+            let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(idx), b);
+            let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+            let odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
+            (
+                _mm512_permutex2var_epi32(lo, even, hi),
+                _mm512_permutex2var_epi32(lo, odd, hi),
+            )
+        }
+        #[inline(always)]
+        unsafe fn cast_f(a: __m512i) -> __m512 {
+            _mm512_castsi512_ps(a)
         }
         /// The FMA conversion of [`Avx2`]'s `unorm_byte`, sixteen lanes.
         #[inline(always)]
