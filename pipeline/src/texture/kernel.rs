@@ -582,9 +582,15 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
         // reads texel 0 twice: selected below, exact (a copy, not arithmetic).
         let i0 = wrap_one::<S>(&l.x, fx);
         let j0 = wrap_one::<S>(&l.y, fy);
-        let k0 = S::add_i(S::mul_small(j0, S::splat_i(pitch)), i0);
-        let (w00, w10) = S::gather2(words, k0);
-        let (w01, w11) = S::gather2(words, S::add_i(k0, S::splat_i(pitch)));
+        let [w00, w10, w01, w11] = match S::window(words, pitch, l.y.n, i0, j0) {
+            Some(w) => w,
+            None => {
+                let k0 = S::add_i(S::mul_small(j0, S::splat_i(pitch)), i0);
+                let (w00, w10) = S::gather2(words, k0);
+                let (w01, w11) = S::gather2(words, S::add_i(k0, S::splat_i(pitch)));
+                [w00, w10, w01, w11]
+            }
+        };
         let zero = S::splat(0.0);
         let left = S::lt(fx, zero);
         let below = S::lt(fy, zero);

@@ -17,13 +17,20 @@
 //! the llvmpipe peer script loads it). Coordinates are `(s / q, t / q)` of the coordinate
 //! set when `q` is finite and non-zero, `(s, t)` otherwise.
 //!
-//! `unsigned` textures made from RGBA8 bytes also keep the bytes of level 0, padded by a
-//! column and a row ([`Texture::packed`], [`packed`]), which the SIMD bilinear paths read
-//! instead of the f32 texels, rebuilding each `c / 255` exactly: power-of-two repeat
-//! lookups of a batch go through `lanes` (two passes, AVX2) or `avx512` (one fused
-//! pass), bit for bit the values of [`Texture::sample`]. The fastest path the CPU runs is
-//! chosen once per process (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for
-//! measuring); the tests run every available one against [`Texture::sample`].
+//! `unsigned` and `depth` textures made from RGBA8 bytes also keep the bytes of level 0,
+//! padded by a column and a row ([`Texture::packed`], [`packed`]), which the SIMD paths
+//! read instead of the f32 texels, rebuilding each `c / 255` exactly.
+//!
+//! Batches of lookups ([`Texture::sample_lanes`], [`Texture::sample_depth_lanes`]) run on
+//! the sampler kernels of `kernel` (every filter, wrap, size, format and shape, depth with
+//! its border, written once over the vector operations of `simd` and compiled as portable,
+//! AVX2 and AVX-512 copies), except power-of-two repeat bilinear RGBA8 lookups, which keep
+//! their tuned paths in `lanes` (two passes, AVX2) and `avx512` (one fused pass with a
+//! gather-free window). All bit for bit the values of [`Texture::sample`] and
+//! [`Texture::sample_depth`]. The fastest copy the CPU runs is chosen once per process
+//! (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for measuring); the tests
+//! (`sweep`) run every available one against the reference. Measurements: docs/perf.md,
+//! "Sampler kernels".
 //!
 //! Trilinear filtering takes its level of detail from the rasteriser: the analytic
 //! screen-space derivatives of the interpolated coordinate set at the fragment (see

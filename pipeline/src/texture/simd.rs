@@ -116,6 +116,20 @@ pub(super) trait Isa: Copy {
     unsafe fn gather_u(base: *const u32, idx: Self::I) -> Self::I;
     /// The two words at `base[idx]` and `base[idx + 1]` per lane (one 64-bit element).
     unsafe fn gather2(base: *const u32, idx: Self::I) -> (Self::I, Self::I);
+    /// The bilinear footprints `[k, k + 1, k + pitch, k + pitch + 1]` (`k = j pitch + i`) of
+    /// every lane from padded words (`pitch * (height + 1)` of them, `0 <= i < pitch - 1`,
+    /// `0 <= j < height`) without a gather, where the copy can and the lanes' footprints fit
+    /// one small window; `None` otherwise (the caller gathers).
+    #[inline(always)]
+    unsafe fn window(
+        _words: *const u32,
+        _pitch: i32,
+        _height: i32,
+        _i: Self::I,
+        _j: Self::I,
+    ) -> Option<[Self::I; 4]> {
+        None
+    }
     /// The bits of each lane as an f32.
     unsafe fn cast_f(a: Self::I) -> Self::F;
     /// Byte `c` (0 = low) of each lane's word, as `byte as f32 / 255.0`, bit for bit.
@@ -737,6 +751,54 @@ mod x86 {
         #[inline(always)]
         unsafe fn gather_u(base: *const u32, idx: __m512i) -> __m512i {
             _mm512_i32gather_epi32::<4>(idx, base as *const i32)
+        }
+        /// Columns `cb..cb + 16` of rows `rb..rb + 3` as three 64-byte loads (centred on
+        /// lane 0's column where the row allows), each lane's four words picked by
+        /// `vpermt2d`: for groups whose columns lie within 15 of each other and whose rows
+        /// are two adjacent ones, as neighbouring fragments' are (the fused RGBA8 path in
+        /// `avx512.rs` does the same with bytes). Every load is inside the words: `cb + 16
+        /// <= pitch`, and the third row is clamped to the padding row `height`.
+        #[inline(always)]
+        unsafe fn window(
+            words: *const u32,
+            pitch: i32,
+            height: i32,
+            i: __m512i,
+            j: __m512i,
+        ) -> Option<[__m512i; 4]> {
+            if pitch < 16 {
+                return None;
+            }
+            let c0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(i));
+            let r0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(j));
+            let cb = (c0 - 7).clamp(0, pitch - 16);
+            let dc = _mm512_sub_epi32(i, _mm512_set1_epi32(cb));
+            if _mm512_cmple_epu32_mask(dc, _mm512_set1_epi32(14)) != 0xffff {
+                return None;
+            }
+            let one = _mm512_set1_epi32(1);
+            let mut rb = r0;
+            let mut dr = _mm512_sub_epi32(j, _mm512_set1_epi32(r0));
+            if _mm512_cmple_epu32_mask(dr, one) != 0xffff {
+                rb = r0 - 1;
+                dr = _mm512_add_epi32(dr, one);
+                if rb < 0 || _mm512_cmple_epu32_mask(dr, one) != 0xffff {
+                    return None;
+                }
+            }
+            // Written out: a closure's body would not inline the loads.
+            let at = |r: i32| words.add((r.min(height) * pitch + cb) as usize) as *const __m512i;
+            let a = _mm512_loadu_si512(at(rb));
+            let b = _mm512_loadu_si512(at(rb + 1));
+            let c = _mm512_loadu_si512(at(rb + 2));
+            let k = _mm512_add_epi32(dc, _mm512_slli_epi32::<4>(dr));
+            let k1 = _mm512_add_epi32(k, one);
+            Some([
+                _mm512_permutex2var_epi32(a, k, b),
+                _mm512_permutex2var_epi32(a, k1, b),
+                _mm512_permutex2var_epi32(b, k, c),
+                _mm512_permutex2var_epi32(b, k1, c),
+            ])
         }
         /// Two 64-bit gathers of eight lanes each, split into first and second words.
         #[inline(always)]

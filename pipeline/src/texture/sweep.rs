@@ -450,3 +450,39 @@ fn integral_lods_keep_the_lower_level_bit_for_bit() {
         );
     }
 }
+
+/// Footprints close together, as neighbouring fragments have them (the AVX-512 window,
+/// sometimes just too wide for it), centred at every edge and corner and inside, on RGBA8
+/// textures of every wrap and of sizes that are not powers of two.
+#[test]
+fn coherent_rgba8_footprints_match_at_every_edge() {
+    let mut rng = Rng(0x5851_f42d_4c95_7f2d);
+    for (w, h) in [(300, 200), (17, 5), (40, 40), (16, 3)] {
+        for wrap in [Wrap::Clamp, Wrap::Repeat, Wrap::Border] {
+            for filter in [Filter::Bilinear, Filter::Nearest] {
+                let b = bytes(w, h, &mut rng);
+                let tx = Texture::from_rgba8(w, h, &b, Format::Unsigned, filter, wrap).unwrap();
+                let mut lookups = Vec::new();
+                for cu in [0.0, 1.0, 0.5, -1.0, 2.0, rng.unit()] {
+                    for cv in [0.0, 1.0, 0.5, rng.unit()] {
+                        for spread in [4.0, 7.0, 7.6, 20.0] {
+                            for _ in 0..16 {
+                                let du = (rng.unit() - 0.5) * spread / w as f32;
+                                let dv = (rng.unit() - 0.5) * 1.6 / h as f32;
+                                lookups.push(([cu + du, cv + dv, 0.0, 1.0], 0.0));
+                            }
+                        }
+                    }
+                }
+                for isa in IsaKind::available() {
+                    check_batches(
+                        &lookups,
+                        &format!("coherent {w}x{h} {wrap:?} {filter:?} {isa:?}"),
+                        &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                        &|c, l| tx.sample(c, l),
+                    );
+                }
+            }
+        }
+    }
+}
