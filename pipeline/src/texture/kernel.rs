@@ -186,26 +186,39 @@ impl Plan {
         }
     }
 
-    /// The plan of [`Texture::sample`] for `tex`; `None` where only the reference can read
-    /// it (texel arrays that do not match the sizes).
-    pub(super) fn colour(tex: &Texture) -> Option<Plan> {
+    /// A plan with no level yet, to fill in place with [`Plan::colour`] or
+    /// [`Plan::depth`] (a plan is a kilobyte and a half: returned by value it was copied,
+    /// which showed in profiles).
+    pub(super) fn new() -> Plan {
+        Plan::empty(Kind::Zero)
+    }
+
+    /// Fills in the plan of [`Texture::sample`] for `tex`; `false` where only the
+    /// reference can read it (texel arrays that do not match the sizes).
+    pub(super) fn colour(&mut self, tex: &Texture) -> bool {
+        self.count = 0;
+        self.fill_colour(tex).is_some()
+    }
+
+    fn fill_colour(&mut self, tex: &Texture) -> Option<()> {
         let base = tex.levels.first()?;
         if tex.shape != Shape::Flat {
             let side = base.width as usize;
             if side < 3 {
-                return Some(Plan::empty(Kind::Zero));
+                self.kind = Kind::Zero;
+                return Some(());
             }
             let faces = if tex.shape == Shape::Cube { 6 } else { 2 };
             if base.texels.len() < faces * side * side || side > super::MAX_TEXTURE_SIDE as usize {
                 return None;
             }
-            let mut plan = Plan::empty(Kind::Env {
+            self.kind = Kind::Env {
                 cube: tex.shape == Shape::Cube,
                 nearest: tex.filter == Filter::Nearest,
-            });
-            plan.side = side as i32;
-            plan.env = base.texels.as_ptr() as *const f32;
-            return Some(plan);
+            };
+            self.side = side as i32;
+            self.env = base.texels.as_ptr() as *const f32;
+            return Some(());
         }
         let kind = match tex.filter {
             _ if tex.format == Format::Depth => Kind::Nearest,
@@ -222,22 +235,29 @@ impl Plan {
         if count > MAX_LEVELS {
             return None;
         }
-        let mut plan = Plan::empty(kind);
+        self.kind = kind;
         for l in 0..count {
-            plan.levels[l] = MaybeUninit::new(LevelPlan::new(tex, l, tex.wrap)?);
-            plan.count = l + 1;
+            self.levels[l] = MaybeUninit::new(LevelPlan::new(tex, l, tex.wrap)?);
+            self.count = l + 1;
         }
-        Some(plan)
+        Some(())
     }
 
-    /// The plan of [`Texture::sample_depth`]: the nearest texel of level 0.
-    pub(super) fn depth(tex: &Texture) -> Option<Plan> {
-        tex.levels.first()?;
-        let mut plan = Plan::empty(Kind::Nearest);
-        plan.levels[0] = MaybeUninit::new(LevelPlan::new(tex, 0, tex.wrap)?);
-        plan.count = 1;
-        plan.border = tex.wrap == Wrap::Border;
-        Some(plan)
+    /// Fills in the plan of [`Texture::sample_depth`]: the nearest texel of level 0.
+    pub(super) fn depth(&mut self, tex: &Texture) -> bool {
+        self.count = 0;
+        self.kind = Kind::Nearest;
+        self.border = tex.wrap == Wrap::Border;
+        let Some(level) = tex
+            .levels
+            .first()
+            .and_then(|_| LevelPlan::new(tex, 0, tex.wrap))
+        else {
+            return false;
+        };
+        self.levels[0] = MaybeUninit::new(level);
+        self.count = 1;
+        true
     }
 }
 

@@ -543,7 +543,8 @@ impl Texture {
         out: &mut [[f32; N]; 4],
     ) {
         let n = n.min(N);
-        if let Some(plan) = kernel::Plan::colour(self) {
+        let mut plan = kernel::Plan::new();
+        if plan.colour(self) {
             return kernel::sample(isa, &plan, coords, n, lod, out);
         }
         for i in 0..n {
@@ -601,7 +602,8 @@ impl Texture {
         out: &mut [f32; N],
     ) {
         let n = n.min(N);
-        if let Some(plan) = kernel::Plan::depth(self) {
+        let mut plan = kernel::Plan::new();
+        if plan.depth(self) {
             return kernel::sample_depth(isa, &plan, coords, n, out);
         }
         for (i, o) in out.iter_mut().enumerate().take(n) {
