@@ -16,11 +16,13 @@ use texshade::vm::exec::BATCH;
 const BATCHES: usize = 64;
 
 type Lanes = [[f32; BATCH]; 4];
+/// Coordinate batches and their LOD columns.
+type Batches = Vec<(Lanes, Vec<f32>)>;
 
 /// `BATCHES` batches of coordinates: a scan of rows of `BATCH` fragments, `(s, t)` over
 /// `[lo, hi]^2`, `q` from `q` (a constant, or varying across the row where `q.1 != q.0`),
 /// `r` the third component (directions for environment maps).
-fn scan(lo: f32, hi: f32, q: (f32, f32), r: f32) -> Vec<(Lanes, Vec<f32>)> {
+fn scan(lo: f32, hi: f32, q: (f32, f32), r: f32) -> Batches {
     let rows = BATCHES;
     (0..rows)
         .map(|row| {
@@ -69,11 +71,7 @@ fn env(shape: Shape, side: u32, filter: Filter) -> Texture {
     t
 }
 
-fn colour_group(
-    c: &mut Criterion,
-    name: &str,
-    cases: Vec<(&str, Texture, Vec<(Lanes, Vec<f32>)>)>,
-) {
+fn colour_group(c: &mut Criterion, name: &str, cases: Vec<(&str, Texture, Batches)>) {
     let mut g = c.benchmark_group(format!("sampler/{name}"));
     g.throughput(Throughput::Elements((BATCHES * BATCH) as u64));
     for (case, tex, batches) in &cases {

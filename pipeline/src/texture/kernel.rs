@@ -31,6 +31,9 @@
 //!
 //! The tests in `sweep` run every plan on every copy the CPU has against the reference.
 
+// Channels and lanes index several arrays at once.
+#![allow(clippy::needless_range_loop)]
+
 #[cfg(target_arch = "x86_64")]
 use super::simd::{Avx2, Avx512};
 use super::simd::{Isa, IsaKind, Portable};

@@ -11,6 +11,9 @@
 //! (x86's `minps`/`maxps`), comparisons are ordered unless named otherwise, and nothing is
 //! fused (no FMA) except in [`Isa::unorm_byte`], whose single rounding is proven exact there.
 
+// Channels and lanes index several arrays at once.
+#![allow(clippy::needless_range_loop)]
+
 /// Whether the CPU runs each copy, and which one runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum IsaKind {

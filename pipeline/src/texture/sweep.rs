@@ -4,6 +4,9 @@
 //! texel edge and wrap seam, NaN, infinite and huge coordinates and `q`, every mip level
 //! boundary, cube and paraboloid face seams, and batch lengths that leave tails.
 
+// Channels and lanes index several arrays at once.
+#![allow(clippy::needless_range_loop)]
+
 use super::simd::IsaKind;
 use super::*;
 
@@ -91,13 +94,15 @@ const QS: [f32; 12] = [
 
 const N: usize = 64;
 type Lanes = [[f32; N]; 4];
+/// A batch call on one copy: coordinates, length, LOD column, output.
+type Run<'a> = &'a dyn Fn(&Lanes, usize, &[f32; N], &mut Lanes);
 
 /// Every lookup of `lookups` through `run` (a batch call on one copy), in batches of
 /// several lengths, against `want`, bit for bit; lanes past each batch's length untouched.
 fn check_batches(
     lookups: &[([f32; 4], f32)],
     what: &str,
-    run: &dyn Fn(&Lanes, usize, &[f32; N], &mut Lanes),
+    run: Run,
     want: &dyn Fn([f32; 4], f32) -> [f32; 4],
 ) {
     let lens = [N, 37, 16, 9, 1];
@@ -204,7 +209,7 @@ fn lookups_for(tx: &Texture, rng: &mut Rng) -> Vec<([f32; 4], f32)> {
         } else {
             (u, v)
         };
-        let lod = if rng.next() % 4 == 0 {
+        let lod = if rng.next().is_multiple_of(4) {
             lods[rng.next() as usize % lods.len()]
         } else {
             // Coherent levels within a group, as neighbouring fragments have them.
@@ -326,9 +331,13 @@ fn directions(rng: &mut Rng) -> Vec<[f32; 4]> {
             *c = rng.unit() * 2.0 - 1.0;
         }
         // Near a seam: two components almost equal in size.
-        if rng.next() % 3 == 0 {
+        if rng.next().is_multiple_of(3) {
             let (a, b) = ((rng.next() % 3) as usize, (rng.next() % 3) as usize);
-            let sign = if rng.next() % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if rng.next().is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
             d[b] = sign * f32::from_bits(d[a].abs().to_bits() + (rng.next() % 3) as u32);
         }
         d[3] = QS[rng.next() as usize % QS.len()];
