@@ -17,13 +17,20 @@
 //! the llvmpipe peer script loads it). Coordinates are `(s / q, t / q)` of the coordinate
 //! set when `q` is finite and non-zero, `(s, t)` otherwise.
 //!
-//! `unsigned` textures made from RGBA8 bytes also keep the bytes of level 0, padded by a
-//! column and a row ([`Texture::packed`], [`packed`]), which the SIMD bilinear paths read
-//! instead of the f32 texels, rebuilding each `c / 255` exactly: power-of-two repeat
-//! lookups of a batch go through `lanes` (two passes, AVX2) or `avx512` (one fused
-//! pass), bit for bit the values of [`Texture::sample`]. The fastest path the CPU runs is
-//! chosen once per process (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for
-//! measuring); the tests run every available one against [`Texture::sample`].
+//! `unsigned` and `depth` textures made from RGBA8 bytes also keep the bytes of level 0,
+//! padded by a column and a row ([`Texture::packed`], [`packed`]), which the SIMD paths
+//! read instead of the f32 texels, rebuilding each `c / 255` exactly.
+//!
+//! Batches of lookups ([`Texture::sample_lanes`], [`Texture::sample_depth_lanes`]) run on
+//! the sampler kernels of `kernel` (every filter, wrap, size, format and shape, depth with
+//! its border, written once over the vector operations of `simd` and compiled as portable,
+//! AVX2 and AVX-512 copies), except power-of-two repeat bilinear RGBA8 lookups, which keep
+//! their tuned paths in `lanes` (two passes, AVX2) and `avx512` (one fused pass with a
+//! gather-free window). All bit for bit the values of [`Texture::sample`] and
+//! [`Texture::sample_depth`]. The fastest copy the CPU runs is chosen once per process
+//! (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for measuring); the tests
+//! (`sweep`) run every available one against the reference. Measurements: docs/perf.md,
+//! "Sampler kernels".
 //!
 //! Trilinear filtering takes its level of detail from the rasteriser: the analytic
 //! screen-space derivatives of the interpolated coordinate set at the fragment (see
@@ -38,14 +45,19 @@ use glam::Vec4;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+mod kernel;
 mod lanes;
 pub mod layout;
 pub mod packed;
 pub mod shape;
+mod simd;
+#[cfg(test)]
+mod sweep;
 
 use lanes::LanePath;
 pub use packed::PackedRgba8;
 pub use shape::Shape;
+use simd::IsaKind;
 
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
@@ -320,10 +332,13 @@ pub struct Texture {
     pub shape: Shape,
     /// Level 0's RGBA8 bytes, padded by one column and one row for `wrap`
     /// ([`PackedRgba8`] states the layout), kept for [`Format::Unsigned`] textures made by
-    /// [`Texture::from_rgba8`] only. Invariant: `levels[0].texels[j * w + i][c]` is
-    /// `byte c of packed.texels[j * pitch + i] / 255` (f32 division); the SIMD bilinear
-    /// paths gather these instead of the f32 texels. `None` for every other texture, and
-    /// whoever edits `levels[0]` must reset it (a changed `wrap` or size is detected).
+    /// [`Texture::from_rgba8`], and for its [`Format::Depth`] ones as the bytes
+    /// `(red, 0, 0, 255)` (what their texels decode to). Invariant:
+    /// `levels[0].texels[j * w + i][c]` is `byte c of packed.texels[j * pitch + i] / 255`
+    /// (f32 division); the SIMD paths gather these instead of the f32 texels (a quarter of
+    /// the memory: a 1024x1024 depth map is 4 MiB instead of 16). `None` for every other
+    /// texture, and whoever edits `levels[0]` must reset it (a changed `wrap` or size is
+    /// detected; the kernels also take it only for those two formats).
     pub packed: Option<PackedRgba8>,
 }
 
@@ -383,8 +398,16 @@ impl Texture {
             .map(|p| decode_rgba8(p, format))
             .collect();
         let mut tex = Texture::new(width, height, texels, format, filter, wrap)?;
-        if format == Format::Unsigned {
-            tex.packed = Some(PackedRgba8::new(width, height, bytes, wrap));
+        match format {
+            Format::Unsigned => tex.packed = Some(PackedRgba8::new(width, height, bytes, wrap)),
+            Format::Depth => {
+                let red: Vec<u8> = bytes
+                    .chunks_exact(4)
+                    .flat_map(|p| [p[0], 0, 0, 255])
+                    .collect();
+                tex.packed = Some(PackedRgba8::new(width, height, &red, wrap));
+            }
+            _ => {}
         }
         Ok(tex)
     }
@@ -481,18 +504,55 @@ impl Texture {
         out: &mut [[f32; N]; 4],
     ) {
         let n = n.min(N);
-        let bilinear = self.filter == Filter::Bilinear
-            || (self.filter == Filter::Trilinear && self.levels.len() == 1);
-        if bilinear && !matches!(self.format, Format::Depth) && self.shape == Shape::Flat {
+        if self.packed_pow2_bilinear() {
             self.bilinear_lanes(LanePath::best(), coords, n, out);
         } else {
-            for i in 0..n {
-                let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
-                let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
-                let x = self.sample(c, l);
-                for k in 0..4 {
-                    out[k][i] = x[k];
-                }
+            self.sample_lanes_on(IsaKind::best(), coords, n, lod, out);
+        }
+    }
+
+    /// Whether [`Texture::sample_lanes`] takes the tuned power-of-two repeat RGBA8 bilinear
+    /// paths ([`lanes`], [`avx512`]) rather than the general kernels ([`kernel`]).
+    fn packed_pow2_bilinear(&self) -> bool {
+        let bilinear = self.filter == Filter::Bilinear
+            || (self.filter == Filter::Trilinear && self.levels.len() == 1);
+        let base = &self.levels[0];
+        let (w, h) = (base.width, base.height);
+        bilinear
+            && self.format == Format::Unsigned
+            && self.shape == Shape::Flat
+            && self.wrap == Wrap::Repeat
+            && w.is_power_of_two()
+            && h.is_power_of_two()
+            && base.texels.len() == w as usize * h as usize
+            && self
+                .packed
+                .as_ref()
+                .is_some_and(|p| p.fits(w, h, Wrap::Repeat))
+    }
+
+    /// [`Texture::sample_lanes`] on the general kernels' copy `isa` (one the CPU runs),
+    /// or lane by lane through [`Texture::sample`] where no kernel reads the texture (its
+    /// texel arrays edited out of shape).
+    fn sample_lanes_on<const N: usize>(
+        &self,
+        isa: IsaKind,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        lod: Option<&[f32]>,
+        out: &mut [[f32; N]; 4],
+    ) {
+        let n = n.min(N);
+        let mut plan = kernel::Plan::new();
+        if plan.colour(self) {
+            return kernel::sample(isa, &plan, coords, n, lod, out);
+        }
+        for i in 0..n {
+            let c = [coords[0][i], coords[1][i], coords[2][i], coords[3][i]];
+            let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
+            let x = self.sample(c, l);
+            for k in 0..4 {
+                out[k][i] = x[k];
             }
         }
     }
@@ -530,7 +590,23 @@ impl Texture {
         n: usize,
         out: &mut [f32; N],
     ) {
-        for (i, o) in out.iter_mut().enumerate().take(n.min(N)) {
+        self.sample_depth_lanes_on(IsaKind::best(), coords, n, out);
+    }
+
+    /// [`Texture::sample_depth_lanes`] on the copy `isa` (one the CPU runs).
+    fn sample_depth_lanes_on<const N: usize>(
+        &self,
+        isa: IsaKind,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        out: &mut [f32; N],
+    ) {
+        let n = n.min(N);
+        let mut plan = kernel::Plan::new();
+        if plan.depth(self) {
+            return kernel::sample_depth(isa, &plan, coords, n, out);
+        }
+        for (i, o) in out.iter_mut().enumerate().take(n) {
             *o = self.sample_depth([coords[0][i], coords[1][i], coords[2][i], coords[3][i]]);
         }
     }
