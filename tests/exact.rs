@@ -144,11 +144,10 @@ proptest! {
     }
 }
 
-/// No exact optimum is below the compiler's own lower bounds (compiler/src/sched/bounds.rs).
-/// Today's bounds assume each processing element owns every PEs-th bus cycle, so on
-/// today's main some valid schedules beat them (fig2: 20 against 21).
+/// No exact optimum is below the compiler's own lower bounds (compiler/src/sched/bounds.rs),
+/// which follow SPEC section 3's shared buses (the owned-cycle bounds they replaced were
+/// beaten by valid schedules: fig2 20 against 21, brdf1 12 against 13).
 #[test]
-#[ignore = "until the shared-bus bounds land"]
 fn no_exact_optimum_is_below_the_compilers_bounds() {
     for (name, stage) in corpus_stages() {
         if stage.nodes.len() > 24 {
@@ -230,10 +229,15 @@ fn compile_exact_json_says_exact_optimal_and_gap() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     let r = &v["exact"][0];
-    // fig2 at the shared-bus optimum: 20 cycles, one shorter than the heuristic.
+    // fig2 at the shared-bus optimum: 20 cycles. The heuristic reaches it too since the
+    // shared-bus placer; the search proves it optimal, and a tie keeps the heuristic's.
     assert_eq!(r["ii"], 20);
     assert_eq!(r["length"], 20);
-    assert_eq!(r["source"], "exact");
+    assert!(
+        r["source"] == "exact" || r["source"] == "heuristic",
+        "{}",
+        r["source"]
+    );
     assert_eq!(v["optimal"], true);
     assert_eq!(v["gap"]["ii"], 0);
     assert_eq!(v["gap"]["length"], 0);
