@@ -49,7 +49,13 @@ impl SceneFile {
     /// files, OBJ meshes), so that a command can refuse to write over one before it
     /// starts: the fields the resolvers read (textures, then shaders, then meshes).
     pub fn files(&self, dir: &Path) -> Vec<PathBuf> {
-        let textures = self.textures.values().filter_map(|t| t.file.as_ref());
+        let textures = self.textures.values().flat_map(|t| {
+            let cube = t
+                .cube
+                .iter()
+                .flat_map(|c| c.faces.iter().flatten().chain(&c.cross));
+            t.file.iter().chain(cube)
+        });
         let shaders = self.materials.values().filter_map(|m| m.shader.as_ref());
         let meshes = self
             .objects
@@ -109,6 +115,17 @@ pub struct TextureDef {
     pub wrap: Option<String>,
     pub amplitude: Option<f32>,
     pub environment: Option<EnvironmentDef>,
+    /// A cube map from image files ([`crate::texture::files`]).
+    pub cube: Option<CubeDef>,
+}
+
+/// `cube = { faces = ["px.png", "nx.png", "py.png", "ny.png", "pz.png", "nz.png"] }` (OpenGL's
+/// order) or `cube = { cross = "cross.png" }` (one horizontal cross).
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CubeDef {
+    pub faces: Option<Vec<String>>,
+    pub cross: Option<String>,
 }
 
 #[derive(Deserialize, Clone, Debug, PartialEq)]

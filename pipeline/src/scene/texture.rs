@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::file::{EnvironmentDef, TextureDef};
+use super::file::{CubeDef, EnvironmentDef, TextureDef};
 use super::{choice, err, finite, SceneError, SceneErrorKind};
 use crate::texture::TextureError;
 
@@ -11,6 +11,7 @@ fn texture_error(field: impl Into<String>, e: TextureError) -> SceneError {
     SceneError::new(field, SceneErrorKind::Texture(e))
 }
 use crate::envmap::{EnvLayout, EnvSpec, Sky, MAX_ENV_SIZE, SKY_NAMES};
+use crate::texture::files::{self, Rgba8Image, FACE_NAMES};
 use crate::texture::{Filter, Format, Procedural, Texture, Wrap};
 
 pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Texture, SceneError> {
@@ -40,10 +41,23 @@ pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Te
         &format!("{at}.wrap"),
         t.wrap.as_deref(),
         Wrap::Repeat,
-        &[("repeat", Wrap::Repeat), ("clamp", Wrap::Clamp)],
+        &[
+            ("repeat", Wrap::Repeat),
+            ("clamp", Wrap::Clamp),
+            ("border", Wrap::Border),
+        ],
     )?;
+    if wrap == Wrap::Border && format != Format::Depth {
+        return err(
+            format!("{at}.wrap"),
+            "`border` is for depth textures (a lookup outside [0, 1]^2 reads +inf: lit); a colour texture takes `repeat` or `clamp`",
+        );
+    }
     if let Some(env) = &t.environment {
         return resolve_environment(at, t, env, filter);
+    }
+    if let Some(cube) = &t.cube {
+        return resolve_cube(at, t, cube, dir, format, filter);
     }
     match (&t.file, &t.procedural) {
         (Some(file), None) => {
@@ -61,8 +75,12 @@ pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Te
                 }
             }
             let path: PathBuf = dir.join(file);
-            Texture::load_png(&path, format, filter, wrap)
-                .map_err(|e| texture_error(format!("{at}.file"), e))
+            let loaded = if format == Format::Depth {
+                files::load_depth(&path, filter, wrap)
+            } else {
+                Texture::load_png(&path, format, filter, wrap)
+            };
+            loaded.map_err(|e| texture_error(format!("{at}.file"), e))
         }
         (None, Some(kind)) => {
             let [w, h] = t.size.unwrap_or([256, 256]);
@@ -126,9 +144,103 @@ pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Te
         }
         _ => err(
             at,
-            "give exactly one of `file`, `procedural` and `environment`",
+            "give exactly one of `file`, `procedural`, `environment` and `cube`",
         ),
     }
+}
+
+/// `cube = { faces = [..6..] }` or `cube = { cross = ".." }`: a cube map from PNG files
+/// ([`files`]), `unsigned` or `signed`, `nearest` or `bilinear`.
+fn resolve_cube(
+    at: &str,
+    t: &TextureDef,
+    cube: &CubeDef,
+    dir: &Path,
+    format: Format,
+    filter: Filter,
+) -> Result<Texture, SceneError> {
+    for (field, set) in [
+        ("file", t.file.is_some()),
+        ("procedural", t.procedural.is_some()),
+        ("size", t.size.is_some()),
+        ("cells", t.cells.is_some()),
+        ("colors", t.colors.is_some()),
+        ("wrap", t.wrap.is_some()),
+        ("amplitude", t.amplitude.is_some()),
+    ] {
+        if set {
+            return err(
+                format!("{at}.{field}"),
+                "a cube map takes only `cube`, `format` and `filter`",
+            );
+        }
+    }
+    if !matches!(format, Format::Unsigned | Format::Signed) {
+        return err(
+            format!("{at}.format"),
+            "a cube map from image files is `unsigned` or `signed`",
+        );
+    }
+    if filter == Filter::Trilinear {
+        return err(
+            format!("{at}.filter"),
+            "a cube map has no mipmaps: `nearest` or `bilinear`",
+        );
+    }
+    let read = |field: &str, file: &str| -> Result<Rgba8Image, SceneError> {
+        files::read_rgba8(&dir.join(file)).map_err(|e| texture_error(field, e))
+    };
+    let path_of = |k: usize| match (&cube.faces, &cube.cross) {
+        (Some(names), _) => names.get(k).map(|n| dir.join(n)),
+        (None, cross) => cross.as_ref().map(|n| dir.join(n)),
+    };
+    let (faces, field_of): ([Rgba8Image; 6], Box<dyn Fn(usize) -> String>) =
+        match (&cube.faces, &cube.cross) {
+            (Some(names), None) => {
+                let Ok(names) = <&[String; 6]>::try_from(names.as_slice()) else {
+                    return err(
+                        format!("{at}.cube.faces"),
+                        format!(
+                            "needs six files ({}), got {}",
+                            FACE_NAMES.join(", "),
+                            names.len()
+                        ),
+                    );
+                };
+                let mut faces = Vec::with_capacity(6);
+                for (k, name) in names.iter().enumerate() {
+                    faces.push(read(&format!("{at}.cube.faces[{k}]"), name)?);
+                }
+                let Ok(faces) = <[Rgba8Image; 6]>::try_from(faces) else {
+                    return err(format!("{at}.cube.faces"), "needs six files");
+                };
+                let at = at.to_string();
+                (faces, Box::new(move |k| format!("{at}.cube.faces[{k}]")))
+            }
+            (None, Some(name)) => {
+                let field = format!("{at}.cube.cross");
+                let cross = read(&field, name)?;
+                let faces = files::faces_of_cross(&cross).map_err(|e| {
+                    let e = path_of(0).map_or(e.clone(), |p| files::in_file(&p, e));
+                    texture_error(&field, e)
+                })?;
+                (faces, Box::new(move |_| field.clone()))
+            }
+            _ => {
+                return err(
+                    format!("{at}.cube"),
+                    "give exactly one of `faces` (six files) and `cross` (one file)",
+                )
+            }
+        };
+    files::cube_from_faces(&faces, format, filter).map_err(|e| {
+        let field = e.face.map_or_else(|| format!("{at}.cube"), &field_of);
+        let error = match e.face.and_then(path_of) {
+            Some(p) => files::in_file(&p, e.error),
+            None => e.error,
+        };
+        texture_error(field, error)
+    })
 }
 
 pub(super) fn resolve_environment(
@@ -146,6 +258,7 @@ pub(super) fn resolve_environment(
         ("format", t.format.is_some()),
         ("wrap", t.wrap.is_some()),
         ("amplitude", t.amplitude.is_some()),
+        ("cube", t.cube.is_some()),
     ] {
         if set {
             return err(

@@ -38,6 +38,7 @@ use glam::Vec4;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+pub mod files;
 mod lanes;
 pub mod layout;
 pub mod packed;
