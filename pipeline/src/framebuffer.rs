@@ -80,6 +80,34 @@ impl Framebuffer {
         }
     }
 
+    /// A framebuffer of zeros (allocated zeroed: fresh pages cost nothing until touched),
+    /// to be cleared by whoever writes its rows ([`Framebuffer::clear_rows`]): the
+    /// rasteriser clears each band's rows on the band's thread, where a serial clear of
+    /// the whole buffer was a few percent of a frame (memset).
+    pub fn zeroed(width: u32, height: u32, keep_f32: bool) -> Framebuffer {
+        let n = width as usize * height as usize;
+        Framebuffer {
+            width,
+            height,
+            rgba8: vec![[0; 4]; n],
+            rgba32f: keep_f32.then(|| vec![[0.0; 4]; n]),
+        }
+    }
+
+    /// Set rows of a [`Framebuffer::zeroed`] buffer to `clear`, as [`Framebuffer::new`]
+    /// would have (rows already zero where `clear` is all zero bits are left alone).
+    pub fn clear_rows(clear: [f32; 4], rgba8: &mut [[u8; 4]], rgba32f: Option<&mut [[f32; 4]]>) {
+        let c8 = clear.map(quantise);
+        if c8 != [0; 4] {
+            rgba8.fill(c8);
+        }
+        if let Some(f) = rgba32f {
+            if clear.iter().any(|c| c.to_bits() != 0) {
+                f.fill(clear);
+            }
+        }
+    }
+
     /// Pixel (x, y), y up from the bottom row.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
         self.rgba8[(y * self.width + x) as usize]

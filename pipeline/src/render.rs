@@ -4,6 +4,7 @@ use std::fmt;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use rayon::prelude::*;
 use texshade_vm::multipass::Target;
 
 use crate::batch::FragmentBatch;
@@ -222,9 +223,11 @@ pub fn render_observed(
         });
     }
     let camera = scene.camera.camera(width as f32 / height as f32);
+    // One object per task: the vertex stage of a scene of many objects was a serial part
+    // of every frame (see docs/perf.md, "Renderer").
     let meshes: Vec<vertex::ClipMesh> = scene
         .objects
-        .iter()
+        .par_iter()
         .map(|o| {
             let m = &scene.materials[o.material];
             vertex::run(

@@ -190,13 +190,13 @@ fn draw_isa(
     let tris = setup::setup_all(draws, materials, width, height);
     let tiles_x = width.div_ceil(TILE);
     let tiles_y = height.div_ceil(TILE);
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
+    // Per band, the triangles whose bounds touch it, in submission order; each band bins
+    // them into its tiles itself (in parallel).
+    let mut bands: Vec<Vec<u32>> = vec![Vec::new(); tiles_y as usize];
     for (i, t) in tris.iter().enumerate() {
         for ty in t.bbox[1] / TILE..=t.bbox[3] / TILE {
-            for tx in t.bbox[0] / TILE..=t.bbox[2] / TILE {
-                if let Some(bin) = bins.get_mut((ty * tiles_x + tx) as usize) {
-                    bin.push(i as u32);
-                }
+            if let Some(band) = bands.get_mut(ty as usize) {
+                band.push(i as u32);
             }
         }
     }
@@ -206,17 +206,18 @@ fn draw_isa(
         width,
         height,
         tiles_x,
-        bins: &bins,
+        bands: &bands,
         tris: &tris,
         materials,
         window: &window,
         columns: &columns,
     };
-    let mut fb = Framebuffer::new(width, height, clear, keep_f32);
-    // Bands of one tile row each, in parallel: every band shades its tiles left to right
-    // and writes their pixels straight into its rows of the framebuffer.
+    let mut fb = Framebuffer::zeroed(width, height, keep_f32);
+    // Bands of one tile row each, in parallel: every band clears its rows, shades its
+    // tiles left to right and writes their pixels straight into its rows.
     let band_len = (TILE * width) as usize;
-    let band = |ty: usize, rgba8: &mut [[u8; 4]], rgba32f: Option<&mut [[f32; 4]]>| {
+    let band = |ty: usize, rgba8: &mut [[u8; 4]], mut rgba32f: Option<&mut [[f32; 4]]>| {
+        Framebuffer::clear_rows(clear, rgba8, rgba32f.as_deref_mut());
         let y0 = ty as u32 * TILE;
         let target = tile::BandTarget { y0, rgba8, rgba32f };
         let done = tile::shade_band(isa, &frame, ty as u32, target);

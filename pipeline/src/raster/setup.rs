@@ -2,6 +2,7 @@
 //! fill-rule bias, and the screen-space planes every attribute is interpolated from.
 
 use glam::Vec4;
+use rayon::prelude::*;
 
 use super::{Draw, RasterMaterial, GUARD_BAND, HALF, ONE};
 
@@ -230,11 +231,22 @@ pub(super) fn clip_polygon(mut poly: Vec<ClipVertex>) -> Vec<ClipVertex> {
 
 /// Snap, orient and bound one triangle; `None` when it covers no area or is not finite.
 pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Option<Tri> {
+    let pos = vs.map(|v| v.pos);
+    setup_parts(pos, vs.map(|v| &v.vary[..]), width, height, material)
+}
+
+/// [`setup`] of the vertices' clip positions and varyings given apart.
+fn setup_parts(
+    pos: [Vec4; 3],
+    vs: [&[f32]; 3],
+    width: u32,
+    height: u32,
+    material: usize,
+) -> Option<Tri> {
     let mut v = [[0i64; 2]; 3];
     let mut z = [0.0; 3];
     let mut inv_w = [0.0; 3];
-    for (i, cv) in vs.iter().enumerate() {
-        let p = cv.pos;
+    for (i, &p) in pos.iter().enumerate() {
         if !p.is_finite() || p.w <= 0.0 {
             return None;
         }
@@ -260,17 +272,17 @@ pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usi
     let v = order.map(|i| v[i]);
     let mut vary = Vec::new();
     for &i in &order {
-        vary.extend(vs[i].vary.iter().map(|a| a * inv_w[i]));
+        vary.extend(vs[i].iter().map(|a| a * inv_w[i]));
     }
     let z = order.map(|i| z[i]);
     let inv_w = order.map(|i| inv_w[i]);
     let g = Gradients::new(&v, area.abs());
     let affine = inv_w[0] == inv_w[1] && inv_w[1] == inv_w[2];
-    let stride = vs[0].vary.len();
+    let stride = vs[0].len();
     let planes: Vec<Plane> = (0..stride)
         .map(|k| {
             let a = if affine {
-                order.map(|i| vs[i].vary.get(k).copied().unwrap_or(0.0))
+                order.map(|i| vs[i].get(k).copied().unwrap_or(0.0))
             } else {
                 [0, 1, 2].map(|i| vary.get(i * stride + k).copied().unwrap_or(0.0))
             };
@@ -326,39 +338,69 @@ pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usi
     })
 }
 
+/// Whether triangle `pos` lies inside every clipping plane: [`clip_polygon`] would return
+/// it unchanged (it skips a plane every vertex is inside), so it needs no clipping.
+fn unclipped(pos: &[Vec4; 3]) -> bool {
+    (0..PLANES.len()).all(|plane| pos.iter().all(|&p| distance(plane, p) >= 0.0))
+}
+
+/// Triangles per task of [`setup_all`].
+const SETUP_CHUNK: usize = 512;
+
+/// Clip and set up every triangle of `draws`, in submission order. In parallel, a chunk
+/// of a mesh's triangles per task (scenes of thousands of small triangles spent a tenth
+/// of a frame here on one thread); a triangle inside every clipping plane (nearly all)
+/// is set up from the mesh's arrays directly, with no polygon built.
 pub(super) fn setup_all(
     draws: &[Draw],
     materials: &[RasterMaterial],
     width: u32,
     height: u32,
 ) -> Vec<Tri> {
-    let mut tris = Vec::new();
-    for d in draws {
-        let stride = materials.get(d.material).map_or(0, |m| m.layout.stride);
-        let m = d.mesh;
-        if m.varyings.len() != m.clip.len() * stride {
-            continue;
-        }
-        let vertex = |i: u32| ClipVertex {
-            pos: m.clip[i as usize],
-            vary: m.varyings[i as usize * stride..(i as usize + 1) * stride].to_vec(),
-        };
-        for t in &m.triangles {
-            if t.iter().any(|&i| i as usize >= m.clip.len()) {
-                continue;
-            }
-            let poly = clip_polygon(t.map(vertex).to_vec());
-            for k in 1..poly.len().saturating_sub(1) {
-                if let Some(tri) = setup(
-                    [&poly[0], &poly[k], &poly[k + 1]],
-                    width,
-                    height,
-                    d.material,
-                ) {
-                    tris.push(tri);
+    let chunks: Vec<(usize, usize)> = draws
+        .iter()
+        .enumerate()
+        .flat_map(|(d, draw)| {
+            let n = draw.mesh.triangles.len();
+            (0..n.div_ceil(SETUP_CHUNK)).map(move |k| (d, k * SETUP_CHUNK))
+        })
+        .collect();
+    chunks
+        .par_iter()
+        .flat_map_iter(|&(d, start)| {
+            let draw = &draws[d];
+            let stride = materials.get(draw.material).map_or(0, |m| m.layout.stride);
+            let m = draw.mesh;
+            let tris = m.triangles.get(start..).unwrap_or(&[]);
+            let tris = &tris[..tris.len().min(SETUP_CHUNK)];
+            let ok = m.varyings.len() == m.clip.len() * stride;
+            let mut out = Vec::new();
+            for t in tris.iter().filter(|_| ok) {
+                if t.iter().any(|&i| i as usize >= m.clip.len()) {
+                    continue;
+                }
+                let pos = t.map(|i| m.clip[i as usize]);
+                if unclipped(&pos) {
+                    let vary =
+                        t.map(|i| &m.varyings[i as usize * stride..(i as usize + 1) * stride]);
+                    out.extend(setup_parts(pos, vary, width, height, draw.material));
+                    continue;
+                }
+                let vertex = |i: u32| ClipVertex {
+                    pos: m.clip[i as usize],
+                    vary: m.varyings[i as usize * stride..(i as usize + 1) * stride].to_vec(),
+                };
+                let poly = clip_polygon(t.map(vertex).to_vec());
+                for k in 1..poly.len().saturating_sub(1) {
+                    out.extend(setup(
+                        [&poly[0], &poly[k], &poly[k + 1]],
+                        width,
+                        height,
+                        draw.material,
+                    ));
                 }
             }
-        }
-    }
-    tris
+            out
+        })
+        .collect()
 }

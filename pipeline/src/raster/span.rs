@@ -34,7 +34,13 @@ pub(super) type Row = [f32; TILE as usize];
 /// one instruction).
 #[inline(always)]
 pub(super) fn linear((b, s): (f32, f32), j0: i32) -> Row {
-    let mut row = [0.0; TILE as usize];
+    linear_w((b, s), j0)
+}
+
+/// [`linear`] over `W` lanes (the same value in each lane).
+#[inline(always)]
+fn linear_w<const W: usize>((b, s): (f32, f32), j0: i32) -> [f32; W] {
+    let mut row = [0.0; W];
     for (i, v) in row.iter_mut().enumerate() {
         *v = b + s * (j0 + i as i32) as f32;
     }
@@ -56,27 +62,33 @@ enum Dest {
     Color(usize),
 }
 
-/// The columns a material's batches hold, decided once per frame: every component of
-/// its coordinate sets (but r where unread), lights and colour.
+/// The columns a material's batches hold, decided once per frame: the components of its
+/// coordinate sets, lights and colour that its shader reads ([`crate::needs::Needs`]).
 pub(super) fn columns(mat: &RasterMaterial) -> Vec<Column> {
+    let needs = mat.needs;
     let mut cols = Vec::new();
     for &(set, off) in &mat.layout.coords {
-        let skip_r = mat.needs.r_unread.contains(&set);
-        for k in (0..4).filter(|&k| !(skip_r && k == 2)) {
-            cols.push(Column {
-                dest: Dest::Coord(set, k),
-                off: off + k,
-            });
-        }
+        cols.extend(
+            (0..4)
+                .filter(|&k| needs.coord_read(set, k))
+                .map(|k| Column {
+                    dest: Dest::Coord(set, k),
+                    off: off + k,
+                }),
+        );
     }
     for &(light, off) in &mat.layout.lights {
-        cols.extend((0..4).map(|k| Column {
-            dest: Dest::Light(light, k),
-            off: off + k,
-        }));
+        cols.extend(
+            (0..4)
+                .filter(|&k| needs.light_read(light, k))
+                .map(|k| Column {
+                    dest: Dest::Light(light, k),
+                    off: off + k,
+                }),
+        );
     }
     if let Some(off) = mat.layout.color {
-        cols.extend((0..4).map(|k| Column {
+        cols.extend((0..4).filter(|&k| needs.color_read(k)).map(|k| Column {
             dest: Dest::Color(k),
             off: off + k,
         }));
@@ -98,6 +110,11 @@ fn column_mut(batch: &mut FragmentBatch, dest: Dest) -> Option<&mut Vec<f32>> {
 /// each from its screen-space plane (affine triangles) or as the quotient of two planes
 /// (perspective-correct). `window`: whether to fill `x`, `y` and `depth` (only engines
 /// that read them ask).
+///
+/// Rows are as wide as the span needs (8, 16 or [`TILE`] lanes: every lane is the same
+/// formula whatever the width, so the values do not depend on it). Scenes of thousands of
+/// small triangles (fig6) have spans of a few pixels, for which whole tile-wide rows of
+/// every column were most of the work.
 #[inline(always)]
 pub(super) fn push_span(
     batch: &mut FragmentBatch,
@@ -107,10 +124,27 @@ pub(super) fn push_span(
     window: bool,
     span: Span,
 ) {
+    match span.n {
+        0..=8 => push_span_w::<8>(batch, t, mat, columns, window, span),
+        9..=16 => push_span_w::<16>(batch, t, mat, columns, window, span),
+        _ => push_span_w::<{ TILE as usize }>(batch, t, mat, columns, window, span),
+    }
+}
+
+/// [`push_span`] with rows of `W` lanes (`span.n <= W <= TILE`).
+#[inline(always)]
+fn push_span_w<const W: usize>(
+    batch: &mut FragmentBatch,
+    t: &Tri,
+    mat: &RasterMaterial,
+    columns: &[Column],
+    window: bool,
+    span: Span,
+) {
     let Span { x, y, n, .. } = span;
-    let (j0, n) = (span.j0 as i32, (n as usize).min(TILE as usize));
+    let (j0, n) = (span.j0 as i32, (n as usize).min(W));
     let inv_d = (!t.affine).then(|| {
-        let mut d = linear(t.denom.at(t.origin, x, y), j0);
+        let mut d = linear_w::<W>(t.denom.at(t.origin, x, y), j0);
         for v in d.iter_mut() {
             *v = if v.is_finite() && *v != 0.0 {
                 1.0 / *v
@@ -123,16 +157,20 @@ pub(super) fn push_span(
     if window {
         batch.x.extend(x + span.j0..x + span.j0 + n as u32);
         batch.y.extend(std::iter::repeat_n(y, n));
-        push_row(&mut batch.depth, linear(t.zplane.at(t.origin, x, y), j0), n);
+        push_row(
+            &mut batch.depth,
+            linear_w::<W>(t.zplane.at(t.origin, x, y), j0),
+            n,
+        );
     }
     for c in columns {
         let Some(col) = column_mut(batch, c.dest) else {
             continue;
         };
         let row = match (t.uniform.get(c.off), t.planes.get(c.off)) {
-            (Some(&Some(v)), _) => [v; TILE as usize],
-            (_, Some(p)) => plane_row(t, p, &span, inv_d.as_ref()),
-            (_, None) => [0.0; TILE as usize],
+            (Some(&Some(v)), _) => [v; W],
+            (_, Some(p)) => plane_row::<W>(t, p, &span, inv_d.as_ref()),
+            (_, None) => [0.0; W],
         };
         push_row(col, row, n);
     }
@@ -141,6 +179,7 @@ pub(super) fn push_span(
         // `j0` steps, as if the span had not been cut.
         let mut e = t.edges(x + span.j0, y);
         let step = t.edge_steps();
+        let grads = LodGradients::of(t);
         for _ in 0..n {
             let l = t.barycentrics(&e);
             let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
@@ -149,7 +188,7 @@ pub(super) fn push_span(
             } else {
                 0.0
             };
-            push_lods(batch, t, mat, &l, id);
+            push_lods(batch, t, mat, &grads, &l, id);
             for i in 0..3 {
                 e[i] += step[i];
             }
@@ -164,28 +203,33 @@ pub(super) fn push_span(
 /// `perf` though few instructions. The column's capacity allows a row past the batch
 /// ([`super::tile`] makes the batches so), so the resize does not reallocate.
 #[inline(always)]
-fn push_row(col: &mut Vec<f32>, row: Row, n: usize) {
+fn push_row<const W: usize>(col: &mut Vec<f32>, row: [f32; W], n: usize) {
     let start = col.len();
-    col.resize(start + TILE as usize, 0.0);
+    col.resize(start + W, 0.0);
     if let Some(dst) = col
         .get_mut(start..)
-        .and_then(|d| <&mut Row>::try_from(d).ok())
+        .and_then(|d| <&mut [f32; W]>::try_from(d).ok())
     {
         *dst = row;
     }
-    col.truncate(start + n.min(TILE as usize));
+    col.truncate(start + n.min(W));
 }
 
 /// The values of plane `p` over the span's row: affine, or divided by the denominator
 /// (`inv_d` holds its reciprocals) on a perspective triangle.
 #[inline(always)]
-fn plane_row(t: &Tri, p: &Plane, span: &Span, inv_d: Option<&Row>) -> Row {
+fn plane_row<const W: usize>(
+    t: &Tri,
+    p: &Plane,
+    span: &Span,
+    inv_d: Option<&[f32; W]>,
+) -> [f32; W] {
     let (b, s) = p.at(t.origin, span.x, span.y);
     match inv_d {
-        None if p.is_constant() => [b; TILE as usize],
-        None => linear((b, s), span.j0 as i32),
+        None if p.is_constant() => [b; W],
+        None => linear_w((b, s), span.j0 as i32),
         Some(inv_d) => {
-            let mut row = linear((b, s), span.j0 as i32);
+            let mut row = linear_w((b, s), span.j0 as i32);
             for (v, id) in row.iter_mut().zip(inv_d) {
                 *v *= id;
             }
@@ -194,16 +238,42 @@ fn plane_row(t: &Tri, p: &Plane, span: &Span, inv_d: Option<&Row>) -> Row {
     }
 }
 
+/// What the level of detail of a triangle's pixels shares: the screen-space gradients of
+/// its barycentrics and of the perspective denominator. Computed once per span (it was
+/// once per pixel, six f64 divisions each: a tenth of fig1's frame was [`push_lods`]).
+#[derive(Clone, Copy, Debug)]
+struct LodGradients {
+    dlx: [f32; 3],
+    dly: [f32; 3],
+    ddx: f32,
+    ddy: f32,
+}
+
+impl LodGradients {
+    #[inline(always)]
+    fn of(t: &Tri) -> LodGradients {
+        let (dlx, dly) = t.barycentric_gradients();
+        let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
+        let (ddx, ddy) = (dd(&dlx), dd(&dly));
+        LodGradients { dlx, dly, ddx, ddy }
+    }
+}
+
 /// The level of detail of every mipmapped texture at one pixel (barycentrics `l`).
-fn push_lods(batch: &mut FragmentBatch, t: &Tri, mat: &RasterMaterial, l: &[f32; 3], inv_d: f32) {
+fn push_lods(
+    batch: &mut FragmentBatch,
+    t: &Tri,
+    mat: &RasterMaterial,
+    g: &LodGradients,
+    l: &[f32; 3],
+    inv_d: f32,
+) {
     let stride = mat.layout.stride;
     let at = |off: usize| {
         let n = l[0] * t.vary[off] + l[1] * t.vary[stride + off] + l[2] * t.vary[2 * stride + off];
         n * inv_d
     };
-    let (dlx, dly) = t.barycentric_gradients();
-    let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
-    let (ddx, ddy) = (dd(&dlx), dd(&dly));
+    let LodGradients { dlx, dly, ddx, ddy } = *g;
     for &(tex, set, w, h) in &mat.lod_textures {
         let Some(off) = mat.layout.coord_offset(set) else {
             continue;

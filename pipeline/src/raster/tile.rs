@@ -33,8 +33,8 @@ pub(super) struct Frame<'a> {
     pub(super) width: u32,
     pub(super) height: u32,
     pub(super) tiles_x: u32,
-    /// Per tile, the triangles whose bounds touch it, in submission order.
-    pub(super) bins: &'a [Vec<u32>],
+    /// Per band, the triangles whose bounds touch it, in submission order.
+    pub(super) bands: &'a [Vec<u32>],
     pub(super) tris: &'a [Tri],
     pub(super) materials: &'a [RasterMaterial<'a>],
     /// Per material: whether its engine reads the window position columns.
@@ -152,6 +152,18 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
     let mut s = BandScratch::new(frame.materials);
     let mut fragments = 0;
     let band_w = frame.width as usize;
+    // The band's triangles binned into its tiles, in submission order.
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); frame.tiles_x as usize];
+    for &i in frame.bands.get(ty as usize).map_or(&[][..], Vec::as_slice) {
+        let Some(t) = frame.tris.get(i as usize) else {
+            continue;
+        };
+        for tx in t.bbox[0] / TILE..=t.bbox[2] / TILE {
+            if let Some(bin) = bins.get_mut(tx as usize) {
+                bin.push(i);
+            }
+        }
+    }
     for tx in 0..frame.tiles_x {
         let rect = TileRect {
             x0: tx * TILE,
@@ -159,7 +171,7 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
             w: TILE.min(frame.width - tx * TILE),
             h: TILE.min(frame.height - ty * TILE),
         };
-        let Some(bin) = frame.bins.get((ty * frame.tiles_x + tx) as usize) else {
+        let Some(bin) = bins.get(tx as usize) else {
             continue;
         };
         if bin.is_empty() {
