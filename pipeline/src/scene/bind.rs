@@ -129,6 +129,15 @@ pub(super) fn bind_material(
             }
         }
     }
+    // The components the compiled program reads; a program that does not lower keeps
+    // every component (its engine reports why it cannot run).
+    if let Ok((scalar, _)) = texshade_compiler::scalarise::lower(&program) {
+        needs.read_components(&scalar, |t| {
+            bound
+                .get(t.0 as usize)
+                .is_some_and(|x| x.shape != Shape::Flat)
+        });
+    }
     if let Some(&l) = needs.lights.iter().find(|&&l| l as usize >= lights) {
         return err(
             at,
