@@ -76,6 +76,17 @@
 //! (`RAYON_NUM_THREADS=1 perf record`, cpu-clock): bilinear gathers 54 %, the band (all of
 //! this module but the engine) 22 %, the VM 13 %, memset 1.4 %, memmove 1.0 %.
 //!
+//! Every part of a frame runs on the rendering threads: the vertex stage (one object per
+//! task, `crate::render`), triangle setup (chunks of a mesh's triangles; a triangle inside
+//! every clipping plane is set up from the mesh's arrays with no polygon built), binning
+//! (each band bins its own triangles into its tiles), the framebuffer's clear (each band
+//! clears its rows) and freeing the triangles. On one thread these were 5-10 % of the
+//! frames of the scenes of thousands of small triangles (fig1, fig6, shadows), which
+//! capped two threads at ~1.8x. Spans are interpolated in rows as wide as they need (8, 16
+//! or [`TILE`] lanes), and only the components the compiled program reads are
+//! interpolated ([`crate::needs::Needs::read_components`]). The measurements are in
+//! docs/perf.md ("Renderer").
+//!
 //! Levels of detail for mipmapped textures come from the analytic screen-space
 //! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
 //! triangle's plane, no 2x2 quads or helper fragments needed).
@@ -237,6 +248,9 @@ fn draw_isa(
         triangles: tris.len(),
         fragments: 0,
     };
+    // The triangles' arrays were allocated on the setup threads; freed here one by one
+    // they were half of what was left of a frame's serial part (fig7, `perf`).
+    tris.into_par_iter().with_min_len(1024).for_each(drop);
     for d in done {
         stats.fragments += d?;
     }
