@@ -277,3 +277,20 @@ fn a_grey_depth_png_of_eight_bits_reads_as_before() {
     let t = &scene.materials[0].binding.textures[0];
     assert_eq!(t.levels[0].texels[2], [120.0 / 255.0, 0.0, 0.0, 1.0]);
 }
+
+#[test]
+fn a_scene_lists_its_cube_files_among_the_files_it_reads() {
+    use texshade_pipeline::scene::SceneDocument;
+    let text = "[camera]\neye = [0.0, 0.0, 1.0]\ntarget = [0.0, 0.0, 0.0]\n\
+                [textures.a]\ncube = { faces = [\"0.png\", \"1.png\", \"2.png\", \"3.png\", \"4.png\", \"5.png\"] }\n\
+                [textures.b]\ncube = { cross = \"x.png\" }\n\
+                [textures.c]\nfile = \"d.pfm\"\nformat = \"depth\"\n";
+    let doc = SceneDocument::parse(text, "t.toml").unwrap();
+    let files = doc.file.files(Path::new("dir"));
+    for name in ["0.png", "5.png", "x.png", "d.pfm"] {
+        assert!(
+            files.contains(&Path::new("dir").join(name)),
+            "{name}: {files:?}"
+        );
+    }
+}

@@ -33,7 +33,18 @@
 //! # [-amplitude, amplitude] (`amplitude`, default 0.25; use format = "signed")
 //! format = "unsigned"                # "unsigned", "signed", "float", "depth", "stencil"
 //! filter = "trilinear"               # "nearest", "bilinear" (default), "trilinear"
-//! wrap = "repeat"                    # "repeat" (default) or "clamp"
+//! wrap = "repeat"                    # "repeat" (default) or "clamp"; depth: also "border"
+//! # file + format = "depth": a grey PNG of 8 bits (byte / 255) or 16 bits (value / 65535),
+//! # or a `Pf` PFM float file (rows bottom first); a colour image is an error. `border`: a
+//! # lookup outside [0, 1]^2 (or with q <= 0) reads +inf, so the compare says lit.
+//!
+//! [textures.sky_file]                # a cube map from PNG files (crate::texture::files)
+//! cube = { cross = "sky-cross.png" } # one horizontal cross of 4n x 3n: +y above, then -x, +z,
+//!                                    # +x, -z, then -y below; or six square faces of one size,
+//! # cube = { faces = ["px.png", "nx.png", "py.png", "ny.png", "pz.png", "nz.png"] }
+//! # in OpenGL's order and orientation (row 0 of a face file is t = 0). Looked up by
+//! # direction as an environment map; `format` "unsigned" or "signed", `filter` "nearest"
+//! # or "bilinear" (no mipmaps), nothing else besides.
 //!
 //! [textures.sky_glossy]              # an environment map of an analytic sky (crate::envmap)
 //! environment = { sky = "day", layout = "cube", size = 64, exponent = 100.0 }

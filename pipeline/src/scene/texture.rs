@@ -220,9 +220,9 @@ fn resolve_cube(
             (None, Some(name)) => {
                 let field = format!("{at}.cube.cross");
                 let cross = read(&field, name)?;
-                let faces = files::faces_of_cross(&cross).map_err(|e| {
-                    let e = path_of(0).map_or(e.clone(), |p| files::in_file(&p, e));
-                    texture_error(&field, e)
+                let faces = files::faces_of_cross(&cross).map_err(|e| match path_of(0) {
+                    Some(p) => texture_error(&field, files::in_file(&p, e)),
+                    None => texture_error(&field, e),
                 })?;
                 (faces, Box::new(move |_| field.clone()))
             }

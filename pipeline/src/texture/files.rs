@@ -186,13 +186,9 @@ pub fn cube_from_faces(
             ));
         }
     }
-    let side = n
-        .checked_add(2)
-        .ok_or(CubeError::whole(TextureError::TooLarge {
-            width: n,
-            height: n,
-        }))?;
-    let height = side.checked_mul(CUBE_FACES).unwrap_or(u32::MAX);
+    // Saturated sizes are refused by the size check.
+    let side = n.saturating_add(2);
+    let height = side.saturating_mul(CUBE_FACES);
     check_size(side, height).map_err(CubeError::whole)?;
     let texel = |face: usize, i: u32, j: u32| -> [f32; 4] {
         let at = 4 * (j as usize * n as usize + i as usize);
