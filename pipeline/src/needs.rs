@@ -127,8 +127,7 @@ impl Needs {
     /// [`texshade_compiler::scalarise::lower`] makes it) reads: a light's, the colour's and
     /// a `texcoord`'s as its live operations read them; a lookup's coordinates as the
     /// sampler reads them (`(s, t, q)`, or `(s, t, r)` where `direction(tex)`: a cube or
-    /// paraboloid map); a `depth` input's whole. Measured: fig6's BRDFs never read the
-    /// lights' alpha (see docs/perf.md, "Renderer").
+    /// paraboloid map); a `depth` input's whole.
     pub fn read_components(&mut self, scalar: &ScalarProgram, direction: impl Fn(TexId) -> bool) {
         let mut m = ReadMasks::default();
         for input in scalar.stages.iter().flat_map(|s| &s.inputs) {

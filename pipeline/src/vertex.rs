@@ -23,6 +23,7 @@
 //! zero or less is treated as the smallest positive f32, and non-finite results as 0.
 
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4};
+use rayon::prelude::*;
 
 use crate::mesh::Mesh;
 use crate::needs::Layout;
@@ -334,45 +335,64 @@ pub fn run(inputs: &VertexInputs, layout: &Layout) -> ClipMesh {
         .collect();
     let mesh = inputs.mesh;
     let n = mesh.positions.len();
+    // Chunks of vertices in parallel, each appended to its own arrays and then joined in
+    // order (the values do not depend on the chunking): an object of many vertices was a
+    // serial part of every frame (bump-env's sphere: 5 % of a frame, callgrind).
+    let chunk = |range: std::ops::Range<usize>| {
+        let mut clip = Vec::with_capacity(range.len());
+        let mut varyings = Vec::with_capacity(range.len() * layout.stride);
+        for v in range {
+            let p_obj = mesh.positions[v];
+            clip.push(clip_matrix * p_obj.extend(1.0));
+            let p = model_view.transform_point3(p_obj);
+            let nrm = (normal_matrix * mesh.normals[v]).normalize_or(Vec3::Z);
+            let t = model_view.transform_vector3(mesh.tangents[v]);
+            // Keep t perpendicular to n as the paper assumes; fall back to any perpendicular.
+            let t = (t - nrm * nrm.dot(t)).normalize_or(nrm.any_orthonormal_vector());
+            let frame = Frame {
+                p,
+                world: inputs.model.transform_point3(p_obj),
+                n: nrm,
+                t,
+                model_view: &model_view,
+                view: &inputs.camera.view,
+                lights: &eye_lights,
+            };
+            let start = varyings.len();
+            varyings.resize(start + layout.stride, 0.0);
+            let vary = &mut varyings[start..];
+            for &(set, off) in &layout.coords {
+                let c = coordinate(&frame, inputs.coord_sets.get(set as usize), mesh.uvs[v]);
+                vary[off..off + 4].copy_from_slice(&c.to_array());
+            }
+            for &(l, off) in &layout.lights {
+                vary[off..off + 4].copy_from_slice(&frame.primary(l).to_array());
+            }
+            if let Some(off) = layout.color {
+                let c = mesh.colors.as_ref().map_or(inputs.color, |c| c[v]);
+                vary[off..off + 4].copy_from_slice(&c.to_array());
+            }
+        }
+        (clip, varyings)
+    };
+    let parts: Vec<(Vec<Vec4>, Vec<f32>)> = (0..n.div_ceil(VERTEX_CHUNK))
+        .into_par_iter()
+        .map(|k| chunk(k * VERTEX_CHUNK..((k + 1) * VERTEX_CHUNK).min(n)))
+        .collect();
     let mut out = ClipMesh {
         clip: Vec::with_capacity(n),
         varyings: Vec::with_capacity(n * layout.stride),
         triangles: mesh.triangles.clone(),
     };
-    for v in 0..n {
-        let p_obj = mesh.positions[v];
-        out.clip.push(clip_matrix * p_obj.extend(1.0));
-        let p = model_view.transform_point3(p_obj);
-        let nrm = (normal_matrix * mesh.normals[v]).normalize_or(Vec3::Z);
-        let t = model_view.transform_vector3(mesh.tangents[v]);
-        // Keep t perpendicular to n as the paper assumes; fall back to any perpendicular.
-        let t = (t - nrm * nrm.dot(t)).normalize_or(nrm.any_orthonormal_vector());
-        let frame = Frame {
-            p,
-            world: inputs.model.transform_point3(p_obj),
-            n: nrm,
-            t,
-            model_view: &model_view,
-            view: &inputs.camera.view,
-            lights: &eye_lights,
-        };
-        let start = out.varyings.len();
-        out.varyings.resize(start + layout.stride, 0.0);
-        let vary = &mut out.varyings[start..];
-        for &(set, off) in &layout.coords {
-            let c = coordinate(&frame, inputs.coord_sets.get(set as usize), mesh.uvs[v]);
-            vary[off..off + 4].copy_from_slice(&c.to_array());
-        }
-        for &(l, off) in &layout.lights {
-            vary[off..off + 4].copy_from_slice(&frame.primary(l).to_array());
-        }
-        if let Some(off) = layout.color {
-            let c = mesh.colors.as_ref().map_or(inputs.color, |c| c[v]);
-            vary[off..off + 4].copy_from_slice(&c.to_array());
-        }
+    for (clip, varyings) in parts {
+        out.clip.extend(clip);
+        out.varyings.extend(varyings);
     }
     out
 }
+
+/// Vertices per task of [`run`].
+const VERTEX_CHUNK: usize = 256;
 
 fn coordinate(frame: &Frame, set: Option<&CoordSet>, uv: Vec2) -> Vec4 {
     let Some(set) = set else {
