@@ -76,6 +76,17 @@
 //! (`RAYON_NUM_THREADS=1 perf record`, cpu-clock): bilinear gathers 54 %, the band (all of
 //! this module but the engine) 22 %, the VM 13 %, memset 1.4 %, memmove 1.0 %.
 //!
+//! Every part of a frame runs on the rendering threads: the vertex stage (one object per
+//! task, `crate::render`), triangle setup (chunks of a mesh's triangles; a triangle inside
+//! every clipping plane is set up from the mesh's arrays with no polygon built), binning
+//! (each band bins its own triangles into its tiles), the framebuffer's clear (each band
+//! clears its rows) and freeing the triangles. On one thread these were 5-10 % of the
+//! frames of the scenes of thousands of small triangles (fig1, fig6, shadows), which
+//! capped two threads at ~1.8x. Spans are interpolated in rows as wide as they need (8, 16
+//! or [`TILE`] lanes), and only the components the compiled program reads are
+//! interpolated ([`crate::needs::Needs::read_components`]). The measurements are in
+//! docs/perf.md ("Renderer").
+//!
 //! Levels of detail for mipmapped textures come from the analytic screen-space
 //! derivatives of the perspective-correct interpolant at the pixel centre (exact for the
 //! triangle's plane, no 2x2 quads or helper fragments needed).
@@ -190,13 +201,13 @@ fn draw_isa(
     let tris = setup::setup_all(draws, materials, width, height);
     let tiles_x = width.div_ceil(TILE);
     let tiles_y = height.div_ceil(TILE);
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
+    // Per band, the triangles whose bounds touch it, in submission order; each band bins
+    // them into its tiles itself (in parallel).
+    let mut bands: Vec<Vec<u32>> = vec![Vec::new(); tiles_y as usize];
     for (i, t) in tris.iter().enumerate() {
         for ty in t.bbox[1] / TILE..=t.bbox[3] / TILE {
-            for tx in t.bbox[0] / TILE..=t.bbox[2] / TILE {
-                if let Some(bin) = bins.get_mut((ty * tiles_x + tx) as usize) {
-                    bin.push(i as u32);
-                }
+            if let Some(band) = bands.get_mut(ty as usize) {
+                band.push(i as u32);
             }
         }
     }
@@ -206,17 +217,18 @@ fn draw_isa(
         width,
         height,
         tiles_x,
-        bins: &bins,
+        bands: &bands,
         tris: &tris,
         materials,
         window: &window,
         columns: &columns,
     };
-    let mut fb = Framebuffer::new(width, height, clear, keep_f32);
-    // Bands of one tile row each, in parallel: every band shades its tiles left to right
-    // and writes their pixels straight into its rows of the framebuffer.
+    let mut fb = Framebuffer::zeroed(width, height, keep_f32);
+    // Bands of one tile row each, in parallel: every band clears its rows, shades its
+    // tiles left to right and writes their pixels straight into its rows.
     let band_len = (TILE * width) as usize;
-    let band = |ty: usize, rgba8: &mut [[u8; 4]], rgba32f: Option<&mut [[f32; 4]]>| {
+    let band = |ty: usize, rgba8: &mut [[u8; 4]], mut rgba32f: Option<&mut [[f32; 4]]>| {
+        Framebuffer::clear_rows(clear, rgba8, rgba32f.as_deref_mut());
         let y0 = ty as u32 * TILE;
         let target = tile::BandTarget { y0, rgba8, rgba32f };
         let done = tile::shade_band(isa, &frame, ty as u32, target);
@@ -236,6 +248,9 @@ fn draw_isa(
         triangles: tris.len(),
         fragments: 0,
     };
+    // The triangles' arrays were allocated on the setup threads; freed here one by one
+    // they were half of what was left of a frame's serial part (fig7, `perf`).
+    tris.into_par_iter().with_min_len(1024).for_each(drop);
     for d in done {
         stats.fragments += d?;
     }

@@ -8,7 +8,7 @@
 //! | `unsigned` | `c / 255`, in [0, 1] |
 //! | `signed` | `c / 127.5 - 1`, in [-1, 1] (0 -> -1, 255 -> 1; 127 and 128 straddle 0) |
 //! | `float` | as given (procedural textures only) |
-//! | `depth` | `c / 255` in the red channel (or a float); compared, never filtered |
+//! | `depth` | `c / 255` in the red channel of an 8-bit PNG, `v / 65535` of a 16-bit grey PNG, a PFM's float as read ([`files`]); compared, never filtered |
 //! | `stencil` | `(1, 1, 1, c / 255)` from the red byte: SPEC's stencil form (1, 1, 1, s) |
 //!
 //! Conventions are OpenGL's: texel `(i, j)` has its centre at `((i + 0.5) / W, (j + 0.5) / H)`,
@@ -45,6 +45,7 @@ use glam::Vec4;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+pub mod files;
 mod kernel;
 mod lanes;
 pub mod layout;
@@ -88,10 +89,11 @@ pub enum Wrap {
     #[default]
     Repeat,
     Clamp,
-    /// Depth textures only (the generated shadow maps, [`crate::shadow`]): a lookup
-    /// outside `[0, 1]^2`, or with `q <= 0` (behind the projector) or `q` not finite,
-    /// reads `+inf` (nothing there occludes, so the compare says lit). On a colour
-    /// texture it acts as `Clamp`; scenes cannot ask for it.
+    /// Depth textures only (the generated shadow maps, [`crate::shadow`], and depth files
+    /// with `wrap = "border"`): a lookup outside `[0, 1]^2`, or with `q <= 0` (behind the
+    /// projector) or `q` not finite, reads `+inf` (nothing there occludes, so the compare
+    /// says lit). On a colour texture it acts as `Clamp`; a scene that asks for it on one
+    /// is refused.
     Border,
 }
 
