@@ -175,24 +175,7 @@ fn push_span_w<const W: usize>(
         push_row(col, row, n);
     }
     if !mat.lod_textures.is_empty() {
-        // Edge functions are exact integers: at `x + j0` they are the span start's plus
-        // `j0` steps, as if the span had not been cut.
-        let mut e = t.edges(x + span.j0, y);
-        let step = t.edge_steps();
-        let grads = LodGradients::of(t);
-        for _ in 0..n {
-            let l = t.barycentrics(&e);
-            let d = l[0] * t.inv_w[0] + l[1] * t.inv_w[1] + l[2] * t.inv_w[2];
-            let id = if d.is_finite() && d != 0.0 {
-                1.0 / d
-            } else {
-                0.0
-            };
-            push_lods(batch, t, mat, &grads, &l, id);
-            for i in 0..3 {
-                e[i] += step[i];
-            }
-        }
+        push_lods::<W>(batch, t, mat, x + span.j0, y, n);
     }
     batch.len += n;
 }
@@ -259,36 +242,175 @@ impl LodGradients {
     }
 }
 
-/// The level of detail of every mipmapped texture at one pixel (barycentrics `l`).
-fn push_lods(
+/// The level of detail of every mipmapped texture at the first `n` of `W` pixels
+/// `(x0 + j, y)`: `log2` of the larger screen-space footprint `rho` of the texel grid, as
+/// OpenGL's scale factor, 0 where it is NaN.
+///
+/// Lane by lane over fixed-width rows so that it vectorises, and with no libm call: the
+/// lengths by [`hypot`] and the logarithm by [`log2`], both in f64 and rounded once, so
+/// the level is the correctly rounded value of the f32 footprint (in all but the rarest
+/// ties) on every platform. Per-pixel calls to `hypotf` and `log2f` were half of the peer
+/// mip case's frame. The numerators' gradients are the triangle's, computed once.
+#[inline(always)]
+fn push_lods<const W: usize>(
     batch: &mut FragmentBatch,
     t: &Tri,
     mat: &RasterMaterial,
-    g: &LodGradients,
-    l: &[f32; 3],
-    inv_d: f32,
+    x0: u32,
+    y: u32,
+    n: usize,
 ) {
+    // Edge functions are exact integers: at `x0 + j` they are `x0`'s plus `j` steps.
+    let e0 = t.edges(x0, y);
+    let step = t.edge_steps();
+    let LodGradients { dlx, dly, ddx, ddy } = LodGradients::of(t);
+    let mut l = [[0.0f32; W]; 3];
+    let mut inv_d = [0.0f32; W];
+    for j in 0..W {
+        let e = std::array::from_fn(|i| e0[i] + step[i] * j as i64);
+        let b = t.barycentrics(&e);
+        let d = b[0] * t.inv_w[0] + b[1] * t.inv_w[1] + b[2] * t.inv_w[2];
+        inv_d[j] = if d.is_finite() && d != 0.0 {
+            1.0 / d
+        } else {
+            0.0
+        };
+        for i in 0..3 {
+            l[i][j] = b[i];
+        }
+    }
     let stride = mat.layout.stride;
-    let at = |off: usize| {
-        let n = l[0] * t.vary[off] + l[1] * t.vary[stride + off] + l[2] * t.vary[2 * stride + off];
-        n * inv_d
-    };
-    let LodGradients { dlx, dly, ddx, ddy } = *g;
     for &(tex, set, w, h) in &mat.lod_textures {
         let Some(off) = mat.layout.coord_offset(set) else {
             continue;
         };
-        // da/dx = (dN/dx - a dD/dx) / D for the perspective-correct a = N / D.
-        let grad = |c: usize, g: &[f32; 3], dg: f32| {
-            let o = off + c;
-            let dn = g[0] * t.vary[o] + g[1] * t.vary[stride + o] + g[2] * t.vary[2 * stride + o];
-            (dn - at(o) * dg) * inv_d
+        let Some(Some(col)) = batch.lod.get_mut(tex) else {
+            continue;
         };
-        let rho_x = (grad(0, &dlx, ddx) * w as f32).hypot(grad(1, &dlx, ddx) * h as f32);
-        let rho_y = (grad(0, &dly, ddy) * w as f32).hypot(grad(1, &dly, ddy) * h as f32);
-        let lod = rho_x.max(rho_y).log2();
-        if let Some(Some(col)) = batch.lod.get_mut(tex) {
-            col.push(if lod.is_nan() { 0.0 } else { lod });
+        let vary = |o: usize| [t.vary[o], t.vary[stride + o], t.vary[2 * stride + o]];
+        let dot = |g: &[f32; 3], v: &[f32; 3]| g[0] * v[0] + g[1] * v[1] + g[2] * v[2];
+        let (vs, vt) = (vary(off), vary(off + 1));
+        // da/dx = (dN/dx - a dD/dx) / D for the perspective-correct a = N / D.
+        let (dsx, dtx, dsy, dty) = (
+            dot(&dlx, &vs),
+            dot(&dlx, &vt),
+            dot(&dly, &vs),
+            dot(&dly, &vt),
+        );
+        let (w, h) = (w as f32, h as f32);
+        let mut lod = [0.0f32; W];
+        for j in 0..W {
+            let id = inv_d[j];
+            let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
+            let (s, tt) = (at(&vs), at(&vt));
+            let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
+            let rho_x = hypot(grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h);
+            let rho_y = hypot(grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h);
+            let v = log2(rho_x.max(rho_y));
+            lod[j] = if v.is_nan() { 0.0 } else { v };
         }
+        col.extend_from_slice(&lod[..n.min(W)]);
+    }
+}
+
+/// `sqrt(x^2 + y^2)`, rounded once from f64 (the squares of f32s are exact there, the sum
+/// and the root round far below an f32 ulp): infinite when either is, NaN when either is
+/// NaN and neither infinite (as C's `hypot`).
+#[inline(always)]
+fn hypot(x: f32, y: f32) -> f32 {
+    let (a, b) = (x as f64, y as f64);
+    let r = (a * a + b * b).sqrt() as f32;
+    if x.is_infinite() || y.is_infinite() {
+        f32::INFINITY
+    } else {
+        r
+    }
+}
+
+/// `log2(x)` of an f32, computed in f64 and rounded once: `-inf` at 0, NaN below 0 or at
+/// NaN, `+inf` at `+inf`. Branch-free so that lanes vectorise: `x = m 2^e` with
+/// `m` in `[sqrt(1/2), sqrt(2))`, and `ln m = 2 atanh(z)`, `z = (m - 1) / (m + 1)`, `|z| <=
+/// 0.1716`, by its series to `z^17` (the first term left out is below `1e-15` of the sum).
+#[inline(always)]
+fn log2(x: f32) -> f32 {
+    const SQRT2: f64 = std::f64::consts::SQRT_2;
+    // Subnormal f32s are normal f64s, so the exponent field is the whole exponent.
+    let bits = (x as f64).to_bits();
+    let e = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    let big = m > SQRT2;
+    let (m, e) = if big { (m * 0.5, e + 1) } else { (m, e) };
+    let z = (m - 1.0) / (m + 1.0);
+    let z2 = z * z;
+    let p = 1.0 / 3.0
+        + z2 * (1.0 / 5.0
+            + z2 * (1.0 / 7.0
+                + z2 * (1.0 / 9.0
+                    + z2 * (1.0 / 11.0 + z2 * (1.0 / 13.0 + z2 * (1.0 / 15.0 + z2 / 17.0))))));
+    let ln_m = 2.0 * z + 2.0 * z * z2 * p;
+    let r = (e as f64 + ln_m * std::f64::consts::LOG2_E) as f32;
+    if x > 0.0 && x < f32::INFINITY {
+        r
+    } else if x == 0.0 {
+        f32::NEG_INFINITY
+    } else if x == f32::INFINITY {
+        f32::INFINITY
+    } else {
+        f32::NAN
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{hypot, log2};
+
+    /// Bit patterns spread over every exponent (a multiplicative hash of the index).
+    fn sweep() -> impl Iterator<Item = f32> {
+        (0u32..400_000).map(|i| f32::from_bits(i.wrapping_mul(0x9E37_79B9) >> 1))
+    }
+
+    #[test]
+    fn log2_is_the_f64_logarithm_rounded_once() {
+        let mut libm_differs = 0;
+        for x in sweep().filter(|x| x.is_finite() && *x > 0.0) {
+            let want = (x as f64).log2() as f32;
+            assert_eq!(log2(x).to_bits(), want.to_bits(), "log2({x:e})");
+            libm_differs += usize::from(x.log2() != want);
+        }
+        // The platform's log2f is within an ulp of it; this one does not depend on it.
+        eprintln!("log2f differs from the rounded f64 logarithm at {libm_differs} inputs");
+        assert_eq!(log2(0.0), f32::NEG_INFINITY);
+        assert_eq!(log2(-0.0), f32::NEG_INFINITY);
+        assert_eq!(log2(f32::INFINITY), f32::INFINITY);
+        assert!(log2(-1.0).is_nan() && log2(f32::NAN).is_nan());
+        assert!(log2(f32::NEG_INFINITY).is_nan());
+        for k in -149..128 {
+            assert_eq!(log2((k as f64).exp2() as f32), k as f32, "2^{k}");
+        }
+    }
+
+    #[test]
+    fn hypot_is_c_hypot() {
+        let xs: Vec<f32> = sweep().step_by(97).collect();
+        for (i, &x) in xs.iter().enumerate() {
+            let y = xs[(i * 7 + 3) % xs.len()];
+            let want = ((x as f64).powi(2) + (y as f64).powi(2)).sqrt() as f32;
+            let got = hypot(x, y);
+            if x.is_infinite() || y.is_infinite() {
+                assert_eq!(got, f32::INFINITY);
+            } else if x.is_nan() || y.is_nan() {
+                assert!(got.is_nan());
+            } else {
+                assert_eq!(got.to_bits(), want.to_bits(), "hypot({x:e}, {y:e})");
+                assert_eq!(
+                    got.to_bits(),
+                    x.hypot(y).to_bits(),
+                    "libm hypotf({x:e}, {y:e})"
+                );
+            }
+        }
+        assert_eq!(hypot(f32::INFINITY, f32::NAN), f32::INFINITY);
+        assert_eq!(hypot(f32::NAN, f32::NEG_INFINITY), f32::INFINITY);
+        assert_eq!(hypot(3.0, 4.0), 5.0);
     }
 }
