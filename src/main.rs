@@ -73,6 +73,9 @@ enum Command {
     Reference(cli::reference::ReferenceArgs),
     /// Sweep methods on a scene: time per frame against error vs the reference, with a chart.
     Tradeoff(cli::tradeoff::TradeoffArgs),
+    /// Sweep machine parameters over a set of shaders: throughput against hardware cost,
+    /// the Pareto front and each machine's binding resource (table and chart).
+    Explore(cli::explore::ExploreArgs),
     /// Time the engines on one shader over procedural fragments, and check they agree.
     Bench(cli::bench::BenchArgs),
 }
@@ -117,6 +120,7 @@ fn main() -> ExitCode {
         Command::Factor(args) => cli::factor::run(&args),
         Command::Reference(args) => cli::reference::run(&args),
         Command::Tradeoff(args) => cli::tradeoff::run(&args),
+        Command::Explore(args) => cli::explore::run(&args),
         Command::Bench(args) => cli::bench::run(&args, &texshade_vm::Limits::default()),
     };
     match result {

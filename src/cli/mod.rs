@@ -9,6 +9,8 @@ pub mod bench_tape;
 pub mod check;
 pub mod compile;
 pub mod eval;
+pub mod explore;
+pub mod explore_chart;
 pub mod factor;
 pub mod output;
 pub mod progress;

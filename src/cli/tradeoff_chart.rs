@@ -28,8 +28,8 @@ const FONT_PATHS: [&str; 4] = [
     "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
 ];
 
-/// Registers a font once; whether one is available.
-fn font() -> bool {
+/// Registers a font once; whether one is available (the explore chart uses it too).
+pub(crate) fn font() -> bool {
     static FONT: OnceLock<bool> = OnceLock::new();
     *FONT.get_or_init(|| {
         let env = std::env::var("TEXSHADE_FONT").ok();
