@@ -662,14 +662,19 @@ fn swap_pass(
             let a = bank[i];
             let vi = sets.get(i);
             let before_a = p.score(a);
+            // The ports first: a few rows each, where the scores count every word the
+            // two values are live in (all II / 64 of them for a constant).
             let passes = |p: &Pressure, j: usize, b: usize| {
+                if !(fits(p, &prints[i], &prints[j], b) && fits(p, &prints[j], &prints[i], a)) {
+                    return false;
+                }
                 let vj = sets.get(j);
-                let (x, y) = (score_with(p, a, vi, vj), score_with(p, b, vj, vi));
-                total(x, y) < total(before_a, p.score(b))
-                    && x.0 <= cap
-                    && y.0 <= cap
-                    && fits(p, &prints[i], &prints[j], b)
-                    && fits(p, &prints[j], &prints[i], a)
+                let x = score_with(p, a, vi, vj);
+                if x.0 > cap {
+                    return false;
+                }
+                let y = score_with(p, b, vj, vi);
+                total(x, y) < total(before_a, p.score(b)) && y.0 <= cap
             };
             let mut first: Option<usize> = None;
             for b in (0..banks).filter(|&b| b != a) {
