@@ -470,7 +470,7 @@ fn compile_stages(c: &mut Criterion) {
     for (name, d) in &dags {
         let optimised = opt::optimise(d).0;
         g.bench_function(*name, |b| {
-            b.iter(|| scalarise(black_box(&optimised)).stages.len())
+            b.iter(|| scalarise(black_box(&optimised)).map_or(0, |p| p.stages.len()))
         });
     }
     g.finish();

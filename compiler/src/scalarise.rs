@@ -33,9 +33,11 @@ use crate::scalar::{Operand, ResultValue, ScalarNode, ScalarProgram, ScalarStage
 #[derive(Clone, Debug, PartialEq)]
 pub enum LowerError {
     Dag(DagError),
-    /// More constants or nodes than the scalar IR's indices hold.
+    /// More distinct constants, or more inputs, than the scalar IR's 16-bit indices hold
+    /// ([`MAX_INDEXED`]); `what` names which.
     TooLarge {
         stage: String,
+        what: &'static str,
     },
 }
 
@@ -43,9 +45,10 @@ impl fmt::Display for LowerError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             LowerError::Dag(e) => e.fmt(f),
-            LowerError::TooLarge { stage } => {
-                write!(f, "stage `{stage}` is too large for the scalar IR")
-            }
+            LowerError::TooLarge { stage, what } => write!(
+                f,
+                "stage `{stage}` has more than {MAX_INDEXED} distinct scalar {what}, the most the scalar IR indexes (split it into stages joined by `texgen`)"
+            ),
         }
     }
 }
@@ -58,23 +61,23 @@ impl From<DagError> for LowerError {
     }
 }
 
+/// Distinct scalar constants, and inputs, one stage of the scalar IR may have: its
+/// operands index them with 16 bits. (Nodes are indexed with 32.) The only limit on a
+/// stage's size here: it used to be estimated from the DAG's length (20 scalar values
+/// per DAG node at most, so 3,276 nodes), which refused stages of a few thousand
+/// instructions with a few hundred constants.
+pub const MAX_INDEXED: usize = u16::MAX as usize + 1;
+
 /// DAG -> exact optimisation to a fixed point -> scalar IR, for a checked program.
 pub fn lower(program: &Program) -> Result<(ScalarProgram, Vec<PassStats>), LowerError> {
     let dag = dag::build(program)?;
     let (dag, stats) = opt::optimise(&dag);
-    for stage in &dag.stages {
-        // Each DAG node makes at most 5 scalar nodes per component and 4 constants.
-        if stage.len().saturating_mul(20) >= u16::MAX as usize {
-            return Err(LowerError::TooLarge {
-                stage: stage.name.clone(),
-            });
-        }
-    }
-    Ok((scalarise(&dag), stats))
+    Ok((scalarise(&dag)?, stats))
 }
 
-/// Split every stage of `dag` into scalar operations on its demanded components.
-pub fn scalarise(dag: &Dag) -> ScalarProgram {
+/// Split every stage of `dag` into scalar operations on its demanded components; a
+/// stage over [`MAX_INDEXED`] constants or inputs is refused.
+pub fn scalarise(dag: &Dag) -> Result<ScalarProgram, LowerError> {
     let (demands, result_demands) = components::demands_and_results(dag);
     let stages = dag
         .stages
@@ -82,15 +85,22 @@ pub fn scalarise(dag: &Dag) -> ScalarProgram {
         .zip(&demands)
         .map(|(stage, dem)| {
             let results = |i: u32| result_demands.get(&(stage.id, i)).copied().unwrap_or(0);
-            let mut out = Lowering::default().stage(stage, dem, results);
+            let mut lowering = Lowering::default();
+            let mut out = lowering.stage(stage, dem, results);
+            if let Some(what) = lowering.over {
+                return Err(LowerError::TooLarge {
+                    stage: stage.name.clone(),
+                    what,
+                });
+            }
             compact(&mut out);
-            out
+            Ok(out)
         })
-        .collect();
-    ScalarProgram {
+        .collect::<Result<_, _>>()?;
+    Ok(ScalarProgram {
         stages,
         output: dag.output,
-    }
+    })
 }
 
 /// The components of one DAG value as scalar operands (`None`: not demanded).
@@ -101,10 +111,13 @@ struct Lowering {
     out: ScalarStage,
     interned: HashMap<ScalarNode, u32>,
     pool: HashMap<u32, u16>,
+    /// Set when the stage has more constants or inputs than the IR indexes (what): the
+    /// rest of the lowering goes on with index 0 and its result is dropped.
+    over: Option<&'static str>,
 }
 
 impl Lowering {
-    fn stage(mut self, stage: &DagStage, dem: &[u8], results: impl Fn(u32) -> u8) -> ScalarStage {
+    fn stage(&mut self, stage: &DagStage, dem: &[u8], results: impl Fn(u32) -> u8) -> ScalarStage {
         self.out.name = stage.name.clone();
         self.out.id = Some(stage.id);
         let mut lanes: Vec<Lanes> = Vec::with_capacity(stage.len());
@@ -136,16 +149,20 @@ impl Lowering {
             res.pop();
         }
         self.out.results = res;
-        self.out
+        std::mem::take(&mut self.out)
     }
 
     fn konst(&mut self, x: f32) -> Operand {
-        let next = self.out.consts.len() as u16;
-        let i = *self.pool.entry(x.to_bits()).or_insert(next);
-        if i == next {
-            self.out.consts.push(x);
+        if let Some(&i) = self.pool.get(&x.to_bits()) {
+            return Operand::Const(i);
         }
-        Operand::Const(i)
+        let Ok(next) = u16::try_from(self.out.consts.len()) else {
+            self.over = Some("constants");
+            return Operand::Const(0);
+        };
+        self.pool.insert(x.to_bits(), next);
+        self.out.consts.push(x);
+        Operand::Const(next)
     }
 
     fn const_value(&self, o: Operand) -> Option<f32> {
@@ -221,7 +238,10 @@ impl Lowering {
                 coords,
                 depth,
             } => {
-                let i = self.out.inputs.len() as u16;
+                let i = u16::try_from(self.out.inputs.len()).unwrap_or_else(|_| {
+                    self.over = Some("inputs");
+                    0
+                });
                 self.out.inputs.push(StageInput {
                     input,
                     coords,
@@ -379,4 +399,49 @@ fn compact(stage: &mut ScalarStage) {
     }
     stage.nodes = nodes;
     stage.consts = consts;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::front;
+    use texshade_vm::Limits;
+
+    /// A stage of more DAG nodes than the old estimate allowed (3,276) lowers: the limit is
+    /// the IR's indices of constants and inputs, not the stage's length.
+    #[test]
+    fn a_long_stage_with_few_constants_lowers() {
+        let mut text = String::from("shader long\n  texture a 0\n");
+        for k in 0..4000 {
+            text.push_str(["  texture b 1\n  modulate\n", "  constant1 0.5\n  add\n"][k % 2]);
+        }
+        text.push_str("end\n");
+        let (program, _) = front::parse(&text, &Limits::default()).unwrap();
+        let dag = dag::build(&program).unwrap();
+        assert!(opt::optimise(&dag).0.stages[0].len() > 3276);
+        let (scalar, _) = lower(&program).unwrap();
+        assert!(scalar.stages[0].nodes.len() > 4 * 3000);
+        assert!(scalar.stages[0].consts.len() < 10);
+    }
+
+    /// The 65,537th distinct constant is refused by name, as is the 65,537th input.
+    #[test]
+    fn the_ir_index_limits_are_refused_by_name() {
+        let mut l = Lowering::default();
+        for k in 0..MAX_INDEXED {
+            assert_eq!(l.konst(k as f32), Operand::Const(k as u16));
+        }
+        assert_eq!(l.over, None);
+        assert_eq!(l.konst(0.0), Operand::Const(0), "an old constant is found");
+        assert_eq!(l.over, None);
+        l.konst(-1.5);
+        assert_eq!(l.over, Some("constants"));
+        let e = LowerError::TooLarge {
+            stage: "s".into(),
+            what: "constants",
+        };
+        assert!(e
+            .to_string()
+            .contains("more than 65536 distinct scalar constants"));
+    }
 }

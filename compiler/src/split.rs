@@ -37,6 +37,14 @@
 //! [`MAX_PASSES`] passes per program. When even the first cut point's prefix does not
 //! fit, the original refusal is returned with that fact appended.
 //!
+//! Each cut carries its stack in coordinate sets no instruction or `texgen` of the
+//! program names yet, and a program may name [`Limits::coord_sets`] (32) of them: a
+//! shader whose inputs already use 8 runs out after some 15 cuts of one or two entries
+//! (the 4,000-instruction `many` shader of `tests/long_shaders`). That is the language's
+//! limit, and the refusal says so, naming the sets used. (Reusing a set once the pass
+//! reading it has run would lift it: `texgen` rebinds a set for the stages that follow,
+//! so it is sound for the interpreter; the splitter does not do it yet.)
+//!
 //! Costs, stated honestly: an input read on both sides of a cut is delivered in both
 //! passes, and each carried entry is one more input of the later pass (II bounds grow
 //! accordingly; `texshade compile` prints each pass's schedule against its own bounds).
@@ -344,10 +352,20 @@ impl Splitter {
                 "no place to cut it into passes (the stack is empty or holds a depth value \
                  wherever it could be cut)"
                     .to_string()
+            } else if free_sets(program, cuts[0].depth).is_none() {
+                // A limit of the language, not of the splitter: each cut carries its stack
+                // in sets no instruction or `texgen` of the program names yet.
+                format!(
+                    "no {} coordinate sets are free to carry the stack into another pass: the \
+                     program and its {} passes so far name {} of the {} sets a program may \
+                     name",
+                    cuts[0].depth,
+                    program.stages.len(),
+                    used_sets(program).iter().filter(|u| **u).count(),
+                    Limits::default().coord_sets
+                )
             } else {
-                "not even the shortest first pass of a split fits (or no coordinate sets are \
-                 free to carry the stack)"
-                    .to_string()
+                "not even the shortest first pass of a split fits".to_string()
             });
         };
         // Bisection for the latest fitting cut: `best.0` fits, `hi` is assumed not to.
@@ -377,4 +395,39 @@ impl Splitter {
 /// Is this the refusal splitting can help with?
 pub(crate) fn splittable(e: &SchedError) -> bool {
     matches!(e, SchedError::DoesNotFit { .. })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::compile::{compile, CompileError};
+    use crate::front;
+    use crate::machine::Machine;
+    use texshade_vm::Limits;
+
+    /// A shader that must be split but names every coordinate set already is refused with
+    /// that reason (the language's limit on sets), not "the first pass does not fit".
+    #[test]
+    fn a_split_without_free_coordinate_sets_says_so() {
+        let mut text = String::from("shader s\n  texture t0 0\n");
+        for k in 1..32 {
+            text.push_str(&format!("  texture t{k} {k}\n  add\n"));
+        }
+        // More constants than the default machine's 64 registers.
+        for k in 0..80 {
+            text.push_str(&format!(
+                "  texture t0 0\n  constant1 0.{:02}\n  mad\n",
+                k + 10
+            ));
+        }
+        text.push_str("end\n");
+        let (program, _) = front::parse(&text, &Limits::default()).unwrap();
+        let e = compile(&program, &Machine::default()).unwrap_err();
+        assert!(matches!(e, CompileError::Schedule { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("coordinate sets are free to carry the stack")
+                && msg.contains("32 of the 32 sets"),
+            "{msg}"
+        );
+    }
 }

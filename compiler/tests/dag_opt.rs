@@ -571,7 +571,7 @@ fn golden(name: &str, text: &str) {
 fn golden_text(p: &Program) -> String {
     let dag = dag::build(p).unwrap();
     let (opt, stats) = opt::optimise(&dag);
-    let sp = scalarise(&opt);
+    let sp = scalarise(&opt).unwrap();
     let mut out = format!(
         "# built\n{}\n# optimised\n{}\n# stats\n",
         dag.to_text(),
