@@ -85,6 +85,8 @@ fn draw_on<DB: DrawingBackend>(
                 t.cost_model.slot, t.cost_model.register_port, t.cost_model.bus
             ))
             .y_desc("fragments per cycle over the shader set")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.2}"))
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(e)?;
