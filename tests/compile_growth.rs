@@ -5,7 +5,8 @@
 //!
 //! A debug build compiles the 500- and 1,000-instruction shaders in seconds; the larger
 //! ones (minutes in a debug build) are `#[ignore]`d: `cargo test --release --test
-//! compile_growth -- --include-ignored` runs them all.
+//! compile_growth -- --include-ignored` runs them all, and the `many` shaders past 2,000
+//! instructions, which are refused (clearly) when the splitter runs out of coordinate sets.
 
 #[path = "long_shaders/mod.rs"]
 mod long_shaders;
@@ -67,5 +68,27 @@ fn few_inputs_2000_to_8000_compile() {
 fn many_inputs_1000_and_2000_split_into_passes() {
     for n in [1000, 2000] {
         compiles(n, Kind::Many, &Machine::default());
+    }
+}
+
+/// `many` beyond 2,000 instructions: split into passes until the coordinate sets that
+/// carry the stack between passes run out (a program may name 32: the language's limit),
+/// and refused with that reason named. 8,000 instructions reach the splitter too (the
+/// scalar IR used to refuse a stage of more than 3,276 DAG nodes outright).
+#[test]
+#[ignore = "a minute in a debug build; seconds with --release"]
+fn many_inputs_4000_and_8000_run_out_of_coordinate_sets_and_say_so() {
+    for n in [4000, 8000] {
+        let text = long_shader(n, Kind::Many);
+        let (program, _) = front::parse(&text, &Limits::default()).unwrap();
+        let e = compile(&program, &Machine::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("coordinate sets are free to carry the stack")
+                && e.contains("of the 32 sets a program may name"),
+            "{n}: {e}"
+        );
+        assert!(!e.contains("scalar IR"), "{n}: {e}");
     }
 }

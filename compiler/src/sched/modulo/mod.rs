@@ -186,6 +186,18 @@ impl<'a> Placer<'a> {
         extra
     }
 
+    /// The first of `vals` that would live longer than II if read at `cycle` (and II),
+    /// under a modulo schedule without long lifetimes. Apart from [`Placer::reads_fit`]
+    /// so that a caller that only skips such a cycle does not format the refusal (the
+    /// formatting was 15% of a 4,000-instruction compile).
+    fn outlives_ii(&self, cycle: u32, vals: &[Value]) -> Option<(Value, u32)> {
+        let ii = self.ii.filter(|_| !self.opts.long_lifetimes)?;
+        vals.iter()
+            .filter(|&&v| !self.ids.is_preload(v))
+            .find(|&&v| cycle - self.land_of(v) + 1 > ii)
+            .map(|&v| (v, ii))
+    }
+
     /// Can the distinct values `vals` be read in `row`? Checks read ports, moving an
     /// operand to another bank when that resolves a conflict, and picks banks for
     /// constants and params read here for the first time (returned, to be assigned when
@@ -197,13 +209,9 @@ impl<'a> Placer<'a> {
         cycle: u32,
         vals: &[Value],
     ) -> Attempt<Option<Vec<(Value, u8)>>> {
-        if let Some(ii) = self.ii.filter(|_| !self.opts.long_lifetimes) {
-            for &v in vals.iter().filter(|&&v| !self.ids.is_preload(v)) {
-                if cycle - self.land_of(v) + 1 > ii {
-                    let o = self.ids.operand(v);
-                    return Err(format!("{o} would live longer than II = {ii}"));
-                }
-            }
+        if let Some((v, ii)) = self.outlives_ii(cycle, vals) {
+            let o = self.ids.operand(v);
+            return Err(format!("{o} would live longer than II = {ii}"));
         }
         let ports = self.machine.read_ports;
         let over = |p: &Placer, extra: &[u32]| {
@@ -376,10 +384,10 @@ impl<'a> Placer<'a> {
                 self.refuse(Resource::Slots);
                 continue;
             }
-            let fits = match self.reads_fit(row, t, vals) {
-                Err(_) if late => continue,
-                other => other?,
-            };
+            if late && self.outlives_ii(t, vals).is_some() {
+                continue;
+            }
+            let fits = self.reads_fit(row, t, vals)?;
             let Some(fresh) = fits else {
                 self.refuse(Resource::ReadPorts);
                 continue;
