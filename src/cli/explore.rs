@@ -368,9 +368,11 @@ impl Sweep {
     }
 }
 
-/// One machine of the sweep, built from the base: the machine, its latency factor, or
-/// why it is no machine.
-fn build(base: &Machine, combo: &[(Axis, u32)]) -> (String, Result<(Machine, u32), String>) {
+/// A machine of the sweep with its latency factor, or why the combination is no machine.
+type Built = Result<(Machine, u32), String>;
+
+/// One machine of the sweep, built from the base, with its label.
+fn build(base: &Machine, combo: &[(Axis, u32)]) -> (String, Built) {
     let mut m = base.clone();
     let mut mul = 1u32;
     for &(axis, v) in combo {
@@ -628,7 +630,7 @@ pub fn explore(
     cost: &CostModel,
     bar: &ProgressBar,
 ) -> Table {
-    let built: Vec<(String, Result<(Machine, u32), String>)> = sweep
+    let built: Vec<(String, Built)> = sweep
         .combinations()
         .iter()
         .map(|c| build(base, c))
