@@ -634,14 +634,16 @@ fn growth_machine() -> Machine {
 /// of 500 to 8,000 instructions, whole compiles (lower, schedule, verify, emit). `few`
 /// is one stage on [`growth_machine`]; `many` runs on the default machine, where its
 /// constants outgrow the registers and the shader is split into passes (up to 2,000:
-/// beyond, the splitter runs out of coordinate sets).
+/// beyond, the splitter runs out of coordinate sets, and says so).
 ///
-/// Measured (`docs/perf.md`, "Compiler: scheduling and allocation", has the table and
-/// the commands), `few`, one `texshade compile` each, release build, on the shared
-/// 2-core Xeon: 0.07 s, 0.25 s, 0.61 s, 1.9 s, 9.6 s at 500, 1,000, 2,000, 4,000, 8,000
-/// instructions, i.e. 2.4x to 5.1x per doubling (before: 0.14 s and 3.4 s at 500 and
-/// 1,000; 2,000 took minutes). Still above linear: the bank
-/// rebalancer's swap pass scores pairs of values, quadratic in a stage's values.
+/// Measured (`docs/perf.md`, "The swap pass by rows", has the table and the commands),
+/// `few`, one `texshade compile` each under callgrind, release build, Intel Xeon with
+/// AVX-512: 0.40 G, 1.20 G, 2.47 G, 6.77 G, 24.7 G instructions at 500, 1,000, 2,000,
+/// 4,000, 8,000, i.e. 3.0x, 2.05x, 2.74x, 3.65x per doubling (before: 0.66 G, 3.24 G,
+/// 5.78 G, 17.9 G; 8,000 took 126 s against 12.9 s now, one wall-clock run each under
+/// load). Still above the 2.3x asked: the II search settles 2 placements at 500 and 7-9
+/// beyond, placement (`sched/modulo`) costs 2.5x and 3.0x more per placement per
+/// doubling, the rebalancer 2.3x and 2.9x per call, the allocator 4.1x and 3.5x.
 fn compile_growth(c: &mut Criterion) {
     let mut g = c.benchmark_group("compile_growth");
     g.sample_size(10);

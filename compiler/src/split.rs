@@ -399,7 +399,7 @@ pub(crate) fn splittable(e: &SchedError) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use crate::compile::{compile, CompileError};
+    use super::Splitter;
     use crate::front;
     use crate::machine::Machine;
     use texshade_vm::Limits;
@@ -421,9 +421,9 @@ mod tests {
         }
         text.push_str("end\n");
         let (program, _) = front::parse(&text, &Limits::default()).unwrap();
-        let e = compile(&program, &Machine::default()).unwrap_err();
-        assert!(matches!(e, CompileError::Schedule { .. }), "{e}");
-        let msg = e.to_string();
+        let msg = Splitter::new(&program)
+            .split_stage("s", &Machine::default())
+            .unwrap_err();
         assert!(
             msg.contains("coordinate sets are free to carry the stack")
                 && msg.contains("32 of the 32 sets"),

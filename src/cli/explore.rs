@@ -969,7 +969,7 @@ pub fn run(args: &ExploreArgs) -> CmdResult {
     };
     batch.add(table_out, text);
     if let (Some(out), Some(png)) = (chart_out, png) {
-        let (png_bytes, svg, has_text) = super::explore_chart::draw(&table)
+        let (png_bytes, svg, has_text) = super::explore_chart::draw(&chart(&table))
             .map_err(|e| Failure::Error(format!("error: chart: {e}")))?;
         if !has_text && !args.quiet {
             eprintln!("note: no font found (set TEXSHADE_FONT): the chart has no text");
@@ -977,6 +977,31 @@ pub fn run(args: &ExploreArgs) -> CmdResult {
         batch.add(out, if png { png_bytes } else { svg.into_bytes() });
     }
     batch.commit()
+}
+
+/// The table as the chart takes it.
+fn chart(t: &Table) -> super::explore_chart::Table {
+    super::explore_chart::Table {
+        points: t
+            .points
+            .iter()
+            .map(|p| super::explore_chart::Point {
+                label: p.label.clone(),
+                cost: p.cost,
+                fragments_per_cycle: p.fragments_per_cycle,
+                complete: p.complete(),
+                pareto: p.pareto,
+                binding: p.binding.clone(),
+            })
+            .collect(),
+        shaders: t.shaders.len(),
+        refused: t.refused.len(),
+        weights: [
+            t.cost_model.slot,
+            t.cost_model.register_port,
+            t.cost_model.bus,
+        ],
+    }
 }
 
 /// What the sweep found, on standard error: the counts, the machines that are no

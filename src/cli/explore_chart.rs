@@ -10,7 +10,34 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use texshade_pipeline::framebuffer::Framebuffer;
 
-use super::explore::{Point, Table};
+/// One machine as the chart draws it (the sweep, [`super::explore`], fills these; the
+/// chart does not import it).
+#[derive(Clone, Debug)]
+pub struct Point {
+    pub label: String,
+    pub cost: f64,
+    pub fragments_per_cycle: Option<f64>,
+    /// Every shader of the set fits.
+    pub complete: bool,
+    pub pareto: bool,
+    pub binding: Option<String>,
+}
+
+impl Point {
+    fn complete(&self) -> bool {
+        self.complete
+    }
+}
+
+/// What the chart shows.
+#[derive(Clone, Debug)]
+pub struct Table {
+    pub points: Vec<Point>,
+    pub shaders: usize,
+    pub refused: usize,
+    /// The cost weights (slot, register port, bus sample), for the axis title.
+    pub weights: [f64; 3],
+}
 
 pub const WIDTH: u32 = 1100;
 pub const HEIGHT: u32 = 750;
@@ -63,13 +90,13 @@ fn draw_on<DB: DrawingBackend>(
         let mut caption = format!(
             "{} machines over {} shaders: throughput against cost",
             t.points.len(),
-            t.shaders.len()
+            t.shaders
         );
         if partial > 0 {
             caption.push_str(&format!("; {partial} hollow: not every shader fits"));
         }
-        if !t.refused.is_empty() {
-            caption.push_str(&format!("; {} refused", t.refused.len()));
+        if t.refused > 0 {
+            caption.push_str(&format!("; {} refused", t.refused));
         }
         builder
             .caption(caption, ("sans-serif", 20))
@@ -82,7 +109,7 @@ fn draw_on<DB: DrawingBackend>(
             .configure_mesh()
             .x_desc(format!(
                 "hardware cost (register-port units: slot {}, register port {}, bus sample {})",
-                t.cost_model.slot, t.cost_model.register_port, t.cost_model.bus
+                t.weights[0], t.weights[1], t.weights[2]
             ))
             .y_desc("fragments per cycle over the shader set")
             .x_label_formatter(&|x| format!("{x:.0}"))
