@@ -12,6 +12,8 @@ pub mod compile_exact;
 pub mod compile_gpu;
 pub mod eval;
 pub mod eval_batch;
+pub mod explore;
+pub mod explore_chart;
 pub mod factor;
 pub mod output;
 pub mod progress;
