@@ -42,10 +42,12 @@ mod lanes;
 pub mod layout;
 pub mod packed;
 pub mod shape;
+pub mod unorm8;
 
 use lanes::LanePath;
 pub use packed::PackedRgba8;
 pub use shape::Shape;
+pub use unorm8::{Precision, Unorm8Texture};
 
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
