@@ -111,13 +111,14 @@ fn quick_tradeoff_writes_table_and_chart() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(dir.join("out/tradeoff.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().collect();
-    assert!(rows[0].starts_with("label,engine,terms,resolution,format,ms_per_frame"));
+    assert!(rows[0].starts_with("label,engine,terms,resolution,format,sampler,ms_per_frame"));
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/tradeoff.json")).unwrap())
             .unwrap();
     let points = j["points"].as_array().unwrap();
     let refused = j["refused"].as_array().unwrap();
-    assert_eq!(points.len() + refused.len(), 3);
+    assert_eq!(points.len() + refused.len(), 4);
+    assert!(points.iter().any(|p| p["sampler"] == "unorm8"));
     assert_eq!(rows.len(), points.len() + 1);
     assert!(points.iter().any(|p| p["pareto"] == true));
     for p in points {

@@ -14,7 +14,7 @@ use std::sync::Mutex;
 use texshade_compiler::lowp::{eligible, LowpBound};
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
-use texshade_vm::exec::lowp::{LowpScratch, LowpVm};
+use texshade_vm::exec::lowp::{quantize, quantize_lanes, LowpScratch, LowpVm, QLanes4};
 use texshade_vm::exec::{BatchInputs, Lane, Lanes4, OutputTooShort, Scratch, Vm, BATCH};
 
 use crate::batch::{Columns4, FragmentBatch};
@@ -41,9 +41,36 @@ fn copy_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut Lanes4) {
     }
 }
 
+/// Rows `frags` of `cols` into the first lanes of `out` in Q2.13 ([`quantize`] of each
+/// value, as the default fixed-point methods give it), without an f32 copy in between.
+#[inline]
+fn quantize_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    let n = frags.len().min(BATCH);
+    for (k, lane) in out.iter_mut().enumerate() {
+        let dst = &mut lane[..n];
+        match cols.and_then(|c| c[k].get(frags.start..frags.start + n)) {
+            Some(src) => {
+                for (d, &x) in dst.iter_mut().zip(src) {
+                    *d = quantize(x);
+                }
+            }
+            None => dst.fill(0),
+        }
+    }
+}
+
 impl Inputs<'_> {
     fn texture(&self, tex: u16) -> Option<&Texture> {
         self.binding.textures.get(tex as usize).map(|t| t.as_ref())
+    }
+
+    /// The levels of detail of texture `tex` for fragments `frags`, if it has them.
+    fn lod(&self, tex: u16, frags: &Range<usize>) -> Option<&[f32]> {
+        self.batch
+            .lod
+            .get(tex as usize)
+            .and_then(Option::as_ref)
+            .and_then(|c| c.get(frags.start..))
     }
 }
 
@@ -55,18 +82,47 @@ impl BatchInputs for Inputs<'_> {
 
     fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
         let n = frags.len().min(BATCH);
+        let lod = self.lod(tex, &frags);
+        if let Some(u) = self.binding.unorm8(tex as usize) {
+            return u.sample_lanes(coords, n, lod, out);
+        }
         match self.texture(tex) {
-            Some(t) => {
-                let lod = self
-                    .batch
-                    .lod
-                    .get(tex as usize)
-                    .and_then(Option::as_ref)
-                    .and_then(|c| c.get(frags.start..));
-                t.sample_lanes(coords, n, lod, out);
-            }
+            Some(t) => t.sample_lanes(coords, n, lod, out),
             None => out.iter_mut().for_each(|l| l[..n].fill(0.0)),
         }
+    }
+
+    /// Under the `unorm8` precision, an 8-bit texture's lookups come to lowp in Q2.13
+    /// straight from the filtered bytes (no f32 values, no conversion): the nearest Q2.13
+    /// value of what [`BatchInputs::sample`] gives, as the fixed-point contract asks.
+    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut QLanes4) {
+        let n = frags.len().min(BATCH);
+        match self.binding.unorm8(tex as usize) {
+            Some(u) => u.sample_lanes_q(coords, n, self.lod(tex, &frags), out),
+            None => {
+                let mut tmp = [[0.0; BATCH]; 4];
+                self.sample(tex, coords, frags, &mut tmp);
+                quantize_lanes(&tmp, out);
+            }
+        }
+    }
+
+    fn coord_set_q(&self, set: u32, frags: Range<usize>, out: &mut QLanes4) {
+        let cols = self.batch.coords.get(set as usize).and_then(Option::as_ref);
+        quantize_rows(cols, frags, out);
+    }
+
+    fn light_q(&self, light: u32, frags: Range<usize>, out: &mut QLanes4) {
+        let cols = self
+            .batch
+            .lights
+            .get(light as usize)
+            .and_then(Option::as_ref);
+        quantize_rows(cols, frags, out);
+    }
+
+    fn color_q(&self, frags: Range<usize>, out: &mut QLanes4) {
+        quantize_rows(self.batch.color.as_ref(), frags, out);
     }
 
     fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
@@ -256,5 +312,187 @@ impl ShadeEngine for LowpEngine {
 
     fn reads_window(&self) -> bool {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::render::{render_with, RenderOptions, Shading};
+    use crate::scene::Scene;
+    use crate::texture::Precision;
+
+    /// The highp VM over inputs that sample every texture both ways, check each lookup of
+    /// an 8-bit texture against the `exact` one within its view's bound, and hand the VM
+    /// the unorm8 values (so dependent lookups follow the unorm8 render).
+    struct Checked {
+        vm: Vm,
+        exact: Binding,
+        fast: Binding,
+        lookups: Arc<AtomicU64>,
+        worst: Arc<AtomicU64>,
+    }
+
+    struct Both<'a> {
+        exact: Inputs<'a>,
+        fast: Inputs<'a>,
+        engine: &'a Checked,
+    }
+
+    impl BatchInputs for Both<'_> {
+        fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
+            self.fast.coord_set(set, frags, out)
+        }
+        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+            let n = frags.len().min(BATCH);
+            self.fast.sample(tex, coords, frags.clone(), out);
+            let Some(view) = self.fast.binding.unorm8(tex as usize) else {
+                return;
+            };
+            let mut exact = [[0.0; BATCH]; 4];
+            self.exact.sample(tex, coords, frags, &mut exact);
+            let bound = view.bound();
+            for (e, u) in exact.iter().zip(out.iter()) {
+                for (e, u) in e[..n].iter().zip(&u[..n]) {
+                    if !e.is_finite() {
+                        continue;
+                    }
+                    let d = (e - u).abs();
+                    assert!(d <= bound, "texture {tex}: {u} vs exact {e}, bound {bound}");
+                    self.engine
+                        .worst
+                        .fetch_max((d / bound * 1e6) as u64, Ordering::Relaxed);
+                }
+            }
+            self.engine.lookups.fetch_add(n as u64, Ordering::Relaxed);
+        }
+        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+            self.fast.sample_depth(tex, coords, frags, out)
+        }
+        fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {
+            self.fast.light(light, frags, out)
+        }
+        fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
+            self.fast.color(frags, out)
+        }
+        fn param(&self, param: u16) -> [f32; 4] {
+            self.fast.param(param)
+        }
+    }
+
+    impl ShadeEngine for Checked {
+        fn shade(&self, batch: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+            let n = check_len(batch, out)?;
+            let inputs = Both {
+                exact: Inputs {
+                    batch,
+                    binding: &self.exact,
+                },
+                fast: Inputs {
+                    batch,
+                    binding: &self.fast,
+                },
+                engine: self,
+            };
+            Ok(self.vm.run(&inputs, 0..n, &mut out[..n])?)
+        }
+        fn reads_window(&self) -> bool {
+            false
+        }
+    }
+
+    fn example(name: &str) -> Scene {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes");
+        Scene::load(&dir.join(name)).unwrap()
+    }
+
+    /// Every texture lookup of the example scenes' renders that the `unorm8` precision
+    /// changes is within the stated bound of the exact one. (Not fig6: its R = 16 fits
+    /// take minutes in a debug build; its textures are the 8-bit factors of brdf-trio.)
+    #[test]
+    fn every_example_scene_samples_within_the_bound() {
+        let mut checked_somewhere = 0;
+        for name in [
+            "peer-fig2.toml",
+            "brdf-trio.toml",
+            "fig1.toml",
+            "fig7.toml",
+            "bump-env.toml",
+            "shadows-pcf.toml",
+            "obj.toml",
+        ] {
+            let scene = example(name);
+            let lookups = Arc::new(AtomicU64::new(0));
+            let worst = Arc::new(AtomicU64::new(0));
+            let engines: Vec<Box<dyn ShadeEngine>> = scene
+                .materials
+                .iter()
+                .map(|m| {
+                    let mut fast = m.binding.clone();
+                    fast.set_sampler(Precision::Unorm8);
+                    let mut exact = m.binding.clone();
+                    exact.set_sampler(Precision::Exact);
+                    Box::new(Checked {
+                        vm: Vm::new(&compiled(&exact).unwrap().bytecode),
+                        exact,
+                        fast,
+                        lookups: lookups.clone(),
+                        worst: worst.clone(),
+                    }) as Box<dyn ShadeEngine>
+                })
+                .collect();
+            let shading = Shading::PerFragment(engines);
+            let opts = RenderOptions {
+                size: Some((48, 40)),
+                ..Default::default()
+            };
+            render_with(&scene, &shading, &opts).unwrap();
+            if lookups.load(Ordering::Relaxed) > 0 {
+                checked_somewhere += 1;
+                // Not vacuous: some lookup comes within sight of the bound.
+                let w = worst.load(Ordering::Relaxed) as f64 / 1e6;
+                assert!(w > 0.05, "{name}: worst {w} of the bound");
+            }
+        }
+        // peer-fig2's PNGs and the 8-bit BRDF factors of brdf-trio and fig1.
+        assert!(checked_somewhere >= 3, "{checked_somewhere}");
+    }
+
+    /// Under unorm8 the lowp engine reads the filtered bytes as Q2.13 directly; its image
+    /// stays within its bound of the highp engine's at the same precision.
+    #[test]
+    fn lowp_reads_unorm8_within_its_bound_of_highp() {
+        let mut scene = example("peer-fig2.toml");
+        scene.set_sampler(Precision::Unorm8);
+        let b = &scene.materials[0].binding;
+        assert!((0..4).all(|t| b.unorm8(t).is_some()));
+        let bound = LowpEngine::new(b.clone()).unwrap().bound().max_abs_error;
+        let frame = |engine| {
+            let opts = RenderOptions {
+                size: Some((64, 64)),
+                keep_f32: true,
+                engine,
+            };
+            crate::render::render(&scene, &opts)
+                .unwrap()
+                .framebuffer
+                .rgba32f
+                .unwrap()
+        };
+        let (hi, lo) = (
+            frame(crate::render::EngineKind::Vm),
+            frame(crate::render::EngineKind::Lowp),
+        );
+        let worst = hi
+            .iter()
+            .zip(&lo)
+            .flat_map(|(a, b)| (0..4).map(move |k| (a[k] - b[k]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst <= bound, "{worst} > {bound}");
+        assert!(worst > 0.0);
     }
 }

@@ -15,7 +15,7 @@ use texshade_compiler::CompileError;
 use texshade_vm::{FragmentInputs, ParamId, Program, RunError, TexId};
 
 use crate::batch::FragmentBatch;
-use crate::texture::Texture;
+use crate::texture::{Precision, Texture, Unorm8Texture};
 
 /// Why an engine cannot be made for a binding, or a batch cannot be shaded.
 #[derive(Clone, Debug)]
@@ -103,6 +103,50 @@ pub struct Binding {
     pub textures: Vec<Arc<Texture>>,
     /// Indexed by [`ParamId`].
     pub params: Vec<[f32; 4]>,
+    /// How the textures are filtered ([`Binding::set_sampler`]); every engine but the
+    /// multipass one (which has its own 8-bit model) reads it.
+    pub sampler: Sampler,
+}
+
+/// A binding's sampler precision and, under [`Precision::Unorm8`], the fixed-point view
+/// of each texture that has one ([`Unorm8Texture::new`]), made once when the precision is
+/// set. A view is used only while its texture is still the one bound (a texture replaced
+/// since, such as a baked shadow map, samples exactly until the precision is set again).
+#[derive(Clone, Debug, Default)]
+pub struct Sampler {
+    precision: Precision,
+    views: Vec<Option<(Arc<Texture>, Arc<Unorm8Texture>)>>,
+}
+
+impl Binding {
+    /// Sample this binding's textures at precision `p`.
+    pub fn set_sampler(&mut self, p: Precision) {
+        let views = match p {
+            Precision::Exact => Vec::new(),
+            Precision::Unorm8 => self
+                .textures
+                .iter()
+                .map(|t| Unorm8Texture::new(t).map(|u| (t.clone(), Arc::new(u))))
+                .collect(),
+        };
+        self.sampler = Sampler {
+            precision: p,
+            views,
+        };
+    }
+
+    /// The sampler precision set.
+    pub fn sampler(&self) -> Precision {
+        self.sampler.precision
+    }
+
+    /// Texture `tex`'s fixed-point view, when the precision is `unorm8` and it has one.
+    #[inline]
+    pub fn unorm8(&self, tex: usize) -> Option<&Unorm8Texture> {
+        let (src, view) = self.sampler.views.get(tex)?.as_ref()?;
+        let now = self.textures.get(tex)?;
+        Arc::ptr_eq(src, now).then_some(view.as_ref())
+    }
 }
 
 /// The oracle: one [`texshade_vm::run`] per fragment.
@@ -120,8 +164,13 @@ pub(crate) struct Row<'a> {
 
 impl FragmentInputs for Row<'_> {
     fn sample(&self, tex: TexId, coord: [f32; 4]) -> [f32; 4] {
-        match self.binding.textures.get(tex.0 as usize) {
-            Some(t) => t.sample(coord, self.batch.texture_lod(tex.0 as usize, self.i)),
+        let t = tex.0 as usize;
+        let lod = || self.batch.texture_lod(t, self.i);
+        if let Some(u) = self.binding.unorm8(t) {
+            return u.sample(coord, lod());
+        }
+        match self.binding.textures.get(t) {
+            Some(x) => x.sample(coord, lod()),
             None => [0.0; 4],
         }
     }

@@ -17,6 +17,11 @@ pub fn count(max: u64) -> RangedU64ValueParser<usize> {
     RangedU64ValueParser::<usize>::new().range(1..=max)
 }
 
+/// A `--sampler` value: `exact` or `unorm8` (the scene file's `sampler`).
+pub fn sampler(s: &str) -> Result<texshade_pipeline::texture::Precision, String> {
+    texshade_pipeline::texture::Precision::parse(s)
+}
+
 /// Four comma-separated numbers, or one number meaning all four.
 pub fn parse_rgba(s: &str) -> Result<[f32; 4], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
@@ -109,5 +114,6 @@ mod tests {
         assert!(texture("=1").is_err());
         assert!(param("p").is_err());
         assert!(indexed("x=1,1,1,1").is_err());
+        assert!(sampler("unorm8").is_ok() && sampler("unorm7").is_err());
     }
 }

@@ -24,6 +24,8 @@ const WARM_UP: usize = 2;
 pub struct SceneBench {
     pub scene: String,
     pub engine: String,
+    /// The sampler precision (`exact` or `unorm8`).
+    pub sampler: String,
     /// Rasterisations of the geometry per frame (1 single-pass; multipass: its geometry
     /// passes, and `fragments` counts every pass's).
     pub geometry_passes: u32,
@@ -74,6 +76,7 @@ pub fn bench_scene(
     Ok(SceneBench {
         scene: name.to_string(),
         engine: engine.name(),
+        sampler: scene.sampler.name().to_string(),
         geometry_passes,
         size: [w, h],
         frames,
@@ -103,26 +106,42 @@ pub struct SceneArgs {
     /// Scene files: which engine shades the fragments, as `render --engine` (default vm).
     #[arg(long, value_parser = super::render::parse_engine)]
     pub engine: Option<RenderEngine>,
+    /// Scene files: sampler precision, exact or unorm8 (default the scene's `sampler`).
+    #[arg(long, value_parser = super::args::sampler)]
+    pub sampler: Option<texshade_pipeline::texture::Precision>,
 }
 
 /// `texshade bench SCENE.toml` with the scene options `args`.
 pub fn run(path: &str, args: &SceneArgs, json: bool) -> CmdResult {
     let engine = args.engine.clone().unwrap_or(RenderEngine::Vm);
-    run_scene(
+    run_scene_at(
         path,
         args.size.as_deref(),
         args.frames.unwrap_or(20),
         &engine,
+        args.sampler,
         json,
     )
 }
 
-/// The `bench` subcommand for a scene file.
+/// The `bench` subcommand for a scene file, at the scene's sampler precision.
 pub fn run_scene(
     path: &str,
     size: Option<&str>,
     frames: usize,
     engine: &RenderEngine,
+    json: bool,
+) -> CmdResult {
+    run_scene_at(path, size, frames, engine, None, json)
+}
+
+/// The `bench` subcommand for a scene file, at precision `sampler` (the scene's if `None`).
+fn run_scene_at(
+    path: &str,
+    size: Option<&str>,
+    frames: usize,
+    engine: &RenderEngine,
+    sampler: Option<texshade_pipeline::texture::Precision>,
     json: bool,
 ) -> CmdResult {
     let size = match size {
@@ -134,7 +153,10 @@ pub fn run_scene(
             "error: --frames: at least one frame is needed".into(),
         ));
     }
-    let scene = Scene::load(Path::new(path)).map_err(|e| Failure::from(&e))?;
+    let mut scene = Scene::load(Path::new(path)).map_err(|e| Failure::from(&e))?;
+    if let Some(p) = sampler {
+        scene.set_sampler(p);
+    }
     super::source::print_material_warnings(&scene);
     let b = bench_scene(&scene, path, size, frames, engine.kind()?)
         .map_err(|e| Failure::Error(format!("error: {e}")))?;
@@ -144,11 +166,12 @@ pub fn run_scene(
         println!("{text}");
     } else {
         println!(
-            "{}: {}x{}, engine {}, {} geometry pass(es), {} threads: {:.2} ms/frame (median of {}, {:.2} to {:.2}), {:.1} Mfragments/s",
+            "{}: {}x{}, engine {}, sampler {}, {} geometry pass(es), {} threads: {:.2} ms/frame (median of {}, {:.2} to {:.2}), {:.1} Mfragments/s",
             b.scene,
             b.size[0],
             b.size[1],
             b.engine,
+            b.sampler,
             b.geometry_passes,
             b.threads,
             b.ms_per_frame,

@@ -93,6 +93,10 @@ pub struct RenderArgs {
     /// passes), multipass-float or multipass=FILE (a multitexture target file).
     #[arg(long, value_parser = parse_engine, default_value = "vm")]
     pub engine: RenderEngine,
+    /// Sampler precision: exact (f32, the oracle) or unorm8 (8-bit textures filtered in
+    /// fixed point, within 2/255 bilinear); default the scene's `sampler`.
+    #[arg(long, value_parser = super::args::sampler)]
+    pub sampler: Option<texshade_pipeline::texture::Precision>,
     /// No progress bar (it is shown only on a terminal, for renders of 2^20 pixels or more).
     #[arg(short = 'q', long)]
     pub quiet: bool,
@@ -125,10 +129,13 @@ pub fn run(args: &RenderArgs) -> CmdResult {
         None => None,
     };
     let output = output::plan(&args.output)?;
-    let scene = match &args.scene {
+    let mut scene = match &args.scene {
         Some(path) => source::load_scene_apart_from(path, &[&output], &[])?,
         None => Scene::default_scene().map_err(|e| Failure::from(&e))?,
     };
+    if let Some(p) = args.sampler {
+        scene.set_sampler(p);
+    }
     source::print_material_warnings(&scene);
     let opts = RenderOptions {
         size,

@@ -12,11 +12,18 @@
 //! The sweep (a scene without `brdf` materials has one point per engine):
 //!
 //! * full: engines `naive`, `vm`, `lowp` x `N` = 1..5 terms x `R` = 8, 16, 32 with 8-bit
-//!   factor textures, plus `float` textures at `R` = 16 for `vm` and `lowp`, and the
+//!   factor textures, plus `float` textures at `R` = 16 for `vm` and `lowp`, the
 //!   multipass engine on the 1999 target (8-bit buffers) and the float target at `R` = 16,
-//!   8-bit factors; `K` = 5;
-//! * `--quick`: `vm` at `N` = 1 and 3, `lowp` at `N` = 1, `R` = 8, 8-bit, 24 x 24, `K` = 1
-//!   (for the end-to-end test).
+//!   8-bit factors, and `vm` and `lowp` with the `unorm8` sampler
+//!   ([`texshade_pipeline::texture::unorm8`]: 8-bit textures filtered in fixed point) at
+//!   `R` = 16, 8-bit factors; `K` = 5;
+//! * `--quick`: `vm` at `N` = 1 and 3, `lowp` at `N` = 1, and `lowp` with `unorm8` at
+//!   `N` = 1, `R` = 8, 8-bit, 24 x 24, `K` = 1 (for the end-to-end test).
+//!
+//! A scene without `brdf` materials sweeps `naive`, `vm`, `lowp`, the two multipass
+//! targets, and `vm` and `lowp` with `unorm8` (quick: `vm`, `lowp`, `lowp` with `unorm8`).
+//! Every other point samples at `exact` precision, whatever the scene file's `sampler`;
+//! `--sampler P` keeps only the points at precision `P`.
 //!
 //! `N` terms are the first `N` of one 5-term fit per `R` (`use_terms`), so a sweep fits
 //! each BRDF once per resolution. A `lowp` point whose program the compiler gives no error
@@ -35,6 +42,7 @@ use texshade_pipeline::brdf::material::{Override, TextureFormat};
 use texshade_pipeline::file_limit;
 use texshade_pipeline::reference::{self, ReferenceImage, ReferenceOptions};
 use texshade_pipeline::scene::SceneDocument;
+use texshade_pipeline::texture::Precision;
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
 
 use super::output::{self, Batch};
@@ -62,6 +70,9 @@ pub struct TradeoffArgs {
     /// Timed frames per point, 1 to 10000 (default 5; --quick: 1).
     #[arg(long, value_parser = super::args::count(super::args::MAX_FRAMES))]
     pub frames: Option<usize>,
+    /// Only the points at this sampler precision (exact or unorm8; default both).
+    #[arg(long, value_parser = super::args::sampler)]
+    pub sampler: Option<Precision>,
 }
 
 /// One method of the sweep.
@@ -72,15 +83,29 @@ pub struct Method {
     pub terms: Option<usize>,
     pub resolution: Option<usize>,
     pub format: Option<TextureFormat>,
+    /// How the 8-bit textures are filtered.
+    pub sampler: Precision,
 }
 
 impl Method {
     pub fn label(&self) -> String {
-        match (self.terms, self.resolution, self.format) {
+        let base = match (self.terms, self.resolution, self.format) {
             (Some(n), Some(r), Some(f)) => {
                 format!("{} N{n} R{r} {}", self.engine.name(), f.name())
             }
             _ => self.engine.name(),
+        };
+        match self.sampler {
+            Precision::Exact => base,
+            p => format!("{base} {}", p.name()),
+        }
+    }
+
+    /// The same method with the `unorm8` sampler.
+    fn unorm8(self) -> Method {
+        Method {
+            sampler: Precision::Unorm8,
+            ..self
         }
     }
 }
@@ -92,27 +117,36 @@ pub fn methods(brdf: bool, quick: bool) -> Vec<Method> {
         terms: None,
         resolution: None,
         format: None,
+        sampler: Precision::Exact,
     };
     let point = |engine, n, r, f| Method {
         engine,
         terms: Some(n),
         resolution: Some(r),
         format: Some(f),
+        sampler: Precision::Exact,
     };
     let eight = TextureFormat::EightBit;
     match (brdf, quick) {
-        (false, true) => vec![plain(EngineKind::Vm), plain(EngineKind::Lowp)],
+        (false, true) => vec![
+            plain(EngineKind::Vm),
+            plain(EngineKind::Lowp),
+            plain(EngineKind::Lowp).unorm8(),
+        ],
         (false, false) => vec![
             plain(EngineKind::Naive),
             plain(EngineKind::Vm),
             plain(EngineKind::Lowp),
             plain(EngineKind::multipass_1999()),
             plain(EngineKind::multipass_float()),
+            plain(EngineKind::Vm).unorm8(),
+            plain(EngineKind::Lowp).unorm8(),
         ],
         (true, true) => vec![
             point(EngineKind::Vm, 1, 8, eight),
             point(EngineKind::Vm, 3, 8, eight),
             point(EngineKind::Lowp, 1, 8, eight),
+            point(EngineKind::Lowp, 1, 8, eight).unorm8(),
         ],
         (true, false) => {
             let mut v = Vec::new();
@@ -129,6 +163,9 @@ pub fn methods(brdf: bool, quick: bool) -> Vec<Method> {
                 }
                 for e in [EngineKind::multipass_1999(), EngineKind::multipass_float()] {
                     v.push(point(e, n, 16, eight));
+                }
+                for e in [EngineKind::Vm, EngineKind::Lowp] {
+                    v.push(point(e, n, 16, eight).unorm8());
                 }
             }
             v
@@ -163,6 +200,8 @@ fn measure(
         None => Scene::from_document(doc, dir),
     }
     .map_err(|e| Failure::from(&e))?;
+    let mut scene = scene;
+    scene.set_sampler(m.sampler);
     let engines = match engines(&scene, m.engine) {
         Ok(e) => e,
         Err(e) if !matches!(m.engine, EngineKind::Naive | EngineKind::Vm) => {
@@ -204,6 +243,7 @@ fn measure(
         terms: m.terms,
         resolution: m.resolution,
         format: m.format.map(TextureFormat::name),
+        sampler: m.sampler.name(),
         ms_per_frame: times[times.len() / 2],
         ms_min: times[0],
         ms_max: times[times.len() - 1],
@@ -222,6 +262,7 @@ pub fn sweep(
     quick: bool,
     size: Option<(u32, u32)>,
     frames: usize,
+    sampler: Option<Precision>,
 ) -> Result<Table, Failure> {
     let doc = SceneDocument::parse(text, name).map_err(|e| Failure::from(&e))?;
     let scene = Scene::from_document(&doc, dir).map_err(|e| Failure::from(&e))?;
@@ -232,7 +273,8 @@ pub fn sweep(
     let reference =
         reference::render(&scene, &ReferenceOptions::for_scene(&scene, size)).map_err(error)?;
     let reference_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let list = methods(doc.file.has_brdf(), quick);
+    let mut list = methods(doc.file.has_brdf(), quick);
+    list.retain(|m| sampler.is_none_or(|p| p == m.sampler));
     let max_terms = list.iter().filter_map(|m| m.terms).max().unwrap_or(1);
     let mut points = Vec::new();
     let mut refused = Vec::new();
@@ -320,7 +362,15 @@ pub fn run(args: &TradeoffArgs) -> CmdResult {
     let mut inputs = vec![args.scene.as_str()];
     inputs.extend(named.iter().map(String::as_str));
     output::Planned::distinct(&[&o_csv, &o_json, &o_png, &o_svg], &inputs)?;
-    let table = sweep(&text, &dir, &args.scene, args.quick, size, frames)?;
+    let table = sweep(
+        &text,
+        &dir,
+        &args.scene,
+        args.quick,
+        size,
+        frames,
+        args.sampler,
+    )?;
     if table.points.is_empty() {
         return Err(error("no method could be measured"));
     }
@@ -362,8 +412,18 @@ mod tests {
 
     #[test]
     fn sweeps_have_the_documented_sizes() {
-        assert_eq!(methods(true, false).len(), 65);
-        assert_eq!(methods(true, true).len(), 3);
-        assert_eq!(methods(false, false).len(), 5);
+        assert_eq!(methods(true, false).len(), 75);
+        assert_eq!(methods(true, true).len(), 4);
+        assert_eq!(methods(false, false).len(), 7);
+        let u = methods(true, false)
+            .into_iter()
+            .filter(|m| m.sampler == Precision::Unorm8)
+            .count();
+        assert_eq!(u, 10);
+        assert_eq!(
+            methods(false, true)[2].label(),
+            "lowp unorm8",
+            "the precision shows in the label"
+        );
     }
 }

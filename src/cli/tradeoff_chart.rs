@@ -1,7 +1,8 @@
 //! The speed-against-accuracy chart of `texshade tradeoff` (plotters, PNG and SVG).
 //!
 //! Time per frame on the x axis, RMSE against the reference on the y axis, both
-//! logarithmic; one colour per engine, a filled circle for 8-bit factor textures and a
+//! logarithmic; one colour per engine (another for
+//! `vm` and `lowp` with the `unorm8` sampler), a filled circle for 8-bit factor textures and a
 //! triangle for float ones (a cross for scenes without BRDF materials); the Pareto front
 //! is a black line through its points, each ringed and labelled with its method.
 //!
@@ -47,12 +48,14 @@ fn font() -> bool {
     })
 }
 
-fn engine_colour(engine: &str) -> RGBColor {
-    match engine {
-        "naive" => RGBColor(214, 39, 40),
-        "vm" => RGBColor(31, 119, 180),
-        "lowp" => RGBColor(44, 160, 44),
-        e if e.contains("float") => RGBColor(140, 86, 75),
+fn engine_colour(engine: &str, sampler: &str) -> RGBColor {
+    match (engine, sampler) {
+        ("vm", "unorm8") => RGBColor(255, 127, 14),
+        ("lowp", "unorm8") => RGBColor(188, 189, 34),
+        ("naive", _) => RGBColor(214, 39, 40),
+        ("vm", _) => RGBColor(31, 119, 180),
+        ("lowp", _) => RGBColor(44, 160, 44),
+        (e, _) if e.contains("float") => RGBColor(140, 86, 75),
         _ => RGBColor(148, 103, 189),
     }
 }
@@ -187,22 +190,28 @@ fn draw_on<DB: DrawingBackend>(
         ))
         .map_err(e)?;
     }
-    let mut groups: Vec<(&str, Option<&str>)> = Vec::new();
+    // One series per engine, factor format and sampler precision.
+    let mut groups: Vec<(&str, Option<&str>, &str)> = Vec::new();
     for p in &plotted {
-        if !groups.contains(&(p.engine.as_str(), p.format)) {
-            groups.push((p.engine.as_str(), p.format));
+        let key = (p.engine.as_str(), p.format, p.sampler);
+        if !groups.contains(&key) {
+            groups.push(key);
         }
     }
-    for (engine, format) in groups {
-        let colour = engine_colour(engine);
+    for (engine, format, sampler) in groups {
+        let colour = engine_colour(engine, sampler);
         let pts: Vec<(f64, f64)> = plotted
             .iter()
-            .filter(|p| p.engine == engine && p.format == format)
+            .filter(|p| p.engine == engine && p.format == format && p.sampler == sampler)
             .filter_map(|p| xy(p))
             .collect();
+        let engine = match sampler {
+            "exact" => engine.to_string(),
+            s => format!("{engine} + {s} sampler"),
+        };
         let name = match format {
             Some(f) => format!("{engine}, {f} factors"),
-            None => engine.to_string(),
+            None => engine,
         };
         let series = match format {
             Some("float") => chart.draw_series(

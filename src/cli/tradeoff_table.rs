@@ -14,6 +14,8 @@ pub struct Point {
     pub terms: Option<usize>,
     pub resolution: Option<usize>,
     pub format: Option<&'static str>,
+    /// The sampler precision (`exact` or `unorm8`).
+    pub sampler: &'static str,
     pub ms_per_frame: f64,
     pub ms_min: f64,
     pub ms_max: f64,
@@ -70,17 +72,18 @@ fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
 /// and pixels 0 where nothing was measured).
 pub fn csv(t: &Table) -> String {
     let mut s = String::from(
-        "label,engine,terms,resolution,format,ms_per_frame,ms_min,ms_max,rmse,max,psnr,\
+        "label,engine,terms,resolution,format,sampler,ms_per_frame,ms_min,ms_max,rmse,max,psnr,\
          pixels,fit_relative,fit_relative_8bit,pareto\n",
     );
     for p in &t.points {
         s.push_str(&format!(
-            "{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{},{}\n",
             p.label,
             p.engine,
             opt(p.terms),
             opt(p.resolution),
             opt(p.format),
+            p.sampler,
             p.ms_per_frame,
             p.ms_min,
             p.ms_max,
@@ -111,6 +114,7 @@ mod tests {
             terms: None,
             resolution: None,
             format: None,
+            sampler: "exact",
             ms_per_frame: ms,
             ms_min: ms,
             ms_max: ms,

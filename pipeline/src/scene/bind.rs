@@ -150,6 +150,7 @@ pub(super) fn bind_material(
             program,
             textures: bound,
             params,
+            sampler: Default::default(),
         },
         info,
         shader_name: shown.to_string(),

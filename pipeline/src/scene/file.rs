@@ -20,6 +20,8 @@ use crate::brdf::material::{BrdfDef, Override};
 pub struct SceneFile {
     pub size: Option<[u32; 2]>,
     pub background: Option<[f32; 4]>,
+    /// The sampler precision, `exact` (default) or `unorm8` (crate::texture::unorm8).
+    pub sampler: Option<String>,
     pub camera: CameraDef,
     #[serde(default)]
     pub lights: Vec<LightDef>,

@@ -3,6 +3,10 @@
 //! ```toml
 //! size = [512, 512]                  # default 512 x 512 (the command line may override)
 //! background = [0.0, 0.0, 0.0, 1.0]  # clear colour, default opaque black
+//! sampler = "exact"                  # or "unorm8": 8-bit textures filtered in fixed point
+//!                                    # (8-bit weights), within 2/255 of exact per channel
+//!                                    # (bilinear; trilinear 3.5/255, signed twice that;
+//!                                    # crate::texture::unorm8); `--sampler` overrides it
 //!
 //! [camera]
 //! kind = "perspective"               # or "orthographic"
@@ -127,6 +131,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::shadow::{ShadowSpec, ShadowView};
+use crate::texture::Precision;
 use crate::vertex::Light;
 
 pub use camera::CameraSpec;
@@ -166,6 +171,19 @@ pub struct Scene {
     /// Time the depth-only passes took when the scene was resolved (the maps depend on
     /// lights and casters only, not on the camera or the framebuffer size).
     pub shadow_pass: Duration,
+    /// The sampler precision every material's binding samples at ([`Scene::set_sampler`]).
+    pub sampler: Precision,
+}
+
+impl Scene {
+    /// Sample every material's textures at precision `p` (`--sampler`, over the file's
+    /// `sampler`).
+    pub fn set_sampler(&mut self, p: Precision) {
+        self.sampler = p;
+        for m in &mut self.materials {
+            m.binding.set_sampler(p);
+        }
+    }
 }
 
 /// The embedded default scene: separable-BRDF torus, sphere and floor under two shadowed
@@ -262,6 +280,12 @@ fn resolve(f: &SceneFile, dir: &Path) -> Result<Scene, SceneError> {
     let [width, height] = f.size.unwrap_or([512, 512]);
     check_size("size", width, height)?;
     let background = finite("background", f.background.unwrap_or([0.0, 0.0, 0.0, 1.0]))?;
+    let sampler = choice(
+        "sampler",
+        f.sampler.as_deref(),
+        Precision::Exact,
+        &Precision::ALL,
+    )?;
     let camera = resolve_camera(&f.camera)?;
     let lights = f
         .lights
@@ -308,7 +332,7 @@ fn resolve(f: &SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         };
         objects.push(resolve_object(&at, o, material, dir)?);
     }
-    Ok(Scene {
+    let mut scene = Scene {
         width,
         height,
         background,
@@ -319,7 +343,10 @@ fn resolve(f: &SceneFile, dir: &Path) -> Result<Scene, SceneError> {
         shadows: vec![None; shadow_specs.len()],
         shadow_specs,
         shadow_pass: Duration::ZERO,
-    })
+        sampler,
+    };
+    scene.set_sampler(sampler);
+    Ok(scene)
 }
 
 pub fn check_size(at: &str, width: u32, height: u32) -> Result<(), SceneError> {

@@ -245,7 +245,17 @@ impl Unorm8Texture {
             1
         };
         let mut levels = Vec::with_capacity(count);
+        // An RGBA8 texture's own padded bytes are level 0 (their invariant: they decode to
+        // its texels exactly).
+        let packed = tex
+            .packed
+            .as_ref()
+            .filter(|p| !signed && p.fits(base.width, base.height, tex.wrap));
         for (l, level) in tex.levels.iter().take(count).enumerate() {
+            if let (0, Some(p)) = (l, packed) {
+                levels.push(p.clone());
+                continue;
+            }
             let mut bytes = Vec::with_capacity(level.texels.len() * 4);
             for t in &level.texels {
                 for &x in t {
@@ -499,10 +509,22 @@ fn positions_in<const N: usize>(
     k: &mut [i32; N],
     w: &mut [[i32; N]; 2],
 ) -> u32 {
-    match axes {
-        Axes::Pow2 => positions_for::<N, 0>(level, coords, n, k, w),
-        Axes::Repeat => positions_for::<N, 1>(level, coords, n, k, w),
-        Axes::Clamp => positions_for::<N, 2>(level, coords, n, k, w),
+    // Texture coordinates from `uv` have q = 1: without a lane that divides, the loop
+    // leaves the divisions out (the same values: the selects would pick `(s, t)`). A count
+    // rather than `any`, so the scan vectorises.
+    let q = &coords[3][..n];
+    let dividing = q
+        .iter()
+        .map(|&q| u32::from(q.is_finite() & (q != 0.0) & (q != 1.0)))
+        .sum::<u32>()
+        > 0;
+    match (axes, dividing) {
+        (Axes::Pow2, false) => positions_for::<N, 0, false>(level, coords, n, k, w),
+        (Axes::Repeat, false) => positions_for::<N, 1, false>(level, coords, n, k, w),
+        (Axes::Clamp, false) => positions_for::<N, 2, false>(level, coords, n, k, w),
+        (Axes::Pow2, true) => positions_for::<N, 0, true>(level, coords, n, k, w),
+        (Axes::Repeat, true) => positions_for::<N, 1, true>(level, coords, n, k, w),
+        (Axes::Clamp, true) => positions_for::<N, 2, true>(level, coords, n, k, w),
     }
 }
 
@@ -533,7 +555,7 @@ fn axis_lane<const AXES: u8>(x: f32, n: i32, inv: f32) -> (i32, i32, bool) {
 }
 
 #[inline(always)]
-fn positions_for<const N: usize, const AXES: u8>(
+fn positions_for<const N: usize, const AXES: u8, const DIVIDE: bool>(
     level: &PackedRgba8,
     coords: &[[f32; N]; 4],
     n: usize,
@@ -554,10 +576,13 @@ fn positions_for<const N: usize, const AXES: u8>(
         .zip(k[..n].iter_mut())
         .zip(wx[..n].iter_mut().zip(wy[..n].iter_mut()));
     for ((((&s, &t), &q), k), (wx, wy)) in lanes {
-        let divide = q.is_finite() & (q != 0.0) & (q != 1.0);
-        let (qs, qt) = (s / q, t / q);
-        let u = if divide { qs } else { s };
-        let v = if divide { qt } else { t };
+        let (u, v) = if DIVIDE {
+            let divide = q.is_finite() & (q != 0.0) & (q != 1.0);
+            let (qs, qt) = (s / q, t / q);
+            (if divide { qs } else { s }, if divide { qt } else { t })
+        } else {
+            (s, t)
+        };
         let u = if u.is_finite() { u } else { 0.0 };
         let v = if v.is_finite() { v } else { 0.0 };
         let (i, ax, sx) = axis_lane::<AXES>(u * wf - 0.5, wi, iw);
@@ -721,27 +746,33 @@ mod avx2 {
     /// Eight lanes' four texels, as pairs: `(t00, t10)` and `(t01, t11)` of each lane from
     /// two 64-bit gathers per row, returned in lane order (the indices are permuted first
     /// so that `vshufps` of the two gathers puts lanes 0-3 in the low half).
-    #[inline(always)]
-    pub(super) unsafe fn corners(base: *const i64, k: __m256i, pitch: __m256i) -> [__m256i; 4] {
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn corners(base: *const i64, k: __m256i, pitch: __m256i) -> [__m256i; 4] {
         let split = _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7);
         let k0 = _mm256_permutevar8x32_epi32(k, split);
         let k1 = _mm256_add_epi32(k0, pitch);
-        let pairs = |k: __m256i| {
-            let lo = _mm256_i32gather_epi64::<4>(base, _mm256_castsi256_si128(k));
-            let hi = _mm256_i32gather_epi64::<4>(base, _mm256_extracti128_si256::<1>(k));
-            let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
-            (
-                _mm256_castps_si256(_mm256_shuffle_ps::<0x88>(lo, hi)),
-                _mm256_castps_si256(_mm256_shuffle_ps::<0xdd>(lo, hi)),
-            )
-        };
-        let (t00, t10) = pairs(k0);
-        let (t01, t11) = pairs(k1);
+        let (t00, t10) = pairs(base, k0);
+        let (t01, t11) = pairs(base, k1);
         [t00, t10, t01, t11]
     }
 
+    /// The `(first, second)` texels of the rows at the permuted indices `k`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn pairs(base: *const i64, k: __m256i) -> (__m256i, __m256i) {
+        let lo = _mm256_i32gather_epi64::<4>(base, _mm256_castsi256_si128(k));
+        let hi = _mm256_i32gather_epi64::<4>(base, _mm256_extracti128_si256::<1>(k));
+        let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
+        (
+            _mm256_castps_si256(_mm256_shuffle_ps::<0x88>(lo, hi)),
+            _mm256_castps_si256(_mm256_shuffle_ps::<0xdd>(lo, hi)),
+        )
+    }
+
     /// `(p (256 - a) + q a + 128) >> 8` on 16-bit lanes (the sums fit: at most 65408).
-    #[inline(always)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn lerp16(p: __m256i, q: __m256i, a: __m256i) -> __m256i {
         let b = _mm256_sub_epi16(_mm256_set1_epi16(256), a);
         let s = _mm256_add_epi16(_mm256_mullo_epi16(p, b), _mm256_mullo_epi16(q, a));
@@ -750,31 +781,27 @@ mod avx2 {
 
     /// A lane's weight (an i32 of at most 256) in each of its four 16-bit channels, for
     /// the low and high unpacked halves (lanes 0, 1, 4, 5 and 2, 3, 6, 7).
-    #[inline(always)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn spread(w: __m256i) -> (__m256i, __m256i) {
         let w2 = _mm256_or_si256(w, _mm256_slli_epi32::<16>(w));
         (_mm256_unpacklo_epi32(w2, w2), _mm256_unpackhi_epi32(w2, w2))
     }
 
     /// The filtered words of eight lanes from their corners and weights.
-    #[inline(always)]
-    pub(super) unsafe fn filter8(t: [__m256i; 4], wx: __m256i, wy: __m256i) -> __m256i {
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn filter8(t: [__m256i; 4], wx: __m256i, wy: __m256i) -> __m256i {
         let z = _mm256_setzero_si256();
         let (xl, xh) = spread(wx);
         let (yl, yh) = spread(wy);
-        let lo = |v: __m256i| _mm256_unpacklo_epi8(v, z);
-        let hi = |v: __m256i| _mm256_unpackhi_epi8(v, z);
         let [t00, t10, t01, t11] = t;
-        let rl = lerp16(
-            lerp16(lo(t00), lo(t10), xl),
-            lerp16(lo(t01), lo(t11), xl),
-            yl,
-        );
-        let rh = lerp16(
-            lerp16(hi(t00), hi(t10), xh),
-            lerp16(hi(t01), hi(t11), xh),
-            yh,
-        );
+        let (l00, l10) = (_mm256_unpacklo_epi8(t00, z), _mm256_unpacklo_epi8(t10, z));
+        let (l01, l11) = (_mm256_unpacklo_epi8(t01, z), _mm256_unpacklo_epi8(t11, z));
+        let (h00, h10) = (_mm256_unpackhi_epi8(t00, z), _mm256_unpackhi_epi8(t10, z));
+        let (h01, h11) = (_mm256_unpackhi_epi8(t01, z), _mm256_unpackhi_epi8(t11, z));
+        let rl = lerp16(lerp16(l00, l10, xl), lerp16(l01, l11, xl), yl);
+        let rh = lerp16(lerp16(h00, h10, xh), lerp16(h01, h11, xh), yh);
         _mm256_packus_epi16(rl, rh)
     }
 
@@ -813,14 +840,16 @@ mod avx512 {
     use super::PackedRgba8;
 
     /// `(p (256 - a) + q a + 128) >> 8` on 32 16-bit lanes.
-    #[inline(always)]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[inline]
     unsafe fn lerp16(p: __m512i, q: __m512i, a: __m512i) -> __m512i {
         let b = _mm512_sub_epi16(_mm512_set1_epi16(256), a);
         let s = _mm512_add_epi16(_mm512_mullo_epi16(p, b), _mm512_mullo_epi16(q, a));
         _mm512_srli_epi16::<8>(_mm512_add_epi16(s, _mm512_set1_epi16(128)))
     }
 
-    #[inline(always)]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[inline]
     unsafe fn spread(w: __m512i) -> (__m512i, __m512i) {
         let w2 = _mm512_or_si512(w, _mm512_slli_epi32::<16>(w));
         (_mm512_unpacklo_epi32(w2, w2), _mm512_unpackhi_epi32(w2, w2))
@@ -828,7 +857,8 @@ mod avx512 {
 
     /// Sixteen lanes' `(t_0, t_1)` pairs of the row at `k` (in lane order): two 64-bit
     /// gathers of eight, split into first and second texels by two `vpermt2d`.
-    #[inline(always)]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[inline]
     unsafe fn row(base: *const i64, k: __m512i) -> (__m512i, __m512i) {
         let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(k), base);
         let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(k), base);
@@ -865,18 +895,12 @@ mod avx512 {
             let (t01, t11) = row(base, _mm512_add_epi32(kk, pitch));
             let (xl, xh) = spread(wx);
             let (yl, yh) = spread(wy);
-            let lo = |v: __m512i| _mm512_unpacklo_epi8(v, z);
-            let hi = |v: __m512i| _mm512_unpackhi_epi8(v, z);
-            let rl = lerp16(
-                lerp16(lo(t00), lo(t10), xl),
-                lerp16(lo(t01), lo(t11), xl),
-                yl,
-            );
-            let rh = lerp16(
-                lerp16(hi(t00), hi(t10), xh),
-                lerp16(hi(t01), hi(t11), xh),
-                yh,
-            );
+            let (l00, l10) = (_mm512_unpacklo_epi8(t00, z), _mm512_unpacklo_epi8(t10, z));
+            let (l01, l11) = (_mm512_unpacklo_epi8(t01, z), _mm512_unpacklo_epi8(t11, z));
+            let (h00, h10) = (_mm512_unpackhi_epi8(t00, z), _mm512_unpackhi_epi8(t10, z));
+            let (h01, h11) = (_mm512_unpackhi_epi8(t01, z), _mm512_unpackhi_epi8(t11, z));
+            let rl = lerp16(lerp16(l00, l10, xl), lerp16(l01, l11, xl), yl);
+            let rh = lerp16(lerp16(h00, h10, xh), lerp16(h01, h11, xh), yh);
             let r = _mm512_packus_epi16(rl, rh);
             _mm512_storeu_si512(px.as_mut_ptr().add(i) as *mut _, r);
             i += 16;

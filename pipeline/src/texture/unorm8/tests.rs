@@ -267,3 +267,74 @@ fn precision_names() {
         assert_eq!(p.name(), name);
     }
 }
+
+/// Not a test: the lookups per second of the exact sampler and of each unorm8 kernel on
+/// the same texture and coordinates (a 256x256 RGBA8 repeat texture, coordinates of
+/// neighbouring fragments along rows, as a raster gives them; best of interleaved rounds).
+/// `cargo test --release -p texshade-pipeline --lib unorm8_speed -- --ignored --nocapture`
+#[test]
+#[ignore]
+#[allow(clippy::needless_range_loop)]
+fn unorm8_speed() {
+    use std::hint::black_box;
+    use std::time::Instant;
+    const N: usize = 128;
+    for (wrap, size) in [(Wrap::Repeat, 256), (Wrap::Clamp, 300)] {
+        let tex = texture(size, size, Format::Unsigned, Filter::Bilinear, wrap, 5);
+        let u8t = Unorm8Texture::new(&tex).unwrap();
+        let batches: Vec<[[f32; N]; 4]> = (0..512)
+            .map(|b| {
+                let mut c = [[0.0f32; N]; 4];
+                for i in 0..N {
+                    let x = (b * N + i) % 512;
+                    let y = (b * N + i) / 512;
+                    c[0][i] = x as f32 / 512.0 * 1.7 + 0.1;
+                    c[1][i] = y as f32 / 512.0 * 1.7 + 0.1;
+                    c[3][i] = 1.0;
+                }
+                c
+            })
+            .collect();
+        let lookups = (batches.len() * N) as f64;
+        let time = |f: &mut dyn FnMut()| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e9 / lookups
+        };
+        let mut best = vec![f64::INFINITY; 1 + 2 * Kernel::available().len()];
+        for _ in 0..30 {
+            let mut out = [[0.0f32; N]; 4];
+            let mut q = [[0i16; N]; 4];
+            best[0] = best[0].min(time(&mut || {
+                for c in &batches {
+                    tex.sample_lanes(black_box(c), N, None, &mut out);
+                    black_box(&out);
+                }
+            }));
+            for (j, &k) in Kernel::available().iter().enumerate() {
+                best[1 + 2 * j] = best[1 + 2 * j].min(time(&mut || {
+                    for c in &batches {
+                        u8t.sample_lanes_on(k, black_box(c), N, None, &mut out);
+                        black_box(&out);
+                    }
+                }));
+                best[2 + 2 * j] = best[2 + 2 * j].min(time(&mut || {
+                    for c in &batches {
+                        u8t.sample_lanes_q_on(k, black_box(c), N, None, &mut q);
+                        black_box(&q);
+                    }
+                }));
+            }
+        }
+        println!("{wrap:?} {size}x{size}: exact {:.2} ns/lookup", best[0]);
+        for (j, k) in Kernel::available().iter().enumerate() {
+            println!(
+                "  unorm8 {k:?}: f32 {:.2} ns ({:.2}x exact), q13 {:.2} ns ({:.2}x exact)",
+                best[1 + 2 * j],
+                best[0] / best[1 + 2 * j],
+                best[2 + 2 * j],
+                best[0] / best[2 + 2 * j]
+            );
+        }
+    }
+}

@@ -40,9 +40,13 @@ struct Bufs {
     qtmp: QLanes4,
 }
 
-/// Per-thread working memory: one Q2.13 lane array per slot.
+/// Per-thread working memory: one Q2.13 lane array per slot, and the fetch buffers
+/// (made once here: allocating and zeroing them per run cost a tenth of the engine's
+/// instructions on fig2 at 512x512, where the rasteriser calls the engine every few
+/// batches).
 pub struct LowpScratch {
     slots: Vec<QLane>,
+    bufs: Box<Bufs>,
 }
 
 impl LowpVm {
@@ -139,7 +143,14 @@ impl LowpVm {
             }
         }
         slots[ZERO as usize] = [0; BATCH];
-        LowpScratch { slots }
+        LowpScratch {
+            slots,
+            bufs: Box::new(Bufs {
+                coords: [[0.0; BATCH]; 4],
+                tmp: [[0.0; BATCH]; 4],
+                qtmp: [[0; BATCH]; 4],
+            }),
+        }
     }
 
     /// Shade fragments `frags` into `out` (one RGBA per fragment, clamped to [0, 1]); an
@@ -225,20 +236,16 @@ impl LowpVm {
     ) {
         let n = frags.len().min(out.len());
         let mut done = 0;
-        let mut bufs = Box::new(Bufs {
-            coords: [[0.0; BATCH]; 4],
-            tmp: [[0.0; BATCH]; 4],
-            qtmp: [[0; BATCH]; 4],
-        });
+        let LowpScratch { slots, bufs } = scratch;
         while done < n {
             let m = (n - done).min(BATCH);
             let start = frags.start + done;
             self.batch::<AVX2, AVX512>(
-                scratch,
+                slots,
                 inputs,
                 start..start + m,
                 &mut out[done..done + m],
-                &mut bufs,
+                bufs,
             );
             done += m;
         }
@@ -259,14 +266,13 @@ impl LowpVm {
     #[inline(always)]
     fn batch<const AVX2: bool, const AVX512: bool>(
         &self,
-        scratch: &mut LowpScratch,
+        slots: &mut [QLane],
         inputs: &dyn BatchInputs,
         frags: Range<usize>,
         out: &mut [[f32; 4]],
         bufs: &mut Bufs,
     ) {
         let Bufs { coords, tmp, qtmp } = bufs;
-        let slots = &mut scratch.slots;
         for (stage, qstage) in self.loaded.stages.iter().zip(&self.stages) {
             // The coordinate set `coords` holds: inputs at equal coordinates are adjacent
             // (`compact`), so each set is gathered once per stage.
