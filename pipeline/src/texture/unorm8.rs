@@ -134,7 +134,7 @@ pub enum Kernel {
     Portable,
     /// AVX2: eight lanes per step.
     Avx2,
-    /// AVX-512F + BW: sixteen lanes per step.
+    /// AVX-512F + BW: sixteen lanes per step, in one fused pass ([`fused`]).
     Avx512,
 }
 
@@ -403,6 +403,10 @@ impl Unorm8Texture {
         out: &mut [[f32; N]; 4],
     ) {
         let n = n.min(N);
+        #[cfg(target_arch = "x86_64")]
+        if k == Kernel::Avx512 && self.fused(coords, n, &mut fused::Sink::F32(out)) {
+            return;
+        }
         let mut px = [0u32; N];
         self.words(k, coords, n, lod, &mut px);
         decode_lanes(k, self.signed, &px, n, out);
@@ -418,9 +422,70 @@ impl Unorm8Texture {
         out: &mut [[i16; N]; 4],
     ) {
         let n = n.min(N);
+        #[cfg(target_arch = "x86_64")]
+        if k == Kernel::Avx512 && self.fused(coords, n, &mut fused::Sink::Q(out)) {
+            return;
+        }
         let mut px = [0u32; N];
         self.words(k, coords, n, lod, &mut px);
         decode_lanes_q(k, self.signed, &px, n, out);
+    }
+
+    /// Lanes `0..n` of a one-level lookup by the fused AVX-512 pass ([`fused`]), the
+    /// leftover lanes and those beyond [`SMALL`] by the scalar reference; `false` (nothing
+    /// written) where it does not apply. Only called with [`Kernel::Avx512`].
+    #[cfg(target_arch = "x86_64")]
+    fn fused<const N: usize>(
+        &self,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        sink: &mut fused::Sink<'_, N>,
+    ) -> bool {
+        let level = &self.levels[0];
+        let sound = self.levels.len() == 1
+            && level.fits(level.width, level.height, level.wrap)
+            && level.texels.len() < i32::MAX as usize / 4;
+        if !sound {
+            return false;
+        }
+        let dividing = divides(&coords[3][..n]);
+        let signed = self.signed;
+        // SAFETY: `Kernel::Avx512` is only listed where the CPU has AVX-512F, BW, AVX2 and
+        // FMA, and the level fits its own size (checked above).
+        let (done, far) = unsafe {
+            use fused::sample;
+            match (self.axes(), dividing) {
+                (Axes::Pow2, false) => sample::<N, 0, false>(level, signed, coords, n, sink),
+                (Axes::Repeat, false) => sample::<N, 1, false>(level, signed, coords, n, sink),
+                (Axes::Clamp, false) => sample::<N, 2, false>(level, signed, coords, n, sink),
+                (Axes::Pow2, true) => sample::<N, 0, true>(level, signed, coords, n, sink),
+                (Axes::Repeat, true) => sample::<N, 1, true>(level, signed, coords, n, sink),
+                (Axes::Clamp, true) => sample::<N, 2, true>(level, signed, coords, n, sink),
+            }
+        };
+        let [s, t, _, q] = coords;
+        let redo = if far > 0 { 0 } else { done };
+        for i in redo..n {
+            let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+            let x = u * level.width as f32 - 0.5;
+            let y = v * level.height as f32 - 0.5;
+            if i >= done || !(x.abs() < SMALL && y.abs() < SMALL) {
+                sink.put(i, self.bilinear(0, u, v), signed);
+            }
+        }
+        true
+    }
+
+    /// The position kernel of level 0.
+    fn axes(&self) -> Axes {
+        let level = &self.levels[0];
+        match self.wrap {
+            Wrap::Repeat if level.width.is_power_of_two() && level.height.is_power_of_two() => {
+                Axes::Pow2
+            }
+            Wrap::Repeat => Axes::Repeat,
+            Wrap::Clamp | Wrap::Border => Axes::Clamp,
+        }
     }
 
     /// The filtered RGBA8 word of lanes `0..n`.
@@ -441,13 +506,7 @@ impl Unorm8Texture {
             return;
         }
         let level = &self.levels[0];
-        let axes = match self.wrap {
-            Wrap::Repeat if level.width.is_power_of_two() && level.height.is_power_of_two() => {
-                Axes::Pow2
-            }
-            Wrap::Repeat => Axes::Repeat,
-            Wrap::Clamp | Wrap::Border => Axes::Clamp,
-        };
+        let axes = self.axes();
         let mut k = [0i32; N];
         let mut w = [[0i32; N]; 2];
         let far = positions(kernel, level, axes, coords, n, &mut k, &mut w);
@@ -509,15 +568,7 @@ fn positions_in<const N: usize>(
     k: &mut [i32; N],
     w: &mut [[i32; N]; 2],
 ) -> u32 {
-    // Texture coordinates from `uv` have q = 1: without a lane that divides, the loop
-    // leaves the divisions out (the same values: the selects would pick `(s, t)`). A count
-    // rather than `any`, so the scan vectorises.
-    let q = &coords[3][..n];
-    let dividing = q
-        .iter()
-        .map(|&q| u32::from(q.is_finite() & (q != 0.0) & (q != 1.0)))
-        .sum::<u32>()
-        > 0;
+    let dividing = divides(&coords[3][..n]);
     match (axes, dividing) {
         (Axes::Pow2, false) => positions_for::<N, 0, false>(level, coords, n, k, w),
         (Axes::Repeat, false) => positions_for::<N, 1, false>(level, coords, n, k, w),
@@ -526,6 +577,18 @@ fn positions_in<const N: usize>(
         (Axes::Repeat, true) => positions_for::<N, 1, true>(level, coords, n, k, w),
         (Axes::Clamp, true) => positions_for::<N, 2, true>(level, coords, n, k, w),
     }
+}
+
+/// Whether some lane's `q` asks for the projective divide. Texture coordinates from `uv`
+/// have q = 1: without a lane that divides, the position loops leave the divisions out
+/// (the same values: the selects would pick `(s, t)`). A count rather than `any`, so the
+/// scan vectorises.
+#[inline(always)]
+fn divides(q: &[f32]) -> bool {
+    q.iter()
+        .map(|&q| u32::from(q.is_finite() & (q != 0.0) & (q != 1.0)))
+        .sum::<u32>()
+        > 0
 }
 
 /// `(index, weight, small)` of position `x` along a side of `n` texels, wrapped per
@@ -613,12 +676,10 @@ fn blend<const N: usize>(
         // `h pitch + w = pitch (h + 1) - 1`, inside a level that `fits` its own size.
         let sound = level.fits(level.width, level.height, level.wrap)
             && level.texels.len() < i32::MAX as usize / 4;
-        if sound && kernel == Kernel::Avx512 {
-            // SAFETY: `Avx512` is only listed where the CPU has AVX-512F, BW and AVX2;
-            // indices as above.
-            done = unsafe { avx512::blend(level, k, w, n, px) };
-        } else if sound && kernel == Kernel::Avx2 {
-            // SAFETY: `Avx2` is only listed where the CPU has AVX2; indices as above.
+        // (The AVX-512 kernel's lookups take the fused pass; what reaches here runs AVX2.)
+        if sound && kernel != Kernel::Portable {
+            // SAFETY: both vector kernels are only listed where the CPU has AVX2; indices
+            // as above.
             done = unsafe { avx2::blend(level, k, w, n, px) };
         }
     }
@@ -770,20 +831,20 @@ mod avx2 {
         )
     }
 
-    /// `(p (256 - a) + q a + 128) >> 8` on 16-bit lanes (the sums fit: at most 65408).
+    /// `(p (256 - a) + q a + 128) >> 8` on 16-bit lanes given `a7 = a << 7`, as
+    /// `p + vpmulhrsw(q - p, a7)` (the proof is `fused::lerp16`'s).
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn lerp16(p: __m256i, q: __m256i, a: __m256i) -> __m256i {
-        let b = _mm256_sub_epi16(_mm256_set1_epi16(256), a);
-        let s = _mm256_add_epi16(_mm256_mullo_epi16(p, b), _mm256_mullo_epi16(q, a));
-        _mm256_srli_epi16::<8>(_mm256_add_epi16(s, _mm256_set1_epi16(128)))
+    unsafe fn lerp16(p: __m256i, q: __m256i, a7: __m256i) -> __m256i {
+        _mm256_add_epi16(p, _mm256_mulhrs_epi16(_mm256_sub_epi16(q, p), a7))
     }
 
-    /// A lane's weight (an i32 of at most 256) in each of its four 16-bit channels, for
-    /// the low and high unpacked halves (lanes 0, 1, 4, 5 and 2, 3, 6, 7).
+    /// A lane's weight (an i32 of at most 255) as `a << 7` in each of its four 16-bit
+    /// channels, for the low and high unpacked halves (lanes 0, 1, 4, 5 and 2, 3, 6, 7).
     #[target_feature(enable = "avx2")]
     #[inline]
     unsafe fn spread(w: __m256i) -> (__m256i, __m256i) {
+        let w = _mm256_slli_epi32::<7>(w);
         let w2 = _mm256_or_si256(w, _mm256_slli_epi32::<16>(w));
         (_mm256_unpacklo_epi32(w2, w2), _mm256_unpackhi_epi32(w2, w2))
     }
@@ -834,80 +895,7 @@ mod avx2 {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
-    use std::arch::x86_64::*;
-
-    use super::PackedRgba8;
-
-    /// `(p (256 - a) + q a + 128) >> 8` on 32 16-bit lanes.
-    #[target_feature(enable = "avx512f,avx512bw")]
-    #[inline]
-    unsafe fn lerp16(p: __m512i, q: __m512i, a: __m512i) -> __m512i {
-        let b = _mm512_sub_epi16(_mm512_set1_epi16(256), a);
-        let s = _mm512_add_epi16(_mm512_mullo_epi16(p, b), _mm512_mullo_epi16(q, a));
-        _mm512_srli_epi16::<8>(_mm512_add_epi16(s, _mm512_set1_epi16(128)))
-    }
-
-    #[target_feature(enable = "avx512f,avx512bw")]
-    #[inline]
-    unsafe fn spread(w: __m512i) -> (__m512i, __m512i) {
-        let w2 = _mm512_or_si512(w, _mm512_slli_epi32::<16>(w));
-        (_mm512_unpacklo_epi32(w2, w2), _mm512_unpackhi_epi32(w2, w2))
-    }
-
-    /// Sixteen lanes' `(t_0, t_1)` pairs of the row at `k` (in lane order): two 64-bit
-    /// gathers of eight, split into first and second texels by two `vpermt2d`.
-    #[target_feature(enable = "avx512f,avx512bw")]
-    #[inline]
-    unsafe fn row(base: *const i64, k: __m512i) -> (__m512i, __m512i) {
-        let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(k), base);
-        let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(k), base);
-        let first = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-        let second = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
-        (
-            _mm512_permutex2var_epi32(lo, first, hi),
-            _mm512_permutex2var_epi32(lo, second, hi),
-        )
-    }
-
-    /// Lanes `0..n` sixteen at a time; returns how many it did (a multiple of 16).
-    ///
-    /// # Safety
-    /// AVX-512F and BW must be present, and every `k[i]` of the lanes done must satisfy
-    /// `k + pitch + 1 < level.texels.len()`.
-    #[target_feature(enable = "avx2,avx512f,avx512bw")]
-    pub(super) unsafe fn blend<const N: usize>(
-        level: &PackedRgba8,
-        k: &[i32; N],
-        w: &[[i32; N]; 2],
-        n: usize,
-        px: &mut [u32; N],
-    ) -> usize {
-        let base = level.texels.as_ptr() as *const i64;
-        let pitch = _mm512_set1_epi32(level.pitch as i32);
-        let z = _mm512_setzero_si512();
-        let mut i = 0;
-        while i + 16 <= n.min(N) {
-            let kk = _mm512_loadu_si512(k.as_ptr().add(i) as *const _);
-            let wx = _mm512_loadu_si512(w[0].as_ptr().add(i) as *const _);
-            let wy = _mm512_loadu_si512(w[1].as_ptr().add(i) as *const _);
-            let (t00, t10) = row(base, kk);
-            let (t01, t11) = row(base, _mm512_add_epi32(kk, pitch));
-            let (xl, xh) = spread(wx);
-            let (yl, yh) = spread(wy);
-            let (l00, l10) = (_mm512_unpacklo_epi8(t00, z), _mm512_unpacklo_epi8(t10, z));
-            let (l01, l11) = (_mm512_unpacklo_epi8(t01, z), _mm512_unpacklo_epi8(t11, z));
-            let (h00, h10) = (_mm512_unpackhi_epi8(t00, z), _mm512_unpackhi_epi8(t10, z));
-            let (h01, h11) = (_mm512_unpackhi_epi8(t01, z), _mm512_unpackhi_epi8(t11, z));
-            let rl = lerp16(lerp16(l00, l10, xl), lerp16(l01, l11, xl), yl);
-            let rh = lerp16(lerp16(h00, h10, xh), lerp16(h01, h11, xh), yh);
-            let r = _mm512_packus_epi16(rl, rh);
-            _mm512_storeu_si512(px.as_mut_ptr().add(i) as *mut _, r);
-            i += 16;
-        }
-        i
-    }
-}
+mod fused;
 
 #[cfg(test)]
 mod tests;

@@ -269,8 +269,9 @@ fn precision_names() {
 }
 
 /// Not a test: the lookups per second of the exact sampler and of each unorm8 kernel on
-/// the same texture and coordinates (a 256x256 RGBA8 repeat texture, coordinates of
-/// neighbouring fragments along rows, as a raster gives them; best of interleaved rounds).
+/// the same texture and coordinates (a 256x256 RGBA8 repeat and a 300x300 clamp texture,
+/// fig2's coordinate set 1 of neighbouring fragments along rows of 512 or 2048, as a
+/// raster gives them; best of interleaved rounds).
 /// `cargo test --release -p texshade-pipeline --lib unorm8_speed -- --ignored --nocapture`
 #[test]
 #[ignore]
@@ -279,17 +280,21 @@ fn unorm8_speed() {
     use std::hint::black_box;
     use std::time::Instant;
     const N: usize = 128;
-    for (wrap, size) in [(Wrap::Repeat, 256), (Wrap::Clamp, 300)] {
+    for (wrap, size, row) in [
+        (Wrap::Repeat, 256, 512),
+        (Wrap::Repeat, 256, 2048),
+        (Wrap::Clamp, 300, 512),
+    ] {
         let tex = texture(size, size, Format::Unsigned, Filter::Bilinear, wrap, 5);
         let u8t = Unorm8Texture::new(&tex).unwrap();
         let batches: Vec<[[f32; N]; 4]> = (0..512)
             .map(|b| {
                 let mut c = [[0.0f32; N]; 4];
                 for i in 0..N {
-                    let x = (b * N + i) % 512;
-                    let y = (b * N + i) / 512;
-                    c[0][i] = x as f32 / 512.0 * 1.7 + 0.1;
-                    c[1][i] = y as f32 / 512.0 * 1.7 + 0.1;
+                    let x = (b * N + i) % row;
+                    let y = (b * N + i) / row;
+                    c[0][i] = x as f32 / row as f32 * 1.7 + 0.1;
+                    c[1][i] = y as f32 / row as f32 * 1.7 + 0.1;
                     c[3][i] = 1.0;
                 }
                 c
@@ -326,7 +331,10 @@ fn unorm8_speed() {
                 }));
             }
         }
-        println!("{wrap:?} {size}x{size}: exact {:.2} ns/lookup", best[0]);
+        println!(
+            "{wrap:?} {size}x{size}, {row} fragments a row: exact {:.2} ns/lookup",
+            best[0]
+        );
         for (j, k) in Kernel::available().iter().enumerate() {
             println!(
                 "  unorm8 {k:?}: f32 {:.2} ns ({:.2}x exact), q13 {:.2} ns ({:.2}x exact)",

@@ -1,0 +1,258 @@
+//! The unorm8 bilinear lookup in one AVX-512 pass, sixteen lanes at a time: positions,
+//! gathers, the 16-bit filter and the decoding (f32 or Q2.13) stay in registers, where
+//! the three-pass path stores indices, weights and words per lane and zeroes its arrays
+//! per call. Bit for bit the scalar reference, for the reasons the passes are:
+//!
+//! - the position is the same f32 multiply then subtract (no FMA), the projection the same
+//!   selects; `round(256 x)` is `vcvtps2dq` under the default rounding (to nearest, ties
+//!   to even), exact for `|256 x| < 2^22` (the lanes below [`SMALL`]; a group's other lanes
+//!   are counted and redone by the caller);
+//! - the wraps are the portable ones in vector form (mask; reciprocal, rounded, corrected
+//!   once each way, clamped; clamp with weight 0 left of texel 0);
+//! - the filter is the AVX-512 blend's, and the decodings are `decode_fma`'s and
+//!   `decode_q`'s formulas.
+
+use std::arch::x86_64::*;
+
+use super::{PackedRgba8, SMALL, UNORM_LO};
+
+/// Lane `(index, weight, small)` vectors of positions `x` on a side of `n` texels.
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn axis<const AXES: u8>(x: __m512, n: i32, inv: f32) -> (__m512i, __m512i, __mmask16) {
+    let small = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(x), _mm512_set1_ps(SMALL));
+    let t = _mm512_maskz_mul_ps(small, x, _mm512_set1_ps(256.0));
+    let big = _mm512_cvtps_epi32(t);
+    let i = _mm512_srai_epi32::<8>(big);
+    let a = _mm512_and_si512(big, _mm512_set1_epi32(255));
+    let nv = _mm512_set1_epi32(n);
+    let last = _mm512_set1_epi32(n - 1);
+    let zero = _mm512_setzero_si512();
+    match AXES {
+        0 => (_mm512_and_si512(i, last), a, small),
+        1 => {
+            let qf = _mm512_mul_ps(_mm512_cvtepi32_ps(i), _mm512_set1_ps(inv));
+            let q = _mm512_cvtps_epi32(qf);
+            let r = _mm512_sub_epi32(i, _mm512_mullo_epi32(q, nv));
+            let neg = _mm512_cmplt_epi32_mask(r, zero);
+            let r = _mm512_mask_add_epi32(r, neg, r, nv);
+            let over = _mm512_cmpge_epi32_mask(r, nv);
+            let r = _mm512_mask_sub_epi32(r, over, r, nv);
+            (_mm512_max_epi32(_mm512_min_epi32(r, last), zero), a, small)
+        }
+        _ => {
+            let left = _mm512_cmplt_epi32_mask(i, zero);
+            let i = _mm512_max_epi32(_mm512_min_epi32(i, last), zero);
+            (i, _mm512_mask_mov_epi32(a, left, zero), small)
+        }
+    }
+}
+
+/// `(p (256 - a) + q a + 128) >> 8` on 32 16-bit lanes, given `a7 = a << 7`: that is
+/// `p + (((q - p) a + 128) >> 8)` (`p 256` divides out of the floor), and `vpmulhrsw`
+/// of `q - p` (at most 255 in magnitude) and `a 2^7` (at most 32640) is
+/// `((q - p) a 2^7 + 2^14) >> 15`, the same rounded quotient: two operations and the
+/// subtraction instead of two products, two sums and a shift.
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+unsafe fn lerp16(p: __m512i, q: __m512i, a7: __m512i) -> __m512i {
+    _mm512_add_epi16(p, _mm512_mulhrs_epi16(_mm512_sub_epi16(q, p), a7))
+}
+
+/// A lane's weight (an i32 of at most 255) as `a << 7` in each of its four 16-bit
+/// channels, for the low and high unpacked halves.
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn spread(w: __m512i) -> (__m512i, __m512i) {
+    let w = _mm512_slli_epi32::<7>(w);
+    let w2 = _mm512_or_si512(w, _mm512_slli_epi32::<16>(w));
+    (_mm512_unpacklo_epi32(w2, w2), _mm512_unpackhi_epi32(w2, w2))
+}
+
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn row(base: *const i64, k: __m512i) -> (__m512i, __m512i) {
+    let lo = _mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(k), base);
+    let hi = _mm512_i32gather_epi64::<4>(_mm512_extracti64x4_epi64::<1>(k), base);
+    let first = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    let second = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    (
+        _mm512_permutex2var_epi32(lo, first, hi),
+        _mm512_permutex2var_epi32(lo, second, hi),
+    )
+}
+
+/// The four corners of sixteen lanes whose footprints fit a window of 16 texels by 3 rows
+/// (`i` within 14 of the group's least, `j` within 1, every lane below [`SMALL`]): three
+/// row loads and four `vpermt2d` instead of four gathers. Neighbouring fragments read
+/// neighbouring texels, so most groups do; `None` for the others, and for a window that
+/// would read past the padded texels.
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn window(
+    level: &PackedRgba8,
+    ii: __m512i,
+    jj: __m512i,
+    small: __mmask16,
+) -> Option<[__m512i; 4]> {
+    if small != 0xffff {
+        return None;
+    }
+    // The window starts at lane 0's texel (a raster row runs left to right and up): every
+    // lane's `i - i0` in 0..=14 and `j - j0` in 0..=1, as unsigned compares.
+    let i0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(ii));
+    let j0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(jj));
+    let di = _mm512_sub_epi32(ii, _mm512_set1_epi32(i0));
+    let dj = _mm512_sub_epi32(jj, _mm512_set1_epi32(j0));
+    let inside = _mm512_cmple_epu32_mask(di, _mm512_set1_epi32(14))
+        & _mm512_cmple_epu32_mask(dj, _mm512_set1_epi32(1));
+    let pitch = level.pitch as usize;
+    let start = j0 as usize * pitch + i0 as usize;
+    if inside != 0xffff || start + 2 * pitch + 16 > level.texels.len() {
+        return None;
+    }
+    let p = level.texels.as_ptr().add(start);
+    let r0 = _mm512_loadu_si512(p as *const _);
+    let r1 = _mm512_loadu_si512(p.add(pitch) as *const _);
+    let r2 = _mm512_loadu_si512(p.add(2 * pitch) as *const _);
+    let idx = _mm512_add_epi32(_mm512_slli_epi32::<4>(dj), di);
+    let next = _mm512_add_epi32(idx, _mm512_set1_epi32(1));
+    Some([
+        _mm512_permutex2var_epi32(r0, idx, r1),
+        _mm512_permutex2var_epi32(r0, next, r1),
+        _mm512_permutex2var_epi32(r1, idx, r2),
+        _mm512_permutex2var_epi32(r1, next, r2),
+    ])
+}
+
+/// The `vpshufb` control taking byte `c` of each dword into its low byte (0x80: zero).
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn channel(c: usize) -> __m512i {
+    let d = |k: u32| (0x8080_8000u32 | (4 * k + c as u32)) as i32;
+    let (a, b, e, f) = (d(0), d(1), d(2), d(3));
+    _mm512_setr_epi32(a, b, e, f, a, b, e, f, a, b, e, f, a, b, e, f)
+}
+
+/// Where the fused pass writes: the f32 or the Q2.13 channels of a batch.
+pub(super) enum Sink<'a, const N: usize> {
+    F32(&'a mut [[f32; N]; 4]),
+    Q(&'a mut [[i16; N]; 4]),
+}
+
+impl<const N: usize> Sink<'_, N> {
+    /// Lane `i` set to the decoded channels of the word `w` (the scalar decodings).
+    pub(super) fn put(&mut self, i: usize, w: u32, signed: bool) {
+        for c in 0..4 {
+            let b = (w >> (8 * c)) & 255;
+            match self {
+                Sink::F32(out) => out[c][i] = super::decode(b, signed),
+                Sink::Q(out) => out[c][i] = super::decode_q(b, signed),
+            }
+        }
+    }
+}
+
+/// Lanes `0..n` sixteen at a time (a multiple of 16 of them); returns `(done, far)`:
+/// how many lanes it did and how many of those were at or beyond [`SMALL`] (written with
+/// garbage for the caller to redo).
+///
+/// # Safety
+/// AVX-512F, BW, AVX2 and FMA must be present, and `level` must `fit` its own size (so
+/// every index the positions make, at most `(h - 1) pitch + w - 1`, reads inside it).
+#[target_feature(enable = "avx2,fma,avx512f,avx512bw")]
+pub(super) unsafe fn sample<const N: usize, const AXES: u8, const DIVIDE: bool>(
+    level: &PackedRgba8,
+    signed: bool,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    sink: &mut Sink<'_, N>,
+) -> (usize, u32) {
+    let base = level.texels.as_ptr() as *const i64;
+    let (wi, hi) = (level.width as i32, level.height as i32);
+    let (wf, hf) = (
+        _mm512_set1_ps(level.width as f32),
+        _mm512_set1_ps(level.height as f32),
+    );
+    let (iw, ih) = (1.0 / level.width as f32, 1.0 / level.height as f32);
+    let pitch = _mm512_set1_epi32(level.pitch as i32);
+    let half = _mm512_set1_ps(0.5);
+    let inf = _mm512_set1_ps(f32::INFINITY);
+    let z = _mm512_setzero_si512();
+    let [s, t, _, q] = coords;
+    let mut far = 0u32;
+    let mut i = 0;
+    while i + 16 <= n.min(N) {
+        let (mut u, mut v) = (
+            _mm512_loadu_ps(s.as_ptr().add(i)),
+            _mm512_loadu_ps(t.as_ptr().add(i)),
+        );
+        if DIVIDE {
+            let qv = _mm512_loadu_ps(q.as_ptr().add(i));
+            let finite = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(qv), inf);
+            let nonzero = _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, _mm512_setzero_ps());
+            let not_one = _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, _mm512_set1_ps(1.0));
+            let divide = finite & nonzero & not_one;
+            u = _mm512_mask_div_ps(u, divide, u, qv);
+            v = _mm512_mask_div_ps(v, divide, v, qv);
+        }
+        let fu = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(u), inf);
+        let fv = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(v), inf);
+        let (u, v) = (_mm512_maskz_mov_ps(fu, u), _mm512_maskz_mov_ps(fv, v));
+        let x = _mm512_sub_ps(_mm512_mul_ps(u, wf), half);
+        let y = _mm512_sub_ps(_mm512_mul_ps(v, hf), half);
+        let (ii, ax, sx) = axis::<AXES>(x, wi, iw);
+        let (jj, ay, sy) = axis::<AXES>(y, hi, ih);
+        let small = sx & sy;
+        far += (!small).count_ones();
+        let [t00, t10, t01, t11] = match window(level, ii, jj, small) {
+            Some(t) => t,
+            None => {
+                let k = _mm512_maskz_add_epi32(small, _mm512_mullo_epi32(jj, pitch), ii);
+                let (t00, t10) = row(base, k);
+                let (t01, t11) = row(base, _mm512_add_epi32(k, pitch));
+                [t00, t10, t01, t11]
+            }
+        };
+        let (xl, xh) = spread(ax);
+        let (yl, yh) = spread(ay);
+        let (l00, l10) = (_mm512_unpacklo_epi8(t00, z), _mm512_unpacklo_epi8(t10, z));
+        let (l01, l11) = (_mm512_unpacklo_epi8(t01, z), _mm512_unpacklo_epi8(t11, z));
+        let (h00, h10) = (_mm512_unpackhi_epi8(t00, z), _mm512_unpackhi_epi8(t10, z));
+        let (h01, h11) = (_mm512_unpackhi_epi8(t01, z), _mm512_unpackhi_epi8(t11, z));
+        let rl = lerp16(lerp16(l00, l10, xl), lerp16(l01, l11, xl), yl);
+        let rh = lerp16(lerp16(h00, h10, xh), lerp16(h01, h11, xh), yh);
+        let words = _mm512_packus_epi16(rl, rh);
+        for c in 0..4 {
+            // Byte `c` of each dword, zero-extended (`vpshufb`, -1 selects zero).
+            let ch = _mm512_shuffle_epi8(words, channel(c));
+            match sink {
+                Sink::F32(out) => {
+                    let cf = _mm512_cvtepi32_ps(ch);
+                    let lo = _mm512_mul_ps(cf, _mm512_set1_ps(UNORM_LO));
+                    let f = _mm512_fmadd_ps(cf, _mm512_set1_ps(1.0 / 255.0), lo);
+                    let f = if signed {
+                        _mm512_sub_ps(_mm512_mul_ps(f, _mm512_set1_ps(2.0)), _mm512_set1_ps(1.0))
+                    } else {
+                        f
+                    };
+                    _mm512_storeu_ps(out[c].as_mut_ptr().add(i), f);
+                }
+                Sink::Q(out) => {
+                    let qv = if signed {
+                        let r = _mm512_srai_epi32::<2>(_mm512_add_epi32(ch, _mm512_set1_epi32(2)));
+                        let r = _mm512_add_epi32(_mm512_slli_epi32::<6>(ch), r);
+                        _mm512_sub_epi32(r, _mm512_set1_epi32(8192))
+                    } else {
+                        let r = _mm512_srai_epi32::<3>(_mm512_add_epi32(ch, _mm512_set1_epi32(4)));
+                        _mm512_add_epi32(_mm512_slli_epi32::<5>(ch), r)
+                    };
+                    let q16 = _mm512_cvtepi32_epi16(qv);
+                    _mm256_storeu_si256(out[c].as_mut_ptr().add(i) as *mut __m256i, q16);
+                }
+            }
+        }
+        i += 16;
+    }
+    (i, far)
+}
