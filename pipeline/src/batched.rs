@@ -42,9 +42,38 @@ fn copy_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut Lanes4) {
 }
 
 /// Rows `frags` of `cols` into the first lanes of `out` in Q2.13 ([`quantize`] of each
-/// value, as the default fixed-point methods give it), without an f32 copy in between.
-#[inline]
+/// value, as the default fixed-point methods give it), without an f32 copy in between; the
+/// loop compiled for AVX-512 or AVX2 where the CPU has them (it was 5.5 % of a lowp frame
+/// of fig2 in SSE2, `perf record`).
 fn quantize_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F.
+            return unsafe { quantize_rows_avx512(cols, frags, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { quantize_rows_avx2(cols, frags, out) };
+        }
+    }
+    quantize_rows_in(cols, frags, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn quantize_rows_avx512(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    quantize_rows_in(cols, frags, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn quantize_rows_avx2(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    quantize_rows_in(cols, frags, out)
+}
+
+#[inline(always)]
+fn quantize_rows_in(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
     let n = frags.len().min(BATCH);
     for (k, lane) in out.iter_mut().enumerate() {
         let dst = &mut lane[..n];

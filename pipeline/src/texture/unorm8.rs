@@ -432,7 +432,7 @@ impl Unorm8Texture {
     }
 
     /// Lanes `0..n` of a one-level lookup by the fused AVX-512 pass ([`fused`]), the
-    /// leftover lanes and those beyond [`SMALL`] by the scalar reference; `false` (nothing
+    /// lanes beyond [`SMALL`] by the scalar reference; `false` (nothing
     /// written) where it does not apply. Only called with [`Kernel::Avx512`].
     #[cfg(target_arch = "x86_64")]
     fn fused<const N: usize>(
@@ -448,29 +448,26 @@ impl Unorm8Texture {
         if !sound {
             return false;
         }
-        let dividing = divides(&coords[3][..n]);
         let signed = self.signed;
         // SAFETY: `Kernel::Avx512` is only listed where the CPU has AVX-512F, BW, AVX2 and
         // FMA, and the level fits its own size (checked above).
-        let (done, far) = unsafe {
+        let far = unsafe {
             use fused::sample;
-            match (self.axes(), dividing) {
-                (Axes::Pow2, false) => sample::<N, 0, false>(level, signed, coords, n, sink),
-                (Axes::Repeat, false) => sample::<N, 1, false>(level, signed, coords, n, sink),
-                (Axes::Clamp, false) => sample::<N, 2, false>(level, signed, coords, n, sink),
-                (Axes::Pow2, true) => sample::<N, 0, true>(level, signed, coords, n, sink),
-                (Axes::Repeat, true) => sample::<N, 1, true>(level, signed, coords, n, sink),
-                (Axes::Clamp, true) => sample::<N, 2, true>(level, signed, coords, n, sink),
+            match self.axes() {
+                Axes::Pow2 => sample::<N, 0>(level, signed, coords, n, sink),
+                Axes::Repeat => sample::<N, 1>(level, signed, coords, n, sink),
+                Axes::Clamp => sample::<N, 2>(level, signed, coords, n, sink),
             }
         };
-        let [s, t, _, q] = coords;
-        let redo = if far > 0 { 0 } else { done };
-        for i in redo..n {
-            let (u, v) = project([s[i], t[i], 0.0, q[i]]);
-            let x = u * level.width as f32 - 0.5;
-            let y = v * level.height as f32 - 0.5;
-            if i >= done || !(x.abs() < SMALL && y.abs() < SMALL) {
-                sink.put(i, self.bilinear(0, u, v), signed);
+        if far > 0 {
+            let [s, t, _, q] = coords;
+            for i in 0..n {
+                let (u, v) = project([s[i], t[i], 0.0, q[i]]);
+                let x = u * level.width as f32 - 0.5;
+                let y = v * level.height as f32 - 0.5;
+                if !(x.abs() < SMALL && y.abs() < SMALL) {
+                    sink.put(i, self.bilinear(0, u, v), signed);
+                }
             }
         }
         true

@@ -153,21 +153,21 @@ impl<const N: usize> Sink<'_, N> {
     }
 }
 
-/// Lanes `0..n` sixteen at a time (a multiple of 16 of them); returns `(done, far)`:
-/// how many lanes it did and how many of those were at or beyond [`SMALL`] (written with
-/// garbage for the caller to redo).
+/// Lanes `0..n` sixteen at a time, the last group masked (lanes past `n` are neither read
+/// nor written); returns how many lanes were at or beyond [`SMALL`] (written with garbage
+/// for the caller to redo).
 ///
 /// # Safety
 /// AVX-512F, BW, AVX2 and FMA must be present, and `level` must `fit` its own size (so
 /// every index the positions make, at most `(h - 1) pitch + w - 1`, reads inside it).
 #[target_feature(enable = "avx2,fma,avx512f,avx512bw")]
-pub(super) unsafe fn sample<const N: usize, const AXES: u8, const DIVIDE: bool>(
+pub(super) unsafe fn sample<const N: usize, const AXES: u8>(
     level: &PackedRgba8,
     signed: bool,
     coords: &[[f32; N]; 4],
     n: usize,
     sink: &mut Sink<'_, N>,
-) -> (usize, u32) {
+) -> u32 {
     let base = level.texels.as_ptr() as *const i64;
     let (wi, hi) = (level.width as i32, level.height as i32);
     let (wf, hf) = (
@@ -182,17 +182,25 @@ pub(super) unsafe fn sample<const N: usize, const AXES: u8, const DIVIDE: bool>(
     let [s, t, _, q] = coords;
     let mut far = 0u32;
     let mut i = 0;
-    while i + 16 <= n.min(N) {
+    let n = n.min(N);
+    while i < n {
+        let live: __mmask16 = if n - i >= 16 {
+            0xffff
+        } else {
+            (1u16 << (n - i)) - 1
+        };
         let (mut u, mut v) = (
-            _mm512_loadu_ps(s.as_ptr().add(i)),
-            _mm512_loadu_ps(t.as_ptr().add(i)),
+            _mm512_maskz_loadu_ps(live, s.as_ptr().add(i)),
+            _mm512_maskz_loadu_ps(live, t.as_ptr().add(i)),
         );
-        if DIVIDE {
-            let qv = _mm512_loadu_ps(q.as_ptr().add(i));
-            let finite = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(qv), inf);
-            let nonzero = _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, _mm512_setzero_ps());
-            let not_one = _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, _mm512_set1_ps(1.0));
-            let divide = finite & nonzero & not_one;
+        // The projective divide where q asks for it; groups without such a lane (q = 1
+        // from `uv`) skip the divisions.
+        let qv = _mm512_maskz_loadu_ps(live, q.as_ptr().add(i));
+        let finite = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(qv), inf);
+        let nonzero = _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, _mm512_setzero_ps());
+        let not_one = _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(qv, _mm512_set1_ps(1.0));
+        let divide = finite & nonzero & not_one & live;
+        if divide != 0 {
             u = _mm512_mask_div_ps(u, divide, u, qv);
             v = _mm512_mask_div_ps(v, divide, v, qv);
         }
@@ -204,7 +212,7 @@ pub(super) unsafe fn sample<const N: usize, const AXES: u8, const DIVIDE: bool>(
         let (ii, ax, sx) = axis::<AXES>(x, wi, iw);
         let (jj, ay, sy) = axis::<AXES>(y, hi, ih);
         let small = sx & sy;
-        far += (!small).count_ones();
+        far += (!small & live).count_ones();
         let [t00, t10, t01, t11] = match window(level, ii, jj, small) {
             Some(t) => t,
             None => {
@@ -236,7 +244,7 @@ pub(super) unsafe fn sample<const N: usize, const AXES: u8, const DIVIDE: bool>(
                     } else {
                         f
                     };
-                    _mm512_storeu_ps(out[c].as_mut_ptr().add(i), f);
+                    _mm512_mask_storeu_ps(out[c].as_mut_ptr().add(i), live, f);
                 }
                 Sink::Q(out) => {
                     let qv = if signed {
@@ -247,12 +255,11 @@ pub(super) unsafe fn sample<const N: usize, const AXES: u8, const DIVIDE: bool>(
                         let r = _mm512_srai_epi32::<3>(_mm512_add_epi32(ch, _mm512_set1_epi32(4)));
                         _mm512_add_epi32(_mm512_slli_epi32::<5>(ch), r)
                     };
-                    let q16 = _mm512_cvtepi32_epi16(qv);
-                    _mm256_storeu_si256(out[c].as_mut_ptr().add(i) as *mut __m256i, q16);
+                    _mm512_mask_cvtepi32_storeu_epi16(out[c].as_mut_ptr().add(i).cast(), live, qv);
                 }
             }
         }
         i += 16;
     }
-    (i, far)
+    far
 }
