@@ -61,15 +61,42 @@
 //!
 //! # Kernels
 //!
-//! A batch of lanes runs in three passes: positions (texel index and weights per lane,
-//! branch-free, so it vectorises; lanes whose `|x|` or `|y|` reach [`SMALL`] are redone by
-//! the scalar reference), the blend (four texels per lane, gathered as two 64-bit pairs
-//! from the padded bytes, filtered in 16-bit lanes, one packed RGBA8 result per lane), and
-//! the decoding into f32 or Q2.13 per channel. [`Kernel::best`] picks the blend's copy once
-//! per process: portable Rust, AVX2 (8 lanes) or AVX-512BW (16 lanes); positions and
-//! decoding are the portable loops compiled for the same features. Every copy is bit for
-//! bit the scalar [`Unorm8Texture::sample_bytes`] (tested on every copy the CPU runs).
-//! Trilinear lookups with more than one level go lane by lane through the scalar path.
+//! [`Kernel::best`] picks a copy once per process; each is bit for bit the scalar
+//! [`Unorm8Texture::sample_bytes`] (tested on every copy the CPU runs, on full and partial
+//! batches):
+//!
+//! * **portable** and **AVX2** run three passes: positions (texel index and weights per
+//!   lane, branch-free, so the loop vectorises; the AVX2 copy is that loop compiled for
+//!   AVX2), the blend (four texels per lane, gathered as two 64-bit pairs from the padded
+//!   bytes, filtered in 16-bit lanes, one RGBA8 word per lane; AVX2 gathers eight lanes at
+//!   a time), and the decoding into f32 or Q2.13 per channel;
+//! * **AVX-512** (F + BW) fuses them ([`fused`]): sixteen lanes from coordinates to decoded
+//!   channels in registers, the last group masked, the four corners from a 16 x 3 texel
+//!   window (three row loads, four `vpermt2d`) when the group's footprints fit one, else
+//!   from gathers.
+//!
+//! Every vector `lerp` is `p + vpmulhrsw(q - p, a << 7)`: the same rounded quotient as the
+//! formula above in three operations (`fused::lerp16` has the proof). Lanes whose `|x|` or
+//! `|y|` reach [`SMALL`] are redone by the scalar reference; trilinear lookups with more than
+//! one level go lane by lane through it.
+//!
+//! Measured with `cargo test --release -p texshade-pipeline --lib unorm8_speed -- --ignored
+//! --nocapture` (the exact sampler and each copy on the same texture and coordinates: fig2's
+//! coordinate set 1 along rows of 512 or 2048 fragments, best of 30 interleaved rounds),
+//! Intel Xeon with AVX-512, machine shared (load average 13-17 on its 2 cores), ns per
+//! lookup (exact / unorm8 f32 / unorm8 Q2.13):
+//!
+//! | texture, fragments a row | exact | AVX2 | AVX-512 |
+//! | --- | --- | --- | --- |
+//! | 256x256 repeat, 512 | 2.61 | 1.99 / 2.07 | 1.55 / 1.73 (1.68x, 1.51x) |
+//! | 256x256 repeat, 2048 | 2.25 | 2.02 / 2.11 | 1.57 / 1.74 (1.44x, 1.30x) |
+//! | 300x300 clamp, 512 | 10.50 | 2.13 / 2.20 | 1.72 / 1.94 (6.1x, 5.4x) |
+//!
+//! (The exact sampler has a fused AVX-512 path of its own for power-of-two repeat RGBA8
+//! textures only; a clamp or non-power-of-two texture takes its per-lane loop.) The portable
+//! copy runs 10.7 ns, for machines without AVX2. Along the way: the fused pass before the
+//! `vpmulhrsw` lerp and the per-group divide test ran 2.2-2.5 ns (1.0-1.2x exact), and the
+//! three-pass AVX-512 copy it replaced 2.1 ns.
 
 use super::packed::PackedRgba8;
 use super::{project, Filter, Format, Shape, Texture, Wrap};

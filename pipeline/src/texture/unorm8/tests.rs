@@ -39,6 +39,7 @@ const SPECIALS: [f32; 14] = [
 
 /// Coordinates of a sweep: random in [-1.5, 2.5], every texel edge and centre of a side
 /// of `side` texels (and just beside them), and specials, with q 1, random or special.
+#[allow(clippy::needless_range_loop)]
 fn coords<const N: usize>(next: &mut impl FnMut() -> u64, side: u32, case: usize) -> [[f32; N]; 4] {
     let mut c = [[0.0f32; N]; 4];
     for i in 0..N {
@@ -49,7 +50,7 @@ fn coords<const N: usize>(next: &mut impl FnMut() -> u64, side: u32, case: usize
                 (0, 3) => SPECIALS[(r >> 8) as usize % SPECIALS.len()],
                 (1..=4, 3) => 1.0,
                 (_, 3) => 0.25 + unit * 2.0,
-                (0, _) if case % 2 == 0 => SPECIALS[(r >> 8) as usize % SPECIALS.len()],
+                (0, _) if case.is_multiple_of(2) => SPECIALS[(r >> 8) as usize % SPECIALS.len()],
                 (1 | 2, _) => {
                     // A texel edge or centre, or one ulp beside it.
                     let e = ((r >> 8) % (2 * side as u64 + 5)) as f32 * 0.5 - 1.0;

@@ -124,6 +124,29 @@
 //! compiled for AVX2 for both engines) are most of the time; they are outside this
 //! engine and were left as they are.
 //!
+//! # Inputs from the unorm8 sampler
+//!
+//! Under the pipeline's `unorm8` sampler precision an 8-bit texture is filtered in fixed
+//! point, and its `sample_q` hands lowp the nearest Q2.13 value of each filtered byte
+//! (`32 r + ((r + 4) >> 3)`) with no f32 on the way; coordinate sets, lights and the
+//! vertex colour are quantised straight from the batch's columns; the fetch buffers live in
+//! [`LowpScratch`] (allocating and zeroing them per run was 24 M of fig2's 215 M shading
+//! instructions at 512x512, callgrind). Fig2 (`examples/scenes/peer-fig2.toml`), 1024x1024,
+//! 32 frames, `RAYON_NUM_THREADS=1`, CPU seconds of the whole `texshade bench` run (scene
+//! load about 0.05 s), median of 3 interleaved rounds, Intel Xeon with AVX-512, machine
+//! shared (load average 13-15 on its 2 cores):
+//!
+//! | sampler | highp VM | lowp | lowp/highp |
+//! | --- | --- | --- | --- |
+//! | exact | 0.64 | 0.70 | 0.91x |
+//! | unorm8 | 0.54 | 0.57 | 0.95x |
+//!
+//! lowp with unorm8 against today's default (highp, exact): 1.12x, short of the 1.5x aimed
+//! at. `perf record` of the lowp + unorm8 run says why: the texture lookups are 41 % + 7 %,
+//! the raster band 20 %, the kernel's page clearing 8 %, and this engine 8.5 % (plus 3 % of
+//! colour store): what lowp saves over highp (15 % of the highp frame) is a small part of
+//! a frame both engines share.
+//!
 //! # Where it lives
 //!
 //! `q13`: the format and its conversions; `bound`: the error bound above; `vm`:
