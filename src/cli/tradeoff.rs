@@ -30,6 +30,13 @@
 //! bound, or a multipass point the planner cannot split into passes, is listed as refused,
 //! with the reason, and left out of the chart.
 //!
+//! What the `unorm8` sampler buys and costs, on `brdf-trio.toml` (256x256, 2 threads,
+//! release, Intel Xeon with AVX-512, machine shared: times noisy to some 30 %): at R = 16,
+//! 8-bit factors, its RMSE against the reference moves by at most 1e-4 either way (0.10313
+//! against 0.10324 at N = 1; the factorisation's error dwarfs the filter's), and `vm N1 R16
+//! 8bit unorm8` took 5.8 ms a frame against `vm N1 R16 8bit`'s 6.8, the fastest point of
+//! the sweep.
+//!
 //! Writes `DIR/NAME.csv`, `NAME.json`, `NAME.png` and `NAME.svg` (default `tradeoff`), each
 //! whole (temporary file + rename). The chart ([`super::tradeoff_chart`]) has the time per
 //! frame on a log axis, the RMSE on a log axis, and the Pareto front (no other point both
@@ -55,7 +62,7 @@ use super::{CmdResult, Failure};
 pub struct TradeoffArgs {
     /// Scene file (TOML).
     pub scene: String,
-    /// A small sweep (three points, 24x24, one frame each) for tests.
+    /// A small sweep (four points with BRDF materials, three without, 24x24, one frame each) for tests.
     #[arg(long)]
     pub quick: bool,
     /// Directory for the CSV, JSON, PNG and SVG (created if missing).
