@@ -14,7 +14,7 @@ use std::sync::Mutex;
 use texshade_compiler::lowp::{eligible, LowpBound};
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
-use texshade_vm::exec::lowp::{LowpScratch, LowpVm};
+use texshade_vm::exec::lowp::{quantize, quantize_lanes, LowpScratch, LowpVm, QLanes4};
 use texshade_vm::exec::{BatchInputs, Lane, Lanes4, OutputTooShort, Scratch, Vm, BATCH};
 
 use crate::batch::{Columns4, FragmentBatch};
@@ -41,9 +41,65 @@ fn copy_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut Lanes4) {
     }
 }
 
+/// Rows `frags` of `cols` into the first lanes of `out` in Q2.13 ([`quantize`] of each
+/// value, as the default fixed-point methods give it), without an f32 copy in between; the
+/// loop compiled for AVX-512 or AVX2 where the CPU has them (it was 5.5 % of a lowp frame
+/// of fig2 in SSE2, `perf record`).
+fn quantize_rows(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F.
+            return unsafe { quantize_rows_avx512(cols, frags, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { quantize_rows_avx2(cols, frags, out) };
+        }
+    }
+    quantize_rows_in(cols, frags, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn quantize_rows_avx512(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    quantize_rows_in(cols, frags, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn quantize_rows_avx2(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    quantize_rows_in(cols, frags, out)
+}
+
+#[inline(always)]
+fn quantize_rows_in(cols: Option<&Columns4>, frags: Range<usize>, out: &mut QLanes4) {
+    let n = frags.len().min(BATCH);
+    for (k, lane) in out.iter_mut().enumerate() {
+        let dst = &mut lane[..n];
+        match cols.and_then(|c| c[k].get(frags.start..frags.start + n)) {
+            Some(src) => {
+                for (d, &x) in dst.iter_mut().zip(src) {
+                    *d = quantize(x);
+                }
+            }
+            None => dst.fill(0),
+        }
+    }
+}
+
 impl Inputs<'_> {
     fn texture(&self, tex: u16) -> Option<&Texture> {
         self.binding.textures.get(tex as usize).map(|t| t.as_ref())
+    }
+
+    /// The levels of detail of texture `tex` for fragments `frags`, if it has them.
+    fn lod(&self, tex: u16, frags: &Range<usize>) -> Option<&[f32]> {
+        self.batch
+            .lod
+            .get(tex as usize)
+            .and_then(Option::as_ref)
+            .and_then(|c| c.get(frags.start..))
     }
 }
 
@@ -55,18 +111,47 @@ impl BatchInputs for Inputs<'_> {
 
     fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
         let n = frags.len().min(BATCH);
+        let lod = self.lod(tex, &frags);
+        if let Some(u) = self.binding.unorm8(tex as usize) {
+            return u.sample_lanes(coords, n, lod, out);
+        }
         match self.texture(tex) {
-            Some(t) => {
-                let lod = self
-                    .batch
-                    .lod
-                    .get(tex as usize)
-                    .and_then(Option::as_ref)
-                    .and_then(|c| c.get(frags.start..));
-                t.sample_lanes(coords, n, lod, out);
-            }
+            Some(t) => t.sample_lanes(coords, n, lod, out),
             None => out.iter_mut().for_each(|l| l[..n].fill(0.0)),
         }
+    }
+
+    /// Under the `unorm8` precision, an 8-bit texture's lookups come to lowp in Q2.13
+    /// straight from the filtered bytes (no f32 values, no conversion): the nearest Q2.13
+    /// value of what [`BatchInputs::sample`] gives, as the fixed-point contract asks.
+    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut QLanes4) {
+        let n = frags.len().min(BATCH);
+        match self.binding.unorm8(tex as usize) {
+            Some(u) => u.sample_lanes_q(coords, n, self.lod(tex, &frags), out),
+            None => {
+                let mut tmp = [[0.0; BATCH]; 4];
+                self.sample(tex, coords, frags, &mut tmp);
+                quantize_lanes(&tmp, out);
+            }
+        }
+    }
+
+    fn coord_set_q(&self, set: u32, frags: Range<usize>, out: &mut QLanes4) {
+        let cols = self.batch.coords.get(set as usize).and_then(Option::as_ref);
+        quantize_rows(cols, frags, out);
+    }
+
+    fn light_q(&self, light: u32, frags: Range<usize>, out: &mut QLanes4) {
+        let cols = self
+            .batch
+            .lights
+            .get(light as usize)
+            .and_then(Option::as_ref);
+        quantize_rows(cols, frags, out);
+    }
+
+    fn color_q(&self, frags: Range<usize>, out: &mut QLanes4) {
+        quantize_rows(self.batch.color.as_ref(), frags, out);
     }
 
     fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {

@@ -54,11 +54,13 @@ pub mod shape;
 mod simd;
 #[cfg(test)]
 mod sweep;
+pub mod unorm8;
 
 use lanes::LanePath;
 pub use packed::PackedRgba8;
 pub use shape::Shape;
 use simd::IsaKind;
+pub use unorm8::{Precision, Unorm8Texture};
 
 /// Largest width or height a texture may have, and the largest texel count (both enforced
 /// before any allocation, for loaded and procedural textures alike).
