@@ -3,7 +3,7 @@
 //! resource; a filled circle where every shader fits, a hollow one where some do not
 //! (their throughput is over fewer shaders: on no front); the Pareto front a black line
 //! through its points, each ringed and labelled with its machine. The font is the one
-//! `texshade tradeoff` registers ([`super::tradeoff_chart::font`]); without one, the
+//! `texshade tradeoff` registers (`tradeoff_chart::font`); without one, the
 //! images have no text.
 
 use plotters::coord::Shift;

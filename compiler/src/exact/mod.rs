@@ -24,7 +24,7 @@
 //!
 //! # How
 //!
-//! II from the resource bound upward; at each II a depth-first search ([`search`]) over
+//! II from the resource bound upward; at each II a depth-first search (`search`) over
 //! the items (transfers and ops) in a topological order by estimated start, each given
 //! a cycle and banks, booked in modulo reservation tables, with windows from difference
 //! constraints (a copy-free value is read within II - 1 cycles of landing, so every
@@ -116,7 +116,7 @@ pub struct Report {
     pub ii_lower_bound: u32,
     /// A lower bound on the length at `ii` (the best when `length_optimal`).
     pub length_lower_bound: u32,
-    /// The II bound of [`Problem`]'s resources, valid for every schedule.
+    /// The II bound of `Problem`'s resources, valid for every schedule.
     pub ii_resource_bound: u32,
     /// The critical-path and bus bound on the length, valid for every schedule.
     pub length_resource_bound: u32,

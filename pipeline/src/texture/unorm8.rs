@@ -70,7 +70,7 @@
 //!   AVX2), the blend (four texels per lane, gathered as two 64-bit pairs from the padded
 //!   bytes, filtered in 16-bit lanes, one RGBA8 word per lane; AVX2 gathers eight lanes at
 //!   a time), and the decoding into f32 or Q2.13 per channel;
-//! * **AVX-512** (F + BW) fuses them ([`fused`]): sixteen lanes from coordinates to decoded
+//! * **AVX-512** (F + BW) fuses them (`fused`): sixteen lanes from coordinates to decoded
 //!   channels in registers, the last group masked, the four corners from a 16 x 3 texel
 //!   window (three row loads, four `vpermt2d`) when the group's footprints fit one, else
 //!   from gathers.
@@ -161,7 +161,7 @@ pub enum Kernel {
     Portable,
     /// AVX2: eight lanes per step.
     Avx2,
-    /// AVX-512F + BW: sixteen lanes per step, in one fused pass ([`fused`]).
+    /// AVX-512F + BW: sixteen lanes per step, in one fused pass (`fused`).
     Avx512,
 }
 
