@@ -969,7 +969,7 @@ pub fn run(args: &ExploreArgs) -> CmdResult {
     };
     batch.add(table_out, text);
     if let (Some(out), Some(png)) = (chart_out, png) {
-        let (png_bytes, svg, has_text) = super::explore_chart::draw(&chart(&table))
+        let (png_bytes, svg, has_text) = super::tradeoff_chart::draw(&chart(&table))
             .map_err(|e| Failure::Error(format!("error: chart: {e}")))?;
         if !has_text && !args.quiet {
             eprintln!("note: no font found (set TEXSHADE_FONT): the chart has no text");

@@ -8,7 +8,8 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use texshade_pipeline::framebuffer::Framebuffer;
+
+use super::tradeoff_chart::Chart;
 
 /// One machine as the chart draws it (the sweep, [`super::explore`], fills these; the
 /// chart does not import it).
@@ -219,32 +220,13 @@ fn draw_on<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The chart as PNG bytes and SVG text, and whether it has text.
-pub fn draw(t: &Table) -> Result<(Vec<u8>, String, bool), String> {
-    let text = super::tradeoff_chart::font();
-    let mut rgb = vec![0u8; WIDTH as usize * HEIGHT as usize * 3];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, (WIDTH, HEIGHT)).into_drawing_area();
-        draw_on(&root, t, text)?;
+impl Chart for Table {
+    const SIZE: (u32, u32) = (WIDTH, HEIGHT);
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        text: bool,
+    ) -> Result<(), String> {
+        draw_on(root, self, text)
     }
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, HEIGHT)).into_drawing_area();
-        draw_on(&root, t, text)?;
-    }
-    // The framebuffer's row 0 is the bottom; the bitmap's the top.
-    let rgba8 = rgb
-        .chunks(WIDTH as usize * 3)
-        .rev()
-        .flat_map(|row| row.chunks(3).map(|c| [c[0], c[1], c[2], 255]))
-        .collect();
-    let png = Framebuffer {
-        width: WIDTH,
-        height: HEIGHT,
-        rgba8,
-        rgba32f: None,
-    }
-    .encode_png()
-    .map_err(|e| e.to_string())?;
-    Ok((png, svg, text))
 }

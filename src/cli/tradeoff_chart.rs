@@ -299,28 +299,53 @@ fn draw_on<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The chart as PNG bytes and SVG text, and whether it has text.
-pub fn draw(t: &Table) -> Result<(Vec<u8>, String, bool), String> {
+/// A chart that draws on any plotters backend: both images are made from it.
+pub(crate) trait Chart {
+    /// The images' size in pixels.
+    const SIZE: (u32, u32);
+    /// Draw the chart on `root`, with text where a font was registered.
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        text: bool,
+    ) -> Result<(), String>;
+}
+
+impl Chart for Table {
+    const SIZE: (u32, u32) = (WIDTH, HEIGHT);
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        text: bool,
+    ) -> Result<(), String> {
+        draw_on(root, self, text)
+    }
+}
+
+/// `chart` as PNG bytes and SVG text, and whether it has text (the tradeoff and the
+/// explore charts alike).
+pub(crate) fn draw<C: Chart>(chart: &C) -> Result<(Vec<u8>, String, bool), String> {
+    let (width, height) = C::SIZE;
     let text = font();
-    let mut rgb = vec![0u8; WIDTH as usize * HEIGHT as usize * 3];
+    let mut rgb = vec![0u8; width as usize * height as usize * 3];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (WIDTH, HEIGHT)).into_drawing_area();
-        draw_on(&root, t, text)?;
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
+        chart.draw_on(&root, text)?;
     }
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, HEIGHT)).into_drawing_area();
-        draw_on(&root, t, text)?;
+        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+        chart.draw_on(&root, text)?;
     }
     // The framebuffer's row 0 is the bottom; the bitmap's the top.
     let rgba8 = rgb
-        .chunks(WIDTH as usize * 3)
+        .chunks(width as usize * 3)
         .rev()
         .flat_map(|row| row.chunks(3).map(|c| [c[0], c[1], c[2], 255]))
         .collect();
     let png = Framebuffer {
-        width: WIDTH,
-        height: HEIGHT,
+        width,
+        height,
         rgba8,
         rgba32f: None,
     }
