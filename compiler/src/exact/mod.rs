@@ -49,8 +49,8 @@ use crate::emit::emit;
 use crate::machine::Machine;
 use crate::scalar::{Operand, ScalarStage};
 use crate::sched::{
-    self, validate, Arrival, BoundPart, Bundle, Origin, OutputTransfer, Preload, PreloadValue, Reg,
-    SchedError, Schedule, ScheduledOp,
+    self, check_stage, Arrival, BoundPart, Bundle, Origin, OutputTransfer, Preload, PreloadValue,
+    Reg, SchedError, Schedule, ScheduledOp,
 };
 use crate::timing::Resource;
 use crate::verify::verify;
@@ -156,17 +156,7 @@ pub fn solve(
 ) -> Result<Exact, SchedError> {
     let t0 = Instant::now();
     let deadline = t0 + opts.time_limit;
-    validate(stage)?;
-    if let Some(max) = machine.max_inputs_per_pass {
-        if stage.inputs.len() as u64 > u64::from(max) {
-            return Err(SchedError::DoesNotFit {
-                reason: format!(
-                    "{} inputs, the machine reads at most {max} per pass",
-                    stage.inputs.len()
-                ),
-            });
-        }
-    }
+    check_stage(stage, machine)?;
     let computed;
     let heur: Option<&Schedule> = match heuristic {
         Some(h) if opts.use_heuristic => Some(h),

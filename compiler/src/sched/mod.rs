@@ -296,6 +296,23 @@ pub fn validate(stage: &ScalarStage) -> Result<(), SchedError> {
     Ok(())
 }
 
+/// [`validate`], then whether the machine reads the stage's inputs in one pass: what the
+/// heuristic search and the exact mode both check before they schedule.
+pub fn check_stage(stage: &ScalarStage, machine: &Machine) -> Result<(), SchedError> {
+    validate(stage)?;
+    if let Some(max) = machine.max_inputs_per_pass {
+        if stage.inputs.len() as u64 > u64::from(max) {
+            return Err(SchedError::DoesNotFit {
+                reason: format!(
+                    "{} inputs, the machine reads at most {max} per pass",
+                    stage.inputs.len()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The distinct operands of a list, in first-use order.
 pub(crate) fn distinct(ops: impl IntoIterator<Item = Operand>) -> Vec<Operand> {
     let mut v: Vec<Operand> = Vec::new();

@@ -13,7 +13,7 @@ use texshade_vm::ScalarOp;
 use super::bounds::{self, Bounds};
 use super::copies::{Augmented, Plan};
 use super::{
-    modulo, rebalance, validate, Arrival, Bundle, Origin, OutputTransfer, Preload, PreloadValue,
+    check_stage, modulo, rebalance, Arrival, Bundle, Origin, OutputTransfer, Preload, PreloadValue,
     SchedError, Schedule, ScheduledOp,
 };
 use crate::machine::Machine;
@@ -214,17 +214,7 @@ fn search(
     machine: &Machine,
     mut keep: Option<&mut Option<Placement>>,
 ) -> Result<Schedule, SchedError> {
-    validate(stage)?;
-    if let Some(max) = machine.max_inputs_per_pass {
-        if stage.inputs.len() as u64 > u64::from(max) {
-            return Err(SchedError::DoesNotFit {
-                reason: format!(
-                    "{} inputs, the machine reads at most {max} per pass",
-                    stage.inputs.len()
-                ),
-            });
-        }
-    }
+    check_stage(stage, machine)?;
     let bounds = bounds::compute(stage, machine);
     let preloads = modulo::preload_values(stage);
     if preloads.len() as u64 > u64::from(machine.registers()) {
