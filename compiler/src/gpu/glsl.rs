@@ -12,7 +12,7 @@
 use std::fmt::Write;
 
 use super::interface::TextureFormat;
-use super::{factor, literal, Coord, Expr, Lowered, Raw};
+use super::{factor, vec4_literal, Coord, Expr, Lowered, Raw};
 use texshade_vm::{Cmp, Op, Shift};
 
 /// The line that starts the dialect-independent body.
@@ -280,22 +280,6 @@ fn body(s: &mut String, l: &Lowered) {
     s.push_str("}\n");
 }
 
-fn coord(l: &Lowered, c: &Coord) -> String {
-    match c {
-        Coord::Set(i) => l.interface.coord_sets[*i].name.clone(),
-        Coord::Var(v) => v.clone(),
-    }
-}
-
-fn vec4(v: [f32; 4]) -> String {
-    if v.iter().all(|x| x.to_bits() == v[0].to_bits()) {
-        format!("vec4({})", literal(v[0]))
-    } else {
-        let c: Vec<String> = v.iter().map(|&x| literal(x)).collect();
-        format!("vec4({})", c.join(", "))
-    }
-}
-
 /// `clamp(raw * 2^shift, -1, 1)`.
 fn finish(raw: &str, shift: Shift) -> String {
     match factor(shift) {
@@ -344,7 +328,7 @@ fn statement(l: &Lowered, e: &Expr) -> (&'static str, String) {
             } else {
                 "ts_tex_"
             };
-            let look = format!("{f}{}(ts_uv({}))", t.sampler, coord(l, c));
+            let look = format!("{f}{}(ts_uv({}))", t.sampler, l.coord(c));
             let v = match t.format {
                 TextureFormat::Signed => format!("2.0 * {look} - 1.0"),
                 TextureFormat::Stencil => format!("vec4(1.0, 1.0, 1.0, {look}.r)"),
@@ -352,9 +336,9 @@ fn statement(l: &Lowered, e: &Expr) -> (&'static str, String) {
             };
             ("vec4", format!("ts_in({v})"))
         }
-        Expr::Const(v) => ("vec4", vec4(*v)),
+        Expr::Const(v) => ("vec4", vec4_literal("vec4", *v)),
         Expr::Depth(c) => {
-            let c = coord(l, c);
+            let c = l.coord(c);
             ("float", format!("{c}.z / {c}.w"))
         }
         Expr::DepthCmp { cmp, a, b, shift } => (
@@ -371,7 +355,7 @@ fn statement(l: &Lowered, e: &Expr) -> (&'static str, String) {
             shift,
         } => {
             let t = &l.interface.textures[*tex];
-            let look = format!("ts_cmp_{}(ts_uv({}), {reference})", t.sampler, coord(l, c));
+            let look = format!("ts_cmp_{}(ts_uv({}), {reference})", t.sampler, l.coord(c));
             ("vec4", format!("vec4({})", finish(&look, *shift)))
         }
         Expr::Swizzle { pattern, arg } => {

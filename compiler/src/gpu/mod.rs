@@ -177,6 +177,14 @@ pub struct Lowered {
 }
 
 impl Lowered {
+    /// The variable holding coordinate `c`: its input's name, or a computed coordinate.
+    pub(crate) fn coord(&self, c: &Coord) -> String {
+        match c {
+            Coord::Set(i) => self.interface.coord_sets[*i].name.clone(),
+            Coord::Var(v) => v.clone(),
+        }
+    }
+
     /// Whether an op multiplies and adds inside itself (mad, lerp, dot3, dot4), so a
     /// compiler could fuse it: GLSL then needs `precise` (version 400).
     pub fn needs_precise(&self) -> bool {
@@ -532,6 +540,17 @@ pub(crate) fn literal(x: f32) -> String {
         s
     } else {
         format!("{s}.0")
+    }
+}
+
+/// A constant 4-vector in the back end's constructor `ty` (`vec4`, `vec4<f32>`): one
+/// literal when the four are the same bits, else all four.
+pub(crate) fn vec4_literal(ty: &str, v: [f32; 4]) -> String {
+    if v.iter().all(|x| x.to_bits() == v[0].to_bits()) {
+        format!("{ty}({})", literal(v[0]))
+    } else {
+        let c: Vec<String> = v.iter().map(|&x| literal(x)).collect();
+        format!("{ty}({})", c.join(", "))
     }
 }
 

@@ -8,7 +8,7 @@
 use std::fmt::Write;
 
 use super::interface::TextureFormat;
-use super::{factor, glsl, literal, Coord, Expr, Lowered, Raw};
+use super::{factor, glsl, vec4_literal, Coord, Expr, Lowered, Raw};
 use texshade_vm::{Op, Shift};
 
 const XYZW: [char; 4] = ['x', 'y', 'z', 'w'];
@@ -170,22 +170,6 @@ fn helpers(s: &mut String, l: &Lowered) {
     );
 }
 
-fn coord(l: &Lowered, c: &Coord) -> String {
-    match c {
-        Coord::Set(i) => l.interface.coord_sets[*i].name.clone(),
-        Coord::Var(v) => v.clone(),
-    }
-}
-
-fn vec4(v: [f32; 4]) -> String {
-    if v.iter().all(|x| x.to_bits() == v[0].to_bits()) {
-        format!("vec4<f32>({})", literal(v[0]))
-    } else {
-        let c: Vec<String> = v.iter().map(|&x| literal(x)).collect();
-        format!("vec4<f32>({})", c.join(", "))
-    }
-}
-
 /// `ts_c(raw * 2^shift)`.
 fn finish(raw: &str, shift: Shift) -> String {
     match factor(shift) {
@@ -219,13 +203,13 @@ fn rhs(l: &Lowered, e: &Expr) -> String {
                     "textureSampleLevel({}, {}, ts_uv({}), 0.0)",
                     t.sampler,
                     t.wgsl_sampler,
-                    coord(l, c)
+                    l.coord(c)
                 ),
                 Coord::Set(_) => format!(
                     "textureSample({}, {}, ts_uv({}))",
                     t.sampler,
                     t.wgsl_sampler,
-                    coord(l, c)
+                    l.coord(c)
                 ),
             };
             let v = match t.format {
@@ -235,9 +219,9 @@ fn rhs(l: &Lowered, e: &Expr) -> String {
             };
             format!("ts_in({v})")
         }
-        Expr::Const(v) => vec4(*v),
+        Expr::Const(v) => vec4_literal("vec4<f32>", *v),
         Expr::Depth(c) => {
-            let c = coord(l, c);
+            let c = l.coord(c);
             format!("{c}.z / {c}.w")
         }
         Expr::DepthCmp { cmp, a, b, shift } => finish_splat(
@@ -255,7 +239,7 @@ fn rhs(l: &Lowered, e: &Expr) -> String {
                 "textureSampleCompareLevel({}, {}, ts_uv({}), {reference})",
                 t.sampler,
                 t.wgsl_sampler,
-                coord(l, c)
+                l.coord(c)
             );
             finish_splat(&look, *shift)
         }
