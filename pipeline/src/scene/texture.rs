@@ -61,19 +61,16 @@ pub(super) fn resolve_texture(at: &str, t: &TextureDef, dir: &Path) -> Result<Te
     }
     match (&t.file, &t.procedural) {
         (Some(file), None) => {
-            for (field, set) in [
-                ("size", t.size.is_some()),
-                ("cells", t.cells.is_some()),
-                ("colors", t.colors.is_some()),
-                ("amplitude", t.amplitude.is_some()),
-            ] {
-                if set {
-                    return err(
-                        format!("{at}.{field}"),
-                        "only procedural textures take this field",
-                    );
-                }
-            }
+            refuse_fields(
+                at,
+                &[
+                    ("size", t.size.is_some()),
+                    ("cells", t.cells.is_some()),
+                    ("colors", t.colors.is_some()),
+                    ("amplitude", t.amplitude.is_some()),
+                ],
+                "only procedural textures take this field",
+            )?;
             let path: PathBuf = dir.join(file);
             let loaded = if format == Format::Depth {
                 files::load_depth(&path, filter, wrap)
@@ -159,22 +156,19 @@ fn resolve_cube(
     format: Format,
     filter: Filter,
 ) -> Result<Texture, SceneError> {
-    for (field, set) in [
-        ("file", t.file.is_some()),
-        ("procedural", t.procedural.is_some()),
-        ("size", t.size.is_some()),
-        ("cells", t.cells.is_some()),
-        ("colors", t.colors.is_some()),
-        ("wrap", t.wrap.is_some()),
-        ("amplitude", t.amplitude.is_some()),
-    ] {
-        if set {
-            return err(
-                format!("{at}.{field}"),
-                "a cube map takes only `cube`, `format` and `filter`",
-            );
-        }
-    }
+    refuse_fields(
+        at,
+        &[
+            ("file", t.file.is_some()),
+            ("procedural", t.procedural.is_some()),
+            ("size", t.size.is_some()),
+            ("cells", t.cells.is_some()),
+            ("colors", t.colors.is_some()),
+            ("wrap", t.wrap.is_some()),
+            ("amplitude", t.amplitude.is_some()),
+        ],
+        "a cube map takes only `cube`, `format` and `filter`",
+    )?;
     if !matches!(format, Format::Unsigned | Format::Signed) {
         return err(
             format!("{at}.format"),
@@ -249,24 +243,21 @@ pub(super) fn resolve_environment(
     env: &EnvironmentDef,
     filter: Filter,
 ) -> Result<Texture, SceneError> {
-    for (field, set) in [
-        ("file", t.file.is_some()),
-        ("procedural", t.procedural.is_some()),
-        ("size", t.size.is_some()),
-        ("cells", t.cells.is_some()),
-        ("colors", t.colors.is_some()),
-        ("format", t.format.is_some()),
-        ("wrap", t.wrap.is_some()),
-        ("amplitude", t.amplitude.is_some()),
-        ("cube", t.cube.is_some()),
-    ] {
-        if set {
-            return err(
-                format!("{at}.{field}"),
-                "an environment texture takes only `environment` and `filter`",
-            );
-        }
-    }
+    refuse_fields(
+        at,
+        &[
+            ("file", t.file.is_some()),
+            ("procedural", t.procedural.is_some()),
+            ("size", t.size.is_some()),
+            ("cells", t.cells.is_some()),
+            ("colors", t.colors.is_some()),
+            ("format", t.format.is_some()),
+            ("wrap", t.wrap.is_some()),
+            ("amplitude", t.amplitude.is_some()),
+            ("cube", t.cube.is_some()),
+        ],
+        "an environment texture takes only `environment` and `filter`",
+    )?;
     let sky_name = env.sky.as_deref().unwrap_or("day");
     let Some(sky) = Sky::named(sky_name) else {
         return err(
@@ -309,4 +300,13 @@ pub(super) fn resolve_environment(
     }
     .build()
     .map_err(|e| texture_error(format!("{at}.environment"), e))
+}
+
+/// The first field of `fields` (name, whether the table sets it) that is set, as an error at
+/// `at.NAME` saying `why`: the fields a texture of one kind does not take.
+fn refuse_fields(at: &str, fields: &[(&str, bool)], why: &str) -> Result<(), SceneError> {
+    match fields.iter().find(|(_, set)| *set) {
+        Some((field, _)) => err(format!("{at}.{field}"), why),
+        None => Ok(()),
+    }
 }
