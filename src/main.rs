@@ -118,9 +118,10 @@ fn main() -> ExitCode {
                 params,
                 color,
             };
+            let named = machine.is_some();
             cli::compile::machine(machine.as_deref()).and_then(|m| match &batch {
                 Some(b) => cli::eval_batch::run(&file, b, engine, &m),
-                None => cli::eval::run(&file, engine, &bindings, json, &m),
+                None => cli::eval::run(&file, engine, &bindings, json, &m, named),
             })
         }
         Command::Compile(args) => cli::compile::run(&args),

@@ -201,3 +201,31 @@ fn bench_runs_bytecode_on_the_vm() {
     assert_eq!(engines.keys().collect::<Vec<_>>(), ["vm"], "{v}");
     assert!(stderr(&o).contains("lowp skipped"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_machine_named_for_bytecode_is_reported_as_not_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let tsb = compile("tests/shaders/fig2.tsh", dir.path(), "fig2.tsb");
+    let machine = dir.path().join("m.toml");
+    std::fs::write(&machine, "issue_slots = 2\n").unwrap();
+    let o = texshade(
+        &[
+            &["eval", path(&tsb), "--machine", path(&machine)],
+            FIG2_INPUTS,
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--machine does not apply"),
+        "{}",
+        stderr(&o)
+    );
+    // The colour is the file's own schedule's, the same as without the option.
+    assert_eq!(
+        stdout(&o),
+        stdout(&texshade(&[&["eval", path(&tsb)], FIG2_INPUTS].concat()))
+    );
+    let o = texshade(&[&["eval", path(&tsb)], FIG2_INPUTS].concat());
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+}

@@ -48,11 +48,20 @@ pub fn run(
     bindings: &Bindings,
     json: bool,
     machine: &Machine,
+    machine_named: bool,
 ) -> CmdResult {
     bindings.check_repeats()?;
     let rgba = match ShaderFile::read(file)? {
         ShaderFile::Text(source) => run_source(&source, engine, bindings, machine)?,
         ShaderFile::Bytecode { name, bytecode } => {
+            if machine_named {
+                // The schedule was fixed when the file was compiled; say so rather than
+                // let the option look as if it had been applied.
+                eprintln!(
+                    "warning: --machine does not apply to {name}: bytecode carries the \
+                     schedule it was compiled with"
+                );
+            }
             run_bytecode(&name, &bytecode, engine, bindings)?
         }
     };
