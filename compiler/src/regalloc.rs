@@ -8,9 +8,9 @@
 //! (inclusive); a new value may land in the cycle after. Under a modulo schedule with
 //! initiation interval II, fragment `f`'s copy of a value occupies the same cycles shifted
 //! by `f * II`, so a register is a circle of II cycles and a value an arc on it; arcs in
-//! one register must not overlap. There is no modulo variable expansion: an arc longer
-//! than II cannot be allocated ([`AllocError::Lifetime`]), and the caller raises II
-//! instead. Permanent values (constants and params) own a register for ever, taken in
+//! one register must not overlap. Here an arc longer than II cannot be allocated
+//! ([`AllocError::Lifetime`]); [`mve`] unrolls the kernel so that it can (modulo variable
+//! expansion), and the caller raises II when that does not fit either. Permanent values (constants and params) own a register for ever, taken in
 //! the order [`Lifetimes::permanent`] lists them. Within a bank, values are taken by
 //! landing cycle (then last read, then key) and given the first register whose arc is free (first
 //! fit, which is optimal when nothing wraps, i.e. when II >= length); when arcs wrap,
@@ -20,6 +20,8 @@
 //! overlapping fragments counted), permanent values included.
 //!
 //! What was measured is in `docs/perf.md`.
+
+pub mod mve;
 
 use std::fmt;
 
