@@ -376,11 +376,22 @@ enum Held {
     Copy(u32, usize),
 }
 
-fn replay(stage: &ScalarStage, m: &Machine, s: &Schedule, p: &Places) -> Result<(), Violation> {
-    let fragments = (s.length.max(1).div_ceil(s.ii) + 2) as usize;
+/// Replay fragments `0..` II apart, fragment `f` running `copies[f mod copies.len()]`
+/// (one copy without modulo variable expansion), so that every pair of copies that
+/// overlap in the steady state meets.
+fn replay(
+    stage: &ScalarStage,
+    m: &Machine,
+    copies: &[Schedule],
+    p: &Places,
+) -> Result<(), Violation> {
+    let s = &copies[0];
+    let unroll = copies.len();
+    let fragments = (s.length.max(1).div_ceil(s.ii) + 1) as usize + unroll;
     let mut timeline: BTreeMap<u64, CycleUse> = BTreeMap::new();
     let at = |f: usize, c: u32| f as u64 * u64::from(s.ii) + u64::from(c);
     for f in 0..fragments {
+        let s = &copies[f % unroll];
         for (k, (cycle, origin, dst, srcs)) in issues(s).into_iter().enumerate() {
             timeline.entry(at(f, cycle)).or_default().issued += 1;
             let Origin::Node(node) = origin else {
@@ -615,16 +626,79 @@ fn check_buses(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Vio
 }
 
 /// Check a schedule of `stage` on machine `m` against every rule of SPEC section 3.
+///
+/// With modulo variable expansion ([`Schedule::expansion`]) every copy of the kernel is
+/// checked as a schedule by itself, the copies are checked to differ only in registers,
+/// and the replay runs fragment `f` on copy `f mod unroll`: no register may be
+/// overwritten while a fragment of any copy still needs it.
 pub fn verify(stage: &ScalarStage, m: &Machine, s: &Schedule) -> Result<(), Violation> {
-    check_shape(m, s)?;
-    let p = places(stage, m, s)?;
-    check_operands(stage, s, &p)?;
+    check_expansion(s)?;
+    let copies: Vec<Schedule> = (0..s.unroll()).map(|j| s.copy(j)).collect();
+    let mut first = None;
+    for c in &copies {
+        check_shape(m, c)?;
+        let p = places(stage, m, c)?;
+        check_operands(stage, c, &p)?;
+        first.get_or_insert(p);
+    }
     check_buses(stage, m, s)?;
-    replay(stage, m, s, &p)
+    let p = first.expect("at least one copy");
+    replay(stage, m, &copies, &p)
+}
+
+/// An expansion's copies are the schedule with other registers: the same ops in the
+/// same slots and cycles, the same transfers of the same components.
+fn check_expansion(s: &Schedule) -> Result<(), Violation> {
+    let Some(e) = &s.expansion else {
+        return Ok(());
+    };
+    if e.unroll < 2 || e.copies.len() != e.unroll as usize - 1 {
+        return fail(
+            Rule::Shape,
+            format!(
+                "an expansion of {} copies lists {} besides copy 0",
+                e.unroll,
+                e.copies.len()
+            ),
+        );
+    }
+    for (j, c) in e.copies.iter().enumerate() {
+        let j = j + 1;
+        let ops_match = c.bundles.len() == s.bundles.len()
+            && c.bundles.iter().zip(&s.bundles).all(|(a, b)| {
+                a.cycle == b.cycle
+                    && a.ops.len() == b.ops.len()
+                    && a.ops.iter().zip(&b.ops).all(|(x, y)| {
+                        (x.slot, x.origin, x.op, x.shift, x.srcs.len())
+                            == (y.slot, y.origin, y.op, y.shift, y.srcs.len())
+                    })
+            });
+        let arrivals_match = c.arrivals.len() == s.arrivals.len()
+            && c.arrivals.iter().zip(&s.arrivals).all(|(a, b)| {
+                (a.cycle, a.input) == (b.cycle, b.input)
+                    && a.components
+                        .iter()
+                        .map(|x| x.0)
+                        .eq(b.components.iter().map(|x| x.0))
+            });
+        let outputs_match = c.outputs.len() == s.outputs.len()
+            && c.outputs.iter().zip(&s.outputs).all(|(a, b)| {
+                (a.cycle, a.result) == (b.cycle, b.result)
+                    && a.components.map(|x| x.is_some()) == b.components.map(|x| x.is_some())
+            });
+        if !(ops_match && arrivals_match && outputs_match) {
+            return fail(
+                Rule::Shape,
+                format!("copy {j} of the kernel differs from copy 0 in more than registers"),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Run `inputs.len()` fragments through a (verified) schedule on one processing element,
-/// cycle by cycle on a real register file, starting a fragment every II cycles. Returns
+/// cycle by cycle on a real register file, starting a fragment every II cycles (fragment
+/// `f` on copy `f mod unroll` of an expanded kernel). Returns
 /// each fragment's results, unread components 0: equal, bit for bit, to
 /// [`ScalarStage::eval`] when the schedule is valid.
 pub fn simulate(
@@ -663,8 +737,11 @@ pub fn simulate(
     }
     let mut out = vec![vec![[0f32; 4]; stage.results.len()]; inputs.len()];
     let mut events: BTreeMap<u64, Vec<Event>> = BTreeMap::new();
+    // Fragment `f` runs copy `f mod unroll` of the kernel.
+    let copies: Vec<Schedule> = (0..s.unroll()).map(|j| s.copy(j)).collect();
     for f in 0..inputs.len() {
         let base = f as u64 * u64::from(s.ii);
+        let s = &copies[f % copies.len()];
         for a in &s.arrivals {
             events
                 .entry(base + u64::from(a.cycle) + 1)
@@ -811,6 +888,8 @@ mod tests {
                 components: comps,
             }],
             preloads: Vec::new(),
+            expansion: None,
+            expansion_refused: None,
         }
     }
 

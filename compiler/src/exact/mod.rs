@@ -429,6 +429,8 @@ fn build(
         arrivals,
         outputs,
         preloads,
+        expansion: None,
+        expansion_refused: None,
     }
 }
 

@@ -254,10 +254,7 @@ mod tests {
                     };
                     if live {
                         let who = if v.1.is_none() { u32::MAX } else { fr };
-                        if let Some(o) = held
-                            .iter()
-                            .find(|h| h.0 == r && (h.1, h.2) != (who, i))
-                        {
+                        if let Some(o) = held.iter().find(|h| h.0 == r && (h.1, h.2) != (who, i)) {
                             panic!("cycle {t}: {r} holds {o:?} and (f{fr}, v{i})");
                         }
                         held.push((r, who, i));
@@ -314,7 +311,14 @@ mod tests {
     fn too_many_copies_are_refused_as_a_lifetime() {
         let f = Hand::new(1, vec![(0, Some((0, 40)))]);
         let e = allocate_expanded(&f, &Machine::default()).unwrap_err();
-        assert!(matches!(e, AllocError::Lifetime { cycles: 41, ii: 1, .. }));
+        assert!(matches!(
+            e,
+            AllocError::Lifetime {
+                cycles: 41,
+                ii: 1,
+                ..
+            }
+        ));
     }
 
     proptest::proptest! {

@@ -71,6 +71,7 @@ pub mod modulo;
 mod rebalance;
 mod search;
 pub mod text;
+mod unroll;
 
 use std::fmt;
 
@@ -84,6 +85,7 @@ use crate::scalar::{Operand, ScalarStage};
 pub use crate::timing::{Reg, Resource};
 pub use bounds::Bounds;
 pub use search::{placement, schedule, Placement};
+pub use unroll::{CopyRegs, Expansion};
 
 /// What a scheduled op does the work of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -235,6 +237,13 @@ pub struct Schedule {
     pub arrivals: Vec<Arrival>,
     pub outputs: Vec<OutputTransfer>,
     pub preloads: Vec<Preload>,
+    /// Modulo variable expansion: the registers of the other copies of the kernel
+    /// (`unroll`), `None` when one copy serves every fragment.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expansion: Option<Expansion>,
+    /// Why expansion was not used at a lower II than this one (II was raised instead).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expansion_refused: Option<String>,
 }
 
 /// Why a stage could not be scheduled.

@@ -5,7 +5,7 @@
 //! banks for registers, and the allocator ([`crate::regalloc`]) sees only lifetimes
 //! ([`Lives`], a [`Lifetimes`]).
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
 
 use texshade_vm::ScalarOp;
@@ -144,6 +144,8 @@ struct Search<'a> {
     /// whole search: each is a whole placement, and a stage whose II is raised far
     /// would otherwise pay them at every II tried.
     retries: Cell<u32>,
+    /// Modulo variable expansion: the last II at which it was tried and refused, and why.
+    expansion_refused: &'a RefCell<Option<(u32, String)>>,
 }
 
 /// Why one II did not give a schedule.
@@ -164,7 +166,7 @@ impl Refused {
 impl Search<'_> {
     /// Place the stage at `ii` (`None`: the list schedule) with the copies it calls for.
     fn place(&self, ii: Option<u32>, plan: &mut Plan) -> Result<Placement, modulo::Failure> {
-        let (aug, timing) = attempt(self, ii, plan)?;
+        let (aug, timing) = attempt(self, ii, plan, false)?;
         Ok(Placement {
             aug,
             timing,
@@ -182,17 +184,22 @@ impl Search<'_> {
         keep: &mut Option<&mut Option<Placement>>,
         raised_by: Option<Resource>,
     ) -> Result<Schedule, Refused> {
+        let fresh = placed.is_none();
         let mut p = match placed {
             Some(p) => p,
-            None => self
-                .place(Some(ii), &mut self.base.clone())
-                .map_err(Refused::Place)?,
+            None => match self.place(Some(ii), &mut self.base.clone()) {
+                Ok(p) => p,
+                Err(f) => return self.or_expanded(fresh, ii, Refused::Place(f), raised_by),
+            },
         };
         p.ii = ii;
         if let Some(k) = keep {
             **k = Some(p.clone());
         }
-        let regs = p.settle(self.machine).map_err(Refused::Allocate)?;
+        let regs = match p.settle(self.machine) {
+            Ok(regs) => regs,
+            Err(e) => return self.or_expanded(fresh, ii, Refused::Allocate(e), raised_by),
+        };
         Ok(build(
             self.stage,
             &p.aug,
@@ -206,13 +213,99 @@ impl Search<'_> {
     }
 }
 
+/// Modulo variable expansion, the search's step after a refusal for lifetimes (see
+/// [`crate::regalloc::mve`] and `unroll.rs`): the one hook of this file.
+impl Search<'_> {
+    /// `refused` at `ii`, or, when it was for a lifetime longer than II and the
+    /// placement was fresh, the schedule with the kernel unrolled.
+    fn or_expanded(
+        &self,
+        fresh: bool,
+        ii: u32,
+        refused: Refused,
+        raised_by: Option<Resource>,
+    ) -> Result<Schedule, Refused> {
+        let for_lifetimes = match &refused {
+            Refused::Place(f) => f.resource == Resource::Registers,
+            Refused::Allocate(e) => matches!(e, AllocError::Lifetime { .. }),
+        };
+        if !fresh || !for_lifetimes || !expansion_enabled() {
+            return Err(refused);
+        }
+        match self.expanded(ii, raised_by) {
+            Ok(s) => Ok(s),
+            Err(why) => {
+                *self.expansion_refused.borrow_mut() = Some((ii, why));
+                Err(refused)
+            }
+        }
+    }
+
+    /// Place at `ii` letting values outlive II, then check the reads with a register
+    /// per fragment, rebalance, allocate `k` copies and build each.
+    fn expanded(&self, ii: u32, raised_by: Option<Resource>) -> Result<Schedule, String> {
+        let mut plan = self.base.clone();
+        // Backing up has a budget of its own here (the plain attempts may have spent the
+        // search's).
+        let left = self.retries.replace(MAX_RETRIES);
+        let placed = attempt(self, Some(ii), &mut plan, true);
+        self.retries.set(left);
+        let (aug, mut timing) = placed.map_err(|f| f.reason)?;
+        rebalance::rebalance(&aug.stage, self.machine, &mut timing, ii);
+        super::unroll::reads_fit(&aug.stage, &timing, ii, self.machine)?;
+        let lives = Lives::new(&aug.stage, &timing, ii);
+        let e =
+            regalloc::mve::allocate_expanded(&lives, self.machine).map_err(|e| e.to_string())?;
+        let held = (e.used > e.max_live + 1).then_some(Resource::Registers);
+        let copies = (0..e.unroll)
+            .map(|j| {
+                let regs = (e.copy(j), held);
+                build(
+                    self.stage,
+                    &aug,
+                    self.machine,
+                    &self.bounds,
+                    &timing,
+                    &regs,
+                    ii,
+                    raised_by,
+                )
+            })
+            .collect();
+        Schedule::expanded(copies).ok_or_else(|| "no copy of the kernel".to_string())
+    }
+}
+
+/// Modulo variable expansion is on unless the environment says `TEXSHADE_MVE=0` (the
+/// switch the before/after measurements of `docs/mve.md` were made with).
+fn expansion_enabled() -> bool {
+    std::env::var_os("TEXSHADE_MVE").is_none_or(|v| v != "0")
+}
+
 /// Try II = bound, bound + step, ... below the list schedule's length, then the list
 /// schedule itself. With `keep`, each placement is copied there before it is allocated,
 /// so it holds the one the schedule was built from.
 fn search(
     stage: &ScalarStage,
     machine: &Machine,
+    keep: Option<&mut Option<Placement>>,
+) -> Result<Schedule, SchedError> {
+    let refused = RefCell::new(None);
+    let mut s = search_ii(stage, machine, keep, &refused)?;
+    // Say why expansion did not serve a lower II (II was raised instead).
+    if let Some((at, why)) = refused.take().filter(|(at, _)| *at < s.ii) {
+        if s.expansion.is_none() {
+            s.expansion_refused = Some(format!("at II {at}: {why}"));
+        }
+    }
+    Ok(s)
+}
+
+fn search_ii(
+    stage: &ScalarStage,
+    machine: &Machine,
     mut keep: Option<&mut Option<Placement>>,
+    refused_expansion: &RefCell<Option<(u32, String)>>,
 ) -> Result<Schedule, SchedError> {
     check_stage(stage, machine)?;
     let bounds = bounds::compute(stage, machine);
@@ -235,6 +328,7 @@ fn search(
         base: Plan::default(),
         memo: modulo::PreloadMemo::default(),
         retries: Cell::new(MAX_RETRIES),
+        expansion_refused: refused_expansion,
     };
     let mut base = Plan::default();
     let list = search
@@ -348,6 +442,8 @@ fn attempt(
     search: &Search,
     ii: Option<u32>,
     plan: &mut Plan,
+    // With modulo variable expansion (`Options::expanding`).
+    long_lifetimes: bool,
 ) -> Result<(Augmented, Timing), modulo::Failure> {
     let (stage, machine, bounds, memo) =
         (search.stage, search.machine, &search.bounds, &search.memo);
@@ -374,7 +470,8 @@ fn attempt(
         };
         let opts = modulo::Options {
             not_before: &aug.not_before,
-            long_lifetimes: false,
+            long_lifetimes,
+            expanding: long_lifetimes,
             preloads: Some(memo),
             stagger,
             late_inputs: &late,
@@ -552,5 +649,7 @@ fn build(
         arrivals,
         outputs,
         preloads,
+        expansion: None,
+        expansion_refused: None,
     }
 }

@@ -105,6 +105,18 @@ impl Schedule {
             self.registers_used,
             m.registers()
         );
+        if let Some(e) = &self.expansion {
+            let _ = writeln!(
+                out,
+                "  unroll            {:>4} copies of the kernel (modulo variable expansion: fragment f runs copy f mod {}; the {} registers used are all copies')",
+                e.unroll, e.unroll, self.registers_used
+            );
+        } else if let Some(why) = &self.expansion_refused {
+            let _ = writeln!(
+                out,
+                "  unroll               1 (modulo variable expansion refused {why}; II raised instead)"
+            );
+        }
         let _ = writeln!(out, "  passes            {:>4}", self.passes);
         let slots = f64::from(self.ii) * f64::from(m.issue_slots);
         let _ = writeln!(

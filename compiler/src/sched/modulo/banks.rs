@@ -399,6 +399,7 @@ mod tests {
     const NONE: Options<'static> = Options {
         not_before: &[],
         long_lifetimes: false,
+        expanding: false,
         preloads: None,
         stagger: false,
         late_inputs: &[],

@@ -87,6 +87,10 @@ enum Item {
 pub struct Options<'a> {
     pub not_before: &'a [u32],
     pub long_lifetimes: bool,
+    /// Modulo variable expansion (with `long_lifetimes`): each fragment's values get
+    /// registers of their own, so a value read in one row at two cycles (fragments `f`
+    /// and `f + 1`) costs two read ports, not one; preloads still broadcast.
+    pub expanding: bool,
     /// Where the preloads' banks of earlier placements of the same stage are kept.
     pub preloads: Option<&'a PreloadMemo>,
     /// Spread the bus transfers: the `j`-th transfer placed on a bus of width `w` starts
@@ -122,8 +126,11 @@ struct Placer<'a> {
     /// Per value: reads not yet committed.
     pending: SecondaryMap<Value, u32>,
     load: Vec<u32>,
-    /// Per value: rows of the table in which it is read (committed reads).
+    /// Per value: rows of the table in which it is read (committed reads; a row once
+    /// per entry of the row's read list).
     read_rows: SecondaryMap<Value, Vec<usize>>,
+    /// With [`Options::expanding`]: the (value, cycle) reads committed.
+    paid: std::collections::HashSet<(Value, u32)>,
     /// Per value: the row in which it lands (uses a write port).
     write_row: SecondaryMap<Value, Option<usize>>,
     /// Per value: its bank, once chosen (moved to `timing.bank` at the end). Written
@@ -171,6 +178,7 @@ impl<'a> Placer<'a> {
             pending,
             load: vec![0; banks],
             read_rows: SecondaryMap::with_len(values, Vec::new()),
+            paid: Default::default(),
             write_row: SecondaryMap::with_len(values, None),
             bank: SecondaryMap::with_len(values, None),
             excluded: SecondaryMap::with_len(values, Cell::new(None)),
@@ -202,11 +210,11 @@ impl<'a> Placer<'a> {
 
     /// New reads per bank if the distinct values `vals` (those with a bank) are read in
     /// `row`.
-    fn extra_reads(&self, row: usize, vals: &[Value]) -> Vec<u32> {
+    fn extra_reads(&self, row: usize, cycle: u32, vals: &[Value]) -> Vec<u32> {
         let mut extra = vec![0u32; self.table.banks];
         for v in vals {
             if let Some(b) = self.bank[*v] {
-                if !self.table.reads(row, b as usize).contains(v) {
+                if !self.read_paid(row, cycle, b as usize, *v) {
                     extra[b as usize] += 1;
                 }
             }
@@ -246,7 +254,7 @@ impl<'a> Placer<'a> {
         let over = |p: &Placer, extra: &[u32]| {
             (0..p.table.banks).find(|&b| p.table.reads(row, b).len() as u32 + extra[b] > ports)
         };
-        let mut extra = self.extra_reads(row, vals);
+        let mut extra = self.extra_reads(row, cycle, vals);
         let mut moves = 0;
         while let Some(b) = over(self, &extra) {
             // Move one of our operands out of the crowded bank, to the least loaded bank
@@ -271,7 +279,7 @@ impl<'a> Placer<'a> {
                 Some((_, v, to)) if moves < 2 * vals.len() => {
                     self.move_value(v, to);
                     moves += 1;
-                    extra = self.extra_reads(row, vals);
+                    extra = self.extra_reads(row, cycle, vals);
                 }
                 _ => return Ok(None),
             }
@@ -300,16 +308,30 @@ impl<'a> Placer<'a> {
         Ok(Some(fresh))
     }
 
-    fn commit_reads(&mut self, row: usize, vals: &[Value], fresh: &[(Value, u8)]) {
+    /// Is a read of `v` in `row` (at `cycle`) already paid for by a port of bank `b`?
+    /// The same value read in that row, or with [`Options::expanding`] the same
+    /// fragment's value read in that cycle (a preload: in that row).
+    fn read_paid(&self, row: usize, cycle: u32, b: usize, v: Value) -> bool {
+        if self.opts.expanding && !self.ids.is_preload(v) {
+            self.paid.contains(&(v, cycle))
+        } else {
+            self.table.reads(row, b).contains(&v)
+        }
+    }
+
+    fn commit_reads(&mut self, row: usize, cycle: u32, vals: &[Value], fresh: &[(Value, u8)]) {
         for &(v, b) in fresh {
             self.assign(v, b, None);
         }
         for &k in vals {
             // Every value read has had a bank since `reads_fit` (or `fresh`).
             let b = self.bank[k].unwrap_or(0) as usize;
-            if !self.table.reads(row, b).contains(&k) {
+            if !self.read_paid(row, cycle, b, k) {
                 self.table.reads_mut(row, b).push(k);
                 self.read_rows[k].push(row);
+                if self.opts.expanding {
+                    self.paid.insert((k, cycle));
+                }
             }
             let p = &mut self.pending[k];
             if *p > 0 {
@@ -458,7 +480,7 @@ impl<'a> Placer<'a> {
                 self.table.writes[wrow][b as usize] += 1;
                 let k = self.ids.of(v);
                 self.write_row[k] = Some(wrow);
-                self.commit_reads(row, vals, &fresh);
+                self.commit_reads(row, t, vals, &fresh);
                 self.assign(k, b, Some(t + lat));
                 self.timing.issue[i as usize] = t;
                 return Ok(());
@@ -505,7 +527,7 @@ impl<'a> Placer<'a> {
                 continue;
             };
             self.table.take_bus(Bus::Output, t, pes);
-            self.commit_reads(row, vals, &fresh);
+            self.commit_reads(row, t, vals, &fresh);
             self.timing.output[r as usize] = t;
             self.placed.1 += 1;
             return Ok(true);
@@ -770,6 +792,7 @@ mod tests {
         Options {
             not_before: &[],
             long_lifetimes: false,
+            expanding: false,
             preloads: None,
             stagger: false,
             late_inputs: &[],
