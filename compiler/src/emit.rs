@@ -6,12 +6,16 @@
 //! the same on both sides (see [`crate::sched`] and [`texshade_vm::bytecode`]): an op's
 //! result is readable `latency` cycles after issue, an input transfer one cycle after it
 //! starts.
+//!
+//! A schedule with modulo variable expansion ([`Schedule::expansion`]) emits copy 0 as
+//! the stage and copies `1..k` as its [`StageCopy`] list, each emitted like copy 0 and
+//! kept by its registers alone (the rest is copy 0's, which the verifier checked).
 
 use std::fmt;
 
 use texshade_vm::bytecode::{
     self, Bundle, Bytecode, Coords, Input, InputSource, Latencies, Opcode, Output, Reg, SlotOp,
-    MAX_REGISTERS,
+    StageCopy, MAX_REGISTERS,
 };
 use texshade_vm::{Program, Shift};
 
@@ -65,7 +69,20 @@ pub fn emit(
     };
     let mut stages = Vec::with_capacity(scalar.stages.len());
     for (stage, sched) in scalar.stages.iter().zip(schedules) {
-        stages.push(emit_stage(scalar, stage, sched, &reg)?);
+        let mut st = emit_stage(scalar, stage, &sched.copy(0), &reg)?;
+        for j in 1..sched.unroll() {
+            let c = emit_stage(scalar, stage, &sched.copy(j), &reg)?;
+            st.copies.push(StageCopy {
+                inputs: c.inputs.iter().map(|i| i.regs).collect(),
+                ops: c
+                    .bundles
+                    .iter()
+                    .map(|b| b.ops.iter().map(|o| (o.dst, o.src)).collect())
+                    .collect(),
+                results: c.results.iter().map(|o| o.regs).collect(),
+            });
+        }
+        stages.push(st);
     }
     Ok(Bytecode {
         banks,
@@ -217,5 +234,6 @@ fn emit_stage(
         params,
         bundles,
         results: outs.into_iter().map(|(_, o)| o).collect(),
+        copies: Vec::new(),
     })
 }

@@ -36,6 +36,8 @@ pub struct Placement {
     aug: Augmented,
     timing: Timing,
     ii: u32,
+    /// Placed with long lifetimes, for modulo variable expansion.
+    expanded: bool,
 }
 
 impl Placement {
@@ -47,6 +49,12 @@ impl Placement {
     /// the timing, hence by value: clone a placement to allocate it again), then a
     /// register for every value.
     pub fn allocate(mut self, machine: &Machine) -> Result<Allocation<Value>, AllocError> {
+        if self.expanded {
+            // Copy 0's registers; `used` counts every copy's.
+            rebalance::rebalance(&self.aug.stage, machine, &mut self.timing, self.ii);
+            let lives = Lives::new(&self.aug.stage, &self.timing, self.ii);
+            return regalloc::mve::allocate_expanded(&lives, machine).map(|e| e.copy(0));
+        }
         self.settle(machine).map(|(regs, _)| regs)
     }
 
@@ -171,6 +179,7 @@ impl Search<'_> {
             aug,
             timing,
             ii: ii.unwrap_or(0),
+            expanded: false,
         })
     }
 
@@ -189,7 +198,7 @@ impl Search<'_> {
             Some(p) => p,
             None => match self.place(Some(ii), &mut self.base.clone()) {
                 Ok(p) => p,
-                Err(f) => return self.or_expanded(fresh, ii, Refused::Place(f), raised_by),
+                Err(f) => return self.or_expanded(fresh, ii, Refused::Place(f), keep, raised_by),
             },
         };
         p.ii = ii;
@@ -198,7 +207,7 @@ impl Search<'_> {
         }
         let regs = match p.settle(self.machine) {
             Ok(regs) => regs,
-            Err(e) => return self.or_expanded(fresh, ii, Refused::Allocate(e), raised_by),
+            Err(e) => return self.or_expanded(fresh, ii, Refused::Allocate(e), keep, raised_by),
         };
         Ok(build(
             self.stage,
@@ -223,6 +232,7 @@ impl Search<'_> {
         fresh: bool,
         ii: u32,
         refused: Refused,
+        keep: &mut Option<&mut Option<Placement>>,
         raised_by: Option<Resource>,
     ) -> Result<Schedule, Refused> {
         let for_lifetimes = match &refused {
@@ -232,7 +242,7 @@ impl Search<'_> {
         if !fresh || !for_lifetimes || !expansion_enabled() {
             return Err(refused);
         }
-        match self.expanded(ii, raised_by) {
+        match self.expanded(ii, keep, raised_by) {
             Ok(s) => Ok(s),
             Err(why) => {
                 *self.expansion_refused.borrow_mut() = Some((ii, why));
@@ -243,14 +253,29 @@ impl Search<'_> {
 
     /// Place at `ii` letting values outlive II, then check the reads with a register
     /// per fragment, rebalance, allocate `k` copies and build each.
-    fn expanded(&self, ii: u32, raised_by: Option<Resource>) -> Result<Schedule, String> {
+    /// With `keep`, the placement is copied there before it is allocated.
+    fn expanded(
+        &self,
+        ii: u32,
+        keep: &mut Option<&mut Option<Placement>>,
+        raised_by: Option<Resource>,
+    ) -> Result<Schedule, String> {
         let mut plan = self.base.clone();
         // Backing up has a budget of its own here (the plain attempts may have spent the
         // search's).
         let left = self.retries.replace(MAX_RETRIES);
         let placed = attempt(self, Some(ii), &mut plan, true);
         self.retries.set(left);
-        let (aug, mut timing) = placed.map_err(|f| f.reason)?;
+        let (aug, mut timing) =
+            placed.map_err(|f| format!("placing with long lifetimes: {}", f.reason))?;
+        if let Some(k) = keep {
+            **k = Some(Placement {
+                aug: aug.clone(),
+                timing: timing.clone(),
+                ii,
+                expanded: true,
+            });
+        }
         rebalance::rebalance(&aug.stage, self.machine, &mut timing, ii);
         super::unroll::reads_fit(&aug.stage, &timing, ii, self.machine)?;
         let lives = Lives::new(&aug.stage, &timing, ii);

@@ -9,7 +9,7 @@ use std::fmt;
 
 use super::{
     Bundle, Bytecode, Coords, Input, InputSource, Latencies, Opcode, Output, Reg, SlotOp, Stage,
-    MAGIC, VERSION,
+    StageCopy, MAGIC, VERSION, VERSION_EXPANDED,
 };
 use crate::value::Shift;
 
@@ -167,9 +167,10 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
         });
     }
     let version = r.u16()?;
-    if version != VERSION {
+    if version != VERSION && version != VERSION_EXPANDED {
         return r.fail(format!(
-            "bytecode version {version}, this build reads version {VERSION}"
+            "bytecode version {version}, this build reads versions {VERSION} and \
+             {VERSION_EXPANDED}"
         ));
     }
     let banks = r.u8()?;
@@ -230,7 +231,10 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
     let mut stages: Vec<Stage> = Vec::with_capacity(n);
     let mut results: Vec<usize> = Vec::with_capacity(n);
     for _ in 0..n {
-        let stage = decode_stage(&mut r, &ctx, &results)?;
+        let mut stage = decode_stage(&mut r, &ctx, &results)?;
+        if version == VERSION_EXPANDED {
+            stage.copies = decode_copies(&mut r, &ctx, &stage)?;
+        }
         results.push(stage.results.len());
         stages.push(stage);
     }
@@ -256,6 +260,68 @@ pub fn decode(bytes: &[u8]) -> Result<Bytecode, DecodeError> {
         stages,
         output,
     })
+}
+
+/// The copies of a stage's kernel (version 2), in the shape of copy 0.
+fn decode_copies(r: &mut Reader, ctx: &Ctx, s: &Stage) -> R<Vec<StageCopy>> {
+    let n = r.u8()? as usize;
+    // Each copy names at least one register per op, input component and result
+    // component: bound the count by the bytes left before allocating.
+    let per_copy = s.bundles.iter().map(|b| b.ops.len()).sum::<usize>()
+        + s.inputs
+            .iter()
+            .map(|i| i.regs.iter().flatten().count())
+            .sum::<usize>()
+        + s.results
+            .iter()
+            .map(|o| o.regs.iter().flatten().count())
+            .sum::<usize>();
+    let left = r.bytes.len() - r.at;
+    if n.saturating_mul(per_copy) > left {
+        return r.fail(format!(
+            "{n} copies of the kernel cannot fit in the {left} bytes left"
+        ));
+    }
+    let mut copies = Vec::with_capacity(n);
+    let regs_like = |r: &mut Reader, like: &[Option<Reg>; 4]| -> R<[Option<Reg>; 4]> {
+        let mut regs = [None; 4];
+        for (slot, mine) in regs.iter_mut().zip(like) {
+            if mine.is_some() {
+                *slot = Some(r.reg(ctx)?);
+            }
+        }
+        Ok(regs)
+    };
+    for _ in 0..n {
+        let mut c = StageCopy {
+            inputs: Vec::with_capacity(s.inputs.len()),
+            ops: Vec::with_capacity(s.bundles.len()),
+            results: Vec::with_capacity(s.results.len()),
+        };
+        for inp in &s.inputs {
+            c.inputs.push(regs_like(r, &inp.regs)?);
+        }
+        for b in &s.bundles {
+            let mut ops = Vec::with_capacity(b.ops.len());
+            for op in &b.ops {
+                let dst = r.reg(ctx)?;
+                let mut src = [Reg(0); 3];
+                for slot in src.iter_mut().take(op.opcode.arity()) {
+                    *slot = r.reg(ctx)?;
+                }
+                for i in op.opcode.arity()..3 {
+                    src[i] = src[0];
+                }
+                ops.push((dst, src));
+            }
+            c.ops.push(ops);
+        }
+        for o in &s.results {
+            c.results.push(regs_like(r, &o.regs)?);
+        }
+        copies.push(c);
+    }
+    Ok(copies)
 }
 
 fn decode_stage(r: &mut Reader, ctx: &Ctx, results: &[usize]) -> R<Stage> {
@@ -377,5 +443,6 @@ fn decode_stage(r: &mut Reader, ctx: &Ctx, results: &[usize]) -> R<Stage> {
         params,
         bundles,
         results: outs,
+        copies: Vec::new(),
     })
 }

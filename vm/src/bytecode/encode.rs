@@ -1,6 +1,6 @@
 //! Bytecode -> bytes.
 
-use super::{Bytecode, Coords, InputSource, Reg, Stage, MAGIC, VERSION};
+use super::{Bytecode, Coords, InputSource, Reg, Stage, MAGIC};
 
 struct Writer(Vec<u8>);
 
@@ -52,11 +52,13 @@ impl Writer {
     }
 }
 
-/// Serialise `bc` in the layout documented in [`super`].
+/// Serialise `bc` in the layout documented in [`super`], as the version it needs
+/// ([`Bytecode::version`]: a program without copies of a kernel is version 1).
 pub fn encode(bc: &Bytecode) -> Vec<u8> {
     let mut w = Writer(Vec::new());
     w.0.extend_from_slice(MAGIC);
-    w.u16(VERSION);
+    let expanded = bc.version() == super::VERSION_EXPANDED;
+    w.u16(bc.version());
     w.u8(bc.banks);
     w.u8(bc.regs_per_bank);
     w.u8(bc.latencies.simple);
@@ -75,9 +77,42 @@ pub fn encode(bc: &Bytecode) -> Vec<u8> {
     w.count(bc.stages.len());
     for stage in &bc.stages {
         stage_bytes(&mut w, stage);
+        if expanded {
+            copy_bytes(&mut w, stage);
+        }
     }
     w.u16(bc.output);
     w.0
+}
+
+/// The copies of a stage's kernel (version 2): registers only, in the shape of copy 0
+/// (the decoder reads them by copy 0's masks and arities).
+fn copy_bytes(w: &mut Writer, s: &Stage) {
+    w.u8(s.copies.len().min(u8::MAX as usize) as u8);
+    for c in s.copies.iter().take(u8::MAX as usize) {
+        for (inp, regs) in s.inputs.iter().zip(&c.inputs) {
+            for (mine, r) in inp.regs.iter().zip(regs) {
+                if mine.is_some() {
+                    w.u8(r.map_or(0, |r| r.0));
+                }
+            }
+        }
+        for (b, regs) in s.bundles.iter().zip(&c.ops) {
+            for (op, (dst, src)) in b.ops.iter().take(u8::MAX as usize).zip(regs) {
+                w.u8(dst.0);
+                for r in &src[..op.opcode.arity()] {
+                    w.u8(r.0);
+                }
+            }
+        }
+        for (out, regs) in s.results.iter().take(u8::MAX as usize).zip(&c.results) {
+            for (mine, r) in out.regs.iter().zip(regs) {
+                if mine.is_some() {
+                    w.u8(r.map_or(0, |r| r.0));
+                }
+            }
+        }
+    }
 }
 
 fn stage_bytes(w: &mut Writer, s: &Stage) {

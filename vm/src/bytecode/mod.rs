@@ -28,8 +28,25 @@
 //!          consts: count:u16 { reg:u8 bits:u32 }   params: count:u16 { reg:u8 param:u16 comp:u8 }
 //!          bundles: count:u16 { cycle:u16 ops:u8 { opcode:u8 shift:u8 dst:u8 src:u8 x arity } }
 //!          results: count:u8 { cycle:u16 present:u8 reg:u8 per present comp }
+//!          [version 2] copies: count:u8 { copy }
+//! copy  := reg:u8 per present input comp, per input
+//!          { dst:u8 src:u8 x arity } per op, per bundle
+//!          reg:u8 per present result comp, per result
 //! str := len:u16 utf8
 //! ```
+//!
+//! # Modulo variable expansion (version 2)
+//!
+//! A stage whose kernel is unrolled `k` times (modulo variable expansion: some value
+//! lives longer than II, so fragment `f` runs copy `f mod k`, with registers of its own
+//! for its long-lived values) lists copies `1..k` after its results: each the same
+//! inputs, ops and results with other register names, in the same order and with the
+//! same components present as copy 0 (the stage's own fields). Each copy by itself is a
+//! complete straight-line program for one fragment ([`Stage::copy`]): an engine that runs
+//! fragments one at a time, or a batch of them in lanes, may run any copy; the
+//! cycle-by-cycle model of one processing element runs fragment `f` on copy `f mod k`.
+//! A program without copies is written as version 1, byte for byte what the format was
+//! before; version 1 files decode as before.
 //!
 //! Empty slots take no bytes (as in VLIW packet encodings); a shift byte of 0xFF marks a
 //! raw (unclamped) intermediate, otherwise it is `shift + 8`.
@@ -46,7 +63,10 @@ pub use opcode::{LatencyClass, Opcode};
 use crate::value::Shift;
 
 pub const MAGIC: &[u8; 4] = b"TSBC";
+/// The version of a program without modulo variable expansion (and of its text form).
 pub const VERSION: u16 = 1;
+/// The version of a program in which some stage lists copies of its kernel.
+pub const VERSION_EXPANDED: u16 = 2;
 /// Registers of one processing element a program can name: a register is one byte.
 pub const MAX_REGISTERS: usize = 256;
 
@@ -121,6 +141,54 @@ pub struct Stage {
     pub params: Vec<(Reg, u16, u8)>,
     pub bundles: Vec<Bundle>,
     pub results: Vec<Output>,
+    /// Copies `1..k` of an unrolled kernel (modulo variable expansion; empty: one copy).
+    pub copies: Vec<StageCopy>,
+}
+
+/// The registers of one copy of an unrolled kernel, in the stage's order: each input's
+/// and result's components (present where copy 0's are), each op's destination and
+/// sources (the first `arity` meaningful, the rest repeating the first, as in
+/// [`SlotOp`]).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct StageCopy {
+    pub inputs: Vec<[Option<Reg>; 4]>,
+    /// Per bundle, per op: (dst, src).
+    pub ops: Vec<Vec<(Reg, [Reg; 3])>>,
+    pub results: Vec<[Option<Reg>; 4]>,
+}
+
+impl Stage {
+    /// Copies of the kernel (1 without modulo variable expansion).
+    pub fn unroll(&self) -> usize {
+        self.copies.len() + 1
+    }
+
+    /// Copy `j mod unroll` of the kernel as a stage of its own (no copies): the program
+    /// fragment `j` runs. A copy whose shape does not match copy 0's (the decoder never
+    /// makes one) keeps copy 0's registers where it has none.
+    pub fn copy(&self, j: usize) -> Stage {
+        let mut s = self.clone();
+        s.copies = Vec::new();
+        let Some(c) = (j % self.unroll())
+            .checked_sub(1)
+            .and_then(|i| self.copies.get(i))
+        else {
+            return s;
+        };
+        for (inp, regs) in s.inputs.iter_mut().zip(&c.inputs) {
+            inp.regs = *regs;
+        }
+        for (b, regs) in s.bundles.iter_mut().zip(&c.ops) {
+            for (op, &(dst, src)) in b.ops.iter_mut().zip(regs) {
+                op.dst = dst;
+                op.src = src;
+            }
+        }
+        for (out, regs) in s.results.iter_mut().zip(&c.results) {
+            out.regs = *regs;
+        }
+        s
+    }
 }
 
 /// Latencies the bundles were scheduled with.
@@ -169,6 +237,30 @@ pub struct Bytecode {
 }
 
 impl Bytecode {
+    /// The format version this program needs: [`VERSION_EXPANDED`] when a stage lists
+    /// copies of its kernel, else [`VERSION`].
+    pub fn version(&self) -> u16 {
+        if self.stages.iter().any(|s| !s.copies.is_empty()) {
+            VERSION_EXPANDED
+        } else {
+            VERSION
+        }
+    }
+
+    /// The most copies any stage's kernel has (1 without modulo variable expansion).
+    pub fn unroll(&self) -> usize {
+        self.stages.iter().map(Stage::unroll).max().unwrap_or(1)
+    }
+
+    /// The program fragment `j` runs: every stage's copy `j mod` its unroll, no copies.
+    pub fn copy(&self, j: usize) -> Bytecode {
+        let mut bc = self.clone();
+        for s in &mut bc.stages {
+            *s = s.copy(j);
+        }
+        bc
+    }
+
     pub fn register_count(&self) -> usize {
         self.banks as usize * self.regs_per_bank as usize
     }

@@ -18,6 +18,15 @@
 //! output 0
 //! ```
 //!
+//! A stage whose kernel is unrolled (modulo variable expansion, version 2) lists the
+//! registers of each further copy after its results, in copy 0's order and shape:
+//!
+//! ```text
+//!   copy 1 input 0 -> b0r4 b1r4 b2r4 -
+//!   copy 1 @3 b0r5, b0r4, b1r4 | b1r5, b7r7, b2r4
+//!   copy 1 result 0 -> b0r3 b1r3 b2r3 -
+//! ```
+//!
 //! Registers are written `b<bank>r<index>`. An op's suffix is its shift (`.s1`, `.s-2`) or
 //! `.raw` for an unclamped intermediate. Constants print in Rust's shortest round-trip form,
 //! or as `0x<bits>` when they are not finite.
@@ -26,7 +35,7 @@ use std::fmt::Write;
 
 use super::{
     Bundle, Bytecode, Coords, Input, InputSource, Latencies, Opcode, Output, Reg, SlotOp, Stage,
-    VERSION,
+    StageCopy, VERSION, VERSION_EXPANDED,
 };
 use crate::program::COMPONENTS;
 use crate::value::Shift;
@@ -62,7 +71,7 @@ fn float_text(v: f32) -> String {
 pub fn disassemble(bc: &Bytecode) -> String {
     let mut out = String::new();
     let l = bc.latencies;
-    let _ = writeln!(out, "texshade bytecode {VERSION}");
+    let _ = writeln!(out, "texshade bytecode {}", bc.version());
     let _ = writeln!(
         out,
         "machine banks {} regs {} latency {} {} {} input {}",
@@ -129,10 +138,38 @@ pub fn disassemble(bc: &Bytecode) -> String {
         for r in &s.results {
             let _ = writeln!(out, "  result @{} -> {}", r.cycle, regs_text(bc, &r.regs));
         }
+        for (j, c) in s.copies.iter().enumerate() {
+            copy_text(bc, s, j + 1, c, &mut out);
+        }
         let _ = writeln!(out, "end");
     }
     let _ = writeln!(out, "output {}", bc.output);
     out
+}
+
+/// The lines of copy `j` of `s`'s kernel.
+fn copy_text(bc: &Bytecode, s: &Stage, j: usize, c: &StageCopy, out: &mut String) {
+    for (i, regs) in c.inputs.iter().enumerate() {
+        let _ = writeln!(out, "  copy {j} input {i} -> {}", regs_text(bc, regs));
+    }
+    for (b, regs) in s.bundles.iter().zip(&c.ops) {
+        let ops: Vec<String> = b
+            .ops
+            .iter()
+            .zip(regs)
+            .map(|(op, (dst, src))| {
+                std::iter::once(dst)
+                    .chain(&src[..op.opcode.arity()])
+                    .map(|r| reg_text(bc, *r))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            })
+            .collect();
+        let _ = writeln!(out, "  copy {j} @{} {}", b.cycle, ops.join(" | "));
+    }
+    for (i, regs) in c.results.iter().enumerate() {
+        let _ = writeln!(out, "  copy {j} result {i} -> {}", regs_text(bc, regs));
+    }
 }
 
 /// An assembler error: 1-based line and the reason.
@@ -253,8 +290,10 @@ pub fn assemble(src: &str) -> Result<Bytecode, AsmError> {
         let words: Vec<&str> = line.split_whitespace().collect();
         match (stage.as_mut(), words.as_slice()) {
             (None, ["texshade", "bytecode", v]) => {
-                if *v != VERSION.to_string() {
-                    return asm.err(format!("version {v}, this build reads {VERSION}"));
+                if *v != VERSION.to_string() && *v != VERSION_EXPANDED.to_string() {
+                    return asm.err(format!(
+                        "version {v}, this build reads {VERSION} and {VERSION_EXPANDED}"
+                    ));
                 }
             }
             (None, ["machine", "banks", b, "regs", r, "latency", s, m, ma, "input", inp]) => {
@@ -285,14 +324,24 @@ pub fn assemble(src: &str) -> Result<Bytecode, AsmError> {
                     params: Vec::new(),
                     bundles: Vec::new(),
                     results: Vec::new(),
+                    copies: Vec::new(),
                 });
             }
             (None, ["output", o]) => bc.output = asm.num(Some(o), "a stage index")?,
-            (Some(_), ["end"]) => {
+            (Some(s), ["end"]) => {
+                let whole = |c: &StageCopy| {
+                    c.inputs.len() == s.inputs.len()
+                        && c.ops.len() == s.bundles.len()
+                        && c.results.len() == s.results.len()
+                };
+                if let Some(j) = s.copies.iter().position(|c| !whole(c)) {
+                    return asm.err(format!("copy {} of the kernel is incomplete", j + 1));
+                }
                 if let Some(s) = stage.take() {
                     bc.stages.push(s);
                 }
             }
+            (Some(s), ["copy", j, rest @ ..]) => asm_copy(&asm, s, j, rest, line)?,
             (Some(s), ["const", r, "=", v]) => s.consts.push((asm.reg(r)?, asm.float(v)?)),
             (Some(s), ["param", r, "=", pc]) => {
                 let Some((name, comp)) = pc.rsplit_once('.') else {
@@ -357,6 +406,87 @@ pub fn assemble(src: &str) -> Result<Bytecode, AsmError> {
         return asm.err("missing `end`");
     }
     Ok(bc)
+}
+
+/// A `copy J ...` line of stage `s`: copy `J`'s registers of the next input, bundle or
+/// result, in copy 0's order and shape.
+fn asm_copy(asm: &Asm, s: &mut Stage, j: &str, rest: &[&str], line: &str) -> A<()> {
+    let j: usize = asm.num(Some(j), "a copy number")?;
+    if j == 0 || j > s.copies.len() + 1 {
+        return asm.err(format!(
+            "copy {j} after {} copies (copies are numbered from 1, in order)",
+            s.copies.len()
+        ));
+    }
+    if j == s.copies.len() + 1 {
+        s.copies.push(StageCopy {
+            inputs: Vec::new(),
+            ops: Vec::new(),
+            results: Vec::new(),
+        });
+    }
+    let c = &mut s.copies[j - 1];
+    let like = |regs: &[Option<Reg>; 4], got: [Option<Reg>; 4]| -> A<[Option<Reg>; 4]> {
+        if regs.map(|r| r.is_some()) == got.map(|r| r.is_some()) {
+            Ok(got)
+        } else {
+            asm.err("a copy's registers must be present where copy 0's are")
+        }
+    };
+    match rest {
+        ["input", i, "->", regs @ ..] => {
+            let i: usize = asm.num(Some(i), "an input index")?;
+            let Some(base) = s.inputs.get(i).filter(|_| i == c.inputs.len()) else {
+                return asm.err(format!("copy {j}: input {i} out of order"));
+            };
+            c.inputs.push(like(&base.regs, asm.regs(regs)?)?);
+        }
+        ["result", i, "->", regs @ ..] => {
+            let i: usize = asm.num(Some(i), "a result index")?;
+            let Some(base) = s.results.get(i).filter(|_| i == c.results.len()) else {
+                return asm.err(format!("copy {j}: result {i} out of order"));
+            };
+            c.results.push(like(&base.regs, asm.regs(regs)?)?);
+        }
+        [at, ..] if at.starts_with('@') => {
+            let cycle = asm.cycle(Some(at))?;
+            let Some(base) = s.bundles.get(c.ops.len()).filter(|b| b.cycle == cycle) else {
+                return asm.err(format!("copy {j}: no bundle @{cycle} next in copy 0"));
+            };
+            let body = line[line.find(at).unwrap_or(0) + at.len()..].trim();
+            let texts: Vec<&str> = body.split('|').map(str::trim).collect();
+            if texts.len() != base.ops.len() {
+                return asm.err(format!(
+                    "copy {j} @{cycle}: {} ops, copy 0 has {}",
+                    texts.len(),
+                    base.ops.len()
+                ));
+            }
+            let mut ops = Vec::with_capacity(texts.len());
+            for (op, text) in base.ops.iter().zip(texts) {
+                let regs: Vec<&str> = text.split(',').map(str::trim).collect();
+                if regs.len() != 1 + op.opcode.arity() {
+                    return asm.err(format!(
+                        "copy {j} @{cycle}: `{}` takes a destination and {} source(s)",
+                        op.opcode.mnemonic(),
+                        op.opcode.arity()
+                    ));
+                }
+                let dst = asm.reg(regs[0])?;
+                let mut src = [Reg(0); 3];
+                for (k, r) in regs[1..].iter().enumerate() {
+                    src[k] = asm.reg(r)?;
+                }
+                for k in op.opcode.arity()..3 {
+                    src[k] = src[0];
+                }
+                ops.push((dst, src));
+            }
+            c.ops.push(ops);
+        }
+        _ => return asm.err(format!("cannot read `{line}`")),
+    }
+    Ok(())
 }
 
 fn asm_op(asm: &Asm, text: &str) -> A<SlotOp> {
