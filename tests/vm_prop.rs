@@ -65,6 +65,7 @@ const RUNS: &[(usize, usize)] = &[(0, 1), (0, 63), (0, 64), (0, 65), (7, 65), (0
 
 static COMPILED: AtomicUsize = AtomicUsize::new(0);
 static REFUSED: AtomicUsize = AtomicUsize::new(0);
+static EXPANDED: AtomicUsize = AtomicUsize::new(0);
 
 fn check(program: &Program, inputs: &ProcInputs) -> Result<(), TestCaseError> {
     let want: Vec<[u32; 4]> = (0..MOST + 7)
@@ -90,10 +91,19 @@ fn check(program: &Program, inputs: &ProcInputs) -> Result<(), TestCaseError> {
         };
         COMPILED.fetch_add(1, Ordering::Relaxed);
         let vm = Vm::new(&compiled.bytecode);
+        // Modulo variable expansion: every copy of the unrolled kernel is a whole program
+        // for one fragment; the runs below use copy `run mod k` on every batch loop.
+        let unroll = compiled.bytecode.unroll();
+        if unroll > 1 {
+            EXPANDED.fetch_add(1, Ordering::Relaxed);
+        }
+        let copies: Vec<Vm> = (0..unroll)
+            .map(|j| Vm::new(&compiled.bytecode.copy(j)))
+            .collect();
         // Every copy of the batch loop this CPU runs (portable, AVX2, AVX-512).
         for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
-            let vm = Vm::with_isa(vm.loaded().clone(), isa);
-            for &(start, n) in RUNS {
+            for (r, &(start, n)) in RUNS.iter().enumerate() {
+                let vm = Vm::with_isa(copies[r % unroll].loaded().clone(), isa);
                 let mut out = vec![[f32::NAN; 4]; n];
                 vm.run(inputs, start..start + n, &mut out).unwrap();
                 for (i, px) in out.iter().enumerate() {
@@ -148,7 +158,10 @@ fn vm_matches_the_interpreter_on_random_programs() {
         COMPILED.load(Ordering::Relaxed),
         REFUSED.load(Ordering::Relaxed),
     );
-    eprintln!("compiled {ok}, refused by the scheduler {refused}");
+    eprintln!(
+        "compiled {ok}, refused by the scheduler {refused}, with modulo variable expansion {}",
+        EXPANDED.load(Ordering::Relaxed)
+    );
     assert!(
         ok > 4 * refused,
         "most programs should compile: {ok} vs {refused}"

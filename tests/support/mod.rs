@@ -431,12 +431,17 @@ pub fn assert_vm_matches_naive(
     runs: usize,
 ) {
     use texshade::vm::exec::{Isa, Vm};
-    let vm = Vm::new(bytecode);
-    // Every copy of the batch loop this CPU runs (portable, AVX2, AVX-512).
-    let vms: Vec<Vm> = Isa::ALL
-        .into_iter()
-        .filter(|i| i.available())
-        .map(|i| Vm::with_isa(vm.loaded().clone(), i))
+    // Every copy of the batch loop this CPU runs (portable, AVX2, AVX-512), on every
+    // copy of an unrolled kernel (modulo variable expansion: each copy is a whole
+    // program for one fragment).
+    let vms: Vec<Vm> = (0..bytecode.unroll())
+        .flat_map(|j| {
+            let vm = Vm::new(&bytecode.copy(j));
+            Isa::ALL
+                .into_iter()
+                .filter(|i| i.available())
+                .map(move |i| Vm::with_isa(vm.loaded().clone(), i))
+        })
         .collect();
     for _ in 0..runs {
         let inputs = constant_inputs(program, rng);

@@ -271,3 +271,85 @@ impl Bytecode {
         (r.0 / per, r.0 % per)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `texture a 0`, `lighting 0`, `modulate` with a second copy of the kernel whose
+    /// product lands in other registers.
+    const EXPANDED: &str = "texshade bytecode 2
+machine banks 8 regs 8 latency 1 2 3 input 1
+texture a
+stage s ii 2 length 5
+  input @0 texture a set 0 -> b0r0 b1r0 - -
+  input @1 lighting 0 -> b4r0 b5r0 - -
+  @2 mul.s0 b0r1, b0r0, b4r0 | mul.s0 b1r1, b1r0, b5r0
+  result @4 -> b0r1 b1r1 - -
+  copy 1 input 0 -> b0r2 b1r2 - -
+  copy 1 input 1 -> b4r2 b5r2 - -
+  copy 1 @2 b0r3, b0r2, b4r2 | b1r3, b1r2, b5r2
+  copy 1 result 0 -> b0r3 b1r3 - -
+end
+output 0
+";
+
+    #[test]
+    fn an_expanded_program_round_trips_as_version_2() {
+        let bc = text::assemble(EXPANDED).unwrap();
+        assert_eq!((bc.version(), bc.unroll()), (VERSION_EXPANDED, 2));
+        let bytes = encode(&bc);
+        assert_eq!(bytes[4..6], VERSION_EXPANDED.to_le_bytes());
+        assert_eq!(decode(&bytes).unwrap(), bc);
+        assert_eq!(text::disassemble(&bc), EXPANDED);
+        // Copy 1 by itself: copy 0's program with copy 1's registers, no copies.
+        let one = bc.copy(1);
+        assert_eq!(one.version(), VERSION);
+        let s = &one.stages[0];
+        assert_eq!(s.inputs[0].regs[0], Some(Reg(2)));
+        assert_eq!(
+            (s.bundles[0].ops[1].dst, s.bundles[0].ops[1].src[0]),
+            (Reg(11), Reg(10))
+        );
+        assert_eq!(s.results[0].regs[1], Some(Reg(11)));
+        assert_eq!(bc.copy(2), bc.copy(0));
+        assert_eq!(bc.copy(0).stages[0].bundles, bc.stages[0].bundles);
+    }
+
+    #[test]
+    fn a_program_without_copies_is_version_1_byte_for_byte() {
+        let mut bc = text::assemble(EXPANDED).unwrap();
+        bc.stages[0].copies.clear();
+        let v1 = encode(&bc);
+        assert_eq!(v1[4..6], VERSION.to_le_bytes());
+        assert_eq!(decode(&v1).unwrap(), bc);
+        // The version-2 layout of the same program (a zero copy count after the stage)
+        // decodes to the same program too.
+        let mut v2 = v1.clone();
+        v2[4..6].copy_from_slice(&VERSION_EXPANDED.to_le_bytes());
+        v2.insert(v2.len() - 2, 0);
+        assert_eq!(decode(&v2).unwrap(), bc);
+        assert!(text::disassemble(&bc).starts_with("texshade bytecode 1\n"));
+    }
+
+    #[test]
+    fn copies_that_do_not_match_copy_0_are_refused() {
+        let bad = EXPANDED.replace(
+            "copy 1 input 1 -> b4r2 b5r2 - -",
+            "copy 1 input 1 -> b4r2 - - -",
+        );
+        assert!(text::assemble(&bad).unwrap_err().reason.contains("present"));
+        let bad = EXPANDED.replace("b1r3, b1r2, b5r2\n", "b1r3, b1r2\n");
+        assert!(text::assemble(&bad).unwrap_err().reason.contains("source"));
+        let bad = EXPANDED.replace("copy 1 @2", "copy 1 @3");
+        assert!(text::assemble(&bad).unwrap_err().reason.contains("bundle"));
+        // Too many copies for the bytes left: the count before copy 1's 12 register
+        // bytes (4 input components, 2 ops of 3, 2 result components) and `output`.
+        let bc = text::assemble(EXPANDED).unwrap();
+        let mut bytes = encode(&bc);
+        let at = bytes.len() - 2 - 12 - 1;
+        assert_eq!(bytes[at], 1);
+        bytes[at] = 200;
+        assert!(decode(&bytes).is_err());
+    }
+}
