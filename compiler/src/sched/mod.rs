@@ -40,9 +40,14 @@
 //! * **Lifetimes.** A value occupies its register from the cycle it lands through the
 //!   cycle of its last read. Under the modulo schedule the next fragment's copy lands II
 //!   cycles later in the same register, so every lifetime must be at most II cycles; a
-//!   longer one is handed on through a chain of scheduled copies (`copies`), and when
-//!   that does not fit either the schedule is retried at a higher II (at II >= length
-//!   nothing overlaps).
+//!   longer one is handed on through a chain of scheduled copies (`copies`). When that
+//!   does not fit, the kernel is unrolled instead (modulo variable expansion, `unroll`
+//!   and [`crate::regalloc::mve`]): `k` copies of the schedule with their own registers,
+//!   fragment `f` running copy `f mod k`, so that a value may live up to `k x II`
+//!   cycles. Only when that does not fit either (the registers, or the read ports once
+//!   each fragment's values are registers of their own) is the schedule retried at a
+//!   higher II (at II >= length nothing overlaps), and the schedule says why
+//!   ([`Schedule::expansion_refused`]).
 //! * **Copies** ([`Origin::Copy`]) are raw `mov`s the scheduler adds; constants and params may be
 //!   preloaded into more than one register.
 //!

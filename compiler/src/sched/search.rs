@@ -3,7 +3,9 @@
 //! order, place -> rebalance -> allocate ([`settle`]). The placer ([`super::modulo`])
 //! chooses times and banks, the rebalancer ([`super::rebalance`]) moves values between
 //! banks for registers, and the allocator ([`crate::regalloc`]) sees only lifetimes
-//! ([`Lives`], a [`Lifetimes`]).
+//! ([`Lives`], a [`Lifetimes`]). When an II is refused for a lifetime longer than II, the
+//! same II is tried with the kernel unrolled (modulo variable expansion: placed with long
+//! lifetimes, then [`regalloc::mve`]), in the one block marked for it below.
 
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
