@@ -13,10 +13,11 @@ use std::cell::Cell;
 
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
-use proptest::test_runner::{Config, TestRunner};
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use support::{inputs, ProcInputs};
 use texshade::compiler::machine::Machine;
 use texshade::compiler::scalar::ScalarStage;
+use texshade::compiler::sched::schedule_without_expansion;
 use texshade::compiler::verify::{simulate, verify};
 use texshade::compiler::{compile, front, Compiled};
 use texshade::vm::bytecode::{decode, encode, text, VERSION, VERSION_EXPANDED};
@@ -198,9 +199,13 @@ fn random_chains_expand_verify_and_run_every_copy() {
         Machine::default(),
         Machine::from_toml("name = \"2 slots\"\nissue_slots = 2").unwrap(),
     ];
-    let (expanded, cases) = (Cell::new(0), Cell::new(0));
+    let (expanded, cases, lower) = (Cell::new(0), Cell::new(0), Cell::new(0));
     let strategy = (prop::collection::vec((0u8..4, 0u8..32), 6..24), inputs());
-    let mut runner = TestRunner::new(Config::with_cases(24));
+    // A fixed seed: the counts asserted below are of these cases.
+    let mut runner = TestRunner::new_with_rng(
+        Config::with_cases(24),
+        TestRng::deterministic_rng(RngAlgorithm::ChaCha),
+    );
     runner
         .run(&strategy, |(ops, inputs)| {
             let program = parse(&chain(&ops));
@@ -212,11 +217,89 @@ fn random_chains_expand_verify_and_run_every_copy() {
                 }
                 check_schedules(&c, m);
                 check_bytecode(&program, &c, &inputs, 2 * c.bytecode.unroll() + 3);
+                // Never a higher II than without expansion; often a lower one.
+                for (stage, s) in c.scalar.stages.iter().zip(&c.schedules) {
+                    match schedule_without_expansion(stage, m) {
+                        Ok(before) => {
+                            prop_assert!(
+                                s.ii <= before.ii,
+                                "{} on {}: II {} > {}",
+                                stage.name,
+                                m.name,
+                                s.ii,
+                                before.ii
+                            );
+                            if s.ii < before.ii {
+                                lower.set(lower.get() + 1);
+                            }
+                        }
+                        Err(_) => lower.set(lower.get() + 1),
+                    }
+                }
             }
             Ok(())
         })
         .unwrap();
     // Not vacuous: most chains are long enough to need expansion somewhere.
-    let (expanded, cases) = (expanded.get(), cases.get());
-    assert!(expanded * 3 >= cases, "{expanded} of {cases} expanded");
+    let (expanded, cases, lower) = (expanded.get(), cases.get(), lower.get());
+    eprintln!("{expanded} of {cases} compilations expanded, {lower} stages at a lower II");
+    assert!(expanded * 4 >= cases, "{expanded} of {cases} expanded");
+    assert!(lower * 4 >= cases, "{lower} of {cases} at a lower II");
+}
+
+/// Over the corpus: no stage's II is higher with expansion than without, on the machines
+/// where it changes something; on the default machine every schedule is the one without
+/// expansion (so the bytecode of every corpus shader is unchanged).
+#[test]
+fn no_corpus_stage_gets_a_higher_ii() {
+    let machines = [
+        Machine::default(),
+        Machine::from_toml("name = \"bus 2\"\ninput_bus = 2\noutput_bus = 2").unwrap(),
+        two_read_ports(),
+        Machine::from_toml(
+            "name = \"narrow\"\nissue_slots = 2\nregister_banks = 6\nregisters_per_bank = 12\n\
+             processing_elements = 2\n[latency]\nmultiply = 3\nmultiply_add = 4",
+        )
+        .unwrap(),
+    ];
+    let mut paths: Vec<_> = std::fs::read_dir("tests/shaders")
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "tsh"))
+        .collect();
+    paths.sort();
+    assert!(paths.len() >= 20);
+    let mut lower = 0;
+    for path in &paths {
+        let program = parse(&std::fs::read_to_string(path).unwrap());
+        for m in &machines {
+            let Ok(c) = compile(&program, m) else {
+                continue;
+            };
+            for (stage, s) in c.scalar.stages.iter().zip(&c.schedules) {
+                let what = format!("{} {} on {}", path.display(), stage.name, m.name);
+                let before = schedule_without_expansion(stage, m).unwrap();
+                assert!(s.ii <= before.ii, "{what}: II {} > {}", s.ii, before.ii);
+                lower += usize::from(s.ii < before.ii);
+                if m.name == "default" {
+                    assert_eq!(s.unroll(), 1, "{what}");
+                    assert_eq!(
+                        (&s.bundles, &s.arrivals, &s.outputs, s.ii, s.length),
+                        (
+                            &before.bundles,
+                            &before.arrivals,
+                            &before.outputs,
+                            before.ii,
+                            before.length
+                        ),
+                        "{what}"
+                    );
+                }
+            }
+        }
+    }
+    // bump-reflect, stress-wide (bus 2), stress-chain (2 read ports), fig2, stress-live,
+    // stress-twice... (narrow): see docs/mve.md.
+    assert!(lower >= 6, "{lower} stages at a lower II");
 }

@@ -89,7 +89,7 @@ use crate::scalar::{Operand, ScalarStage};
 
 pub use crate::timing::{Reg, Resource};
 pub use bounds::Bounds;
-pub use search::{placement, schedule, Placement};
+pub use search::{placement, schedule, schedule_without_expansion, Placement};
 pub use unroll::{CopyRegs, Expansion};
 
 /// What a scheduled op does the work of.

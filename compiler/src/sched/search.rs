@@ -26,7 +26,16 @@ use crate::timing::{Resource, Timing};
 /// Schedule a stage: the best overlapped schedule the heuristics find, allocated and
 /// ready for the verifier.
 pub fn schedule(stage: &ScalarStage, machine: &Machine) -> Result<Schedule, SchedError> {
-    search(stage, machine, None)
+    search(stage, machine, None, expansion_enabled())
+}
+
+/// [`schedule`] without modulo variable expansion: II raised for lifetimes that copies
+/// cannot split, as before expansion existed (the yardstick of its tests).
+pub fn schedule_without_expansion(
+    stage: &ScalarStage,
+    machine: &Machine,
+) -> Result<Schedule, SchedError> {
+    search(stage, machine, None, false)
 }
 
 /// Where [`schedule`] settles before its final register allocation: the stage with the
@@ -135,7 +144,7 @@ impl Lifetimes for Lives<'_> {
 /// [`schedule`]'s search, keeping the placement it ends with.
 pub fn placement(stage: &ScalarStage, machine: &Machine) -> Result<Placement, SchedError> {
     let mut kept = None;
-    search(stage, machine, Some(&mut kept))?;
+    search(stage, machine, Some(&mut kept), expansion_enabled())?;
     kept.ok_or_else(|| SchedError::DoesNotFit {
         reason: "the search ended without a placement".into(),
     })
@@ -154,7 +163,9 @@ struct Search<'a> {
     /// whole search: each is a whole placement, and a stage whose II is raised far
     /// would otherwise pay them at every II tried.
     retries: Cell<u32>,
-    /// Modulo variable expansion: the last II at which it was tried and refused, and why.
+    /// Modulo variable expansion: whether to try it, and the last II at which it was
+    /// tried and refused, and why.
+    expansion: bool,
     expansion_refused: &'a RefCell<Option<(u32, String)>>,
 }
 
@@ -241,7 +252,7 @@ impl Search<'_> {
             Refused::Place(f) => f.resource == Resource::Registers,
             Refused::Allocate(e) => matches!(e, AllocError::Lifetime { .. }),
         };
-        if !fresh || !for_lifetimes || !expansion_enabled() {
+        if !fresh || !for_lifetimes || !self.expansion {
             return Err(refused);
         }
         match self.expanded(ii, keep, raised_by) {
@@ -316,9 +327,10 @@ fn search(
     stage: &ScalarStage,
     machine: &Machine,
     keep: Option<&mut Option<Placement>>,
+    expansion: bool,
 ) -> Result<Schedule, SchedError> {
     let refused = RefCell::new(None);
-    let mut s = search_ii(stage, machine, keep, &refused)?;
+    let mut s = search_ii(stage, machine, keep, (expansion, &refused))?;
     // Say why expansion did not serve a lower II (II was raised instead).
     if let Some((at, why)) = refused.take().filter(|(at, _)| *at < s.ii) {
         if s.expansion.is_none() {
@@ -332,7 +344,7 @@ fn search_ii(
     stage: &ScalarStage,
     machine: &Machine,
     mut keep: Option<&mut Option<Placement>>,
-    refused_expansion: &RefCell<Option<(u32, String)>>,
+    (expansion, refused_expansion): (bool, &RefCell<Option<(u32, String)>>),
 ) -> Result<Schedule, SchedError> {
     check_stage(stage, machine)?;
     let bounds = bounds::compute(stage, machine);
@@ -355,6 +367,7 @@ fn search_ii(
         base: Plan::default(),
         memo: modulo::PreloadMemo::default(),
         retries: Cell::new(MAX_RETRIES),
+        expansion,
         expansion_refused: refused_expansion,
     };
     let mut base = Plan::default();
