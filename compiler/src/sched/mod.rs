@@ -40,9 +40,14 @@
 //! * **Lifetimes.** A value occupies its register from the cycle it lands through the
 //!   cycle of its last read. Under the modulo schedule the next fragment's copy lands II
 //!   cycles later in the same register, so every lifetime must be at most II cycles; a
-//!   longer one is handed on through a chain of scheduled copies (`copies`), and when
-//!   that does not fit either the schedule is retried at a higher II (at II >= length
-//!   nothing overlaps).
+//!   longer one is handed on through a chain of scheduled copies (`copies`). When that
+//!   does not fit, the kernel is unrolled instead (modulo variable expansion, `unroll`
+//!   and [`crate::regalloc::mve`]): `k` copies of the schedule with their own registers,
+//!   fragment `f` running copy `f mod k`, so that a value may live up to `k x II`
+//!   cycles. Only when that does not fit either (the registers, or the read ports once
+//!   each fragment's values are registers of their own) is the schedule retried at a
+//!   higher II (at II >= length nothing overlaps), and the schedule says why
+//!   ([`Schedule::expansion_refused`]).
 //! * **Copies** ([`Origin::Copy`]) are raw `mov`s the scheduler adds; constants and params may be
 //!   preloaded into more than one register.
 //!
@@ -71,6 +76,7 @@ pub mod modulo;
 mod rebalance;
 mod search;
 pub mod text;
+mod unroll;
 
 use std::fmt;
 
@@ -83,7 +89,8 @@ use crate::scalar::{Operand, ScalarStage};
 
 pub use crate::timing::{Reg, Resource};
 pub use bounds::Bounds;
-pub use search::{placement, schedule, Placement};
+pub use search::{placement, schedule, schedule_without_expansion, Placement};
+pub use unroll::{CopyRegs, Expansion};
 
 /// What a scheduled op does the work of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -235,6 +242,13 @@ pub struct Schedule {
     pub arrivals: Vec<Arrival>,
     pub outputs: Vec<OutputTransfer>,
     pub preloads: Vec<Preload>,
+    /// Modulo variable expansion: the registers of the other copies of the kernel
+    /// (`unroll`), `None` when one copy serves every fragment.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expansion: Option<Expansion>,
+    /// Why expansion was not used at a lower II than this one (II was raised instead).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expansion_refused: Option<String>,
 }
 
 /// Why a stage could not be scheduled.
