@@ -451,6 +451,69 @@ pub fn compact(l: &Loaded) -> Loaded {
     }
 }
 
+/// `p` with every `clamp` finish that cannot change its value made [`Finish::Raw`]: the
+/// highp executor's lane loop then skips the three instructions of the clamp per vector.
+///
+/// A slot is *finished* while it holds, in every lane, a value in [-1, 1] that is not
+/// NaN: slot [`ZERO`], a constant in that range, a param (clamped when bound), a clamped
+/// input (every input but a depth), and the result of an op with a clamp or a scale.
+/// `clamp(x) = x` exactly for such an `x` (signed zeros included), and these ops keep it
+/// on finished sources: `mov`, `neg`, `abs` (of `a`), `mul`, `min`, `max` (of `a`, `b`:
+/// `|a b| <= 1`, and neither min nor max makes a NaN of non-NaN operands), `select` (one
+/// of `a`, `b`), and every comparison (0 or 1 whatever its operands). Add, sub and mad
+/// can leave [-1, 1], and a scaled finish multiplies first: those stay.
+///
+/// The walk is in execution order (inputs of a stage, then its ops; slots are reused by
+/// [`compact`]), and a slot not written yet in the batch is not finished (it holds the
+/// previous batch's value). Only the highp executor runs this: lowp tracks finished
+/// slots itself, from the finishes as compiled.
+pub fn drop_identity_clamps(p: &Loaded) -> Loaded {
+    let mut out = p.clone();
+    let n = out.slot_count.max(1);
+    let mut finished = vec![false; n];
+    finished[ZERO as usize] = true;
+    for &(s, v) in &out.consts {
+        if let Some(f) = finished.get_mut(s as usize) {
+            *f = (-1.0..=1.0).contains(&v);
+        }
+    }
+    for &(s, _, _) in &out.params {
+        if let Some(f) = finished.get_mut(s as usize) {
+            *f = true;
+        }
+    }
+    let fin = |finished: &[bool], s: Slot| finished.get(s as usize).copied().unwrap_or(false);
+    for st in &mut out.stages {
+        for inp in &st.inputs {
+            let clamped = !matches!(
+                inp.fetch,
+                Fetch::Depth(_) | Fetch::Texture { depth: true, .. }
+            );
+            for s in inp.slots.iter().flatten() {
+                if let Some(f) = finished.get_mut(*s as usize) {
+                    *f = clamped;
+                }
+            }
+        }
+        for op in &mut st.ops {
+            let [a, b, _] = op.src.map(|s| fin(&finished, s));
+            let keeps = match op.op {
+                ScalarOp::Mov | ScalarOp::Neg | ScalarOp::Abs => a,
+                ScalarOp::Mul | ScalarOp::Min | ScalarOp::Max | ScalarOp::Select => a && b,
+                ScalarOp::Cmp(_) => true,
+                ScalarOp::Add | ScalarOp::Sub | ScalarOp::Mad => false,
+            };
+            if op.finish == Finish::Clamp && keeps {
+                op.finish = Finish::Raw;
+            }
+            if let Some(f) = finished.get_mut(op.dst as usize) {
+                *f = keeps || op.finish != Finish::Raw;
+            }
+        }
+    }
+    out
+}
+
 /// Inputs sort by where their coordinates come from; inputs without any last.
 fn coord_key(f: &Fetch) -> (u8, u32, [Slot; 4]) {
     let c = match f {

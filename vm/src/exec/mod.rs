@@ -299,7 +299,7 @@ impl Vm {
     /// falls back to [`Isa::detect`].
     pub fn with_isa(loaded: Loaded, isa: Isa) -> Vm {
         let isa = if isa.available() { isa } else { Isa::detect() };
-        let program = load::compact(&loaded);
+        let program = load::drop_identity_clamps(&load::compact(&loaded));
         Vm {
             in_range: slots_in_range(&program),
             loaded,
@@ -510,14 +510,8 @@ impl Vm {
         else {
             return;
         };
-        // The output rule vectorised per component into `tmp`, then interleaved.
-        for (c, &s) in result.iter().enumerate() {
-            let src = slots.get(s as usize).unwrap_or(&slots[0]);
-            k.fragment_into(&mut tmp[c], src);
-        }
-        for (px, i) in out.iter_mut().zip(0..BATCH) {
-            *px = [tmp[0][i], tmp[1][i], tmp[2][i], tmp[3][i]];
-        }
+        let lane = |c: usize| &slots.get(result[c] as usize).unwrap_or(&slots[0]).0;
+        k.store_rgba([lane(0), lane(1), lane(2), lane(3)], out, tmp);
     }
 }
 
@@ -553,6 +547,18 @@ trait Kernels: Copy {
     fn clamp_into(self, dst: &mut Lane, src: &Lane);
     /// `dst = fragment_component(src)`, lane by lane: the output rule.
     fn fragment_into(self, dst: &mut Lane, src: &Lane);
+    /// Pixel `i` of `out` (the first `min(out.len(), BATCH)`) is the output rule of lane
+    /// `i` of the four components `lanes`. This one: the rule per component into `tmp`,
+    /// then interleaved (the vector copies transpose in registers instead).
+    #[inline(always)]
+    fn store_rgba(self, lanes: [&Lane; 4], out: &mut [[f32; 4]], tmp: &mut Lanes4) {
+        for (t, src) in tmp.iter_mut().zip(lanes) {
+            self.fragment_into(t, src);
+        }
+        for (px, i) in out.iter_mut().zip(0..BATCH) {
+            *px = [tmp[0][i], tmp[1][i], tmp[2][i], tmp[3][i]];
+        }
+    }
 }
 
 /// The lane loops over the scalar semantic functions, left to the auto-vectoriser.
@@ -926,6 +932,79 @@ output 1
         let want = run(Isa::Portable);
         for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
             assert_eq!(run(isa), want, "{isa:?}");
+        }
+    }
+
+    /// Clamps that cannot change a value are dropped, and only those: products, min,
+    /// max and comparisons of clamped inputs and in-range constants lose theirs; a
+    /// product with a depth (unclamped), a raw sum or an out-of-range constant keeps
+    /// it, as do scaled finishes. The program runs to the same bits on every copy.
+    #[test]
+    fn only_clamps_of_finished_values_are_dropped() {
+        const CLAMPS: &str = "texshade bytecode 1
+machine banks 8 regs 8 latency 1 2 3 input 1
+texture a
+texture s depth
+stage one ii 8 length 8
+  const b7r7 = 0.5
+  const b6r7 = 2
+  input @0 texture a set 0 -> b0r0 b1r0 b2r0 b3r0
+  input @1 texture s set 1 -> b4r0 - - -
+  @2 mul.s0 b0r1, b0r0, b1r0 | mul.s0 b1r1, b2r0, b4r0 | add.raw b2r1, b0r0, b1r0 | lt.s0 b3r1, b4r0, b3r0 | mul.s0 b4r1, b3r0, b7r7 | mul.s0 b5r1, b3r0, b6r7
+  @4 mul.s0 b0r2, b2r1, b0r1 | min.s0 b1r2, b0r1, b3r1 | mul.s1 b2r2, b0r1, b4r1 | max.s0 b3r2, b1r1, b5r1
+  result @6 -> b0r2 b1r2 b2r2 b3r2
+end
+output 0
+";
+        let l = load(&assemble(CLAMPS).expect("the clamp program assembles"));
+        let c = load::compact(&l);
+        let d = load::drop_identity_clamps(&c);
+        let finishes = |p: &Loaded| -> Vec<(ScalarOp, Finish)> {
+            p.stages[0].ops.iter().map(|o| (o.op, o.finish)).collect()
+        };
+        let (before, after) = (finishes(&c), finishes(&d));
+        assert_eq!(before.len(), 10, "{before:?}");
+        let dropped: Vec<usize> = (0..before.len())
+            .filter(|&i| before[i].1 != after[i].1)
+            .collect();
+        for &i in &dropped {
+            assert_eq!((before[i].1, after[i].1), (Finish::Clamp, Finish::Raw));
+        }
+        let names = |ix: &[usize]| -> Vec<ScalarOp> { ix.iter().map(|&i| before[i].0).collect() };
+        // a.r * a.g, a.a * 0.5, a.a < depth, min of two of those, max of two clamped.
+        let mut got = names(&dropped);
+        got.sort();
+        let mut want = vec![
+            ScalarOp::Mul,
+            ScalarOp::Mul,
+            ScalarOp::Min,
+            ScalarOp::Max,
+            ScalarOp::Cmp(crate::ops::Cmp::Lt),
+        ];
+        want.sort();
+        assert_eq!(got, want, "{before:?} -> {after:?}");
+        // The kept ones: a.b * depth, a.a * 2, (a.r + a.g) * a.r a.g; and the scale.
+        let kept = after.iter().filter(|f| f.1 == Finish::Clamp).count();
+        assert_eq!(kept, 3, "{after:?}");
+        assert!(after.iter().any(|f| matches!(f.1, Finish::Scale(_))));
+
+        let reference = Vm {
+            in_range: slots_in_range(&l),
+            program: l.clone(),
+            loaded: l.clone(),
+            isa: Isa::Portable,
+        };
+        let n = 2 * BATCH + 3;
+        let mut want = vec![[0.0f32; 4]; n];
+        reference.run(&Awkward, 3..3 + n, &mut want).unwrap();
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            let vm = Vm::with_isa(l.clone(), isa);
+            assert_eq!(finishes(vm.compacted()), after);
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(&Awkward, 3..3 + n, &mut got).unwrap();
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
+            }
         }
     }
 

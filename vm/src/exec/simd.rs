@@ -36,7 +36,7 @@ use std::arch::x86_64::*;
 
 use super::lanes::{self, Lanes, OpLoop};
 use super::load::LaneOp;
-use super::{Kernels, Lane, Slots};
+use super::{Kernels, Lane, Slots, BATCH};
 use crate::ops::Cmp;
 
 /// 8 lanes of AVX2 (FMA never used). A value exists only where AVX2 does ([`Lanes`]).
@@ -272,6 +272,92 @@ impl Avx512 {
     }
 }
 
+/// The output rule of lane `i` of `lanes` (the fragment colour's components), for the
+/// lanes past the vector part of a partial batch.
+#[inline(always)]
+fn rgba_tail(lanes: [&Lane; 4], out: &mut [[f32; 4]], from: usize) {
+    for (i, px) in out.iter_mut().enumerate().take(BATCH).skip(from) {
+        for (x, l) in px.iter_mut().zip(lanes) {
+            *x = crate::value::max(crate::value::clamp(l[i]), 0.0);
+        }
+    }
+}
+
+/// [`Kernels::store_rgba`] on AVX2: eight pixels from four 8-lane vectors (the output rule
+/// on each, `clamp` then `max` with +0 as [`lanes::fragment_into`] computes it), transposed
+/// in registers (two unpacks, two shuffles and two lane permutes per pair of pixels; the
+/// moves copy bits, so the values are the rule's) into four stores.
+///
+/// # Safety
+///
+/// The CPU has AVX2.
+#[inline(always)]
+unsafe fn store_rgba_avx2(lanes: [&Lane; 4], out: &mut [[f32; 4]]) {
+    let n = out.len().min(BATCH) / 8 * 8;
+    let zero = F32x8::splat(0.0);
+    // No closures here: they would be compiled without the caller's target features
+    // (as calls, not instructions).
+    for j in (0..n).step_by(8) {
+        let r = F32x8::load(lanes[0], j).clamp().max(zero).0;
+        let g = F32x8::load(lanes[1], j).clamp().max(zero).0;
+        let b = F32x8::load(lanes[2], j).clamp().max(zero).0;
+        let a = F32x8::load(lanes[3], j).clamp().max(zero).0;
+        let (t0, t1) = (_mm256_unpacklo_ps(r, g), _mm256_unpackhi_ps(r, g));
+        let (t2, t3) = (_mm256_unpacklo_ps(b, a), _mm256_unpackhi_ps(b, a));
+        // Pixels (0, 4), (1, 5), (2, 6), (3, 7) in the two halves.
+        let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+        let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+        let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+        let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+        // SAFETY: pixels j..j + 8 are in `out` (j + 8 <= n), 32 floats from `at`.
+        let at = out.as_mut_ptr().add(j).cast::<f32>();
+        _mm256_storeu_ps(at, _mm256_permute2f128_ps::<0x20>(u0, u1));
+        _mm256_storeu_ps(at.add(8), _mm256_permute2f128_ps::<0x20>(u2, u3));
+        _mm256_storeu_ps(at.add(16), _mm256_permute2f128_ps::<0x31>(u0, u1));
+        _mm256_storeu_ps(at.add(24), _mm256_permute2f128_ps::<0x31>(u2, u3));
+    }
+    rgba_tail(lanes, out, n);
+}
+
+/// [`Kernels::store_rgba`] on AVX-512F: as [`store_rgba_avx2`], sixteen pixels at a time
+/// (the 128-bit lanes then regrouped by two rounds of `vshuff32x4`).
+///
+/// # Safety
+///
+/// The CPU has AVX-512F.
+#[inline(always)]
+unsafe fn store_rgba_avx512(lanes: [&Lane; 4], out: &mut [[f32; 4]]) {
+    let n = out.len().min(BATCH) / 16 * 16;
+    let zero = F32x16::splat(0.0);
+    // No closures here: they would be compiled without the caller's target features
+    // (as calls, not instructions).
+    for j in (0..n).step_by(16) {
+        let r = F32x16::load(lanes[0], j).clamp().max(zero).0;
+        let g = F32x16::load(lanes[1], j).clamp().max(zero).0;
+        let b = F32x16::load(lanes[2], j).clamp().max(zero).0;
+        let a = F32x16::load(lanes[3], j).clamp().max(zero).0;
+        let (t0, t1) = (_mm512_unpacklo_ps(r, g), _mm512_unpackhi_ps(r, g));
+        let (t2, t3) = (_mm512_unpacklo_ps(b, a), _mm512_unpackhi_ps(b, a));
+        // u0 holds pixels 0, 4, 8, 12 in its four 128-bit lanes; u1 1, 5, 9, 13; ...
+        let u0 = _mm512_shuffle_ps::<0x44>(t0, t2);
+        let u1 = _mm512_shuffle_ps::<0xEE>(t0, t2);
+        let u2 = _mm512_shuffle_ps::<0x44>(t1, t3);
+        let u3 = _mm512_shuffle_ps::<0xEE>(t1, t3);
+        // (0, 4, 1, 5), (2, 6, 3, 7), (8, 12, 9, 13), (10, 14, 11, 15).
+        let p = _mm512_shuffle_f32x4::<0x44>(u0, u1);
+        let q = _mm512_shuffle_f32x4::<0x44>(u2, u3);
+        let r = _mm512_shuffle_f32x4::<0xEE>(u0, u1);
+        let s = _mm512_shuffle_f32x4::<0xEE>(u2, u3);
+        // SAFETY: pixels j..j + 16 are in `out` (j + 16 <= n), 64 floats from `at`.
+        let at = out.as_mut_ptr().add(j).cast::<f32>();
+        _mm512_storeu_ps(at, _mm512_shuffle_f32x4::<0x88>(p, q));
+        _mm512_storeu_ps(at.add(16), _mm512_shuffle_f32x4::<0xDD>(p, q));
+        _mm512_storeu_ps(at.add(32), _mm512_shuffle_f32x4::<0x88>(r, s));
+        _mm512_storeu_ps(at.add(48), _mm512_shuffle_f32x4::<0xDD>(r, s));
+    }
+    rgba_tail(lanes, out, n);
+}
+
 impl Kernels for Avx2 {
     #[inline(always)]
     unsafe fn exec(self, op: &LaneOp, slots: &mut Slots) {
@@ -288,6 +374,11 @@ impl Kernels for Avx2 {
     fn fragment_into(self, dst: &mut Lane, src: &Lane) {
         // SAFETY: as above.
         unsafe { lanes::fragment_into::<F32x8>(dst, src) }
+    }
+    #[inline(always)]
+    fn store_rgba(self, lanes: [&Lane; 4], out: &mut [[f32; 4]], _tmp: &mut super::Lanes4) {
+        // SAFETY: as above.
+        unsafe { store_rgba_avx2(lanes, out) }
     }
 }
 
@@ -307,6 +398,11 @@ impl Kernels for Avx512 {
     fn fragment_into(self, dst: &mut Lane, src: &Lane) {
         // SAFETY: as above.
         unsafe { lanes::fragment_into::<F32x16>(dst, src) }
+    }
+    #[inline(always)]
+    fn store_rgba(self, lanes: [&Lane; 4], out: &mut [[f32; 4]], _tmp: &mut super::Lanes4) {
+        // SAFETY: as above.
+        unsafe { store_rgba_avx512(lanes, out) }
     }
 }
 
@@ -407,6 +503,24 @@ mod tests {
                 want.map(f32::to_bits),
                 "{name} output"
             );
+            // The interleaving store, on full and partial batches: four different
+            // component arrays (slot 4 reversed, so no two components agree by layout).
+            let mut rev = [0.0; BATCH];
+            for i in 0..BATCH {
+                rev[i] = src[1][BATCH - 1 - i];
+            }
+            let lanes = [&src[1].0, &src[2].0, &src[3].0, &rev];
+            for len in [BATCH, BATCH - 1, BATCH - 9, 17, 3, 0] {
+                let mut tmp = [[0.0; BATCH]; 4];
+                let mut want = vec![[7.0f32; 4]; len];
+                let mut got = vec![[7.0f32; 4]; len];
+                Scalar.store_rgba(lanes, &mut want, &mut tmp);
+                kernels.store_rgba(lanes, &mut got, &mut tmp);
+                let bits = |v: &Vec<[f32; 4]>| -> Vec<[u32; 4]> {
+                    v.iter().map(|p| p.map(f32::to_bits)).collect()
+                };
+                assert_eq!(bits(&got), bits(&want), "{name} store_rgba of {len}");
+            }
         }
     }
 
