@@ -15,7 +15,7 @@ use texshade_compiler::lowp::{eligible, LowpBound};
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
 use texshade_vm::exec::lowp::{quantize, quantize_lanes, LowpScratch, LowpVm, QLanes4};
-use texshade_vm::exec::{BatchInputs, Lane, Lanes4, OutputTooShort, Scratch, Vm, BATCH};
+use texshade_vm::exec::{BatchInputs, Lane, Lanes4, OutputTooShort, Rows, Scratch, Vm, BATCH};
 
 use crate::batch::{Columns4, FragmentBatch};
 use crate::engine::{Binding, ShadeEngine, ShadeError};
@@ -173,6 +173,27 @@ impl BatchInputs for Inputs<'_> {
 
     fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
         copy_rows(self.batch.color.as_ref(), frags, out);
+    }
+
+    /// A full batch's rows of a coordinate set, light or the colour, in place: the highp
+    /// VM clamps them into its slots without copying them first (`copy_rows` was 3
+    /// instructions per fragment and column set, 9 % of the shadow case's frame with its
+    /// four lights and four sets). A partial batch is copied.
+    fn rows(&self, of: Rows, frags: Range<usize>) -> Option<[Option<&Lane>; 4]> {
+        if frags.len() != BATCH {
+            return None;
+        }
+        let cols = match of {
+            Rows::Set(k) => self.batch.coords.get(k as usize),
+            Rows::Light(l) => self.batch.lights.get(l as usize),
+            Rows::Color => Some(&self.batch.color),
+        };
+        let Some(cols) = cols.and_then(Option::as_ref) else {
+            return Some([None; 4]);
+        };
+        // As `copy_rows`: a column absent or shorter than the batch reads zeros.
+        let row = |k: usize| cols[k].get(frags.clone()).and_then(|r| r.try_into().ok());
+        Some([row(0), row(1), row(2), row(3)])
     }
 
     fn param(&self, param: u16) -> [f32; 4] {

@@ -158,6 +158,17 @@ pub trait BatchInputs: Sync {
     fn color(&self, frags: Range<usize>, out: &mut Lanes4);
     fn param(&self, param: u16) -> [f32; 4];
 
+    /// The lanes [`BatchInputs::coord_set`], [`BatchInputs::light`] or
+    /// [`BatchInputs::color`] would write for `of`, borrowed where the inputs hold them
+    /// as arrays (a rasterised batch's columns), so that the VM clamps them into its
+    /// slots in place instead of copying them through its buffer first. A component
+    /// `None` reads zeros (an absent column). `None` (the default): call the copying
+    /// method; an implementation may answer only for full batches.
+    fn rows(&self, of: Rows, frags: Range<usize>) -> Option<[Option<&Lane>; 4]> {
+        let _ = (of, frags);
+        None
+    }
+
     // The fixed-point family, read by the lowp engine ([`lowp::LowpVm`]). Each must give,
     // lane by lane, a Q2.13 value within half an ulp (2^-14) of the clamped f32 result of
     // the method it shadows, which is what lowp's error bound assumes of an input: the
@@ -189,6 +200,17 @@ pub trait BatchInputs: Sync {
         self.color(frags, &mut tmp);
         lowp::quantize_lanes(&tmp, out);
     }
+}
+
+/// An input [`BatchInputs::rows`] may lend in place.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rows {
+    /// Coordinate set `k` ([`BatchInputs::coord_set`]).
+    Set(u32),
+    /// Light `l` ([`BatchInputs::light`]).
+    Light(u32),
+    /// The vertex colour ([`BatchInputs::color`]).
+    Color,
 }
 
 /// Which compiled copy of the batch loop runs: chosen once, when the [`Vm`] is built.
@@ -480,6 +502,26 @@ impl Vm {
             // (`compact` orders them so), and each set is gathered once per stage.
             let mut held: Option<CoordSlots> = None;
             for inp in &stage.inputs {
+                // An interpolated light, colour or coordinate set as an input: clamped
+                // straight from the inputs' arrays where they lend them (`coords` and
+                // `held` stay as they are).
+                let of = match inp.fetch {
+                    Fetch::Lighting(l) => Some(Rows::Light(l)),
+                    Fetch::Color => Some(Rows::Color),
+                    Fetch::TexCoord(CoordSlots::Set(k)) => Some(Rows::Set(k)),
+                    _ => None,
+                };
+                if let Some(rows) = of.and_then(|of| inputs.rows(of, frags.clone())) {
+                    for (s, row) in inp.slots.iter().zip(rows) {
+                        if let Some(dst) = s.and_then(|s| slots.get_mut(s as usize)) {
+                            match row {
+                                Some(src) => k.clamp_into(dst, src),
+                                None => **dst = [0.0; BATCH],
+                            }
+                        }
+                    }
+                    continue;
+                }
                 fetch(inp, slots, inputs, frags.clone(), coords, &mut held, tmp);
                 let clamped = !matches!(
                     inp.fetch,
@@ -1002,6 +1044,116 @@ output 0
             assert_eq!(finishes(vm.compacted()), after);
             let mut got = vec![[0.0f32; 4]; n];
             vm.run(&Awkward, 3..3 + n, &mut got).unwrap();
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
+            }
+        }
+    }
+
+    /// Inputs held as columns (as a rasterised batch holds them), lending their rows in
+    /// place when `lend` is set; light 1's third column and the colour's second are
+    /// missing (they read zeros).
+    struct Columns {
+        cols: Vec<[Vec<f32>; 4]>,
+        lend: bool,
+    }
+
+    impl Columns {
+        const SET: usize = 0;
+        const LIGHT: usize = 1;
+        const COLOR: usize = 2;
+
+        fn new(n: usize, lend: bool) -> Columns {
+            let col = |seed: u32, len: usize| (0..len).map(|i| awkward(seed, i)).collect();
+            Columns {
+                cols: vec![
+                    std::array::from_fn(|c| col(10 + c as u32, n)),
+                    [col(20, n), col(21, n), Vec::new(), col(23, n)],
+                    [col(30, n), col(31, n / 2), col(32, n), col(33, n)],
+                ],
+                lend,
+            }
+        }
+
+        /// As the pipeline copies rows: a column shorter than the rows reads zeros.
+        fn copy(&self, which: usize, frags: Range<usize>, out: &mut Lanes4) {
+            let n = frags.len();
+            for (lane, col) in out.iter_mut().zip(&self.cols[which]) {
+                match col.get(frags.clone()) {
+                    Some(src) => lane[..n].copy_from_slice(src),
+                    None => lane[..n].fill(0.0),
+                }
+            }
+        }
+
+        fn lent(&self, which: usize, frags: Range<usize>) -> Option<[Option<&Lane>; 4]> {
+            if !self.lend || frags.len() != BATCH {
+                return None;
+            }
+            let row = |c: usize| -> Option<&Lane> {
+                self.cols[which][c].get(frags.clone())?.try_into().ok()
+            };
+            Some([row(0), row(1), row(2), row(3)])
+        }
+    }
+
+    impl BatchInputs for Columns {
+        fn coord_set(&self, _set: u32, frags: Range<usize>, out: &mut Lanes4) {
+            self.copy(Columns::SET, frags, out);
+        }
+        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+            Awkward.sample(tex, coords, frags, out);
+        }
+        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+            Awkward.sample_depth(tex, coords, frags, out);
+        }
+        fn light(&self, _light: u32, frags: Range<usize>, out: &mut Lanes4) {
+            self.copy(Columns::LIGHT, frags, out);
+        }
+        fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
+            self.copy(Columns::COLOR, frags, out);
+        }
+        fn param(&self, param: u16) -> [f32; 4] {
+            Awkward.param(param)
+        }
+        fn rows(&self, of: Rows, frags: Range<usize>) -> Option<[Option<&Lane>; 4]> {
+            let which = match of {
+                Rows::Set(_) => Columns::SET,
+                Rows::Light(_) => Columns::LIGHT,
+                Rows::Color => Columns::COLOR,
+            };
+            self.lent(which, frags)
+        }
+    }
+
+    /// Lights, the colour and a texcoord clamped in place from lent rows give the bits of
+    /// the copying path, on every copy of the loop, full batches and a partial one.
+    #[test]
+    fn lent_rows_give_the_bits_of_copied_ones() {
+        const LENT: &str = "texshade bytecode 1
+machine banks 8 regs 8 latency 1 2 3 input 1
+texture a
+stage one ii 9 length 9
+  input @0 lighting 1 -> b0r0 b1r0 b2r0 b3r0
+  input @1 texcoord set 2 -> b4r0 b5r0 b6r0 b7r0
+  input @2 color -> b0r1 b1r1 b2r1 -
+  input @3 texture a set 2 -> b3r1 b4r1 b5r1 b6r1
+  @4 mul.s0 b0r2, b0r0, b4r0 | add.s0 b1r2, b1r0, b5r0 | mul.s1 b2r2, b0r1, b3r1 | mad.s0 b3r2, b3r0, b6r0, b2r1
+  @7 add.s0 b4r2, b0r2, b4r1 | sub.s0 b5r2, b1r2, b1r1 | max.s0 b6r2, b2r2, b2r0 | add.s0 b7r2, b3r2, b7r0
+  result @8 -> b4r2 b5r2 b6r2 b7r2
+end
+output 0
+";
+        let l = load(&assemble(LENT).expect("the lent-rows program assembles"));
+        let n = 3 * BATCH + 11;
+        let (lent, copied) = (Columns::new(n, true), Columns::new(n, false));
+        assert!(lent.rows(Rows::Light(1), 0..BATCH).is_some());
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            let vm = Vm::with_isa(l.clone(), isa);
+            let mut want = vec![[0.0f32; 4]; n];
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(&copied, 0..n, &mut want).unwrap();
+            vm.run(&lent, 0..n, &mut got).unwrap();
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                 assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
             }
