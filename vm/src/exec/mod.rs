@@ -12,6 +12,12 @@
 //! * [`load::compact`] reuses a slot once its last reader has run, drops raw moves and
 //!   dead values, and orders inputs so each coordinate set is gathered once per stage:
 //!   Figure 2 runs on a few slots that stay in L1 whatever the batch width.
+//! * [`load::drop_identity_clamps`] turns a `clamp` that cannot change its value (a
+//!   product, min, max, select or comparison of values already in [-1, 1]) into a raw
+//!   finish; a rasterised batch lends its light, colour and texcoord rows in place
+//!   ([`BatchInputs::rows`]), clamped straight into their slots; the vector copies
+//!   transpose the output to RGBA in registers. Together -2 to -8 % of a peer scene's
+//!   frame instructions (docs/perf.md, "The shading VM's share of a frame").
 //! * Scratch holds the fetch buffers: no allocation per batch. Comparisons are decided
 //!   per op (one loop per kind), the finish per op (one loop per finish kind).
 //! * Every lane loop is written over fixed-size arrays, the destination split off the
