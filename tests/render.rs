@@ -308,3 +308,34 @@ fn lowp_engine_stays_within_its_bound() {
         );
     }
 }
+
+#[test]
+fn rendering_into_a_kept_framebuffer_gives_the_fresh_images() {
+    // One framebuffer through different scenes, sizes, engines and f32 settings, as
+    // `texshade bench` keeps it from frame to frame: each image is the fresh render's.
+    use texshade_pipeline::framebuffer::Framebuffer;
+    use texshade_pipeline::{engines, render_into};
+    let scenes = engine_scenes();
+    let runs = [
+        (1, (64, 64), EngineKind::Vm, true),
+        (0, (48, 80), EngineKind::Vm, false),
+        (2, (33, 17), EngineKind::Naive, true),
+        (1, (64, 64), EngineKind::Lowp, false),
+        (1, (96, 96), EngineKind::multipass_float(), true),
+        (1, (40, 40), EngineKind::Vm, true),
+    ];
+    let mut kept = Framebuffer::default();
+    for (k, size, engine, keep_f32) in runs {
+        let (name, scene) = &scenes[k];
+        let opts = RenderOptions {
+            size: Some(size),
+            keep_f32,
+            engine,
+        };
+        let fresh = render(scene, &opts).expect("renders");
+        let e = engines(scene, engine).expect("engines");
+        let drawn = render_into(scene, &e, &opts, &|_| {}, &mut kept).expect("renders");
+        assert_eq!(drawn.stats, fresh.stats, "{name}");
+        assert!(kept == fresh.framebuffer, "{name} at {size:?}, {engine:?}");
+    }
+}

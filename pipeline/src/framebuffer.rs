@@ -9,7 +9,7 @@ use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Default)]
 pub struct Framebuffer {
     pub width: u32,
     pub height: u32,
@@ -80,31 +80,25 @@ impl Framebuffer {
         }
     }
 
-    /// A framebuffer of zeros (allocated zeroed: fresh pages cost nothing until touched),
-    /// to be cleared by whoever writes its rows ([`Framebuffer::clear_rows`]): the
-    /// rasteriser clears each band's rows on the band's thread, where a serial clear of
-    /// the whole buffer was a few percent of a frame (memset).
-    pub fn zeroed(width: u32, height: u32, keep_f32: bool) -> Framebuffer {
+    /// Make this a `width` x `height` framebuffer (with the f32 copy when `keep_f32`) for a
+    /// renderer that writes every pixel, keeping its memory when it holds enough: the
+    /// pixels are then stale until drawn over. Only a buffer too small is allocated
+    /// afresh, zeroed (fresh pages cost nothing until touched). A frame drawn into a new
+    /// buffer each time paid the kernel's zeroing of its pages on first write, 4-18 % of
+    /// peer-fig2's frame (docs/perf.md, "The frame's memory kept").
+    pub fn reshape(&mut self, width: u32, height: u32, keep_f32: bool) {
         let n = width as usize * height as usize;
-        Framebuffer {
-            width,
-            height,
-            rgba8: vec![[0; 4]; n],
-            rgba32f: keep_f32.then(|| vec![[0.0; 4]; n]),
+        self.width = width;
+        self.height = height;
+        if self.rgba8.len() >= n {
+            self.rgba8.truncate(n);
+        } else {
+            self.rgba8 = vec![[0; 4]; n];
         }
-    }
-
-    /// Set rows of a [`Framebuffer::zeroed`] buffer to `clear`, as [`Framebuffer::new`]
-    /// would have (rows already zero where `clear` is all zero bits are left alone).
-    pub fn clear_rows(clear: [f32; 4], rgba8: &mut [[u8; 4]], rgba32f: Option<&mut [[f32; 4]]>) {
-        let c8 = clear.map(quantise);
-        if c8 != [0; 4] {
-            rgba8.fill(c8);
-        }
-        if let Some(f) = rgba32f {
-            if clear.iter().any(|c| c.to_bits() != 0) {
-                f.fill(clear);
-            }
+        match &mut self.rgba32f {
+            Some(f) if keep_f32 && f.len() >= n => f.truncate(n),
+            f if keep_f32 => *f = Some(vec![[0.0; 4]; n]),
+            f => *f = None,
         }
     }
 

@@ -103,7 +103,7 @@ pub mod texture;
 pub mod vertex;
 
 pub use render::{
-    engines, render, render_observed, render_with, EngineKind, RenderError, RenderOptions,
-    Rendered, Shading,
+    engines, render, render_into, render_observed, render_with, Drawn, EngineKind, RenderError,
+    RenderOptions, Rendered, Shading,
 };
 pub use scene::{Scene, SceneError};

@@ -116,6 +116,16 @@ pub struct Rendered {
     pub geometry_passes: u32,
 }
 
+/// What a render into a kept framebuffer ([`render_into`]) reports: [`Rendered`] but the
+/// framebuffer.
+#[derive(Clone, Copy, Debug)]
+pub struct Drawn {
+    pub stats: Stats,
+    pub elapsed: Duration,
+    /// As [`Rendered::geometry_passes`].
+    pub geometry_passes: u32,
+}
+
 /// How the materials of a scene are shaded, one entry per material, chosen before
 /// drawing: the render loop draws either way and never asks an engine which it is.
 pub enum Shading {
@@ -213,6 +223,28 @@ pub fn render_observed(
     opts: &RenderOptions,
     tiles_done: &(dyn Fn(u64) + Sync),
 ) -> Result<Rendered, RenderError> {
+    let mut framebuffer = Framebuffer::default();
+    let d = render_into(scene, engines, opts, tiles_done, &mut framebuffer)?;
+    Ok(Rendered {
+        framebuffer,
+        stats: d.stats,
+        elapsed: d.elapsed,
+        geometry_passes: d.geometry_passes,
+    })
+}
+
+/// [`render_observed`] into `framebuffer`, keeping its memory: a renderer of many frames
+/// (`texshade bench`) passes the previous frame's, of any size, and gets the image a
+/// fresh render would give, bit for bit, whatever it held (the single-pass rasteriser
+/// writes every pixel; the multipass executor replaces the buffer). On an error it holds
+/// a partly drawn frame.
+pub fn render_into(
+    scene: &Scene,
+    engines: &Shading,
+    opts: &RenderOptions,
+    tiles_done: &(dyn Fn(u64) + Sync),
+    framebuffer: &mut Framebuffer,
+) -> Result<Drawn, RenderError> {
     let start = Instant::now();
     let (width, height) = opts.size.unwrap_or((scene.width, scene.height));
     check_size("size", width, height).map_err(RenderError::Size)?;
@@ -269,7 +301,7 @@ pub fn render_observed(
             lod_textures: m.lod_textures.clone(),
         })
         .collect();
-    let (framebuffer, stats, geometry_passes) = match engines {
+    let (stats, geometry_passes) = match engines {
         Shading::Multipass(plans) if !plans.is_empty() => {
             let plans: Vec<&MultipassEngine> = plans.iter().collect();
             let (fb, stats, counts) = multipass::draw(
@@ -282,24 +314,22 @@ pub fn render_observed(
                 &plans,
             )
             .map_err(RenderError::Shade)?;
-            (fb, stats, counts.geometry)
+            *framebuffer = fb;
+            (stats, counts.geometry)
         }
         _ => {
-            let (fb, stats) = raster::draw_observed(
+            let surface = raster::Surface {
                 width,
                 height,
-                scene.background,
-                opts.keep_f32,
-                &draws,
-                &materials,
-                tiles_done,
-            )
-            .map_err(RenderError::Shade)?;
-            (fb, stats, 1)
+                clear: scene.background,
+                keep_f32: opts.keep_f32,
+            };
+            let stats = raster::draw_into(framebuffer, &surface, &draws, &materials, tiles_done)
+                .map_err(RenderError::Shade)?;
+            (stats, 1)
         }
     };
-    Ok(Rendered {
-        framebuffer,
+    Ok(Drawn {
         stats,
         elapsed: start.elapsed(),
         geometry_passes,

@@ -80,9 +80,10 @@
 //! task, `crate::render`), triangle setup (chunks of a mesh's triangles; a triangle inside
 //! every clipping plane is set up from the mesh's arrays with no polygon built), binning
 //! (each band bins its own triangles into its tiles), the framebuffer's clear (each band
-//! clears its rows) and freeing the triangles. On one thread these were 5-10 % of the
-//! frames of the scenes of thousands of small triangles (fig1, fig6, shadows), which
-//! capped two threads at ~1.8x. Spans are interpolated in rows as wide as they need (8, 16
+//! writes the clear colour where no triangle is visible) and freeing the triangles. On
+//! one thread these were 5-10 % of the frames of the scenes of thousands of small
+//! triangles (fig1, fig6, shadows), which capped two threads at ~1.8x. A framebuffer can
+//! be kept from frame to frame ([`draw_into`]): every pixel is written once, none read. Spans are interpolated in rows as wide as they need (8, 16
 //! or [`TILE`] lanes), and only the components the compiled program reads are
 //! interpolated ([`crate::needs::Needs::read_components`]). The measurements are in
 //! docs/perf.md ("Renderer").
@@ -166,38 +167,57 @@ pub fn draw_observed(
     materials: &[RasterMaterial],
     tiles_done: &(dyn Fn(u64) + Sync),
 ) -> Result<(Framebuffer, Stats), ShadeError> {
-    let target = Target {
+    let surface = Surface {
         width,
         height,
         clear,
         keep_f32,
     };
-    draw_isa(tile::band_isa(), &target, draws, materials, tiles_done)
+    let mut fb = Framebuffer::default();
+    let stats = draw_into(&mut fb, &surface, draws, materials, tiles_done)?;
+    Ok((fb, stats))
 }
 
-/// The framebuffer to draw into.
-struct Target {
-    width: u32,
-    height: u32,
-    clear: [f32; 4],
-    keep_f32: bool,
+/// The framebuffer a frame draws: its size, the colour of the pixels no triangle covers,
+/// and whether the unquantised f32 colours are kept beside the RGBA8 ones.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Surface {
+    pub width: u32,
+    pub height: u32,
+    pub clear: [f32; 4],
+    pub keep_f32: bool,
 }
 
-/// [`draw_observed`] with the band loop compiled for `isa` (every copy gives the same
-/// bits; the tests compare them).
-fn draw_isa(
-    isa: Isa,
-    target: &Target,
+/// [`draw_observed`] into `fb`, reusing its memory ([`Framebuffer::reshape`]): the
+/// image is the same whatever `fb` held, since every pixel is written exactly once
+/// (shaded, or the clear colour where no triangle is visible). On an error `fb` holds
+/// a partly drawn frame.
+pub fn draw_into(
+    fb: &mut Framebuffer,
+    surface: &Surface,
     draws: &[Draw],
     materials: &[RasterMaterial],
     tiles_done: &(dyn Fn(u64) + Sync),
-) -> Result<(Framebuffer, Stats), ShadeError> {
-    let Target {
+) -> Result<Stats, ShadeError> {
+    draw_isa(tile::band_isa(), fb, surface, draws, materials, tiles_done)
+}
+
+/// [`draw_into`] with the band loop compiled for `isa` (every copy gives the same
+/// bits; the tests compare them).
+fn draw_isa(
+    isa: Isa,
+    fb: &mut Framebuffer,
+    surface: &Surface,
+    draws: &[Draw],
+    materials: &[RasterMaterial],
+    tiles_done: &(dyn Fn(u64) + Sync),
+) -> Result<Stats, ShadeError> {
+    let Surface {
         width,
         height,
         clear,
         keep_f32,
-    } = *target;
+    } = *surface;
     let tris = setup::setup_all(draws, materials, width, height);
     let tiles_x = width.div_ceil(TILE);
     let tiles_y = height.div_ceil(TILE);
@@ -223,19 +243,23 @@ fn draw_isa(
         window: &window,
         columns: &columns,
     };
-    let mut fb = Framebuffer::zeroed(width, height, keep_f32);
-    // Bands of one tile row each, in parallel: every band clears its rows, shades its
-    // tiles left to right and writes their pixels straight into its rows.
+    fb.reshape(width, height, keep_f32);
+    // Bands of one tile row each, in parallel: every band shades its tiles left to right
+    // and writes each pixel of its rows once, shaded or cleared.
     let band_len = (TILE * width) as usize;
-    let band = |ty: usize, rgba8: &mut [[u8; 4]], mut rgba32f: Option<&mut [[f32; 4]]>| {
-        Framebuffer::clear_rows(clear, rgba8, rgba32f.as_deref_mut());
+    let band = |ty: usize, rgba8: &mut [[u8; 4]], rgba32f: Option<&mut [[f32; 4]]>| {
         let y0 = ty as u32 * TILE;
-        let target = tile::BandTarget { y0, rgba8, rgba32f };
+        let target = tile::BandTarget {
+            y0,
+            clear,
+            rgba8,
+            rgba32f,
+        };
         let done = tile::shade_band(isa, &frame, ty as u32, target);
         tiles_done(tiles_x as u64);
         done
     };
-    let Framebuffer { rgba8, rgba32f, .. } = &mut fb;
+    let Framebuffer { rgba8, rgba32f, .. } = fb;
     let bands8 = rgba8.par_chunks_mut(band_len).enumerate();
     let done: Vec<Result<u64, ShadeError>> = match rgba32f {
         Some(f) => bands8
@@ -254,5 +278,5 @@ fn draw_isa(
     for d in done {
         stats.fragments += d?;
     }
-    Ok((fb, stats))
+    Ok(stats)
 }

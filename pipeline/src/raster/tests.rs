@@ -393,13 +393,14 @@ fn every_band_copy_gives_the_portable_bits() {
                 material: k % 2,
             })
             .collect();
-        let target = Target {
+        let surface = Surface {
             width: w,
             height: h,
             clear: [0.25; 4],
             keep_f32: true,
         };
-        let (fb, stats) = draw_isa(isa, &target, &draws, &mats, &|_| {}).unwrap();
+        let mut fb = Framebuffer::default();
+        let stats = draw_isa(isa, &mut fb, &surface, &draws, &mats, &|_| {}).unwrap();
         let mut rows = [a, b].map(|p| p.0.into_inner().unwrap());
         rows.iter_mut().for_each(|r| r.sort());
         (fb, stats, rows)
@@ -495,4 +496,61 @@ fn uniform_components_are_the_per_pixel_values() {
         assert!(t.uniform[0].is_none() && t.uniform[1].is_none());
     }
     assert!(known >= 10, "{known}");
+}
+
+#[test]
+fn a_kept_framebuffer_gives_the_fresh_images() {
+    // One framebuffer drawn into again and again: sizes growing and shrinking (partial
+    // tiles, one pixel), empty scenes, other clear colours, the f32 copy asked for and
+    // not; each frame must equal a fresh draw, whatever the previous frame left.
+    let (_, _, meshes) = probe_scene();
+    let plain = Needs {
+        coord_sets: vec![0, 1],
+        ..Needs::default()
+    };
+    let layout = plain.layout();
+    let frames: [(u32, u32, usize, [f32; 4], bool); 8] = [
+        (77, 45, 8, [0.25, 0.5, 0.75, 1.0], true),
+        (77, 45, 3, [0.0; 4], false),
+        (33, 70, 8, [1.0, 0.0, 0.0, 0.5], true),
+        (1, 1, 8, [0.5; 4], true),
+        (100, 64, 0, [0.1, 0.2, 0.3, 0.4], false),
+        (100, 64, 5, [0.0; 4], true),
+        (64, 32, 8, [0.9; 4], false),
+        (77, 45, 8, [0.25, 0.5, 0.75, 1.0], true),
+    ];
+    let mut kept = Framebuffer::default();
+    for (w, h, k, clear, keep_f32) in frames {
+        let engine = Probe(Default::default());
+        let mats = [material(&engine, &plain, &layout)];
+        let draws: Vec<Draw> = meshes[..k]
+            .iter()
+            .map(|mesh| Draw { mesh, material: 0 })
+            .collect();
+        let (fresh, fresh_stats) = draw(w, h, clear, keep_f32, &draws, &mats).unwrap();
+        let surface = Surface {
+            width: w,
+            height: h,
+            clear,
+            keep_f32,
+        };
+        let stats = draw_into(&mut kept, &surface, &draws, &mats, &|_| {}).unwrap();
+        assert_eq!(stats, fresh_stats, "{w}x{h}");
+        assert_eq!((kept.width, kept.height), (w, h));
+        assert_eq!(kept.rgba8, fresh.rgba8, "{w}x{h}, {k} triangles");
+        let bits = |f: &Framebuffer| {
+            f.rgba32f
+                .as_ref()
+                .map(|f| f.iter().map(|c| c.map(f32::to_bits)).collect::<Vec<_>>())
+        };
+        assert_eq!(bits(&kept), bits(&fresh), "{w}x{h}, {k} triangles");
+        assert_eq!(fresh.rgba32f.is_some(), keep_f32);
+        // The clear colour where nothing is drawn, and some shaded pixels otherwise.
+        let c8 = clear.map(crate::framebuffer::quantise);
+        if k == 0 {
+            assert!(kept.rgba8.iter().all(|&p| p == c8));
+        } else if w > 1 {
+            assert!(kept.rgba8.iter().any(|&p| p != c8), "{w}x{h}");
+        }
+    }
 }

@@ -11,6 +11,10 @@
 //! * Every pixel a batch row came from is recorded as a place in the band; the engine's
 //!   colours go there (RGBA8 by [`quantise_into`], and f32 when kept) and nowhere else, so
 //!   no per-tile colour buffer, coverage mask or scatter list exists.
+//! * Every pixel of the band's rows is written exactly once: shaded, or the clear colour
+//!   where the tile has no visible triangle (its unowned runs, and whole tiles with no
+//!   triangle). No pixel is read, so a framebuffer kept from the previous frame needs no
+//!   clear ([`super::draw_into`]).
 //! * Depth and owner are per tile; nothing else is cleared (engines write every entry of
 //!   `out`, as [`ShadeEngine::shade`] requires).
 
@@ -21,7 +25,7 @@ use super::span::{linear, push_span, Column, Row, Span};
 use super::{RasterMaterial, TILE};
 use crate::batch::FragmentBatch;
 use crate::engine::ShadeError;
-use crate::framebuffer::quantise_into;
+use crate::framebuffer::{quantise, quantise_into};
 
 /// Fragments per engine call. Measured on fig2 at 2048x2048 (see the module docs of
 /// [`super`]): a whole tile (8 VM batches) per call left the columns of a tile (tens of
@@ -43,11 +47,29 @@ pub(super) struct Frame<'a> {
     pub(super) columns: &'a [Vec<Column>],
 }
 
-/// The rows of the framebuffer one band writes (row 0 = window row `y0`).
+/// The rows of the framebuffer one band writes (row 0 = window row `y0`), and the colour
+/// of its pixels no triangle covers. Their old contents are never read: the band writes
+/// every pixel once (a kept framebuffer holds the previous frame).
 pub(super) struct BandTarget<'a> {
     pub(super) y0: u32,
+    pub(super) clear: [f32; 4],
     pub(super) rgba8: &'a mut [[u8; 4]],
     pub(super) rgba32f: Option<&'a mut [[f32; 4]]>,
+}
+
+impl BandTarget<'_> {
+    /// Set `len` pixels from `(x, y)` (window coordinates) of a band `band_w` wide to the
+    /// clear colour.
+    #[inline(always)]
+    fn clear(&mut self, band_w: usize, x: u32, y: u32, len: usize) {
+        let at = (y - self.y0) as usize * band_w + x as usize;
+        if let Some(p) = self.rgba8.get_mut(at..at + len) {
+            p.fill(self.clear.map(quantise));
+        }
+        if let Some(p) = self.rgba32f.as_mut().and_then(|f| f.get_mut(at..at + len)) {
+            p.fill(self.clear);
+        }
+    }
 }
 
 struct TileRect {
@@ -171,15 +193,20 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
             w: TILE.min(frame.width - tx * TILE),
             h: TILE.min(frame.height - ty * TILE),
         };
-        let Some(bin) = bins.get(tx as usize) else {
-            continue;
-        };
+        let bin = bins.get(tx as usize).map_or(&[][..], Vec::as_slice);
         if bin.is_empty() {
+            for y in rect.y0..rect.y0 + rect.h {
+                target.clear(band_w, rect.x0, y, rect.w as usize);
+            }
             continue;
         }
         visibility(&rect, bin, frame.tris, &mut s.depth, &mut s.owner);
         runs(&rect, &s.owner, &mut s.runs);
         for run in &s.runs {
+            if run.tri == u32::MAX {
+                target.clear(band_w, run.x, run.y, run.len as usize);
+                continue;
+            }
             let Some(t) = frame.tris.get(run.tri as usize) else {
                 continue;
             };
@@ -279,9 +306,10 @@ fn depth_test(
     }
 }
 
-/// The runs of equal owners of each row of the tile, in raster order (the padding lanes
-/// past the tile's width are unowned, so no run reaches into them). A row's run starts
-/// are the bits of a mask built without branches (so that it vectorises), then walked.
+/// The runs of equal owners of each row of the tile, in raster order, the unowned ones
+/// (`tri` `u32::MAX`: the clear colour's) cut at the tile's width (the padding lanes past
+/// it are unowned, so no owned run reaches into them). A row's run starts are the bits of
+/// a mask built without branches (so that it vectorises), then walked.
 #[inline(always)]
 fn runs(rect: &TileRect, owner: &[u32], runs: &mut Vec<Run>) {
     const _: () = assert!(TILE <= 32, "a row's run starts are the bits of a u32");
@@ -302,7 +330,8 @@ fn runs(rect: &TileRect, owner: &[u32], runs: &mut Vec<Run>) {
             let Some(&o) = row.get(k as usize) else {
                 break;
             };
-            if o != u32::MAX {
+            let end = if o == u32::MAX { end.min(rect.w) } else { end };
+            if k < end {
                 runs.push(Run {
                     tri: o,
                     x: rect.x0 + k,
