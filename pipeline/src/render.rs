@@ -132,6 +132,13 @@ pub enum Shading {
     /// Each fragment shaded by its material's engine as the rasteriser produces it, in
     /// one rasterisation.
     PerFragment(Vec<Box<dyn ShadeEngine>>),
+    /// As `PerFragment`, with a copy of every material's engine per rendering thread
+    /// (`[thread][material]`, as [`engines`] makes them for the VM engines): each thread
+    /// shades with its own copies, so no engine's working memory (the VM's kept scratch
+    /// and the lock of its pool) is written by two threads. Shared engines handed their
+    /// scratch from core to core on most calls with two threads (docs/perf.md, "Two
+    /// threads"). Every copy gives the same colours.
+    PerThread(Vec<Vec<Box<dyn ShadeEngine>>>),
     /// Each material's multipass plan, run pass by pass ([`multipass::draw`]).
     Multipass(Vec<MultipassEngine>),
 }
@@ -141,6 +148,7 @@ impl Shading {
     pub fn len(&self) -> usize {
         match self {
             Shading::PerFragment(e) => e.len(),
+            Shading::PerThread(t) => t.first().map_or(0, Vec::len),
             Shading::Multipass(p) => p.len(),
         }
     }
@@ -152,7 +160,7 @@ impl Shading {
     /// The multipass plans, one per material, when the scene is shaded by them.
     pub fn plans(&self) -> Option<&[MultipassEngine]> {
         match self {
-            Shading::PerFragment(_) => None,
+            Shading::PerFragment(_) | Shading::PerThread(_) => None,
             Shading::Multipass(p) => Some(p),
         }
     }
@@ -176,21 +184,35 @@ pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Shading, RenderError> 
             .collect::<Result<Vec<_>, _>>()?;
         return Ok(Shading::Multipass(plans));
     }
-    let engines = scene
-        .materials
-        .iter()
-        .map(|m| {
-            let b = m.binding.clone();
-            let e: Box<dyn ShadeEngine> = match kind {
-                EngineKind::Naive => Box::new(NaiveEngine { binding: b }),
-                EngineKind::Vm => Box::new(VmEngine::new(b).map_err(named(m))?),
-                EngineKind::Lowp => Box::new(LowpEngine::new(b).map_err(named(m))?),
-                EngineKind::Multipass(_) => unreachable!("planned above"),
-            };
-            Ok(e)
-        })
-        .collect::<Result<Vec<_>, RenderError>>()?;
-    Ok(Shading::PerFragment(engines))
+    // The VM engines keep working memory between calls: one copy per rendering thread
+    // (cloned: compiled once; a clone starts with no scratch of its own).
+    let copies = match kind {
+        EngineKind::Vm | EngineKind::Lowp => threads().max(1),
+        _ => 1,
+    };
+    let mut per_thread: Vec<Vec<Box<dyn ShadeEngine>>> = (0..copies).map(|_| Vec::new()).collect();
+    for m in &scene.materials {
+        let b = m.binding.clone();
+        let e: Vec<Box<dyn ShadeEngine>> = match kind {
+            EngineKind::Naive => vec![Box::new(NaiveEngine { binding: b })],
+            EngineKind::Vm => {
+                let e = VmEngine::new(b).map_err(named(m))?;
+                (0..copies).map(|_| Box::new(e.clone()) as _).collect()
+            }
+            EngineKind::Lowp => {
+                let e = LowpEngine::new(b).map_err(named(m))?;
+                (0..copies).map(|_| Box::new(e.clone()) as _).collect()
+            }
+            EngineKind::Multipass(_) => unreachable!("planned above"),
+        };
+        for (t, e) in per_thread.iter_mut().zip(e) {
+            t.push(e);
+        }
+    }
+    Ok(match per_thread.len() {
+        1 => Shading::PerFragment(per_thread.pop().unwrap_or_default()),
+        _ => Shading::PerThread(per_thread),
+    })
 }
 
 /// Render `scene` with the engine `opts.engine` (compiled on the way).
@@ -293,6 +315,10 @@ pub fn render_into(
         .map(|(i, m)| RasterMaterial {
             engine: match engines {
                 Shading::PerFragment(e) => e[i].as_ref(),
+                Shading::PerThread(t) => t
+                    .first()
+                    .and_then(|e| e.get(i))
+                    .map_or(&idle, AsRef::as_ref),
                 Shading::Multipass(_) => &idle,
             },
             needs: &m.needs,
@@ -324,8 +350,22 @@ pub fn render_into(
                 clear: scene.background,
                 keep_f32: opts.keep_f32,
             };
-            let stats = raster::draw_into(framebuffer, &surface, &draws, &materials, tiles_done)
-                .map_err(RenderError::Shade)?;
+            let per_thread: Vec<Vec<&dyn ShadeEngine>> = match engines {
+                Shading::PerThread(t) => t
+                    .iter()
+                    .map(|e| e.iter().map(AsRef::as_ref).collect())
+                    .collect(),
+                _ => Vec::new(),
+            };
+            let stats = raster::draw_into(
+                framebuffer,
+                &surface,
+                &draws,
+                &materials,
+                &per_thread,
+                tiles_done,
+            )
+            .map_err(RenderError::Shade)?;
             (stats, 1)
         }
     };

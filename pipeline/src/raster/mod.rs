@@ -174,7 +174,7 @@ pub fn draw_observed(
         keep_f32,
     };
     let mut fb = Framebuffer::default();
-    let stats = draw_into(&mut fb, &surface, draws, materials, tiles_done)?;
+    let stats = draw_into(&mut fb, &surface, draws, materials, &[], tiles_done)?;
     Ok((fb, stats))
 }
 
@@ -192,14 +192,32 @@ pub struct Surface {
 /// image is the same whatever `fb` held, since every pixel is written exactly once
 /// (shaded, or the clear colour where no triangle is visible). On an error `fb` holds
 /// a partly drawn frame.
+///
+/// `per_thread[k][m]`, when given, is the engine rendering thread `k` (its rayon index,
+/// modulo the table's length) shades material `m` with instead of `materials[m].engine`:
+/// copies of one engine that give the same colours, so that no engine is shared by two
+/// threads ([`crate::render::Shading::PerThread`]).
 pub fn draw_into(
     fb: &mut Framebuffer,
     surface: &Surface,
     draws: &[Draw],
     materials: &[RasterMaterial],
+    per_thread: &[Vec<&dyn ShadeEngine>],
     tiles_done: &(dyn Fn(u64) + Sync),
 ) -> Result<Stats, ShadeError> {
-    draw_isa(tile::band_isa(), fb, surface, draws, materials, tiles_done)
+    let frame = Drawing {
+        draws,
+        materials,
+        per_thread,
+    };
+    draw_isa(tile::band_isa(), fb, surface, &frame, tiles_done)
+}
+
+/// What a frame draws: the objects, their materials and the rendering threads' engines.
+struct Drawing<'a> {
+    draws: &'a [Draw<'a>],
+    materials: &'a [RasterMaterial<'a>],
+    per_thread: &'a [Vec<&'a dyn ShadeEngine>],
 }
 
 /// [`draw_into`] with the band loop compiled for `isa` (every copy gives the same
@@ -208,10 +226,14 @@ fn draw_isa(
     isa: Isa,
     fb: &mut Framebuffer,
     surface: &Surface,
-    draws: &[Draw],
-    materials: &[RasterMaterial],
+    drawing: &Drawing,
     tiles_done: &(dyn Fn(u64) + Sync),
 ) -> Result<Stats, ShadeError> {
+    let Drawing {
+        draws,
+        materials,
+        per_thread,
+    } = *drawing;
     let Surface {
         width,
         height,
@@ -242,6 +264,7 @@ fn draw_isa(
         materials,
         window: &window,
         columns: &columns,
+        per_thread,
     };
     fb.reshape(width, height, keep_f32);
     // Bands of one tile row each, in parallel: every band shades its tiles left to right

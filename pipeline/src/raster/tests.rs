@@ -400,7 +400,12 @@ fn every_band_copy_gives_the_portable_bits() {
             keep_f32: true,
         };
         let mut fb = Framebuffer::default();
-        let stats = draw_isa(isa, &mut fb, &surface, &draws, &mats, &|_| {}).unwrap();
+        let drawing = Drawing {
+            draws: &draws,
+            materials: &mats,
+            per_thread: &[],
+        };
+        let stats = draw_isa(isa, &mut fb, &surface, &drawing, &|_| {}).unwrap();
         let mut rows = [a, b].map(|p| p.0.into_inner().unwrap());
         rows.iter_mut().for_each(|r| r.sort());
         (fb, stats, rows)
@@ -534,7 +539,7 @@ fn a_kept_framebuffer_gives_the_fresh_images() {
             clear,
             keep_f32,
         };
-        let stats = draw_into(&mut kept, &surface, &draws, &mats, &|_| {}).unwrap();
+        let stats = draw_into(&mut kept, &surface, &draws, &mats, &[], &|_| {}).unwrap();
         assert_eq!(stats, fresh_stats, "{w}x{h}");
         assert_eq!((kept.width, kept.height), (w, h));
         assert_eq!(kept.rgba8, fresh.rgba8, "{w}x{h}, {k} triangles");
@@ -553,4 +558,71 @@ fn a_kept_framebuffer_gives_the_fresh_images() {
             assert!(kept.rgba8.iter().any(|&p| p != c8), "{w}x{h}");
         }
     }
+}
+
+/// Shades as [`Ones`] and records the rayon thread of every call.
+struct Tagged(std::sync::Mutex<std::collections::BTreeSet<Option<usize>>>);
+
+impl ShadeEngine for Tagged {
+    fn shade(&self, b: &FragmentBatch, out: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+        self.0.lock().unwrap().insert(rayon::current_thread_index());
+        Ones.shade(b, out)
+    }
+}
+
+#[test]
+fn each_thread_shades_with_its_own_engine() {
+    let (w, h, meshes) = probe_scene();
+    let needs = Needs {
+        coord_sets: vec![0, 1],
+        ..Needs::default()
+    };
+    let layout = needs.layout();
+    let draws: Vec<Draw> = meshes
+        .iter()
+        .map(|mesh| Draw { mesh, material: 0 })
+        .collect();
+    let (shared, unused) = (Tagged(Default::default()), Tagged(Default::default()));
+    let mats = [material(&shared, &needs, &layout)];
+    let mats_copied = [material(&unused, &needs, &layout)];
+    let surface = Surface {
+        width: w * 4,
+        height: h * 4,
+        clear: [0.5; 4],
+        keep_f32: true,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let copies = [Tagged(Default::default()), Tagged(Default::default())];
+    let per_thread: Vec<Vec<&dyn ShadeEngine>> = copies.iter().map(|c| vec![c as _]).collect();
+    let (mut alone, mut split) = (Framebuffer::default(), Framebuffer::default());
+    let (a, b) = pool.install(|| {
+        let a = draw_into(&mut alone, &surface, &draws, &mats, &[], &|_| {}).unwrap();
+        let b = draw_into(
+            &mut split,
+            &surface,
+            &draws,
+            &mats_copied,
+            &per_thread,
+            &|_| {},
+        )
+        .unwrap();
+        (a, b)
+    });
+    assert_eq!(a, b);
+    assert!(alone == split, "the copies gave other pixels");
+    assert!(a.fragments > 1000, "{a:?}");
+    // The shared engine served every call of the first draw and none of the second; each
+    // copy only its own thread.
+    assert!(!shared.0.into_inner().unwrap().is_empty());
+    assert!(unused.0.into_inner().unwrap().is_empty());
+    let mut used = 0;
+    for (k, c) in copies.into_iter().enumerate() {
+        let t = c.0.into_inner().unwrap();
+        assert!(t.iter().all(|&i| i == Some(k)), "copy {k} ran on {t:?}");
+        used += t.len();
+    }
+    assert!(used > 0);
 }

@@ -24,7 +24,7 @@ use super::setup::Tri;
 use super::span::{linear, push_span, Column, Row, Span};
 use super::{RasterMaterial, TILE};
 use crate::batch::FragmentBatch;
-use crate::engine::ShadeError;
+use crate::engine::{ShadeEngine, ShadeError};
 use crate::framebuffer::{quantise, quantise_into};
 
 /// Fragments per engine call. Measured on fig2 at 2048x2048 (see the module docs of
@@ -45,6 +45,9 @@ pub(super) struct Frame<'a> {
     pub(super) window: &'a [bool],
     /// Per material: the columns its batches hold ([`super::span::columns`]).
     pub(super) columns: &'a [Vec<Column>],
+    /// Per rendering thread, the engine of each material, when not `materials`' own
+    /// ([`super::draw_into`]).
+    pub(super) per_thread: &'a [Vec<&'a dyn ShadeEngine>],
 }
 
 /// The rows of the framebuffer one band writes (row 0 = window row `y0`), and the colour
@@ -172,6 +175,19 @@ unsafe fn band_avx512(frame: &Frame, ty: u32, target: BandTarget) -> Result<u64,
 #[inline(always)]
 fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeError> {
     let mut s = BandScratch::new(frame.materials);
+    // This thread's engines: its copies when there are, else the materials' own.
+    let mine = match frame.per_thread.len() {
+        0 => None,
+        n => frame
+            .per_thread
+            .get(rayon::current_thread_index().unwrap_or(0) % n),
+    };
+    let engines: Vec<&dyn ShadeEngine> = frame
+        .materials
+        .iter()
+        .enumerate()
+        .map(|(m, mat)| mine.and_then(|e| e.get(m).copied()).unwrap_or(mat.engine))
+        .collect();
     let mut fragments = 0;
     let band_w = frame.width as usize;
     // The band's triangles binned into its tiles, in submission order.
@@ -210,9 +226,10 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
             let Some(t) = frame.tris.get(run.tri as usize) else {
                 continue;
             };
-            let (Some(mat), Some(pend)) = (
+            let (Some(mat), Some(pend), Some(&engine)) = (
                 frame.materials.get(t.material),
                 s.pending.get_mut(t.material),
+                engines.get(t.material),
             ) else {
                 continue;
             };
@@ -232,14 +249,14 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
                 pend.places.push((at + j0 as usize, n as usize));
                 j0 += n;
                 if pend.batch.len >= FLUSH {
-                    fragments += flush(pend, mat, &mut s.out, &mut target)?;
+                    fragments += flush(pend, engine, &mut s.out, &mut target)?;
                 }
             }
         }
     }
-    for (pend, mat) in s.pending.iter_mut().zip(frame.materials) {
+    for (pend, &engine) in s.pending.iter_mut().zip(&engines) {
         if pend.batch.len > 0 {
-            fragments += flush(pend, mat, &mut s.out, &mut target)?;
+            fragments += flush(pend, engine, &mut s.out, &mut target)?;
         }
     }
     Ok(fragments)
@@ -347,7 +364,7 @@ fn runs(rect: &TileRect, owner: &[u32], runs: &mut Vec<Run>) {
 #[inline(always)]
 fn flush(
     pend: &mut Pending,
-    mat: &RasterMaterial,
+    engine: &dyn ShadeEngine,
     out: &mut [[f32; 4]],
     target: &mut BandTarget,
 ) -> Result<u64, ShadeError> {
@@ -358,7 +375,7 @@ fn flush(
             most: FLUSH,
         });
     };
-    mat.engine.shade(&pend.batch, out)?;
+    engine.shade(&pend.batch, out)?;
     let mut k = 0;
     for &(at, len) in &pend.places {
         let rows = k..k + len;
