@@ -184,17 +184,12 @@ fn push_span_w<const W: usize>(
 /// the column cut back: copying `row[..n]` from the stack (a `memmove` per column and
 /// span) stalled on forwarding the row's vector stores, ~10 % of fig2's frame in
 /// `perf` though few instructions. The column's capacity allows a row past the batch
-/// ([`super::tile`] makes the batches so), so the resize does not reallocate.
+/// ([`super::tile`] makes the batches so), so the copy of a fixed `W` lanes does not
+/// reallocate (and, unlike a resize, writes no zeros first).
 #[inline(always)]
 fn push_row<const W: usize>(col: &mut Vec<f32>, row: [f32; W], n: usize) {
     let start = col.len();
-    col.resize(start + W, 0.0);
-    if let Some(dst) = col
-        .get_mut(start..)
-        .and_then(|d| <&mut [f32; W]>::try_from(d).ok())
-    {
-        *dst = row;
-    }
+    col.extend_from_slice(&row);
     col.truncate(start + n.min(W));
 }
 
