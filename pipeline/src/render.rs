@@ -116,12 +116,29 @@ pub struct Rendered {
     pub geometry_passes: u32,
 }
 
+/// What a render into a kept framebuffer ([`render_into`]) reports: [`Rendered`] but the
+/// framebuffer.
+#[derive(Clone, Copy, Debug)]
+pub struct Drawn {
+    pub stats: Stats,
+    pub elapsed: Duration,
+    /// As [`Rendered::geometry_passes`].
+    pub geometry_passes: u32,
+}
+
 /// How the materials of a scene are shaded, one entry per material, chosen before
 /// drawing: the render loop draws either way and never asks an engine which it is.
 pub enum Shading {
     /// Each fragment shaded by its material's engine as the rasteriser produces it, in
     /// one rasterisation.
     PerFragment(Vec<Box<dyn ShadeEngine>>),
+    /// As `PerFragment`, with a copy of every material's engine per rendering thread
+    /// (`[thread][material]`, as [`engines`] makes them for the VM engines): each thread
+    /// shades with its own copies, so no engine's working memory (the VM's kept scratch
+    /// and the lock of its pool) is written by two threads. Shared engines handed their
+    /// scratch from core to core on most calls with two threads (docs/perf.md, "Two
+    /// threads"). Every copy gives the same colours.
+    PerThread(Vec<Vec<Box<dyn ShadeEngine>>>),
     /// Each material's multipass plan, run pass by pass ([`multipass::draw`]).
     Multipass(Vec<MultipassEngine>),
 }
@@ -131,6 +148,7 @@ impl Shading {
     pub fn len(&self) -> usize {
         match self {
             Shading::PerFragment(e) => e.len(),
+            Shading::PerThread(t) => t.first().map_or(0, Vec::len),
             Shading::Multipass(p) => p.len(),
         }
     }
@@ -142,7 +160,7 @@ impl Shading {
     /// The multipass plans, one per material, when the scene is shaded by them.
     pub fn plans(&self) -> Option<&[MultipassEngine]> {
         match self {
-            Shading::PerFragment(_) => None,
+            Shading::PerFragment(_) | Shading::PerThread(_) => None,
             Shading::Multipass(p) => Some(p),
         }
     }
@@ -166,21 +184,35 @@ pub fn engines(scene: &Scene, kind: EngineKind) -> Result<Shading, RenderError> 
             .collect::<Result<Vec<_>, _>>()?;
         return Ok(Shading::Multipass(plans));
     }
-    let engines = scene
-        .materials
-        .iter()
-        .map(|m| {
-            let b = m.binding.clone();
-            let e: Box<dyn ShadeEngine> = match kind {
-                EngineKind::Naive => Box::new(NaiveEngine { binding: b }),
-                EngineKind::Vm => Box::new(VmEngine::new(b).map_err(named(m))?),
-                EngineKind::Lowp => Box::new(LowpEngine::new(b).map_err(named(m))?),
-                EngineKind::Multipass(_) => unreachable!("planned above"),
-            };
-            Ok(e)
-        })
-        .collect::<Result<Vec<_>, RenderError>>()?;
-    Ok(Shading::PerFragment(engines))
+    // The VM engines keep working memory between calls: one copy per rendering thread
+    // (cloned: compiled once; a clone starts with no scratch of its own).
+    let copies = match kind {
+        EngineKind::Vm | EngineKind::Lowp => threads().max(1),
+        _ => 1,
+    };
+    let mut per_thread: Vec<Vec<Box<dyn ShadeEngine>>> = (0..copies).map(|_| Vec::new()).collect();
+    for m in &scene.materials {
+        let b = m.binding.clone();
+        let e: Vec<Box<dyn ShadeEngine>> = match kind {
+            EngineKind::Naive => vec![Box::new(NaiveEngine { binding: b })],
+            EngineKind::Vm => {
+                let e = VmEngine::new(b).map_err(named(m))?;
+                (0..copies).map(|_| Box::new(e.clone()) as _).collect()
+            }
+            EngineKind::Lowp => {
+                let e = LowpEngine::new(b).map_err(named(m))?;
+                (0..copies).map(|_| Box::new(e.clone()) as _).collect()
+            }
+            EngineKind::Multipass(_) => unreachable!("planned above"),
+        };
+        for (t, e) in per_thread.iter_mut().zip(e) {
+            t.push(e);
+        }
+    }
+    Ok(match per_thread.len() {
+        1 => Shading::PerFragment(per_thread.pop().unwrap_or_default()),
+        _ => Shading::PerThread(per_thread),
+    })
 }
 
 /// Render `scene` with the engine `opts.engine` (compiled on the way).
@@ -213,6 +245,28 @@ pub fn render_observed(
     opts: &RenderOptions,
     tiles_done: &(dyn Fn(u64) + Sync),
 ) -> Result<Rendered, RenderError> {
+    let mut framebuffer = Framebuffer::default();
+    let d = render_into(scene, engines, opts, tiles_done, &mut framebuffer)?;
+    Ok(Rendered {
+        framebuffer,
+        stats: d.stats,
+        elapsed: d.elapsed,
+        geometry_passes: d.geometry_passes,
+    })
+}
+
+/// [`render_observed`] into `framebuffer`, keeping its memory: a renderer of many frames
+/// (`texshade bench`) passes the previous frame's, of any size, and gets the image a
+/// fresh render would give, bit for bit, whatever it held (the single-pass rasteriser
+/// writes every pixel; the multipass executor replaces the buffer). On an error it holds
+/// a partly drawn frame.
+pub fn render_into(
+    scene: &Scene,
+    engines: &Shading,
+    opts: &RenderOptions,
+    tiles_done: &(dyn Fn(u64) + Sync),
+    framebuffer: &mut Framebuffer,
+) -> Result<Drawn, RenderError> {
     let start = Instant::now();
     let (width, height) = opts.size.unwrap_or((scene.width, scene.height));
     check_size("size", width, height).map_err(RenderError::Size)?;
@@ -261,6 +315,10 @@ pub fn render_observed(
         .map(|(i, m)| RasterMaterial {
             engine: match engines {
                 Shading::PerFragment(e) => e[i].as_ref(),
+                Shading::PerThread(t) => t
+                    .first()
+                    .and_then(|e| e.get(i))
+                    .map_or(&idle, AsRef::as_ref),
                 Shading::Multipass(_) => &idle,
             },
             needs: &m.needs,
@@ -269,7 +327,7 @@ pub fn render_observed(
             lod_textures: m.lod_textures.clone(),
         })
         .collect();
-    let (framebuffer, stats, geometry_passes) = match engines {
+    let (stats, geometry_passes) = match engines {
         Shading::Multipass(plans) if !plans.is_empty() => {
             let plans: Vec<&MultipassEngine> = plans.iter().collect();
             let (fb, stats, counts) = multipass::draw(
@@ -282,24 +340,36 @@ pub fn render_observed(
                 &plans,
             )
             .map_err(RenderError::Shade)?;
-            (fb, stats, counts.geometry)
+            *framebuffer = fb;
+            (stats, counts.geometry)
         }
         _ => {
-            let (fb, stats) = raster::draw_observed(
+            let surface = raster::Surface {
                 width,
                 height,
-                scene.background,
-                opts.keep_f32,
+                clear: scene.background,
+                keep_f32: opts.keep_f32,
+            };
+            let per_thread: Vec<Vec<&dyn ShadeEngine>> = match engines {
+                Shading::PerThread(t) => t
+                    .iter()
+                    .map(|e| e.iter().map(AsRef::as_ref).collect())
+                    .collect(),
+                _ => Vec::new(),
+            };
+            let stats = raster::draw_into(
+                framebuffer,
+                &surface,
                 &draws,
                 &materials,
+                &per_thread,
                 tiles_done,
             )
             .map_err(RenderError::Shade)?;
-            (fb, stats, 1)
+            (stats, 1)
         }
     };
-    Ok(Rendered {
-        framebuffer,
+    Ok(Drawn {
         stats,
         elapsed: start.elapsed(),
         geometry_passes,
