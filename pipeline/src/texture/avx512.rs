@@ -29,7 +29,12 @@
 //!
 //! Groups whose footprints fit a 16-texel x 3-row window ([`window`], nearly all of them:
 //! neighbouring fragments read neighbouring texels) skip the gathers: three 64-byte row
-//! loads, and per-lane `vpermt2b` indices made from the offsets in the window.
+//! loads, and per-lane `vpermt2b` indices made from the offsets in the window. Before that,
+//! groups that read one pair of rows within 8 texels (fig2 at 2048x2048: 8 pixels a texel,
+//! every group but those at a seam) skip the bytes too: [`window_f32_masked`] copies the
+//! decoded `[f32; 4]` texels out of two rows' loads with one `vpermt2ps` per texel and
+//! channel, the blend as below without the scaling (16 conversions and 4 multiplies fewer
+//! per 16 lanes; fig2's CPU time in the sampler 301-306 -> 229-237 ms, docs/perf.md).
 //!
 //! Measured on fig2 at 2048x2048, machine shared (load 10-11 on its 2 cores), so as CPU
 //! time from `perf record -e cpu-clock -F 999` of `texshade bench
@@ -60,6 +65,7 @@ use std::arch::x86_64::*;
 
 use super::lanes::SMALL;
 use super::packed::PackedRgba8;
+use super::simd::window_f32_masked;
 use super::{project, Grid};
 
 /// Whether the CPU runs [`bilinear_rgba8`].
@@ -100,7 +106,8 @@ const SPREAD: [[[u8; 64]; 4]; 2] = {
 };
 
 /// Lanes `0..n` (`n <= N`) of a power-of-two repeat bilinear lookup (`mask` = sides - 1)
-/// of `packed`, whose decoded texels are `texels` (read only for lanes beyond [`SMALL`]).
+/// of `packed`, whose decoded texels are `texels` (read for lanes beyond [`SMALL`], and by
+/// groups whose footprints fit the f32 window, [`window_f32_masked`]).
 ///
 /// # Safety
 ///
@@ -139,6 +146,13 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         [ld(1, 0), ld(1, 1), ld(1, 2), ld(1, 3)],
     ];
     let outs = [0, 1, 2, 3].map(|c| out[c].as_mut_ptr());
+    let f32s = texels.as_ptr() as *const f32;
+    // The window reads rows of `texels`: only where they are the whole level.
+    let w = if texels.len() == (g.w * g.h) as usize {
+        g.w as i32
+    } else {
+        0
+    };
     let mut i = 0;
     while i < n {
         let m = (n - i).min(16);
@@ -181,6 +195,21 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         let (bx, by) = (_mm512_sub_ps(one, ax), _mm512_sub_ps(one, ay));
         let col = _mm512_and_si512(_mm512_cvttps_epi32(fx), mx);
         let row = _mm512_and_si512(_mm512_cvttps_epi32(fy), my);
+        // Magnified (fig2: 8 pixels per texel): the f32 texels of two rows, no conversion.
+        let one_i = _mm512_set1_epi32(1);
+        let col1 = _mm512_and_si512(_mm512_add_epi32(col, one_i), mx);
+        let row1 = _mm512_and_si512(_mm512_add_epi32(row, one_i), my);
+        if let Some(t) = window_f32_masked(f32s, w, (col, col1), (row, row1), live) {
+            let [t00, t10, t01, t11] = t;
+            for (c, &dst) in outs.iter().enumerate() {
+                let bottom = _mm512_add_ps(_mm512_mul_ps(t00[c], bx), _mm512_mul_ps(t10[c], ax));
+                let top = _mm512_add_ps(_mm512_mul_ps(t01[c], bx), _mm512_mul_ps(t11[c], ax));
+                let v = _mm512_add_ps(_mm512_mul_ps(bottom, by), _mm512_mul_ps(top, ay));
+                _mm512_mask_storeu_ps(dst.add(i), live, v);
+            }
+            i += 16;
+            continue;
+        }
         // The texels as two pairs of byte tables (bottom row, top row) and, per texel of
         // a row and channel, the `vpermt2b` indices that spread that byte of each lane.
         let (bottom, top, spread) = match window(packed, col, row, live) {

@@ -23,7 +23,12 @@
 //!   correction each way ([`Isa::rem_any`]). `f + 1` is never formed where it could round:
 //!   repeat wraps `i + 1` from the wrapped `i`, as the reference's `pair` does.
 //! - RGBA8 texels are gathered as words from [`super::PackedRgba8`] (level 0 of `unsigned`
-//!   textures made from bytes) and converted by [`Isa::unorm_byte`], exactly `c / 255`.
+//!   textures made from bytes) and converted by [`Isa::unorm_byte`], exactly `c / 255`;
+//!   depth lookups read [`Texture::depths`] (one f32 a texel). Where every lane of a group
+//!   reads the same two rows within a few texels (a magnified texture: the peer cases
+//!   fig2, clamp and brdf), bilinear lookups copy the `[f32; 4]` texels themselves out of
+//!   two rows' loads ([`Isa::window_f32`]: no gather, no conversion, and signed or float
+//!   texels alike); nearest and depth lookups of one row take one load ([`Isa::window_row`]).
 //! - Trilinear lookups evaluate each level some live lane reads once for the whole group
 //!   and pick per lane (a group almost always reads two levels), then blend where the LOD
 //!   has a fraction and keep the lower level's value bit for bit where it has none (the
@@ -62,7 +67,9 @@ struct Axis {
     size: f32,
     last: f32,
     n: i32,
+    /// `1 / n` for [`AxisWrap::Pow2`], else unused.
     inv: f32,
+    /// `1 / n` in f64 for [`AxisWrap::Any`], else unused.
     inv64: f64,
 }
 
@@ -73,13 +80,20 @@ impl Axis {
             Wrap::Repeat if n.is_power_of_two() => AxisWrap::Pow2,
             Wrap::Repeat => AxisWrap::Any,
         };
+        // Only the wrap that reads a reciprocal pays its division (a plan is made per
+        // batch call; clamp, as the BRDF factors have it, reads none). `1 / 2^k` is exact.
+        let (inv, inv64) = match wrap {
+            AxisWrap::Clamp => (0.0, 0.0),
+            AxisWrap::Pow2 => (f32::from_bits((127 - n.trailing_zeros()) << 23), 0.0),
+            AxisWrap::Any => (0.0, 1.0 / n as f64),
+        };
         Axis {
             wrap,
             size: n as f32,
             last: (n - 1) as f32,
             n: n as i32,
-            inv: 1.0 / n as f32,
-            inv64: 1.0 / n as f64,
+            inv,
+            inv64,
         }
     }
 }
@@ -89,6 +103,9 @@ impl Axis {
 enum Texels {
     /// `[f32; 4]` texels, `w` to a row.
     F32(*const f32),
+    /// One f32 a texel ([`Texture::depths`]), `w` to a row: depth lookups read these, a
+    /// colour lookup its `[f32; 4]` texels (`LevelPlan::f32s`).
+    Depth(*const f32),
     /// RGBA8 words ([`super::PackedRgba8`]), `pitch` to a row; `paired` when the padding
     /// was built for the texture's wrap, so a bilinear footprint is two 64-bit reads.
     Rgba8 {
@@ -105,6 +122,9 @@ struct LevelPlan {
     x: Axis,
     y: Axis,
     texels: Texels,
+    /// The level's `[f32; 4]` texels, `x.n` to a row, whatever `texels` gathers from (the
+    /// reference's own values, for [`Isa::window_f32`]).
+    f32s: *const f32,
 }
 
 impl LevelPlan {
@@ -124,7 +144,11 @@ impl LevelPlan {
                 && p.pitch == w + 1
                 && p.texels.len() == p.pitch as usize * (h as usize + 1)
         });
+        let depths = tex.depths.as_ref().filter(|d| {
+            index == 0 && tex.format == Format::Depth && d.len() == w as usize * h as usize
+        });
         let texels = match packed {
+            _ if depths.is_some() => Texels::Depth(depths?.as_ptr()),
             Some(p) => Texels::Rgba8 {
                 words: p.texels.as_ptr(),
                 pitch: p.pitch as i32,
@@ -136,6 +160,7 @@ impl LevelPlan {
             x: Axis::new(w, wrap),
             y: Axis::new(h, wrap),
             texels,
+            f32s: level.texels.as_ptr() as *const f32,
         })
     }
 }
@@ -542,15 +567,32 @@ unsafe fn fetch<S: Isa>(l: &LevelPlan, i: S::I, j: S::I, channels: usize) -> [S:
                 o = texel_f32::<S>(p, k4);
             }
         }
+        Texels::Depth(p) if channels == 1 => {
+            o[0] = S::cast_f(words_at::<S>(p as *const u32, l.x.n, i, j));
+        }
+        Texels::Depth(_) => {
+            let k = S::add_i(S::mul_small(j, S::splat_i(l.x.n)), i);
+            let k2 = S::add_i(k, k);
+            o = texel_f32::<S>(l.f32s, S::add_i(k2, k2));
+        }
         Texels::Rgba8 { words, pitch, .. } => {
-            let k = S::add_i(S::mul_small(j, S::splat_i(pitch)), i);
-            let w = S::gather_u(words, k);
+            let w = words_at::<S>(words, pitch, i, j);
             for (c, o) in o.iter_mut().enumerate().take(channels) {
                 *o = S::unorm_byte(w, c as u32);
             }
         }
     }
     o
+}
+
+/// The word `(i, j)` of rows of `pitch` words per lane: from one row's load where every
+/// lane reads the same row close by ([`Isa::window_row`]), else gathered.
+#[inline(always)]
+unsafe fn words_at<S: Isa>(words: *const u32, pitch: i32, i: S::I, j: S::I) -> S::I {
+    match S::window_row(words, pitch, i, j) {
+        Some(w) => w,
+        None => S::gather_u(words, S::add_i(S::mul_small(j, S::splat_i(pitch)), i)),
+    }
 }
 
 /// The four channels of the f32 texels at element offsets `k4` (texel index times 4):
@@ -594,6 +636,12 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
     let y = S::sub(S::mul(v, S::splat(l.y.size)), half);
     let (fx, fy) = (S::floor(x), S::floor(y));
     let (ax, ay) = (S::sub(x, fx), S::sub(y, fy));
+    let (i0, i1) = wrap_pair::<S>(&l.x, fx);
+    let (j0, j1) = wrap_pair::<S>(&l.y, fy);
+    // Magnified textures: every lane's four texels from two rows of a small window.
+    if let Some(t) = S::window_f32(l.f32s, l.x.n, (i0, i1), (j0, j1)) {
+        return blend::<S>(t, ax, ay);
+    }
     if let Texels::Rgba8 {
         words,
         pitch,
@@ -603,8 +651,6 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
         // The padded words put texel `i + 1` of the wrap right of texel `i` and row
         // `j + 1` a pitch above row `j` (`PackedRgba8`), except that clamp at `f < 0`
         // reads texel 0 twice: selected below, exact (a copy, not arithmetic).
-        let i0 = wrap_one::<S>(&l.x, fx);
-        let j0 = wrap_one::<S>(&l.y, fy);
         let [w00, w10, w01, w11] = match S::window(words, pitch, l.y.n, i0, j0) {
             Some(w) => w,
             None => {
@@ -637,8 +683,6 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
         }
         return blend::<S>(t, ax, ay);
     }
-    let (i0, i1) = wrap_pair::<S>(&l.x, fx);
-    let (j0, j1) = wrap_pair::<S>(&l.y, fy);
     let t = [
         fetch::<S>(l, i0, j0, 4),
         fetch::<S>(l, i1, j0, 4),

@@ -19,7 +19,9 @@
 //!
 //! `unsigned` and `depth` textures made from RGBA8 bytes also keep the bytes of level 0,
 //! padded by a column and a row ([`Texture::packed`], [`packed`]), which the SIMD paths
-//! read instead of the f32 texels, rebuilding each `c / 255` exactly.
+//! read instead of the f32 texels, rebuilding each `c / 255` exactly (or, where a group of
+//! lanes reads a few neighbouring texels of two rows, they copy the f32 texels from two
+//! rows' loads); `depth` textures keep their depths one f32 a texel ([`Texture::depths`]).
 //!
 //! Batches of lookups ([`Texture::sample_lanes`], [`Texture::sample_depth_lanes`]) run on
 //! the sampler kernels of `kernel` (every filter, wrap, size, format and shape, depth with
@@ -344,6 +346,14 @@ pub struct Texture {
     /// texture, and whoever edits `levels[0]` must reset it (a changed `wrap` or size is
     /// detected; the kernels also take it only for those two formats).
     pub packed: Option<PackedRgba8>,
+    /// Level 0's depths (the red channel), one f32 a texel, `width` to a row: kept for
+    /// [`Format::Depth`] textures made by [`Texture::new`] (so also [`Texture::from_rgba8`]
+    /// and depth files), which the depth kernels read instead of the `[f32; 4]` texels (a
+    /// quarter of the memory: a 1024x1024 map is 4 MiB instead of 16). Invariant:
+    /// `depths[k] == levels[0].texels[k][0]` bit for bit; `None` for other textures, and
+    /// whoever edits `levels[0]` must reset it (the kernels take it only at the level's
+    /// size).
+    pub depths: Option<Vec<f32>>,
 }
 
 impl Texture {
@@ -377,6 +387,8 @@ impl Texture {
                 levels.push(next);
             }
         }
+        let depths =
+            (format == Format::Depth).then(|| levels[0].texels.iter().map(|t| t[0]).collect());
         Ok(Texture {
             format,
             filter,
@@ -384,6 +396,7 @@ impl Texture {
             levels,
             shape: Shape::Flat,
             packed: None,
+            depths,
         })
     }
 

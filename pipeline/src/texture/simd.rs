@@ -133,6 +133,35 @@ pub(super) trait Isa: Copy {
     ) -> Option<[Self::I; 4]> {
         None
     }
+    /// The bilinear footprints `[t(i0, j0), t(i1, j0), t(i0, j1), t(i1, j1)]` (four channels
+    /// each) of every lane from `[f32; 4]` texels, `w` to a row (`w * h` of them, every
+    /// index inside the level), without a gather, where the copy can and every lane reads
+    /// the same two rows `j0`, `j1` and its columns `i0`, `i1` lie in one window of
+    /// [`F32_WINDOW`] texels (neighbouring fragments of a magnified texture: fig2, clamp,
+    /// the BRDF factors); `None` otherwise (the caller gathers). The texels are copied,
+    /// not computed: the values are the reference's own.
+    #[inline(always)]
+    unsafe fn window_f32(
+        _texels: *const f32,
+        _w: i32,
+        _i: (Self::I, Self::I),
+        _j: (Self::I, Self::I),
+    ) -> Option<[[Self::F; 4]; 4]> {
+        None
+    }
+    /// `words[j pitch + i]` per lane (`0 <= i < pitch`, row `j` readable) without a gather,
+    /// where the copy can and every lane reads the same row within one window of
+    /// [`ROW_WINDOW`] words (nearest and depth lookups of neighbouring fragments); `None`
+    /// otherwise.
+    #[inline(always)]
+    unsafe fn window_row(
+        _words: *const u32,
+        _pitch: i32,
+        _i: Self::I,
+        _j: Self::I,
+    ) -> Option<Self::I> {
+        None
+    }
     /// The bits of each lane as an f32.
     unsafe fn cast_f(a: Self::I) -> Self::F;
     /// Byte `c` (0 = low) of each lane's word, as `byte as f32 / 255.0`, bit for bit.
@@ -358,12 +387,17 @@ impl Isa for Portable {
     }
 }
 
+/// Texels per row of [`Isa::window_f32`]'s window (two 64-byte loads of `[f32; 4]`).
+pub(super) const F32_WINDOW: usize = 8;
+/// Words of [`Isa::window_row`]'s window (one 64-byte load).
+pub(super) const ROW_WINDOW: usize = 16;
+
 /// `1 / 255 - fl(1 / 255)`, rounded to f32 (see [`Isa::unorm_byte`] of [`Avx2`]).
 #[cfg(target_arch = "x86_64")]
 const UNORM_LO: f32 = (1.0f64 / 255.0 - (1.0f32 / 255.0) as f64) as f32;
 
 #[cfg(target_arch = "x86_64")]
-pub(super) use x86::{Avx2, Avx512};
+pub(super) use x86::{window_f32_masked, Avx2, Avx512};
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
@@ -595,6 +629,52 @@ mod x86 {
 
     const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
 
+    /// [`Isa::window_f32`] of [`Avx512`] for the lanes of `live` only (the others' values
+    /// are unspecified): also the fused RGBA8 pass's window (`avx512.rs`).
+    #[inline(always)]
+    pub(in crate::texture) unsafe fn window_f32_masked(
+        texels: *const f32,
+        w: i32,
+        (i0, i1): (__m512i, __m512i),
+        (j0, j1): (__m512i, __m512i),
+        live: __mmask16,
+    ) -> Option<[[__m512; 4]; 4]> {
+        const SPAN: i32 = super::F32_WINDOW as i32;
+        if w < SPAN {
+            return None;
+        }
+        let c0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(i0));
+        let r0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(j0));
+        let r1 = _mm_cvtsi128_si32(_mm512_castsi512_si128(j1));
+        let rows = _mm512_mask_cmpeq_epi32_mask(live, j0, _mm512_set1_epi32(r0))
+            & _mm512_mask_cmpeq_epi32_mask(live, j1, _mm512_set1_epi32(r1));
+        let cb = (c0 - 2).clamp(0, w - SPAN);
+        let base = _mm512_set1_epi32(cb);
+        let (d0, d1) = (_mm512_sub_epi32(i0, base), _mm512_sub_epi32(i1, base));
+        let edge = _mm512_set1_epi32(SPAN - 1);
+        let cols = _mm512_mask_cmple_epu32_mask(live, d0, edge)
+            & _mm512_mask_cmple_epu32_mask(live, d1, edge);
+        if rows & cols != live {
+            return None;
+        }
+        let at = |r: i32| texels.add((r as usize * w as usize + cb as usize) * 4);
+        let (p0, p1) = (at(r0), at(r1));
+        let (a0, b0) = (_mm512_loadu_ps(p0), _mm512_loadu_ps(p0.add(16)));
+        let (a1, b1) = (_mm512_loadu_ps(p1), _mm512_loadu_ps(p1.add(16)));
+        let (k0, k1) = (_mm512_slli_epi32::<2>(d0), _mm512_slli_epi32::<2>(d1));
+        let zero = _mm512_setzero_ps();
+        let mut t = [[zero; 4]; 4];
+        for c in 0..4 {
+            let add = _mm512_set1_epi32(c as i32);
+            let (k0, k1) = (_mm512_add_epi32(k0, add), _mm512_add_epi32(k1, add));
+            t[0][c] = _mm512_permutex2var_ps(a0, k0, b0);
+            t[1][c] = _mm512_permutex2var_ps(a0, k1, b0);
+            t[2][c] = _mm512_permutex2var_ps(a1, k0, b1);
+            t[3][c] = _mm512_permutex2var_ps(a1, k1, b1);
+        }
+        Some(t)
+    }
+
     impl Isa for Avx512 {
         const W: usize = 16;
         type F = __m512;
@@ -802,6 +882,47 @@ mod x86 {
                 _mm512_permutex2var_epi32(b, k, c),
                 _mm512_permutex2var_epi32(b, k1, c),
             ])
+        }
+        /// Two rows of eight texels (`cb = i0 of lane 0 - 2`, clamped into the row) as two
+        /// 64-byte loads each; each channel of each lane's texel picked by one `vpermt2ps`
+        /// (index `4 (i - cb) + c`). The loads stay inside rows `j0` and `j1`: `cb >= 0`
+        /// and `cb + 8 <= w`.
+        #[inline(always)]
+        unsafe fn window_f32(
+            texels: *const f32,
+            w: i32,
+            (i0, i1): (__m512i, __m512i),
+            (j0, j1): (__m512i, __m512i),
+        ) -> Option<[[__m512; 4]; 4]> {
+            window_f32_masked(texels, w, (i0, i1), (j0, j1), 0xffff)
+        }
+        /// One 64-byte load of words `cb..cb + 16` of the row (`cb = i of lane 0 - 4`,
+        /// clamped into the row: `cb + 16 <= pitch`) and one `vpermd`.
+        #[inline(always)]
+        unsafe fn window_row(
+            words: *const u32,
+            pitch: i32,
+            i: __m512i,
+            j: __m512i,
+        ) -> Option<__m512i> {
+            const SPAN: i32 = super::ROW_WINDOW as i32;
+            if pitch < SPAN {
+                return None;
+            }
+            let c0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(i));
+            let r0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(j));
+            let cb = (c0 - 4).clamp(0, pitch - SPAN);
+            let d = _mm512_sub_epi32(i, _mm512_set1_epi32(cb));
+            let fit = _mm512_cmple_epu32_mask(d, _mm512_set1_epi32(SPAN - 1))
+                & _mm512_cmpeq_epi32_mask(j, _mm512_set1_epi32(r0));
+            if fit != 0xffff {
+                return None;
+            }
+            let row = words.add(r0 as usize * pitch as usize + cb as usize);
+            Some(_mm512_permutexvar_epi32(
+                d,
+                _mm512_loadu_si512(row as *const __m512i),
+            ))
         }
         /// Two 64-bit gathers of eight lanes each, split into first and second words.
         #[inline(always)]

@@ -380,6 +380,18 @@ fn environment_kernels_match_the_reference_on_every_copy() {
     }
 }
 
+/// Depth lookups of lanes `0..n` on `isa` into channel 0 of `out`, the other channels of
+/// those lanes zero (the shape [`check_batches`] compares).
+fn depth_into(tx: &Texture, isa: IsaKind, c: &Lanes, n: usize, out: &mut Lanes) {
+    let mut d = [out[0][0]; N];
+    d.copy_from_slice(&out[0]);
+    tx.sample_depth_lanes_on(isa, c, n, &mut d);
+    out[0] = d;
+    for k in 1..4 {
+        out[k][..n].fill(0.0);
+    }
+}
+
 #[test]
 fn depth_kernels_match_the_reference_on_every_copy() {
     let mut rng = Rng(0x0dd_ba11_cafe_f00d);
@@ -397,15 +409,7 @@ fn depth_kernels_match_the_reference_on_every_copy() {
                     check_batches(
                         &lookups,
                         &format!("depth {w}x{h} {wrap:?} {isa:?}"),
-                        &|c, n, _, out| {
-                            let mut d = [out[0][0]; N];
-                            d.copy_from_slice(&out[0]);
-                            tx.sample_depth_lanes_on(isa, c, n, &mut d);
-                            out[0] = d;
-                            for k in 1..4 {
-                                out[k][..n].fill(0.0);
-                            }
-                        },
+                        &|c, n, _, out| depth_into(&tx, isa, c, n, out),
                         &|c, _| [tx.sample_depth(c), 0.0, 0.0, 0.0],
                     );
                 }
@@ -493,5 +497,135 @@ fn coherent_rgba8_footprints_match_at_every_edge() {
                 }
             }
         }
+    }
+}
+
+/// Runs of lookups along one texel row each (neighbouring fragments of a span on a
+/// magnified texture: the f32 window of `Isa::window_f32` and the fused RGBA8 pass), left
+/// to right and right to left, a few texels per sixteen lanes or just too many, centred on
+/// every edge, corner and wrap seam; on every format (signed and float texels too), sizes
+/// at the window's width and either side of it, not powers of two and 1-texel ones, and
+/// the lower mip levels.
+#[test]
+fn span_footprints_match_at_every_edge_and_seam() {
+    let mut rng = Rng(0x7f4a_7c15_9e37_79b9);
+    let sizes = [(8, 3), (7, 4), (9, 9), (300, 200), (256, 64), (1, 1)];
+    for (w, h) in sizes {
+        for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
+            for filter in [Filter::Bilinear, Filter::Trilinear] {
+                for tx in textures(w, h, filter, wrap, &mut rng) {
+                    let mut lookups = Vec::new();
+                    let (wf, hf) = (w as f32, h as f32);
+                    for cu in [0.0, 1.0, -1.0, 1.0 - 0.5 / wf, rng.unit()] {
+                        for cv in [0.0, 1.0 - 0.5 / hf, rng.unit()] {
+                            for texels in [1.0, 5.0, 8.0, -5.5] {
+                                let step = texels / 16.0 / wf;
+                                let lod = (rng.next() % 3) as f32 * 0.5;
+                                for k in 0..64 {
+                                    let u = cu + (k as f32 - 32.0) * step;
+                                    lookups.push(([u, cv, 0.0, 1.0], lod));
+                                }
+                            }
+                        }
+                    }
+                    // Projective: the same spans at q = 2 (s and t doubled).
+                    let projective: Vec<_> = lookups
+                        .iter()
+                        .map(|&(c, l)| ([c[0] * 2.0, c[1] * 2.0, 0.0, 2.0], l))
+                        .collect();
+                    lookups.extend(projective);
+                    for isa in IsaKind::available() {
+                        check_batches(
+                            &lookups,
+                            &format!("span {w}x{h} {:?} {filter:?} {wrap:?} {isa:?}", tx.format),
+                            &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                            &|c, l| tx.sample(c, l),
+                        );
+                    }
+                    check_batches(
+                        &lookups,
+                        &format!("span {w}x{h} {:?} {filter:?} {wrap:?} best", tx.format),
+                        &|c, n, lod, out| tx.sample_lanes(c, n, Some(lod), out),
+                        &|c, l| tx.sample(c, l),
+                    );
+                    if tx.format == Format::Depth {
+                        for isa in IsaKind::available() {
+                            check_batches(
+                                &lookups,
+                                &format!("span depth {w}x{h} {filter:?} {wrap:?} {isa:?}"),
+                                &|c, n, _, out| depth_into(&tx, isa, c, n, out),
+                                &|c, _| [tx.sample_depth(c), 0.0, 0.0, 0.0],
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The AVX-512 windows are taken where the span sweep above means them to be (a group
+/// reading two rows of a few texels, or one row of up to sixteen words), declined
+/// otherwise, and copy the texels they stand for.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn windows_take_coherent_groups_and_copy_their_texels() {
+    use super::simd::{Avx512, Isa, F32_WINDOW, ROW_WINDOW};
+    use std::arch::x86_64::{__m512, __m512i};
+    if !IsaKind::available().contains(&IsaKind::Avx512) {
+        return;
+    }
+    let (w, h) = (20i32, 3i32);
+    let texels: Vec<[f32; 4]> = (0..w * h)
+        .map(|k| [k as f32, -(k as f32), k as f32 + 0.5, 1.0 / (k + 1) as f32])
+        .collect();
+    let words: Vec<u32> = (0..w * h).map(|k| 1000 + k as u32).collect();
+    let f32s = texels.as_ptr() as *const f32;
+    // SAFETY: the CPU runs AVX-512 (checked above); every index is inside the arrays.
+    unsafe {
+        let lanes = |f: &dyn Fn(i32) -> i32| {
+            let v: Vec<i32> = (0..16).map(f).collect();
+            Avx512::load_i(v.as_ptr())
+        };
+        let at = |v: __m512i| {
+            let mut o = [0i32; 16];
+            Avx512::store_i(o.as_mut_ptr(), v);
+            o
+        };
+        let f = |v: __m512| {
+            let mut o = [0f32; 16];
+            Avx512::store(o.as_mut_ptr(), v);
+            o
+        };
+        // Columns 15..=19: the window clamped to the row's last eight texels.
+        let i0 = lanes(&|l| 15 + l * 4 / 16);
+        let i1 = lanes(&|l| 16 + l * 4 / 16);
+        let (j0, j1) = (lanes(&|_| 1), lanes(&|_| 2));
+        let t = Avx512::window_f32(f32s, w, (i0, i1), (j0, j1)).expect("a window");
+        let (ci0, ci1) = (at(i0), at(i1));
+        for l in 0..16 {
+            for c in 0..4 {
+                let k = |i: i32, j: i32| texels[(j * w + i) as usize][c].to_bits();
+                assert_eq!(f(t[0][c])[l].to_bits(), k(ci0[l], 1));
+                assert_eq!(f(t[1][c])[l].to_bits(), k(ci1[l], 1));
+                assert_eq!(f(t[2][c])[l].to_bits(), k(ci0[l], 2));
+                assert_eq!(f(t[3][c])[l].to_bits(), k(ci1[l], 2));
+            }
+        }
+        let wide = lanes(&|l| 10 + l * F32_WINDOW as i32 / 16 + l / 15);
+        assert!(Avx512::window_f32(f32s, w, (wide, wide), (j0, j1)).is_none());
+        let rows = lanes(&|l| l / 8);
+        assert!(Avx512::window_f32(f32s, w, (i0, i1), (rows, j1)).is_none());
+        assert!(Avx512::window_f32(f32s, 7, (i0, i1), (j0, j1)).is_none());
+        // One row of words.
+        let i = lanes(&|l| 6 + l * 11 / 15);
+        let got = at(Avx512::window_row(words.as_ptr(), w, i, j1).expect("a row window"));
+        let ci = at(i);
+        for l in 0..16 {
+            assert_eq!(got[l], words[(2 * w + ci[l]) as usize] as i32);
+        }
+        let wide = lanes(&|l| l * (ROW_WINDOW as i32 + 2) / 15);
+        assert!(Avx512::window_row(words.as_ptr(), w, wide, j1).is_none());
+        assert!(Avx512::window_row(words.as_ptr(), w, i, rows).is_none());
     }
 }
