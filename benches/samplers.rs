@@ -130,6 +130,28 @@ fn samplers(c: &mut Criterion) {
                 rgba8(300, 200, Format::Unsigned, Filter::Bilinear, Wrap::Repeat),
                 scan(-0.5, 1.5, plain, 0.0),
             ),
+            // Magnified as the peer scenes are (fig2: 8 pixels per texel; clamp: about
+            // 6, across the left edge): 16 or 24 texels across a batch row.
+            (
+                "rgba8-256-repeat-fig2-zoom",
+                rgba8(256, 256, Format::Unsigned, Filter::Bilinear, Wrap::Repeat),
+                scan(0.3, 0.3625, plain, 0.0),
+            ),
+            (
+                "rgba8-256-repeat-projective-zoom",
+                rgba8(256, 256, Format::Unsigned, Filter::Bilinear, Wrap::Repeat),
+                scan(0.3, 0.3625, (0.9, 1.1), 0.0),
+            ),
+            (
+                "rgba8-300x200-clamp-zoom",
+                rgba8(300, 200, Format::Unsigned, Filter::Bilinear, Wrap::Clamp),
+                scan(-0.02, 0.06, plain, 0.0),
+            ),
+            (
+                "unsigned-16-clamp-brdf",
+                rgba8(16, 16, Format::Unsigned, Filter::Bilinear, Wrap::Clamp),
+                scan(0.0, 1.0, (3.4, 3.9), 0.0),
+            ),
             (
                 "signed-16-clamp-brdf",
                 rgba8(16, 16, Format::Signed, Filter::Bilinear, Wrap::Clamp),
