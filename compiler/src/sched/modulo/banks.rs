@@ -7,6 +7,7 @@
 //! ([`Placer::greedy_banks`], then [`Placer::search_banks`]).
 
 use super::{preload_values, Attempt, Placer, PreloadBanks, StageKey};
+use crate::entity::EntityRef;
 use crate::scalar::{Operand, Value};
 use crate::sched::is_preload;
 
@@ -25,67 +26,124 @@ impl Placer<'_> {
         self.excluded_banks(v) & bank_bit(b) != 0
     }
 
-    /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks): one pass
-    /// over the readers' operand lists instead of one per bank.
+    /// [`Placer::excluded`] for every bank at once, as bits (at most 64 banks).
     ///
-    /// Memoised per value: a value read by hundreds of ops (a constant, an input of a long
-    /// stage) is asked about for each op that reads it, and a scan of all its readers per
-    /// question made the placement quadratic in the stage's length. [`Placer::put_bank`]
-    /// forgets the answers a bank change can alter.
+    /// Kept up to date by [`Placer::put_bank`] rather than scanned: a value read by
+    /// hundreds of ops (a constant, an input of a long stage) is asked about for each op
+    /// that reads it, and a scan of all its readers per question (memoised, but the memo
+    /// was forgotten whenever a value read with it took a bank) made the placement
+    /// quadratic in the stage's length.
     pub(super) fn excluded_banks(&self, vk: Value) -> u64 {
-        if let Some(mask) = self.excluded[vk].get() {
-            return mask;
+        if self.machine.read_ports == 0 {
+            return if self.readers[vk].is_empty() { 0 } else { !0 };
         }
-        let mask = self.scan_excluded(vk);
-        self.excluded[vk].set(Some(mask));
-        mask
+        self.excluded[vk]
     }
 
-    /// Set a value's bank (`None`: none yet). The values read together with it (in the
-    /// operand list of one of its readers) may gain or lose an excluded bank, so their
-    /// memoised [`Placer::excluded_banks`] are forgotten.
+    /// Set a value's bank (`None`: none yet). For each reader of `k`, the banks excluded
+    /// by that reader for the other values of its operand list may change: their
+    /// counts ([`Placer::excluded_count`]) follow.
     pub(super) fn put_bank(&mut self, k: Value, b: Option<u8>) {
-        if self.bank[k] == b {
+        let old = self.bank[k];
+        if old == b {
             return;
         }
-        self.bank[k] = b;
-        self.forget_excluded(k);
-    }
-
-    fn forget_excluded(&self, k: Value) {
-        for &r in &self.readers[k] {
-            for &q in &self.list_ids[r as usize] {
-                self.excluded[q].set(None);
+        let (readers, lists) = (self.readers, self.list_ids);
+        for &r in &readers[k] {
+            let list = &lists[r as usize];
+            for &x in list.iter().filter(|&&x| x != k) {
+                let before = self.co_read_mask(list, x, (k, old));
+                let after = self.co_read_mask(list, x, (k, b));
+                if before != after {
+                    self.shift_excluded(x, before, after);
+                }
             }
         }
+        self.bank[k] = b;
     }
 
-    fn scan_excluded(&self, vk: Value) -> u64 {
-        let readers = &self.readers[vk];
+    /// The banks in which the values of one reader's operand `list` other than `vk`
+    /// already use up the read ports, with value `k` taken to be in bank `bk`.
+    fn co_read_mask(&self, list: &[Value], vk: Value, (k, bk): (Value, Option<u8>)) -> u64 {
         let ports = self.machine.read_ports;
-        if ports == 0 {
-            return if readers.is_empty() { 0 } else { !0 };
+        let bank = |q: Value| if q == k { bk } else { self.bank[q] };
+        let others = list.iter().filter(|&&o| o != vk);
+        if ports == 1 {
+            // Any other operand's bank (the usual machine: the short way).
+            return others
+                .filter_map(|&o| bank(o))
+                .fold(0, |m, b| m | bank_bit(b));
         }
         let mut mask = 0u64;
-        for &k in readers {
-            let list = &self.list_ids[k as usize];
-            for &o in list.iter().filter(|&&o| o != vk) {
-                let Some(b) = self.bank[o] else {
-                    continue;
-                };
-                if mask & bank_bit(b) != 0 {
-                    continue;
-                }
-                let others = list
-                    .iter()
-                    .filter(|&&q| q != vk && self.bank[q] == Some(b))
-                    .count();
-                if others as u32 >= ports {
-                    mask |= bank_bit(b);
-                }
+        for &o in list.iter().filter(|&&o| o != vk) {
+            let Some(b) = bank(o) else {
+                continue;
+            };
+            if mask & bank_bit(b) != 0 {
+                continue;
+            }
+            let others = list
+                .iter()
+                .filter(|&&q| q != vk && bank(q) == Some(b))
+                .count();
+            if others as u32 >= ports {
+                mask |= bank_bit(b);
             }
         }
         mask
+    }
+
+    /// One reader's excluded banks for `x` went from `before` to `after`.
+    fn shift_excluded(&mut self, x: Value, before: u64, after: u64) {
+        let banks = self.table.banks;
+        let base = x.index() * banks;
+        let mut gone = before & !after;
+        while gone != 0 {
+            let b = gone.trailing_zeros() as usize;
+            gone &= gone - 1;
+            let c = &mut self.excluded_count[base + b];
+            *c -= 1;
+            if *c == 0 {
+                self.excluded[x] &= !(1u64 << b);
+            }
+        }
+        let mut new = after & !before;
+        while new != 0 {
+            let b = new.trailing_zeros() as usize;
+            new &= new - 1;
+            let c = &mut self.excluded_count[base + b];
+            *c += 1;
+            self.excluded[x] |= 1u64 << b;
+        }
+    }
+
+    /// The excluded banks of every value counted afresh from the banks (after the banks
+    /// were set without [`Placer::put_bank`]).
+    fn recount_excluded(&mut self) {
+        self.excluded_count.fill(0);
+        self.excluded.values_mut().for_each(|m| *m = 0);
+        let lists = self.list_ids;
+        for list in lists {
+            for &x in list {
+                let none = (x, self.bank[x]);
+                let mask = self.co_read_mask(list, x, none);
+                self.shift_excluded(x, 0, mask);
+            }
+        }
+    }
+
+    /// [`Placer::excluded_banks`] by a scan of all readers (what the counts must agree
+    /// with).
+    #[cfg(test)]
+    fn scan_excluded(&self, vk: Value) -> u64 {
+        let readers = &self.readers[vk];
+        if self.machine.read_ports == 0 {
+            return if readers.is_empty() { 0 } else { !0 };
+        }
+        let lists = self.list_ids;
+        readers.iter().fold(0, |m, &r| {
+            m | self.co_read_mask(&lists[r as usize], vk, (vk, self.bank[vk]))
+        })
     }
 
     pub(super) fn bank_of(&self, o: Operand) -> Option<u8> {
@@ -373,7 +431,7 @@ impl Placer<'_> {
                 );
             }
             self.bank.clone_from(&kept.bank);
-            self.excluded.values().for_each(|m| m.set(None));
+            self.recount_excluded();
             self.load.clone_from(&kept.load);
             return;
         }
@@ -437,6 +495,47 @@ mod tests {
         let v = p.ids.of(inp(0, 0));
         assert_eq!(p.excluded_banks(v), bank_bit(3) | bank_bit(5));
         assert!(p.excluded(v, 3) && !p.excluded(v, 4));
+    }
+
+    /// The excluded banks kept by `put_bank` are those a scan of every reader finds,
+    /// through random bank changes (and back to no bank), with one and two read ports,
+    /// and after a recount.
+    #[test]
+    fn kept_exclusions_agree_with_a_scan_of_the_readers() {
+        let st = blend();
+        let facts = StageFacts::new(&st);
+        let values = facts.ids.len();
+        let mut seed = 12345u32;
+        let mut below = |m: u32| {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) % m
+        };
+        for ports in [1, 2] {
+            let m = Machine {
+                read_ports: ports,
+                ..Machine::default()
+            };
+            let mut p = placer(&st, &m, &facts);
+            let mut seen = 0;
+            for _ in 0..400 {
+                let v = Value::new(below(values as u32) as usize);
+                let b = below(m.register_banks + 2);
+                p.put_bank(v, (b < m.register_banks).then_some(b as u8));
+                for x in (0..values).map(Value::new) {
+                    assert_eq!(p.excluded_banks(x), p.scan_excluded(x), "{x}");
+                    seen += p.excluded_banks(x).count_ones();
+                }
+            }
+            let kept: Vec<u64> = (0..values)
+                .map(|x| p.excluded_banks(Value::new(x)))
+                .collect();
+            p.recount_excluded();
+            let recounted: Vec<u64> = (0..values)
+                .map(|x| p.excluded_banks(Value::new(x)))
+                .collect();
+            assert_eq!(kept, recounted);
+            assert!(seen > 100, "{ports} ports: only {seen} exclusions seen");
+        }
     }
 
     #[test]

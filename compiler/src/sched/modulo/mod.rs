@@ -47,7 +47,6 @@ mod banks;
 mod facts;
 mod table;
 
-use std::cell::Cell;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::sync::Arc;
@@ -127,11 +126,14 @@ struct Placer<'a> {
     /// Per value: the row in which it lands (uses a write port).
     write_row: SecondaryMap<Value, Option<usize>>,
     /// Per value: its bank, once chosen (moved to `timing.bank` at the end). Written
-    /// through [`Placer::put_bank`], which keeps `excluded` true.
+    /// through [`Placer::put_bank`], which keeps `excluded` up to date.
     bank: SecondaryMap<Value, Option<u8>>,
-    /// Per value: [`Placer::excluded_banks`] as last computed, `None` once the bank of a
-    /// value read with it changes (see `banks.rs`).
-    excluded: SecondaryMap<Value, Cell<Option<u64>>>,
+    /// Per value: [`Placer::excluded_banks`], kept by [`Placer::put_bank`] (see
+    /// `banks.rs`): the banks with a count above 0 in `excluded_count`.
+    excluded: SecondaryMap<Value, u64>,
+    /// Per value and bank (`value * banks + bank`): the readers of the value whose other
+    /// operands use up the bank's read ports.
+    excluded_count: Vec<u32>,
     /// Per value: the cycle it lands (moved to `timing.land` at the end).
     land: SecondaryMap<Value, Option<u32>>,
     /// Why the item being placed could not go at its earliest cycle.
@@ -173,7 +175,8 @@ impl<'a> Placer<'a> {
             read_rows: SecondaryMap::with_len(values, Vec::new()),
             write_row: SecondaryMap::with_len(values, None),
             bank: SecondaryMap::with_len(values, None),
-            excluded: SecondaryMap::with_len(values, Cell::new(None)),
+            excluded: SecondaryMap::with_len(values, 0),
+            excluded_count: vec![0; values * banks],
             land: SecondaryMap::with_len(values, None),
             delayed_by: None,
             placed: (0, 0),
@@ -364,8 +367,7 @@ impl<'a> Placer<'a> {
             .map(|comp| Operand::Input { input: i, comp })
             .collect();
         let from = self.staggered(Bus::Input);
-        let cycles: Vec<u32> = self.window(from, 1).collect();
-        for t in cycles {
+        for t in self.window(from, 1) {
             if !self
                 .table
                 .bus_fits(Bus::Input, t, pes, self.machine.input_bus)
@@ -420,10 +422,12 @@ impl<'a> Placer<'a> {
         let lat = self.machine.latency(n.op);
         // A copy asked for late tries from there on, then earlier, back to its operand.
         let late = asked > earliest;
-        let mut cycles: Vec<u32> = self.window(earliest.max(asked), 1).collect();
-        if late {
-            cycles.extend((earliest..asked).rev());
-        }
+        // (Iterated, not collected: a vector of a whole turn of the table per node made
+        // the placement quadratic in the stage's length.) Not late, `earliest..asked` is
+        // empty.
+        let cycles = self
+            .window(earliest.max(asked), 1)
+            .chain((earliest..asked).rev());
         for t in cycles {
             let row = self.table.row(t);
             if self.table.slots[row] >= self.machine.issue_slots {
@@ -491,8 +495,7 @@ impl<'a> Placer<'a> {
         let vals = &list_ids[self.stage.nodes.len() + r as usize];
         let earliest = vals.iter().map(|&v| self.land_of(v)).max().unwrap_or(0);
         let from = earliest.max(self.staggered(Bus::Output));
-        let cycles: Vec<u32> = self.window(from, 1).collect();
-        for t in cycles {
+        for t in self.window(from, 1) {
             if !self.table.bus_fits(Bus::Output, t, pes, width)
                 || (keep_room && self.table.room(Bus::Output, t, pes, width) < still)
             {
