@@ -50,6 +50,39 @@ fn few_inputs_500_and_1000_compile_in_one_pass() {
     }
 }
 
+/// FNV-1a, 64 bits: a fixed digest of the bytecode (no dependency, stable across
+/// platforms and releases).
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The long shaders' schedules are those the scheduler gave before its work was made to
+/// grow about linearly with the shader's length (issue 14, item 10): every speed change
+/// keeps every decision, so the bytecode is byte-identical (digests, II and lengths taken
+/// from `texshade compile few$N.tsh --machine wide.toml --emit bytecode` before the
+/// changes; `tools/same_schedules.sh` compares the whole corpus under nine machines).
+#[test]
+fn few_inputs_500_and_1000_schedule_as_before() {
+    for (n, ii, length, registers, digest) in [
+        (500, 313, 688, 169, 0xbaa2_07ba_d90a_6607u64),
+        (1000, 813, 970, 187, 0x8e7c_80ab_bffb_4ebf),
+    ] {
+        let text = long_shader(n, Kind::Few);
+        let (program, _) = front::parse(&text, &Limits::default()).unwrap();
+        let c = compile(&program, &wide()).unwrap();
+        let s = &c.schedules[0];
+        assert_eq!(
+            (s.ii, s.length, s.registers),
+            (ii, length, registers),
+            "{n}"
+        );
+        let bytes = texshade::vm::bytecode::encode(&c.bytecode);
+        assert_eq!(fnv1a(&bytes), digest, "{n}: {} bytes", bytes.len());
+    }
+}
+
 #[test]
 fn many_inputs_500_split_into_passes() {
     compiles(500, Kind::Many, &Machine::default());

@@ -210,6 +210,12 @@ pub fn allocate<F: Lifetimes>(
             nonzero_at.push(nonzero.len());
         }
         let peak = in_rows.iter().copied().max().unwrap_or(0);
+        if peak as usize > per_bank {
+            // A row with more values live than the bank has registers: no start fits (each
+            // would fail, the search below trying every distinct rotation to learn it).
+            let land = mine.first().map_or(0, |m| m.0);
+            return Err(full(b as u8, land, peak));
+        }
         bank_peaks += peak;
         // First fit by landing cycle is optimal when nothing wraps around the II circle;
         // when arcs wrap, try each row as the starting point and keep the best. The
@@ -394,6 +400,34 @@ mod tests {
                 ii: 4
             }
         );
+    }
+
+    #[test]
+    fn a_bank_with_more_values_live_than_registers_is_full() {
+        // Bank 1 of 2 registers: three arcs over row 2 (one wrapping), refused naming the
+        // bank and the three values live; bank 0 fits.
+        let m = Machine {
+            registers_per_bank: 2,
+            ..Machine::default()
+        };
+        let f = Hand::new(
+            6,
+            vec![
+                (0, Some((0, 3))),
+                (1, Some((1, 3))),
+                (1, Some((2, 2))),
+                (1, Some((4, 8))),
+            ],
+        );
+        match allocate(&f, &m).unwrap_err() {
+            AllocError::BankFull {
+                bank,
+                cycle,
+                live_in_bank,
+                ..
+            } => assert_eq!((bank, cycle, live_in_bank), (1, 1, 3)),
+            e => panic!("{e}"),
+        }
     }
 
     #[test]

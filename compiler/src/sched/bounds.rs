@@ -215,10 +215,12 @@ pub(crate) fn read_facts(stage: &ScalarStage, machine: &Machine) -> ReadFacts {
         } else if !is_preload(v) && list.len() > 1 {
             // chain[i]: most readers of v on one dependence path ending at node i. Nodes
             // before the first reader have none.
-            let first = list[0];
+            let (first, last) = (list[0], list[list.len() - 1]);
             let mut longest = 0;
             let mut next = 0;
-            for i in first..stage.nodes.len() {
+            // Up to the last reader: past it no chain gains a reader (walking to the end of
+            // the stage for every value was quadratic in the stage's length).
+            for i in first..=last {
                 let n = &stage.nodes[i];
                 let mut c = n.args[..n.op.arity()]
                     .iter()
@@ -524,7 +526,121 @@ impl<'a> Orders<'a> {
 
     /// Term 2 of [`length_bound`]: slots and read ports of the nodes that cannot issue
     /// before a cycle.
+    ///
+    /// The largest `t + cycles(S) - 1 + q` over the start cycles `t` (latest first, the
+    /// nodes with `e_i >= t` added as `t` falls) and the heights `q` (the nodes of `S`
+    /// with `q_i >= q`). `cycles` is the largest of three terms, so the largest sum is
+    /// the largest over the terms of each term's largest sum:
+    ///
+    /// * `ceil(n / slots)`: `q + ceil(n / slots) = ceil((slots x q + n) / slots)`, so the
+    ///   largest `slots x q + n` over the heights decides it: a tree over the height
+    ///   ranks with that value per rank, a node of rank `r` adding 1 to the ranks from
+    ///   `r` on ([`MaxAdd`]);
+    /// * `ceil(private / ports)`: likewise with `ports x q + private`;
+    /// * `ceil(n / kmax)`: `kmax` depends only on the counts of each private class capped
+    ///   at `slots` ([`most_in_a_cycle`] takes at most `slots` of a class), which change
+    ///   only at the ranks of the first `slots` nodes of each class: between those
+    ///   ranks `kmax` is one `k`, and a tree with `k x q + n` per rank gives the largest
+    ///   sum there (`k = slots` is the first term).
+    ///
+    /// A scan of every rank for every start cycle (what this replaced, kept as a test
+    /// oracle) was quadratic in the stage's length.
     fn issue_bound(&self, earliest: &[u32]) -> u32 {
+        let m = self.machine;
+        let ports = m.register_banks * m.read_ports;
+        let slots = m.issue_slots.max(1);
+        let ranks = self.heights.len();
+        if earliest.is_empty() || ranks == 0 {
+            return 0;
+        }
+        let class = |i: usize| self.private[i].min(3) as usize;
+        // The most one cycle can ever hold; `kmax` only grows with the set.
+        let mut all = [0u32; 4];
+        (0..earliest.len()).for_each(|i| all[class(i)] += 1);
+        let most = most_in_a_cycle(&all, slots, ports).min(slots);
+        let q = |r: usize| u64::from(self.heights[r]);
+        let scaled = |k: u64| -> MaxAdd { MaxAdd::new((0..ranks).map(|r| k * q(r)).collect()) };
+        let mut by_slots = scaled(u64::from(slots));
+        let port_scale = u64::from(ports.max(1));
+        let mut by_ports = scaled(port_scale);
+        // by_k[k - 1] for the `kmax` below `slots` that can occur.
+        let mut by_k: Vec<MaxAdd> = (1..most.min(slots - 1) + 1)
+            .map(|k| scaled(u64::from(k)))
+            .collect();
+        // Per class, the nodes so far at each rank (to find a class's j-th node by rank).
+        let mut per_class: Vec<Fenwick> = (0..4).map(|_| Fenwick::new(ranks)).collect();
+        let mut by_start: Vec<usize> = (0..earliest.len()).collect();
+        by_start.sort_unstable_by_key(|&i| std::cmp::Reverse(earliest[i]));
+        let mut best = 0u64;
+        let mut lowest = ranks;
+        let mut marks: Vec<(usize, usize)> = Vec::new();
+        let mut k = 0;
+        while k < by_start.len() {
+            let t = u64::from(earliest[by_start[k]]);
+            while k < by_start.len() && u64::from(earliest[by_start[k]]) == t {
+                let i = by_start[k];
+                let (r, c) = (self.height_rank[i], class(i));
+                by_slots.add_from(r, 1);
+                by_ports.add_from(r, c as u64);
+                by_k.iter_mut().for_each(|tree| tree.add_from(r, 1));
+                per_class[c].add(r, 1);
+                lowest = lowest.min(r);
+                k += 1;
+            }
+            let top = |x: u64, scale: u64| t + x.div_ceil(scale) - 1;
+            best = best.max(top(by_slots.max(lowest, ranks), u64::from(slots)));
+            best = best.max(top(by_ports.max(lowest, ranks), port_scale));
+            if by_k.is_empty() {
+                continue;
+            }
+            // The ranks where a class's capped count changes, and `kmax` between them
+            // (it only grows with the ranks: past `slots`, the first term has it).
+            marks.clear();
+            for (c, f) in per_class.iter().enumerate() {
+                let have = f.total().min(u64::from(slots));
+                marks.extend((1..=have).map(|j| (f.position(j), c)));
+            }
+            marks.sort_unstable();
+            let mut capped = [0u32; 4];
+            let mut open: Option<(usize, u32)> = None;
+            let mut at = 0;
+            let segment = |lo: usize, hi: usize, kmax: u32, best: &mut u64| {
+                if kmax > 0 && kmax < slots {
+                    let tree = &by_k[kmax as usize - 1];
+                    *best = (*best).max(top(tree.max(lo, hi), u64::from(kmax)));
+                }
+            };
+            while at < marks.len() {
+                let r = marks[at].0;
+                while at < marks.len() && marks[at].0 == r {
+                    capped[marks[at].1] += 1;
+                    at += 1;
+                }
+                let kmax = most_in_a_cycle(&capped, slots, ports);
+                match open {
+                    Some((_, k)) if k == kmax => {}
+                    Some((lo, k)) => {
+                        segment(lo, r, k, &mut best);
+                        open = Some((r, kmax));
+                    }
+                    None => open = Some((r, kmax)),
+                }
+                if kmax >= slots {
+                    open = None;
+                    break;
+                }
+            }
+            if let Some((lo, k)) = open {
+                segment(lo, ranks, k, &mut best);
+            }
+        }
+        best as u32
+    }
+
+    /// [`Orders::issue_bound`] as first written: every rank for every start cycle (what
+    /// the faster form must agree with).
+    #[cfg(test)]
+    fn issue_bound_by_scan(&self, earliest: &[u32]) -> u32 {
         let m = self.machine;
         let ports = m.register_banks * m.read_ports;
         let slots = m.issue_slots;
@@ -590,6 +706,118 @@ impl<'a> Orders<'a> {
             sent.push(r.max(after));
         }
         sent.iter().map(|c| c + 1).max().unwrap_or(0)
+    }
+}
+
+/// Values over `0..len` (height ranks) with "add to every value from `r` on" and "the
+/// largest value in `lo..hi`", each in `O(log len)`: a segment tree whose node holds the
+/// largest of its children plus what was added to all of its range.
+struct MaxAdd {
+    size: usize,
+    /// `max[node]`: the largest value below the node, its own additions included.
+    max: Vec<u64>,
+    /// `add[node]`: added to every value of the node's range.
+    add: Vec<u64>,
+}
+
+impl MaxAdd {
+    fn new(base: Vec<u64>) -> MaxAdd {
+        let size = base.len().next_power_of_two().max(1);
+        let mut max = vec![0; 2 * size];
+        max[size..size + base.len()].copy_from_slice(&base);
+        for v in (1..size).rev() {
+            max[v] = max[2 * v].max(max[2 * v + 1]);
+        }
+        MaxAdd {
+            size,
+            max,
+            add: vec![0; 2 * size],
+        }
+    }
+
+    /// Add `x` to the values at `r..len` (the padding past `len` too: never asked for).
+    fn add_from(&mut self, r: usize, x: u64) {
+        self.add_in(1, 0, self.size, r, x);
+    }
+
+    fn add_in(&mut self, v: usize, lo: usize, hi: usize, r: usize, x: u64) {
+        if hi <= r {
+            return;
+        }
+        if r <= lo {
+            self.max[v] += x;
+            self.add[v] += x;
+            return;
+        }
+        let mid = (lo + hi) / 2;
+        self.add_in(2 * v, lo, mid, r, x);
+        self.add_in(2 * v + 1, mid, hi, r, x);
+        self.max[v] = self.max[2 * v].max(self.max[2 * v + 1]) + self.add[v];
+    }
+
+    /// The largest value in `lo..hi` (`lo < hi`).
+    fn max(&self, lo: usize, hi: usize) -> u64 {
+        self.max_in(1, 0, self.size, lo, hi)
+    }
+
+    fn max_in(&self, v: usize, a: usize, b: usize, lo: usize, hi: usize) -> u64 {
+        if lo <= a && b <= hi {
+            return self.max[v];
+        }
+        let mid = (a + b) / 2;
+        let mut best = 0;
+        if lo < mid {
+            best = best.max(self.max_in(2 * v, a, mid, lo, hi));
+        }
+        if hi > mid {
+            best = best.max(self.max_in(2 * v + 1, mid, b, lo, hi));
+        }
+        best + self.add[v]
+    }
+}
+
+/// Counts over `0..len` with prefix sums and "the position of the `j`-th", each in
+/// `O(log len)` (a Fenwick tree).
+struct Fenwick {
+    tree: Vec<u64>,
+    total: u64,
+}
+
+impl Fenwick {
+    fn new(len: usize) -> Fenwick {
+        Fenwick {
+            tree: vec![0; len + 1],
+            total: 0,
+        }
+    }
+
+    fn add(&mut self, r: usize, x: u64) {
+        self.total += x;
+        let mut i = r + 1;
+        while i < self.tree.len() {
+            self.tree[i] += x;
+            i += i & i.wrapping_neg();
+        }
+    }
+
+    fn total(&self) -> u64 {
+        self.total
+    }
+
+    /// The least `r` whose prefix sum reaches `j` (`1 <= j <= total`).
+    fn position(&self, j: u64) -> usize {
+        let n = self.tree.len() - 1;
+        let (mut pos, mut left) = (0usize, j);
+        let mut step = n.next_power_of_two();
+        while step > 0 {
+            let next = pos + step;
+            if next <= n && self.tree[next] < left {
+                pos = next;
+                left -= self.tree[next];
+            }
+            step /= 2;
+        }
+        pos
     }
 }
 
@@ -717,6 +945,59 @@ mod tests {
         let (mut land, mut used) = (vec![1; 6], vec![false; 6]);
         assert_eq!(orders.least(6, 6, &mut land, &mut used), 15);
         assert!(scheduled_length(&st, &m) >= 25);
+    }
+
+    /// The issue term by trees gives what a scan of every rank for every start cycle
+    /// gives: random earliest cycles, heights and private counts, on machines of 1 to
+    /// 8 slots and 0 to 16 read ports.
+    #[test]
+    fn the_issue_term_by_trees_is_the_scan() {
+        let mut seed = 4242u32;
+        let mut below = |m: u32| {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) % m
+        };
+        let st = stage(0);
+        let mut differ = 0;
+        for case in 0..400 {
+            let slots = [1, 2, 4, 8][case % 4];
+            let m = Machine {
+                issue_slots: slots,
+                read_ports: [0, 1, 2][case / 4 % 3],
+                register_banks: [1, 3, 8][case / 12 % 3],
+                ..Machine::default()
+            };
+            let n = 1 + below(120) as usize;
+            let spread = 1 + below(40);
+            let node_height: Vec<u32> = (0..n).map(|_| 1 + below(spread)).collect();
+            let late = 1 + below(60);
+            let earliest: Vec<u32> = (0..n).map(|_| below(late)).collect();
+            let private: Vec<u32> = (0..n).map(|_| below(5)).collect();
+            let mut heights = node_height.clone();
+            heights.sort_unstable_by(|a, b| b.cmp(a));
+            heights.dedup();
+            let height_rank = node_height
+                .iter()
+                .map(|h| heights.partition_point(|x| x > h))
+                .collect();
+            let orders = Orders {
+                stage: &st,
+                machine: &m,
+                latency: vec![1; n],
+                input_height: &[],
+                private,
+                height_rank,
+                heights,
+                shortest_first: Vec::new(),
+            };
+            let (fast, scan) = (
+                orders.issue_bound(&earliest),
+                orders.issue_bound_by_scan(&earliest),
+            );
+            assert_eq!(fast, scan, "case {case}");
+            differ += usize::from(fast > earliest.iter().max().copied().unwrap_or(0) + 1);
+        }
+        assert!(differ > 100, "{differ}");
     }
 
     #[test]

@@ -49,6 +49,28 @@ impl Placer<'_> {
             return;
         }
         let (readers, lists) = (self.readers, self.list_ids);
+        if self.machine.read_ports == 1 {
+            // One port: a reader excludes for `x` the banks of its other operands, so only
+            // `k`'s old and new banks can change, and only where no third operand holds
+            // them.
+            for &r in &readers[k] {
+                let list = &lists[r as usize];
+                for &x in list.iter().filter(|&&x| x != k) {
+                    let rest = list
+                        .iter()
+                        .filter(|&&q| q != x && q != k)
+                        .filter_map(|&q| self.bank[q])
+                        .fold(0, |m, b| m | bank_bit(b));
+                    let before = rest | old.map_or(0, bank_bit);
+                    let after = rest | b.map_or(0, bank_bit);
+                    if before != after {
+                        self.shift_excluded(x, before, after);
+                    }
+                }
+            }
+            self.bank[k] = b;
+            return;
+        }
         for &r in &readers[k] {
             let list = &lists[r as usize];
             for &x in list.iter().filter(|&&x| x != k) {
