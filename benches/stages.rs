@@ -636,14 +636,22 @@ fn growth_machine() -> Machine {
 /// constants outgrow the registers and the shader is split into passes (up to 2,000:
 /// beyond, the splitter runs out of coordinate sets, and says so).
 ///
-/// Measured (`docs/perf.md`, "The swap pass by rows", has the table and the commands),
-/// `few`, one `texshade compile` each under callgrind, release build, Intel Xeon with
-/// AVX-512: 0.40 G, 1.20 G, 2.47 G, 6.77 G, 24.7 G instructions at 500, 1,000, 2,000,
-/// 4,000, 8,000, i.e. 3.0x, 2.05x, 2.74x, 3.65x per doubling (before: 0.66 G, 3.24 G,
-/// 5.78 G, 17.9 G; 8,000 took 126 s against 12.9 s now, one wall-clock run each under
-/// load). Still above the 2.3x asked: the II search settles 2 placements at 500 and 7-9
-/// beyond, placement (`sched/modulo`) costs 2.5x and 3.0x more per placement per
-/// doubling, the rebalancer 2.3x and 2.9x per call, the allocator 4.1x and 3.5x.
+/// Measured (`docs/perf.md`, "The last quadratic loops", has the table and the
+/// commands), `few`, one `texshade compile` each under callgrind, release build, Intel
+/// Xeon with AVX-512:
+///
+/// | instructions | before  | after   | per doubling, after |
+/// |-------------:|--------:|--------:|--------------------:|
+/// | 500          | 0.72 G  | 0.67 G  |                     |
+/// | 1,000        | 1.37 G  | 1.20 G  | 1.79x               |
+/// | 2,000        | 3.46 G  | 2.64 G  | 2.21x               |
+/// | 4,000        | 10.67 G | 6.47 G  | 2.45x               |
+/// | 8,000        | 30.46 G | 13.48 G | 2.08x               |
+///
+/// 20x from 500 to 8,000 (2.1x per doubling on average; it was 42x, 1.9x to 3.1x per
+/// doubling), every schedule unchanged. What grows faster than the stage is the II
+/// search's count of placements (about two more per doubling: the doubling steps and the
+/// bisection each take a logarithm) and the copies' `Plan::materialise`.
 fn compile_growth(c: &mut Criterion) {
     let mut g = c.benchmark_group("compile_growth");
     g.sample_size(10);
