@@ -58,28 +58,61 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
-/// The long shaders' schedules are those the scheduler gave before its work was made to
-/// grow about linearly with the shader's length (issue 14, item 10): every speed change
-/// keeps every decision, so the bytecode is byte-identical (digests, II and lengths taken
-/// from `texshade compile few$N.tsh --machine wide.toml --emit bytecode` before the
-/// changes; `tools/same_schedules.sh` compares the whole corpus under nine machines).
+/// The long shaders' schedules without modulo variable expansion are those the scheduler
+/// gave before its work was made to grow about linearly with the shader's length (issue
+/// 14, item 10): every speed change keeps every decision, so the bytecode is
+/// byte-identical (digests, II and lengths taken from `texshade compile few$N.tsh
+/// --machine wide.toml --emit bytecode` before the changes; `tools/same_schedules.sh`
+/// compares the whole corpus under nine machines). Expansion is switched off the way a
+/// user would, `TEXSHADE_MVE=0` on the command line, in a child process, so the
+/// environment of this test binary's other threads is left alone.
 #[test]
-fn few_inputs_500_and_1000_schedule_as_before() {
-    for (n, ii, length, registers, digest) in [
-        (500, 313, 688, 169, 0xbaa2_07ba_d90a_6607u64),
-        (1000, 813, 970, 187, 0x8e7c_80ab_bffb_4ebf),
+fn few_inputs_500_and_1000_schedule_as_before_without_expansion() {
+    let dir = tempfile::tempdir().unwrap();
+    let machine = dir.path().join("wide.toml");
+    std::fs::write(&machine, "name = \"wide\"\nregisters_per_bank = 32\n").unwrap();
+    for (n, digest) in [
+        (500, 0xbaa2_07ba_d90a_6607u64),
+        (1000, 0x8e7c_80ab_bffb_4ebf),
+    ] {
+        let shader = dir.path().join(format!("few{n}.tsh"));
+        std::fs::write(&shader, long_shader(n, Kind::Few)).unwrap();
+        let out = dir.path().join(format!("few{n}.tsb"));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_texshade"))
+            .args(["compile", "--emit", "bytecode", "--machine"])
+            .arg(&machine)
+            .arg(&shader)
+            .arg("-o")
+            .arg(&out)
+            .env("TEXSHADE_MVE", "0")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let bytes = std::fs::read(&out).unwrap();
+        assert_eq!(fnv1a(&bytes), digest, "{n}: {} bytes", bytes.len());
+    }
+}
+
+/// With expansion (the default), the same shaders: II no higher than without it (313 and
+/// 813), and the schedule pinned so that a later change to either shows here.
+#[test]
+fn few_inputs_500_and_1000_schedule_as_pinned_with_expansion() {
+    for (n, before_ii, ii, length, registers, digest) in [
+        (500, 313, 309, 607, 172, 0x9280_275a_2cc2_95a6u64),
+        (1000, 813, 813, 970, 187, 0x8e7c_80ab_bffb_4ebf),
     ] {
         let text = long_shader(n, Kind::Few);
         let (program, _) = front::parse(&text, &Limits::default()).unwrap();
         let c = compile(&program, &wide()).unwrap();
         let s = &c.schedules[0];
-        assert_eq!(
-            (s.ii, s.length, s.registers),
-            (ii, length, registers),
-            "{n}"
-        );
+        assert!(s.ii <= before_ii, "{n}: II {} above {before_ii}", s.ii);
         let bytes = texshade::vm::bytecode::encode(&c.bytecode);
-        assert_eq!(fnv1a(&bytes), digest, "{n}: {} bytes", bytes.len());
+        assert_eq!(
+            (s.ii, s.length, s.registers, fnv1a(&bytes)),
+            (ii, length, registers, digest),
+            "{n}: {} bytes",
+            bytes.len()
+        );
     }
 }
 
