@@ -247,10 +247,19 @@ impl LodGradients {
 /// OpenGL's scale factor, 0 where it is NaN.
 ///
 /// Lane by lane over fixed-width rows so that it vectorises, and with no libm call: the
-/// lengths by [`hypot`] and the logarithm by [`log2`], both in f64 and rounded once, so
-/// the level is the correctly rounded value of the f32 footprint (in all but the rarest
-/// ties) on every platform. Per-pixel calls to `hypotf` and `log2f` were half of the peer
-/// mip case's frame. The numerators' gradients are the triangle's, computed once.
+/// lengths as by [`hypot`] and the logarithm by [`log2`], both in f64 and rounded once,
+/// so the level is the correctly rounded value of the f32 footprint (in all but the
+/// rarest ties) on every platform. The numerators' gradients are the triangle's, computed
+/// once. Three things keep it cheap, none changing a bit (the history is in
+/// `docs/perf.md`, "The level of detail"):
+///
+/// - The edge functions are stepped in f64 ([`lane_barycentrics`]): exact integers there
+///   too, and a band compiled without AVX-512 DQ converts i64 lanes one at a time.
+/// - One square root per pixel: `max(hypot(a, b), hypot(c, d))` is the root of the larger
+///   sum of squares, rounded (rounding and the root are monotone; [`footprint`]).
+/// - Where every pixel of the span has the same footprint (any affine triangle whose
+///   denominator rounds alike across the row: the peer mip case, every orthographic
+///   view), its logarithm is taken once.
 #[inline(always)]
 fn push_lods<const W: usize>(
     batch: &mut FragmentBatch,
@@ -260,25 +269,18 @@ fn push_lods<const W: usize>(
     y: u32,
     n: usize,
 ) {
-    // Edge functions are exact integers: at `x0 + j` they are `x0`'s plus `j` steps.
-    let e0 = t.edges(x0, y);
-    let step = t.edge_steps();
+    let l = lane_barycentrics::<W>(t, x0, y);
     let LodGradients { dlx, dly, ddx, ddy } = LodGradients::of(t);
-    let mut l = [[0.0f32; W]; 3];
     let mut inv_d = [0.0f32; W];
     for j in 0..W {
-        let e = std::array::from_fn(|i| e0[i] + step[i] * j as i64);
-        let b = t.barycentrics(&e);
-        let d = b[0] * t.inv_w[0] + b[1] * t.inv_w[1] + b[2] * t.inv_w[2];
+        let d = l[0][j] * t.inv_w[0] + l[1][j] * t.inv_w[1] + l[2][j] * t.inv_w[2];
         inv_d[j] = if d.is_finite() && d != 0.0 {
             1.0 / d
         } else {
             0.0
         };
-        for i in 0..3 {
-            l[i][j] = b[i];
-        }
     }
+    let n = n.min(W);
     let stride = mat.layout.stride;
     for &(tex, set, w, h) in &mat.lod_textures {
         let Some(off) = mat.layout.coord_offset(set) else {
@@ -298,25 +300,92 @@ fn push_lods<const W: usize>(
             dot(&dly, &vt),
         );
         let (w, h) = (w as f32, h as f32);
-        let mut lod = [0.0f32; W];
+        let mut rho = [0.0f32; W];
         for j in 0..W {
             let id = inv_d[j];
             let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
             let (s, tt) = (at(&vs), at(&vt));
             let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
-            let rho_x = hypot(grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h);
-            let rho_y = hypot(grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h);
-            let v = log2(rho_x.max(rho_y));
-            lod[j] = if v.is_nan() { 0.0 } else { v };
+            rho[j] = footprint(
+                (grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h),
+                (grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h),
+            );
         }
-        col.extend_from_slice(&lod[..n.min(W)]);
+        let first = rho[0].to_bits();
+        let mut differ = false;
+        for j in 0..W {
+            differ |= j < n && rho[j].to_bits() != first;
+        }
+        let mut lod = [0.0f32; W];
+        if differ {
+            for j in 0..W {
+                let v = log2(rho[j]);
+                lod[j] = if v.is_nan() { 0.0 } else { v };
+            }
+        } else {
+            let v = log2(rho[0]);
+            lod = [if v.is_nan() { 0.0 } else { v }; W];
+        }
+        col.extend_from_slice(&lod[..n]);
     }
+}
+
+/// The barycentrics of pixels `(x0 + j, y)`, `j < W`: [`Tri::barycentrics`] of the edge
+/// functions at `x0` plus `j` steps. Those are exact integers, so while they stay below
+/// `2^53` they are exact in f64 as well, and stepping them there gives the same values
+/// (a band compiled without AVX-512 DQ converted each i64 lane alone: that conversion
+/// was a third of the peer mip case's band).
+#[inline(always)]
+fn lane_barycentrics<const W: usize>(t: &Tri, x0: u32, y: u32) -> [[f32; W]; 3] {
+    let e0 = t.edges(x0, y);
+    let step = t.edge_steps();
+    let mut l = [[0.0f32; W]; 3];
+    let bound = |i: usize| {
+        e0[i]
+            .unsigned_abs()
+            .checked_add(step[i].unsigned_abs().checked_mul(W as u64)?)
+    };
+    if (0..3).all(|i| bound(i).is_some_and(|b| b < 1u64 << 53)) {
+        let r = t.inv_area;
+        for i in 0..3 {
+            let (e, s) = (e0[i] as f64, step[i] as f64);
+            for j in 0..W {
+                l[i][j] = ((e + s * f64::from(j as i32)) * r) as f32;
+            }
+        }
+    } else {
+        for j in 0..W {
+            let e = std::array::from_fn(|i| e0[i] + step[i] * j as i64);
+            let b = t.barycentrics(&e);
+            for i in 0..3 {
+                l[i][j] = b[i];
+            }
+        }
+    }
+    l
+}
+
+/// `max(hypot(a, b), hypot(c, d))` of `((a, b), (c, d))`, [`hypot`]'s values with one
+/// square root: the root of the larger sum of squares (f64, where the squares of f32s
+/// are exact), rounded once. `f32::max` ignores a NaN, so a NaN sum loses to the other
+/// (both NaN: NaN); an infinite component makes its sum infinite, as in [`hypot`].
+#[inline(always)]
+fn footprint((a, b): (f32, f32), (c, d): (f32, f32)) -> f32 {
+    let sum = |x: f32, y: f32| {
+        let (p, q) = (x as f64, y as f64);
+        if x.is_infinite() || y.is_infinite() {
+            f64::INFINITY
+        } else {
+            p * p + q * q
+        }
+    };
+    sum(a, b).max(sum(c, d)).sqrt() as f32
 }
 
 /// `sqrt(x^2 + y^2)`, rounded once from f64 (the squares of f32s are exact there, the sum
 /// and the root round far below an f32 ulp): infinite when either is, NaN when either is
-/// NaN and neither infinite (as C's `hypot`).
-#[inline(always)]
+/// NaN and neither infinite (as C's `hypot`). [`footprint`] takes the larger of two.
+#[cfg(test)]
 fn hypot(x: f32, y: f32) -> f32 {
     let (a, b) = (x as f64, y as f64);
     let r = (a * a + b * b).sqrt() as f32;
@@ -362,7 +431,192 @@ fn log2(x: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
-    use super::{hypot, log2};
+    use super::{footprint, hypot, log2, push_lods, LodGradients};
+    use crate::batch::FragmentBatch;
+    use crate::engine::{ShadeEngine, ShadeError};
+    use crate::needs::Needs;
+    use crate::raster::setup::{setup, ClipVertex, Tri};
+    use crate::raster::RasterMaterial;
+    use glam::Vec4;
+
+    /// The level of detail as it was first made vectorisable (session 6): barycentrics
+    /// from the i64 edge functions, two [`hypot`]s, a [`log2`] per lane. [`push_lods`]
+    /// must give these bits.
+    fn reference_lods(t: &Tri, mat: &RasterMaterial, x0: u32, y: u32, n: usize) -> Vec<f32> {
+        let e0 = t.edges(x0, y);
+        let step = t.edge_steps();
+        let LodGradients { dlx, dly, ddx, ddy } = LodGradients::of(t);
+        let stride = mat.layout.stride;
+        let mut out = Vec::new();
+        for &(_, set, w, h) in &mat.lod_textures {
+            let off = mat.layout.coord_offset(set).unwrap();
+            let vary = |o: usize| [t.vary[o], t.vary[stride + o], t.vary[2 * stride + o]];
+            let dot = |g: &[f32; 3], v: &[f32; 3]| g[0] * v[0] + g[1] * v[1] + g[2] * v[2];
+            let (vs, vt) = (vary(off), vary(off + 1));
+            let (dsx, dtx) = (dot(&dlx, &vs), dot(&dlx, &vt));
+            let (dsy, dty) = (dot(&dly, &vs), dot(&dly, &vt));
+            let (w, h) = (w as f32, h as f32);
+            for j in 0..n {
+                let e = std::array::from_fn(|i| e0[i] + step[i] * j as i64);
+                let b = t.barycentrics(&e);
+                let d = b[0] * t.inv_w[0] + b[1] * t.inv_w[1] + b[2] * t.inv_w[2];
+                let id = if d.is_finite() && d != 0.0 {
+                    1.0 / d
+                } else {
+                    0.0
+                };
+                let at = |v: &[f32; 3]| (b[0] * v[0] + b[1] * v[1] + b[2] * v[2]) * id;
+                let (s, tt) = (at(&vs), at(&vt));
+                let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
+                let rho_x = hypot(grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h);
+                let rho_y = hypot(grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h);
+                let v = log2(rho_x.max(rho_y));
+                out.push(if v.is_nan() { 0.0 } else { v });
+            }
+        }
+        out
+    }
+
+    struct Nothing;
+    impl ShadeEngine for Nothing {
+        fn shade(&self, _: &FragmentBatch, _: &mut [[f32; 4]]) -> Result<(), ShadeError> {
+            Ok(())
+        }
+    }
+
+    /// Triangles of every kind the LOD meets: perspective (w from 1 to 4), affine and
+    /// screen-aligned ones (one LOD per span), slivers, degenerate texture maps (rho 0:
+    /// LOD -inf), huge and non-finite varyings (rho inf or NaN), two textures of
+    /// different sizes; every span of every row, at every width the band uses.
+    #[test]
+    fn lods_are_the_reference_bits() {
+        let needs = Needs {
+            coord_sets: vec![0, 1],
+            lod: vec![(texshade_vm::TexId(0), 0), (texshade_vm::TexId(1), 1)],
+            ..Needs::default()
+        };
+        let layout = needs.layout();
+        let mat = RasterMaterial {
+            engine: &Nothing,
+            needs: &needs,
+            layout: &layout,
+            textures: 2,
+            lod_textures: vec![(0, 0, 1024, 1024), (1, 1, 300, 7)],
+        };
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (width, height) = (96u32, 64u32);
+        let (mut spans, mut uniform_spans) = (0, 0);
+        for k in 0..60 {
+            let mut vs = Vec::new();
+            for v in 0..3 {
+                let cw = if k % 3 == 0 { 1.0 + 3.0 * next() } else { 1.0 };
+                let p = Vec4::new(next() * 2.6 - 1.3, next() * 2.6 - 1.3, next() - 0.5, 1.0);
+                let mut vary: Vec<f32> = (0..8).map(|_| next() * 8.0 - 2.0).collect();
+                match k % 10 {
+                    // Screen-aligned: coordinates affine in x and y.
+                    1 | 2 => {
+                        vary[0] = 9.0 * (p.x + 1.0) / 2.0;
+                        vary[1] = 9.0 * (p.y + 1.0) / 2.0;
+                    }
+                    // A constant coordinate set: rho 0.
+                    4 => vary[4..8].fill(0.5),
+                    // Huge and non-finite values.
+                    5 => vary[0] = 3e38 * (v as f32 - 1.0),
+                    7 if v == 1 => vary[5] = f32::INFINITY,
+                    8 if v == 2 => vary[4] = f32::NAN,
+                    _ => {}
+                }
+                vs.push(ClipVertex {
+                    pos: Vec4::new(p.x * cw, p.y * cw, p.z * cw, cw),
+                    vary,
+                });
+            }
+            let Some(t) = setup([&vs[0], &vs[1], &vs[2]], width, height, 0) else {
+                continue;
+            };
+            for y in t.bbox[1]..=t.bbox[3] {
+                let (x0, x1) = (t.bbox[0], t.bbox[2]);
+                let mut x = x0;
+                while x <= x1 {
+                    let n = ((x1 - x + 1) as usize).min(32);
+                    let want = reference_lods(&t, &mat, x, y, n);
+                    let got = |w: usize| {
+                        let mut b = FragmentBatch::with_needs(&needs, 2, 64);
+                        match w {
+                            8 => push_lods::<8>(&mut b, &t, &mat, x, y, n.min(8)),
+                            16 => push_lods::<16>(&mut b, &t, &mat, x, y, n.min(16)),
+                            _ => push_lods::<32>(&mut b, &t, &mat, x, y, n),
+                        }
+                        let col = |i: usize| b.lod[i].clone().unwrap();
+                        [col(0), col(1)].concat()
+                    };
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got(32)), bits(&want), "triangle {k}, ({x}, {y})");
+                    for w in [8, 16] {
+                        let m = n.min(w);
+                        let want_w: Vec<f32> = [&want[..m], &want[n..n + m]].concat();
+                        assert_eq!(bits(&got(w)), bits(&want_w), "W {w}, triangle {k}");
+                    }
+                    spans += 1;
+                    uniform_spans += usize::from(want[..n].iter().all(|v| *v == want[0]));
+                    x += 32;
+                }
+            }
+        }
+        // Both branches ran: spans of one LOD and spans of many.
+        assert!(spans > 500 && uniform_spans > 50 && spans - uniform_spans > 200);
+        eprintln!("{spans} spans, {uniform_spans} with one LOD");
+    }
+
+    #[test]
+    fn footprint_is_the_larger_hypot() {
+        let special = [
+            0.0,
+            -0.0,
+            1e-45,
+            3.0,
+            -4.0,
+            1.8e19,
+            3.4e38,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let xs: Vec<f32> = sweep()
+            .step_by(997)
+            .chain(special)
+            .flat_map(|x| [x, -x * 0.75])
+            .collect();
+        for (i, &a) in xs.iter().enumerate() {
+            let (b, c, d) = (
+                xs[(i * 7 + 3) % xs.len()],
+                xs[(i * 13 + 5) % xs.len()],
+                xs[(i * 31 + 1) % xs.len()],
+            );
+            let want = hypot(a, b).max(hypot(c, d));
+            let got = footprint((a, b), (c, d));
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "({a:e}, {b:e}), ({c:e}, {d:e})"
+            );
+        }
+        for &a in &special {
+            for &b in &special {
+                for &c in &special {
+                    let want = hypot(a, b).max(hypot(c, 2.0));
+                    let got = footprint((a, b), (c, 2.0));
+                    assert_eq!(got.to_bits(), want.to_bits(), "({a:e}, {b:e}), ({c:e}, 2)");
+                }
+            }
+        }
+    }
 
     /// Bit patterns spread over every exponent (a multiplicative hash of the index).
     fn sweep() -> impl Iterator<Item = f32> {
