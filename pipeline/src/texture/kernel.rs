@@ -27,7 +27,11 @@
 //! - Trilinear lookups evaluate each level some live lane reads once for the whole group
 //!   and pick per lane (a group almost always reads two levels), then blend where the LOD
 //!   has a fraction and keep the lower level's value bit for bit where it has none (the
-//!   reference returns it without the blend).
+//!   reference returns it without the blend). The plan holds the levels up to the one
+//!   above the batch's largest LOD only, and the levels a group reads are found from
+//!   masks, not a scan of stored lanes (each was about 5 % of the peer mip case's frame).
+//!   Levels above 0 stay f32 texels: they are not functions of the bytes' sum (so not
+//!   storable as exact integers), see `docs/perf.md`, "The level of detail".
 //!
 //! The tests in `sweep` run every plan on every copy the CPU has against the reference.
 
@@ -162,6 +166,9 @@ pub(super) struct Plan {
     /// sixteen showed in profiles).
     levels: [MaybeUninit<LevelPlan>; MAX_LEVELS],
     count: usize,
+    /// Trilinear lookups: the texture's top level, which clamps the LOD (levels above
+    /// the batch's largest LOD are not planned: [`trilinear_levels`]).
+    top: i32,
     /// Environment maps: the side of a bordered face, and level 0's f32 texels.
     side: i32,
     env: *const f32,
@@ -183,27 +190,30 @@ impl Plan {
             kind,
             levels: [MaybeUninit::uninit(); MAX_LEVELS],
             count: 0,
+            top: 0,
             side: 0,
             env: std::ptr::null(),
             border: false,
         }
     }
 
-    /// A plan with no level yet, to fill in place with [`Plan::colour`] or
+    /// A plan with no level yet, to fill in place with [`Plan::colour_for`] or
     /// [`Plan::depth`] (a plan is a kilobyte and a half: returned by value it was copied,
     /// which showed in profiles).
     pub(super) fn new() -> Plan {
         Plan::empty(Kind::Zero)
     }
 
-    /// Fills in the plan of [`Texture::sample`] for `tex`; `false` where only the
-    /// reference can read it (texel arrays that do not match the sizes).
-    pub(super) fn colour(&mut self, tex: &Texture) -> bool {
+    /// Fills in the plan of [`Texture::sample`] for `tex`, for the lookups of lanes
+    /// `0..n` at levels of detail `lod` ([`sample`]'s; a trilinear plan holds only the
+    /// levels those can read, every level with `None`); `false` where only the reference
+    /// can read it (texel arrays that do not match the sizes).
+    pub(super) fn colour_for(&mut self, tex: &Texture, lod: Option<(&[f32], usize)>) -> bool {
         self.count = 0;
-        self.fill_colour(tex).is_some()
+        self.fill_colour(tex, lod).is_some()
     }
 
-    fn fill_colour(&mut self, tex: &Texture) -> Option<()> {
+    fn fill_colour(&mut self, tex: &Texture, lod: Option<(&[f32], usize)>) -> Option<()> {
         let base = tex.levels.first()?;
         if tex.shape != Shape::Flat {
             let side = base.width as usize;
@@ -231,14 +241,15 @@ impl Plan {
             Filter::Trilinear => Kind::Bilinear,
         };
         let count = if kind == Kind::Trilinear {
-            tex.levels.len()
+            trilinear_levels(tex.levels.len(), lod)
         } else {
             1
         };
-        if count > MAX_LEVELS {
+        if tex.levels.len() > MAX_LEVELS {
             return None;
         }
         self.kind = kind;
+        self.top = tex.levels.len() as i32 - 1;
         for l in 0..count {
             self.levels[l] = MaybeUninit::new(LevelPlan::new(tex, l, tex.wrap)?);
             self.count = l + 1;
@@ -262,6 +273,23 @@ impl Plan {
         self.count = 1;
         true
     }
+}
+
+/// How many levels (from 0) trilinear lookups of lanes `0..n` at `lod` read, of a
+/// texture's `levels`: up to the level above the largest LOD, as [`trilinear`] picks them
+/// (NaN reads level 0, lanes past the column's end too; `None`: every level). A plan of
+/// every level cost 5 % of the peer mip case's frame (eleven levels, four reciprocals
+/// each, per batch call), where a batch reads two.
+fn trilinear_levels(levels: usize, lod: Option<(&[f32], usize)>) -> usize {
+    let Some((lod, n)) = lod else {
+        return levels;
+    };
+    let top = levels.saturating_sub(1) as f32;
+    // `f32::max` ignores NaN; every value is clamped to `[0, top]` first.
+    let most = lod[..n.min(lod.len())]
+        .iter()
+        .fold(0.0f32, |m, &l| m.max(l.min(top)));
+    (most.floor() as usize + 2).min(levels)
 }
 
 /// Colour lookups of lanes `0..n` (`n <= N`) on the copy `isa` (which the CPU runs:
@@ -651,23 +679,26 @@ unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
 #[inline(always)]
 unsafe fn trilinear<S: Isa>(plan: &Plan, u: S::F, v: S::F, lod: S::F, live: usize) -> [S::F; 4] {
     let zero = S::splat(0.0);
-    let top = plan.count as i32 - 1;
+    let top = plan.top;
     // NaN reads 0 (`maxps` returns its second operand when one is NaN, as `max` does).
     let lod = S::min(S::max(lod, zero), S::splat(top as f32));
     let l0 = S::floor(lod);
     let t = S::sub(lod, l0);
     let l0i = S::to_i(l0);
     let l1i = S::min_i(S::add_i(l0i, S::splat_i(1)), S::splat_i(top));
-    let (mut lo, mut hi) = ([0i32; 16], [0i32; 16]);
-    S::store_i(lo.as_mut_ptr(), l0i);
-    S::store_i(hi.as_mut_ptr(), l1i);
-    let first = lo[..live].iter().copied().min().unwrap_or(0).clamp(0, top);
-    let last = hi[..live].iter().copied().max().unwrap_or(0).clamp(0, top);
+    // Lanes past `live` read whatever their LOD picks but never widen the range: the
+    // levels are found from masks (a store of the level vectors and a scalar scan of
+    // them stalled on the store, 6 % of the kernel).
+    let dead = !((1u64 << live) - 1) as u32;
     let (mut a, mut b) = ([zero; 4], [zero; 4]);
-    for level in first..=last {
-        let x = bilinear::<S>(plan.level(level as usize), u, v);
+    let count = plan.count.min(top as usize + 1) as i32;
+    for level in 0..count {
         let at = S::splat_i(level);
         let (ma, mb) = (S::eq_i(l0i, at), S::eq_i(l1i, at));
+        if (S::bits(ma) | S::bits(mb)) & !dead == 0 {
+            continue;
+        }
+        let x = bilinear::<S>(plan.level(level as usize), u, v);
         for c in 0..4 {
             a[c] = S::sel(ma, x[c], a[c]);
             b[c] = S::sel(mb, x[c], b[c]);

@@ -548,7 +548,7 @@ impl Texture {
     ) {
         let n = n.min(N);
         let mut plan = kernel::Plan::new();
-        if plan.colour(self) {
+        if plan.colour_for(self, lod.map(|l| (l, n))) {
             return kernel::sample(isa, &plan, coords, n, lod, out);
         }
         for i in 0..n {

@@ -71,6 +71,7 @@ pub(super) trait Isa: Copy {
 
     unsafe fn load(p: *const f32) -> Self::F;
     unsafe fn store(p: *mut f32, v: Self::F);
+    #[cfg_attr(not(test), allow(dead_code))]
     unsafe fn store_i(p: *mut i32, v: Self::I);
     #[cfg_attr(not(test), allow(dead_code))]
     unsafe fn load_i(p: *const i32) -> Self::I;

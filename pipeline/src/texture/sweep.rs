@@ -273,12 +273,30 @@ fn trilinear_kernels_match_at_every_level_boundary() {
                 Texture::from_rgba8(w, h, &b, Format::Unsigned, Filter::Trilinear, wrap).unwrap();
             let top = tx.levels.len() as f32 - 1.0;
             let mut lookups = Vec::new();
+            let odd = [
+                f32::NAN,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::MAX,
+                1e30,
+                -1e30,
+            ];
             for k in 0..2000 {
                 let l = (k % 40) as f32 * (top + 2.0) / 40.0 - 1.0;
                 let lod = match k % 5 {
                     0 => l.round(),
                     1 => f32::from_bits(l.round().to_bits().wrapping_add(1)),
                     _ => l,
+                };
+                // Whole batches on one level pair (the plan holds only the levels a
+                // batch reads), some with one far lane.
+                let lod = match (k / 64) % 4 {
+                    0 => lod,
+                    1 => (k / 256) as f32 % (top + 1.0) + 0.375,
+                    2 if k % 23 == 0 => odd[(k / 23) % odd.len()],
+                    2 => ((k / 256) as f32 % (top + 1.0)).floor(),
+                    _ if k % 7 == 0 => odd[(k / 7) % odd.len()],
+                    _ => lod,
                 };
                 let c = [rng.unit() * 3.0 - 1.0, rng.unit() * 3.0 - 1.0, 0.0, 1.0];
                 lookups.push((c, lod));
