@@ -270,6 +270,7 @@ pub fn far_texture() -> Texture {
         }],
         shape: crate::texture::Shape::Flat,
         packed: None,
+        planes: None,
     }
 }
 

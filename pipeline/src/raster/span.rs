@@ -313,8 +313,8 @@ fn push_lods<const W: usize>(
         }
         let first = rho[0].to_bits();
         let mut differ = false;
-        for j in 0..W {
-            differ |= j < n && rho[j].to_bits() != first;
+        for (j, r) in rho.iter().enumerate() {
+            differ |= j < n && r.to_bits() != first;
         }
         let mut lod = [0.0f32; W];
         if differ {
@@ -349,16 +349,15 @@ fn lane_barycentrics<const W: usize>(t: &Tri, x0: u32, y: u32) -> [[f32; W]; 3] 
         let r = t.inv_area;
         for i in 0..3 {
             let (e, s) = (e0[i] as f64, step[i] as f64);
-            for j in 0..W {
-                l[i][j] = ((e + s * f64::from(j as i32)) * r) as f32;
+            for (j, b) in l[i].iter_mut().enumerate() {
+                *b = ((e + s * f64::from(j as i32)) * r) as f32;
             }
         }
     } else {
         for j in 0..W {
             let e = std::array::from_fn(|i| e0[i] + step[i] * j as i64);
-            let b = t.barycentrics(&e);
-            for i in 0..3 {
-                l[i][j] = b[i];
+            for (li, b) in l.iter_mut().zip(t.barycentrics(&e)) {
+                li[j] = b;
             }
         }
     }

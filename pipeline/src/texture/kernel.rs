@@ -109,6 +109,10 @@ struct LevelPlan {
     x: Axis,
     y: Axis,
     texels: Texels,
+    /// Trilinear levels above 0: the channel planes ([`super::mip`]) and the floats from
+    /// one to the next; null where there are none.
+    planes: *const f32,
+    stride: usize,
 }
 
 impl LevelPlan {
@@ -136,10 +140,16 @@ impl LevelPlan {
             },
             None => Texels::F32(level.texels.as_ptr() as *const f32),
         };
+        let (planes, stride) = match tex.planes.as_ref().and_then(|p| p.level(index, w, h)) {
+            Some(p) if matches!(texels, Texels::F32(_)) => (p.data.as_ptr(), p.stride()),
+            _ => (std::ptr::null(), 0),
+        };
         Some(LevelPlan {
             x: Axis::new(w, wrap),
             y: Axis::new(h, wrap),
             texels,
+            planes,
+            stride,
         })
     }
 }
@@ -698,7 +708,7 @@ unsafe fn trilinear<S: Isa>(plan: &Plan, u: S::F, v: S::F, lod: S::F, live: usiz
         if (S::bits(ma) | S::bits(mb)) & !dead == 0 {
             continue;
         }
-        let x = bilinear::<S>(plan.level(level as usize), u, v);
+        let x = mip_bilinear::<S>(plan.level(level as usize), u, v, !dead);
         for c in 0..4 {
             a[c] = S::sel(ma, x[c], a[c]);
             b[c] = S::sel(mb, x[c], b[c]);
@@ -712,6 +722,42 @@ unsafe fn trilinear<S: Isa>(plan: &Plan, u: S::F, v: S::F, lod: S::F, live: usiz
         o[c] = S::sel(exact, a[c], mixed);
     }
     o
+}
+
+/// Lookups of a level that [`mip_bilinear`] read through the plane window (the sweeps
+/// check that it ran).
+#[cfg(test)]
+pub(super) static WINDOWS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// [`bilinear`] of a trilinear level: from its channel planes without a gather where the
+/// copy can and the live lanes' footprints (bits of `live`) fit one window
+/// ([`Isa::plane_window`]), the same texels and blend otherwise.
+#[inline(always)]
+unsafe fn mip_bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F, live: u32) -> [S::F; 4] {
+    if l.planes.is_null() {
+        return bilinear::<S>(l, u, v);
+    }
+    let half = S::splat(0.5);
+    let x = S::sub(S::mul(u, S::splat(l.x.size)), half);
+    let y = S::sub(S::mul(v, S::splat(l.y.size)), half);
+    let (fx, fy) = (S::floor(x), S::floor(y));
+    let (ax, ay) = (S::sub(x, fx), S::sub(y, fy));
+    let (i0, i1) = wrap_pair::<S>(&l.x, fx);
+    let (j0, j1) = wrap_pair::<S>(&l.y, fy);
+    let t = match S::plane_window(l.planes, l.stride, l.x.n, [i0, i1], [j0, j1], live) {
+        Some(t) => {
+            #[cfg(test)]
+            WINDOWS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            t
+        }
+        None => [
+            fetch::<S>(l, i0, j0, 4),
+            fetch::<S>(l, i1, j0, 4),
+            fetch::<S>(l, i0, j1, 4),
+            fetch::<S>(l, i1, j1, 4),
+        ],
+    };
+    blend::<S>(t, ax, ay)
 }
 
 /// An environment lookup in direction `(x, y, z)` ([`super::shape::sample`] and

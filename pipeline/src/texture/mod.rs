@@ -49,6 +49,7 @@ pub mod files;
 mod kernel;
 mod lanes;
 pub mod layout;
+pub mod mip;
 pub mod packed;
 pub mod shape;
 mod simd;
@@ -344,6 +345,10 @@ pub struct Texture {
     /// texture, and whoever edits `levels[0]` must reset it (a changed `wrap` or size is
     /// detected; the kernels also take it only for those two formats).
     pub packed: Option<PackedRgba8>,
+    /// Trilinear textures: levels `1..` again as channel planes ([`mip::MipPlanes`]), which
+    /// the AVX-512 trilinear kernel reads without gathers. Whoever edits those levels'
+    /// texels must reset it (a changed size is detected).
+    pub planes: Option<mip::MipPlanes>,
 }
 
 impl Texture {
@@ -377,6 +382,7 @@ impl Texture {
                 levels.push(next);
             }
         }
+        let planes = (levels.len() > 1).then(|| mip::MipPlanes::new(&levels));
         Ok(Texture {
             format,
             filter,
@@ -384,6 +390,7 @@ impl Texture {
             levels,
             shape: Shape::Flat,
             packed: None,
+            planes,
         })
     }
 

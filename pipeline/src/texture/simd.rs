@@ -134,6 +134,23 @@ pub(super) trait Isa: Copy {
     ) -> Option<[Self::I; 4]> {
         None
     }
+    /// The four channels of texels `[(i0, j0), (i1, j0), (i0, j1), (i1, j1)]` of every
+    /// lane from channel planes (channel `c` of texel `(i, j)` at `planes[c * stride + j *
+    /// pitch + i]`, each plane readable 32 floats past any texel: [`super::mip`]), without
+    /// a gather, where the copy can and the live lanes (bits of `live`) read the same two
+    /// rows and columns within 32 of each other; `None` otherwise (the caller gathers).
+    /// Lanes outside `live` read any texel of those rows.
+    #[inline(always)]
+    unsafe fn plane_window(
+        _planes: *const f32,
+        _stride: usize,
+        _pitch: i32,
+        _i: [Self::I; 2],
+        _j: [Self::I; 2],
+        _live: u32,
+    ) -> Option<[[Self::F; 4]; 4]> {
+        None
+    }
     /// The bits of each lane as an f32.
     unsafe fn cast_f(a: Self::I) -> Self::F;
     /// Byte `c` (0 = low) of each lane's word, as `byte as f32 / 255.0`, bit for bit.
@@ -803,6 +820,54 @@ mod x86 {
                 _mm512_permutex2var_epi32(b, k, c),
                 _mm512_permutex2var_epi32(b, k1, c),
             ])
+        }
+        /// Two rows of 32 floats per channel from `min(i)` and one two-source permute per
+        /// texel and channel (`vpermt2ps`), where every live lane's `j` are the same two
+        /// rows and every `i - min(i)` is below 32.
+        #[inline(always)]
+        unsafe fn plane_window(
+            planes: *const f32,
+            stride: usize,
+            pitch: i32,
+            i: [__m512i; 2],
+            j: [__m512i; 2],
+            live: u32,
+        ) -> Option<[[__m512; 4]; 4]> {
+            let m = live as __mmask16;
+            if m == 0 {
+                return None;
+            }
+            // No closures: their bodies lose the copy's target features.
+            let rows = [
+                _mm512_mask_reduce_min_epi32(m, j[0]),
+                _mm512_mask_reduce_min_epi32(m, j[1]),
+            ];
+            let off_row = _mm512_mask_cmpneq_epi32_mask(m, j[0], _mm512_set1_epi32(rows[0]))
+                | _mm512_mask_cmpneq_epi32_mask(m, j[1], _mm512_set1_epi32(rows[1]));
+            if off_row != 0 {
+                return None;
+            }
+            let lo =
+                _mm512_mask_reduce_min_epi32(m, i[0]).min(_mm512_mask_reduce_min_epi32(m, i[1]));
+            let k = [
+                _mm512_sub_epi32(i[0], _mm512_set1_epi32(lo)),
+                _mm512_sub_epi32(i[1], _mm512_set1_epi32(lo)),
+            ];
+            let wide = _mm512_mask_cmpgt_epu32_mask(m, k[0], _mm512_set1_epi32(31))
+                | _mm512_mask_cmpgt_epu32_mask(m, k[1], _mm512_set1_epi32(31));
+            if wide != 0 {
+                return None;
+            }
+            let mut t = [[_mm512_setzero_ps(); 4]; 4];
+            for c in 0..4 {
+                for (r, &row) in rows.iter().enumerate() {
+                    let at = planes.add(c * stride + (row * pitch + lo) as usize);
+                    let (a, b) = (_mm512_loadu_ps(at), _mm512_loadu_ps(at.add(16)));
+                    t[2 * r][c] = _mm512_permutex2var_ps(a, k[0], b);
+                    t[2 * r + 1][c] = _mm512_permutex2var_ps(a, k[1], b);
+                }
+            }
+            Some(t)
         }
         /// Two 64-bit gathers of eight lanes each, split into first and second words.
         #[inline(always)]

@@ -513,3 +513,60 @@ fn coherent_rgba8_footprints_match_at_every_edge() {
         }
     }
 }
+
+/// Rows of fragments as a raster scan makes them, at several minifications, across every
+/// edge and corner of trilinear textures of every wrap (the AVX-512 kernel's plane
+/// window: one row or two, footprints within 32 columns, straddling a repeat edge or
+/// not, batches cut to any length), and the same rows on Float textures (planes without
+/// packed bytes at level 0). The window must have run.
+#[test]
+fn coherent_trilinear_footprints_match_at_every_edge() {
+    let mut rng = Rng(0x2f1e_8d4c_9b3a_7655);
+    let before = super::kernel::WINDOWS.load(std::sync::atomic::Ordering::Relaxed);
+    for (w, h) in [(1024, 64), (300, 200), (37, 21), (64, 64)] {
+        for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
+            let b = bytes(w, h, &mut rng);
+            let txs = [
+                Texture::from_rgba8(w, h, &b, Format::Unsigned, Filter::Trilinear, wrap).unwrap(),
+                Texture::from_rgba8(w, h, &b, Format::Float, Filter::Trilinear, wrap).unwrap(),
+            ];
+            let top = txs[0].levels.len() as f32 - 1.0;
+            let mut lookups = Vec::new();
+            for cu in [0.0, 1.0, 0.5, -1.0, 2.0, rng.unit()] {
+                for cv in [0.0, 1.0, 0.5, rng.unit()] {
+                    for scale in [1.0f32, 2.25, 4.5, 9.0, 40.0] {
+                        // One row of 16 fragments, `scale` level-0 texels apart, at the
+                        // LOD that scale gives, and its neighbour a pixel below.
+                        let lod = scale.log2().min(top + 1.0);
+                        for row in 0..2 {
+                            let v = cv + row as f32 * scale / h as f32 + 0.3 / h as f32;
+                            for k in 0..16 {
+                                let u = cu + (k as f32 - 8.0) * scale / w as f32;
+                                lookups.push(([u, v, 0.0, 1.0], lod));
+                            }
+                        }
+                    }
+                }
+            }
+            for tx in &txs {
+                for isa in IsaKind::available() {
+                    check_batches(
+                        &lookups,
+                        &format!("trilinear rows {w}x{h} {wrap:?} {:?} {isa:?}", tx.format),
+                        &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                        &|c, l| tx.sample(c, l),
+                    );
+                }
+            }
+        }
+    }
+    let after = super::kernel::WINDOWS.load(std::sync::atomic::Ordering::Relaxed);
+    if IsaKind::available().contains(&IsaKind::Avx512) {
+        assert!(
+            after - before > 1000,
+            "the plane window ran {} times",
+            after - before
+        );
+    }
+    eprintln!("the plane window ran {} times", after - before);
+}
