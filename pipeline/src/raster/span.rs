@@ -257,9 +257,9 @@ impl LodGradients {
 ///   too, and a band compiled without AVX-512 DQ converts i64 lanes one at a time.
 /// - One square root per pixel: `max(hypot(a, b), hypot(c, d))` is the root of the larger
 ///   sum of squares, rounded (rounding and the root are monotone; [`footprint`]).
-/// - Where every pixel of the span has the same footprint (any affine triangle whose
-///   denominator rounds alike across the row: the peer mip case, every orthographic
-///   view), its logarithm is taken once.
+/// - Where every pixel of the span has the same footprint, its logarithm is taken once;
+///   on an affine triangle (`dD/dx = dD/dy = 0`: the peer mip case, every orthographic
+///   view) whose denominator rounds alike across the row, the footprint too.
 #[inline(always)]
 fn push_lods<const W: usize>(
     batch: &mut FragmentBatch,
@@ -301,20 +301,41 @@ fn push_lods<const W: usize>(
         );
         let (w, h) = (w as f32, h as f32);
         let mut rho = [0.0f32; W];
-        for j in 0..W {
-            let id = inv_d[j];
-            let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
-            let (s, tt) = (at(&vs), at(&vt));
-            let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
-            rho[j] = footprint(
-                (grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h),
-                (grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h),
-            );
+        let mut differ = true;
+        if ddx == 0.0 && ddy == 0.0 {
+            // An affine triangle: `a * 0` is a signed zero where `a` is finite, so where
+            // every live lane's `s` and `t` are and all share `1 / D`, every gradient is
+            // `dN/dx / D` (up to the sign of a zero, which the squares drop): one
+            // footprint for the span.
+            let mut same = true;
+            for j in 0..W {
+                let id = inv_d[j];
+                let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
+                let ok = at(&vs).is_finite() && at(&vt).is_finite();
+                same &= j >= n || (ok && id.to_bits() == inv_d[0].to_bits());
+            }
+            if same {
+                let id = inv_d[0];
+                rho[0] = footprint((dsx * id * w, dtx * id * h), (dsy * id * w, dty * id * h));
+                differ = false;
+            }
         }
-        let first = rho[0].to_bits();
-        let mut differ = false;
-        for (j, r) in rho.iter().enumerate() {
-            differ |= j < n && r.to_bits() != first;
+        if differ {
+            for j in 0..W {
+                let id = inv_d[j];
+                let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
+                let (s, tt) = (at(&vs), at(&vt));
+                let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
+                rho[j] = footprint(
+                    (grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h),
+                    (grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h),
+                );
+            }
+            let first = rho[0].to_bits();
+            differ = false;
+            for (j, r) in rho.iter().enumerate() {
+                differ |= j < n && r.to_bits() != first;
+            }
         }
         let mut lod = [0.0f32; W];
         if differ {
@@ -510,7 +531,7 @@ mod tests {
             (seed >> 40) as f32 / (1u64 << 24) as f32
         };
         let (width, height) = (96u32, 64u32);
-        let (mut spans, mut uniform_spans) = (0, 0);
+        let (mut spans, mut uniform_spans, mut affine) = (0, 0, 0);
         for k in 0..60 {
             let mut vs = Vec::new();
             for v in 0..3 {
@@ -539,6 +560,8 @@ mod tests {
             let Some(t) = setup([&vs[0], &vs[1], &vs[2]], width, height, 0) else {
                 continue;
             };
+            let g = LodGradients::of(&t);
+            affine += usize::from(g.ddx == 0.0 && g.ddy == 0.0);
             for y in t.bbox[1]..=t.bbox[3] {
                 let (x0, x1) = (t.bbox[0], t.bbox[2]);
                 let mut x = x0;
@@ -570,7 +593,8 @@ mod tests {
         }
         // Both branches ran: spans of one LOD and spans of many.
         assert!(spans > 500 && uniform_spans > 50 && spans - uniform_spans > 200);
-        eprintln!("{spans} spans, {uniform_spans} with one LOD");
+        assert!(affine >= 5, "{affine} affine triangles");
+        eprintln!("{spans} spans, {uniform_spans} with one LOD, {affine} affine triangles");
     }
 
     #[test]
