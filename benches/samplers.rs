@@ -153,6 +153,18 @@ fn samplers(c: &mut Criterion) {
                 scan(0.0, 9.0 / 4.5, plain, 0.0),
             ),
             (
+                // The peer case's spacing: 4.5 level-0 texels from lane to lane.
+                "rgba8-1024-repeat-mip-rows",
+                rgba8(
+                    1024,
+                    1024,
+                    Format::Unsigned,
+                    Filter::Trilinear,
+                    Wrap::Repeat,
+                ),
+                scan(0.0, 4.5 * BATCH as f32 / 1024.0, plain, 0.0),
+            ),
+            (
                 "rgba8-300x200-clamp",
                 rgba8(300, 200, Format::Unsigned, Filter::Trilinear, Wrap::Clamp),
                 scan(0.0, 1.0, plain, 0.0),
