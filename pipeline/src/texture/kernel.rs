@@ -295,13 +295,16 @@ fn trilinear_levels(levels: usize, lod: Option<(&[f32], usize)>) -> usize {
         return levels;
     };
     let top = levels.saturating_sub(1) as f32;
-    // The floor of each clamped value (NaN and negatives 0): integer lanes vectorise,
-    // where a fold of `f32::max` (2.5 % of the peer mip frame) did not.
-    let most = lod[..n.min(lod.len())]
+    // The largest positive value (NaN and the rest read level 0) by its bits, which
+    // order positive floats as integers do: a max of i32 lanes vectorises even in this
+    // baseline-x86-64 function, where a fold of `f32::max` (2.5 % of the peer mip frame)
+    // or a float-to-int conversion per lane (7.7 %) did not.
+    let bits = lod[..n.min(lod.len())]
         .iter()
-        .map(|&l| if l > 0.0 { l.min(top) as u32 } else { 0 })
+        .map(|&l| if l > 0.0 { l.to_bits() as i32 } else { 0 })
         .max()
         .unwrap_or(0);
+    let most = f32::from_bits(bits as u32).min(top);
     (most as usize + 2).min(levels)
 }
 
