@@ -51,6 +51,7 @@ pub mod files;
 mod kernel;
 mod lanes;
 pub mod layout;
+pub mod mip;
 pub mod packed;
 pub mod shape;
 mod simd;
@@ -354,6 +355,10 @@ pub struct Texture {
     /// whoever edits `levels[0]` must reset it (the kernels take it only at the level's
     /// size).
     pub depths: Option<Vec<f32>>,
+    /// Trilinear textures: levels `1..` again as channel planes ([`mip::MipPlanes`]), which
+    /// the AVX-512 trilinear kernel reads without gathers. Whoever edits those levels'
+    /// texels must reset it (a changed size is detected).
+    pub planes: Option<mip::MipPlanes>,
 }
 
 impl Texture {
@@ -389,6 +394,7 @@ impl Texture {
         }
         let depths =
             (format == Format::Depth).then(|| levels[0].texels.iter().map(|t| t[0]).collect());
+        let planes = (levels.len() > 1).then(|| mip::MipPlanes::new(&levels));
         Ok(Texture {
             format,
             filter,
@@ -397,6 +403,7 @@ impl Texture {
             shape: Shape::Flat,
             packed: None,
             depths,
+            planes,
         })
     }
 
@@ -561,7 +568,7 @@ impl Texture {
     ) {
         let n = n.min(N);
         let mut plan = kernel::Plan::new();
-        if plan.colour(self) {
+        if plan.colour_for(self, lod.map(|l| (l, n))) {
             return kernel::sample(isa, &plan, coords, n, lod, out);
         }
         for i in 0..n {
