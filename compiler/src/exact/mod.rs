@@ -171,6 +171,15 @@ pub fn solve(
     if opts.copies {
         prob.allow_copies(COPY_READERS);
     }
+    // The heuristic's bounds (`sched::bounds`) are bounds of the same model, valid for
+    // every schedule (each is documented with its argument there, and
+    // `tests/exact.rs` checks that no exact optimum beats them); where they are tighter
+    // than the problem's own, a search need not try to go below them (brdf1 on the
+    // default machine spent its whole time limit looking for length 11 under the
+    // heuristic's bound of 12).
+    let sb = sched::bounds::compute(stage, machine);
+    prob.ii_bound = prob.ii_bound.max(sb.ii);
+    prob.length_bound = prob.length_bound.max(sb.length);
     if machine.register_banks > 64 {
         return Err(SchedError::DoesNotFit {
             reason: "the exact mode handles at most 64 banks".into(),

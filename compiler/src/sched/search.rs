@@ -144,6 +144,10 @@ struct Search<'a> {
     /// whole search: each is a whole placement, and a stage whose II is raised far
     /// would otherwise pay them at every II tried.
     retries: Cell<u32>,
+    /// The placement variant tried ([`modulo::Options::variant`]; see [`Search::varied`]).
+    variant: Cell<u32>,
+    /// Variants left for this whole search (see [`VARIED_OPS`]).
+    variants_left: Cell<u32>,
 }
 
 /// Why one II did not give a schedule.
@@ -235,6 +239,10 @@ fn search(
         base: Plan::default(),
         memo: modulo::PreloadMemo::default(),
         retries: Cell::new(MAX_RETRIES),
+        variant: Cell::new(0),
+        variants_left: Cell::new(
+            (VARIED_OPS / stage.nodes.len().max(1)).min(3 * VARIANTS as usize) as u32,
+        ),
     };
     let mut base = Plan::default();
     let list = search
@@ -255,7 +263,7 @@ fn search(
     let mut tried = 0;
     let mut refused = None;
     while ii < cap {
-        match search.sequence(ii, None, &mut keep, raised_by) {
+        match search.varied(ii, &mut keep, raised_by) {
             Ok(s) => {
                 return Ok(match refused {
                     Some(lo) => search.lower(lo, (ii, s), step, &mut keep, raised_by),
@@ -331,6 +339,76 @@ impl Search<'_> {
     }
 }
 
+/// Placement variants ([`modulo::Options::variant`]) tried at one II besides the plain
+/// placement, at most.
+const VARIANTS: u32 = 12;
+/// IIs above the bound at which variants are tried before II is raised further.
+const VARIED_IIS: u32 = 2;
+/// Variants for one whole search, at most `VARIED_OPS / ops` (and 3 x [`VARIANTS`]):
+/// a long stage (thousands of ops) gets fewer variants, or none, so that the search's
+/// growth with the stage's length stays that of the plain placement (`docs/perf.md`,
+/// issue 14 item 10).
+const VARIED_OPS: usize = 2048;
+
+impl Search<'_> {
+    /// [`Search::sequence`] at `ii`, backing up where the plain placement falls short:
+    /// when it fails, or its length is above the bound, the stage is placed again with
+    /// up to [`VARIANTS`] perturbed priorities and bank ties (half as many for a
+    /// failing II; fewer for a long stage, [`VARIED_OPS`]), and the best schedule kept
+    /// (allocated first, then the shortest; the plain one on a tie). Variants for a
+    /// failing II are tried only within [`VARIED_IIS`] of the bound, where a schedule is
+    /// likely to exist, so that a stage whose II must rise far does not pay them at
+    /// every step. Each variant starts with the retries the plain placement had.
+    fn varied(
+        &self,
+        ii: u32,
+        keep: &mut Option<&mut Option<Placement>>,
+        raised_by: Option<Resource>,
+    ) -> Result<Schedule, Refused> {
+        let retries = self.retries.get();
+        let first = self.sequence(ii, None, keep, raised_by);
+        let short = |s: &Schedule| s.length <= self.bounds.length;
+        match &first {
+            Ok(s) if short(s) => return first,
+            Err(_) if ii > self.bounds.ii + VARIED_IIS => return first,
+            _ => {}
+        }
+        let per_ii = if first.is_ok() {
+            VARIANTS
+        } else {
+            VARIANTS / 2
+        };
+        let variants = per_ii.min(self.variants_left.get());
+        let mut best = first;
+        let mut kept = keep.as_mut().and_then(|k| k.take());
+        let left = self.retries.get();
+        for v in 1..=variants {
+            self.variant.set(v);
+            self.variants_left.set(self.variants_left.get() - 1);
+            self.retries.set(retries);
+            let r = self.sequence(ii, None, keep, raised_by);
+            let better = match (&r, &best) {
+                (Ok(s), Ok(b)) => s.length < b.length,
+                (Ok(_), Err(_)) => true,
+                _ => false,
+            };
+            if better {
+                best = r;
+                kept = keep.as_mut().and_then(|k| k.take());
+                if best.as_ref().is_ok_and(short) {
+                    break;
+                }
+            }
+        }
+        self.variant.set(0);
+        self.retries.set(left);
+        if let Some(k) = keep {
+            **k = kept;
+        }
+        best
+    }
+}
+
 /// Bank clashes fixed per placement attempt, at most.
 const MAX_CLASH_FIXES: u32 = 16;
 /// Inputs moved to the end of the bus order, and nodes moved to the front of the
@@ -379,6 +457,7 @@ fn attempt(
             stagger,
             late_inputs: &late,
             early_nodes: &early,
+            variant: search.variant.get(),
         };
         let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
             Ok(t) => return Ok((aug, t)),

@@ -105,7 +105,7 @@ impl Placer<'_> {
         wrow: Option<usize>,
         extra: &[u8],
     ) -> Attempt<Option<u8>> {
-        let mut best: Option<(bool, u32, u8)> = None;
+        let mut best: Option<((bool, u32, u64), u8)> = None;
         let mut any_allowed = false;
         let excluded = self.excluded_banks(self.ids.of(v));
         for b in 0..self.machine.register_banks as u8 {
@@ -121,8 +121,8 @@ impl Placer<'_> {
                 }
             }
             let key = self.bank_preference(b);
-            if best.is_none_or(|k| key < k) {
-                best = Some(key);
+            if best.is_none_or(|k| key < k.0) {
+                best = Some((key, b));
             }
         }
         if !any_allowed {
@@ -131,14 +131,18 @@ impl Placer<'_> {
                 self.machine.register_banks
             ));
         }
-        Ok(best.map(|k| k.2))
+        Ok(best.map(|k| k.1))
     }
 
     /// How banks rank for a new value, least first: one with a free register, then the
     /// fewest live values, then the lowest number.
-    pub(super) fn bank_preference(&self, b: u8) -> (bool, u32, u8) {
+    pub(super) fn bank_preference(&self, b: u8) -> (bool, u32, u64) {
         let load = self.load[b as usize];
-        (load >= self.machine.registers_per_bank, load, b)
+        let tie = match self.opts.variant {
+            0 => u64::from(b),
+            v => super::mix(u64::from(b), v),
+        };
+        (load >= self.machine.registers_per_bank, load, tie)
     }
 
     /// Can `v` move to bank `to` without breaking a committed read, its landing write or
@@ -403,6 +407,7 @@ mod tests {
         stagger: false,
         late_inputs: &[],
         early_nodes: &[],
+        variant: 0,
     };
 
     fn placer<'a>(st: &'a ScalarStage, m: &'a Machine, facts: &'a StageFacts) -> Placer<'a> {

@@ -101,6 +101,27 @@ pub struct Options<'a> {
     /// Nodes placed as soon as they are ready, before any other item (ones that found no
     /// cycle when the table was full may find one earlier in the placement), in order.
     pub early_nodes: &'a [u32],
+    /// 0: the placement described above. Another number perturbs its ties and near
+    /// ties, deterministically: item priorities get up to [`VARIANT_SPREAD`] cycles of
+    /// height added by a hash of (item, variant), and banks equally loaded are ranked by
+    /// a hash of (bank, variant) instead of their number. The search (`search.rs`,
+    /// `Search::varied`) places again with a few variants where variant 0 falls short of
+    /// a bound, and keeps the best: a cheap way of backing up out of a greedy choice
+    /// that a later item pays for (a read-port clash, a bus order).
+    pub variant: u32,
+}
+
+/// Most height a variant adds to an item's priority (see [`Options::variant`]).
+pub const VARIANT_SPREAD: u32 = 3;
+
+/// A small deterministic hash of `(a, variant)` (SplitMix64's finaliser).
+pub(super) fn mix(a: u64, variant: u32) -> u64 {
+    let mut z = a
+        .wrapping_add(u64::from(variant).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(0x632B_E59B_D9B4_E019);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 struct Placer<'a> {
@@ -556,6 +577,12 @@ impl<'a> Placer<'a> {
             (Item::Node(i as u32), h + late.len() as u32)
         }));
         items.extend((0..self.stage.results.len()).map(|r| (Item::Output(r as u32), 1)));
+        if self.opts.variant != 0 {
+            let v = self.opts.variant;
+            for (k, it) in items.iter_mut().enumerate() {
+                it.1 += (mix(k as u64, v) % u64::from(VARIANT_SPREAD + 1)) as u32;
+            }
+        }
         let preds: Vec<Vec<Item>> = items.iter().map(|&(it, _)| self.producers(it)).collect();
         let mut delays: Vec<Option<Resource>> = vec![None; items.len()];
         let index_of = |it: Item, stage: &ScalarStage| match it {
@@ -774,6 +801,7 @@ mod tests {
             stagger: false,
             late_inputs: &[],
             early_nodes: &[],
+            variant: 0,
         }
     }
 
