@@ -438,6 +438,8 @@ fn build(
         arrivals,
         outputs,
         preloads,
+        expansion: None,
+        expansion_refused: None,
     }
 }
 
