@@ -1,5 +1,5 @@
 //! Channel planes of a trilinear texture's upper mip levels, for the AVX-512 trilinear
-//! kernel's window ([`super::kernel`]).
+//! kernel's window (`texture::kernel`).
 //!
 //! Levels above 0 hold f32 texels (2x2 box means, [`super::Level`]); a bilinear lookup of
 //! one gathered them as two 64-bit halves per texel, sixteen 8-lane gathers per level and
