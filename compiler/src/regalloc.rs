@@ -302,25 +302,27 @@ pub fn allocate<F: Lifetimes>(
     })
 }
 
+/// Hand-written lifetimes for the allocator's tests and modulo variable expansion's
+/// ([`mve`]): no scheduler involved.
 #[cfg(test)]
-mod tests {
-    use super::*;
+mod hand {
+    use super::{EntityRef, Lifetimes};
 
     crate::entity::entity_ref! {
         /// A value of the hand-written lifetimes below.
-        struct V, "v";
+        pub struct V, "v";
     }
 
     /// Values `0..`: `(bank, Some((def, last_use)))`, or `(bank, None)` for a permanent
     /// one; no scheduler involved.
-    struct Hand {
-        ii: u32,
-        values: Vec<(u8, Option<(u32, u32)>)>,
-        permanent: Vec<V>,
+    pub struct Hand {
+        pub ii: u32,
+        pub values: Vec<(u8, Option<(u32, u32)>)>,
+        pub permanent: Vec<V>,
     }
 
     impl Hand {
-        fn new(ii: u32, values: Vec<(u8, Option<(u32, u32)>)>) -> Hand {
+        pub fn new(ii: u32, values: Vec<(u8, Option<(u32, u32)>)>) -> Hand {
             let permanent = (0..values.len())
                 .filter(|&i| values[i].1.is_none())
                 .map(V::new)
@@ -360,6 +362,12 @@ mod tests {
             v.to_string()
         }
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::hand::{Hand, V};
+    use super::*;
 
     fn reg(a: &Allocation<V>, v: usize) -> Reg {
         a.reg[V::new(v)].expect("a register")

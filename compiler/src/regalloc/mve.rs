@@ -182,54 +182,8 @@ pub fn allocate_expanded<F: Lifetimes>(
 
 #[cfg(test)]
 mod tests {
+    use super::super::hand::{Hand, V};
     use super::*;
-
-    crate::entity::entity_ref! {
-        struct V, "v";
-    }
-
-    /// `(bank, Some((land, last)))` per value, `None` for a permanent one.
-    struct Hand {
-        ii: u32,
-        values: Vec<(u8, Option<(u32, u32)>)>,
-        permanent: Vec<V>,
-    }
-
-    impl Hand {
-        fn new(ii: u32, values: Vec<(u8, Option<(u32, u32)>)>) -> Hand {
-            let permanent = (0..values.len())
-                .filter(|&i| values[i].1.is_none())
-                .map(V::new)
-                .collect();
-            Hand {
-                ii,
-                values,
-                permanent,
-            }
-        }
-    }
-
-    impl Lifetimes for Hand {
-        type Value = V;
-        fn ii(&self) -> u32 {
-            self.ii
-        }
-        fn values(&self) -> usize {
-            self.values.len()
-        }
-        fn permanent(&self) -> &[V] {
-            &self.permanent
-        }
-        fn lifetime(&self, v: V) -> Option<(u32, u32)> {
-            self.values[v.index()].1
-        }
-        fn bank(&self, v: V) -> u8 {
-            self.values[v.index()].0
-        }
-        fn describe(&self, v: V) -> String {
-            v.to_string()
-        }
-    }
 
     /// Every pair of (fragment, value) live in one cycle of the steady state holds
     /// distinct registers, fragment `f` using copy `f mod k`.
