@@ -673,15 +673,43 @@ unsafe fn nearest<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
     fetch::<S>(l, i, j, 4)
 }
 
+/// A bilinear lookup's footprint on level `l` at `(u, v)`: the texel-space floors, the
+/// blend weights, and the wrapped columns and rows of its four texels.
+struct Footprint<S: Isa> {
+    fx: S::F,
+    fy: S::F,
+    ax: S::F,
+    ay: S::F,
+    i: (S::I, S::I),
+    j: (S::I, S::I),
+}
+
 #[inline(always)]
-unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
+unsafe fn footprint<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> Footprint<S> {
     let half = S::splat(0.5);
     let x = S::sub(S::mul(u, S::splat(l.x.size)), half);
     let y = S::sub(S::mul(v, S::splat(l.y.size)), half);
     let (fx, fy) = (S::floor(x), S::floor(y));
-    let (ax, ay) = (S::sub(x, fx), S::sub(y, fy));
-    let (i0, i1) = wrap_pair::<S>(&l.x, fx);
-    let (j0, j1) = wrap_pair::<S>(&l.y, fy);
+    Footprint {
+        fx,
+        fy,
+        ax: S::sub(x, fx),
+        ay: S::sub(y, fy),
+        i: wrap_pair::<S>(&l.x, fx),
+        j: wrap_pair::<S>(&l.y, fy),
+    }
+}
+
+#[inline(always)]
+unsafe fn bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F) -> [S::F; 4] {
+    let Footprint {
+        fx,
+        fy,
+        ax,
+        ay,
+        i: (i0, i1),
+        j: (j0, j1),
+    } = footprint::<S>(l, u, v);
     // Magnified textures: every lane's four texels from two rows of a small window.
     if let Some(t) = S::window_f32(l.f32s, l.x.n, (i0, i1), (j0, j1)) {
         return blend::<S>(t, ax, ay);
@@ -787,13 +815,13 @@ unsafe fn mip_bilinear<S: Isa>(l: &LevelPlan, u: S::F, v: S::F, live: u32) -> [S
     if l.planes.is_null() {
         return bilinear::<S>(l, u, v);
     }
-    let half = S::splat(0.5);
-    let x = S::sub(S::mul(u, S::splat(l.x.size)), half);
-    let y = S::sub(S::mul(v, S::splat(l.y.size)), half);
-    let (fx, fy) = (S::floor(x), S::floor(y));
-    let (ax, ay) = (S::sub(x, fx), S::sub(y, fy));
-    let (i0, i1) = wrap_pair::<S>(&l.x, fx);
-    let (j0, j1) = wrap_pair::<S>(&l.y, fy);
+    let Footprint {
+        ax,
+        ay,
+        i: (i0, i1),
+        j: (j0, j1),
+        ..
+    } = footprint::<S>(l, u, v);
     let t = match S::plane_window(l.planes, l.stride, l.x.n, [i0, i1], [j0, j1], live) {
         Some(t) => {
             #[cfg(test)]
