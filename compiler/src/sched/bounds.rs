@@ -403,6 +403,19 @@ struct Orders<'a> {
     shortest_first: Vec<usize>,
 }
 
+/// The distinct node heights, tallest first, and per node the index of its height among
+/// them ([`Orders`]' `heights` and `height_rank`).
+fn ranked_heights(node_height: &[u32]) -> (Vec<u32>, Vec<usize>) {
+    let mut heights = node_height.to_vec();
+    heights.sort_unstable_by(|a, b| b.cmp(a));
+    heights.dedup();
+    let rank = node_height
+        .iter()
+        .map(|h| heights.partition_point(|x| x > h))
+        .collect();
+    (heights, rank)
+}
+
 impl<'a> Orders<'a> {
     fn new(
         stage: &'a ScalarStage,
@@ -411,13 +424,7 @@ impl<'a> Orders<'a> {
         input_height: &'a [u32],
         private: &[Operand],
     ) -> Orders<'a> {
-        let mut heights = node_height.to_vec();
-        heights.sort_unstable_by(|a, b| b.cmp(a));
-        heights.dedup();
-        let height_rank = node_height
-            .iter()
-            .map(|h| heights.partition_point(|x| x > h))
-            .collect();
+        let (heights, height_rank) = ranked_heights(node_height);
         let private = stage
             .nodes
             .iter()
@@ -973,13 +980,7 @@ mod tests {
             let late = 1 + below(60);
             let earliest: Vec<u32> = (0..n).map(|_| below(late)).collect();
             let private: Vec<u32> = (0..n).map(|_| below(5)).collect();
-            let mut heights = node_height.clone();
-            heights.sort_unstable_by(|a, b| b.cmp(a));
-            heights.dedup();
-            let height_rank = node_height
-                .iter()
-                .map(|h| heights.partition_point(|x| x > h))
-                .collect();
+            let (heights, height_rank) = ranked_heights(&node_height);
             let orders = Orders {
                 stage: &st,
                 machine: &m,
