@@ -1,10 +1,10 @@
 //! The command line from outside: the shapes SPEC section 4 fixes, exit statuses, errors.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
 mod binary;
-use binary::{stderr, stdout, texshade};
+use binary::{stderr, stdout, texshade, Scratch};
 
 const FIG2_INPUTS: &[&str] = &[
     "--texture",
@@ -24,12 +24,6 @@ fn eval(file: &str, extra: &[&str]) -> Output {
     args.extend_from_slice(FIG2_INPUTS);
     args.extend_from_slice(extra);
     texshade(&args)
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("texshade-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
 }
 
 #[test]
@@ -99,7 +93,8 @@ fn malformed_option_values_are_usage_errors() {
 
 #[test]
 fn a_shader_with_errors_exits_1_with_diagnostics() {
-    let path = scratch("bad.tsh");
+    let tmp = Scratch::new();
+    let path = tmp.file("bad.tsh");
     std::fs::write(&path, "shader s\n  texture a 0\n  modulat\n  add\nend\n").unwrap();
     let o = texshade(&["eval", path.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
@@ -112,10 +107,11 @@ fn a_shader_with_errors_exits_1_with_diagnostics() {
 
 #[test]
 fn missing_and_non_utf8_files_are_errors_not_panics() {
+    let tmp = Scratch::new();
     let o = texshade(&["check", "tests/shaders/no-such-file.tsh"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("cannot read"));
-    let path = scratch("binary.tsh");
+    let path = tmp.file("binary.tsh");
     std::fs::write(&path, b"shader s\n\xff\xfe\nend\n").unwrap();
     let o = texshade(&["check", path.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
@@ -159,6 +155,7 @@ fn check_and_compile_warn_of_a_clamped_constant() {
 /// (`reference` refuses this scene, which has nothing to measure, after its warnings).
 #[test]
 fn scene_commands_warn_of_their_shaders_once() {
+    let tmp = Scratch::new();
     let scene = "tests/scenes/clamped-constant.toml";
     let golden_path = Path::new("tests/scenes/clamped-constant.stderr");
     // bench prints nothing but the warnings beside its JSON: its standard error is the
@@ -168,9 +165,9 @@ fn scene_commands_warn_of_their_shaders_once() {
     assert!(!stdout(&o).contains("clamps"), "bench");
     texshade_golden::assert_text(golden_path, &stderr(&o));
     let golden = std::fs::read_to_string(golden_path).unwrap();
-    let png = scratch("clamped.png");
-    let reference = scratch("clamped-reference.png");
-    let out_dir = scratch("clamped-tradeoff");
+    let png = tmp.file("clamped.png");
+    let reference = tmp.file("clamped-reference.png");
+    let out_dir = tmp.file("clamped-tradeoff");
     let runs: [Vec<&str>; 3] = [
         vec!["render", scene, "-q", "-o", png.to_str().unwrap()],
         vec!["reference", scene, "-o", reference.to_str().unwrap()],
@@ -239,7 +236,8 @@ fn compile_schedule_shows_summary_timeline_and_pressure() {
 
 #[test]
 fn compile_bytecode_round_trips_through_the_loader() {
-    let path = scratch("fig2.tsbc");
+    let tmp = Scratch::new();
+    let path = tmp.file("fig2.tsbc");
     let o = texshade(&[
         "compile",
         "tests/shaders/fig2.tsh",
@@ -263,7 +261,8 @@ fn compile_bytecode_round_trips_through_the_loader() {
 
 #[test]
 fn a_malformed_machine_file_is_a_clear_error() {
-    let path = scratch("bad-machine.toml");
+    let tmp = Scratch::new();
+    let path = tmp.file("bad-machine.toml");
     for (text, needle) in [
         ("issue_slots = 0\n", "issue_slots"),
         ("register_banks = 0\n", "register_banks"),
@@ -286,9 +285,9 @@ fn a_malformed_machine_file_is_a_clear_error() {
 /// error naming the value in the timeline's terms, with nothing written.
 #[test]
 fn an_unschedulable_shader_is_a_clear_error() {
-    let machine = scratch("one-bank.toml");
-    let out = scratch("one-bank.bin");
-    let _ = std::fs::remove_file(&out);
+    let tmp = Scratch::new();
+    let machine = tmp.file("one-bank.toml");
+    let out = tmp.file("one-bank.bin");
     std::fs::write(&machine, "register_banks = 1\nregisters_per_bank = 2\n").unwrap();
     let o = texshade(&[
         "compile",
@@ -411,7 +410,8 @@ fn endless_input_files_are_errors() {
 /// line and column), a material's shader diagnostics below it; exit status 1.
 #[test]
 fn scene_errors_point_into_the_scene_file() {
-    let path = scratch("bad-scene.toml");
+    let tmp = Scratch::new();
+    let path = tmp.file("bad-scene.toml");
     std::fs::write(
         &path,
         "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n\
@@ -420,7 +420,7 @@ fn scene_errors_point_into_the_scene_file() {
     )
     .unwrap();
     let file = path.to_str().unwrap();
-    let png = scratch("bad-scene.png");
+    let png = tmp.file("bad-scene.png");
     let o = texshade(&["render", file, "-q", "-o", png.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     let err = stderr(&o);

@@ -3,7 +3,7 @@
 //! allocation as large as memory; signed value lists may start with a minus.
 
 mod binary;
-use binary::{stderr, stdout, texshade};
+use binary::{stderr, stdout, texshade, Scratch};
 
 /// A usage error: exit 2, the option named, no panic.
 fn refused(args: &[&str], option: &str) {
@@ -53,12 +53,12 @@ fn counts_at_the_edge_of_their_range_are_accepted() {
 #[test]
 fn a_colour_may_start_with_a_minus() {
     // `color` pushed and shifted: the result is the colour clamped to [0, 1] per component.
-    let src = std::env::temp_dir().join(format!("texshade-opts-{}.tsh", std::process::id()));
+    let tmp = Scratch::new();
+    let src = tmp.file("opts.tsh");
     std::fs::write(&src, "shader c\n  color\nend\n").unwrap();
     let path = src.to_str().unwrap();
     let spaced = texshade(&["eval", path, "--color", "-1,0.5,-0.25,1"]);
     let joined = texshade(&["eval", path, "--color=-1,0.5,-0.25,1"]);
-    let _ = std::fs::remove_file(&src);
     assert!(spaced.status.success(), "{}", stderr(&spaced));
     assert_eq!(stdout(&spaced), stdout(&joined));
     assert_eq!(
@@ -157,7 +157,8 @@ fn eval_runs_on_lowp_or_says_why_not() {
 
 /// `check fig2 --machine FILE` with `text` as the machine file.
 fn check_on_machine(name: &str, text: &str) -> std::process::Output {
-    let m = std::env::temp_dir().join(format!("texshade-{name}-{}.toml", std::process::id()));
+    let tmp = Scratch::new();
+    let m = tmp.file(&format!("{name}.toml"));
     std::fs::write(&m, text).unwrap();
     let o = texshade(&[
         "check",
@@ -165,7 +166,6 @@ fn check_on_machine(name: &str, text: &str) -> std::process::Output {
         "--machine",
         m.to_str().unwrap(),
     ]);
-    let _ = std::fs::remove_file(&m);
     o
 }
 

@@ -3,15 +3,7 @@
 //! and the usage and file errors (exit 2 and 1).
 
 mod binary;
-use binary::{stderr, stdout, texshade};
-
-use std::path::PathBuf;
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("texshade-explore-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use binary::{stderr, stdout, texshade, Scratch};
 
 const COLUMNS: usize = 19;
 
@@ -82,7 +74,8 @@ fn a_sweep_writes_one_row_per_machine_with_the_front_marked() {
 
 #[test]
 fn json_table_and_charts() {
-    let (json, png, svg) = (temp("t.json"), temp("c.png"), temp("c.svg"));
+    let tmp = Scratch::new();
+    let (json, png, svg) = (tmp.file("t.json"), tmp.file("c.png"), tmp.file("c.svg"));
     let o = texshade(&[
         "explore",
         "tests/shaders/fig2.tsh",
@@ -127,7 +120,7 @@ fn json_table_and_charts() {
         "-o",
         svg.to_str().unwrap(),
         "--table",
-        temp("t.csv").to_str().unwrap(),
+        tmp.file("t.csv").to_str().unwrap(),
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -137,7 +130,8 @@ fn json_table_and_charts() {
 
 #[test]
 fn shaders_that_do_not_fit_and_machines_that_are_none_are_reported() {
-    let json = temp("fit.json");
+    let tmp = Scratch::new();
+    let json = tmp.file("fit.json");
     let o = texshade(&[
         "explore",
         "tests/shaders/fig2.tsh",
@@ -172,7 +166,8 @@ fn shaders_that_do_not_fit_and_machines_that_are_none_are_reported() {
 
 #[test]
 fn a_sweep_file_gives_axes_shaders_and_weights_and_the_command_line_wins() {
-    let dir = temp("sweepdir");
+    let tmp = Scratch::new();
+    let dir = tmp.file("sweepdir");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::copy("tests/shaders/fig2.tsh", dir.join("f.tsh")).unwrap();
     let sweep = dir.join("s.toml");
@@ -234,7 +229,8 @@ fn bad_ranges_and_names_are_usage_errors() {
 
 #[test]
 fn bad_files_are_errors() {
-    let sweep = temp("bad.toml");
+    let tmp = Scratch::new();
+    let sweep = tmp.file("bad.toml");
     std::fs::write(&sweep, "[sweep]\nissue_slot = [2]\n").unwrap();
     let o = texshade(&["explore", "--sweep", sweep.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));

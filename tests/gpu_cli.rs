@@ -2,17 +2,10 @@
 //! and tools/gl_check.py on a real OpenGL where one exists (skipped, saying so, where not).
 
 use std::io::Write;
-use std::path::PathBuf;
 use std::process::Command;
 
 mod binary;
-use binary::{stderr, stdout, texshade};
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("texshade-gpu-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use binary::{stderr, stdout, texshade, Scratch};
 
 #[test]
 fn emit_glsl_and_wgsl_write_a_fragment_shader() {
@@ -65,7 +58,8 @@ fn json_carries_the_interface() {
 
 #[test]
 fn a_shader_without_an_exact_gpu_form_is_refused_with_the_reason() {
-    let f = scratch("two-maps.tsh");
+    let tmp = Scratch::new();
+    let f = tmp.file("two-maps.tsh");
     std::fs::write(
         &f,
         "depth_texture m\ndepth_texture n\nshader s\n  texture m 0\n  texture n 0\n  lt\nend\n",
@@ -87,7 +81,8 @@ fn a_shader_without_an_exact_gpu_form_is_refused_with_the_reason() {
 
 #[test]
 fn signed_and_stencil_textures_are_converted_in_the_shader() {
-    let f = scratch("formats.tsh");
+    let tmp = Scratch::new();
+    let f = tmp.file("formats.tsh");
     std::fs::write(&f, "shader s\n  texture n 0\n  texture m 0\n  add\nend\n").unwrap();
     let path = f.to_str().unwrap();
     let o = texshade(&[
@@ -120,6 +115,7 @@ fn bits(v: &[f32]) -> Vec<u32> {
 /// fragment with those inputs (a 1x1 texture samples its texel wherever it is read).
 #[test]
 fn eval_batch_agrees_with_eval_per_fragment() {
+    let tmp = Scratch::new();
     let n = 3;
     let texel = |k: usize| [0.25 + 0.125 * k as f32, 0.5, -0.75, 1.0];
     let light = [
@@ -134,7 +130,7 @@ fn eval_batch_agrees_with_eval_per_fragment() {
         "coord_sets": {"0": bits(&[0.5, 0.5, 0.0, 1.0]), "1": bits(&[0.3, 0.1, 0.0, 2.0])},
         "textures": {"a": tex(0), "b": tex(1), "c": tex(2), "d": tex(3)},
     });
-    let f = scratch("batch.json");
+    let f = tmp.file("batch.json");
     std::fs::write(&f, batch.to_string()).unwrap();
     for engine in ["naive", "vm"] {
         let o = texshade(&[
@@ -180,6 +176,7 @@ fn eval_batch_agrees_with_eval_per_fragment() {
 
 #[test]
 fn a_bad_batch_is_an_error_with_the_reason() {
+    let tmp = Scratch::new();
     let cases = [
         (
             r#"{"fragments": 2, "lights": {"0": [1, 2, 3]}}"#,
@@ -205,7 +202,7 @@ fn a_bad_batch_is_an_error_with_the_reason() {
         ("[", "EOF"),
     ];
     for (i, (text, want)) in cases.iter().enumerate() {
-        let f = scratch(&format!("bad{i}.json"));
+        let f = tmp.file(&format!("bad{i}.json"));
         std::fs::write(&f, text).unwrap();
         let o = texshade(&[
             "eval",

@@ -1,16 +1,8 @@
 //! `texshade compile --target multipass` and `texshade render --engine multipass` from
 //! outside: the plan text, the rendered image, and errors as exit statuses.
 
-use std::path::PathBuf;
-
 mod binary;
-use binary::texshade;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("texshade-mp-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use binary::{texshade, Scratch};
 
 #[test]
 fn compile_prints_the_pass_plan() {
@@ -36,10 +28,11 @@ fn compile_prints_the_pass_plan() {
 
 #[test]
 fn render_with_the_multipass_engines() {
+    let tmp = Scratch::new();
     let scene = "examples/scenes/peer-fig2.toml";
     let mut pngs = Vec::new();
     for engine in ["vm", "multipass-float", "multipass"] {
-        let out = scratch(&format!("{engine}.png"));
+        let out = tmp.file(&format!("{engine}.png"));
         let o = texshade(&[
             "render",
             scene,
@@ -61,10 +54,10 @@ fn render_with_the_multipass_engines() {
     assert_eq!(pngs[0], pngs[1]);
     assert_ne!(pngs[0], pngs[2]);
     // A target file, a missing one, and an unknown engine.
-    let target = scratch("t.toml");
+    let target = tmp.file("t.toml");
     std::fs::write(&target, "name = \"t\"\nbuffer_format = \"float32\"\n").unwrap();
     let spec = format!("multipass={}", target.display());
-    let out = scratch("file.png");
+    let out = tmp.file("file.png");
     let o = texshade(&[
         "render",
         scene,
@@ -123,6 +116,7 @@ fn bench_reports_geometry_passes() {
 
 #[test]
 fn the_plan_has_a_json_form_and_refuses_forms_that_do_not_apply() {
+    let tmp = Scratch::new();
     let o = texshade(&[
         "compile",
         "tests/shaders/fig2.tsh",
@@ -158,7 +152,7 @@ fn the_plan_has_a_json_form_and_refuses_forms_that_do_not_apply() {
     );
 
     for form in ["dot", "bytecode", "asm"] {
-        let out = scratch(&format!("plan.{form}"));
+        let out = tmp.file(&format!("plan.{form}"));
         let o = texshade(&[
             "compile",
             "tests/shaders/fig2.tsh",
@@ -205,6 +199,7 @@ fn compile_takes_the_float_target_and_checks_signed_texture_names() {
 /// no message shows a Rust `Debug` form (a struct's `Name { field: .. }`, `Some(..)`).
 #[test]
 fn refusals_never_show_debug_forms() {
+    let tmp = Scratch::new();
     let cramped = [
         ("one-unit", "texture_units = 1\n"),
         ("one-stage", "combiner_stages = 1\ntexture_units = 1\n"),
@@ -212,7 +207,7 @@ fn refusals_never_show_debug_forms() {
     ];
     let mut targets = vec!["multipass".to_string(), "multipass-float".to_string()];
     for (name, text) in cramped {
-        let path = scratch(&format!("{name}.toml"));
+        let path = tmp.file(&format!("{name}.toml"));
         std::fs::write(&path, text).unwrap();
         targets.push(format!("multipass={}", path.display()));
     }

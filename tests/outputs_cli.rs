@@ -3,18 +3,11 @@
 //! first, `-o -` as standard output, nothing left behind by an interrupted write, and
 //! `factor` writing all its files or none.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 mod binary;
-use binary::{stderr, texshade};
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("texshade-outputs-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use binary::{stderr, texshade, Scratch};
 
 fn names(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
@@ -29,7 +22,8 @@ const FIG2: &str = "tests/shaders/fig2.tsh";
 
 #[test]
 fn a_symlinked_output_is_written_through_the_link() {
-    let d = scratch("link");
+    let tmp = Scratch::new();
+    let d = tmp.subdir("link");
     std::fs::write(d.join("real.txt"), "old").unwrap();
     std::os::unix::fs::symlink("real.txt", d.join("link.txt")).unwrap();
     let link = d.join("link.txt");
@@ -65,7 +59,8 @@ fn a_device_stays_a_device() {
 
 #[test]
 fn an_output_that_is_an_input_is_refused_untouched() {
-    let d = scratch("same");
+    let tmp = Scratch::new();
+    let d = tmp.subdir("same");
     let shader = d.join("s.tsh");
     std::fs::copy(FIG2, &shader).unwrap();
     let s = shader.to_str().unwrap();
@@ -126,6 +121,7 @@ fn an_output_that_is_an_input_is_refused_untouched() {
 
 #[test]
 fn a_missing_or_unwritable_directory_fails_before_the_work() {
+    let tmp = Scratch::new();
     // 8192 x 8192 would take seconds to render: the error must not wait for it.
     let o = texshade(&[
         "render",
@@ -148,7 +144,7 @@ fn a_missing_or_unwritable_directory_fails_before_the_work() {
         "{}",
         stderr(&o)
     );
-    let d = scratch("dir");
+    let d = tmp.subdir("dir");
     let o = texshade(&["compile", FIG2, "-o", &format!("{}/", d.display())]);
     assert!(
         stderr(&o).contains("names a directory, not a file"),
@@ -159,6 +155,7 @@ fn a_missing_or_unwritable_directory_fails_before_the_work() {
 
 #[test]
 fn dash_is_standard_output() {
+    let tmp = Scratch::new();
     let o = texshade(&[
         "render",
         "examples/scenes/peer-fig2.toml",
@@ -177,7 +174,7 @@ fn dash_is_standard_output() {
     );
     let o = texshade(&["compile", FIG2, "--emit", "bytecode", "-o", "-"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let file = scratch("bc").join("fig2.tsb");
+    let file = tmp.subdir("bc").join("fig2.tsb");
     texshade(&[
         "compile",
         FIG2,
@@ -212,7 +209,8 @@ fn dash_is_standard_output() {
 
 #[test]
 fn an_interrupted_render_leaves_no_temporary_file() {
-    let d = scratch("interrupted");
+    let tmp = Scratch::new();
+    let d = tmp.subdir("interrupted");
     let out = d.join("big.png");
     let mut child = Command::new(env!("CARGO_BIN_EXE_texshade"))
         .args([
@@ -249,7 +247,8 @@ fn an_interrupted_render_leaves_no_temporary_file() {
 
 #[test]
 fn factor_writes_all_its_files_or_none() {
-    let d = scratch("factor");
+    let tmp = Scratch::new();
+    let d = tmp.subdir("factor");
     // One of its outputs cannot be written (a directory has its name): refused before
     // the fit, and nothing else is written.
     std::fs::create_dir(d.join("ward.json")).unwrap();

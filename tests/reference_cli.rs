@@ -1,20 +1,11 @@
 //! `texshade reference` and `texshade tradeoff` from outside: files, formats, exit statuses.
 
-use std::path::PathBuf;
-
 mod binary;
-use binary::texshade;
+use binary::{texshade, Scratch};
 
 #[path = "../pipeline/tests/ward_sphere/mod.rs"]
 mod ward_sphere;
 use ward_sphere::WardSphere;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("texshade-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// A one-term Ward sphere in front of a plain quad that the reference cannot measure.
 const SCENE: WardSphere = WardSphere {
@@ -42,7 +33,8 @@ fn scene_file(dir: &std::path::Path) -> String {
 
 #[test]
 fn reference_measures_an_engine_and_writes_its_images() {
-    let dir = scratch("reference");
+    let tmp = Scratch::new();
+    let dir = tmp.subdir("reference");
     let scene = scene_file(&dir);
     let file = |n: &str| dir.join(n).display().to_string();
     let o = texshade(&[
@@ -99,12 +91,12 @@ fn reference_measures_an_engine_and_writes_its_images() {
     ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(!dir.join("x.png").exists() && !dir.join("y.png").exists());
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn quick_tradeoff_writes_table_and_chart() {
-    let dir = scratch("tradeoff");
+    let tmp = Scratch::new();
+    let dir = tmp.subdir("tradeoff");
     let scene = scene_file(&dir);
     let out = dir.join("out").display().to_string();
     let o = texshade(&["tradeoff", &scene, "--quick", "--out-dir", &out]);
@@ -131,5 +123,4 @@ fn quick_tradeoff_writes_table_and_chart() {
     assert!(svg.contains("<svg"));
     let o = texshade(&["tradeoff", &scene, "--quick", "--frames", "0"]);
     assert_eq!(o.status.code(), Some(2));
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -6,13 +6,11 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 mod binary;
-use binary::{stderr, stdout, texshade};
+use binary::{stderr, stdout, texshade, Scratch};
 
-/// `text` written to a scratch file named `name`; its path.
-fn file(name: &str, text: &[u8]) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("texshade-text-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
+/// `text` written to a file named `name` in `tmp`; its path.
+fn file(tmp: &Scratch, name: &str, text: &[u8]) -> PathBuf {
+    let path = tmp.file(name);
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -23,7 +21,7 @@ fn check(path: &Path) -> std::process::Output {
 
 /// The standard error of `texshade check` on `text`, which must fail with exit status 1.
 fn refused(name: &str, text: &[u8]) -> String {
-    let o = check(&file(name, text));
+    let o = check(&file(&Scratch::new(), name, text));
     assert_eq!(o.status.code(), Some(1), "{name}: {}", stderr(&o));
     stderr(&o)
 }
@@ -41,11 +39,15 @@ fn a_byte_order_mark_and_cr_only_line_endings_are_read() {
             "\u{feff}BeginShader(1);\rShaderTexture(a,0);\rEndShader();\r",
         ),
     ] {
-        let o = check(&file(name, text.as_bytes()));
+        let o = check(&file(&Scratch::new(), name, text.as_bytes()));
         assert!(o.status.success(), "{name}: {}", stderr(&o));
         assert!(stdout(&o).contains("ok: 1 stage"), "{name}: {}", stdout(&o));
     }
-    let o = check(&file("cr-error.tsh", b"shader s\r  modulat\rend\r"));
+    let o = check(&file(
+        &Scratch::new(),
+        "cr-error.tsh",
+        b"shader s\r  modulat\rend\r",
+    ));
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("cr-error.tsh:2:3"), "{}", stderr(&o));
 }
@@ -53,7 +55,7 @@ fn a_byte_order_mark_and_cr_only_line_endings_are_read() {
 #[test]
 fn a_comment_mentioning_begin_shader_does_not_make_a_paper_listing() {
     let text = "# The paper's Figure 2 starts with BeginShader(1);\nshader s\n  texture a 0\nend\n";
-    let o = check(&file("mention.tsh", text.as_bytes()));
+    let o = check(&file(&Scratch::new(), "mention.tsh", text.as_bytes()));
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
@@ -130,7 +132,8 @@ fn many_texture_names_check_in_linear_time() {
         text.push_str(&format!("  texture t{i} 0\n  add\n"));
     }
     text.push_str("end\n");
-    let path = file("names.tsh", text.as_bytes());
+    let tmp = Scratch::new();
+    let path = file(&tmp, "names.tsh", text.as_bytes());
     let start = Instant::now();
     let o = check(&path);
     let took = start.elapsed();

@@ -12,21 +12,11 @@ fn root() -> PathBuf {
 }
 
 /// A directory of its own under the system's temporary directory, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let d = std::env::temp_dir().join(format!("texshade-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        TempDir(d)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("texshade-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn save_rgba(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 4]) {
@@ -79,11 +69,11 @@ fn write_faces(cross: &image::RgbaImage, dir: &Path) -> Vec<String> {
 
 #[test]
 fn six_faces_and_their_cross_give_the_same_image() {
-    let dir = TempDir::new("cube-faces");
+    let dir = temp_dir("cube-faces");
     let cross = image::open(root().join("examples/textures/sky-cross.png"))
         .unwrap()
         .into_rgba8();
-    let names = write_faces(&cross, &dir.0);
+    let names = write_faces(&cross, dir.path());
     let list = names
         .iter()
         .map(|n| format!("\"{n}\""))
@@ -95,12 +85,12 @@ fn six_faces_and_their_cross_give_the_same_image() {
             "cube = {{ cross = {:?} }}",
             cross_path.display().to_string()
         )),
-        &dir.0,
+        dir.path(),
     )
     .unwrap();
     let b = parse(
         &cube_scene(&format!("cube = {{ faces = [{list}] }}")),
-        &dir.0,
+        dir.path(),
     )
     .unwrap();
     let tex = &a.materials[0].binding.textures[0];
@@ -145,8 +135,8 @@ fn error_of(text: &str, dir: &Path) -> String {
 
 #[test]
 fn bad_cube_files_are_errors_naming_the_field_and_file() {
-    let dir = TempDir::new("cube-bad");
-    let d = &dir.0;
+    let dir = temp_dir("cube-bad");
+    let d = dir.path();
     for k in 0..6 {
         save_rgba(&d.join(format!("f{k}.png")), 4, 4, |_, _| [9, 9, 9, 255]);
     }
@@ -232,8 +222,8 @@ fn depth_scene(file: &str, wrap: &str) -> String {
 
 #[test]
 fn bad_depth_files_are_errors_naming_the_field_and_file() {
-    let dir = TempDir::new("depth-bad");
-    let d = &dir.0;
+    let dir = temp_dir("depth-bad");
+    let d = dir.path();
     save_rgba(&d.join("colour.png"), 2, 2, |_, _| [1, 2, 3, 255]);
     std::fs::write(d.join("rgb.pfm"), b"PF\n1 1\n-1.0\n000011112222").unwrap();
     let mut nan = b"Pf\n1 1\n-1.0\n".to_vec();
@@ -265,15 +255,15 @@ fn bad_depth_files_are_errors_naming_the_field_and_file() {
 
 #[test]
 fn a_grey_depth_png_of_eight_bits_reads_as_before() {
-    let dir = TempDir::new("depth-8");
+    let dir = temp_dir("depth-8");
     let img = image::GrayImage::from_fn(4, 1, |x, _| image::Luma([x as u8 * 60]));
-    img.save(dir.0.join("d8.png")).unwrap();
+    img.save(dir.path().join("d8.png")).unwrap();
     let text = format!(
         "{}[materials.m]\nsource = \"depth_texture d\\nshader s\\n  depth 0\\n  texture d 0\\n  le\\nend\\n\"\n\
          textures = {{ d = \"d\" }}\n[[materials.m.coords]]\nuv = true\n",
         depth_scene("d8.png", "border")
     );
-    let scene = parse(&text, &dir.0).unwrap();
+    let scene = parse(&text, dir.path()).unwrap();
     let t = &scene.materials[0].binding.textures[0];
     assert_eq!(t.levels[0].texels[2], [120.0 / 255.0, 0.0, 0.0, 1.0]);
 }

@@ -2,11 +2,12 @@
 //! exact model): an RMSE over no pixel is not 0 and its PSNR is not infinite.
 
 mod binary;
-use binary::{stderr, stdout, texshade};
+use binary::{stderr, stdout, texshade, Scratch};
 
 #[test]
 fn reference_refuses_a_scene_with_nothing_measurable() {
-    let out = std::env::temp_dir().join(format!("texshade-unmeasured-{}.png", std::process::id()));
+    let tmp = Scratch::new();
+    let out = tmp.file("unmeasured.png");
     let o = texshade(&[
         "reference",
         "examples/scenes/peer-fig2.toml",
@@ -27,7 +28,8 @@ fn reference_refuses_a_scene_with_nothing_measurable() {
 
 #[test]
 fn tradeoff_times_unmeasured_points_and_leaves_them_off_the_chart() {
-    let dir = std::env::temp_dir().join(format!("texshade-unmeasured-{}", std::process::id()));
+    let tmp = Scratch::new();
+    let dir = tmp.file("tradeoff");
     let o = texshade(&[
         "tradeoff",
         "examples/scenes/peer-fig2.toml",
@@ -55,5 +57,4 @@ fn tradeoff_times_unmeasured_points_and_leaves_them_off_the_chart() {
         csv.lines().skip(1).all(|row| row.contains(",,,0,")),
         "{csv}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

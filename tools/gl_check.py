@@ -26,7 +26,7 @@ needs: python3 with moderngl and numpy; Mesa's EGL (Debian: libgl1-mesa-dri libe
 libegl1). Exit status 0 when every compared shader agrees bit for bit (with --filter
 nearest), 1 otherwise, 2 when no GL context can be made.
 """
-import argparse, ctypes, glob, json, os, subprocess, sys, tempfile
+import argparse, atexit, ctypes, glob, json, os, shutil, subprocess, sys, tempfile
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -52,6 +52,7 @@ def corpus():
     except ImportError:
         return out
     tmp = tempfile.mkdtemp(prefix='gl_check_')
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
     for scene in sorted(glob.glob(os.path.join(ROOT, 'examples/scenes/*.toml'))):
         with open(scene, 'rb') as f:
             doc = tomllib.load(f)
