@@ -96,6 +96,12 @@ fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
+    // A copy forced by `TEXSHADE_ISA` that is no copy, or one the CPU lacks, is a usage
+    // error before anything runs (the library would quietly take the widest).
+    if let Err(e) = texshade_vm::exec::Isa::forced() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Check { file, machine } => cli::compile::machine(machine.as_deref())
             .and_then(|m| cli::check::run(&file, &m.limits())),

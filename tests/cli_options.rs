@@ -191,3 +191,48 @@ fn unknown_fields_are_named_in_file_order() {
     );
     assert!(!err.contains("`alpha`"), "{err}");
 }
+
+/// `texshade ARGS` with `TEXSHADE_ISA=value`.
+fn with_isa(value: &str, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_texshade"))
+        .args(args)
+        .env("TEXSHADE_ISA", value)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs")
+}
+
+#[test]
+fn a_forced_copy_must_exist_and_runs_the_same_image() {
+    let scene = "examples/scenes/peer-fig2.toml";
+    let bench = ["bench", scene, "--size", "16x16", "--frames", "1", "--json"];
+    let o = with_isa("sse9", &bench);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("TEXSHADE_ISA") && err.contains("sse9"), "{err}");
+    assert!(o.stdout.is_empty() && !err.contains("panicked"), "{err}");
+    // Every copy this CPU runs is accepted, reported, and renders the same bytes.
+    let dir = std::env::temp_dir().join(format!("texshade-isa-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut images = vec![];
+    for isa in ["portable", "avx2", "avx512"] {
+        let o = with_isa(isa, &bench);
+        if o.status.code() == Some(2) {
+            assert!(stderr(&o).contains("does not run"), "{isa}: {}", stderr(&o));
+            continue;
+        }
+        assert!(o.status.success(), "{isa}: {}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        assert_eq!(j["isa"], isa);
+        let png = dir.join(format!("{isa}.png"));
+        let png = png.to_str().unwrap();
+        let o = with_isa(isa, &["render", scene, "--size", "64x48", "-o", png]);
+        assert!(o.status.success(), "{isa}: {}", stderr(&o));
+        images.push((isa, std::fs::read(png).unwrap()));
+    }
+    assert_eq!(images[0].0, "portable");
+    for (isa, bytes) in &images[1..] {
+        assert!(bytes == &images[0].1, "{isa} renders other bytes than portable");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

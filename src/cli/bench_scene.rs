@@ -42,6 +42,9 @@ pub struct SceneBench {
     pub ms_max: f64,
     /// Fragments per second at the median frame time, in millions.
     pub mfrag_per_s: f64,
+    /// The copy of the renderer that ran (`portable`, `avx2`, `avx512`: the widest the
+    /// CPU has unless `TEXSHADE_ISA` forces one).
+    pub isa: String,
 }
 
 /// Time `frames` frames of `scene` at `size` (the scene's own when `None`).
@@ -95,6 +98,7 @@ pub fn bench_scene(
         } else {
             0.0
         },
+        isa: texshade_vm::exec::Isa::detect().name().to_string(),
     })
 }
 
@@ -203,6 +207,7 @@ mod tests {
         assert!(b.mfrag_per_s > 0.0);
         let j = serde_json::to_value(&b).unwrap();
         assert!(j["mfrag_per_s"].is_f64() && j["ms_per_frame"].is_f64());
+        assert_eq!(j["isa"], texshade_vm::exec::Isa::detect().name());
     }
 
     #[test]

@@ -42,9 +42,10 @@ pub(super) enum LanePath {
 }
 
 impl LanePath {
-    /// The fastest path the CPU runs, or the one `TEXSHADE_TEXTURE_PATH` (`scalar`, `avx2`
-    /// or `avx512`) names if the CPU runs it: a knob for measuring each path on one
-    /// machine. Decided once per process.
+    /// The fastest path the CPU runs up to the renderer's copy (`TEXSHADE_ISA`,
+    /// [`texshade_vm::exec::Isa::detect`]), or the narrower one `TEXSHADE_TEXTURE_PATH`
+    /// (`scalar`, `avx2`) names: a knob for measuring each path on one machine. Decided
+    /// once per process.
     pub(super) fn best() -> LanePath {
         static CHOSEN: std::sync::OnceLock<LanePath> = std::sync::OnceLock::new();
         *CHOSEN.get_or_init(|| {
@@ -66,10 +67,12 @@ impl LanePath {
     fn fastest() -> LanePath {
         #[cfg(target_arch = "x86_64")]
         {
-            if super::avx512::available() {
+            use texshade_vm::exec::Isa;
+            let cap = Isa::detect();
+            if super::avx512::available() && cap >= Isa::Avx512 {
                 return LanePath::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if std::arch::is_x86_feature_detected!("avx2") && cap >= Isa::Avx2 {
                 return LanePath::Avx2;
             }
         }

@@ -30,7 +30,8 @@
 //! their tuned paths in `lanes` (two passes, AVX2) and `avx512` (one fused pass with a
 //! gather-free window). All bit for bit the values of [`Texture::sample`] and
 //! [`Texture::sample_depth`]. The fastest copy the CPU runs is chosen once per process
-//! (`TEXSHADE_TEXTURE_PATH=scalar|avx2` forces a slower one, for measuring); the tests
+//! up to the renderer's (`TEXSHADE_ISA=portable|avx2|avx512`, which the VM and the band
+//! loop follow too; `TEXSHADE_TEXTURE_PATH=scalar|avx2` slows the sampler alone); the tests
 //! (`sweep`) run every available one against the reference. Measurements: docs/perf.md,
 //! "Sampler kernels".
 //!

@@ -14,8 +14,8 @@
 // Channels and lanes index several arrays at once.
 #![allow(clippy::needless_range_loop)]
 
-/// Whether the CPU runs each copy, and which one runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Whether the CPU runs each copy, and which one runs. Ordered narrowest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub(super) enum IsaKind {
     Portable,
     Avx2,
@@ -23,9 +23,12 @@ pub(super) enum IsaKind {
 }
 
 impl IsaKind {
-    /// The fastest copy the CPU runs, or the one `TEXSHADE_TEXTURE_PATH` (`scalar`, `avx2`)
-    /// names if the CPU runs it (the knob [`super::lanes::LanePath::best`] reads too).
-    /// Decided once per process.
+    /// The fastest copy the CPU runs up to the renderer's copy ([`Isa::detect`], which
+    /// `TEXSHADE_ISA` forces), or the narrower one `TEXSHADE_TEXTURE_PATH` (`scalar`,
+    /// `avx2`) names (the knob [`super::lanes::LanePath::best`] reads too). Decided once
+    /// per process.
+    ///
+    /// [`Isa::detect`]: texshade_vm::exec::Isa::detect
     pub(super) fn best() -> IsaKind {
         static CHOSEN: std::sync::OnceLock<IsaKind> = std::sync::OnceLock::new();
         *CHOSEN.get_or_init(|| {
@@ -38,9 +41,23 @@ impl IsaKind {
         })
     }
 
+    /// The sampler's copy of the renderer's copy `isa`.
+    pub(super) fn of(isa: texshade_vm::exec::Isa) -> IsaKind {
+        use texshade_vm::exec::Isa;
+        match isa {
+            Isa::Portable => IsaKind::Portable,
+            Isa::Avx2 => IsaKind::Avx2,
+            Isa::Avx512 => IsaKind::Avx512,
+        }
+    }
+
     fn fastest() -> IsaKind {
+        let cap = IsaKind::of(texshade_vm::exec::Isa::detect());
         let all = IsaKind::available();
-        all[all.len() - 1]
+        all.into_iter()
+            .filter(|&k| k <= cap)
+            .last()
+            .unwrap_or(IsaKind::Portable)
     }
 
     /// Every copy this CPU runs, the portable one first.

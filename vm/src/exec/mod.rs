@@ -219,8 +219,15 @@ pub enum Rows {
     Color,
 }
 
+/// The environment variable that forces the copy the whole renderer runs (the VM's batch
+/// loop, the raster's band loop and the texture sampler): `portable`, `avx2` or `avx512`
+/// ([`Isa::forced`]). Unset or empty: the widest the CPU has. For measuring a narrower
+/// copy on a wider CPU (the AVX2 copy on an AVX-512 machine).
+pub const ISA_VAR: &str = "TEXSHADE_ISA";
+
 /// Which compiled copy of the batch loop runs: chosen once, when the [`Vm`] is built.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Ordered narrowest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Isa {
     /// Whatever the build target allows (SSE2 on x86_64).
     Portable,
@@ -234,13 +241,72 @@ impl Isa {
     /// Every copy, slowest first (tests run each one the CPU has).
     pub const ALL: [Isa; 3] = [Isa::Portable, Isa::Avx2, Isa::Avx512];
 
-    /// The best copy this CPU runs: AVX-512F, else AVX2, else portable.
+    /// The copy to run: the one [`ISA_VAR`] forces ([`Isa::forced`]; an invalid value
+    /// is ignored here, the command line refuses it first), else the best this CPU runs:
+    /// AVX-512F, else AVX2, else portable.
     pub fn detect() -> Isa {
+        match Isa::forced() {
+            Ok(Some(isa)) => isa,
+            _ => Isa::widest(),
+        }
+    }
+
+    /// The best copy this CPU runs, whatever [`ISA_VAR`] says.
+    pub fn widest() -> Isa {
         Isa::ALL
             .into_iter()
             .rev()
             .find(|isa| isa.available())
             .unwrap_or(Isa::Portable)
+    }
+
+    /// Whether this process may run `self`: the CPU runs it and it is not wider than
+    /// [`Isa::detect`] (what the other copies of the renderer, such as the sampler's,
+    /// check before running a wider kernel).
+    pub fn allowed(self) -> bool {
+        self.available() && self <= Isa::detect()
+    }
+
+    /// The name [`ISA_VAR`] takes for `self`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Portable => "portable",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512",
+        }
+    }
+
+    /// The copy named `name` ([`Isa::name`]), if it is one.
+    pub fn from_name(name: &str) -> Option<Isa> {
+        Isa::ALL.into_iter().find(|isa| isa.name() == name)
+    }
+
+    /// The copy [`ISA_VAR`] forces, read once per process: `Ok(None)` when it is unset
+    /// or empty, an error naming the problem when it names no copy or one this CPU lacks.
+    pub fn forced() -> Result<Option<Isa>, String> {
+        static FORCED: std::sync::OnceLock<Result<Option<Isa>, String>> =
+            std::sync::OnceLock::new();
+        FORCED
+            .get_or_init(|| Isa::parse_forced(std::env::var(ISA_VAR).ok().as_deref()))
+            .clone()
+    }
+
+    /// [`Isa::forced`] of the value `value` of [`ISA_VAR`].
+    pub fn parse_forced(value: Option<&str>) -> Result<Option<Isa>, String> {
+        let Some(name) = value.map(str::trim).filter(|v| !v.is_empty()) else {
+            return Ok(None);
+        };
+        let names = Isa::ALL.map(Isa::name).join(", ");
+        match Isa::from_name(name) {
+            None => Err(format!(
+                "{ISA_VAR}={name:?} names no copy of the renderer (one of: {names})"
+            )),
+            Some(isa) if !isa.available() => Err(format!(
+                "{ISA_VAR}={name}: this CPU does not run the {name} copy (it runs up to {})",
+                Isa::widest().name()
+            )),
+            Some(isa) => Ok(Some(isa)),
+        }
     }
 
     /// Whether this CPU runs the copy `self`.
@@ -788,6 +854,27 @@ mod tests {
     use crate::bytecode::text::assemble;
     use crate::ops::ScalarOp;
     use load::{Finish, Slot};
+
+    /// `TEXSHADE_ISA`'s values: every name round-trips, blank is no choice, an unknown
+    /// name or a copy the CPU lacks is an error that says which.
+    #[test]
+    fn forced_isa_names_parse_or_explain() {
+        assert_eq!(Isa::parse_forced(None), Ok(None));
+        assert_eq!(Isa::parse_forced(Some("  ")), Ok(None));
+        for isa in Isa::ALL {
+            assert_eq!(Isa::from_name(isa.name()), Some(isa));
+            let got = Isa::parse_forced(Some(isa.name()));
+            if isa.available() {
+                assert_eq!(got, Ok(Some(isa)));
+            } else {
+                assert!(got.unwrap_err().contains("does not run"), "{isa:?}");
+            }
+        }
+        let err = Isa::parse_forced(Some("sse9")).unwrap_err();
+        assert!(err.contains("\"sse9\"") && err.contains("portable, avx2, avx512"), "{err}");
+        assert!(Isa::Portable.allowed() && Isa::detect().allowed());
+        assert!(Isa::widest() >= Isa::detect());
+    }
 
     /// Every op and finish, raw moves (copy-propagated), a dead op, a depth compare, a
     /// param, a texgen-style second stage and an unwritten register (reads zero).
