@@ -300,7 +300,10 @@ fn blend_lanes_simd<const N: usize>(
                     // `packed.fits` the level, so the 8-byte reads at `k = (j & my) * pitch
                     // + (i & mx)` and `k + pitch` end at texel `k + pitch + 1`, below
                     // `pitch * (h + 1) = packed.texels.len()`.
-                    return unsafe { blend_lanes_u8_avx2(packed, mask, ij, a, n.min(N), out) };
+                    // `texels` holds `w * h` texels (checked above) for the f32 window.
+                    return unsafe {
+                        blend_lanes_u8_avx2(packed, texels, mask, ij, a, n.min(N), out)
+                    };
                 }
             }
             // SAFETY: AVX2 is present (the path), and every gathered index is
@@ -336,11 +339,16 @@ const UNORM_LO: f32 = (1.0f64 / 255.0 - (1.0f32 / 255.0) as f64) as f32;
 /// padding), so eight lanes gather 16 elements instead of 32; `vshufps` splits the pairs,
 /// `vpshufb` zero-extends each channel's byte (one operation instead of a shift and a
 /// mask), [`unorm_avx2`] makes exactly the stored f32 `c / 255`, then the same blend, in
-/// the same order, so every output is bit for bit the f32 path's.
+/// the same order, so every output is bit for bit the f32 path's. Groups whose footprints
+/// read one pair of rows within eight texels (a magnified texture: fig2, projective) copy
+/// the decoded `[f32; 4]` texels out of two rows' loads instead
+/// ([`super::avx2::window_f32_masked`], the AVX-512 pass's window in eight lanes): no
+/// gather, no conversion, the same texel values.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn blend_lanes_u8_avx2<const N: usize>(
     packed: &PackedRgba8,
+    texels: &[[f32; 4]],
     mask: (i32, i32),
     ij: &[[i32; N]; 2],
     a: &[[f32; N]; 2],
@@ -394,6 +402,8 @@ unsafe fn blend_lanes_u8_avx2<const N: usize>(
         )
     });
     let outs = [0, 1, 2, 3].map(|c| out[c].as_mut_ptr());
+    let (f32s, w) = (texels.as_ptr() as *const f32, mask.0 + 1);
+    let one_i = _mm256_set1_epi32(1);
     let mut i = 0;
     while i + 8 <= n {
         let xi = _mm256_loadu_si256(ij[0].as_ptr().add(i) as *const __m256i);
@@ -402,7 +412,26 @@ unsafe fn blend_lanes_u8_avx2<const N: usize>(
         let ay = _mm256_loadu_ps(a[1].as_ptr().add(i));
         let bx = _mm256_sub_ps(one, ax);
         let by = _mm256_sub_ps(one, ay);
-        let row = _mm256_and_si256(yi, my);
+        let cols = (
+            _mm256_and_si256(xi, mx),
+            _mm256_and_si256(_mm256_add_epi32(xi, one_i), mx),
+        );
+        let rows = (
+            _mm256_and_si256(yi, my),
+            _mm256_and_si256(_mm256_add_epi32(yi, one_i), my),
+        );
+        if let Some(t) = super::avx2::window_f32_masked(f32s, w, cols, rows, 0xff) {
+            for (c, &dst) in outs.iter().enumerate() {
+                let (t00, t10, t01, t11) = (t[0][c], t[1][c], t[2][c], t[3][c]);
+                let bottom = _mm256_add_ps(_mm256_mul_ps(t00, bx), _mm256_mul_ps(t10, ax));
+                let top = _mm256_add_ps(_mm256_mul_ps(t01, bx), _mm256_mul_ps(t11, ax));
+                let v = _mm256_add_ps(_mm256_mul_ps(bottom, by), _mm256_mul_ps(top, ay));
+                _mm256_storeu_ps(dst.add(i), v);
+            }
+            i += 8;
+            continue;
+        }
+        let row = rows.0;
         // The pitch and the row are below 2^15: one 16-bit multiply-add is the product.
         let k0 = _mm256_add_epi32(_mm256_madd_epi16(row, pitch), _mm256_and_si256(xi, mx));
         let k0 = _mm256_permutevar8x32_epi32(k0, split);

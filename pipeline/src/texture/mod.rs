@@ -47,6 +47,8 @@ use std::path::Path;
 use glam::Vec4;
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
 pub mod files;
 mod kernel;

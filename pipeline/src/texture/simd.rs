@@ -621,6 +621,38 @@ mod x86 {
                 _mm256_castps_si256(_mm256_shuffle_ps::<0xdd>(lo, hi)),
             )
         }
+        /// Two rows' loads and a `vpermps` per texel and channel (`texture::avx2`).
+        #[inline(always)]
+        unsafe fn window_f32(
+            texels: *const f32,
+            w: i32,
+            i: (__m256i, __m256i),
+            j: (__m256i, __m256i),
+        ) -> Option<[[__m256; 4]; 4]> {
+            crate::texture::avx2::window_f32_masked(texels, w, i, j, 0xff)
+        }
+        /// Two loads of the row, a `vpermd` of each and a blend (`texture::avx2`).
+        #[inline(always)]
+        unsafe fn window_row(
+            words: *const u32,
+            pitch: i32,
+            i: __m256i,
+            j: __m256i,
+        ) -> Option<__m256i> {
+            crate::texture::avx2::window_row(words, pitch, i, j)
+        }
+        /// One or two loads per row and channel and a `vpermps` per texel (`texture::avx2`).
+        #[inline(always)]
+        unsafe fn plane_window(
+            planes: *const f32,
+            stride: usize,
+            pitch: i32,
+            i: [__m256i; 2],
+            j: [__m256i; 2],
+            live: u32,
+        ) -> Option<[[__m256; 4]; 4]> {
+            crate::texture::avx2::plane_window(planes, stride, pitch, i, j, live)
+        }
         #[inline(always)]
         unsafe fn cast_f(a: __m256i) -> __m256 {
             _mm256_castsi256_ps(a)

@@ -7,6 +7,7 @@
 // Channels and lanes index several arrays at once.
 #![allow(clippy::needless_range_loop)]
 
+use super::lanes::LanePath;
 use super::simd::IsaKind;
 use super::*;
 
@@ -527,6 +528,8 @@ fn coherent_rgba8_footprints_match_at_every_edge() {
 #[test]
 fn span_footprints_match_at_every_edge_and_seam() {
     let mut rng = Rng(0x7f4a_7c15_9e37_79b9);
+    #[cfg(target_arch = "x86_64")]
+    let before = [0, 1].map(super::avx2::hits);
     let sizes = [(8, 3), (7, 4), (9, 9), (300, 200), (256, 64), (1, 1)];
     for (w, h) in sizes {
         for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
@@ -566,6 +569,17 @@ fn span_footprints_match_at_every_edge_and_seam() {
                         &|c, n, lod, out| tx.sample_lanes(c, n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
+                    // The tuned power-of-two RGBA8 paths, each (the AVX2 one's f32 window).
+                    if tx.packed_pow2_bilinear() {
+                        for path in LanePath::available() {
+                            check_batches(
+                                &lookups,
+                                &format!("span {w}x{h} {filter:?} {wrap:?} {path:?}"),
+                                &|c, n, _, out| tx.bilinear_lanes(path, c, n, out),
+                                &|c, l| tx.sample(c, l),
+                            );
+                        }
+                    }
                     if tx.format == Format::Depth {
                         for isa in IsaKind::available() {
                             check_batches(
@@ -579,6 +593,12 @@ fn span_footprints_match_at_every_edge_and_seam() {
                 }
             }
         }
+    }
+    // The AVX2 windows ran: f32 texels (bilinear spans) and row words (depth spans).
+    #[cfg(target_arch = "x86_64")]
+    if IsaKind::available().contains(&IsaKind::Avx2) {
+        let ran = [0, 1].map(|k| super::avx2::hits(k) - before[k]);
+        assert!(ran[0] > 1000 && ran[1] > 1000, "AVX2 windows ran {ran:?} times");
     }
 }
 
@@ -656,6 +676,8 @@ fn windows_take_coherent_groups_and_copy_their_texels() {
 fn coherent_trilinear_footprints_match_at_every_edge() {
     let mut rng = Rng(0x2f1e_8d4c_9b3a_7655);
     let before = super::kernel::WINDOWS.load(std::sync::atomic::Ordering::Relaxed);
+    #[cfg(target_arch = "x86_64")]
+    let before_avx2 = super::avx2::hits(2);
     for (w, h) in [(1024, 64), (300, 200), (37, 21), (64, 64)] {
         for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
             let b = bytes(w, h, &mut rng);
@@ -700,6 +722,11 @@ fn coherent_trilinear_footprints_match_at_every_edge() {
             "the plane window ran {} times",
             after - before
         );
+    }
+    #[cfg(target_arch = "x86_64")]
+    if IsaKind::available().contains(&IsaKind::Avx2) {
+        let ran = super::avx2::hits(2) - before_avx2;
+        assert!(ran > 1000, "the AVX2 plane window ran {ran} times");
     }
     eprintln!("the plane window ran {} times", after - before);
 }
