@@ -894,12 +894,24 @@ unsafe fn env<S: Isa>(
     let (i, j) = (S::to_i(fx), S::to_i(fy));
     let one_i = S::splat_i(1);
     let (i1, j1) = (S::add_i(i, one_i), S::add_i(j, one_i));
-    let t4 = [
-        env_fetch::<S>(plan, base, i, j),
-        env_fetch::<S>(plan, base, i1, j),
-        env_fetch::<S>(plan, base, i, j1),
-        env_fetch::<S>(plan, base, i1, j1),
-    ];
+    // Neighbouring fragments on one face: the four texels from two rows of the faces
+    // (row `face * side + j`, `side` texels to a row) without a gather, as `env_fetch`
+    // would read them.
+    let edge = S::splat_i(side - 1);
+    let cols = (S::min_i(i, edge), S::min_i(i1, edge));
+    let rows = (
+        S::add_i(base, S::min_i(j, edge)),
+        S::add_i(base, S::min_i(j1, edge)),
+    );
+    let t4 = match S::window_f32(plan.env, side, cols, rows) {
+        Some(t) => t,
+        None => [
+            env_fetch::<S>(plan, base, i, j),
+            env_fetch::<S>(plan, base, i1, j),
+            env_fetch::<S>(plan, base, i, j1),
+            env_fetch::<S>(plan, base, i1, j1),
+        ],
+    };
     blend::<S>(t4, S::sub(xx, fx), S::sub(yy, fy))
 }
 

@@ -399,6 +399,70 @@ fn environment_kernels_match_the_reference_on_every_copy() {
     }
 }
 
+/// Runs of neighbouring directions (a raster span over an environment map: the f32
+/// window of the bilinear environment kernel) across face centres, edges, corners and the
+/// paraboloid's rim, a fraction of a texel to several texels apart, on faces at the
+/// window's width and wider.
+#[test]
+fn coherent_environment_spans_match_across_faces_and_seams() {
+    let mut rng = Rng(0x0bad_5eed_1234_9876);
+    #[cfg(target_arch = "x86_64")]
+    let before = super::avx2::hits(0);
+    let mut dirs = Vec::new();
+    let starts = [
+        [1.0, 0.0, 0.0],
+        [-0.3, 1.0, 0.2],
+        [0.1, -0.2, -1.0],
+        [1.0, 1.0, 0.3],
+        [-1.0, 0.999, -1.0],
+        [0.7, 0.2, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    for d in starts {
+        for step in [0.002f32, 0.01, 0.05] {
+            for axis in 0..3 {
+                for k in 0..48 {
+                    let mut v = [d[0], d[1], d[2], 1.0];
+                    v[axis] += (k as f32 - 24.0) * step;
+                    v[(axis + 1) % 3] += rng.unit() * step * 0.1;
+                    dirs.push((v, 0.0));
+                }
+            }
+        }
+    }
+    for shape in [Shape::Cube, Shape::DualParaboloid] {
+        let faces = if shape == Shape::Cube { 6 } else { 2 };
+        for side in [8u32, 9, 16, 64] {
+            let texels = (0..side * side * faces)
+                .map(|_| [rng.unit(), rng.unit() * 2.0 - 1.0, rng.unit(), 1.0])
+                .collect();
+            let mut tx = Texture::new(
+                side,
+                side * faces,
+                texels,
+                Format::Float,
+                Filter::Bilinear,
+                Wrap::Clamp,
+            )
+            .unwrap();
+            tx.shape = shape;
+            for isa in IsaKind::available() {
+                check_batches(
+                    &dirs,
+                    &format!("coherent {shape:?} side {side} {isa:?}"),
+                    &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                    &|c, l| tx.sample(c, l),
+                );
+            }
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    if IsaKind::available().contains(&IsaKind::Avx2) {
+        let ran = super::avx2::hits(0) - before;
+        assert!(ran > 200, "the AVX2 f32 window ran {ran} times");
+    }
+}
+
 /// Depth lookups of lanes `0..n` on `isa` into channel 0 of `out`, the other channels of
 /// those lanes zero (the shape [`check_batches`] compares).
 fn depth_into(tx: &Texture, isa: IsaKind, c: &Lanes, n: usize, out: &mut Lanes) {
