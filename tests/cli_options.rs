@@ -209,7 +209,10 @@ fn a_forced_copy_must_exist_and_runs_the_same_image() {
     let o = with_isa("sse9", &bench);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("TEXSHADE_ISA") && err.contains("sse9"), "{err}");
+    assert!(
+        err.contains("TEXSHADE_ISA") && err.contains("sse9"),
+        "{err}"
+    );
     assert!(o.stdout.is_empty() && !err.contains("panicked"), "{err}");
     // Every copy this CPU runs is accepted, reported, and renders the same bytes.
     let dir = std::env::temp_dir().join(format!("texshade-isa-{}", std::process::id()));
@@ -232,7 +235,10 @@ fn a_forced_copy_must_exist_and_runs_the_same_image() {
     }
     assert_eq!(images[0].0, "portable");
     for (isa, bytes) in &images[1..] {
-        assert!(bytes == &images[0].1, "{isa} renders other bytes than portable");
+        assert!(
+            bytes == &images[0].1,
+            "{isa} renders other bytes than portable"
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

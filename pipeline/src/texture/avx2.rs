@@ -9,6 +9,9 @@
 //! that leave the window and partial groups. Measurements: docs/perf.md, "The AVX2 copy,
 //! session 8".
 
+// Channels and lanes index several arrays at once.
+#![allow(clippy::needless_range_loop)]
+
 use super::simd::{F32_WINDOW, ROW_WINDOW};
 use std::arch::x86_64::*;
 
@@ -235,7 +238,10 @@ pub(super) unsafe fn plane_window(
         return None;
     }
     let seven = _mm256_set1_epi32(7);
-    let high = [_mm256_cmpgt_epi32(k[0], seven), _mm256_cmpgt_epi32(k[1], seven)];
+    let high = [
+        _mm256_cmpgt_epi32(k[0], seven),
+        _mm256_cmpgt_epi32(k[1], seven),
+    ];
     let mut t = [[_mm256_setzero_ps(); 4]; 4];
     for c in 0..4 {
         for (r, &row) in rows.iter().enumerate() {
@@ -364,7 +370,11 @@ mod tests {
                 let got = of_ints(window_row(words.as_ptr(), pitch, i, j).expect("a row"));
                 let ci = of_ints(i);
                 for l in 0..8 {
-                    assert_eq!(got[l] as u32, words[(2 * pitch + ci[l]) as usize], "lane {l}");
+                    assert_eq!(
+                        got[l] as u32,
+                        words[(2 * pitch + ci[l]) as usize],
+                        "lane {l}"
+                    );
                 }
             }
             let wide = ints(|l| l * 17 / 7);

@@ -55,8 +55,7 @@ impl IsaKind {
         let cap = IsaKind::of(texshade_vm::exec::Isa::detect());
         let all = IsaKind::available();
         all.into_iter()
-            .filter(|&k| k <= cap)
-            .last()
+            .rfind(|&k| k <= cap)
             .unwrap_or(IsaKind::Portable)
     }
 

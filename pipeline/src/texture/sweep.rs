@@ -662,7 +662,10 @@ fn span_footprints_match_at_every_edge_and_seam() {
     #[cfg(target_arch = "x86_64")]
     if IsaKind::available().contains(&IsaKind::Avx2) {
         let ran = [0, 1].map(|k| super::avx2::hits(k) - before[k]);
-        assert!(ran[0] > 1000 && ran[1] > 1000, "AVX2 windows ran {ran:?} times");
+        assert!(
+            ran[0] > 1000 && ran[1] > 1000,
+            "AVX2 windows ran {ran:?} times"
+        );
     }
 }
 

@@ -871,7 +871,10 @@ mod tests {
             }
         }
         let err = Isa::parse_forced(Some("sse9")).unwrap_err();
-        assert!(err.contains("\"sse9\"") && err.contains("portable, avx2, avx512"), "{err}");
+        assert!(
+            err.contains("\"sse9\"") && err.contains("portable, avx2, avx512"),
+            "{err}"
+        );
         assert!(Isa::Portable.allowed() && Isa::detect().allowed());
         assert!(Isa::widest() >= Isa::detect());
     }
