@@ -28,7 +28,9 @@
 //!   reads the same two rows within a few texels (a magnified texture: the peer cases
 //!   fig2, clamp and brdf), bilinear lookups copy the `[f32; 4]` texels themselves out of
 //!   two rows' loads ([`Isa::window_f32`]: no gather, no conversion, and signed or float
-//!   texels alike); nearest and depth lookups of one row take one load ([`Isa::window_row`]).
+//!   texels alike; bilinear environment lookups on one face too); nearest and depth lookups
+//!   of one row take one or two loads ([`Isa::window_row`]). The AVX-512 and AVX2 copies
+//!   have the windows (AVX2's in `avx2.rs`), the portable copy gathers.
 //! - Trilinear lookups evaluate each level some live lane reads once for the whole group
 //!   and pick per lane (a group almost always reads two levels), then blend where the LOD
 //!   has a fraction and keep the lower level's value bit for bit where it has none (the

@@ -4,7 +4,9 @@
 //! AVX2, the leftover lanes one at a time. Every value is bit for bit [`Grid::bilinear`]'s
 //! (separate multiplies and adds in the same order, no FMA in the blend). Where the CPU has
 //! AVX-512 and the texture its padded RGBA8 bytes, [`super::avx512`] does both passes in
-//! one instead; [`LanePath`] says which implementation runs, decided per call.
+//! one instead; [`LanePath`] says which implementation runs, decided per call. The AVX2
+//! pass copies the decoded f32 texels of groups that read two rows within eight texels
+//! (a magnified texture) out of row loads, as the AVX-512 pass does, and gathers the rest.
 //!
 //! RGBA8 `unsigned` textures are read from their padded bytes ([`PackedRgba8`]): one 64-bit
 //! gather element per lane and row for both texels of the row (adjacent thanks to the

@@ -1,5 +1,6 @@
-//! Channel planes of a trilinear texture's upper mip levels, for the AVX-512 trilinear
-//! kernel's window (`texture::kernel`).
+//! Channel planes of a trilinear texture's upper mip levels, for the trilinear kernel's
+//! plane window (`texture::kernel`; AVX-512: two 16-float loads and `vpermt2ps`, AVX2:
+//! one or two 8-float loads and `vpermps`, `texture::avx2`).
 //!
 //! Levels above 0 hold f32 texels (2x2 box means, [`super::Level`]); a bilinear lookup of
 //! one gathered them as two 64-bit halves per texel, sixteen 8-lane gathers per level and
