@@ -7,6 +7,7 @@
 // Channels and lanes index several arrays at once.
 #![allow(clippy::needless_range_loop)]
 
+use super::lanes::LanePath;
 use super::simd::IsaKind;
 use super::*;
 
@@ -398,6 +399,70 @@ fn environment_kernels_match_the_reference_on_every_copy() {
     }
 }
 
+/// Runs of neighbouring directions (a raster span over an environment map: the f32
+/// window of the bilinear environment kernel) across face centres, edges, corners and the
+/// paraboloid's rim, a fraction of a texel to several texels apart, on faces at the
+/// window's width and wider.
+#[test]
+fn coherent_environment_spans_match_across_faces_and_seams() {
+    let mut rng = Rng(0x0bad_5eed_1234_9876);
+    #[cfg(target_arch = "x86_64")]
+    let before = super::avx2::hits(0);
+    let mut dirs = Vec::new();
+    let starts = [
+        [1.0, 0.0, 0.0],
+        [-0.3, 1.0, 0.2],
+        [0.1, -0.2, -1.0],
+        [1.0, 1.0, 0.3],
+        [-1.0, 0.999, -1.0],
+        [0.7, 0.2, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    for d in starts {
+        for step in [0.002f32, 0.01, 0.05] {
+            for axis in 0..3 {
+                for k in 0..48 {
+                    let mut v = [d[0], d[1], d[2], 1.0];
+                    v[axis] += (k as f32 - 24.0) * step;
+                    v[(axis + 1) % 3] += rng.unit() * step * 0.1;
+                    dirs.push((v, 0.0));
+                }
+            }
+        }
+    }
+    for shape in [Shape::Cube, Shape::DualParaboloid] {
+        let faces = if shape == Shape::Cube { 6 } else { 2 };
+        for side in [8u32, 9, 16, 64] {
+            let texels = (0..side * side * faces)
+                .map(|_| [rng.unit(), rng.unit() * 2.0 - 1.0, rng.unit(), 1.0])
+                .collect();
+            let mut tx = Texture::new(
+                side,
+                side * faces,
+                texels,
+                Format::Float,
+                Filter::Bilinear,
+                Wrap::Clamp,
+            )
+            .unwrap();
+            tx.shape = shape;
+            for isa in IsaKind::available() {
+                check_batches(
+                    &dirs,
+                    &format!("coherent {shape:?} side {side} {isa:?}"),
+                    &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                    &|c, l| tx.sample(c, l),
+                );
+            }
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    if IsaKind::available().contains(&IsaKind::Avx2) {
+        let ran = super::avx2::hits(0) - before;
+        assert!(ran > 200, "the AVX2 f32 window ran {ran} times");
+    }
+}
+
 /// Depth lookups of lanes `0..n` on `isa` into channel 0 of `out`, the other channels of
 /// those lanes zero (the shape [`check_batches`] compares).
 fn depth_into(tx: &Texture, isa: IsaKind, c: &Lanes, n: usize, out: &mut Lanes) {
@@ -527,6 +592,8 @@ fn coherent_rgba8_footprints_match_at_every_edge() {
 #[test]
 fn span_footprints_match_at_every_edge_and_seam() {
     let mut rng = Rng(0x7f4a_7c15_9e37_79b9);
+    #[cfg(target_arch = "x86_64")]
+    let before = [0, 1].map(super::avx2::hits);
     let sizes = [(8, 3), (7, 4), (9, 9), (300, 200), (256, 64), (1, 1)];
     for (w, h) in sizes {
         for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
@@ -566,6 +633,17 @@ fn span_footprints_match_at_every_edge_and_seam() {
                         &|c, n, lod, out| tx.sample_lanes(c, n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
+                    // The tuned power-of-two RGBA8 paths, each (the AVX2 one's f32 window).
+                    if tx.packed_pow2_bilinear() {
+                        for path in LanePath::available() {
+                            check_batches(
+                                &lookups,
+                                &format!("span {w}x{h} {filter:?} {wrap:?} {path:?}"),
+                                &|c, n, _, out| tx.bilinear_lanes(path, c, n, out),
+                                &|c, l| tx.sample(c, l),
+                            );
+                        }
+                    }
                     if tx.format == Format::Depth {
                         for isa in IsaKind::available() {
                             check_batches(
@@ -579,6 +657,15 @@ fn span_footprints_match_at_every_edge_and_seam() {
                 }
             }
         }
+    }
+    // The AVX2 windows ran: f32 texels (bilinear spans) and row words (depth spans).
+    #[cfg(target_arch = "x86_64")]
+    if IsaKind::available().contains(&IsaKind::Avx2) {
+        let ran = [0, 1].map(|k| super::avx2::hits(k) - before[k]);
+        assert!(
+            ran[0] > 1000 && ran[1] > 1000,
+            "AVX2 windows ran {ran:?} times"
+        );
     }
 }
 
@@ -656,6 +743,8 @@ fn windows_take_coherent_groups_and_copy_their_texels() {
 fn coherent_trilinear_footprints_match_at_every_edge() {
     let mut rng = Rng(0x2f1e_8d4c_9b3a_7655);
     let before = super::kernel::WINDOWS.load(std::sync::atomic::Ordering::Relaxed);
+    #[cfg(target_arch = "x86_64")]
+    let before_avx2 = super::avx2::hits(2);
     for (w, h) in [(1024, 64), (300, 200), (37, 21), (64, 64)] {
         for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
             let b = bytes(w, h, &mut rng);
@@ -700,6 +789,11 @@ fn coherent_trilinear_footprints_match_at_every_edge() {
             "the plane window ran {} times",
             after - before
         );
+    }
+    #[cfg(target_arch = "x86_64")]
+    if IsaKind::available().contains(&IsaKind::Avx2) {
+        let ran = super::avx2::hits(2) - before_avx2;
+        assert!(ran > 1000, "the AVX2 plane window ran {ran} times");
     }
     eprintln!("the plane window ran {} times", after - before);
 }
