@@ -240,7 +240,8 @@ fn draw_isa(
         clear,
         keep_f32,
     } = *surface;
-    let tris = setup::setup_all(draws, materials, width, height);
+    let columns: Vec<_> = materials.iter().map(span::columns).collect();
+    let tris = setup::setup_all(draws, materials, &columns, width, height);
     let tiles_x = width.div_ceil(TILE);
     let tiles_y = height.div_ceil(TILE);
     // Per band, the triangles whose bounds touch it, in submission order; each band bins
@@ -254,7 +255,6 @@ fn draw_isa(
         }
     }
     let window: Vec<bool> = materials.iter().map(|m| m.engine.reads_window()).collect();
-    let columns: Vec<_> = materials.iter().map(span::columns).collect();
     let frame = tile::Frame {
         width,
         height,

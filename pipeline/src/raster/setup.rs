@@ -4,21 +4,25 @@
 use glam::Vec4;
 use rayon::prelude::*;
 
+use super::span::{Column, LodGradients};
 use super::{Draw, RasterMaterial, GUARD_BAND, HALF, ONE};
 
 /// A triangle after clipping and setup, counter-clockwise in window space.
 pub(super) struct Tri {
     pub(super) v: [[i64; 2]; 3],
     pub(super) inv_w: [f32; 3],
-    /// 3 x stride varyings, each multiplied by its vertex's 1/w.
+    /// 3 x stride varyings, each multiplied by its vertex's 1/w, when the material has
+    /// mipmapped textures (the level of detail reads them); else empty.
     pub(super) vary: Vec<f32>,
     /// Every vertex has the same 1/w (orthographic, or w = 1): attributes are affine in
     /// screen space and `planes` interpolate them directly, with no division.
     pub(super) affine: bool,
-    /// Per varying component, its screen-space plane: of the attribute when `affine`,
-    /// of attribute / w otherwise.
+    /// Per column of the material ([`super::span::columns`]: the components its shader
+    /// reads, in that order), its screen-space plane: of the attribute when `affine`, of
+    /// attribute / w otherwise. Unread components have none (the planes of every
+    /// component were a setup cost of scenes of many small triangles).
     pub(super) planes: Vec<Plane>,
-    /// Per varying component, its value at every pixel when that is known at setup: an
+    /// Per column, its value at every pixel when that is known at setup: an
     /// affine constant plane's `a0 + 0 x + 0 y` is exactly `a0` unless `a0` is zero (the
     /// zero products then decide its sign) or not finite, which stay per span.
     pub(super) uniform: Vec<Option<f32>>,
@@ -36,6 +40,10 @@ pub(super) struct Tri {
     /// Pixel bounds, inclusive.
     pub(super) bbox: [u32; 4],
     pub(super) material: usize,
+    /// What the level of detail of every pixel shares, when the material has mipmapped
+    /// textures: computed once per triangle (six f64 divisions, which were once per
+    /// span).
+    pub(super) lod: Option<LodGradients>,
 }
 
 impl Tri {
@@ -231,18 +239,55 @@ pub(super) fn clip_polygon(mut poly: Vec<ClipVertex>) -> Vec<ClipVertex> {
 
 /// Snap, orient and bound one triangle; `None` when it covers no area or is not finite.
 pub(super) fn setup(vs: [&ClipVertex; 3], width: u32, height: u32, material: usize) -> Option<Tri> {
-    let pos = vs.map(|v| v.pos);
-    setup_parts(pos, vs.map(|v| &v.vary[..]), width, height, material)
+    let target = Target {
+        width,
+        height,
+        material,
+        lod: true,
+        offs: None,
+    };
+    setup_parts(vs.map(|v| v.pos), vs.map(|v| &v.vary[..]), target)
 }
 
-/// [`setup`] of the vertices' clip positions and varyings given apart.
-fn setup_parts(
-    pos: [Vec4; 3],
-    vs: [&[f32]; 3],
+/// [`setup`] with the planes of the varyings at `offs` only, in that order (a material's
+/// columns, [`super::span::columns`]).
+#[cfg(test)]
+pub(super) fn setup_columns(
+    vs: [&ClipVertex; 3],
+    width: u32,
+    height: u32,
+    offs: &[usize],
+) -> Option<Tri> {
+    let target = Target {
+        width,
+        height,
+        material: 0,
+        lod: true,
+        offs: Some(offs),
+    };
+    setup_parts(vs.map(|v| v.pos), vs.map(|v| &v.vary[..]), target)
+}
+
+/// What a triangle is set up for: the target's size, its material, whether that has
+/// mipmapped textures (then [`Tri::lod`] and [`Tri::vary`] are made), and the varyings
+/// its shader reads (the offsets of its columns, in their order; `None`: every one).
+#[derive(Clone, Copy, Debug)]
+struct Target<'a> {
     width: u32,
     height: u32,
     material: usize,
-) -> Option<Tri> {
+    lod: bool,
+    offs: Option<&'a [usize]>,
+}
+
+/// [`setup`] of the vertices' clip positions and varyings given apart.
+fn setup_parts(pos: [Vec4; 3], vs: [&[f32]; 3], target: Target) -> Option<Tri> {
+    let Target {
+        width,
+        height,
+        material,
+        ..
+    } = target;
     let mut v = [[0i64; 2]; 3];
     let mut z = [0.0; 3];
     let mut inv_w = [0.0; 3];
@@ -270,21 +315,38 @@ fn setup_parts(
         order = [0, 2, 1];
     }
     let v = order.map(|i| v[i]);
-    let mut vary = Vec::new();
-    for &i in &order {
-        vary.extend(vs[i].iter().map(|a| a * inv_w[i]));
-    }
+    // A varying divided by w: what perspective-correct planes interpolate.
+    let over_w = |i: usize, k: usize| vs[i].get(k).copied().unwrap_or(0.0) * inv_w[i];
+    let stride = vs[0].len();
+    // The level of detail reads the vertices' values of its coordinates (all of them:
+    // the offsets are the layout's); nothing else does.
+    let vary = if target.lod {
+        order
+            .iter()
+            .flat_map(|&i| vs[i].iter().map(move |a| a * inv_w[i]))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let z = order.map(|i| z[i]);
     let inv_w = order.map(|i| inv_w[i]);
     let g = Gradients::new(&v, area.abs());
     let affine = inv_w[0] == inv_w[1] && inv_w[1] == inv_w[2];
-    let stride = vs[0].len();
-    let planes: Vec<Plane> = (0..stride)
-        .map(|k| {
+    let all: Vec<usize>;
+    let offs = match target.offs {
+        Some(o) => o,
+        None => {
+            all = (0..stride).collect();
+            &all
+        }
+    };
+    let planes: Vec<Plane> = offs
+        .iter()
+        .map(|&k| {
             let a = if affine {
                 order.map(|i| vs[i].get(k).copied().unwrap_or(0.0))
             } else {
-                [0, 1, 2].map(|i| vary.get(i * stride + k).copied().unwrap_or(0.0))
+                order.map(|i| over_w(i, k))
             };
             g.plane(a)
         })
@@ -320,7 +382,7 @@ fn setup_parts(
     if x0 > x1 || y0 > y1 {
         return None;
     }
-    Some(Tri {
+    let mut tri = Tri {
         v,
         inv_w,
         vary,
@@ -335,7 +397,12 @@ fn setup_parts(
         bias,
         bbox: [x0 as u32, y0 as u32, x1 as u32, y1 as u32],
         material,
-    })
+        lod: None,
+    };
+    if target.lod {
+        tri.lod = Some(LodGradients::of(&tri));
+    }
+    Some(tri)
 }
 
 /// Whether triangle `pos` lies inside every clipping plane: [`clip_polygon`] would return
@@ -354,9 +421,14 @@ const SETUP_CHUNK: usize = 512;
 pub(super) fn setup_all(
     draws: &[Draw],
     materials: &[RasterMaterial],
+    columns: &[Vec<Column>],
     width: u32,
     height: u32,
 ) -> Vec<Tri> {
+    let offs: Vec<Vec<usize>> = columns
+        .iter()
+        .map(|c| c.iter().map(Column::offset).collect())
+        .collect();
     let chunks: Vec<(usize, usize)> = draws
         .iter()
         .enumerate()
@@ -369,7 +441,15 @@ pub(super) fn setup_all(
         .par_iter()
         .flat_map_iter(|&(d, start)| {
             let draw = &draws[d];
-            let stride = materials.get(draw.material).map_or(0, |m| m.layout.stride);
+            let mat = materials.get(draw.material);
+            let stride = mat.map_or(0, |m| m.layout.stride);
+            let target = Target {
+                width,
+                height,
+                material: draw.material,
+                lod: mat.is_some_and(|m| !m.lod_textures.is_empty()),
+                offs: Some(offs.get(draw.material).map_or(&[][..], Vec::as_slice)),
+            };
             let m = draw.mesh;
             let tris = m.triangles.get(start..).unwrap_or(&[]);
             let tris = &tris[..tris.len().min(SETUP_CHUNK)];
@@ -383,7 +463,7 @@ pub(super) fn setup_all(
                 if unclipped(&pos) {
                     let vary =
                         t.map(|i| &m.varyings[i as usize * stride..(i as usize + 1) * stride]);
-                    out.extend(setup_parts(pos, vary, width, height, draw.material));
+                    out.extend(setup_parts(pos, vary, target));
                     continue;
                 }
                 let vertex = |i: u32| ClipVertex {
@@ -392,11 +472,11 @@ pub(super) fn setup_all(
                 };
                 let poly = clip_polygon(t.map(vertex).to_vec());
                 for k in 1..poly.len().saturating_sub(1) {
-                    out.extend(setup(
-                        [&poly[0], &poly[k], &poly[k + 1]],
-                        width,
-                        height,
-                        draw.material,
+                    let vs = [&poly[0], &poly[k], &poly[k + 1]];
+                    out.extend(setup_parts(
+                        vs.map(|v| v.pos),
+                        vs.map(|v| &v.vary[..]),
+                        target,
                     ));
                 }
             }

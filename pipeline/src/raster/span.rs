@@ -55,6 +55,13 @@ pub(super) struct Column {
     off: usize,
 }
 
+impl Column {
+    /// The component's offset among a vertex's varyings.
+    pub(super) fn offset(&self) -> usize {
+        self.off
+    }
+}
+
 #[derive(Clone, Copy, Debug)]
 enum Dest {
     Coord(u32, usize),
@@ -106,78 +113,144 @@ fn column_mut(batch: &mut FragmentBatch, dest: Dest) -> Option<&mut Vec<f32>> {
     cols.get_mut(k)
 }
 
-/// Append the span's pixels of `t` as batch rows, one column of `columns` at a time,
-/// each from its screen-space plane (affine triangles) or as the quotient of two planes
-/// (perspective-correct). `window`: whether to fill `x`, `y` and `depth` (only engines
-/// that read them ask).
-///
-/// Rows are as wide as the span needs (8, 16 or [`TILE`] lanes: every lane is the same
-/// formula whatever the width, so the values do not depend on it). Scenes of thousands of
-/// small triangles (fig6) have spans of a few pixels, for which whole tile-wide rows of
-/// every column were most of the work.
-#[inline(always)]
-pub(super) fn push_span(
-    batch: &mut FragmentBatch,
-    t: &Tri,
-    mat: &RasterMaterial,
-    columns: &[Column],
-    window: bool,
-    span: Span,
-) {
-    match span.n {
-        0..=8 => push_span_w::<8>(batch, t, mat, columns, window, span),
-        9..=16 => push_span_w::<16>(batch, t, mat, columns, window, span),
-        _ => push_span_w::<{ TILE as usize }>(batch, t, mat, columns, window, span),
-    }
+/// A material's batch being filled. Its interpolated columns are held apart while spans
+/// are appended, in the order of the material's columns ([`columns`]), and put in the
+/// batch only for the engine ([`Fill::batch`]): a span then stores column `k` from the
+/// triangle's plane `k` with no lookup of where the column lives (the batch's nested
+/// options and the column's destination, per column and span, were a tenth of the band
+/// on scenes of short spans).
+pub(super) struct Fill {
+    batch: FragmentBatch,
+    /// Where each column of `cols` belongs in `batch`.
+    dests: Vec<Dest>,
+    cols: Vec<Vec<f32>>,
+    /// Whether `cols` are in `batch` (then `cols` holds their empty stand-ins).
+    lent: bool,
+    /// Per mipmapped texture of the material, its last footprint's level of detail.
+    memo: Vec<LogMemo>,
 }
 
-/// [`push_span`] with rows of `W` lanes (`span.n <= W <= TILE`).
-#[inline(always)]
-fn push_span_w<const W: usize>(
-    batch: &mut FragmentBatch,
-    t: &Tri,
-    mat: &RasterMaterial,
-    columns: &[Column],
-    window: bool,
-    span: Span,
-) {
-    let Span { x, y, n, .. } = span;
-    let (j0, n) = (span.j0 as i32, (n as usize).min(W));
-    let inv_d = (!t.affine).then(|| {
-        let mut d = linear_w::<W>(t.denom.at(t.origin, x, y), j0);
-        for v in d.iter_mut() {
-            *v = if v.is_finite() && *v != 0.0 {
-                1.0 / *v
-            } else {
-                0.0
-            };
+impl Fill {
+    /// An empty batch of `mat`'s `columns`, each with room for `capacity` rows.
+    pub(super) fn new(mat: &RasterMaterial, columns: &[Column], capacity: usize) -> Fill {
+        let mut batch = FragmentBatch::with_needs(mat.needs, mat.textures, capacity);
+        let cols = columns
+            .iter()
+            .map(|c| {
+                column_mut(&mut batch, c.dest)
+                    .map(std::mem::take)
+                    .unwrap_or_else(|| Vec::with_capacity(capacity))
+            })
+            .collect();
+        Fill {
+            batch,
+            dests: columns.iter().map(|c| c.dest).collect(),
+            cols,
+            lent: false,
+            memo: vec![LogMemo::default(); mat.lod_textures.len()],
         }
-        d
-    });
-    if window {
-        batch.x.extend(x + span.j0..x + span.j0 + n as u32);
-        batch.y.extend(std::iter::repeat_n(y, n));
-        push_row(
-            &mut batch.depth,
-            linear_w::<W>(t.zplane.at(t.origin, x, y), j0),
-            n,
-        );
     }
-    for c in columns {
-        let Some(col) = column_mut(batch, c.dest) else {
-            continue;
-        };
-        let row = match (t.uniform.get(c.off), t.planes.get(c.off)) {
-            (Some(&Some(v)), _) => [v; W],
-            (_, Some(p)) => plane_row::<W>(t, p, &span, inv_d.as_ref()),
-            (_, None) => [0.0; W],
-        };
-        push_row(col, row, n);
+
+    /// The rows appended so far.
+    pub(super) fn len(&self) -> usize {
+        self.batch.len
     }
-    if !mat.lod_textures.is_empty() {
-        push_lods::<W>(batch, t, mat, x + span.j0, y, n);
+
+    /// The batch, with every column in place.
+    pub(super) fn batch(&mut self) -> &FragmentBatch {
+        if !self.lent {
+            self.swap();
+        }
+        &self.batch
     }
-    batch.len += n;
+
+    /// Drop every row, keeping the columns' memory.
+    pub(super) fn clear(&mut self) {
+        if self.lent {
+            self.swap();
+        }
+        self.batch.clear();
+        self.cols.iter_mut().for_each(Vec::clear);
+    }
+
+    /// Move the columns into the batch, or back out of it.
+    #[cold]
+    fn swap(&mut self) {
+        for (&dest, col) in self.dests.iter().zip(&mut self.cols) {
+            if let Some(b) = column_mut(&mut self.batch, dest) {
+                std::mem::swap(b, col);
+            }
+        }
+        self.lent = !self.lent;
+    }
+
+    /// Append the span's pixels of `t` (a triangle of this fill's material, set up with
+    /// its columns) as batch rows, one column at a time, each from its screen-space plane
+    /// (affine triangles) or as the quotient of two planes (perspective-correct), and the
+    /// level of detail of each mipmapped texture. `window`: whether to fill `x`, `y` and
+    /// `depth` (only engines that read them ask).
+    ///
+    /// Rows are as wide as the span needs (8, 16 or [`TILE`] lanes: every lane is the
+    /// same formula whatever the width, so the values do not depend on it). Scenes of
+    /// thousands of small triangles (fig6) have spans of a few pixels, for which whole
+    /// tile-wide rows of every column were most of the work.
+    #[inline(always)]
+    pub(super) fn push_span(&mut self, t: &Tri, mat: &RasterMaterial, window: bool, span: Span) {
+        if self.lent {
+            self.swap();
+        }
+        match span.n {
+            0..=8 => self.push_span_w::<8>(t, mat, window, span),
+            9..=16 => self.push_span_w::<16>(t, mat, window, span),
+            _ => self.push_span_w::<{ TILE as usize }>(t, mat, window, span),
+        }
+    }
+
+    /// [`Fill::push_span`] with rows of `W` lanes (`span.n <= W <= TILE`).
+    #[inline(always)]
+    fn push_span_w<const W: usize>(
+        &mut self,
+        t: &Tri,
+        mat: &RasterMaterial,
+        window: bool,
+        span: Span,
+    ) {
+        let Span { x, y, n, .. } = span;
+        let (j0, n) = (span.j0 as i32, (n as usize).min(W));
+        let batch = &mut self.batch;
+        let inv_d = (!t.affine).then(|| {
+            let mut d = linear_w::<W>(t.denom.at(t.origin, x, y), j0);
+            for v in d.iter_mut() {
+                *v = if v.is_finite() && *v != 0.0 {
+                    1.0 / *v
+                } else {
+                    0.0
+                };
+            }
+            d
+        });
+        if window {
+            batch.x.extend(x + span.j0..x + span.j0 + n as u32);
+            batch.y.extend(std::iter::repeat_n(y, n));
+            push_row(
+                &mut batch.depth,
+                linear_w::<W>(t.zplane.at(t.origin, x, y), j0),
+                n,
+            );
+        }
+        for (k, col) in self.cols.iter_mut().enumerate() {
+            let row = match (t.uniform.get(k), t.planes.get(k)) {
+                (Some(&Some(v)), _) => [v; W],
+                (_, Some(p)) => plane_row::<W>(t, p, &span, inv_d.as_ref()),
+                (_, None) => [0.0; W],
+            };
+            push_row(col, row, n);
+        }
+        if !mat.lod_textures.is_empty() {
+            push_lods::<W>(batch, t, mat, &mut self.memo, x + span.j0, y, n);
+        }
+        batch.len += n;
+    }
 }
 
 /// Append the first `n` lanes of `row` to `col`. The whole row is stored in place and
@@ -217,10 +290,11 @@ fn plane_row<const W: usize>(
 }
 
 /// What the level of detail of a triangle's pixels shares: the screen-space gradients of
-/// its barycentrics and of the perspective denominator. Computed once per span (it was
-/// once per pixel, six f64 divisions each: a tenth of fig1's frame was [`push_lods`]).
+/// its barycentrics and of the perspective denominator. Computed once per triangle, at
+/// setup ([`Tri::lod`]; it was once per pixel, six f64 divisions each, a tenth of fig1's
+/// frame, then once per span).
 #[derive(Clone, Copy, Debug)]
-struct LodGradients {
+pub(super) struct LodGradients {
     dlx: [f32; 3],
     dly: [f32; 3],
     ddx: f32,
@@ -228,8 +302,8 @@ struct LodGradients {
 }
 
 impl LodGradients {
-    #[inline(always)]
-    fn of(t: &Tri) -> LodGradients {
+    #[inline]
+    pub(super) fn of(t: &Tri) -> LodGradients {
         let (dlx, dly) = t.barycentric_gradients();
         let dd = |g: &[f32; 3]| g[0] * t.inv_w[0] + g[1] * t.inv_w[1] + g[2] * t.inv_w[2];
         let (ddx, ddy) = (dd(&dlx), dd(&dly));
@@ -237,35 +311,82 @@ impl LodGradients {
     }
 }
 
+/// The logarithm of the last footprint a texture's spans had, kept across spans (of any
+/// triangle: [`log2`] is a function of the footprint's bits alone). Where a frame's
+/// footprints repeat (every span of the peer mip case, of an orthographic view), the
+/// logarithm is taken once per band instead of once per span.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct LogMemo {
+    rho: u32,
+    lod: f32,
+}
+
+impl Default for LogMemo {
+    /// The footprint 1, whose level is 0.
+    fn default() -> LogMemo {
+        LogMemo {
+            rho: 1.0f32.to_bits(),
+            lod: 0.0,
+        }
+    }
+}
+
+impl LogMemo {
+    /// The level of detail of footprint `rho`: [`log2`], 0 where it is NaN.
+    #[inline(always)]
+    fn lod(&mut self, rho: f32) -> f32 {
+        if rho.to_bits() != self.rho {
+            self.rho = rho.to_bits();
+            self.lod = lod_of(rho);
+        }
+        self.lod
+    }
+}
+
+/// `log2(rho)`, 0 where it is NaN.
+#[inline(always)]
+fn lod_of(rho: f32) -> f32 {
+    let v = log2(rho);
+    if v.is_nan() {
+        0.0
+    } else {
+        v
+    }
+}
+
 /// The level of detail of every mipmapped texture at the first `n` of `W` pixels
 /// `(x0 + j, y)`: `log2` of the larger screen-space footprint `rho` of the texel grid, as
-/// OpenGL's scale factor, 0 where it is NaN.
+/// OpenGL's scale factor, 0 where it is NaN. `memo` holds a [`LogMemo`] per entry of the
+/// material's `lod_textures` (a missing one is a fresh one).
 ///
 /// Lane by lane over fixed-width rows so that it vectorises, and with no libm call: the
 /// lengths as by [`hypot`] and the logarithm by [`log2`], both in f64 and rounded once,
 /// so the level is the correctly rounded value of the f32 footprint (in all but the
 /// rarest ties) on every platform. The numerators' gradients are the triangle's, computed
-/// once. Three things keep it cheap, none changing a bit (the history is in
-/// `docs/perf.md`, "The level of detail"):
+/// once. Four things keep it cheap, none changing a bit (the history is in
+/// `docs/perf.md`, "The level of detail" and "The raster band, session 8"):
 ///
-/// - The edge functions are stepped in f64 ([`lane_barycentrics`]): exact integers there
-///   too, and a band compiled without AVX-512 DQ converts i64 lanes one at a time.
+/// - The edge functions are stepped in f64 ([`lane_barycentrics`]), one edge's row at a
+///   time: exact integers there too, and a band compiled without AVX-512 DQ converts i64
+///   lanes one at a time.
 /// - One square root per pixel: `max(hypot(a, b), hypot(c, d))` is the root of the larger
 ///   sum of squares, rounded (rounding and the root are monotone; [`footprint`]).
-/// - Where every pixel of the span has the same footprint, its logarithm is taken once;
-///   on an affine triangle (`dD/dx = dD/dy = 0`: the peer mip case, every orthographic
-///   view) whose denominator rounds alike across the row, the footprint too.
+/// - Where every pixel of the span has the same footprint, its logarithm is taken once,
+///   and not again while the next spans' footprint has the same bits ([`LogMemo`]); on
+///   an affine triangle (`dD/dx = dD/dy = 0`: the peer mip case, every orthographic
+///   view) whose denominator rounds alike across the row, the footprint is taken once.
 #[inline(always)]
 fn push_lods<const W: usize>(
     batch: &mut FragmentBatch,
     t: &Tri,
     mat: &RasterMaterial,
+    memo: &mut [LogMemo],
     x0: u32,
     y: u32,
     n: usize,
 ) {
     let l = lane_barycentrics::<W>(t, x0, y);
-    let LodGradients { dlx, dly, ddx, ddy } = LodGradients::of(t);
+    let LodGradients { dlx, dly, ddx, ddy } = t.lod.unwrap_or_else(|| LodGradients::of(t));
     let mut inv_d = [0.0f32; W];
     for j in 0..W {
         let d = l[0][j] * t.inv_w[0] + l[1][j] * t.inv_w[1] + l[2][j] * t.inv_w[2];
@@ -277,13 +398,15 @@ fn push_lods<const W: usize>(
     }
     let n = n.min(W);
     let stride = mat.layout.stride;
-    for &(tex, set, w, h) in &mat.lod_textures {
+    for (k, &(tex, set, w, h)) in mat.lod_textures.iter().enumerate() {
         let Some(off) = mat.layout.coord_offset(set) else {
             continue;
         };
         let Some(Some(col)) = batch.lod.get_mut(tex) else {
             continue;
         };
+        let mut fresh = LogMemo::default();
+        let memo = memo.get_mut(k).unwrap_or(&mut fresh);
         let vary = |o: usize| [t.vary[o], t.vary[stride + o], t.vary[2 * stride + o]];
         let dot = |g: &[f32; 3], v: &[f32; 3]| g[0] * v[0] + g[1] * v[1] + g[2] * v[2];
         let (vs, vt) = (vary(off), vary(off + 1));
@@ -295,67 +418,84 @@ fn push_lods<const W: usize>(
             dot(&dly, &vt),
         );
         let (w, h) = (w as f32, h as f32);
-        let mut rho = [0.0f32; W];
-        let mut differ = true;
+        let mut one = None;
         if ddx == 0.0 && ddy == 0.0 {
             // An affine triangle: `a * 0` is a signed zero where `a` is finite, so where
             // every live lane's `s` and `t` are and all share `1 / D`, every gradient is
             // `dN/dx / D` (up to the sign of a zero, which the squares drop): one
             // footprint for the span.
+            let id0 = inv_d[0].to_bits();
             let mut same = true;
             for j in 0..W {
                 let id = inv_d[j];
                 let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
-                let ok = at(&vs).is_finite() && at(&vt).is_finite();
-                same &= j >= n || (ok && id.to_bits() == inv_d[0].to_bits());
+                let ok = at(&vs).is_finite() & at(&vt).is_finite() & (id.to_bits() == id0);
+                same &= (j >= n) | ok;
             }
             if same {
                 let id = inv_d[0];
-                rho[0] = footprint((dsx * id * w, dtx * id * h), (dsy * id * w, dty * id * h));
-                differ = false;
+                one = Some(footprint(
+                    (dsx * id * w, dtx * id * h),
+                    (dsy * id * w, dty * id * h),
+                ));
             }
         }
-        if differ {
-            for j in 0..W {
-                let id = inv_d[j];
-                let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
-                let (s, tt) = (at(&vs), at(&vt));
-                let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
-                rho[j] = footprint(
-                    (grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h),
-                    (grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h),
-                );
+        let lod = match one {
+            Some(r) => [memo.lod(r); W],
+            None => {
+                let mut rho = [0.0f32; W];
+                for j in 0..W {
+                    let id = inv_d[j];
+                    let at = |v: &[f32; 3]| (l[0][j] * v[0] + l[1][j] * v[1] + l[2][j] * v[2]) * id;
+                    let (s, tt) = (at(&vs), at(&vt));
+                    let grad = |dn: f32, a: f32, dg: f32| (dn - a * dg) * id;
+                    rho[j] = footprint(
+                        (grad(dsx, s, ddx) * w, grad(dtx, tt, ddx) * h),
+                        (grad(dsy, s, ddy) * w, grad(dty, tt, ddy) * h),
+                    );
+                }
+                let first = rho[0].to_bits();
+                let mut differ = false;
+                for (j, r) in rho.iter().enumerate() {
+                    differ |= (j < n) & (r.to_bits() != first);
+                }
+                if differ {
+                    let mut lod = [0.0f32; W];
+                    for j in 0..W {
+                        lod[j] = lod_of(rho[j]);
+                    }
+                    lod
+                } else {
+                    [memo.lod(rho[0]); W]
+                }
             }
-            let first = rho[0].to_bits();
-            differ = false;
-            for (j, r) in rho.iter().enumerate() {
-                differ |= j < n && r.to_bits() != first;
-            }
-        }
-        let mut lod = [0.0f32; W];
-        if differ {
-            for j in 0..W {
-                let v = log2(rho[j]);
-                lod[j] = if v.is_nan() { 0.0 } else { v };
-            }
-        } else {
-            let v = log2(rho[0]);
-            lod = [if v.is_nan() { 0.0 } else { v }; W];
-        }
-        col.extend_from_slice(&lod[..n]);
+        };
+        push_row(col, lod, n);
     }
 }
+
+/// `0, 1, 2, ...` in f64: the steps of a row's lanes.
+const STEPS: [f64; TILE as usize] = {
+    let mut s = [0.0; TILE as usize];
+    let mut j = 0;
+    while j < s.len() {
+        s[j] = j as f64;
+        j += 1;
+    }
+    s
+};
 
 /// The barycentrics of pixels `(x0 + j, y)`, `j < W`: [`Tri::barycentrics`] of the edge
 /// functions at `x0` plus `j` steps. Those are exact integers, so while they stay below
 /// `2^53` they are exact in f64 as well, and stepping them there gives the same values
 /// (a band compiled without AVX-512 DQ converted each i64 lane alone: that conversion
-/// was a third of the peer mip case's band).
+/// was a third of the peer mip case's band). Each edge's row is its own loop over the
+/// lanes ([`barycentric_row`]): written as one loop over the three edges, LLVM
+/// vectorised it across the edges and stored the lanes with 32 scatters a span.
 #[inline(always)]
 fn lane_barycentrics<const W: usize>(t: &Tri, x0: u32, y: u32) -> [[f32; W]; 3] {
     let e0 = t.edges(x0, y);
     let step = t.edge_steps();
-    let mut l = [[0.0f32; W]; 3];
     let bound = |i: usize| {
         e0[i]
             .unsigned_abs()
@@ -363,21 +503,31 @@ fn lane_barycentrics<const W: usize>(t: &Tri, x0: u32, y: u32) -> [[f32; W]; 3] 
     };
     if (0..3).all(|i| bound(i).is_some_and(|b| b < 1u64 << 53)) {
         let r = t.inv_area;
-        for i in 0..3 {
-            let (e, s) = (e0[i] as f64, step[i] as f64);
-            for (j, b) in l[i].iter_mut().enumerate() {
-                *b = ((e + s * f64::from(j as i32)) * r) as f32;
-            }
-        }
+        [
+            barycentric_row::<W>(e0[0] as f64, step[0] as f64, r),
+            barycentric_row::<W>(e0[1] as f64, step[1] as f64, r),
+            barycentric_row::<W>(e0[2] as f64, step[2] as f64, r),
+        ]
     } else {
+        let mut l = [[0.0f32; W]; 3];
         for j in 0..W {
             let e = std::array::from_fn(|i| e0[i] + step[i] * j as i64);
             for (li, b) in l.iter_mut().zip(t.barycentrics(&e)) {
                 li[j] = b;
             }
         }
+        l
     }
-    l
+}
+
+/// `(e + s j) r` rounded to f32 for every lane `j` of a row.
+#[inline(always)]
+fn barycentric_row<const W: usize>(e: f64, s: f64, r: f64) -> [f32; W] {
+    let mut row = [0.0f32; W];
+    for (b, &j) in row.iter_mut().zip(&STEPS) {
+        *b = ((e + s * j) * r) as f32;
+    }
+    row
 }
 
 /// `max(hypot(a, b), hypot(c, d))` of `((a, b), (c, d))`, [`hypot`]'s values with one
@@ -446,7 +596,7 @@ fn log2(x: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
-    use super::{footprint, hypot, log2, push_lods, LodGradients};
+    use super::{footprint, hypot, lod_of, log2, push_lods, LodGradients, LogMemo};
     use crate::batch::FragmentBatch;
     use crate::engine::{ShadeEngine, ShadeError};
     use crate::needs::Needs;
@@ -492,6 +642,85 @@ mod tests {
         out
     }
 
+    /// How many compiled copies of [`push_lods`] this CPU runs: portable, then AVX2, then
+    /// AVX-512F (the band's copies, [`crate::raster::tile`]).
+    fn available_copies() -> usize {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return 3;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return 2;
+            }
+        }
+        1
+    }
+
+    /// [`push_lods`] with rows of `w` lanes, compiled as copy `copy` of
+    /// [`available_copies`].
+    #[allow(clippy::too_many_arguments)]
+    fn lods_in(
+        copy: usize,
+        w: usize,
+        b: &mut FragmentBatch,
+        t: &Tri,
+        mat: &RasterMaterial,
+        memo: &mut [LogMemo],
+        x: u32,
+        y: u32,
+        n: usize,
+    ) {
+        fn portable(
+            w: usize,
+            b: &mut FragmentBatch,
+            t: &Tri,
+            mat: &RasterMaterial,
+            memo: &mut [LogMemo],
+            (x, y, n): (u32, u32, usize),
+        ) {
+            match w {
+                8 => push_lods::<8>(b, t, mat, memo, x, y, n),
+                16 => push_lods::<16>(b, t, mat, memo, x, y, n),
+                _ => push_lods::<32>(b, t, mat, memo, x, y, n),
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn avx2(
+            w: usize,
+            b: &mut FragmentBatch,
+            t: &Tri,
+            mat: &RasterMaterial,
+            memo: &mut [LogMemo],
+            at: (u32, u32, usize),
+        ) {
+            portable(w, b, t, mat, memo, at)
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        fn avx512(
+            w: usize,
+            b: &mut FragmentBatch,
+            t: &Tri,
+            mat: &RasterMaterial,
+            memo: &mut [LogMemo],
+            at: (u32, u32, usize),
+        ) {
+            portable(w, b, t, mat, memo, at)
+        }
+        let at = (x, y, n);
+        match copy {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `available_copies` found AVX2.
+            1 => unsafe { avx2(w, b, t, mat, memo, at) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `available_copies` found AVX-512F.
+            2 => unsafe { avx512(w, b, t, mat, memo, at) },
+            _ => portable(w, b, t, mat, memo, at),
+        }
+    }
+
     struct Nothing;
     impl ShadeEngine for Nothing {
         fn shade(&self, _: &FragmentBatch, _: &mut [[f32; 4]]) -> Result<(), ShadeError> {
@@ -527,6 +756,8 @@ mod tests {
         };
         let (width, height) = (96u32, 64u32);
         let (mut spans, mut uniform_spans, mut affine) = (0, 0, 0);
+        let copies = 0..available_copies();
+        let mut memos = vec![[LogMemo::default(); 2]; 9];
         for k in 0..60 {
             let mut vs = Vec::new();
             for v in 0..3 {
@@ -563,22 +794,31 @@ mod tests {
                 while x <= x1 {
                     let n = ((x1 - x + 1) as usize).min(32);
                     let want = reference_lods(&t, &mat, x, y, n);
-                    let got = |w: usize| {
+                    // Each copy and width keeps its memos from span to span and from
+                    // triangle to triangle, as a band does.
+                    let mut got = |copy: usize, w: usize| {
                         let mut b = FragmentBatch::with_needs(&needs, 2, 64);
-                        match w {
-                            8 => push_lods::<8>(&mut b, &t, &mat, x, y, n.min(8)),
-                            16 => push_lods::<16>(&mut b, &t, &mat, x, y, n.min(16)),
-                            _ => push_lods::<32>(&mut b, &t, &mat, x, y, n),
-                        }
+                        let memo = &mut memos[copy * 3 + w / 16];
+                        lods_in(copy, w, &mut b, &t, &mat, memo, x, y, n.min(w));
                         let col = |i: usize| b.lod[i].clone().unwrap();
                         [col(0), col(1)].concat()
                     };
                     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&got(32)), bits(&want), "triangle {k}, ({x}, {y})");
-                    for w in [8, 16] {
-                        let m = n.min(w);
-                        let want_w: Vec<f32> = [&want[..m], &want[n..n + m]].concat();
-                        assert_eq!(bits(&got(w)), bits(&want_w), "W {w}, triangle {k}");
+                    for copy in copies.clone() {
+                        assert_eq!(
+                            bits(&got(copy, 32)),
+                            bits(&want),
+                            "copy {copy}, triangle {k}, ({x}, {y})"
+                        );
+                        for w in [8, 16] {
+                            let m = n.min(w);
+                            let want_w: Vec<f32> = [&want[..m], &want[n..n + m]].concat();
+                            assert_eq!(
+                                bits(&got(copy, w)),
+                                bits(&want_w),
+                                "copy {copy}, W {w}, triangle {k}"
+                            );
+                        }
                     }
                     spans += 1;
                     uniform_spans += usize::from(want[..n].iter().all(|v| *v == want[0]));
@@ -658,6 +898,30 @@ mod tests {
         assert!(log2(f32::NEG_INFINITY).is_nan());
         for k in -149..128 {
             assert_eq!(log2((k as f64).exp2() as f32), k as f32, "2^{k}");
+        }
+    }
+
+    #[test]
+    fn a_memo_gives_the_level_of_each_footprint() {
+        let mut memo = LogMemo::default();
+        let rhos = [
+            1.0,
+            1.0,
+            2.0,
+            2.0,
+            0.5,
+            1.0,
+            f32::NAN,
+            f32::NAN,
+            -1.0,
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            3.0,
+            1.0,
+        ];
+        for rho in rhos.into_iter().chain(sweep().step_by(4001)) {
+            assert_eq!(memo.lod(rho).to_bits(), lod_of(rho).to_bits(), "{rho:e}");
         }
     }
 

@@ -3,7 +3,7 @@
 
 use glam::Vec4;
 
-use super::setup::{setup, ClipVertex};
+use super::setup::{setup, setup_columns, ClipVertex};
 use super::*;
 use crate::batch::FragmentBatch;
 
@@ -451,21 +451,42 @@ fn cut_spans_interpolate_as_whole_ones() {
             vary: m.varyings[i * 8..(i + 1) * 8].to_vec(),
         };
         let vs = [vertex(0), vertex(1), vertex(2)];
-        let Some(t) = setup([&vs[0], &vs[1], &vs[2]], 77, 45, 0) else {
+        let cols = span::columns(&mat);
+        let offs: Vec<usize> = cols.iter().map(span::Column::offset).collect();
+        let Some(t) = setup_columns([&vs[0], &vs[1], &vs[2]], 77, 45, &offs) else {
             continue;
         };
         let (x, y) = (t.bbox[0], (t.bbox[1] + t.bbox[3]) / 2);
         let n = 29;
-        let mut whole = FragmentBatch::with_needs(&needs, 1, 64);
         let span = |j0, n| span::Span { x, y, j0, n };
-        let cols = span::columns(&mat);
-        span::push_span(&mut whole, &t, &mat, &cols, true, span(0, n));
-        let mut cut = FragmentBatch::with_needs(&needs, 1, 64);
+        let mut whole = span::Fill::new(&mat, &cols, 64);
+        whole.push_span(&t, &mat, true, span(0, n));
+        let mut cut = span::Fill::new(&mat, &cols, 64);
         for (j0, k) in [(0, 5), (5, 1), (6, 16), (22, 7)] {
-            span::push_span(&mut cut, &t, &mat, &cols, true, span(j0, k));
+            cut.push_span(&t, &mat, true, span(j0, k));
+            // A look at the batch between spans does not change it.
+            assert_eq!(cut.batch().len, (j0 + k) as usize);
         }
-        assert_eq!(format!("{whole:?}"), format!("{cut:?}"));
+        let whole = whole.batch().clone();
+        assert_eq!(format!("{whole:?}"), format!("{:?}", cut.batch()));
         assert_eq!(whole.len, n as usize);
+        // Every column the material reads is there, one row per pixel; with the planes
+        // of every component (`setup`), each column is the plane of its offset.
+        let all = setup([&vs[0], &vs[1], &vs[2]], 77, 45, 0).unwrap();
+        assert_eq!(all.planes.len(), 8);
+        let coords = whole.coords[0].as_ref().unwrap();
+        let lights = whole.lights[0].as_ref().unwrap();
+        for (col, &off) in coords.iter().chain(lights.iter()).zip(&offs) {
+            assert_eq!(col.len(), n as usize);
+            let p = all.planes[off];
+            let (b, s) = p.at(all.origin, x, y);
+            if all.affine {
+                assert_eq!(col[3].to_bits(), (b + s * 3.0).to_bits(), "offset {off}");
+            }
+        }
+        cut.clear();
+        assert_eq!(cut.len(), 0);
+        assert!(cut.batch().coords[0].as_ref().unwrap()[0].is_empty());
         tested += 1;
     }
     assert!(tested >= 4);

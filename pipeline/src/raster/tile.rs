@@ -21,9 +21,8 @@
 use texshade_vm::exec::{Isa, BATCH};
 
 use super::setup::Tri;
-use super::span::{linear, push_span, Column, Row, Span};
+use super::span::{linear, Column, Fill, Row, Span};
 use super::{RasterMaterial, TILE};
-use crate::batch::FragmentBatch;
 use crate::engine::{ShadeEngine, ShadeError};
 use crate::framebuffer::{quantise, quantise_into};
 
@@ -94,7 +93,7 @@ struct Run {
 /// One material's batch being filled, and for each of its spans in order the index of
 /// its first pixel in the band and its length.
 struct Pending {
-    batch: FragmentBatch,
+    fill: Fill,
     places: Vec<(usize, usize)>,
 }
 
@@ -108,7 +107,7 @@ struct BandScratch {
 }
 
 impl BandScratch {
-    fn new(materials: &[RasterMaterial]) -> BandScratch {
+    fn new(materials: &[RasterMaterial], columns: &[Vec<Column>]) -> BandScratch {
         let n = (TILE * TILE) as usize;
         BandScratch {
             depth: Vec::with_capacity(n),
@@ -116,9 +115,14 @@ impl BandScratch {
             runs: Vec::with_capacity(2 * TILE as usize),
             pending: materials
                 .iter()
-                .map(|m| Pending {
+                .enumerate()
+                .map(|(m, mat)| Pending {
                     // A row past the batch's end: `span` stores whole rows.
-                    batch: FragmentBatch::with_needs(m.needs, m.textures, FLUSH + TILE as usize),
+                    fill: Fill::new(
+                        mat,
+                        columns.get(m).map_or(&[][..], Vec::as_slice),
+                        FLUSH + TILE as usize,
+                    ),
                     places: Vec::with_capacity(FLUSH),
                 })
                 .collect(),
@@ -174,7 +178,7 @@ unsafe fn band_avx512(frame: &Frame, ty: u32, target: BandTarget) -> Result<u64,
 
 #[inline(always)]
 fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeError> {
-    let mut s = BandScratch::new(frame.materials);
+    let mut s = BandScratch::new(frame.materials, frame.columns);
     // This thread's engines: its copies when there are, else the materials' own.
     let mine = match frame.per_thread.len() {
         0 => None,
@@ -234,28 +238,27 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
                 continue;
             };
             let window = frame.window.get(t.material).copied().unwrap_or(true);
-            let columns = frame.columns.get(t.material).map_or(&[][..], Vec::as_slice);
             let at = (run.y - target.y0) as usize * band_w + run.x as usize;
             let mut j0 = 0;
             while j0 < run.len {
-                let n = (FLUSH - pend.batch.len).min((run.len - j0) as usize) as u32;
+                let n = (FLUSH - pend.fill.len()).min((run.len - j0) as usize) as u32;
                 let span = Span {
                     x: run.x,
                     y: run.y,
                     j0,
                     n,
                 };
-                push_span(&mut pend.batch, t, mat, columns, window, span);
+                pend.fill.push_span(t, mat, window, span);
                 pend.places.push((at + j0 as usize, n as usize));
                 j0 += n;
-                if pend.batch.len >= FLUSH {
+                if pend.fill.len() >= FLUSH {
                     fragments += flush(pend, engine, &mut s.out, &mut target)?;
                 }
             }
         }
     }
     for (pend, &engine) in s.pending.iter_mut().zip(&engines) {
-        if pend.batch.len > 0 {
+        if pend.fill.len() > 0 {
             fragments += flush(pend, engine, &mut s.out, &mut target)?;
         }
     }
@@ -368,14 +371,14 @@ fn flush(
     out: &mut [[f32; 4]],
     target: &mut BandTarget,
 ) -> Result<u64, ShadeError> {
-    let n = pend.batch.len;
+    let n = pend.fill.len();
     let Some(out) = out.get_mut(..n) else {
         return Err(ShadeError::Batch {
             fragments: n,
             most: FLUSH,
         });
     };
-    engine.shade(&pend.batch, out)?;
+    engine.shade(pend.fill.batch(), out)?;
     let mut k = 0;
     for &(at, len) in &pend.places {
         let rows = k..k + len;
@@ -392,7 +395,7 @@ fn flush(
             f.copy_from_slice(src);
         }
     }
-    pend.batch.clear();
+    pend.fill.clear();
     pend.places.clear();
     Ok(n as u64)
 }
