@@ -311,22 +311,28 @@ impl LodGradients {
     }
 }
 
-/// The logarithm of the last footprint a texture's spans had, kept across spans (of any
-/// triangle: [`log2`] is a function of the footprint's bits alone). Where a frame's
-/// footprints repeat (every span of the peer mip case, of an orthographic view), the
-/// logarithm is taken once per band instead of once per span.
+/// The level of detail of the last footprint a texture's spans had, kept across spans
+/// (of any triangle: it is a function of the footprint's bits alone), and of the last
+/// gradients an affine span had (a function of their bits). Where a frame's footprints
+/// repeat (every span of the peer mip case, of an orthographic view), the square root
+/// and the logarithm are taken once per band instead of once per span: a scalar chain of
+/// some fifty cycles' latency each span, a tenth of the mip case's band.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct LogMemo {
     rho: u32,
     lod: f32,
+    grads: [u32; 4],
+    grads_lod: f32,
 }
 
 impl Default for LogMemo {
-    /// The footprint 1, whose level is 0.
+    /// The footprint 1, whose level is 0, and the gradients 0, whose level is `-inf`.
     fn default() -> LogMemo {
         LogMemo {
             rho: 1.0f32.to_bits(),
             lod: 0.0,
+            grads: [0; 4],
+            grads_lod: f32::NEG_INFINITY,
         }
     }
 }
@@ -340,6 +346,18 @@ impl LogMemo {
             self.lod = lod_of(rho);
         }
         self.lod
+    }
+
+    /// The level of detail of the gradients `((a, b), (c, d))`: that of their
+    /// [`footprint`].
+    #[inline(always)]
+    fn lod_of_gradients(&mut self, (a, b): (f32, f32), (c, d): (f32, f32)) -> f32 {
+        let key = [a, b, c, d].map(f32::to_bits);
+        if key != self.grads {
+            self.grads = key;
+            self.grads_lod = self.lod(footprint((a, b), (c, d)));
+        }
+        self.grads_lod
     }
 }
 
@@ -434,14 +452,15 @@ fn push_lods<const W: usize>(
             }
             if same {
                 let id = inv_d[0];
-                one = Some(footprint(
-                    (dsx * id * w, dtx * id * h),
-                    (dsy * id * w, dty * id * h),
-                ));
+                one =
+                    Some(memo.lod_of_gradients(
+                        (dsx * id * w, dtx * id * h),
+                        (dsy * id * w, dty * id * h),
+                    ));
             }
         }
         let lod = match one {
-            Some(r) => [memo.lod(r); W],
+            Some(lod) => [lod; W],
             None => {
                 let mut rho = [0.0f32; W];
                 for j in 0..W {
@@ -922,6 +941,22 @@ mod tests {
         ];
         for rho in rhos.into_iter().chain(sweep().step_by(4001)) {
             assert_eq!(memo.lod(rho).to_bits(), lod_of(rho).to_bits(), "{rho:e}");
+        }
+        let xs: Vec<f32> = rhos.into_iter().chain(sweep().step_by(7919)).collect();
+        let mut memo = LogMemo::default();
+        for (i, &a) in xs.iter().enumerate() {
+            // Repeats and changes of one component at a time, and the zeros first.
+            let b = xs[(i / 3) % xs.len()];
+            let (c, d) = if i % 5 == 0 {
+                (0.0, -0.0)
+            } else {
+                (a * 0.5, b)
+            };
+            for (x, y) in [((0.0, 0.0), (0.0, 0.0)), ((a, b), (c, d)), ((a, b), (c, d))] {
+                let want = lod_of(footprint(x, y));
+                let got = memo.lod_of_gradients(x, y);
+                assert_eq!(got.to_bits(), want.to_bits(), "{x:?}, {y:?}");
+            }
         }
     }
 
