@@ -174,7 +174,7 @@ impl Fill {
     }
 
     /// Move the columns into the batch, or back out of it.
-    #[cold]
+    #[inline]
     fn swap(&mut self) {
         for (&dest, col) in self.dests.iter().zip(&mut self.cols) {
             if let Some(b) = column_mut(&mut self.batch, dest) {
@@ -239,12 +239,13 @@ impl Fill {
             );
         }
         for (k, col) in self.cols.iter_mut().enumerate() {
-            let row = match (t.uniform.get(k), t.planes.get(k)) {
-                (Some(&Some(v)), _) => [v; W],
-                (_, Some(p)) => plane_row::<W>(t, p, &span, inv_d.as_ref()),
-                (_, None) => [0.0; W],
-            };
-            push_row(col, row, n);
+            // Each arm stores its own row: one row merged from the arms went through the
+            // stack.
+            match (t.uniform.get(k), t.planes.get(k)) {
+                (Some(&Some(v)), _) => push_row(col, [v; W], n),
+                (_, Some(p)) => push_row(col, plane_row::<W>(t, p, &span, inv_d.as_ref()), n),
+                (_, None) => push_row(col, [0.0; W], n),
+            }
         }
         if !mat.lod_textures.is_empty() {
             push_lods::<W>(batch, t, mat, &mut self.memo, x + span.j0, y, n);
