@@ -134,6 +134,41 @@ unsafe fn channel(c: usize) -> __m512i {
     _mm512_setr_epi32(a, b, e, f, a, b, e, f, a, b, e, f, a, b, e, f)
 }
 
+/// The `vpermt2w` controls taking the filtered words of `rl` (indices 0..32) and `rh`
+/// (32..64) to channel planes: channels 0 and 1 in the first vector, 2 and 3 in the
+/// second, sixteen pixels each. Within a 128-bit lane `k`, `rl` holds pixels `4k` and
+/// `4k + 1` as RGBA words, `rh` pixels `4k + 2` and `4k + 3`.
+static PLANES: [[i16; 32]; 2] = planes();
+
+const fn planes() -> [[i16; 32]; 2] {
+    let mut t = [[0i16; 32]; 2];
+    let mut e = 0;
+    while e < 64 {
+        let (c, p) = (e / 16, e % 16);
+        let (k, r) = (p / 4, p % 4);
+        let w = 8 * k + 4 * (r % 2) + c;
+        t[e / 32][e % 32] = (if r < 2 { w } else { 32 + w }) as i16;
+        e += 1;
+    }
+    t
+}
+
+/// The Q2.13 decodings of filtered bytes held in 16-bit lanes (`decode_q`'s formulas:
+/// `32 r + ((r + 4) >> 3)` unsigned, at most 8192; `64 r + ((r + 2) >> 2) - 8192` signed,
+/// `64 r` at most 16320: no lane overflows).
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+unsafe fn decode_q16(r: __m512i, signed: bool) -> __m512i {
+    if signed {
+        let f = _mm512_srli_epi16::<2>(_mm512_add_epi16(r, _mm512_set1_epi16(2)));
+        let v = _mm512_add_epi16(_mm512_slli_epi16::<6>(r), f);
+        _mm512_sub_epi16(v, _mm512_set1_epi16(8192))
+    } else {
+        let f = _mm512_srli_epi16::<3>(_mm512_add_epi16(r, _mm512_set1_epi16(4)));
+        _mm512_add_epi16(_mm512_slli_epi16::<5>(r), f)
+    }
+}
+
 /// Where the fused pass writes: the f32 or the Q2.13 channels of a batch.
 pub(super) enum Sink<'a, const N: usize> {
     F32(&'a mut [[f32; N]; 4]),
@@ -230,12 +265,28 @@ pub(super) unsafe fn sample<const N: usize, const AXES: u8>(
         let (h01, h11) = (_mm512_unpackhi_epi8(t01, z), _mm512_unpackhi_epi8(t11, z));
         let rl = lerp16(lerp16(l00, l10, xl), lerp16(l01, l11, xl), yl);
         let rh = lerp16(lerp16(h00, h10, xh), lerp16(h01, h11, xh), yh);
-        let words = _mm512_packus_epi16(rl, rh);
-        for c in 0..4 {
-            // Byte `c` of each dword, zero-extended (`vpshufb`, -1 selects zero).
-            let ch = _mm512_shuffle_epi8(words, channel(c));
-            match sink {
-                Sink::F32(out) => {
+        match sink {
+            Sink::Q(out) => {
+                // Decoded in the 16-bit lanes the filter left them in (every Q2.13 value
+                // fits), then two `vpermt2w` take the interleaved RGBA words of `rl`
+                // (pixels 4k, 4k + 1 of each 128-bit lane) and `rh` (4k + 2, 4k + 3) to
+                // channel planes, two per vector.
+                let (ql, qh) = (decode_q16(rl, signed), decode_q16(rh, signed));
+                let idx = PLANES.as_ptr() as *const __m512i;
+                let p01 = _mm512_permutex2var_epi16(ql, _mm512_loadu_si512(idx.cast()), qh);
+                let p23 = _mm512_permutex2var_epi16(ql, _mm512_loadu_si512(idx.add(1).cast()), qh);
+                let m = live as u32;
+                let hi = |v: __m512i| _mm512_castsi256_si512(_mm512_extracti64x4_epi64::<1>(v));
+                _mm512_mask_storeu_epi16(out[0].as_mut_ptr().add(i), m, p01);
+                _mm512_mask_storeu_epi16(out[1].as_mut_ptr().add(i), m, hi(p01));
+                _mm512_mask_storeu_epi16(out[2].as_mut_ptr().add(i), m, p23);
+                _mm512_mask_storeu_epi16(out[3].as_mut_ptr().add(i), m, hi(p23));
+            }
+            Sink::F32(out) => {
+                let words = _mm512_packus_epi16(rl, rh);
+                for c in 0..4 {
+                    // Byte `c` of each dword, zero-extended (`vpshufb`, -1 selects zero).
+                    let ch = _mm512_shuffle_epi8(words, channel(c));
                     let cf = _mm512_cvtepi32_ps(ch);
                     let lo = _mm512_mul_ps(cf, _mm512_set1_ps(UNORM_LO));
                     let f = _mm512_fmadd_ps(cf, _mm512_set1_ps(1.0 / 255.0), lo);
@@ -245,17 +296,6 @@ pub(super) unsafe fn sample<const N: usize, const AXES: u8>(
                         f
                     };
                     _mm512_mask_storeu_ps(out[c].as_mut_ptr().add(i), live, f);
-                }
-                Sink::Q(out) => {
-                    let qv = if signed {
-                        let r = _mm512_srai_epi32::<2>(_mm512_add_epi32(ch, _mm512_set1_epi32(2)));
-                        let r = _mm512_add_epi32(_mm512_slli_epi32::<6>(ch), r);
-                        _mm512_sub_epi32(r, _mm512_set1_epi32(8192))
-                    } else {
-                        let r = _mm512_srai_epi32::<3>(_mm512_add_epi32(ch, _mm512_set1_epi32(4)));
-                        _mm512_add_epi32(_mm512_slli_epi32::<5>(ch), r)
-                    };
-                    _mm512_mask_cvtepi32_storeu_epi16(out[c].as_mut_ptr().add(i).cast(), live, qv);
                 }
             }
         }

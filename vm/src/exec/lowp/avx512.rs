@@ -209,6 +209,70 @@ pub unsafe fn mul_narrow(k: u32, dst: &mut QLane, a: &QLane, b: &QLane) {
     }
 }
 
+/// As [`super::avx2::store_rgba`] (the output rule, `dequantize(clamp(q, 0, ONE))` per
+/// component, and the interleave), sixteen pixels at a time: clamp in i16, two `vpermt2w`
+/// interleave the four channels' words to RGBA, then widen, convert (exact) and scale by
+/// 2^-13 (exact) four pixels per 512-bit store. The last `len % 16` pixels as the portable
+/// loop.
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+pub unsafe fn store_rgba(lanes: [&QLane; 4], out: &mut [[f32; 4]]) {
+    let len = out.len().min(BATCH);
+    let n = len / 16 * 16;
+    let (zero, one) = (_mm256_setzero_si256(), _mm256_set1_epi16(ONE));
+    let scale = _mm512_set1_ps(1.0 / ONE as f32);
+    let idx = RGBA.as_ptr() as *const __m512i;
+    let (lo, hi) = (
+        _mm512_loadu_si512(idx.cast()),
+        _mm512_loadu_si512(idx.add(1).cast()),
+    );
+    let load = |l: &QLane, j: usize| {
+        // SAFETY: j + 16 <= BATCH.
+        let v = _mm256_loadu_si256(l.as_ptr().add(j).cast());
+        _mm256_min_epi16(_mm256_max_epi16(v, zero), one)
+    };
+    for j in (0..n).step_by(16) {
+        let rg =
+            _mm512_inserti64x4::<1>(_mm512_castsi256_si512(load(lanes[0], j)), load(lanes[1], j));
+        let ba =
+            _mm512_inserti64x4::<1>(_mm512_castsi256_si512(load(lanes[2], j)), load(lanes[3], j));
+        // Words 4p + c: pixels 0..8 of the group in the first, 8..16 in the second.
+        let halves = [
+            _mm512_permutex2var_epi16(rg, lo, ba),
+            _mm512_permutex2var_epi16(rg, hi, ba),
+        ];
+        for (h, v) in halves.into_iter().enumerate() {
+            for (k, w) in [_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64::<1>(v)]
+                .into_iter()
+                .enumerate()
+            {
+                let f = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_cvtepi16_epi32(w)), scale);
+                // SAFETY: pixels j + 8h + 4k .. + 4 are in `out` (j + 16 <= n).
+                _mm512_storeu_ps(out.as_mut_ptr().add(j + 8 * h + 4 * k).cast(), f);
+            }
+        }
+    }
+    for (i, px) in out.iter_mut().enumerate().take(len).skip(n) {
+        *px = lanes.map(|l| super::q13::dequantize(l[i].clamp(0, ONE)));
+    }
+}
+
+/// The `vpermt2w` controls of [`store_rgba`]: word `4p + c` of the interleaved pixels is
+/// channel `c` of pixel `p` (R at `p`, G at `16 + p` of the first operand, B and A at
+/// `32 + p` and `48 + p` of the second), pixels 0..8 then 8..16.
+static RGBA: [[i16; 32]; 2] = rgba();
+
+const fn rgba() -> [[i16; 32]; 2] {
+    let mut t = [[0i16; 32]; 2];
+    let mut e = 0;
+    while e < 64 {
+        let (p, c) = (e / 4, e % 4);
+        t[e / 32][e % 32] = (16 * c + p) as i16;
+        e += 1;
+    }
+    t
+}
+
 /// As [`super::quantize`] on every lane of `src`, 16 at a time.
 #[target_feature(enable = "avx512f,avx512bw")]
 #[inline]

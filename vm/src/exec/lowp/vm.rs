@@ -311,6 +311,13 @@ impl LowpVm {
         // i16 lanes first and converts whole pixels.
         let lanes = result.map(|s| slots.get(s as usize).unwrap_or(&slots[0]));
         #[cfg(target_arch = "x86_64")]
+        if AVX512 {
+            // SAFETY: AVX512 is true only inside `run_avx512`, run only when the CPU has
+            // AVX-512F and AVX-512BW.
+            unsafe { avx512::store_rgba(lanes, out) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
         if AVX2 {
             // SAFETY: AVX2 is true only inside `run_avx2`, run only when the CPU has AVX2.
             unsafe { avx2::store_rgba(lanes, out) };
