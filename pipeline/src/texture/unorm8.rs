@@ -502,7 +502,12 @@ impl Unorm8Texture {
 
     /// The position kernel of level 0.
     fn axes(&self) -> Axes {
-        let level = &self.levels[0];
+        self.axes_of(0)
+    }
+
+    /// The position kernel of level `l`.
+    fn axes_of(&self, l: usize) -> Axes {
+        let level = &self.levels[l];
         match self.wrap {
             Wrap::Repeat if level.width.is_power_of_two() && level.height.is_power_of_two() => {
                 Axes::Pow2
@@ -523,14 +528,31 @@ impl Unorm8Texture {
     ) {
         let [s, t, _, q] = coords;
         if self.levels.len() > 1 {
-            for i in 0..n {
-                let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
-                px[i] = self.sample_bytes([s[i], t[i], 0.0, q[i]], l);
+            if !self.trilinear_words(kernel, coords, n, lod, px) {
+                for i in 0..n {
+                    let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
+                    px[i] = self.sample_bytes([s[i], t[i], 0.0, q[i]], l);
+                }
             }
             return;
         }
-        let level = &self.levels[0];
-        let axes = self.axes();
+        self.level_words(kernel, 0, coords, n, px);
+    }
+
+    /// The bilinear words of level `l` for lanes `0..n` ([`Unorm8Texture::bilinear`] of
+    /// each), by the position and blend passes, the lanes beyond [`SMALL`] by the scalar
+    /// reference.
+    fn level_words<const N: usize>(
+        &self,
+        kernel: Kernel,
+        l: usize,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        px: &mut [u32; N],
+    ) {
+        let [s, t, _, q] = coords;
+        let level = &self.levels[l];
+        let axes = self.axes_of(l);
         let mut k = [0i32; N];
         let mut w = [[0i32; N]; 2];
         let far = positions(kernel, level, axes, coords, n, &mut k, &mut w);
@@ -541,10 +563,55 @@ impl Unorm8Texture {
                 let x = u * level.width as f32 - 0.5;
                 let y = v * level.height as f32 - 0.5;
                 if !(x.abs() < SMALL && y.abs() < SMALL) {
-                    px[i] = self.bilinear(0, u, v);
+                    px[i] = self.bilinear(l, u, v);
                 }
             }
         }
+    }
+
+    /// A trilinear lookup whose lanes `0..n` all read the same two levels (the level of
+    /// detail's floor is one value: a batch of one triangle at a steady minification):
+    /// both levels' words by the vector passes, then each lane's [`lerp_rgba`] by its own
+    /// level weight, which is [`Unorm8Texture::sample_bytes`] lane for lane. `false`
+    /// (nothing written) when the lanes' levels differ.
+    fn trilinear_words<const N: usize>(
+        &self,
+        kernel: Kernel,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        lod: Option<&[f32]>,
+        px: &mut [u32; N],
+    ) -> bool {
+        let top = self.levels.len() - 1;
+        let mut a = [0u32; N];
+        let mut first = None;
+        for i in 0..n {
+            // As `sample_bytes` clamps, floors and weighs the level of detail.
+            let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
+            let l = if l.is_nan() {
+                0.0
+            } else {
+                l.clamp(0.0, top as f32)
+            };
+            let l0 = l.floor();
+            a[i] = ((l - l0) * 256.0).round_ties_even() as u32;
+            match first {
+                None => first = Some(l0),
+                Some(f) if f != l0 => return false,
+                Some(_) => {}
+            }
+        }
+        let Some(l0) = first else {
+            return true;
+        };
+        let l0 = l0 as usize;
+        let mut hi = [0u32; N];
+        self.level_words(kernel, l0, coords, n, px);
+        self.level_words(kernel, (l0 + 1).min(top), coords, n, &mut hi);
+        for i in 0..n {
+            px[i] = lerp_rgba(px[i], hi[i], a[i]);
+        }
+        true
     }
 }
 

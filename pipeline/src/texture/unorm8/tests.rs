@@ -122,6 +122,60 @@ fn every_kernel_is_the_scalar_reference_bit_for_bit() {
     }
 }
 
+/// Trilinear batches whose lanes all read the same two levels (the vector path of
+/// `trilinear_words`: each level by the position and blend passes) give the scalar
+/// reference's bits on every kernel: every level floor (the top one, clamped past it, below
+/// 0, NaN), per-lane fractions, power-of-two and other sizes (their lower levels), both
+/// wraps and formats, full and partial batches.
+#[test]
+#[allow(clippy::needless_range_loop)]
+fn uniform_level_trilinear_is_the_scalar_reference() {
+    let mut next = rng(0x7e1);
+    const N: usize = 128;
+    for (case, &(w, h)) in [(64, 64), (300, 200), (16, 4), (5, 3)].iter().enumerate() {
+        for (variant, wrap) in [Wrap::Repeat, Wrap::Clamp].into_iter().enumerate() {
+            let format = [Format::Unsigned, Format::Signed][(case + variant) % 2];
+            let tex = texture(w, h, format, Filter::Trilinear, wrap, 40 + case as u64);
+            let u8t = Unorm8Texture::new(&tex).expect("an 8-bit texture");
+            let top = u8t.levels.len() - 1;
+            assert!(top > 0, "{w}x{h} has mip levels");
+            let c = coords::<N>(&mut next, w.max(h), case + variant);
+            let floors = (0..=top as i32 + 1)
+                .map(|l| l as f32)
+                .chain([-3.0, f32::NAN]);
+            for floor in floors {
+                let lod: Vec<f32> = (0..N)
+                    .map(|i| match i % 5 {
+                        0 => floor,
+                        _ => floor + (next() % 1000) as f32 / 1000.0,
+                    })
+                    .collect();
+                for kernel in Kernel::available() {
+                    for n in [N, 61, 16, 1, 0] {
+                        let mut q = [[7i16; N]; 4];
+                        u8t.sample_lanes_q_on(kernel, &c, n, Some(&lod), &mut q);
+                        for i in 0..N {
+                            let coord = [c[0][i], c[1][i], c[2][i], c[3][i]];
+                            let want = if i < n {
+                                u8t.sample_q(coord, lod[i])
+                            } else {
+                                [7; 4]
+                            };
+                            for ch in 0..4 {
+                                assert_eq!(
+                                    q[ch][i], want[ch],
+                                    "{w}x{h} {wrap:?} {kernel:?} lod {} n {n} lane {i} {coord:?}",
+                                    lod[i]
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// |unorm8 - exact| within [`Unorm8Texture::bound`] on every channel of sweeps of every
 /// filter, wrap, format and size class; nearest lookups have no unorm8 form (exact).
 #[test]
