@@ -585,7 +585,7 @@ impl Unorm8Texture {
         let top = self.levels.len() - 1;
         let mut a = [0u32; N];
         let mut first = None;
-        for i in 0..n {
+        for (i, a) in a.iter_mut().enumerate().take(n) {
             // As `sample_bytes` clamps, floors and weighs the level of detail.
             let l = lod.and_then(|l| l.get(i)).copied().unwrap_or(0.0);
             let l = if l.is_nan() {
@@ -594,7 +594,7 @@ impl Unorm8Texture {
                 l.clamp(0.0, top as f32)
             };
             let l0 = l.floor();
-            a[i] = ((l - l0) * 256.0).round_ties_even() as u32;
+            *a = ((l - l0) * 256.0).round_ties_even() as u32;
             match first {
                 None => first = Some(l0),
                 Some(f) if f != l0 => return false,
