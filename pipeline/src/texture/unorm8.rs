@@ -77,8 +77,12 @@
 //!
 //! Every vector `lerp` is `p + vpmulhrsw(q - p, a << 7)`: the same rounded quotient as the
 //! formula above in three operations (`fused::lerp16` has the proof). Lanes whose `|x|` or
-//! `|y|` reach [`SMALL`] are redone by the scalar reference; trilinear lookups with more than
-//! one level go lane by lane through it.
+//! `|y|` reach [`SMALL`] are redone by the scalar reference. A trilinear batch whose lanes
+//! share one level floor runs each of its two levels through the three passes, then each
+//! lane's level `lerp` (the mip peer case at 2048x2048: 5.3x faster than lane by lane);
+//! a batch whose lanes span levels goes lane by lane through the scalar reference. The
+//! fused pass's Q2.13 channels are decoded in the filter's 16-bit lanes and taken to
+//! planes by two `vpermt2w` (docs/perf.md, "lowp against highp, session 8").
 //!
 //! Measured with `cargo test --release -p texshade-pipeline --lib unorm8_speed -- --ignored
 //! --nocapture` (the exact sampler and each copy on the same texture and coordinates: fig2's

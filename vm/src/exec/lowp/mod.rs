@@ -104,8 +104,9 @@
 //! So the batch loop now has an AVX-512BW copy (`avx512`, chosen when the CPU has
 //! AVX-512F and AVX-512BW): the narrow ops (saturating add/sub/neg/abs, min/max,
 //! comparisons, select, with their clamp and left shift), `mul_q13` and `mul_narrow` run
-//! 32 i16 lanes per instruction; the wide i32 ops and the colour store keep the AVX2
-//! copy's code (per op fallback). [`quantize_lanes`], the default fixed-point input
+//! 32 i16 lanes per instruction; the wide i32 ops keep the AVX2 copy's code (per op
+//! fallback). (Since session 8 the colour store has its AVX-512 copy too, sixteen pixels a
+//! step: `avx512::store_rgba`.) [`quantize_lanes`], the default fixed-point input
 //! conversion, has an AVX-512 kernel too, picked at run time. Every kernel is tested
 //! bit for bit against the portable one on special values (`avx512`'s tests), and the
 //! whole loop against the portable and the AVX2 copies. The same commands, release,
