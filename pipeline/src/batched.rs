@@ -15,7 +15,9 @@ use texshade_compiler::lowp::{eligible, LowpBound};
 use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
 use texshade_vm::exec::lowp::{quantize, quantize_lanes, LowpScratch, LowpVm, QLanes4};
-use texshade_vm::exec::{BatchInputs, Lane, Lanes4, OutputTooShort, Rows, Scratch, Vm, BATCH};
+use texshade_vm::exec::{
+    BatchInputs, CoordMemo, Lane, Lanes4, OutputTooShort, Rows, Scratch, Vm, BATCH,
+};
 
 use crate::batch::{Columns4, FragmentBatch};
 use crate::engine::{Binding, ShadeEngine, ShadeError};
@@ -118,6 +120,32 @@ impl BatchInputs for Inputs<'_> {
         match self.texture(tex) {
             Some(t) => t.sample_lanes(coords, n, lod, out),
             None => out.iter_mut().for_each(|l| l[..n].fill(0.0)),
+        }
+    }
+
+    /// The lookups of a flat texture at a coordinate set share its projection: the first
+    /// leaves `(s/q, t/q)` in the memo ([`Texture::project_lanes`]) and every lookup
+    /// samples there instead of at `(s, t, q)`, so a set's division by q runs once per
+    /// batch, not once per lookup (Figure 6's BRDF divides two sets for six lookups).
+    /// Exact: [`Texture::reads_projected`] says why a flat texture's value at the
+    /// projected coordinates is its value at the set's, for every q (0, negative, NaN,
+    /// infinite included); the memo is only ever filled with that projection. `unorm8`
+    /// views and environment maps sample at the set's coordinates as before.
+    fn sample_memo(
+        &self,
+        tex: u16,
+        coords: &Lanes4,
+        memo: &mut CoordMemo,
+        frags: Range<usize>,
+        out: &mut Lanes4,
+    ) {
+        let n = frags.len().min(BATCH);
+        match self.texture(tex) {
+            Some(t) if t.reads_projected() && self.binding.unorm8(tex as usize).is_none() => {
+                let uv = memo.get_or_fill(|m| Texture::project_lanes(coords, n, m));
+                t.sample_lanes(uv, n, self.lod(tex, &frags), out)
+            }
+            _ => self.sample(tex, coords, frags, out),
         }
     }
 
@@ -362,5 +390,178 @@ impl ShadeEngine for LowpEngine {
 
     fn reads_window(&self) -> bool {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::texture::{Filter, Format, Precision, Shape, Wrap};
+
+    /// Figure 6's factors (16x16 clamp, unsigned and signed), a power-of-two repeat one
+    /// (the tuned RGBA8 path), a float trilinear one (its LOD column read) and a cube map
+    /// (looked up by direction: never projected).
+    fn textures() -> Vec<Arc<Texture>> {
+        let bytes = |n: u32, seed: u32| -> Vec<u8> {
+            (0..n * n * 4)
+                .map(|i| (i.wrapping_mul(2_654_435_761).wrapping_add(seed) >> 13) as u8)
+                .collect()
+        };
+        let rgba8 = |n, format, filter, wrap, seed| {
+            Texture::from_rgba8(n, n, &bytes(n, seed), format, filter, wrap).unwrap()
+        };
+        let floats = (0..32 * 32)
+            .map(|i| [(i % 7) as f32 * 0.3 - 1.0, (i % 5) as f32 * 0.2, 0.5, 1.0])
+            .collect();
+        let trilinear = Texture::new(
+            32,
+            32,
+            floats,
+            Format::Float,
+            Filter::Trilinear,
+            Wrap::Repeat,
+        )
+        .unwrap();
+        let mut cube = rgba8(4, Format::Unsigned, Filter::Bilinear, Wrap::Clamp, 9);
+        cube.levels[0] = crate::texture::Level {
+            width: 4,
+            height: 24,
+            texels: (0..96).map(|i| [i as f32 / 96.0, 0.5, 0.25, 1.0]).collect(),
+        };
+        cube.packed = None;
+        cube.shape = Shape::Cube;
+        vec![
+            rgba8(16, Format::Unsigned, Filter::Bilinear, Wrap::Clamp, 1),
+            rgba8(16, Format::Signed, Filter::Bilinear, Wrap::Clamp, 2),
+            rgba8(8, Format::Unsigned, Filter::Bilinear, Wrap::Repeat, 3),
+            rgba8(16, Format::Signed, Filter::Nearest, Wrap::Repeat, 4),
+            trilinear,
+            cube,
+        ]
+        .into_iter()
+        .map(Arc::new)
+        .collect()
+    }
+
+    /// Coordinates at q of every sign and class (0, -0, NaN, infinities, tiny, huge, 1),
+    /// with s and t scaled by q where it is finite so most lookups land on the texture.
+    fn batch(n: usize, textures: usize) -> FragmentBatch {
+        const QS: [f32; 14] = [
+            3.6,
+            -3.8,
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1.0,
+            1e-30,
+            -1e-30,
+            1e30,
+            f32::MIN_POSITIVE,
+            0.5,
+            2.0,
+        ];
+        let mut cols: Columns4 = std::array::from_fn(|_| Vec::new());
+        for i in 0..n {
+            let q = QS[i % QS.len()];
+            let scale = if q.is_finite() && q != 0.0 { q } else { 1.0 };
+            let h = (i as u32).wrapping_mul(0x9E37_79B9);
+            let (s, t) = (
+                (h >> 8) as f32 / 16_777_216.0,
+                (h & 0xffff) as f32 / 65536.0,
+            );
+            cols[0].push((s * 1.4 - 0.2) * scale);
+            cols[1].push((t * 1.4 - 0.2) * scale);
+            cols[2].push(0.5 - s);
+            cols[3].push(q);
+        }
+        let mut lod = vec![None; textures];
+        lod[4] = Some((0..n).map(|i| (i % 11) as f32 * 0.45 - 0.5).collect());
+        FragmentBatch {
+            len: n,
+            x: vec![0; n],
+            y: vec![0; n],
+            depth: vec![0.5; n],
+            coords: vec![Some(cols)],
+            lights: Vec::new(),
+            color: None,
+            lod,
+        }
+    }
+
+    /// The lookups of one coordinate set through one memo (the first fills it with the
+    /// projection, the rest reuse it) give the bits of a lookup each at the set's own
+    /// coordinates, at both sampler precisions, for full and partial batches, with the
+    /// textures in either order (a cube map or an `unorm8` view first leaves the memo
+    /// empty). And the memo is read: a memo filled with other coordinates changes what
+    /// a flat texture's lookup gives.
+    #[test]
+    fn shared_projection_gives_the_bits_of_per_lookup_projection() {
+        let textures = textures();
+        for precision in [Precision::Exact, Precision::Unorm8] {
+            let mut binding = Binding {
+                program: Default::default(),
+                textures: textures.clone(),
+                params: Vec::new(),
+                sampler: Default::default(),
+            };
+            binding.set_sampler(precision);
+            let b = batch(3 * BATCH + 5, textures.len());
+            let inputs = Inputs {
+                batch: &b,
+                binding: &binding,
+            };
+            let orders: [Vec<u16>; 2] = [(0..6).collect(), (0..6).rev().collect()];
+            for order in &orders {
+                for start in (0..b.len).step_by(BATCH) {
+                    let frags = start..(start + BATCH).min(b.len);
+                    let n = frags.len();
+                    let mut coords = [[0.0; BATCH]; 4];
+                    inputs.coord_set(0, frags.clone(), &mut coords);
+                    let mut memo = CoordMemo::new();
+                    for &tex in order {
+                        let (mut want, mut got) = ([[0.0; BATCH]; 4], [[0.0; BATCH]; 4]);
+                        inputs.sample(tex, &coords, frags.clone(), &mut want);
+                        inputs.sample_memo(tex, &coords, &mut memo, frags.clone(), &mut got);
+                        for c in 0..4 {
+                            for i in 0..n {
+                                assert_eq!(
+                                    got[c][i].to_bits(),
+                                    want[c][i].to_bits(),
+                                    "{precision:?} texture {tex} lane {} channel {c}: \
+                                     coords {:?}",
+                                    start + i,
+                                    [coords[0][i], coords[1][i], coords[2][i], coords[3][i]],
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // A stale memo (another set's projection) is what the lookup reads.
+        let binding = Binding {
+            program: Default::default(),
+            textures,
+            params: Vec::new(),
+            sampler: Default::default(),
+        };
+        let b = batch(BATCH, binding.textures.len());
+        let inputs = Inputs {
+            batch: &b,
+            binding: &binding,
+        };
+        let mut coords = [[0.0; BATCH]; 4];
+        inputs.coord_set(0, 0..BATCH, &mut coords);
+        let mut memo = CoordMemo::new();
+        memo.get_or_fill(|m| *m = [[0.3; BATCH], [0.7; BATCH], [0.0; BATCH], [1.0; BATCH]]);
+        let (mut fresh, mut stale) = ([[0.0; BATCH]; 4], [[0.0; BATCH]; 4]);
+        inputs.sample(1, &coords, 0..BATCH, &mut fresh);
+        inputs.sample_memo(1, &coords, &mut memo, 0..BATCH, &mut stale);
+        assert_ne!(fresh, stale);
+        assert!(stale[0].iter().all(|&x| x == stale[0][0]));
     }
 }

@@ -395,6 +395,74 @@ pub(super) fn sample_depth<const N: usize>(
     }
 }
 
+/// [`project`] of lanes `0..n` (`n <= N`) of `coords` into `out` as `(u, v, 0, 1)`, on
+/// the copy `isa` (which the CPU runs); lanes from `n` up to the end of their group are
+/// written too (from whatever `coords` holds there), the rest left alone. What a flat
+/// texture's lookups at `coords` read, computed once for all of them
+/// ([`Texture::project_lanes`]).
+pub(super) fn project_lanes<const N: usize>(
+    isa: IsaKind,
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    let n = n.min(N);
+    match isa {
+        // SAFETY: the portable copy needs no CPU feature.
+        IsaKind::Portable => unsafe { projected::<Portable, N>(coords, n, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa` is a copy the CPU runs (the caller's contract).
+        IsaKind::Avx2 => unsafe { projected_avx2(coords, n, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        IsaKind::Avx512 => unsafe { projected_avx512(coords, n, out) },
+        #[cfg(not(target_arch = "x86_64"))]
+        // SAFETY: as the portable copy.
+        _ => unsafe { projected::<Portable, N>(coords, n, out) },
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn projected_avx2<const N: usize>(
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    projected::<Avx2, N>(coords, n, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
+unsafe fn projected_avx512<const N: usize>(
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    projected::<Avx512, N>(coords, n, out)
+}
+
+#[inline(always)]
+unsafe fn projected<S: Isa, const N: usize>(
+    coords: &[[f32; N]; 4],
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    let (zero, one) = (S::splat(0.0), S::splat(1.0));
+    let mut i = 0;
+    while i < n {
+        let live = (N - i).min(S::W);
+        let s = load::<S, N>(&coords[0], i);
+        let t = load::<S, N>(&coords[1], i);
+        let q = load::<S, N>(&coords[3], i);
+        let (u, v) = project::<S>(s, t, q);
+        for (o, v) in out.iter_mut().zip([u, v, zero, one]) {
+            store::<S, N>(o, i, live, v);
+        }
+        i += S::W;
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn colour_avx2<const N: usize>(

@@ -535,6 +535,29 @@ impl Texture {
         }
     }
 
+    /// Whether this texture's lookups read their coordinates through [`project`] alone, so
+    /// that [`Texture::sample_lanes`] at the coordinates [`Texture::project_lanes`] makes of
+    /// `coords` gives, bit for bit, what it gives at `coords`: a flat texture (environment
+    /// maps read a direction). Every path of a flat lookup (the reference
+    /// [`Texture::sample`], the kernels, the power-of-two repeat paths) starts with
+    /// `(u, v) = project(s, t, q)` and reads neither `r` nor `q` again, and `project` of
+    /// `(u, v, 0, 1)` is `(u, v)`: q = 1 never divides, and `u`, `v` are already finite.
+    pub fn reads_projected(&self) -> bool {
+        self.shape == Shape::Flat
+    }
+
+    /// `(u, v, 0, 1)` for lanes `0..n` of `coords`, `(u, v)` the flat lookups' [`project`]
+    /// of `(s, t, q)`: one projection for every lookup of a coordinate set (the division
+    /// by q is the slowest step of a projective lookup). Lanes past `n` up to the end of
+    /// the last group of 8 or 16 are written too, the rest of `out` left alone.
+    pub fn project_lanes<const N: usize>(
+        coords: &[[f32; N]; 4],
+        n: usize,
+        out: &mut [[f32; N]; 4],
+    ) {
+        kernel::project_lanes(IsaKind::best(), coords, n, out)
+    }
+
     /// Whether [`Texture::sample_lanes`] takes the tuned power-of-two repeat RGBA8 bilinear
     /// paths ([`lanes`], [`avx512`]) rather than the general kernels ([`kernel`]).
     fn packed_pow2_bilinear(&self) -> bool {

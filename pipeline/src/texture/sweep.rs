@@ -261,6 +261,57 @@ fn flat_colour_kernels_match_the_reference_on_every_copy() {
     }
 }
 
+/// A flat texture's lookups at the projected coordinates [`Texture::project_lanes`]
+/// makes (every copy of the projection, then what `sample_lanes` runs and every kernel
+/// copy) give the reference's value at the original ones: every format, wrap and filter,
+/// q of every sign and class. What the batched VM's lookups of one coordinate set share.
+#[test]
+fn lookups_at_projected_coordinates_match_the_reference() {
+    let mut rng = Rng(0x6a09_e667_f3bc_c908);
+    for (w, h) in [(16, 16), (8, 4), (5, 3), (1, 7)] {
+        for filter in [Filter::Nearest, Filter::Bilinear, Filter::Trilinear] {
+            for wrap in [Wrap::Repeat, Wrap::Clamp, Wrap::Border] {
+                for tx in textures(w, h, filter, wrap, &mut rng) {
+                    assert!(tx.reads_projected());
+                    let mut lookups = lookups_for(&tx, &mut rng);
+                    // q of the classes `QS` lacks, at random coordinates.
+                    for (k, q) in [f32::NEG_INFINITY, -3.8, -1e-30, f32::MIN_POSITIVE, 3.6]
+                        .into_iter()
+                        .cycle()
+                        .take(80)
+                        .enumerate()
+                    {
+                        let (s, t) = (rng.unit() * 3.0 - 1.0, rng.unit() * 3.0 - 1.0);
+                        lookups.push(([s * q, t * q, 0.5, q], (k % 5) as f32 * 0.6));
+                    }
+                    for isa in IsaKind::available() {
+                        let project = |c: &Lanes, n: usize| {
+                            let mut p = [[f32::NAN; N]; 4];
+                            super::kernel::project_lanes(isa, c, n, &mut p);
+                            p
+                        };
+                        let what = format!("{w}x{h} {:?} {filter:?} {wrap:?} {isa:?}", tx.format);
+                        check_batches(
+                            &lookups,
+                            &format!("{what} projected, best"),
+                            &|c, n, lod, out| tx.sample_lanes(&project(c, n), n, Some(lod), out),
+                            &|c, l| tx.sample(c, l),
+                        );
+                        check_batches(
+                            &lookups,
+                            &format!("{what} projected, kernel"),
+                            &|c, n, lod, out| {
+                                tx.sample_lanes_on(isa, &project(c, n), n, Some(lod), out)
+                            },
+                            &|c, l| tx.sample(c, l),
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// A texture big enough for many mip levels, non-square and not a power of two, looked
 /// up at every level boundary: the kernels pick each lane's two levels.
 #[test]

@@ -160,6 +160,25 @@ pub trait BatchInputs: Sync {
     fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4);
     fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4);
     fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane);
+
+    /// [`BatchInputs::sample`], given a memo the VM keeps beside `coords`: it is empty
+    /// after the VM gathers a coordinate set, and the lookups that follow at the same
+    /// coordinates (a shader's lookups of one set are adjacent) see what the first one
+    /// left in it. An implementation keeps one function of the coordinates in it (the
+    /// projected `(s/q, t/q)`, say, shared by every lookup of the set) and must write
+    /// what [`BatchInputs::sample`] would. The default ignores the memo.
+    fn sample_memo(
+        &self,
+        tex: u16,
+        coords: &Lanes4,
+        memo: &mut CoordMemo,
+        frags: Range<usize>,
+        out: &mut Lanes4,
+    ) {
+        let _ = memo;
+        self.sample(tex, coords, frags, out)
+    }
+
     fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4);
     fn color(&self, frags: Range<usize>, out: &mut Lanes4);
     fn param(&self, param: u16) -> [f32; 4];
@@ -205,6 +224,46 @@ pub trait BatchInputs: Sync {
         let mut tmp = [[0.0; BATCH]; 4];
         self.color(frags, &mut tmp);
         lowp::quantize_lanes(&tmp, out);
+    }
+}
+
+/// Lanes computed from the coordinates the VM holds, kept for the lookups at the same
+/// coordinates ([`BatchInputs::sample_memo`]). The VM empties it ([`CoordMemo::clear`])
+/// whenever it gathers coordinates; what it holds is the inputs' business.
+#[derive(Clone)]
+pub struct CoordMemo {
+    lanes: Aligned<Lanes4>,
+    full: bool,
+}
+
+impl CoordMemo {
+    /// An empty memo.
+    pub fn new() -> CoordMemo {
+        CoordMemo {
+            lanes: Aligned([[0.0; BATCH]; 4]),
+            full: false,
+        }
+    }
+
+    /// Forget what it holds (the coordinates changed).
+    pub fn clear(&mut self) {
+        self.full = false;
+    }
+
+    /// What it holds, made by `fill` first when it is empty.
+    #[inline]
+    pub fn get_or_fill(&mut self, fill: impl FnOnce(&mut Lanes4)) -> &Lanes4 {
+        if !self.full {
+            fill(&mut self.lanes);
+            self.full = true;
+        }
+        &self.lanes
+    }
+}
+
+impl Default for CoordMemo {
+    fn default() -> CoordMemo {
+        CoordMemo::new()
     }
 }
 
@@ -287,6 +346,7 @@ fn slots_in_range(p: &Loaded) -> bool {
 pub struct Scratch {
     slots: Vec<Aligned<Lane>>,
     coords: Box<Aligned<Lanes4>>,
+    memo: Box<CoordMemo>,
     tmp: Box<Aligned<Lanes4>>,
 }
 
@@ -371,6 +431,7 @@ impl Vm {
         Scratch {
             slots,
             coords: Box::new(Aligned([[0.0; BATCH]; 4])),
+            memo: Box::new(CoordMemo::new()),
             tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
         }
     }
@@ -501,7 +562,12 @@ impl Vm {
         frags: Range<usize>,
         out: &mut [[f32; 4]],
     ) {
-        let Scratch { slots, coords, tmp } = scratch;
+        let Scratch {
+            slots,
+            coords,
+            memo,
+            tmp,
+        } = scratch;
         let (coords, tmp): (&mut Lanes4, &mut Lanes4) = (coords, tmp);
         for stage in &self.program.stages {
             // The coordinates `coords` holds: inputs at the same coordinates are adjacent
@@ -528,7 +594,12 @@ impl Vm {
                     }
                     continue;
                 }
-                fetch(inp, slots, inputs, frags.clone(), coords, &mut held, tmp);
+                let at = Held {
+                    coords: &mut *coords,
+                    memo: &mut *memo,
+                    set: &mut held,
+                };
+                fetch(inp, slots, inputs, frags.clone(), at, tmp);
                 let clamped = !matches!(
                     inp.fetch,
                     Fetch::Depth(_) | Fetch::Texture { depth: true, .. }
@@ -630,44 +701,63 @@ impl Kernels for Scalar {
     }
 }
 
+/// The coordinates a stage's fetches share: the set last gathered (`set`, `None` before
+/// the first), its lanes, and the inputs' memo of them, emptied at each gather.
+struct Held<'a> {
+    coords: &'a mut Lanes4,
+    memo: &'a mut CoordMemo,
+    set: &'a mut Option<CoordSlots>,
+}
+
+impl Held<'_> {
+    /// Gather `c` into the coordinates unless they hold it already.
+    #[inline(always)]
+    fn gather(
+        &mut self,
+        slots: &Slots,
+        c: CoordSlots,
+        inputs: &dyn BatchInputs,
+        frags: Range<usize>,
+    ) {
+        if *self.set != Some(c) {
+            gather(slots, c, inputs, frags, self.coords);
+            self.memo.clear();
+            *self.set = Some(c);
+        }
+    }
+}
+
 /// Fetch one input into `tmp` (raw: colour inputs are clamped on the way into their
-/// slots), gathering its coordinates into `coords` unless `held` says they are there.
+/// slots), gathering its coordinates unless `held` says they are there.
 #[inline(always)]
 fn fetch(
     inp: &LoadedInput,
     slots: &Slots,
     inputs: &dyn BatchInputs,
     frags: Range<usize>,
-    coords: &mut Lanes4,
-    held: &mut Option<CoordSlots>,
+    mut held: Held,
     tmp: &mut Lanes4,
 ) {
-    let mut coords_for = |c: CoordSlots, coords: &mut Lanes4| {
-        if *held != Some(c) {
-            gather(slots, c, inputs, frags.clone(), coords);
-            *held = Some(c);
-        }
-    };
     match inp.fetch {
         Fetch::Texture {
             tex,
             depth,
             coords: c,
         } => {
-            coords_for(c, coords);
+            held.gather(slots, c, inputs, frags.clone());
             if depth {
-                inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
+                inputs.sample_depth(tex, held.coords, frags, &mut tmp[0]);
             } else {
-                inputs.sample(tex, coords, frags, tmp);
+                inputs.sample_memo(tex, held.coords, held.memo, frags, tmp);
             }
         }
         Fetch::TexCoord(c) => {
-            coords_for(c, coords);
-            *tmp = *coords;
+            held.gather(slots, c, inputs, frags.clone());
+            *tmp = *held.coords;
         }
         Fetch::Depth(c) => {
-            coords_for(c, coords);
-            let (z, w) = (&coords[2], &coords[3]);
+            held.gather(slots, c, inputs, frags.clone());
+            let (z, w) = (&held.coords[2], &held.coords[3]);
             for (i, d) in tmp[0].iter_mut().enumerate() {
                 *d = z[i] / w[i];
             }
@@ -1166,12 +1256,118 @@ output 0
         }
     }
 
+    /// [`Awkward`], its lookups taking `coords * 0.25` from the memo: the first lookup
+    /// after a gather fills it, the rest read it. Counts the fills and the lookups.
+    struct Memoising {
+        fills: std::sync::atomic::AtomicUsize,
+        lookups: std::sync::atomic::AtomicUsize,
+    }
+
+    impl BatchInputs for Memoising {
+        fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
+            Awkward.coord_set(set, frags, out);
+        }
+        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+            Awkward.sample(tex, coords, frags, out);
+        }
+        fn sample_memo(
+            &self,
+            tex: u16,
+            coords: &Lanes4,
+            memo: &mut CoordMemo,
+            frags: Range<usize>,
+            out: &mut Lanes4,
+        ) {
+            use std::sync::atomic::Ordering::Relaxed;
+            self.lookups.fetch_add(1, Relaxed);
+            let quarter = memo.get_or_fill(|m| {
+                self.fills.fetch_add(1, Relaxed);
+                for c in 0..4 {
+                    for i in 0..BATCH {
+                        m[c][i] = coords[c][i] * 0.25;
+                    }
+                }
+            });
+            fill(100 + tex as u32, &frags, out);
+            for c in 0..4 {
+                for i in 0..BATCH {
+                    out[c][i] += quarter[c][i];
+                }
+            }
+        }
+        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+            Awkward.sample_depth(tex, coords, frags, out);
+        }
+        fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {
+            Awkward.light(light, frags, out);
+        }
+        fn color(&self, frags: Range<usize>, out: &mut Lanes4) {
+            Awkward.color(frags, out);
+        }
+        fn param(&self, param: u16) -> [f32; 4] {
+            Awkward.param(param)
+        }
+    }
+
+    /// The memo handed to the lookups lives as long as the coordinates it was made from:
+    /// lookups of two sets, a depth compare between them and dependent lookups at a
+    /// stage's result give the bits of lookups that compute from the coordinates each
+    /// time, on every copy of the loop, full batches and a partial one; and lookups after
+    /// the first of a set did read the memo.
+    #[test]
+    fn lookups_share_a_memo_per_coordinate_set_and_no_further() {
+        const SHARED: &str = "texshade bytecode 1
+machine banks 8 regs 8 latency 1 2 3 input 1
+texture a
+texture b
+texture s depth
+stage one ii 10 length 10
+  input @0 texture a set 0 -> b0r0 b1r0 b2r0 b3r0
+  input @1 texture b set 0 -> b4r0 b5r0 b6r0 b7r0
+  input @2 texture a set 1 -> b0r1 b1r1 b2r1 b3r1
+  input @3 texture s set 1 -> b4r1 - - -
+  input @4 texture b set 1 -> b5r1 b6r1 b7r1 -
+  @6 add.s0 b0r2, b0r0, b4r0 | add.s0 b1r2, b1r0, b5r0 | add.s0 b2r2, b2r0, b6r0 | add.s0 b3r2, b3r0, b7r0 | sub.s0 b4r2, b0r1, b5r1 | sub.s0 b5r2, b1r1, b6r1 | mul.s0 b6r2, b2r1, b7r1 | mul.s0 b7r2, b3r1, b4r1
+  @8 add.s0 b0r3, b0r2, b4r2 | add.s0 b1r3, b1r2, b5r2 | add.s0 b2r3, b2r2, b6r2 | add.s0 b3r3, b3r2, b7r2
+  result @9 -> b0r3 b1r3 b2r3 b3r3
+end
+stage two ii 6 length 6
+  input @0 texture a stage 0 result 0 -> b0r0 b1r0 b2r0 b3r0
+  input @1 texture b stage 0 result 0 -> b4r0 b5r0 b6r0 b7r0
+  @3 add.s0 b0r1, b0r0, b4r0 | sub.s0 b1r1, b1r0, b5r0 | mul.s0 b2r1, b2r0, b6r0 | add.s0 b3r1, b3r0, b7r0
+  result @5 -> b0r1 b1r1 b2r1 b3r1
+end
+output 1
+";
+        use std::sync::atomic::Ordering::Relaxed;
+        let l = load(&assemble(SHARED).expect("the shared-memo program assembles"));
+        let n = 2 * BATCH + 7;
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            let vm = Vm::with_isa(l.clone(), isa);
+            let memo = Memoising {
+                fills: 0.into(),
+                lookups: 0.into(),
+            };
+            let mut want = vec![[0.0f32; 4]; n];
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(&Awkward, 5..5 + n, &mut want).unwrap();
+            vm.run(&memo, 5..5 + n, &mut got).unwrap();
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
+            }
+            // Three batches, each: set 0, set 1 and stage 0's result, two lookups apiece.
+            let (fills, lookups) = (memo.fills.load(Relaxed), memo.lookups.load(Relaxed));
+            assert_eq!((fills, lookups), (9, 18), "{isa:?}");
+        }
+    }
+
     #[test]
     fn a_scratch_of_another_program_is_replaced_not_trusted() {
         let vm = Vm::new(&assemble(PROGRAM).expect("assembles"));
         let mut small = Scratch {
             slots: vec![Aligned([0.0; BATCH]); 1],
             coords: Box::new(Aligned([[0.0; BATCH]; 4])),
+            memo: Box::new(CoordMemo::new()),
             tmp: Box::new(Aligned([[0.0; BATCH]; 4])),
         };
         let mut a = [[0.0f32; 4]; 4];
