@@ -7,6 +7,9 @@
 //! textures are sampled lane by lane at whatever coordinates the VM hands over (the
 //! interpolated set, or the output of an earlier stage after a `texgen`), with the
 //! texture's filter and constants decided once per call ([`Texture::sample_lanes`]).
+//! The lookups of one coordinate set share its projection `(s/q, t/q)`, computed once per
+//! batch into the VM's memo (`Inputs::sample_memo`; docs/perf.md, "The brdf case,
+//! session 8": +10 % on the peer brdf case, whose six lookups divided by q each).
 
 use std::ops::Range;
 use std::sync::Mutex;
