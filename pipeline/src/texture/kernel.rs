@@ -138,6 +138,7 @@ struct LevelPlan {
 impl LevelPlan {
     /// `None` when the level's texels are not `width * height` (an edited texture): the
     /// caller then takes the reference, which reads such a texture without panicking.
+    #[inline(always)]
     fn new(tex: &Texture, index: usize, wrap: Wrap) -> Option<LevelPlan> {
         let level: &Level = &tex.levels[index];
         let (w, h) = (level.width, level.height);
