@@ -200,6 +200,7 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         let col1 = _mm512_and_si512(_mm512_add_epi32(col, one_i), mx);
         let row1 = _mm512_and_si512(_mm512_add_epi32(row, one_i), my);
         if let Some(t) = window_f32_masked(f32s, w, (col, col1), (row, row1), live) {
+            count(|g| &mut g.f32_window);
             let [t00, t10, t01, t11] = t;
             for (c, &dst) in outs.iter().enumerate() {
                 let bottom = _mm512_add_ps(_mm512_mul_ps(t00[c], bx), _mm512_mul_ps(t10[c], ax));
@@ -213,8 +214,12 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         // The texels as two pairs of byte tables (bottom row, top row) and, per texel of
         // a row and channel, the `vpermt2b` indices that spread that byte of each lane.
         let (bottom, top, spread) = match window(packed, col, row, live) {
-            Some(w) => w,
+            Some(w) => {
+                count(|g| &mut g.window);
+                w
+            }
             None => {
+                count(|g| &mut g.gathered);
                 // Row and pitch are below 2^15 (MAX_TEXTURE_SIDE + 1): one 16-bit
                 // multiply-add is their product.
                 let k0 = _mm512_add_epi32(_mm512_madd_epi16(row, pitch), col);
@@ -241,6 +246,33 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
         }
         i += 16;
     }
+}
+
+/// Groups each path of [`bilinear_rgba8`] took on this thread (counted in tests only:
+/// the sweeps check that the windows they mean to reach ran; per thread, so that tests
+/// running beside each other do not count each other's groups).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(super) struct Groups {
+    pub f32_window: usize,
+    pub window: usize,
+    pub gathered: usize,
+}
+
+#[cfg(test)]
+thread_local! {
+    pub(super) static GROUPS: std::cell::Cell<Groups> = const {
+        std::cell::Cell::new(Groups { f32_window: 0, window: 0, gathered: 0 })
+    };
+}
+
+#[inline(always)]
+fn count(_path: fn(&mut Groups) -> &mut usize) {
+    #[cfg(test)]
+    GROUPS.with(|g| {
+        let mut x = g.get();
+        *_path(&mut x) += 1;
+        g.set(x);
+    });
 }
 
 /// Byte tables and spread indices for a group whose live lanes' footprints all lie in
@@ -335,6 +367,106 @@ mod tests {
                 let want = (c0 + k) as f32 / 255.0;
                 assert_eq!(g.to_bits(), want.to_bits(), "byte {}", c0 + k);
             }
+        }
+    }
+
+    /// Not a test: nanoseconds per lookup of this pass on the peer scenes' coordinate
+    /// sets at 2048x2048 (a quarter of the image's bands, in the raster's order: 32x32
+    /// tiles, 128 fragments a batch), 256x256 textures, best of interleaved rounds, and the
+    /// groups each path took.
+    /// `cargo test --release -p texshade-pipeline --lib tuned_rgba8_speed -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn tuned_rgba8_speed() {
+        use super::super::{Filter, Format, Texture, Wrap};
+        use std::hint::black_box;
+        use std::time::Instant;
+        const N: usize = 128;
+        if !available() {
+            return;
+        }
+        let bytes: Vec<u8> = (0..256 * 256 * 4u32)
+            .map(|k| (k.wrapping_mul(2_654_435_761) >> 11) as u8)
+            .collect();
+        let tex = Texture::from_rgba8(
+            256,
+            256,
+            &bytes,
+            Format::Unsigned,
+            Filter::Bilinear,
+            Wrap::Repeat,
+        )
+        .unwrap();
+        type Set = fn(f32, f32) -> [f32; 3];
+        let sets: [(&str, Set); 5] = [
+            ("projective set 1 divided before", |u, v| {
+                let q = 1.5 - 0.5 * u + 0.25 * v;
+                [(2.0 * u + v) / q, (2.0 * v - u) / q, 1.0]
+            }),
+            ("projective set 0", |u, v| {
+                [3.0 * u, 3.0 * v, 0.5 + u + 0.5 * v]
+            }),
+            ("projective set 1", |u, v| {
+                [2.0 * u + v, 2.0 * v - u, 1.5 - 0.5 * u + 0.25 * v]
+            }),
+            ("fig2 set 0", |u, v| [u, v, 1.0]),
+            ("fig2 set 1", |u, v| [1.7 * u + 0.1, 1.7 * v + 0.1, 1.0]),
+        ];
+        let size = 2048;
+        for (name, set) in sets {
+            let mut batches: Vec<[[f32; N]; 4]> = Vec::new();
+            let mut lane = N;
+            for ty in (0..size / 32).step_by(4) {
+                for tx in 0..size / 32 {
+                    for y in ty * 32..ty * 32 + 32 {
+                        for x in tx * 32..tx * 32 + 32 {
+                            if lane == N {
+                                batches.push([[0.0; N]; 4]);
+                                lane = 0;
+                            }
+                            let (u, v) = (
+                                (x as f32 + 0.5) / size as f32,
+                                1.0 - (y as f32 + 0.5) / size as f32,
+                            );
+                            let [s, t, q] = set(u, v);
+                            let b = batches.last_mut().unwrap();
+                            (b[0][lane], b[1][lane], b[3][lane]) = (s, t, q);
+                            lane += 1;
+                        }
+                    }
+                }
+            }
+            let lookups = (batches.len() * N) as f64;
+            let path = super::super::lanes::LanePath::Avx512;
+            let mut out = [[0.0f32; N]; 4];
+            let before = GROUPS.with(|g| g.get());
+            for c in &batches {
+                tex.bilinear_lanes(path, c, N, &mut out);
+            }
+            let after = GROUPS.with(|g| g.get());
+            // Chunks of 32 batches (~50 us), each timed many times, the best of each
+            // summed: a chunk is short enough to run between the other processes'.
+            let mut best = 0.0f64;
+            for chunk in batches.chunks(32) {
+                let mut b = f64::INFINITY;
+                for _ in 0..9 {
+                    let t = Instant::now();
+                    for c in chunk {
+                        tex.bilinear_lanes(path, black_box(c), N, &mut out);
+                        black_box(&out);
+                    }
+                    b = b.min(t.elapsed().as_secs_f64());
+                }
+                best += b * 1e9 / lookups;
+            }
+            let groups = (batches.len() * N / 16) as f64;
+            let pct = |a: usize, b: usize| 100.0 * (a - b) as f64 / groups;
+            println!(
+                "{name}: {best:.2} ns/lookup; groups: f32 window {:.1} %, 16x3 window {:.1} %, gathered {:.1} %",
+                pct(after.f32_window, before.f32_window),
+                pct(after.window, before.window),
+                pct(after.gathered, before.gathered),
+            );
         }
     }
 

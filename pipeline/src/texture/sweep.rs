@@ -703,3 +703,79 @@ fn coherent_trilinear_footprints_match_at_every_edge() {
     }
     eprintln!("the plane window ran {} times", after - before);
 }
+
+/// Spans of the tuned power-of-two repeat RGBA8 path (`avx512::bilinear_rgba8`) as a
+/// rotated, sheared or projected texture mapping makes them: lanes step along a
+/// direction at every angle, from half a texel to twenty per sixteen lanes, so a group
+/// reads one texel row, two (the windows), or up to twenty (gathers); centred on a
+/// corner (both repeat seams: rows `h - 1` and 0 in one group), on a texel centre and
+/// inside; with q = 1 and with q varying along the span (each lane divides); some groups
+/// with a NaN, infinite or huge coordinate in one lane; batches cut to every length.
+/// Every lane path against the reference, bit for bit; on AVX-512 the f32 window, the
+/// 16x3 byte window and the gathers must all have run.
+#[test]
+fn rotated_spans_match_on_the_tuned_rgba8_path() {
+    use super::lanes::LanePath;
+    #[cfg(target_arch = "x86_64")]
+    let counts = || {
+        let g = super::avx512::GROUPS.with(|g| g.get());
+        [g.f32_window, g.window, g.gathered]
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let counts = || [0; 3];
+    let before = counts();
+    let mut rng = Rng(0x4b1d_9e37_3c6e_f372);
+    let angles = [
+        0.0f32, 90.0, 180.0, 270.0, 7.0, 23.0, 37.0, 52.0, 115.0, 160.0, 201.0, 333.0,
+    ];
+    for (w, h) in [(256, 256), (8, 8), (16, 4), (64, 32), (4, 16)] {
+        let b = bytes(w, h, &mut rng);
+        let tx = Texture::from_rgba8(w, h, &b, Format::Unsigned, Filter::Bilinear, Wrap::Repeat)
+            .unwrap();
+        assert!(tx.packed_pow2_bilinear());
+        let (wf, hf) = (w as f32, h as f32);
+        let mut lookups = Vec::new();
+        for (cu, cv) in [(0.0, 0.0), (0.5 / wf, 2.5 / hf), (rng.unit(), rng.unit())] {
+            for angle in angles {
+                let (sin, cos) = angle.to_radians().sin_cos();
+                for texels in [0.5f32, 2.0, 5.0, 9.0, 20.0] {
+                    for projective in [false, true] {
+                        let start = lookups.len();
+                        for k in 0..32 {
+                            let d = (k as f32 - 16.0) * texels / 16.0;
+                            let (u, v) = (cu + d * cos / wf, cv + d * sin / hf);
+                            let q = if projective {
+                                0.75 + 0.03 * k as f32
+                            } else {
+                                1.0
+                            };
+                            lookups.push(([u * q, v * q, 0.0, q], 0.0));
+                        }
+                        if rng.next().is_multiple_of(5) {
+                            let lane = start + rng.next() as usize % 32;
+                            let x = SPECIALS[rng.next() as usize % SPECIALS.len()];
+                            lookups[lane].0[[0, 1, 3][rng.next() as usize % 3]] = x;
+                        }
+                    }
+                }
+            }
+        }
+        for path in LanePath::available() {
+            check_batches(
+                &lookups,
+                &format!("rotated spans {w}x{h} {path:?}"),
+                &|c, n, _, out| tx.bilinear_lanes(path, c, n, out),
+                &|c, l| tx.sample(c, l),
+            );
+        }
+    }
+    let after = counts();
+    let ran = [0, 1, 2].map(|k| after[k] - before[k]);
+    eprintln!(
+        "groups: f32 window {}, 16x3 window {}, gathered {}",
+        ran[0], ran[1], ran[2]
+    );
+    if LanePath::available().contains(&LanePath::Avx512) {
+        assert!(ran.iter().all(|&r| r > 100), "groups by path: {ran:?}");
+    }
+}
