@@ -43,6 +43,31 @@ fn scan(lo: f32, hi: f32, q: (f32, f32), r: f32) -> Batches {
         .collect()
 }
 
+/// `BATCHES` batch rows of fragments along a direction `angle` degrees from the s axis,
+/// `step` texels of a `side`-texel texture apart (the rows a pixel apart across it), `q`
+/// varying along each row from `q.0` to `q.1`: a rotated texture mapping's spans, which
+/// cross texel rows (the projective peer's second set: about 4 columns and 2 rows per
+/// sixteen lanes).
+#[allow(clippy::needless_range_loop)]
+fn rotated(side: u32, angle: f32, step: f32, q: (f32, f32)) -> Batches {
+    let (sin, cos) = angle.to_radians().sin_cos();
+    let d = step / side as f32;
+    (0..BATCHES)
+        .map(|row| {
+            let mut c = [[0.0f32; BATCH]; 4];
+            let (u0, v0) = (0.3 - row as f32 * d * sin, 0.2 + row as f32 * d * cos);
+            for i in 0..BATCH {
+                let f = i as f32;
+                let qv = q.0 + (q.1 - q.0) * f / BATCH as f32;
+                c[0][i] = (u0 + f * d * cos) * qv;
+                c[1][i] = (v0 + f * d * sin) * qv;
+                c[3][i] = qv;
+            }
+            (c, vec![0.0; BATCH])
+        })
+        .collect()
+}
+
 fn rgba8(w: u32, h: u32, format: Format, filter: Filter, wrap: Wrap) -> Texture {
     let bytes: Vec<u8> = (0..w * h * 4)
         .map(|k| (k.wrapping_mul(2_654_435_761) >> 11) as u8)
@@ -141,6 +166,18 @@ fn samplers(c: &mut Criterion) {
                 "rgba8-256-repeat-projective-zoom",
                 rgba8(256, 256, Format::Unsigned, Filter::Bilinear, Wrap::Repeat),
                 scan(0.3, 0.3625, (0.9, 1.1), 0.0),
+            ),
+            // Rotated spans (the row window of the tuned path): the projective peer's
+            // second set, and a steeper one reading three or four rows per 16 lanes.
+            (
+                "rgba8-256-repeat-projective-rotated",
+                rgba8(256, 256, Format::Unsigned, Filter::Bilinear, Wrap::Repeat),
+                rotated(256, -26.6, 0.28, (1.0, 1.4)),
+            ),
+            (
+                "rgba8-256-repeat-rotated-steep",
+                rgba8(256, 256, Format::Unsigned, Filter::Bilinear, Wrap::Repeat),
+                rotated(256, 60.0, 0.21, (1.0, 1.0)),
             ),
             (
                 "rgba8-300x200-clamp-zoom",
