@@ -362,10 +362,11 @@ const OPTIMA_HEADER: &str = "\
 # The best schedule known per corpus stage and machine, and what the exact mode proved:
 # II and length (at that II), whether each is proven optimal over copy-free schedules,
 # the lower bounds left where not, and which search found it. Derived by
-#   TEXSHADE_EXACT_GOLDEN=1 TEXSHADE_EXACT_SECONDS=3 \\
-#     cargo test -p texshade-compiler --test quality -- --ignored --nocapture derive
-# (a debug build; the search stops at its time limit per stage, so unproven rows can
-# improve with more time). compiler/tests/quality.rs compares the heuristic against it.
+#   TEXSHADE_EXACT_GOLDEN=1 TEXSHADE_EXACT_SECONDS=20 nice -n 10 \\
+#     cargo test --release -p texshade-compiler --test quality -- --ignored --nocapture derive
+# (the search stops at its time limit per stage, a wall time, so unproven rows can
+# improve with more time; a better row of the file it replaces is kept, with the bounds
+# of both runs). compiler/tests/quality.rs compares the heuristic against it.
 # machine stage                          ii  len iiP lenP iiLB lenLB source
 ";
 
@@ -405,14 +406,30 @@ fn derive_exact_optima() {
         .map(|_| read_optima())
         .unwrap_or_default();
     let only = std::env::var("TEXSHADE_EXACT_MACHINE").ok();
+    // Only the stages whose key contains this, and (with TEXSHADE_EXACT_UNPROVEN) only
+    // rows not already proven in both II and length: the others keep their old rows.
+    let stage_filter = std::env::var("TEXSHADE_EXACT_STAGE").ok();
+    let unproven_only = std::env::var_os("TEXSHADE_EXACT_UNPROVEN").is_some();
+    // TEXSHADE_EXACT_DRY: print the rows, leave the file alone (for measuring).
+    let dry = std::env::var_os("TEXSHADE_EXACT_DRY").is_some();
     let mut rows = Vec::new();
     let mut contradictions = Vec::new();
+    let (mut searched, mut proven_now) = (0, 0);
     for (key, m) in yardstick_machines() {
         if only.as_deref().is_some_and(|o| o != key) {
             rows.extend(old.iter().filter(|o| o.machine == key).cloned());
             continue;
         }
         for (stage, st) in keyed_stages(&m) {
+            let before = old.iter().find(|o| o.machine == key && o.stage == stage);
+            let skip = stage_filter.as_deref().is_some_and(|f| !stage.contains(f))
+                || (unproven_only && before.is_some_and(|o| o.ii_proven && o.length_proven));
+            if skip {
+                if let Some(o) = before {
+                    rows.push(o.clone());
+                }
+                continue;
+            }
             let opts = exact::Options {
                 time_limit: Duration::from_secs_f64(seconds),
                 use_heuristic: true,
@@ -438,7 +455,9 @@ fn derive_exact_optima() {
                     Found::Heuristic => "heuristic".into(),
                 },
             };
-            println!("{}  ({:.2} s)", row.line(), r.seconds);
+            println!("{}  ({:.2} s, {} nodes)", row.line(), r.seconds, r.nodes);
+            searched += 1;
+            proven_now += usize::from(row.ii_proven && row.length_proven);
             if let Some(o) = old.iter().find(|o| o.machine == key && o.stage == stage) {
                 let better_ii = row.ii < o.ii && o.ii_proven;
                 let better_len =
@@ -447,15 +466,40 @@ fn derive_exact_optima() {
                     contradictions.push(format!("{}\n  was {}", row.line(), o.line()));
                 }
             }
+            // A better schedule an earlier derivation found stays the best known (the
+            // search is not deterministic in time); the bounds of both runs hold.
+            let row = match before {
+                Some(o) if (o.ii, o.length) < (row.ii, row.length) => {
+                    let ii_lower_bound = o.ii_lower_bound.max(row.ii_lower_bound).min(o.ii);
+                    let length_lower_bound = if row.ii == o.ii {
+                        o.length_lower_bound.max(row.length_lower_bound)
+                    } else {
+                        o.length_lower_bound
+                    }
+                    .min(o.length);
+                    Optimum {
+                        ii_proven: ii_lower_bound == o.ii,
+                        length_proven: ii_lower_bound == o.ii
+                            && (o.length_proven || length_lower_bound == o.length),
+                        ii_lower_bound,
+                        length_lower_bound,
+                        ..o.clone()
+                    }
+                }
+                _ => row,
+            };
             rows.push(row);
         }
     }
+    println!("searched {searched} rows, {proven_now} proven in II and length");
     let mut text = OPTIMA_HEADER.to_string();
     for r in &rows {
         text.push_str(&r.line());
         text.push('\n');
     }
-    std::fs::write(optima_path(), text).expect("write the table");
+    if !dry {
+        std::fs::write(optima_path(), text).expect("write the table");
+    }
     assert!(
         contradictions.is_empty(),
         "copy-free schedules better than proven optima:\n{}",
@@ -532,6 +576,33 @@ const OPTIMUM_TARGETS: [(&str, f64, f64); 7] = [
     ("ports2", 100.0, 96.0),
     ("narrow", 92.0, 76.0),
 ];
+
+/// The pooled-bank relaxation and the row tests prove a row the full search alone could
+/// not in seconds (bus 2 glossy: II 6 and length 10, where 2 million nodes of the full
+/// search found nothing shorter and proved nothing at 3 s; now a few dozen nodes).
+#[test]
+fn the_relaxation_proves_glossy_on_bus_2() {
+    let (_, m) = yardstick_machines()
+        .into_iter()
+        .find(|(k, _)| *k == "bus2")
+        .expect("bus2");
+    let (_, st) = keyed_stages(&m)
+        .into_iter()
+        .find(|(k, _)| k == "glossy/glossy")
+        .expect("glossy on bus 2");
+    let opts = exact::Options {
+        time_limit: Duration::from_secs(30),
+        use_heuristic: true,
+        copies: false,
+        first_ii: None,
+    };
+    let e = exact::solve(&st, &m, opts, None).expect("solved");
+    verify(&st, &m, &e.schedule).expect("verified");
+    let r = e.report;
+    assert!(r.optimal(), "{r:?}");
+    assert_eq!((r.ii, r.length), (6, 10), "{r:?}");
+    assert!(r.nodes < 100_000, "{r:?}");
+}
 
 #[test]
 fn heuristic_against_the_exact_optima() {

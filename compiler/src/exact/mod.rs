@@ -31,7 +31,12 @@
 //! data edge spans at most its delay plus II - 1), read-port clashes and bank symmetry.
 //! A search that ends without a schedule proves the II infeasible for copy-free
 //! schedules; one that runs out of its share of the time leaves the II open and the next
-//! is tried.
+//! is tried. Before it, at each II, the same search runs for a third of the share on the
+//! machine with its banks pooled into one (`relaxed`: every schedule of the machine is
+//! one of the pool, and the pool's tree has no choice of banks): where that one runs to
+//! its end, it proves the II infeasible, or its shortest schedule is a lower bound on
+//! the length at that II. The least length at which the root of the tree passes the
+//! search's tests (windows, rows, registers) is a lower bound too.
 //! At the first II with a schedule, the same search goes on with the length limit one
 //! below the best found, until it is exhausted (the length is optimal) or the time
 //! limit passes (the gap is reported). Every schedule is checked by the verifier before
@@ -190,6 +195,11 @@ pub fn solve(
     let mut chain = true;
     let mut found: Option<(Solution, bool)> = None;
     let mut nodes = 0;
+    let pooled = relaxed(machine);
+    // At the heuristic's II: the relaxation proved that nothing shorter exists.
+    let mut heur_proved = false;
+    // (II, a lower bound on the length at that II) from an exhausted relaxation.
+    let mut ii_floor: Option<(u32, u32)> = None;
     let mut ii = prob.ii_bound;
     if let Some(f) = opts.first_ii.filter(|&f| f > prob.ii_bound) {
         ii = f;
@@ -207,7 +217,45 @@ pub fn solve(
             // At the heuristic's II only a shorter schedule is of use.
             limit = limit.min(h.length.saturating_sub(1));
         }
-        let solver = Solver::new(&prob, machine, ii, limit, prob.length_bound);
+        if limit < prob.length_bound {
+            // Nothing at this II is that short (the heuristic's schedule meets the bound).
+            if chain {
+                lb = ii + 1;
+            }
+            heur_proved = true;
+            break;
+        }
+        // The one-bank relaxation first (see `relaxed`): its tree has no choice of banks,
+        // so it often runs to its end where the full search cannot. (Not with copies:
+        // the search copies a value only to another bank.)
+        let mut floor = prob.length_bound;
+        let relax_until = now + share / 3;
+        let out = (!opts.copies).then(|| {
+            Solver::new(&prob, &pooled, ii, limit, prob.length_bound).run(relax_until, relax_until)
+        });
+        nodes += out.as_ref().map_or(0, |o| o.nodes);
+        if let Some(out) = out.filter(|o| o.exhausted) {
+            match &out.best {
+                // Nothing within the limit even with the banks pooled.
+                None => {
+                    if chain {
+                        lb = ii + 1;
+                    }
+                    if heur.is_some_and(|h| h.ii == ii) {
+                        heur_proved = true;
+                        break;
+                    }
+                    ii += 1;
+                    continue;
+                }
+                // No schedule at this II is shorter than the relaxation's shortest.
+                Some(r) => {
+                    floor = floor.max(r.length);
+                    ii_floor = Some((ii, floor));
+                }
+            }
+        }
+        let solver = Solver::new(&prob, machine, ii, limit, floor);
         let out = solver.run(now + share, deadline);
         nodes += out.nodes;
         if let Some(sol) = out.best {
@@ -234,7 +282,7 @@ pub fn solve(
         (None, Some(h)) => {
             // Nothing copy-free beat it; at its II the search was exhaustive when `lb`
             // passed every II below it and the limit was its length.
-            let ex = chain && ii > h.ii;
+            let ex = chain && (ii > h.ii || heur_proved);
             (h.clone(), Found::Heuristic, ex)
         }
         (None, None) => {
@@ -255,10 +303,19 @@ pub fn solve(
     let lb = lb.min(schedule.ii);
     let ii_optimal = lb == schedule.ii;
     let length_optimal = ii_optimal && (length_proved || schedule.length <= prob.length_bound);
+    let floor_here = ii_floor
+        .filter(|&(at, _)| at == schedule.ii)
+        .map_or(prob.length_bound, |(_, f)| f);
+    // The least length whose root passes the search's tests at this II is a bound too.
+    let floor_here = (floor_here..schedule.length)
+        .find(|&l| Solver::new(&prob, machine, schedule.ii, l, l).root_ok())
+        .unwrap_or(schedule.length)
+        .max(floor_here);
+    let length_optimal = length_optimal || (ii_optimal && schedule.length <= floor_here);
     let length_lower_bound = if length_optimal {
         schedule.length
     } else {
-        prob.length_bound.min(schedule.length)
+        floor_here.min(schedule.length)
     };
     let report = Report {
         stage: stage.name.clone(),
@@ -280,6 +337,23 @@ pub fn solve(
         time_limit_seconds: opts.time_limit.as_secs_f64(),
     };
     Ok(Exact { schedule, report })
+}
+
+/// The machine with its banks pooled into one: as many registers, read ports and write
+/// ports as all of them together. Every schedule of `m` is one of the pooled machine
+/// (a bank's reads and writes in a cycle are among all banks'; registers of distinct
+/// banks are distinct registers of the pool; reading one preload from two banks in a
+/// cycle costs two events there and one here), so where the search on the pooled
+/// machine finds nothing, or nothing shorter than a length, neither does one on `m`.
+/// Its tree has no choice of banks.
+fn relaxed(m: &Machine) -> Machine {
+    Machine {
+        register_banks: 1,
+        registers_per_bank: m.registers_per_bank * m.register_banks,
+        read_ports: m.read_ports * m.register_banks,
+        write_ports: m.write_ports * m.register_banks,
+        ..m.clone()
+    }
 }
 
 /// A length no copy-free schedule at `ii` needs to exceed: each connected part of the

@@ -71,6 +71,11 @@ pub(crate) struct Problem {
     pub component: Vec<usize>,
     /// Whether the item is the first of its part in the decision order.
     pub first_of_part: Vec<bool>,
+    /// The fewest register cycles each value holds a register for in any schedule: from
+    /// its landing through its last read, inclusive (a write lands before the reads of
+    /// its cycle), and its last reader starts at least the longest path of delays after
+    /// its producer (see [`Problem::min_cells`]).
+    pub min_cells: Vec<u32>,
     /// Valid lower bounds (see [`Problem::ii_bound`], [`Problem::length_bound`]).
     pub ii_bound: u32,
     pub length_bound: u32,
@@ -285,10 +290,12 @@ impl Problem {
             guess,
             component: vec![],
             first_of_part: vec![],
+            min_cells: vec![],
             ii_bound: 0,
             length_bound: 0,
         };
         p.parts();
+        p.min_cells = p.min_cells();
         p.ii_bound = p.compute_ii_bound(m);
         p.length_bound = p.compute_length_bound(m);
         Ok(p)
@@ -300,6 +307,49 @@ impl Problem {
         for (v, r) in self.readers.iter().enumerate() {
             self.copyable[v] = r.len() >= readers;
         }
+    }
+
+    /// [`Problem::min_cells`] of every value: with `L(p, r)` the longest path of delays
+    /// from producer `p` to reader `r` (items are numbered in topological order),
+    /// reader `r` starts at least `L(p, r)` after `p` and the value lands `delay_p` after
+    /// `p`, so it is held from landing through `r`'s start: at least
+    /// `L(p, r) - delay_p + 1` cycles in every schedule (copies included: at each of
+    /// those cycles some register holds it). A value nothing reads still takes its landing cycle.
+    fn min_cells(&self) -> Vec<u32> {
+        let n = self.items.len();
+        let mut cells = vec![1u32; self.values];
+        let mut dist: Vec<i64> = vec![-1; n];
+        for (p, it) in self.items.iter().enumerate() {
+            if it.writes.is_empty() {
+                continue;
+            }
+            let last = it
+                .writes
+                .iter()
+                .flat_map(|&v| self.readers[v as usize].iter().copied())
+                .max();
+            let Some(last) = last else {
+                continue;
+            };
+            dist[p..=last].iter_mut().for_each(|d| *d = -1);
+            dist[p] = 0;
+            for k in p + 1..=last {
+                dist[k] = self.items[k]
+                    .preds
+                    .iter()
+                    .filter(|&&(q, _)| q >= p && dist[q] >= 0)
+                    .map(|&(q, d)| dist[q] + i64::from(d))
+                    .max()
+                    .unwrap_or(-1);
+            }
+            for &v in &it.writes {
+                for &r in &self.readers[v as usize] {
+                    let c = dist[r] - i64::from(it.delay) + 1;
+                    cells[v as usize] = cells[v as usize].max(c.max(1) as u32);
+                }
+            }
+        }
+        cells
     }
 
     /// Connected parts by union-find over the data edges.
@@ -358,7 +408,9 @@ impl Problem {
     /// and per landed input component. Read ports: every value and preload read is read
     /// at least once. Buses: a transfer occupies `PEs` bus cycles of the II circle (one
     /// per processing element). Registers: every written value holds a register for at
-    /// least one cycle, and the preloads hold one each for ever.
+    /// least [`Problem::min_cells`] cycles (the register cycles a fragment's values take
+    /// in all, over the `II` cycles of a fragment's share of the register file), and the
+    /// preloads hold one each for ever.
     fn compute_ii_bound(&self, m: &Machine) -> u32 {
         let ops = self.n_ops();
         let writes = self.values as u32;
@@ -374,7 +426,10 @@ impl Problem {
             if free_regs == 0 {
                 u32::MAX / 4
             } else {
-                ceil(self.values as u32, free_regs)
+                let cells: u64 = self.min_cells.iter().map(|&c| u64::from(c)).sum();
+                cells
+                    .div_ceil(u64::from(free_regs))
+                    .min(u64::from(u32::MAX / 4)) as u32
             },
         ];
         parts.into_iter().max().unwrap_or(1).max(1)

@@ -15,10 +15,15 @@
 //! finite without a horizon. A connected part of the stage not yet touched is anchored
 //! in `0 .. II - 1` (moving a part by whole IIs keeps a schedule valid).
 //!
-//! Pruning: the windows (an empty one ends the branch); a bank is refused for a value
-//! when a reader's operands already placed there would need more read ports than the
-//! bank has; banks nothing has used yet are interchangeable, so only the first is tried.
-//! Values order: a start from the item's estimate upwards, then below it downwards.
+//! Pruning: the windows (an empty one ends the branch); the rows of the reservation
+//! tables (`rows_fit`: every unplaced item needs a start of its window whose cells are
+//! free, and the items confined to an interval need no more cells than its rows have
+//! free, for slots, buses and the banks' ports summed) and the registers summed over
+//! banks and rows (`registers_fit`), both checked once per start, not once per choice
+//! of banks; a bank is refused for a value when a reader's operands already placed
+//! there would need more read ports than the bank has; banks nothing has used yet are
+//! interchangeable, so only the first is tried. Values order: a start from the item's
+//! estimate upwards, then below it downwards.
 
 use std::time::Instant;
 
@@ -129,6 +134,10 @@ pub(crate) struct Solver<'a> {
     /// A colouring gave up (its own node limit): the tree is then not fully searched.
     incomplete: bool,
     nodes: u64,
+    /// Scratch for [`Solver::rows_fit`]: (first row, last row, cells) per unplaced item.
+    jobs: Vec<(i64, i64, u64)>,
+    /// The windows after each level's start was decided ([`Solver::dfs`]).
+    saved: Vec<(Vec<i64>, Vec<i64>)>,
 }
 
 /// An unplaced item's start not yet bounded.
@@ -191,6 +200,8 @@ impl<'a> Solver<'a> {
             done: false,
             incomplete: false,
             nodes: 0,
+            jobs: Vec::new(),
+            saved: vec![(vec![0; p.items.len()], vec![0; p.items.len()]); p.order.len()],
         }
     }
 
@@ -199,7 +210,7 @@ impl<'a> Solver<'a> {
     pub fn run(mut self, first_deadline: Instant, deadline: Instant) -> Outcome {
         self.deadline = first_deadline.min(deadline);
         self.later_deadline = deadline;
-        if self.propagate() {
+        if self.propagate() && self.rows_fit() && self.registers_fit() {
             self.dfs(0);
         }
         Outcome {
@@ -207,6 +218,12 @@ impl<'a> Solver<'a> {
             best: self.best,
             nodes: self.nodes,
         }
+    }
+
+    /// Whether the root of the tree survives the tests every node passes (the windows,
+    /// the rows, the registers): when it does not, no schedule within the limit exists.
+    pub fn root_ok(mut self) -> bool {
+        self.propagate() && self.rows_fit() && self.registers_fit()
     }
 
     fn c(&self, t: i64) -> usize {
@@ -454,6 +471,219 @@ impl<'a> Solver<'a> {
         true
     }
 
+    /// Whether the unplaced items can still find room in the modulo reservation tables
+    /// (an energetic, Hall-type test; `false` ends the branch). For each resource that
+    /// is a count per row of the II circle (issue slots; the input and output buses;
+    /// write ports and read ports summed over the banks), an unplaced item whose start
+    /// lies in its window `lo ..= hi` uses cells of the rows of `lo + offset ..= hi +
+    /// offset + duration - 1`: one slot at its start; `PEs` bus cycles from its start;
+    /// one write port per value it writes, `delay` after its start; one read event at
+    /// its start per value it alone reads (no other item shares the event, and distinct
+    /// values read in one cycle are distinct registers). The items whose intervals lie in
+    /// `a ..= b` need at least the sum of their cells, and those rows (all II rows when
+    /// `b - a + 1 >= II`, each row once) have only the free cells the placed items left:
+    /// if any interval is short, no completion of this branch exists. Every completion
+    /// puts each item in its window (the windows are necessary, [`Solver::propagate`]),
+    /// so the test removes no schedule.
+    fn rows_fit(&mut self) -> bool {
+        let p = self.p;
+        let ii = self.ii as usize;
+        let iil = i64::from(self.ii);
+        let finite = |x: i64| x > -INF / 2 && x < INF / 2;
+        let pes = i64::from(self.pes);
+        // Free cells per resource and row.
+        let frees: Vec<Vec<u32>> = (0..5)
+            .map(|res| {
+                (0..ii)
+                    .map(|c| match res {
+                        0 => self.slots.saturating_sub(self.slot_use[c]),
+                        1 => self.in_w.saturating_sub(self.inbus[c]),
+                        2 => self.out_w.saturating_sub(self.outbus[c]),
+                        3 => (0..self.banks)
+                            .map(|b| self.wp.saturating_sub(self.wport[b * ii + c]))
+                            .sum(),
+                        _ => (0..self.banks)
+                            .map(|b| self.rp.saturating_sub(self.rport[b * ii + c].len()) as u32)
+                            .sum(),
+                    })
+                    .collect()
+            })
+            .collect();
+        // Each unplaced item needs one start of its window where every cell it takes is
+        // free; the window shrinks to the first and last such start.
+        let row = |t: i64| t.rem_euclid(iil) as usize;
+        for (k, it) in p.items.iter().enumerate() {
+            if self.start[k] != NONE || !finite(self.lo[k]) || !finite(self.hi[k]) {
+                continue;
+            }
+            let own = it
+                .reads
+                .iter()
+                .filter(|&&v| !p.copyable[v as usize] && p.readers[v as usize].len() == 1)
+                .count() as u32;
+            let writes = it.writes.len() as u32;
+            let delay = i64::from(it.delay);
+            let fits = |t: i64| -> bool {
+                let bus = |f: &Vec<u32>| (0..pes).all(|x| f[row(t + x)] > 0);
+                match it.kind {
+                    Kind::Node { .. } => {
+                        frees[0][row(t)] > 0
+                            && frees[3][row(t + delay)] >= writes
+                            && frees[4][row(t)] >= own
+                    }
+                    Kind::Input { .. } => bus(&frees[1]) && frees[3][row(t + delay)] >= writes,
+                    Kind::Output { .. } => bus(&frees[2]) && frees[4][row(t)] >= own,
+                }
+            };
+            let (lo, hi) = (self.lo[k], self.hi[k]);
+            let Some(first) = (lo..=hi.min(lo + 4 * iil)).find(|&t| fits(t)) else {
+                if hi - lo < 4 * iil {
+                    return false;
+                }
+                continue;
+            };
+            let last = (lo.max(hi - 4 * iil)..=hi)
+                .rev()
+                .find(|&t| fits(t))
+                .unwrap_or(hi);
+            self.lo[k] = first;
+            self.hi[k] = last.max(first);
+        }
+        for (res, free) in frees.iter().enumerate() {
+            let total: u64 = free.iter().map(|&f| u64::from(f)).sum();
+            let jobs = &mut self.jobs;
+            jobs.clear();
+            for (k, it) in p.items.iter().enumerate() {
+                if self.start[k] != NONE || !finite(self.lo[k]) || !finite(self.hi[k]) {
+                    continue;
+                }
+                let (off, dur, cells) = match (&it.kind, res) {
+                    (Kind::Node { .. }, 0) => (0, 1, 1),
+                    (Kind::Input { .. }, 1) => (0, pes, 1),
+                    (Kind::Output { .. }, 2) => (0, pes, 1),
+                    (Kind::Node { .. } | Kind::Input { .. }, 3) => {
+                        (i64::from(it.delay), 1, it.writes.len() as u64)
+                    }
+                    (Kind::Node { .. } | Kind::Output { .. }, 4) => {
+                        let own = it
+                            .reads
+                            .iter()
+                            .filter(|&&v| {
+                                !p.copyable[v as usize] && p.readers[v as usize].len() == 1
+                            })
+                            .count();
+                        (0, 1, own as u64)
+                    }
+                    _ => continue,
+                };
+                if cells == 0 {
+                    continue;
+                }
+                jobs.push((
+                    self.lo[k] + off,
+                    self.hi[k] + off + dur - 1,
+                    cells * dur as u64,
+                ));
+            }
+            if jobs.is_empty() {
+                continue;
+            }
+            let need: u64 = jobs.iter().map(|j| j.2).sum();
+            if need > total {
+                return false;
+            }
+            // Prefix sums of the free cells over two turns of the circle.
+            let mut pre = vec![0u64; 2 * ii + 1];
+            for x in 0..2 * ii {
+                pre[x + 1] = pre[x] + u64::from(free[x % ii]);
+            }
+            let cap = |a: i64, b: i64| -> u64 {
+                if b - a + 1 >= iil {
+                    return total;
+                }
+                let s = a.rem_euclid(iil) as usize;
+                let len = (b - a + 1) as usize;
+                pre[s + len] - pre[s]
+            };
+            // By the interval's end; for each start `a` (an item's), the items starting
+            // at `a` or later, in order of their ends.
+            jobs.sort_unstable_by_key(|j| (j.1, j.0));
+            let mut starts: Vec<i64> = jobs.iter().map(|j| j.0).collect();
+            starts.sort_unstable();
+            starts.dedup();
+            for &a in &starts {
+                let mut sum = 0u64;
+                let mut i = 0;
+                while i < jobs.len() {
+                    let b = jobs[i].1;
+                    while i < jobs.len() && jobs[i].1 == b {
+                        if jobs[i].0 >= a {
+                            sum += jobs[i].2;
+                        }
+                        i += 1;
+                    }
+                    if sum > 0 && b >= a && sum > cap(a, b) {
+                        return false;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    /// Whether the registers can still hold what the unplaced items need, summed over
+    /// the banks and the II rows (`false` ends the branch). A free cell is a register of
+    /// a bank, less its preload copies, not held in a row by a placed value. What is
+    /// still needed, at least: a value whose producer is unplaced holds a register from
+    /// its landing (no later than its producer's window end plus the delay) through its
+    /// last read (no earlier than the latest window start of its readers), and at least
+    /// [`Problem::min_cells`] cycles;
+    /// a placed value with unplaced readers is held on from its last read so far to
+    /// their latest window start; a preload with no copy yet that an unplaced item reads
+    /// needs a register of some bank in every row. Cells of one fragment's values never
+    /// share a register in a row (they would be live at once), so the need must fit the
+    /// free cells; the leaf's colouring decides the rest.
+    fn registers_fit(&self) -> bool {
+        let p = self.p;
+        let ii = self.ii as usize;
+        let mut free = 0u64;
+        for b in 0..self.banks {
+            let cap = u64::from(self.cap(b));
+            for c in 0..ii {
+                free += cap.saturating_sub(u64::from(self.press[b * ii + c]));
+            }
+        }
+        let mut need = 0u64;
+        for v in 0..p.values {
+            if p.copyable[v] {
+                continue;
+            }
+            let q = p.producer[v];
+            let latest = p.readers[v]
+                .iter()
+                .filter(|&&r| self.start[r] == NONE)
+                .map(|&r| self.lo[r])
+                .max();
+            if self.start[q] == NONE {
+                let land = self.hi[q] + i64::from(p.items[q].delay);
+                let span = latest.map_or(1, |l| l - land + 1).max(1);
+                need += span.max(i64::from(p.min_cells[v])) as u64;
+            } else if let Some(l) = latest {
+                need += (l - self.vlast[v]).max(0) as u64;
+            }
+        }
+        let mut pending = vec![false; p.preloads.len()];
+        for (k, it) in p.items.iter().enumerate() {
+            if self.start[k] == NONE {
+                for &q in &it.pres {
+                    pending[q as usize] = self.pre_mask[q as usize] == 0;
+                }
+            }
+        }
+        need += pending.iter().filter(|&&x| x).count() as u64 * ii as u64;
+        need <= free
+    }
+
     fn dfs(&mut self, pos: usize) {
         if self.tick() {
             return;
@@ -479,7 +709,11 @@ impl<'a> Solver<'a> {
                 return;
             }
             let mark = self.trail.len();
-            if self.book(k, t) {
+            // The windows and the rows depend on the starts alone: checked once per start,
+            // not once per choice of banks (the windows are kept for the level below).
+            if self.book(k, t) && self.propagate() && self.rows_fit() {
+                self.saved[pos].0.copy_from_slice(&self.lo);
+                self.saved[pos].1.copy_from_slice(&self.hi);
                 self.holders(pos, k, t, 0);
             }
             self.undo_to(mark);
@@ -750,7 +984,10 @@ impl<'a> Solver<'a> {
         let p = self.p;
         let it = &p.items[k];
         if j == it.writes.len() {
-            if self.propagate() {
+            // The windows of this start (a sibling's search below overwrote them).
+            self.lo.copy_from_slice(&self.saved[pos].0);
+            self.hi.copy_from_slice(&self.saved[pos].1);
+            if self.registers_fit() {
                 self.dfs(pos + 1);
             }
             return;
@@ -962,5 +1199,41 @@ pub(crate) fn colour_arcs(
         Some(out)
     } else {
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scalar::fixtures::{inp, node, tex};
+    use crate::scalar::{Operand, ScalarStage};
+    use texshade_vm::ScalarOp;
+
+    #[test]
+    fn the_rows_refuse_what_the_windows_allow() {
+        // `in0.r * in1.r` on the default machine, II 8, the first input at 0 (rows 0..3
+        // of the 1-wide bus). Within length 7 the second must start in -3 ..= 3 (its
+        // transfer, the mul's 2 cycles and the output's 1 follow it; the first input's
+        // do too), and no start there finds 4 free rows in a row: only 4, -4, ... do.
+        // (Within 8 the window is -4 ..= 4.)
+        // The windows alone do not see it; the rows do. Length 8 fits (start 4).
+        let st = ScalarStage {
+            name: "mul2".into(),
+            inputs: vec![tex(0), tex(1)],
+            nodes: vec![node(ScalarOp::Mul, &[inp(0, 0), inp(1, 0)], Some(0))],
+            results: vec![[Some(Operand::Node(0)), None, None, None]],
+            ..ScalarStage::default()
+        };
+        let m = Machine::default();
+        let p = Problem::new(&st, &m).unwrap();
+        let first = |limit: u32| {
+            let mut s = Solver::new(&p, &m, 8, limit, 0);
+            assert!(s.book(0, 0) && s.propagate());
+            let l = i64::from(limit);
+            assert_eq!((s.lo[1], s.hi[1]), (4 - l, l - 4));
+            s.rows_fit()
+        };
+        assert!(!first(7));
+        assert!(first(8));
     }
 }

@@ -238,3 +238,48 @@ fn a_constant_result_and_an_empty_stage_do_not_panic() {
     assert_eq!((e.report.ii, e.report.length), (1, 0));
     assert!(e.report.optimal());
 }
+
+#[test]
+fn register_cycles_bound_ii_for_every_schedule() {
+    // `x` is held from its landing through the last mad: 1 + 2 + 3 + 3 - 1 + 1 = 9
+    // cycles; every other value at least its landing cycle: 13 register cycles a
+    // fragment. Four registers less the constant's leave 3 a cycle: II >= 5, above the
+    // bus's 4 (and above the 5 values over 3 registers the bound counted before).
+    let st = long_lived();
+    let m = machine("register_banks = 4\nregisters_per_bank = 1");
+    let p = Problem::new(&st, &m).unwrap();
+    assert_eq!(p.min_cells, vec![1, 1, 1, 1, 9]);
+    assert_eq!(p.ii_bound, 5);
+    // Valid with copies too: the search that may copy finds nothing below it, and the
+    // heuristic's schedule (copies and all), where it has one, is no better.
+    let with = Options {
+        copies: true,
+        ..opts()
+    };
+    if let Ok(e) = solve(&st, &m, with, None) {
+        assert!(e.report.ii >= 5, "{:?}", e.report);
+    }
+    if let Ok(h) = sched::schedule(&st, &m) {
+        verify(&st, &m, &h).unwrap();
+        assert!(h.ii >= 5, "heuristic II {}", h.ii);
+    }
+}
+
+#[test]
+fn the_pooled_machine_has_every_bank_in_one() {
+    let m = machine("register_banks = 4\nregisters_per_bank = 16\nread_ports = 2");
+    let r = relaxed(&m);
+    assert_eq!(
+        (
+            r.register_banks,
+            r.registers_per_bank,
+            r.read_ports,
+            r.write_ports
+        ),
+        (1, 64, 8, 4)
+    );
+    assert_eq!(
+        (r.issue_slots, r.input_bus, r.processing_elements),
+        (4, 1, 4)
+    );
+}
