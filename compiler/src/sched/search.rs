@@ -167,6 +167,12 @@ struct Search<'a> {
     variant: Cell<u32>,
     /// Variants left for this whole search (see [`VARIED_OPS`]).
     variants_left: Cell<u32>,
+    /// Whether a placement that fails for a node's result living longer than II places
+    /// that node later and tries again ([`Failure::late_node`]; see [`Search::varied`]).
+    delaying: Cell<bool>,
+    /// Whether a placement longer than the bound is placed again with the items that
+    /// slipped on its critical path pinned where they were ready ([`pinned`]).
+    pinning: Cell<bool>,
     /// Modulo variable expansion: whether to try it, and the last II at which it was
     /// tried and refused, and why.
     expansion: bool,
@@ -256,7 +262,7 @@ impl Search<'_> {
             Refused::Place(f) => f.resource == Resource::Registers,
             Refused::Allocate(e) => matches!(e, AllocError::Lifetime { .. }),
         };
-        if !fresh || !for_lifetimes || !self.expansion {
+        if !fresh || !for_lifetimes || !self.expansion || self.delaying.get() {
             return Err(refused);
         }
         match self.expanded(ii, keep, raised_by) {
@@ -375,6 +381,8 @@ fn search_ii(
         variants_left: Cell::new(
             (VARIED_OPS / stage.nodes.len().max(1)).min(3 * VARIANTS as usize) as u32,
         ),
+        delaying: Cell::new(false),
+        pinning: Cell::new(false),
         expansion,
         expansion_refused: refused_expansion,
     };
@@ -493,6 +501,14 @@ impl Search<'_> {
     /// failing II are tried only within [`VARIED_IIS`] of the bound, where a schedule is
     /// likely to exist, so that a stage whose II must rise far does not pay them at
     /// every step. Each variant starts with the retries the plain placement had.
+    ///
+    /// Then, while no schedule meets the length bound (and the stage has at most
+    /// [`BACKED_OPS`] ops), the ways of backing up that aim at what went wrong: producers
+    /// delayed where a value outlived II ([`Search::delaying`], [`DELAYED_VARIANTS`]
+    /// placements), and the items that slipped on the critical path pinned where they
+    /// were ready ([`Search::pinning`], [`PINNED_VARIANTS`]). They come after the
+    /// variants and a schedule replaces the best only when it is better, so no schedule
+    /// gets worse for them.
     fn varied(
         &self,
         ii: u32,
@@ -513,12 +529,22 @@ impl Search<'_> {
             VARIANTS / 2
         };
         let variants = per_ii.min(self.variants_left.get());
+        // (variant, delaying, pinning) of each placement tried after the plain one.
+        let mut tries: Vec<(u32, bool, bool)> = (1..=variants).map(|v| (v, false, false)).collect();
+        if self.stage.nodes.len() <= BACKED_OPS {
+            tries.extend((0..DELAYED_VARIANTS).map(|v| (v, true, false)));
+            tries.extend(PINNED_VARIANTS.iter().map(|&(v, d)| (v, d, true)));
+        }
         let mut best = first;
         let mut kept = keep.as_mut().and_then(|k| k.take());
         let left = self.retries.get();
-        for v in 1..=variants {
+        for (v, delaying, pinning) in tries {
+            if !delaying && !pinning {
+                self.variants_left.set(self.variants_left.get() - 1);
+            }
             self.variant.set(v);
-            self.variants_left.set(self.variants_left.get() - 1);
+            self.delaying.set(delaying);
+            self.pinning.set(pinning);
             self.retries.set(retries);
             let r = self.sequence(ii, None, keep, raised_by);
             let better = match (&r, &best) {
@@ -535,6 +561,8 @@ impl Search<'_> {
             }
         }
         self.variant.set(0);
+        self.delaying.set(false);
+        self.pinning.set(false);
         self.retries.set(left);
         if let Some(k) = keep {
             **k = kept;
@@ -542,6 +570,26 @@ impl Search<'_> {
         best
     }
 }
+
+/// Stages with more ops than this get no delayed or pinned placements ([`Search::varied`]):
+/// each is a placement or more, and a long stage (hundreds of ops and up) would pay them
+/// at every II near its bound (`docs/perf.md`, growth with the shader's length). Every
+/// stage of the corpus has fewer (stress-chain, the largest, 160).
+const BACKED_OPS: usize = 256;
+
+/// Placements with delayed producers ([`Search::delaying`]) tried at one II, at most.
+const DELAYED_VARIANTS: u32 = 4;
+/// The placements with pins ([`Search::pinning`]) tried at one II: (variant, delaying).
+const PINNED_VARIANTS: [(u32, bool); 6] = [
+    (0, false),
+    (0, true),
+    (1, false),
+    (2, false),
+    (3, false),
+    (4, false),
+];
+/// Producers delayed per placement attempt, at most.
+const MAX_DELAYS: u32 = 12;
 
 /// Bank clashes fixed per placement attempt, at most.
 const MAX_CLASH_FIXES: u32 = 16;
@@ -573,7 +621,19 @@ fn attempt(
     };
     let (mut clash_fixes, mut splits) = (0, 0);
     let mut stagger = false;
+    // Per node of the augmented stage: the least issue cycle asked by a delay (see
+    // `Search::delaying`); empty until a delay is asked, cleared when the plan changes.
+    let mut delays: Vec<u32> = Vec::new();
+    let mut delayed = 0;
+    let mut not_before: Vec<u32> = Vec::new();
     let (mut late, mut early): (Vec<u16>, Vec<u32>) = (Vec::new(), Vec::new());
+    // Inputs placed first (see `modulo::Options::early_inputs`), when delaying or pinning.
+    let mut first: Vec<u16> = Vec::new();
+    // Pinning (`Search::pinning`): the items pinned, those tried, and the shortest
+    // placement so far with its stage.
+    let (mut pins, mut tried): (Vec<modulo::Pin>, Vec<modulo::Pin>) = (Vec::new(), Vec::new());
+    let mut shortest: Option<(Augmented, Timing)> = None;
+    let (mut rounds, mut last_pins) = (0, 0);
     loop {
         let aug = plan.materialise(stage);
         let b = if plan.is_empty() {
@@ -586,18 +646,51 @@ fn attempt(
                 ..bounds.clone()
             }
         };
+        if !delays.is_empty() {
+            not_before.clear();
+            not_before.extend((0..aug.stage.nodes.len()).map(|i| {
+                let asked = aug.not_before.get(i).copied().unwrap_or(0);
+                asked.max(delays.get(i).copied().unwrap_or(0))
+            }));
+        }
         let opts = modulo::Options {
-            not_before: &aug.not_before,
+            not_before: if delays.is_empty() {
+                &aug.not_before
+            } else {
+                &not_before
+            },
             long_lifetimes,
             expanding: long_lifetimes,
             preloads: Some(memo),
             stagger,
             late_inputs: &late,
             early_nodes: &early,
+            early_inputs: &first,
             variant: search.variant.get(),
+            pins: &pins,
         };
         let failure = match modulo::place(&aug.stage, machine, ii, &b, opts) {
-            Ok(t) => return Ok((aug, t)),
+            Ok(t) => {
+                // Pin an item that slipped on this placement's critical path and place
+                // again, keeping the shortest.
+                let pinning = search.pinning.get() && ii.is_some() && rounds < PIN_ROUNDS;
+                let pin = if pinning && t.length > b.length {
+                    slipped(&aug.stage, &t, &tried)
+                } else {
+                    None
+                };
+                if shortest.as_ref().is_none_or(|(_, s)| t.length < s.length) {
+                    last_pins = pins.len();
+                    shortest = Some((aug, t));
+                }
+                if let Some(pin) = pin {
+                    tried.push(pin);
+                    pins.push(pin);
+                    rounds += 1;
+                    continue;
+                }
+                return Ok(shortest.take().expect("just set"));
+            }
             Err(f) => f,
         };
         // A bus that refused may fit its transfers spread (`Options::stagger`).
@@ -605,6 +698,31 @@ fn attempt(
         if bus && ii.is_some() && !stagger && retry() {
             stagger = true;
             continue;
+        }
+        // Delaying: the producer of a value that would outlive II issues later.
+        if let (Some(_), Some((j, at)), true) = (ii, failure.late_node, search.delaying.get()) {
+            let j = j as usize;
+            if delayed < MAX_DELAYS && j < aug.stage.nodes.len() {
+                if delays.is_empty() {
+                    delays = vec![0; aug.stage.nodes.len()];
+                }
+                if delays[j] < at {
+                    delays[j] = at;
+                    delayed += 1;
+                    continue;
+                }
+            }
+        }
+        // Delaying or pinning: an input whose components found no banks to land in goes
+        // on the bus first.
+        let reordering = search.delaying.get() || search.pinning.get();
+        if let (Some(_), Some(Operand::Input { input, .. }), true) = (ii, failure.clash, reordering)
+        {
+            let ports = matches!(failure.resource, Resource::WritePorts | Resource::InputBus);
+            if ports && first.len() < MAX_REORDERS && !first.contains(&input) {
+                first.push(input);
+                continue;
+            }
         }
         // Before copies or a higher II: an input that lives too long may arrive later,
         // and a node that found the table full may find room placed earlier.
@@ -625,9 +743,11 @@ fn attempt(
         if let Some(v) = failure.clash {
             if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) {
                 clash_fixes += 1;
+                delays.clear();
+                pins.clear();
                 continue;
             }
-            return Err(failure);
+            return give_up(failure, &mut shortest);
         }
         if let (Some(ii), Resource::Registers) = (ii, failure.resource) {
             if splits < MAX_SPLIT_ROUNDS {
@@ -640,6 +760,8 @@ fn attempt(
                         let lat = machine.latency(ScalarOp::Mov);
                         if plan.split_lifetimes(stage, &aug, &t, ii, lat) {
                             splits += 1;
+                            delays.clear();
+                            pins.clear();
                             continue;
                         }
                     }
@@ -647,6 +769,8 @@ fn attempt(
                         if clash_fixes < MAX_CLASH_FIXES && plan.fix_clash(stage, &aug, v) =>
                     {
                         clash_fixes += 1;
+                        delays.clear();
+                        pins.clear();
                         continue;
                     }
                     Err(modulo::Failure {
@@ -659,8 +783,84 @@ fn attempt(
                 }
             }
         }
-        return Err(failure);
+        // A pin that led nowhere: drop it and pin another item of the shortest.
+        if !pins.is_empty() && rounds < PIN_ROUNDS {
+            // Back to the pins of the shortest placement, plus another of its slips.
+            pins.truncate(last_pins);
+            if let Some((aug, t)) = shortest.as_ref() {
+                if let Some(pin) = slipped(&aug.stage, t, &tried) {
+                    tried.push(pin);
+                    pins.push(pin);
+                    rounds += 1;
+                    continue;
+                }
+            }
+        }
+        return give_up(failure, &mut shortest);
     }
+}
+
+/// The end of [`attempt`] when `failure` cannot be backed out of: the shortest
+/// placement found before it (with pins), if any.
+fn give_up(
+    failure: modulo::Failure,
+    shortest: &mut Option<(Augmented, Timing)>,
+) -> Result<(Augmented, Timing), modulo::Failure> {
+    shortest.take().ok_or(failure)
+}
+
+/// Rounds of pinning ([`Search::pinning`]) per placement attempt, at most.
+const PIN_ROUNDS: usize = 10;
+
+/// The item on `t`'s critical path (walked back from the last output through the
+/// operand that landed last) that waited longest past the cycle its operands were
+/// ready, as a pin at that cycle; none of `tried`.
+fn slipped(stage: &ScalarStage, t: &Timing, tried: &[modulo::Pin]) -> Option<modulo::Pin> {
+    let land = |o: Operand| t.land_of(o).unwrap_or(0);
+    let ready = |ops: &mut dyn Iterator<Item = Operand>| -> (u32, Option<Operand>) {
+        ops.fold((0, None), |(c, w), o| {
+            if super::is_preload(o) || land(o) < c || (land(o) == c && w.is_some()) {
+                (c, w)
+            } else {
+                (land(o), Some(o))
+            }
+        })
+    };
+    let last = (0..stage.results.len()).max_by_key(|&r| t.output[r])?;
+    let mut best: Option<(u32, modulo::Pin)> = None;
+    let mut consider = |wait: u32, pin: modulo::Pin| {
+        if wait > 0 && !tried.contains(&pin) && best.is_none_or(|(w, _)| wait > w) {
+            best = Some((wait, pin));
+        }
+    };
+    let (r_ready, mut next) = ready(&mut stage.results[last].iter().flatten().copied());
+    let out = t.output[last];
+    consider(
+        out.saturating_sub(r_ready),
+        modulo::Pin::Output {
+            result: last as u32,
+            cycle: r_ready,
+        },
+    );
+    let mut steps = 0;
+    while let Some(Operand::Node(j)) = next {
+        steps += 1;
+        if steps > stage.nodes.len() {
+            break;
+        }
+        let n = &stage.nodes[j as usize];
+        let (rdy, w) = ready(&mut n.args[..n.op.arity()].iter().copied());
+        let issue = t.issue[j as usize];
+        consider(
+            issue.saturating_sub(rdy),
+            modulo::Pin::Node {
+                node: j,
+                cycle: rdy,
+            },
+        );
+        next = w;
+    }
+    best.map(|(_, p)| p)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -770,5 +970,101 @@ fn build(
         preloads,
         expansion: None,
         expansion_refused: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::front;
+    use crate::verify::verify;
+
+    fn narrow() -> Machine {
+        Machine::from_toml(
+            "name = \"narrow\"\nissue_slots = 2\nregister_banks = 6\nregisters_per_bank = 12\n\
+             processing_elements = 2\n[latency]\nmultiply = 3\nmultiply_add = 4",
+        )
+        .unwrap()
+    }
+
+    /// The stages of corpus shader `name` (`tests/shaders` at the repository root), as
+    /// `compile` splits it for `m`.
+    fn corpus_stages(name: &str, m: &Machine) -> Vec<ScalarStage> {
+        let path = format!("{}/../tests/shaders/{name}.tsh", env!("CARGO_MANIFEST_DIR"));
+        let src = std::fs::read_to_string(path).unwrap();
+        let (program, _) = front::parse(&src, &m.limits()).unwrap();
+        crate::compile(&program, m).unwrap().scalar.stages
+    }
+
+    /// Where the variants had left a gap to the exact mode's schedule, the aimed ways of
+    /// backing up close it (II / length before this: glossy3 17 / 34 with the kernel
+    /// unrolled, eq7 13 / 19, stress-twice's second stage 12 / 27 unrolled): a producer
+    /// placed later for a value that outlived II, an input that found no banks placed
+    /// first, a slipped item pinned where it was ready. Each schedule verified.
+    #[test]
+    fn backing_up_reaches_the_exact_optima_on_a_narrow_machine() {
+        let m = narrow();
+        for (name, stage, ii, length) in [
+            ("glossy3", 0, 17, 21),
+            ("eq7", 0, 12, 22),
+            ("stress-twice", 1, 12, 21),
+        ] {
+            let st = &corpus_stages(name, &m)[stage];
+            let s = schedule(st, &m).unwrap();
+            verify(st, &m, &s).unwrap_or_else(|v| panic!("{name}: {v}"));
+            assert!(
+                s.ii < ii || (s.ii == ii && s.length <= length),
+                "{name}: {} / {}, want {ii} / {length}",
+                s.ii,
+                s.length
+            );
+        }
+    }
+
+    /// The critical path's slips: in a placement of a stage whose output waits, the item
+    /// named waited past the cycle its operands were ready, and is not named again once
+    /// tried.
+    #[test]
+    fn slipped_names_an_item_that_waited() {
+        let m = narrow();
+        let st = &corpus_stages("glossy3", &m)[0];
+        let b = bounds::compute(st, &m);
+        let opts = modulo::Options {
+            not_before: &[],
+            long_lifetimes: true,
+            expanding: false,
+            preloads: None,
+            stagger: false,
+            late_inputs: &[],
+            early_nodes: &[],
+            early_inputs: &[],
+            variant: 0,
+            pins: &[],
+        };
+        let t = modulo::place(st, &m, Some(b.ii + 1), &b, opts).unwrap();
+        let mut tried = Vec::new();
+        while let Some(pin) = slipped(st, &t, &tried) {
+            let ready =
+                |ops: &[Operand]| ops.iter().filter_map(|&o| t.land_of(o)).max().unwrap_or(0);
+            match pin {
+                modulo::Pin::Node { node, cycle } => {
+                    let n = &st.nodes[node as usize];
+                    assert_eq!(cycle, ready(&n.args[..n.op.arity()]));
+                    assert!(t.issue[node as usize] > cycle);
+                }
+                modulo::Pin::Output { result, cycle } => {
+                    let ops: Vec<Operand> = st.results[result as usize]
+                        .iter()
+                        .flatten()
+                        .copied()
+                        .collect();
+                    assert_eq!(cycle, ready(&ops));
+                    assert!(t.output[result as usize] > cycle);
+                }
+            }
+            assert!(!tried.contains(&pin));
+            tried.push(pin);
+        }
+        assert!(tried.len() <= st.nodes.len() + st.results.len());
     }
 }

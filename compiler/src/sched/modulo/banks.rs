@@ -488,7 +488,9 @@ mod tests {
         stagger: false,
         late_inputs: &[],
         early_nodes: &[],
+        early_inputs: &[],
         variant: 0,
+        pins: &[],
     };
 
     fn placer<'a>(st: &'a ScalarStage, m: &'a Machine, facts: &'a StageFacts) -> Placer<'a> {

@@ -18,12 +18,18 @@
 //! goes first only where the results still to come keep room (whole runs of PEs free
 //! rows); with [`Options::stagger`] transfers are spread for a wider bus.
 //!
-//! This is iterative modulo scheduling without the eviction step: when an item finds no
-//! cycle in a full turn of the table, or an operand would have to live longer than II,
-//! the attempt fails. The driver (`search.rs`) then backs up before it raises II: it
-//! places again with the bus transfers spread, the input that lived too long last on the
-//! bus ([`Options::late_inputs`]), the node that found no cycle first
-//! ([`Options::early_nodes`]), copies for bank clashes and long lifetimes.
+//! One placement never evicts: when an item finds no cycle in a full turn of the table,
+//! or an operand would have to live longer than II, the attempt fails. The driver
+//! (`search.rs`) then backs up before it raises II: it places again with the bus
+//! transfers spread, the input that lived too long last on the bus
+//! ([`Options::late_inputs`]), the node that found no cycle first
+//! ([`Options::early_nodes`]), copies for bank clashes and long lifetimes; where those
+//! fall short, the producer of a value that outlived II later ([`Options::not_before`],
+//! from [`Failure::late_node`]), an input that found no banks to land in first
+//! ([`Options::early_inputs`]), and items that slipped on the critical path given room
+//! where they were ready ([`Options::pins`]). Eviction in Rau's sense is thus a
+//! placement again in which the items that blocked the slipped one are kept out of its
+//! row.
 //!
 //! The jobs live apart: `table` is the reservation table, `facts` what the placer
 //! derives from the stage's operands alone (kept across placements by a
@@ -104,6 +110,9 @@ pub struct Options<'a> {
     /// Nodes placed as soon as they are ready, before any other item (ones that found no
     /// cycle when the table was full may find one earlier in the placement), in order.
     pub early_nodes: &'a [u32],
+    /// Inputs whose transfers go before every other item (ones whose components found
+    /// no banks with a write port free once the ops had taken them), in this order.
+    pub early_inputs: &'a [u16],
     /// 0: the placement described above. Another number perturbs its ties and near
     /// ties, deterministically: item priorities get up to [`VARIANT_SPREAD`] cycles of
     /// height added by a hash of (item, variant), and banks equally loaded are ranked by
@@ -112,6 +121,20 @@ pub struct Options<'a> {
     /// a bound, and keeps the best: a cheap way of backing up out of a greedy choice
     /// that a later item pays for (a read-port clash, a bus order).
     pub variant: u32,
+    /// Items given room at a cycle before anything is placed (modulo schedules only):
+    /// an issue slot for a node, and in the item's row enough banks left with a read port
+    /// free for its operands. The room is released when the item itself is placed, which
+    /// tries from its earliest cycle as usual. The search pins an item that slipped on
+    /// the critical path at the cycle it was ready (`search.rs`, `slipped`): Rau's
+    /// eviction, as a placement again with the blocking items kept out of that row.
+    pub pins: &'a [Pin],
+}
+
+/// An item given room at a cycle ([`Options::pins`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pin {
+    Node { node: u32, cycle: u32 },
+    Output { result: u32, cycle: u32 },
 }
 
 /// Most height a variant adds to an item's priority (see [`Options::variant`]).
@@ -136,6 +159,8 @@ struct Placer<'a> {
     clash: Option<Operand>,
     /// See [`Failure`].
     too_long: Option<Operand>,
+    /// See [`Failure::late_node`].
+    late_node: Option<(u32, u32)>,
     no_cycle: Option<u32>,
     table: Table,
     /// From [`StageFacts`].
@@ -168,6 +193,11 @@ struct Placer<'a> {
     delayed_by: Option<Resource>,
     /// Input and output transfers placed so far.
     placed: (u32, u32),
+    /// Per row: banks that must keep a read port free for pinned items not yet placed
+    /// ([`Options::pins`]).
+    reserved_reads: Vec<u32>,
+    /// Per item of the pins: its row, while its room is held.
+    pin_rows: Vec<Option<usize>>,
     timing: Timing,
 }
 
@@ -192,6 +222,7 @@ impl<'a> Placer<'a> {
             opts,
             clash: None,
             too_long: None,
+            late_node: None,
             no_cycle: None,
             table: Table::new(ii, banks),
             ids,
@@ -209,6 +240,8 @@ impl<'a> Placer<'a> {
             land: SecondaryMap::with_len(values, None),
             delayed_by: None,
             placed: (0, 0),
+            reserved_reads: Vec::new(),
+            pin_rows: Vec::new(),
             timing: Timing {
                 issue: vec![0; stage.nodes.len()],
                 arrival: vec![0; stage.inputs.len()],
@@ -272,6 +305,12 @@ impl<'a> Placer<'a> {
         if let Some((v, ii)) = self.outlives_ii(cycle, vals) {
             let o = self.ids.operand(v);
             self.too_long = Some(o);
+            if let Operand::Node(j) = o {
+                // Landing at `cycle + 1 - ii` or later, it would live II cycles at most.
+                let lat = self.machine.latency(self.stage.nodes[j as usize].op);
+                let issue = (cycle + 1).saturating_sub(ii + lat);
+                self.late_node = Some((j, issue));
+            }
             return Err(format!("{o} would live longer than II = {ii}"));
         }
         let ports = self.machine.read_ports;
@@ -329,7 +368,70 @@ impl<'a> Placer<'a> {
                 None => return Ok(None),
             }
         }
+        let reserved = self.reserved_reads.get(row).copied().unwrap_or(0);
+        if reserved > 0 {
+            let full = (0..self.table.banks)
+                .filter(|&b| {
+                    let taken = fresh.iter().filter(|&&(_, fb)| fb as usize == b).count() as u32;
+                    self.table.reads(row, b).len() as u32 + extra[b] + taken >= ports
+                })
+                .count() as u32;
+            if (self.table.banks as u32).saturating_sub(full) < reserved {
+                return Ok(None);
+            }
+        }
         Ok(Some(fresh))
+    }
+
+    /// Hold the room of the pinned items ([`Options::pins`]).
+    fn hold_pins(&mut self) {
+        if self.ii.is_none() || self.opts.pins.is_empty() {
+            return;
+        }
+        self.reserved_reads = vec![0; self.ii.unwrap_or(0) as usize];
+        self.pin_rows = vec![None; self.opts.pins.len()];
+        let nodes = self.stage.nodes.len();
+        for (k, pin) in self.opts.pins.iter().enumerate() {
+            let (cycle, list, node) = match *pin {
+                Pin::Node { node, cycle } => (cycle, node as usize, true),
+                Pin::Output { result, cycle } => (cycle, nodes + result as usize, false),
+            };
+            let Some(vals) = self.list_ids.get(list) else {
+                continue;
+            };
+            let row = self.table.row(cycle);
+            if node {
+                if self.table.slots[row] >= self.machine.issue_slots {
+                    continue;
+                }
+                self.table.slots[row] += 1;
+            }
+            self.reserved_reads[row] += vals.len() as u32;
+            self.pin_rows[k] = Some(row);
+        }
+    }
+
+    /// Release the room held for `item` before it is placed.
+    fn release_pin(&mut self, item: Item) {
+        let nodes = self.stage.nodes.len();
+        for k in 0..self.pin_rows.len() {
+            let (matches, list, node) = match (self.opts.pins[k], item) {
+                (Pin::Node { node, .. }, Item::Node(i)) => (node == i, node as usize, true),
+                (Pin::Output { result, .. }, Item::Output(r)) => {
+                    (result == r, nodes + result as usize, false)
+                }
+                _ => (false, 0, false),
+            };
+            if !matches {
+                continue;
+            }
+            if let Some(row) = self.pin_rows[k].take() {
+                if node {
+                    self.table.slots[row] -= 1;
+                }
+                self.reserved_reads[row] -= self.list_ids[list].len() as u32;
+            }
+        }
     }
 
     /// Is a read of `v` in `row` (at `cycle`) already paid for by a port of bank `b`?
@@ -582,15 +684,21 @@ impl<'a> Placer<'a> {
     fn run(&mut self, bounds: &Bounds) -> Attempt<()> {
         let masks = input_reads(self.stage);
         self.remembered_preloads(&masks);
+        self.hold_pins();
         // Priorities: heights, above them the early nodes, below them the late inputs
         // (each list in its order).
         let top = bounds.node_height.iter().copied().max().unwrap_or(0) + 1;
         let (late, early) = (self.opts.late_inputs, self.opts.early_nodes);
         let mut items: Vec<(Item, u32)> = Vec::new();
+        let first = self.opts.early_inputs;
         items.extend((0..self.stage.inputs.len()).map(|i| {
             let h = match late.iter().position(|&l| usize::from(l) == i) {
                 Some(k) => (late.len() - k) as u32,
                 None => bounds.input_height[i] + late.len() as u32,
+            };
+            let h = match first.iter().position(|&e| usize::from(e) == i) {
+                Some(k) => top + (2 * early.len() + 2 * first.len() - k) as u32,
+                None => h,
             };
             (Item::Input(i as u16), h)
         }));
@@ -644,6 +752,9 @@ impl<'a> Placer<'a> {
                 return Err("the stage has a dependency cycle".into());
             };
             self.delayed_by = None;
+            if !self.pin_rows.is_empty() {
+                self.release_pin(items[k].0);
+            }
             match items[k].0 {
                 Item::Input(i) => self.place_input(i, masks[i as usize])?,
                 Item::Node(i) => self.place_node(i)?,
@@ -756,6 +867,10 @@ pub struct Failure {
     pub too_long: Option<Operand>,
     /// The node that found no cycle in a whole turn of the table.
     pub no_cycle: Option<u32>,
+    /// A node whose result would have lived longer than II, and the least issue cycle at
+    /// which it would not have (for the reader that failed): placing the producer that
+    /// late instead is the search's step before copies ([`Options::not_before`]).
+    pub late_node: Option<(u32, u32)>,
 }
 
 /// Place a fragment: a list schedule (`ii = None`) or a modulo schedule at `ii`.
@@ -807,6 +922,7 @@ pub fn place(
                 clash: p.clash,
                 too_long: p.too_long,
                 no_cycle: p.no_cycle,
+                late_node: p.late_node,
             })
         }
     }
@@ -827,7 +943,9 @@ mod tests {
             stagger: false,
             late_inputs: &[],
             early_nodes: &[],
+            early_inputs: &[],
             variant: 0,
+            pins: &[],
         }
     }
 
@@ -887,6 +1005,58 @@ mod tests {
         // Two inputs take 2 x 4 bus rows (one per PE each): 4 rows are too few.
         let f = place(&st, &m, Some(m.processing_elements), &b, opts()).unwrap_err();
         assert_eq!(f.resource, Resource::InputBus, "{}", f.reason);
+    }
+
+    /// A pinned item holds its slot and read ports in its row until it is placed, and a
+    /// placement with every item pinned where the plain one put it is as valid.
+    #[test]
+    fn pins_hold_room_until_their_item_is_placed() {
+        let (st, m) = (blend(), Machine::default());
+        let b = bounds::compute(&st, &m);
+        let ii = b.ii;
+        let plain = place(&st, &m, Some(ii), &b, opts()).unwrap();
+        let mut pins: Vec<Pin> = (0..st.nodes.len())
+            .map(|i| Pin::Node {
+                node: i as u32,
+                cycle: plain.issue[i],
+            })
+            .collect();
+        pins.extend((0..st.results.len()).map(|r| Pin::Output {
+            result: r as u32,
+            cycle: plain.output[r],
+        }));
+        let facts = StageFacts::new(&st);
+        let o = Options {
+            pins: &pins,
+            ..opts()
+        };
+        let mut p = Placer::new(&st, &m, Some(ii), o, &facts);
+        p.hold_pins();
+        let row = (plain.issue[0] % ii) as usize;
+        let same_row = plain
+            .issue
+            .iter()
+            .filter(|&&c| (c % ii) as usize == row)
+            .count();
+        assert_eq!(
+            p.table.slots[row] as usize,
+            same_row.min(m.issue_slots as usize)
+        );
+        assert!(p.reserved_reads[row] >= facts.list_ids[0].len() as u32);
+        p.release_pin(Item::Node(0));
+        assert!(p.pin_rows[0].is_none());
+        // A whole placement releases every pin.
+        let mut p = Placer::new(&st, &m, Some(ii), o, &facts);
+        p.run(&b).unwrap();
+        assert!(p.pin_rows.iter().all(Option::is_none));
+        assert!(p.reserved_reads.iter().all(|&r| r == 0));
+        check_order(&st, &m, &p.timing);
+        let mut slots = vec![0; ii as usize];
+        p.timing
+            .issue
+            .iter()
+            .for_each(|&c| slots[(c % ii) as usize] += 1);
+        assert!(slots.iter().all(|&s| s <= m.issue_slots));
     }
 
     #[test]
