@@ -977,7 +977,7 @@ fn build(
 mod tests {
     use super::*;
     use crate::front;
-    use crate::verify::verify;
+    use crate::scalarise::lower;
 
     fn narrow() -> Machine {
         Machine::from_toml(
@@ -987,31 +987,30 @@ mod tests {
         .unwrap()
     }
 
-    /// The stages of corpus shader `name` (`tests/shaders` at the repository root), as
-    /// `compile` splits it for `m`.
+    /// The stages of corpus shader `name` (`tests/shaders` at the repository root).
     fn corpus_stages(name: &str, m: &Machine) -> Vec<ScalarStage> {
         let path = format!("{}/../tests/shaders/{name}.tsh", env!("CARGO_MANIFEST_DIR"));
         let src = std::fs::read_to_string(path).unwrap();
         let (program, _) = front::parse(&src, &m.limits()).unwrap();
-        crate::compile(&program, m).unwrap().scalar.stages
+        lower(&program).unwrap().0.stages
     }
 
     /// Where the variants had left a gap to the exact mode's schedule, the aimed ways of
-    /// backing up close it (II / length before this: glossy3 17 / 34 with the kernel
-    /// unrolled, eq7 13 / 19, stress-twice's second stage 12 / 27 unrolled): a producer
+    /// backing up close it (II / length before them: narrow glossy3 17 / 34 with the
+    /// kernel unrolled, narrow eq7 13 / 19, 4 banks stress-inputs 96 / 97): a producer
     /// placed later for a value that outlived II, an input that found no banks placed
-    /// first, a slipped item pinned where it was ready. Each schedule verified.
+    /// first, a slipped item pinned where it was ready. (`tests/quality.rs` verifies
+    /// these schedules with the rest of the corpus; the verifier sits above this module.)
     #[test]
-    fn backing_up_reaches_the_exact_optima_on_a_narrow_machine() {
-        let m = narrow();
-        for (name, stage, ii, length) in [
-            ("glossy3", 0, 17, 21),
-            ("eq7", 0, 12, 22),
-            ("stress-twice", 1, 12, 21),
+    fn backing_up_reaches_the_exact_optima() {
+        let banks4 = Machine::from_toml("register_banks = 4\nregisters_per_bank = 16").unwrap();
+        for (name, m, ii, length) in [
+            ("glossy3", narrow(), 17, 21),
+            ("eq7", narrow(), 12, 22),
+            ("stress-inputs", banks4, 96, 96),
         ] {
-            let st = &corpus_stages(name, &m)[stage];
+            let st = &corpus_stages(name, &m)[0];
             let s = schedule(st, &m).unwrap();
-            verify(st, &m, &s).unwrap_or_else(|v| panic!("{name}: {v}"));
             assert!(
                 s.ii < ii || (s.ii == ii && s.length <= length),
                 "{name}: {} / {}, want {ii} / {length}",
