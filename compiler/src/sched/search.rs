@@ -168,10 +168,11 @@ struct Search<'a> {
     /// Variants left for this whole search (see [`VARIED_OPS`]).
     variants_left: Cell<u32>,
     /// Whether a placement that fails for a node's result living longer than II places
-    /// that node later and tries again ([`Failure::late_node`]; see [`Search::varied`]).
+    /// that node later and tries again ([`modulo::Failure::late_node`]; see
+    /// [`Search::varied`]).
     delaying: Cell<bool>,
     /// Whether a placement longer than the bound is placed again with the items that
-    /// slipped on its critical path pinned where they were ready ([`pinned`]).
+    /// slipped on its critical path pinned where they were ready ([`slipped`]).
     pinning: Cell<bool>,
     /// Modulo variable expansion: whether to try it, and the last II at which it was
     /// tried and refused, and why.
