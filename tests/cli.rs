@@ -4,7 +4,7 @@ use std::path::Path;
 use std::process::Output;
 
 mod binary;
-use binary::{stderr, stdout, texshade, Scratch};
+use binary::{names, stderr, stdout, texshade, Scratch};
 
 const FIG2_INPUTS: &[&str] = &[
     "--texture",
@@ -445,4 +445,52 @@ fn scene_errors_point_into_the_scene_file() {
             && err.contains("3 | target = [0.0, 0.0]\n  |          ^^^^^^^^^^ here\n"),
         "{err}"
     );
+}
+
+/// examples/brdf is what `texshade factor` writes: each command of its README's "Made
+/// with" block, run into a scratch directory, gives every file of that prefix byte for
+/// byte (the shaders had gone stale once when the generator gained its opaque-alpha tail).
+#[test]
+fn the_brdf_examples_are_what_factor_writes() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/brdf");
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let commands: Vec<Vec<&str>> = readme
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("texshade factor "))
+        .map(|rest| rest.split_whitespace().collect())
+        .collect();
+    assert_eq!(commands.len(), 3, "ward, cook-torrance, brushed:\n{readme}");
+    let tmp = Scratch::new();
+    for words in commands {
+        let out = words
+            .iter()
+            .position(|w| *w == "--out-dir")
+            .expect("--out-dir");
+        assert_eq!(words[out + 1], "examples/brdf");
+        let prefix =
+            words[words.iter().position(|w| *w == "--brdf").unwrap() + 1].replace('-', "_");
+        let d = tmp.subdir(&prefix);
+        let mut args = vec!["factor"];
+        args.extend_from_slice(&words[..out]);
+        args.extend(["--out-dir", d.to_str().unwrap()]);
+        args.extend_from_slice(&words[out + 2..]);
+        let o = texshade(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        let written = names(&d);
+        let kept: Vec<String> = names(&root)
+            .into_iter()
+            .filter(|n| {
+                n.strip_prefix(prefix.as_str())
+                    .is_some_and(|r| r.starts_with(['.', '_']))
+            })
+            .collect();
+        assert_eq!(written, kept, "{prefix}: the files factor writes");
+        for n in &written {
+            assert!(
+                std::fs::read(d.join(n)).unwrap() == std::fs::read(root.join(n)).unwrap(),
+                "examples/brdf/{n} differs from what `texshade factor` writes: regenerate it \
+                 with the command in examples/brdf/README.md"
+            );
+        }
+    }
 }

@@ -3,20 +3,10 @@
 //! first, `-o -` as standard output, nothing left behind by an interrupted write, and
 //! `factor` writing all its files or none.
 
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 mod binary;
-use binary::{stderr, texshade, Scratch};
-
-fn names(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
+use binary::{names, stderr, texshade, Scratch};
 
 const FIG2: &str = "tests/shaders/fig2.tsh";
 

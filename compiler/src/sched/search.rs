@@ -1030,16 +1030,8 @@ mod tests {
         let st = &corpus_stages("glossy3", &m)[0];
         let b = bounds::compute(st, &m);
         let opts = modulo::Options {
-            not_before: &[],
             long_lifetimes: true,
-            expanding: false,
-            preloads: None,
-            stagger: false,
-            late_inputs: &[],
-            early_nodes: &[],
-            early_inputs: &[],
-            variant: 0,
-            pins: &[],
+            ..modulo::Options::PLAIN
         };
         let t = modulo::place(st, &m, Some(b.ii + 1), &b, opts).unwrap();
         let mut tried = Vec::new();

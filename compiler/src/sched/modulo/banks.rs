@@ -480,21 +480,8 @@ mod tests {
     use crate::scalar::ScalarStage;
     use crate::sched::bounds::input_reads;
 
-    const NONE: Options<'static> = Options {
-        not_before: &[],
-        long_lifetimes: false,
-        expanding: false,
-        preloads: None,
-        stagger: false,
-        late_inputs: &[],
-        early_nodes: &[],
-        early_inputs: &[],
-        variant: 0,
-        pins: &[],
-    };
-
     fn placer<'a>(st: &'a ScalarStage, m: &'a Machine, facts: &'a StageFacts) -> Placer<'a> {
-        Placer::new(st, m, Some(8), NONE, facts)
+        Placer::new(st, m, Some(8), Options::PLAIN, facts)
     }
 
     #[test]

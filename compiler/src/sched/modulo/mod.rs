@@ -130,6 +130,23 @@ pub struct Options<'a> {
     pub pins: &'a [Pin],
 }
 
+impl Options<'static> {
+    /// The plain placement: nothing delayed, pinned or reordered, lifetimes held to II,
+    /// no preload memo. The tests' starting point (`..Options::PLAIN`).
+    pub const PLAIN: Options<'static> = Options {
+        not_before: &[],
+        long_lifetimes: false,
+        expanding: false,
+        preloads: None,
+        stagger: false,
+        late_inputs: &[],
+        early_nodes: &[],
+        early_inputs: &[],
+        variant: 0,
+        pins: &[],
+    };
+}
+
 /// An item given room at a cycle ([`Options::pins`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pin {
@@ -934,21 +951,6 @@ mod tests {
     use crate::scalar::fixtures::blend;
     use crate::sched::bounds;
 
-    fn opts() -> Options<'static> {
-        Options {
-            not_before: &[],
-            long_lifetimes: false,
-            expanding: false,
-            preloads: None,
-            stagger: false,
-            late_inputs: &[],
-            early_nodes: &[],
-            early_inputs: &[],
-            variant: 0,
-            pins: &[],
-        }
-    }
-
     /// Every node issues once its operands have landed, every output once its
     /// components have.
     fn check_order(st: &ScalarStage, m: &Machine, t: &Timing) {
@@ -969,7 +971,7 @@ mod tests {
     fn a_list_schedule_keeps_the_dependences() {
         let (st, m) = (blend(), Machine::default());
         let b = bounds::compute(&st, &m);
-        let t = place(&st, &m, None, &b, opts()).unwrap();
+        let t = place(&st, &m, None, &b, Options::PLAIN).unwrap();
         check_order(&st, &m, &t);
         assert!(t.length >= b.length);
         // Preloads have a bank and no landing; every value read has a bank.
@@ -983,7 +985,7 @@ mod tests {
         let (st, m) = (blend(), Machine::default());
         let b = bounds::compute(&st, &m);
         let ii = b.ii;
-        let t = place(&st, &m, Some(ii), &b, opts()).unwrap();
+        let t = place(&st, &m, Some(ii), &b, Options::PLAIN).unwrap();
         check_order(&st, &m, &t);
         let mut slots = vec![0; ii as usize];
         t.issue.iter().for_each(|&c| slots[(c % ii) as usize] += 1);
@@ -1003,7 +1005,7 @@ mod tests {
         let (st, m) = (blend(), Machine::default());
         let b = bounds::compute(&st, &m);
         // Two inputs take 2 x 4 bus rows (one per PE each): 4 rows are too few.
-        let f = place(&st, &m, Some(m.processing_elements), &b, opts()).unwrap_err();
+        let f = place(&st, &m, Some(m.processing_elements), &b, Options::PLAIN).unwrap_err();
         assert_eq!(f.resource, Resource::InputBus, "{}", f.reason);
     }
 
@@ -1014,7 +1016,7 @@ mod tests {
         let (st, m) = (blend(), Machine::default());
         let b = bounds::compute(&st, &m);
         let ii = b.ii;
-        let plain = place(&st, &m, Some(ii), &b, opts()).unwrap();
+        let plain = place(&st, &m, Some(ii), &b, Options::PLAIN).unwrap();
         let mut pins: Vec<Pin> = (0..st.nodes.len())
             .map(|i| Pin::Node {
                 node: i as u32,
@@ -1028,7 +1030,7 @@ mod tests {
         let facts = StageFacts::new(&st);
         let o = Options {
             pins: &pins,
-            ..opts()
+            ..Options::PLAIN
         };
         let mut p = Placer::new(&st, &m, Some(ii), o, &facts);
         p.hold_pins();
