@@ -547,11 +547,8 @@ fn profile(spec: &str) {
     let engine = it.next().unwrap_or("vm");
     let reps: usize = it.next().and_then(|r| r.parse().ok()).unwrap_or(10);
     let program = parse(&source(name));
-    let compiled = compile(&program, &Machine::default()).unwrap_or_else(|e| panic!("{e}"));
-    let vm = Vm::new(&compiled.bytecode);
-    let native = Native::of(name, &program);
-    let mut out = vec![[0.0f32; 4]; FRAGMENTS];
-    let mut scratch = vm.scratch(&Procedural);
+    // The scheduler needs no engine: every corpus shader, not only those with a
+    // hand-written native version.
     if engine == "schedule" {
         let scalar = lower(&program).unwrap_or_else(|e| panic!("{e}")).0;
         let machine = Machine::default();
@@ -562,6 +559,11 @@ fn profile(spec: &str) {
         });
         return;
     }
+    let compiled = compile(&program, &Machine::default()).unwrap_or_else(|e| panic!("{e}"));
+    let vm = Vm::new(&compiled.bytecode);
+    let native = Native::of(name, &program);
+    let mut out = vec![[0.0f32; 4]; FRAGMENTS];
+    let mut scratch = vm.scratch(&Procedural);
     if engine == "isa" {
         compare_isas(&vm, &native, reps);
         return;
