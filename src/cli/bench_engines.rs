@@ -13,6 +13,7 @@ use texshade_vm::Program;
 
 use super::bench_inputs::Procedural;
 use super::bench_tape::{FragmentTape, Recorder, Tape, WINDOW};
+use super::clock::thread_cpu_time;
 use super::{CmdResult, Failure};
 
 /// An engine of the command line.
@@ -40,18 +41,6 @@ pub(super) struct Engines {
     vm: Vm,
     /// The lowp engine and its proven bound, or why the program has none.
     pub(super) lowp: Result<(LowpVm, f32), String>,
-}
-
-/// CPU time of the calling thread: on one thread what the engine used, leaving out the
-/// time other processes of a shared machine held the core.
-fn thread_cpu_time() -> Option<Duration> {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    (rc == 0).then(|| Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32))
 }
 
 /// Where one engine's inputs come from in one call.

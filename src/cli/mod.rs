@@ -7,6 +7,7 @@ pub mod bench_inputs;
 pub mod bench_scene;
 pub mod bench_tape;
 pub mod check;
+pub mod clock;
 pub mod compile;
 pub mod compile_exact;
 pub mod compile_gpu;

@@ -6,8 +6,12 @@
 //! `brdf` material ([`texshade_pipeline::brdf::material::Override`]), its engines built
 //! (compilation outside the timing), one frame rendered with unquantised colours for the
 //! error (RMSE, max, PSNR against the reference over the measured pixels) and then `K`
-//! timed frames (the median is reported, with the fastest and slowest), as
-//! `texshade bench SCENE` times them.
+//! timed frames, as `texshade bench SCENE` times them: the median wall time (with the
+//! fastest and slowest) and the median CPU time of all the process's threads per frame.
+//! The chart and the Pareto front rank by the CPU time: a sweep takes minutes, and on a
+//! shared machine the wall time of one point moved 2-10x with the other work of those
+//! minutes (the session-8 fig6 sweep timed `naive` at R = 8 slower than at R = 32), where
+//! the CPU time counts only the frame's own work.
 //!
 //! The sweep (a scene without `brdf` materials has one point per engine):
 //!
@@ -52,6 +56,7 @@ use texshade_pipeline::scene::SceneDocument;
 use texshade_pipeline::texture::Precision;
 use texshade_pipeline::{engines, render_with, EngineKind, RenderOptions, Scene};
 
+use super::clock::process_cpu_time;
 use super::output::{self, Batch};
 use super::reference::MetricsJson;
 use super::render::parse_size;
@@ -230,12 +235,17 @@ fn measure(
     let metrics = reference::compare(reference, &colours).map_err(error)?;
     opts.keep_f32 = false;
     let mut times = Vec::with_capacity(frames);
+    let mut cpu = Vec::with_capacity(frames);
     for _ in 0..frames {
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), process_cpu_time());
         render_with(&scene, &engines, &opts).map_err(error)?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
+        if let (Some(c0), Some(c1)) = (c0, process_cpu_time()) {
+            cpu.push((c1 - c0).as_secs_f64() * 1e3);
+        }
     }
     times.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
     let fits: Vec<_> = scene
         .materials
         .iter()
@@ -254,6 +264,7 @@ fn measure(
         ms_per_frame: times[times.len() / 2],
         ms_min: times[0],
         ms_max: times[times.len() - 1],
+        cpu_ms_per_frame: (cpu.len() == frames).then(|| cpu[cpu.len() / 2]),
         metrics: (metrics.pixels > 0).then(|| MetricsJson::from(&metrics)),
         fit_relative: mean(&|s| s.relative),
         fit_relative_8bit: mean(&|s| s.relative_8bit),
@@ -288,13 +299,16 @@ pub fn sweep(
     for m in &list {
         match measure(&doc, dir, m, max_terms, &reference, frames)? {
             Ok(p) => {
+                let cpu = p
+                    .cpu_ms_per_frame
+                    .map_or(String::new(), |c| format!("  cpu {c:>8.2} ms"));
                 match &p.metrics {
                     Some(e) => eprintln!(
-                        "{:<24} {:>9.2} ms  rmse {:.5}  max {:.4}",
+                        "{:<24} {:>9.2} ms{cpu}  rmse {:.5}  max {:.4}",
                         p.label, p.ms_per_frame, e.rmse, e.max
                     ),
                     None => eprintln!(
-                        "{:<24} {:>9.2} ms  error not measured",
+                        "{:<24} {:>9.2} ms{cpu}  error not measured",
                         p.label, p.ms_per_frame
                     ),
                 }

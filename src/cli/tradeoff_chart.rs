@@ -1,7 +1,7 @@
 //! The speed-against-accuracy chart of `texshade tradeoff` (plotters, PNG and SVG).
 //!
-//! Time per frame on the x axis, RMSE against the reference on the y axis, both
-//! logarithmic; one colour per engine (another for
+//! Time per frame on the x axis (the CPU time of all threads, [`Point::cost_ms`]), RMSE
+//! against the reference on the y axis, both logarithmic; one colour per engine (another for
 //! `vm` and `lowp` with the `unorm8` sampler), a filled circle for 8-bit factor textures and a
 //! triangle for float ones (a cross for scenes without BRDF materials); the Pareto front
 //! is a black line through its points, each ringed and labelled with its method.
@@ -63,7 +63,7 @@ fn engine_colour(engine: &str, sampler: &str) -> RGBColor {
 /// Where a point sits on the chart; `None` for a point without a measured error.
 fn xy(p: &Point) -> Option<(f64, f64)> {
     let m = p.metrics.as_ref()?;
-    Some((p.ms_per_frame.max(1e-3), m.rmse.max(1e-6)))
+    Some((p.cost_ms().max(1e-3), m.rmse.max(1e-6)))
 }
 
 /// Ticks of a log axis over `lo..hi`, (labelled, unlabelled): 1, 2, 5 per decade where
@@ -175,7 +175,11 @@ fn draw_on<DB: DrawingBackend>(
     if text {
         chart
             .configure_mesh()
-            .x_desc("time per frame (ms, log scale)")
+            .x_desc(if plotted.iter().all(|p| p.cpu_ms_per_frame.is_some()) {
+                "CPU time per frame, all threads (ms, log scale)"
+            } else {
+                "time per frame (ms, log scale)"
+            })
             .y_desc("RMSE against the exact reference (log scale)")
             .x_label_formatter(&|x| tick_label(*x))
             .y_label_formatter(&|y| tick_label(*y))
@@ -242,7 +246,7 @@ fn draw_on<DB: DrawingBackend>(
         }
     }
     let mut front: Vec<&Point> = plotted.iter().copied().filter(|p| p.pareto).collect();
-    front.sort_by(|a, b| a.ms_per_frame.total_cmp(&b.ms_per_frame));
+    front.sort_by(|a, b| a.cost_ms().total_cmp(&b.cost_ms()));
     chart
         .draw_series(LineSeries::new(
             front.iter().filter_map(|p| xy(p)),

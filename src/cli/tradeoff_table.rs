@@ -19,6 +19,9 @@ pub struct Point {
     pub ms_per_frame: f64,
     pub ms_min: f64,
     pub ms_max: f64,
+    /// Median CPU time per frame of all the process's threads (`None` where the clock
+    /// could not be read): what the chart and the front rank by, see [`Point::cost_ms`].
+    pub cpu_ms_per_frame: Option<f64>,
     /// The error against the reference; `None` (JSON `null`) where no pixel shows a
     /// material with an exact model: such a point is timed, listed and left off the chart.
     pub metrics: Option<MetricsJson>,
@@ -27,6 +30,14 @@ pub struct Point {
     /// The same with the 8-bit factors.
     pub fit_relative_8bit: Option<f64>,
     pub pareto: bool,
+}
+
+impl Point {
+    /// The time a point is ranked and charted by: its CPU time per frame, which the other
+    /// work of a shared machine does not inflate, or its wall time where there is none.
+    pub fn cost_ms(&self) -> f64 {
+        self.cpu_ms_per_frame.unwrap_or(self.ms_per_frame)
+    }
 }
 
 /// A method the engine refused.
@@ -53,7 +64,7 @@ pub struct Table {
 pub fn mark_pareto(points: &mut [Point]) {
     let keys: Vec<Option<(f64, f64)>> = points
         .iter()
-        .map(|p| p.metrics.as_ref().map(|m| (p.ms_per_frame, m.rmse)))
+        .map(|p| p.metrics.as_ref().map(|m| (p.cost_ms(), m.rmse)))
         .collect();
     for (i, p) in points.iter_mut().enumerate() {
         p.pareto = keys[i].is_some_and(|(t, e)| {
@@ -72,12 +83,12 @@ fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
 /// and pixels 0 where nothing was measured).
 pub fn csv(t: &Table) -> String {
     let mut s = String::from(
-        "label,engine,terms,resolution,format,sampler,ms_per_frame,ms_min,ms_max,rmse,max,psnr,\
-         pixels,fit_relative,fit_relative_8bit,pareto\n",
+        "label,engine,terms,resolution,format,sampler,ms_per_frame,ms_min,ms_max,cpu_ms_per_frame,\
+         rmse,max,psnr,pixels,fit_relative,fit_relative_8bit,pareto\n",
     );
     for p in &t.points {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{},{},{}\n",
             p.label,
             p.engine,
             opt(p.terms),
@@ -87,6 +98,7 @@ pub fn csv(t: &Table) -> String {
             p.ms_per_frame,
             p.ms_min,
             p.ms_max,
+            opt(p.cpu_ms_per_frame.map(|x| format!("{x:.4}"))),
             opt(p.metrics.as_ref().map(|m| format!("{:.6}", m.rmse))),
             opt(p.metrics.as_ref().map(|m| format!("{:.6}", m.max))),
             opt(p
@@ -118,6 +130,7 @@ mod tests {
             ms_per_frame: ms,
             ms_min: ms,
             ms_max: ms,
+            cpu_ms_per_frame: None,
             metrics: Some(MetricsJson {
                 pixels: 1,
                 unmeasured_pixels: 0,
@@ -165,6 +178,23 @@ mod tests {
             points: p,
             refused: vec![],
         })
-        .contains(",0.5000,0.5000,0.5000,,,,0,"));
+        .contains(",0.5000,0.5000,0.5000,,,,,0,"));
+    }
+
+    #[test]
+    fn the_front_ranks_by_cpu_time_where_there_is_one() {
+        // b's frame was faster by the wall clock only because a's shared the cores with
+        // other work: by CPU time a is the cheaper, and it keeps its place on the front.
+        let mut p = vec![point(3.0, 0.1), point(1.0, 0.2)];
+        p[0].cpu_ms_per_frame = Some(0.8);
+        p[1].cpu_ms_per_frame = Some(1.2);
+        mark_pareto(&mut p);
+        assert_eq!(
+            p.iter().map(|p| p.pareto).collect::<Vec<_>>(),
+            [true, false]
+        );
+        assert_eq!((p[0].cost_ms(), p[1].cost_ms()), (0.8, 1.2));
+        p[1].cpu_ms_per_frame = None;
+        assert_eq!(p[1].cost_ms(), 1.0, "no CPU clock: the wall time");
     }
 }
