@@ -145,7 +145,22 @@ impl BatchInputs for Inputs<'_> {
         let n = frags.len().min(BATCH);
         match self.texture(tex) {
             Some(t) if t.reads_projected() && self.binding.unorm8(tex as usize).is_none() => {
-                let uv = memo.get_or_fill(|m| Texture::project_lanes(coords, n, m));
+                let project = |m: &mut Lanes4| Texture::project_lanes(coords, n, m);
+                // Textures of one size at one coordinate set share their texel positions
+                // too (fig2's a and c, b and d): the first lookup keeps them.
+                if let Some(key) = t.position_key() {
+                    let mut first = false;
+                    let key = key | (n as u64) << 48;
+                    let (uv, kept, word) = memo.derived(project, key, |uv, kept| {
+                        first = true;
+                        t.sample_lanes_keeping(uv, n, kept, out)
+                    });
+                    if !first {
+                        t.sample_lanes_kept(uv, kept, word, n, out);
+                    }
+                    return;
+                }
+                let uv = memo.get_or_fill(project);
                 t.sample_lanes(uv, n, self.lod(tex, &frags), out)
             }
             _ => self.sample(tex, coords, frags, out),
@@ -442,6 +457,10 @@ mod tests {
             rgba8(16, Format::Signed, Filter::Nearest, Wrap::Repeat, 4),
             trilinear,
             cube,
+            // Two more power-of-two repeat RGBA8 textures: one of texture 2's size (its
+            // lookups share texture 2's positions), one of another.
+            rgba8(8, Format::Unsigned, Filter::Bilinear, Wrap::Repeat, 5),
+            rgba8(16, Format::Unsigned, Filter::Bilinear, Wrap::Repeat, 6),
         ]
         .into_iter()
         .map(Arc::new)
@@ -499,8 +518,9 @@ mod tests {
     /// projection, the rest reuse it) give the bits of a lookup each at the set's own
     /// coordinates, at both sampler precisions, for full and partial batches, with the
     /// textures in either order (a cube map or an `unorm8` view first leaves the memo
-    /// empty). And the memo is read: a memo filled with other coordinates changes what
-    /// a flat texture's lookup gives.
+    /// empty), and power-of-two RGBA8 textures of one size sharing their texel
+    /// positions, another size between them. And the memo is read: a memo filled with
+    /// other coordinates changes what a flat texture's lookup gives.
     #[test]
     fn shared_projection_gives_the_bits_of_per_lookup_projection() {
         let textures = textures();
@@ -517,7 +537,12 @@ mod tests {
                 batch: &b,
                 binding: &binding,
             };
-            let orders: [Vec<u16>; 2] = [(0..6).collect(), (0..6).rev().collect()];
+            let all = textures.len() as u16;
+            let orders: [Vec<u16>; 3] = [
+                (0..all).collect(),
+                (0..all).rev().collect(),
+                vec![2, 6, 7, 2, 6, 0, 6, 7, 7, 2],
+            ];
             for order in &orders {
                 for start in (0..b.len).step_by(BATCH) {
                     let frags = start..(start + BATCH).min(b.len);

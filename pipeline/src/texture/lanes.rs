@@ -7,6 +7,11 @@
 //! one instead; [`LanePath`] says which implementation runs, decided per call. The AVX2
 //! pass copies the decoded f32 texels of groups that read two rows within eight texels
 //! (a magnified texture) out of row loads, as the AVX-512 pass does, and gathers the rest.
+//! The positions are a function of the coordinates and the texture's size alone, so the
+//! lookups of several textures of one size at one coordinate set can share them: the
+//! first keeps them ([`keeping`], into the VM's memo of the set), the others run pass 2
+//! alone ([`kept`]); fig2's four lookups make two position passes instead of four
+//! (docs/perf.md, "The AVX2 bilinear path, session 9").
 //!
 //! RGBA8 `unsigned` textures are read from their padded bytes ([`PackedRgba8`]): one 64-bit
 //! gather element per lane and row for both texels of the row (adjacent thanks to the
@@ -122,14 +127,45 @@ pub(super) fn bilinear_pow2<const N: usize>(
         unsafe { super::avx512::bilinear_rgba8(p, texels, g, mask, coords, n, out) };
         return;
     }
+    let mut ij = [[0i32; N]; 2];
+    let mut a = [[0.0f32; N]; 2];
+    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, &mut ij, &mut a);
+    blend_at(
+        path,
+        texels,
+        packed,
+        g,
+        mask,
+        coords,
+        (&ij, &a, fractional),
+        n,
+        out,
+    );
+}
+
+/// Pass 2 of [`bilinear_pow2`] for lanes `0..n`: the blend at the positions pass 1 made
+/// (`ij`, `a`, and whether every position was [`SMALL`]; where not, the reference lane
+/// by lane at `coords`).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn blend_at<const N: usize>(
+    path: LanePath,
+    texels: &[[f32; 4]],
+    packed: Option<&PackedRgba8>,
+    g: Grid,
+    mask: (i64, i64),
+    coords: &[[f32; N]; 4],
+    (ij, a, fractional): (&[[i32; N]; 2], &[[f32; N]; 2], bool),
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    let n = n.min(N);
+    let [s, t, _, q] = coords;
     let put = |out: &mut [[f32; N]; 4], i: usize, x: [f32; 4]| {
         for (o, v) in out.iter_mut().zip(x) {
             o[i] = v;
         }
     };
-    let mut ij = [[0i32; N]; 2];
-    let mut a = [[0.0f32; N]; 2];
-    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, &mut ij, &mut a);
     if !fractional {
         for i in 0..n {
             let (u, v) = project([s[i], t[i], 0.0, q[i]]);
@@ -138,7 +174,7 @@ pub(super) fn bilinear_pow2<const N: usize>(
         return;
     }
     let (mx, my) = (mask.0 as i32, mask.1 as i32);
-    let done = blend_lanes_simd(path, texels, packed, g, (mx, my), &ij, &a, n, out);
+    let done = blend_lanes_simd(path, texels, packed, g, (mx, my), ij, a, n, out);
     let w = g.w as usize;
     for i in done..n {
         let (xi, yi) = (ij[0][i], ij[1][i]);
@@ -150,6 +186,112 @@ pub(super) fn bilinear_pow2<const N: usize>(
         ];
         put(out, i, Grid::blend(texels, w, idx, a[0][i], a[1][i]));
     }
+}
+
+/// Whether lookups of power-of-two repeat RGBA8 textures can keep their positions
+/// ([`keeping`], [`kept`]): the chosen path runs the two passes ([`LanePath::Avx2`];
+/// the AVX-512 pass is fused, and the scalar one has nothing to gain).
+pub(super) fn keeps_positions() -> bool {
+    LanePath::best() == LanePath::Avx2
+}
+
+/// The positions pass's results kept in four rows of lanes: the floors (as bits) and the
+/// fractions.
+fn kept_rows<const N: usize>(kept: &[[f32; N]; 4]) -> (&[[i32; N]; 2], &[[f32; N]; 2]) {
+    let rows = kept.as_ptr();
+    // SAFETY: `[[i32; N]; 2]` and `[[f32; N]; 2]` have the layout of two rows of `kept`,
+    // every bit pattern is a valid i32 and f32, and the two halves do not overlap.
+    unsafe {
+        (
+            &*(rows as *const [[i32; N]; 2]),
+            &*(rows.add(2) as *const [[f32; N]; 2]),
+        )
+    }
+}
+
+/// [`kept_rows`], to write.
+fn kept_rows_mut<const N: usize>(
+    kept: &mut [[f32; N]; 4],
+) -> (&mut [[i32; N]; 2], &mut [[f32; N]; 2]) {
+    let rows = kept.as_mut_ptr();
+    // SAFETY: as in `kept_rows`; the two halves are disjoint, so two `&mut` are sound.
+    unsafe {
+        (
+            &mut *(rows as *mut [[i32; N]; 2]),
+            &mut *(rows.add(2) as *mut [[f32; N]; 2]),
+        )
+    }
+}
+
+/// [`bilinear_pow2`] on `path`, its positions (pass 1) made into `kept` instead of
+/// zeroed arrays of its own, for the lookups of other textures of the same size at the
+/// same coordinates ([`kept`]); returns the word those need (whether every position was
+/// below [`SMALL`]).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn keeping<const N: usize>(
+    path: LanePath,
+    texels: &[[f32; 4]],
+    packed: Option<&PackedRgba8>,
+    g: Grid,
+    mask: (i64, i64),
+    coords: &[[f32; N]; 4],
+    n: usize,
+    kept: &mut [[f32; N]; 4],
+    out: &mut [[f32; N]; 4],
+) -> u64 {
+    let n = n.min(N);
+    let [s, t, _, q] = coords;
+    let (w, h) = (g.w as u32, g.h as u32);
+    let packed = packed.filter(|p| p.fits(w, h, Wrap::Repeat));
+    let (ij, a) = kept_rows_mut(kept);
+    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, ij, a);
+    let (ij, a) = kept_rows(kept);
+    blend_at(
+        path,
+        texels,
+        packed,
+        g,
+        mask,
+        coords,
+        (ij, a, fractional),
+        n,
+        out,
+    );
+    u64::from(fractional)
+}
+
+/// [`bilinear_pow2`] on `path` from the positions [`keeping`] made of the same
+/// coordinates, `n` and texture size (`word` what it returned): pass 2 alone, bit for
+/// bit the same values, since the positions are a function of the coordinates and the
+/// size only. Positions from anywhere else give wrong values but read nothing outside
+/// the texture (every index is wrapped by the masks).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn kept<const N: usize>(
+    path: LanePath,
+    texels: &[[f32; 4]],
+    packed: Option<&PackedRgba8>,
+    g: Grid,
+    mask: (i64, i64),
+    coords: &[[f32; N]; 4],
+    kept: &[[f32; N]; 4],
+    word: u64,
+    n: usize,
+    out: &mut [[f32; N]; 4],
+) {
+    let (w, h) = (g.w as u32, g.h as u32);
+    let packed = packed.filter(|p| p.fits(w, h, Wrap::Repeat));
+    let (ij, a) = kept_rows(kept);
+    blend_at(
+        path,
+        texels,
+        packed,
+        g,
+        mask,
+        coords,
+        (ij, a, word != 0),
+        n,
+        out,
+    );
 }
 
 /// [`project`] of `(s, t, _, q)` written with selects instead of branches.
@@ -553,5 +695,161 @@ mod tests {
                 assert_eq!(g.to_bits(), want.to_bits(), "byte {}", c0 + k);
             }
         }
+    }
+}
+
+/// The timing harness of the AVX2 pass: the lookups of the peer scenes fig2 (four 256x256
+/// textures, two coordinate sets, in the VM's order per batch) and projective (two, their
+/// sets divided beforehand as the shared projection does), 2048x2048, a quarter of the
+/// bands in the raster's order; each chunk of 16 batches timed nine times and the best of
+/// each summed; each lookup's own two passes and the positions shared between the
+/// lookups of one set (as `batched` does) alternated chunk by chunk in one binary:
+/// `cargo test --release -p texshade-pipeline --lib avx2_rgba8_speed -- --ignored --nocapture`
+#[cfg(all(test, target_arch = "x86_64"))]
+mod speed {
+    use super::super::{Filter, Format, Texture, Wrap};
+    use super::*;
+    use std::hint::black_box;
+    use std::time::Instant;
+
+    const N: usize = 128;
+    type Lookup<'a> = dyn Fn(&Texture, &[[f32; N]; 4], &mut [[f32; N]; 4]) + 'a;
+    /// Both coordinate sets of a batch.
+    type Sets = [[[f32; N]; 4]; 2];
+    type Scene<'a> = dyn Fn(&Sets, &mut [[f32; N]; 4]) + 'a;
+
+    #[test]
+    #[ignore]
+    fn avx2_rgba8_speed() {
+        if !keeps_positions() {
+            return;
+        }
+        let textures: Vec<Texture> = (0..4u32)
+            .map(|seed| {
+                let bytes: Vec<u8> = (0..256 * 256 * 4u32)
+                    .map(|k| {
+                        ((k ^ seed.wrapping_mul(0x9e37_79b9)).wrapping_mul(2_654_435_761) >> 11)
+                            as u8
+                    })
+                    .collect();
+                Texture::from_rgba8(
+                    256,
+                    256,
+                    &bytes,
+                    Format::Unsigned,
+                    Filter::Bilinear,
+                    Wrap::Repeat,
+                )
+                .unwrap()
+            })
+            .collect();
+        // The two passes each lookup on its own (what `sample_lanes` runs).
+        let two = |tex: &Texture, c: &[[f32; N]; 4], out: &mut [[f32; N]; 4]| {
+            tex.bilinear_lanes(LanePath::Avx2, c, N, out)
+        };
+        type Set = fn(f32, f32) -> [f32; 3];
+        let fig2: [Set; 2] = [
+            |u, v| [u, v, 1.0],
+            |u, v| [1.7 * u + 0.1, 1.7 * v + 0.1, 1.0],
+        ];
+        let projective: [Set; 2] = [
+            |u, v| {
+                let q = 0.5 + u + 0.5 * v;
+                [3.0 * u / q, 3.0 * v / q, 1.0]
+            },
+            |u, v| {
+                let q = 1.5 - 0.5 * u + 0.25 * v;
+                [(2.0 * u + v) / q, (2.0 * v - u) / q, 1.0]
+            },
+        ];
+        let scenes: [(&str, &[Set; 2], &[usize]); 2] = [
+            ("fig2", &fig2, &[0, 1, 0, 1]),
+            ("projective", &projective, &[0, 1]),
+        ];
+        for (name, sets, order) in scenes {
+            let batches: Vec<[[[f32; N]; 4]; 2]> = batches(sets);
+            let lookups = (batches.len() * N * order.len()) as f64;
+            let mut out = [[0.0f32; N]; 4];
+            // The pipeline's shared positions: the first lookup at a set keeps them, the
+            // others read them.
+            // Kept across batches, as the VM's memo is.
+            let kept =
+                std::cell::RefCell::new([Box::new([[0.0f32; N]; 4]), Box::new([[0.0f32; N]; 4])]);
+            let shared = |c: &[[[f32; N]; 4]; 2], out: &mut [[f32; N]; 4]| {
+                let kept = &mut *kept.borrow_mut();
+                let mut word = [None; 2];
+                for (x, &set) in order.iter().enumerate() {
+                    let tex = &textures[x];
+                    match word[set] {
+                        None => {
+                            word[set] =
+                                Some(tex.sample_lanes_keeping(&c[set], N, &mut kept[set], out))
+                        }
+                        Some(w) => tex.sample_lanes_kept(&c[set], &kept[set], w, N, out),
+                    }
+                    black_box(&out);
+                }
+            };
+            let textures = &textures;
+            let each = |run: &Lookup, c: &[[[f32; N]; 4]; 2], out: &mut [[f32; N]; 4]| {
+                for (x, &set) in order.iter().enumerate() {
+                    run(&textures[x], &c[set], out);
+                    black_box(&out);
+                }
+            };
+            let two = |c: &[[[f32; N]; 4]; 2], out: &mut [[f32; N]; 4]| each(&two, c, out);
+            let runs: [&Scene; 2] = [&two, &shared];
+            let mut best = [0.0f64; 2];
+            for chunk in batches.chunks(16) {
+                for (k, run) in runs.iter().enumerate() {
+                    let mut b = f64::INFINITY;
+                    for _ in 0..9 {
+                        let t = Instant::now();
+                        for c in chunk {
+                            run(black_box(c), &mut out);
+                        }
+                        b = b.min(t.elapsed().as_secs_f64());
+                    }
+                    best[k] += b * 1e9 / lookups;
+                }
+            }
+            println!(
+                "{name}: ns/lookup: each lookup its two passes {:.3}, positions shared {:.3} ({:.3}x)",
+                best[0],
+                best[1],
+                best[0] / best[1],
+            );
+        }
+    }
+
+    /// Both coordinate sets of each batch of a 2048x2048 quad, for every fourth band of
+    /// 32x32 tiles, each tile's pixels in rows.
+    fn batches(sets: &[fn(f32, f32) -> [f32; 3]; 2]) -> Vec<[[[f32; N]; 4]; 2]> {
+        let size = 2048;
+        let mut batches: Vec<[[[f32; N]; 4]; 2]> = Vec::new();
+        let mut lane = N;
+        for ty in (0..size / 32).step_by(4) {
+            for tx in 0..size / 32 {
+                for y in ty * 32..ty * 32 + 32 {
+                    for x in tx * 32..tx * 32 + 32 {
+                        if lane == N {
+                            batches.push([[[0.0; N]; 4]; 2]);
+                            lane = 0;
+                        }
+                        let (u, v) = (
+                            (x as f32 + 0.5) / size as f32,
+                            1.0 - (y as f32 + 0.5) / size as f32,
+                        );
+                        let b = batches.last_mut().unwrap();
+                        for (k, set) in sets.iter().enumerate() {
+                            let [s, t, q] = set(u, v);
+                            (b[k][0][lane], b[k][1][lane], b[k][3][lane]) = (s, t, q);
+                        }
+                        lane += 1;
+                    }
+                }
+            }
+        }
+        batches
     }
 }

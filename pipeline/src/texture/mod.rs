@@ -561,6 +561,75 @@ impl Texture {
         kernel::project_lanes(IsaKind::best(), coords, n, out)
     }
 
+    /// What lookups of this texture at one set of coordinates can share with other
+    /// textures' lookups there ([`Texture::sample_lanes_keeping`],
+    /// [`Texture::sample_lanes_kept`]): its size, a key below 2^48, where its lookups take
+    /// the AVX2 tuned pass (a power-of-two repeat bilinear RGBA8 texture on a CPU whose
+    /// widest copy is AVX2: its two passes, positions then blend, keep the positions
+    /// between them); `None` elsewhere. The texel positions of a lookup are a function
+    /// of its coordinates and the texture's size alone.
+    pub fn position_key(&self) -> Option<u64> {
+        if !(self.packed_pow2_bilinear() && lanes::keeps_positions()) {
+            return None;
+        }
+        let base = &self.levels[0];
+        let (w, h) = (u64::from(base.width), u64::from(base.height));
+        (w < 1 << 24 && h < 1 << 24).then_some(w | h << 24)
+    }
+
+    /// [`Texture::sample_lanes`] (lanes `0..n`), keeping the texel positions in `kept`
+    /// for [`Texture::sample_lanes_kept`] of a texture with the same
+    /// [`Texture::position_key`] at the same coordinates; returns the word that call
+    /// needs too. Where the key is `None` this is [`Texture::sample_lanes`], `kept` is
+    /// left alone and the word says so (the later calls then read the coordinates).
+    pub fn sample_lanes_keeping<const N: usize>(
+        &self,
+        coords: &[[f32; N]; 4],
+        n: usize,
+        kept: &mut [[f32; N]; 4],
+        out: &mut [[f32; N]; 4],
+    ) -> u64 {
+        if self.position_key().is_some() {
+            let base = &self.levels[0];
+            let g = Grid::new(base, self.wrap);
+            if let Some(mask) = g.mask {
+                let (texels, packed, path) =
+                    (&base.texels[..], self.packed.as_ref(), LanePath::best());
+                return lanes::keeping(path, texels, packed, g, mask, coords, n, kept, out);
+            }
+        }
+        self.sample_lanes(coords, n, None, out);
+        u64::MAX
+    }
+
+    /// [`Texture::sample_lanes`] (lanes `0..n`) from the positions an earlier
+    /// [`Texture::sample_lanes_keeping`] kept (`kept`, and `word` what it returned), of a
+    /// texture with the same [`Texture::position_key`] at the same `coords` and `n`: the
+    /// texel fetches and the blend only, bit for bit what [`Texture::sample_lanes`] gives
+    /// then. (Positions from anywhere else give wrong values, never reads outside the
+    /// texture: every index is wrapped by the size's mask.) Where the key is `None` this
+    /// is [`Texture::sample_lanes`].
+    pub fn sample_lanes_kept<const N: usize>(
+        &self,
+        coords: &[[f32; N]; 4],
+        kept: &[[f32; N]; 4],
+        word: u64,
+        n: usize,
+        out: &mut [[f32; N]; 4],
+    ) {
+        if self.position_key().is_some() && word != u64::MAX {
+            let base = &self.levels[0];
+            let g = Grid::new(base, self.wrap);
+            if let Some(mask) = g.mask {
+                let (texels, packed, path) =
+                    (&base.texels[..], self.packed.as_ref(), LanePath::best());
+                return lanes::kept(path, texels, packed, g, mask, coords, kept, word, n, out);
+            }
+        }
+        let _ = (kept, word);
+        self.sample_lanes(coords, n, None, out);
+    }
+
     /// Whether [`Texture::sample_lanes`] takes the tuned power-of-two repeat RGBA8 bilinear
     /// paths ([`lanes`], [`avx512`]) rather than the general kernels ([`kernel`]).
     fn packed_pow2_bilinear(&self) -> bool {

@@ -913,6 +913,35 @@ fn rotated_spans_match_on_the_tuned_rgba8_path() {
                 &|c, l| tx.sample(c, l),
             );
         }
+        // Positions kept by a lookup and read by another texture's of the same size at
+        // the same coordinates (what `batched` does for one coordinate set), the rows
+        // starting as garbage.
+        let b2 = bytes(w, h, &mut rng);
+        let other =
+            Texture::from_rgba8(w, h, &b2, Format::Unsigned, Filter::Bilinear, Wrap::Repeat)
+                .unwrap();
+        assert_eq!(other.position_key(), tx.position_key());
+        assert_eq!(tx.position_key().is_some(), super::lanes::keeps_positions());
+        let garbage = [[f32::from_bits(0x7fc0_4321); N]; 4];
+        check_batches(
+            &lookups,
+            &format!("rotated spans {w}x{h} keeping"),
+            &|c, n, _, out| {
+                let mut kept = garbage;
+                tx.sample_lanes_keeping(c, n, &mut kept, out);
+            },
+            &|c, l| tx.sample(c, l),
+        );
+        check_batches(
+            &lookups,
+            &format!("rotated spans {w}x{h} kept"),
+            &|c, n, _, out| {
+                let (mut kept, mut first) = (garbage, [[0.0; N]; 4]);
+                let word = other.sample_lanes_keeping(c, n, &mut kept, &mut first);
+                tx.sample_lanes_kept(c, &kept, word, n, out);
+            },
+            &|c, l| tx.sample(c, l),
+        );
     }
     let after = counts();
     let ran = [0, 1, 2].map(|k| after[k] - before[k]);

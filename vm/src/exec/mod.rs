@@ -229,11 +229,16 @@ pub trait BatchInputs: Sync {
 
 /// Lanes computed from the coordinates the VM holds, kept for the lookups at the same
 /// coordinates ([`BatchInputs::sample_memo`]). The VM empties it ([`CoordMemo::clear`])
-/// whenever it gathers coordinates; what it holds is the inputs' business.
+/// whenever it gathers coordinates; what it holds is the inputs' business: the lanes
+/// ([`CoordMemo::get_or_fill`]) and a second set derived from them under a key
+/// ([`CoordMemo::derived`]), which goes with them.
 #[derive(Clone)]
 pub struct CoordMemo {
     lanes: Aligned<Lanes4>,
     full: bool,
+    derived: Aligned<Lanes4>,
+    /// The key and the word the derived lanes were filled with, if they are.
+    derived_key: Option<(u64, u64)>,
 }
 
 impl CoordMemo {
@@ -242,12 +247,15 @@ impl CoordMemo {
         CoordMemo {
             lanes: Aligned([[0.0; BATCH]; 4]),
             full: false,
+            derived: Aligned([[0.0; BATCH]; 4]),
+            derived_key: None,
         }
     }
 
     /// Forget what it holds (the coordinates changed).
     pub fn clear(&mut self) {
         self.full = false;
+        self.derived_key = None;
     }
 
     /// What it holds, made by `fill` first when it is empty.
@@ -256,8 +264,33 @@ impl CoordMemo {
         if !self.full {
             fill(&mut self.lanes);
             self.full = true;
+            self.derived_key = None;
         }
         &self.lanes
+    }
+
+    /// The lanes it holds (filled by `fill` first when empty), the lanes derived from them
+    /// under `key` and the word that derivation returned: `derive` makes them from the
+    /// held lanes first when they were derived under another key, or not since the held
+    /// lanes were made. (The pipeline keeps the texel positions of one texture size
+    /// there, for every lookup of a texture of that size at the same coordinates.)
+    #[inline]
+    pub fn derived(
+        &mut self,
+        fill: impl FnOnce(&mut Lanes4),
+        key: u64,
+        derive: impl FnOnce(&Lanes4, &mut Lanes4) -> u64,
+    ) -> (&Lanes4, &Lanes4, u64) {
+        self.get_or_fill(fill);
+        let word = match self.derived_key {
+            Some((k, word)) if k == key => word,
+            _ => {
+                let word = derive(&self.lanes, &mut self.derived);
+                self.derived_key = Some((key, word));
+                word
+            }
+        };
+        (&self.lanes, &self.derived, word)
     }
 }
 
@@ -940,6 +973,39 @@ pub fn broadcast(v: [f32; 4], out: &mut Lanes4) {
 
 #[cfg(test)]
 mod tests {
+
+    /// The derived lanes live as long as the lanes under one key: made once per key,
+    /// again after another key, a refill or a clear, and the word goes with them.
+    #[test]
+    fn derived_lanes_follow_their_key_and_the_lanes() {
+        let mut memo = CoordMemo::new();
+        let derivations = std::cell::Cell::new(0);
+        let fill = |m: &mut Lanes4| m[0][0] = 2.0;
+        let derive = |key: u64| {
+            let d = &derivations;
+            move |l: &Lanes4, out: &mut Lanes4| {
+                d.set(d.get() + 1);
+                out[1][3] = l[0][0] * key as f32;
+                key + 100
+            }
+        };
+        let (l, d, w) = memo.derived(fill, 3, derive(3));
+        assert_eq!((l[0][0], d[1][3], w, derivations.get()), (2.0, 6.0, 103, 1));
+        let (_, d, w) = memo.derived(fill, 3, derive(3));
+        assert_eq!((d[1][3], w, derivations.get()), (6.0, 103, 1));
+        let (_, d, w) = memo.derived(fill, 5, derive(5));
+        assert_eq!((d[1][3], w, derivations.get()), (10.0, 105, 2));
+        memo.clear();
+        let (_, _, w) = memo.derived(|m| m[0][0] = 4.0, 5, derive(5));
+        assert_eq!((w, derivations.get()), (105, 3));
+        assert_eq!(memo.derived(fill, 5, derive(5)).1[1][3], 20.0);
+        assert_eq!(derivations.get(), 3);
+        // Lanes filled anew (after a clear, through `get_or_fill`) drop the derived ones.
+        memo.clear();
+        memo.get_or_fill(|m| m[0][0] = 1.0);
+        assert_eq!(memo.derived(fill, 5, derive(5)).1[1][3], 5.0);
+        assert_eq!(derivations.get(), 4);
+    }
     use super::*;
     use crate::bytecode::text::assemble;
     use crate::ops::ScalarOp;
