@@ -538,7 +538,7 @@ impl Texture {
         }
     }
 
-    /// Whether this texture's lookups read their coordinates through [`project`] alone, so
+    /// Whether this texture's lookups read their coordinates through `project` alone, so
     /// that [`Texture::sample_lanes`] at the coordinates [`Texture::project_lanes`] makes of
     /// `coords` gives, bit for bit, what it gives at `coords`: a flat texture (environment
     /// maps read a direction). Every path of a flat lookup (the reference
@@ -549,7 +549,7 @@ impl Texture {
         self.shape == Shape::Flat
     }
 
-    /// `(u, v, 0, 1)` for lanes `0..n` of `coords`, `(u, v)` the flat lookups' [`project`]
+    /// `(u, v, 0, 1)` for lanes `0..n` of `coords`, `(u, v)` the flat lookups' `project`
     /// of `(s, t, q)`: one projection for every lookup of a coordinate set (the division
     /// by q is the slowest step of a projective lookup). Lanes past `n` up to the end of
     /// the last group of 8 or 16 are written too, the rest of `out` left alone.
