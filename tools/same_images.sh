@@ -19,8 +19,14 @@ grep -qw avx2 /proc/cpuinfo && isas+=(avx2)
 grep -qw avx512bw /proc/cpuinfo && isas+=(avx512)
 
 scenes=("$root"/examples/scenes/*.toml)
-peers=$root/../shared/peers/samplers
-[ -d "$peers" ] && scenes+=("$peers"/*.toml)
+# The peer scenes live beside the repository (../shared/peers); PEERS=DIR points elsewhere
+# (a worktree's parent has none).
+peers=${PEERS:-$root/../shared/peers}/samplers
+if [ -d "$peers" ]; then
+    scenes+=("$peers"/*.toml)
+else
+    echo "no peer scenes at $peers (set PEERS): example scenes only" >&2
+fi
 
 for isa in "${isas[@]}"; do
     for scene in "${scenes[@]}"; do
