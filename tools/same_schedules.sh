@@ -28,6 +28,8 @@ printf 'name = "slots8"\nissue_slots = 8\n' > "$m/slots8.toml"
 printf 'name = "rp2"\nread_ports = 2\n' > "$m/rp2.toml"
 printf 'name = "r4"\nregisters_per_bank = 4\n' > "$m/r4.toml"
 printf 'name = "pe8"\nprocessing_elements = 8\noutput_bus = 2\n' > "$m/pe8.toml"
+printf 'name = "narrow"\nissue_slots = 2\nregister_banks = 6\nregisters_per_bank = 12\nprocessing_elements = 2\n[latency]\nmultiply = 3\nmultiply_add = 4\n' \
+    > "$m/narrow.toml"
 
 cp "$root"/tests/shaders/*.tsh "$root"/examples/brdf/*.tsh "$work/s/"
 python3 - "$work/s" "$root/examples/scenes" <<'PY'

@@ -565,10 +565,10 @@ fn against_optima(key: &str, m: &Machine, optima: &[Optimum]) -> (usize, usize, 
 /// (issue 16's target is 95 / 90 on every machine). Where it falls short, the report
 /// names the stages (`--nocapture`): bus 2 eq7, glossy3, stress-chain (MVE is another
 /// helper's), stress-wide; 4 banks glossy3, shadow1, stress-chain, stress-inputs;
-/// narrow eq7 (II, proven 12 against 13), brdf2, brdf5, bump-env's env, glossy, glossy3,
-/// stress-twice (length). Narrow's length floor fell from 76 to 72 when the table was
-/// re-derived at 20 s a stage: the exact search found brdf2 at 18 (the heuristic's 20)
-/// and proved bump-env's env at 10 (the heuristic's 11).
+/// narrow brdf2 (length 20 against the exact search's copy-free 18 at II 10) and glossy
+/// (18 against 17 at II 9). Narrow's length floor rose to 92 in session 9, when the
+/// leading input (`sched/search.rs`, `Search::leading`) brought brdf5 to the table's 37
+/// (it was 39).
 const OPTIMUM_TARGETS: [(&str, f64, f64); 7] = [
     ("default", 100.0, 96.0),
     ("bus2", 96.0, 84.0),
@@ -576,7 +576,7 @@ const OPTIMUM_TARGETS: [(&str, f64, f64); 7] = [
     ("slots2", 100.0, 100.0),
     ("slots8", 100.0, 96.0),
     ("ports2", 100.0, 96.0),
-    ("narrow", 92.0, 72.0),
+    ("narrow", 100.0, 92.0),
 ];
 
 /// The pooled-bank relaxation and the row tests prove a row the full search alone could

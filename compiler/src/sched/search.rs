@@ -174,6 +174,9 @@ struct Search<'a> {
     /// Whether a placement longer than the bound is placed again with the items that
     /// slipped on its critical path pinned where they were ready ([`slipped`]).
     pinning: Cell<bool>,
+    /// Whether a placement longer than the bound is placed again with the input its
+    /// critical path starts from first on the bus, the inputs as high after it.
+    leading: Cell<bool>,
     /// Modulo variable expansion: whether to try it, and the last II at which it was
     /// tried and refused, and why.
     expansion: bool,
@@ -384,6 +387,7 @@ fn search_ii(
         ),
         delaying: Cell::new(false),
         pinning: Cell::new(false),
+        leading: Cell::new(false),
         expansion,
         expansion_refused: refused_expansion,
     };
@@ -530,22 +534,26 @@ impl Search<'_> {
             VARIANTS / 2
         };
         let variants = per_ii.min(self.variants_left.get());
-        // (variant, delaying, pinning) of each placement tried after the plain one.
-        let mut tries: Vec<(u32, bool, bool)> = (1..=variants).map(|v| (v, false, false)).collect();
+        // (variant, delaying, pinning, leading) of each placement tried after the plain
+        // one.
+        let mut tries: Vec<(u32, bool, bool, bool)> =
+            (1..=variants).map(|v| (v, false, false, false)).collect();
         if self.stage.nodes.len() <= BACKED_OPS {
-            tries.extend((0..DELAYED_VARIANTS).map(|v| (v, true, false)));
-            tries.extend(PINNED_VARIANTS.iter().map(|&(v, d)| (v, d, true)));
+            tries.extend((0..DELAYED_VARIANTS).map(|v| (v, true, false, false)));
+            tries.extend(PINNED_VARIANTS.iter().map(|&(v, d)| (v, d, true, false)));
+            tries.extend(LEAD_VARIANTS.iter().map(|&(v, p)| (v, false, p, true)));
         }
         let mut best = first;
         let mut kept = keep.as_mut().and_then(|k| k.take());
         let left = self.retries.get();
-        for (v, delaying, pinning) in tries {
-            if !delaying && !pinning {
+        for (v, delaying, pinning, leading) in tries {
+            if !delaying && !pinning && !leading {
                 self.variants_left.set(self.variants_left.get() - 1);
             }
             self.variant.set(v);
             self.delaying.set(delaying);
             self.pinning.set(pinning);
+            self.leading.set(leading);
             self.retries.set(retries);
             let r = self.sequence(ii, None, keep, raised_by);
             let better = match (&r, &best) {
@@ -564,6 +572,7 @@ impl Search<'_> {
         self.variant.set(0);
         self.delaying.set(false);
         self.pinning.set(false);
+        self.leading.set(false);
         self.retries.set(left);
         if let Some(k) = keep {
             **k = kept;
@@ -589,6 +598,11 @@ const PINNED_VARIANTS: [(u32, bool); 6] = [
     (3, false),
     (4, false),
 ];
+/// The placements with a leading input ([`Search::leading`]) tried at one II: (variant,
+/// pinning).
+const LEAD_VARIANTS: [(u32, bool); 5] = [(0, true), (1, true), (2, true), (3, true), (4, true)];
+/// Rounds of leading ([`Search::leading`]) per placement attempt, at most.
+const LEAD_ROUNDS: usize = 1;
 /// Producers delayed per placement attempt, at most.
 const MAX_DELAYS: u32 = 12;
 
@@ -635,6 +649,8 @@ fn attempt(
     let (mut pins, mut tried): (Vec<modulo::Pin>, Vec<modulo::Pin>) = (Vec::new(), Vec::new());
     let mut shortest: Option<(Augmented, Timing)> = None;
     let (mut rounds, mut last_pins) = (0, 0);
+    // Leading (`Search::leading`): inputs put first on the bus.
+    let (mut led, mut just_led) = (0, false);
     loop {
         let aug = plan.materialise(stage);
         let b = if plan.is_empty() {
@@ -680,9 +696,38 @@ fn attempt(
                 } else {
                     None
                 };
-                if shortest.as_ref().is_none_or(|(_, s)| t.length < s.length) {
+                // Or put first on the bus the input the critical path starts from.
+                let leading = search.leading.get()
+                    && led < LEAD_ROUNDS
+                    && ii.is_some()
+                    && t.length > b.length;
+                let lead = leading
+                    .then(|| critical_waits(&aug.stage, &t).1)
+                    .flatten()
+                    .filter(|&i| first.first() != Some(&i));
+                // Just led, the new order's placement is the one to pin from on a tie.
+                let led_now = std::mem::take(&mut just_led);
+                if shortest
+                    .as_ref()
+                    .is_none_or(|(_, s)| t.length < s.length || (led_now && t.length == s.length))
+                {
                     last_pins = pins.len();
                     shortest = Some((aug, t));
+                }
+                if let Some(lead) = lead {
+                    first.clear();
+                    first.push(lead);
+                    let h = b.input_height[usize::from(lead)];
+                    first.extend(
+                        (0..b.input_height.len() as u16)
+                            .filter(|&i| i != lead && b.input_height[usize::from(i)] >= h),
+                    );
+                    led += 1;
+                    just_led = true;
+                    pins.clear();
+                    tried.clear();
+                    last_pins = 0;
+                    continue;
                 }
                 if let Some(pin) = pin {
                     tried.push(pin);
@@ -813,10 +858,23 @@ fn give_up(
 /// Rounds of pinning ([`Search::pinning`]) per placement attempt, at most.
 const PIN_ROUNDS: usize = 10;
 
-/// The item on `t`'s critical path (walked back from the last output through the
-/// operand that landed last) that waited longest past the cycle its operands were
-/// ready, as a pin at that cycle; none of `tried`.
+/// The item on `t`'s critical path ([`critical_waits`]) that waited longest past the
+/// cycle its operands were ready, as a pin at that cycle; none of `tried`.
 fn slipped(stage: &ScalarStage, t: &Timing, tried: &[modulo::Pin]) -> Option<modulo::Pin> {
+    let mut best: Option<(u32, modulo::Pin)> = None;
+    for (wait, pin) in critical_waits(stage, t).0 {
+        if wait > 0 && !tried.contains(&pin) && best.is_none_or(|(w, _)| wait > w) {
+            best = Some((wait, pin));
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
+/// The items on `t`'s critical path, walked back from the last output through the
+/// operand that landed last (the first in operand order on a tie): each as a pin at the
+/// cycle its operands were ready, with the cycles it waited past it, in the order of
+/// the walk; and the input the walk ends at, if it ends at one.
+fn critical_waits(stage: &ScalarStage, t: &Timing) -> (Vec<(u32, modulo::Pin)>, Option<u16>) {
     let land = |o: Operand| t.land_of(o).unwrap_or(0);
     let ready = |ops: &mut dyn Iterator<Item = Operand>| -> (u32, Option<Operand>) {
         ops.fold((0, None), |(c, w), o| {
@@ -827,41 +885,37 @@ fn slipped(stage: &ScalarStage, t: &Timing, tried: &[modulo::Pin]) -> Option<mod
             }
         })
     };
-    let last = (0..stage.results.len()).max_by_key(|&r| t.output[r])?;
-    let mut best: Option<(u32, modulo::Pin)> = None;
-    let mut consider = |wait: u32, pin: modulo::Pin| {
-        if wait > 0 && !tried.contains(&pin) && best.is_none_or(|(w, _)| wait > w) {
-            best = Some((wait, pin));
-        }
+    let Some(last) = (0..stage.results.len()).max_by_key(|&r| t.output[r]) else {
+        return (Vec::new(), None);
     };
     let (r_ready, mut next) = ready(&mut stage.results[last].iter().flatten().copied());
-    let out = t.output[last];
-    consider(
-        out.saturating_sub(r_ready),
+    let mut waits = vec![(
+        t.output[last].saturating_sub(r_ready),
         modulo::Pin::Output {
             result: last as u32,
             cycle: r_ready,
         },
-    );
-    let mut steps = 0;
+    )];
     while let Some(Operand::Node(j)) = next {
-        steps += 1;
-        if steps > stage.nodes.len() {
+        if waits.len() > stage.nodes.len() {
             break;
         }
         let n = &stage.nodes[j as usize];
         let (rdy, w) = ready(&mut n.args[..n.op.arity()].iter().copied());
-        let issue = t.issue[j as usize];
-        consider(
-            issue.saturating_sub(rdy),
+        waits.push((
+            t.issue[j as usize].saturating_sub(rdy),
             modulo::Pin::Node {
                 node: j,
                 cycle: rdy,
             },
-        );
+        ));
         next = w;
     }
-    best.map(|(_, p)| p)
+    let input = match next {
+        Some(Operand::Input { input, .. }) => Some(input),
+        _ => None,
+    };
+    (waits, input)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -998,9 +1052,10 @@ mod tests {
 
     /// Where the variants had left a gap to the exact mode's schedule, the aimed ways of
     /// backing up close it (II / length before them: narrow glossy3 17 / 34 with the
-    /// kernel unrolled, narrow eq7 13 / 19, 4 banks stress-inputs 96 / 97): a producer
-    /// placed later for a value that outlived II, an input that found no banks placed
-    /// first, a slipped item pinned where it was ready. (`tests/quality.rs` verifies
+    /// kernel unrolled, narrow eq7 13 / 19, 4 banks stress-inputs 96 / 97, narrow brdf5
+    /// 22 / 39): a producer placed later for a value that outlived II, an input that
+    /// found no banks placed first, a slipped item pinned where it was ready, the input
+    /// the critical path starts from first on the bus. (`tests/quality.rs` verifies
     /// these schedules with the rest of the corpus; the verifier sits above this module.)
     #[test]
     fn backing_up_reaches_the_exact_optima() {
@@ -1009,6 +1064,7 @@ mod tests {
             ("glossy3", narrow(), 17, 21),
             ("eq7", narrow(), 12, 22),
             ("stress-inputs", banks4, 96, 96),
+            ("brdf5", narrow(), 22, 37),
         ] {
             let st = &corpus_stages(name, &m)[0];
             let s = schedule(st, &m).unwrap();
@@ -1018,6 +1074,41 @@ mod tests {
                 s.ii,
                 s.length
             );
+        }
+    }
+
+    /// The critical path of a placement ends at the input that arrived last among those
+    /// it reads, and every wait it names is the item's start less its operands' landing:
+    /// the input a leading placement puts first on the bus.
+    #[test]
+    fn the_critical_path_names_the_input_it_starts_from() {
+        let m = narrow();
+        let st = &corpus_stages("brdf2", &m)[0];
+        let b = bounds::compute(st, &m);
+        let t = modulo::place(st, &m, Some(b.ii), &b, modulo::Options::PLAIN).unwrap();
+        let (waits, input) = critical_waits(st, &t);
+        let input = input.expect("brdf2's critical path starts at an input");
+        // The walk's first item is the last output; the node reading the input is last.
+        assert!(matches!(waits[0].1, modulo::Pin::Output { .. }));
+        let Some(&(_, modulo::Pin::Node { node, cycle })) = waits.last() else {
+            panic!("the path has a node: {waits:?}");
+        };
+        let n = &st.nodes[node as usize];
+        let args = &n.args[..n.op.arity()];
+        assert!(args
+            .iter()
+            .any(|&a| matches!(a, Operand::Input { input: i, .. } if i == input)));
+        // That input is the operand that landed last (the node's ready cycle).
+        assert_eq!(t.arrival[usize::from(input)] + 1, cycle);
+        for &(wait, pin) in &waits {
+            match pin {
+                modulo::Pin::Node { node, cycle } => {
+                    assert_eq!(t.issue[node as usize] - cycle, wait)
+                }
+                modulo::Pin::Output { result, cycle } => {
+                    assert_eq!(t.output[result as usize] - cycle, wait)
+                }
+            }
         }
     }
 
