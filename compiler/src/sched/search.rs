@@ -547,6 +547,11 @@ impl Search<'_> {
         let mut kept = keep.as_mut().and_then(|k| k.take());
         let left = self.retries.get();
         for (v, delaying, pinning, leading) in tries {
+            // Leading only where the bus order held the best schedule's length.
+            let bus_held = |s: &Schedule| s.length_held_by == Some(Resource::InputBus);
+            if leading && !best.as_ref().is_ok_and(bus_held) {
+                continue;
+            }
             if !delaying && !pinning && !leading {
                 self.variants_left.set(self.variants_left.get() - 1);
             }
@@ -600,7 +605,7 @@ const PINNED_VARIANTS: [(u32, bool); 6] = [
 ];
 /// The placements with a leading input ([`Search::leading`]) tried at one II: (variant,
 /// pinning).
-const LEAD_VARIANTS: [(u32, bool); 5] = [(0, true), (1, true), (2, true), (3, true), (4, true)];
+const LEAD_VARIANTS: [(u32, bool); 2] = [(0, true), (1, true)];
 /// Rounds of leading ([`Search::leading`]) per placement attempt, at most.
 const LEAD_ROUNDS: usize = 1;
 /// Producers delayed per placement attempt, at most.
