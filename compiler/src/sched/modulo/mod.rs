@@ -26,7 +26,8 @@
 //! ([`Options::early_nodes`]), copies for bank clashes and long lifetimes; where those
 //! fall short, the producer of a value that outlived II later ([`Options::not_before`],
 //! from [`Failure::late_node`]), an input that found no banks to land in first
-//! ([`Options::early_inputs`]), and items that slipped on the critical path given room
+//! ([`Options::early_inputs`]; so too the input a placement held by the bus has its
+//! critical path start from), and items that slipped on the critical path given room
 //! where they were ready ([`Options::pins`]). Eviction in Rau's sense is thus a
 //! placement again in which the items that blocked the slipped one are kept out of its
 //! row.
