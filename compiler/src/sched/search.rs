@@ -511,7 +511,9 @@ impl Search<'_> {
     /// [`BACKED_OPS`] ops), the ways of backing up that aim at what went wrong: producers
     /// delayed where a value outlived II ([`Search::delaying`], [`DELAYED_VARIANTS`]
     /// placements), and the items that slipped on the critical path pinned where they
-    /// were ready ([`Search::pinning`], [`PINNED_VARIANTS`]). They come after the
+    /// were ready ([`Search::pinning`], [`PINNED_VARIANTS`]); where the bus held the best
+    /// length, the input the critical path starts from first on the bus, then pins
+    /// ([`Search::leading`], [`LEAD_VARIANTS`]). They come after the
     /// variants and a schedule replaces the best only when it is better, so no schedule
     /// gets worse for them.
     fn varied(
