@@ -562,20 +562,22 @@ fn against_optima(key: &str, m: &Machine, optima: &[Optimum]) -> (usize, usize, 
 
 /// Per machine, the least share of stages (percent) whose II, and whose length at that
 /// II, the heuristic brings to the table's best known schedule: what it reaches today
-/// (issue 16's target is 95 / 90 on every machine). Where it falls short, the report
-/// names the stages (`--nocapture`): bus 2 eq7, glossy3, stress-chain (MVE is another
-/// helper's), stress-wide; 4 banks glossy3, shadow1, stress-chain, stress-inputs;
-/// narrow brdf2 (length 20 against the exact search's copy-free 18 at II 10) and glossy
-/// (18 against 17 at II 9). Narrow's length floor rose to 92 in session 9, when the
-/// leading input (`sched/search.rs`, `Search::leading`) brought brdf5 to the table's 37
-/// (it was 39).
+/// (issue 16's target is 95 / 90 on every machine; every machine meets it since session
+/// 9). Where it falls short, the report names the stages (`--nocapture`): bus 2 eq7
+/// (length 15 against 14 at II 12: the bus order) and stress-chain (201 against 200:
+/// read ports); 4 banks shadow1 (26 against 24 at II 20: the input order) and
+/// stress-chain's last pass (41 against 37 at II 19: write ports); narrow brdf2 (20
+/// against the exact search's copy-free 18 at II 10) and glossy (18 against 17 at II 9).
+/// Narrow's length floor rose to 92 in session 9, when the leading input
+/// (`sched/search.rs`, `Search::leading`) brought brdf5 to the table's 37 (it was 39);
+/// the other floors rose then to the shares session 8's backing-up steps had reached.
 const OPTIMUM_TARGETS: [(&str, f64, f64); 7] = [
-    ("default", 100.0, 96.0),
-    ("bus2", 96.0, 84.0),
-    ("banks4", 100.0, 89.0),
+    ("default", 100.0, 100.0),
+    ("bus2", 100.0, 92.0),
+    ("banks4", 100.0, 94.0),
     ("slots2", 100.0, 100.0),
-    ("slots8", 100.0, 96.0),
-    ("ports2", 100.0, 96.0),
+    ("slots8", 100.0, 100.0),
+    ("ports2", 100.0, 100.0),
     ("narrow", 100.0, 92.0),
 ];
 
