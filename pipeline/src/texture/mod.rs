@@ -589,14 +589,9 @@ impl Texture {
         kept: &mut [[f32; N]; 4],
         out: &mut [[f32; N]; 4],
     ) -> u64 {
-        if self.position_key().is_some() {
-            let base = &self.levels[0];
-            let g = Grid::new(base, self.wrap);
-            if let Some(mask) = g.mask {
-                let (texels, packed, path) =
-                    (&base.texels[..], self.packed.as_ref(), LanePath::best());
-                return lanes::keeping(path, texels, packed, g, mask, coords, n, kept, out);
-            }
+        if let Some((texels, packed, g, mask)) = self.kept_level() {
+            let path = LanePath::best();
+            return lanes::keeping(path, texels, packed, g, mask, coords, n, kept, out);
         }
         self.sample_lanes(coords, n, None, out);
         u64::MAX
@@ -617,17 +612,23 @@ impl Texture {
         n: usize,
         out: &mut [[f32; N]; 4],
     ) {
-        if self.position_key().is_some() && word != u64::MAX {
-            let base = &self.levels[0];
-            let g = Grid::new(base, self.wrap);
-            if let Some(mask) = g.mask {
-                let (texels, packed, path) =
-                    (&base.texels[..], self.packed.as_ref(), LanePath::best());
-                return lanes::kept(path, texels, packed, g, mask, coords, kept, word, n, out);
-            }
+        if let Some((texels, packed, g, mask)) = self.kept_level().filter(|_| word != u64::MAX) {
+            let path = LanePath::best();
+            return lanes::kept(path, texels, packed, g, mask, coords, kept, word, n, out);
         }
-        let _ = (kept, word);
         self.sample_lanes(coords, n, None, out);
+    }
+
+    /// What the kept-position lookups read, where this texture has a
+    /// [`Texture::position_key`]: the base level's texels, its packed words, its grid and
+    /// the power-of-two masks.
+    #[allow(clippy::type_complexity)]
+    fn kept_level(&self) -> Option<(&[[f32; 4]], Option<&PackedRgba8>, Grid, (i64, i64))> {
+        self.position_key()?;
+        let base = &self.levels[0];
+        let g = Grid::new(base, self.wrap);
+        let mask = g.mask?;
+        Some((&base.texels[..], self.packed.as_ref(), g, mask))
     }
 
     /// Whether [`Texture::sample_lanes`] takes the tuned power-of-two repeat RGBA8 bilinear
