@@ -220,8 +220,13 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
             }
             continue;
         }
-        visibility(&rect, bin, frame.tris, &mut s.depth, &mut s.owner);
-        runs(&rect, &s.owner, &mut s.runs);
+        match covering(&rect, bin, frame.tris) {
+            Some(tri) => whole_rows(&rect, tri, &mut s.runs),
+            None => {
+                visibility(&rect, bin, frame.tris, &mut s.depth, &mut s.owner);
+                runs(&rect, &s.owner, &mut s.runs);
+            }
+        }
         for run in &s.runs {
             if run.tri == u32::MAX {
                 target.clear(band_w, run.x, run.y, run.len as usize);
@@ -263,6 +268,79 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
         }
     }
     Ok(fragments)
+}
+
+/// The one triangle of `bin` that owns every pixel of the tile, where the depth test and
+/// the run scan would find exactly that: it covers every pixel (each edge passes at the
+/// tile's four corner pixels, so at every pixel: an edge function is affine and the test
+/// exact), every pixel's depth passes against the cleared buffer (`clamp(z) < 1`, with
+/// `z` the row values [`visibility`] computes, NaN failing as there), and every other
+/// triangle of the bin misses the tile (no pixel inside its bounds and all its edges).
+/// Then [`visibility`] would leave that owner in every pixel and [`runs`] one run per row,
+/// so [`whole_rows`] gives the same runs without either pass: a full-screen quad's tiles
+/// (every peer case) spent a fifth of the band in them. `None`: take the general path.
+#[inline(always)]
+fn covering(rect: &TileRect, bin: &[u32], tris: &[Tri]) -> Option<u32> {
+    let (x1, y1) = (rect.x0 + rect.w - 1, rect.y0 + rect.h - 1);
+    let corners = [(rect.x0, rect.y0), (x1, rect.y0), (rect.x0, y1), (x1, y1)];
+    // Per edge, the least and the largest of `e + bias` over the tile's corners.
+    let range = |t: &Tri| {
+        let mut lo = [i64::MAX; 3];
+        let mut hi = [i64::MIN; 3];
+        for &(x, y) in &corners {
+            let e = t.edges(x, y);
+            for i in 0..3 {
+                let v = e[i].saturating_add(t.bias[i]);
+                lo[i] = lo[i].min(v);
+                hi[i] = hi[i].max(v);
+            }
+        }
+        (lo, hi)
+    };
+    let mut owner = None;
+    for &ti in bin {
+        let t = tris.get(ti as usize)?;
+        let apart = t.bbox[0] > x1 || t.bbox[2] < rect.x0 || t.bbox[1] > y1 || t.bbox[3] < rect.y0;
+        if apart {
+            continue;
+        }
+        let (lo, hi) = range(t);
+        if hi.iter().any(|&h| h <= 0) {
+            continue;
+        }
+        let within =
+            t.bbox[0] <= rect.x0 && t.bbox[2] >= x1 && t.bbox[1] <= rect.y0 && t.bbox[3] >= y1;
+        if owner.is_some() || !within || lo.iter().any(|&l| l <= 0) {
+            return None;
+        }
+        owner = Some(ti);
+    }
+    let ti = owner?;
+    let t = tris.get(ti as usize)?;
+    for y in rect.y0..=y1 {
+        let z = linear(t.zplane.at(t.origin, rect.x0, y), 0);
+        let mut pass = true;
+        for (i, &z) in z.iter().enumerate() {
+            pass &= (i >= rect.w as usize) | (z.clamp(0.0, 1.0) < 1.0);
+        }
+        if !pass {
+            return None;
+        }
+    }
+    Some(ti)
+}
+
+/// The runs of a tile that triangle `tri` owns whole ([`covering`]): one per row, in the
+/// order [`runs`] gives them.
+#[inline(always)]
+fn whole_rows(rect: &TileRect, tri: u32, runs: &mut Vec<Run>) {
+    runs.clear();
+    runs.extend((rect.y0..rect.y0 + rect.h).map(|y| Run {
+        tri,
+        x: rect.x0,
+        y,
+        len: rect.w,
+    }));
 }
 
 /// Depth-test the tile's triangles in submission order, keeping the winner per pixel in
@@ -398,4 +476,93 @@ fn flush(
     pend.fill.clear();
     pend.places.clear();
     Ok(n as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::setup::{setup, ClipVertex};
+    use super::*;
+    use glam::Vec4;
+
+    /// Wherever [`covering`] names an owner, its runs are the ones the depth test and the
+    /// run scan give: pseudo-random sets of big and small triangles (some covering whole
+    /// tiles, depths inside, outside and at the far plane), on a screen whose last tiles
+    /// are partial.
+    #[test]
+    fn a_covering_triangle_gives_the_general_runs() {
+        let (w, h) = (80u32, 70u32);
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |m: u32| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 33) % m as u64) as u32
+        };
+        let (mut fast, mut general, mut fell_back) = (0, 0, 0);
+        for _ in 0..300 {
+            let count = 1 + next(3) as usize;
+            let tris: Vec<Tri> = (0..count)
+                .filter_map(|_| {
+                    // Big triangles (up to 4 screens) cover tiles; small ones cut them.
+                    let span = [0.3f32, 1.0, 4.0, 4.0][next(4) as usize];
+                    let z = [-0.5f32, 0.0, 0.9, 1.0, 1.5][next(5) as usize];
+                    let dz = [0.0f32, 0.2, 1.0][next(3) as usize];
+                    let mut p = || ClipVertex {
+                        pos: Vec4::new(
+                            (next(2001) as f32 / 1000.0 - 1.0) * span,
+                            (next(2001) as f32 / 1000.0 - 1.0) * span,
+                            z + dz * (next(3) as f32 - 1.0),
+                            1.0,
+                        ),
+                        vary: vec![],
+                    };
+                    let vs = [p(), p(), p()];
+                    setup([&vs[0], &vs[1], &vs[2]], w, h, 0)
+                })
+                .collect();
+            let bin: Vec<u32> = (0..tris.len() as u32).collect();
+            for ty in 0..h.div_ceil(TILE) {
+                for tx in 0..w.div_ceil(TILE) {
+                    let rect = TileRect {
+                        x0: tx * TILE,
+                        y0: ty * TILE,
+                        w: TILE.min(w - tx * TILE),
+                        h: TILE.min(h - ty * TILE),
+                    };
+                    let (mut depth, mut owner, mut want) = (Vec::new(), Vec::new(), Vec::new());
+                    visibility(&rect, &bin, &tris, &mut depth, &mut owner);
+                    runs(&rect, &owner, &mut want);
+                    let whole = want.len() == rect.h as usize
+                        && want
+                            .iter()
+                            .all(|r| r.tri != u32::MAX && r.tri == want[0].tri);
+                    match covering(&rect, &bin, &tris) {
+                        Some(tri) => {
+                            let mut got = Vec::new();
+                            whole_rows(&rect, tri, &mut got);
+                            let key = |r: &Run| (r.tri, r.x, r.y, r.len);
+                            assert_eq!(
+                                got.iter().map(key).collect::<Vec<_>>(),
+                                want.iter().map(key).collect::<Vec<_>>(),
+                                "tile ({tx}, {ty})"
+                            );
+                            fast += 1;
+                        }
+                        // Only a triangle alone at every pixel could have been fast.
+                        None if whole => fell_back += 1,
+                        None => general += 1,
+                    }
+                }
+            }
+        }
+        // The sweep reaches both paths, and the fast one most of the time it could.
+        assert!(
+            fast > 100 && general > 100,
+            "{fast} fast, {general} general, {fell_back} whole"
+        );
+        assert!(
+            fell_back < fast,
+            "{fell_back} whole tiles took the general path"
+        );
+    }
 }
