@@ -11,7 +11,7 @@
 //! The loops run over whole fixed-width rows ([`Row`]) so that they vectorise; the band
 //! that calls them is compiled once per instruction set ([`super::tile`]).
 
-use super::setup::{Plane, Tri};
+use super::setup::Tri;
 use super::{RasterMaterial, TILE};
 use crate::batch::FragmentBatch;
 
@@ -232,19 +232,24 @@ impl Fill {
         if window {
             batch.x.extend(x + span.j0..x + span.j0 + n as u32);
             batch.y.extend(std::iter::repeat_n(y, n));
-            push_row(
-                &mut batch.depth,
-                linear_w::<W>(t.zplane.at(t.origin, x, y), j0),
-                n,
-            );
+            let (b, s) = t.zplane.at(t.origin, x, y);
+            push_lanes::<W>(&mut batch.depth, n, |i| b + s * (j0 + i as i32) as f32);
         }
         for (k, col) in self.cols.iter_mut().enumerate() {
             // Each arm stores its own row: one row merged from the arms went through the
             // stack.
             match (t.uniform.get(k), t.planes.get(k)) {
-                (Some(&Some(v)), _) => push_row(col, [v; W], n),
-                (_, Some(p)) => push_row(col, plane_row::<W>(t, p, &span, inv_d.as_ref()), n),
-                (_, None) => push_row(col, [0.0; W], n),
+                (Some(&Some(v)), _) => push_lanes::<W>(col, n, |_| v),
+                (_, Some(p)) => {
+                    let (b, s) = p.at(t.origin, x, y);
+                    let at = |i: usize| b + s * (j0 + i as i32) as f32;
+                    match &inv_d {
+                        None if p.is_constant() => push_lanes::<W>(col, n, |_| b),
+                        None => push_lanes::<W>(col, n, at),
+                        Some(inv_d) => push_lanes::<W>(col, n, |i| at(i) * inv_d[i]),
+                    }
+                }
+                (_, None) => push_lanes::<W>(col, n, |_| 0.0),
             }
         }
         if !mat.lod_textures.is_empty() {
@@ -267,27 +272,30 @@ fn push_row<const W: usize>(col: &mut Vec<f32>, row: [f32; W], n: usize) {
     col.truncate(start + n.min(W));
 }
 
-/// The values of plane `p` over the span's row: affine, or divided by the denominator
-/// (`inv_d` holds its reciprocals) on a perspective triangle.
+/// Append lanes `lane(0), .., lane(n - 1)` to `col` (each lane the formula [`linear_w`]
+/// evaluates, or a constant): all `W` lanes computed in registers and stored straight
+/// into its spare capacity, the first `n` kept (`n <= W`). Through [`push_row`], the row
+/// went to the stack and was copied from there, its reloads waiting on its stores: this
+/// way fig2 and cube frames ran 2-3 % faster (alternated runs, `docs/perf.md`, session
+/// 10). The capacity is there: a column holds a row past its batch ([`super::tile`]), so
+/// the reserve never reallocates.
 #[inline(always)]
-fn plane_row<const W: usize>(
-    t: &Tri,
-    p: &Plane,
-    span: &Span,
-    inv_d: Option<&[f32; W]>,
-) -> [f32; W] {
-    let (b, s) = p.at(t.origin, span.x, span.y);
-    match inv_d {
-        None if p.is_constant() => [b; W],
-        None => linear_w((b, s), span.j0 as i32),
-        Some(inv_d) => {
-            let mut row = linear_w((b, s), span.j0 as i32);
-            for (v, id) in row.iter_mut().zip(inv_d) {
-                *v *= id;
-            }
-            row
-        }
+fn push_lanes<const W: usize>(col: &mut Vec<f32>, n: usize, lane: impl Fn(usize) -> f32) {
+    col.reserve(W);
+    let start = col.len();
+    let Some(spare) = col.spare_capacity_mut().first_chunk_mut::<W>() else {
+        return;
+    };
+    let mut row = [0.0f32; W];
+    for (i, v) in row.iter_mut().enumerate() {
+        *v = lane(i);
     }
+    for (d, &v) in spare.iter_mut().zip(&row) {
+        d.write(v);
+    }
+    // SAFETY: the `W` lanes from `start` were written just above, and `n.min(W)` of them
+    // are kept.
+    unsafe { col.set_len(start + n.min(W)) }
 }
 
 /// What the level of detail of a triangle's pixels shares: the screen-space gradients of
