@@ -36,6 +36,12 @@
 //! `texshade bench`, share of the samples in the rasteriser's band closure): 31 % with the
 //! per-pixel test and edge stepping, 19 % with spans (together with skipping the f32
 //! colour copy when no f32 target is kept and i32 counters in the span interpolation).
+//! A tile that one triangle owns whole (it covers the tile's four corner pixels, so every
+//! pixel, every depth passes the cleared buffer, and the bin's other triangles miss the
+//! tile) skips both passes: its runs are its rows (`tile::covering`), as the passes would
+//! have found them. Every interior tile of a large triangle is such a tile; on the peer
+//! cases' full-screen quads this removed a quarter (fig2) to a third (cube) of the band's
+//! instructions (docs/perf.md, session 10).
 //!
 //! Whole frame, fig2 at 2048x2048, `texshade bench examples/scenes/peer-fig2.toml --size
 //! 2048x2048 --frames 10 --json` against `LP_NUM_THREADS=2 python3
