@@ -104,7 +104,7 @@ fn colour_group(c: &mut Criterion, name: &str, cases: Vec<(&str, Texture, Batche
             let mut out = [[0.0f32; BATCH]; 4];
             b.iter(|| {
                 for (coords, lod) in batches {
-                    tex.sample_lanes(coords, BATCH, Some(lod), &mut out);
+                    tex.sample_lanes(coords.each_ref(), BATCH, Some(lod), &mut out);
                     black_box(&out);
                 }
             })
@@ -268,7 +268,7 @@ fn samplers(c: &mut Criterion) {
             let mut out = [0.0f32; BATCH];
             b.iter(|| {
                 for (coords, _) in &batches {
-                    tex.sample_depth_lanes(coords, BATCH, &mut out);
+                    tex.sample_depth_lanes(coords.each_ref(), BATCH, &mut out);
                     black_box(&out);
                 }
             })

@@ -230,10 +230,10 @@ fn fig2(inputs: &dyn BatchInputs, t: [u16; 4], f: Range<usize>, s: &mut Buffers)
     let [c0, c1, ta, tb, tc, td, e, ..] = &mut s.inp;
     inputs.coord_set(0, f.clone(), c0);
     inputs.coord_set(1, f.clone(), c1);
-    inputs.sample(t[0], c0, f.clone(), ta);
-    inputs.sample(t[1], c1, f.clone(), tb);
-    inputs.sample(t[2], c0, f.clone(), tc);
-    inputs.sample(t[3], c1, f.clone(), td);
+    inputs.sample(t[0], c0.each_ref(), f.clone(), ta);
+    inputs.sample(t[1], c1.each_ref(), f.clone(), tb);
+    inputs.sample(t[2], c0.each_ref(), f.clone(), tc);
+    inputs.sample(t[3], c1.each_ref(), f.clone(), td);
     inputs.light(0, f, e);
     for k in 0..4 {
         let (ta, tb, tc, td, e) = (&ta[k], &tb[k], &tc[k], &td[k], &e[k]);
@@ -263,8 +263,8 @@ fn brdf<const N: usize>(
     inputs.coord_set(0, f.clone(), &mut c[0]);
     inputs.coord_set(1, f.clone(), &mut c[1]);
     for (t, &(gt, ht)) in terms.iter().enumerate().take(N) {
-        inputs.sample(gt, &c[0], f.clone(), &mut g[t]);
-        inputs.sample(ht, &c[1], f.clone(), &mut h[t]);
+        inputs.sample(gt, c[0].each_ref(), f.clone(), &mut g[t]);
+        inputs.sample(ht, c[1].each_ref(), f.clone(), &mut h[t]);
     }
     inputs.light(0, f, e);
     for k in 0..4 {
@@ -297,9 +297,9 @@ fn shadow(
         inputs.coord_set(2 * l32, f.clone(), cg);
         inputs.coord_set(2 * l32 + 1, f.clone(), ch);
         inputs.coord_set(8 + l32, f.clone(), cs);
-        inputs.sample(g, cg, f.clone(), tg);
-        inputs.sample(h, ch, f.clone(), th);
-        inputs.sample_depth(map, cs, f.clone(), &mut s.depth);
+        inputs.sample(g, cg.each_ref(), f.clone(), tg);
+        inputs.sample(h, ch.each_ref(), f.clone(), th);
+        inputs.sample_depth(map, cs.each_ref(), f.clone(), &mut s.depth);
         inputs.light(l32, f.clone(), e);
         let (z, w, stored) = (&cs[2], &cs[3], &s.depth);
         let (first, last) = (l == 0, l + 1 == lights);
@@ -334,8 +334,8 @@ fn glossy_blend(
 ) {
     let [c0, c1, tm, tg, ..] = &mut s.inp;
     inputs.coord_set(0, f.clone(), c0);
-    inputs.sample(mirror, c0, f.clone(), tm);
-    inputs.sample(glossy, c0, f.clone(), tg);
+    inputs.sample(mirror, c0.each_ref(), f.clone(), tm);
+    inputs.sample(glossy, c0.each_ref(), f.clone(), tg);
     inputs.coord_set(1, f, c1);
     let (x, y) = (&c1[0], &c1[1]);
     for k in 0..4 {

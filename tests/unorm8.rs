@@ -172,7 +172,7 @@ mod lookups {
     use texshade_pipeline::engine::{Binding, ShadeEngine, ShadeError};
     use texshade_pipeline::texture::Precision;
     use texshade_pipeline::{render_with, RenderOptions, Shading};
-    use texshade_vm::exec::{BatchInputs, Lane, Lanes4, Vm, BATCH};
+    use texshade_vm::exec::{BatchInputs, Coords, Lane, Lanes4, Vm, BATCH};
 
     use super::example;
 
@@ -209,7 +209,7 @@ mod lookups {
                 out,
             )
         }
-        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+        fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
             let n = frags.len().min(BATCH);
             let lod = self.lod(tex, &frags);
             let t = &self.exact.textures[tex as usize];
@@ -234,7 +234,7 @@ mod lookups {
             }
             self.lookups.fetch_add(n as u64, Ordering::Relaxed);
         }
-        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+        fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
             let n = frags.len().min(BATCH);
             self.exact.textures[tex as usize].sample_depth_lanes(coords, n, out)
         }

@@ -3,9 +3,10 @@
 //! fixed-point VM ([`texshade_vm::exec::lowp::LowpVm`], within the compiler's bound).
 //!
 //! Both read a [`FragmentBatch`] through [`BatchInputs`]: coordinate sets, lights and the
-//! vertex colour are copied column by column straight from the batch's arrays, and
-//! textures are sampled lane by lane at whatever coordinates the VM hands over (the
-//! interpolated set, or the output of an earlier stage after a `texgen`), with the
+//! vertex colour are lent in place from the batch's arrays for a full batch
+//! (`Inputs::rows`) and copied column by column for a partial one, and textures are
+//! sampled lane by lane at whatever coordinates the VM hands over (the interpolated
+//! set's rows, or the output of an earlier stage after a `texgen`), with the
 //! texture's filter and constants decided once per call ([`Texture::sample_lanes`]).
 //! The lookups of one coordinate set share its projection `(s/q, t/q)`, computed once per
 //! batch into the VM's memo (`Inputs::sample_memo`; docs/perf.md, "The brdf case,
@@ -19,7 +20,7 @@ use texshade_compiler::machine::Machine;
 use texshade_compiler::{compile, Compiled};
 use texshade_vm::exec::lowp::{quantize, quantize_lanes, LowpScratch, LowpVm, QLanes4};
 use texshade_vm::exec::{
-    BatchInputs, CoordMemo, Lane, Lanes4, OutputTooShort, Rows, Scratch, Vm, BATCH,
+    BatchInputs, CoordMemo, Coords, Lane, Lanes4, OutputTooShort, Rows, Scratch, Vm, BATCH,
 };
 
 use crate::batch::{Columns4, FragmentBatch};
@@ -114,7 +115,7 @@ impl BatchInputs for Inputs<'_> {
         copy_rows(cols, frags, out);
     }
 
-    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
         let n = frags.len().min(BATCH);
         let lod = self.lod(tex, &frags);
         if let Some(u) = self.binding.unorm8(tex as usize) {
@@ -137,7 +138,7 @@ impl BatchInputs for Inputs<'_> {
     fn sample_memo(
         &self,
         tex: u16,
-        coords: &Lanes4,
+        coords: Coords<'_>,
         memo: &mut CoordMemo,
         frags: Range<usize>,
         out: &mut Lanes4,
@@ -153,15 +154,15 @@ impl BatchInputs for Inputs<'_> {
                     let key = key | (n as u64) << 48;
                     let (uv, kept, word) = memo.derived(project, key, |uv, kept| {
                         first = true;
-                        t.sample_lanes_keeping(uv, n, kept, out)
+                        t.sample_lanes_keeping(uv.each_ref(), n, kept, out)
                     });
                     if !first {
-                        t.sample_lanes_kept(uv, kept, word, n, out);
+                        t.sample_lanes_kept(uv.each_ref(), kept, word, n, out);
                     }
                     return;
                 }
                 let uv = memo.get_or_fill(project);
-                t.sample_lanes(uv, n, self.lod(tex, &frags), out)
+                t.sample_lanes(uv.each_ref(), n, self.lod(tex, &frags), out)
             }
             _ => self.sample(tex, coords, frags, out),
         }
@@ -170,7 +171,7 @@ impl BatchInputs for Inputs<'_> {
     /// Under the `unorm8` precision, an 8-bit texture's lookups come to lowp in Q2.13
     /// straight from the filtered bytes (no f32 values, no conversion): the nearest Q2.13
     /// value of what [`BatchInputs::sample`] gives, as the fixed-point contract asks.
-    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut QLanes4) {
+    fn sample_q(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut QLanes4) {
         let n = frags.len().min(BATCH);
         match self.binding.unorm8(tex as usize) {
             Some(u) => u.sample_lanes_q(coords, n, self.lod(tex, &frags), out),
@@ -200,7 +201,7 @@ impl BatchInputs for Inputs<'_> {
         quantize_rows(self.batch.color.as_ref(), frags, out);
     }
 
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
         let n = frags.len().min(BATCH);
         match self.texture(tex) {
             Some(t) => t.sample_depth_lanes(coords, n, out),
@@ -224,7 +225,8 @@ impl BatchInputs for Inputs<'_> {
     /// A full batch's rows of a coordinate set, light or the colour, in place: the highp
     /// VM clamps them into its slots without copying them first (`copy_rows` was 3
     /// instructions per fragment and column set, 9 % of the shadow case's frame with its
-    /// four lights and four sets). A partial batch is copied.
+    /// four lights and four sets), and samples at a set's rows where they lie (copying
+    /// them was another 9 % of that frame, in callgrind). A partial batch is copied.
     fn rows(&self, of: Rows, frags: Range<usize>) -> Option<[Option<&Lane>; 4]> {
         if frags.len() != BATCH {
             return None;
@@ -552,8 +554,14 @@ mod tests {
                     let mut memo = CoordMemo::new();
                     for &tex in order {
                         let (mut want, mut got) = ([[0.0; BATCH]; 4], [[0.0; BATCH]; 4]);
-                        inputs.sample(tex, &coords, frags.clone(), &mut want);
-                        inputs.sample_memo(tex, &coords, &mut memo, frags.clone(), &mut got);
+                        inputs.sample(tex, coords.each_ref(), frags.clone(), &mut want);
+                        inputs.sample_memo(
+                            tex,
+                            coords.each_ref(),
+                            &mut memo,
+                            frags.clone(),
+                            &mut got,
+                        );
                         for c in 0..4 {
                             for i in 0..n {
                                 assert_eq!(
@@ -587,8 +595,8 @@ mod tests {
         let mut memo = CoordMemo::new();
         memo.get_or_fill(|m| *m = [[0.3; BATCH], [0.7; BATCH], [0.0; BATCH], [1.0; BATCH]]);
         let (mut fresh, mut stale) = ([[0.0; BATCH]; 4], [[0.0; BATCH]; 4]);
-        inputs.sample(1, &coords, 0..BATCH, &mut fresh);
-        inputs.sample_memo(1, &coords, &mut memo, 0..BATCH, &mut stale);
+        inputs.sample(1, coords.each_ref(), 0..BATCH, &mut fresh);
+        inputs.sample_memo(1, coords.each_ref(), &mut memo, 0..BATCH, &mut stale);
         assert_ne!(fresh, stale);
         assert!(stale[0].iter().all(|&x| x == stale[0][0]));
     }

@@ -6,7 +6,7 @@
 use std::ops::Range;
 
 use texshade_vm::exec::lowp::{quantize, QLanes4, ONE};
-use texshade_vm::exec::{BatchInputs, Lane, Lanes4, BATCH};
+use texshade_vm::exec::{BatchInputs, Coords, Lane, Lanes4, BATCH};
 use texshade_vm::{FragmentInputs, ParamId, TexId};
 
 /// Procedural inputs: fragment `i` sits at pixel `(i mod 1024, i / 1024 mod 1024)` of a
@@ -149,7 +149,7 @@ impl BatchInputs for Procedural {
             per_lane(&frags, out, |i| Procedural::coord(set, i));
         })
     }
-    fn sample(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, coords: Coords<'_>, _frags: Range<usize>, out: &mut Lanes4) {
         wide(|| {
             for i in 0..BATCH {
                 let v = Procedural::texel(
@@ -162,7 +162,7 @@ impl BatchInputs for Procedural {
             }
         })
     }
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, _frags: Range<usize>, out: &mut Lane) {
         wide(|| {
             for (i, d) in out.iter_mut().enumerate() {
                 *d = Procedural::depth(
@@ -211,10 +211,10 @@ impl BatchInputs for Procedural {
         }
         lanes(set, frags.start, out)
     }
-    fn sample_q(&self, tex: u16, coords: &Lanes4, _frags: Range<usize>, out: &mut QLanes4) {
+    fn sample_q(&self, tex: u16, coords: Coords<'_>, _frags: Range<usize>, out: &mut QLanes4) {
         // As in `coord_set_q`.
         #[inline(always)]
-        fn lanes(tex: u16, coords: &Lanes4, out: &mut QLanes4) {
+        fn lanes(tex: u16, coords: Coords<'_>, out: &mut QLanes4) {
             let f = |i: usize| {
                 Procedural::texel(
                     tex,
@@ -228,7 +228,7 @@ impl BatchInputs for Procedural {
         }
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
-        unsafe fn avx2(tex: u16, coords: &Lanes4, out: &mut QLanes4) {
+        unsafe fn avx2(tex: u16, coords: Coords<'_>, out: &mut QLanes4) {
             lanes(tex, coords, out)
         }
         #[cfg(target_arch = "x86_64")]
@@ -323,8 +323,8 @@ mod tests {
                 Procedural.coord_set(2, frags.clone(), &mut coords);
                 Procedural.coord_set_q(2, frags.clone(), &mut q);
                 check(&q, &coords, &mut want, "coords");
-                Procedural.sample(1, &coords, frags.clone(), &mut f);
-                Procedural.sample_q(1, &coords, frags.clone(), &mut q);
+                Procedural.sample(1, coords.each_ref(), frags.clone(), &mut f);
+                Procedural.sample_q(1, coords.each_ref(), frags.clone(), &mut q);
                 check(&q, &f, &mut want, "texture");
             }
         }
@@ -336,7 +336,7 @@ mod tests {
         let mut lanes = [[0.0f32; BATCH]; 4];
         Procedural.coord_set(3, frags.clone(), &mut lanes);
         let mut tex = [[0.0f32; BATCH]; 4];
-        Procedural.sample(2, &lanes, frags.clone(), &mut tex);
+        Procedural.sample(2, lanes.each_ref(), frags.clone(), &mut tex);
         for (i, f) in frags.enumerate() {
             let one = Procedural::fragment(f);
             let c = one.coord_set(3);

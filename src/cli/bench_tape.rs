@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use texshade_vm::exec::lowp::QLanes4;
-use texshade_vm::exec::{BatchInputs, Lane, Lanes4, BATCH};
+use texshade_vm::exec::{BatchInputs, Coords, Lane, Lanes4, BATCH};
 use texshade_vm::{FragmentInputs, ParamId, TexId};
 
 use super::bench_inputs::{Procedural, ProceduralFragment};
@@ -114,11 +114,11 @@ impl BatchInputs for Recorder {
         Procedural.coord_set(set, frags, out);
         self.keep(|t| t.lanes.extend_from_slice(out));
     }
-    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
         Procedural.sample(tex, coords, frags, out);
         self.keep(|t| t.lanes.extend_from_slice(out));
     }
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
         Procedural.sample_depth(tex, coords, frags, out);
         self.keep(|t| t.lanes.push(*out));
     }
@@ -137,7 +137,7 @@ impl BatchInputs for Recorder {
         Procedural.coord_set_q(set, frags, out);
         self.keep(|t| t.qlanes.extend_from_slice(out));
     }
-    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut QLanes4) {
+    fn sample_q(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut QLanes4) {
         Procedural.sample_q(tex, coords, frags, out);
         self.keep(|t| t.qlanes.extend_from_slice(out));
     }
@@ -158,12 +158,12 @@ impl BatchInputs for Tape {
             Procedural.coord_set(set, frags, out);
         }
     }
-    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
         if !self.lanes4(out) {
             Procedural.sample(tex, coords, frags, out);
         }
     }
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
         match Tape::take(&self.lanes, &self.at_lane, 1) {
             Some(src) => *out = src[0],
             None => Procedural.sample_depth(tex, coords, frags, out),
@@ -187,7 +187,7 @@ impl BatchInputs for Tape {
             Procedural.coord_set_q(set, frags, out);
         }
     }
-    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut QLanes4) {
+    fn sample_q(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut QLanes4) {
         if !self.qlanes4(out) {
             Procedural.sample_q(tex, coords, frags, out);
         }

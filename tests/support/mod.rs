@@ -8,7 +8,7 @@ use std::ops::Range;
 
 use proptest::prelude::*;
 use texshade::compiler::front::builder::{ProgramBuilder, ShaderBuilder};
-use texshade::vm::exec::{BatchInputs, Lane, Lanes4};
+use texshade::vm::exec::{BatchInputs, Coords, Lane, Lanes4};
 use texshade::vm::{FragmentInputs, Instr, Op, ParamId, Program, TexId};
 
 // ---------------------------------------------------------------- procedural inputs
@@ -99,7 +99,7 @@ fn per_lane(frags: Range<usize>, out: &mut Lanes4, f: impl Fn(usize, usize) -> [
     }
 }
 
-fn lane_coord(coords: &Lanes4, lane: usize) -> [f32; 4] {
+fn lane_coord(coords: Coords<'_>, lane: usize) -> [f32; 4] {
     [0, 1, 2, 3].map(|c| coords[c][lane])
 }
 
@@ -107,10 +107,10 @@ impl BatchInputs for ProcInputs {
     fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
         per_lane(frags, out, |_, f| self.coords(set, f));
     }
-    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
         per_lane(frags, out, |l, _| self.texel(tex, lane_coord(coords, l)));
     }
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
         for (lane, _) in frags.enumerate() {
             out[lane] = self.texel(tex, lane_coord(coords, lane))[0];
         }

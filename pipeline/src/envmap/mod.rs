@@ -299,7 +299,7 @@ mod tests {
             [1.0; N],
         ];
         let mut out = [[0.0f32; N]; 4];
-        tex.sample_lanes(&coords, N, None, &mut out);
+        tex.sample_lanes(coords.each_ref(), N, None, &mut out);
         for i in 0..N {
             let want = tex.sample([coords[0][i], coords[1][i], coords[2][i], 1.0], 0.0);
             for k in 0..4 {

@@ -120,7 +120,7 @@ pub(super) unsafe fn bilinear_rgba8<const N: usize>(
     texels: &[[f32; 4]],
     g: Grid,
     mask: (i64, i64),
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -441,7 +441,7 @@ mod tests {
             let mut out = [[0.0f32; N]; 4];
             let before = GROUPS.with(|g| g.get());
             for c in &batches {
-                tex.bilinear_lanes(path, c, N, &mut out);
+                tex.bilinear_lanes(path, c.each_ref(), N, &mut out);
             }
             let after = GROUPS.with(|g| g.get());
             // Chunks of 32 batches (~50 us), each timed many times, the best of each
@@ -452,7 +452,7 @@ mod tests {
                 for _ in 0..9 {
                     let t = Instant::now();
                     for c in chunk {
-                        tex.bilinear_lanes(path, black_box(c), N, &mut out);
+                        tex.bilinear_lanes(path, black_box(c.each_ref()), N, &mut out);
                         black_box(&out);
                     }
                     b = b.min(t.elapsed().as_secs_f64());

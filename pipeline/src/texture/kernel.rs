@@ -342,7 +342,7 @@ fn trilinear_levels(levels: usize, lod: Option<(&[f32], usize)>) -> usize {
 pub(super) fn sample<const N: usize>(
     isa: IsaKind,
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32]>,
     out: &mut [[f32; N]; 4],
@@ -378,7 +378,7 @@ pub(super) fn sample<const N: usize>(
 pub(super) fn sample_depth<const N: usize>(
     isa: IsaKind,
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
@@ -405,7 +405,7 @@ pub(super) fn sample_depth<const N: usize>(
 /// ([`Texture::project_lanes`]).
 pub(super) fn project_lanes<const N: usize>(
     isa: IsaKind,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -428,7 +428,7 @@ pub(super) fn project_lanes<const N: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn projected_avx2<const N: usize>(
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -438,7 +438,7 @@ unsafe fn projected_avx2<const N: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
 unsafe fn projected_avx512<const N: usize>(
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -447,7 +447,7 @@ unsafe fn projected_avx512<const N: usize>(
 
 #[inline(always)]
 unsafe fn projected<S: Isa, const N: usize>(
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -470,7 +470,7 @@ unsafe fn projected<S: Isa, const N: usize>(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn colour_avx2<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32; N]>,
     out: &mut [[f32; N]; 4],
@@ -482,7 +482,7 @@ unsafe fn colour_avx2<const N: usize>(
 #[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
 unsafe fn colour_avx512<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32; N]>,
     out: &mut [[f32; N]; 4],
@@ -494,7 +494,7 @@ unsafe fn colour_avx512<const N: usize>(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn depth_avx2<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
@@ -505,7 +505,7 @@ unsafe fn depth_avx2<const N: usize>(
 #[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
 unsafe fn depth_avx512<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
@@ -539,7 +539,7 @@ unsafe fn store<S: Isa, const N: usize>(a: &mut [f32; N], i: usize, live: usize,
 #[inline(always)]
 unsafe fn colour<S: Isa, const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32; N]>,
     out: &mut [[f32; N]; 4],
@@ -577,7 +577,7 @@ unsafe fn colour<S: Isa, const N: usize>(
 #[inline(always)]
 unsafe fn depth<S: Isa, const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {

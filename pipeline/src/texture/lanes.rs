@@ -112,7 +112,7 @@ pub(super) fn bilinear_pow2<const N: usize>(
     packed: Option<&PackedRgba8>,
     g: Grid,
     mask: (i64, i64),
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -154,7 +154,7 @@ fn blend_at<const N: usize>(
     packed: Option<&PackedRgba8>,
     g: Grid,
     mask: (i64, i64),
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     (ij, a, fractional): (&[[i32; N]; 2], &[[f32; N]; 2], bool),
     n: usize,
     out: &mut [[f32; N]; 4],
@@ -234,7 +234,7 @@ pub(super) fn keeping<const N: usize>(
     packed: Option<&PackedRgba8>,
     g: Grid,
     mask: (i64, i64),
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     kept: &mut [[f32; N]; 4],
     out: &mut [[f32; N]; 4],
@@ -272,7 +272,7 @@ pub(super) fn kept<const N: usize>(
     packed: Option<&PackedRgba8>,
     g: Grid,
     mask: (i64, i64),
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     kept: &[[f32; N]; 4],
     word: u64,
     n: usize,
@@ -745,7 +745,7 @@ mod speed {
             .collect();
         // The two passes each lookup on its own (what `sample_lanes` runs).
         let two = |tex: &Texture, c: &[[f32; N]; 4], out: &mut [[f32; N]; 4]| {
-            tex.bilinear_lanes(LanePath::Avx2, c, N, out)
+            tex.bilinear_lanes(LanePath::Avx2, c.each_ref(), N, out)
         };
         type Set = fn(f32, f32) -> [f32; 3];
         let fig2: [Set; 2] = [
@@ -782,10 +782,14 @@ mod speed {
                     let tex = &textures[x];
                     match word[set] {
                         None => {
-                            word[set] =
-                                Some(tex.sample_lanes_keeping(&c[set], N, &mut kept[set], out))
+                            word[set] = Some(tex.sample_lanes_keeping(
+                                c[set].each_ref(),
+                                N,
+                                &mut kept[set],
+                                out,
+                            ))
                         }
-                        Some(w) => tex.sample_lanes_kept(&c[set], &kept[set], w, N, out),
+                        Some(w) => tex.sample_lanes_kept(c[set].each_ref(), &kept[set], w, N, out),
                     }
                     black_box(&out);
                 }

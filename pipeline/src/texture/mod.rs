@@ -525,7 +525,7 @@ impl Texture {
     /// the filter and the level's constants are decided once for all lanes.
     pub fn sample_lanes<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         out: &mut [[f32; N]; 4],
@@ -554,7 +554,7 @@ impl Texture {
     /// by q is the slowest step of a projective lookup). Lanes past `n` up to the end of
     /// the last group of 8 or 16 are written too, the rest of `out` left alone.
     pub fn project_lanes<const N: usize>(
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         out: &mut [[f32; N]; 4],
     ) {
@@ -584,7 +584,7 @@ impl Texture {
     /// left alone and the word says so (the later calls then read the coordinates).
     pub fn sample_lanes_keeping<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         kept: &mut [[f32; N]; 4],
         out: &mut [[f32; N]; 4],
@@ -606,7 +606,7 @@ impl Texture {
     /// is [`Texture::sample_lanes`].
     pub fn sample_lanes_kept<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         kept: &[[f32; N]; 4],
         word: u64,
         n: usize,
@@ -657,7 +657,7 @@ impl Texture {
     fn sample_lanes_on<const N: usize>(
         &self,
         isa: IsaKind,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         out: &mut [[f32; N]; 4],
@@ -682,7 +682,7 @@ impl Texture {
     fn bilinear_lanes<const N: usize>(
         &self,
         path: LanePath,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         out: &mut [[f32; N]; 4],
     ) {
@@ -706,7 +706,7 @@ impl Texture {
     /// [`Texture::sample_depth`] for lanes `0..n`.
     pub fn sample_depth_lanes<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         out: &mut [f32; N],
     ) {
@@ -717,7 +717,7 @@ impl Texture {
     fn sample_depth_lanes_on<const N: usize>(
         &self,
         isa: IsaKind,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         out: &mut [f32; N],
     ) {
@@ -1051,8 +1051,8 @@ mod tests {
                     }
                     let mut out = [[0.0f32; N]; 4];
                     for n in [N, 37] {
-                        tx.sample_lanes(&coords, n, Some(&lod), &mut out);
-                        assert_lanes_are_samples(&tx, &coords, &lod, n, &out, &|i, c| {
+                        tx.sample_lanes(coords.each_ref(), n, Some(&lod), &mut out);
+                        assert_lanes_are_samples(&tx, coords.each_ref(), &lod, n, &out, &|i, c| {
                             format!("{w}x{h} {wrap:?} {filter:?} lane {i} {c:?}")
                         });
                     }
@@ -1087,10 +1087,15 @@ mod tests {
                 for path in LanePath::available() {
                     for n in [N, 61, 16, 7] {
                         let mut out = [[0.0f32; N]; 4];
-                        tx.bilinear_lanes(path, &coords, n, &mut out);
-                        assert_lanes_are_samples(&tx, &coords, &[0.0; N], n, &out, &|i, _| {
-                            format!("{w}x{h} {wrap:?} {path:?} n {n} lane {i}")
-                        });
+                        tx.bilinear_lanes(path, coords.each_ref(), n, &mut out);
+                        assert_lanes_are_samples(
+                            &tx,
+                            coords.each_ref(),
+                            &[0.0; N],
+                            n,
+                            &out,
+                            &|i, _| format!("{w}x{h} {wrap:?} {path:?} n {n} lane {i}"),
+                        );
                         // Lanes past `n` are left alone.
                         assert!(out.iter().all(|o| o[n..].iter().all(|&x| x == 0.0)));
                     }
@@ -1167,8 +1172,8 @@ mod tests {
             };
             for path in LanePath::available() {
                 let mut out = [[0.0f32; N]; 4];
-                tx.bilinear_lanes(path, &coords, n, &mut out);
-                assert_lanes_are_samples(&tx, &coords, &[0.0; N], n, &out, &|i, c| {
+                tx.bilinear_lanes(path, coords.each_ref(), n, &mut out);
+                assert_lanes_are_samples(&tx, coords.each_ref(), &[0.0; N], n, &out, &|i, c| {
                     format!("case {case} {w}x{h} {path:?} lane {i} {c:?}")
                 });
             }
@@ -1179,7 +1184,7 @@ mod tests {
     /// lane's coordinates at its `lod`; `what(lane, coords)` names a failing lane.
     fn assert_lanes_are_samples<const N: usize>(
         tx: &Texture,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         lod: &[f32; N],
         n: usize,
         out: &[[f32; N]; 4],

@@ -245,7 +245,9 @@ fn flat_colour_kernels_match_the_reference_on_every_copy() {
                         check_batches(
                             &lookups,
                             &what,
-                            &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                            &|c, n, lod, out| {
+                                tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out)
+                            },
                             &|c, l| tx.sample(c, l),
                         );
                     }
@@ -253,7 +255,7 @@ fn flat_colour_kernels_match_the_reference_on_every_copy() {
                     check_batches(
                         &lookups,
                         &format!("{w}x{h} {:?} {filter:?} {wrap:?} best", tx.format),
-                        &|c, n, lod, out| tx.sample_lanes(c, n, Some(lod), out),
+                        &|c, n, lod, out| tx.sample_lanes(c.each_ref(), n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
                 }
@@ -288,21 +290,23 @@ fn lookups_at_projected_coordinates_match_the_reference() {
                     for isa in IsaKind::available() {
                         let project = |c: &Lanes, n: usize| {
                             let mut p = [[f32::NAN; N]; 4];
-                            super::kernel::project_lanes(isa, c, n, &mut p);
+                            super::kernel::project_lanes(isa, c.each_ref(), n, &mut p);
                             p
                         };
                         let what = format!("{w}x{h} {:?} {filter:?} {wrap:?} {isa:?}", tx.format);
                         check_batches(
                             &lookups,
                             &format!("{what} projected, best"),
-                            &|c, n, lod, out| tx.sample_lanes(&project(c, n), n, Some(lod), out),
+                            &|c, n, lod, out| {
+                                tx.sample_lanes(project(c, n).each_ref(), n, Some(lod), out)
+                            },
                             &|c, l| tx.sample(c, l),
                         );
                         check_batches(
                             &lookups,
                             &format!("{what} projected, kernel"),
                             &|c, n, lod, out| {
-                                tx.sample_lanes_on(isa, &project(c, n), n, Some(lod), out)
+                                tx.sample_lanes_on(isa, project(c, n).each_ref(), n, Some(lod), out)
                             },
                             &|c, l| tx.sample(c, l),
                         );
@@ -357,7 +361,7 @@ fn trilinear_kernels_match_at_every_level_boundary() {
                 check_batches(
                     &lookups,
                     &format!("{w}x{h} {wrap:?} trilinear {isa:?}"),
-                    &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                    &|c, n, lod, out| tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out),
                     &|c, l| tx.sample(c, l),
                 );
             }
@@ -365,7 +369,7 @@ fn trilinear_kernels_match_at_every_level_boundary() {
             let mut coords = [[0.3f32; N]; 4];
             coords[0][5] = 0.77;
             let mut out = [[0.0f32; N]; 4];
-            tx.sample_lanes(&coords, N, Some(&[2.5; 10]), &mut out);
+            tx.sample_lanes(coords.each_ref(), N, Some(&[2.5; 10]), &mut out);
             for i in 0..N {
                 let want = tx.sample(
                     [coords[0][i], 0.3, 0.3, 0.3],
@@ -441,7 +445,7 @@ fn environment_kernels_match_the_reference_on_every_copy() {
                     check_batches(
                         &dirs,
                         &format!("{shape:?} side {side} {filter:?} {isa:?}"),
-                        &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                        &|c, n, lod, out| tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
                 }
@@ -501,7 +505,7 @@ fn coherent_environment_spans_match_across_faces_and_seams() {
                 check_batches(
                     &dirs,
                     &format!("coherent {shape:?} side {side} {isa:?}"),
-                    &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                    &|c, n, lod, out| tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out),
                     &|c, l| tx.sample(c, l),
                 );
             }
@@ -519,7 +523,7 @@ fn coherent_environment_spans_match_across_faces_and_seams() {
 fn depth_into(tx: &Texture, isa: IsaKind, c: &Lanes, n: usize, out: &mut Lanes) {
     let mut d = [out[0][0]; N];
     d.copy_from_slice(&out[0]);
-    tx.sample_depth_lanes_on(isa, c, n, &mut d);
+    tx.sample_depth_lanes_on(isa, c.each_ref(), n, &mut d);
     out[0] = d;
     for k in 1..4 {
         out[k][..n].fill(0.0);
@@ -568,7 +572,7 @@ fn edited_textures_fall_back_to_the_reference() {
     tx.levels[0].texels.truncate(10);
     let coords = [[0.9f32; N]; 4];
     let mut out = [[0.0f32; N]; 4];
-    tx.sample_lanes(&coords, N, None, &mut out);
+    tx.sample_lanes(coords.each_ref(), N, None, &mut out);
     let want = tx.sample([0.9; 4], 0.0);
     assert_eq!(out[0][3].to_bits(), want[0].to_bits());
 }
@@ -592,7 +596,7 @@ fn integral_lods_keep_the_lower_level_bit_for_bit() {
         check_batches(
             &lookups,
             &format!("-0 at lod 0 {isa:?}"),
-            &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+            &|c, n, lod, out| tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out),
             &|c, l| tx.sample(c, l),
         );
     }
@@ -625,7 +629,7 @@ fn coherent_rgba8_footprints_match_at_every_edge() {
                     check_batches(
                         &lookups,
                         &format!("coherent {w}x{h} {wrap:?} {filter:?} {isa:?}"),
-                        &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                        &|c, n, lod, out| tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
                 }
@@ -674,14 +678,16 @@ fn span_footprints_match_at_every_edge_and_seam() {
                         check_batches(
                             &lookups,
                             &format!("span {w}x{h} {:?} {filter:?} {wrap:?} {isa:?}", tx.format),
-                            &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                            &|c, n, lod, out| {
+                                tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out)
+                            },
                             &|c, l| tx.sample(c, l),
                         );
                     }
                     check_batches(
                         &lookups,
                         &format!("span {w}x{h} {:?} {filter:?} {wrap:?} best", tx.format),
-                        &|c, n, lod, out| tx.sample_lanes(c, n, Some(lod), out),
+                        &|c, n, lod, out| tx.sample_lanes(c.each_ref(), n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
                     // The tuned power-of-two RGBA8 paths, each (the AVX2 one's f32 window).
@@ -690,7 +696,7 @@ fn span_footprints_match_at_every_edge_and_seam() {
                             check_batches(
                                 &lookups,
                                 &format!("span {w}x{h} {filter:?} {wrap:?} {path:?}"),
-                                &|c, n, _, out| tx.bilinear_lanes(path, c, n, out),
+                                &|c, n, _, out| tx.bilinear_lanes(path, c.each_ref(), n, out),
                                 &|c, l| tx.sample(c, l),
                             );
                         }
@@ -826,7 +832,7 @@ fn coherent_trilinear_footprints_match_at_every_edge() {
                     check_batches(
                         &lookups,
                         &format!("trilinear rows {w}x{h} {wrap:?} {:?} {isa:?}", tx.format),
-                        &|c, n, lod, out| tx.sample_lanes_on(isa, c, n, Some(lod), out),
+                        &|c, n, lod, out| tx.sample_lanes_on(isa, c.each_ref(), n, Some(lod), out),
                         &|c, l| tx.sample(c, l),
                     );
                 }
@@ -909,7 +915,7 @@ fn rotated_spans_match_on_the_tuned_rgba8_path() {
             check_batches(
                 &lookups,
                 &format!("rotated spans {w}x{h} {path:?}"),
-                &|c, n, _, out| tx.bilinear_lanes(path, c, n, out),
+                &|c, n, _, out| tx.bilinear_lanes(path, c.each_ref(), n, out),
                 &|c, l| tx.sample(c, l),
             );
         }
@@ -928,7 +934,7 @@ fn rotated_spans_match_on_the_tuned_rgba8_path() {
             &format!("rotated spans {w}x{h} keeping"),
             &|c, n, _, out| {
                 let mut kept = garbage;
-                tx.sample_lanes_keeping(c, n, &mut kept, out);
+                tx.sample_lanes_keeping(c.each_ref(), n, &mut kept, out);
             },
             &|c, l| tx.sample(c, l),
         );
@@ -937,8 +943,8 @@ fn rotated_spans_match_on_the_tuned_rgba8_path() {
             &format!("rotated spans {w}x{h} kept"),
             &|c, n, _, out| {
                 let (mut kept, mut first) = (garbage, [[0.0; N]; 4]);
-                let word = other.sample_lanes_keeping(c, n, &mut kept, &mut first);
-                tx.sample_lanes_kept(c, &kept, word, n, out);
+                let word = other.sample_lanes_keeping(c.each_ref(), n, &mut kept, &mut first);
+                tx.sample_lanes_kept(c.each_ref(), &kept, word, n, out);
             },
             &|c, l| tx.sample(c, l),
         );

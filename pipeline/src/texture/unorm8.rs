@@ -405,7 +405,7 @@ impl Unorm8Texture {
     /// [`Texture::sample_lanes`]), bit for bit.
     pub fn sample_lanes<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         out: &mut [[f32; N]; 4],
@@ -416,7 +416,7 @@ impl Unorm8Texture {
     /// [`Unorm8Texture::sample_q`] for lanes `0..n` of a batch, bit for bit.
     pub fn sample_lanes_q<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         out: &mut [[i16; N]; 4],
@@ -428,7 +428,7 @@ impl Unorm8Texture {
     pub fn sample_lanes_on<const N: usize>(
         &self,
         k: Kernel,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         out: &mut [[f32; N]; 4],
@@ -447,7 +447,7 @@ impl Unorm8Texture {
     pub fn sample_lanes_q_on<const N: usize>(
         &self,
         k: Kernel,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         out: &mut [[i16; N]; 4],
@@ -468,7 +468,7 @@ impl Unorm8Texture {
     #[cfg(target_arch = "x86_64")]
     fn fused<const N: usize>(
         &self,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         sink: &mut fused::Sink<'_, N>,
     ) -> bool {
@@ -525,7 +525,7 @@ impl Unorm8Texture {
     fn words<const N: usize>(
         &self,
         kernel: Kernel,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         px: &mut [u32; N],
@@ -550,7 +550,7 @@ impl Unorm8Texture {
         &self,
         kernel: Kernel,
         l: usize,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         px: &mut [u32; N],
     ) {
@@ -581,7 +581,7 @@ impl Unorm8Texture {
     fn trilinear_words<const N: usize>(
         &self,
         kernel: Kernel,
-        coords: &[[f32; N]; 4],
+        coords: [&[f32; N]; 4],
         n: usize,
         lod: Option<&[f32]>,
         px: &mut [u32; N],
@@ -627,7 +627,7 @@ fn positions<const N: usize>(
     kernel: Kernel,
     level: &PackedRgba8,
     axes: Axes,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     k: &mut [i32; N],
     w: &mut [[i32; N]; 2],
@@ -646,7 +646,7 @@ fn positions<const N: usize>(
 unsafe fn positions_avx2<const N: usize>(
     level: &PackedRgba8,
     axes: Axes,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     k: &mut [i32; N],
     w: &mut [[i32; N]; 2],
@@ -658,7 +658,7 @@ unsafe fn positions_avx2<const N: usize>(
 fn positions_in<const N: usize>(
     level: &PackedRgba8,
     axes: Axes,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     k: &mut [i32; N],
     w: &mut [[i32; N]; 2],
@@ -715,7 +715,7 @@ fn axis_lane<const AXES: u8>(x: f32, n: i32, inv: f32) -> (i32, i32, bool) {
 #[inline(always)]
 fn positions_for<const N: usize, const AXES: u8, const DIVIDE: bool>(
     level: &PackedRgba8,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     k: &mut [i32; N],
     w: &mut [[i32; N]; 2],

@@ -151,15 +151,22 @@ pub type Lane = [f32; BATCH];
 /// A batch's worth of 4-vectors, one lane per component.
 pub type Lanes4 = [Lane; 4];
 
+/// A batch's coordinates as the samplers read them: one borrowed lane per component. The
+/// VM lends an interpolated set's rows in place where the inputs lend them
+/// ([`BatchInputs::rows`]) and points into its own buffer where it had to copy (a partial
+/// batch, coordinates made by an earlier stage); an owned [`Lanes4`] is viewed with
+/// `each_ref()`.
+pub type Coords<'a> = [&'a Lane; 4];
+
 /// Where a batch's inputs come from. `frags` is the range of fragment indices (within
 /// the whole run) of the batch; lane `i` is fragment `frags.start + i`, and only the first
 /// `frags.len()` lanes need be written. Coordinates handed to `sample` are whatever the
 /// coordinate set holds for each lane: interpolated, or produced by an earlier stage
-/// (a dependent lookup).
+/// (a dependent lookup); only their first `frags.len()` lanes are meaningful.
 pub trait BatchInputs: Sync {
     fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4);
-    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4);
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane);
+    fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4);
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane);
 
     /// [`BatchInputs::sample`], given a memo the VM keeps beside `coords`: it is empty
     /// after the VM gathers a coordinate set, and the lookups that follow at the same
@@ -170,7 +177,7 @@ pub trait BatchInputs: Sync {
     fn sample_memo(
         &self,
         tex: u16,
-        coords: &Lanes4,
+        coords: Coords<'_>,
         memo: &mut CoordMemo,
         frags: Range<usize>,
         out: &mut Lanes4,
@@ -186,7 +193,8 @@ pub trait BatchInputs: Sync {
     /// The lanes [`BatchInputs::coord_set`], [`BatchInputs::light`] or
     /// [`BatchInputs::color`] would write for `of`, borrowed where the inputs hold them
     /// as arrays (a rasterised batch's columns), so that the VM clamps them into its
-    /// slots in place instead of copying them through its buffer first. A component
+    /// slots in place instead of copying them through its buffer first, and hands a
+    /// coordinate set's rows to the samplers as they are ([`Coords`]). A component
     /// `None` reads zeros (an absent column). `None` (the default): call the copying
     /// method; an implementation may answer only for full batches.
     fn rows(&self, of: Rows, frags: Range<usize>) -> Option<[Option<&Lane>; 4]> {
@@ -208,7 +216,7 @@ pub trait BatchInputs: Sync {
         lowp::quantize_lanes(&tmp, out);
     }
     /// [`BatchInputs::sample`] (a colour texture) as Q2.13 values.
-    fn sample_q(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut lowp::QLanes4) {
+    fn sample_q(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut lowp::QLanes4) {
         let mut tmp = [[0.0; BATCH]; 4];
         self.sample(tex, coords, frags, &mut tmp);
         lowp::quantize_lanes(&tmp, out);
@@ -669,9 +677,11 @@ impl Vm {
         } = scratch;
         let (coords, tmp): (&mut Lanes4, &mut Lanes4) = (coords, tmp);
         for stage in &self.program.stages {
-            // The coordinates `coords` holds: inputs at the same coordinates are adjacent
-            // (`compact` orders them so), and each set is gathered once per stage.
+            // The coordinates held (lent by the inputs, or copied into `coords`): inputs
+            // at the same coordinates are adjacent (`compact` orders them so), and each
+            // set is gathered once per stage.
             let mut held: Option<CoordSlots> = None;
+            let mut lent: Option<Coords<'_>> = None;
             for inp in &stage.inputs {
                 // An interpolated light, colour or coordinate set as an input: clamped
                 // straight from the inputs' arrays where they lend them (`coords` and
@@ -697,6 +707,7 @@ impl Vm {
                     coords: &mut *coords,
                     memo: &mut *memo,
                     set: &mut held,
+                    lent: &mut lent,
                 };
                 fetch(inp, slots, inputs, frags.clone(), at, tmp);
                 let clamped = !matches!(
@@ -800,41 +811,65 @@ impl Kernels for Scalar {
     }
 }
 
+/// Zeros: the rows of the components of a lent set that has no column for them.
+static ZEROS: Aligned<Lane> = Aligned([0.0; BATCH]);
+
 /// The coordinates a stage's fetches share: the set last gathered (`set`, `None` before
-/// the first), its lanes, and the inputs' memo of them, emptied at each gather.
-struct Held<'a> {
+/// the first), its rows (`lent` by the inputs, or else copied into `coords`), and the
+/// inputs' memo of them, emptied at each gather.
+struct Held<'a, 'i> {
     coords: &'a mut Lanes4,
     memo: &'a mut CoordMemo,
     set: &'a mut Option<CoordSlots>,
+    lent: &'a mut Option<Coords<'i>>,
 }
 
-impl Held<'_> {
-    /// Gather `c` into the coordinates unless they hold it already.
+impl<'i> Held<'_, 'i> {
+    /// Gather `c` unless it is held already: an interpolated set's rows borrowed where
+    /// the inputs lend them ([`BatchInputs::rows`], a full batch), copied into `coords`
+    /// otherwise (a partial batch; slots, which a later input of the stage may reuse).
     #[inline(always)]
     fn gather(
         &mut self,
         slots: &Slots,
         c: CoordSlots,
-        inputs: &dyn BatchInputs,
+        inputs: &'i dyn BatchInputs,
         frags: Range<usize>,
     ) {
         if *self.set != Some(c) {
-            gather(slots, c, inputs, frags, self.coords);
+            *self.lent = match c {
+                CoordSlots::Set(k) => inputs
+                    .rows(Rows::Set(k), frags.clone())
+                    .map(|rows| rows.map(|r| r.unwrap_or(&ZEROS.0))),
+                CoordSlots::Slots(_) => None,
+            };
+            if self.lent.is_none() {
+                gather(slots, c, inputs, frags, self.coords);
+            }
             self.memo.clear();
             *self.set = Some(c);
         }
     }
 }
 
+/// The rows of the held set: those `lent`, or else the copy in `coords`.
+#[inline(always)]
+fn held_rows<'s>(lent: &Option<Coords<'s>>, coords: &'s Lanes4) -> Coords<'s> {
+    match *lent {
+        Some(rows) => rows,
+        None => coords.each_ref(),
+    }
+}
+
 /// Fetch one input into `tmp` (raw: colour inputs are clamped on the way into their
 /// slots), gathering its coordinates unless `held` says they are there.
 #[inline(always)]
-fn fetch(
+fn fetch<'i>(
     inp: &LoadedInput,
     slots: &Slots,
-    inputs: &dyn BatchInputs,
+    inputs: &'i dyn BatchInputs,
     frags: Range<usize>,
-    mut held: Held,
+    mut held: Held<'_, 'i>,
     tmp: &mut Lanes4,
 ) {
     match inp.fetch {
@@ -844,19 +879,22 @@ fn fetch(
             coords: c,
         } => {
             held.gather(slots, c, inputs, frags.clone());
+            let at = held_rows(held.lent, held.coords);
             if depth {
-                inputs.sample_depth(tex, held.coords, frags, &mut tmp[0]);
+                inputs.sample_depth(tex, at, frags, &mut tmp[0]);
             } else {
-                inputs.sample_memo(tex, held.coords, held.memo, frags, tmp);
+                inputs.sample_memo(tex, at, held.memo, frags, tmp);
             }
         }
         Fetch::TexCoord(c) => {
             held.gather(slots, c, inputs, frags.clone());
-            *tmp = *held.coords;
+            for (t, row) in tmp.iter_mut().zip(held_rows(held.lent, held.coords)) {
+                *t = *row;
+            }
         }
         Fetch::Depth(c) => {
             held.gather(slots, c, inputs, frags.clone());
-            let (z, w) = (&held.coords[2], &held.coords[3]);
+            let [_, _, z, w] = held_rows(held.lent, held.coords);
             for (i, d) in tmp[0].iter_mut().enumerate() {
                 *d = z[i] / w[i];
             }
@@ -911,11 +949,11 @@ impl BatchInputs for crate::interp::ConstantInputs {
         let v = crate::interp::FragmentInputs::coord_set(self, set);
         broadcast(v, out);
     }
-    fn sample(&self, tex: u16, _coords: &Lanes4, _frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, _coords: Coords<'_>, _frags: Range<usize>, out: &mut Lanes4) {
         let v = self.textures.get(tex as usize).copied().unwrap_or([0.0; 4]);
         broadcast(v, out);
     }
-    fn sample_depth(&self, tex: u16, _coords: &Lanes4, _frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, _coords: Coords<'_>, _frags: Range<usize>, out: &mut Lane) {
         let v = self.textures.get(tex as usize).copied().unwrap_or([0.0; 4]);
         *out = [v[0]; BATCH];
     }
@@ -933,7 +971,7 @@ impl BatchInputs for crate::interp::ConstantInputs {
         let v = crate::interp::FragmentInputs::coord_set(self, set);
         lowp::broadcast_q(v, out);
     }
-    fn sample_q(&self, tex: u16, _c: &Lanes4, _frags: Range<usize>, out: &mut lowp::QLanes4) {
+    fn sample_q(&self, tex: u16, _c: Coords<'_>, _frags: Range<usize>, out: &mut lowp::QLanes4) {
         let v = self.textures.get(tex as usize).copied().unwrap_or([0.0; 4]);
         lowp::broadcast_q(v, out);
     }
@@ -1104,7 +1142,7 @@ output 1
         fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
             fill(set + 1, &frags, out);
         }
-        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+        fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
             fill(100 + tex as u32, &frags, out);
             for c in 0..4 {
                 for i in 0..BATCH {
@@ -1112,7 +1150,7 @@ output 1
                 }
             }
         }
-        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+        fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
             let mut all = [[0.0; BATCH]; 4];
             self.sample(tex, coords, frags, &mut all);
             *out = all[0];
@@ -1353,10 +1391,10 @@ output 0
         fn coord_set(&self, _set: u32, frags: Range<usize>, out: &mut Lanes4) {
             self.copy(Columns::SET, frags, out);
         }
-        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+        fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
             Awkward.sample(tex, coords, frags, out);
         }
-        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+        fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
             Awkward.sample_depth(tex, coords, frags, out);
         }
         fn light(&self, _light: u32, frags: Range<usize>, out: &mut Lanes4) {
@@ -1423,13 +1461,13 @@ output 0
         fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
             Awkward.coord_set(set, frags, out);
         }
-        fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+        fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
             Awkward.sample(tex, coords, frags, out);
         }
         fn sample_memo(
             &self,
             tex: u16,
-            coords: &Lanes4,
+            coords: Coords<'_>,
             memo: &mut CoordMemo,
             frags: Range<usize>,
             out: &mut Lanes4,
@@ -1451,7 +1489,7 @@ output 0
                 }
             }
         }
-        fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+        fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
             Awkward.sample_depth(tex, coords, frags, out);
         }
         fn light(&self, light: u32, frags: Range<usize>, out: &mut Lanes4) {

@@ -11,7 +11,7 @@
 
 use std::ops::Range;
 
-use super::{BatchInputs, Lane, Lanes4, BATCH};
+use super::{BatchInputs, Coords, Lane, Lanes4, BATCH};
 use crate::interp::FragmentInputs;
 use crate::program::{ParamId, TexId};
 
@@ -57,7 +57,7 @@ where
 
 /// Lane `lane` of `coords` as one coordinate.
 #[inline(always)]
-fn at(coords: &Lanes4, lane: usize) -> [f32; 4] {
+fn at(coords: Coords<'_>, lane: usize) -> [f32; 4] {
     [
         coords[0][lane],
         coords[1][lane],
@@ -85,13 +85,13 @@ where
         }
     }
 
-    fn sample(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+    fn sample(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lanes4) {
         for (lane, i) in (0..BATCH).zip(frags) {
             put(out, lane, (self.0)(i).sample(TexId(tex), at(coords, lane)));
         }
     }
 
-    fn sample_depth(&self, tex: u16, coords: &Lanes4, frags: Range<usize>, out: &mut Lane) {
+    fn sample_depth(&self, tex: u16, coords: Coords<'_>, frags: Range<usize>, out: &mut Lane) {
         for (lane, i) in (0..BATCH).zip(frags) {
             out[lane] = (self.0)(i).sample_depth(TexId(tex), at(coords, lane));
         }

@@ -199,7 +199,7 @@ impl<const N: usize> Sink<'_, N> {
 pub(super) unsafe fn sample<const N: usize, const AXES: u8>(
     level: &PackedRgba8,
     signed: bool,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     sink: &mut Sink<'_, N>,
 ) -> u32 {

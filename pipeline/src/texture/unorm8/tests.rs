@@ -100,8 +100,8 @@ fn every_kernel_is_the_scalar_reference_bit_for_bit() {
             for n in [N, 61, 16, 7, 0] {
                 let mut out = [[7.0f32; N]; 4];
                 let mut q = [[7i16; N]; 4];
-                u8t.sample_lanes_on(kernel, &c, n, Some(&lod), &mut out);
-                u8t.sample_lanes_q_on(kernel, &c, n, Some(&lod), &mut q);
+                u8t.sample_lanes_on(kernel, c.each_ref(), n, Some(&lod), &mut out);
+                u8t.sample_lanes_q_on(kernel, c.each_ref(), n, Some(&lod), &mut q);
                 for i in 0..N {
                     let coord = [c[0][i], c[1][i], c[2][i], c[3][i]];
                     let (want, want_q) = if i < n {
@@ -153,7 +153,7 @@ fn uniform_level_trilinear_is_the_scalar_reference() {
                 for kernel in Kernel::available() {
                     for n in [N, 61, 16, 1, 0] {
                         let mut q = [[7i16; N]; 4];
-                        u8t.sample_lanes_q_on(kernel, &c, n, Some(&lod), &mut q);
+                        u8t.sample_lanes_q_on(kernel, c.each_ref(), n, Some(&lod), &mut q);
                         for i in 0..N {
                             let coord = [c[0][i], c[1][i], c[2][i], c[3][i]];
                             let want = if i < n {
@@ -205,7 +205,7 @@ fn unorm8_is_within_its_bound_of_exact() {
             .map(|_| (next() % 900) as f32 / 100.0 - 1.0)
             .collect();
         let mut out = [[0.0f32; N]; 4];
-        u8t.sample_lanes(&c, N, Some(&lod), &mut out);
+        u8t.sample_lanes(c.each_ref(), N, Some(&lod), &mut out);
         for i in 0..N {
             let coord = [c[0][i], c[1][i], c[2][i], c[3][i]];
             let exact = tex.sample(coord, lod[i]);
@@ -367,20 +367,20 @@ fn unorm8_speed() {
             let mut q = [[0i16; N]; 4];
             best[0] = best[0].min(time(&mut || {
                 for c in &batches {
-                    tex.sample_lanes(black_box(c), N, None, &mut out);
+                    tex.sample_lanes(black_box(c.each_ref()), N, None, &mut out);
                     black_box(&out);
                 }
             }));
             for (j, &k) in Kernel::available().iter().enumerate() {
                 best[1 + 2 * j] = best[1 + 2 * j].min(time(&mut || {
                     for c in &batches {
-                        u8t.sample_lanes_on(k, black_box(c), N, None, &mut out);
+                        u8t.sample_lanes_on(k, black_box(c.each_ref()), N, None, &mut out);
                         black_box(&out);
                     }
                 }));
                 best[2 + 2 * j] = best[2 + 2 * j].min(time(&mut || {
                     for c in &batches {
-                        u8t.sample_lanes_q_on(k, black_box(c), N, None, &mut q);
+                        u8t.sample_lanes_q_on(k, black_box(c.each_ref()), N, None, &mut q);
                         black_box(&q);
                     }
                 }));

@@ -58,10 +58,10 @@ pub(super) fn fetch(
         } => {
             gather(slots, c, inputs, frags.clone(), coords, held);
             if depth {
-                inputs.sample_depth(tex, coords, frags, &mut tmp[0]);
+                inputs.sample_depth(tex, coords.each_ref(), frags, &mut tmp[0]);
                 quantize_lane(&tmp[0], &mut qtmp[0]);
             } else {
-                inputs.sample_q(tex, coords, frags, qtmp);
+                inputs.sample_q(tex, coords.each_ref(), frags, qtmp);
             }
         }
         // The f32 coordinates `held` are left as they are for the samples after this.

@@ -404,13 +404,19 @@ output 0
         fn coord_set(&self, set: u32, frags: Range<usize>, out: &mut Lanes4) {
             wavy(set, &frags, out);
         }
-        fn sample(&self, tex: u16, _c: &Lanes4, frags: Range<usize>, out: &mut Lanes4) {
+        fn sample(
+            &self,
+            tex: u16,
+            _c: crate::exec::Coords<'_>,
+            frags: Range<usize>,
+            out: &mut Lanes4,
+        ) {
             wavy(10 + tex as u32, &frags, out);
         }
         fn sample_depth(
             &self,
             _t: u16,
-            _c: &Lanes4,
+            _c: crate::exec::Coords<'_>,
             _f: Range<usize>,
             out: &mut crate::exec::Lane,
         ) {
