@@ -214,6 +214,13 @@ pub(super) struct Plan {
     border: bool,
 }
 
+/// An array of uninitialised level plans, written by no instruction.
+#[inline(always)]
+fn uninit_levels() -> [MaybeUninit<LevelPlan>; MAX_LEVELS] {
+    // SAFETY: an array of `MaybeUninit` needs no initialisation.
+    unsafe { MaybeUninit::<[MaybeUninit<LevelPlan>; MAX_LEVELS]>::uninit().assume_init() }
+}
+
 impl Plan {
     /// Level `l` (below `count`, which the kernels keep to).
     #[inline(always)]
@@ -226,7 +233,10 @@ impl Plan {
     fn empty(kind: Kind) -> Plan {
         Plan {
             kind,
-            levels: [MaybeUninit::uninit(); MAX_LEVELS],
+            // One uninitialised array, not sixteen uninitialised elements: LLVM merged
+            // those with the zeroed fields below into a memset of the whole plan
+            // (1688 bytes per batch call, 1.6 % of the peer shadow case in callgrind).
+            levels: uninit_levels(),
             count: 0,
             top: 0,
             side: 0,
