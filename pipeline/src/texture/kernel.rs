@@ -214,6 +214,13 @@ pub(super) struct Plan {
     border: bool,
 }
 
+/// An array of uninitialised level plans, written by no instruction.
+#[inline(always)]
+fn uninit_levels() -> [MaybeUninit<LevelPlan>; MAX_LEVELS] {
+    // SAFETY: an array of `MaybeUninit` needs no initialisation.
+    unsafe { MaybeUninit::<[MaybeUninit<LevelPlan>; MAX_LEVELS]>::uninit().assume_init() }
+}
+
 impl Plan {
     /// Level `l` (below `count`, which the kernels keep to).
     #[inline(always)]
@@ -226,7 +233,10 @@ impl Plan {
     fn empty(kind: Kind) -> Plan {
         Plan {
             kind,
-            levels: [MaybeUninit::uninit(); MAX_LEVELS],
+            // One uninitialised array, not sixteen uninitialised elements: LLVM merged
+            // those with the zeroed fields below into a memset of the whole plan
+            // (1688 bytes per batch call, 1.6 % of the peer shadow case in callgrind).
+            levels: uninit_levels(),
             count: 0,
             top: 0,
             side: 0,
@@ -342,7 +352,7 @@ fn trilinear_levels(levels: usize, lod: Option<(&[f32], usize)>) -> usize {
 pub(super) fn sample<const N: usize>(
     isa: IsaKind,
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32]>,
     out: &mut [[f32; N]; 4],
@@ -378,7 +388,7 @@ pub(super) fn sample<const N: usize>(
 pub(super) fn sample_depth<const N: usize>(
     isa: IsaKind,
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
@@ -405,7 +415,7 @@ pub(super) fn sample_depth<const N: usize>(
 /// ([`Texture::project_lanes`]).
 pub(super) fn project_lanes<const N: usize>(
     isa: IsaKind,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -428,7 +438,7 @@ pub(super) fn project_lanes<const N: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn projected_avx2<const N: usize>(
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -438,7 +448,7 @@ unsafe fn projected_avx2<const N: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
 unsafe fn projected_avx512<const N: usize>(
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -447,7 +457,7 @@ unsafe fn projected_avx512<const N: usize>(
 
 #[inline(always)]
 unsafe fn projected<S: Isa, const N: usize>(
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [[f32; N]; 4],
 ) {
@@ -470,7 +480,7 @@ unsafe fn projected<S: Isa, const N: usize>(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn colour_avx2<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32; N]>,
     out: &mut [[f32; N]; 4],
@@ -482,7 +492,7 @@ unsafe fn colour_avx2<const N: usize>(
 #[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
 unsafe fn colour_avx512<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32; N]>,
     out: &mut [[f32; N]; 4],
@@ -494,7 +504,7 @@ unsafe fn colour_avx512<const N: usize>(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn depth_avx2<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
@@ -505,7 +515,7 @@ unsafe fn depth_avx2<const N: usize>(
 #[target_feature(enable = "avx512f,avx512bw,avx2,fma")]
 unsafe fn depth_avx512<const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
@@ -539,7 +549,7 @@ unsafe fn store<S: Isa, const N: usize>(a: &mut [f32; N], i: usize, live: usize,
 #[inline(always)]
 unsafe fn colour<S: Isa, const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     lod: Option<&[f32; N]>,
     out: &mut [[f32; N]; 4],
@@ -577,7 +587,7 @@ unsafe fn colour<S: Isa, const N: usize>(
 #[inline(always)]
 unsafe fn depth<S: Isa, const N: usize>(
     plan: &Plan,
-    coords: &[[f32; N]; 4],
+    coords: [&[f32; N]; 4],
     n: usize,
     out: &mut [f32; N],
 ) {
