@@ -709,7 +709,9 @@ impl Vm {
                     set: &mut held,
                     lent: &mut lent,
                 };
-                fetch(inp, slots, inputs, frags.clone(), at, tmp);
+                if fetch(inp, slots, inputs, frags.clone(), at, tmp) {
+                    continue;
+                }
                 let clamped = !matches!(
                     inp.fetch,
                     Fetch::Depth(_) | Fetch::Texture { depth: true, .. }
@@ -862,16 +864,23 @@ fn held_rows<'s>(lent: &Option<Coords<'s>>, coords: &'s Lanes4) -> Coords<'s> {
 }
 
 /// Fetch one input into `tmp` (raw: colour inputs are clamped on the way into their
-/// slots), gathering its coordinates unless `held` says they are there.
+/// slots), gathering its coordinates unless `held` says they are there. A depth input
+/// whose one component has a slot (every compiled one) is fetched straight into that
+/// slot, where it would be stored unclamped from `tmp`: `true` says it was (the copy
+/// through `tmp` was 2 % of the peer shadow case's frame, in callgrind).
 #[inline(always)]
 fn fetch<'i>(
     inp: &LoadedInput,
-    slots: &Slots,
+    slots: &mut Slots,
     inputs: &'i dyn BatchInputs,
     frags: Range<usize>,
     mut held: Held<'_, 'i>,
     tmp: &mut Lanes4,
-) {
+) -> bool {
+    let lone = match inp.slots {
+        [Some(s), None, None, None] if (s as usize) < slots.len() => Some(s as usize),
+        _ => None,
+    };
     match inp.fetch {
         Fetch::Texture {
             tex,
@@ -880,27 +889,44 @@ fn fetch<'i>(
         } => {
             held.gather(slots, c, inputs, frags.clone());
             let at = held_rows(held.lent, held.coords);
-            if depth {
-                inputs.sample_depth(tex, at, frags, &mut tmp[0]);
-            } else {
+            if !depth {
                 inputs.sample_memo(tex, at, held.memo, frags, tmp);
+                return false;
             }
+            // The coordinates never lie in the slots (those are copied into `coords`).
+            match lone {
+                Some(s) => inputs.sample_depth(tex, at, frags, &mut slots[s]),
+                None => inputs.sample_depth(tex, at, frags, &mut tmp[0]),
+            }
+            lone.is_some()
         }
         Fetch::TexCoord(c) => {
             held.gather(slots, c, inputs, frags.clone());
             for (t, row) in tmp.iter_mut().zip(held_rows(held.lent, held.coords)) {
                 *t = *row;
             }
+            false
         }
         Fetch::Depth(c) => {
             held.gather(slots, c, inputs, frags.clone());
             let [_, _, z, w] = held_rows(held.lent, held.coords);
-            for (i, d) in tmp[0].iter_mut().enumerate() {
+            let d = match lone {
+                Some(s) => &mut *slots[s],
+                None => &mut tmp[0],
+            };
+            for (i, d) in d.iter_mut().enumerate() {
                 *d = z[i] / w[i];
             }
+            lone.is_some()
         }
-        Fetch::Lighting(l) => inputs.light(l, frags, tmp),
-        Fetch::Color => inputs.color(frags, tmp),
+        Fetch::Lighting(l) => {
+            inputs.light(l, frags, tmp);
+            false
+        }
+        Fetch::Color => {
+            inputs.color(frags, tmp);
+            false
+        }
     }
 }
 
@@ -1438,6 +1464,28 @@ output 0
         let n = 3 * BATCH + 11;
         let (lent, copied) = (Columns::new(n, true), Columns::new(n, false));
         assert!(lent.rows(Rows::Light(1), 0..BATCH).is_some());
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            let vm = Vm::with_isa(l.clone(), isa);
+            let mut want = vec![[0.0f32; 4]; n];
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(&copied, 0..n, &mut want).unwrap();
+            vm.run(&lent, 0..n, &mut got).unwrap();
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
+            }
+        }
+    }
+
+    /// Lookups, depth comparisons and a texgen'd texcoord at a lent set (full batches)
+    /// give the bits of the same at a copied one: the test program's depth and texture
+    /// inputs at interpolated sets read the columns in place, its second stage's at the
+    /// first's results read the slots' copy, on every copy of the loop.
+    #[test]
+    fn lookups_at_lent_rows_give_the_bits_of_copied_ones() {
+        let l = loaded();
+        let n = 3 * BATCH + 11;
+        let (lent, copied) = (Columns::new(n, true), Columns::new(n, false));
+        assert!(lent.rows(Rows::Set(3), BATCH..2 * BATCH).is_some());
         for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
             let vm = Vm::with_isa(l.clone(), isa);
             let mut want = vec![[0.0f32; 4]; n];
