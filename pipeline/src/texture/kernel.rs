@@ -358,16 +358,24 @@ pub(super) fn sample<const N: usize>(
     out: &mut [[f32; N]; 4],
 ) {
     let n = n.min(N);
-    let mut lods = None;
+    let mut copy = None;
+    let mut lods: Option<&[f32; N]> = None;
     if plan.kind == Kind::Trilinear {
-        let mut l = [0.0f32; N];
-        if let Some(src) = lod {
-            let k = src.len().min(n);
-            l[..k].copy_from_slice(&src[..k]);
+        // A full batch's levels of detail are read where they lie; otherwise the lanes
+        // past the column's end (or past `n`) read 0 from a copy.
+        lods = lod
+            .filter(|_| n == N)
+            .and_then(|src| src.get(..N))
+            .and_then(|src| src.try_into().ok());
+        if lods.is_none() {
+            let mut l = [0.0f32; N];
+            if let Some(src) = lod {
+                let k = src.len().min(n);
+                l[..k].copy_from_slice(&src[..k]);
+            }
+            lods = Some(&*copy.insert(l));
         }
-        lods = Some(l);
     }
-    let lods = lods.as_ref();
     match isa {
         // SAFETY: the portable copy needs no CPU feature; the plan's invariants keep every
         // gather inside the texels.
