@@ -473,9 +473,9 @@ unsafe fn projected<S: Isa, const N: usize>(
     let mut i = 0;
     while i < n {
         let live = (N - i).min(S::W);
-        let s = load::<S, N>(&coords[0], i);
-        let t = load::<S, N>(&coords[1], i);
-        let q = load::<S, N>(&coords[3], i);
+        let s = load::<S, N>(coords[0], i);
+        let t = load::<S, N>(coords[1], i);
+        let q = load::<S, N>(coords[3], i);
         let (u, v) = project::<S>(s, t, q);
         for (o, v) in out.iter_mut().zip([u, v, zero, one]) {
             store::<S, N>(o, i, live, v);
@@ -565,16 +565,16 @@ unsafe fn colour<S: Isa, const N: usize>(
     let mut i = 0;
     while i < n {
         let live = (n - i).min(S::W);
-        let s = load::<S, N>(&coords[0], i);
-        let t = load::<S, N>(&coords[1], i);
+        let s = load::<S, N>(coords[0], i);
+        let t = load::<S, N>(coords[1], i);
         let v = match plan.kind {
             Kind::Env { cube, nearest } => {
-                let r = load::<S, N>(&coords[2], i);
+                let r = load::<S, N>(coords[2], i);
                 env::<S>(plan, cube, nearest, s, t, r)
             }
             Kind::Zero => [S::splat(0.0); 4],
             kind => {
-                let q = load::<S, N>(&coords[3], i);
+                let q = load::<S, N>(coords[3], i);
                 let (u, v) = project::<S>(s, t, q);
                 match (kind, lod) {
                     (Kind::Nearest, _) => nearest::<S>(plan.level(0), u, v),
@@ -604,9 +604,9 @@ unsafe fn depth<S: Isa, const N: usize>(
     let mut i = 0;
     while i < n {
         let live = (n - i).min(S::W);
-        let s = load::<S, N>(&coords[0], i);
-        let t = load::<S, N>(&coords[1], i);
-        let q = load::<S, N>(&coords[3], i);
+        let s = load::<S, N>(coords[0], i);
+        let t = load::<S, N>(coords[1], i);
+        let q = load::<S, N>(coords[3], i);
         let (u, v) = project::<S>(s, t, q);
         let (x, y) = (
             S::mul(u, S::splat(level.x.size)),
