@@ -358,16 +358,24 @@ pub(super) fn sample<const N: usize>(
     out: &mut [[f32; N]; 4],
 ) {
     let n = n.min(N);
-    let mut lods = None;
+    let mut copy = None;
+    let mut lods: Option<&[f32; N]> = None;
     if plan.kind == Kind::Trilinear {
-        let mut l = [0.0f32; N];
-        if let Some(src) = lod {
-            let k = src.len().min(n);
-            l[..k].copy_from_slice(&src[..k]);
+        // A full batch's levels of detail are read where they lie; otherwise the lanes
+        // past the column's end (or past `n`) read 0 from a copy.
+        lods = lod
+            .filter(|_| n == N)
+            .and_then(|src| src.get(..N))
+            .and_then(|src| src.try_into().ok());
+        if lods.is_none() {
+            let mut l = [0.0f32; N];
+            if let Some(src) = lod {
+                let k = src.len().min(n);
+                l[..k].copy_from_slice(&src[..k]);
+            }
+            lods = Some(&*copy.insert(l));
         }
-        lods = Some(l);
     }
-    let lods = lods.as_ref();
     match isa {
         // SAFETY: the portable copy needs no CPU feature; the plan's invariants keep every
         // gather inside the texels.
@@ -472,9 +480,9 @@ unsafe fn projected<S: Isa, const N: usize>(
     let mut i = 0;
     while i < n {
         let live = (N - i).min(S::W);
-        let s = load::<S, N>(&coords[0], i);
-        let t = load::<S, N>(&coords[1], i);
-        let q = load::<S, N>(&coords[3], i);
+        let s = load::<S, N>(coords[0], i);
+        let t = load::<S, N>(coords[1], i);
+        let q = load::<S, N>(coords[3], i);
         let (u, v) = project::<S>(s, t, q);
         for (o, v) in out.iter_mut().zip([u, v, zero, one]) {
             store::<S, N>(o, i, live, v);
@@ -686,16 +694,16 @@ unsafe fn colour<S: Isa, const N: usize>(
     let mut i = 0;
     while i < n {
         let live = (n - i).min(S::W);
-        let s = load::<S, N>(&coords[0], i);
-        let t = load::<S, N>(&coords[1], i);
+        let s = load::<S, N>(coords[0], i);
+        let t = load::<S, N>(coords[1], i);
         let v = match plan.kind {
             Kind::Env { cube, nearest } => {
-                let r = load::<S, N>(&coords[2], i);
+                let r = load::<S, N>(coords[2], i);
                 env::<S>(plan, cube, nearest, s, t, r)
             }
             Kind::Zero => [S::splat(0.0); 4],
             kind => {
-                let q = load::<S, N>(&coords[3], i);
+                let q = load::<S, N>(coords[3], i);
                 let (u, v) = project::<S>(s, t, q);
                 match (kind, lod) {
                     (Kind::Nearest, _) => nearest::<S>(plan.level(0), u, v),
@@ -725,9 +733,9 @@ unsafe fn depth<S: Isa, const N: usize>(
     let mut i = 0;
     while i < n {
         let live = (n - i).min(S::W);
-        let s = load::<S, N>(&coords[0], i);
-        let t = load::<S, N>(&coords[1], i);
-        let q = load::<S, N>(&coords[3], i);
+        let s = load::<S, N>(coords[0], i);
+        let t = load::<S, N>(coords[1], i);
+        let q = load::<S, N>(coords[3], i);
         let (u, v) = project::<S>(s, t, q);
         let (x, y) = (
             S::mul(u, S::splat(level.x.size)),
