@@ -383,10 +383,8 @@ pub(super) fn sample<const N: usize>(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `isa` is a copy the CPU runs (the caller's contract).
         IsaKind::Avx2 => unsafe {
-            match (plan.kind, lods) {
-                (Kind::Bilinear, _) => bilinear_avx2(plan, coords, n, out),
-                (Kind::Env { cube, nearest }, _) => env_avx2(plan, cube, nearest, coords, n, out),
-                (Kind::Trilinear, Some(l)) => trilinear_avx2(plan, coords, n, l, out),
+            match plan.kind {
+                Kind::Bilinear => bilinear_avx2(plan, coords, n, out),
                 _ => colour_avx2(plan, coords, n, lods, out),
             }
         },
@@ -503,17 +501,18 @@ unsafe fn colour_avx2<const N: usize>(
     colour::<Avx2, N>(plan, coords, n, lod, out)
 }
 
-/// The AVX2 copy's loops for bilinear, environment and trilinear lookups, each compiled
-/// on its own (`inline(never)`) and running two groups of eight lanes at a time.
+/// The AVX2 copy's loop for bilinear lookups, compiled on its own (`inline(never)`) and
+/// running two groups of eight lanes a step.
 ///
-/// One group at a time, the AVX2 pass is latency-bound (a group's window, permutes and
-/// blend are one chain of some 200 instructions, about as many as the core keeps in
-/// flight); two independent groups per step, their windows taken before either blend,
-/// ran the peer clamp and brdf frames 8-10 % faster (CPU time, alternated runs). The
-/// loops are separate functions because inside the one loop of every kind the second
-/// group's registers cost the environment and trilinear loops 7-10 % (measured; code
-/// they do not run, so register allocation). Every value is the single-group loop's:
-/// the same functions of the same lanes, only interleaved.
+/// One group at a time the AVX2 pass is latency-bound: a magnified group's window,
+/// permutes and blend are one chain of some 200 instructions, about as many as the core
+/// keeps in flight. Two independent groups a step, both windows taken before either blend,
+/// ran the peer clamp and brdf frames 7 % faster (alternated runs on a quiet machine,
+/// `docs/perf.md`, session 10). It is a function of its own because inside the loop of
+/// every kind the second group's registers slowed the other kinds' code. The same step
+/// was no faster for environment and depth lookups and 2-4 % slower for trilinear ones
+/// and the tuned RGBA8 blend ([`super::lanes`]), so those stay one group at a time.
+/// Every value is the one-group loop's: the same functions of the same lanes.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline(never)]
@@ -545,69 +544,6 @@ unsafe fn bilinear_avx2<const N: usize>(
     while i < n {
         let (u, v) = project::<S>(at(0, i), at(1, i), at(3, i));
         store4::<S, N>(out, i, (n - i).min(S::W), bilinear::<S>(level, u, v));
-        i += S::W;
-    }
-}
-
-/// [`bilinear_avx2`]'s loop for environment maps.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[inline(never)]
-unsafe fn env_avx2<const N: usize>(
-    plan: &Plan,
-    cube: bool,
-    nearest: bool,
-    coords: [&[f32; N]; 4],
-    n: usize,
-    out: &mut [[f32; N]; 4],
-) {
-    type S = Avx2;
-    let at = |k: usize, i: usize| load::<S, N>(coords[k], i);
-    let mut i = 0;
-    while i + 2 * S::W <= n {
-        let j = i + S::W;
-        let va = env::<S>(plan, cube, nearest, at(0, i), at(1, i), at(2, i));
-        let vb = env::<S>(plan, cube, nearest, at(0, j), at(1, j), at(2, j));
-        store4::<S, N>(out, i, S::W, va);
-        store4::<S, N>(out, j, S::W, vb);
-        i += 2 * S::W;
-    }
-    while i < n {
-        let v = env::<S>(plan, cube, nearest, at(0, i), at(1, i), at(2, i));
-        store4::<S, N>(out, i, (n - i).min(S::W), v);
-        i += S::W;
-    }
-}
-
-/// [`bilinear_avx2`]'s loop for trilinear lookups at levels of detail `lod`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[inline(never)]
-unsafe fn trilinear_avx2<const N: usize>(
-    plan: &Plan,
-    coords: [&[f32; N]; 4],
-    n: usize,
-    lod: &[f32; N],
-    out: &mut [[f32; N]; 4],
-) {
-    type S = Avx2;
-    let at = |k: usize, i: usize| load::<S, N>(coords[k], i);
-    let mut i = 0;
-    while i + 2 * S::W <= n {
-        let j = i + S::W;
-        let (u0, v0) = project::<S>(at(0, i), at(1, i), at(3, i));
-        let (u1, v1) = project::<S>(at(0, j), at(1, j), at(3, j));
-        let va = trilinear::<S>(plan, u0, v0, load::<S, N>(lod, i), S::W);
-        let vb = trilinear::<S>(plan, u1, v1, load::<S, N>(lod, j), S::W);
-        store4::<S, N>(out, i, S::W, va);
-        store4::<S, N>(out, j, S::W, vb);
-        i += 2 * S::W;
-    }
-    while i < n {
-        let live = (n - i).min(S::W);
-        let (u, v) = project::<S>(at(0, i), at(1, i), at(3, i));
-        let v = trilinear::<S>(plan, u, v, load::<S, N>(lod, i), live);
-        store4::<S, N>(out, i, live, v);
         i += S::W;
     }
 }
