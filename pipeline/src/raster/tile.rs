@@ -277,8 +277,9 @@ fn band(frame: &Frame, ty: u32, mut target: BandTarget) -> Result<u64, ShadeErro
 /// `z` the row values [`visibility`] computes, NaN failing as there), and every other
 /// triangle of the bin misses the tile (no pixel inside its bounds and all its edges).
 /// Then [`visibility`] would leave that owner in every pixel and [`runs`] one run per row,
-/// so [`whole_rows`] gives the same runs without either pass: a full-screen quad's tiles
-/// (every peer case) spent a fifth of the band in them. `None`: take the general path.
+/// so [`whole_rows`] gives the same runs without either pass: on the full-screen quads of
+/// the peer cases the two were a quarter (fig2) to a third (cube) of the band's
+/// instructions. `None`: take the general path.
 #[inline(always)]
 fn covering(rect: &TileRect, bin: &[u32], tris: &[Tri]) -> Option<u32> {
     let (x1, y1) = (rect.x0 + rect.w - 1, rect.y0 + rect.h - 1);
