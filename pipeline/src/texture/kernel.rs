@@ -510,7 +510,7 @@ unsafe fn colour_avx2<const N: usize>(
 /// ran the peer clamp and brdf frames 7 % faster (alternated runs on a quiet machine,
 /// `docs/perf.md`, session 10). It is a function of its own because inside the loop of
 /// every kind the second group's registers slowed the other kinds' code. The same step
-/// was no faster for environment and depth lookups and 2-4 % slower for trilinear ones
+/// was no faster for environment and depth lookups and 2-6 % slower for trilinear ones
 /// and the tuned RGBA8 blend ([`super::lanes`]), so those stay one group at a time.
 /// Every value is the one-group loop's: the same functions of the same lanes.
 #[cfg(target_arch = "x86_64")]
