@@ -1442,6 +1442,21 @@ output 0
         }
     }
 
+    /// `l` run over `n` fragments of `lent` and of `copied` gives the same bits, on every
+    /// copy of the loop the CPU has.
+    fn same_bits_lent_and_copied(l: &Loaded, lent: &Columns, copied: &Columns, n: usize) {
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            let vm = Vm::with_isa(l.clone(), isa);
+            let mut want = vec![[0.0f32; 4]; n];
+            let mut got = vec![[0.0f32; 4]; n];
+            vm.run(copied, 0..n, &mut want).unwrap();
+            vm.run(lent, 0..n, &mut got).unwrap();
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
+            }
+        }
+    }
+
     /// Lights, the colour and a texcoord clamped in place from lent rows give the bits of
     /// the copying path, on every copy of the loop, full batches and a partial one.
     #[test]
@@ -1464,16 +1479,7 @@ output 0
         let n = 3 * BATCH + 11;
         let (lent, copied) = (Columns::new(n, true), Columns::new(n, false));
         assert!(lent.rows(Rows::Light(1), 0..BATCH).is_some());
-        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
-            let vm = Vm::with_isa(l.clone(), isa);
-            let mut want = vec![[0.0f32; 4]; n];
-            let mut got = vec![[0.0f32; 4]; n];
-            vm.run(&copied, 0..n, &mut want).unwrap();
-            vm.run(&lent, 0..n, &mut got).unwrap();
-            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
-            }
-        }
+        same_bits_lent_and_copied(&l, &lent, &copied, n);
     }
 
     /// Lookups, depth comparisons and a texgen'd texcoord at a lent set (full batches)
@@ -1486,16 +1492,7 @@ output 0
         let n = 3 * BATCH + 11;
         let (lent, copied) = (Columns::new(n, true), Columns::new(n, false));
         assert!(lent.rows(Rows::Set(3), BATCH..2 * BATCH).is_some());
-        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
-            let vm = Vm::with_isa(l.clone(), isa);
-            let mut want = vec![[0.0f32; 4]; n];
-            let mut got = vec![[0.0f32; 4]; n];
-            vm.run(&copied, 0..n, &mut want).unwrap();
-            vm.run(&lent, 0..n, &mut got).unwrap();
-            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(g.map(f32::to_bits), w.map(f32::to_bits), "{isa:?} {i}");
-            }
-        }
+        same_bits_lent_and_copied(&l, &lent, &copied, n);
     }
 
     /// [`Awkward`], its lookups taking `coords * 0.25` from the memo: the first lookup
