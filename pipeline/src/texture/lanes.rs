@@ -117,7 +117,6 @@ pub(super) fn bilinear_pow2<const N: usize>(
     out: &mut [[f32; N]; 4],
 ) {
     let n = n.min(N);
-    let [s, t, _, q] = coords;
     let (w, h) = (g.w as u32, g.h as u32);
     let packed = packed.filter(|p| p.fits(w, h, Wrap::Repeat));
     #[cfg(target_arch = "x86_64")]
@@ -129,7 +128,36 @@ pub(super) fn bilinear_pow2<const N: usize>(
     }
     let mut ij = [[0i32; N]; 2];
     let mut a = [[0.0f32; N]; 2];
-    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, &mut ij, &mut a);
+    both_passes(
+        path,
+        texels,
+        packed,
+        g,
+        mask,
+        coords,
+        n,
+        (&mut ij, &mut a),
+        out,
+    );
+}
+
+/// Pass 1 of [`bilinear_pow2`] into `ij` and `a`, then pass 2 from them; returns whether
+/// every position was below [`SMALL`]. `packed` is already filtered for the layout.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn both_passes<const N: usize>(
+    path: LanePath,
+    texels: &[[f32; 4]],
+    packed: Option<&PackedRgba8>,
+    g: Grid,
+    mask: (i64, i64),
+    coords: [&[f32; N]; 4],
+    n: usize,
+    (ij, a): (&mut [[i32; N]; 2], &mut [[f32; N]; 2]),
+    out: &mut [[f32; N]; 4],
+) -> bool {
+    let [s, t, _, q] = coords;
+    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, ij, a);
     blend_at(
         path,
         texels,
@@ -137,10 +165,11 @@ pub(super) fn bilinear_pow2<const N: usize>(
         g,
         mask,
         coords,
-        (&ij, &a, fractional),
+        (ij, a, fractional),
         n,
         out,
     );
+    fractional
 }
 
 /// Pass 2 of [`bilinear_pow2`] for lanes `0..n`: the blend at the positions pass 1 made
@@ -240,24 +269,12 @@ pub(super) fn keeping<const N: usize>(
     out: &mut [[f32; N]; 4],
 ) -> u64 {
     let n = n.min(N);
-    let [s, t, _, q] = coords;
     let (w, h) = (g.w as u32, g.h as u32);
     let packed = packed.filter(|p| p.fits(w, h, Wrap::Repeat));
-    let (ij, a) = kept_rows_mut(kept);
-    let fractional = positions_for(path, s, t, q, (g.wf, g.hf), n, ij, a);
-    let (ij, a) = kept_rows(kept);
-    blend_at(
-        path,
-        texels,
-        packed,
-        g,
-        mask,
-        coords,
-        (ij, a, fractional),
-        n,
-        out,
-    );
-    u64::from(fractional)
+    let rows = kept_rows_mut(kept);
+    u64::from(both_passes(
+        path, texels, packed, g, mask, coords, n, rows, out,
+    ))
 }
 
 /// [`bilinear_pow2`] on `path` from the positions [`keeping`] made of the same
